@@ -1,0 +1,23 @@
+//! Vehicle models shared by the plant and the controllers.
+//!
+//! - [`params`]: Table 1 of the paper plus the values it leaves open (`configs/vehicle/`);
+//! - [`tire`]: the brush lateral force of eq. 3 and the effective cornering stiffness;
+//! - [`single_track`]: the 3-DOF model of eq. 7, Jacobians (eq. 9-10), eq. 11-13;
+//! - [`two_dof`]: the 2-DOF (β, φ̇) model of eq. 20-21;
+//! - [`path`], [`speed_profile`]: what a scenario asks the vehicle to follow;
+//! - [`config`]: TOML loading with one-line errors that name file, field and range.
+//!
+//! Pure and deterministic: no clock, no I/O beyond reading a config file, no logging.
+
+pub mod config;
+pub mod params;
+pub mod path;
+pub mod single_track;
+pub mod speed_profile;
+pub mod tire;
+pub mod two_dof;
+
+pub use config::{ConfigError, FieldError, Validate};
+pub use params::{GRAVITY_MPS2, VehicleParams};
+pub use path::{Path, PathPoint, PathSpec, Projection};
+pub use speed_profile::SpeedProfile;

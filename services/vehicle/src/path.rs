@@ -1,0 +1,590 @@
+//! Reference paths as arc-length curves: position, heading and curvature at any s, and the
+//! nearest point to a vehicle position.
+//!
+//! Kinds: the textbook double lane change (tanh form), the ISO 3888-1 and ISO 3888-2 lane
+//! centre lines, a straight line Y = y₀ (section 4.1), and a polyline from points.
+
+use serde::Deserialize;
+
+use crate::config::{FieldError, Validate, check_positive, check_range};
+
+/// What a scenario file says about its path (`[path]`, `kind = …`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PathSpec {
+    /// The classic tanh double lane change (Gong et al.'s MPC textbook; constants in
+    /// `shared/reference/dlc_paths.json`): Y goes 0 → 4.05 → −1.65 m over X ≈ 15..75 m.
+    DoubleLaneChange { length_m: f64 },
+    /// ISO 3888-1 (severe lane change) centre line for a vehicle of the given width.
+    Iso3888_1 { vehicle_width_m: f64, length_m: f64 },
+    /// ISO 3888-2 (obstacle avoidance) centre line for a vehicle of the given width.
+    Iso3888_2 { vehicle_width_m: f64, length_m: f64 },
+    /// Y = `y_m` for X in [0, length_m] (the paper's section 4.1 uses Y = 1).
+    Straight { y_m: f64, length_m: f64 },
+    /// Polyline through `points` ([X, Y] in m), at least two, X need not be monotonic.
+    Points { points: Vec<[f64; 2]> },
+}
+
+impl Validate for PathSpec {
+    fn validate(&self) -> Result<(), FieldError> {
+        let len = |l: f64| check_range("length_m", l, 10.0, 1.0e5);
+        let width = |w: f64| check_range("vehicle_width_m", w, 1.0, 3.0);
+        match self {
+            PathSpec::DoubleLaneChange { length_m } => len(*length_m),
+            PathSpec::Iso3888_1 {
+                vehicle_width_m,
+                length_m,
+            } => {
+                width(*vehicle_width_m)?;
+                check_range("length_m", *length_m, 110.0, 1.0e5)
+            }
+            PathSpec::Iso3888_2 {
+                vehicle_width_m,
+                length_m,
+            } => {
+                width(*vehicle_width_m)?;
+                check_range("length_m", *length_m, 61.0, 1.0e5)
+            }
+            PathSpec::Straight { y_m, length_m } => {
+                check_range("y_m", *y_m, -1.0e4, 1.0e4)?;
+                len(*length_m)
+            }
+            PathSpec::Points { points } => {
+                if points.len() < 2 {
+                    return Err(FieldError::new(
+                        "points",
+                        format!("{} point(s)", points.len()),
+                        "allowed: at least 2 points [X, Y]",
+                    ));
+                }
+                for p in points {
+                    check_range("points", p[0], -1.0e6, 1.0e6)?;
+                    check_range("points", p[1], -1.0e6, 1.0e6)?;
+                }
+                let total: f64 = points
+                    .windows(2)
+                    .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+                    .sum();
+                check_positive("points (total length, m)", total, f64::INFINITY)
+            }
+        }
+    }
+}
+
+/// A point of the path at arc length `s`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathPoint {
+    pub s: f64,
+    pub x: f64,
+    pub y: f64,
+    /// Tangent direction, rad (continuous, not wrapped).
+    pub heading: f64,
+    /// Signed curvature, 1/m (positive turns left).
+    pub curvature: f64,
+}
+
+/// The vehicle relative to the path.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Projection {
+    pub point: PathPoint,
+    /// Signed lateral offset of the vehicle from the path, m (positive: vehicle to the left).
+    pub lateral_error_m: f64,
+}
+
+/// An arc-length parametrised curve, resampled at a uniform step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Path {
+    ds: f64,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    heading: Vec<f64>,
+    curvature: Vec<f64>,
+}
+
+/// Resampling step of every path, m.
+const DS: f64 = 0.05;
+
+/// The tanh double lane change (Gong): returns (Y, dY/dX, d²Y/dX²) at X.
+pub fn double_lane_change(x: f64) -> (f64, f64, f64) {
+    const SHAPE: f64 = 2.4;
+    const DX1: f64 = 25.0;
+    const DX2: f64 = 21.95;
+    const DY1: f64 = 4.05;
+    const DY2: f64 = 5.7;
+    const XS1: f64 = 27.19;
+    const XS2: f64 = 56.46;
+    let term = |dy: f64, dx: f64, xs: f64| {
+        let k = SHAPE / dx;
+        let z = k * (x - xs) - SHAPE / 2.0;
+        let t = z.tanh();
+        let sech2 = 1.0 - t * t;
+        (
+            dy / 2.0 * (1.0 + t),
+            dy / 2.0 * k * sech2,
+            -dy * k * k * sech2 * t,
+        )
+    };
+    let (y1, d1, dd1) = term(DY1, DX1, XS1);
+    let (y2, d2, dd2) = term(DY2, DX2, XS2);
+    (y1 - y2, d1 - d2, dd1 - dd2)
+}
+
+/// One gate of an ISO 3888 course: X range and lateral edges, m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gate {
+    pub x_start: f64,
+    pub x_end: f64,
+    pub y_right: f64,
+    pub y_left: f64,
+}
+
+impl Gate {
+    pub fn centre(&self) -> f64 {
+        0.5 * (self.y_right + self.y_left)
+    }
+}
+
+/// The three gates (entry, offset lane, exit) of ISO 3888-1 for a vehicle of width `w`.
+/// Lane widths 1.1w + 0.25, 1.2w + 0.25, 1.3w + 0.25; section lengths 15, 30, 25, 25, 15 m;
+/// the offset lane's right edge at Y = 3.5 m; entry and exit lanes share their right edge.
+pub fn iso3888_1_gates(w: f64) -> [Gate; 3] {
+    let a = 1.1 * w + 0.25;
+    let right = -a / 2.0;
+    [
+        Gate {
+            x_start: 0.0,
+            x_end: 15.0,
+            y_right: right,
+            y_left: a / 2.0,
+        },
+        Gate {
+            x_start: 45.0,
+            x_end: 70.0,
+            y_right: 3.5,
+            y_left: 3.5 + 1.2 * w + 0.25,
+        },
+        Gate {
+            x_start: 95.0,
+            x_end: 110.0,
+            y_right: right,
+            y_left: right + 1.3 * w + 0.25,
+        },
+    ]
+}
+
+/// The three gates of ISO 3888-2 for a vehicle of width `w`: entry 1.1w + 0.25 wide over
+/// 12 m; offset lane w + 1 wide over 11 m, its right edge 1 m left of the entry's left edge;
+/// exit 3 m wide over 12 m, its right edge on the entry's right edge.
+pub fn iso3888_2_gates(w: f64) -> [Gate; 3] {
+    let a = 1.1 * w + 0.25;
+    let right = -a / 2.0;
+    let b_right = a / 2.0 + 1.0;
+    [
+        Gate {
+            x_start: 0.0,
+            x_end: 12.0,
+            y_right: right,
+            y_left: a / 2.0,
+        },
+        Gate {
+            x_start: 25.5,
+            x_end: 36.5,
+            y_right: b_right,
+            y_left: b_right + w + 1.0,
+        },
+        Gate {
+            x_start: 49.0,
+            x_end: 61.0,
+            y_right: right,
+            y_left: right + 3.0,
+        },
+    ]
+}
+
+/// Centre line through gates: constant in each gate, quintic smoothstep between them
+/// (continuous in Y, Y' and Y''). Returns (Y, Y', Y'').
+fn gate_centre_line(gates: &[Gate; 3], x: f64) -> (f64, f64, f64) {
+    if x <= gates[0].x_end {
+        return (gates[0].centre(), 0.0, 0.0);
+    }
+    for pair in gates.windows(2) {
+        let (g0, g1) = (pair[0], pair[1]);
+        if x <= g1.x_start {
+            let len = g1.x_start - g0.x_end;
+            let t = (x - g0.x_end) / len;
+            let dy = g1.centre() - g0.centre();
+            let s = t * t * t * (10.0 - 15.0 * t + 6.0 * t * t);
+            let ds = 30.0 * t * t * (1.0 - t) * (1.0 - t) / len;
+            let dds = 60.0 * t * (1.0 - t) * (1.0 - 2.0 * t) / (len * len);
+            return (g0.centre() + dy * s, dy * ds, dy * dds);
+        }
+        if x <= g1.x_end {
+            return (g1.centre(), 0.0, 0.0);
+        }
+    }
+    (gates[2].centre(), 0.0, 0.0)
+}
+
+impl Path {
+    /// Build the path a spec describes (the spec must have passed `validate()`).
+    pub fn from_spec(spec: &PathSpec) -> Self {
+        match spec {
+            PathSpec::DoubleLaneChange { length_m } => {
+                Self::from_graph(*length_m, double_lane_change)
+            }
+            PathSpec::Iso3888_1 {
+                vehicle_width_m,
+                length_m,
+            } => {
+                let gates = iso3888_1_gates(*vehicle_width_m);
+                Self::from_graph(*length_m, |x| gate_centre_line(&gates, x))
+            }
+            PathSpec::Iso3888_2 {
+                vehicle_width_m,
+                length_m,
+            } => {
+                let gates = iso3888_2_gates(*vehicle_width_m);
+                Self::from_graph(*length_m, |x| gate_centre_line(&gates, x))
+            }
+            PathSpec::Straight { y_m, length_m } => {
+                let y = *y_m;
+                Self::from_graph(*length_m, move |_| (y, 0.0, 0.0))
+            }
+            PathSpec::Points { points } => Self::from_points(points),
+        }
+    }
+
+    /// A path Y = g(X), X ∈ [0, length], from (Y, Y', Y'') with analytic heading and curvature.
+    pub fn from_graph(length: f64, g: impl Fn(f64) -> (f64, f64, f64)) -> Self {
+        // Fine X grid → arc length, then invert s(X) at uniform s by linear interpolation
+        // on the fine grid and evaluate g there.
+        let dx = DS / 10.0;
+        let n_fine = (length / dx).ceil() as usize + 1;
+        let mut xs = Vec::with_capacity(n_fine);
+        let mut ss = Vec::with_capacity(n_fine);
+        let mut s = 0.0;
+        let mut prev: Option<(f64, f64)> = None;
+        for i in 0..n_fine {
+            let x = (i as f64 * dx).min(length);
+            let y = g(x).0;
+            if let Some((px, py)) = prev {
+                s += (x - px).hypot(y - py);
+            }
+            xs.push(x);
+            ss.push(s);
+            prev = Some((x, y));
+        }
+        let n = (s / DS).floor() as usize + 1;
+        let mut path = Self::with_capacity(n);
+        let mut j = 0;
+        for k in 0..n {
+            let sk = k as f64 * DS;
+            while j + 2 < ss.len() && ss[j + 1] < sk {
+                j += 1;
+            }
+            let w = ((sk - ss[j]) / (ss[j + 1] - ss[j])).clamp(0.0, 1.0);
+            let x = xs[j] + w * (xs[j + 1] - xs[j]);
+            let (y, dy, ddy) = g(x);
+            path.push(x, y, dy.atan(), ddy / (1.0 + dy * dy).powf(1.5));
+        }
+        path
+    }
+
+    /// A polyline resampled at uniform s. The heading is interpolated linearly between the
+    /// segments' midpoints, so the curvature (its slope) is that of the curve the points sample.
+    pub fn from_points(points: &[[f64; 2]]) -> Self {
+        // segments of non-zero length: start point, direction (unwrapped), start s, length
+        let mut segs: Vec<([f64; 2], f64, f64, f64)> = Vec::with_capacity(points.len());
+        let mut s0 = 0.0;
+        for w in points.windows(2) {
+            let (dx, dy) = (w[1][0] - w[0][0], w[1][1] - w[0][1]);
+            let len = dx.hypot(dy);
+            if len <= f64::EPSILON {
+                continue;
+            }
+            let mut h = dy.atan2(dx);
+            if let Some(last) = segs.last() {
+                h = last.1 + wrap_angle(h - last.1);
+            }
+            segs.push((w[0], h, s0, len));
+            s0 += len;
+        }
+        let mid_heading: Vec<[f64; 2]> = segs.iter().map(|g| [g.2 + g.3 / 2.0, g.1]).collect();
+        let n = (s0 / DS).floor() as usize + 1;
+        let mut path = Self::with_capacity(n);
+        let mut j = 0;
+        for k in 0..n {
+            let sk = k as f64 * DS;
+            while j + 1 < segs.len() && segs[j].2 + segs[j].3 < sk {
+                j += 1;
+            }
+            let (p0, h, start, len) = segs[j];
+            let w = ((sk - start) / len).clamp(0.0, 1.0);
+            let (x, y) = (p0[0] + w * len * h.cos(), p0[1] + w * len * h.sin());
+            let i = mid_heading
+                .partition_point(|m| m[0] <= sk)
+                .clamp(1, mid_heading.len().max(2) - 1);
+            let curvature = match (mid_heading.get(i - 1), mid_heading.get(i)) {
+                (Some(a), Some(b))
+                    if sk > mid_heading[0][0] && sk < mid_heading[mid_heading.len() - 1][0] =>
+                {
+                    (b[1] - a[1]) / (b[0] - a[0])
+                }
+                _ => 0.0,
+            };
+            path.push(
+                x,
+                y,
+                crate::speed_profile::interpolate(&mid_heading, sk),
+                curvature,
+            );
+        }
+        path
+    }
+
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            ds: DS,
+            x: Vec::with_capacity(n),
+            y: Vec::with_capacity(n),
+            heading: Vec::with_capacity(n),
+            curvature: Vec::with_capacity(n),
+        }
+    }
+
+    fn push(&mut self, x: f64, y: f64, heading: f64, curvature: f64) {
+        self.x.push(x);
+        self.y.push(y);
+        self.heading.push(heading);
+        self.curvature.push(curvature);
+    }
+
+    /// Total arc length, m.
+    pub fn length(&self) -> f64 {
+        (self.x.len().saturating_sub(1)) as f64 * self.ds
+    }
+
+    /// The point at arc length `s`, clamped to [0, length] (linear interpolation).
+    pub fn at(&self, s: f64) -> PathPoint {
+        let last = self.x.len().saturating_sub(1);
+        let u = (s / self.ds).clamp(0.0, last as f64);
+        let i = (u.floor() as usize).min(last.saturating_sub(1));
+        let w = if last == 0 { 0.0 } else { u - i as f64 };
+        let j = (i + 1).min(last);
+        let lerp = |v: &[f64]| v[i] + w * (v[j] - v[i]);
+        PathPoint {
+            s: u * self.ds,
+            x: lerp(&self.x),
+            y: lerp(&self.y),
+            heading: lerp(&self.heading),
+            curvature: lerp(&self.curvature),
+        }
+    }
+
+    /// Nearest point to (x, y). With `s_hint` (e.g. last tick's s) only a window of ±20 m
+    /// around it is searched, which keeps the call O(1) and never jumps to a distant branch
+    /// of a path that crosses itself.
+    pub fn project(&self, x: f64, y: f64, s_hint: Option<f64>) -> Projection {
+        let n = self.x.len();
+        let (lo, hi) = match s_hint {
+            Some(s) => {
+                let c = (s / self.ds).round().clamp(0.0, n as f64 - 1.0) as usize;
+                let w = (20.0 / self.ds) as usize;
+                (c.saturating_sub(w), (c + w).min(n - 1))
+            }
+            None => (0, n - 1),
+        };
+        let mut best = (f64::INFINITY, lo);
+        for i in lo..=hi {
+            let d = (self.x[i] - x).powi(2) + (self.y[i] - y).powi(2);
+            if d < best.0 {
+                best = (d, i);
+            }
+        }
+        // refine on the neighbouring segments
+        let i = best.1;
+        let mut s_best = i as f64 * self.ds;
+        let mut d_best = best.0;
+        for (a, b) in [(i.saturating_sub(1), i), (i, (i + 1).min(n - 1))] {
+            if a == b {
+                continue;
+            }
+            let (ex, ey) = (self.x[b] - self.x[a], self.y[b] - self.y[a]);
+            let len2 = ex * ex + ey * ey;
+            let t = (((x - self.x[a]) * ex + (y - self.y[a]) * ey) / len2).clamp(0.0, 1.0);
+            let (px, py) = (self.x[a] + t * ex, self.y[a] + t * ey);
+            let d = (px - x).powi(2) + (py - y).powi(2);
+            if d < d_best {
+                d_best = d;
+                s_best = (a as f64 + t) * self.ds;
+            }
+        }
+        let point = self.at(s_best);
+        let (sin, cos) = point.heading.sin_cos();
+        let lateral = -(x - point.x) * sin + (y - point.y) * cos;
+        Projection {
+            point,
+            lateral_error_m: lateral,
+        }
+    }
+}
+
+/// Wrap an angle to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let w = a.rem_euclid(two_pi);
+    if w > std::f64::consts::PI {
+        w - two_pi
+    } else {
+        w
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reference() -> serde_json::Value {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/reference/dlc_paths.json"
+        ))
+        .unwrap();
+        serde_json::from_str(&text).unwrap()
+    }
+
+    #[test]
+    fn double_lane_change_matches_the_reference_samples() {
+        let g = reference();
+        let path = Path::from_spec(&PathSpec::DoubleLaneChange { length_m: 200.0 });
+        for (x, v) in g["gong_samples"].as_object().unwrap() {
+            let x: f64 = x.parse().unwrap();
+            let (y, dy, _) = double_lane_change(x);
+            assert!((y - v["Y"].as_f64().unwrap()).abs() < 1e-9, "Y({x})");
+            assert!(
+                (dy.atan() - v["phi"].as_f64().unwrap()).abs() < 1e-9,
+                "phi({x})"
+            );
+            // the arc-length path: nearest point at (x, Y(x)) has that heading and curvature
+            let p = path.project(x, y, None);
+            assert!(p.lateral_error_m.abs() < 1e-4, "on the path at X={x}");
+            assert!((p.point.heading - v["phi"].as_f64().unwrap()).abs() < 1e-3);
+            assert!(
+                (p.point.curvature - v["kappa"].as_f64().unwrap()).abs() < 1e-3,
+                "kappa({x})"
+            );
+        }
+    }
+
+    #[test]
+    fn iso_gates_match_the_reference_and_the_centre_line_passes_them() {
+        let g = reference();
+        for (key, v) in g["iso3888"].as_object().unwrap() {
+            let w = v["vehicle_width"].as_f64().unwrap();
+            let (gates, spec) = if key.starts_with("1_") {
+                (
+                    iso3888_1_gates(w),
+                    PathSpec::Iso3888_1 {
+                        vehicle_width_m: w,
+                        length_m: 150.0,
+                    },
+                )
+            } else {
+                (
+                    iso3888_2_gates(w),
+                    PathSpec::Iso3888_2 {
+                        vehicle_width_m: w,
+                        length_m: 100.0,
+                    },
+                )
+            };
+            let path = Path::from_spec(&spec);
+            for (gate, want) in gates.iter().zip(v["gates"].as_array().unwrap()) {
+                for (got, name) in [
+                    (gate.x_start, "x_start"),
+                    (gate.x_end, "x_end"),
+                    (gate.y_right, "y_right"),
+                    (gate.y_left, "y_left"),
+                ] {
+                    assert!(
+                        (got - want[name].as_f64().unwrap()).abs() < 1e-9,
+                        "{key} {name}"
+                    );
+                }
+                let mid = 0.5 * (gate.x_start + gate.x_end);
+                let p = path.project(mid, gate.centre(), None);
+                assert!(
+                    p.lateral_error_m.abs() < 1e-3,
+                    "{key}: centre line through the gate"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn straight_line_and_queries() {
+        let path = Path::from_spec(&PathSpec::Straight {
+            y_m: 1.0,
+            length_m: 100.0,
+        });
+        assert!((path.length() - 100.0).abs() < DS);
+        let p = path.at(42.0);
+        assert!((p.x - 42.0).abs() < 1e-9 && p.y == 1.0 && p.heading == 0.0);
+        let pr = path.project(30.0, 0.0, Some(29.0));
+        assert!(
+            (pr.lateral_error_m + 1.0).abs() < 1e-12,
+            "vehicle right of the path"
+        );
+        assert!((pr.point.s - 30.0).abs() < 1e-9);
+        // beyond the ends: clamped
+        assert_eq!(path.at(-5.0).s, 0.0);
+        assert!((path.at(1e9).s - path.length()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn polyline_paths_have_heading_and_curvature() {
+        // quarter circle of radius 50 m as a polyline
+        let pts: Vec<[f64; 2]> = (0..=90)
+            .map(|d| {
+                let t = f64::from(d).to_radians();
+                [50.0 * t.sin(), 50.0 * (1.0 - t.cos())]
+            })
+            .collect();
+        let path = Path::from_points(&pts);
+        let mid = path.at(path.length() / 2.0);
+        assert!((mid.heading - std::f64::consts::FRAC_PI_4).abs() < 0.01);
+        assert!(
+            (mid.curvature - 1.0 / 50.0).abs() < 0.002,
+            "{mid:?} len {}",
+            path.length()
+        );
+        let pr = path.project(0.0, 49.0 + 1.0, None); // the circle's centre (0, 50)
+        assert!(
+            pr.lateral_error_m > 0.0,
+            "centre lies to the left of a left turn"
+        );
+    }
+
+    #[test]
+    fn a_points_path_needs_two_points() {
+        let e = PathSpec::Points {
+            points: vec![[0.0, 0.0]],
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(e.field, "points");
+        assert!(e.allowed.contains("at least 2"));
+        let same = PathSpec::Points {
+            points: vec![[1.0, 1.0], [1.0, 1.0]],
+        };
+        assert!(same.validate().is_err(), "zero-length path refused");
+    }
+
+    #[test]
+    fn wrap_angle_range() {
+        use std::f64::consts::PI;
+        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(-0.5) + 0.5).abs() < 1e-15);
+        assert!((wrap_angle(2.0 * PI + 0.1) - 0.1).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,102 @@
+//! Brush tire lateral force (eq. 3) and the effective cornering stiffness AMPC uses to
+//! correct C (text after eq. 6).
+//!
+//! Sign convention of the paper: F_y = C·α with C < 0, α = (v_y + a·r)/v_x − δ (eq. 4-5);
+//! the brush force opposes the slip angle. `ca` below is the positive magnitude |C|.
+
+/// Full-sliding slip angle α_sl = atan(3 μ F_z / C_α).
+pub fn sliding_angle(ca: f64, mu: f64, fz: f64) -> f64 {
+    (3.0 * mu * fz / ca).atan()
+}
+
+/// Brush lateral force of eq. 3 from tan(α) (the plant already has the velocity ratio, so
+/// no trigonometry is needed). `ca` > 0 per tire, `fz` ≥ 0.
+#[inline]
+pub fn brush_lateral_force_tan(ca: f64, mu: f64, fz: f64, tan_alpha: f64) -> f64 {
+    let fmax = mu * fz;
+    if fmax <= 0.0 {
+        return 0.0;
+    }
+    // |α| < α_sl  ⇔  |tan α| < 3 μ F_z / C_α
+    let t_sl = 3.0 * fmax / ca;
+    let t = tan_alpha;
+    if t.abs() < t_sl {
+        let z = ca * t;
+        -z + z * z.abs() / (3.0 * fmax) - z * z * z / (27.0 * fmax * fmax)
+    } else {
+        -fmax * t.signum()
+    }
+}
+
+/// Brush lateral force of eq. 3 at slip angle `alpha` (rad).
+pub fn brush_lateral_force(ca: f64, mu: f64, fz: f64, alpha: f64) -> f64 {
+    brush_lateral_force_tan(ca, mu, fz, alpha.tan())
+}
+
+/// Effective (secant) cornering stiffness at `alpha`: the C with C·α = F_y,brush(α), in the
+/// paper's sign (negative). Tends to −`ca` as α → 0 and falls in magnitude as the tire
+/// saturates, which is how AMPC corrects its linear model to the current operating point.
+pub fn effective_cornering_stiffness(ca: f64, mu: f64, fz: f64, alpha: f64) -> f64 {
+    if alpha.abs() < 1e-6 {
+        return -ca;
+    }
+    brush_lateral_force(ca, mu, fz, alpha) / alpha
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn brush_force_matches_the_golden_file() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/reference/brush_tire_golden.json"
+        ))
+        .unwrap();
+        let g: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let case = &g["cases"][0];
+        let (ca, fz, mu) = (
+            case["Ca"].as_f64().unwrap(),
+            case["Fz"].as_f64().unwrap(),
+            case["mu"].as_f64().unwrap(),
+        );
+        let a_sl = case["alpha_sl_rad"].as_f64().unwrap();
+        assert!((sliding_angle(ca, mu, fz) - a_sl).abs() < 1e-12);
+        let mut n = 0;
+        for (key, want) in case["Fy"].as_object().unwrap() {
+            let alpha = match key.as_str() {
+                "a_sl" => a_sl,
+                "a_sl*0.999" => a_sl * 0.999,
+                k => k.parse().unwrap(),
+            };
+            let got = brush_lateral_force(ca, mu, fz, alpha);
+            let want = want.as_f64().unwrap();
+            assert!(
+                (got - want).abs() < 1e-6 * want.abs().max(1.0),
+                "{key}: {got} vs {want}"
+            );
+            n += 1;
+        }
+        assert!(n >= 8);
+    }
+
+    #[test]
+    fn effective_stiffness_is_linear_at_zero_and_falls_with_slip() {
+        let (ca, mu, fz) = (77223.0, 0.6, 4960.0);
+        assert_eq!(effective_cornering_stiffness(ca, mu, fz, 0.0), -ca);
+        let small = effective_cornering_stiffness(ca, mu, fz, 1e-4);
+        assert!((small + ca).abs() / ca < 1e-3);
+        let mut last = -ca;
+        for i in 1..20 {
+            let c = effective_cornering_stiffness(ca, mu, fz, 0.01 * f64::from(i));
+            assert!(c < 0.0 && c > last, "magnitude decreases monotonically");
+            last = c;
+        }
+        // symmetric in α
+        assert_eq!(
+            effective_cornering_stiffness(ca, mu, fz, 0.05),
+            effective_cornering_stiffness(ca, mu, fz, -0.05)
+        );
+    }
+}

@@ -1,0 +1,121 @@
+//! The common header of every message: tick, simulated time and per-stage stamps.
+
+use iceoryx2::prelude::*;
+
+/// Pipeline stages whose CLOCK_MONOTONIC stamps travel in [`Trace`], in pipeline order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(usize)]
+pub enum Stage {
+    StatePublished = 0,
+    AmpcReceived,
+    AmpcPublished,
+    DycReceived,
+    DycPublished,
+    AllocatorReceived,
+    AllocatorPublished,
+    BridgeReceived,
+    BridgeSent,
+}
+
+impl Stage {
+    /// Number of stamps in a [`Trace`].
+    pub const COUNT: usize = 9;
+    /// All stages in pipeline order.
+    pub const ALL: [Stage; Stage::COUNT] = [
+        Stage::StatePublished,
+        Stage::AmpcReceived,
+        Stage::AmpcPublished,
+        Stage::DycReceived,
+        Stage::DycPublished,
+        Stage::AllocatorReceived,
+        Stage::AllocatorPublished,
+        Stage::BridgeReceived,
+        Stage::BridgeSent,
+    ];
+    /// Name used in traces and logs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Stage::StatePublished => "state_published",
+            Stage::AmpcReceived => "ampc_received",
+            Stage::AmpcPublished => "ampc_published",
+            Stage::DycReceived => "dyc_received",
+            Stage::DycPublished => "dyc_published",
+            Stage::AllocatorReceived => "allocator_received",
+            Stage::AllocatorPublished => "allocator_published",
+            Stage::BridgeReceived => "bridge_received",
+            Stage::BridgeSent => "bridge_sent",
+        }
+    }
+}
+
+/// CLOCK_MONOTONIC stamps in ns, one per [`Stage`]; 0 = not stamped yet. Each stage copies
+/// the trace of its input and adds its own two stamps, so the bridge sees the whole cycle.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("ddev.Trace.v1")]
+#[repr(C)]
+pub struct Trace {
+    pub stamps_ns: [u64; Stage::COUNT],
+}
+
+impl Trace {
+    /// Record `stage` at `now_ns`.
+    pub fn stamp(&mut self, stage: Stage, now_ns: u64) {
+        self.stamps_ns[stage as usize] = now_ns;
+    }
+    /// The stamp of `stage`, if set.
+    pub fn get(&self, stage: Stage) -> Option<u64> {
+        match self.stamps_ns[stage as usize] {
+            0 => None,
+            t => Some(t),
+        }
+    }
+    /// Time from `from` to `to` in ns, when both are stamped and in order.
+    pub fn span_ns(&self, from: Stage, to: Stage) -> Option<u64> {
+        let (a, b) = (self.get(from)?, self.get(to)?);
+        b.checked_sub(a)
+    }
+}
+
+/// Header of every message: tick `seq` (k), simulated time, and the trace of the cycle.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("ddev.Header.v1")]
+#[repr(C)]
+pub struct Header {
+    /// Control tick k; strictly increasing per publisher.
+    pub seq: u64,
+    /// Simulated (lockstep) or vehicle (realtime) time of tick k, ns.
+    pub sim_time_ns: u64,
+    pub trace: Trace,
+}
+
+impl Header {
+    pub fn new(seq: u64, sim_time_ns: u64) -> Self {
+        Self {
+            seq,
+            sim_time_ns,
+            trace: Trace::default(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trace_spans_need_both_stamps_in_order() {
+        let mut t = Trace::default();
+        assert_eq!(t.span_ns(Stage::StatePublished, Stage::AmpcReceived), None);
+        t.stamp(Stage::StatePublished, 1_000);
+        t.stamp(Stage::AmpcReceived, 1_250);
+        assert_eq!(
+            t.span_ns(Stage::StatePublished, Stage::AmpcReceived),
+            Some(250)
+        );
+        assert_eq!(t.span_ns(Stage::AmpcReceived, Stage::StatePublished), None);
+        assert_eq!(Stage::ALL.len(), Stage::COUNT);
+        for (i, s) in Stage::ALL.iter().enumerate() {
+            assert_eq!(*s as usize, i);
+        }
+    }
+}

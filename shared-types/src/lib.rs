@@ -1,0 +1,58 @@
+//! Wire messages of ddev-control.
+//!
+//! Every message is `#[repr(C)]`, `Copy`, [`ZeroCopySend`] and carries an explicit
+//! `#[type_name("ddev.<Name>.v<N>")]`: bump `N` on any layout change so that iceoryx2
+//! refuses a mismatched peer at start-up instead of misreading it.
+//!
+//! Conventions (DESIGN.md, "Wire conventions"):
+//! - SI units with the unit in the field name (`vx_mps`, `torque_nm`, `delta_rad`);
+//! - per-wheel arrays in the order FL, FR, RL, RR ([`Wheel`]);
+//! - frame ISO 8855: x forward, y left, z up; positive yaw rate and steering turn left;
+//! - every message starts with a [`Header`] (tick `seq`, simulated time, [`Trace`] stamps);
+//! - every message has `validate()`: a subscriber rejects, counts and reports what fails.
+
+mod header;
+mod health;
+mod messages;
+mod topics;
+mod validate;
+
+pub use header::{Header, Stage, Trace};
+pub use health::{Health, NodeState};
+pub use messages::{
+    CanFrame, ChassisDemand, SolverStatus, SteeringCmd, VehicleState, WheelTorqueCmd,
+};
+pub use topics::{
+    CAN_BUS, CHASSIS_DEMAND, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE, WHEEL_TORQUE_CMD,
+    health_topic,
+};
+pub use validate::{Limits, ValidationError};
+
+/// Wheel index into every per-wheel array: FL, FR, RL, RR.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(usize)]
+pub enum Wheel {
+    FrontLeft = 0,
+    FrontRight = 1,
+    RearLeft = 2,
+    RearRight = 3,
+}
+
+impl Wheel {
+    /// All four wheels in array order.
+    pub const ALL: [Wheel; 4] = [
+        Wheel::FrontLeft,
+        Wheel::FrontRight,
+        Wheel::RearLeft,
+        Wheel::RearRight,
+    ];
+    /// Short name used in CSV headers and logs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Wheel::FrontLeft => "fl",
+            Wheel::FrontRight => "fr",
+            Wheel::RearLeft => "rl",
+            Wheel::RearRight => "rr",
+        }
+    }
+}

@@ -1,0 +1,395 @@
+//! The control messages of one tick: state → steering → chassis demand → wheel torques → CAN.
+
+use iceoryx2::prelude::*;
+
+use crate::header::Header;
+use crate::validate::{Limits, ValidationError, range, sym, sym4};
+
+/// Vehicle state at tick k (`ddev/plant/vehicle_state`), from the plant or the estimator.
+/// Body-frame velocities at the centre of gravity; pose in the map frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ddev.VehicleState.v1")]
+#[repr(C)]
+pub struct VehicleState {
+    pub header: Header,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub yaw_rad: f64,
+    pub vx_mps: f64,
+    pub vy_mps: f64,
+    pub yaw_rate_radps: f64,
+    /// Sideslip at the CG, atan(vy/vx).
+    pub beta_rad: f64,
+    pub beta_rate_radps: f64,
+    pub ax_mps2: f64,
+    pub ay_mps2: f64,
+    /// Actual road-wheel steering angle (front).
+    pub delta_rad: f64,
+    pub wheel_speed_radps: [f64; 4],
+    pub wheel_load_n: [f64; 4],
+    /// Road friction coefficient as known to the state source.
+    pub mu: f64,
+}
+
+impl VehicleState {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        sym("x_m", self.x_m, Limits::POSITION_M)?;
+        sym("y_m", self.y_m, Limits::POSITION_M)?;
+        sym("yaw_rad", self.yaw_rad, Limits::POSITION_M)?;
+        sym("vx_mps", self.vx_mps, Limits::SPEED_MPS)?;
+        sym("vy_mps", self.vy_mps, Limits::SPEED_MPS)?;
+        sym(
+            "yaw_rate_radps",
+            self.yaw_rate_radps,
+            Limits::YAW_RATE_RADPS,
+        )?;
+        sym("beta_rad", self.beta_rad, std::f64::consts::PI)?;
+        sym(
+            "beta_rate_radps",
+            self.beta_rate_radps,
+            Limits::YAW_RATE_RADPS * 10.0,
+        )?;
+        sym("ax_mps2", self.ax_mps2, Limits::ACCEL_MPS2)?;
+        sym("ay_mps2", self.ay_mps2, Limits::ACCEL_MPS2)?;
+        sym("delta_rad", self.delta_rad, Limits::STEER_RAD)?;
+        sym4(
+            "wheel_speed_radps",
+            &self.wheel_speed_radps,
+            Limits::WHEEL_SPEED_RADPS,
+        )?;
+        for fz in self.wheel_load_n {
+            range("wheel_load_n", fz, 0.0, 1.0e5)?;
+        }
+        range("mu", self.mu, 0.0, 2.0)
+    }
+}
+
+/// Outcome of an optimisation (AMPC QP, allocation QP), as it travels on the wire.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[repr(u8)]
+pub enum SolverStatus {
+    /// No solve this tick (e.g. DYC inactive).
+    #[default]
+    NotRun = 0,
+    Solved = 1,
+    AlmostSolved = 2,
+    MaxIterations = 3,
+    MaxTime = 4,
+    PrimalInfeasible = 5,
+    DualInfeasible = 6,
+    NumericalError = 7,
+    /// The input was rejected before solving (e.g. NaN in the state).
+    InvalidInput = 8,
+}
+
+impl SolverStatus {
+    /// Decode a wire byte; `None` for an unknown code.
+    pub fn from_u8(code: u8) -> Option<Self> {
+        use SolverStatus::*;
+        [
+            NotRun,
+            Solved,
+            AlmostSolved,
+            MaxIterations,
+            MaxTime,
+            PrimalInfeasible,
+            DualInfeasible,
+            NumericalError,
+            InvalidInput,
+        ]
+        .into_iter()
+        .find(|s| *s as u8 == code)
+    }
+    /// Whether the solution may be applied as computed (no fallback needed).
+    pub fn is_usable(self) -> bool {
+        matches!(self, SolverStatus::Solved | SolverStatus::AlmostSolved)
+    }
+}
+
+/// Upper layer output (`ddev/ampc/steering_cmd`): front road-wheel angle and what produced it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ddev.SteeringCmd.v1")]
+#[repr(C)]
+pub struct SteeringCmd {
+    pub header: Header,
+    pub delta_rad: f64,
+    /// Prediction horizon, weights used this tick (AMPC table or fixed).
+    pub np: u32,
+    pub iterations: u32,
+    pub q_y: f64,
+    pub r_delta: f64,
+    /// Slack ε of the softened stability constraints.
+    pub slack: f64,
+    /// [`SolverStatus`] as u8.
+    pub status: u8,
+    /// 1 when `delta_rad` is a fallback (previous plan or hold), not this tick's solution.
+    pub fallback: u8,
+    pub _pad: [u8; 6],
+}
+
+impl SteeringCmd {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        sym("delta_rad", self.delta_rad, Limits::STEER_RAD)?;
+        range("q_y", self.q_y, 0.0, 1.0e9)?;
+        range("r_delta", self.r_delta, 0.0, 1.0e9)?;
+        range("slack", self.slack, 0.0, 1.0e9)?;
+        status_code("status", self.status)?;
+        flag("fallback", self.fallback)
+    }
+}
+
+/// Lower layer output (`ddev/dyc/chassis_demand`): total drive force and direct yaw moment,
+/// with the steering command passed through so the bridge receives one consistent tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ddev.ChassisDemand.v1")]
+#[repr(C)]
+pub struct ChassisDemand {
+    pub header: Header,
+    pub fx_n: f64,
+    pub mz_nm: f64,
+    pub delta_rad: f64,
+    pub yaw_rate_ref_radps: f64,
+    /// |B1·β̇ + B2·β| of eq. 19.
+    pub phase_plane: f64,
+    /// 1 while DYC intervenes (eq. 19).
+    pub dyc_active: u8,
+    pub _pad: [u8; 7],
+}
+
+impl ChassisDemand {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        sym("fx_n", self.fx_n, Limits::FORCE_N)?;
+        sym("mz_nm", self.mz_nm, Limits::YAW_MOMENT_NM)?;
+        sym("delta_rad", self.delta_rad, Limits::STEER_RAD)?;
+        sym(
+            "yaw_rate_ref_radps",
+            self.yaw_rate_ref_radps,
+            Limits::YAW_RATE_RADPS,
+        )?;
+        range("phase_plane", self.phase_plane, 0.0, 1.0e6)?;
+        flag("dyc_active", self.dyc_active)
+    }
+}
+
+/// Allocator output (`ddev/allocator/wheel_torque_cmd`): hub-motor torques and the steering
+/// angle, everything the CAN bridge sends this tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ddev.WheelTorqueCmd.v1")]
+#[repr(C)]
+pub struct WheelTorqueCmd {
+    pub header: Header,
+    /// FL, FR, RL, RR; positive drives forward.
+    pub torque_nm: [f64; 4],
+    pub delta_rad: f64,
+    /// Bit i set = wheel i available to the allocator.
+    pub wheel_available_mask: u8,
+    /// [`SolverStatus`] of the allocation QP.
+    pub status: u8,
+    pub _pad: [u8; 6],
+}
+
+impl WheelTorqueCmd {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        sym4("torque_nm", &self.torque_nm, Limits::WHEEL_TORQUE_NM)?;
+        sym("delta_rad", self.delta_rad, Limits::STEER_RAD)?;
+        if self.wheel_available_mask > 0x0F {
+            return Err(ValidationError::Invalid {
+                field: "wheel_available_mask",
+                reason: "only bits 0..3 may be set",
+            });
+        }
+        for (i, t) in self.torque_nm.iter().enumerate() {
+            if self.wheel_available_mask & (1 << i) == 0 && *t != 0.0 {
+                return Err(ValidationError::Invalid {
+                    field: "torque_nm",
+                    reason: "non-zero torque on an unavailable wheel",
+                });
+            }
+        }
+        status_code("status", self.status)
+    }
+}
+
+/// A classic CAN frame on the virtual bus (`ddev/can/<bus>`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("ddev.CanFrame.v1")]
+#[repr(C)]
+pub struct CanFrame {
+    pub header: Header,
+    /// 11-bit standard or 29-bit extended identifier.
+    pub id: u32,
+    /// Data length code, 0..=8.
+    pub len: u8,
+    /// 1 = extended (29-bit) identifier.
+    pub extended: u8,
+    pub _pad: [u8; 2],
+    pub data: [u8; 8],
+}
+
+impl CanFrame {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        if self.len > 8 {
+            return Err(ValidationError::Invalid {
+                field: "len",
+                reason: "classic CAN carries at most 8 bytes",
+            });
+        }
+        flag("extended", self.extended)?;
+        let max_id = if self.extended == 1 {
+            0x1FFF_FFFF
+        } else {
+            0x7FF
+        };
+        if self.id > max_id {
+            return Err(ValidationError::Invalid {
+                field: "id",
+                reason: "identifier wider than its format",
+            });
+        }
+        Ok(())
+    }
+    /// The payload bytes actually carried.
+    pub fn payload(&self) -> &[u8] {
+        &self.data[..usize::from(self.len.min(8))]
+    }
+}
+
+fn flag(field: &'static str, v: u8) -> Result<(), ValidationError> {
+    if v > 1 {
+        return Err(ValidationError::Invalid {
+            field,
+            reason: "flag must be 0 or 1",
+        });
+    }
+    Ok(())
+}
+
+fn status_code(field: &'static str, v: u8) -> Result<(), ValidationError> {
+    SolverStatus::from_u8(v)
+        .map(|_| ())
+        .ok_or(ValidationError::Invalid {
+            field,
+            reason: "unknown solver status code",
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state() -> VehicleState {
+        VehicleState {
+            vx_mps: 20.0,
+            wheel_load_n: [4960.0, 4960.0, 4163.0, 4163.0],
+            mu: 0.6,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_plausible_state_validates() {
+        assert_eq!(state().validate(), Ok(()));
+    }
+
+    #[test]
+    fn nan_and_inf_fail_with_the_field_named() {
+        let mut s = state();
+        s.yaw_rate_radps = f64::NAN;
+        assert_eq!(
+            s.validate(),
+            Err(ValidationError::NotFinite {
+                field: "yaw_rate_radps"
+            })
+        );
+        let mut s = state();
+        s.wheel_speed_radps[2] = f64::INFINITY;
+        assert!(matches!(
+            s.validate(),
+            Err(ValidationError::NotFinite {
+                field: "wheel_speed_radps"
+            })
+        ));
+    }
+
+    #[test]
+    fn out_of_range_fields_fail() {
+        let mut s = state();
+        s.vx_mps = 500.0;
+        assert!(matches!(
+            s.validate(),
+            Err(ValidationError::OutOfRange {
+                field: "vx_mps",
+                ..
+            })
+        ));
+        let mut s = state();
+        s.wheel_load_n[0] = -1.0;
+        assert!(s.validate().is_err());
+
+        let cmd = SteeringCmd {
+            delta_rad: 2.0,
+            ..Default::default()
+        };
+        assert!(matches!(
+            cmd.validate(),
+            Err(ValidationError::OutOfRange {
+                field: "delta_rad",
+                ..
+            })
+        ));
+        let cmd = SteeringCmd {
+            status: 200,
+            ..Default::default()
+        };
+        assert!(cmd.validate().is_err());
+
+        let d = ChassisDemand {
+            mz_nm: f64::NEG_INFINITY,
+            ..Default::default()
+        };
+        assert!(d.validate().is_err());
+    }
+
+    #[test]
+    fn torque_on_an_unavailable_wheel_fails() {
+        let mut c = WheelTorqueCmd {
+            torque_nm: [10.0, 10.0, 10.0, 10.0],
+            wheel_available_mask: 0x0F,
+            ..Default::default()
+        };
+        assert_eq!(c.validate(), Ok(()));
+        c.wheel_available_mask = 0x0E;
+        assert!(c.validate().is_err());
+        c.torque_nm[0] = 0.0;
+        assert_eq!(c.validate(), Ok(()));
+        c.torque_nm[3] = 1.0e4;
+        assert!(c.validate().is_err());
+    }
+
+    #[test]
+    fn can_frames_check_length_and_id_width() {
+        let mut f = CanFrame {
+            id: 0x7FF,
+            len: 8,
+            ..Default::default()
+        };
+        assert_eq!(f.validate(), Ok(()));
+        f.id = 0x800;
+        assert!(f.validate().is_err());
+        f.extended = 1;
+        assert_eq!(f.validate(), Ok(()));
+        f.len = 9;
+        assert!(f.validate().is_err());
+        assert_eq!(f.payload().len(), 8);
+    }
+
+    #[test]
+    fn solver_status_round_trips() {
+        for code in 0..=8u8 {
+            assert_eq!(SolverStatus::from_u8(code).map(|s| s as u8), Some(code));
+        }
+        assert_eq!(SolverStatus::from_u8(9), None);
+        assert!(SolverStatus::AlmostSolved.is_usable());
+        assert!(!SolverStatus::MaxTime.is_usable());
+    }
+}

@@ -1,0 +1,71 @@
+//! The topic table: every iceoryx2 publish-subscribe service of the stack, in one place.
+//! Each topic has an event service of the same name for wake-ups and deadlines.
+
+/// One topic: its name, the type on it and the one process allowed to publish.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Topic {
+    pub name: &'static str,
+    /// `#[type_name]` of the payload.
+    pub type_name: &'static str,
+    pub producer: &'static str,
+}
+
+/// Vehicle state, from the plant (simulation) or the estimator (vehicle).
+pub const VEHICLE_STATE: Topic = Topic {
+    name: "ddev/plant/vehicle_state",
+    type_name: "ddev.VehicleState.v1",
+    producer: "plant",
+};
+pub const STEERING_CMD: Topic = Topic {
+    name: "ddev/ampc/steering_cmd",
+    type_name: "ddev.SteeringCmd.v1",
+    producer: "ampc",
+};
+pub const CHASSIS_DEMAND: Topic = Topic {
+    name: "ddev/dyc/chassis_demand",
+    type_name: "ddev.ChassisDemand.v1",
+    producer: "dyc",
+};
+pub const WHEEL_TORQUE_CMD: Topic = Topic {
+    name: "ddev/allocator/wheel_torque_cmd",
+    type_name: "ddev.WheelTorqueCmd.v1",
+    producer: "allocator",
+};
+/// The virtual CAN bus `ddev/can/<bus>`; this is the default bus.
+pub const CAN_BUS: Topic = Topic {
+    name: "ddev/can/vehicle",
+    type_name: "ddev.CanFrame.v1",
+    producer: "can-bridge",
+};
+
+/// Every control topic, in pipeline order.
+pub const TOPICS: [Topic; 5] = [
+    VEHICLE_STATE,
+    STEERING_CMD,
+    CHASSIS_DEMAND,
+    WHEEL_TORQUE_CMD,
+    CAN_BUS,
+];
+
+/// Health topic of a process: `ddev/health/<process>`.
+pub fn health_topic(process: &str) -> String {
+    format!("ddev/health/{process}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn topic_names_follow_the_producer_convention() {
+        for t in TOPICS {
+            assert!(t.name.starts_with("ddev/"), "{}", t.name);
+            assert!(t.type_name.starts_with("ddev.") && t.type_name.ends_with(".v1"));
+        }
+        let mut names: Vec<_> = TOPICS.iter().map(|t| t.name).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), TOPICS.len(), "topic names are unique");
+        assert_eq!(health_topic("ampc"), "ddev/health/ampc");
+    }
+}
