@@ -75,7 +75,14 @@ pub fn parse_toml<T: DeserializeOwned + Validate>(
 ) -> Result<T, ConfigError> {
     let value: T = toml::from_str(text).map_err(|e| {
         let offset = e.span().map_or(0, |s| s.start);
-        let (line, field) = locate(text, offset);
+        let (mut line, mut field) = locate(text, offset);
+        // Tagged enums report a wrong type at their table, not at the key: find the key
+        // whose value is the literal the message quotes.
+        if field.starts_with('[') {
+            if let Some(found) = find_literal_key(text, line, e.message()) {
+                (line, field) = found;
+            }
+        }
         ConfigError::Parse {
             file: origin.to_path_buf(),
             line,
@@ -119,6 +126,36 @@ fn locate(text: &str, offset: usize) -> (usize, String) {
         pos = end;
     }
     (text.lines().count().max(1), "(end of file)".to_string())
+}
+
+/// For `invalid type: string "x", expected …`, the first key below table line `table_line`
+/// (in the same table) whose value is that literal.
+fn find_literal_key(text: &str, table_line: usize, message: &str) -> Option<(usize, String)> {
+    let rest = message.strip_prefix("invalid type: ")?;
+    let literal = rest.split(", expected").next()?;
+    let literal = literal
+        .strip_prefix("string ")
+        .or_else(|| literal.split_once(' ').map(|(_, v)| v))?
+        .trim_matches('`');
+    let table = text
+        .lines()
+        .nth(table_line.checked_sub(1)?)?
+        .trim()
+        .trim_matches(|c| c == '[' || c == ']')
+        .to_string();
+    for (i, raw) in text.lines().enumerate().skip(table_line) {
+        let l = raw.trim();
+        if l.starts_with('[') {
+            break;
+        }
+        if let Some((k, v)) = l.split_once('=') {
+            let v = v.split('#').next().unwrap_or("").trim();
+            if v == literal {
+                return Some((i + 1, format!("{table}.{}", k.trim())));
+            }
+        }
+    }
+    None
 }
 
 /// `min < value <= max` (use `f64::INFINITY` for no upper bound).

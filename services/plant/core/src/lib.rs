@@ -1,1 +1,80 @@
+//! The plant: a nonlinear two-track vehicle with hub motors and a steering actuator
+//! ([`two_track`]), road friction ([`friction`]), scenarios ([`scenario`]) and open-loop
+//! input profiles ([`open_loop`]). Pure and deterministic; time is passed in.
 
+pub mod friction;
+pub mod open_loop;
+pub mod scenario;
+pub mod two_track;
+
+pub use friction::Friction;
+pub use scenario::Scenario;
+pub use two_track::{Commands, InitialState, PlantOutputs, TwoTrack};
+
+use ddev_vehicle::VehicleParams;
+
+/// Default integration step, s (RK4 at 1 ms).
+pub const DEFAULT_DT_S: f64 = 0.001;
+
+/// The plant of one run: the two-track model on a road, integrated at a fixed step.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    model: TwoTrack,
+    friction: Friction,
+    dt: f64,
+}
+
+impl Plant {
+    pub fn new(params: &VehicleParams, friction: Friction, init: &InitialState, dt: f64) -> Self {
+        Self {
+            model: TwoTrack::new(params, init),
+            friction,
+            dt,
+        }
+    }
+
+    /// The plant a scenario describes, at the default step.
+    pub fn for_scenario(params: &VehicleParams, scenario: &Scenario) -> Self {
+        Self::new(
+            params,
+            scenario.friction.clone(),
+            &scenario.initial_state(),
+            DEFAULT_DT_S,
+        )
+    }
+
+    /// Integrate `steps` fixed steps with the commands held (zero-order hold).
+    pub fn advance(&mut self, u: &Commands, steps: usize) {
+        for _ in 0..steps {
+            let mu = self.friction.wheel_mu(self.model.distance_m());
+            self.model.step(u, &mu, self.dt);
+        }
+    }
+
+    /// Number of integration steps in `period_s` (at least one).
+    pub fn steps_per(&self, period_s: f64) -> usize {
+        ((period_s / self.dt).round() as usize).max(1)
+    }
+
+    /// Outputs at the current instant, with `u` the commands about to act.
+    pub fn outputs(&self, u: &Commands) -> PlantOutputs {
+        let mu = self.friction.wheel_mu(self.model.distance_m());
+        self.model.outputs(u, &mu)
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.model.time_s()
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    pub fn model(&self) -> &TwoTrack {
+        &self.model
+    }
+
+    pub fn friction(&self) -> &Friction {
+        &self.friction
+    }
+}

@@ -1,0 +1,187 @@
+//! Scenarios (`configs/scenarios/*.toml`): path, speed profile, road friction, initial state
+//! and duration of one run.
+
+use std::path::Path as FsPath;
+
+use serde::Deserialize;
+
+use ddev_vehicle::config::{
+    ConfigError, FieldError, Validate, check_positive, check_range, load_toml,
+};
+use ddev_vehicle::{Path, PathSpec, SpeedProfile};
+
+use crate::friction::Friction;
+use crate::two_track::InitialState;
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub duration_s: f64,
+    pub path: PathSpec,
+    pub speed: SpeedProfile,
+    pub friction: Friction,
+    #[serde(default)]
+    pub initial: InitialSpec,
+}
+
+/// `[initial]`: pose and velocities at t = 0 (all default to 0; `vx_mps` defaults to the
+/// speed profile's target at the start).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    #[serde(default)]
+    pub x_m: f64,
+    #[serde(default)]
+    pub y_m: f64,
+    #[serde(default)]
+    pub yaw_rad: f64,
+    pub vx_mps: Option<f64>,
+    #[serde(default)]
+    pub vy_mps: f64,
+    #[serde(default)]
+    pub yaw_rate_radps: f64,
+}
+
+impl Scenario {
+    pub fn load(path: &FsPath) -> Result<Self, ConfigError> {
+        load_toml(path)
+    }
+
+    /// The initial state of the run.
+    pub fn initial_state(&self) -> InitialState {
+        let i = &self.initial;
+        InitialState {
+            x_m: i.x_m,
+            y_m: i.y_m,
+            yaw_rad: i.yaw_rad,
+            vx_mps: i.vx_mps.unwrap_or_else(|| self.speed.target_mps(0.0, 0.0)),
+            vy_mps: i.vy_mps,
+            yaw_rate_radps: i.yaw_rate_radps,
+        }
+    }
+
+    /// The reference path as an arc-length curve.
+    pub fn build_path(&self) -> Path {
+        Path::from_spec(&self.path)
+    }
+}
+
+impl Validate for Scenario {
+    fn validate(&self) -> Result<(), FieldError> {
+        if self.name.trim().is_empty() {
+            return Err(FieldError::new("name", "\"\"", "allowed: a non-empty name"));
+        }
+        check_positive("duration_s", self.duration_s, 3600.0)?;
+        self.path.validate().map_err(|e| e.within("path"))?;
+        self.speed.validate().map_err(|e| e.within("speed"))?;
+        self.friction.validate().map_err(|e| e.within("friction"))?;
+        let i = &self.initial;
+        (|| {
+            check_range("x_m", i.x_m, -1.0e6, 1.0e6)?;
+            check_range("y_m", i.y_m, -1.0e6, 1.0e6)?;
+            check_range("yaw_rad", i.yaw_rad, -10.0, 10.0)?;
+            if let Some(vx) = i.vx_mps {
+                check_range("vx_mps", vx, 0.0, 100.0)?;
+            }
+            check_range("vy_mps", i.vy_mps, -20.0, 20.0)?;
+            check_range("yaw_rate_radps", i.yaw_rate_radps, -5.0, 5.0)
+        })()
+        .map_err(|e| e.within("initial"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ddev_vehicle::config::parse_toml;
+
+    const DLC: &str = r#"
+name = "dlc"
+duration_s = 8.0
+[path]
+kind = "double_lane_change"
+length_m = 250.0
+[speed]
+kind = "constant"
+speed_kmh = 62.0
+[friction]
+kind = "uniform"
+mu = 0.6
+"#;
+
+    fn err(text: &str) -> String {
+        parse_toml::<Scenario>(text, FsPath::new("s.toml"))
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn a_scenario_loads_with_defaults() {
+        let s: Scenario = parse_toml(DLC, FsPath::new("s.toml")).unwrap();
+        assert!((s.initial_state().vx_mps - 62.0 / 3.6).abs() < 1e-12);
+        assert!(s.build_path().length() > 240.0);
+    }
+
+    #[test]
+    fn every_scenario_in_configs_loads() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../configs/scenarios");
+        let mut n = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let p = entry.unwrap().path();
+            if p.extension().is_some_and(|e| e == "toml") {
+                Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"));
+                n += 1;
+            }
+        }
+        assert!(n >= 5, "found {n} scenarios");
+    }
+
+    #[test]
+    fn bad_scenarios_are_refused_with_file_field_and_range() {
+        let cases = [
+            (
+                DLC.replace("mu = 0.6", "mu = 0.0"),
+                "s.toml: friction.mu = 0: allowed: (0, 1.5]",
+            ),
+            (
+                DLC.replace("mu = 0.6", "mu = -0.2"),
+                "s.toml: friction.mu = -0.2",
+            ),
+            (
+                DLC.replace("speed_kmh = 62.0", "speed_kmh = -10.0"),
+                "s.toml: speed.speed_kmh = -10: allowed: [0, 300]",
+            ),
+            (
+                DLC.replace("duration_s = 8.0", "duration_s = 8.0\ndurations = 3"),
+                "s.toml:4: durations: unknown field",
+            ),
+            (
+                DLC.replace("duration_s = 8.0\n", ""),
+                "s.toml:1: (top level): missing field `duration_s`",
+            ),
+            (
+                DLC.replace("speed_kmh = 62.0", "speed_kmh = \"fast\""),
+                "s.toml:9: speed.speed_kmh: invalid type",
+            ),
+            (
+                DLC.replace(
+                    "kind = \"double_lane_change\"\nlength_m = 250.0",
+                    "kind = \"points\"\npoints = [[0.0, 0.0]]",
+                ),
+                "s.toml: path.points = 1 point(s): allowed: at least 2 points",
+            ),
+            (
+                DLC.replace("kind = \"uniform\"", "kind = \"icy\""),
+                "s.toml:11: friction.kind: unknown variant `icy`",
+            ),
+        ];
+        for (text, want) in cases {
+            let got = err(&text);
+            assert!(got.starts_with(want), "got {got:?}\nwant {want:?}");
+            assert!(!got.contains('\n'));
+        }
+    }
+}
