@@ -1,1 +1,60 @@
-fn main() {}
+//! `ddev`: the one command users type.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod open_loop;
+
+#[derive(Parser)]
+#[command(
+    name = "ddev",
+    version,
+    about = "ddev-control: AMPC + DYC control stack for a distributed-drive EV"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Drive the two-track plant with steering and wheel-torque time profiles; print a
+    /// summary and optionally write a CSV time series. Without a scenario it runs the
+    /// embedded default (straight road, 72 km/h, mu = 0.9, 0.02 rad step steer at 1 s).
+    OpenLoop(open_loop::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::OpenLoop(args) => open_loop::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Load a scenario file, or the embedded default when `path` is `None`.
+fn load_scenario(
+    path: Option<&PathBuf>,
+    embedded: (&str, &str),
+) -> anyhow::Result<ddev_plant::Scenario> {
+    Ok(match path {
+        Some(p) => ddev_plant::Scenario::load(p)?,
+        None => ddev_vehicle::config::parse_toml(embedded.1, std::path::Path::new(embedded.0))?,
+    })
+}
+
+/// Load a vehicle file, or the paper's vehicle when `path` is `None`.
+fn load_vehicle(path: Option<&PathBuf>) -> anyhow::Result<ddev_vehicle::VehicleParams> {
+    Ok(match path {
+        Some(p) => ddev_vehicle::VehicleParams::load(p)?,
+        None => ddev_vehicle::VehicleParams::paper()?,
+    })
+}

@@ -38,10 +38,10 @@ impl FieldError {
 /// Why a config file could not be used. Display is one line naming file and field.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read: {cause}")]
     Read {
         file: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{file}:{line}: {field}: {message}")]
     Parse {
@@ -50,8 +50,8 @@ pub enum ConfigError {
         field: String,
         message: String,
     },
-    #[error("{file}: {source}")]
-    Invalid { file: PathBuf, source: FieldError },
+    #[error("{file}: {cause}")]
+    Invalid { file: PathBuf, cause: FieldError },
 }
 
 /// Range checks of a deserialised config.
@@ -61,9 +61,9 @@ pub trait Validate {
 
 /// Read, parse and validate a TOML file.
 pub fn load_toml<T: DeserializeOwned + Validate>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+    let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Read {
         file: path.to_path_buf(),
-        source,
+        cause,
     })?;
     parse_toml(&text, path)
 }
@@ -78,10 +78,10 @@ pub fn parse_toml<T: DeserializeOwned + Validate>(
         let (mut line, mut field) = locate(text, offset);
         // Tagged enums report a wrong type at their table, not at the key: find the key
         // whose value is the literal the message quotes.
-        if field.starts_with('[') {
-            if let Some(found) = find_literal_key(text, line, e.message()) {
-                (line, field) = found;
-            }
+        if field.starts_with('[')
+            && let Some(found) = find_literal_key(text, line, e.message())
+        {
+            (line, field) = found;
         }
         ConfigError::Parse {
             file: origin.to_path_buf(),
@@ -90,9 +90,9 @@ pub fn parse_toml<T: DeserializeOwned + Validate>(
             message: e.message().replace('\n', " "),
         }
     })?;
-    value.validate().map_err(|source| ConfigError::Invalid {
+    value.validate().map_err(|cause| ConfigError::Invalid {
         file: origin.to_path_buf(),
-        source,
+        cause,
     })?;
     Ok(value)
 }

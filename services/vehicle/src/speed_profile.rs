@@ -75,7 +75,7 @@ impl Validate for SpeedProfile {
                     return Err(FieldError::new("points", "[]", "allowed: at least 1 point"));
                 }
                 for w in points.windows(2) {
-                    if !(w[1][0] > w[0][0]) {
+                    if w[1][0].partial_cmp(&w[0][0]) != Some(std::cmp::Ordering::Greater) {
                         return Err(FieldError::new(
                             "points",
                             format!("{} after {}", w[1][0], w[0][0]),

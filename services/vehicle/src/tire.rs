@@ -9,23 +9,61 @@ pub fn sliding_angle(ca: f64, mu: f64, fz: f64) -> f64 {
     (3.0 * mu * fz / ca).atan()
 }
 
-/// Brush lateral force of eq. 3 from tan(α) (the plant already has the velocity ratio, so
-/// no trigonometry is needed). `ca` > 0 per tire, `fz` ≥ 0.
-#[inline]
+/// The brush tire of eq. 3 at one (C_α, μ, F_z), with the constants of its cubic
+/// precomputed so that a force costs no division (the plant evaluates it 16 times a ms).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BrushTire {
+    ca: f64,
+    /// μ F_z, the sliding force.
+    f_max: f64,
+    /// tan α_sl = 3 μ F_z / C_α.
+    tan_sl: f64,
+    inv_3f: f64,
+    inv_27f2: f64,
+}
+
+impl BrushTire {
+    /// `ca` > 0 per tire, `mu` ≥ 0, `fz` ≥ 0.
+    #[inline]
+    pub fn new(ca: f64, mu: f64, fz: f64) -> Self {
+        let f_max = mu * fz;
+        let (inv_3f, inv_27f2) = if f_max > 0.0 {
+            (1.0 / (3.0 * f_max), 1.0 / (27.0 * f_max * f_max))
+        } else {
+            (0.0, 0.0)
+        };
+        Self {
+            ca,
+            f_max,
+            tan_sl: 3.0 * f_max / ca,
+            inv_3f,
+            inv_27f2,
+        }
+    }
+
+    /// μ F_z.
+    #[inline]
+    pub fn f_max(&self) -> f64 {
+        self.f_max
+    }
+
+    /// Lateral force of eq. 3 from tan(α): the plant has the velocity ratio, so no
+    /// trigonometry is needed.
+    #[inline]
+    pub fn force_tan(&self, tan_alpha: f64) -> f64 {
+        let t = tan_alpha;
+        if t.abs() < self.tan_sl {
+            let z = self.ca * t;
+            -z + z * z.abs() * self.inv_3f - z * z * z * self.inv_27f2
+        } else {
+            -self.f_max * t.signum()
+        }
+    }
+}
+
+/// Brush lateral force of eq. 3 from tan(α). `ca` > 0 per tire, `fz` ≥ 0.
 pub fn brush_lateral_force_tan(ca: f64, mu: f64, fz: f64, tan_alpha: f64) -> f64 {
-    let fmax = mu * fz;
-    if fmax <= 0.0 {
-        return 0.0;
-    }
-    // |α| < α_sl  ⇔  |tan α| < 3 μ F_z / C_α
-    let t_sl = 3.0 * fmax / ca;
-    let t = tan_alpha;
-    if t.abs() < t_sl {
-        let z = ca * t;
-        -z + z * z.abs() / (3.0 * fmax) - z * z * z / (27.0 * fmax * fmax)
-    } else {
-        -fmax * t.signum()
-    }
+    BrushTire::new(ca, mu, fz).force_tan(tan_alpha)
 }
 
 /// Brush lateral force of eq. 3 at slip angle `alpha` (rad).

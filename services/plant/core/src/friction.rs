@@ -76,7 +76,7 @@ impl Validate for Friction {
                 for r in regions {
                     mu("regions.mu", r.mu)?;
                     check_range("regions.from_m", r.from_m, 0.0, 1.0e6)?;
-                    if !(r.to_m > r.from_m) {
+                    if r.to_m.partial_cmp(&r.from_m) != Some(std::cmp::Ordering::Greater) {
                         return Err(FieldError::new(
                             "regions.to_m",
                             r.to_m,

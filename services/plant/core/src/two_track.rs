@@ -12,7 +12,7 @@
 
 use nalgebra::SVector;
 
-use ddev_vehicle::tire::brush_lateral_force_tan;
+use ddev_vehicle::tire::BrushTire;
 use ddev_vehicle::{GRAVITY_MPS2, VehicleParams};
 
 /// Integration state.
@@ -98,6 +98,7 @@ struct Model {
     r_w: f64,
     j_w: f64,
     slip_floor: f64,
+    inv_slip_floor: f64,
     t_max: f64,
     tau_m: f64,
     delta_max: f64,
@@ -131,7 +132,8 @@ impl Model {
             cx: p.tire.longitudinal_stiffness_n,
             r_w: p.tire.wheel_radius_m,
             j_w: p.tire.wheel_inertia_kg_m2,
-            slip_floor: p.tire.slip_speed_floor_mps,
+            slip_floor: p.tire.slip_speed_floor_mps.max(SLIP_ANGLE_SPEED_FLOOR),
+            inv_slip_floor: 1.0 / p.tire.slip_speed_floor_mps.max(SLIP_ANGLE_SPEED_FLOOR),
             t_max: p.motor.peak_torque_nm,
             tau_m: p.motor.time_constant_s,
             delta_max: p.steering.max_angle_rad,
@@ -170,12 +172,18 @@ struct Eval {
 }
 
 impl Model {
-    /// ẋ at `x` with commands `u`, per-wheel μ and the loads to use.
+    /// The four tires on the road for one step (μ and F_z are held over a step).
+    fn tires(&self, mu: &[f64; 4], fz: &[f64; 4]) -> [BrushTire; 4] {
+        [0, 1, 2, 3].map(|i| BrushTire::new(self.ca[i], mu[i], fz[i]))
+    }
+
+    /// ẋ at `x` with commands `u`, the tires of this step and their loads.
+    #[inline(always)]
     fn derivative(
         &self,
         x: &PlantVector,
         u: &Commands,
-        mu: &[f64; 4],
+        tires: &[BrushTire; 4],
         fz: &[f64; 4],
     ) -> (PlantVector, Eval) {
         let (vx, vy, r, yaw, delta) = (x[ix::VX], x[ix::VY], x[ix::R], x[ix::YAW], x[ix::DELTA]);
@@ -194,11 +202,19 @@ impl Model {
             let v_long = vxi * c + vyi * s;
             let v_lat = -vxi * s + vyi * c;
             let omega = x[ix::OMEGA + i];
-            let slip = (omega * self.r_w - v_long) / v_long.abs().max(self.slip_floor);
-            let tan_alpha = v_lat / v_long.abs().max(SLIP_ANGLE_SPEED_FLOOR);
-            let fmax = mu[i] * fz[i];
+            // one division for both ratios: above the slip floor they share the denominator
+            let v_abs = v_long.abs();
+            let inv = 1.0 / v_abs.max(SLIP_ANGLE_SPEED_FLOOR);
+            let inv_slip = if v_abs >= self.slip_floor {
+                inv
+            } else {
+                self.inv_slip_floor
+            };
+            let slip = (omega * self.r_w - v_long) * inv_slip;
+            let tan_alpha = v_lat * inv;
+            let fmax = tires[i].f_max();
             let fx0 = self.cx * slip;
-            let fy0 = brush_lateral_force_tan(self.ca[i], mu[i], fz[i], tan_alpha);
+            let fy0 = tires[i].force_tan(tan_alpha);
             // friction ellipse
             let n2 = fx0 * fx0 + fy0 * fy0;
             let k = if n2 > fmax * fmax && n2 > 0.0 {
@@ -277,10 +293,11 @@ impl TwoTrack {
     pub fn step(&mut self, u: &Commands, mu: &[f64; 4], dt: f64) {
         let m = &self.model;
         let fz = m.wheel_loads(self.ax, self.ay);
-        let (k1, e1) = m.derivative(&self.x, u, mu, &fz);
-        let (k2, _) = m.derivative(&(self.x + k1 * (dt / 2.0)), u, mu, &fz);
-        let (k3, _) = m.derivative(&(self.x + k2 * (dt / 2.0)), u, mu, &fz);
-        let (k4, _) = m.derivative(&(self.x + k3 * dt), u, mu, &fz);
+        let tires = m.tires(mu, &fz);
+        let (k1, e1) = m.derivative(&self.x, u, &tires, &fz);
+        let (k2, _) = m.derivative(&(self.x + k1 * (dt / 2.0)), u, &tires, &fz);
+        let (k3, _) = m.derivative(&(self.x + k2 * (dt / 2.0)), u, &tires, &fz);
+        let (k4, _) = m.derivative(&(self.x + k3 * dt), u, &tires, &fz);
         self.x += (k1 + (k2 + k3) * 2.0 + k4) * (dt / 6.0);
         self.ax = e1.ax;
         self.ay = e1.ay;
@@ -301,7 +318,7 @@ impl TwoTrack {
     pub fn outputs(&self, u: &Commands, mu: &[f64; 4]) -> PlantOutputs {
         let m = &self.model;
         let fz = m.wheel_loads(self.ax, self.ay);
-        let (dx, ev) = m.derivative(&self.x, u, mu, &fz);
+        let (dx, ev) = m.derivative(&self.x, u, &m.tires(mu, &fz), &fz);
         let x = &self.x;
         let (vx, vy) = (x[ix::VX], x[ix::VY]);
         let v2 = (vx * vx + vy * vy).max(1e-6);

@@ -1,6 +1,8 @@
 //! Physics checks of the two-track plant against the linear single-track model and first
 //! principles (issue 2 acceptance).
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
+
 use std::f64::consts::PI;
 
 use ddev_plant::{Commands, Friction, InitialState, Plant, PlantOutputs};

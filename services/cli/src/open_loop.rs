@@ -1,0 +1,225 @@
+//! `ddev open-loop`: the plant driven by time profiles, for checking it against other models.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use ddev_plant::open_loop::Profile;
+use ddev_plant::{Commands, Plant, PlantOutputs};
+use ddev_vehicle::GRAVITY_MPS2;
+
+const DEFAULT_SCENARIO: (&str, &str) = (
+    "configs/scenarios/step_steer_72kmh.toml (embedded)",
+    include_str!("../../../configs/scenarios/step_steer_72kmh.toml"),
+);
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario TOML (path, speed, friction, initial state, duration); default: embedded
+    /// straight road at 72 km/h on mu = 0.9.
+    scenario: Option<PathBuf>,
+    /// Road-wheel steering profile, rad: const:V | step:V[@T0] | sine:AMP:FREQ_HZ[@T0] |
+    /// ramp:RATE[:LIMIT][@T0] | csv:FILE (t,delta).
+    #[arg(long, default_value = "step:0.02@1")]
+    steer: String,
+    /// Hub-motor torque profile per wheel, N m (same forms; csv may give t,FL,FR,RL,RR).
+    /// The default balances drag and rolling resistance near 72 km/h.
+    #[arg(long, default_value = "const:28")]
+    torque: String,
+    /// Write the time series here (columns in the README).
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Sample period of the CSV, ms (the plant integrates at 1 ms).
+    #[arg(long, default_value_t = 10)]
+    sample_ms: u32,
+    /// Override the scenario's duration, s.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Vehicle parameter file; default: the paper's vehicle (configs/vehicle/paper.toml).
+    #[arg(long)]
+    vehicle: Option<PathBuf>,
+}
+
+/// Column names of the CSV, with units.
+pub fn csv_header() -> Vec<String> {
+    let mut h: Vec<String> = [
+        "t_s",
+        "x_m",
+        "y_m",
+        "yaw_rad",
+        "vx_mps",
+        "vy_mps",
+        "yaw_rate_radps",
+        "beta_rad",
+        "ax_mps2",
+        "ay_mps2",
+        "delta_rad",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    for (prefix, unit) in [
+        ("wheel_speed", "radps"),
+        ("fz", "n"),
+        ("slip_ratio", ""),
+        ("slip_angle", "rad"),
+        ("motor_torque", "nm"),
+    ] {
+        for w in ["fl", "fr", "rl", "rr"] {
+            h.push(if unit.is_empty() {
+                format!("{prefix}_{w}")
+            } else {
+                format!("{prefix}_{w}_{unit}")
+            });
+        }
+    }
+    h
+}
+
+fn csv_row(o: &PlantOutputs) -> Vec<f64> {
+    let mut r = vec![
+        o.t_s,
+        o.x_m,
+        o.y_m,
+        o.yaw_rad,
+        o.vx_mps,
+        o.vy_mps,
+        o.yaw_rate_radps,
+        o.beta_rad,
+        o.ax_mps2,
+        o.ay_mps2,
+        o.delta_rad,
+    ];
+    for a in [
+        o.wheel_speed_radps,
+        o.wheel_load_n,
+        o.slip_ratio,
+        o.slip_angle_rad,
+        o.motor_torque_nm,
+    ] {
+        r.extend_from_slice(&a);
+    }
+    r
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let scenario = crate::load_scenario(args.scenario.as_ref(), DEFAULT_SCENARIO)?;
+    let params = crate::load_vehicle(args.vehicle.as_ref())?;
+    let steer = Profile::parse(&args.steer)?;
+    let torque = Profile::parse(&args.torque)?;
+    let duration = args.duration.unwrap_or(scenario.duration_s);
+    anyhow::ensure!(
+        duration.is_finite() && duration > 0.0 && duration <= 3600.0,
+        "--duration {duration}: allowed (0, 3600] s"
+    );
+    anyhow::ensure!(args.sample_ms >= 1, "--sample-ms must be at least 1");
+
+    let mut writer = match &args.csv {
+        Some(p) => {
+            let mut w = csv::Writer::from_path(p)
+                .with_context(|| format!("{}: cannot create", p.display()))?;
+            w.write_record(csv_header())?;
+            Some(w)
+        }
+        None => None,
+    };
+
+    let mut plant = Plant::for_scenario(&params, &scenario);
+    let every = plant.steps_per(f64::from(args.sample_ms) / 1000.0);
+    let steps = (duration / plant.dt()).round() as usize;
+    let mut stats = Stats::default();
+    let mut rows = 0usize;
+    let wall = Instant::now();
+    for k in 0..=steps {
+        let t = plant.time_s();
+        let tq = torque.at(t);
+        let u = Commands {
+            torque_nm: tq,
+            delta_rad: steer.at(t)[0],
+        };
+        if k % every == 0 || k == steps {
+            let o = plant.outputs(&u);
+            stats.add(&o);
+            if let Some(w) = writer.as_mut() {
+                w.serialize(csv_row(&o))?;
+                rows += 1;
+            }
+        }
+        if k < steps {
+            plant.advance(&u, 1);
+        }
+    }
+    let elapsed = wall.elapsed().as_secs_f64();
+    if let Some(mut w) = writer {
+        w.flush()?;
+    }
+    let last = plant.outputs(&Commands::default());
+    println!(
+        "ddev open-loop: {} ({}), {:.1} s simulated in {:.1} ms ({:.0}x real time incl. output)",
+        scenario.name,
+        scenario.description,
+        duration,
+        elapsed * 1e3,
+        duration / elapsed.max(1e-9)
+    );
+    println!(
+        "  steer {}   torque {}   friction {:?}",
+        args.steer, args.torque, scenario.friction
+    );
+    println!(
+        "  final      X = {:.2} m   Y = {:.3} m   yaw = {:.4} rad   vx = {:.3} m/s ({:.1} km/h)",
+        last.x_m,
+        last.y_m,
+        last.yaw_rad,
+        last.vx_mps,
+        last.vx_mps * 3.6
+    );
+    println!(
+        "  peak       |ay| = {:.3} m/s^2 ({:.3} g)   |yaw rate| = {:.4} rad/s   |beta| = {:.3} deg   |slip angle| = {:.3} deg",
+        stats.ay,
+        stats.ay / GRAVITY_MPS2,
+        stats.r,
+        stats.beta.to_degrees(),
+        stats.alpha.to_degrees()
+    );
+    println!(
+        "  end        yaw rate = {:.4} rad/s   ay = {:.3} m/s^2   delta = {:.4} rad   r/delta = {}",
+        last.yaw_rate_radps,
+        last.ay_mps2,
+        last.delta_rad,
+        if last.delta_rad.abs() > 1e-6 {
+            format!("{:.3} 1/s", last.yaw_rate_radps / last.delta_rad)
+        } else {
+            "n/a".into()
+        }
+    );
+    if let Some(p) = &args.csv {
+        println!(
+            "  csv        {} ({rows} rows x {} columns, every {} ms)",
+            p.display(),
+            csv_header().len(),
+            args.sample_ms
+        );
+    }
+    Ok(())
+}
+
+#[derive(Default)]
+struct Stats {
+    ay: f64,
+    r: f64,
+    beta: f64,
+    alpha: f64,
+}
+
+impl Stats {
+    fn add(&mut self, o: &PlantOutputs) {
+        self.ay = self.ay.max(o.ay_mps2.abs());
+        self.r = self.r.max(o.yaw_rate_radps.abs());
+        self.beta = self.beta.max(o.beta_rad.abs());
+        self.alpha = o
+            .slip_angle_rad
+            .iter()
+            .fold(self.alpha, |m, a| m.max(a.abs()));
+    }
+}
