@@ -283,3 +283,48 @@ mod tests {
         }
     }
 }
+
+/// Quasi-static load transfer: vertical wheel loads (FL, FR, RL, RR) from the body-frame
+/// accelerations, with the static split by axle. No roll or pitch dynamics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoadTransfer {
+    static_n: [f64; 4],
+    /// ΔF_z per m/s² of a_x, per wheel (front loses, rear gains).
+    k_long: f64,
+    /// ΔF_z per m/s² of a_y on the front and rear axles (a_y > 0 loads the right wheels).
+    k_lat_front: f64,
+    k_lat_rear: f64,
+}
+
+impl LoadTransfer {
+    pub fn new(p: &VehicleParams) -> Self {
+        let c = &p.chassis;
+        let l = p.wheelbase_m();
+        let mh = c.mass_kg * c.cg_height_m;
+        Self {
+            static_n: p.static_wheel_loads_n(),
+            k_long: mh / l / 2.0,
+            k_lat_front: mh / c.track_width_m * c.cg_to_rear_axle_m / l,
+            k_lat_rear: mh / c.track_width_m * c.cg_to_front_axle_m / l,
+        }
+    }
+
+    /// Static loads, m g split by axle.
+    pub fn static_loads_n(&self) -> [f64; 4] {
+        self.static_n
+    }
+
+    /// Loads at body accelerations `ax`, `ay` (m/s²), each at least `floor_n`.
+    #[inline]
+    pub fn loads_n(&self, ax: f64, ay: f64, floor_n: f64) -> [f64; 4] {
+        let dl = self.k_long * ax;
+        let (df, dr) = (self.k_lat_front * ay, self.k_lat_rear * ay);
+        let s = self.static_n;
+        [
+            (s[0] - dl - df).max(floor_n),
+            (s[1] - dl + df).max(floor_n),
+            (s[2] + dl - dr).max(floor_n),
+            (s[3] + dl + dr).max(floor_n),
+        ]
+    }
+}

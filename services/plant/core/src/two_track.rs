@@ -13,6 +13,7 @@
 use nalgebra::SVector;
 
 use ddev_vehicle::tire::BrushTire;
+use ddev_vehicle::params::LoadTransfer;
 use ddev_vehicle::{GRAVITY_MPS2, VehicleParams};
 
 /// Integration state.
@@ -88,11 +89,7 @@ struct Model {
     /// Wheel positions from the CG (x forward, y left), FL FR RL RR.
     wx: [f64; 4],
     wy: [f64; 4],
-    fz_static: [f64; 4],
-    /// Longitudinal and lateral load-transfer gains: ΔF_z per m/s².
-    k_long: f64,
-    k_lat_front: f64,
-    k_lat_rear: f64,
+    loads: LoadTransfer,
     ca: [f64; 4],
     cx: f64,
     r_w: f64,
@@ -115,7 +112,6 @@ impl Model {
     fn new(p: &VehicleParams) -> Self {
         let c = &p.chassis;
         let (a, b, t) = (c.cg_to_front_axle_m, c.cg_to_rear_axle_m, c.track_width_m);
-        let l = p.wheelbase_m();
         let m = c.mass_kg;
         let caf = p.tire.cornering_stiffness_front_n_per_rad.abs();
         let car = p.tire.cornering_stiffness_rear_n_per_rad.abs();
@@ -124,10 +120,7 @@ impl Model {
             iz: c.yaw_inertia_kg_m2,
             wx: [a, a, -b, -b],
             wy: [t / 2.0, -t / 2.0, t / 2.0, -t / 2.0],
-            fz_static: p.static_wheel_loads_n(),
-            k_long: m * c.cg_height_m / l / 2.0,
-            k_lat_front: m * c.cg_height_m / t * b / l,
-            k_lat_rear: m * c.cg_height_m / t * a / l,
+            loads: LoadTransfer::new(p),
             ca: [caf, caf, car, car],
             cx: p.tire.longitudinal_stiffness_n,
             r_w: p.tire.wheel_radius_m,
@@ -146,16 +139,7 @@ impl Model {
 
     /// Vertical loads from the accelerations (quasi-static transfer), never negative.
     fn wheel_loads(&self, ax: f64, ay: f64) -> [f64; 4] {
-        let dl = self.k_long * ax;
-        // ay > 0 (turning left) loads the right wheels
-        let (df, dr) = (self.k_lat_front * ay, self.k_lat_rear * ay);
-        let s = self.fz_static;
-        [
-            (s[0] - dl - df).max(0.0),
-            (s[1] - dl + df).max(0.0),
-            (s[2] + dl - dr).max(0.0),
-            (s[3] + dl + dr).max(0.0),
-        ]
+        self.loads.loads_n(ax, ay, 0.0)
     }
 }
 
@@ -350,7 +334,7 @@ impl TwoTrack {
 
     /// Static loads, m·g split by axle (for tests and summaries).
     pub fn static_wheel_loads_n(&self) -> [f64; 4] {
-        self.model.fz_static
+        self.model.loads.static_loads_n()
     }
 
     /// Mass of the vehicle plus the rotational inertia of its wheels as seen at the road.
