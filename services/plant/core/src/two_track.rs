@@ -12,8 +12,8 @@
 
 use nalgebra::SVector;
 
-use ddev_vehicle::tire::BrushTire;
 use ddev_vehicle::params::LoadTransfer;
+use ddev_vehicle::tire::BrushTire;
 use ddev_vehicle::{GRAVITY_MPS2, VehicleParams};
 
 /// Integration state.

@@ -1,0 +1,160 @@
+//! Exact solvers for the 4-variable allocation QPs by active-set enumeration.
+//!
+//! Each of the 3⁴ = 81 patterns fixes every wheel at its lower bound, its upper bound, or
+//! leaves it free; the free wheels solve the equality-constrained (or unconstrained) problem on
+//! that face in closed form. The convex QP's optimum is the optimum on the face of its own
+//! active set, so the cheapest primal-feasible candidate is the global optimum. No iteration,
+//! no tolerance loop, no allocation: about 81 tiny solves.
+
+use nalgebra::{Matrix4, Vector4};
+
+use crate::problem::{Qp, SoftWeights};
+
+/// Relative feasibility tolerance on the bounds and on the equality.
+const TOL: f64 = 1e-9;
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Fix {
+    Free,
+    Upper,
+    Lower,
+}
+
+/// Calls `f` with each pattern; wheels whose bound is 0 are always fixed (at 0).
+fn for_each_pattern(ub: &[f64; 4], mut f: impl FnMut(&[Fix; 4])) {
+    for code in 0..81u32 {
+        let mut p = [Fix::Free; 4];
+        let mut c = code;
+        let mut skip = false;
+        for (i, slot) in p.iter_mut().enumerate() {
+            *slot = match c % 3 {
+                0 => Fix::Free,
+                1 => Fix::Upper,
+                _ => Fix::Lower,
+            };
+            c /= 3;
+            // a zero-width box has one pattern: fixed (at 0)
+            if ub[i] == 0.0 && *slot != Fix::Upper {
+                skip = true;
+            }
+        }
+        if !skip {
+            f(&p);
+        }
+    }
+}
+
+fn fixed_value(fix: Fix, ub: f64) -> f64 {
+    match fix {
+        Fix::Upper => ub,
+        Fix::Lower => -ub,
+        Fix::Free => 0.0,
+    }
+}
+
+/// The exact problem: `Some(u)` when the demand is reachable within the bounds.
+pub fn solve_exact(qp: &Qp) -> Option<[f64; 4]> {
+    let scale = qp.demand[0].abs() + qp.demand[1].abs() + 1.0;
+    let mut best: Option<([f64; 4], f64)> = None;
+    for_each_pattern(&qp.ub, |p| {
+        let mut u = [0.0; 4];
+        let mut rhs = qp.demand;
+        let mut free = [false; 4];
+        for i in 0..4 {
+            if p[i] == Fix::Free {
+                free[i] = true;
+            } else {
+                u[i] = fixed_value(p[i], qp.ub[i]);
+                rhs[0] -= qp.b[0][i] * u[i];
+                rhs[1] -= qp.b[1][i] * u[i];
+            }
+        }
+        // M = B_F W⁻¹ B_Fᵀ
+        let (mut m00, mut m01, mut m11) = (0.0, 0.0, 0.0);
+        for i in (0..4).filter(|&i| free[i]) {
+            let wi = 1.0 / qp.w[i];
+            m00 += qp.b[0][i] * qp.b[0][i] * wi;
+            m01 += qp.b[0][i] * qp.b[1][i] * wi;
+            m11 += qp.b[1][i] * qp.b[1][i] * wi;
+        }
+        let det = m00 * m11 - m01 * m01;
+        if det > 1e-12 * (m00 * m11).max(f64::MIN_POSITIVE) {
+            let nu0 = (m11 * rhs[0] - m01 * rhs[1]) / det;
+            let nu1 = (m00 * rhs[1] - m01 * rhs[0]) / det;
+            for i in (0..4).filter(|&i| free[i]) {
+                u[i] = (qp.b[0][i] * nu0 + qp.b[1][i] * nu1) / qp.w[i];
+            }
+        } else if !solve_rank_one(qp, &free, &rhs, &mut u) {
+            return;
+        }
+        let feasible = (0..4).all(|i| u[i].abs() <= qp.ub[i] * (1.0 + TOL) + TOL);
+        let r = qp.apply(&u);
+        let meets = (r[0] - qp.demand[0]).abs() + (r[1] - qp.demand[1]).abs() <= TOL * scale;
+        if feasible && meets {
+            let c = qp.cost(&u);
+            if best.is_none_or(|(_, bc)| c < bc) {
+                best = Some((u, c));
+            }
+        }
+    });
+    best.map(|(u, _)| clamp_to_box(u, &qp.ub))
+}
+
+/// Free wheels all on one side (or none free): B_F has rank ≤ 1. Solve when consistent.
+fn solve_rank_one(qp: &Qp, free: &[bool; 4], rhs: &[f64; 2], u: &mut [f64; 4]) -> bool {
+    let Some(first) = (0..4).find(|&i| free[i]) else {
+        return rhs[0].abs() + rhs[1].abs()
+            <= TOL * (qp.demand[0].abs() + qp.demand[1].abs() + 1.0);
+    };
+    // every free column equals c = B[:, first]
+    let c = [qp.b[0][first], qp.b[1][first]];
+    let cc = c[0] * c[0] + c[1] * c[1];
+    let s = (c[0] * rhs[0] + c[1] * rhs[1]) / cc;
+    let res = (rhs[0] - c[0] * s).abs() + (rhs[1] - c[1] * s).abs();
+    if res > TOL * (rhs[0].abs() + rhs[1].abs() + 1.0) {
+        return false;
+    }
+    let inv_sum: f64 = (0..4).filter(|&i| free[i]).map(|i| 1.0 / qp.w[i]).sum();
+    for i in (0..4).filter(|&i| free[i]) {
+        u[i] = s * (1.0 / qp.w[i]) / inv_sum;
+    }
+    true
+}
+
+/// The soft problem (box constraints only): always has a solution.
+pub fn solve_soft(qp: &Qp, weights: &SoftWeights) -> [f64; 4] {
+    let (h, g) = qp.soft_quadratic(weights);
+    let mut best: Option<([f64; 4], f64)> = None;
+    for_each_pattern(&qp.ub, |p| {
+        // rows of fixed wheels become u_i = bound; free rows H u + g = 0
+        let mut m = Matrix4::<f64>::zeros();
+        let mut rhs = Vector4::<f64>::zeros();
+        for i in 0..4 {
+            if p[i] == Fix::Free {
+                for j in 0..4 {
+                    m[(i, j)] = h[i][j];
+                }
+                rhs[i] = -g[i];
+            } else {
+                m[(i, i)] = 1.0;
+                rhs[i] = fixed_value(p[i], qp.ub[i]);
+            }
+        }
+        let Some(x) = m.lu().solve(&rhs) else {
+            return;
+        };
+        let u = [x[0], x[1], x[2], x[3]];
+        if (0..4).all(|i| u[i].abs() <= qp.ub[i] * (1.0 + TOL) + TOL) {
+            let c = qp.soft_cost(&u, weights);
+            if best.is_none_or(|(_, bc)| c < bc) {
+                best = Some((u, c));
+            }
+        }
+    });
+    // the all-fixed patterns are always feasible, so `best` is set; zero is the safe default
+    best.map_or([0.0; 4], |(u, _)| clamp_to_box(u, &qp.ub))
+}
+
+fn clamp_to_box(u: [f64; 4], ub: &[f64; 4]) -> [f64; 4] {
+    [0, 1, 2, 3].map(|i| u[i].clamp(-ub[i], ub[i]))
+}

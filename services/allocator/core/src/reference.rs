@@ -1,0 +1,134 @@
+//! clarabel as the reference solver of both allocation problems (checked against the exact
+//! active-set solver in the tests; selectable with `solver = "clarabel"`).
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
+    SolverStatus, SupportedConeT, ZeroConeT,
+};
+
+use crate::problem::{Qp, SoftWeights};
+
+/// What clarabel returned.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceSolution {
+    pub u: [f64; 4],
+    pub status: SolverStatus,
+}
+
+fn settings() -> Option<DefaultSettings<f64>> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .tol_gap_abs(1e-12)
+        .tol_gap_rel(1e-12)
+        .tol_feas(1e-12)
+        .max_iter(400)
+        .build()
+        .ok()
+}
+
+/// Box rows: [I; −I] u + s = [ū; ū], s ≥ 0.
+fn box_rows() -> (Vec<usize>, Vec<usize>, Vec<f64>) {
+    let mut colptr = vec![0];
+    let (mut rows, mut vals) = (Vec::new(), Vec::new());
+    for j in 0..4 {
+        rows.extend([j, 4 + j]);
+        vals.extend([1.0, -1.0]);
+        colptr.push(rows.len());
+    }
+    (colptr, rows, vals)
+}
+
+/// Upper triangle of a dense symmetric 4×4 as CSC.
+fn triu(h: &[[f64; 4]; 4], scale: f64) -> CscMatrix<f64> {
+    let mut colptr = vec![0];
+    let (mut rows, mut vals) = (Vec::new(), Vec::new());
+    for j in 0..4 {
+        for (i, row) in h.iter().enumerate().take(j + 1) {
+            rows.push(i);
+            vals.push(row[j] * scale);
+        }
+        colptr.push(rows.len());
+    }
+    CscMatrix::new(4, 4, colptr, rows, vals)
+}
+
+fn solve(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    b: &[f64],
+    cones: &[SupportedConeT<f64>],
+) -> Option<ReferenceSolution> {
+    let mut solver = DefaultSolver::new(p, q, a, b, cones, settings()?).ok()?;
+    solver.solve();
+    let x = &solver.solution.x;
+    Some(ReferenceSolution {
+        u: [x[0], x[1], x[2], x[3]],
+        status: solver.solution.status,
+    })
+}
+
+/// The exact problem (equality + box) with clarabel; the cost is scaled to O(1).
+pub fn solve_exact(qp: &Qp) -> Option<ReferenceSolution> {
+    let scale = 4.0 / qp.w.iter().sum::<f64>();
+    let mut h = [[0.0; 4]; 4];
+    for i in 0..4 {
+        h[i][i] = 2.0 * qp.w[i];
+    }
+    let p = triu(&h, scale);
+    // A = [B; I; −I], cones: zero (2), nonnegative (8)
+    let (bcol, brow, bval) = box_rows();
+    let mut colptr = vec![0];
+    let (mut rows, mut vals) = (Vec::new(), Vec::new());
+    for j in 0..4 {
+        rows.extend([0, 1]);
+        vals.extend([qp.b[0][j], qp.b[1][j]]);
+        for k in bcol[j]..bcol[j + 1] {
+            rows.push(brow[k] + 2);
+            vals.push(bval[k]);
+        }
+        colptr.push(rows.len());
+    }
+    let a = CscMatrix::new(10, 4, colptr, rows, vals);
+    let mut b = vec![qp.demand[0], qp.demand[1]];
+    b.extend(qp.ub);
+    b.extend(qp.ub);
+    solve(&p, &[0.0; 4], &a, &b, &[ZeroConeT(2), NonnegativeConeT(8)])
+}
+
+/// The soft problem with clarabel, in its well-conditioned lifted form: variables
+/// [u, e_F, e_M], min Σ w u² + k_F e_F² + k_M e_M² s.t. B u − e = demand, |u| ≤ ū
+/// (the same optimum as the box QP of [`Qp::soft_quadratic`], whose Hessian is nearly rank 2).
+pub fn solve_soft(qp: &Qp, weights: &SoftWeights) -> Option<ReferenceSolution> {
+    let kf = weights.fx_weight / (weights.fx_ref_n * weights.fx_ref_n);
+    let km = weights.mz_weight / (weights.mz_ref_nm * weights.mz_ref_nm);
+    let scale = 4.0 / qp.w.iter().sum::<f64>();
+    let diag = [qp.w[0], qp.w[1], qp.w[2], qp.w[3], kf, km];
+    let p = CscMatrix::new(
+        6,
+        6,
+        (0..=6).collect(),
+        (0..6).collect(),
+        diag.iter().map(|d| 2.0 * d * scale).collect(),
+    );
+    // A = [[B, −I]; [I, 0]; [−I, 0]]
+    let mut colptr = vec![0];
+    let (mut rows, mut vals) = (Vec::new(), Vec::new());
+    for j in 0..4 {
+        rows.extend([0, 1, 2 + j, 6 + j]);
+        vals.extend([qp.b[0][j], qp.b[1][j], 1.0, -1.0]);
+        colptr.push(rows.len());
+    }
+    for k in 0..2 {
+        rows.push(k);
+        vals.push(-1.0);
+        colptr.push(rows.len());
+    }
+    let a = CscMatrix::new(10, 6, colptr, rows, vals);
+    let mut b = vec![qp.demand[0], qp.demand[1]];
+    b.extend(qp.ub);
+    b.extend(qp.ub);
+    solve(&p, &[0.0; 6], &a, &b, &[ZeroConeT(2), NonnegativeConeT(8)])
+}
