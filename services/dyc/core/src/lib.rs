@@ -1,1 +1,291 @@
+//! Lower layer: LQR direct yaw moment control (eq. 19-29) and the longitudinal speed
+//! controller. Output: [F_x, M_z] for the allocator.
+//!
+//! - [`lqr`]: the Riccati solver and the tracking law of eq. 26-28;
+//! - yaw-rate reference φ̇_d of the 2-DOF model with M_z = 0 (steady state of eq. 20),
+//!   limited to φ̇_max = 0.85 μ g / v_x (eq. 23-24); β_ref = 0;
+//! - [`intervention`]: eq. 19 with hysteresis, minimum on-time and ramp;
+//! - [`speed`]: PI speed control with anti-windup.
+//!
+//! Gain scheduling: the LQR gains are solved at start-up on a grid of v_x (every
+//! `schedule_step_mps`) and interpolated linearly; a step then costs a table lookup instead
+//! of a Riccati solve, is deterministic and allocates nothing. The test
+//! `interpolated_gains_are_close_to_exact` bounds the interpolation error.
 
+pub mod intervention;
+pub mod lqr;
+pub mod speed;
+
+use std::path::Path;
+
+use nalgebra::Matrix2;
+use serde::Deserialize;
+
+use ddev_vehicle::config::{
+    ConfigError, FieldError, Validate, check_positive, check_range, load_toml,
+};
+use ddev_vehicle::two_dof::TwoDof;
+use ddev_vehicle::{GRAVITY_MPS2, VehicleParams};
+
+pub use intervention::{Intervention, InterventionConfig, InterventionState};
+pub use lqr::{CareError, LqrGains};
+pub use speed::{SpeedConfig, SpeedController};
+
+/// `[lqr]`: weights of eq. 22 and the v_x grid of the schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LqrConfig {
+    /// Q = diag(q_beta, q_yaw_rate) of eq. 22.
+    pub q_beta: f64,
+    pub q_yaw_rate: f64,
+    /// R of eq. 22 (M_z in N m).
+    pub r_mz: f64,
+    pub schedule_min_mps: f64,
+    pub schedule_max_mps: f64,
+    pub schedule_step_mps: f64,
+}
+
+/// `configs/controllers/dyc.toml`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DycConfig {
+    /// Factor of φ̇_max = k μ g / v_x (eq. 23; paper 0.85).
+    pub yaw_rate_limit_factor: f64,
+    /// Below this speed the yaw-moment part is off (the 2-DOF model divides by v_x).
+    pub min_speed_mps: f64,
+    pub lqr: LqrConfig,
+    pub intervention: InterventionConfig,
+    pub speed: SpeedConfig,
+}
+
+impl DycConfig {
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        load_toml(path)
+    }
+}
+
+impl Validate for DycConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        check_positive("yaw_rate_limit_factor", self.yaw_rate_limit_factor, 1.0)?;
+        check_range("min_speed_mps", self.min_speed_mps, 0.5, 10.0)?;
+        let l = &self.lqr;
+        (|| {
+            check_range("q_beta", l.q_beta, 0.0, 1e12)?;
+            check_range("q_yaw_rate", l.q_yaw_rate, 0.0, 1e12)?;
+            check_positive("r_mz", l.r_mz, 1e6)?;
+            check_range("schedule_min_mps", l.schedule_min_mps, 0.5, 100.0)?;
+            check_range(
+                "schedule_max_mps",
+                l.schedule_max_mps,
+                l.schedule_min_mps + 0.1,
+                100.0,
+            )?;
+            check_range("schedule_step_mps", l.schedule_step_mps, 0.01, 10.0)
+        })()
+        .map_err(|e| e.within("lqr"))?;
+        self.intervention
+            .validate()
+            .map_err(|e| e.within("intervention"))?;
+        self.speed.validate().map_err(|e| e.within("speed"))
+    }
+}
+
+/// Why a configuration cannot be built into a controller.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum BuildError {
+    #[error("LQR design at vx = {vx_mps} m/s: {error}")]
+    Lqr { vx_mps: f64, error: CareError },
+}
+
+/// Inputs of one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DycInput {
+    pub vx_mps: f64,
+    pub yaw_rate_radps: f64,
+    pub beta_rad: f64,
+    pub beta_rate_radps: f64,
+    /// Front road-wheel angle δ_f, rad.
+    pub delta_rad: f64,
+    /// Road friction coefficient known to the controller.
+    pub mu: f64,
+    /// Target speed from the scenario's profile, m/s.
+    pub target_speed_mps: f64,
+    /// Whether the yaw-moment part may act (the `--dyc` switch; off: F_x only).
+    pub yaw_control_enabled: bool,
+}
+
+/// Outcome of one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DycStatus {
+    Ok,
+    /// v_x below `min_speed_mps`: M_z = 0, speed control still acts.
+    LowSpeed,
+    /// NaN/Inf or μ ≤ 0 in the input: F_x = M_z = 0, state reset.
+    InvalidInput,
+}
+
+/// Output of one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DycOutput {
+    pub fx_n: f64,
+    /// Applied yaw moment (LQR × ramp factor, limited), N m.
+    pub mz_nm: f64,
+    /// The LQR moment before the ramp, N m.
+    pub mz_lqr_nm: f64,
+    pub active: bool,
+    pub ramp: f64,
+    /// φ̇_ref of eq. 24, φ̇_d and φ̇_max of eq. 23, rad/s.
+    pub yaw_rate_ref_radps: f64,
+    pub yaw_rate_d_radps: f64,
+    pub yaw_rate_max_radps: f64,
+    pub yaw_rate_error_radps: f64,
+    pub phase_plane: f64,
+    /// The gains used at this v_x, and K_FF of eq. 28.
+    pub gains: LqrGains,
+    pub k_ff: f64,
+    pub status: DycStatus,
+}
+
+/// The lower-layer controller.
+#[derive(Debug, Clone)]
+pub struct Dyc {
+    cfg: DycConfig,
+    params: VehicleParams,
+    period_s: f64,
+    /// Gains on the v_x grid.
+    schedule: Vec<LqrGains>,
+    intervention: Intervention,
+    speed: SpeedController,
+}
+
+impl Dyc {
+    /// Solve the gain schedule and build the controller for a control period `period_s`.
+    pub fn new(params: &VehicleParams, cfg: DycConfig, period_s: f64) -> Result<Self, BuildError> {
+        let l = &cfg.lqr;
+        let q = Matrix2::new(l.q_beta, 0.0, 0.0, l.q_yaw_rate);
+        let n =
+            ((l.schedule_max_mps - l.schedule_min_mps) / l.schedule_step_mps).ceil() as usize + 1;
+        let mut schedule = Vec::with_capacity(n);
+        for i in 0..n {
+            let vx = (l.schedule_min_mps + i as f64 * l.schedule_step_mps).min(l.schedule_max_mps);
+            let m = TwoDof::linear(params, vx);
+            let (g, _) = LqrGains::design(&m.a, &m.b, &m.e, &q, l.r_mz)
+                .map_err(|error| BuildError::Lqr { vx_mps: vx, error })?;
+            schedule.push(g);
+        }
+        Ok(Self {
+            cfg,
+            params: params.clone(),
+            period_s,
+            schedule,
+            intervention: Intervention::new(cfg.intervention),
+            speed: SpeedController::new(cfg.speed, params.chassis.mass_kg),
+        })
+    }
+
+    /// Gains at `vx`, interpolated on the schedule (clamped at its ends).
+    pub fn gains_at(&self, vx: f64) -> LqrGains {
+        let l = &self.cfg.lqr;
+        let u = ((vx - l.schedule_min_mps) / l.schedule_step_mps)
+            .clamp(0.0, (self.schedule.len() - 1) as f64);
+        let i = (u.floor() as usize).min(self.schedule.len().saturating_sub(2));
+        let j = (i + 1).min(self.schedule.len() - 1);
+        self.schedule[i].lerp(&self.schedule[j], u - i as f64)
+    }
+
+    /// φ̇_d/δ_f: steady-state yaw-rate gain of the 2-DOF model with M_z = 0.
+    pub fn yaw_rate_gain(&self, vx: f64) -> f64 {
+        let k = self.params.stability_factor();
+        vx / (self.params.wheelbase_m() * (1.0 + k * vx * vx))
+    }
+
+    /// Driving resistance at v_x (drag + rolling), N: the speed controller's feed-forward.
+    fn resistance_n(&self, vx: f64) -> f64 {
+        let r = &self.params.resistance;
+        0.5 * r.air_density_kg_m3 * r.drag_area_m2 * vx * vx.abs()
+            + r.rolling_resistance_coeff * self.params.chassis.mass_kg * GRAVITY_MPS2 * vx.signum()
+    }
+
+    /// One control tick.
+    pub fn step(&mut self, inp: &DycInput) -> DycOutput {
+        let fields = [
+            inp.vx_mps,
+            inp.yaw_rate_radps,
+            inp.beta_rad,
+            inp.beta_rate_radps,
+            inp.delta_rad,
+            inp.mu,
+            inp.target_speed_mps,
+        ];
+        let gains0 = self.gains_at(inp.vx_mps.abs().min(1e3));
+        let mut out = DycOutput {
+            fx_n: 0.0,
+            mz_nm: 0.0,
+            mz_lqr_nm: 0.0,
+            active: false,
+            ramp: 0.0,
+            yaw_rate_ref_radps: 0.0,
+            yaw_rate_d_radps: 0.0,
+            yaw_rate_max_radps: 0.0,
+            yaw_rate_error_radps: 0.0,
+            phase_plane: 0.0,
+            gains: gains0,
+            k_ff: 0.0,
+            status: DycStatus::Ok,
+        };
+        if fields.iter().any(|v| !v.is_finite()) || inp.mu <= 0.0 {
+            self.intervention.reset();
+            self.speed.reset();
+            out.status = DycStatus::InvalidInput;
+            return out;
+        }
+        let p = &self.params;
+        let fx_max = (4.0 * p.motor.peak_torque_nm / p.tire.wheel_radius_m)
+            .min(inp.mu * p.chassis.mass_kg * GRAVITY_MPS2);
+        out.fx_n = self.speed.update(
+            inp.target_speed_mps,
+            inp.vx_mps,
+            self.resistance_n(inp.vx_mps),
+            fx_max,
+            self.period_s,
+        );
+        if inp.vx_mps <= self.cfg.min_speed_mps || !inp.yaw_control_enabled {
+            self.intervention.reset();
+            if inp.vx_mps <= self.cfg.min_speed_mps {
+                out.status = DycStatus::LowSpeed;
+            }
+            return out;
+        }
+        let vx = inp.vx_mps;
+        let gain = self.yaw_rate_gain(vx);
+        let r_d = gain * inp.delta_rad;
+        let r_max = self.cfg.yaw_rate_limit_factor * inp.mu * GRAVITY_MPS2 / vx;
+        let r_ref = r_d.clamp(-r_max, r_max);
+        let state = self.intervention.update(
+            inp.yaw_rate_radps - r_d,
+            inp.beta_rad,
+            inp.beta_rate_radps,
+            self.period_s,
+        );
+        let mz_cap = inp.mu * p.chassis.mass_kg * GRAVITY_MPS2 * p.chassis.track_width_m / 2.0;
+        let mz_lqr = out
+            .gains
+            .moment(
+                [inp.beta_rad, inp.yaw_rate_radps],
+                [0.0, r_ref],
+                inp.delta_rad,
+            )
+            .clamp(-mz_cap, mz_cap);
+        out.mz_lqr_nm = mz_lqr;
+        out.mz_nm = state.factor * mz_lqr;
+        out.active = state.active;
+        out.ramp = state.factor;
+        out.yaw_rate_ref_radps = r_ref;
+        out.yaw_rate_d_radps = r_d;
+        out.yaw_rate_max_radps = r_max;
+        out.yaw_rate_error_radps = state.yaw_rate_error_radps;
+        out.phase_plane = state.phase_plane;
+        out.k_ff = out.gains.k_ff(gain);
+        out
+    }
+}
