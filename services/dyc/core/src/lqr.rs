@@ -37,7 +37,7 @@ pub fn care(
         .chain(b.iter())
         .chain(q.iter())
         .all(|v| v.is_finite());
-    if !finite || !(r > 0.0) || !r.is_finite() {
+    if !finite || !r.is_finite() || r <= 0.0 {
         return Err(CareError::BadInput);
     }
     let s = b * b.transpose() / r;
@@ -50,7 +50,7 @@ pub fn care(
     for _ in 0..100 {
         let inv = z.try_inverse().ok_or(CareError::Singular)?;
         let c = z.determinant().abs().powf(1.0 / 4.0);
-        if !(c > 0.0) || !c.is_finite() {
+        if !c.is_finite() || c <= 0.0 {
             return Err(CareError::Singular);
         }
         let next = (z / c + inv * c) * 0.5;
