@@ -1,0 +1,60 @@
+//! A control step allocates nothing after start-up (counting allocator).
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
+
+use ddev_allocator::{AllocationInput, Allocator, AllocatorConfig};
+use ddev_dyc::{Dyc, DycConfig, DycInput};
+use ddev_plant::{Commands, Plant, Scenario};
+use ddev_system_tests::{CountingAlloc, allocations_during};
+use ddev_vehicle::VehicleParams;
+
+#[global_allocator]
+static ALLOC: CountingAlloc = CountingAlloc;
+
+fn configs() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
+}
+
+#[test]
+fn plant_dyc_and_allocator_steps_do_not_allocate() {
+    let params = VehicleParams::paper().unwrap();
+    let scenario = Scenario::load(&configs().join("scenarios/dlc_72kmh.toml")).unwrap();
+    let mut plant = Plant::for_scenario(&params, &scenario);
+    let dyc_cfg = DycConfig::load(&configs().join("controllers/dyc.toml")).unwrap();
+    let mut dyc = Dyc::new(&params, dyc_cfg, 0.01).unwrap();
+    let alloc_cfg = AllocatorConfig::load(&configs().join("controllers/allocator.toml")).unwrap();
+    let allocator = Allocator::new(&params, alloc_cfg);
+
+    let mut u = Commands::default();
+    let (_, n) = allocations_during(|| {
+        for k in 0..300 {
+            let o = plant.outputs(&u);
+            let d = dyc.step(&DycInput {
+                vx_mps: o.vx_mps,
+                yaw_rate_radps: o.yaw_rate_radps,
+                beta_rad: o.beta_rad,
+                beta_rate_radps: o.beta_rate_radps,
+                delta_rad: o.delta_rad,
+                mu: 0.6,
+                target_speed_mps: 20.0,
+                yaw_control_enabled: true,
+            });
+            let a = allocator.allocate(&AllocationInput {
+                fx_n: d.fx_n,
+                mz_nm: d.mz_nm,
+                wheel_load_n: allocator.wheel_loads_from_accel(o.ax_mps2, o.ay_mps2),
+                mu: [0.6; 4],
+                available: [true; 4],
+            });
+            u = Commands {
+                torque_nm: a.torque_nm,
+                delta_rad: 0.06 * (f64::from(k) * 0.05).sin(),
+            };
+            plant.advance(&u, 10);
+        }
+    });
+    assert_eq!(n, 0, "heap allocations in 300 control ticks");
+    // the counter works: a Vec allocates
+    let (_, m) = allocations_during(|| std::hint::black_box(vec![1u8; 16]));
+    assert!(m >= 1);
+}
