@@ -1,0 +1,169 @@
+//! AMPC / LTV MPC configuration (`configs/controllers/*.toml`).
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use ddev_vehicle::config::{
+    ConfigError, FieldError, Validate, check_positive, check_range, load_toml,
+};
+
+use crate::table::{AmpcTable, MpcParams, NP_MAX, QY_MIN};
+
+/// How N_p, Q_y and R_Δδ are chosen each step.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Schedule {
+    /// AMPC: looked up from speed (section 4.2).
+    Adaptive {
+        points: Vec<crate::table::TablePoint>,
+    },
+    /// LTV MPC with fixed parameters (section 3).
+    Fixed { np: usize, q_y: f64, r_delta: f64 },
+}
+
+impl Schedule {
+    pub fn params(&self, vx_mps: f64) -> MpcParams {
+        match self {
+            Schedule::Adaptive { points } => AmpcTable {
+                points: points.clone(),
+            }
+            .lookup(vx_mps),
+            Schedule::Fixed { np, q_y, r_delta } => MpcParams {
+                np: *np,
+                q_y: *q_y,
+                r_delta: *r_delta,
+            },
+        }
+    }
+
+    /// The largest N_p this schedule can ask for (sizes the buffers at start-up).
+    pub fn np_max(&self) -> usize {
+        match self {
+            Schedule::Adaptive { points } => points
+                .iter()
+                .map(|p| p[1] as usize)
+                .max()
+                .unwrap_or(1)
+                .min(NP_MAX),
+            Schedule::Fixed { np, .. } => *np,
+        }
+    }
+}
+
+/// The frame the QP is written in.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Frame {
+    /// Aligned with the path tangent at the vehicle's nearest point (works for any path).
+    #[default]
+    PathTangent,
+    /// The map frame, as the paper writes it (global Y as the lateral coordinate).
+    Global,
+}
+
+/// `configs/controllers/<name>.toml`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MpcConfig {
+    pub name: String,
+    /// MPC prediction sample time T, s (eq. 11).
+    pub sample_time_s: f64,
+    /// Control horizon N_c.
+    pub nc: usize,
+    /// Q_θ of eq. 16 (heading error weight).
+    pub q_theta: f64,
+    /// ρ of eq. 15 (slack weight).
+    pub rho: f64,
+    /// |δ_f| ≤ delta_max_rad (eq. 18).
+    pub delta_max_rad: f64,
+    /// |Δδ_f| per sample T ≤ delta_increment_max_rad (eq. 18).
+    pub delta_increment_max_rad: f64,
+    /// Soft |β| ≤ beta_max_rad over the horizon.
+    pub beta_max_rad: f64,
+    /// Soft |φ̇| ≤ factor μ g / v_x over the horizon (0.85 as in eq. 23).
+    pub yaw_rate_limit_factor: f64,
+    /// Number of horizon points that carry the soft stability constraints (spread evenly over
+    /// the horizon; a fixed count keeps the QP's size independent of N_p).
+    pub stability_points: usize,
+    /// Solver time limit as a fraction of the control period.
+    pub time_limit_fraction: f64,
+    pub max_iter: u32,
+    /// clarabel's gap and feasibility tolerances.
+    pub solver_tolerance: f64,
+    #[serde(default)]
+    pub frame: Frame,
+    pub schedule: Schedule,
+}
+
+impl MpcConfig {
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        load_toml(path)
+    }
+}
+
+impl Validate for MpcConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        check_range("sample_time_s", self.sample_time_s, 0.001, 0.2)?;
+        if !(1..=30).contains(&self.nc) {
+            return Err(FieldError::new("nc", self.nc, "allowed: [1, 30]"));
+        }
+        check_range("q_theta", self.q_theta, 0.0, 1e9)?;
+        check_positive("rho", self.rho, 1e12)?;
+        check_positive("delta_max_rad", self.delta_max_rad, 1.0)?;
+        check_positive("delta_increment_max_rad", self.delta_increment_max_rad, 1.0)?;
+        check_positive("beta_max_rad", self.beta_max_rad, 1.0)?;
+        check_positive("yaw_rate_limit_factor", self.yaw_rate_limit_factor, 2.0)?;
+        if !(1..=40).contains(&self.stability_points) {
+            return Err(FieldError::new(
+                "stability_points",
+                self.stability_points,
+                "allowed: [1, 40]",
+            ));
+        }
+        check_positive("time_limit_fraction", self.time_limit_fraction, 1.0)?;
+        check_range("solver_tolerance", self.solver_tolerance, 1e-12, 1e-3)?;
+        if !(5..=1000).contains(&self.max_iter) {
+            return Err(FieldError::new(
+                "max_iter",
+                self.max_iter,
+                "allowed: [5, 1000]",
+            ));
+        }
+        match &self.schedule {
+            Schedule::Adaptive { points } => AmpcTable {
+                points: points.clone(),
+            }
+            .validate()
+            .map_err(|e| e.within("schedule")),
+            Schedule::Fixed { np, q_y, r_delta } => {
+                if !(1..=NP_MAX).contains(np) {
+                    return Err(FieldError::new(
+                        "schedule.np",
+                        np,
+                        format!("allowed: [1, {NP_MAX}]"),
+                    ));
+                }
+                if *np < self.nc {
+                    return Err(FieldError::new(
+                        "schedule.np",
+                        np,
+                        format!("allowed: >= nc ({})", self.nc),
+                    ));
+                }
+                check_range("schedule.q_y", *q_y, QY_MIN, 1e9)?;
+                check_positive("schedule.r_delta", *r_delta, 1e9)
+            }
+        }?;
+        if let Schedule::Adaptive { points } = &self.schedule
+            && points.iter().any(|p| (p[1] as usize) < self.nc)
+        {
+            return Err(FieldError::new(
+                "schedule.points",
+                "Np < nc",
+                format!("allowed: Np >= nc ({})", self.nc),
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,440 @@
+//! LTV MPC / AMPC: prediction matrices, behaviour, constraints, solver reuse, bad input.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
+
+use ddev_ampc::qp::MpcQp;
+use ddev_ampc::{Ampc, AmpcInput, AmpcTable, Fallback, Frame, MpcConfig, MpcStatus, Schedule};
+use ddev_vehicle::config::parse_toml;
+use ddev_vehicle::{Path, PathSpec, VehicleParams};
+use nalgebra::SVector;
+
+fn config_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../configs/controllers")
+}
+
+fn cfg(name: &str) -> MpcConfig {
+    MpcConfig::load(&config_dir().join(name)).unwrap()
+}
+
+fn straight() -> Path {
+    Path::from_spec(&PathSpec::Straight {
+        y_m: 0.0,
+        length_m: 300.0,
+    })
+}
+
+fn state(y: f64, vx: f64) -> AmpcInput {
+    AmpcInput {
+        x_m: 20.0,
+        y_m: y,
+        yaw_rad: 0.0,
+        vx_mps: vx,
+        vy_mps: 0.0,
+        yaw_rate_radps: 0.0,
+        mu: 0.8,
+    }
+}
+
+fn ampc(c: MpcConfig, path: Path) -> Ampc {
+    Ampc::new(&VehicleParams::paper().unwrap(), c, path, 0.01).unwrap()
+}
+
+#[test]
+fn prediction_matrices_equal_the_hand_expansion_of_eq_14() {
+    let mut c = cfg("ampc.toml");
+    c.nc = 2;
+    c.stability_points = 2;
+    c.schedule = Schedule::Fixed {
+        np: 3,
+        q_y: 10.0,
+        r_delta: 100.0,
+    };
+    let mut m = ampc(c, straight());
+    let inp = AmpcInput {
+        x_m: 20.0,
+        y_m: -0.4,
+        yaw_rad: 0.05,
+        vx_mps: 15.0,
+        vy_mps: 0.2,
+        yaw_rate_radps: 0.03,
+        mu: 0.8,
+    };
+    m.step(&inp);
+    let ws = m.workspace().clone();
+    let (a, b) = (ws.a_aug, ws.b_aug);
+    let (_, _, c_aug) = ddev_vehicle::single_track::augment(&ws.a_d, &ws.b_d);
+    let mut d = SVector::<f64, 8>::zeros();
+    d.fixed_rows_mut::<7>(0).copy_from(&ws.d);
+    let mut x0 = SVector::<f64, 8>::zeros();
+    x0.fixed_rows_mut::<7>(0).copy_from(&ws.state);
+    // u(k−1) is the command before this step: 0
+    // Θ = [[CB, 0], [CAB, CB], [CA²B, CAB]]
+    let blocks = [
+        [c_aug * b, SVector::<f64, 2>::zeros()],
+        [c_aug * a * b, c_aug * b],
+        [c_aug * a * a * b, c_aug * a * b],
+    ];
+    // free response: C(Aⁱ x̃₀ + Σ_{l<i} Aˡ d̃)
+    let free = [
+        c_aug * (a * x0 + d),
+        c_aug * (a * a * x0 + a * d + d),
+        c_aug * (a * a * a * x0 + a * a * d + a * d + d),
+    ];
+    for i in 0..3 {
+        for k in 0..2 {
+            for j in 0..2 {
+                let got = ws.theta[(2 * i + k) * 2 + j];
+                let want = blocks[i][j][k];
+                assert!(
+                    (got - want).abs() <= 1e-12 * want.abs().max(1e-9),
+                    "Θ[{i},{k},{j}] {got} vs {want}"
+                );
+            }
+            let (got, want) = (ws.eta_free[2 * i + k], free[i][k]);
+            assert!(
+                (got - want).abs() <= 1e-12 * want.abs().max(1e-9),
+                "free[{i},{k}]"
+            );
+        }
+    }
+}
+
+#[test]
+fn on_a_straight_path_with_no_error_the_command_is_zero() {
+    for name in ["ampc.toml", "ltv_mpc_40kmh.toml", "ltv_mpc_60kmh.toml"] {
+        let mut m = ampc(cfg(name), straight());
+        for vx in [5.0, 17.2, 20.0] {
+            let out = m.step(&state(0.0, vx));
+            assert!(out.status.is_usable(), "{name}: {:?}", out.status);
+            assert!(
+                out.delta_rad.abs() < 1e-6,
+                "{name} at {vx}: {}",
+                out.delta_rad
+            );
+        }
+    }
+}
+
+#[test]
+fn a_lateral_offset_steers_toward_the_path_and_the_predicted_error_shrinks() {
+    let mut m = ampc(cfg("ampc.toml"), straight());
+    // vehicle 1 m right of the path (Y = −1): steer left (δ > 0)
+    let out = m.step(&state(-1.0, 10.0));
+    assert!(out.status.is_usable());
+    assert!(out.delta_rad > 1e-4, "{}", out.delta_rad);
+    assert!((out.lateral_error_m + 1.0).abs() < 1e-9);
+    let pred: Vec<[f64; 2]> = m.predicted_outputs().collect();
+    let last = pred.last().unwrap()[1];
+    assert!(
+        last.abs() < 1.0 && last > -1.0,
+        "predicted Y at the horizon end: {last}"
+    );
+    let mut m = ampc(cfg("ampc.toml"), straight());
+    assert!(
+        m.step(&state(1.0, 10.0)).delta_rad < -1e-4,
+        "and right when left of it"
+    );
+}
+
+#[test]
+fn every_solution_respects_the_increment_and_angle_bounds() {
+    let c = cfg("ampc.toml");
+    let (du_max, u_max) = (c.delta_increment_max_rad, c.delta_max_rad);
+    let path = Path::from_spec(&PathSpec::DoubleLaneChange { length_m: 250.0 });
+    let mut m = ampc(c, path);
+    let mut seed = 1u64;
+    let mut rnd = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut last = 0.0;
+    for k in 0..200 {
+        let inp = AmpcInput {
+            x_m: 100.0 * rnd(),
+            y_m: 6.0 * rnd() - 2.0,
+            yaw_rad: 0.6 * rnd() - 0.3,
+            vx_mps: 3.0 + 20.0 * rnd(),
+            vy_mps: 1.0 * rnd() - 0.5,
+            yaw_rate_radps: 0.6 * rnd() - 0.3,
+            mu: 0.6,
+        };
+        let out = m.step(&inp);
+        assert!(out.delta_rad.abs() <= u_max + 1e-12);
+        assert!(
+            (out.delta_rad - last).abs() <= du_max * 0.5 + 1e-9,
+            "tick {k}: rate"
+        );
+        if out.fallback == Fallback::None {
+            for du in &m.workspace().delta_u {
+                assert!(du.abs() <= du_max * (1.0 + 1e-6), "tick {k}: |Δu| = {du}");
+            }
+            assert!(out.slack >= 0.0);
+        }
+        last = out.delta_rad;
+    }
+}
+
+#[test]
+fn update_and_resolve_equals_a_fresh_solver() {
+    let path = Path::from_spec(&PathSpec::DoubleLaneChange { length_m: 250.0 });
+    // clarabel's own test pattern uses its default tolerance; so do we here
+    let mut c = cfg("ampc.toml");
+    c.solver_tolerance = 1e-9;
+    let mut m = ampc(c, path);
+    let shape = m.shape();
+    for (k, (x, y, vx)) in [
+        (0.0, 0.0, 5.0),
+        (30.0, 0.8, 12.0),
+        (45.0, 3.0, 17.2),
+        (60.0, 2.5, 20.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let out = m.step(&AmpcInput {
+            x_m: x,
+            y_m: y,
+            yaw_rad: 0.1,
+            vx_mps: vx,
+            vy_mps: 0.1,
+            yaw_rate_radps: 0.05,
+            mu: 0.6,
+        });
+        assert!(out.status.is_usable(), "step {k}: {:?}", out.status);
+        let ws = m.workspace();
+        let mut fresh = MpcQp::new(shape, &ws.qp).unwrap();
+        let res = fresh.solve(&ws.qp);
+        assert!(res.status == clarabel::solver::SolverStatus::Solved);
+        let updated: Vec<f64> = ws.delta_u.clone();
+        let dist: f64 = updated
+            .iter()
+            .zip(fresh.solution())
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(dist <= 1e-7, "step {k}: |x_update − x_fresh| = {dist}");
+    }
+}
+
+#[test]
+fn the_table_returns_the_papers_points_and_clamps_outside() {
+    let c = cfg("ampc.toml");
+    let Schedule::Adaptive { points } = &c.schedule else {
+        panic!("adaptive")
+    };
+    let table = AmpcTable {
+        points: points.clone(),
+    };
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../../shared/reference/paper_results.toml"
+    ))
+    .unwrap();
+    let paper: toml::Table = toml::from_str(&text).unwrap();
+    let pts = paper["ampc"]["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 6);
+    for p in pts {
+        let p: Vec<f64> = p
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_float().or(v.as_integer().map(|i| i as f64)).unwrap())
+            .collect();
+        let got = table.lookup(p[0] / 3.6);
+        assert_eq!(got.np as f64, p[1], "Np at {} km/h", p[0]);
+        assert!(
+            (got.q_y - p[2]).abs() < 1e-9 && (got.r_delta - p[3]).abs() < 1e-9,
+            "at {} km/h",
+            p[0]
+        );
+    }
+    assert_eq!(
+        table.lookup(0.0),
+        table.lookup(5.0 / 3.6),
+        "held below 5 km/h"
+    );
+    assert_eq!(
+        table.lookup(200.0 / 3.6),
+        table.lookup(72.0 / 3.6),
+        "held above the last point"
+    );
+    let mid = table.lookup(50.0 / 3.6);
+    assert_eq!(mid.np, 34);
+    assert!((mid.q_y - 302.0).abs() < 1e-9 && (mid.r_delta - 2050.0).abs() < 1e-9);
+    assert!(table.lookup(300.0).np <= 75 && table.lookup(300.0).q_y >= 2.0);
+}
+
+#[test]
+fn fixed_baselines_equal_the_table_and_share_the_common_settings() {
+    let a = cfg("ampc.toml");
+    for (name, kmh) in [
+        ("ltv_mpc_40kmh.toml", 40.0),
+        ("ltv_mpc_35kmh.toml", 35.0),
+        ("ltv_mpc_60kmh.toml", 60.0),
+    ] {
+        let f = cfg(name);
+        assert_eq!(
+            f.schedule.params(0.0),
+            a.schedule.params(kmh / 3.6),
+            "{name}"
+        );
+        let common = |c: &MpcConfig| {
+            (
+                c.sample_time_s,
+                c.nc,
+                c.q_theta,
+                c.rho,
+                c.delta_max_rad,
+                c.delta_increment_max_rad,
+                c.beta_max_rad,
+                c.stability_points,
+            )
+        };
+        assert_eq!(common(&f), common(&a), "{name}: common settings agree");
+    }
+}
+
+#[test]
+fn bad_input_gives_a_status_and_never_a_nan_command() {
+    let mut m = ampc(cfg("ampc.toml"), straight());
+    let first = m.step(&state(-0.5, 10.0)).delta_rad;
+    for bad in [
+        AmpcInput {
+            y_m: f64::NAN,
+            ..state(0.0, 10.0)
+        },
+        AmpcInput {
+            yaw_rate_radps: f64::INFINITY,
+            ..state(0.0, 10.0)
+        },
+        AmpcInput {
+            mu: 0.0,
+            ..state(0.0, 10.0)
+        },
+    ] {
+        let out = m.step(&bad);
+        assert_eq!(out.status, MpcStatus::InvalidInput);
+        assert_eq!(out.fallback, Fallback::Hold);
+        assert_eq!(out.delta_rad, first, "held");
+    }
+    for vx in [0.5, 0.1, -3.0] {
+        let out = m.step(&state(0.0, vx));
+        assert_eq!(out.status, MpcStatus::LowSpeed);
+        assert!(out.delta_rad.is_finite());
+    }
+    // near the end of a short path the horizon runs past it: flagged, command finite
+    let short = Path::from_spec(&PathSpec::Straight {
+        y_m: 0.0,
+        length_m: 30.0,
+    });
+    let mut m = ampc(cfg("ampc.toml"), short);
+    let out = m.step(&AmpcInput {
+        x_m: 25.0,
+        ..state(0.3, 20.0)
+    });
+    assert!(out.path_end && out.delta_rad.is_finite() && out.status.is_usable());
+    // a path too short for any controller is refused at build time
+    let tiny = Path::from_spec(&PathSpec::Points {
+        points: vec![[0.0, 0.0], [5.0, 0.0]],
+    });
+    assert!(
+        Ampc::new(
+            &VehicleParams::paper().unwrap(),
+            cfg("ampc.toml"),
+            tiny,
+            0.01
+        )
+        .is_err()
+    );
+}
+
+#[test]
+fn a_table_whose_speeds_do_not_increase_is_a_config_error() {
+    let text = std::fs::read_to_string(config_dir().join("ampc.toml")).unwrap();
+    let bad = text.replace("[40.0, 23, 600.0, 1600.0]", "[30.0, 23, 600.0, 1600.0]");
+    let e = parse_toml::<MpcConfig>(&bad, std::path::Path::new("ampc.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("schedule.points[3]") && e.contains("strictly increasing"),
+        "{e}"
+    );
+    let bad = text.replace("[72.0, 63, 3.8, 3700.0]", "[72.0, 80, 3.8, 3700.0]");
+    let e = parse_toml::<MpcConfig>(&bad, std::path::Path::new("ampc.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("Np allowed"), "{e}");
+    let bad = text.replace("[72.0, 63, 3.8, 3700.0]", "[72.0, 63, 1.0, 3700.0]");
+    assert!(
+        parse_toml::<MpcConfig>(&bad, std::path::Path::new("ampc.toml")).is_err(),
+        "Qy < 2"
+    );
+}
+
+fn dlc_points() -> Vec<[f64; 2]> {
+    (0..=400)
+        .map(|i| {
+            let x = f64::from(i) * 0.5;
+            [x, ddev_vehicle::path::double_lane_change(x).0]
+        })
+        .collect()
+}
+
+#[test]
+fn the_path_frame_makes_the_command_independent_of_where_the_map_is() {
+    // the same double lane change, moved by a rigid transform: the same command
+    let (ang, tx, ty) = (0.7_f64, 120.0, -35.0);
+    let (s, c) = ang.sin_cos();
+    let moved: Vec<[f64; 2]> = dlc_points()
+        .iter()
+        .map(|p| [c * p[0] - s * p[1] + tx, s * p[0] + c * p[1] + ty])
+        .collect();
+    let mut a = ampc(cfg("ampc.toml"), Path::from_points(&dlc_points()));
+    let mut b = ampc(cfg("ampc.toml"), Path::from_points(&moved));
+    for (x, y, yaw) in [(20.0, 0.2, 0.02), (40.0, 1.9, 0.15), (55.0, 3.2, 0.0)] {
+        let inp = AmpcInput {
+            x_m: x,
+            y_m: y,
+            yaw_rad: yaw,
+            vx_mps: 17.2,
+            vy_mps: 0.1,
+            yaw_rate_radps: 0.05,
+            mu: 0.6,
+        };
+        let moved_inp = AmpcInput {
+            x_m: c * x - s * y + tx,
+            y_m: s * x + c * y + ty,
+            yaw_rad: yaw + ang,
+            ..inp
+        };
+        let (da, db) = (a.step(&inp).delta_rad, b.step(&moved_inp).delta_rad);
+        assert!((da - db).abs() < 1e-6, "at X = {x}: {da} vs {db}");
+    }
+}
+
+#[test]
+fn on_the_double_lane_change_the_path_frame_equals_the_global_y_form_where_the_path_is_level() {
+    // where the tangent is level (heading 0) the path frame is a shift of the map frame
+    let mut g = cfg("ampc.toml");
+    g.frame = Frame::Global;
+    let path = Path::from_spec(&PathSpec::DoubleLaneChange { length_m: 250.0 });
+    let mut a = ampc(cfg("ampc.toml"), path.clone());
+    let mut b = ampc(g, path);
+    for x in [0.0, 5.0, 120.0] {
+        let y = ddev_vehicle::path::double_lane_change(x).0;
+        let inp = AmpcInput {
+            x_m: x,
+            y_m: y - 0.3,
+            yaw_rad: 0.0,
+            vx_mps: 17.2,
+            vy_mps: 0.0,
+            yaw_rate_radps: 0.0,
+            mu: 0.6,
+        };
+        let (da, db) = (a.step(&inp).delta_rad, b.step(&inp).delta_rad);
+        assert!(
+            (da - db).abs() < 2e-4 * da.abs().max(1e-3),
+            "at X = {x}: {da} vs {db}"
+        );
+    }
+}
