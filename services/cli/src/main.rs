@@ -5,7 +5,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod embedded;
 mod open_loop;
+mod sim;
 
 #[derive(Parser)]
 #[command(
@@ -24,12 +26,16 @@ enum Command {
     /// summary and optionally write a CSV time series. Without a scenario it runs the
     /// embedded default (straight road, 72 km/h, mu = 0.9, 0.02 rad step steer at 1 s).
     OpenLoop(open_loop::Args),
+    /// The closed loop (plant, AMPC or LTV MPC, optional DYC, allocator) in one process:
+    /// prints RMS tracking and stability figures and writes a CSV time series.
+    Sim(sim::Args),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::OpenLoop(args) => open_loop::run(&args),
+        Command::Sim(args) => sim::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -45,10 +51,7 @@ fn load_scenario(
     path: Option<&PathBuf>,
     embedded: (&str, &str),
 ) -> anyhow::Result<ddev_plant::Scenario> {
-    Ok(match path {
-        Some(p) => ddev_plant::Scenario::load(p)?,
-        None => ddev_vehicle::config::parse_toml(embedded.1, std::path::Path::new(embedded.0))?,
-    })
+    embedded::load_or(path, embedded)
 }
 
 /// Load a vehicle file, or the paper's vehicle when `path` is `None`.

@@ -8,10 +8,7 @@ use ddev_plant::open_loop::Profile;
 use ddev_plant::{Commands, Plant, PlantOutputs};
 use ddev_vehicle::GRAVITY_MPS2;
 
-const DEFAULT_SCENARIO: (&str, &str) = (
-    "configs/scenarios/step_steer_72kmh.toml (embedded)",
-    include_str!("../../../configs/scenarios/step_steer_72kmh.toml"),
-);
+const DEFAULT_SCENARIO: (&str, &str) = crate::embedded::SCENARIO_OPEN_LOOP;
 
 #[derive(clap::Args)]
 pub struct Args {

@@ -3,7 +3,9 @@
 //!
 //! - [`lqr`]: the Riccati solver and the tracking law of eq. 26-28;
 //! - yaw-rate reference φ̇_d of the 2-DOF model with M_z = 0 (steady state of eq. 20),
-//!   limited to φ̇_max = 0.85 μ g / v_x (eq. 23-24); β_ref = 0;
+//!   limited to φ̇_max = 0.85 μ g / v_x (eq. 23-24); β_ref = 0. When the limit binds, the
+//!   steering fed to the law is scaled to δ φ̇_ref/φ̇_d, the angle that would give φ̇_ref
+//!   (eq. 25-27 with a consistent W), so the feed-forward never opposes the driver's turn;
 //! - [`intervention`]: eq. 19 with hysteresis, minimum on-time and ramp;
 //! - [`speed`]: PI speed control with anti-windup.
 //!
@@ -249,11 +251,9 @@ impl Dyc {
             fx_max,
             self.period_s,
         );
-        if inp.vx_mps <= self.cfg.min_speed_mps || !inp.yaw_control_enabled {
+        if inp.vx_mps <= self.cfg.min_speed_mps {
             self.intervention.reset();
-            if inp.vx_mps <= self.cfg.min_speed_mps {
-                out.status = DycStatus::LowSpeed;
-            }
+            out.status = DycStatus::LowSpeed;
             return out;
         }
         let vx = inp.vx_mps;
@@ -261,6 +261,18 @@ impl Dyc {
         let r_d = gain * inp.delta_rad;
         let r_max = self.cfg.yaw_rate_limit_factor * inp.mu * GRAVITY_MPS2 / vx;
         let r_ref = r_d.clamp(-r_max, r_max);
+        out.yaw_rate_ref_radps = r_ref;
+        out.yaw_rate_d_radps = r_d;
+        out.yaw_rate_max_radps = r_max;
+        out.yaw_rate_error_radps = inp.yaw_rate_radps - r_d;
+        out.phase_plane = self
+            .intervention
+            .phase_plane(inp.beta_rad, inp.beta_rate_radps);
+        out.k_ff = out.gains.k_ff(gain);
+        if !inp.yaw_control_enabled {
+            self.intervention.reset();
+            return out;
+        }
         let state = self.intervention.update(
             inp.yaw_rate_radps - r_d,
             inp.beta_rad,
@@ -268,24 +280,22 @@ impl Dyc {
             self.period_s,
         );
         let mz_cap = inp.mu * p.chassis.mass_kg * GRAVITY_MPS2 * p.chassis.track_width_m / 2.0;
+        // The steering the limited reference allows: when |φ̇_d| > φ̇_max the linear model's
+        // E δ would promise yaw the tires cannot give, and its feed-forward would fight the
+        // steering; with δ_eff = δ φ̇_ref/φ̇_d, X_d = A_d δ_eff and W = δ_eff stay consistent.
+        let delta_eff = if r_d.abs() > r_max {
+            inp.delta_rad * r_max / r_d.abs()
+        } else {
+            inp.delta_rad
+        };
         let mz_lqr = out
             .gains
-            .moment(
-                [inp.beta_rad, inp.yaw_rate_radps],
-                [0.0, r_ref],
-                inp.delta_rad,
-            )
+            .moment([inp.beta_rad, inp.yaw_rate_radps], [0.0, r_ref], delta_eff)
             .clamp(-mz_cap, mz_cap);
         out.mz_lqr_nm = mz_lqr;
         out.mz_nm = state.factor * mz_lqr;
         out.active = state.active;
         out.ramp = state.factor;
-        out.yaw_rate_ref_radps = r_ref;
-        out.yaw_rate_d_radps = r_d;
-        out.yaw_rate_max_radps = r_max;
-        out.yaw_rate_error_radps = state.yaw_rate_error_radps;
-        out.phase_plane = state.phase_plane;
-        out.k_ff = out.gains.k_ff(gain);
         out
     }
 }

@@ -1,0 +1,225 @@
+//! `ddev sim`: the closed loop in one process, a CSV time series and a summary.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use ddev_sim::{SimRow, SimSetup, Simulation, Summary, fallback_name, status_name};
+
+use crate::embedded;
+
+/// Which upper-layer controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Controller {
+    /// LTV MPC with fixed parameters (default file: ltv_mpc_40kmh.toml).
+    #[value(name = "ltv_mpc")]
+    LtvMpc,
+    /// Adaptive MPC: Np, Qy, R_delta from speed (ampc.toml).
+    Ampc,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario TOML; default: the embedded 72 km/h double lane change on mu = 0.6.
+    pub scenario: Option<PathBuf>,
+    #[arg(long, value_enum, default_value = "ampc")]
+    pub controller: Controller,
+    /// Add LQR direct yaw moment control (the lower layer's M_z).
+    #[arg(long)]
+    pub dyc: bool,
+    /// Write `<scenario>_<controller>[_dyc].csv` into this folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// MPC config file (overrides the --controller default).
+    #[arg(long)]
+    pub mpc_config: Option<PathBuf>,
+    #[arg(long)]
+    pub dyc_config: Option<PathBuf>,
+    #[arg(long)]
+    pub allocator_config: Option<PathBuf>,
+    #[arg(long)]
+    pub vehicle: Option<PathBuf>,
+    /// Control period, ms (every stage).
+    #[arg(long, default_value_t = 10)]
+    pub period_ms: u32,
+}
+
+impl Args {
+    pub fn setup(&self) -> anyhow::Result<SimSetup> {
+        let scenario = crate::load_scenario(self.scenario.as_ref(), embedded::SCENARIO_DLC_72)?;
+        let mpc_default = match self.controller {
+            Controller::Ampc => embedded::AMPC,
+            Controller::LtvMpc => embedded::LTV_MPC_40,
+        };
+        Ok(SimSetup {
+            params: crate::load_vehicle(self.vehicle.as_ref())?,
+            scenario,
+            mpc: embedded::load_or(self.mpc_config.as_ref(), mpc_default)?,
+            dyc: embedded::load_or(self.dyc_config.as_ref(), embedded::DYC)?,
+            allocator: embedded::load_or(self.allocator_config.as_ref(), embedded::ALLOCATOR)?,
+            dyc_enabled: self.dyc,
+            control_period_s: f64::from(self.period_ms) / 1000.0,
+        })
+    }
+}
+
+/// CSV header (units in the names).
+pub const CSV_HEADER: &[&str] = &[
+    "t_s",
+    "s_m",
+    "x_m",
+    "y_m",
+    "y_ref_m",
+    "lateral_error_m",
+    "heading_error_rad",
+    "vx_mps",
+    "target_speed_mps",
+    "yaw_rate_radps",
+    "yaw_rate_ref_radps",
+    "yaw_rate_error_radps",
+    "beta_rad",
+    "delta_rad",
+    "delta_cmd_rad",
+    "np",
+    "q_y",
+    "r_delta",
+    "dyc_active",
+    "mz_nm",
+    "fx_n",
+    "torque_fl_nm",
+    "torque_fr_nm",
+    "torque_rl_nm",
+    "torque_rr_nm",
+    "solver_status",
+    "solver_iterations",
+    "fallback",
+];
+
+fn csv_record(r: &SimRow) -> Vec<String> {
+    let f = |v: f64| format!("{v:.6e}");
+    let p = &r.plant;
+    let mut v = vec![
+        format!("{:.3}", p.t_s),
+        f(r.ampc.s_m),
+        f(p.x_m),
+        f(p.y_m),
+        f(r.y_ref_m),
+        f(r.ampc.lateral_error_m),
+        f(r.ampc.heading_error_rad),
+        f(p.vx_mps),
+        f(r.target_speed_mps),
+        f(p.yaw_rate_radps),
+        f(r.dyc.yaw_rate_ref_radps),
+        f(r.yaw_rate_error_radps()),
+        f(p.beta_rad),
+        f(p.delta_rad),
+        f(r.ampc.delta_rad),
+        r.ampc.params.np.to_string(),
+        f(r.ampc.params.q_y),
+        f(r.ampc.params.r_delta),
+        u8::from(r.dyc.active).to_string(),
+        f(r.dyc.mz_nm),
+        f(r.dyc.fx_n),
+    ];
+    v.extend(r.torque_nm.iter().map(|t| f(*t)));
+    v.push(status_name(r.ampc.status).into());
+    v.push(r.ampc.iterations.to_string());
+    v.push(fallback_name(r.ampc.fallback).into());
+    v
+}
+
+/// Run one variant; write its CSV when `csv` is given. Returns the summary and the rows.
+pub fn run_variant(
+    setup: SimSetup,
+    csv: Option<&std::path::Path>,
+) -> anyhow::Result<(Summary, Vec<SimRow>, f64)> {
+    let mut sim = Simulation::new(setup)?;
+    let mut writer = match csv {
+        Some(p) => {
+            let mut w = csv::Writer::from_path(p)
+                .with_context(|| format!("{}: cannot create", p.display()))?;
+            w.write_record(CSV_HEADER)?;
+            Some(w)
+        }
+        None => None,
+    };
+    let mut rows = Vec::with_capacity(sim.ticks() as usize);
+    let mut err = None;
+    let wall = Instant::now();
+    let summary = sim.run(|r| {
+        rows.push(*r);
+        if let Some(w) = writer.as_mut()
+            && let Err(e) = w.write_record(csv_record(r))
+        {
+            err.get_or_insert(e);
+        }
+    });
+    let elapsed = wall.elapsed().as_secs_f64();
+    if let Some(e) = err {
+        return Err(e.into());
+    }
+    if let Some(mut w) = writer {
+        w.flush()?;
+    }
+    Ok((summary, rows, elapsed))
+}
+
+pub fn print_summary(label: &str, s: &Summary) {
+    println!("  {label}");
+    println!(
+        "    lateral error   RMS {:.4} m   max {:.4} m",
+        s.rms_lateral_error_m, s.max_abs_lateral_error_m
+    );
+    println!(
+        "    yaw rate        RMS {:.3} deg/s   yaw-rate error RMS {:.3} deg/s",
+        s.rms_yaw_rate_degps, s.rms_yaw_rate_error_degps
+    );
+    println!(
+        "    sideslip        RMS {:.3} deg   max {:.3} deg",
+        s.rms_beta_deg, s.max_abs_beta_deg
+    );
+    println!(
+        "    DYC active {:.2} s   solver failures {}   fallbacks {}   final X {:.1} m at {:.2} m/s",
+        s.time_dyc_active_s, s.solver_failures, s.fallbacks, s.final_x_m, s.final_speed_mps
+    );
+}
+
+pub fn variant_label(args: &Args) -> String {
+    let c = match args.controller {
+        Controller::Ampc => "ampc",
+        Controller::LtvMpc => "ltv_mpc",
+    };
+    if args.dyc {
+        format!("{c}_dyc")
+    } else {
+        c.to_string()
+    }
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let setup = args.setup()?;
+    let label = variant_label(args);
+    let name = setup.scenario.name.clone();
+    let csv = match &args.out {
+        Some(dir) => {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("{}: cannot create", dir.display()))?;
+            Some(dir.join(format!("{name}_{label}.csv")))
+        }
+        None => None,
+    };
+    let (summary, rows, elapsed) = run_variant(setup, csv.as_deref())?;
+    println!(
+        "ddev sim: {name}, {label} ({} ticks of {} ms, {:.1} s simulated in {:.2} s wall, {:.0}x real time)",
+        rows.len(),
+        args.period_ms,
+        summary.duration_s,
+        elapsed,
+        summary.duration_s / elapsed.max(1e-9)
+    );
+    print_summary(&label, &summary);
+    if let Some(p) = csv {
+        println!("  csv {}", p.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,205 @@
+//! The closed loop in one process (`ddev sim`, `ddev compare`, `ddev explain`): the plant and
+//! the AMPC, DYC and allocator cores composed directly, in lockstep at the configured rates.
+//!
+//! One control tick k (every `control_period_s`): read the plant's state; AMPC → δ_f;
+//! DYC → [F_x, M_z]; allocator → four torques; hold (δ_f, torques) over the plant's RK4 steps
+//! to tick k + 1 (zero-order hold, as the multi-process lockstep run does).
+
+pub mod metrics;
+
+use ddev_allocator::{AllocationInput, AllocationStatus, Allocator, AllocatorConfig};
+use ddev_ampc::{Ampc, AmpcInput, AmpcOutput, Fallback, MpcConfig, MpcStatus};
+use ddev_dyc::{Dyc, DycConfig, DycInput, DycOutput};
+use ddev_plant::{Commands, Plant, PlantOutputs, Scenario};
+use ddev_vehicle::{Path, VehicleParams};
+
+pub use metrics::{Summary, SummaryBuilder};
+
+/// Everything a closed-loop run is made of.
+#[derive(Debug, Clone)]
+pub struct SimSetup {
+    pub params: VehicleParams,
+    pub scenario: Scenario,
+    pub mpc: MpcConfig,
+    pub dyc: DycConfig,
+    pub allocator: AllocatorConfig,
+    /// Whether the direct yaw moment acts (`--dyc`).
+    pub dyc_enabled: bool,
+    /// Control tick, s (every stage).
+    pub control_period_s: f64,
+}
+
+/// Why a simulation could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error("AMPC: {0}")]
+    Ampc(#[from] ddev_ampc::BuildError),
+    #[error("DYC: {0}")]
+    Dyc(#[from] ddev_dyc::BuildError),
+    #[error("control period {0} s: allowed (0.001, 0.1] and a multiple of the plant step")]
+    Period(f64),
+}
+
+/// One row of the time series, at tick k.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimRow {
+    pub tick: u64,
+    pub plant: PlantOutputs,
+    pub ampc: AmpcOutput,
+    pub dyc: DycOutput,
+    pub torque_nm: [f64; 4],
+    pub allocation: AllocationStatus,
+    pub target_speed_mps: f64,
+    /// Reference Y at the vehicle's nearest path point.
+    pub y_ref_m: f64,
+}
+
+impl SimRow {
+    /// φ̇ − φ̇_ref (eq. 24 reference).
+    pub fn yaw_rate_error_radps(&self) -> f64 {
+        self.plant.yaw_rate_radps - self.dyc.yaw_rate_ref_radps
+    }
+}
+
+/// A closed-loop run.
+#[derive(Debug)]
+pub struct Simulation {
+    setup: SimSetup,
+    plant: Plant,
+    ampc: Ampc,
+    dyc: Dyc,
+    allocator: Allocator,
+    steps_per_tick: usize,
+    tick: u64,
+    commands: Commands,
+}
+
+impl Simulation {
+    pub fn new(setup: SimSetup) -> Result<Self, SimError> {
+        let plant = Plant::for_scenario(&setup.params, &setup.scenario);
+        let p = setup.control_period_s;
+        let steps = (p / plant.dt()).round();
+        if !(0.001..=0.1).contains(&p) || (steps * plant.dt() - p).abs() > 1e-9 {
+            return Err(SimError::Period(p));
+        }
+        let path: Path = setup.scenario.build_path();
+        let ampc = Ampc::new(&setup.params, setup.mpc.clone(), path, p)?;
+        let dyc = Dyc::new(&setup.params, setup.dyc, p)?;
+        let allocator = Allocator::new(&setup.params, setup.allocator);
+        Ok(Self {
+            setup,
+            plant,
+            ampc,
+            dyc,
+            allocator,
+            steps_per_tick: steps as usize,
+            tick: 0,
+            commands: Commands::default(),
+        })
+    }
+
+    pub fn setup(&self) -> &SimSetup {
+        &self.setup
+    }
+
+    pub fn ampc(&self) -> &Ampc {
+        &self.ampc
+    }
+
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.plant.time_s()
+    }
+
+    /// Number of ticks in the scenario's duration.
+    pub fn ticks(&self) -> u64 {
+        (self.setup.scenario.duration_s / self.setup.control_period_s).round() as u64
+    }
+
+    /// One control tick: compute the commands from the current state, then advance the plant
+    /// to the next tick. Returns the row of this tick.
+    pub fn step(&mut self) -> SimRow {
+        let o = self.plant.outputs(&self.commands);
+        let mu = self.plant.friction().nominal_mu(o.distance_m);
+        let target = self.setup.scenario.speed.target_mps(o.distance_m, o.t_s);
+        let ampc = self.ampc.step(&AmpcInput {
+            x_m: o.x_m,
+            y_m: o.y_m,
+            yaw_rad: o.yaw_rad,
+            vx_mps: o.vx_mps,
+            vy_mps: o.vy_mps,
+            yaw_rate_radps: o.yaw_rate_radps,
+            mu,
+        });
+        let dyc = self.dyc.step(&DycInput {
+            vx_mps: o.vx_mps,
+            yaw_rate_radps: o.yaw_rate_radps,
+            beta_rad: o.beta_rad,
+            beta_rate_radps: o.beta_rate_radps,
+            delta_rad: o.delta_rad,
+            mu,
+            target_speed_mps: target,
+            yaw_control_enabled: self.setup.dyc_enabled,
+        });
+        let alloc = self.allocator.allocate(&AllocationInput {
+            fx_n: dyc.fx_n,
+            mz_nm: dyc.mz_nm,
+            wheel_load_n: self.allocator.wheel_loads_from_accel(o.ax_mps2, o.ay_mps2),
+            mu: [mu; 4],
+            available: [true; 4],
+        });
+        self.commands = Commands {
+            torque_nm: alloc.torque_nm,
+            delta_rad: ampc.delta_rad,
+        };
+        let y_ref_m = self.ampc.path().at(ampc.s_m).y;
+        let row = SimRow {
+            tick: self.tick,
+            plant: o,
+            ampc,
+            dyc,
+            torque_nm: alloc.torque_nm,
+            allocation: alloc.status,
+            target_speed_mps: target,
+            y_ref_m,
+        };
+        self.plant.advance(&self.commands, self.steps_per_tick);
+        self.tick += 1;
+        row
+    }
+
+    /// Run the scenario to its end, handing every row to `on_row`.
+    pub fn run(&mut self, mut on_row: impl FnMut(&SimRow)) -> Summary {
+        let mut summary = SummaryBuilder::new(self.setup.control_period_s);
+        for _ in 0..self.ticks() {
+            let row = self.step();
+            summary.add(&row);
+            on_row(&row);
+        }
+        summary.finish()
+    }
+}
+
+/// Short name of a solver status for CSVs and summaries.
+pub fn status_name(s: MpcStatus) -> &'static str {
+    match s {
+        MpcStatus::Solved => "solved",
+        MpcStatus::AlmostSolved => "almost_solved",
+        MpcStatus::MaxIterations => "max_iterations",
+        MpcStatus::MaxTime => "max_time",
+        MpcStatus::PrimalInfeasible => "primal_infeasible",
+        MpcStatus::DualInfeasible => "dual_infeasible",
+        MpcStatus::NumericalError => "numerical_error",
+        MpcStatus::InvalidInput => "invalid_input",
+        MpcStatus::LowSpeed => "low_speed",
+    }
+}
+
+/// Short name of a fallback.
+pub fn fallback_name(f: Fallback) -> &'static str {
+    match f {
+        Fallback::None => "none",
+        Fallback::PreviousPlan => "previous_plan",
+        Fallback::Hold => "hold",
+    }
+}
