@@ -44,6 +44,7 @@ fn dyc_inputs(n: usize) -> Vec<DycInput> {
             delta_rad: 0.1 * rng.next_f64() - 0.05,
             mu: 0.6,
             target_speed_mps: 20.0,
+            target_accel_mps2: 0.0,
             yaw_control_enabled: true,
         })
         .collect()

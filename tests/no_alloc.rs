@@ -37,6 +37,7 @@ fn plant_dyc_and_allocator_steps_do_not_allocate() {
                 delta_rad: o.delta_rad,
                 mu: 0.6,
                 target_speed_mps: 20.0,
+                target_accel_mps2: 0.0,
                 yaw_control_enabled: true,
             });
             let a = allocator.allocate(&AllocationInput {

@@ -121,7 +121,12 @@ impl Simulation {
     pub fn step(&mut self) -> SimRow {
         let o = self.plant.outputs(&self.commands);
         let mu = self.plant.friction().nominal_mu(o.distance_m);
-        let target = self.setup.scenario.speed.target_mps(o.distance_m, o.t_s);
+        let speed = &self.setup.scenario.speed;
+        let target = speed.target_mps(o.distance_m, o.t_s);
+        // d v_ref / dt along the profile (distance- or time-based), by a forward difference
+        let h = self.setup.control_period_s;
+        let target_accel =
+            (speed.target_mps(o.distance_m + o.vx_mps.max(0.0) * h, o.t_s + h) - target) / h;
         let ampc = self.ampc.step(&AmpcInput {
             x_m: o.x_m,
             y_m: o.y_m,
@@ -139,6 +144,7 @@ impl Simulation {
             delta_rad: o.delta_rad,
             mu,
             target_speed_mps: target,
+            target_accel_mps2: target_accel,
             yaw_control_enabled: self.setup.dyc_enabled,
         });
         let alloc = self.allocator.allocate(&AllocationInput {

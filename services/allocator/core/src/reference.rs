@@ -16,13 +16,13 @@ pub struct ReferenceSolution {
     pub status: SolverStatus,
 }
 
-fn settings() -> Option<DefaultSettings<f64>> {
+fn settings(tol: f64) -> Option<DefaultSettings<f64>> {
     DefaultSettingsBuilder::default()
         .verbose(false)
         .presolve_enable(false)
-        .tol_gap_abs(1e-12)
-        .tol_gap_rel(1e-12)
-        .tol_feas(1e-12)
+        .tol_gap_abs(tol)
+        .tol_gap_rel(tol)
+        .tol_feas(tol)
         .max_iter(400)
         .build()
         .ok()
@@ -54,14 +54,17 @@ fn triu(h: &[[f64; 4]; 4], scale: f64) -> CscMatrix<f64> {
     CscMatrix::new(4, 4, colptr, rows, vals)
 }
 
+/// Exact problems are solved to 1e-12; the lifted soft problem, whose objective spans many
+/// orders of magnitude, to 1e-10 (tighter, clarabel sometimes stops short of "solved").
 fn solve(
     p: &CscMatrix<f64>,
     q: &[f64],
     a: &CscMatrix<f64>,
     b: &[f64],
     cones: &[SupportedConeT<f64>],
+    tol: f64,
 ) -> Option<ReferenceSolution> {
-    let mut solver = DefaultSolver::new(p, q, a, b, cones, settings()?).ok()?;
+    let mut solver = DefaultSolver::new(p, q, a, b, cones, settings(tol)?).ok()?;
     solver.solve();
     let x = &solver.solution.x;
     Some(ReferenceSolution {
@@ -95,17 +98,31 @@ pub fn solve_exact(qp: &Qp) -> Option<ReferenceSolution> {
     let mut b = vec![qp.demand[0], qp.demand[1]];
     b.extend(qp.ub);
     b.extend(qp.ub);
-    solve(&p, &[0.0; 4], &a, &b, &[ZeroConeT(2), NonnegativeConeT(8)])
+    solve(
+        &p,
+        &[0.0; 4],
+        &a,
+        &b,
+        &[ZeroConeT(2), NonnegativeConeT(8)],
+        1e-12,
+    )
 }
 
 /// The soft problem with clarabel, in its well-conditioned lifted form: variables
-/// [u, e_F, e_M], min Σ w u² + k_F e_F² + k_M e_M² s.t. B u − e = demand, |u| ≤ ū
-/// (the same optimum as the box QP of [`Qp::soft_quadratic`], whose Hessian is nearly rank 2).
+/// [u, ê_F, ê_M] with the residuals normalised by their reference sizes,
+/// min Σ w u² + ρ_F ê_F² + ρ_M ê_M²  s.t.  b_F·u/F_ref − ê_F = F_x/F_ref,
+/// b_M·u/M_ref − ê_M = M_z/M_ref, |u| ≤ ū — the same optimum as the box QP of
+/// [`Qp::soft_quadratic`], whose Hessian is nearly rank 2.
 pub fn solve_soft(qp: &Qp, weights: &SoftWeights) -> Option<ReferenceSolution> {
-    let kf = weights.fx_weight / (weights.fx_ref_n * weights.fx_ref_n);
-    let km = weights.mz_weight / (weights.mz_ref_nm * weights.mz_ref_nm);
     let scale = 4.0 / qp.w.iter().sum::<f64>();
-    let diag = [qp.w[0], qp.w[1], qp.w[2], qp.w[3], kf, km];
+    let diag = [
+        qp.w[0],
+        qp.w[1],
+        qp.w[2],
+        qp.w[3],
+        weights.fx_weight,
+        weights.mz_weight,
+    ];
     let p = CscMatrix::new(
         6,
         6,
@@ -113,12 +130,13 @@ pub fn solve_soft(qp: &Qp, weights: &SoftWeights) -> Option<ReferenceSolution> {
         (0..6).collect(),
         diag.iter().map(|d| 2.0 * d * scale).collect(),
     );
-    // A = [[B, −I]; [I, 0]; [−I, 0]]
+    let refs = [weights.fx_ref_n, weights.mz_ref_nm];
+    // A = [[B/ref, −I]; [I, 0]; [−I, 0]]
     let mut colptr = vec![0];
     let (mut rows, mut vals) = (Vec::new(), Vec::new());
     for j in 0..4 {
         rows.extend([0, 1, 2 + j, 6 + j]);
-        vals.extend([qp.b[0][j], qp.b[1][j], 1.0, -1.0]);
+        vals.extend([qp.b[0][j] / refs[0], qp.b[1][j] / refs[1], 1.0, -1.0]);
         colptr.push(rows.len());
     }
     for k in 0..2 {
@@ -127,8 +145,15 @@ pub fn solve_soft(qp: &Qp, weights: &SoftWeights) -> Option<ReferenceSolution> {
         colptr.push(rows.len());
     }
     let a = CscMatrix::new(10, 6, colptr, rows, vals);
-    let mut b = vec![qp.demand[0], qp.demand[1]];
+    let mut b = vec![qp.demand[0] / refs[0], qp.demand[1] / refs[1]];
     b.extend(qp.ub);
     b.extend(qp.ub);
-    solve(&p, &[0.0; 6], &a, &b, &[ZeroConeT(2), NonnegativeConeT(8)])
+    solve(
+        &p,
+        &[0.0; 6],
+        &a,
+        &b,
+        &[ZeroConeT(2), NonnegativeConeT(8)],
+        1e-10,
+    )
 }

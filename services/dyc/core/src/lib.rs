@@ -112,6 +112,8 @@ pub struct DycInput {
     pub mu: f64,
     /// Target speed from the scenario's profile, m/s.
     pub target_speed_mps: f64,
+    /// Its rate of change (feed-forward), m/s².
+    pub target_accel_mps2: f64,
     /// Whether the yaw-moment part may act (the `--dyc` switch; off: F_x only).
     pub yaw_control_enabled: bool,
 }
@@ -244,10 +246,12 @@ impl Dyc {
         let p = &self.params;
         let fx_max = (4.0 * p.motor.peak_torque_nm / p.tire.wheel_radius_m)
             .min(inp.mu * p.chassis.mass_kg * GRAVITY_MPS2);
+        let feed_forward =
+            self.resistance_n(inp.vx_mps) + p.chassis.mass_kg * inp.target_accel_mps2;
         out.fx_n = self.speed.update(
             inp.target_speed_mps,
             inp.vx_mps,
-            self.resistance_n(inp.vx_mps),
+            feed_forward,
             fx_max,
             self.period_s,
         );

@@ -1,6 +1,7 @@
 //! Longitudinal speed control: the total drive force F_x that tracks the scenario's speed
 //! profile (CarSim's driver model in the paper). PI on the speed error plus a feed-forward of
-//! the driving resistance, with conditional integration as anti-windup.
+//! the driving resistance and of the profile's acceleration, with conditional integration as
+//! anti-windup.
 
 use serde::Deserialize;
 
@@ -41,7 +42,7 @@ impl SpeedController {
         }
     }
 
-    /// F_x for target `v_ref`, speed `vx`, known resistance `resistance_n`, limited to
+    /// F_x for target `v_ref`, speed `vx`, feed-forward force `resistance_n`, limited to
     /// ±`fx_max`; integrates only while unsaturated or when the error unwinds it.
     pub fn update(&mut self, v_ref: f64, vx: f64, resistance_n: f64, fx_max: f64, dt: f64) -> f64 {
         let e = v_ref - vx;

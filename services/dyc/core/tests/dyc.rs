@@ -29,6 +29,7 @@ fn input(vx: f64, r: f64, delta: f64) -> DycInput {
         delta_rad: delta,
         mu: 0.6,
         target_speed_mps: vx,
+        target_accel_mps2: 0.0,
         yaw_control_enabled: true,
     }
 }
