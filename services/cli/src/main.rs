@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod embedded;
+mod explain;
 mod open_loop;
 mod sim;
 
@@ -29,6 +30,9 @@ enum Command {
     /// The closed loop (plant, AMPC or LTV MPC, optional DYC, allocator) in one process:
     /// prints RMS tracking and stability figures and writes a CSV time series.
     Sim(sim::Args),
+    /// Lay one AMPC step open: state, linearisation, QP (H, f, constraints), solution,
+    /// predicted outputs and reference; `--json` writes it all.
+    Explain(explain::Args),
 }
 
 fn main() -> ExitCode {
@@ -36,6 +40,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::OpenLoop(args) => open_loop::run(&args),
         Command::Sim(args) => sim::run(&args),
+        Command::Explain(args) => explain::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -22,14 +22,21 @@ pub enum Controller {
 pub struct Args {
     /// Scenario TOML; default: the embedded 72 km/h double lane change on mu = 0.6.
     pub scenario: Option<PathBuf>,
+    #[command(flatten)]
+    pub variant: VariantArgs,
+    /// Write `<scenario>_<controller>[_dyc].csv` into this folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Which controllers, with which configuration files.
+#[derive(clap::Args, Clone)]
+pub struct VariantArgs {
     #[arg(long, value_enum, default_value = "ampc")]
     pub controller: Controller,
     /// Add LQR direct yaw moment control (the lower layer's M_z).
     #[arg(long)]
     pub dyc: bool,
-    /// Write `<scenario>_<controller>[_dyc].csv` into this folder.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
     /// MPC config file (overrides the --controller default).
     #[arg(long)]
     pub mpc_config: Option<PathBuf>,
@@ -44,9 +51,10 @@ pub struct Args {
     pub period_ms: u32,
 }
 
-impl Args {
-    pub fn setup(&self) -> anyhow::Result<SimSetup> {
-        let scenario = crate::load_scenario(self.scenario.as_ref(), embedded::SCENARIO_DLC_72)?;
+impl VariantArgs {
+    /// The closed-loop set-up for `scenario` (None: the embedded default).
+    pub fn setup(&self, scenario: Option<&PathBuf>) -> anyhow::Result<SimSetup> {
+        let scenario = crate::load_scenario(scenario, embedded::SCENARIO_DLC_72)?;
         let mpc_default = match self.controller {
             Controller::Ampc => embedded::AMPC,
             Controller::LtvMpc => embedded::LTV_MPC_40,
@@ -60,6 +68,19 @@ impl Args {
             dyc_enabled: self.dyc,
             control_period_s: f64::from(self.period_ms) / 1000.0,
         })
+    }
+
+    /// `ampc`, `ltv_mpc_dyc`, …
+    pub fn label(&self) -> String {
+        let c = match self.controller {
+            Controller::Ampc => "ampc",
+            Controller::LtvMpc => "ltv_mpc",
+        };
+        if self.dyc {
+            format!("{c}_dyc")
+        } else {
+            c.to_string()
+        }
     }
 }
 
@@ -184,21 +205,9 @@ pub fn print_summary(label: &str, s: &Summary) {
     );
 }
 
-pub fn variant_label(args: &Args) -> String {
-    let c = match args.controller {
-        Controller::Ampc => "ampc",
-        Controller::LtvMpc => "ltv_mpc",
-    };
-    if args.dyc {
-        format!("{c}_dyc")
-    } else {
-        c.to_string()
-    }
-}
-
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let setup = args.setup()?;
-    let label = variant_label(args);
+    let setup = args.variant.setup(args.scenario.as_ref())?;
+    let label = args.variant.label();
     let name = setup.scenario.name.clone();
     let csv = match &args.out {
         Some(dir) => {
@@ -212,7 +221,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     println!(
         "ddev sim: {name}, {label} ({} ticks of {} ms, {:.1} s simulated in {:.2} s wall, {:.0}x real time)",
         rows.len(),
-        args.period_ms,
+        args.variant.period_ms,
         summary.duration_s,
         elapsed,
         summary.duration_s / elapsed.max(1e-9)

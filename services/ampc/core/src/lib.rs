@@ -29,7 +29,7 @@ use ddev_vehicle::tire::effective_cornering_stiffness;
 use ddev_vehicle::{GRAVITY_MPS2, Path, VehicleParams};
 
 pub use config::{Frame, MpcConfig, Schedule};
-use qp::{MpcQp, QpBuildError, QpData, QpShape};
+pub use qp::{MpcQp, QpBuildError, QpData, QpShape};
 pub use table::{AmpcTable, MpcParams};
 
 type Aug = SVector<f64, 8>;
@@ -282,6 +282,25 @@ impl Ampc {
         self.plan_valid = false;
         self.plan_age = 0;
         self.s_hint = None;
+    }
+
+    /// Linearise, condense and build this cycle's QP without solving it (for `explain` and the
+    /// naive-solver benchmark baseline). `None` for input a step would reject.
+    pub fn prepare_qp(&mut self, inp: &AmpcInput) -> Option<&QpData> {
+        let vals = [
+            inp.x_m,
+            inp.y_m,
+            inp.yaw_rad,
+            inp.vx_mps,
+            inp.vy_mps,
+            inp.yaw_rate_radps,
+            inp.mu,
+        ];
+        if vals.iter().any(|v| !v.is_finite()) || inp.mu <= 0.0 || inp.vx_mps <= 0.5 {
+            return None;
+        }
+        self.prepare(inp);
+        Some(&self.ws.qp)
     }
 
     /// Build this cycle's linearisation, prediction and QP data into the workspace.

@@ -1,0 +1,111 @@
+//! The whole AMPC step (linearise, condense, update, solve) at N_p = 16, 48 and 75, against
+//! the naive baseline in the same run: the same problem built into a fresh clarabel solver
+//! with default settings every step. States are replayed from a closed-loop run of the
+//! 62 km/h double lane change. Also counts heap allocations per step after warm-up.
+
+use std::hint::black_box;
+
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT};
+use ddev_ampc::{Ampc, AmpcInput, MpcConfig, MpcQp, Schedule};
+use ddev_benches::{measure, report};
+use ddev_plant::Scenario;
+use ddev_sim::{SimSetup, Simulation};
+use ddev_system_tests::{CountingAlloc, allocations_during};
+use ddev_vehicle::VehicleParams;
+
+#[global_allocator]
+static ALLOC: CountingAlloc = CountingAlloc;
+
+fn main() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    let (Ok(params), Ok(scenario), Ok(mpc)) = (
+        VehicleParams::paper(),
+        Scenario::load(&root.join("scenarios/dlc_62kmh.toml")),
+        MpcConfig::load(&root.join("controllers/ampc.toml")),
+    ) else {
+        eprintln!("configs not found");
+        return;
+    };
+    // states of a closed-loop run
+    let setup = SimSetup {
+        params: params.clone(),
+        scenario: scenario.clone(),
+        mpc: mpc.clone(),
+        dyc: match ddev_dyc::DycConfig::load(&root.join("controllers/dyc.toml")) {
+            Ok(d) => d,
+            Err(e) => return eprintln!("{e}"),
+        },
+        allocator: Default::default(),
+        dyc_enabled: true,
+        control_period_s: 0.01,
+    };
+    let Ok(mut sim) = Simulation::new(setup) else {
+        return;
+    };
+    let mut states = Vec::new();
+    sim.run(|r| {
+        let p = &r.plant;
+        states.push(AmpcInput {
+            x_m: p.x_m,
+            y_m: p.y_m,
+            yaw_rad: p.yaw_rad,
+            vx_mps: p.vx_mps,
+            vy_mps: p.vy_mps,
+            yaw_rate_radps: p.yaw_rate_radps,
+            mu: 0.6,
+        });
+    });
+    let states: Vec<_> = states.into_iter().skip(100).take(500).collect();
+    println!(
+        "== AMPC step, {} replayed states of the 62 km/h double lane change (mu = 0.6)",
+        states.len()
+    );
+    for np in [16usize, 48, 75] {
+        let mut cfg = mpc.clone();
+        cfg.schedule = Schedule::Fixed {
+            np,
+            q_y: 4.0,
+            r_delta: 2700.0,
+        };
+        let path = scenario.build_path();
+        let Ok(mut ampc) = Ampc::new(&params, cfg.clone(), path.clone(), 0.01) else {
+            return;
+        };
+        let candidate = measure(4000, |i| {
+            black_box(ampc.step(black_box(&states[i % states.len()])));
+        });
+        let (_, allocs) = allocations_during(|| {
+            for s in &states[..100] {
+                black_box(ampc.step(s));
+            }
+        });
+        let Ok(mut prep) = Ampc::new(&params, cfg, path, 0.01) else {
+            return;
+        };
+        let shape = prep.shape();
+        let baseline = measure(1000, |i| {
+            if let Some(data) = prep.prepare_qp(&states[i % states.len()]) {
+                let a = MpcQp::assemble(&shape, data);
+                let settings = DefaultSettings {
+                    verbose: false,
+                    ..DefaultSettings::default()
+                };
+                let cones = [NonnegativeConeT(a.b.len())];
+                if let Ok(mut s) = DefaultSolver::new(&a.p, &a.q, &a.a, &a.b, &cones, settings) {
+                    s.solve();
+                    black_box(s.solution.x.first().copied());
+                }
+            }
+        });
+        report(
+            &format!("Np = {np:2}, Nc = {}: reused solver", mpc.nc),
+            candidate,
+            "fresh default clarabel",
+            baseline,
+        );
+        println!(
+            "    heap allocations per step after warm-up: {:.1}",
+            allocs as f64 / 100.0
+        );
+    }
+}

@@ -1,0 +1,382 @@
+//! `ddev explain ampc`: one AMPC step laid open — the state, the linearisation, the QP as
+//! handed to clarabel, its solution, the predicted outputs and the reference.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use ddev_ampc::MpcQp;
+use ddev_sim::{SimRow, Simulation, status_name};
+use serde::Serialize;
+
+use crate::sim;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Which controller to explain (only `ampc` is explainable: the MPC layer).
+    #[arg(value_parser = ["ampc"])]
+    pub what: String,
+    /// Scenario of the closed-loop run that leads to the explained state (default: the
+    /// embedded 72 km/h double lane change).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    #[command(flatten)]
+    pub variant: sim::VariantArgs,
+    /// When: a time in s (`2.5`), or an arc length along the path (`s=45`).
+    #[arg(long)]
+    pub at: String,
+    /// Write the whole problem as JSON (fields documented in docs/explain-json.md).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// `--at`: a time or an arc length.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum At {
+    Time(f64),
+    ArcLength(f64),
+}
+
+fn parse_at(text: &str) -> anyhow::Result<At> {
+    let (kind, v) = match text.strip_prefix("s=") {
+        Some(v) => ("s", v),
+        None => ("t", text.strip_prefix("t=").unwrap_or(text)),
+    };
+    let v: f64 = v
+        .trim()
+        .parse()
+        .with_context(|| format!("--at {text}: expected seconds (2.5) or s=METRES"))?;
+    anyhow::ensure!(
+        v.is_finite() && v >= 0.0,
+        "--at {text}: must be finite and >= 0"
+    );
+    Ok(if kind == "s" {
+        At::ArcLength(v)
+    } else {
+        At::Time(v)
+    })
+}
+
+/// Dense row-major matrix for the JSON.
+fn dense(rows: usize, cols: usize, at: impl Fn(usize, usize) -> f64) -> Vec<Vec<f64>> {
+    (0..rows)
+        .map(|i| (0..cols).map(|j| at(i, j)).collect())
+        .collect()
+}
+
+#[derive(Serialize)]
+struct Explained {
+    scenario: String,
+    controller: String,
+    tick: u64,
+    t_s: f64,
+    /// Plant state at the tick (map frame).
+    state: State,
+    frame: Frame,
+    params: Params,
+    linearisation: Linearisation,
+    qp: Qp,
+    solution: Solution,
+    /// Per prediction step i = 1..Np: [θ, Y] in the QP frame.
+    predicted_outputs: Vec<[f64; 2]>,
+    reference_outputs: Vec<[f64; 2]>,
+    free_response: Vec<[f64; 2]>,
+}
+
+#[derive(Serialize)]
+struct State {
+    x_m: f64,
+    y_m: f64,
+    yaw_rad: f64,
+    vx_mps: f64,
+    vy_mps: f64,
+    yaw_rate_radps: f64,
+    beta_rad: f64,
+    mu: f64,
+    delta_prev_rad: f64,
+}
+
+#[derive(Serialize)]
+struct Frame {
+    kind: String,
+    origin_x_m: f64,
+    origin_y_m: f64,
+    rotation_rad: f64,
+    /// The state vector of eq. 8 in the frame: [vy, vx, φ, φ̇, Y, X, β].
+    state_in_frame: Vec<f64>,
+}
+
+#[derive(Serialize)]
+struct Params {
+    np: usize,
+    nc: usize,
+    sample_time_s: f64,
+    q_theta: f64,
+    q_y: f64,
+    r_delta: f64,
+    rho: f64,
+    delta_max_rad: f64,
+    delta_increment_max_rad: f64,
+    beta_max_rad: f64,
+    yaw_rate_max_radps: f64,
+    cornering_stiffness_front_n_per_rad: f64,
+    cornering_stiffness_rear_n_per_rad: f64,
+}
+
+#[derive(Serialize)]
+struct Linearisation {
+    /// A(k) = I + T A(t), B(k) = T B(t), affine term d = T (f₀ − A x₀ − B u₀) (eq. 11).
+    a_d: Vec<Vec<f64>>,
+    b_d: Vec<f64>,
+    d: Vec<f64>,
+    /// Ã, B̃ of eq. 13 (C̃ picks θ = φ + β and Y).
+    a_aug: Vec<Vec<f64>>,
+    b_aug: Vec<f64>,
+    /// Θ of eq. 14, (2 Np) × Nc, rows θ₁, Y₁, θ₂, Y₂, …
+    theta: Vec<Vec<f64>>,
+}
+
+#[derive(Serialize)]
+struct Qp {
+    /// Unscaled: J = ΔUᵀ H ΔU + 2 fᵀ ΔU + ρ ε² (+ const), H = ΘᵀQΘ + R, f = ΘᵀQ(η_free − η_ref).
+    h: Vec<Vec<f64>>,
+    f: Vec<f64>,
+    /// clarabel's form: min ½ zᵀ P z + qᵀ z s.t. A z + s = b, s ≥ 0, z = [ΔU, ε];
+    /// P = 2 H·scale, q = 2 f·scale (rows of A: Δu ≤, −Δu ≤, ΣΔu ≤, −ΣΔu ≤, soft stability ±, −ε ≤ 0).
+    cost_scale: f64,
+    p: Vec<Vec<f64>>,
+    q: Vec<f64>,
+    a: Vec<Vec<f64>>,
+    b: Vec<f64>,
+    /// Horizon steps that carry the soft φ̇ and β rows.
+    stability_steps: Vec<usize>,
+}
+
+#[derive(Serialize)]
+struct Solution {
+    status: String,
+    iterations: u32,
+    delta_u_rad: Vec<f64>,
+    slack: f64,
+    delta_cmd_rad: f64,
+    fallback: String,
+}
+
+fn explained(sim: &Simulation, row: &SimRow, label: &str) -> Explained {
+    let ampc = sim.ampc();
+    let ws = ampc.workspace();
+    let cfg = ampc.config();
+    let shape = ampc.shape();
+    let nc = cfg.nc;
+    let np = ws.np;
+    let asm = MpcQp::assemble(&shape, &ws.qp);
+    let dense_csc = |m: &clarabel::algebra::CscMatrix<f64>, symmetric: bool| {
+        let mut d = vec![vec![0.0; m.n]; m.m];
+        for j in 0..m.n {
+            for k in m.colptr[j]..m.colptr[j + 1] {
+                d[m.rowval[k]][j] = m.nzval[k];
+                if symmetric {
+                    d[j][m.rowval[k]] = m.nzval[k];
+                }
+            }
+        }
+        d
+    };
+    let unscale = 1.0 / (2.0 * ws.cost_scale);
+    let p = &row.plant;
+    let pairs = |v: &[f64]| {
+        v[..2 * np]
+            .chunks_exact(2)
+            .map(|c| [c[0], c[1]])
+            .collect::<Vec<_>>()
+    };
+    Explained {
+        scenario: sim.setup().scenario.name.clone(),
+        controller: label.to_string(),
+        tick: row.tick,
+        t_s: p.t_s,
+        state: State {
+            x_m: p.x_m,
+            y_m: p.y_m,
+            yaw_rad: p.yaw_rad,
+            vx_mps: p.vx_mps,
+            vy_mps: p.vy_mps,
+            yaw_rate_radps: p.yaw_rate_radps,
+            beta_rad: p.beta_rad,
+            mu: sim.setup().scenario.friction.nominal_mu(p.distance_m),
+            delta_prev_rad: ws.qp.u_prev,
+        },
+        frame: Frame {
+            kind: format!("{:?}", cfg.frame),
+            origin_x_m: ws.frame[0],
+            origin_y_m: ws.frame[1],
+            rotation_rad: ws.frame[2],
+            state_in_frame: ws.state.iter().copied().collect(),
+        },
+        params: Params {
+            np,
+            nc,
+            sample_time_s: cfg.sample_time_s,
+            q_theta: cfg.q_theta,
+            q_y: row.ampc.params.q_y,
+            r_delta: row.ampc.params.r_delta,
+            rho: cfg.rho,
+            delta_max_rad: cfg.delta_max_rad,
+            delta_increment_max_rad: cfg.delta_increment_max_rad,
+            beta_max_rad: cfg.beta_max_rad,
+            yaw_rate_max_radps: cfg.yaw_rate_limit_factor
+                * sim.setup().scenario.friction.nominal_mu(p.distance_m)
+                * ddev_vehicle::GRAVITY_MPS2
+                / p.vx_mps,
+            cornering_stiffness_front_n_per_rad: ws.cornering_stiffness[0],
+            cornering_stiffness_rear_n_per_rad: ws.cornering_stiffness[1],
+        },
+        linearisation: Linearisation {
+            a_d: dense(7, 7, |i, j| ws.a_d[(i, j)]),
+            b_d: ws.b_d.iter().copied().collect(),
+            d: ws.d.iter().copied().collect(),
+            a_aug: dense(8, 8, |i, j| ws.a_aug[(i, j)]),
+            b_aug: ws.b_aug.iter().copied().collect(),
+            theta: dense(2 * np, nc, |i, j| ws.theta[i * nc + j]),
+        },
+        qp: Qp {
+            h: dense(nc, nc, |i, j| ws.qp.h[i * nc + j] * unscale),
+            f: ws.qp.g.iter().map(|g| g * unscale).collect(),
+            cost_scale: ws.cost_scale,
+            p: dense_csc(&asm.p, true),
+            q: asm.q.clone(),
+            a: dense_csc(&asm.a, false),
+            b: asm.b.clone(),
+            stability_steps: ws.stability_steps.clone(),
+        },
+        solution: Solution {
+            status: status_name(row.ampc.status).into(),
+            iterations: row.ampc.iterations,
+            delta_u_rad: ws.delta_u.clone(),
+            slack: row.ampc.slack,
+            delta_cmd_rad: row.ampc.delta_rad,
+            fallback: ddev_sim::fallback_name(row.ampc.fallback).into(),
+        },
+        predicted_outputs: pairs(&ws.eta_pred),
+        reference_outputs: pairs(&ws.eta_ref),
+        free_response: pairs(&ws.eta_free),
+    }
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let at = parse_at(&args.at)?;
+    let setup = args.variant.setup(args.scenario.as_ref())?;
+    let label = args.variant.label();
+    let mut sim = Simulation::new(setup)?;
+    let mut found = None;
+    for _ in 0..sim.ticks() {
+        let row = sim.step();
+        let reached = match at {
+            At::Time(t) => row.plant.t_s >= t - 1e-9,
+            At::ArcLength(s) => row.ampc.s_m >= s,
+        };
+        if reached {
+            found = Some(row);
+            break;
+        }
+    }
+    let row = found.with_context(|| format!("--at {}: the run ends before that point", args.at))?;
+    let e = explained(&sim, &row, &label);
+    println!(
+        "ddev explain ampc: {} ({}), tick {} at t = {:.2} s, s = {:.2} m",
+        e.scenario, e.controller, e.tick, e.t_s, row.ampc.s_m
+    );
+    let s = &e.state;
+    println!(
+        "  state      X {:.3} m  Y {:.3} m  yaw {:.4} rad  vx {:.3} m/s  vy {:.4} m/s  yaw rate {:.4} rad/s  beta {:.4} rad  mu {}  delta(k-1) {:.5} rad",
+        s.x_m,
+        s.y_m,
+        s.yaw_rad,
+        s.vx_mps,
+        s.vy_mps,
+        s.yaw_rate_radps,
+        s.beta_rad,
+        s.mu,
+        s.delta_prev_rad
+    );
+    let p = &e.params;
+    println!(
+        "  params     Np {}  Nc {}  T {} s  Q_theta {}  Q_y {:.3}  R {:.1}  rho {}  C_f {:.0}  C_r {:.0} N/rad (brush-corrected)",
+        p.np,
+        p.nc,
+        p.sample_time_s,
+        p.q_theta,
+        p.q_y,
+        p.r_delta,
+        p.rho,
+        p.cornering_stiffness_front_n_per_rad,
+        p.cornering_stiffness_rear_n_per_rad
+    );
+    println!(
+        "  lateral error {:.4} m, heading error {:.4} rad; frame {} at ({:.2}, {:.2}) rotated {:.4} rad",
+        row.ampc.lateral_error_m,
+        row.ampc.heading_error_rad,
+        e.frame.kind,
+        e.frame.origin_x_m,
+        e.frame.origin_y_m,
+        e.frame.rotation_rad
+    );
+    println!("  A(k) (eq. 11), rows vy vx phi r Y X beta:");
+    for r in &e.linearisation.a_d {
+        println!(
+            "    [{}]",
+            r.iter()
+                .map(|v| format!("{v:>10.5}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+    }
+    println!(
+        "  B(k): [{}]",
+        e.linearisation
+            .b_d
+            .iter()
+            .map(|v| format!("{v:.5}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    println!(
+        "  QP: {} variables, {} rows; status {} in {} iterations; slack {:.3e}",
+        e.qp.p.len(),
+        e.qp.b.len(),
+        e.solution.status,
+        e.solution.iterations,
+        e.solution.slack
+    );
+    println!(
+        "  dU (rad per T): [{}]",
+        e.solution
+            .delta_u_rad
+            .iter()
+            .map(|v| format!("{v:.5}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    println!(
+        "  delta command {:.5} rad (fallback {})",
+        e.solution.delta_cmd_rad, e.solution.fallback
+    );
+    println!("  step    theta_pred  theta_ref    Y_pred     Y_ref   (QP frame)");
+    let n = e.predicted_outputs.len();
+    for i in (0..n).step_by((n / 8).max(1)).chain(std::iter::once(n - 1)) {
+        let (pr, rf) = (e.predicted_outputs[i], e.reference_outputs[i]);
+        println!(
+            "  {:>4}  {:>10.5}  {:>10.5}  {:>8.4}  {:>8.4}",
+            i + 1,
+            pr[0],
+            rf[0],
+            pr[1],
+            rf[1]
+        );
+    }
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&e)?;
+        std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))?;
+        println!("  json {}", path.display());
+    }
+    Ok(())
+}
