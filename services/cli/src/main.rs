@@ -5,9 +5,11 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod compare;
 mod embedded;
 mod explain;
 mod open_loop;
+mod plot;
 mod sim;
 
 #[derive(Parser)]
@@ -33,6 +35,9 @@ enum Command {
     /// Lay one AMPC step open: state, linearisation, QP (H, f, constraints), solution,
     /// predicted outputs and reference; `--json` writes it all.
     Explain(explain::Args),
+    /// Run the variants of an experiment (configs/experiments/*.toml): the paper's table
+    /// beside its numbers, figures like the paper's, CSVs and a markdown report.
+    Compare(compare::Args),
 }
 
 fn main() -> ExitCode {
@@ -41,6 +46,7 @@ fn main() -> ExitCode {
         Command::OpenLoop(args) => open_loop::run(&args),
         Command::Sim(args) => sim::run(&args),
         Command::Explain(args) => explain::run(&args),
+        Command::Compare(args) => compare::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -50,7 +50,8 @@ pub struct SimRow {
     pub torque_nm: [f64; 4],
     pub allocation: AllocationStatus,
     pub target_speed_mps: f64,
-    /// Reference Y at the vehicle's nearest path point.
+    /// The vehicle's nearest path point (the reference position).
+    pub x_ref_m: f64,
     pub y_ref_m: f64,
 }
 
@@ -158,7 +159,7 @@ impl Simulation {
             torque_nm: alloc.torque_nm,
             delta_rad: ampc.delta_rad,
         };
-        let y_ref_m = self.ampc.path().at(ampc.s_m).y;
+        let nearest = self.ampc.path().at(ampc.s_m);
         let row = SimRow {
             tick: self.tick,
             plant: o,
@@ -167,7 +168,8 @@ impl Simulation {
             torque_nm: alloc.torque_nm,
             allocation: alloc.status,
             target_speed_mps: target,
-            y_ref_m,
+            x_ref_m: nearest.x,
+            y_ref_m: nearest.y,
         };
         self.plant.advance(&self.commands, self.steps_per_tick);
         self.tick += 1;

@@ -127,6 +127,10 @@ impl MpcQp {
             .verbose(false)
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
+            // The data arrive normalised (max diag of P = 1, stability rows divided by their
+            // limits), and clarabel keeps the equilibration of the first problem for every
+            // update; without it, an updated solver takes the same path as a fresh one.
+            .equilibrate_enable(false)
             .max_iter(shape.max_iter)
             .time_limit(shape.time_limit_s)
             .tol_gap_abs(shape.tolerance)

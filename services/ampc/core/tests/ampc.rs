@@ -140,6 +140,8 @@ fn a_lateral_offset_steers_toward_the_path_and_the_predicted_error_shrinks() {
 fn every_solution_respects_the_increment_and_angle_bounds() {
     let c = cfg("ampc.toml");
     let (du_max, u_max) = (c.delta_increment_max_rad, c.delta_max_rad);
+    // the first move is applied over one control period (10 ms) of the sample T
+    let frac = 0.01 / c.sample_time_s;
     let path = Path::from_spec(&PathSpec::DoubleLaneChange { length_m: 250.0 });
     let mut m = ampc(c, path);
     let mut seed = 1u64;
@@ -182,25 +184,27 @@ fn update_and_resolve_equals_a_fresh_solver() {
     c.solver_tolerance = 1e-9;
     let mut m = ampc(c, path);
     let shape = m.shape();
-    for (k, (x, y, vx)) in [
-        (0.0, 0.0, 5.0),
-        (30.0, 0.8, 12.0),
-        (45.0, 3.0, 17.2),
-        (60.0, 2.5, 20.0),
+    // states a closed loop visits: near the path, small errors (interior solutions)
+    for (k, (x, dy, vx)) in [
+        (0.0, 0.05, 5.0),
+        (30.0, -0.1, 12.0),
+        (45.0, 0.15, 17.2),
+        (60.0, -0.2, 20.0),
     ]
     .into_iter()
     .enumerate()
     {
+        let p = m.path().at(x);
         let out = m.step(&AmpcInput {
-            x_m: x,
-            y_m: y,
-            yaw_rad: 0.1,
+            x_m: p.x,
+            y_m: p.y + dy,
+            yaw_rad: p.heading + 0.01,
             vx_mps: vx,
-            vy_mps: 0.1,
-            yaw_rate_radps: 0.05,
+            vy_mps: 0.0,
+            yaw_rate_radps: p.curvature * vx,
             mu: 0.6,
         });
-        assert!(out.status.is_usable(), "step {k}: {:?}", out.status);
+        assert_eq!(out.status, MpcStatus::Solved, "step {k}");
         let ws = m.workspace();
         let mut fresh = MpcQp::new(shape, &ws.qp).unwrap();
         let res = fresh.solve(&ws.qp);
