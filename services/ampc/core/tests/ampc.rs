@@ -163,7 +163,7 @@ fn every_solution_respects_the_increment_and_angle_bounds() {
         let out = m.step(&inp);
         assert!(out.delta_rad.abs() <= u_max + 1e-12);
         assert!(
-            (out.delta_rad - last).abs() <= du_max * 0.5 + 1e-9,
+            (out.delta_rad - last).abs() <= du_max * frac + 1e-9,
             "tick {k}: rate"
         );
         if out.fallback == Fallback::None {
