@@ -6,7 +6,7 @@
 use std::hint::black_box;
 
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT};
-use ddev_ampc::{Ampc, AmpcInput, MpcConfig, MpcQp, Schedule};
+use ddev_ampc::{Ampc, AmpcInput, MpcConfig, MpcQp, QpSolver, Schedule};
 use ddev_benches::{measure, report};
 use ddev_plant::Scenario;
 use ddev_sim::{SimSetup, Simulation};
@@ -68,17 +68,23 @@ fn main() {
             r_delta: 2700.0,
         };
         let path = scenario.build_path();
-        let Ok(mut ampc) = Ampc::new(&params, cfg.clone(), path.clone(), 0.01) else {
-            return;
-        };
-        let candidate = measure(4000, |i| {
-            black_box(ampc.step(black_box(&states[i % states.len()])));
-        });
-        let (_, allocs) = allocations_during(|| {
-            for s in &states[..100] {
-                black_box(ampc.step(s));
-            }
-        });
+        let mut runs = Vec::new();
+        for solver in [QpSolver::ActiveSet, QpSolver::Clarabel] {
+            let mut c = cfg.clone();
+            c.qp_solver = solver;
+            let Ok(mut ampc) = Ampc::new(&params, c, path.clone(), 0.01) else {
+                return;
+            };
+            let p = measure(4000, |i| {
+                black_box(ampc.step(black_box(&states[i % states.len()])));
+            });
+            let (_, allocs) = allocations_during(|| {
+                for s in &states[..100] {
+                    black_box(ampc.step(s));
+                }
+            });
+            runs.push((solver, p, allocs, ampc.active_set_giveups()));
+        }
         let Ok(mut prep) = Ampc::new(&params, cfg, path, 0.01) else {
             return;
         };
@@ -97,15 +103,17 @@ fn main() {
                 }
             }
         });
-        report(
-            &format!("Np = {np:2}, Nc = {}: reused solver", mpc.nc),
-            candidate,
-            "fresh default clarabel",
-            baseline,
-        );
-        println!(
-            "    heap allocations per step after warm-up: {:.1}",
-            allocs as f64 / 100.0
-        );
+        for (solver, p, allocs, giveups) in runs {
+            report(
+                &format!("Np = {np:2}, Nc = {}: {solver:?}", mpc.nc),
+                p,
+                "fresh default clarabel",
+                baseline,
+            );
+            println!(
+                "    heap allocations per step after warm-up: {:.1}; active-set hand-overs to clarabel: {giveups}",
+                allocs as f64 / 100.0
+            );
+        }
     }
 }

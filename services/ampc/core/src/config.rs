@@ -51,6 +51,17 @@ impl Schedule {
     }
 }
 
+/// Which solver solves the MPC QP.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpSolver {
+    /// The exact dense active-set solver (default; clarabel takes over if it gives up).
+    #[default]
+    ActiveSet,
+    /// clarabel, built once and updated in place every cycle (the reference).
+    Clarabel,
+}
+
 /// The frame the QP is written in.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -93,6 +104,7 @@ pub struct MpcConfig {
     pub solver_tolerance: f64,
     #[serde(default)]
     pub frame: Frame,
+    pub qp_solver: QpSolver,
     pub schedule: Schedule,
 }
 

@@ -17,6 +17,7 @@
 //! A failed solve falls back to the next move of the previous plan, else holds δ; the output
 //! says which. The core has no clock; clarabel's own time limit is set from the period.
 
+pub mod active_set;
 pub mod config;
 pub mod qp;
 pub mod table;
@@ -28,7 +29,7 @@ use ddev_vehicle::single_track::{SingleTrack, SlipRatios, State, augment, discre
 use ddev_vehicle::tire::effective_cornering_stiffness;
 use ddev_vehicle::{GRAVITY_MPS2, Path, VehicleParams};
 
-pub use config::{Frame, MpcConfig, Schedule};
+pub use config::{Frame, MpcConfig, QpSolver, Schedule};
 pub use qp::{MpcQp, QpBuildError, QpData, QpShape};
 pub use table::{AmpcTable, MpcParams};
 
@@ -175,6 +176,20 @@ pub struct Ampc {
     plan_valid: bool,
     plan_age: usize,
     s_hint: Option<f64>,
+    dense: DenseBuffers,
+    active_set: active_set::ActiveSet,
+    /// Solves the active-set solver handed to clarabel.
+    active_set_giveups: u64,
+}
+
+/// The QP densely, for the active-set solver (sized at start-up).
+#[derive(Debug, Clone)]
+struct DenseBuffers {
+    h: Vec<f64>,
+    g: Vec<f64>,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    z: Vec<f64>,
 }
 
 impl Ampc {
@@ -239,6 +254,15 @@ impl Ampc {
             plan_valid: false,
             plan_age: 0,
             s_hint: None,
+            dense: DenseBuffers {
+                h: vec![0.0; (cfg.nc + 1) * (cfg.nc + 1)],
+                g: vec![0.0; cfg.nc + 1],
+                a: vec![0.0; MpcQp::n_rows(&shape) * (cfg.nc + 1)],
+                b: vec![0.0; MpcQp::n_rows(&shape)],
+                z: vec![0.0; cfg.nc + 1],
+            },
+            active_set: active_set::ActiveSet::new(cfg.nc + 1, MpcQp::n_rows(&shape)),
+            active_set_giveups: 0,
         };
         // a representative problem for clarabel's equilibration: on the path at 15 m/s
         let p0 = me.path.at(0.0);
@@ -507,12 +531,25 @@ impl Ampc {
         out.heading_error_rad =
             wrap_angle(inp.yaw_rad + (inp.vy_mps / inp.vx_mps).atan() - proj.point.heading);
         out.path_end = path_end;
-        let res = self.qp.solve(&self.ws.qp);
-        out.status = MpcStatus::from_clarabel(res.status);
-        out.iterations = res.iterations;
         let nc = self.cfg.nc;
+        let dense_ok = self.cfg.qp_solver == QpSolver::ActiveSet
+            && self.solve_active_set().is_some_and(|it| {
+                out.iterations = it;
+                true
+            });
+        let sol: &[f64] = if dense_ok {
+            out.status = MpcStatus::Solved;
+            &self.dense.z
+        } else {
+            if self.cfg.qp_solver == QpSolver::ActiveSet {
+                self.active_set_giveups += 1;
+            }
+            let res = self.qp.solve(&self.ws.qp);
+            out.status = MpcStatus::from_clarabel(res.status);
+            out.iterations = res.iterations;
+            self.qp.solution()
+        };
         let frac = (self.period_s / self.cfg.sample_time_s).min(1.0);
-        let sol = self.qp.solution();
         let finite = sol.len() == nc + 1 && sol.iter().all(|v| v.is_finite());
         let du = if out.status.is_usable() && finite {
             self.plan.copy_from_slice(&sol[..nc]);
@@ -552,6 +589,39 @@ impl Ampc {
         self.u_prev = delta;
         out.delta_rad = delta;
         out
+    }
+
+    /// The exact active-set solve of the prepared QP from the feasible start ΔU = 0 with a
+    /// slack that satisfies every soft row. `None` if it gives up.
+    fn solve_active_set(&mut self) -> Option<u32> {
+        let shape = self.shape;
+        let d = &mut self.dense;
+        MpcQp::fill_dense(&shape, &self.ws.qp, &mut d.h, &mut d.g, &mut d.a, &mut d.b);
+        let nc = shape.nc;
+        d.z.iter_mut().for_each(|v| *v = 0.0);
+        let eps0 = self
+            .ws
+            .qp
+            .stab_free
+            .iter()
+            .zip(&self.ws.qp.stab_limit)
+            .map(|(f, l)| f.abs() - l)
+            .fold(0.0, f64::max);
+        d.z[nc] = eps0 * (1.0 + 1e-9) + 1e-12;
+        let qp = active_set::DenseQp {
+            n: nc + 1,
+            m: d.b.len(),
+            h: &d.h,
+            g: &d.g,
+            a: &d.a,
+            b: &d.b,
+        };
+        self.active_set.solve(&qp, &mut d.z).ok()
+    }
+
+    /// How often the active-set solver handed a step to clarabel.
+    pub fn active_set_giveups(&self) -> u64 {
+        self.active_set_giveups
     }
 
     /// The predicted outputs [θ, Y] of the last step, in the QP frame, steps 1..=N_p.

@@ -222,7 +222,8 @@ impl MpcQp {
         }
     }
 
-    fn fill_b(shape: &QpShape, data: &QpData, b: &mut [f64]) {
+    /// Right-hand side b of A z ≤ b (shared by clarabel and the dense solver).
+    pub fn fill_b(shape: &QpShape, data: &QpData, b: &mut [f64]) {
         let (nc, m) = (shape.nc, shape.m_stab);
         for j in 0..nc {
             b[j] = data.du_max;
@@ -278,6 +279,47 @@ impl MpcQp {
             status: self.solver.solution.status,
             iterations: self.solver.solution.iterations,
         }
+    }
+
+    /// The same QP densely (row-major), for the active-set solver: H (n × n), g, A (m × n), b.
+    pub fn fill_dense(
+        shape: &QpShape,
+        data: &QpData,
+        h: &mut [f64],
+        g: &mut [f64],
+        a: &mut [f64],
+        b: &mut [f64],
+    ) {
+        let (nc, m) = (shape.nc, shape.m_stab);
+        let n = nc + 1;
+        h.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..nc {
+            h[i * n..i * n + nc].copy_from_slice(&data.h[i * nc..(i + 1) * nc]);
+        }
+        h[nc * n + nc] = data.rho;
+        g[..nc].copy_from_slice(&data.g);
+        g[nc] = 0.0;
+        a.iter_mut().for_each(|v| *v = 0.0);
+        for j in 0..nc {
+            a[j * n + j] = 1.0;
+            a[(nc + j) * n + j] = -1.0;
+            for l in 0..=j {
+                a[(2 * nc + j) * n + l] = 1.0;
+                a[(3 * nc + j) * n + l] = -1.0;
+            }
+        }
+        for k in 0..2 * m {
+            let (up, down) = ((4 * nc + 2 * k) * n, (4 * nc + 2 * k + 1) * n);
+            for j in 0..nc {
+                let s = data.stab_rows[k * nc + j];
+                a[up + j] = s;
+                a[down + j] = -s;
+            }
+            a[up + nc] = -1.0;
+            a[down + nc] = -1.0;
+        }
+        a[(4 * nc + 4 * m) * n + nc] = -1.0;
+        Self::fill_b(shape, data, b);
     }
 
     /// The solution z = [ΔU, ε] of the last solve.

@@ -3,7 +3,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 
 use ddev_ampc::qp::MpcQp;
-use ddev_ampc::{Ampc, AmpcInput, AmpcTable, Fallback, Frame, MpcConfig, MpcStatus, Schedule};
+use ddev_ampc::{
+    Ampc, AmpcInput, AmpcTable, Fallback, Frame, MpcConfig, MpcStatus, QpSolver, Schedule,
+};
 use ddev_vehicle::config::parse_toml;
 use ddev_vehicle::{Path, PathSpec, VehicleParams};
 use nalgebra::SVector;
@@ -182,6 +184,7 @@ fn update_and_resolve_equals_a_fresh_solver() {
     // clarabel's own test pattern uses its default tolerance; so do we here
     let mut c = cfg("ampc.toml");
     c.solver_tolerance = 1e-9;
+    c.qp_solver = QpSolver::Clarabel;
     let mut m = ampc(c, path);
     let shape = m.shape();
     // states a closed loop visits: near the path, small errors (interior solutions)
@@ -441,4 +444,97 @@ fn on_the_double_lane_change_the_path_frame_equals_the_global_y_form_where_the_p
             "at X = {x}: {da} vs {db}"
         );
     }
+}
+
+#[test]
+fn the_active_set_solver_matches_clarabel() {
+    use ddev_ampc::active_set::{ActiveSet, DenseQp};
+    let mut c = cfg("ampc.toml");
+    c.solver_tolerance = 1e-10;
+    let path = Path::from_spec(&PathSpec::DoubleLaneChange { length_m: 250.0 });
+    let mut m = ampc(c, path);
+    let shape = m.shape();
+    let (n, rows) = (shape.nc + 1, MpcQp::n_rows(&shape));
+    let mut solver = ActiveSet::new(n, rows);
+    let (mut h, mut g, mut a, mut b) = (
+        vec![0.0; n * n],
+        vec![0.0; n],
+        vec![0.0; rows * n],
+        vec![0.0; rows],
+    );
+    let mut seed = 7u64;
+    let mut rnd = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut compared = 0;
+    for _ in 0..150 {
+        let x = 120.0 * rnd();
+        let p = m.path().at(x);
+        let vx = 2.0 + 20.0 * rnd();
+        let inp = AmpcInput {
+            x_m: p.x,
+            y_m: p.y + 1.0 * rnd() - 0.5,
+            yaw_rad: p.heading + 0.2 * rnd() - 0.1,
+            vx_mps: vx,
+            vy_mps: 0.6 * rnd() - 0.3,
+            yaw_rate_radps: p.curvature * vx + 0.2 * rnd() - 0.1,
+            mu: 0.6,
+        };
+        let Some(data) = m.prepare_qp(&inp) else {
+            continue;
+        };
+        let data = data.clone();
+        let mut fresh = MpcQp::new(shape, &data).unwrap();
+        let res = fresh.solve(&data);
+        assert_eq!(res.status, clarabel::solver::SolverStatus::Solved);
+        MpcQp::fill_dense(&shape, &data, &mut h, &mut g, &mut a, &mut b);
+        let mut z = vec![0.0; n];
+        z[n - 1] = data
+            .stab_free
+            .iter()
+            .map(|f| f.abs() - 1.0)
+            .fold(0.0, f64::max)
+            + 1e-9;
+        let qp = DenseQp {
+            n,
+            m: rows,
+            h: &h,
+            g: &g,
+            a: &a,
+            b: &b,
+        };
+        solver.solve(&qp, &mut z).unwrap();
+        let obj = |z: &[f64]| -> f64 {
+            let mut v = 0.0;
+            for i in 0..n {
+                v += g[i] * z[i];
+                for j in 0..n {
+                    v += 0.5 * z[i] * h[i * n + j] * z[j];
+                }
+            }
+            v
+        };
+        let (za, zc) = (&z, fresh.solution());
+        // the same optimum: objectives agree (the active set is never worse), and so does the
+        // move that is applied; later moves may differ by up to ~1e-3 rad along directions
+        // the condensed Hessian barely weighs (and the interior point stops short of bounds)
+        let (oa, oc) = (obj(za), obj(zc));
+        assert!(
+            oa <= oc + 1e-9 * oc.abs().max(1e-6),
+            "active set not worse: {oa} vs {oc}"
+        );
+        assert!(
+            (oa - oc).abs() <= 1e-6 * oc.abs() + 1e-10,
+            "objectives agree: {oa} vs {oc}"
+        );
+        assert!(
+            (za[0] - zc[0]).abs() < 5e-5,
+            "first move: {} vs {}",
+            za[0],
+            zc[0]
+        );
+        compared += 1;
+    }
+    assert!(compared > 100);
 }
