@@ -20,6 +20,9 @@ pub struct Args {
     /// Output folder for CSVs, figures and report.md (default: out/<experiment>).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Run the variants one after the other instead of in parallel (same results).
+    #[arg(long)]
+    pub serial: bool,
 }
 
 /// A metric of [`Summary`] as the paper's tables name it.
@@ -187,24 +190,49 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .unwrap_or_else(|| PathBuf::from("out").join(&exp.name));
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     println!("ddev compare: {} — {}", exp.name, exp.title);
-    let mut outcomes = Vec::new();
-    for (i, v) in exp.variant.iter().enumerate() {
+    let bar = indicatif::ProgressBar::new(exp.variant.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "  {bar:30} {pos}/{len} variants  {elapsed}  {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let run_one = |v: &Variant| -> anyhow::Result<(Outcome, f64)> {
         let setup = setup_for(exp_dir, &exp, v)?;
         let csv = out.join(format!("{}.csv", v.label));
         let (summary, rows, wall) = sim::run_variant(setup, Some(&csv))?;
+        bar.inc(1);
+        bar.set_message(v.label.clone());
+        Ok((
+            Outcome {
+                variant: v.clone(),
+                summary,
+                rows,
+            },
+            wall,
+        ))
+    };
+    // independent, deterministic runs: parallel gives the same results as serial
+    let results: Vec<anyhow::Result<(Outcome, f64)>> = if args.serial {
+        exp.variant.iter().map(run_one).collect()
+    } else {
+        use rayon::prelude::*;
+        exp.variant.par_iter().map(run_one).collect()
+    };
+    bar.finish_and_clear();
+    let mut outcomes = Vec::with_capacity(results.len());
+    for (i, r) in results.into_iter().enumerate() {
+        let (o, wall) = r?;
         println!(
-            "  [{}/{}] {:<14} {:.1} s simulated in {:.2} s",
+            "  [{}/{}] {:<14} {:.1} s simulated in {:.2} s ({:.0}x real time)",
             i + 1,
             exp.variant.len(),
-            v.label,
-            summary.duration_s,
-            wall
+            o.variant.label,
+            o.summary.duration_s,
+            wall,
+            o.summary.duration_s / wall.max(1e-9)
         );
-        outcomes.push(Outcome {
-            variant: v.clone(),
-            summary,
-            rows,
-        });
+        outcomes.push(o);
     }
     let table = table_markdown(&exp, &outcomes);
     println!("\n{table}");

@@ -76,7 +76,10 @@ pub struct Simulation {
 }
 
 impl Simulation {
-    pub fn new(setup: SimSetup) -> Result<Self, SimError> {
+    /// Build the loop. The MPC's wall-clock time limit is switched off: a lockstep run is a
+    /// pure function of its inputs, whatever the machine's load (the iteration cap stays).
+    pub fn new(mut setup: SimSetup) -> Result<Self, SimError> {
+        setup.mpc.time_limit_fraction = 0.0;
         let plant = Plant::for_scenario(&setup.params, &setup.scenario);
         let p = setup.control_period_s;
         let steps = (p / plant.dt()).round();

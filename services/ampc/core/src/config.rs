@@ -97,7 +97,8 @@ pub struct MpcConfig {
     /// Number of horizon points that carry the soft stability constraints (spread evenly over
     /// the horizon; a fixed count keeps the QP's size independent of N_p).
     pub stability_points: usize,
-    /// Solver time limit as a fraction of the control period.
+    /// Solver time limit as a fraction of the control period; 0 = none (lockstep simulation
+    /// sets 0 so that results do not depend on the machine).
     pub time_limit_fraction: f64,
     pub max_iter: u32,
     /// clarabel's gap and feasibility tolerances.
@@ -133,7 +134,7 @@ impl Validate for MpcConfig {
                 "allowed: [1, 40]",
             ));
         }
-        check_positive("time_limit_fraction", self.time_limit_fraction, 1.0)?;
+        check_range("time_limit_fraction", self.time_limit_fraction, 0.0, 1.0)?;
         check_range("solver_tolerance", self.solver_tolerance, 1e-12, 1e-3)?;
         if !(5..=1000).contains(&self.max_iter) {
             return Err(FieldError::new(

@@ -210,7 +210,12 @@ impl Ampc {
             nc: cfg.nc,
             m_stab: cfg.stability_points,
             max_iter: cfg.max_iter,
-            time_limit_s: cfg.time_limit_fraction * period_s,
+            // 0 = no wall-clock limit (lockstep runs stay deterministic)
+            time_limit_s: if cfg.time_limit_fraction > 0.0 {
+                cfg.time_limit_fraction * period_s
+            } else {
+                f64::INFINITY
+            },
             tolerance: cfg.solver_tolerance,
         };
         let fz = params.static_wheel_loads_n();

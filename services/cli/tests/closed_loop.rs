@@ -1,0 +1,177 @@
+//! `ddev sim`, `ddev compare` and `ddev explain` end to end.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn ddev(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(args)
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ddev-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn sim_prints_the_summary_and_writes_the_csv() {
+    let dir = tmp("sim");
+    let text = ddev(&[
+        "sim",
+        "configs/scenarios/dlc_62kmh.toml",
+        "--controller",
+        "ampc",
+        "--dyc",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    for want in [
+        "lateral error   RMS",
+        "yaw-rate error RMS",
+        "sideslip",
+        "DYC active",
+        "solver failures",
+    ] {
+        assert!(text.contains(want), "{want}: {text}");
+    }
+    let csv = std::fs::read_to_string(dir.join("dlc_62kmh_ampc_dyc.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    for col in [
+        "t_s",
+        "lateral_error_m",
+        "yaw_rate_ref_radps",
+        "beta_rad",
+        "np",
+        "dyc_active",
+        "mz_nm",
+        "torque_rr_nm",
+        "solver_status",
+    ] {
+        assert!(header.split(',').any(|h| h == col), "{col}");
+    }
+    assert_eq!(csv.lines().count(), 901, "9 s at 10 ms plus the header");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn compare_writes_every_figure_and_the_report_identically_in_parallel_and_serial() {
+    let (a, b) = (tmp("cmp-a"), tmp("cmp-b"));
+    let text = ddev(&[
+        "compare",
+        "configs/experiments/tab4.toml",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    assert!(text.contains("| ΔRMS ampc_dyc vs ampc (%) |"), "{text}");
+    assert!(
+        text.contains("(0.1577)"),
+        "the paper's numbers beside ours: {text}"
+    );
+    ddev(&[
+        "compare",
+        "configs/experiments/tab4.toml",
+        "--out",
+        b.to_str().unwrap(),
+        "--serial",
+    ]);
+    for fig in [
+        "path.png",
+        "lateral_error.png",
+        "yaw_rate.png",
+        "sideslip.png",
+        "yaw_rate_error.png",
+        "dyc_intervention.png",
+        "ampc_np.png",
+        "ampc_qy.png",
+        "ampc_r.png",
+        "front_wheel_angle.png",
+        "wheel_torques.png",
+        "yaw_moment.png",
+        "speed.png",
+    ] {
+        let bytes = std::fs::read(a.join(fig)).unwrap();
+        assert!(
+            bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000,
+            "{fig}"
+        );
+    }
+    let report = std::fs::read_to_string(a.join("report.md")).unwrap();
+    assert!(report.contains("![Tracking path](path.png)") && report.contains("| ltv_mpc_dyc |"));
+    for v in ["ltv_mpc", "ltv_mpc_dyc", "ampc", "ampc_dyc"] {
+        let (x, y) = (
+            std::fs::read(a.join(format!("{v}.csv"))).unwrap(),
+            std::fs::read(b.join(format!("{v}.csv"))).unwrap(),
+        );
+        assert!(
+            x == y,
+            "{v}.csv: parallel and serial runs are byte-identical"
+        );
+    }
+    std::fs::remove_dir_all(&a).ok();
+    std::fs::remove_dir_all(&b).ok();
+}
+
+#[test]
+fn explain_json_rebuilds_the_hessian_from_its_own_fields() {
+    let dir = tmp("explain");
+    let json = dir.join("e.json");
+    let text = ddev(&[
+        "explain",
+        "ampc",
+        "--scenario",
+        "configs/scenarios/dlc_62kmh.toml",
+        "--at",
+        "s=40",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(
+        text.contains("A(k) (eq. 11)") && text.contains("delta command"),
+        "{text}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let p = &v["params"];
+    let (np, nc) = (
+        p["np"].as_u64().unwrap() as usize,
+        p["nc"].as_u64().unwrap() as usize,
+    );
+    let (q_theta, q_y, r) = (
+        p["q_theta"].as_f64().unwrap(),
+        p["q_y"].as_f64().unwrap(),
+        p["r_delta"].as_f64().unwrap(),
+    );
+    let theta = &v["linearisation"]["theta"];
+    assert_eq!(theta.as_array().unwrap().len(), 2 * np);
+    // H = ΘᵀQΘ + R from the documented fields equals the H the controller used
+    for i in 0..nc {
+        for j in 0..nc {
+            let mut h = if i == j { r } else { 0.0 };
+            for row in 0..2 * np {
+                let w = if row % 2 == 0 { q_theta } else { q_y };
+                h += w * theta[row][i].as_f64().unwrap() * theta[row][j].as_f64().unwrap();
+            }
+            let got = v["qp"]["h"][i][j].as_f64().unwrap();
+            assert!(
+                (got - h).abs() <= 1e-9 * h.abs().max(1.0),
+                "H[{i}][{j}] {got} vs {h}"
+            );
+        }
+    }
+    assert_eq!(v["solution"]["delta_u_rad"].as_array().unwrap().len(), nc);
+    assert_eq!(v["predicted_outputs"].as_array().unwrap().len(), np);
+    assert!(v["state"]["x_m"].as_f64().unwrap() >= 39.0);
+    std::fs::remove_dir_all(&dir).ok();
+}

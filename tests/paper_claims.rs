@@ -1,0 +1,129 @@
+//! The directions of the paper's claims on our plant (issue 5): every experiment of
+//! configs/experiments/tab*.toml run in lockstep, RMS compared as the paper does.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use ddev_allocator::AllocatorConfig;
+use ddev_ampc::MpcConfig;
+use ddev_dyc::DycConfig;
+use ddev_plant::Scenario;
+use ddev_sim::{SimSetup, Simulation, Summary};
+use ddev_vehicle::VehicleParams;
+
+fn configs() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
+}
+
+/// Run (scenario, [(label, mpc file, dyc)]) and return the summaries by label.
+fn run(scenario: &str, variants: &[(&str, &str, bool)]) -> HashMap<String, Summary> {
+    let c = configs();
+    variants
+        .iter()
+        .map(|(label, mpc, dyc)| {
+            let setup = SimSetup {
+                params: VehicleParams::paper().unwrap(),
+                scenario: Scenario::load(&c.join("scenarios").join(scenario)).unwrap(),
+                mpc: MpcConfig::load(&c.join("controllers").join(mpc)).unwrap(),
+                dyc: DycConfig::load(&c.join("controllers/dyc.toml")).unwrap(),
+                allocator: AllocatorConfig::load(&c.join("controllers/allocator.toml")).unwrap(),
+                dyc_enabled: *dyc,
+                control_period_s: 0.01,
+            };
+            let s = Simulation::new(setup).unwrap().run(|_| {});
+            (label.to_string(), s)
+        })
+        .collect()
+}
+
+#[test]
+fn tab2_ampc_tracks_better_than_ltv_mpc_at_18_kmh() {
+    let r = run(
+        "dlc_18kmh.toml",
+        &[
+            ("ltv", "ltv_mpc_40kmh.toml", false),
+            ("ampc", "ampc.toml", false),
+        ],
+    );
+    assert!(
+        r["ampc"].rms_lateral_error_m < r["ltv"].rms_lateral_error_m,
+        "{r:?}"
+    );
+}
+
+#[test]
+fn tab3_ampc_beats_ltv_mpc_in_lateral_yaw_rate_and_sideslip_at_62_kmh() {
+    let r = run(
+        "dlc_62kmh.toml",
+        &[
+            ("ltv", "ltv_mpc_40kmh.toml", false),
+            ("ampc", "ampc.toml", false),
+        ],
+    );
+    let (a, l) = (&r["ampc"], &r["ltv"]);
+    assert!(a.rms_lateral_error_m < l.rms_lateral_error_m, "{r:?}");
+    assert!(a.rms_yaw_rate_degps < l.rms_yaw_rate_degps, "{r:?}");
+    assert!(a.rms_beta_deg < l.rms_beta_deg, "{r:?}");
+}
+
+#[test]
+fn tab4_dyc_lowers_yaw_rate_error_and_ampc_dyc_is_best() {
+    let r = run(
+        "dlc_5_65kmh.toml",
+        &[
+            ("ltv", "ltv_mpc_35kmh.toml", false),
+            ("ltv_dyc", "ltv_mpc_35kmh.toml", true),
+            ("ampc", "ampc.toml", false),
+            ("ampc_dyc", "ampc.toml", true),
+        ],
+    );
+    let e = |k: &str| r[k].rms_yaw_rate_error_degps;
+    assert!(
+        e("ltv_dyc") < e("ltv") && e("ampc_dyc") < e("ampc"),
+        "DYC lowers the yaw-rate error: {r:?}"
+    );
+    for k in ["ltv", "ltv_dyc", "ampc"] {
+        assert!(
+            e("ampc_dyc") < e(k),
+            "AMPC+DYC lowest yaw-rate error (vs {k})"
+        );
+    }
+    assert!(
+        r["ampc_dyc"].rms_lateral_error_m < r["ampc"].rms_lateral_error_m,
+        "{r:?}"
+    );
+}
+
+#[test]
+fn tab5_ampc_dyc_keeps_lateral_accuracy_and_cuts_the_yaw_rate_error_of_ampc() {
+    let r = run(
+        "dlc_72kmh.toml",
+        &[
+            ("ltv_dyc", "ltv_mpc_60kmh.toml", true),
+            ("ampc", "ampc.toml", false),
+            ("ampc_dyc", "ampc.toml", true),
+        ],
+    );
+    let (ad, a) = (&r["ampc_dyc"], &r["ampc"]);
+    assert!(
+        ad.rms_yaw_rate_error_degps < a.rms_yaw_rate_error_degps,
+        "{r:?}"
+    );
+    let lateral_change = (ad.rms_lateral_error_m - a.rms_lateral_error_m) / a.rms_lateral_error_m;
+    assert!(
+        lateral_change < 0.05,
+        "lateral RMS within a few % of AMPC: {lateral_change:+.3}"
+    );
+    // Not asserted: AMPC+DYC below LTV MPC+DYC in yaw-rate error. On our plant the paper's
+    // 72 km/h table point is slower than its 60 km/h one, and LTV MPC+DYC wins by ~5 %
+    // (docs/paper-reproduction.md).
+}
+
+#[test]
+fn a_closed_loop_run_is_deterministic() {
+    let a = run("dlc_72kmh.toml", &[("ampc_dyc", "ampc.toml", true)]);
+    let b = run("dlc_72kmh.toml", &[("ampc_dyc", "ampc.toml", true)]);
+    assert_eq!(a["ampc_dyc"], b["ampc_dyc"]);
+}
