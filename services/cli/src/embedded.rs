@@ -20,6 +20,7 @@ embed!(
     "configs/scenarios/step_steer_72kmh.toml"
 );
 embed!(AMPC, "configs/controllers/ampc.toml");
+embed!(AMPC_PAPER, "configs/controllers/ampc_paper.toml");
 embed!(LTV_MPC_40, "configs/controllers/ltv_mpc_40kmh.toml");
 embed!(DYC, "configs/controllers/dyc.toml");
 embed!(ALLOCATOR, "configs/controllers/allocator.toml");

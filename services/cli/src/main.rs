@@ -11,6 +11,7 @@ mod explain;
 mod open_loop;
 mod plot;
 mod sim;
+mod tune;
 
 #[derive(Parser)]
 #[command(
@@ -38,6 +39,9 @@ enum Command {
     /// Run the variants of an experiment (configs/experiments/*.toml): the paper's table
     /// beside its numbers, figures like the paper's, CSVs and a markdown report.
     Compare(compare::Args),
+    /// Build an AMPC speed table by the paper's procedure (section 4.2), automated: a grid
+    /// search per speed on the double lane change with a combined metric.
+    TuneAmpc(tune::Args),
 }
 
 fn main() -> ExitCode {
@@ -47,6 +51,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim::run(&args),
         Command::Explain(args) => explain::run(&args),
         Command::Compare(args) => compare::run(&args),
+        Command::TuneAmpc(args) => tune::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

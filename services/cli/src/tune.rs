@@ -1,0 +1,211 @@
+//! `ddev tune-ampc`: the paper's table-building procedure (section 4.2), automated. For each
+//! speed, run the double lane change with every (N_p, Q_y, R_Δδ) of a grid as a fixed LTV MPC,
+//! score each run with one combined metric, keep the best, and write an AMPC table config.
+//!
+//! Metric (lower is better), one term each for accuracy, yaw stability and sideslip:
+//!   J = RMS(ΔY)/0.1 m + RMS(φ̇ − φ̇_ref)/2 deg/s + RMS(β)/1 deg,
+//! plus 100 per tick whose QP failed. The paper's limits hold: N_p ≤ 75, Q_y ≥ 2, and the
+//! table is held below its first speed (≥ 5 km/h).
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use ddev_ampc::Schedule;
+use ddev_sim::{SimSetup, Simulation, Summary};
+use ddev_vehicle::SpeedProfile;
+use rayon::prelude::*;
+
+use crate::{embedded, sim};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Speeds of the table, km/h.
+    #[arg(long, value_delimiter = ',', default_value = "18,35,40,60,62,72")]
+    pub speeds: Vec<f64>,
+    #[arg(long, value_delimiter = ',', default_value = "12,16,21,30,45,63,75")]
+    pub np: Vec<usize>,
+    #[arg(long, value_delimiter = ',', default_value = "2,4,20,100,600,2400")]
+    pub q_y: Vec<f64>,
+    #[arg(long, value_delimiter = ',', default_value = "500,1500,2500,3700")]
+    pub r_delta: Vec<f64>,
+    /// Scenario whose path and friction are used (its speed is replaced); default: the
+    /// embedded double lane change on mu = 0.6.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// MPC file whose common settings the table inherits (default: the embedded ampc_paper.toml).
+    #[arg(long)]
+    pub base: Option<PathBuf>,
+    /// Where to write the table config.
+    #[arg(long, default_value = "out/ampc_tuned.toml")]
+    pub out: PathBuf,
+}
+
+/// The combined metric of the module doc.
+pub fn score(s: &Summary) -> f64 {
+    s.rms_lateral_error_m / 0.1
+        + s.rms_yaw_rate_error_degps / 2.0
+        + s.rms_beta_deg / 1.0
+        + 100.0 * s.solver_failures as f64
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.speeds.iter().all(|v| (5.0..=150.0).contains(v)),
+        "--speeds: allowed 5..150 km/h"
+    );
+    anyhow::ensure!(
+        args.np.iter().all(|n| (1..=75).contains(n)),
+        "--np: allowed 1..75 (paper: Np <= 75)"
+    );
+    anyhow::ensure!(
+        args.q_y.iter().all(|q| *q >= 2.0),
+        "--q-y: allowed >= 2 (paper: Qy >= 2)"
+    );
+    anyhow::ensure!(
+        args.r_delta.iter().all(|r| *r > 0.0),
+        "--r-delta: allowed > 0"
+    );
+    let variant = sim::VariantArgs {
+        controller: sim::Controller::Ampc,
+        dyc: false,
+        mpc_config: args.base.clone(),
+        dyc_config: None,
+        allocator_config: None,
+        vehicle: None,
+        period_ms: 10,
+    };
+    let mut base = variant.setup(args.scenario.as_ref())?;
+    if args.base.is_none() {
+        base.mpc = embedded::load_or(None, embedded::AMPC_PAPER)?;
+    }
+    let base_text = match &args.base {
+        Some(p) => {
+            std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?
+        }
+        None => embedded::AMPC_PAPER.1.to_string(),
+    };
+    let mut jobs = Vec::new();
+    for &kmh in &args.speeds {
+        for &np in &args.np {
+            for &q_y in &args.q_y {
+                for &r in &args.r_delta {
+                    if np >= base.mpc.nc {
+                        jobs.push((kmh, np, q_y, r));
+                    }
+                }
+            }
+        }
+    }
+    println!(
+        "ddev tune-ampc: {} speeds x {} parameter sets = {} closed-loop runs",
+        args.speeds.len(),
+        jobs.len() / args.speeds.len().max(1),
+        jobs.len()
+    );
+    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "  {bar:40} {pos}/{len} runs  {elapsed} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let results: Vec<((f64, usize, f64, f64), anyhow::Result<Summary>)> = jobs
+        .par_iter()
+        .map(|&(kmh, np, q_y, r)| {
+            let mut s: SimSetup = base.clone();
+            s.scenario.speed = SpeedProfile::Constant { speed_kmh: kmh };
+            s.scenario.initial.vx_mps = None;
+            let length = s.scenario.build_path().length();
+            s.scenario.duration_s = ((length * 0.6) / (kmh / 3.6)).clamp(5.0, 60.0);
+            s.mpc.schedule = Schedule::Fixed {
+                np,
+                q_y,
+                r_delta: r,
+            };
+            let out = Simulation::new(s)
+                .map(|mut sim| sim.run(|_| {}))
+                .map_err(anyhow::Error::from);
+            bar.inc(1);
+            ((kmh, np, q_y, r), out)
+        })
+        .collect();
+    bar.finish_and_clear();
+    let mut points = Vec::new();
+    println!(
+        "| speed (km/h) | Np | Qy | R_delta | score | RMS ΔY (m) | RMS yaw-rate err (deg/s) | RMS β (deg) |\n|---|---|---|---|---|---|---|---|"
+    );
+    for &kmh in &args.speeds {
+        let mut best: Option<((usize, f64, f64), Summary, f64)> = None;
+        for ((v, np, q, r), res) in &results {
+            if *v != kmh {
+                continue;
+            }
+            let s = res.as_ref().map_err(|e| anyhow::anyhow!("{e}"))?;
+            let j = score(s);
+            if best.as_ref().is_none_or(|(_, _, bj)| j < *bj) {
+                best = Some(((*np, *q, *r), *s, j));
+            }
+        }
+        let Some(((np, q, r), s, j)) = best else {
+            continue;
+        };
+        println!(
+            "| {kmh} | {np} | {q} | {r} | {j:.3} | {:.4} | {:.3} | {:.3} |",
+            s.rms_lateral_error_m, s.rms_yaw_rate_error_degps, s.rms_beta_deg
+        );
+        points.push([kmh, np as f64, q, r]);
+    }
+    // hold below the first speed down to 5 km/h (the paper's low-speed rule)
+    if let Some(first) = points.first().copied()
+        && first[0] > 5.0
+    {
+        points.insert(0, [5.0, first[1], first[2], first[3]]);
+    }
+    let common = base_text
+        .split("\n[schedule]")
+        .next()
+        .unwrap_or("")
+        .lines()
+        .filter(|l| !l.starts_with("name =") && !l.starts_with("# AMPC"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let mut text = String::new();
+    let _ = writeln!(
+        text,
+        "# AMPC table tuned on our plant by `ddev tune-ampc` (the paper's section 4.2 procedure,"
+    );
+    let _ = writeln!(
+        text,
+        "# automated): for each speed the double lane change on the scenario's road, every grid point"
+    );
+    let _ = writeln!(
+        text,
+        "# as a fixed LTV MPC, best J = RMS(dY)/0.1 m + RMS(yaw-rate error)/2 deg/s + RMS(beta)/1 deg."
+    );
+    let _ = writeln!(
+        text,
+        "# Grid: Np {:?}, Qy {:?}, R_delta {:?}.",
+        args.np, args.q_y, args.r_delta
+    );
+    let _ = writeln!(text, "name = \"ampc\"");
+    let _ = writeln!(text, "{}", common.trim_end());
+    let _ = writeln!(
+        text,
+        "\n[schedule]\nkind = \"adaptive\"\n# [speed_kmh, Np, Qy, R_delta]; held outside the first and last rows.\npoints = ["
+    );
+    for p in &points {
+        let _ = writeln!(text, "  [{:.1}, {}, {:.1}, {:.1}],", p[0], p[1], p[2], p[3]);
+    }
+    let _ = writeln!(text, "]");
+    // the written file must load as a controller config
+    let _: ddev_ampc::MpcConfig = ddev_vehicle::config::parse_toml(&text, &args.out)
+        .context("the tuned table does not validate")?;
+    if let Some(dir) = args.out.parent() {
+        std::fs::create_dir_all(dir).ok();
+    }
+    std::fs::write(&args.out, text)
+        .with_context(|| format!("{}: cannot write", args.out.display()))?;
+    println!("  table {}", args.out.display());
+    Ok(())
+}
