@@ -41,6 +41,9 @@ pub struct Args {
     pub out: PathBuf,
 }
 
+/// One grid point: speed (km/h), N_p, Q_y, R_Δδ.
+type GridPoint = (f64, usize, f64, f64);
+
 /// The combined metric of the module doc.
 pub fn score(s: &Summary) -> f64 {
     s.rms_lateral_error_m / 0.1
@@ -110,7 +113,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let results: Vec<((f64, usize, f64, f64), anyhow::Result<Summary>)> = jobs
+    let results: Vec<(GridPoint, anyhow::Result<Summary>)> = jobs
         .par_iter()
         .map(|&(kmh, np, q_y, r)| {
             let mut s: SimSetup = base.clone();
