@@ -148,12 +148,62 @@ pub fn solve_soft(qp: &Qp, weights: &SoftWeights) -> Option<ReferenceSolution> {
     let mut b = vec![qp.demand[0] / refs[0], qp.demand[1] / refs[1]];
     b.extend(qp.ub);
     b.extend(qp.ub);
-    solve(
+    let sol = solve(
         &p,
         &[0.0; 6],
         &a,
         &b,
         &[ZeroConeT(2), NonnegativeConeT(8)],
         1e-10,
-    )
+    )?;
+    Some(ReferenceSolution {
+        u: polish_soft(qp, weights, sol.u),
+        ..sol
+    })
+}
+
+/// Polishing (as OSQP does): an interior point stops a little inside the bounds it will end
+/// on. Take the bounds clarabel's solution is within 1e-3 of as active, solve the soft
+/// problem's stationarity on the other wheels exactly (a wheel that leaves the box joins the
+/// active set), and keep that point when it is not worse; else clarabel's own.
+pub fn polish_soft(qp: &Qp, weights: &SoftWeights, u: [f64; 4]) -> [f64; 4] {
+    let (h, g) = qp.soft_quadratic(weights);
+    let mut active = [0.0_f64; 4]; // −1, 0, +1: at the lower bound, free, at the upper bound
+    for i in 0..4 {
+        if qp.ub[i] - u[i].abs() <= 1e-3 * qp.ub[i].max(1.0) {
+            active[i] = u[i].signum();
+        }
+    }
+    // a few refinements: a free wheel that leaves the box joins the active set
+    for _ in 0..4 {
+        let mut m = nalgebra::Matrix4::<f64>::zeros();
+        let mut rhs = nalgebra::Vector4::<f64>::zeros();
+        for i in 0..4 {
+            if active[i] != 0.0 {
+                m[(i, i)] = 1.0;
+                rhs[i] = qp.ub[i] * active[i];
+            } else {
+                for j in 0..4 {
+                    m[(i, j)] = h[i][j];
+                }
+                rhs[i] = -g[i];
+            }
+        }
+        let Some(x) = m.lu().solve(&rhs) else {
+            return u;
+        };
+        let p = [x[0], x[1], x[2], x[3]];
+        match (0..4).find(|&i| p[i].abs() > qp.ub[i] * (1.0 + 1e-12)) {
+            Some(i) => active[i] = p[i].signum(),
+            None => {
+                let (cp, cu) = (qp.soft_cost(&p, weights), qp.soft_cost(&u, weights));
+                return if cp <= cu * (1.0 + 1e-12) + 1e-15 {
+                    p
+                } else {
+                    u
+                };
+            }
+        }
+    }
+    u
 }

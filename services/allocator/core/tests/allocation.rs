@@ -243,7 +243,7 @@ proptest! {
         prop_assert!(out.adhesion_cost <= qp.cost(&clar.u) * (1.0 + 1e-7) + 1e-12);
         let co = c.allocate(&inp);
         for i in 0..4 {
-            prop_assert!((co.torque_nm[i] - out.torque_nm[i]).abs() < 1e-4 * t_max, "wheel {}: {} vs {}", i, co.torque_nm[i], out.torque_nm[i]);
+            prop_assert!((co.torque_nm[i] - out.torque_nm[i]).abs() < 1e-6, "wheel {}: {} vs {}", i, co.torque_nm[i], out.torque_nm[i]);
         }
     }
 
@@ -275,9 +275,10 @@ proptest! {
         let qp = a.problem(&inp);
         let soft = AllocatorConfig::default().soft;
         prop_assert!(qp.soft_cost(&out.torque_nm, &soft) <= qp.soft_cost(&co.torque_nm, &soft) * (1.0 + 1e-6) + 1e-9);
-        // On the soft problem clarabel's interior point (1e-10) agrees to 1e-4 of the motor torque
-        // (the directions only the tiny tire-usage weights decide); the exact enumeration is
-        // never worse in objective (above) and meets the same demand.
+        // clarabel's soft solution, polished on its own active bounds (reference::polish_soft),
+        // equals the exact enumeration to 1e-4 of the motor torque (1e-6 N m in most cases;
+        // the rest are nearly flat directions only the tiny tire-usage weights decide); the
+        // enumeration is never worse in objective (above)
         for i in 0..4 {
             prop_assert!((co.torque_nm[i] - out.torque_nm[i]).abs() < 1e-4 * t_max, "wheel {}: {} vs {}", i, co.torque_nm[i], out.torque_nm[i]);
         }

@@ -566,3 +566,33 @@ fn the_active_set_solver_matches_clarabel() {
         "the active set gave up on {giveups} of {compared}"
     );
 }
+
+#[test]
+fn a_failed_solve_reports_its_status_and_falls_back() {
+    // clarabel capped at 5 iterations cannot finish: every step reports MaxIterations and,
+    // with no good plan yet, holds δ
+    let mut c = cfg("ampc.toml");
+    c.qp_solver = QpSolver::Clarabel;
+    c.max_iter = 5;
+    let mut m = ampc(c, straight());
+    for _ in 0..3 {
+        let out = m.step(&state(-1.0, 15.0));
+        assert_eq!(out.status, MpcStatus::MaxIterations);
+        assert_eq!(out.fallback, Fallback::Hold);
+        assert_eq!(out.delta_rad, 0.0);
+    }
+    // rejected input never reaches the solver: status InvalidInput, δ held
+    let mut good = cfg("ampc.toml");
+    good.qp_solver = QpSolver::Clarabel;
+    let mut m = ampc(good, straight());
+    let first = m.step(&state(-1.0, 15.0));
+    assert_eq!(first.fallback, Fallback::None);
+    let bad = m.step(&AmpcInput {
+        mu: f64::NAN,
+        ..state(-1.0, 15.0)
+    });
+    assert_eq!(
+        (bad.status, bad.fallback),
+        (MpcStatus::InvalidInput, Fallback::Hold)
+    );
+}
