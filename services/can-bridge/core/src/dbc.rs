@@ -1,0 +1,190 @@
+//! The CAN layout, read from the DBC file at start-up (the single source of the layout):
+//! message ids, lengths and signal bit positions, scaling and ranges.
+
+use can_dbc::{ByteOrder, Dbc, MessageId, NumericValue, ValueType};
+
+/// Why a DBC cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DbcLoadError {
+    #[error("DBC parse error: {0}")]
+    Parse(String),
+    #[error("DBC lacks message {0}")]
+    MissingMessage(String),
+    #[error("DBC message {message} lacks signal {signal}")]
+    MissingSignal { message: String, signal: String },
+    #[error("DBC message {0}: only classic 8-byte frames are supported")]
+    Length(String),
+}
+
+/// Why a value cannot be encoded.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum EncodeError {
+    #[error("{signal}: {value} is not finite or outside [{min}, {max}]")]
+    OutOfRange {
+        signal: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+}
+
+/// One signal's place and scaling.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SignalLayout {
+    pub name: String,
+    pub start_bit: u32,
+    pub size: u32,
+    pub little_endian: bool,
+    pub signed: bool,
+    pub factor: f64,
+    pub offset: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+fn numeric(v: &NumericValue) -> f64 {
+    match v {
+        NumericValue::Uint(u) => *u as f64,
+        NumericValue::Int(i) => *i as f64,
+        NumericValue::Double(d) => *d,
+    }
+}
+
+impl SignalLayout {
+    /// Bit positions (0 = bit 0 of byte 0) from least to most significant.
+    fn bits(&self) -> impl Iterator<Item = u32> + '_ {
+        (0..self.size).map(move |k| {
+            if self.little_endian {
+                self.start_bit + k
+            } else {
+                // Motorola: start bit is the MSB in the DBC's sawtooth numbering
+                let msb = self.start_bit;
+                let mut pos = msb;
+                for _ in 0..(self.size - 1 - k) {
+                    pos = if pos % 8 == 0 { pos + 15 } else { pos - 1 };
+                }
+                pos
+            }
+        })
+    }
+
+    /// Raw integer → physical value.
+    pub fn decode(&self, data: &[u8; 8]) -> f64 {
+        let mut raw: u64 = 0;
+        for (k, pos) in self.bits().enumerate() {
+            let bit = (data[(pos / 8) as usize] >> (pos % 8)) & 1;
+            raw |= u64::from(bit) << k;
+        }
+        let value = if self.signed && self.size < 64 && raw & (1 << (self.size - 1)) != 0 {
+            raw as i64 - (1i64 << self.size)
+        } else {
+            raw as i64
+        };
+        value as f64 * self.factor + self.offset
+    }
+
+    /// Physical value → raw bits written into `data` (rounded to the nearest step).
+    pub fn encode(
+        &self,
+        data: &mut [u8; 8],
+        value: f64,
+        name: &'static str,
+    ) -> Result<(), EncodeError> {
+        if !value.is_finite() || value < self.min - 1e-9 || value > self.max + 1e-9 {
+            return Err(EncodeError::OutOfRange {
+                signal: name,
+                value,
+                min: self.min,
+                max: self.max,
+            });
+        }
+        let raw = ((value - self.offset) / self.factor).round() as i64;
+        let raw = (raw as u64)
+            & if self.size >= 64 {
+                u64::MAX
+            } else {
+                (1u64 << self.size) - 1
+            };
+        for (k, pos) in self.bits().enumerate() {
+            let byte = &mut data[(pos / 8) as usize];
+            let mask = 1u8 << (pos % 8);
+            if raw >> k & 1 == 1 {
+                *byte |= mask
+            } else {
+                *byte &= !mask
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One message's id and signals.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MessageLayout {
+    pub name: String,
+    pub id: u32,
+    pub extended: bool,
+    pub signals: Vec<SignalLayout>,
+}
+
+impl MessageLayout {
+    pub fn signal(&self, name: &str) -> Option<&SignalLayout> {
+        self.signals.iter().find(|s| s.name == name)
+    }
+}
+
+/// All messages of a DBC.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Layout {
+    pub messages: Vec<MessageLayout>,
+}
+
+impl Layout {
+    /// Parse DBC text.
+    pub fn parse(text: &str) -> Result<Self, DbcLoadError> {
+        let dbc = Dbc::try_from(text).map_err(|e| DbcLoadError::Parse(format!("{e:?}")))?;
+        let mut messages = Vec::new();
+        for m in &dbc.messages {
+            if m.size != 8 {
+                return Err(DbcLoadError::Length(m.name.clone()));
+            }
+            let (id, extended) = match m.id {
+                MessageId::Standard(i) => (u32::from(i), false),
+                MessageId::Extended(i) => (i, true),
+            };
+            let signals = m
+                .signals
+                .iter()
+                .map(|s| SignalLayout {
+                    name: s.name.clone(),
+                    start_bit: s.start_bit as u32,
+                    size: s.size as u32,
+                    little_endian: s.byte_order == ByteOrder::LittleEndian,
+                    signed: s.value_type == ValueType::Signed,
+                    factor: s.factor,
+                    offset: s.offset,
+                    min: numeric(&s.min),
+                    max: numeric(&s.max),
+                })
+                .collect();
+            messages.push(MessageLayout {
+                name: m.name.clone(),
+                id,
+                extended,
+                signals,
+            });
+        }
+        Ok(Self { messages })
+    }
+
+    pub fn message(&self, name: &str) -> Result<&MessageLayout, DbcLoadError> {
+        self.messages
+            .iter()
+            .find(|m| m.name == name)
+            .ok_or_else(|| DbcLoadError::MissingMessage(name.to_string()))
+    }
+
+    pub fn by_id(&self, id: u32) -> Option<&MessageLayout> {
+        self.messages.iter().find(|m| m.id == id)
+    }
+}

@@ -1,0 +1,92 @@
+//! End-to-end protection of a frame, in the spirit of AUTOSAR E2E profile 1: a 4-bit alive
+//! counter in byte 6 (low nibble) and a CRC-8 SAE J1850 in byte 7 over the data ID (the low
+//! byte of the CAN id) followed by bytes 0..=6.
+
+/// CRC-8 SAE J1850: polynomial 0x1D, initial value 0xFF, final XOR 0xFF.
+pub fn crc8_j1850(bytes: impl IntoIterator<Item = u8>) -> u8 {
+    let mut crc: u8 = 0xFF;
+    for b in bytes {
+        crc ^= b;
+        for _ in 0..8 {
+            crc = if crc & 0x80 != 0 {
+                (crc << 1) ^ 0x1D
+            } else {
+                crc << 1
+            };
+        }
+    }
+    crc ^ 0xFF
+}
+
+/// The CRC of a frame with identifier `id` and payload `data` (byte 7 excluded).
+pub fn frame_crc(id: u32, data: &[u8; 8]) -> u8 {
+    crc8_j1850(std::iter::once((id & 0xFF) as u8).chain(data[..7].iter().copied()))
+}
+
+/// Write counter and CRC into bytes 6 and 7 (the counter's high nibble bits stay zero).
+pub fn protect(id: u32, data: &mut [u8; 8], counter: u8) {
+    data[6] = (data[6] & 0xF0) | (counter & 0x0F);
+    data[7] = frame_crc(id, data);
+}
+
+/// What a receiver found wrong with a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum E2eError {
+    #[error("CRC mismatch")]
+    Crc,
+    #[error("alive counter {got} after {last}: expected {last}+1 (mod 16)")]
+    Counter { last: u8, got: u8 },
+}
+
+/// Receiver side: checks CRC and that the counter advanced by exactly one.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct E2eReceiver {
+    last: Option<u8>,
+}
+
+impl E2eReceiver {
+    pub fn check(&mut self, id: u32, data: &[u8; 8]) -> Result<(), E2eError> {
+        if frame_crc(id, data) != data[7] {
+            return Err(E2eError::Crc);
+        }
+        let got = data[6] & 0x0F;
+        let result = match self.last {
+            Some(last) if got != (last + 1) & 0x0F => Err(E2eError::Counter { last, got }),
+            _ => Ok(()),
+        };
+        self.last = Some(got);
+        result
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crc8_j1850_check_value() {
+        // the catalogue check value of CRC-8/SAE-J1850 over "123456789"
+        assert_eq!(crc8_j1850(*b"123456789"), 0x4B);
+        assert_eq!(crc8_j1850([]), 0x00);
+    }
+
+    #[test]
+    fn receiver_detects_bad_crc_and_skipped_or_repeated_counters() {
+        let mut rx = E2eReceiver::default();
+        let mut f = [1, 2, 3, 4, 5, 6, 0, 0];
+        for c in 0..20u8 {
+            protect(0x100, &mut f, c);
+            assert_eq!(rx.check(0x100, &f), Ok(()), "counter {c}");
+        }
+        protect(0x100, &mut f, 5);
+        assert!(matches!(rx.check(0x100, &f), Err(E2eError::Counter { .. })));
+        protect(0x100, &mut f, 6);
+        assert_eq!(rx.check(0x100, &f), Ok(()));
+        f[0] ^= 0x40;
+        assert_eq!(rx.check(0x100, &f), Err(E2eError::Crc));
+        // the data ID is part of the CRC: the same bytes under another id fail
+        let mut g = [0u8; 8];
+        protect(0x101, &mut g, 0);
+        assert_eq!(E2eReceiver::default().check(0x102, &g), Err(E2eError::Crc));
+    }
+}

@@ -1,0 +1,15 @@
+//! The CAN layer's functional core: the DBC layout parsed at start-up ([`dbc`]), the vehicle
+//! bus messages encoded through it ([`codec`]), end-to-end protection ([`e2e`]: alive counter
+//! and CRC-8 SAE J1850), the bridge's safety rules ([`bridge`]) and candump logs
+//! ([`candump`]). No I/O: the bridge node (a later issue) owns the SocketCAN, virtual-bus and
+//! log backends.
+
+pub mod bridge;
+pub mod candump;
+pub mod codec;
+pub mod dbc;
+pub mod e2e;
+
+pub use bridge::{Bridge, BridgeCommand, BridgeConfig, BridgeOutput, Rejection};
+pub use codec::{CommandKind, DDEV_DBC, Frame, VehicleCodec};
+pub use dbc::{DbcLoadError, Layout};

@@ -1,0 +1,232 @@
+//! DBC codec, E2E, candump and the bridge's safety rules.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
+
+use ddev_can::bridge::{Bridge, BridgeCommand, BridgeConfig, Rejection};
+use ddev_can::candump::{format_line, parse_line};
+use ddev_can::dbc::{DbcLoadError, Layout, SignalLayout};
+use ddev_can::e2e::E2eReceiver;
+use ddev_can::{CommandKind, DDEV_DBC, VehicleCodec};
+use proptest::prelude::*;
+
+#[test]
+fn the_dbc_parses_and_names_every_message() {
+    let layout = Layout::parse(DDEV_DBC).unwrap();
+    assert_eq!(layout.messages.len(), 10);
+    assert_eq!(layout.message("HubMotorCmd_RR").unwrap().id, 0x103);
+    VehicleCodec::new(&layout).unwrap();
+    let missing = DDEV_DBC.replace("BO_ 272 SteeringCmd", "BO_ 272 SteerCmd");
+    let e = VehicleCodec::new(&Layout::parse(&missing).unwrap()).unwrap_err();
+    assert_eq!(e, DbcLoadError::MissingMessage("SteeringCmd".into()));
+    let no_crc = DDEV_DBC.replacen(" SG_ CRC : 56|8@1+ (1,0) [0|255] \"\" INV_FL\n", "", 1);
+    assert!(matches!(
+        VehicleCodec::new(&Layout::parse(&no_crc).unwrap()),
+        Err(DbcLoadError::MissingSignal { .. })
+    ));
+    assert!(Layout::parse("BO_ nonsense").is_err());
+}
+
+#[test]
+fn torque_and_steering_round_trip_at_the_dbc_resolution() {
+    let c = VehicleCodec::ddev().unwrap();
+    let mut rx = E2eReceiver::default();
+    for (k, t) in [0.0, 123.45, -499.96, 500.0, -0.04].into_iter().enumerate() {
+        let f = c.torque_cmd(2, t, true, k as u8).unwrap();
+        assert_eq!(f.id, 0x102);
+        rx.check(f.id, &f.data).unwrap();
+        let (kind, v, enable) = c.decode_cmd(&f).unwrap();
+        assert_eq!(kind, CommandKind::Torque(2));
+        assert!(enable && (v - t).abs() <= 0.05 + 1e-9, "{t} → {v}");
+    }
+    let f = c.steering_cmd(-0.12345, true, 0).unwrap();
+    let (kind, v, _) = c.decode_cmd(&f).unwrap();
+    assert_eq!(kind, CommandKind::Steering);
+    assert!((v + 0.12345).abs() <= 0.00005 + 1e-12);
+    let fb = c.motor_feedback(1, -250.0, 61.25, true, 3).unwrap();
+    assert_eq!(c.decode_motor_feedback(&fb), Some((1, -250.0, 61.25, true)));
+    // out of the DBC's range or NaN: refused, never wrapped
+    assert!(c.torque_cmd(0, 4000.0, true, 0).is_err());
+    assert!(c.steering_cmd(f64::NAN, true, 0).is_err());
+}
+
+#[test]
+fn big_endian_signals_use_the_dbc_bit_numbering() {
+    // Motorola signal, MSB at bit 7 of byte 0, 12 bits: bytes 0 and the high nibble of 1
+    let s = SignalLayout {
+        name: "x".into(),
+        start_bit: 7,
+        size: 12,
+        little_endian: false,
+        signed: false,
+        factor: 1.0,
+        offset: 0.0,
+        min: 0.0,
+        max: 4095.0,
+    };
+    let mut d = [0u8; 8];
+    s.encode(&mut d, f64::from(0xABC), "x").unwrap();
+    assert_eq!(&d[..2], &[0xAB, 0xC0]);
+    assert_eq!(s.decode(&d), f64::from(0xABC));
+}
+
+#[test]
+fn a_candump_log_decodes_back_to_the_torques() {
+    let c = VehicleCodec::ddev().unwrap();
+    let torques = [101.3, -55.0, 0.0, 499.9];
+    let log: Vec<String> = (0..4)
+        .map(|i| {
+            format_line(
+                1.25 + i as f64 * 1e-4,
+                "vcan0",
+                &c.torque_cmd(i, torques[i], true, 7).unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(log[0].split_whitespace().nth(2).unwrap().len(), 3 + 1 + 16);
+    for (i, line) in log.iter().enumerate() {
+        let (t, iface, f) = parse_line(line, i + 1).unwrap();
+        assert!((t - (1.25 + i as f64 * 1e-4)).abs() < 1e-6 && iface == "vcan0");
+        let (kind, v, _) = c.decode_cmd(&f).unwrap();
+        assert_eq!(kind, CommandKind::Torque(i));
+        assert!((v - torques[i]).abs() <= 0.05 + 1e-9);
+    }
+    assert!(
+        parse_line("(1.0) vcan0 100#0102", 9)
+            .unwrap_err()
+            .to_string()
+            .contains("line 9")
+    );
+}
+
+fn cfg() -> BridgeConfig {
+    BridgeConfig {
+        t_max_nm: 500.0,
+        torque_rate_max_nmps: 20_000.0,
+        delta_max_rad: 0.5,
+        delta_rate_max_radps: 0.6,
+        stale_ticks: 5,
+        period_s: 0.01,
+    }
+}
+
+#[test]
+fn stale_input_gives_zero_torque_within_stale_ticks_and_holds_the_steering() {
+    let mut b = Bridge::new(cfg(), 0.0);
+    let mut seq = 0;
+    for _ in 0..40 {
+        seq += 1;
+        b.tick(Some(&BridgeCommand {
+            seq,
+            torque_nm: [300.0; 4],
+            delta_rad: 0.05,
+        }));
+    }
+    let held = b.tick(None);
+    assert_eq!(
+        held.torque_nm, [300.0; 4],
+        "zero-order hold while fresh enough"
+    );
+    let mut zero_at = None;
+    for k in 2..=10 {
+        let o = b.tick(None);
+        if o.torque_nm == [0.0; 4] && zero_at.is_none() {
+            zero_at = Some(k);
+            assert!(
+                o.safe_state && (o.delta_rad - 0.05).abs() < 1e-12,
+                "steering held"
+            );
+        }
+    }
+    assert_eq!(
+        zero_at,
+        Some(6),
+        "zero torque on the first tick past stale_ticks = 5"
+    );
+    // only a fresh valid command leaves the safe state, and torque then ramps up
+    let o = b.tick(Some(&BridgeCommand {
+        seq: seq + 1,
+        torque_nm: [300.0; 4],
+        delta_rad: 0.05,
+    }));
+    assert!(!o.safe_state && o.torque_nm[0] <= 200.0 + 1e-9);
+    assert_eq!(b.counters().safe_state_entries, 1);
+}
+
+#[test]
+fn invalid_commands_are_rejected_and_counted() {
+    let mut b = Bridge::new(cfg(), 0.0);
+    let ok = BridgeCommand {
+        seq: 10,
+        torque_nm: [100.0; 4],
+        delta_rad: 0.0,
+    };
+    b.tick(Some(&ok));
+    for (cmd, why) in [
+        (
+            BridgeCommand {
+                seq: 11,
+                torque_nm: [f64::NAN, 0.0, 0.0, 0.0],
+                ..ok
+            },
+            Rejection::NotFinite,
+        ),
+        (
+            BridgeCommand {
+                seq: 12,
+                torque_nm: [600.0, 0.0, 0.0, 0.0],
+                ..ok
+            },
+            Rejection::TorqueOverLimit,
+        ),
+        (
+            BridgeCommand {
+                seq: 13,
+                delta_rad: 0.7,
+                ..ok
+            },
+            Rejection::SteeringOverLimit,
+        ),
+        (BridgeCommand { seq: 10, ..ok }, Rejection::SeqNotIncreasing),
+        (BridgeCommand { seq: 9, ..ok }, Rejection::SeqNotIncreasing),
+    ] {
+        assert_eq!(b.tick(Some(&cmd)).rejected, Some(why));
+    }
+    let c = b.counters();
+    assert_eq!(
+        (
+            c.not_finite,
+            c.torque_over_limit,
+            c.steering_over_limit,
+            c.seq_not_increasing
+        ),
+        (1, 1, 1, 2)
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, rng_seed: proptest::test_runner::RngSeed::Fixed(7), failure_persistence: None, .. ProptestConfig::default() })]
+
+    /// Whatever arrives (garbage, NaN, huge, out of order, missing), no output exceeds T_max
+    /// or δ_max, |T| never grows faster than its rate limit, δ never faster than its own.
+    #[test]
+    fn no_garbage_reaches_the_motors(cmds in prop::collection::vec(
+        (any::<bool>(), 0u64..50, prop::array::uniform4(prop_oneof![-2000.0..2000.0f64, Just(f64::NAN), Just(f64::INFINITY)]), -1.0..1.0f64),
+        1..120,
+    )) {
+        let c = cfg();
+        let mut b = Bridge::new(c, 0.0);
+        let mut last = b.tick(None);
+        for (present, seq, torque_nm, delta_rad) in cmds {
+            let cmd = BridgeCommand { seq, torque_nm, delta_rad };
+            let o = b.tick(present.then_some(&cmd));
+            for i in 0..4 {
+                prop_assert!(o.torque_nm[i].is_finite() && o.torque_nm[i].abs() <= c.t_max_nm);
+                let grew = o.torque_nm[i].abs() - last.torque_nm[i].abs();
+                prop_assert!(grew <= c.torque_rate_max_nmps * c.period_s + 1e-9);
+            }
+            prop_assert!(o.delta_rad.abs() <= c.delta_max_rad);
+            prop_assert!((o.delta_rad - last.delta_rad).abs() <= c.delta_rate_max_radps * c.period_s + 1e-12);
+            last = o;
+        }
+    }
+}
