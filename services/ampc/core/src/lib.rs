@@ -48,6 +48,28 @@ pub struct AmpcInput {
     pub mu: f64,
 }
 
+impl AmpcInput {
+    /// Why a step would not solve for this input: NaN/Inf or μ ≤ 0, or v_x ≤ 0.5 m/s.
+    pub fn rejection(&self) -> Option<MpcStatus> {
+        let vals = [
+            self.x_m,
+            self.y_m,
+            self.yaw_rad,
+            self.vx_mps,
+            self.vy_mps,
+            self.yaw_rate_radps,
+            self.mu,
+        ];
+        if vals.iter().any(|v| !v.is_finite()) || self.mu <= 0.0 {
+            Some(MpcStatus::InvalidInput)
+        } else if self.vx_mps <= 0.5 {
+            Some(MpcStatus::LowSpeed)
+        } else {
+            None
+        }
+    }
+}
+
 /// Outcome of a step (the solver's status, or why no solve was attempted).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MpcStatus {
@@ -316,16 +338,7 @@ impl Ampc {
     /// Linearise, condense and build this cycle's QP without solving it (for `explain` and the
     /// naive-solver benchmark baseline). `None` for input a step would reject.
     pub fn prepare_qp(&mut self, inp: &AmpcInput) -> Option<&QpData> {
-        let vals = [
-            inp.x_m,
-            inp.y_m,
-            inp.yaw_rad,
-            inp.vx_mps,
-            inp.vy_mps,
-            inp.yaw_rate_radps,
-            inp.mu,
-        ];
-        if vals.iter().any(|v| !v.is_finite()) || inp.mu <= 0.0 || inp.vx_mps <= 0.5 {
+        if inp.rejection().is_some() {
             return None;
         }
         self.prepare(inp);
@@ -497,15 +510,6 @@ impl Ampc {
 
     /// One control step.
     pub fn step(&mut self, inp: &AmpcInput) -> AmpcOutput {
-        let vals = [
-            inp.x_m,
-            inp.y_m,
-            inp.yaw_rad,
-            inp.vx_mps,
-            inp.vy_mps,
-            inp.yaw_rate_radps,
-            inp.mu,
-        ];
         let mut out = AmpcOutput {
             delta_rad: self.u_prev,
             params: self.cfg.schedule.params(if inp.vx_mps.is_finite() {
@@ -522,11 +526,8 @@ impl Ampc {
             heading_error_rad: 0.0,
             path_end: false,
         };
-        if vals.iter().any(|v| !v.is_finite()) || inp.mu <= 0.0 {
-            return out;
-        }
-        if inp.vx_mps <= 0.5 {
-            out.status = MpcStatus::LowSpeed;
+        if let Some(status) = inp.rejection() {
+            out.status = status;
             return out;
         }
         let (params, proj, path_end) = self.prepare(inp);

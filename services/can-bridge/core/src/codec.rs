@@ -165,20 +165,18 @@ impl VehicleCodec {
         ))
     }
 
-    /// Hub-motor feedback of wheel `i`: actual torque, wheel speed, fault flag.
-    pub fn motor_feedback(
-        &self,
-        i: usize,
-        torque_nm: f64,
-        speed_radps: f64,
+    fn encode_fb(
+        f: &Fb,
+        value: f64,
+        speed: f64,
         fault: bool,
         counter: u8,
+        name: &'static str,
     ) -> Result<Frame, EncodeError> {
-        let f = &self.motor_fb[i];
         let mut data = [0u8; 8];
-        f.value.encode(&mut data, torque_nm, "TorqueActual")?;
+        f.value.encode(&mut data, value, name)?;
         if let Some(s) = &f.speed {
-            s.encode(&mut data, speed_radps, "WheelSpeed")?;
+            s.encode(&mut data, speed, "WheelSpeed")?;
         }
         f.fault
             .encode(&mut data, f64::from(u8::from(fault)), "Fault")?;
@@ -188,6 +186,25 @@ impl VehicleCodec {
             extended: false,
             data,
         })
+    }
+
+    /// Hub-motor feedback of wheel `i`: actual torque, wheel speed, fault flag.
+    pub fn motor_feedback(
+        &self,
+        i: usize,
+        torque_nm: f64,
+        speed_radps: f64,
+        fault: bool,
+        counter: u8,
+    ) -> Result<Frame, EncodeError> {
+        Self::encode_fb(
+            &self.motor_fb[i],
+            torque_nm,
+            speed_radps,
+            fault,
+            counter,
+            "TorqueActual",
+        )
     }
 
     /// Decode a hub-motor feedback frame: (wheel, torque, speed, fault).
@@ -210,17 +227,14 @@ impl VehicleCodec {
         fault: bool,
         counter: u8,
     ) -> Result<Frame, EncodeError> {
-        let f = &self.steering_fb;
-        let mut data = [0u8; 8];
-        f.value.encode(&mut data, angle_rad, "AngleActual")?;
-        f.fault
-            .encode(&mut data, f64::from(u8::from(fault)), "Fault")?;
-        e2e::protect(f.id, &mut data, counter);
-        Ok(Frame {
-            id: f.id,
-            extended: false,
-            data,
-        })
+        Self::encode_fb(
+            &self.steering_fb,
+            angle_rad,
+            0.0,
+            fault,
+            counter,
+            "AngleActual",
+        )
     }
 }
 

@@ -61,7 +61,11 @@ impl SignalLayout {
                 let msb = self.start_bit;
                 let mut pos = msb;
                 for _ in 0..(self.size - 1 - k) {
-                    pos = if pos.is_multiple_of(8) { pos + 15 } else { pos - 1 };
+                    pos = if pos.is_multiple_of(8) {
+                        pos + 15
+                    } else {
+                        pos - 1
+                    };
                 }
                 pos
             }
