@@ -36,6 +36,10 @@ fn main() {
             Err(e) => return eprintln!("{e}"),
         },
         allocator: Default::default(),
+        bridge: match ddev_vehicle::config::load_toml(&root.join("can/bridge.toml")) {
+            Ok(b) => b,
+            Err(e) => return eprintln!("{e}"),
+        },
         dyc_enabled: true,
         control_period_s: 0.01,
     };

@@ -29,6 +29,7 @@ fn run(scenario: &str, variants: &[(&str, &str, bool)]) -> HashMap<String, Summa
                 mpc: MpcConfig::load(&c.join("controllers").join(mpc)).unwrap(),
                 dyc: DycConfig::load(&c.join("controllers/dyc.toml")).unwrap(),
                 allocator: AllocatorConfig::load(&c.join("controllers/allocator.toml")).unwrap(),
+                bridge: ddev_vehicle::config::load_toml(&c.join("can/bridge.toml")).unwrap(),
                 dyc_enabled: *dyc,
                 control_period_s: 0.01,
             };

@@ -65,6 +65,7 @@ impl VariantArgs {
             mpc: embedded::load_or(self.mpc_config.as_ref(), mpc_default)?,
             dyc: embedded::load_or(self.dyc_config.as_ref(), embedded::DYC)?,
             allocator: embedded::load_or(self.allocator_config.as_ref(), embedded::ALLOCATOR)?,
+            bridge: embedded::load_or(None, embedded::BRIDGE)?,
             dyc_enabled: self.dyc,
             control_period_s: f64::from(self.period_ms) / 1000.0,
         })

@@ -2,13 +2,16 @@
 //! the AMPC, DYC and allocator cores composed directly, in lockstep at the configured rates.
 //!
 //! One control tick k (every `control_period_s`): read the plant's state; AMPC → δ_f;
-//! DYC → [F_x, M_z]; allocator → four torques; hold (δ_f, torques) over the plant's RK4 steps
-//! to tick k + 1 (zero-order hold, as the multi-process lockstep run does).
+//! DYC → [F_x, M_z]; allocator → four torques; the CAN bridge's safety rules and DBC
+//! encoding (alive counter, CRC); the emulated inverters and steering ECU decode the frames;
+//! hold what they decoded over the plant's RK4 steps to tick k + 1 (zero-order hold, as the
+//! multi-process lockstep run does), so both see the bus's quantisation.
 
 pub mod metrics;
 
 use ddev_allocator::{AllocationInput, AllocationStatus, Allocator, AllocatorConfig};
 use ddev_ampc::{Ampc, AmpcInput, AmpcOutput, Fallback, MpcConfig, MpcStatus};
+use ddev_can::{BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, Ecus, VehicleCodec};
 use ddev_dyc::{Dyc, DycConfig, DycInput, DycOutput};
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario};
 use ddev_vehicle::{Path, VehicleParams};
@@ -23,6 +26,8 @@ pub struct SimSetup {
     pub mpc: MpcConfig,
     pub dyc: DycConfig,
     pub allocator: AllocatorConfig,
+    /// The CAN bridge's limits (configs/can/bridge.toml).
+    pub bridge: BridgeFile,
     /// Whether the direct yaw moment acts (`--dyc`).
     pub dyc_enabled: bool,
     /// Control tick, s (every stage).
@@ -38,6 +43,8 @@ pub enum SimError {
     Dyc(#[from] ddev_dyc::BuildError),
     #[error("control period {0} s: allowed (0.001, 0.1] and a multiple of the plant step")]
     Period(f64),
+    #[error("CAN layout: {0}")]
+    Can(#[from] ddev_can::DbcLoadError),
 }
 
 /// One row of the time series, at tick k.
@@ -70,6 +77,8 @@ pub struct Simulation {
     ampc: Ampc,
     dyc: Dyc,
     allocator: Allocator,
+    bus_tx: BridgeTx,
+    ecus: Ecus,
     steps_per_tick: usize,
     tick: u64,
     commands: Commands,
@@ -90,12 +99,20 @@ impl Simulation {
         let ampc = Ampc::new(&setup.params, setup.mpc.clone(), path, p)?;
         let dyc = Dyc::new(&setup.params, setup.dyc, p)?;
         let allocator = Allocator::new(&setup.params, setup.allocator);
+        let codec = VehicleCodec::ddev()?;
+        let bus_tx = BridgeTx::new(
+            BridgeConfig::new(&setup.params, &setup.bridge, p),
+            codec.clone(),
+        );
+        let ecus = Ecus::new(codec, setup.bridge.ecu_timeout_ticks);
         Ok(Self {
             setup,
             plant,
             ampc,
             dyc,
             allocator,
+            bus_tx,
+            ecus,
             steps_per_tick: steps as usize,
             tick: 0,
             commands: Commands::default(),
@@ -158,9 +175,16 @@ impl Simulation {
             mu: [mu; 4],
             available: [true; 4],
         });
-        self.commands = Commands {
+        let cmd = BridgeCommand {
+            seq: self.tick + 1,
             torque_nm: alloc.torque_nm,
             delta_rad: ampc.delta_rad,
+        };
+        let (_, frames) = self.bus_tx.send(Some(&cmd));
+        let (torque_nm, delta_rad) = self.ecus.receive(&frames);
+        self.commands = Commands {
+            torque_nm,
+            delta_rad,
         };
         let nearest = self.ampc.path().at(ampc.s_m);
         let row = SimRow {

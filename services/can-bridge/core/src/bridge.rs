@@ -6,6 +6,53 @@
 //!
 //! A drop of |T| toward zero is never rate limited: zero torque is the safe state.
 
+/// `configs/can/bridge.toml`: the limits the vehicle file does not give.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeFile {
+    pub stale_ticks: u32,
+    pub torque_rate_max_nmps: f64,
+    pub delta_rate_max_radps: f64,
+    /// CAN timeout of the emulated inverters (vehicle side), ticks.
+    pub ecu_timeout_ticks: u32,
+}
+
+impl ddev_vehicle::Validate for BridgeFile {
+    fn validate(&self) -> Result<(), ddev_vehicle::FieldError> {
+        use ddev_vehicle::config::check_positive;
+        if !(1..=100).contains(&self.stale_ticks) {
+            return Err(ddev_vehicle::FieldError::new(
+                "stale_ticks",
+                self.stale_ticks,
+                "allowed: [1, 100]",
+            ));
+        }
+        if !(1..=100).contains(&self.ecu_timeout_ticks) {
+            return Err(ddev_vehicle::FieldError::new(
+                "ecu_timeout_ticks",
+                self.ecu_timeout_ticks,
+                "allowed: [1, 100]",
+            ));
+        }
+        check_positive("torque_rate_max_nmps", self.torque_rate_max_nmps, 1e7)?;
+        check_positive("delta_rate_max_radps", self.delta_rate_max_radps, 10.0)
+    }
+}
+
+impl BridgeConfig {
+    /// The bridge for a vehicle: T_max and δ_max from its parameters.
+    pub fn new(params: &ddev_vehicle::VehicleParams, file: &BridgeFile, period_s: f64) -> Self {
+        Self {
+            t_max_nm: params.motor.peak_torque_nm,
+            torque_rate_max_nmps: file.torque_rate_max_nmps,
+            delta_max_rad: params.steering.max_angle_rad,
+            delta_rate_max_radps: file.delta_rate_max_radps,
+            stale_ticks: file.stale_ticks,
+            period_s,
+        }
+    }
+}
+
 /// Limits of the bridge (from the vehicle file and the topology).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BridgeConfig {

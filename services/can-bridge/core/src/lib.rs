@@ -5,11 +5,13 @@
 //! log backends.
 
 pub mod bridge;
+pub mod bus;
 pub mod candump;
 pub mod codec;
 pub mod dbc;
 pub mod e2e;
 
-pub use bridge::{Bridge, BridgeCommand, BridgeConfig, BridgeOutput, Rejection};
+pub use bridge::{Bridge, BridgeCommand, BridgeConfig, BridgeFile, BridgeOutput, Rejection};
+pub use bus::{BridgeTx, Ecus, TickFrames};
 pub use codec::{CommandKind, DDEV_DBC, Frame, VehicleCodec};
 pub use dbc::{DbcLoadError, Layout};

@@ -1,0 +1,208 @@
+//! Both ends of the vehicle bus: the bridge's transmit side (safety rules, then DBC encoding
+//! with alive counter and CRC) and the vehicle's receive side — the hub-motor inverters and
+//! the steering ECU as real ones behave (E2E check, own timeout → zero torque, steering held).
+//! `ddev sim` and the multi-process run both send every command through these, so both see
+//! the same quantisation and the same safety reactions.
+
+use crate::bridge::{Bridge, BridgeCommand, BridgeConfig, BridgeOutput};
+use crate::codec::{CommandKind, Frame, VehicleCodec};
+use crate::e2e::E2eReceiver;
+
+/// Frames of one tick: four torque commands, then the steering command.
+pub type TickFrames = [Frame; 5];
+
+/// The bridge's transmit side.
+#[derive(Debug, Clone)]
+pub struct BridgeTx {
+    bridge: Bridge,
+    codec: VehicleCodec,
+    counter: u8,
+}
+
+impl BridgeTx {
+    pub fn new(cfg: BridgeConfig, codec: VehicleCodec) -> Self {
+        Self {
+            bridge: Bridge::new(cfg, 0.0),
+            codec,
+            counter: 0,
+        }
+    }
+
+    pub fn bridge(&self) -> &Bridge {
+        &self.bridge
+    }
+
+    /// Apply the safety rules to this tick's command (if one arrived) and encode the frames.
+    /// A value the DBC cannot carry is impossible after the bridge's limits; should it happen,
+    /// that frame goes out as zero torque (or held steering) with the enable bit cleared.
+    pub fn send(&mut self, cmd: Option<&BridgeCommand>) -> (BridgeOutput, TickFrames) {
+        let out = self.bridge.tick(cmd);
+        let c = self.counter;
+        self.counter = (self.counter + 1) & 0x0F;
+        let enable = !out.safe_state;
+        let torque = |i: usize| {
+            self.codec
+                .torque_cmd(i, out.torque_nm[i], enable, c)
+                .or_else(|_| self.codec.torque_cmd(i, 0.0, false, c))
+        };
+        let steer = self
+            .codec
+            .steering_cmd(out.delta_rad, enable, c)
+            .or_else(|_| self.codec.steering_cmd(0.0, false, c));
+        let blank = Frame {
+            id: 0,
+            extended: false,
+            data: [0; 8],
+        };
+        let frames = [
+            torque(0).unwrap_or(blank),
+            torque(1).unwrap_or(blank),
+            torque(2).unwrap_or(blank),
+            torque(3).unwrap_or(blank),
+            steer.unwrap_or(blank),
+        ];
+        (out, frames)
+    }
+}
+
+/// Counters of the vehicle side.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct EcuCounters {
+    pub accepted: u64,
+    pub e2e_errors: u64,
+    pub unknown_ids: u64,
+    pub timeouts: u64,
+}
+
+/// The emulated inverters and steering ECU.
+#[derive(Debug, Clone)]
+pub struct Ecus {
+    codec: VehicleCodec,
+    rx: [E2eReceiver; 5],
+    since_fresh: [u32; 5],
+    timeout_ticks: u32,
+    torque_nm: [f64; 4],
+    delta_rad: f64,
+    counters: EcuCounters,
+}
+
+impl Ecus {
+    /// ECUs that zero their torque after `timeout_ticks` ticks without a valid frame.
+    pub fn new(codec: VehicleCodec, timeout_ticks: u32) -> Self {
+        Self {
+            codec,
+            rx: [E2eReceiver::default(); 5],
+            since_fresh: [0; 5],
+            timeout_ticks,
+            torque_nm: [0.0; 4],
+            delta_rad: 0.0,
+            counters: EcuCounters::default(),
+        }
+    }
+
+    pub fn counters(&self) -> EcuCounters {
+        self.counters
+    }
+
+    /// Take this tick's frames (any number, any order); returns the torques and the steering
+    /// angle the actuators now follow.
+    pub fn receive(&mut self, frames: &[Frame]) -> ([f64; 4], f64) {
+        let mut fresh = [false; 5];
+        for f in frames {
+            let Some((kind, value, enable)) = self.codec.decode_cmd(f) else {
+                self.counters.unknown_ids += 1;
+                continue;
+            };
+            let slot = match kind {
+                CommandKind::Torque(i) => i,
+                CommandKind::Steering => 4,
+            };
+            if self.rx[slot].check(f.id, &f.data).is_err() {
+                self.counters.e2e_errors += 1;
+                continue;
+            }
+            self.counters.accepted += 1;
+            fresh[slot] = true;
+            match kind {
+                CommandKind::Torque(i) => self.torque_nm[i] = if enable { value } else { 0.0 },
+                CommandKind::Steering => {
+                    if enable {
+                        self.delta_rad = value;
+                    }
+                }
+            }
+        }
+        for slot in 0..5 {
+            if fresh[slot] {
+                self.since_fresh[slot] = 0;
+            } else {
+                self.since_fresh[slot] = self.since_fresh[slot].saturating_add(1);
+                if self.since_fresh[slot] == self.timeout_ticks + 1 {
+                    self.counters.timeouts += 1;
+                }
+                if self.since_fresh[slot] > self.timeout_ticks && slot < 4 {
+                    self.torque_nm[slot] = 0.0; // inverter timeout; the steering ECU holds
+                }
+            }
+        }
+        (self.torque_nm, self.delta_rad)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bridge::BridgeConfig;
+
+    fn cfg() -> BridgeConfig {
+        BridgeConfig {
+            t_max_nm: 500.0,
+            torque_rate_max_nmps: 50_000.0,
+            delta_max_rad: 0.5,
+            delta_rate_max_radps: 1.0,
+            stale_ticks: 3,
+            period_s: 0.01,
+        }
+    }
+
+    #[test]
+    fn commands_cross_the_bus_quantised_and_checked() {
+        let codec = VehicleCodec::ddev().unwrap();
+        let mut tx = BridgeTx::new(cfg(), codec.clone());
+        let mut ecus = Ecus::new(codec, 3);
+        let mut last = ([0.0; 4], 0.0);
+        for seq in 1..=5 {
+            let cmd = BridgeCommand {
+                seq,
+                torque_nm: [123.44, -50.0, 0.0, 499.97],
+                delta_rad: 0.001 * seq as f64,
+            };
+            let (_, frames) = tx.send(Some(&cmd));
+            last = ecus.receive(&frames);
+        }
+        assert_eq!(
+            last.0,
+            [123.4, -50.0, 0.0, 500.0],
+            "0.1 N m steps of the DBC"
+        );
+        assert!((last.1 - 0.005).abs() < 1e-12);
+        assert_eq!(ecus.counters().e2e_errors, 0);
+        // a corrupted frame is dropped; four missing ticks in a row zero the inverter
+        let (_, mut frames) = tx.send(Some(&BridgeCommand {
+            seq: 6,
+            torque_nm: [200.0; 4],
+            delta_rad: 0.0,
+        }));
+        frames[0].data[0] ^= 1;
+        let (t, _) = ecus.receive(&frames);
+        assert_eq!(t[0], 123.4, "kept the last good value");
+        assert_eq!(ecus.counters().e2e_errors, 1);
+        for _ in 0..3 {
+            ecus.receive(&[]);
+        }
+        let (t, d) = ecus.receive(&[]);
+        assert_eq!(t, [0.0; 4]);
+        assert!(d.abs() < 1e-12 || (d - 0.0).abs() < 1e-12);
+        assert!(ecus.counters().timeouts >= 4);
+    }
+}
