@@ -419,13 +419,6 @@ fn figures(
     )?;
     if outcomes.iter().any(|o| o.variant.dyc) {
         chart(
-            "dyc_intervention.png",
-            "Intervention signal of DYC",
-            "active (0/1)",
-            &|r| f64::from(u8::from(r.dyc.active)),
-            None,
-        )?;
-        chart(
             "yaw_moment.png",
             "Direct yaw moment",
             "M_z (N m)",
@@ -461,6 +454,34 @@ fn figures(
         &|r| r.plant.vx_mps * 3.6,
         Some((&xv, &|r| r.target_speed_mps * 3.6)),
     )?;
+    if outcomes.iter().any(|o| o.variant.dyc) {
+        // one 0/1 lane per variant with DYC, stacked so that overlapping signals stay readable
+        let with_dyc: Vec<&Outcome> = outcomes.iter().filter(|o| o.variant.dyc).collect();
+        let series: Vec<Series<'_>> = with_dyc
+            .iter()
+            .enumerate()
+            .map(|(k, o)| Series {
+                label: &o.variant.label,
+                points: o
+                    .rows
+                    .iter()
+                    .map(|r| (xv(r), 1.5 * k as f64 + f64::from(u8::from(r.dyc.active))))
+                    .collect(),
+                reference: false,
+            })
+            .collect();
+        line_chart(
+            &out.join("dyc_intervention.png"),
+            &format!("Intervention signal of DYC — {}", exp.name),
+            x_label,
+            "active (0/1), one lane per variant",
+            &series,
+        )?;
+        made.push((
+            "dyc_intervention.png".into(),
+            "Intervention signal of DYC".into(),
+        ));
+    }
     // four wheel torques of each variant with DYC (else the last variant)
     let torque_owner = outcomes
         .iter()
