@@ -8,7 +8,7 @@ use crate::validate::{Limits, ValidationError, range, sym, sym4};
 /// Vehicle state at tick k (`ddev/plant/vehicle_state`), from the plant or the estimator.
 /// Body-frame velocities at the centre of gravity; pose in the map frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("ddev.VehicleState.v1")]
+#[type_name("ddev.VehicleState.v2")]
 #[repr(C)]
 pub struct VehicleState {
     pub header: Header,
@@ -29,6 +29,9 @@ pub struct VehicleState {
     pub wheel_load_n: [f64; 4],
     /// Road friction coefficient as known to the state source.
     pub mu: f64,
+    /// Distance travelled and time since the start of the run (the speed profile's abscissae).
+    pub distance_m: f64,
+    pub time_s: f64,
 }
 
 impl VehicleState {
@@ -60,7 +63,9 @@ impl VehicleState {
         for fz in self.wheel_load_n {
             range("wheel_load_n", fz, 0.0, 1.0e5)?;
         }
-        range("mu", self.mu, 0.0, 2.0)
+        range("mu", self.mu, 0.0, 2.0)?;
+        range("distance_m", self.distance_m, 0.0, 1.0e7)?;
+        range("time_s", self.time_s, 0.0, 1.0e7)
     }
 }
 

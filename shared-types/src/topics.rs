@@ -13,7 +13,7 @@ pub struct Topic {
 /// Vehicle state, from the plant (simulation) or the estimator (vehicle).
 pub const VEHICLE_STATE: Topic = Topic {
     name: "ddev/plant/vehicle_state",
-    type_name: "ddev.VehicleState.v1",
+    type_name: "ddev.VehicleState.v2",
     producer: "plant",
 };
 pub const STEERING_CMD: Topic = Topic {
@@ -60,7 +60,7 @@ mod tests {
     fn topic_names_follow_the_producer_convention() {
         for t in TOPICS {
             assert!(t.name.starts_with("ddev/"), "{}", t.name);
-            assert!(t.type_name.starts_with("ddev.") && t.type_name.ends_with(".v1"));
+            assert!(t.type_name.starts_with("ddev.") && t.type_name.contains(".v"));
         }
         let mut names: Vec<_> = TOPICS.iter().map(|t| t.name).collect();
         names.sort();

@@ -10,6 +10,7 @@ mod embedded;
 mod explain;
 mod open_loop;
 mod plot;
+mod run;
 mod sim;
 mod tune;
 
@@ -42,6 +43,12 @@ enum Command {
     /// Build an AMPC speed table by the paper's procedure (section 4.2), automated: a grid
     /// search per speed on the double lane change with a combined metric.
     TuneAmpc(tune::Args),
+    /// The stack as five OS processes over iceoryx2 in lockstep (plant, AMPC, DYC,
+    /// allocator, CAN bridge); writes the plant's state trace.
+    Run(run::Args),
+    /// One node of `ddev run` (started by it; the same code as the ddev-<name> binaries).
+    #[command(hide = true)]
+    Node(run::NodeArgs),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +59,8 @@ fn main() -> ExitCode {
         Command::Explain(args) => explain::run(&args),
         Command::Compare(args) => compare::run(&args),
         Command::TuneAmpc(args) => tune::run(&args),
+        Command::Run(args) => run::run(&args),
+        Command::Node(args) => run::node(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -14,6 +14,8 @@ use iceoryx2::prelude::*;
 
 use ddev_types::Topic;
 
+pub mod loading;
+
 /// Why a port could not be opened or used. The iceoryx2 error text is kept.
 #[derive(Debug, thiserror::Error)]
 pub enum RuntimeError {
@@ -36,6 +38,8 @@ pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, Runti
         name: name.to_string(),
         reason: format!("{e:?}"),
     };
+    // iceoryx2 warns that no iceoryx2.toml was found: we configure it in code
+    set_log_level_from_env_or(LogLevel::Error);
     let mut cfg = Config::global_config().clone();
     cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| err(&e))?;
     let node_name: NodeName = name.try_into().map_err(|e| err(&e))?;
@@ -50,6 +54,7 @@ pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, Runti
 /// notifier of the topic's event service.
 pub struct Pub<T: Debug + ZeroCopySend + Copy + 'static> {
     topic: &'static str,
+    service: PubSubFactory<T>,
     publisher: Publisher<ipc::Service, T, ()>,
     notifier: Notifier<ipc::Service>,
 }
@@ -61,8 +66,15 @@ pub struct Sub<T: Debug + ZeroCopySend + Copy + 'static> {
     listener: Listener<ipc::Service>,
 }
 
-/// Buffer of each subscriber: latest value wins, one spare for lockstep.
-const BUFFER: usize = 2;
+/// Buffer of each subscriber: latest value wins with one spare for lockstep; a CAN bus keeps
+/// every frame of a tick (and then some).
+fn buffer(topic: &Topic) -> usize {
+    if topic.name.starts_with("ddev/can/") {
+        32
+    } else {
+        2
+    }
+}
 
 type PubSubFactory<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
@@ -79,7 +91,7 @@ fn service<T: Debug + ZeroCopySend + Copy + 'static>(
         .publish_subscribe::<T>()
         .max_publishers(1)
         .history_size(0)
-        .subscriber_max_buffer_size(BUFFER)
+        .subscriber_max_buffer_size(buffer(topic))
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(|e| err(&e))?;
@@ -99,9 +111,29 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
         let notifier = event.notifier_builder().create().map_err(|e| err(&e))?;
         Ok(Self {
             topic: topic.name,
+            service: pubsub,
             publisher,
             notifier,
         })
+    }
+
+    /// Wait until at least `n` subscribers exist (lockstep start-up), then connect to them.
+    pub fn wait_for_subscribers(&self, n: usize, timeout: Duration) -> Result<(), RuntimeError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        use iceoryx2::service::port_factory::PortFactory;
+        let start = std::time::Instant::now();
+        while self.service.dynamic_config().number_of_subscribers() < n {
+            if start.elapsed() > timeout {
+                return Err(RuntimeError::Topic {
+                    topic: self.topic,
+                    reason: format!("fewer than {n} subscribers after {timeout:?}"),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        self.publisher
+            .update_connections()
+            .map_err(|e| topic_err(self.topic)(&e))
     }
 
     /// Send a copy of `value`, then wake the listeners. Returns how many subscribers got it.
@@ -119,7 +151,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         let (pubsub, event) = service::<T>(node, topic)?;
         let subscriber = pubsub
             .subscriber_builder()
-            .buffer_size(BUFFER)
+            .buffer_size(buffer(topic))
             .create()
             .map_err(|e| err(&e))?;
         let listener = event.listener_builder().create().map_err(|e| err(&e))?;
@@ -148,6 +180,33 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         Ok(last)
     }
 
+    /// Wait (up to `total`) for the first sample that `accept` takes; others are dropped.
+    pub fn wait_for(
+        &self,
+        total: Duration,
+        mut accept: impl FnMut(&T) -> bool,
+    ) -> Result<T, RuntimeError> {
+        let start = std::time::Instant::now();
+        loop {
+            let mut found = None;
+            self.drain(|v| {
+                if found.is_none() && accept(&v) {
+                    found = Some(v);
+                }
+            })?;
+            if let Some(v) = found {
+                return Ok(v);
+            }
+            if start.elapsed() > total {
+                return Err(RuntimeError::Topic {
+                    topic: self.topic,
+                    reason: format!("no matching sample within {total:?}"),
+                });
+            }
+            self.wait(Duration::from_millis(5))?;
+        }
+    }
+
     /// Block until a notification arrives or `timeout` passes; `true` when notified.
     pub fn wait(&self, timeout: Duration) -> Result<bool, RuntimeError> {
         let err = topic_err(self.topic);
@@ -158,6 +217,57 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         Ok(woke)
     }
 }
+
+/// What `ddev run` hands every node: the run's prefix, tick count and the files to load.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    pub prefix: String,
+    pub ticks: u64,
+    pub period_ms: u32,
+    pub vehicle: Option<std::path::PathBuf>,
+    pub scenario: std::path::PathBuf,
+    pub mpc: std::path::PathBuf,
+    pub dyc: std::path::PathBuf,
+    pub allocator: std::path::PathBuf,
+    pub bridge: std::path::PathBuf,
+    pub dyc_enabled: bool,
+    /// Where the plant writes its state trace.
+    pub plant_csv: std::path::PathBuf,
+}
+
+impl RunSpec {
+    /// Read the spec a node was started with (`--spec FILE`).
+    pub fn from_args() -> Result<Self, RuntimeError> {
+        let err = |reason: String| RuntimeError::Node {
+            name: "spec".into(),
+            reason,
+        };
+        let args: Vec<String> = std::env::args().collect();
+        let path = args
+            .iter()
+            .position(|a| a == "--spec")
+            .and_then(|i| args.get(i + 1))
+            .ok_or_else(|| err("usage: --spec FILE".into()))?;
+        let text = std::fs::read_to_string(path).map_err(|e| err(format!("{path}: {e}")))?;
+        toml::from_str(&text).map_err(|e| err(format!("{path}: {e}")))
+    }
+
+    pub fn period_s(&self) -> f64 {
+        f64::from(self.period_ms) / 1000.0
+    }
+}
+
+/// Tell the supervisor (`ddev run`) that this node's ports are up: one line on stdout.
+pub fn ready(name: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout();
+    let _ = writeln!(out, "READY {name}");
+    let _ = out.flush();
+}
+
+/// How long a lockstep stage waits for its input before it gives up.
+pub const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(10);
 
 #[cfg(test)]
 mod tests {

@@ -142,12 +142,12 @@ impl Simulation {
     pub fn step(&mut self) -> SimRow {
         let o = self.plant.outputs(&self.commands);
         let mu = self.plant.friction().nominal_mu(o.distance_m);
-        let speed = &self.setup.scenario.speed;
-        let target = speed.target_mps(o.distance_m, o.t_s);
-        // d v_ref / dt along the profile (distance- or time-based), by a forward difference
-        let h = self.setup.control_period_s;
-        let target_accel =
-            (speed.target_mps(o.distance_m + o.vx_mps.max(0.0) * h, o.t_s + h) - target) / h;
+        let (target, target_accel) = self.setup.scenario.speed.target_and_accel(
+            o.distance_m,
+            o.t_s,
+            o.vx_mps,
+            self.setup.control_period_s,
+        );
         let ampc = self.ampc.step(&AmpcInput {
             x_m: o.x_m,
             y_m: o.y_m,

@@ -32,6 +32,14 @@ impl SpeedProfile {
         kmh / 3.6
     }
 
+    /// Target speed and its rate of change (forward difference over `h` seconds, advancing the
+    /// distance at `vx`), m/s and m/s²: what the speed controller tracks and feeds forward.
+    pub fn target_and_accel(&self, s_m: f64, t_s: f64, vx: f64, h: f64) -> (f64, f64) {
+        let v = self.target_mps(s_m, t_s);
+        let ahead = self.target_mps(s_m + vx.max(0.0) * h, t_s + h);
+        (v, (ahead - v) / h)
+    }
+
     /// Highest speed the profile asks for, m/s.
     pub fn max_mps(&self) -> f64 {
         match self {

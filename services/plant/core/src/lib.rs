@@ -78,3 +78,31 @@ impl Plant {
         &self.friction
     }
 }
+
+/// The plant's state trace, one line per control tick, in shortest round-trip formatting (so
+/// that two runs can be compared byte for byte): the in-process and multi-process runs both
+/// write it.
+pub mod trace {
+    use crate::PlantOutputs;
+
+    pub const HEADER: &str = "t_s,x_m,y_m,yaw_rad,vx_mps,vy_mps,yaw_rate_radps,delta_rad,torque_fl_nm,torque_fr_nm,torque_rl_nm,torque_rr_nm";
+
+    pub fn row(o: &PlantOutputs) -> String {
+        let t = o.motor_torque_nm;
+        format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            o.t_s,
+            o.x_m,
+            o.y_m,
+            o.yaw_rad,
+            o.vx_mps,
+            o.vy_mps,
+            o.yaw_rate_radps,
+            o.delta_rad,
+            t[0],
+            t[1],
+            t[2],
+            t[3]
+        )
+    }
+}

@@ -1,0 +1,16 @@
+//! `ddev-allocator`: the allocator process. Usage: `ddev-allocator --spec RUN.toml` (written by `ddev run`).
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match ddev_runtime::RunSpec::from_args()
+        .map_err(anyhow::Error::from)
+        .and_then(|spec| ddev_allocator_node::run(&spec))
+    {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ddev-allocator: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

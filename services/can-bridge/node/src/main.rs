@@ -1,0 +1,16 @@
+//! `ddev-can-bridge`: the can-bridge process. Usage: `ddev-can-bridge --spec RUN.toml` (written by `ddev run`).
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match ddev_runtime::RunSpec::from_args()
+        .map_err(anyhow::Error::from)
+        .and_then(|spec| ddev_can_bridge_node::run(&spec))
+    {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ddev-can-bridge: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

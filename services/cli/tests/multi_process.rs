@@ -1,0 +1,68 @@
+//! `ddev run`: five OS processes over iceoryx2 in lockstep give the same plant trajectory as
+//! the in-process `ddev sim`, bit for bit (both send every command through the CAN bridge's
+//! rules, the DBC encoding and the emulated ECUs).
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
+
+use std::path::Path;
+use std::process::Command;
+
+use ddev_plant::trace;
+use ddev_sim::{SimSetup, Simulation};
+use ddev_vehicle::config::load_toml;
+
+#[test]
+fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+    let out = std::env::temp_dir().join(format!("ddev-run-{}", std::process::id()));
+    let status = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args([
+            "run",
+            "--scenario",
+            "configs/scenarios/dlc_72kmh.toml",
+            "--dyc",
+            "--out",
+        ])
+        .arg(&out)
+        .current_dir(root)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let multi = std::fs::read_to_string(out.join("plant_trace.csv")).unwrap();
+
+    let c = root.join("configs");
+    let setup = SimSetup {
+        params: ddev_vehicle::VehicleParams::paper().unwrap(),
+        scenario: load_toml(&c.join("scenarios/dlc_72kmh.toml")).unwrap(),
+        mpc: load_toml(&c.join("controllers/ampc.toml")).unwrap(),
+        dyc: load_toml(&c.join("controllers/dyc.toml")).unwrap(),
+        allocator: load_toml(&c.join("controllers/allocator.toml")).unwrap(),
+        bridge: load_toml(&c.join("can/bridge.toml")).unwrap(),
+        dyc_enabled: true,
+        control_period_s: 0.01,
+    };
+    let mut single = format!("{}\n", trace::HEADER);
+    Simulation::new(setup).unwrap().run(|r| {
+        single.push_str(&trace::row(&r.plant));
+        single.push('\n');
+    });
+    assert_eq!(multi.lines().count(), 801, "800 ticks and the header");
+    for (k, (a, b)) in multi.lines().zip(single.lines()).enumerate() {
+        assert_eq!(a, b, "tick {k} differs");
+    }
+    // the vehicle did the lane change (the trace is not trivially equal)
+    let last: Vec<f64> = multi
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(
+        last[1] > 150.0 && (last[2] + 1.65).abs() < 0.1,
+        "X {} Y {}",
+        last[1],
+        last[2]
+    );
+    std::fs::remove_dir_all(&out).ok();
+}

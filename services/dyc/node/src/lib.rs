@@ -1,0 +1,52 @@
+//! The DYC process: state k and steering command k in, chassis demand k out (lockstep).
+
+use ddev_dyc::{Dyc, DycConfig, DycInput};
+use ddev_plant::Scenario;
+use ddev_runtime::loading::{load, vehicle};
+use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, create_node};
+use ddev_types::{
+    CHASSIS_DEMAND, ChassisDemand, STEERING_CMD, SteeringCmd, VEHICLE_STATE, VehicleState,
+};
+
+pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
+    let params = vehicle(spec)?;
+    let scenario: Scenario = load(&spec.scenario)?;
+    let cfg: DycConfig = load(&spec.dyc)?;
+    let mut dyc = Dyc::new(&params, cfg, spec.period_s())?;
+    let node = create_node("dyc", &spec.prefix)?;
+    let state = Sub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
+    let steering = Sub::<SteeringCmd>::open(&node, &STEERING_CMD)?;
+    let out = Pub::<ChassisDemand>::open(&node, &CHASSIS_DEMAND)?;
+    ddev_runtime::ready("dyc");
+    out.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
+    for k in 0..spec.ticks {
+        let s = state.wait_for(LOCKSTEP_TIMEOUT, |s| s.header.seq == k)?;
+        let c = steering.wait_for(LOCKSTEP_TIMEOUT, |c| c.header.seq == k)?;
+        let (target, accel) =
+            scenario
+                .speed
+                .target_and_accel(s.distance_m, s.time_s, s.vx_mps, spec.period_s());
+        let o = dyc.step(&DycInput {
+            vx_mps: s.vx_mps,
+            yaw_rate_radps: s.yaw_rate_radps,
+            beta_rad: s.beta_rad,
+            beta_rate_radps: s.beta_rate_radps,
+            delta_rad: s.delta_rad,
+            mu: s.mu,
+            target_speed_mps: target,
+            target_accel_mps2: accel,
+            yaw_control_enabled: spec.dyc_enabled,
+        });
+        out.send(ChassisDemand {
+            header: c.header,
+            fx_n: o.fx_n,
+            mz_nm: o.mz_nm,
+            delta_rad: c.delta_rad,
+            yaw_rate_ref_radps: o.yaw_rate_ref_radps,
+            phase_plane: o.phase_plane,
+            dyc_active: u8::from(o.active),
+            _pad: [0; 7],
+        })?;
+    }
+    Ok(())
+}

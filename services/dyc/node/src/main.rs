@@ -1,0 +1,16 @@
+//! `ddev-dyc`: the dyc process. Usage: `ddev-dyc --spec RUN.toml` (written by `ddev run`).
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match ddev_runtime::RunSpec::from_args()
+        .map_err(anyhow::Error::from)
+        .and_then(|spec| ddev_dyc_node::run(&spec))
+    {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ddev-dyc: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
