@@ -73,6 +73,20 @@ impl Drop for Children {
     }
 }
 
+/// After every node has exited, iceoryx2 leaves one 16-byte management segment per prefix in
+/// /dev/shm by design; a run's prefix is its own, so the run removes it.
+fn remove_management_segment(prefix: &str) {
+    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+        for e in entries.flatten() {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            if name.starts_with(prefix) && name.ends_with(".global_mgmt") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
 pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
@@ -126,6 +140,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     children.0.clear();
     anyhow::ensure!(failed.is_empty(), "nodes failed: {}", failed.join(", "));
+    remove_management_segment(&spec.prefix);
     let elapsed = wall.elapsed().as_secs_f64();
     let sim_s = spec.ticks as f64 * setup.control_period_s;
     println!(

@@ -29,6 +29,20 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
         .unwrap();
     assert!(status.success());
     let multi = std::fs::read_to_string(out.join("plant_trace.csv")).unwrap();
+    // nothing of the run's iceoryx2 resources is left behind
+    let spec: toml::Table =
+        toml::from_str(&std::fs::read_to_string(out.join("run.toml")).unwrap()).unwrap();
+    let prefix = spec["prefix"].as_str().unwrap().to_string();
+    let leftovers: Vec<String> = ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"]
+        .iter()
+        .filter_map(|d| std::fs::read_dir(d).ok())
+        .flat_map(|r| {
+            r.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+        })
+        .filter(|n| n.starts_with(&prefix))
+        .collect();
+    assert!(leftovers.is_empty(), "left behind: {leftovers:?}");
 
     let c = root.join("configs");
     let setup = SimSetup {
