@@ -109,6 +109,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         bridge: materialise(&dir, None, embedded::BRIDGE)?,
         dyc_enabled: v.dyc,
         plant_csv: dir.join("plant_trace.csv"),
+        can_log: dir.join("can.log"),
     };
     let spec_path = dir.join("run.toml");
     std::fs::write(&spec_path, toml::to_string(&spec)?)?;
@@ -154,5 +155,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         sim_s / elapsed.max(1e-9)
     );
     println!("  plant trace {}", spec.plant_csv.display());
+    println!(
+        "  CAN log     {} (candump -L; replay with canplayer on a machine with vcan)",
+        spec.can_log.display()
+    );
     Ok(())
 }

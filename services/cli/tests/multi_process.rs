@@ -56,10 +56,30 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
         control_period_s: 0.01,
     };
     let mut single = format!("{}\n", trace::HEADER);
+    let mut allocated = Vec::new();
     Simulation::new(setup).unwrap().run(|r| {
         single.push_str(&trace::row(&r.plant));
         single.push('\n');
+        allocated.push(r.torque_nm);
     });
+    // the candump log decodes, with the DBC, back to the allocator's torques (0.1 N m steps)
+    let codec = ddev_can::VehicleCodec::ddev().unwrap();
+    let log = std::fs::read_to_string(out.join("can.log")).unwrap();
+    let mut decoded = 0;
+    for (n, line) in log.lines().enumerate() {
+        let (_, iface, frame) = ddev_can::candump::parse_line(line, n + 1).unwrap();
+        assert_eq!(iface, "vcan0");
+        if let Some((ddev_can::CommandKind::Torque(w), t, _)) = codec.decode_cmd(&frame) {
+            let want = allocated[n / 5][w];
+            assert!(
+                (t - want).abs() <= 0.05 + 1e-9,
+                "tick {} wheel {w}: {t} vs {want}",
+                n / 5
+            );
+            decoded += 1;
+        }
+    }
+    assert_eq!(decoded, 4 * 800);
     assert_eq!(multi.lines().count(), 801, "800 ticks and the header");
     for (k, (a, b)) in multi.lines().zip(single.lines()).enumerate() {
         assert_eq!(a, b, "tick {k} differs");

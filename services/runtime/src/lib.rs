@@ -234,6 +234,8 @@ pub struct RunSpec {
     pub dyc_enabled: bool,
     /// Where the plant writes its state trace.
     pub plant_csv: std::path::PathBuf,
+    /// Where the CAN bridge logs every frame it sends (candump -L format).
+    pub can_log: std::path::PathBuf,
 }
 
 impl RunSpec {
