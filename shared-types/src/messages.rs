@@ -85,6 +85,8 @@ pub enum SolverStatus {
     NumericalError = 7,
     /// The input was rejected before solving (e.g. NaN in the state).
     InvalidInput = 8,
+    /// Below the controller's lowest speed: no solve, command held.
+    LowSpeed = 9,
 }
 
 impl SolverStatus {
@@ -101,6 +103,7 @@ impl SolverStatus {
             DualInfeasible,
             NumericalError,
             InvalidInput,
+            LowSpeed,
         ]
         .into_iter()
         .find(|s| *s as u8 == code)
@@ -113,7 +116,7 @@ impl SolverStatus {
 
 /// Upper layer output (`ddev/ampc/steering_cmd`): front road-wheel angle and what produced it.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("ddev.SteeringCmd.v1")]
+#[type_name("ddev.SteeringCmd.v2")]
 #[repr(C)]
 pub struct SteeringCmd {
     pub header: Header,
@@ -125,11 +128,17 @@ pub struct SteeringCmd {
     pub r_delta: f64,
     /// Slack ε of the softened stability constraints.
     pub slack: f64,
+    /// Nearest path point (arc length) and the vehicle's offset from the path there.
+    pub s_m: f64,
+    pub lateral_error_m: f64,
+    pub heading_error_rad: f64,
     /// [`SolverStatus`] as u8.
     pub status: u8,
-    /// 1 when `delta_rad` is a fallback (previous plan or hold), not this tick's solution.
+    /// 0 = this tick's solution, 1 = next move of the previous plan, 2 = δ held.
     pub fallback: u8,
-    pub _pad: [u8; 6],
+    /// 1 when the horizon ran past the end of the path.
+    pub path_end: u8,
+    pub _pad: [u8; 5],
 }
 
 impl SteeringCmd {
@@ -138,8 +147,17 @@ impl SteeringCmd {
         range("q_y", self.q_y, 0.0, 1.0e9)?;
         range("r_delta", self.r_delta, 0.0, 1.0e9)?;
         range("slack", self.slack, 0.0, 1.0e9)?;
+        range("s_m", self.s_m, 0.0, 1.0e7)?;
+        sym("lateral_error_m", self.lateral_error_m, Limits::POSITION_M)?;
+        sym("heading_error_rad", self.heading_error_rad, 10.0)?;
         status_code("status", self.status)?;
-        flag("fallback", self.fallback)
+        if self.fallback > 2 {
+            return Err(ValidationError::Invalid {
+                field: "fallback",
+                reason: "0, 1 or 2",
+            });
+        }
+        flag("path_end", self.path_end)
     }
 }
 
@@ -390,10 +408,10 @@ mod tests {
 
     #[test]
     fn solver_status_round_trips() {
-        for code in 0..=8u8 {
+        for code in 0..=9u8 {
             assert_eq!(SolverStatus::from_u8(code).map(|s| s as u8), Some(code));
         }
-        assert_eq!(SolverStatus::from_u8(9), None);
+        assert_eq!(SolverStatus::from_u8(10), None);
         assert!(SolverStatus::AlmostSolved.is_usable());
         assert!(!SolverStatus::MaxTime.is_usable());
     }

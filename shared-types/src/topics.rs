@@ -18,7 +18,7 @@ pub const VEHICLE_STATE: Topic = Topic {
 };
 pub const STEERING_CMD: Topic = Topic {
     name: "ddev/ampc/steering_cmd",
-    type_name: "ddev.SteeringCmd.v1",
+    type_name: "ddev.SteeringCmd.v2",
     producer: "ampc",
 };
 pub const CHASSIS_DEMAND: Topic = Topic {

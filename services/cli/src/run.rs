@@ -9,7 +9,11 @@ use std::process::{Child, Command, Stdio};
 use std::time::Instant;
 
 use anyhow::Context;
-use ddev_runtime::RunSpec;
+use ddev_runtime::{LOCKSTEP_TIMEOUT, RunSpec, Sub, create_node};
+use ddev_types::{
+    CHASSIS_DEMAND, ChassisDemand, STEERING_CMD, SteeringCmd, VEHICLE_STATE, VehicleState,
+    WHEEL_TORQUE_CMD, WheelTorqueCmd,
+};
 
 use crate::{embedded, sim};
 
@@ -61,6 +65,97 @@ fn materialise(
     Ok(target)
 }
 
+/// `ddev run`'s own iceoryx2 node: subscribes to the control topics and records every tick
+/// as `ddev sim` does (the same CSV and summary).
+struct Recorder {
+    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    state: Sub<VehicleState>,
+    steering: Sub<SteeringCmd>,
+    demand: Sub<ChassisDemand>,
+    torque: Sub<WheelTorqueCmd>,
+}
+
+impl Recorder {
+    fn open(prefix: &str) -> anyhow::Result<Self> {
+        let node = create_node("recorder", prefix)?;
+        const N: usize = 64;
+        Ok(Self {
+            state: Sub::open_buffered(&node, &VEHICLE_STATE, N)?,
+            steering: Sub::open_buffered(&node, &STEERING_CMD, N)?,
+            demand: Sub::open_buffered(&node, &CHASSIS_DEMAND, N)?,
+            torque: Sub::open_buffered(&node, &WHEEL_TORQUE_CMD, N)?,
+            _node: node,
+        })
+    }
+
+    fn record(
+        &self,
+        spec: &RunSpec,
+        setup: &ddev_sim::SimSetup,
+        csv_path: &Path,
+    ) -> anyhow::Result<ddev_sim::Summary> {
+        let path = setup.scenario.build_path();
+        let mut summary = ddev_sim::SummaryBuilder::new(setup.control_period_s);
+        let mut w = csv::Writer::from_path(csv_path)
+            .with_context(|| format!("{}: cannot create", csv_path.display()))?;
+        w.write_record(sim::CSV_HEADER)?;
+        for k in 0..spec.ticks {
+            let s = self
+                .state
+                .wait_for(LOCKSTEP_TIMEOUT, |m| m.header.seq == k)?;
+            let c = self
+                .steering
+                .wait_for(LOCKSTEP_TIMEOUT, |m| m.header.seq == k)?;
+            let d = self
+                .demand
+                .wait_for(LOCKSTEP_TIMEOUT, |m| m.header.seq == k)?;
+            let t = self
+                .torque
+                .wait_for(LOCKSTEP_TIMEOUT, |m| m.header.seq == k)?;
+            let ampc = ddev_ampc_node::convert::from_wire(&c);
+            let nearest = path.at(ampc.s_m);
+            let (target, _) = setup.scenario.speed.target_and_accel(
+                s.distance_m,
+                s.time_s,
+                s.vx_mps,
+                setup.control_period_s,
+            );
+            let row = ddev_sim::SimRow {
+                tick: k,
+                plant: ddev_plant::PlantOutputs {
+                    t_s: s.time_s,
+                    x_m: s.x_m,
+                    y_m: s.y_m,
+                    yaw_rad: s.yaw_rad,
+                    vx_mps: s.vx_mps,
+                    vy_mps: s.vy_mps,
+                    yaw_rate_radps: s.yaw_rate_radps,
+                    beta_rad: s.beta_rad,
+                    beta_rate_radps: s.beta_rate_radps,
+                    ax_mps2: s.ax_mps2,
+                    ay_mps2: s.ay_mps2,
+                    delta_rad: s.delta_rad,
+                    distance_m: s.distance_m,
+                    wheel_speed_radps: s.wheel_speed_radps,
+                    wheel_load_n: s.wheel_load_n,
+                    ..Default::default()
+                },
+                ampc,
+                dyc: ddev_dyc_node::convert::from_wire(&d),
+                torque_nm: t.torque_nm,
+                allocation: ddev_allocator::AllocationStatus::Exact,
+                target_speed_mps: target,
+                x_ref_m: nearest.x,
+                y_ref_m: nearest.y,
+            };
+            summary.add(&row);
+            w.write_record(sim::csv_record(&row))?;
+        }
+        w.flush()?;
+        Ok(summary.finish())
+    }
+}
+
 struct Children(Vec<(String, Child)>);
 
 impl Drop for Children {
@@ -110,13 +205,34 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         dyc_enabled: v.dyc,
         plant_csv: dir.join("plant_trace.csv"),
         can_log: dir.join("can.log"),
+        recorder: true,
     };
     let spec_path = dir.join("run.toml");
     std::fs::write(&spec_path, toml::to_string(&spec)?)?;
     let exe = std::env::current_exe()?;
     let mut children = Children(Vec::new());
     let wall = Instant::now();
+    let label = v.label();
+    let csv_path = dir.join(format!("{}_{label}.csv", setup.scenario.name));
+    let mut recorder = None;
     for name in ["can-bridge", "allocator", "dyc", "ampc", "plant"] {
+        if name == "plant" {
+            // the recorder's subscriptions exist before the plant starts the first tick, and
+            // it reads beside the loop (iceoryx2 ports stay in the thread that made them)
+            let (spec2, setup2, csv2) = (spec.clone(), setup.clone(), csv_path.clone());
+            let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+            recorder = Some(std::thread::spawn(
+                move || -> anyhow::Result<ddev_sim::Summary> {
+                    let r = Recorder::open(&spec2.prefix);
+                    let _ = ready_tx.send(r.is_ok());
+                    r?.record(&spec2, &setup2, &csv2)
+                },
+            ));
+            anyhow::ensure!(
+                ready_rx.recv().unwrap_or(false),
+                "the recorder could not subscribe"
+            );
+        }
         let mut child = Command::new(&exe)
             .args(["node", name, "--spec"])
             .arg(&spec_path)
@@ -132,6 +248,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
         children.0.push((name.to_string(), child));
     }
+    let summary = recorder
+        .context("recorder")?
+        .join()
+        .map_err(|_| anyhow::anyhow!("the recorder panicked"))??;
     let mut failed = Vec::new();
     for (name, child) in &mut children.0 {
         let status = child.wait()?;
@@ -154,6 +274,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         elapsed,
         sim_s / elapsed.max(1e-9)
     );
+    sim::print_summary(&label, &summary);
+    println!("  csv         {}", csv_path.display());
     println!("  plant trace {}", spec.plant_csv.display());
     println!(
         "  CAN log     {} (candump -L; replay with canplayer on a machine with vcan)",

@@ -117,7 +117,7 @@ pub const CSV_HEADER: &[&str] = &[
     "fallback",
 ];
 
-fn csv_record(r: &SimRow) -> Vec<String> {
+pub fn csv_record(r: &SimRow) -> Vec<String> {
     let f = |v: f64| format!("{v:.6e}");
     let p = &r.plant;
     let mut v = vec![

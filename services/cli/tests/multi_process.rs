@@ -29,6 +29,21 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
         .unwrap();
     assert!(status.success());
     let multi = std::fs::read_to_string(out.join("plant_trace.csv")).unwrap();
+    // the whole CSV (every stage's outputs, recorded off the topics) equals ddev sim's
+    let sim_out = out.join("sim");
+    let status = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["sim", "configs/scenarios/dlc_72kmh.toml", "--dyc", "--out"])
+        .arg(&sim_out)
+        .current_dir(root)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let a = std::fs::read(out.join("dlc_72kmh_ampc_dyc.csv")).unwrap();
+    let b = std::fs::read(sim_out.join("dlc_72kmh_ampc_dyc.csv")).unwrap();
+    assert!(
+        a.len() > 100_000 && a == b,
+        "ddev run's CSV equals ddev sim's byte for byte"
+    );
     // nothing of the run's iceoryx2 resources is left behind
     let spec: toml::Table =
         toml::from_str(&std::fs::read_to_string(out.join("run.toml")).unwrap()).unwrap();

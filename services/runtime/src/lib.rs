@@ -76,6 +76,9 @@ fn buffer(topic: &Topic) -> usize {
     }
 }
 
+/// The most a subscriber of a topic may buffer (a recorder reads behind the control loop).
+const MAX_BUFFER: usize = 64;
+
 type PubSubFactory<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
 type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
@@ -91,7 +94,7 @@ fn service<T: Debug + ZeroCopySend + Copy + 'static>(
         .publish_subscribe::<T>()
         .max_publishers(1)
         .history_size(0)
-        .subscriber_max_buffer_size(buffer(topic))
+        .subscriber_max_buffer_size(MAX_BUFFER)
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(|e| err(&e))?;
@@ -146,12 +149,22 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
+    /// A controller's subscriber (latest value wins).
     pub fn open(node: &Node<ipc::Service>, topic: &Topic) -> Result<Self, RuntimeError> {
+        Self::open_buffered(node, topic, buffer(topic))
+    }
+
+    /// A subscriber that keeps up to `n` samples (≤ 64), e.g. a recorder's.
+    pub fn open_buffered(
+        node: &Node<ipc::Service>,
+        topic: &Topic,
+        n: usize,
+    ) -> Result<Self, RuntimeError> {
         let err = topic_err(topic.name);
         let (pubsub, event) = service::<T>(node, topic)?;
         let subscriber = pubsub
             .subscriber_builder()
-            .buffer_size(buffer(topic))
+            .buffer_size(n.min(MAX_BUFFER))
             .create()
             .map_err(|e| err(&e))?;
         let listener = event.listener_builder().create().map_err(|e| err(&e))?;
@@ -236,6 +249,8 @@ pub struct RunSpec {
     pub plant_csv: std::path::PathBuf,
     /// Where the CAN bridge logs every frame it sends (candump -L format).
     pub can_log: std::path::PathBuf,
+    /// Whether `ddev run` records the control topics (one more subscriber on each).
+    pub recorder: bool,
 }
 
 impl RunSpec {
@@ -253,6 +268,11 @@ impl RunSpec {
             .ok_or_else(|| err("usage: --spec FILE".into()))?;
         let text = std::fs::read_to_string(path).map_err(|e| err(format!("{path}: {e}")))?;
         toml::from_str(&text).map_err(|e| err(format!("{path}: {e}")))
+    }
+
+    /// Subscribers a control topic waits for: its `n` consumers plus the recorder, if any.
+    pub fn subscribers(&self, n: usize) -> usize {
+        n + usize::from(self.recorder)
     }
 
     pub fn period_s(&self) -> f64 {

@@ -17,7 +17,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let demand = Sub::<ChassisDemand>::open(&node, &CHASSIS_DEMAND)?;
     let out = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD)?;
     ddev_runtime::ready("allocator");
-    out.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
+    out.wait_for_subscribers(spec.subscribers(1), LOCKSTEP_TIMEOUT)?;
     for k in 0..spec.ticks {
         let s = state.wait_for(LOCKSTEP_TIMEOUT, |s| s.header.seq == k)?;
         let d = demand.wait_for(LOCKSTEP_TIMEOUT, |d| d.header.seq == k)?;

@@ -1,14 +1,15 @@
 //! The AMPC process: vehicle state k in, steering command k out (lockstep).
 
-use ddev_ampc::{Ampc, AmpcInput, Fallback, MpcConfig, MpcStatus};
+use ddev_ampc::{Ampc, AmpcInput, AmpcOutput, Fallback, MpcConfig, MpcStatus};
 use ddev_plant::Scenario;
 use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, create_node};
 use ddev_types::{Header, STEERING_CMD, SolverStatus, SteeringCmd, VEHICLE_STATE, VehicleState};
 
 /// Wire ↔ core, in one place.
-mod convert {
+pub mod convert {
     use super::*;
+    use ddev_ampc::MpcParams;
 
     pub fn input(s: &VehicleState) -> AmpcInput {
         AmpcInput {
@@ -22,16 +23,65 @@ mod convert {
         }
     }
 
-    pub fn status(s: MpcStatus) -> SolverStatus {
-        match s {
-            MpcStatus::Solved => SolverStatus::Solved,
-            MpcStatus::AlmostSolved => SolverStatus::AlmostSolved,
-            MpcStatus::MaxIterations => SolverStatus::MaxIterations,
-            MpcStatus::MaxTime => SolverStatus::MaxTime,
-            MpcStatus::PrimalInfeasible => SolverStatus::PrimalInfeasible,
-            MpcStatus::DualInfeasible => SolverStatus::DualInfeasible,
-            MpcStatus::NumericalError => SolverStatus::NumericalError,
-            MpcStatus::InvalidInput | MpcStatus::LowSpeed => SolverStatus::InvalidInput,
+    const STATUS: [(MpcStatus, SolverStatus); 9] = [
+        (MpcStatus::Solved, SolverStatus::Solved),
+        (MpcStatus::AlmostSolved, SolverStatus::AlmostSolved),
+        (MpcStatus::MaxIterations, SolverStatus::MaxIterations),
+        (MpcStatus::MaxTime, SolverStatus::MaxTime),
+        (MpcStatus::PrimalInfeasible, SolverStatus::PrimalInfeasible),
+        (MpcStatus::DualInfeasible, SolverStatus::DualInfeasible),
+        (MpcStatus::NumericalError, SolverStatus::NumericalError),
+        (MpcStatus::InvalidInput, SolverStatus::InvalidInput),
+        (MpcStatus::LowSpeed, SolverStatus::LowSpeed),
+    ];
+    const FALLBACK: [Fallback; 3] = [Fallback::None, Fallback::PreviousPlan, Fallback::Hold];
+
+    /// The step's output as it goes on the wire, for tick `header.seq`.
+    pub fn to_wire(header: Header, o: &AmpcOutput) -> SteeringCmd {
+        SteeringCmd {
+            header,
+            delta_rad: o.delta_rad,
+            np: o.params.np as u32,
+            iterations: o.iterations,
+            q_y: o.params.q_y,
+            r_delta: o.params.r_delta,
+            slack: o.slack,
+            s_m: o.s_m,
+            lateral_error_m: o.lateral_error_m,
+            heading_error_rad: o.heading_error_rad,
+            status: STATUS
+                .iter()
+                .find(|(m, _)| *m == o.status)
+                .map_or(SolverStatus::InvalidInput, |(_, w)| *w) as u8,
+            fallback: FALLBACK.iter().position(|f| *f == o.fallback).unwrap_or(2) as u8,
+            path_end: u8::from(o.path_end),
+            _pad: [0; 5],
+        }
+    }
+
+    /// The output back from the wire (for recording a run).
+    pub fn from_wire(c: &SteeringCmd) -> AmpcOutput {
+        AmpcOutput {
+            delta_rad: c.delta_rad,
+            params: MpcParams {
+                np: c.np as usize,
+                q_y: c.q_y,
+                r_delta: c.r_delta,
+            },
+            status: STATUS
+                .iter()
+                .find(|(_, w)| *w as u8 == c.status)
+                .map_or(MpcStatus::InvalidInput, |(m, _)| *m),
+            iterations: c.iterations,
+            slack: c.slack,
+            fallback: FALLBACK
+                .get(usize::from(c.fallback))
+                .copied()
+                .unwrap_or(Fallback::Hold),
+            s_m: c.s_m,
+            lateral_error_m: c.lateral_error_m,
+            heading_error_rad: c.heading_error_rad,
+            path_end: c.path_end == 1,
         }
     }
 }
@@ -46,26 +96,18 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let state = Sub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
     let out = Pub::<SteeringCmd>::open(&node, &STEERING_CMD)?;
     ddev_runtime::ready("ampc");
-    out.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
+    out.wait_for_subscribers(spec.subscribers(1), LOCKSTEP_TIMEOUT)?;
     for k in 0..spec.ticks {
         let s = state.wait_for(LOCKSTEP_TIMEOUT, |s| s.header.seq == k)?;
         let o = ampc.step(&convert::input(&s));
-        out.send(SteeringCmd {
-            header: Header {
+        out.send(convert::to_wire(
+            Header {
                 seq: k,
                 sim_time_ns: s.header.sim_time_ns,
                 trace: s.header.trace,
             },
-            delta_rad: o.delta_rad,
-            np: o.params.np as u32,
-            iterations: o.iterations,
-            q_y: o.params.q_y,
-            r_delta: o.params.r_delta,
-            slack: o.slack,
-            status: convert::status(o.status) as u8,
-            fallback: u8::from(o.fallback != Fallback::None),
-            _pad: [0; 6],
-        })?;
+            &o,
+        ))?;
     }
     Ok(())
 }

@@ -8,6 +8,36 @@ use ddev_types::{
     CHASSIS_DEMAND, ChassisDemand, STEERING_CMD, SteeringCmd, VEHICLE_STATE, VehicleState,
 };
 
+/// Wire ↔ core, in one place.
+pub mod convert {
+    use ddev_dyc::{DycOutput, DycStatus, LqrGains};
+    use ddev_types::ChassisDemand;
+
+    /// What the chassis demand carries of the step's output (gains and the unlimited φ̇_d
+    /// stay in the process; they are zero here).
+    pub fn from_wire(d: &ChassisDemand) -> DycOutput {
+        DycOutput {
+            fx_n: d.fx_n,
+            mz_nm: d.mz_nm,
+            mz_lqr_nm: 0.0,
+            active: d.dyc_active == 1,
+            ramp: 0.0,
+            yaw_rate_ref_radps: d.yaw_rate_ref_radps,
+            yaw_rate_d_radps: 0.0,
+            yaw_rate_max_radps: 0.0,
+            yaw_rate_error_radps: 0.0,
+            phase_plane: d.phase_plane,
+            gains: LqrGains {
+                k: [0.0; 2],
+                g_ref: [0.0; 2],
+                g_delta: 0.0,
+            },
+            k_ff: 0.0,
+            status: DycStatus::Ok,
+        }
+    }
+}
+
 pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let params = vehicle(spec)?;
     let scenario: Scenario = load(&spec.scenario)?;
@@ -18,7 +48,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let steering = Sub::<SteeringCmd>::open(&node, &STEERING_CMD)?;
     let out = Pub::<ChassisDemand>::open(&node, &CHASSIS_DEMAND)?;
     ddev_runtime::ready("dyc");
-    out.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
+    out.wait_for_subscribers(spec.subscribers(1), LOCKSTEP_TIMEOUT)?;
     for k in 0..spec.ticks {
         let s = state.wait_for(LOCKSTEP_TIMEOUT, |s| s.header.seq == k)?;
         let c = steering.wait_for(LOCKSTEP_TIMEOUT, |c| c.header.seq == k)?;

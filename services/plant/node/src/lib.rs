@@ -46,7 +46,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     writeln!(csv, "{}", trace::HEADER)?;
     ddev_runtime::ready("plant");
     // the three controllers read the state
-    out.wait_for_subscribers(3, LOCKSTEP_TIMEOUT)?;
+    out.wait_for_subscribers(spec.subscribers(3), LOCKSTEP_TIMEOUT)?;
     let mut commands = Commands::default();
     let mut frames: Vec<Frame> = Vec::with_capacity(8);
     for k in 0..spec.ticks {
