@@ -23,8 +23,8 @@ pub use messages::{
     CanFrame, ChassisDemand, SolverStatus, SteeringCmd, VehicleState, WheelTorqueCmd,
 };
 pub use topics::{
-    CAN_BUS, CHASSIS_DEMAND, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE, WHEEL_TORQUE_CMD,
-    health_topic,
+    CAN_BUS, CHASSIS_DEMAND, RECORDED, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE,
+    WHEEL_TORQUE_CMD, health_topic,
 };
 pub use validate::{Limits, ValidationError};
 

@@ -38,6 +38,14 @@ pub const CAN_BUS: Topic = Topic {
     producer: "can-bridge",
 };
 
+/// `ddev run`'s recorder acknowledges each recorded tick (payload: that tick's Header), and
+/// the plant waits for it, so recording is part of the lockstep and loses nothing.
+pub const RECORDED: Topic = Topic {
+    name: "ddev/run/recorded",
+    type_name: "ddev.Header.v1",
+    producer: "recorder",
+};
+
 /// Every control topic, in pipeline order.
 pub const TOPICS: [Topic; 5] = [
     VEHICLE_STATE,

@@ -9,10 +9,10 @@ use std::process::{Child, Command, Stdio};
 use std::time::Instant;
 
 use anyhow::Context;
-use ddev_runtime::{LOCKSTEP_TIMEOUT, RunSpec, Sub, create_node};
+use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
-    CHASSIS_DEMAND, ChassisDemand, STEERING_CMD, SteeringCmd, VEHICLE_STATE, VehicleState,
-    WHEEL_TORQUE_CMD, WheelTorqueCmd,
+    CHASSIS_DEMAND, ChassisDemand, Header, RECORDED, STEERING_CMD, SteeringCmd, VEHICLE_STATE,
+    VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
 
 use crate::{embedded, sim};
@@ -73,6 +73,7 @@ struct Recorder {
     steering: Sub<SteeringCmd>,
     demand: Sub<ChassisDemand>,
     torque: Sub<WheelTorqueCmd>,
+    ack: Pub<Header>,
 }
 
 impl Recorder {
@@ -84,6 +85,7 @@ impl Recorder {
             steering: Sub::open_buffered(&node, &STEERING_CMD, N)?,
             demand: Sub::open_buffered(&node, &CHASSIS_DEMAND, N)?,
             torque: Sub::open_buffered(&node, &WHEEL_TORQUE_CMD, N)?,
+            ack: Pub::open(&node, &RECORDED)?,
             _node: node,
         })
     }
@@ -99,6 +101,7 @@ impl Recorder {
         let mut w = csv::Writer::from_path(csv_path)
             .with_context(|| format!("{}: cannot create", csv_path.display()))?;
         w.write_record(sim::CSV_HEADER)?;
+        self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
         for k in 0..spec.ticks {
             let s = self
                 .state
@@ -150,6 +153,7 @@ impl Recorder {
             };
             summary.add(&row);
             w.write_record(sim::csv_record(&row))?;
+            self.ack.send(Header::new(k, s.header.sim_time_ns))?;
         }
         w.flush()?;
         Ok(summary.finish())

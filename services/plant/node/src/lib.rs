@@ -8,7 +8,7 @@ use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, trace};
 use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, create_node};
-use ddev_types::{CAN_BUS, CanFrame, Header, VEHICLE_STATE, VehicleState};
+use ddev_types::{CAN_BUS, CanFrame, Header, RECORDED, VEHICLE_STATE, VehicleState};
 
 fn state(k: u64, o: &PlantOutputs, mu: f64) -> VehicleState {
     VehicleState {
@@ -42,6 +42,11 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let node = create_node("plant", &spec.prefix)?;
     let out = Pub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
     let bus = Sub::<CanFrame>::open(&node, &CAN_BUS)?;
+    let recorded = if spec.recorder {
+        Some(Sub::<Header>::open(&node, &RECORDED)?)
+    } else {
+        None
+    };
     let mut csv = std::io::BufWriter::new(std::fs::File::create(&spec.plant_csv)?);
     writeln!(csv, "{}", trace::HEADER)?;
     ddev_runtime::ready("plant");
@@ -73,6 +78,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
                 );
                 bus.wait(std::time::Duration::from_millis(5))?;
             }
+        }
+        if let Some(r) = &recorded {
+            r.wait_for(LOCKSTEP_TIMEOUT, |h| h.seq == k)?;
         }
         let (torque_nm, delta_rad) = ecus.receive(&frames);
         commands = Commands {
