@@ -6,7 +6,7 @@
 use std::hint::black_box;
 
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT};
-use ddev_ampc::{Ampc, AmpcInput, MpcConfig, MpcQp, QpSolver, Schedule};
+use ddev_ampc::{Ampc, MpcConfig, MpcQp, QpSolver, Schedule};
 use ddev_benches::{measure, report};
 use ddev_plant::Scenario;
 use ddev_sim::{SimSetup, Simulation};
@@ -48,16 +48,7 @@ fn main() {
     };
     let mut states = Vec::new();
     sim.run(|r| {
-        let p = &r.plant;
-        states.push(AmpcInput {
-            x_m: p.x_m,
-            y_m: p.y_m,
-            yaw_rad: p.yaw_rad,
-            vx_mps: p.vx_mps,
-            vy_mps: p.vy_mps,
-            yaw_rate_radps: p.yaw_rate_radps,
-            mu: 0.6,
-        });
+        states.push(ddev_sim::ampc_input(&r.plant, 0.6));
     });
     let states: Vec<_> = states.into_iter().skip(100).take(500).collect();
     println!(

@@ -148,15 +148,7 @@ impl Simulation {
             o.vx_mps,
             self.setup.control_period_s,
         );
-        let ampc = self.ampc.step(&AmpcInput {
-            x_m: o.x_m,
-            y_m: o.y_m,
-            yaw_rad: o.yaw_rad,
-            vx_mps: o.vx_mps,
-            vy_mps: o.vy_mps,
-            yaw_rate_radps: o.yaw_rate_radps,
-            mu,
-        });
+        let ampc = self.ampc.step(&ampc_input(&o, mu));
         let dyc = self.dyc.step(&DycInput {
             vx_mps: o.vx_mps,
             yaw_rate_radps: o.yaw_rate_radps,
@@ -212,6 +204,19 @@ impl Simulation {
             on_row(&row);
         }
         summary.finish()
+    }
+}
+
+/// What AMPC reads of the plant's state (in-process runs and benches).
+pub fn ampc_input(o: &PlantOutputs, mu: f64) -> AmpcInput {
+    AmpcInput {
+        x_m: o.x_m,
+        y_m: o.y_m,
+        yaw_rad: o.yaw_rad,
+        vx_mps: o.vx_mps,
+        vy_mps: o.vy_mps,
+        yaw_rate_radps: o.yaw_rate_radps,
+        mu,
     }
 }
 
