@@ -20,11 +20,12 @@ mod validate;
 pub use header::{Header, Stage, Trace};
 pub use health::{Health, NodeState};
 pub use messages::{
-    CanFrame, ChassisDemand, SolverStatus, SteeringCmd, VehicleState, WheelTorqueCmd,
+    CanFrame, ChassisDemand, Message, SolverStatus, SteeringCmd, VehicleState, WheelTorqueCmd,
 };
 pub use topics::{
     CAN_BUS, CHASSIS_DEMAND, RECORDED, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE,
     WHEEL_TORQUE_CMD, health_topic,
+    HEALTH,
 };
 pub use validate::{Limits, ValidationError};
 

@@ -416,3 +416,35 @@ mod tests {
         assert!(!SolverStatus::MaxTime.is_usable());
     }
 }
+
+/// What every wire message offers a subscriber: its header (tick, time, trace) and its
+/// range check.
+pub trait Message: Copy + std::fmt::Debug + ZeroCopySend + 'static {
+    fn header(&self) -> &Header;
+    fn header_mut(&mut self) -> &mut Header;
+    fn check(&self) -> Result<(), ValidationError>;
+}
+
+macro_rules! message {
+    ($($t:ty),*) => {$(
+        impl Message for $t {
+            fn header(&self) -> &Header {
+                &self.header
+            }
+            fn header_mut(&mut self) -> &mut Header {
+                &mut self.header
+            }
+            fn check(&self) -> Result<(), ValidationError> {
+                self.validate()
+            }
+        }
+    )*};
+}
+message!(
+    VehicleState,
+    SteeringCmd,
+    ChassisDemand,
+    WheelTorqueCmd,
+    CanFrame,
+    crate::Health
+);

@@ -55,9 +55,26 @@ pub const TOPICS: [Topic; 5] = [
     CAN_BUS,
 ];
 
+const fn health(name: &'static str, producer: &'static str) -> Topic {
+    Topic {
+        name,
+        type_name: "ddev.Health.v1",
+        producer,
+    }
+}
+
+/// `ddev/health/<process>`, one per process, published once per tick.
+pub const HEALTH: [Topic; 5] = [
+    health("ddev/health/plant", "plant"),
+    health("ddev/health/ampc", "ampc"),
+    health("ddev/health/dyc", "dyc"),
+    health("ddev/health/allocator", "allocator"),
+    health("ddev/health/can-bridge", "can-bridge"),
+];
+
 /// Health topic of a process: `ddev/health/<process>`.
-pub fn health_topic(process: &str) -> String {
-    format!("ddev/health/{process}")
+pub fn health_topic(process: &str) -> Option<Topic> {
+    HEALTH.into_iter().find(|t| t.producer == process)
 }
 
 #[cfg(test)]
@@ -74,6 +91,10 @@ mod tests {
         names.sort();
         names.dedup();
         assert_eq!(names.len(), TOPICS.len(), "topic names are unique");
-        assert_eq!(health_topic("ampc"), "ddev/health/ampc");
+        assert_eq!(
+            health_topic("ampc").map(|t| t.name),
+            Some("ddev/health/ampc")
+        );
+        assert!(health_topic("nobody").is_none());
     }
 }

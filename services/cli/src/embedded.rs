@@ -25,6 +25,7 @@ embed!(LTV_MPC_40, "configs/controllers/ltv_mpc_40kmh.toml");
 embed!(DYC, "configs/controllers/dyc.toml");
 embed!(ALLOCATOR, "configs/controllers/allocator.toml");
 embed!(BRIDGE, "configs/can/bridge.toml");
+embed!(DEPLOY_LOCKSTEP, "configs/deploy/lockstep.toml");
 
 /// Load `path`, or the embedded `default` when `path` is `None`.
 pub fn load_or<T: DeserializeOwned + Validate>(

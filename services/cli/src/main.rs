@@ -12,6 +12,7 @@ mod open_loop;
 mod plot;
 mod run;
 mod sim;
+mod supervisor;
 mod tune;
 
 #[derive(Parser)]

@@ -1,38 +1,55 @@
-//! `ddev run`: the stack as separate OS processes over iceoryx2 in lockstep — plant, AMPC,
-//! DYC, allocator and CAN bridge, each `ddev node <name>` (the same code as the `ddev-<name>`
-//! binaries). Starts them downstream first, waits for each to report its ports, lets the plant
-//! drive the ticks, and stops everything cleanly.
+//! `ddev run [TOPOLOGY]`: the stack as separate OS processes over iceoryx2 — plant, AMPC,
+//! DYC, allocator and CAN bridge — in lockstep (deterministic: the same CSV as `ddev sim`) or
+//! in real time (absolute periodic clock, per-hop latency, deadline misses). Starts the nodes
+//! downstream first, records every tick off the topics, supervises (restarts per the
+//! topology), stops everything cleanly, and prints the summary, the per-hop latency and the
+//! deadline misses.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::Instant;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, create_node};
+use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::latency::{HopStats, format_table};
+use ddev_runtime::spec::{Crash, NODES};
+use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, Topology, create_node};
 use ddev_types::{
-    CHASSIS_DEMAND, ChassisDemand, Header, RECORDED, STEERING_CMD, SteeringCmd, VEHICLE_STATE,
-    VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
+    CHASSIS_DEMAND, ChassisDemand, Header, Message, RECORDED, STEERING_CMD, Stage, SteeringCmd,
+    VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
 
+use crate::supervisor::Supervisor;
 use crate::{embedded, sim};
 
 #[derive(clap::Args)]
 pub struct Args {
+    /// Deploy topology (configs/deploy/*.toml); default: the embedded lockstep.toml.
+    pub topology: Option<PathBuf>,
     /// Scenario TOML; default: the embedded 72 km/h double lane change.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     #[command(flatten)]
     pub variant: sim::VariantArgs,
-    /// Output folder (run spec, configs, the plant's state trace).
+    /// Run this long instead of the scenario's duration, s (e.g. a 60 s realtime run).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Output folder (run spec, configs, CSVs, node logs, CAN log, latency, deadline misses).
     #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
+    /// iceoryx2 prefix of the run's resources (default: ddev_<pid>_).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Make a node exit with a failure at a tick, once (to show supervision): `ampc@200`.
+    #[arg(long)]
+    pub inject_crash: Option<Crash>,
 }
 
 /// The hidden `ddev node <name> --spec FILE`.
 #[derive(clap::Args)]
 pub struct NodeArgs {
-    #[arg(value_parser = ["plant", "ampc", "dyc", "allocator", "can-bridge"])]
+    #[arg(value_parser = NODES)]
     pub name: String,
     #[arg(long)]
     pub spec: PathBuf,
@@ -66,14 +83,23 @@ fn materialise(
 }
 
 /// `ddev run`'s own iceoryx2 node: subscribes to the control topics and records every tick
-/// as `ddev sim` does (the same CSV and summary).
+/// as `ddev sim` does (the same CSV and summary). In lockstep it acknowledges each tick and
+/// the plant waits for that, so nothing is lost; in real time it never holds the loop up, and
+/// a tick with a message missing is counted, not recorded.
 struct Recorder {
-    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
     state: Sub<VehicleState>,
     steering: Sub<SteeringCmd>,
     demand: Sub<ChassisDemand>,
     torque: Sub<WheelTorqueCmd>,
     ack: Pub<Header>,
+}
+
+/// What the recorder saw.
+struct Recording {
+    summary: ddev_sim::Summary,
+    rows: u64,
+    incomplete: u64,
 }
 
 impl Recorder {
@@ -86,8 +112,26 @@ impl Recorder {
             demand: Sub::open_buffered(&node, &CHASSIS_DEMAND, N)?,
             torque: Sub::open_buffered(&node, &WHEEL_TORQUE_CMD, N)?,
             ack: Pub::open(&node, &RECORDED)?,
-            _node: node,
+            node,
         })
+    }
+
+    /// The sample of tick `k` on `sub`: in lockstep it must come; in real time it has until
+    /// three periods after the state was published (so the recorder never falls behind).
+    fn take<T: Message>(
+        sub: &Sub<T>,
+        k: u64,
+        spec: &RunSpec,
+        published_ns: u64,
+    ) -> anyhow::Result<Option<T>> {
+        if spec.lockstep() {
+            return Ok(Some(sub.take_seq(k, LOCKSTEP_TIMEOUT)?.with_context(|| {
+                format!("{}: tick {k} not there within {LOCKSTEP_TIMEOUT:?}", sub.topic())
+            })?));
+        }
+        let until = published_ns + 3 * u64::from(spec.period_ms) * 1_000_000;
+        let left = Duration::from_nanos(until.saturating_sub(monotonic_ns()));
+        Ok(sub.take_seq(k, left)?)
     }
 
     fn record(
@@ -95,26 +139,51 @@ impl Recorder {
         spec: &RunSpec,
         setup: &ddev_sim::SimSetup,
         csv_path: &Path,
-    ) -> anyhow::Result<ddev_sim::Summary> {
+        stop: &AtomicBool,
+    ) -> anyhow::Result<Recording> {
         let path = setup.scenario.build_path();
         let mut summary = ddev_sim::SummaryBuilder::new(setup.control_period_s);
         let mut w = csv::Writer::from_path(csv_path)
             .with_context(|| format!("{}: cannot create", csv_path.display()))?;
         w.write_record(sim::CSV_HEADER)?;
-        self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
+        if spec.lockstep() {
+            self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
+        }
+        let (mut rows, mut incomplete) = (0, 0);
         for k in 0..spec.ticks {
-            let s = self
-                .state
-                .wait_for(LOCKSTEP_TIMEOUT, |m| m.header.seq == k)?;
-            let c = self
-                .steering
-                .wait_for(LOCKSTEP_TIMEOUT, |m| m.header.seq == k)?;
-            let d = self
-                .demand
-                .wait_for(LOCKSTEP_TIMEOUT, |m| m.header.seq == k)?;
-            let t = self
-                .torque
-                .wait_for(LOCKSTEP_TIMEOUT, |m| m.header.seq == k)?;
+            // the plant is the clock: its state comes every tick, unless the run has ended
+            // the plant is the clock: its state comes every tick until the run ends
+            let waiting = Instant::now();
+            let s = loop {
+                match self.state.take_seq(k, Duration::from_millis(100))? {
+                    Some(s) => break Some(s),
+                    None if self.state.has_ahead() => break None, // tick k's state was lost
+                    None if stop.load(Ordering::Relaxed)
+                        || self.node.wait(Duration::ZERO).is_err() =>
+                    {
+                        break None;
+                    }
+                    None => anyhow::ensure!(
+                        !spec.lockstep() || waiting.elapsed() < LOCKSTEP_TIMEOUT,
+                        "no state for tick {k} within {LOCKSTEP_TIMEOUT:?}"
+                    ),
+                }
+            };
+            let Some(s) = s else {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                incomplete += 1;
+                continue;
+            };
+            let published = s.header.trace.get(Stage::StatePublished).unwrap_or(0);
+            let c = Self::take(&self.steering, k, spec, published)?;
+            let d = Self::take(&self.demand, k, spec, published)?;
+            let t = Self::take(&self.torque, k, spec, published)?;
+            let (Some(c), Some(d), Some(t)) = (c, d, t) else {
+                incomplete += 1;
+                continue;
+            };
             let ampc = ddev_ampc_node::convert::from_wire(&c);
             let nearest = path.at(ampc.s_m);
             let (target, _) = setup.scenario.speed.target_and_accel(
@@ -153,22 +222,17 @@ impl Recorder {
             };
             summary.add(&row);
             w.write_record(sim::csv_record(&row))?;
-            self.ack.send(Header::new(k, s.header.sim_time_ns))?;
+            rows += 1;
+            if spec.lockstep() {
+                self.ack.send(Header::new(k, s.header.sim_time_ns))?;
+            }
         }
         w.flush()?;
-        Ok(summary.finish())
-    }
-}
-
-struct Children(Vec<(String, Child)>);
-
-impl Drop for Children {
-    fn drop(&mut self) {
-        // stop whatever still runs: SIGKILL is what is left after an error
-        for (_, c) in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
+        Ok(Recording {
+            summary: summary.finish(),
+            rows,
+            incomplete,
+        })
     }
 }
 
@@ -190,16 +254,27 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let dir = std::fs::canonicalize(&args.out)?;
+    let topology: Topology =
+        embedded::load_or(args.topology.as_ref(), embedded::DEPLOY_LOCKSTEP)?;
     let setup = args.variant.setup(args.scenario.as_ref())?;
+    let duration_s = args.duration.unwrap_or(setup.scenario.duration_s);
+    anyhow::ensure!(
+        duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0,
+        "--duration {duration_s}: allowed (0, 86400] s"
+    );
     let v = &args.variant;
     let mpc_default = match v.controller {
         sim::Controller::Ampc => embedded::AMPC,
         sim::Controller::LtvMpc => embedded::LTV_MPC_40,
     };
     let spec = RunSpec {
-        prefix: format!("ddev_{}_", std::process::id()),
-        ticks: (setup.scenario.duration_s / setup.control_period_s).round() as u64,
+        prefix: args
+            .prefix
+            .clone()
+            .unwrap_or_else(|| format!("ddev_{}_", std::process::id())),
+        ticks: (duration_s / setup.control_period_s).round() as u64,
         period_ms: v.period_ms,
+        topology,
         vehicle: v.vehicle.clone(),
         scenario: materialise(&dir, args.scenario.as_ref(), embedded::SCENARIO_DLC_72)?,
         mpc: materialise(&dir, v.mpc_config.as_ref(), mpc_default)?,
@@ -209,81 +284,168 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         dyc_enabled: v.dyc,
         plant_csv: dir.join("plant_trace.csv"),
         can_log: dir.join("can.log"),
+        deadline_log: dir.join("deadline_misses.jsonl"),
+        latency_json: dir.join("latency.json"),
         recorder: true,
+        crash: args.inject_crash.clone(),
     };
+    std::fs::write(&spec.deadline_log, "")?;
+    let _ = std::fs::remove_file(&spec.latency_json);
+    for name in NODES {
+        let _ = std::fs::remove_file(dir.join(format!("{name}.log")));
+    }
     let spec_path = dir.join("run.toml");
     std::fs::write(&spec_path, toml::to_string(&spec)?)?;
-    let exe = std::env::current_exe()?;
-    let mut children = Children(Vec::new());
-    let wall = Instant::now();
     let label = v.label();
     let csv_path = dir.join(format!("{}_{label}.csv", setup.scenario.name));
-    let mut recorder = None;
-    for name in ["can-bridge", "allocator", "dyc", "ampc", "plant"] {
-        if name == "plant" {
-            // the recorder's subscriptions exist before the plant starts the first tick, and
-            // it reads beside the loop (iceoryx2 ports stay in the thread that made them)
-            let (spec2, setup2, csv2) = (spec.clone(), setup.clone(), csv_path.clone());
-            let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-            recorder = Some(std::thread::spawn(
-                move || -> anyhow::Result<ddev_sim::Summary> {
-                    let r = Recorder::open(&spec2.prefix);
-                    let _ = ready_tx.send(r.is_ok());
-                    r?.record(&spec2, &setup2, &csv2)
-                },
-            ));
-            anyhow::ensure!(
-                ready_rx.recv().unwrap_or(false),
-                "the recorder could not subscribe"
-            );
-        }
-        let mut child = Command::new(&exe)
-            .args(["node", name, "--spec"])
-            .arg(&spec_path)
-            .stdout(Stdio::piped())
-            .spawn()
-            .with_context(|| format!("cannot start node {name}"))?;
-        let stdout = child.stdout.take().context("child stdout")?;
-        let mut line = String::new();
-        BufReader::new(stdout).read_line(&mut line)?;
-        anyhow::ensure!(
-            line.starts_with("READY"),
-            "node {name} did not start (said {line:?})"
-        );
-        children.0.push((name.to_string(), child));
+
+    let mut sup = Supervisor::new(
+        &spec_path,
+        &dir,
+        spec.topology.supervision,
+        !spec.lockstep(),
+    )?;
+    let nodes = spec.topology.nodes.clone();
+    for name in nodes.iter().filter(|n| *n != "plant") {
+        sup.start(name)?;
     }
-    let summary = recorder
-        .context("recorder")?
-        .join()
-        .map_err(|_| anyhow::anyhow!("the recorder panicked"))??;
-    let mut failed = Vec::new();
-    for (name, child) in &mut children.0 {
-        let status = child.wait()?;
-        if !status.success() {
-            failed.push(format!("{name} ({status})"));
+    // the recorder's subscriptions exist before the plant starts the first tick, and it
+    // reads beside the loop (iceoryx2 ports stay in the thread that made them)
+    let stop = Arc::new(AtomicBool::new(false));
+    let (spec2, setup2, csv2, stop2) = (spec.clone(), setup.clone(), csv_path.clone(), stop.clone());
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let recorder = std::thread::spawn(move || -> anyhow::Result<Recording> {
+        let r = Recorder::open(&spec2.prefix);
+        let _ = ready_tx.send(r.is_ok());
+        r?.record(&spec2, &setup2, &csv2, &stop2)
+    });
+    anyhow::ensure!(
+        ready_rx.recv().unwrap_or(false),
+        "the recorder could not subscribe"
+    );
+    let wall = Instant::now();
+    sup.start("plant")?;
+    let mut failure = None;
+    while !sup.finished("plant") {
+        if let Err(e) = sup.poll() {
+            failure = Some(e);
+            break;
         }
+        std::thread::sleep(Duration::from_millis(5));
     }
-    children.0.clear();
-    anyhow::ensure!(failed.is_empty(), "nodes failed: {}", failed.join(", "));
-    remove_management_segment(&spec.prefix);
     let elapsed = wall.elapsed().as_secs_f64();
+    let grace = match failure {
+        Some(_) => Duration::ZERO,
+        None => Duration::from_millis(spec.topology.supervision.stop_timeout_ms),
+    };
+    if failure.is_some() {
+        stop.store(true, Ordering::Relaxed);
+    }
+    sup.stop(grace);
+    stop.store(true, Ordering::Relaxed);
+    let recording = recorder
+        .join()
+        .map_err(|_| anyhow::anyhow!("the recorder panicked"))?;
+    remove_management_segment(&spec.prefix);
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let failed = sup.failed();
+    anyhow::ensure!(
+        failed.is_empty(),
+        "nodes failed: {} (logs in {})",
+        failed.join(", "),
+        dir.display()
+    );
+    let recording = recording?;
+    print_run(&spec, &setup, &sup, &recording, elapsed, &label)?;
+    println!("  csv         {}", csv_path.display());
+    println!("  plant trace {}", spec.plant_csv.display());
+    if spec.topology.can.log {
+        println!(
+            "  CAN log     {} (candump -L; replay with canplayer on a machine with vcan)",
+            spec.can_log.display()
+        );
+    }
+    println!("  node logs   {}/<node>.log", dir.display());
+    Ok(())
+}
+
+fn print_run(
+    spec: &RunSpec,
+    setup: &ddev_sim::SimSetup,
+    sup: &Supervisor,
+    rec: &Recording,
+    elapsed: f64,
+    label: &str,
+) -> anyhow::Result<()> {
     let sim_s = spec.ticks as f64 * setup.control_period_s;
+    let clock = match spec.topology.clock {
+        Clock::Lockstep => "lockstep",
+        Clock::Realtime => "realtime",
+    };
     println!(
-        "ddev run: {} ({}), 5 processes in lockstep over iceoryx2 (prefix {}): {} ticks, {:.1} s simulated in {:.2} s ({:.1}x real time)",
+        "ddev run: {} ({label}), {} processes over iceoryx2 in {clock} (prefix {}): {} ticks, {:.1} s simulated in {:.2} s ({:.1}x real time)",
         setup.scenario.name,
-        v.label(),
+        spec.topology.nodes.len(),
         spec.prefix,
         spec.ticks,
         sim_s,
         elapsed,
         sim_s / elapsed.max(1e-9)
     );
-    sim::print_summary(&label, &summary);
-    println!("  csv         {}", csv_path.display());
-    println!("  plant trace {}", spec.plant_csv.display());
+    sim::print_summary(label, &rec.summary);
     println!(
-        "  CAN log     {} (candump -L; replay with canplayer on a machine with vcan)",
-        spec.can_log.display()
+        "  recorded    {} ticks ({} incomplete: a message of the tick missing)",
+        rec.rows, rec.incomplete
     );
+    if let Ok(text) = std::fs::read_to_string(&spec.latency_json) {
+        let stats: Vec<HopStats> = serde_json::from_str(&text)?;
+        println!(
+            "per-hop latency, µs (CLOCK_MONOTONIC stamps in each message's header; {} cycles):",
+            stats.first().map_or(0, |h| h.n)
+        );
+        print!("{}", format_table(&stats));
+    }
+    let reports = sup.reports();
+    let misses: Vec<String> = reports
+        .iter()
+        .map(|(n, r, _)| {
+            let m = r.as_ref().map_or("?".into(), |r| r.counters.deadline_misses.to_string());
+            format!("{n} {m}")
+        })
+        .collect();
+    let total: u64 = reports
+        .iter()
+        .filter_map(|(_, r, _)| r.as_ref())
+        .map(|r| r.counters.deadline_misses)
+        .sum();
+    println!(
+        "deadline misses: {total} ({}); log {}",
+        misses.join(", "),
+        spec.deadline_log.display()
+    );
+    for (name, r, restarts) in &reports {
+        let Some(r) = r else { continue };
+        let c = &r.counters;
+        let extra: Vec<String> = r
+            .extra
+            .iter()
+            .filter(|(_, v)| *v > 0)
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect();
+        println!(
+            "  {name:<11} ticks {} · invalid inputs {} · seq gaps {} · fallbacks {} · restarts {restarts}{}{}",
+            c.ticks,
+            c.invalid_inputs,
+            c.seq_gaps,
+            c.fallbacks,
+            if extra.is_empty() { "" } else { " · " },
+            extra.join(" · ")
+        );
+    }
+    for e in &sup.events {
+        println!("  supervisor: {e}");
+    }
     Ok(())
 }

@@ -1,20 +1,22 @@
-//! What every node shares (the first part; the tick loops, health, tracing and signals follow
-//! with the node binaries): an iceoryx2 node under a run-specific prefix, so that parallel runs
-//! and tests never collide, and typed ports that pair each pub-sub topic with its event service
-//! of the same name (notify after send; wait on the listener), with latest-value QoS.
+//! What every node shares: typed iceoryx2 ports under a run-specific prefix ([`ports`]), the
+//! run spec and deploy topology ([`spec`]), the stage loop with WaitSet deadlines, Health and
+//! the deadline-miss log ([`stage`]), both clocks ([`clock`]), the CAN backends
+//! ([`can_port`]), per-hop latency ([`latency`]), tracing ([`telemetry`]) and config loading.
 
-use std::fmt::Debug;
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
-
-use ddev_types::Topic;
-
+pub mod can_port;
+pub mod clock;
+pub mod latency;
 pub mod loading;
+pub mod ports;
+pub mod spec;
+pub mod stage;
+pub mod telemetry;
+
+pub use ports::{Pub, Sub, create_node};
+pub use spec::{Clock, RunSpec, Topology};
+pub use stage::{Ended, Flow, Input, Monitor};
 
 /// Why a port could not be opened or used. The iceoryx2 error text is kept.
 #[derive(Debug, thiserror::Error)]
@@ -23,261 +25,8 @@ pub enum RuntimeError {
     Node { name: String, reason: String },
     #[error("topic {topic}: {reason}")]
     Topic { topic: &'static str, reason: String },
-}
-
-fn topic_err(topic: &'static str) -> impl Fn(&dyn Debug) -> RuntimeError {
-    move |e| RuntimeError::Topic {
-        topic,
-        reason: format!("{e:?}"),
-    }
-}
-
-/// An iceoryx2 node whose resources all carry `prefix` (e.g. `ddev_<run id>_`).
-pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, RuntimeError> {
-    let err = |e: &dyn Debug| RuntimeError::Node {
-        name: name.to_string(),
-        reason: format!("{e:?}"),
-    };
-    // iceoryx2 warns that no iceoryx2.toml was found: we configure it in code
-    set_log_level_from_env_or(LogLevel::Error);
-    let mut cfg = Config::global_config().clone();
-    cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| err(&e))?;
-    let node_name: NodeName = name.try_into().map_err(|e| err(&e))?;
-    NodeBuilder::new()
-        .name(&node_name)
-        .config(&cfg)
-        .create::<ipc::Service>()
-        .map_err(|e| err(&e))
-}
-
-/// The only publisher of a topic (max_publishers = 1: a second one is refused), with the
-/// notifier of the topic's event service.
-pub struct Pub<T: Debug + ZeroCopySend + Copy + 'static> {
-    topic: &'static str,
-    service: PubSubFactory<T>,
-    publisher: Publisher<ipc::Service, T, ()>,
-    notifier: Notifier<ipc::Service>,
-}
-
-/// A subscriber of a topic with the listener of its event service.
-pub struct Sub<T: Debug + ZeroCopySend + Copy + 'static> {
-    topic: &'static str,
-    subscriber: Subscriber<ipc::Service, T, ()>,
-    listener: Listener<ipc::Service>,
-}
-
-/// Buffer of each subscriber: latest value wins with one spare for lockstep; a CAN bus keeps
-/// every frame of a tick (and then some).
-fn buffer(topic: &Topic) -> usize {
-    if topic.name.starts_with("ddev/can/") {
-        32
-    } else {
-        2
-    }
-}
-
-/// The most a subscriber of a topic may buffer (a recorder reads behind the control loop).
-const MAX_BUFFER: usize = 64;
-
-type PubSubFactory<T> =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
-type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
-
-fn service<T: Debug + ZeroCopySend + Copy + 'static>(
-    node: &Node<ipc::Service>,
-    topic: &Topic,
-) -> Result<(PubSubFactory<T>, EventFactory), RuntimeError> {
-    let err = topic_err(topic.name);
-    let name: ServiceName = topic.name.try_into().map_err(|e| err(&e))?;
-    let pubsub = node
-        .service_builder(&name)
-        .publish_subscribe::<T>()
-        .max_publishers(1)
-        .history_size(0)
-        .subscriber_max_buffer_size(MAX_BUFFER)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| err(&e))?;
-    let event = node
-        .service_builder(&name)
-        .event()
-        .open_or_create()
-        .map_err(|e| err(&e))?;
-    Ok((pubsub, event))
-}
-
-impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
-    pub fn open(node: &Node<ipc::Service>, topic: &Topic) -> Result<Self, RuntimeError> {
-        let err = topic_err(topic.name);
-        let (pubsub, event) = service::<T>(node, topic)?;
-        let publisher = pubsub.publisher_builder().create().map_err(|e| err(&e))?;
-        let notifier = event.notifier_builder().create().map_err(|e| err(&e))?;
-        Ok(Self {
-            topic: topic.name,
-            service: pubsub,
-            publisher,
-            notifier,
-        })
-    }
-
-    /// Wait until at least `n` subscribers exist (lockstep start-up), then connect to them.
-    pub fn wait_for_subscribers(&self, n: usize, timeout: Duration) -> Result<(), RuntimeError> {
-        use iceoryx2::port::update_connections::UpdateConnections;
-        use iceoryx2::service::port_factory::PortFactory;
-        let start = std::time::Instant::now();
-        while self.service.dynamic_config().number_of_subscribers() < n {
-            if start.elapsed() > timeout {
-                return Err(RuntimeError::Topic {
-                    topic: self.topic,
-                    reason: format!("fewer than {n} subscribers after {timeout:?}"),
-                });
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        self.publisher
-            .update_connections()
-            .map_err(|e| topic_err(self.topic)(&e))
-    }
-
-    /// Send a copy of `value`, then wake the listeners. Returns how many subscribers got it.
-    pub fn send(&self, value: T) -> Result<usize, RuntimeError> {
-        let err = topic_err(self.topic);
-        let n = self.publisher.send_copy(value).map_err(|e| err(&e))?;
-        self.notifier.notify().map_err(|e| err(&e))?;
-        Ok(n)
-    }
-}
-
-impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
-    /// A controller's subscriber (latest value wins).
-    pub fn open(node: &Node<ipc::Service>, topic: &Topic) -> Result<Self, RuntimeError> {
-        Self::open_buffered(node, topic, buffer(topic))
-    }
-
-    /// A subscriber that keeps up to `n` samples (≤ 64), e.g. a recorder's.
-    pub fn open_buffered(
-        node: &Node<ipc::Service>,
-        topic: &Topic,
-        n: usize,
-    ) -> Result<Self, RuntimeError> {
-        let err = topic_err(topic.name);
-        let (pubsub, event) = service::<T>(node, topic)?;
-        let subscriber = pubsub
-            .subscriber_builder()
-            .buffer_size(n.min(MAX_BUFFER))
-            .create()
-            .map_err(|e| err(&e))?;
-        let listener = event.listener_builder().create().map_err(|e| err(&e))?;
-        Ok(Self {
-            topic: topic.name,
-            subscriber,
-            listener,
-        })
-    }
-
-    /// Every sample waiting, oldest first.
-    pub fn drain(&self, mut f: impl FnMut(T)) -> Result<usize, RuntimeError> {
-        let err = topic_err(self.topic);
-        let mut n = 0;
-        while let Some(sample) = self.subscriber.receive().map_err(|e| err(&e))? {
-            f(*sample.payload());
-            n += 1;
-        }
-        Ok(n)
-    }
-
-    /// The newest sample waiting, if any (older ones are dropped: latest value wins).
-    pub fn latest(&self) -> Result<Option<T>, RuntimeError> {
-        let mut last = None;
-        self.drain(|v| last = Some(v))?;
-        Ok(last)
-    }
-
-    /// Wait (up to `total`) for the first sample that `accept` takes; others are dropped.
-    pub fn wait_for(
-        &self,
-        total: Duration,
-        mut accept: impl FnMut(&T) -> bool,
-    ) -> Result<T, RuntimeError> {
-        let start = std::time::Instant::now();
-        loop {
-            let mut found = None;
-            self.drain(|v| {
-                if found.is_none() && accept(&v) {
-                    found = Some(v);
-                }
-            })?;
-            if let Some(v) = found {
-                return Ok(v);
-            }
-            if start.elapsed() > total {
-                return Err(RuntimeError::Topic {
-                    topic: self.topic,
-                    reason: format!("no matching sample within {total:?}"),
-                });
-            }
-            self.wait(Duration::from_millis(5))?;
-        }
-    }
-
-    /// Block until a notification arrives or `timeout` passes; `true` when notified.
-    pub fn wait(&self, timeout: Duration) -> Result<bool, RuntimeError> {
-        let err = topic_err(self.topic);
-        let mut woke = false;
-        self.listener
-            .timed_wait(|_| woke = true, timeout)
-            .map_err(|e| err(&e))?;
-        Ok(woke)
-    }
-}
-
-/// What `ddev run` hands every node: the run's prefix, tick count and the files to load.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RunSpec {
-    pub prefix: String,
-    pub ticks: u64,
-    pub period_ms: u32,
-    pub vehicle: Option<std::path::PathBuf>,
-    pub scenario: std::path::PathBuf,
-    pub mpc: std::path::PathBuf,
-    pub dyc: std::path::PathBuf,
-    pub allocator: std::path::PathBuf,
-    pub bridge: std::path::PathBuf,
-    pub dyc_enabled: bool,
-    /// Where the plant writes its state trace.
-    pub plant_csv: std::path::PathBuf,
-    /// Where the CAN bridge logs every frame it sends (candump -L format).
-    pub can_log: std::path::PathBuf,
-    /// Whether `ddev run` records the control topics (one more subscriber on each).
-    pub recorder: bool,
-}
-
-impl RunSpec {
-    /// Read the spec a node was started with (`--spec FILE`).
-    pub fn from_args() -> Result<Self, RuntimeError> {
-        let err = |reason: String| RuntimeError::Node {
-            name: "spec".into(),
-            reason,
-        };
-        let args: Vec<String> = std::env::args().collect();
-        let path = args
-            .iter()
-            .position(|a| a == "--spec")
-            .and_then(|i| args.get(i + 1))
-            .ok_or_else(|| err("usage: --spec FILE".into()))?;
-        let text = std::fs::read_to_string(path).map_err(|e| err(format!("{path}: {e}")))?;
-        toml::from_str(&text).map_err(|e| err(format!("{path}: {e}")))
-    }
-
-    /// Subscribers a control topic waits for: its `n` consumers plus the recorder, if any.
-    pub fn subscribers(&self, n: usize) -> usize {
-        n + usize::from(self.recorder)
-    }
-
-    pub fn period_s(&self) -> f64 {
-        f64::from(self.period_ms) / 1000.0
-    }
+    #[error("CAN {interface}: {reason}")]
+    Can { interface: String, reason: String },
 }
 
 /// Tell the supervisor (`ddev run`) that this node's ports are up: one line on stdout.
@@ -290,42 +39,3 @@ pub fn ready(name: &str) {
 
 /// How long a lockstep stage waits for its input before it gives up.
 pub const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(10);
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use ddev_types::{VEHICLE_STATE, VehicleState};
-
-    /// One prefix per test: tests run as threads of one process and must not share ports.
-    /// (iceoryx2 leaves one 16-byte management file per prefix in /dev/shm by design.)
-    fn prefix(tag: &str) -> String {
-        format!("ddevtest_{tag}_")
-    }
-
-    #[test]
-    fn a_sample_crosses_and_latest_value_wins() {
-        let node = create_node("test_node", &prefix("latest")).unwrap();
-        let publ = Pub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
-        let sub = Sub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
-        for k in 1..=3 {
-            let mut s = VehicleState::default();
-            s.header.seq = k;
-            publ.send(s).unwrap();
-        }
-        assert!(sub.wait(Duration::from_millis(100)).unwrap());
-        let got = sub.latest().unwrap().unwrap();
-        assert_eq!(got.header.seq, 3, "the buffer keeps the newest");
-        assert!(sub.latest().unwrap().is_none());
-    }
-
-    #[test]
-    fn a_second_publisher_on_a_command_topic_is_refused() {
-        let node = create_node("test_node2", &prefix("rogue")).unwrap();
-        let _first = Pub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
-        let second = Pub::<VehicleState>::open(&node, &VEHICLE_STATE);
-        let Err(e) = second else {
-            panic!("a second publisher must be refused")
-        };
-        assert!(e.to_string().contains("ddev/plant/vehicle_state"), "{e}");
-    }
-}

@@ -1,14 +1,16 @@
-//! The allocator process: state k and chassis demand k in, wheel torques k out (lockstep).
+//! The allocator process: chassis demand k (the trigger) and state k in, wheel torques k out.
 
 use ddev_allocator::{AllocationInput, AllocationStatus, Allocator, AllocatorConfig};
 use ddev_runtime::loading::{load, vehicle};
-use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, create_node};
+use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
-    CHASSIS_DEMAND, ChassisDemand, SolverStatus, VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD,
-    WheelTorqueCmd,
+    CHASSIS_DEMAND, ChassisDemand, SolverStatus, Stage, VEHICLE_STATE, VehicleState,
+    WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
 
 pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
+    ddev_runtime::telemetry::init_tracing();
     let params = vehicle(spec)?;
     let cfg: AllocatorConfig = load(&spec.allocator)?;
     let allocator = Allocator::new(&params, cfg);
@@ -16,11 +18,18 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let state = Sub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
     let demand = Sub::<ChassisDemand>::open(&node, &CHASSIS_DEMAND)?;
     let out = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD)?;
+    let mut mon = Monitor::open(&node, "allocator", spec)?;
     ddev_runtime::ready("allocator");
     out.wait_for_subscribers(spec.subscribers(1), LOCKSTEP_TIMEOUT)?;
-    for k in 0..spec.ticks {
-        let s = state.wait_for(LOCKSTEP_TIMEOUT, |s| s.header.seq == k)?;
-        let d = demand.wait_for(LOCKSTEP_TIMEOUT, |d| d.header.seq == k)?;
+    mon.run(&demand, |mon, input| {
+        let Input::Sample(d) = input else {
+            return Ok(Flow::Continue);
+        };
+        let mut header = d.header;
+        header.trace.stamp(Stage::AllocatorReceived, monotonic_ns());
+        let Some(s) = mon.side(&state, header.seq)? else {
+            return Ok(Flow::Continue);
+        };
         let a = allocator.allocate(&AllocationInput {
             fx_n: d.fx_n,
             mz_nm: d.mz_nm,
@@ -33,14 +42,19 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             AllocationStatus::InvalidInput(_) => SolverStatus::InvalidInput,
             AllocationStatus::SolverFailed => SolverStatus::NumericalError,
         };
+        mon.set_status(status as u8, status != SolverStatus::Solved);
+        header.trace.stamp(Stage::AllocatorPublished, monotonic_ns());
         out.send(WheelTorqueCmd {
-            header: d.header,
+            header,
             torque_nm: a.torque_nm,
             delta_rad: d.delta_rad,
             wheel_available_mask: 0x0F,
             status: status as u8,
             _pad: [0; 6],
         })?;
-    }
+        mon.publish_health(&header)?;
+        Ok(spec.flow_after(header.seq))
+    })?;
+    mon.report(&[]);
     Ok(())
 }

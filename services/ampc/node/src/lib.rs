@@ -1,10 +1,13 @@
-//! The AMPC process: vehicle state k in, steering command k out (lockstep).
+//! The AMPC process: vehicle state k in, steering command k out (either clock).
 
 use ddev_ampc::{Ampc, AmpcInput, AmpcOutput, Fallback, MpcConfig, MpcStatus};
 use ddev_plant::Scenario;
 use ddev_runtime::loading::{load, vehicle};
-use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, create_node};
-use ddev_types::{Header, STEERING_CMD, SolverStatus, SteeringCmd, VEHICLE_STATE, VehicleState};
+use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
+use ddev_types::{
+    Header, STEERING_CMD, SolverStatus, Stage, SteeringCmd, VEHICLE_STATE, VehicleState,
+};
 
 /// Wire ↔ core, in one place.
 pub mod convert {
@@ -87,27 +90,36 @@ pub mod convert {
 }
 
 pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
+    ddev_runtime::telemetry::init_tracing();
     let params = vehicle(spec)?;
     let scenario: Scenario = load(&spec.scenario)?;
     let mut cfg: MpcConfig = load(&spec.mpc)?;
-    cfg.time_limit_fraction = 0.0; // lockstep: deterministic, no wall-clock limit
+    if spec.lockstep() {
+        cfg.time_limit_fraction = 0.0; // deterministic: no wall-clock limit
+    }
     let mut ampc = Ampc::new(&params, cfg, scenario.build_path(), spec.period_s())?;
     let node = create_node("ampc", &spec.prefix)?;
     let state = Sub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
     let out = Pub::<SteeringCmd>::open(&node, &STEERING_CMD)?;
+    let mut mon = Monitor::open(&node, "ampc", spec)?;
     ddev_runtime::ready("ampc");
     out.wait_for_subscribers(spec.subscribers(1), LOCKSTEP_TIMEOUT)?;
-    for k in 0..spec.ticks {
-        let s = state.wait_for(LOCKSTEP_TIMEOUT, |s| s.header.seq == k)?;
+    mon.run(&state, |mon, input| {
+        // without a fresh state there is nothing to steer by: the DYC and the bridge see
+        // the missing command and count it
+        let Input::Sample(s) = input else {
+            return Ok(Flow::Continue);
+        };
+        let mut header = s.header;
+        header.trace.stamp(Stage::AmpcReceived, monotonic_ns());
         let o = ampc.step(&convert::input(&s));
-        out.send(convert::to_wire(
-            Header {
-                seq: k,
-                sim_time_ns: s.header.sim_time_ns,
-                trace: s.header.trace,
-            },
-            &o,
-        ))?;
-    }
+        header.trace.stamp(Stage::AmpcPublished, monotonic_ns());
+        let cmd = convert::to_wire(header, &o);
+        mon.set_status(cmd.status, o.fallback != Fallback::None);
+        out.send(cmd)?;
+        mon.publish_health(&header)?;
+        Ok(spec.flow_after(header.seq))
+    })?;
+    mon.report(&[]);
     Ok(())
 }

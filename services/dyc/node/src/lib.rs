@@ -1,11 +1,12 @@
-//! The DYC process: state k and steering command k in, chassis demand k out (lockstep).
+//! The DYC process: steering command k (the trigger) and state k in, chassis demand k out.
 
 use ddev_dyc::{Dyc, DycConfig, DycInput};
 use ddev_plant::Scenario;
 use ddev_runtime::loading::{load, vehicle};
-use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, create_node};
+use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
-    CHASSIS_DEMAND, ChassisDemand, STEERING_CMD, SteeringCmd, VEHICLE_STATE, VehicleState,
+    CHASSIS_DEMAND, ChassisDemand, STEERING_CMD, Stage, SteeringCmd, VEHICLE_STATE, VehicleState,
 };
 
 /// Wire ↔ core, in one place.
@@ -39,6 +40,7 @@ pub mod convert {
 }
 
 pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
+    ddev_runtime::telemetry::init_tracing();
     let params = vehicle(spec)?;
     let scenario: Scenario = load(&spec.scenario)?;
     let cfg: DycConfig = load(&spec.dyc)?;
@@ -47,11 +49,18 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let state = Sub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
     let steering = Sub::<SteeringCmd>::open(&node, &STEERING_CMD)?;
     let out = Pub::<ChassisDemand>::open(&node, &CHASSIS_DEMAND)?;
+    let mut mon = Monitor::open(&node, "dyc", spec)?;
     ddev_runtime::ready("dyc");
     out.wait_for_subscribers(spec.subscribers(1), LOCKSTEP_TIMEOUT)?;
-    for k in 0..spec.ticks {
-        let s = state.wait_for(LOCKSTEP_TIMEOUT, |s| s.header.seq == k)?;
-        let c = steering.wait_for(LOCKSTEP_TIMEOUT, |c| c.header.seq == k)?;
+    mon.run(&steering, |mon, input| {
+        let Input::Sample(c) = input else {
+            return Ok(Flow::Continue);
+        };
+        let mut header = c.header;
+        header.trace.stamp(Stage::DycReceived, monotonic_ns());
+        let Some(s) = mon.side(&state, header.seq)? else {
+            return Ok(Flow::Continue);
+        };
         let (target, accel) =
             scenario
                 .speed
@@ -67,8 +76,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             target_accel_mps2: accel,
             yaw_control_enabled: spec.dyc_enabled,
         });
+        header.trace.stamp(Stage::DycPublished, monotonic_ns());
         out.send(ChassisDemand {
-            header: c.header,
+            header,
             fx_n: o.fx_n,
             mz_nm: o.mz_nm,
             delta_rad: c.delta_rad,
@@ -77,6 +87,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             dyc_active: u8::from(o.active),
             _pad: [0; 7],
         })?;
-    }
+        mon.publish_health(&header)?;
+        Ok(spec.flow_after(header.seq))
+    })?;
+    mon.report(&[]);
     Ok(())
 }

@@ -1,14 +1,21 @@
-//! The plant process (simulation): publishes vehicle state k, waits for the CAN frames of
-//! tick k, decodes them as the emulated inverters and steering ECU would, and integrates to
-//! k + 1 (lockstep). Writes its state trace.
+//! The plant process (simulation) and the clock of the run: publishes vehicle state k, takes
+//! the CAN frames of tick k, decodes them as the emulated inverters and steering ECU would,
+//! and integrates to k + 1. Lockstep: it waits for all five frames of tick k. Realtime: it
+//! ticks on an absolute periodic timer and applies what arrived by the next tick (zero-order
+//! hold); frames of tick k not there by then are a deadline miss. Writes its state trace.
 
 use std::io::Write;
 
 use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, trace};
 use ddev_runtime::loading::{load, vehicle};
-use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, create_node};
-use ddev_types::{CAN_BUS, CanFrame, Header, RECORDED, VEHICLE_STATE, VehicleState};
+use std::time::Duration;
+
+use ddev_runtime::can_port::CanRx;
+use ddev_runtime::clock::{PeriodicTimer, Wake, monotonic_ns};
+use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
+use ddev_types::{Header, NodeState, RECORDED, Stage, VEHICLE_STATE, VehicleState};
+use iceoryx2::prelude::*;
 
 fn state(k: u64, o: &PlantOutputs, mu: f64) -> VehicleState {
     VehicleState {
@@ -32,7 +39,11 @@ fn state(k: u64, o: &PlantOutputs, mu: f64) -> VehicleState {
     }
 }
 
+/// Frames that may arrive in one tick (five per tick; more only after a late tick).
+const MAX_FRAMES: usize = 32;
+
 pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
+    ddev_runtime::telemetry::init_tracing();
     let params = vehicle(spec)?;
     let scenario: Scenario = load(&spec.scenario)?;
     let bridge: BridgeFile = load(&spec.bridge)?;
@@ -41,46 +52,54 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let steps = plant.steps_per(spec.period_s());
     let node = create_node("plant", &spec.prefix)?;
     let out = Pub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
-    let bus = Sub::<CanFrame>::open(&node, &CAN_BUS)?;
-    let recorded = if spec.recorder {
-        Some(Sub::<Header>::open(&node, &RECORDED)?)
-    } else {
-        None
+    let bus = CanRx::open(&node, &spec.topology.can)?;
+    let recorded = match spec.recorder && spec.lockstep() {
+        true => Some(Sub::<Header>::open(&node, &RECORDED)?),
+        false => None,
     };
+    let mut mon = Monitor::open(&node, "plant", spec)?;
     let mut csv = std::io::BufWriter::new(std::fs::File::create(&spec.plant_csv)?);
     writeln!(csv, "{}", trace::HEADER)?;
     ddev_runtime::ready("plant");
     // the three controllers read the state
     out.wait_for_subscribers(spec.subscribers(3), LOCKSTEP_TIMEOUT)?;
+    mon.set_state(NodeState::Running);
     let mut commands = Commands::default();
-    let mut frames: Vec<Frame> = Vec::with_capacity(8);
+    let mut frames: Vec<Frame> = Vec::with_capacity(MAX_FRAMES);
+    let mut timer = PeriodicTimer::start(Duration::from_millis(u64::from(spec.period_ms)));
     for k in 0..spec.ticks {
         let o = plant.outputs(&commands);
         writeln!(csv, "{}", trace::row(&o))?;
-        out.send(state(k, &o, plant.friction().nominal_mu(o.distance_m)))?;
+        let mut s = state(k, &o, plant.friction().nominal_mu(o.distance_m));
+        s.header.trace.stamp(Stage::StatePublished, monotonic_ns());
+        out.send(s)?;
+        mon.publish_health(&s.header)?;
         frames.clear();
-        let start = std::time::Instant::now();
-        while frames.len() < 5 {
-            bus.drain(|f| {
-                if f.header.seq == k && !frames.iter().any(|g| g.id == f.id) {
-                    frames.push(Frame {
-                        id: f.id,
-                        extended: f.extended == 1,
-                        data: f.data,
-                    });
+        let complete = match spec.topology.clock {
+            Clock::Lockstep => {
+                let got = lockstep_frames(&bus, k, &mut frames)?;
+                if let Some(r) = &recorded {
+                    r.wait_for(LOCKSTEP_TIMEOUT, |h| h.seq == k)?;
                 }
-            })?;
-            if frames.len() < 5 {
-                anyhow::ensure!(
-                    start.elapsed() < LOCKSTEP_TIMEOUT,
-                    "tick {k}: {} of 5 CAN frames",
-                    frames.len()
-                );
-                bus.wait(std::time::Duration::from_millis(5))?;
+                got
             }
+            Clock::Realtime => {
+                if !next_tick(&node, &mut timer) {
+                    break; // SIGINT/SIGTERM
+                }
+                realtime_frames(&bus, k, &mut frames)?
+            }
+        };
+        if !complete {
+            mon.deadline_miss(
+                "CAN frames",
+                k,
+                Some((spec.period_s() * 1e6, f64::NAN)),
+                "frames of the tick not all there: holding (ZOH)",
+            );
         }
-        if let Some(r) = &recorded {
-            r.wait_for(LOCKSTEP_TIMEOUT, |h| h.seq == k)?;
+        if node.wait(Duration::ZERO).is_err() {
+            break; // SIGINT/SIGTERM
         }
         let (torque_nm, delta_rad) = ecus.receive(&frames);
         commands = Commands {
@@ -90,5 +109,58 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         plant.advance(&commands, steps);
     }
     csv.flush()?;
+    let c = ecus.counters();
+    mon.report(&[
+        ("ecu_e2e_errors", c.e2e_errors),
+        ("ecu_timeouts", c.timeouts),
+    ]);
     Ok(())
+}
+
+/// Lockstep: wait until all five frames of tick `k` are there (a frame per id).
+fn lockstep_frames(bus: &CanRx, k: u64, frames: &mut Vec<Frame>) -> anyhow::Result<bool> {
+    let start = std::time::Instant::now();
+    while frames.len() < 5 {
+        bus.drain(|seq, f| {
+            if seq.is_none_or(|s| s == k) && !frames.iter().any(|g| g.id == f.id) {
+                frames.push(f);
+            }
+        })?;
+        if frames.len() < 5 {
+            anyhow::ensure!(
+                start.elapsed() < LOCKSTEP_TIMEOUT,
+                "tick {k}: {} of 5 CAN frames after {LOCKSTEP_TIMEOUT:?}",
+                frames.len()
+            );
+            bus.wait(Duration::from_millis(5))?;
+        }
+    }
+    Ok(true)
+}
+
+/// Realtime: whatever arrived by now, oldest first (late frames of earlier ticks included:
+/// the ECUs see them as real ones would); `true` when all five of tick `k` are among them.
+fn realtime_frames(bus: &CanRx, k: u64, frames: &mut Vec<Frame>) -> anyhow::Result<bool> {
+    let mut of_k = 0;
+    bus.drain(|seq, f| {
+        if frames.len() < MAX_FRAMES {
+            frames.push(f);
+            of_k += usize::from(seq.is_none_or(|s| s == k));
+        }
+    })?;
+    Ok(of_k >= 5)
+}
+
+/// Sleep until the next tick; `false` on SIGINT/SIGTERM.
+fn next_tick(node: &Node<ipc::Service>, timer: &mut PeriodicTimer) -> bool {
+    loop {
+        match timer.wait() {
+            Wake::Interrupted => {
+                if node.wait(Duration::ZERO).is_err() {
+                    return false;
+                }
+            }
+            Wake::Tick { .. } | Wake::Overrun { .. } => return true,
+        }
+    }
 }

@@ -1,0 +1,237 @@
+//! `ddev run`'s supervisor: starts each node as its own OS process (`ddev node <name>`, the
+//! same code as the `ddev-<name>` binaries), waits for its `READY`, restarts a crashed node
+//! per the topology's policy (as systemd would with `Restart=on-failure`), collects each
+//! node's `DONE {json}` report, and stops everything: SIGTERM, then SIGKILL after a timeout.
+
+use std::fs::File;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use ddev_runtime::spec::{Restart, Supervision};
+use ddev_runtime::stage::NodeReport;
+
+/// One supervised node process.
+struct Proc {
+    name: String,
+    child: Child,
+    lines: Receiver<String>,
+    restarts: u32,
+    report: Option<NodeReport>,
+    exit: Option<ExitStatus>,
+}
+
+/// The running nodes of one run.
+pub struct Supervisor {
+    exe: PathBuf,
+    spec_path: PathBuf,
+    logs: PathBuf,
+    policy: Supervision,
+    realtime: bool,
+    procs: Vec<Proc>,
+    /// What happened, for the summary (restarts, kills).
+    pub events: Vec<String>,
+}
+
+/// How long a node may take to report its ports.
+const START_TIMEOUT: Duration = Duration::from_secs(20);
+
+impl Supervisor {
+    pub fn new(spec_path: &Path, logs: &Path, policy: Supervision, realtime: bool) -> anyhow::Result<Self> {
+        Ok(Self {
+            exe: std::env::current_exe()?,
+            spec_path: spec_path.to_path_buf(),
+            logs: logs.to_path_buf(),
+            policy,
+            realtime,
+            procs: Vec::new(),
+            events: Vec::new(),
+        })
+    }
+
+    fn spawn(&self, name: &str, incarnation: u32) -> anyhow::Result<(Child, Receiver<String>)> {
+        let log = self.logs.join(format!("{name}.log"));
+        let stderr = File::options()
+            .create(true)
+            .append(true)
+            .open(&log)
+            .with_context(|| format!("{}: cannot open", log.display()))?;
+        let mut child = Command::new(&self.exe)
+            .args(["node", name, "--spec"])
+            .arg(&self.spec_path)
+            .env("DDEV_INCARNATION", incarnation.to_string())
+            .stdout(Stdio::piped())
+            .stderr(stderr)
+            .spawn()
+            .with_context(|| format!("cannot start node {name}"))?;
+        let stdout = child.stdout.take().context("child stdout")?;
+        let (tx, rx) = channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let start = Instant::now();
+        loop {
+            match rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(line) if line.starts_with("READY") => return Ok((child, rx)),
+                Ok(_) => {}
+                Err(RecvTimeoutError::Timeout) if start.elapsed() < START_TIMEOUT => {
+                    if let Some(status) = child.try_wait()? {
+                        anyhow::bail!(
+                            "node {name} exited before it was ready ({status}); see {}",
+                            log.display()
+                        );
+                    }
+                }
+                Err(_) => {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    anyhow::bail!("node {name} did not report ready; see {}", log.display());
+                }
+            }
+        }
+    }
+
+    /// Start `name` and wait until its ports are up.
+    pub fn start(&mut self, name: &str) -> anyhow::Result<()> {
+        let (child, lines) = self.spawn(name, 0)?;
+        self.procs.push(Proc {
+            name: name.to_string(),
+            child,
+            lines,
+            restarts: 0,
+            report: None,
+            exit: None,
+        });
+        Ok(())
+    }
+
+    /// One supervision pass: collect reports, notice exits, restart per policy. Errors when a
+    /// node failed and may not (or may no longer) be restarted.
+    pub fn poll(&mut self) -> anyhow::Result<()> {
+        for i in 0..self.procs.len() {
+            let p = &mut self.procs[i];
+            while let Ok(line) = p.lines.try_recv() {
+                if let Some(json) = line.strip_prefix("DONE ") {
+                    p.report = serde_json::from_str(json).ok();
+                }
+            }
+            if p.exit.is_some() {
+                continue;
+            }
+            let Some(status) = p.child.try_wait()? else {
+                continue;
+            };
+            if status.success() {
+                p.exit = Some(status);
+                continue;
+            }
+            let may_restart = self.realtime
+                && self.policy.restart == Restart::OnFailure
+                && p.restarts < self.policy.max_restarts
+                && p.name != "plant";
+            if !may_restart {
+                p.exit = Some(status);
+                anyhow::bail!(
+                    "node {} failed ({status}){}; see {}",
+                    p.name,
+                    if self.realtime { "" } else { " — lockstep cannot continue without it" },
+                    self.logs.join(format!("{}.log", p.name)).display()
+                );
+            }
+            let (name, n) = (p.name.clone(), p.restarts + 1);
+            let t = Instant::now();
+            let (child, lines) = self.spawn(&name, n)?;
+            let p = &mut self.procs[i];
+            p.child = child;
+            p.lines = lines;
+            p.restarts = n;
+            self.events.push(format!(
+                "restarted {name} after it failed ({status}); up again in {:.0} ms",
+                t.elapsed().as_secs_f64() * 1e3
+            ));
+        }
+        Ok(())
+    }
+
+    pub fn finished(&self, name: &str) -> bool {
+        self.procs
+            .iter()
+            .any(|p| p.name == name && p.exit.is_some())
+    }
+
+    /// Wait up to `grace` for every node to finish on its own, then SIGTERM the rest, then
+    /// SIGKILL after the topology's stop timeout.
+    pub fn stop(&mut self, grace: Duration) {
+        let deadline = Instant::now() + grace;
+        while Instant::now() < deadline && self.procs.iter().any(|p| p.exit.is_none()) {
+            if self.poll().is_err() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        for p in self.procs.iter().filter(|p| p.exit.is_none()) {
+            // SAFETY: kill(2) on a child we spawned and have not reaped.
+            unsafe { libc::kill(p.child.id() as libc::pid_t, libc::SIGTERM) };
+        }
+        let timeout = Duration::from_millis(self.policy.stop_timeout_ms);
+        let deadline = Instant::now() + timeout;
+        let mut killed = Vec::new();
+        for p in &mut self.procs {
+            while p.exit.is_none() {
+                match p.child.try_wait() {
+                    Ok(Some(s)) => p.exit = Some(s),
+                    Ok(None) if Instant::now() < deadline => {
+                        std::thread::sleep(Duration::from_millis(5))
+                    }
+                    _ => {
+                        let _ = p.child.kill();
+                        killed.push(format!("{} did not stop on SIGTERM: killed", p.name));
+                        match p.child.wait() {
+                            Ok(s) => p.exit = Some(s),
+                            Err(_) => break,
+                        }
+                    }
+                }
+            }
+            while let Ok(line) = p.lines.recv_timeout(Duration::from_millis(200)) {
+                if let Some(json) = line.strip_prefix("DONE ") {
+                    p.report = serde_json::from_str(json).ok();
+                }
+            }
+        }
+        self.events.extend(killed);
+    }
+
+    /// Each node's final report (None if it never printed one) and restart count.
+    pub fn reports(&self) -> Vec<(String, Option<NodeReport>, u32)> {
+        self.procs
+            .iter()
+            .map(|p| (p.name.clone(), p.report.clone(), p.restarts))
+            .collect()
+    }
+
+    /// Nodes that did not end with exit code 0.
+    pub fn failed(&self) -> Vec<String> {
+        self.procs
+            .iter()
+            .filter(|p| !p.exit.is_some_and(|s| s.success()))
+            .map(|p| p.name.clone())
+            .collect()
+    }
+}
+
+impl Drop for Supervisor {
+    fn drop(&mut self) {
+        for p in self.procs.iter_mut().filter(|p| p.exit.is_none()) {
+            let _ = p.child.kill();
+            let _ = p.child.wait();
+        }
+    }
+}

@@ -1,0 +1,222 @@
+//! The CAN backends, chosen in the topology: the virtual bus over iceoryx2 (simulation: the
+//! plant's emulated ECUs read it) and SocketCAN (the vehicle computer; `vcan0` on a bench).
+//! Both carry the same 8-byte frames; the virtual bus adds the tick's header, so lockstep can
+//! match frames to ticks. The candump log is written beside either (see the bridge node).
+
+use std::time::Duration;
+
+use ddev_can::Frame;
+use ddev_types::{CAN_BUS, CanFrame, Header};
+use iceoryx2::prelude::*;
+use socketcan::{CanSocket, EmbeddedFrame, ExtendedId, Id, Socket, StandardId};
+
+use crate::spec::{CanBackend, CanSpec};
+use crate::{Pub, RuntimeError, Sub};
+
+fn can_err(iface: &str, what: &str, e: &dyn std::fmt::Display) -> RuntimeError {
+    RuntimeError::Can {
+        interface: iface.to_string(),
+        reason: format!("{what}: {e}"),
+    }
+}
+
+fn open_socket(spec: &CanSpec) -> Result<CanSocket, RuntimeError> {
+    CanSocket::open(&spec.interface).map_err(|e| {
+        can_err(
+            &spec.interface,
+            "cannot open the SocketCAN interface (is it up? `ip link show`; this kernel may \
+             lack CAN: see the README's vcan section)",
+            &e,
+        )
+    })
+}
+
+fn to_socketcan(f: &Frame) -> Option<socketcan::CanFrame> {
+    let id: Id = if f.extended {
+        ExtendedId::new(f.id)?.into()
+    } else {
+        StandardId::new(u16::try_from(f.id).ok()?)?.into()
+    };
+    socketcan::CanFrame::new(id, &f.data)
+}
+
+fn from_socketcan(f: &socketcan::CanFrame) -> Option<Frame> {
+    let socketcan::CanFrame::Data(d) = f else {
+        return None;
+    };
+    let (id, extended) = match d.id() {
+        Id::Standard(s) => (u32::from(s.as_raw()), false),
+        Id::Extended(e) => (e.as_raw(), true),
+    };
+    let mut data = [0u8; 8];
+    let n = d.data().len().min(8);
+    data[..n].copy_from_slice(&d.data()[..n]);
+    Some(Frame { id, extended, data })
+}
+
+/// The bridge's side: sends frames.
+pub enum CanTx {
+    Virtual(Pub<CanFrame>),
+    Socketcan { socket: CanSocket, interface: String },
+}
+
+impl CanTx {
+    pub fn open(node: &Node<ipc::Service>, spec: &CanSpec) -> Result<Self, RuntimeError> {
+        Ok(match spec.backend {
+            CanBackend::Virtual => CanTx::Virtual(Pub::open(node, &CAN_BUS)?),
+            CanBackend::Socketcan => CanTx::Socketcan {
+                socket: open_socket(spec)?,
+                interface: spec.interface.clone(),
+            },
+        })
+    }
+
+    /// Lockstep start-up: wait for the receiving side (the virtual bus only).
+    pub fn wait_for_receivers(&self, timeout: Duration) -> Result<(), RuntimeError> {
+        match self {
+            CanTx::Virtual(p) => p.wait_for_subscribers(1, timeout),
+            CanTx::Socketcan { .. } => Ok(()),
+        }
+    }
+
+    /// One frame of tick `header.seq`.
+    pub fn send(&self, header: Header, f: &Frame) -> Result<(), RuntimeError> {
+        match self {
+            CanTx::Virtual(p) => p
+                .send(CanFrame {
+                    header,
+                    id: f.id,
+                    len: 8,
+                    extended: u8::from(f.extended),
+                    _pad: [0; 2],
+                    data: f.data,
+                })
+                .map(|_| ()),
+            CanTx::Socketcan { socket, interface } => {
+                let frame = to_socketcan(f).ok_or_else(|| {
+                    can_err(interface, "frame", &format!("id {:#x} out of range", f.id))
+                })?;
+                socket
+                    .write_frame(&frame)
+                    .map_err(|e| can_err(interface, "write", &e))
+            }
+        }
+    }
+}
+
+/// The emulated ECUs' side (the plant): receives frames.
+pub enum CanRx {
+    Virtual(Sub<CanFrame>),
+    Socketcan { socket: CanSocket, interface: String },
+}
+
+impl CanRx {
+    pub fn open(node: &Node<ipc::Service>, spec: &CanSpec) -> Result<Self, RuntimeError> {
+        Ok(match spec.backend {
+            CanBackend::Virtual => CanRx::Virtual(Sub::open(node, &CAN_BUS)?),
+            CanBackend::Socketcan => {
+                let socket = open_socket(spec)?;
+                socket
+                    .set_nonblocking(true)
+                    .map_err(|e| can_err(&spec.interface, "non-blocking", &e))?;
+                CanRx::Socketcan {
+                    socket,
+                    interface: spec.interface.clone(),
+                }
+            }
+        })
+    }
+
+    /// Every frame waiting, oldest first, with its tick when the bus carries one.
+    pub fn drain(&self, mut f: impl FnMut(Option<u64>, Frame)) -> Result<usize, RuntimeError> {
+        match self {
+            CanRx::Virtual(sub) => sub.drain(|c| {
+                f(
+                    Some(c.header.seq),
+                    Frame {
+                        id: c.id,
+                        extended: c.extended == 1,
+                        data: c.data,
+                    },
+                )
+            }),
+            CanRx::Socketcan { socket, interface } => {
+                let mut n = 0;
+                loop {
+                    match socket.read_frame() {
+                        Ok(frame) => {
+                            if let Some(fr) = from_socketcan(&frame) {
+                                f(None, fr);
+                                n += 1;
+                            }
+                        }
+                        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(n),
+                        Err(e) => return Err(can_err(interface, "read", &e)),
+                    }
+                }
+            }
+        }
+    }
+
+    /// Block until frames may be waiting, at most `timeout`.
+    pub fn wait(&self, timeout: Duration) -> Result<(), RuntimeError> {
+        match self {
+            CanRx::Virtual(sub) => sub.wait(timeout).map(|_| ()),
+            CanRx::Socketcan { socket, .. } => {
+                let mut fds = libc::pollfd {
+                    fd: std::os::fd::AsRawFd::as_raw_fd(socket),
+                    events: libc::POLLIN,
+                    revents: 0,
+                };
+                // SAFETY: one pollfd we own, for an fd that lives as long as `socket`.
+                unsafe { libc::poll(&mut fds, 1, timeout.as_millis() as libc::c_int) };
+                Ok(())
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_convert_to_socketcan_and_back() {
+        for f in [
+            Frame {
+                id: 0x101,
+                extended: false,
+                data: [1, 2, 3, 4, 5, 6, 7, 8],
+            },
+            Frame {
+                id: 0x18FF_0102,
+                extended: true,
+                data: [9; 8],
+            },
+        ] {
+            let s = to_socketcan(&f).unwrap();
+            assert_eq!(from_socketcan(&s), Some(f));
+        }
+        // an 11-bit id cannot exceed 0x7FF
+        let bad = Frame {
+            id: 0x800,
+            extended: false,
+            data: [0; 8],
+        };
+        assert!(to_socketcan(&bad).is_none());
+    }
+
+    #[test]
+    fn socketcan_is_selectable_and_a_missing_interface_is_a_clear_error() {
+        let spec = CanSpec {
+            backend: CanBackend::Socketcan,
+            interface: "ddevnocan0".into(),
+            log: false,
+        };
+        let Err(e) = open_socket(&spec) else {
+            panic!("no such interface on a test machine")
+        };
+        let msg = e.to_string();
+        assert!(msg.contains("ddevnocan0") && msg.contains("SocketCAN"), "{msg}");
+    }
+}

@@ -1,0 +1,225 @@
+//! Per-hop latency of every cycle from the `Trace` stamps (HDR histograms, ns), the budget
+//! check that names the hop a late cycle spent its time in, and the report `ddev run` prints.
+
+use ddev_types::{Stage, Trace};
+use hdrhistogram::Histogram;
+use serde::{Deserialize, Serialize};
+
+use crate::spec::Budgets;
+
+/// The hops of one cycle: between two stamps, with the budget that applies.
+#[derive(Debug, Clone, Copy)]
+pub struct Hop {
+    pub name: &'static str,
+    pub from: Stage,
+    pub to: Stage,
+    /// A transport hop (between processes) rather than a stage's own work.
+    pub transport: bool,
+}
+
+const fn hop(name: &'static str, from: Stage, to: Stage, transport: bool) -> Hop {
+    Hop {
+        name,
+        from,
+        to,
+        transport,
+    }
+}
+
+/// Pipeline order; the last entry is end to end.
+pub const HOPS: [Hop; 9] = [
+    hop("plant→ampc", Stage::StatePublished, Stage::AmpcReceived, true),
+    hop("ampc", Stage::AmpcReceived, Stage::AmpcPublished, false),
+    hop("ampc→dyc", Stage::AmpcPublished, Stage::DycReceived, true),
+    hop("dyc", Stage::DycReceived, Stage::DycPublished, false),
+    hop(
+        "dyc→allocator",
+        Stage::DycPublished,
+        Stage::AllocatorReceived,
+        true,
+    ),
+    hop(
+        "allocator",
+        Stage::AllocatorReceived,
+        Stage::AllocatorPublished,
+        false,
+    ),
+    hop(
+        "allocator→bridge",
+        Stage::AllocatorPublished,
+        Stage::BridgeReceived,
+        true,
+    ),
+    hop("bridge", Stage::BridgeReceived, Stage::BridgeSent, false),
+    hop("state→CAN", Stage::StatePublished, Stage::BridgeSent, false),
+];
+
+fn budget_us(b: &Budgets, i: usize) -> f64 {
+    match HOPS[i].name {
+        "ampc" => b.ampc_us,
+        "dyc" => b.dyc_us,
+        "allocator" => b.allocator_us,
+        "bridge" => b.bridge_us,
+        "state→CAN" => b.end_to_end_us,
+        _ => b.transport_us,
+    }
+}
+
+/// A cycle over budget: the hop (the first one over its budget), its budget and what it took.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OverBudget {
+    pub hop: &'static str,
+    pub budget_us: f64,
+    pub actual_us: f64,
+}
+
+/// Histograms of every hop, allocated once (recording does not allocate).
+pub struct HopLatency {
+    hist: Vec<Histogram<u64>>,
+    over: [u64; HOPS.len()],
+    budgets: Budgets,
+}
+
+/// Percentiles of one hop, µs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HopStats {
+    pub hop: String,
+    pub n: u64,
+    pub p50_us: f64,
+    pub p99_us: f64,
+    pub p999_us: f64,
+    pub max_us: f64,
+    pub budget_us: f64,
+    pub over_budget: u64,
+}
+
+impl HopLatency {
+    pub fn new(budgets: Budgets) -> Result<Self, crate::RuntimeError> {
+        let hist = HOPS
+            .iter()
+            .map(|_| {
+                // 1 ns … 60 s at 3 significant digits
+                Histogram::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| {
+                    crate::RuntimeError::Node {
+                        name: "latency".into(),
+                        reason: e.to_string(),
+                    }
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Self {
+            hist,
+            over: [0; HOPS.len()],
+            budgets,
+        })
+    }
+
+    /// Record one cycle's trace; the first hop over its budget, if any.
+    pub fn record(&mut self, t: &Trace) -> Option<OverBudget> {
+        let mut first = None;
+        for (i, h) in HOPS.iter().enumerate() {
+            let Some(ns) = t.span_ns(h.from, h.to) else {
+                continue;
+            };
+            let _ = self.hist[i].record(ns.max(1));
+            let budget = budget_us(&self.budgets, i);
+            let actual = ns as f64 * 1e-3;
+            if actual > budget {
+                self.over[i] += 1;
+                if first.is_none() {
+                    first = Some(OverBudget {
+                        hop: h.name,
+                        budget_us: budget,
+                        actual_us: actual,
+                    });
+                }
+            }
+        }
+        first
+    }
+
+    pub fn report(&self) -> Vec<HopStats> {
+        HOPS.iter()
+            .enumerate()
+            .map(|(i, h)| {
+                let q = |p: f64| self.hist[i].value_at_quantile(p) as f64 * 1e-3;
+                HopStats {
+                    hop: h.name.to_string(),
+                    n: self.hist[i].len(),
+                    p50_us: q(0.5),
+                    p99_us: q(0.99),
+                    p999_us: q(0.999),
+                    max_us: self.hist[i].max() as f64 * 1e-3,
+                    budget_us: budget_us(&self.budgets, i),
+                    over_budget: self.over[i],
+                }
+            })
+            .collect()
+    }
+}
+
+/// The table `ddev run` prints.
+pub fn format_table(stats: &[HopStats]) -> String {
+    let mut s = format!(
+        "  {:<18} {:>7} {:>9} {:>9} {:>9} {:>10} {:>9} {:>6}\n",
+        "hop", "n", "p50 µs", "p99 µs", "p99.9 µs", "max µs", "budget", "over"
+    );
+    for h in stats {
+        s.push_str(&format!(
+            "  {:<18} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>9.0} {:>6}\n",
+            h.hop, h.n, h.p50_us, h.p99_us, h.p999_us, h.max_us, h.budget_us, h.over_budget
+        ));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn budgets() -> Budgets {
+        Budgets {
+            transport_us: 100.0,
+            ampc_us: 1000.0,
+            dyc_us: 100.0,
+            allocator_us: 100.0,
+            bridge_us: 100.0,
+            end_to_end_us: 5000.0,
+        }
+    }
+
+    #[test]
+    fn every_hop_is_measured_and_the_late_one_is_named() {
+        let mut lat = HopLatency::new(budgets()).unwrap();
+        // stamps 10 µs apart, except the AMPC, which takes 2 ms in the second cycle
+        for ampc_ns in [50_000u64, 2_000_000] {
+            let mut t = Trace::default();
+            let mut now = 1_000_000u64;
+            for s in Stage::ALL {
+                now += if s == Stage::AmpcPublished {
+                    ampc_ns
+                } else {
+                    10_000
+                };
+                t.stamp(s, now);
+            }
+            let over = lat.record(&t);
+            if ampc_ns > 1_000_000 {
+                let o = over.unwrap();
+                assert_eq!(o.hop, "ampc");
+                assert!((o.actual_us - 2000.0).abs() < 1e-9);
+            } else {
+                assert!(over.is_none());
+            }
+        }
+        let r = lat.report();
+        assert_eq!(r.len(), HOPS.len());
+        assert!(r.iter().all(|h| h.n == 2));
+        let ampc = &r[1];
+        assert_eq!(ampc.over_budget, 1);
+        // HDR keeps 3 significant digits
+        assert!((ampc.max_us - 2000.0).abs() < 2.0, "{}", ampc.max_us);
+        assert!((r[0].p50_us - 10.0).abs() < 0.01, "{}", r[0].p50_us);
+        assert!(format_table(&r).contains("allocator→bridge"));
+    }
+}

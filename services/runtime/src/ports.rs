@@ -1,0 +1,328 @@
+//! Typed iceoryx2 ports: an iceoryx2 node under a run-specific prefix, so that parallel runs
+//! and tests never collide, and ports that pair each pub-sub topic with its event service of
+//! the same name (notify after send; wait on the listener), with latest-value QoS.
+
+use std::cell::Cell;
+use std::fmt::Debug;
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use ddev_types::{Message, Topic};
+
+use crate::RuntimeError;
+
+fn topic_err(topic: &'static str) -> impl Fn(&dyn Debug) -> RuntimeError {
+    move |e| RuntimeError::Topic {
+        topic,
+        reason: format!("{e:?}"),
+    }
+}
+
+/// An iceoryx2 node whose resources all carry `prefix` (e.g. `ddev_<run id>_`).
+pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, RuntimeError> {
+    let err = |e: &dyn Debug| RuntimeError::Node {
+        name: name.to_string(),
+        reason: format!("{e:?}"),
+    };
+    // iceoryx2 warns that no iceoryx2.toml was found: we configure it in code
+    set_log_level_from_env_or(LogLevel::Error);
+    let mut cfg = Config::global_config().clone();
+    cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| err(&e))?;
+    let node_name: NodeName = name.try_into().map_err(|e| err(&e))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&cfg)
+        .create::<ipc::Service>()
+        .map_err(|e| err(&e))
+}
+
+/// The only publisher of a topic (max_publishers = 1: a second one is refused), with the
+/// notifier of the topic's event service.
+pub struct Pub<T: Debug + ZeroCopySend + Copy + 'static> {
+    topic: &'static str,
+    service: PubSubFactory<T>,
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+}
+
+/// A subscriber of a topic with the listener of its event service.
+pub struct Sub<T: Debug + ZeroCopySend + Copy + 'static> {
+    topic: &'static str,
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    listener: Listener<ipc::Service>,
+    /// A sample read ahead of the tick asked for (see [`Sub::take_seq`]).
+    ahead: Cell<Option<T>>,
+}
+
+/// Buffer of each subscriber: latest value wins with one spare for lockstep; a CAN bus keeps
+/// every frame of a tick (and then some).
+fn buffer(topic: &Topic) -> usize {
+    if topic.name.starts_with("ddev/can/") {
+        32
+    } else {
+        2
+    }
+}
+
+/// The most a subscriber of a topic may buffer (a recorder reads behind the control loop).
+const MAX_BUFFER: usize = 64;
+
+type PubSubFactory<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+fn service<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<ipc::Service>,
+    topic: &Topic,
+) -> Result<(PubSubFactory<T>, EventFactory), RuntimeError> {
+    let err = topic_err(topic.name);
+    let name: ServiceName = topic.name.try_into().map_err(|e| err(&e))?;
+    let pubsub = node
+        .service_builder(&name)
+        .publish_subscribe::<T>()
+        .max_publishers(1)
+        .history_size(0)
+        .subscriber_max_buffer_size(MAX_BUFFER)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| err(&e))?;
+    let event = node
+        .service_builder(&name)
+        .event()
+        .open_or_create()
+        .map_err(|e| err(&e))?;
+    Ok((pubsub, event))
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
+    pub fn open(node: &Node<ipc::Service>, topic: &Topic) -> Result<Self, RuntimeError> {
+        let err = topic_err(topic.name);
+        let (pubsub, event) = service::<T>(node, topic)?;
+        let publisher = pubsub.publisher_builder().create().map_err(|e| err(&e))?;
+        let notifier = event.notifier_builder().create().map_err(|e| err(&e))?;
+        Ok(Self {
+            topic: topic.name,
+            service: pubsub,
+            publisher,
+            notifier,
+        })
+    }
+
+    /// Wait until at least `n` subscribers exist (lockstep start-up), then connect to them.
+    pub fn wait_for_subscribers(&self, n: usize, timeout: Duration) -> Result<(), RuntimeError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        use iceoryx2::service::port_factory::PortFactory;
+        let start = std::time::Instant::now();
+        while self.service.dynamic_config().number_of_subscribers() < n {
+            if start.elapsed() > timeout {
+                return Err(RuntimeError::Topic {
+                    topic: self.topic,
+                    reason: format!("fewer than {n} subscribers after {timeout:?}"),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        self.publisher
+            .update_connections()
+            .map_err(|e| topic_err(self.topic)(&e))
+    }
+
+    /// Send a copy of `value`, then wake the listeners. Returns how many subscribers got it.
+    pub fn send(&self, value: T) -> Result<usize, RuntimeError> {
+        let err = topic_err(self.topic);
+        let n = self.publisher.send_copy(value).map_err(|e| err(&e))?;
+        self.notifier.notify().map_err(|e| err(&e))?;
+        Ok(n)
+    }
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
+    /// A controller's subscriber (latest value wins).
+    pub fn open(node: &Node<ipc::Service>, topic: &Topic) -> Result<Self, RuntimeError> {
+        Self::open_buffered(node, topic, buffer(topic))
+    }
+
+    /// A subscriber that keeps up to `n` samples (≤ 64), e.g. a recorder's.
+    pub fn open_buffered(
+        node: &Node<ipc::Service>,
+        topic: &Topic,
+        n: usize,
+    ) -> Result<Self, RuntimeError> {
+        let err = topic_err(topic.name);
+        let (pubsub, event) = service::<T>(node, topic)?;
+        let subscriber = pubsub
+            .subscriber_builder()
+            .buffer_size(n.min(MAX_BUFFER))
+            .create()
+            .map_err(|e| err(&e))?;
+        let listener = event.listener_builder().create().map_err(|e| err(&e))?;
+        Ok(Self {
+            topic: topic.name,
+            subscriber,
+            listener,
+            ahead: Cell::new(None),
+        })
+    }
+
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+
+    /// The event listener (a WaitSet attaches it with a deadline).
+    pub fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+
+    /// Take the pending wake-ups off the listener (a WaitSet reports them but does not
+    /// consume them).
+    pub fn consume_events(&self) -> Result<(), RuntimeError> {
+        self.listener
+            .try_wait(|_| {})
+            .map(|_| ())
+            .map_err(|e| topic_err(self.topic)(&e))
+    }
+
+    /// Whether a sample of a later tick was read ahead by [`Sub::take_seq`].
+    pub fn has_ahead(&self) -> bool {
+        let v = self.ahead.take();
+        let some = v.is_some();
+        self.ahead.set(v);
+        some
+    }
+
+    /// The next sample: the one read ahead, if any, else the oldest waiting.
+    fn receive_one(&self) -> Result<Option<T>, RuntimeError> {
+        if let Some(v) = self.ahead.take() {
+            return Ok(Some(v));
+        }
+        let sample = self
+            .subscriber
+            .receive()
+            .map_err(|e| topic_err(self.topic)(&e))?;
+        Ok(sample.map(|s| *s.payload()))
+    }
+
+    /// Every sample waiting, oldest first.
+    pub fn drain(&self, mut f: impl FnMut(T)) -> Result<usize, RuntimeError> {
+        let mut n = 0;
+        while let Some(v) = self.receive_one()? {
+            f(v);
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// The newest sample waiting, if any (older ones are dropped: latest value wins).
+    pub fn latest(&self) -> Result<Option<T>, RuntimeError> {
+        let mut last = None;
+        self.drain(|v| last = Some(v))?;
+        Ok(last)
+    }
+
+    /// Wait (up to `total`) for the first sample that `accept` takes; others are dropped.
+    pub fn wait_for(
+        &self,
+        total: Duration,
+        mut accept: impl FnMut(&T) -> bool,
+    ) -> Result<T, RuntimeError> {
+        let start = std::time::Instant::now();
+        loop {
+            let mut found = None;
+            self.drain(|v| {
+                if found.is_none() && accept(&v) {
+                    found = Some(v);
+                }
+            })?;
+            if let Some(v) = found {
+                return Ok(v);
+            }
+            if start.elapsed() > total {
+                return Err(RuntimeError::Topic {
+                    topic: self.topic,
+                    reason: format!("no matching sample within {total:?}"),
+                });
+            }
+            self.wait(Duration::from_millis(5))?;
+        }
+    }
+
+    /// Wait up to `timeout` for the sample of tick `k`. Older samples are dropped; a newer one
+    /// means tick k's was lost, and stays for the next call. `None`: not there (lost or late).
+    pub fn take_seq(&self, k: u64, timeout: Duration) -> Result<Option<T>, RuntimeError>
+    where
+        T: Message,
+    {
+        let start = std::time::Instant::now();
+        loop {
+            while let Some(v) = self.receive_one()? {
+                let seq = v.header().seq;
+                if seq == k {
+                    return Ok(Some(v));
+                }
+                if seq > k {
+                    self.ahead.set(Some(v));
+                    return Ok(None);
+                }
+            }
+            let left = timeout.saturating_sub(start.elapsed());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            self.wait(left.min(Duration::from_millis(5)))?;
+        }
+    }
+
+    /// Block until a notification arrives or `timeout` passes; `true` when notified.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, RuntimeError> {
+        let err = topic_err(self.topic);
+        let mut woke = false;
+        self.listener
+            .timed_wait(|_| woke = true, timeout)
+            .map_err(|e| err(&e))?;
+        Ok(woke)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ddev_types::{VEHICLE_STATE, VehicleState};
+
+    /// One prefix per test: tests run as threads of one process and must not share ports.
+    /// (iceoryx2 leaves one 16-byte management file per prefix in /dev/shm by design.)
+    fn prefix(tag: &str) -> String {
+        format!("ddevtest_{tag}_")
+    }
+
+    #[test]
+    fn a_sample_crosses_and_latest_value_wins() {
+        let node = create_node("test_node", &prefix("latest")).unwrap();
+        let publ = Pub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
+        let sub = Sub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
+        for k in 1..=3 {
+            let mut s = VehicleState::default();
+            s.header.seq = k;
+            publ.send(s).unwrap();
+        }
+        assert!(sub.wait(Duration::from_millis(100)).unwrap());
+        let got = sub.latest().unwrap().unwrap();
+        assert_eq!(got.header.seq, 3, "the buffer keeps the newest");
+        assert!(sub.latest().unwrap().is_none());
+    }
+
+    #[test]
+    fn a_second_publisher_on_a_command_topic_is_refused() {
+        let node = create_node("test_node2", &prefix("rogue")).unwrap();
+        let _first = Pub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
+        let second = Pub::<VehicleState>::open(&node, &VEHICLE_STATE);
+        let Err(e) = second else {
+            panic!("a second publisher must be refused")
+        };
+        assert!(e.to_string().contains("ddev/plant/vehicle_state"), "{e}");
+    }
+}

@@ -1,0 +1,245 @@
+//! What a run is made of: the deploy topology (`configs/deploy/*.toml`: clock, CAN backend,
+//! latency budgets, supervision, the nodes) and the run spec `ddev run` hands every node.
+
+use std::path::PathBuf;
+
+use ddev_vehicle::config::{FieldError, Validate, check_positive};
+use serde::{Deserialize, Serialize};
+
+use crate::RuntimeError;
+
+/// The node processes of the stack, in start order (downstream first, the clock last).
+pub const NODES: [&str; 5] = ["can-bridge", "allocator", "dyc", "ampc", "plant"];
+
+/// Which clock drives the ticks (DESIGN.md "Two clocks, one code path").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Clock {
+    /// The plant waits for tick k's CAN frames before it integrates: deterministic.
+    Lockstep,
+    /// The plant ticks on an absolute periodic timer and applies what arrived (ZOH).
+    Realtime,
+}
+
+/// Where the bridge's frames go and the emulated ECUs read them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CanBackend {
+    /// The virtual CAN bus over iceoryx2 (`ddev/can/vehicle`).
+    Virtual,
+    /// A Linux CAN interface (`can0` on the vehicle, `vcan0` on a bench).
+    Socketcan,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanSpec {
+    pub backend: CanBackend,
+    /// SocketCAN interface; also the interface name in the candump log.
+    pub interface: String,
+    /// Log every frame the bridge sends in candump -L format (can-utils, python-can).
+    pub log: bool,
+}
+
+/// Per-hop latency budgets (µs) the bridge checks in realtime mode; a cycle over budget is a
+/// deadline miss named after the hop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Budgets {
+    /// Each hop between processes (publish → the next stage has it).
+    pub transport_us: f64,
+    pub ampc_us: f64,
+    pub dyc_us: f64,
+    pub allocator_us: f64,
+    pub bridge_us: f64,
+    /// State published → CAN frames sent.
+    pub end_to_end_us: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Restart {
+    Never,
+    OnFailure,
+}
+
+/// How `ddev run` supervises the nodes (as systemd would with `Restart=`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Supervision {
+    /// Realtime only: a lockstep run cannot continue without the crashed node's tick.
+    pub restart: Restart,
+    pub max_restarts: u32,
+    /// SIGTERM, then SIGKILL after this long.
+    pub stop_timeout_ms: u64,
+}
+
+/// A deploy topology, `configs/deploy/<name>.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Topology {
+    pub clock: Clock,
+    /// Realtime: a node's input deadline is the control period plus this jitter allowance.
+    pub deadline_tolerance_ms: f64,
+    pub can: CanSpec,
+    pub budgets: Budgets,
+    pub supervision: Supervision,
+    /// The processes, started in this order (the clock source, the plant, last).
+    pub nodes: Vec<String>,
+}
+
+impl Validate for Topology {
+    fn validate(&self) -> Result<(), FieldError> {
+        check_positive("deadline_tolerance_ms", self.deadline_tolerance_ms, 1000.0)?;
+        let b = &self.budgets;
+        for (field, v) in [
+            ("budgets.transport_us", b.transport_us),
+            ("budgets.ampc_us", b.ampc_us),
+            ("budgets.dyc_us", b.dyc_us),
+            ("budgets.allocator_us", b.allocator_us),
+            ("budgets.bridge_us", b.bridge_us),
+            ("budgets.end_to_end_us", b.end_to_end_us),
+        ] {
+            check_positive(field, v, 1e6)?;
+        }
+        if self.can.interface.is_empty() || self.can.interface.len() > 15 {
+            return Err(FieldError::new(
+                "can.interface",
+                &self.can.interface,
+                "1 to 15 characters (a Linux interface name)",
+            ));
+        }
+        if let Some(n) = self.nodes.iter().find(|n| !NODES.contains(&n.as_str())) {
+            return Err(FieldError::new(
+                "nodes",
+                n,
+                format!("one of {}", NODES.join(", ")),
+            ));
+        }
+        if self.nodes.last().map(String::as_str) != Some("plant") {
+            return Err(FieldError::new(
+                "nodes",
+                self.nodes.join(", "),
+                "a list ending with the plant (the clock source)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A fault to inject on purpose (tests, demonstrations): `<node>@<tick>`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Crash {
+    pub node: String,
+    pub tick: u64,
+}
+
+impl std::str::FromStr for Crash {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (node, tick) = s
+            .split_once('@')
+            .ok_or_else(|| format!("{s:?}: expected <node>@<tick>, e.g. ampc@100"))?;
+        if !NODES.contains(&node) {
+            return Err(format!("{node:?}: not a node ({})", NODES.join(", ")));
+        }
+        let tick = tick
+            .parse()
+            .map_err(|_| format!("{tick:?}: not a tick number"))?;
+        Ok(Self {
+            node: node.to_string(),
+            tick,
+        })
+    }
+}
+
+/// What `ddev run` hands every node: the run's prefix, tick count, topology and the files
+/// to load.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    pub prefix: String,
+    pub ticks: u64,
+    pub period_ms: u32,
+    pub topology: Topology,
+    pub vehicle: Option<PathBuf>,
+    pub scenario: PathBuf,
+    pub mpc: PathBuf,
+    pub dyc: PathBuf,
+    pub allocator: PathBuf,
+    pub bridge: PathBuf,
+    pub dyc_enabled: bool,
+    /// Where the plant writes its state trace.
+    pub plant_csv: PathBuf,
+    /// Where the CAN bridge logs every frame it sends (candump -L format).
+    pub can_log: PathBuf,
+    /// The run's deadline-miss log (JSON lines, appended by every node).
+    pub deadline_log: PathBuf,
+    /// Where the bridge writes the per-hop latency statistics at the end.
+    pub latency_json: PathBuf,
+    /// Whether `ddev run` records the control topics (one more subscriber on each).
+    pub recorder: bool,
+    pub crash: Option<Crash>,
+}
+
+impl RunSpec {
+    /// Read the spec a node was started with (`--spec FILE`).
+    pub fn from_args() -> Result<Self, RuntimeError> {
+        let err = |reason: String| RuntimeError::Node {
+            name: "spec".into(),
+            reason,
+        };
+        let args: Vec<String> = std::env::args().collect();
+        let path = args
+            .iter()
+            .position(|a| a == "--spec")
+            .and_then(|i| args.get(i + 1))
+            .ok_or_else(|| err("usage: --spec FILE".into()))?;
+        let text = std::fs::read_to_string(path).map_err(|e| err(format!("{path}: {e}")))?;
+        toml::from_str(&text).map_err(|e| err(format!("{path}: {e}")))
+    }
+
+    /// Subscribers a control topic waits for: its `n` consumers plus the recorder, if any.
+    pub fn subscribers(&self, n: usize) -> usize {
+        n + usize::from(self.recorder)
+    }
+
+    pub fn period_s(&self) -> f64 {
+        f64::from(self.period_ms) / 1000.0
+    }
+
+    /// After the stage has done tick `seq`: done at the run's last tick.
+    pub fn flow_after(&self, seq: u64) -> crate::Flow {
+        if seq + 1 >= self.ticks {
+            crate::Flow::Done
+        } else {
+            crate::Flow::Continue
+        }
+    }
+
+    pub fn lockstep(&self) -> bool {
+        self.topology.clock == Clock::Lockstep
+    }
+
+    /// How long a stage waits for its input before that is a deadline miss: the period plus
+    /// the jitter allowance in realtime; in lockstep, [`crate::LOCKSTEP_TIMEOUT`] (then the
+    /// run has failed).
+    pub fn input_deadline(&self) -> std::time::Duration {
+        match self.topology.clock {
+            Clock::Lockstep => crate::LOCKSTEP_TIMEOUT,
+            Clock::Realtime => std::time::Duration::from_secs_f64(
+                self.period_s() + self.topology.deadline_tolerance_ms * 1e-3,
+            ),
+        }
+    }
+
+    /// The tick at which `node` is to crash on purpose, if any (first incarnation only:
+    /// `ddev run` sets `DDEV_INCARNATION` for restarts).
+    pub fn crash_tick(&self, node: &str) -> Option<u64> {
+        let first = std::env::var("DDEV_INCARNATION").map_or(true, |v| v == "0");
+        self.crash
+            .as_ref()
+            .filter(|c| c.node == node && first)
+            .map(|c| c.tick)
+    }
+}

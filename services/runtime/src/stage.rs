@@ -1,0 +1,321 @@
+//! The loop every control stage shares: wait on the trigger topic's listener in a WaitSet
+//! with the expected period as the deadline, check each sample (seq increasing, gaps counted,
+//! `validate()`), hand the newest valid one to the stage, publish Health, and stop on the last
+//! tick or on SIGINT/SIGTERM (iceoryx2's signal handling, nothing else).
+//!
+//! A deadline miss (realtime) is a WARN trace event, a Health counter and a line in the run's
+//! deadline-miss log; the stage is called with [`Input::Missed`] so it can act (the bridge
+//! keeps sending and goes to the safe state). In lockstep the deadline is
+//! [`crate::LOCKSTEP_TIMEOUT`] and a miss means the run has failed.
+
+use std::io::Write;
+use std::time::Duration;
+
+use ddev_types::{Header, Health, Message, NodeState, health_topic};
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use serde::{Deserialize, Serialize};
+
+use crate::clock::monotonic_ns;
+use crate::{Pub, RunSpec, RuntimeError, Sub};
+
+/// What a stage is called with.
+#[derive(Debug, Clone, Copy)]
+pub enum Input<T> {
+    /// The newest valid sample of the trigger topic.
+    Sample(T),
+    /// Nothing arrived within the deadline (realtime), or the sample was rejected.
+    Missed,
+}
+
+/// What the stage says after a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    Continue,
+    /// The run's last tick is done.
+    Done,
+}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ended {
+    Done,
+    /// SIGINT or SIGTERM.
+    Signal,
+}
+
+/// Supervision counters (alive, deadline, logical), reported in Health and at exit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Counters {
+    pub ticks: u64,
+    pub deadline_misses: u64,
+    pub invalid_inputs: u64,
+    pub seq_gaps: u64,
+    pub fallbacks: u64,
+}
+
+/// What a node prints on stdout as it exits (`DONE {json}`), for `ddev run`'s summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NodeReport {
+    pub node: String,
+    pub counters: Counters,
+    /// Node-specific counters (the bridge's rejections and safe-state entries, …).
+    pub extra: Vec<(String, u64)>,
+}
+
+/// One node's supervision: counters, Health publishing, the deadline-miss log.
+pub struct Monitor {
+    name: &'static str,
+    lockstep: bool,
+    deadline: Duration,
+    health: Pub<Health>,
+    pub counters: Counters,
+    state: NodeState,
+    last_status: u8,
+    last_seq: Option<u64>,
+    last_input_ns: u64,
+    log: Option<std::fs::File>,
+    crash_tick: Option<u64>,
+}
+
+impl Monitor {
+    pub fn open(
+        node: &Node<ipc::Service>,
+        name: &'static str,
+        spec: &RunSpec,
+    ) -> Result<Self, RuntimeError> {
+        let topic = health_topic(name).ok_or_else(|| RuntimeError::Node {
+            name: name.into(),
+            reason: "no health topic for this node".into(),
+        })?;
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&spec.deadline_log)
+            .map_err(|e| RuntimeError::Node {
+                name: name.into(),
+                reason: format!("{}: {e}", spec.deadline_log.display()),
+            })?;
+        Ok(Self {
+            name,
+            lockstep: spec.lockstep(),
+            deadline: spec.input_deadline(),
+            health: Pub::open(node, &topic)?,
+            counters: Counters::default(),
+            state: NodeState::Starting,
+            last_status: 0,
+            last_seq: None,
+            last_input_ns: monotonic_ns(),
+            log: Some(log),
+            crash_tick: spec.crash_tick(name),
+        })
+    }
+
+    pub fn set_state(&mut self, s: NodeState) {
+        self.state = s;
+    }
+
+    /// The solver status of the last tick ([`ddev_types::SolverStatus`] as u8).
+    pub fn set_status(&mut self, status: u8, fallback: bool) {
+        self.last_status = status;
+        self.counters.fallbacks += u64::from(fallback);
+    }
+
+    /// Check a trigger sample: seq strictly increasing (gaps counted) and `validate()`.
+    fn admit<T: Message>(&mut self, topic: &str, v: T) -> Option<T> {
+        let seq = v.header().seq;
+        if self.last_seq.is_some_and(|l| seq <= l) {
+            self.counters.invalid_inputs += 1;
+            tracing::warn!(node = self.name, topic, seq, "seq not increasing: rejected");
+            return None;
+        }
+        if let Err(e) = v.check() {
+            self.counters.invalid_inputs += 1;
+            tracing::warn!(node = self.name, topic, seq, error = %e, "invalid input: rejected");
+            return None;
+        }
+        if let Some(l) = self.last_seq {
+            self.counters.seq_gaps += seq - l - 1;
+        }
+        self.last_seq = Some(seq);
+        Some(v)
+    }
+
+    /// A side input of tick `k` (e.g. the state beside the steering command): it was
+    /// published before the trigger, so it is there; waits at most the input deadline.
+    pub fn side<T: Message>(&mut self, sub: &Sub<T>, k: u64) -> Result<Option<T>, RuntimeError> {
+        let v = sub.take_seq(k, self.deadline)?;
+        match v {
+            Some(v) => match v.check() {
+                Ok(()) => Ok(Some(v)),
+                Err(e) => {
+                    self.counters.invalid_inputs += 1;
+                    tracing::warn!(node = self.name, topic = sub.topic(), seq = k, error = %e,
+                        "invalid input: rejected");
+                    Ok(None)
+                }
+            },
+            None if self.lockstep => Err(RuntimeError::Topic {
+                topic: sub.topic(),
+                reason: format!("no sample of tick {k} within {:?}", self.deadline),
+            }),
+            None => {
+                self.deadline_miss(&format!("input {}", sub.topic()), k, None, "missing");
+                Ok(None)
+            }
+        }
+    }
+
+    /// Count and report a deadline miss: WARN, Health counter, a line in the run's log.
+    pub fn deadline_miss(
+        &mut self,
+        what: &str,
+        tick: u64,
+        budget_actual_us: Option<(f64, f64)>,
+        cause: &str,
+    ) {
+        self.counters.deadline_misses += 1;
+        let (budget, actual) = budget_actual_us.unwrap_or((
+            self.deadline.as_secs_f64() * 1e6,
+            (monotonic_ns().saturating_sub(self.last_input_ns)) as f64 * 1e-3,
+        ));
+        tracing::warn!(
+            node = self.name,
+            what,
+            tick,
+            budget_us = budget,
+            actual_us = actual,
+            cause,
+            "deadline miss"
+        );
+        let line = serde_json::json!({
+            "node": self.name, "tick": tick, "what": what,
+            "budget_us": budget, "actual_us": actual, "cause": cause,
+        });
+        if let Some(f) = &mut self.log {
+            // one write per line: O_APPEND keeps the lines of several processes whole
+            let _ = f.write_all(format!("{line}\n").as_bytes());
+        }
+    }
+
+    /// Publish this tick's Health (once per tick: the alive counter advances).
+    pub fn publish_health(&mut self, header: &Header) -> Result<(), RuntimeError> {
+        self.counters.ticks += 1;
+        self.health
+            .send(Health {
+                header: Header::new(header.seq, header.sim_time_ns),
+                alive_counter: self.counters.ticks,
+                deadline_misses: self.counters.deadline_misses,
+                invalid_inputs: self.counters.invalid_inputs,
+                seq_gaps: self.counters.seq_gaps,
+                fallbacks: self.counters.fallbacks,
+                state: self.state as u8,
+                last_status: self.last_status,
+                _pad: [0; 6],
+            })
+            .map(|_| ())
+    }
+
+    /// Fault injection (`--inject-crash node@tick`): exit as a crash would, first run only.
+    pub fn maybe_crash(&self, k: u64) {
+        if self.crash_tick == Some(k) {
+            eprintln!("{}: crashing at tick {k} on purpose (--inject-crash)", self.name);
+            std::process::exit(3);
+        }
+    }
+
+    /// Tell `ddev run` the final counters: `DONE {json}` on stdout.
+    pub fn report(&self, extra: &[(&str, u64)]) {
+        let r = NodeReport {
+            node: self.name.to_string(),
+            counters: self.counters,
+            extra: extra.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+        };
+        if let Ok(json) = serde_json::to_string(&r) {
+            let mut out = std::io::stdout();
+            let _ = writeln!(out, "DONE {json}");
+            let _ = out.flush();
+        }
+    }
+
+    /// Run the stage on `trigger` until `step` says [`Flow::Done`] or a signal arrives.
+    pub fn run<T: Message>(
+        &mut self,
+        trigger: &Sub<T>,
+        mut step: impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
+    ) -> Result<Ended, RuntimeError> {
+        let ws_err = |e: &dyn std::fmt::Debug| RuntimeError::Topic {
+            topic: trigger.topic(),
+            reason: format!("waitset: {e:?}"),
+        };
+        let waitset = WaitSetBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|e| ws_err(&e))?;
+        let guard = waitset
+            .attach_deadline(trigger.listener(), self.deadline)
+            .map_err(|e| ws_err(&e))?;
+        self.state = NodeState::Running;
+        let mut outcome: Result<Flow, RuntimeError> = Ok(Flow::Continue);
+        let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
+            let r = if id.has_event_from(&guard) {
+                self.on_samples(trigger, &mut step)
+            } else if id.has_missed_deadline(&guard) {
+                self.on_missed(trigger, &mut step)
+            } else {
+                Ok(Flow::Continue)
+            };
+            let stop = !matches!(r, Ok(Flow::Continue));
+            outcome = r;
+            if stop {
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        };
+        let run = waitset.wait_and_process(on_event).map_err(|e| ws_err(&e))?;
+        self.state = NodeState::Stopping;
+        match run {
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => Ok(Ended::Signal),
+            _ => outcome.map(|_| Ended::Done),
+        }
+    }
+
+    fn on_samples<T: Message>(
+        &mut self,
+        trigger: &Sub<T>,
+        step: &mut impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
+    ) -> Result<Flow, RuntimeError> {
+        trigger.consume_events()?;
+        // latest value wins: a stage that fell behind acts on the newest (gaps are counted)
+        let mut newest = None;
+        trigger.drain(|v| newest = Some(v))?;
+        let Some(v) = newest else {
+            return Ok(Flow::Continue);
+        };
+        let Some(v) = self.admit(trigger.topic(), v) else {
+            return step(self, Input::Missed);
+        };
+        self.last_input_ns = monotonic_ns();
+        self.maybe_crash(v.header().seq);
+        step(self, Input::Sample(v))
+    }
+
+    fn on_missed<T: Message>(
+        &mut self,
+        trigger: &Sub<T>,
+        step: &mut impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
+    ) -> Result<Flow, RuntimeError> {
+        if self.lockstep {
+            return Err(RuntimeError::Topic {
+                topic: trigger.topic(),
+                reason: format!("no input for {:?} (lockstep: has a node died?)", self.deadline),
+            });
+        }
+        let Some(last) = self.last_seq else {
+            return Ok(Flow::Continue); // not started yet: nothing is late
+        };
+        let tick = last + 1;
+        self.deadline_miss(&format!("input {}", trigger.topic()), tick, None, "input late");
+        step(self, Input::Missed)
+    }
+}
