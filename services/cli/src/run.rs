@@ -100,6 +100,8 @@ struct Recording {
     summary: ddev_sim::Summary,
     rows: u64,
     incomplete: u64,
+    /// SIGINT/SIGTERM ended the run early.
+    interrupted: bool,
 }
 
 impl Recorder {
@@ -149,18 +151,22 @@ impl Recorder {
         if spec.lockstep() {
             self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
         }
-        let (mut rows, mut incomplete) = (0, 0);
+        let (mut rows, mut incomplete, mut interrupted) = (0, 0, false);
         for k in 0..spec.ticks {
             // the plant is the clock: its state comes every tick, unless the run has ended
             // the plant is the clock: its state comes every tick until the run ends
+            if self.node.wait(Duration::ZERO).is_err() {
+                interrupted = true; // SIGINT/SIGTERM: iceoryx2's handler saw it
+                break;
+            }
             let waiting = Instant::now();
             let s = loop {
                 match self.state.take_seq(k, Duration::from_millis(100))? {
                     Some(s) => break Some(s),
                     None if self.state.has_ahead() => break None, // tick k's state was lost
-                    None if stop.load(Ordering::Relaxed)
-                        || self.node.wait(Duration::ZERO).is_err() =>
-                    {
+                    None if stop.load(Ordering::Relaxed) => break None,
+                    None if self.node.wait(Duration::ZERO).is_err() => {
+                        interrupted = true;
                         break None;
                     }
                     None => anyhow::ensure!(
@@ -170,7 +176,7 @@ impl Recorder {
                 }
             };
             let Some(s) = s else {
-                if stop.load(Ordering::Relaxed) {
+                if stop.load(Ordering::Relaxed) || interrupted {
                     break;
                 }
                 incomplete += 1;
@@ -232,6 +238,7 @@ impl Recorder {
             summary: summary.finish(),
             rows,
             incomplete,
+            interrupted,
         })
     }
 }
@@ -326,7 +333,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let wall = Instant::now();
     sup.start("plant")?;
     let mut failure = None;
-    while !sup.finished("plant") {
+    // until the plant (the clock) is done, or SIGINT/SIGTERM ended the recording
+    while !sup.finished("plant") && !recorder.is_finished() {
         if let Err(e) = sup.poll() {
             failure = Some(e);
             break;
@@ -334,9 +342,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         std::thread::sleep(Duration::from_millis(5));
     }
     let elapsed = wall.elapsed().as_secs_f64();
-    let grace = match failure {
-        Some(_) => Duration::ZERO,
-        None => Duration::from_millis(spec.topology.supervision.stop_timeout_ms),
+    let grace = match failure.is_some() || !sup.finished("plant") {
+        true => Duration::ZERO, // failed or interrupted: stop the nodes now
+        false => Duration::from_millis(spec.topology.supervision.stop_timeout_ms),
     };
     if failure.is_some() {
         stop.store(true, Ordering::Relaxed);
@@ -368,6 +376,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
     }
     println!("  node logs   {}/<node>.log", dir.display());
+    anyhow::ensure!(
+        !recording.interrupted,
+        "interrupted by a signal after {} of {} ticks (the results above are partial)",
+        recording.rows + recording.incomplete,
+        spec.ticks
+    );
     Ok(())
 }
 
@@ -379,7 +393,8 @@ fn print_run(
     elapsed: f64,
     label: &str,
 ) -> anyhow::Result<()> {
-    let sim_s = spec.ticks as f64 * setup.control_period_s;
+    let ticks = rec.rows + rec.incomplete;
+    let sim_s = ticks as f64 * setup.control_period_s;
     let clock = match spec.topology.clock {
         Clock::Lockstep => "lockstep",
         Clock::Realtime => "realtime",
@@ -389,7 +404,7 @@ fn print_run(
         setup.scenario.name,
         spec.topology.nodes.len(),
         spec.prefix,
-        spec.ticks,
+        ticks,
         sim_s,
         elapsed,
         sim_s / elapsed.max(1e-9)

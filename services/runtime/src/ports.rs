@@ -23,7 +23,8 @@ fn topic_err(topic: &'static str) -> impl Fn(&dyn Debug) -> RuntimeError {
     }
 }
 
-/// An iceoryx2 node whose resources all carry `prefix` (e.g. `ddev_<run id>_`).
+/// An iceoryx2 node whose resources all carry `prefix` (e.g. `ddev_<run id>_`), with
+/// iceoryx2's SIGINT/SIGTERM handling in place.
 pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, RuntimeError> {
     let err = |e: &dyn Debug| RuntimeError::Node {
         name: name.to_string(),
@@ -34,11 +35,16 @@ pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, Runti
     let mut cfg = Config::global_config().clone();
     cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| err(&e))?;
     let node_name: NodeName = name.try_into().map_err(|e| err(&e))?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&node_name)
         .config(&cfg)
         .create::<ipc::Service>()
-        .map_err(|e| err(&e))
+        .map_err(|e| err(&e))?;
+    // iceoryx2 installs its SIGINT/SIGTERM handler on first use: use it now, so a signal
+    // during start-up is a clean shutdown too (and not the default action, which would leave
+    // the node's resources behind)
+    let _ = node.wait(Duration::ZERO);
+    Ok(node)
 }
 
 /// The only publisher of a topic (max_publishers = 1: a second one is refused), with the
