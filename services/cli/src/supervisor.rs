@@ -147,13 +147,14 @@ impl Supervisor {
             }
             let (name, n) = (p.name.clone(), p.restarts + 1);
             let t = Instant::now();
+            std::thread::sleep(Duration::from_millis(self.policy.restart_delay_ms));
             let (child, lines) = self.spawn(&name, n)?;
             let p = &mut self.procs[i];
             p.child = child;
             p.lines = lines;
             p.restarts = n;
             self.events.push(format!(
-                "restarted {name} after it failed ({status}); up again in {:.0} ms",
+                "restarted {name} after it failed ({status}); up again after {:.0} ms",
                 t.elapsed().as_secs_f64() * 1e3
             ));
         }

@@ -70,6 +70,8 @@ pub struct Supervision {
     /// Realtime only: a lockstep run cannot continue without the crashed node's tick.
     pub restart: Restart,
     pub max_restarts: u32,
+    /// Wait this long before a restart (systemd's `RestartSec=`).
+    pub restart_delay_ms: u64,
     /// SIGTERM, then SIGKILL after this long.
     pub stop_timeout_ms: u64,
 }

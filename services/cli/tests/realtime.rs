@@ -1,0 +1,173 @@
+//! `ddev run` in real time: per-hop latency and deadline misses reported, a crashed node
+//! restarted by the supervisor with the bridge holding the safe state meanwhile, SIGTERM
+//! stopping every node cleanly, and no iceoryx2 resources left behind — also after a run
+//! whose processes were all SIGKILLed, once the next run with the same prefix has run.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
+
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+fn root() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+}
+
+fn out_dir(tag: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("ddev-rt-{tag}-{}", std::process::id()))
+}
+
+fn prefix(tag: &str) -> String {
+    format!("ddevtest_{tag}_{}_", std::process::id())
+}
+
+fn ddev_run(args: &[&str], out: &Path, prefix: &str) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ddev"));
+    c.arg("run")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .args(["--prefix", prefix])
+        .current_dir(root());
+    c
+}
+
+/// iceoryx2 files of `prefix` in /dev/shm and under its root path.
+fn leftovers(prefix: &str) -> Vec<String> {
+    ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"]
+        .iter()
+        .filter_map(|d| std::fs::read_dir(d).ok())
+        .flat_map(|r| {
+            r.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+        })
+        .filter(|n| n.starts_with(prefix))
+        .collect()
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn extra(report: &str, node: &str, key: &str) -> u64 {
+    let line = report
+        .lines()
+        .find(|l| l.trim_start().starts_with(node) && l.contains("ticks"))
+        .unwrap_or_else(|| panic!("no line for {node} in\n{report}"));
+    line.split(" · ")
+        .find_map(|f| f.trim().strip_prefix(&format!("{key} ")))
+        .map_or(0, |v| v.trim().parse().unwrap())
+}
+
+#[test]
+fn a_crashed_node_is_restarted_and_the_bridge_holds_the_safe_state_meanwhile() {
+    let (out, p) = (out_dir("crash"), prefix("crash"));
+    let o = ddev_run(
+        &[
+            "configs/deploy/realtime.toml",
+            "--dyc",
+            "--duration",
+            "3",
+            "--inject-crash",
+            "ampc@100",
+        ],
+        &out,
+        &p,
+    )
+    .output()
+    .unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("in realtime") && t.contains("restarted ampc"), "{t}");
+    assert_eq!(extra(&t, "ampc", "restarts"), 1, "{t}");
+    // while the AMPC was down, no commands: the bridge went to the safe state on its own
+    // and left it once fresh commands came
+    assert!(extra(&t, "can-bridge", "safe_state_entries") >= 1, "{t}");
+    assert!(extra(&t, "can-bridge", "missing") >= 4, "{t}");
+    let accepted = extra(&t, "can-bridge", "accepted");
+    assert!(accepted > 150 && accepted < 300, "{accepted}\n{t}");
+    // every stage measured, per hop
+    let lat: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("latency.json")).unwrap()).unwrap();
+    let hops = lat.as_array().unwrap();
+    assert_eq!(hops.len(), 9);
+    for h in hops {
+        assert!(h["n"].as_u64().unwrap() == accepted, "{h}");
+        assert!(h["p50_us"].as_f64().unwrap() > 0.0, "{h}");
+    }
+    // the missing inputs are in the run's deadline-miss log, attributed
+    let log = std::fs::read_to_string(out.join("deadline_misses.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = log
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(
+        lines
+            .iter()
+            .any(|l| l["node"] == "dyc" && l["what"] == "input ddev/ampc/steering_cmd"),
+        "{log}"
+    );
+    assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn sigterm_stops_every_node_cleanly() {
+    let (out, p) = (out_dir("term"), prefix("term"));
+    let child = ddev_run(
+        &["configs/deploy/realtime.toml", "--duration", "20"],
+        &out,
+        &p,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(2500));
+    // SAFETY: a signal to the child we spawned
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let o = child.wait_with_output().unwrap();
+    let t = text(&o);
+    assert!(!o.status.success(), "an interrupted run is not a success");
+    assert!(t.contains("interrupted by a signal"), "{t}");
+    // every node printed its final report: none was killed
+    for n in ["plant", "ampc", "dyc", "allocator", "can-bridge"] {
+        assert!(extra(&t, n, "ticks") > 0 || t.contains(&format!("{n:<11} ticks")), "{t}");
+    }
+    assert!(!t.contains("killed"), "{t}");
+    assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn a_killed_run_leaves_nothing_once_the_next_run_has_run() {
+    let (out, p) = (out_dir("kill"), prefix("kill"));
+    let mut child = ddev_run(
+        &["configs/deploy/realtime.toml", "--duration", "20"],
+        &out,
+        &p,
+    )
+    .stdout(Stdio::null())
+    .process_group(0)
+    .spawn()
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(2500));
+    // SIGKILL the whole run: supervisor and all five nodes, no chance to clean up
+    unsafe { libc::kill(-(child.id() as i32), libc::SIGKILL) };
+    child.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(
+        !leftovers(&p).is_empty(),
+        "a SIGKILLed run leaves its shared memory (else this test proves nothing)"
+    );
+    // the next run with the same prefix reclaims the dead nodes' resources
+    let o = ddev_run(&["--duration", "0.5"], &out, &p).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
+    std::fs::remove_dir_all(&out).ok();
+}
