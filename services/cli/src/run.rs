@@ -301,6 +301,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     for name in NODES {
         let _ = std::fs::remove_file(dir.join(format!("{name}.log")));
     }
+    // iceoryx2's own CLI reads ./config/iceoryx2.toml: with the run's prefix in it,
+    // `cd <out> && iox2 service list` shows this run's topics
+    std::fs::create_dir_all(dir.join("config"))?;
+    std::fs::write(
+        dir.join("config/iceoryx2.toml"),
+        format!("[global]\nprefix = \"{}\"\n", spec.prefix),
+    )?;
     let spec_path = dir.join("run.toml");
     std::fs::write(&spec_path, toml::to_string(&spec)?)?;
     let label = v.label();
@@ -332,6 +339,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     let wall = Instant::now();
     sup.start("plant")?;
+    eprintln!(
+        "ddev run: {} nodes up (prefix {}); to look inside: cd {} && iox2 node list (or: iox2 service list)",
+        nodes.len(),
+        spec.prefix,
+        dir.display()
+    );
     let mut failure = None;
     // until the plant (the clock) is done, or SIGINT/SIGTERM ended the recording
     while !sup.finished("plant") && !recorder.is_finished() {

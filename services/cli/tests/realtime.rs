@@ -171,3 +171,58 @@ fn a_killed_run_leaves_nothing_once_the_next_run_has_run() {
     assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// iceoryx2's own CLI (`iox2`, crate iceoryx2-cli; `.ci/run` installs it) lists a running
+/// run's topics and nodes from its output folder. Skipped, saying so, where it is not
+/// installed (a fresh machine running only `cargo test --workspace`).
+#[test]
+fn iox2_lists_the_topics_and_nodes_of_a_running_run() {
+    let iox2 = std::env::var_os("PATH")
+        .into_iter()
+        .flat_map(|p| std::env::split_paths(&p).collect::<Vec<_>>())
+        .chain(std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cargo/bin")))
+        .map(|d| d.join("iox2"))
+        .find(|p| p.exists());
+    let Some(iox2) = iox2 else {
+        eprintln!("SKIPPED: iox2 not installed (cargo install iceoryx2-cli --version 0.10.0)");
+        return;
+    };
+    let (out, p) = (out_dir("iox2"), prefix("iox2"));
+    let child = ddev_run(
+        &["configs/deploy/realtime.toml", "--duration", "4"],
+        &out,
+        &p,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(2000));
+    let list = |what: &str| {
+        let o = Command::new(&iox2)
+            .args([what, "list"])
+            .current_dir(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let services = list("service");
+    let nodes = list("node");
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    for topic in [
+        "ddev/plant/vehicle_state",
+        "ddev/ampc/steering_cmd",
+        "ddev/dyc/chassis_demand",
+        "ddev/allocator/wheel_torque_cmd",
+        "ddev/can/vehicle",
+        "ddev/health/can-bridge",
+    ] {
+        assert!(services.contains(topic), "{topic} not in\n{services}");
+    }
+    for node in ["plant", "ampc", "dyc", "allocator", "can_bridge", "recorder"] {
+        assert!(nodes.contains(&format!("name: Some(\"{node}\")")), "{node} not in\n{nodes}");
+    }
+    std::fs::remove_dir_all(&out).ok();
+}
