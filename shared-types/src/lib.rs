@@ -23,9 +23,8 @@ pub use messages::{
     CanFrame, ChassisDemand, Message, SolverStatus, SteeringCmd, VehicleState, WheelTorqueCmd,
 };
 pub use topics::{
-    CAN_BUS, CHASSIS_DEMAND, RECORDED, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE,
+    CAN_BUS, CHASSIS_DEMAND, HEALTH, RECORDED, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE,
     WHEEL_TORQUE_CMD, health_topic,
-    HEALTH,
 };
 pub use validate::{Limits, ValidationError};
 

@@ -127,9 +127,14 @@ impl Recorder {
         published_ns: u64,
     ) -> anyhow::Result<Option<T>> {
         if spec.lockstep() {
-            return Ok(Some(sub.take_seq(k, LOCKSTEP_TIMEOUT)?.with_context(|| {
-                format!("{}: tick {k} not there within {LOCKSTEP_TIMEOUT:?}", sub.topic())
-            })?));
+            return Ok(Some(sub.take_seq(k, LOCKSTEP_TIMEOUT)?.with_context(
+                || {
+                    format!(
+                        "{}: tick {k} not there within {LOCKSTEP_TIMEOUT:?}",
+                        sub.topic()
+                    )
+                },
+            )?));
         }
         let until = published_ns + 3 * u64::from(spec.period_ms) * 1_000_000;
         let left = Duration::from_nanos(until.saturating_sub(monotonic_ns()));
@@ -261,8 +266,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let dir = std::fs::canonicalize(&args.out)?;
-    let topology: Topology =
-        embedded::load_or(args.topology.as_ref(), embedded::DEPLOY_LOCKSTEP)?;
+    let topology: Topology = embedded::load_or(args.topology.as_ref(), embedded::DEPLOY_LOCKSTEP)?;
     let setup = args.variant.setup(args.scenario.as_ref())?;
     let duration_s = args.duration.unwrap_or(setup.scenario.duration_s);
     anyhow::ensure!(
@@ -326,7 +330,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // the recorder's subscriptions exist before the plant starts the first tick, and it
     // reads beside the loop (iceoryx2 ports stay in the thread that made them)
     let stop = Arc::new(AtomicBool::new(false));
-    let (spec2, setup2, csv2, stop2) = (spec.clone(), setup.clone(), csv_path.clone(), stop.clone());
+    let (spec2, setup2, csv2, stop2) =
+        (spec.clone(), setup.clone(), csv_path.clone(), stop.clone());
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let recorder = std::thread::spawn(move || -> anyhow::Result<Recording> {
         let r = Recorder::open(&spec2.prefix);
@@ -439,7 +444,9 @@ fn print_run(
     let misses: Vec<String> = reports
         .iter()
         .map(|(n, r, _)| {
-            let m = r.as_ref().map_or("?".into(), |r| r.counters.deadline_misses.to_string());
+            let m = r
+                .as_ref()
+                .map_or("?".into(), |r| r.counters.deadline_misses.to_string());
             format!("{n} {m}")
         })
         .collect();

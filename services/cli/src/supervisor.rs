@@ -40,7 +40,12 @@ pub struct Supervisor {
 const START_TIMEOUT: Duration = Duration::from_secs(20);
 
 impl Supervisor {
-    pub fn new(spec_path: &Path, logs: &Path, policy: Supervision, realtime: bool) -> anyhow::Result<Self> {
+    pub fn new(
+        spec_path: &Path,
+        logs: &Path,
+        policy: Supervision,
+        realtime: bool,
+    ) -> anyhow::Result<Self> {
         Ok(Self {
             exe: std::env::current_exe()?,
             spec_path: spec_path.to_path_buf(),
@@ -141,7 +146,11 @@ impl Supervisor {
                 anyhow::bail!(
                     "node {} failed ({status}){}; see {}",
                     p.name,
-                    if self.realtime { "" } else { " — lockstep cannot continue without it" },
+                    if self.realtime {
+                        ""
+                    } else {
+                        " — lockstep cannot continue without it"
+                    },
                     self.logs.join(format!("{}.log", p.name)).display()
                 );
             }

@@ -70,7 +70,8 @@ fn bad_and_stale_commands_never_reach_the_motors() {
     let mut line = String::new();
     stdout.read_line(&mut line).unwrap();
     assert!(line.starts_with("READY"), "{line}");
-    cmds.wait_for_subscribers(1, Duration::from_secs(10)).unwrap();
+    cmds.wait_for_subscribers(1, Duration::from_secs(10))
+        .unwrap();
 
     let t_max = cfg.t_max_nm;
     let send = |seq: u64, t: f64| {
@@ -164,7 +165,10 @@ fn bad_and_stale_commands_never_reach_the_motors() {
     let next_cmd = groups.iter().position(|(s, _)| *s >= 60).unwrap();
     assert!(next_cmd > zero_from + 5, "the gap spans several ticks");
     for (seq, t) in &groups[zero_from..next_cmd] {
-        assert_eq!(*t, [0.0; 4], "tick {seq}: stale input must give zero torque");
+        assert_eq!(
+            *t, [0.0; 4],
+            "tick {seq}: stale input must give zero torque"
+        );
     }
     assert!(groups[g0].1[0] > 0.0, "torque before the gap");
     std::fs::remove_dir_all(&out).ok();

@@ -83,7 +83,10 @@ fn a_crashed_node_is_restarted_and_the_bridge_holds_the_safe_state_meanwhile() {
     .unwrap();
     let t = text(&o);
     assert!(o.status.success(), "{t}");
-    assert!(t.contains("in realtime") && t.contains("restarted ampc"), "{t}");
+    assert!(
+        t.contains("in realtime") && t.contains("restarted ampc"),
+        "{t}"
+    );
     assert_eq!(extra(&t, "ampc", "restarts"), 1, "{t}");
     // while the AMPC was down, no commands: the bridge went to the safe state on its own
     // and left it once fresh commands came
@@ -137,7 +140,10 @@ fn sigterm_stops_every_node_cleanly() {
     assert!(t.contains("interrupted by a signal"), "{t}");
     // every node printed its final report: none was killed
     for n in ["plant", "ampc", "dyc", "allocator", "can-bridge"] {
-        assert!(extra(&t, n, "ticks") > 0 || t.contains(&format!("{n:<11} ticks")), "{t}");
+        assert!(
+            extra(&t, n, "ticks") > 0 || t.contains(&format!("{n:<11} ticks")),
+            "{t}"
+        );
     }
     assert!(!t.contains("killed"), "{t}");
     assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
@@ -221,8 +227,18 @@ fn iox2_lists_the_topics_and_nodes_of_a_running_run() {
     ] {
         assert!(services.contains(topic), "{topic} not in\n{services}");
     }
-    for node in ["plant", "ampc", "dyc", "allocator", "can_bridge", "recorder"] {
-        assert!(nodes.contains(&format!("name: Some(\"{node}\")")), "{node} not in\n{nodes}");
+    for node in [
+        "plant",
+        "ampc",
+        "dyc",
+        "allocator",
+        "can_bridge",
+        "recorder",
+    ] {
+        assert!(
+            nodes.contains(&format!("name: Some(\"{node}\")")),
+            "{node} not in\n{nodes}"
+        );
     }
     std::fs::remove_dir_all(&out).ok();
 }

@@ -56,14 +56,17 @@ fn from_socketcan(f: &socketcan::CanFrame) -> Option<Frame> {
 
 /// The bridge's side: sends frames.
 pub enum CanTx {
-    Virtual(Pub<CanFrame>),
-    Socketcan { socket: CanSocket, interface: String },
+    Virtual(Box<Pub<CanFrame>>),
+    Socketcan {
+        socket: CanSocket,
+        interface: String,
+    },
 }
 
 impl CanTx {
     pub fn open(node: &Node<ipc::Service>, spec: &CanSpec) -> Result<Self, RuntimeError> {
         Ok(match spec.backend {
-            CanBackend::Virtual => CanTx::Virtual(Pub::open(node, &CAN_BUS)?),
+            CanBackend::Virtual => CanTx::Virtual(Box::new(Pub::open(node, &CAN_BUS)?)),
             CanBackend::Socketcan => CanTx::Socketcan {
                 socket: open_socket(spec)?,
                 interface: spec.interface.clone(),
@@ -106,14 +109,17 @@ impl CanTx {
 
 /// The emulated ECUs' side (the plant): receives frames.
 pub enum CanRx {
-    Virtual(Sub<CanFrame>),
-    Socketcan { socket: CanSocket, interface: String },
+    Virtual(Box<Sub<CanFrame>>),
+    Socketcan {
+        socket: CanSocket,
+        interface: String,
+    },
 }
 
 impl CanRx {
     pub fn open(node: &Node<ipc::Service>, spec: &CanSpec) -> Result<Self, RuntimeError> {
         Ok(match spec.backend {
-            CanBackend::Virtual => CanRx::Virtual(Sub::open(node, &CAN_BUS)?),
+            CanBackend::Virtual => CanRx::Virtual(Box::new(Sub::open(node, &CAN_BUS)?)),
             CanBackend::Socketcan => {
                 let socket = open_socket(spec)?;
                 socket
@@ -217,6 +223,9 @@ mod tests {
             panic!("no such interface on a test machine")
         };
         let msg = e.to_string();
-        assert!(msg.contains("ddevnocan0") && msg.contains("SocketCAN"), "{msg}");
+        assert!(
+            msg.contains("ddevnocan0") && msg.contains("SocketCAN"),
+            "{msg}"
+        );
     }
 }

@@ -28,7 +28,12 @@ const fn hop(name: &'static str, from: Stage, to: Stage, transport: bool) -> Hop
 
 /// Pipeline order; the last entry is end to end.
 pub const HOPS: [Hop; 9] = [
-    hop("plant→ampc", Stage::StatePublished, Stage::AmpcReceived, true),
+    hop(
+        "plant→ampc",
+        Stage::StatePublished,
+        Stage::AmpcReceived,
+        true,
+    ),
     hop("ampc", Stage::AmpcReceived, Stage::AmpcPublished, false),
     hop("ampc→dyc", Stage::AmpcPublished, Stage::DycReceived, true),
     hop("dyc", Stage::DycReceived, Stage::DycPublished, false),

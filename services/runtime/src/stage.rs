@@ -219,7 +219,10 @@ impl Monitor {
     /// Fault injection (`--inject-crash node@tick`): exit as a crash would, first run only.
     pub fn maybe_crash(&self, k: u64) {
         if self.crash_tick == Some(k) {
-            eprintln!("{}: crashing at tick {k} on purpose (--inject-crash)", self.name);
+            eprintln!(
+                "{}: crashing at tick {k} on purpose (--inject-crash)",
+                self.name
+            );
             std::process::exit(3);
         }
     }
@@ -308,14 +311,22 @@ impl Monitor {
         if self.lockstep {
             return Err(RuntimeError::Topic {
                 topic: trigger.topic(),
-                reason: format!("no input for {:?} (lockstep: has a node died?)", self.deadline),
+                reason: format!(
+                    "no input for {:?} (lockstep: has a node died?)",
+                    self.deadline
+                ),
             });
         }
         let Some(last) = self.last_seq else {
             return Ok(Flow::Continue); // not started yet: nothing is late
         };
         let tick = last + 1;
-        self.deadline_miss(&format!("input {}", trigger.topic()), tick, None, "input late");
+        self.deadline_miss(
+            &format!("input {}", trigger.topic()),
+            tick,
+            None,
+            "input late",
+        );
         step(self, Input::Missed)
     }
 }

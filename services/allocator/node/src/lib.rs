@@ -1,8 +1,8 @@
 //! The allocator process: chassis demand k (the trigger) and state k in, wheel torques k out.
 
 use ddev_allocator::{AllocationInput, AllocationStatus, Allocator, AllocatorConfig};
-use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
     CHASSIS_DEMAND, ChassisDemand, SolverStatus, Stage, VEHICLE_STATE, VehicleState,
@@ -43,7 +43,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             AllocationStatus::SolverFailed => SolverStatus::NumericalError,
         };
         mon.set_status(status as u8, status != SolverStatus::Solved);
-        header.trace.stamp(Stage::AllocatorPublished, monotonic_ns());
+        header
+            .trace
+            .stamp(Stage::AllocatorPublished, monotonic_ns());
         out.send(WheelTorqueCmd {
             header,
             torque_nm: a.torque_nm,

@@ -2,8 +2,8 @@
 
 use ddev_ampc::{Ampc, AmpcInput, AmpcOutput, Fallback, MpcConfig, MpcStatus};
 use ddev_plant::Scenario;
-use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
     Header, STEERING_CMD, SolverStatus, Stage, SteeringCmd, VEHICLE_STATE, VehicleState,

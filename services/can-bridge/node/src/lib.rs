@@ -32,7 +32,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let mut latency = HopLatency::new(spec.topology.budgets)?;
     // the candump log of the bus (can-utils' canplayer and python-can read it)
     let mut log = match can.log {
-        true => Some(std::io::BufWriter::new(std::fs::File::create(&spec.can_log)?)),
+        true => Some(std::io::BufWriter::new(std::fs::File::create(
+            &spec.can_log,
+        )?)),
         false => None,
     };
     ddev_runtime::ready("can-bridge");
@@ -51,7 +53,10 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
                 }),
             ),
             // nothing valid in time: this tick's frames go out all the same
-            Input::Missed => (Header::new(last.seq + 1, last.sim_time_ns + period_ns), None),
+            Input::Missed => (
+                Header::new(last.seq + 1, last.sim_time_ns + period_ns),
+                None,
+            ),
         };
         header.trace.stamp(Stage::BridgeReceived, monotonic_ns());
         let (out, frames) = tx.send(cmd.as_ref());
@@ -67,7 +72,12 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             let over = latency.record(&header.trace);
             if let (Some(o), false) = (over, spec.lockstep()) {
                 let what = format!("hop {}", o.hop);
-                mon.deadline_miss(&what, header.seq, Some((o.budget_us, o.actual_us)), "over budget");
+                mon.deadline_miss(
+                    &what,
+                    header.seq,
+                    Some((o.budget_us, o.actual_us)),
+                    "over budget",
+                );
             }
         }
         if let Some(w) = &mut log {
