@@ -36,6 +36,15 @@ pub struct Supervisor {
     pub events: Vec<String>,
 }
 
+/// The last line a node wrote to its log (its error, when it failed).
+fn last_line(log: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(log).ok()?;
+    text.lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .map(|l| l.trim().to_string())
+}
+
 /// How long a node may take to report its ports.
 const START_TIMEOUT: Duration = Duration::from_secs(20);
 
@@ -89,15 +98,18 @@ impl Supervisor {
                 Err(RecvTimeoutError::Timeout) if start.elapsed() < START_TIMEOUT => {
                     if let Some(status) = child.try_wait()? {
                         anyhow::bail!(
-                            "node {name} exited before it was ready ({status}); see {}",
-                            log.display()
+                            "node {name} did not start ({status}): {}",
+                            last_line(&log).unwrap_or_else(|| format!("see {}", log.display()))
                         );
                     }
                 }
                 Err(_) => {
                     let _ = child.kill();
-                    let _ = child.wait();
-                    anyhow::bail!("node {name} did not report ready; see {}", log.display());
+                    let status = child.wait()?;
+                    anyhow::bail!(
+                        "node {name} did not start ({status}): {}",
+                        last_line(&log).unwrap_or_else(|| format!("see {}", log.display()))
+                    );
                 }
             }
         }
