@@ -74,11 +74,21 @@ fn main() -> anyhow::Result<()> {
         .args(["pong", &prefix])
         .spawn()?;
     out.wait_for_subscribers(1, Duration::from_secs(10))?;
-    println!("one iceoryx2 hop between two processes (publish + notify → listener wakes), n = {N} each:");
+    println!(
+        "one iceoryx2 hop between two processes (publish + notify → listener wakes), n = {N} each:"
+    );
     for (name, first, pause) in [
         ("back to back           ", 0u64, Duration::ZERO),
-        ("paced 100 Hz, sleeping ", N as u64, Duration::from_millis(10)),
-        ("paced 100 Hz, spinning ", SPIN_FROM, Duration::from_millis(10)),
+        (
+            "paced 100 Hz, sleeping ",
+            N as u64,
+            Duration::from_millis(10),
+        ),
+        (
+            "paced 100 Hz, spinning ",
+            SPIN_FROM,
+            Duration::from_millis(10),
+        ),
     ] {
         let mut one_way = Vec::with_capacity(N);
         let mut send_cost = Vec::with_capacity(N);
