@@ -16,14 +16,15 @@ fn filter() -> EnvFilter {
 pub fn init_tracing() {
     let under_systemd = std::env::var_os("JOURNAL_STREAM").is_some()
         && std::path::Path::new(JOURNAL_SOCKET).exists();
-    if under_systemd {
-        if let Ok(journald) = tracing_journald::layer() {
-            let _ = tracing_subscriber::registry()
-                .with(filter())
-                .with(journald)
-                .try_init();
-            return;
-        }
+    if let Some(journald) = under_systemd
+        .then(tracing_journald::layer)
+        .and_then(Result::ok)
+    {
+        let _ = tracing_subscriber::registry()
+            .with(filter())
+            .with(journald)
+            .try_init();
+        return;
     }
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter())
