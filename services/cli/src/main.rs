@@ -13,6 +13,7 @@ mod plot;
 mod run;
 mod sim;
 mod supervisor;
+mod trace;
 mod tune;
 
 #[derive(Parser)]

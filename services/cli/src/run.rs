@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::latency::{HopStats, format_table};
-use ddev_runtime::spec::{Crash, NODES};
+use ddev_runtime::spec::{Crash, Delay, NODES};
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, Topology, create_node};
 use ddev_types::{
     CHASSIS_DEMAND, ChassisDemand, Header, Message, RECORDED, STEERING_CMD, Stage, SteeringCmd,
@@ -44,6 +44,14 @@ pub struct Args {
     /// Make a node exit with a failure at a tick, once (to show supervision): `ampc@200`.
     #[arg(long)]
     pub inject_crash: Option<Crash>,
+    /// Make a node's work take longer on purpose (deadline misses to trace and show):
+    /// `ampc=15@every 100` (ms; every 100th tick), `dyc=2` (every tick).
+    #[arg(long)]
+    pub inject_delay: Option<Delay>,
+    /// Write a Chrome/Perfetto trace of the run (ui.perfetto.dev opens it): a track per
+    /// process, a slice per cycle, flows along the pipeline, an event per deadline miss.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
 }
 
 /// The hidden `ddev node <name> --spec FILE`.
@@ -297,10 +305,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         can_log: dir.join("can.log"),
         deadline_log: dir.join("deadline_misses.jsonl"),
         latency_json: dir.join("latency.json"),
+        cycles_dir: dir.join("cycles"),
         recorder: true,
         crash: args.inject_crash.clone(),
+        delay: args.inject_delay.clone(),
     };
     std::fs::write(&spec.deadline_log, "")?;
+    std::fs::create_dir_all(&spec.cycles_dir)?;
     let _ = std::fs::remove_file(&spec.latency_json);
     for name in NODES {
         let _ = std::fs::remove_file(dir.join(format!("{name}.log")));
@@ -394,6 +405,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
     }
     println!("  node logs   {}/<node>.log", dir.display());
+    if let Some(path) = &args.trace {
+        let (slices, misses) =
+            crate::trace::write_chrome_trace(&spec.cycles_dir, &spec.deadline_log, path)?;
+        println!(
+            "  trace       {} ({slices} cycle slices, {misses} deadline misses; open in ui.perfetto.dev)",
+            path.display()
+        );
+    }
     anyhow::ensure!(
         !recording.interrupted,
         "interrupted by a signal after {} of {} ticks (the results above are partial)",

@@ -50,8 +50,10 @@ fn bad_and_stale_commands_never_reach_the_motors() {
         can_log: out.join("can.log"),
         deadline_log: out.join("deadline_misses.jsonl"),
         latency_json: out.join("latency.json"),
+        cycles_dir: out.clone(),
         recorder: false,
         crash: None,
+        delay: None,
     };
     let spec_path = out.join("run.toml");
     std::fs::write(&spec_path, toml::to_string(&spec).unwrap()).unwrap();

@@ -242,3 +242,74 @@ fn iox2_lists_the_topics_and_nodes_of_a_running_run() {
     }
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// `--inject-delay ampc=15@every 100`: the AMPC's work on ticks 100 and 200 takes 15 ms more
+/// than its 5 ms budget; each is a deadline miss attributed to the AMPC's hop, in the log and
+/// in the Chrome/Perfetto trace (parsed here), where the AMPC's slice of that tick is as long.
+#[test]
+fn an_injected_delay_is_a_deadline_miss_of_that_hop_in_the_log_and_the_trace() {
+    let (out, p) = (out_dir("delay"), prefix("delay"));
+    let trace_path = out.join("trace.json");
+    let o = ddev_run(
+        &[
+            "configs/deploy/realtime.toml",
+            "--dyc",
+            "--duration",
+            "2.5",
+            "--inject-delay",
+            "ampc=15@every 100",
+            "--trace",
+            trace_path.to_str().unwrap(),
+        ],
+        &out,
+        &p,
+    )
+    .output()
+    .unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    let log = std::fs::read_to_string(out.join("deadline_misses.jsonl")).unwrap();
+    let misses: Vec<serde_json::Value> = log
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let trace: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&trace_path).unwrap()).unwrap();
+    let events = trace["traceEvents"].as_array().unwrap();
+    let ampc_pid = events
+        .iter()
+        .find(|e| e["ph"] == "M" && e["name"] == "process_name" && e["args"]["name"] == "ampc")
+        .map(|e| e["pid"].clone())
+        .expect("an ampc track");
+    for tick in [100u64, 200] {
+        let m = misses
+            .iter()
+            .find(|m| m["node"] == "ampc" && m["tick"] == tick)
+            .unwrap_or_else(|| panic!("no ampc miss at tick {tick} in\n{log}"));
+        assert_eq!(m["what"], "hop ampc");
+        assert!(m["actual_us"].as_f64().unwrap() >= 15_000.0, "{m}");
+        assert_eq!(m["budget_us"].as_f64().unwrap(), 5000.0);
+        // the trace: an instant event on the AMPC's track naming its hop, at that tick
+        assert!(
+            events.iter().any(|e| e["ph"] == "i"
+                && e["pid"] == ampc_pid
+                && e["name"] == "deadline miss: hop ampc"
+                && e["args"]["tick"] == tick),
+            "no trace event for tick {tick}"
+        );
+        let slice = events
+            .iter()
+            .find(|e| e["ph"] == "X" && e["pid"] == ampc_pid && e["args"]["seq"] == tick)
+            .unwrap();
+        assert!(slice["dur"].as_f64().unwrap() >= 15_000.0, "{slice}");
+    }
+    // a track per process, and flows along the pipeline
+    let tracks = events
+        .iter()
+        .filter(|e| e["ph"] == "M" && e["name"] == "process_name")
+        .count();
+    assert_eq!(tracks, 5);
+    assert!(events.iter().filter(|e| e["ph"] == "s").count() > 4 * 200);
+    assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -119,7 +119,8 @@ impl HopLatency {
         })
     }
 
-    /// Record one cycle's trace; the first hop over its budget, if any.
+    /// Record one cycle's trace; the first transport hop (or the end-to-end time) over its
+    /// budget, if any. A stage's own work is checked by the stage itself.
     pub fn record(&mut self, t: &Trace) -> Option<OverBudget> {
         let mut first = None;
         for (i, h) in HOPS.iter().enumerate() {
@@ -131,7 +132,7 @@ impl HopLatency {
             let actual = ns as f64 * 1e-3;
             if actual > budget {
                 self.over[i] += 1;
-                if first.is_none() {
+                if first.is_none() && (h.transport || i == HOPS.len() - 1) {
                     first = Some(OverBudget {
                         hop: h.name,
                         budget_us: budget,
@@ -196,34 +197,41 @@ mod tests {
     #[test]
     fn every_hop_is_measured_and_the_late_one_is_named() {
         let mut lat = HopLatency::new(budgets()).unwrap();
-        // stamps 10 µs apart, except the AMPC, which takes 2 ms in the second cycle
-        for ampc_ns in [50_000u64, 2_000_000] {
+        // stamps 10 µs apart, except the AMPC, which takes 2 ms in the second cycle, and the
+        // hop to the DYC, 500 µs in the third
+        for (ampc_ns, hop_ns) in [
+            (50_000u64, 10_000u64),
+            (2_000_000, 10_000),
+            (50_000, 500_000),
+        ] {
             let mut t = Trace::default();
             let mut now = 1_000_000u64;
             for s in Stage::ALL {
-                now += if s == Stage::AmpcPublished {
-                    ampc_ns
-                } else {
-                    10_000
+                now += match s {
+                    Stage::AmpcPublished => ampc_ns,
+                    Stage::DycReceived => hop_ns,
+                    _ => 10_000,
                 };
                 t.stamp(s, now);
             }
             let over = lat.record(&t);
-            if ampc_ns > 1_000_000 {
+            if hop_ns > 100_000 {
                 let o = over.unwrap();
-                assert_eq!(o.hop, "ampc");
-                assert!((o.actual_us - 2000.0).abs() < 1e-9);
+                assert_eq!(o.hop, "ampc→dyc");
+                assert!((o.actual_us - 500.0).abs() < 1e-9);
             } else {
+                // the AMPC's own 2 ms are its to report, not the bridge's
                 assert!(over.is_none());
             }
         }
         let r = lat.report();
         assert_eq!(r.len(), HOPS.len());
-        assert!(r.iter().all(|h| h.n == 2));
+        assert!(r.iter().all(|h| h.n == 3));
         let ampc = &r[1];
         assert_eq!(ampc.over_budget, 1);
         // HDR keeps 3 significant digits
         assert!((ampc.max_us - 2000.0).abs() < 2.0, "{}", ampc.max_us);
+        assert_eq!(r[2].over_budget, 1, "ampc→dyc");
         assert!((r[0].p50_us - 10.0).abs() < 0.01, "{}", r[0].p50_us);
         assert!(format_table(&r).contains("allocator→bridge"));
     }

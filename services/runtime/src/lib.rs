@@ -12,6 +12,7 @@ pub mod loading;
 pub mod ports;
 pub mod spec;
 pub mod stage;
+pub mod systemd;
 pub mod telemetry;
 
 pub use ports::{Pub, Sub, create_node};
@@ -29,9 +30,11 @@ pub enum RuntimeError {
     Can { interface: String, reason: String },
 }
 
-/// Tell the supervisor (`ddev run`) that this node's ports are up: one line on stdout.
+/// Tell the supervisor that this node's ports are up: one line on stdout for `ddev run`,
+/// READY=1 for systemd.
 pub fn ready(name: &str) {
     use std::io::Write;
+    systemd::notify_ready(name);
     let mut out = std::io::stdout();
     let _ = writeln!(out, "READY {name}");
     let _ = out.flush();

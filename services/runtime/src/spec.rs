@@ -155,6 +155,44 @@ impl std::str::FromStr for Crash {
     }
 }
 
+/// A delay to inject on purpose: `<node>=<ms>[@every N]` — the node's work on every N-th
+/// tick (default: every tick) takes `ms` longer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Delay {
+    pub node: String,
+    pub ms: f64,
+    pub every: u64,
+}
+
+impl std::str::FromStr for Delay {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let usage = || format!("{s:?}: expected <node>=<ms>[@every N], e.g. ampc=15@every 100");
+        let (node, rest) = s.split_once('=').ok_or_else(usage)?;
+        if !NODES.contains(&node) {
+            return Err(format!("{node:?}: not a node ({})", NODES.join(", ")));
+        }
+        let (ms, every) = match rest.split_once('@') {
+            Some((ms, every)) => (ms, every.trim().trim_start_matches("every").trim()),
+            None => (rest, "1"),
+        };
+        let ms: f64 = ms
+            .trim()
+            .trim_end_matches("ms")
+            .parse()
+            .map_err(|_| usage())?;
+        let every: u64 = every.parse().map_err(|_| usage())?;
+        if !(ms.is_finite() && ms > 0.0 && ms <= 60_000.0) || every == 0 {
+            return Err(format!("{s:?}: delay in (0, 60000] ms, every N ≥ 1"));
+        }
+        Ok(Self {
+            node: node.to_string(),
+            ms,
+            every,
+        })
+    }
+}
+
 /// What `ddev run` hands every node: the run's prefix, tick count, topology and the files
 /// to load.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -179,9 +217,12 @@ pub struct RunSpec {
     pub deadline_log: PathBuf,
     /// Where the bridge writes the per-hop latency statistics at the end.
     pub latency_json: PathBuf,
+    /// Where every node writes its cycles (`<node>.csv`: seq, start, end) at the end.
+    pub cycles_dir: PathBuf,
     /// Whether `ddev run` records the control topics (one more subscriber on each).
     pub recorder: bool,
     pub crash: Option<Crash>,
+    pub delay: Option<Delay>,
 }
 
 impl RunSpec {
@@ -235,6 +276,14 @@ impl RunSpec {
         }
     }
 
+    /// The delay to inject into `node`'s work: (how long, every N-th tick).
+    pub fn delay_of(&self, node: &str) -> Option<(std::time::Duration, u64)> {
+        self.delay
+            .as_ref()
+            .filter(|d| d.node == node)
+            .map(|d| (std::time::Duration::from_secs_f64(d.ms * 1e-3), d.every))
+    }
+
     /// The tick at which `node` is to crash on purpose, if any (first incarnation only:
     /// `ddev run` sets `DDEV_INCARNATION` for restarts).
     pub fn crash_tick(&self, node: &str) -> Option<u64> {
@@ -243,5 +292,24 @@ impl RunSpec {
             .as_ref()
             .filter(|c| c.node == node && first)
             .map(|c| c.tick)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fault_injections_parse_and_bad_ones_say_why() {
+        let d: Delay = "ampc=15ms@every 100".parse().unwrap();
+        assert_eq!((d.node.as_str(), d.ms, d.every), ("ampc", 15.0, 100));
+        let d: Delay = "dyc=2.5".parse().unwrap();
+        assert_eq!((d.ms, d.every), (2.5, 1));
+        for bad in ["ampc", "nobody=3", "ampc=-1", "ampc=3@every 0", "ampc=x"] {
+            assert!(bad.parse::<Delay>().is_err(), "{bad}");
+        }
+        let c: Crash = "allocator@42".parse().unwrap();
+        assert_eq!((c.node.as_str(), c.tick), ("allocator", 42));
+        assert!("allocator@x".parse::<Crash>().is_err());
     }
 }

@@ -11,12 +11,16 @@
 use std::io::Write;
 use std::time::Duration;
 
-use ddev_types::{Header, Health, Message, NodeState, health_topic};
+use ddev_types::{Header, Health, Message, NodeState, Stage, health_topic};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use serde::{Deserialize, Serialize};
 
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+
 use crate::clock::monotonic_ns;
+use crate::systemd::{Heartbeat, notify_stopping, start_watchdog};
 use crate::{Pub, RunSpec, RuntimeError, Sub};
 
 /// What a stage is called with.
@@ -63,6 +67,17 @@ pub struct NodeReport {
     pub extra: Vec<(String, u64)>,
 }
 
+/// The budget of a stage's own work (the plant's is its period, checked by its clock).
+fn work_budget_us(name: &str, b: &crate::spec::Budgets) -> Option<f64> {
+    match name {
+        "ampc" => Some(b.ampc_us),
+        "dyc" => Some(b.dyc_us),
+        "allocator" => Some(b.allocator_us),
+        "can-bridge" => Some(b.bridge_us),
+        _ => None,
+    }
+}
+
 /// One node's supervision: counters, Health publishing, the deadline-miss log.
 pub struct Monitor {
     name: &'static str,
@@ -76,6 +91,22 @@ pub struct Monitor {
     last_input_ns: u64,
     log: Option<std::fs::File>,
     crash_tick: Option<u64>,
+    delay: Option<(Duration, u64)>,
+    /// Shared with the systemd watchdog thread.
+    heartbeat: Arc<Heartbeat>,
+    /// The budget of this stage's own work, µs (the topology's `[budgets]`).
+    work_budget_us: Option<f64>,
+    /// Every cycle's work, for the run's trace (allocated once, at start).
+    cycles: Vec<Cycle>,
+    cycles_path: std::path::PathBuf,
+}
+
+/// One cycle of a stage's work: its tick and CLOCK_MONOTONIC start and end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Cycle {
+    pub seq: u64,
+    pub start_ns: u64,
+    pub end_ns: u64,
 }
 
 impl Monitor {
@@ -96,6 +127,8 @@ impl Monitor {
                 name: name.into(),
                 reason: format!("{}: {e}", spec.deadline_log.display()),
             })?;
+        let heartbeat = Arc::new(Heartbeat::default());
+        start_watchdog(name, heartbeat.clone());
         Ok(Self {
             name,
             lockstep: spec.lockstep(),
@@ -108,6 +141,12 @@ impl Monitor {
             last_input_ns: monotonic_ns(),
             log: Some(log),
             crash_tick: spec.crash_tick(name),
+            delay: spec.delay_of(name),
+            heartbeat,
+            work_budget_us: work_budget_us(name, &spec.topology.budgets),
+            // every tick, plus room for the extra cycles of missed inputs
+            cycles: Vec::with_capacity(spec.ticks as usize + spec.ticks as usize / 4 + 64),
+            cycles_path: spec.cycles_dir.join(format!("{name}.csv")),
         })
     }
 
@@ -175,6 +214,9 @@ impl Monitor {
         cause: &str,
     ) {
         self.counters.deadline_misses += 1;
+        self.heartbeat
+            .deadline_misses
+            .store(self.counters.deadline_misses, Ordering::Relaxed);
         let (budget, actual) = budget_actual_us.unwrap_or((
             self.deadline.as_secs_f64() * 1e6,
             (monotonic_ns().saturating_sub(self.last_input_ns)) as f64 * 1e-3,
@@ -191,6 +233,7 @@ impl Monitor {
         let line = serde_json::json!({
             "node": self.name, "tick": tick, "what": what,
             "budget_us": budget, "actual_us": actual, "cause": cause,
+            "t_ns": monotonic_ns(),
         });
         if let Some(f) = &mut self.log {
             // one write per line: O_APPEND keeps the lines of several processes whole
@@ -198,9 +241,38 @@ impl Monitor {
         }
     }
 
+    /// Record one cycle of work (no allocation while within the capacity reserved at start;
+    /// beyond it the oldest cycles are kept and the rest counted out).
+    pub fn record_cycle(&mut self, seq: u64, start_ns: u64, end_ns: u64) {
+        if self.cycles.len() < self.cycles.capacity() {
+            self.cycles.push(Cycle {
+                seq,
+                start_ns,
+                end_ns,
+            });
+        }
+    }
+
+    /// The control loop is alive: one beat per loop cycle (the systemd watchdog pings only
+    /// while this advances).
+    pub fn beat(&self) {
+        self.heartbeat.beats.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Fault injection (`--inject-delay node=ms@every N`): the work of ticks N, 2N, … takes
+    /// longer.
+    fn maybe_delay(&self, k: u64) {
+        if let Some((d, every)) = self.delay {
+            if k > 0 && k % every == 0 {
+                std::thread::sleep(d);
+            }
+        }
+    }
+
     /// Publish this tick's Health (once per tick: the alive counter advances).
     pub fn publish_health(&mut self, header: &Header) -> Result<(), RuntimeError> {
         self.counters.ticks += 1;
+        self.beat();
         self.health
             .send(Health {
                 header: Header::new(header.seq, header.sim_time_ns),
@@ -227,13 +299,22 @@ impl Monitor {
         }
     }
 
-    /// Tell `ddev run` the final counters: `DONE {json}` on stdout.
+    /// Tell `ddev run` the final counters (`DONE {json}` on stdout) and systemd STOPPING=1.
     pub fn report(&self, extra: &[(&str, u64)]) {
+        self.heartbeat.stop.store(true, Ordering::Relaxed);
+        notify_stopping(self.name, self.counters.ticks);
         let r = NodeReport {
             node: self.name.to_string(),
             counters: self.counters,
             extra: extra.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
         };
+        let mut text = String::from("seq,start_ns,end_ns\n");
+        for c in &self.cycles {
+            text.push_str(&format!("{},{},{}\n", c.seq, c.start_ns, c.end_ns));
+        }
+        if let Err(e) = std::fs::write(&self.cycles_path, text) {
+            tracing::warn!(node = self.name, error = %e, "cycles not written");
+        }
         if let Ok(json) = serde_json::to_string(&r) {
             let mut out = std::io::stdout();
             let _ = writeln!(out, "DONE {json}");
@@ -241,10 +322,13 @@ impl Monitor {
         }
     }
 
-    /// Run the stage on `trigger` until `step` says [`Flow::Done`] or a signal arrives.
+    /// Run the stage on `trigger` until `step` says [`Flow::Done`] or a signal arrives. Each
+    /// sample is stamped `received` in its trace as it is taken (the stage's work, and any
+    /// injected delay, count from there).
     pub fn run<T: Message>(
         &mut self,
         trigger: &Sub<T>,
+        received: Stage,
         mut step: impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
     ) -> Result<Ended, RuntimeError> {
         let ws_err = |e: &dyn std::fmt::Debug| RuntimeError::Topic {
@@ -260,8 +344,9 @@ impl Monitor {
         self.state = NodeState::Running;
         let mut outcome: Result<Flow, RuntimeError> = Ok(Flow::Continue);
         let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
+            self.beat();
             let r = if id.has_event_from(&guard) {
-                self.on_samples(trigger, &mut step)
+                self.on_samples(trigger, received, &mut step)
             } else if id.has_missed_deadline(&guard) {
                 self.on_missed(trigger, &mut step)
             } else {
@@ -286,6 +371,7 @@ impl Monitor {
     fn on_samples<T: Message>(
         &mut self,
         trigger: &Sub<T>,
+        received: Stage,
         step: &mut impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
     ) -> Result<Flow, RuntimeError> {
         trigger.consume_events()?;
@@ -295,12 +381,28 @@ impl Monitor {
         let Some(v) = newest else {
             return Ok(Flow::Continue);
         };
-        let Some(v) = self.admit(trigger.topic(), v) else {
+        let now = monotonic_ns();
+        let Some(mut v) = self.admit(trigger.topic(), v) else {
             return step(self, Input::Missed);
         };
-        self.last_input_ns = monotonic_ns();
-        self.maybe_crash(v.header().seq);
-        step(self, Input::Sample(v))
+        v.header_mut().trace.stamp(received, now);
+        self.last_input_ns = now;
+        let seq = v.header().seq;
+        self.maybe_crash(seq);
+        self.maybe_delay(seq);
+        let flow = step(self, Input::Sample(v))?;
+        let end = monotonic_ns();
+        self.record_cycle(seq, now, end);
+        // this stage's own work against its budget: the late hop names itself
+        let actual_us = (end - now) as f64 * 1e-3;
+        if let Some(budget) = self
+            .work_budget_us
+            .filter(|b| actual_us > *b && !self.lockstep)
+        {
+            let what = format!("hop {}", self.name);
+            self.deadline_miss(&what, seq, Some((budget, actual_us)), "over budget");
+        }
+        Ok(flow)
     }
 
     fn on_missed<T: Message>(

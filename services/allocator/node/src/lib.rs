@@ -21,12 +21,11 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let mut mon = Monitor::open(&node, "allocator", spec)?;
     ddev_runtime::ready("allocator");
     out.wait_for_subscribers(spec.subscribers(1), LOCKSTEP_TIMEOUT)?;
-    mon.run(&demand, |mon, input| {
+    mon.run(&demand, Stage::AllocatorReceived, |mon, input| {
         let Input::Sample(d) = input else {
             return Ok(Flow::Continue);
         };
         let mut header = d.header;
-        header.trace.stamp(Stage::AllocatorReceived, monotonic_ns());
         let Some(s) = mon.side(&state, header.seq)? else {
             return Ok(Flow::Continue);
         };

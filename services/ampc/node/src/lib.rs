@@ -104,14 +104,13 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let mut mon = Monitor::open(&node, "ampc", spec)?;
     ddev_runtime::ready("ampc");
     out.wait_for_subscribers(spec.subscribers(1), LOCKSTEP_TIMEOUT)?;
-    mon.run(&state, |mon, input| {
+    mon.run(&state, Stage::AmpcReceived, |mon, input| {
         // without a fresh state there is nothing to steer by: the DYC and the bridge see
         // the missing command and count it
         let Input::Sample(s) = input else {
             return Ok(Flow::Continue);
         };
         let mut header = s.header;
-        header.trace.stamp(Stage::AmpcReceived, monotonic_ns());
         let o = ampc.step(&convert::input(&s));
         header.trace.stamp(Stage::AmpcPublished, monotonic_ns());
         let cmd = convert::to_wire(header, &o);

@@ -42,7 +42,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let period_ns = u64::from(spec.period_ms) * 1_000_000;
     let mut last = Header::new(0, 0);
     let mut log_err = None;
-    mon.run(&torque, |mon, input| {
+    mon.run(&torque, Stage::BridgeReceived, |mon, input| {
         let (mut header, cmd) = match input {
             Input::Sample(c) => (
                 c.header,

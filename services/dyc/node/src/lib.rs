@@ -52,12 +52,11 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let mut mon = Monitor::open(&node, "dyc", spec)?;
     ddev_runtime::ready("dyc");
     out.wait_for_subscribers(spec.subscribers(1), LOCKSTEP_TIMEOUT)?;
-    mon.run(&steering, |mon, input| {
+    mon.run(&steering, Stage::DycReceived, |mon, input| {
         let Input::Sample(c) = input else {
             return Ok(Flow::Continue);
         };
         let mut header = c.header;
-        header.trace.stamp(Stage::DycReceived, monotonic_ns());
         let Some(s) = mon.side(&state, header.seq)? else {
             return Ok(Flow::Continue);
         };

@@ -68,12 +68,14 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let mut frames: Vec<Frame> = Vec::with_capacity(MAX_FRAMES);
     let mut timer = PeriodicTimer::start(Duration::from_millis(u64::from(spec.period_ms)));
     for k in 0..spec.ticks {
+        let start = monotonic_ns();
         let o = plant.outputs(&commands);
         writeln!(csv, "{}", trace::row(&o))?;
         let mut s = state(k, &o, plant.friction().nominal_mu(o.distance_m));
         s.header.trace.stamp(Stage::StatePublished, monotonic_ns());
         out.send(s)?;
         mon.publish_health(&s.header)?;
+        mon.record_cycle(k, start, monotonic_ns());
         frames.clear();
         let complete = match spec.topology.clock {
             Clock::Lockstep => {

@@ -1,0 +1,127 @@
+//! `ddev run --trace out.json`: a Chrome/Perfetto trace (the JSON trace-event format that
+//! ui.perfetto.dev and chrome://tracing open) of a run — a track per process, a slice per
+//! cycle of each stage's work (`tick k`), flow arrows along the pipeline from each stage's
+//! slice to the next one's for the same tick, and an instant event per deadline miss naming
+//! the late hop. Built after the run from what the nodes wrote: `cycles/<node>.csv` and the
+//! deadline-miss log (CLOCK_MONOTONIC stamps throughout).
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use anyhow::Context;
+use serde_json::{Value, json};
+
+/// Pipeline order: each stage's slice of tick k flows into the next one's.
+const PIPELINE: [&str; 5] = ["plant", "ampc", "dyc", "allocator", "can-bridge"];
+
+struct Slice {
+    seq: u64,
+    start_ns: u64,
+    end_ns: u64,
+}
+
+fn read_cycles(path: &Path) -> anyhow::Result<Vec<Slice>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<u64> = line
+            .split(',')
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("{}:{}: not seq,start_ns,end_ns", path.display(), n + 1))?;
+        if let [seq, start_ns, end_ns] = f[..] {
+            out.push(Slice {
+                seq,
+                start_ns,
+                end_ns,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Write the trace of the run in `cycles_dir` + `deadline_log` to `out`; returns the number
+/// of slices and of deadline-miss events.
+pub fn write_chrome_trace(
+    cycles_dir: &Path,
+    deadline_log: &Path,
+    out: &Path,
+) -> anyhow::Result<(usize, usize)> {
+    let mut events: Vec<Value> = Vec::new();
+    let mut t0 = u64::MAX;
+    let mut slices: Vec<(usize, Vec<Slice>)> = Vec::new();
+    for (pid, name) in PIPELINE.iter().enumerate() {
+        let path = cycles_dir.join(format!("{name}.csv"));
+        if !path.exists() {
+            continue;
+        }
+        let s = read_cycles(&path)?;
+        t0 = t0.min(s.iter().map(|c| c.start_ns).min().unwrap_or(u64::MAX));
+        events.push(
+            json!({"ph": "M", "name": "process_name", "pid": pid, "tid": 0,
+            "args": {"name": name}}),
+        );
+        events.push(
+            json!({"ph": "M", "name": "process_sort_index", "pid": pid, "tid": 0,
+            "args": {"sort_index": pid}}),
+        );
+        slices.push((pid, s));
+    }
+    anyhow::ensure!(
+        t0 != u64::MAX,
+        "{}: no cycles recorded",
+        cycles_dir.display()
+    );
+    let us = |ns: u64| ns.saturating_sub(t0) as f64 * 1e-3;
+    let mut n_slices = 0;
+    // for the flows: where each stage's slice of tick k is
+    let mut by_seq: Vec<HashMap<u64, (u64, u64)>> = vec![HashMap::new(); PIPELINE.len()];
+    for (pid, s) in &slices {
+        for c in s {
+            events.push(
+                json!({"ph": "X", "name": format!("tick {}", c.seq), "pid": pid,
+                "tid": 0, "ts": us(c.start_ns), "dur": us(c.end_ns) - us(c.start_ns),
+                "args": {"seq": c.seq}}),
+            );
+            by_seq[*pid].insert(c.seq, (c.start_ns, c.end_ns));
+            n_slices += 1;
+        }
+    }
+    for hop in 0..PIPELINE.len() - 1 {
+        for (seq, (_, end)) in &by_seq[hop] {
+            let Some((start, _)) = by_seq[hop + 1].get(seq) else {
+                continue;
+            };
+            let id = seq * 8 + hop as u64;
+            let name = format!("{}→{}", PIPELINE[hop], PIPELINE[hop + 1]);
+            events.push(
+                json!({"ph": "s", "name": name, "cat": "hop", "id": id, "pid": hop,
+                "tid": 0, "ts": us(end.saturating_sub(1))}),
+            );
+            events.push(
+                json!({"ph": "f", "bp": "e", "name": name, "cat": "hop", "id": id,
+                "pid": hop + 1, "tid": 0, "ts": us(*start)}),
+            );
+        }
+    }
+    let mut n_misses = 0;
+    let log = std::fs::read_to_string(deadline_log).unwrap_or_default();
+    for line in log.lines().filter(|l| !l.trim().is_empty()) {
+        let m: Value = serde_json::from_str(line)
+            .with_context(|| format!("{}: not JSON: {line}", deadline_log.display()))?;
+        let node = m["node"].as_str().unwrap_or("?");
+        let pid = PIPELINE.iter().position(|p| *p == node).unwrap_or(0);
+        let t = m["t_ns"].as_u64().unwrap_or(t0);
+        events.push(
+            json!({"ph": "i", "s": "p", "name": format!("deadline miss: {}",
+            m["what"].as_str().unwrap_or("?")), "pid": pid, "tid": 0, "ts": us(t),
+            "args": m}),
+        );
+        n_misses += 1;
+    }
+    let trace = json!({"traceEvents": events, "displayTimeUnit": "ms"});
+    std::fs::write(out, serde_json::to_string(&trace)?)
+        .with_context(|| format!("{}: cannot write", out.display()))?;
+    Ok((n_slices, n_misses))
+}
