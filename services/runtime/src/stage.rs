@@ -262,10 +262,11 @@ impl Monitor {
     /// Fault injection (`--inject-delay node=ms@every N`): the work of ticks N, 2N, … takes
     /// longer.
     fn maybe_delay(&self, k: u64) {
-        if let Some((d, every)) = self.delay {
-            if k > 0 && k % every == 0 {
-                std::thread::sleep(d);
-            }
+        if let Some((d, every)) = self
+            .delay
+            .filter(|(_, every)| k > 0 && k.is_multiple_of(*every))
+        {
+            std::thread::sleep(d);
         }
     }
 
