@@ -262,7 +262,7 @@ impl Monitor {
     /// Fault injection (`--inject-delay node=ms@every N`): the work of ticks N, 2N, … takes
     /// longer.
     fn maybe_delay(&self, k: u64) {
-        if let Some((d, every)) = self
+        if let Some((d, _)) = self
             .delay
             .filter(|(_, every)| k > 0 && k.is_multiple_of(*every))
         {
