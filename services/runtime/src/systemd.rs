@@ -41,8 +41,11 @@ pub fn start_watchdog(name: &'static str, beat: Arc<Heartbeat>) {
     let period = (interval / 2).max(Duration::from_millis(1));
     std::thread::spawn(move || {
         let mut last = beat.beats.load(Ordering::Relaxed);
-        while !beat.stop.load(Ordering::Relaxed) {
+        loop {
             std::thread::sleep(period);
+            if beat.stop.load(Ordering::Relaxed) {
+                break; // STOPPING=1 was sent: nothing after it
+            }
             let now = beat.beats.load(Ordering::Relaxed);
             let misses = beat.deadline_misses.load(Ordering::Relaxed);
             if now != last {
