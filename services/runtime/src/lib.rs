@@ -10,6 +10,7 @@ pub mod clock;
 pub mod latency;
 pub mod loading;
 pub mod ports;
+pub mod rt;
 pub mod spec;
 pub mod stage;
 pub mod systemd;

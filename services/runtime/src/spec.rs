@@ -88,6 +88,9 @@ pub struct Topology {
     pub supervision: Supervision,
     /// The processes, started in this order (the clock source, the plant, last).
     pub nodes: Vec<String>,
+    /// Real-time settings per node (`[rt.ampc]` …); a node without an entry runs normally.
+    #[serde(default)]
+    pub rt: std::collections::BTreeMap<String, crate::rt::RtSettings>,
 }
 
 impl Validate for Topology {
@@ -117,6 +120,22 @@ impl Validate for Topology {
                 n,
                 format!("one of {}", NODES.join(", ")),
             ));
+        }
+        for (n, r) in &self.rt {
+            if !NODES.contains(&n.as_str()) {
+                return Err(FieldError::new(
+                    "rt",
+                    n,
+                    format!("one of {}", NODES.join(", ")),
+                ));
+            }
+            if r.priority > 99 {
+                return Err(FieldError::new(
+                    format!("rt.{n}.priority"),
+                    r.priority,
+                    "allowed: 0 (normal) or 1..=99 (SCHED_FIFO)",
+                ));
+            }
         }
         if self.nodes.last().map(String::as_str) != Some("plant") {
             return Err(FieldError::new(

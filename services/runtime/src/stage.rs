@@ -127,6 +127,9 @@ impl Monitor {
                 name: name.into(),
                 reason: format!("{}: {e}", spec.deadline_log.display()),
             })?;
+        if let Some(rt) = spec.topology.rt.get(name) {
+            crate::rt::apply(name, rt);
+        }
         let heartbeat = Arc::new(Heartbeat::default());
         start_watchdog(name, heartbeat.clone());
         Ok(Self {

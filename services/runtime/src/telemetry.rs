@@ -26,8 +26,10 @@ pub fn init_tracing() {
             .try_init();
         return;
     }
+    use std::io::IsTerminal;
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter())
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr);
     let _ = if std::env::var("DDEV_LOG_FORMAT").is_ok_and(|f| f == "json") {
         builder.json().try_init()

@@ -1,0 +1,101 @@
+//! Real-time settings of one node (topology `[rt.<node>]`), applied at start: SCHED_FIFO
+//! priority, CPU affinity, mlockall and pre-faulting the stack. Anything not permitted is a
+//! clear warning, not a failure: the node then runs with normal scheduling. (Under systemd
+//! the unit sets the same — `CPUSchedulingPolicy=`, `CPUAffinity=`, `LimitMEMLOCK=`.)
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RtSettings {
+    /// SCHED_FIFO priority 1..=99; 0 keeps normal scheduling.
+    #[serde(default)]
+    pub priority: u8,
+    /// CPUs the node may run on; empty: any.
+    #[serde(default)]
+    pub cpus: Vec<usize>,
+    /// mlockall(MCL_CURRENT | MCL_FUTURE): no page faults in the loop.
+    #[serde(default)]
+    pub lock_memory: bool,
+    /// Touch this much stack at start, KiB (with lock_memory: it stays resident).
+    #[serde(default)]
+    pub prefault_stack_kib: usize,
+}
+
+fn os_err(what: &str) -> String {
+    format!("{what}: {}", std::io::Error::last_os_error())
+}
+
+#[inline(never)]
+fn prefault(kib: usize) {
+    const CHUNK: usize = 64 * 1024;
+    let buf = [0u8; CHUNK];
+    std::hint::black_box(&buf);
+    if kib > 64 {
+        prefault(kib - 64);
+    }
+}
+
+/// Apply `s`; returns what could not be done (each also a WARN).
+pub fn apply(node: &str, s: &RtSettings) -> Vec<String> {
+    let mut warnings = Vec::new();
+    if !s.cpus.is_empty() {
+        // SAFETY: a zeroed cpu_set_t filled with CPU_SET, passed with its size.
+        let r = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            for &c in &s.cpus {
+                libc::CPU_SET(c, &mut set);
+            }
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        };
+        if r != 0 {
+            warnings.push(os_err(&format!("CPU affinity {:?}", s.cpus)));
+        }
+    }
+    if s.priority > 0 {
+        let param = libc::sched_param {
+            sched_priority: i32::from(s.priority.min(99)),
+        };
+        // SAFETY: sched_setscheduler on this process with a valid param.
+        if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
+            warnings.push(os_err(&format!("SCHED_FIFO priority {}", s.priority)));
+        }
+    }
+    if s.lock_memory {
+        // SAFETY: mlockall takes flags only.
+        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+            warnings.push(os_err("mlockall"));
+        }
+    }
+    if s.prefault_stack_kib > 0 {
+        prefault(s.prefault_stack_kib);
+    }
+    for w in &warnings {
+        tracing::warn!(
+            node,
+            "real-time setting not applied, running without it: {w}"
+        );
+    }
+    warnings
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nothing_asked_nothing_done_and_a_bad_cpu_is_a_warning() {
+        assert!(apply("test", &RtSettings::default()).is_empty());
+        // CPU 1000 does not exist: a warning, and the process keeps running where it was
+        let w = apply(
+            "test",
+            &RtSettings {
+                cpus: vec![1000],
+                prefault_stack_kib: 256,
+                ..Default::default()
+            },
+        );
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].contains("CPU affinity [1000]"), "{w:?}");
+    }
+}
