@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 mod compare;
 mod embedded;
 mod explain;
+mod monitor;
 mod open_loop;
 mod plot;
 mod run;
@@ -45,9 +46,11 @@ enum Command {
     /// Build an AMPC speed table by the paper's procedure (section 4.2), automated: a grid
     /// search per speed on the double lane change with a combined metric.
     TuneAmpc(tune::Args),
-    /// The stack as five OS processes over iceoryx2 in lockstep (plant, AMPC, DYC,
-    /// allocator, CAN bridge); writes the plant's state trace.
+    /// The stack as separate OS processes over iceoryx2 per a deploy topology (lockstep or
+    /// realtime): summary, per-hop latency, deadline misses, supervision, CSV, CAN log, trace.
     Run(run::Args),
+    /// A live view of a running stack: every node's health and the per-hop latency.
+    Monitor(monitor::Args),
     /// One node of `ddev run` (started by it; the same code as the ddev-<name> binaries).
     #[command(hide = true)]
     Node(run::NodeArgs),
@@ -62,6 +65,7 @@ fn main() -> ExitCode {
         Command::Compare(args) => compare::run(&args),
         Command::TuneAmpc(args) => tune::run(&args),
         Command::Run(args) => run::run(&args),
+        Command::Monitor(args) => monitor::run(&args),
         Command::Node(args) => run::node(&args),
     };
     match result {

@@ -313,3 +313,43 @@ fn an_injected_delay_is_a_deadline_miss_of_that_hop_in_the_log_and_the_trace() {
     assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// `ddev monitor` attached to a running realtime run shows every node running at 100 Hz and
+/// the per-hop latency of the interval.
+#[test]
+fn monitor_shows_a_running_stack() {
+    let (out, p) = (out_dir("monitor"), prefix("monitor"));
+    let child = ddev_run(
+        &["configs/deploy/realtime.toml", "--duration", "4"],
+        &out,
+        &p,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["monitor", "--count", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    let run = child.wait_with_output().unwrap();
+    assert!(run.status.success(), "{}", text(&run));
+    // the second refresh has rates: every node ticks at about 100 Hz
+    let second = t.split("ddev monitor").nth(2).unwrap();
+    for node in ["plant", "ampc", "dyc", "allocator", "can-bridge"] {
+        let line = second
+            .lines()
+            .find(|l| l.trim_start().starts_with(node))
+            .unwrap_or_else(|| panic!("{node} not in\n{t}"));
+        let cols: Vec<&str> = line.split_whitespace().collect();
+        assert!(cols[1] == "running" || cols[1] == "SAFE", "{line}");
+        let rate: f64 = cols[2].parse().unwrap();
+        assert!((50.0..=150.0).contains(&rate), "{line}");
+    }
+    assert!(second.contains("plant→ampc"), "{t}");
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -1,0 +1,172 @@
+//! `ddev monitor`: a live view of a running stack — every node's Health (state, rate, last
+//! tick, deadline misses, invalid inputs, seq gaps, fallbacks, last solver status) and the
+//! per-hop latency of the last refresh interval, from the trace the CAN frames carry.
+//! Attaches to a run by its prefix (`--prefix`, or the `run.toml` in `--out`).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use ddev_runtime::latency::{HopLatency, format_table};
+use ddev_runtime::{RunSpec, Sub, create_node};
+use ddev_types::{CAN_BUS, CanFrame, HEALTH, Health, NodeState, SolverStatus};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The run's output folder (its run.toml names the prefix).
+    #[arg(long, default_value = "out/run")]
+    pub out: PathBuf,
+    /// The run's iceoryx2 prefix (instead of --out).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Refresh interval, ms.
+    #[arg(long, default_value_t = 1000)]
+    pub interval_ms: u64,
+    /// Stop after this many refreshes (default: until Ctrl-C).
+    #[arg(long)]
+    pub count: Option<u64>,
+}
+
+#[derive(Default, Clone, Copy)]
+struct Seen {
+    last: Option<Health>,
+    /// alive counter at the previous refresh
+    prev_alive: Option<u64>,
+}
+
+fn state_name(h: &Health) -> &'static str {
+    match NodeState::from_u8(h.state) {
+        Some(NodeState::Starting) => "starting",
+        Some(NodeState::Running) => "running",
+        Some(NodeState::SafeState) => "SAFE STATE",
+        Some(NodeState::Stopping) => "stopping",
+        None => "?",
+    }
+}
+
+fn status_name(code: u8) -> String {
+    SolverStatus::from_u8(code).map_or_else(|| "?".into(), |s| format!("{s:?}"))
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let prefix = match &args.prefix {
+        Some(p) => p.clone(),
+        None => {
+            let path = args.out.join("run.toml");
+            let text = std::fs::read_to_string(&path).with_context(|| {
+                format!(
+                    "{}: no run there (start one with ddev run, or pass --prefix)",
+                    path.display()
+                )
+            })?;
+            let spec: RunSpec = toml::from_str(&text)
+                .with_context(|| format!("{}: not a run spec", path.display()))?;
+            spec.prefix
+        }
+    };
+    anyhow::ensure!(
+        args.interval_ms >= 50,
+        "--interval-ms {}: at least 50",
+        args.interval_ms
+    );
+    let node = create_node("monitor", &prefix)?;
+    let health: Vec<Sub<Health>> = HEALTH
+        .iter()
+        .map(|t| Sub::open_buffered(&node, t, 4))
+        .collect::<Result<_, _>>()?;
+    let frames = Sub::<CanFrame>::open_buffered(&node, &CAN_BUS, 64)?;
+    let mut seen = [Seen::default(); HEALTH.len()];
+    let budgets = ddev_runtime::spec::Budgets {
+        transport_us: f64::MAX,
+        ampc_us: f64::MAX,
+        dyc_us: f64::MAX,
+        allocator_us: f64::MAX,
+        bridge_us: f64::MAX,
+        end_to_end_us: f64::MAX,
+    };
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stdout());
+    let interval = Duration::from_millis(args.interval_ms);
+    let mut refreshes = 0;
+    loop {
+        let start = Instant::now();
+        let mut lat = HopLatency::new(budgets)?;
+        let mut last_seq = None;
+        while start.elapsed() < interval {
+            if node.wait(Duration::from_millis(5)).is_err() {
+                return Ok(()); // Ctrl-C
+            }
+            for (s, sub) in seen.iter_mut().zip(&health) {
+                if let Some(h) = sub.latest()? {
+                    s.last = Some(h);
+                }
+            }
+            frames.drain(|f| {
+                // one of the five frames of a tick carries its trace to the monitor
+                if last_seq != Some(f.header.seq) {
+                    last_seq = Some(f.header.seq);
+                    lat.record(&f.header.trace);
+                }
+            })?;
+        }
+        let dt = start.elapsed().as_secs_f64();
+        let mut table = format!(
+            "ddev monitor — prefix {prefix}, every {:.1} s\n  {:<11} {:<10} {:>8} {:>9} {:>8} {:>8} {:>7} {:>9}  {}\n",
+            dt,
+            "node",
+            "state",
+            "rate Hz",
+            "last tick",
+            "misses",
+            "invalid",
+            "gaps",
+            "fallbacks",
+            "last status"
+        );
+        for (t, s) in HEALTH.iter().zip(seen.iter_mut()) {
+            let Some(h) = s.last else {
+                table.push_str(&format!("  {:<11} (no health yet)\n", t.producer));
+                continue;
+            };
+            let rate = s.prev_alive.map_or("-".to_string(), |p| {
+                format!("{:.1}", h.alive_counter.saturating_sub(p) as f64 / dt)
+            });
+            s.prev_alive = Some(h.alive_counter);
+            table.push_str(&format!(
+                "  {:<11} {:<10} {:>8} {:>9} {:>8} {:>8} {:>7} {:>9}  {}\n",
+                t.producer,
+                state_name(&h),
+                rate,
+                h.header.seq,
+                h.deadline_misses,
+                h.invalid_inputs,
+                h.seq_gaps,
+                h.fallbacks,
+                status_name(h.last_status)
+            ));
+        }
+        let stats = lat.report();
+        if stats.first().is_some_and(|h| h.n > 0) {
+            table.push_str("per-hop latency over the interval, µs:\n");
+            let t = format_table(&stats);
+            // budgets are not the monitor's to judge: drop those two columns
+            // (the frames leave before the bridge stamps "sent": its own hop shows in the
+            // run's latency.json, not here)
+            for (i, line) in t.lines().enumerate() {
+                if i > 0 && stats.get(i - 1).is_some_and(|h| h.n == 0) {
+                    continue;
+                }
+                let keep: String = line.chars().take(70).collect();
+                table.push_str(keep.trim_end());
+                table.push('\n');
+            }
+        }
+        if tty {
+            print!("\x1b[H\x1b[2J");
+        }
+        println!("{table}");
+        refreshes += 1;
+        if args.count.is_some_and(|c| refreshes >= c) {
+            return Ok(());
+        }
+    }
+}
