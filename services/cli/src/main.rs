@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod compare;
 mod embedded;
 mod explain;
@@ -51,6 +52,11 @@ enum Command {
     Run(run::Args),
     /// A live view of a running stack: every node's health and the per-hop latency.
     Monitor(monitor::Args),
+    /// Benchmarks: `ddev bench latency` (the pipeline over iceoryx2 vs Unix domain sockets).
+    Bench(bench::Args),
+    /// One relay stage of `ddev bench latency`.
+    #[command(hide = true)]
+    BenchStage(bench::StageArgs),
     /// One node of `ddev run` (started by it; the same code as the ddev-<name> binaries).
     #[command(hide = true)]
     Node(run::NodeArgs),
@@ -66,6 +72,8 @@ fn main() -> ExitCode {
         Command::TuneAmpc(args) => tune::run(&args),
         Command::Run(args) => run::run(&args),
         Command::Monitor(args) => monitor::run(&args),
+        Command::Bench(args) => bench::run(&args),
+        Command::BenchStage(args) => bench::stage(&args),
         Command::Node(args) => run::node(&args),
     };
     match result {

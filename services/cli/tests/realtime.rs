@@ -353,3 +353,41 @@ fn monitor_shows_a_running_stack() {
     assert!(second.contains("plant→ampc"), "{t}");
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// `ddev bench latency` runs both transports through five processes and reports every hop,
+/// the end-to-end ratio, the percentile CSV and the figure.
+#[test]
+fn bench_latency_compares_iceoryx2_with_unix_domain_sockets() {
+    let out = out_dir("bench");
+    let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["bench", "latency", "--cycles", "150", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    for hop in [
+        "clock→ampc",
+        "allocator→bridge",
+        "bridge→clock",
+        "end to end",
+    ] {
+        assert!(t.contains(hop), "{hop} in\n{t}");
+    }
+    assert!(t.contains("UDS/iceoryx2 = "), "{t}");
+    let csv = std::fs::read_to_string(out.join("latency_percentiles.csv")).unwrap();
+    // both transports, six hops, twelve percentiles each, all positive latencies
+    assert_eq!(csv.lines().count(), 1 + 2 * 6 * 12);
+    assert!(
+        csv.lines()
+            .skip(1)
+            .all(|l| l.rsplit(',').next().unwrap().parse::<f64>().unwrap() > 0.0)
+    );
+    assert!(
+        std::fs::metadata(out.join("latency_end_to_end.png"))
+            .unwrap()
+            .len()
+            > 10_000
+    );
+    std::fs::remove_dir_all(&out).ok();
+}
