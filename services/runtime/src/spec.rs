@@ -315,8 +315,32 @@ impl RunSpec {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    /// The spec the systemd units read parses, its topology validates, and every config it
+    /// names is a file the install script puts under /etc/ddev (from configs/).
+    #[test]
+    fn the_systemd_run_spec_is_valid_and_names_installed_files() {
+        use ddev_vehicle::config::Validate;
+        let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+        let text = std::fs::read_to_string(root.join("configs/systemd/run.toml")).unwrap();
+        let spec: RunSpec = toml::from_str(&text).unwrap();
+        spec.topology.validate().unwrap();
+        assert_eq!(spec.topology.clock, Clock::Realtime);
+        assert_eq!(spec.topology.can.backend, CanBackend::Socketcan);
+        for p in [
+            &spec.scenario,
+            &spec.mpc,
+            &spec.dyc,
+            &spec.allocator,
+            &spec.bridge,
+        ] {
+            let rel = p.strip_prefix("/etc/ddev").unwrap();
+            assert!(root.join("configs").join(rel).is_file(), "{}", p.display());
+        }
+    }
 
     #[test]
     fn fault_injections_parse_and_bad_ones_say_why() {
