@@ -311,6 +311,37 @@ fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<Histo
     Ok(hist)
 }
 
+/// HdrHistogram's percentile distribution text (values in µs).
+fn hgrm(h: &Histogram<u64>) -> String {
+    let mut s = format!(
+        "{:>12} {:>14} {:>10} {:>14}\n\n",
+        "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
+    );
+    for v in h.iter_quantiles(1) {
+        let p = v.quantile_iterated_to();
+        let inv = if p < 1.0 {
+            1.0 / (1.0 - p)
+        } else {
+            f64::INFINITY
+        };
+        s.push_str(&format!(
+            "{:>12.3} {:>14.12} {:>10} {:>14.2}\n",
+            v.value_iterated_to() as f64 * 1e-3,
+            p,
+            v.count_since_last_iteration(),
+            inv
+        ));
+    }
+    s.push_str(&format!(
+        "#[Mean    = {:>12.3}, StdDeviation   = {:>12.3}]\n#[Max     = {:>12.3}, Total count    = {:>12}]\n",
+        h.mean() * 1e-3,
+        h.stdev() * 1e-3,
+        h.max() as f64 * 1e-3,
+        h.len()
+    ));
+    s
+}
+
 fn q(h: &Histogram<u64>, p: f64) -> f64 {
     h.value_at_quantile(p) as f64 * 1e-3
 }
@@ -381,6 +412,21 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             format!("iceoryx2 {:.2}x higher", 1.0 / ratio)
         }
     );
+    // the full distributions in HdrHistogram's percentile format (.hgrm: what its plotter
+    // reads), one file per transport and hop
+    for (name, hists) in [("iox2", &iox), ("uds", &uds)] {
+        for (i, h) in hists.iter().enumerate() {
+            let slug = [
+                "clock_ampc",
+                "ampc_dyc",
+                "dyc_allocator",
+                "allocator_bridge",
+                "bridge_clock",
+                "end_to_end",
+            ][i];
+            std::fs::write(a.out.join(format!("{name}_{slug}.hgrm")), hgrm(h))?;
+        }
+    }
     let csv_path = a.out.join("latency_percentiles.csv");
     std::fs::write(&csv_path, csv)?;
     let png = a.out.join("latency_end_to_end.png");
