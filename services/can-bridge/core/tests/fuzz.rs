@@ -40,11 +40,9 @@ proptest! {
                 .iter()
                 .map(|(id, extended, data)| Frame { id: *id, extended: *extended, data: *data })
                 .collect();
-            if let Some(k) = known.get(t % known.len().max(1)) {
-                if let Some(f) = fs.first_mut() {
-                    f.id = ids[*k];
-                    f.extended = false;
-                }
+            if let (Some(k), Some(f)) = (known.get(t % known.len().max(1)), fs.first_mut()) {
+                f.id = ids[*k];
+                f.extended = false;
             }
             let (torque, delta) = ecus.receive(&fs);
             prop_assert!(torque.iter().all(|v| v.is_finite()) && delta.is_finite());
