@@ -213,24 +213,7 @@ impl Recorder {
             );
             let row = ddev_sim::SimRow {
                 tick: k,
-                plant: ddev_plant::PlantOutputs {
-                    t_s: s.time_s,
-                    x_m: s.x_m,
-                    y_m: s.y_m,
-                    yaw_rad: s.yaw_rad,
-                    vx_mps: s.vx_mps,
-                    vy_mps: s.vy_mps,
-                    yaw_rate_radps: s.yaw_rate_radps,
-                    beta_rad: s.beta_rad,
-                    beta_rate_radps: s.beta_rate_radps,
-                    ax_mps2: s.ax_mps2,
-                    ay_mps2: s.ay_mps2,
-                    delta_rad: s.delta_rad,
-                    distance_m: s.distance_m,
-                    wheel_speed_radps: s.wheel_speed_radps,
-                    wheel_load_n: s.wheel_load_n,
-                    ..Default::default()
-                },
+                plant: ddev_plant_node::convert::from_wire(&s),
                 ampc,
                 dyc: ddev_dyc_node::convert::from_wire(&d),
                 torque_nm: t.torque_nm,

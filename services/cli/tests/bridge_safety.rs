@@ -6,20 +6,19 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 
+mod common;
+
 use std::io::{BufRead, BufReader};
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use ddev_can::{BridgeConfig, BridgeFile, CommandKind, Frame, VehicleCodec};
-use ddev_runtime::{Pub, RunSpec, Sub, Topology, create_node};
+use ddev_runtime::{Pub, RunSpec, Sub, create_node};
 use ddev_types::{CAN_BUS, CanFrame, Header, WHEEL_TORQUE_CMD, WheelTorqueCmd};
 use ddev_vehicle::config::load_toml;
 
 #[test]
 fn bad_and_stale_commands_never_reach_the_motors() {
-    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
-    let c = root.join("configs");
     let out = std::env::temp_dir().join(format!("ddev-bridge-safety-{}", std::process::id()));
     std::fs::create_dir_all(&out).unwrap();
     // a tight rate limit, so that the rate limiter's work shows: 50 N m per 10 ms tick
@@ -32,31 +31,12 @@ fn bad_and_stale_commands_never_reach_the_motors() {
     let file: BridgeFile = load_toml(&bridge_path).unwrap();
     let params = ddev_vehicle::VehicleParams::paper().unwrap();
     let cfg = BridgeConfig::new(&params, &file, 0.01);
-    let topology: Topology = load_toml(&c.join("deploy/realtime.toml")).unwrap();
     const TICKS: u64 = 80;
     let spec = RunSpec {
-        prefix: format!("ddevtest_safety_{}_", std::process::id()),
-        ticks: TICKS,
-        period_ms: 10,
-        topology,
-        vehicle: None,
-        scenario: c.join("scenarios/dlc_72kmh.toml"),
-        mpc: c.join("controllers/ampc.toml"),
-        dyc: c.join("controllers/dyc.toml"),
-        allocator: c.join("controllers/allocator.toml"),
         bridge: bridge_path,
-        dyc_enabled: true,
-        plant_csv: out.join("plant.csv"),
-        can_log: out.join("can.log"),
-        deadline_log: out.join("deadline_misses.jsonl"),
-        latency_json: out.join("latency.json"),
-        cycles_dir: out.clone(),
-        recorder: false,
-        crash: None,
-        delay: None,
+        ..common::realtime_spec("safety", &out, TICKS)
     };
-    let spec_path = out.join("run.toml");
-    std::fs::write(&spec_path, toml::to_string(&spec).unwrap()).unwrap();
+    let spec_path = common::write_spec(&spec, &out);
 
     // the test is the allocator (publisher) and the vehicle bus (subscriber)
     let node = create_node("tester", &spec.prefix).unwrap();

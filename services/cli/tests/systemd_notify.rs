@@ -5,17 +5,17 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 
+mod common;
+
 use std::io::{BufRead, BufReader};
 use std::os::unix::net::UnixDatagram;
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use ddev_runtime::spec::Delay;
-use ddev_runtime::{Pub, RunSpec, Sub, Topology, create_node};
+use ddev_runtime::{Pub, RunSpec, Sub, create_node};
 use ddev_types::{Header, STEERING_CMD, SteeringCmd, VEHICLE_STATE, VehicleState};
-use ddev_vehicle::config::load_toml;
 
 fn state(k: u64) -> VehicleState {
     let t = k as f64 * 0.01;
@@ -34,8 +34,6 @@ fn state(k: u64) -> VehicleState {
 
 #[test]
 fn the_watchdog_is_fed_only_while_the_control_loop_runs() {
-    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
-    let c = root.join("configs");
     let out = std::env::temp_dir().join(format!("ddev-notify-{}", std::process::id()));
     std::fs::create_dir_all(&out).unwrap();
     // the loop stalls for 1.5 s at tick 200 and resumes on the newest state (≈ 350, not a
@@ -43,33 +41,15 @@ fn the_watchdog_is_fed_only_while_the_control_loop_runs() {
     const TICKS: u64 = 399;
     const STALL_AT: u64 = 200;
     let spec = RunSpec {
-        prefix: format!("ddevtest_notify_{}_", std::process::id()),
-        ticks: TICKS,
-        period_ms: 10,
-        topology: load_toml::<Topology>(&c.join("deploy/realtime.toml")).unwrap(),
-        vehicle: None,
-        scenario: c.join("scenarios/dlc_72kmh.toml"),
-        mpc: c.join("controllers/ampc.toml"),
-        dyc: c.join("controllers/dyc.toml"),
-        allocator: c.join("controllers/allocator.toml"),
-        bridge: c.join("can/bridge.toml"),
-        dyc_enabled: true,
-        plant_csv: out.join("plant.csv"),
-        can_log: out.join("can.log"),
-        deadline_log: out.join("deadline_misses.jsonl"),
-        latency_json: out.join("latency.json"),
-        cycles_dir: out.clone(),
-        recorder: false,
-        crash: None,
         // WATCHDOG_USEC is 200 ms
         delay: Some(Delay {
             node: "ampc".into(),
             ms: 1500.0,
             every: STALL_AT,
         }),
+        ..common::realtime_spec("notify", &out, TICKS)
     };
-    let spec_path = out.join("run.toml");
-    std::fs::write(&spec_path, toml::to_string(&spec).unwrap()).unwrap();
+    let spec_path = common::write_spec(&spec, &out);
 
     let socket_path = out.join("notify.sock");
     let socket = UnixDatagram::bind(&socket_path).unwrap();

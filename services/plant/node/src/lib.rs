@@ -7,7 +7,7 @@
 use std::io::Write;
 
 use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
-use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, trace};
+use ddev_plant::{Commands, Plant, Scenario, trace};
 use ddev_runtime::loading::{load, vehicle};
 use std::time::Duration;
 
@@ -17,25 +17,54 @@ use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_n
 use ddev_types::{Header, NodeState, RECORDED, Stage, VEHICLE_STATE, VehicleState};
 use iceoryx2::prelude::*;
 
-fn state(k: u64, o: &PlantOutputs, mu: f64) -> VehicleState {
-    VehicleState {
-        header: Header::new(k, (o.t_s * 1e9).round() as u64),
-        x_m: o.x_m,
-        y_m: o.y_m,
-        yaw_rad: o.yaw_rad,
-        vx_mps: o.vx_mps,
-        vy_mps: o.vy_mps,
-        yaw_rate_radps: o.yaw_rate_radps,
-        beta_rad: o.beta_rad,
-        beta_rate_radps: o.beta_rate_radps,
-        ax_mps2: o.ax_mps2,
-        ay_mps2: o.ay_mps2,
-        delta_rad: o.delta_rad,
-        wheel_speed_radps: o.wheel_speed_radps,
-        wheel_load_n: o.wheel_load_n,
-        mu,
-        distance_m: o.distance_m,
-        time_s: o.t_s,
+/// Plant outputs ↔ wire, in one place (the recorder of `ddev run` reads the state back).
+pub mod convert {
+    use ddev_plant::PlantOutputs;
+    use ddev_types::{Header, VehicleState};
+
+    /// The state of tick `k` as it goes on the wire.
+    pub fn to_wire(k: u64, o: &PlantOutputs, mu: f64) -> VehicleState {
+        VehicleState {
+            header: Header::new(k, (o.t_s * 1e9).round() as u64),
+            x_m: o.x_m,
+            y_m: o.y_m,
+            yaw_rad: o.yaw_rad,
+            vx_mps: o.vx_mps,
+            vy_mps: o.vy_mps,
+            yaw_rate_radps: o.yaw_rate_radps,
+            beta_rad: o.beta_rad,
+            beta_rate_radps: o.beta_rate_radps,
+            ax_mps2: o.ax_mps2,
+            ay_mps2: o.ay_mps2,
+            delta_rad: o.delta_rad,
+            wheel_speed_radps: o.wheel_speed_radps,
+            wheel_load_n: o.wheel_load_n,
+            mu,
+            distance_m: o.distance_m,
+            time_s: o.t_s,
+        }
+    }
+
+    /// What the wire carries of the outputs back (the rest, e.g. slips, stays in the plant).
+    pub fn from_wire(s: &VehicleState) -> PlantOutputs {
+        PlantOutputs {
+            t_s: s.time_s,
+            x_m: s.x_m,
+            y_m: s.y_m,
+            yaw_rad: s.yaw_rad,
+            vx_mps: s.vx_mps,
+            vy_mps: s.vy_mps,
+            yaw_rate_radps: s.yaw_rate_radps,
+            beta_rad: s.beta_rad,
+            beta_rate_radps: s.beta_rate_radps,
+            ax_mps2: s.ax_mps2,
+            ay_mps2: s.ay_mps2,
+            delta_rad: s.delta_rad,
+            distance_m: s.distance_m,
+            wheel_speed_radps: s.wheel_speed_radps,
+            wheel_load_n: s.wheel_load_n,
+            ..Default::default()
+        }
     }
 }
 
@@ -71,7 +100,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         let start = monotonic_ns();
         let o = plant.outputs(&commands);
         writeln!(csv, "{}", trace::row(&o))?;
-        let mut s = state(k, &o, plant.friction().nominal_mu(o.distance_m));
+        let mut s = convert::to_wire(k, &o, plant.friction().nominal_mu(o.distance_m));
         s.header.trace.stamp(Stage::StatePublished, monotonic_ns());
         out.send(s)?;
         mon.publish_health(&s.header)?;
