@@ -20,11 +20,12 @@ mod validate;
 pub use header::{Header, Stage, Trace};
 pub use health::{Health, NodeState};
 pub use messages::{
-    CanFrame, ChassisDemand, Message, SolverStatus, SteeringCmd, VehicleState, WheelTorqueCmd,
+    ActuatorStatus, CanFrame, ChassisDemand, Message, SolverStatus, SteeringCmd, VehicleState,
+    WheelTorqueCmd,
 };
 pub use topics::{
-    CAN_BUS, CHASSIS_DEMAND, HEALTH, RECORDED, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE,
-    WHEEL_TORQUE_CMD, health_topic,
+    ACTUATOR_STATUS, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, HEALTH, RECORDED, STEERING_CMD, TOPICS,
+    Topic, VEHICLE_STATE, WHEEL_TORQUE_CMD, health_topic,
 };
 pub use validate::{Limits, ValidationError};
 

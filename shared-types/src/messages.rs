@@ -233,6 +233,69 @@ impl WheelTorqueCmd {
     }
 }
 
+/// What the CAN bridge knows of the actuators from their feedback frames
+/// (`ddev/can/actuator_status`, once per tick after the bridge's tick): the allocator
+/// re-allocates on the wheels available.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ddev.ActuatorStatus.v1")]
+#[repr(C)]
+pub struct ActuatorStatus {
+    pub header: Header,
+    /// Last valid feedback: actual torque, N m, FL, FR, RL, RR.
+    pub torque_actual_nm: [f64; 4],
+    /// Last valid feedback: wheel speed, rad/s.
+    pub wheel_speed_radps: [f64; 4],
+    /// Bit i set = wheel i may be driven.
+    pub available_mask: u8,
+    /// Bit i set = inverter i reported a fault (latched).
+    pub motor_fault_mask: u8,
+    /// Bit i set = no valid feedback from inverter i for more than the timeout.
+    pub motor_silent_mask: u8,
+    /// The steering ECU reported a fault (1) or is silent (2), or both (3).
+    pub steering_flags: u8,
+    pub _pad: [u8; 4],
+}
+
+impl ActuatorStatus {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        sym4(
+            "torque_actual_nm",
+            &self.torque_actual_nm,
+            Limits::WHEEL_TORQUE_NM,
+        )?;
+        sym4(
+            "wheel_speed_radps",
+            &self.wheel_speed_radps,
+            Limits::WHEEL_SPEED_RADPS,
+        )?;
+        for (field, m) in [
+            ("available_mask", self.available_mask),
+            ("motor_fault_mask", self.motor_fault_mask),
+            ("motor_silent_mask", self.motor_silent_mask),
+        ] {
+            if m > 0x0F {
+                return Err(ValidationError::Invalid {
+                    field,
+                    reason: "only bits 0..3 may be set",
+                });
+            }
+        }
+        if self.available_mask & (self.motor_fault_mask | self.motor_silent_mask) != 0 {
+            return Err(ValidationError::Invalid {
+                field: "available_mask",
+                reason: "a faulted or silent wheel cannot be available",
+            });
+        }
+        if self.steering_flags > 3 {
+            return Err(ValidationError::Invalid {
+                field: "steering_flags",
+                reason: "only bits 0..1 may be set",
+            });
+        }
+        Ok(())
+    }
+}
+
 /// A classic CAN frame on the virtual bus (`ddev/can/<bus>`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[type_name("ddev.CanFrame.v1")]
@@ -446,5 +509,6 @@ message!(
     ChassisDemand,
     WheelTorqueCmd,
     CanFrame,
+    ActuatorStatus,
     crate::Health
 );

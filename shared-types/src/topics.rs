@@ -37,6 +37,19 @@ pub const CAN_BUS: Topic = Topic {
     type_name: "ddev.CanFrame.v1",
     producer: "can-bridge",
 };
+/// The ECUs' feedback frames on the virtual bus (in a vehicle they share the one CAN bus;
+/// over iceoryx2 each direction is its own topic, one publisher each).
+pub const CAN_FEEDBACK: Topic = Topic {
+    name: "ddev/can/vehicle_fb",
+    type_name: "ddev.CanFrame.v1",
+    producer: "plant",
+};
+/// The bridge's view of the actuators, for the allocator.
+pub const ACTUATOR_STATUS: Topic = Topic {
+    name: "ddev/can/actuator_status",
+    type_name: "ddev.ActuatorStatus.v1",
+    producer: "can-bridge",
+};
 
 /// `ddev run`'s recorder acknowledges each recorded tick (payload: that tick's Header), and
 /// the plant waits for it, so recording is part of the lockstep and loses nothing.
@@ -47,12 +60,14 @@ pub const RECORDED: Topic = Topic {
 };
 
 /// Every control topic, in pipeline order.
-pub const TOPICS: [Topic; 5] = [
+pub const TOPICS: [Topic; 7] = [
     VEHICLE_STATE,
     STEERING_CMD,
     CHASSIS_DEMAND,
     WHEEL_TORQUE_CMD,
     CAN_BUS,
+    CAN_FEEDBACK,
+    ACTUATOR_STATUS,
 ];
 
 const fn health(name: &'static str, producer: &'static str) -> Topic {

@@ -219,6 +219,7 @@ impl Recorder {
                 torque_nm: t.torque_nm,
                 allocation: ddev_allocator::AllocationStatus::Exact,
                 target_speed_mps: target,
+                available_mask: t.wheel_available_mask,
                 x_ref_m: nearest.x,
                 y_ref_m: nearest.y,
             };

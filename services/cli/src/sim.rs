@@ -112,6 +112,7 @@ pub const CSV_HEADER: &[&str] = &[
     "torque_fr_nm",
     "torque_rl_nm",
     "torque_rr_nm",
+    "wheels_available",
     "solver_status",
     "solver_iterations",
     "fallback",
@@ -144,6 +145,7 @@ pub fn csv_record(r: &SimRow) -> Vec<String> {
         f(r.dyc.fx_n),
     ];
     v.extend(r.torque_nm.iter().map(|t| f(*t)));
+    v.push(format!("{:04b}", r.available_mask.reverse_bits() >> 4));
     v.push(status_name(r.ampc.status).into());
     v.push(r.ampc.iterations.to_string());
     v.push(fallback_name(r.ampc.fallback).into());

@@ -6,7 +6,7 @@
 use std::time::Duration;
 
 use ddev_can::Frame;
-use ddev_types::{CAN_BUS, CanFrame, Header};
+use ddev_types::{CanFrame, Header, Topic};
 use iceoryx2::prelude::*;
 use socketcan::{CanSocket, EmbeddedFrame, ExtendedId, Id, Socket, StandardId};
 
@@ -40,21 +40,25 @@ fn to_socketcan(f: &Frame) -> Option<socketcan::CanFrame> {
     socketcan::CanFrame::new(id, &f.data)
 }
 
-fn from_socketcan(f: &socketcan::CanFrame) -> Option<Frame> {
+/// Every message of the DBC is 8 bytes long; a frame of another length is dropped and counted
+/// at the port, before any decoder sees it.
+const DLC: usize = 8;
+
+/// A data frame of 8 bytes, or `Err(len)`; remote and error frames are `Err(0)`.
+fn from_socketcan(f: &socketcan::CanFrame) -> Result<Frame, usize> {
     let socketcan::CanFrame::Data(d) = f else {
-        return None;
+        return Err(0);
     };
     let (id, extended) = match d.id() {
         Id::Standard(s) => (u32::from(s.as_raw()), false),
         Id::Extended(e) => (e.as_raw(), true),
     };
-    let mut data = [0u8; 8];
-    let n = d.data().len().min(8);
-    data[..n].copy_from_slice(&d.data()[..n]);
-    Some(Frame { id, extended, data })
+    let data: [u8; DLC] = d.data().try_into().map_err(|_| d.data().len())?;
+    Ok(Frame { id, extended, data })
 }
 
-/// The bridge's side: sends frames.
+/// A sending side: the bridge's commands (`CAN_BUS`), or the emulated ECUs' feedback
+/// (`CAN_FEEDBACK`) on the virtual bus; on SocketCAN both share the interface.
 pub enum CanTx {
     Virtual(Box<Pub<CanFrame>>),
     Socketcan {
@@ -64,9 +68,13 @@ pub enum CanTx {
 }
 
 impl CanTx {
-    pub fn open(node: &Node<ipc::Service>, spec: &CanSpec) -> Result<Self, RuntimeError> {
+    pub fn open(
+        node: &Node<ipc::Service>,
+        spec: &CanSpec,
+        topic: &Topic,
+    ) -> Result<Self, RuntimeError> {
         Ok(match spec.backend {
-            CanBackend::Virtual => CanTx::Virtual(Box::new(Pub::open(node, &CAN_BUS)?)),
+            CanBackend::Virtual => CanTx::Virtual(Box::new(Pub::open(node, topic)?)),
             CanBackend::Socketcan => CanTx::Socketcan {
                 socket: open_socket(spec)?,
                 interface: spec.interface.clone(),
@@ -107,8 +115,15 @@ impl CanTx {
     }
 }
 
-/// The emulated ECUs' side (the plant): receives frames.
-pub enum CanRx {
+/// A receiving side: the emulated ECUs read the commands (`CAN_BUS`), the bridge reads the
+/// feedback (`CAN_FEEDBACK`). Frames that are not 8-byte data frames, or fail the virtual
+/// frame's own check, are dropped and counted ([`CanRx::malformed`]).
+pub struct CanRx {
+    port: RxPort,
+    malformed: std::cell::Cell<u64>,
+}
+
+enum RxPort {
     Virtual(Box<Sub<CanFrame>>),
     Socketcan {
         socket: CanSocket,
@@ -117,26 +132,46 @@ pub enum CanRx {
 }
 
 impl CanRx {
-    pub fn open(node: &Node<ipc::Service>, spec: &CanSpec) -> Result<Self, RuntimeError> {
-        Ok(match spec.backend {
-            CanBackend::Virtual => CanRx::Virtual(Box::new(Sub::open(node, &CAN_BUS)?)),
+    pub fn open(
+        node: &Node<ipc::Service>,
+        spec: &CanSpec,
+        topic: &Topic,
+    ) -> Result<Self, RuntimeError> {
+        let port = match spec.backend {
+            CanBackend::Virtual => RxPort::Virtual(Box::new(Sub::open(node, topic)?)),
             CanBackend::Socketcan => {
                 let socket = open_socket(spec)?;
                 socket
                     .set_nonblocking(true)
                     .map_err(|e| can_err(&spec.interface, "non-blocking", &e))?;
-                CanRx::Socketcan {
+                RxPort::Socketcan {
                     socket,
                     interface: spec.interface.clone(),
                 }
             }
+        };
+        Ok(Self {
+            port,
+            malformed: std::cell::Cell::new(0),
         })
+    }
+
+    /// Frames dropped so far: wrong length, remote or error frames, bad virtual frames.
+    pub fn malformed(&self) -> u64 {
+        self.malformed.get()
+    }
+
+    fn reject(&self) {
+        self.malformed.set(self.malformed.get() + 1);
     }
 
     /// Every frame waiting, oldest first, with its tick when the bus carries one.
     pub fn drain(&self, mut f: impl FnMut(Option<u64>, Frame)) -> Result<usize, RuntimeError> {
-        match self {
-            CanRx::Virtual(sub) => sub.drain(|c| {
+        match &self.port {
+            RxPort::Virtual(sub) => sub.drain(|c| {
+                if c.validate().is_err() || usize::from(c.len) != DLC {
+                    return self.reject();
+                }
                 f(
                     Some(c.header.seq),
                     Frame {
@@ -146,16 +181,17 @@ impl CanRx {
                     },
                 )
             }),
-            CanRx::Socketcan { socket, interface } => {
+            RxPort::Socketcan { socket, interface } => {
                 let mut n = 0;
                 loop {
                     match socket.read_frame() {
-                        Ok(frame) => {
-                            if let Some(fr) = from_socketcan(&frame) {
+                        Ok(frame) => match from_socketcan(&frame) {
+                            Ok(fr) => {
                                 f(None, fr);
                                 n += 1;
                             }
-                        }
+                            Err(_) => self.reject(),
+                        },
                         Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(n),
                         Err(e) => return Err(can_err(interface, "read", &e)),
                     }
@@ -166,9 +202,9 @@ impl CanRx {
 
     /// Block until frames may be waiting, at most `timeout`.
     pub fn wait(&self, timeout: Duration) -> Result<(), RuntimeError> {
-        match self {
-            CanRx::Virtual(sub) => sub.wait(timeout).map(|_| ()),
-            CanRx::Socketcan { socket, .. } => {
+        match &self.port {
+            RxPort::Virtual(sub) => sub.wait(timeout).map(|_| ()),
+            RxPort::Socketcan { socket, .. } => {
                 let mut fds = libc::pollfd {
                     fd: std::os::fd::AsRawFd::as_raw_fd(socket),
                     events: libc::POLLIN,
@@ -201,7 +237,7 @@ mod tests {
             },
         ] {
             let s = to_socketcan(&f).unwrap();
-            assert_eq!(from_socketcan(&s), Some(f));
+            assert_eq!(from_socketcan(&s), Ok(f));
         }
         // an 11-bit id cannot exceed 0x7FF
         let bad = Frame {
@@ -210,6 +246,9 @@ mod tests {
             data: [0; 8],
         };
         assert!(to_socketcan(&bad).is_none());
+        // a 3-byte frame is not one of ours: its length is the error
+        let short = socketcan::CanFrame::new(StandardId::new(0x200).unwrap(), &[1, 2, 3]).unwrap();
+        assert_eq!(from_socketcan(&short), Err(3));
     }
 
     #[test]

@@ -208,6 +208,34 @@ impl Monitor {
         }
     }
 
+    /// A latest-value side input published after tick `k` of its producer (e.g. the bridge's
+    /// actuator status of tick k − 1 beside demand k): lockstep takes exactly tick `k`'s, as
+    /// [`Monitor::side`]; realtime takes the newest there, without waiting, and `None` (keep
+    /// the last) when nothing new came. Invalid samples are rejected and counted.
+    pub fn side_latest<T: Message>(
+        &mut self,
+        sub: &Sub<T>,
+        k: u64,
+    ) -> Result<Option<T>, RuntimeError> {
+        if self.lockstep {
+            return self.side(sub, k);
+        }
+        sub.consume_events()?;
+        match sub.latest()? {
+            Some(v) if v.check().is_err() => {
+                self.counters.invalid_inputs += 1;
+                tracing::warn!(
+                    node = self.name,
+                    topic = sub.topic(),
+                    seq = v.header().seq,
+                    "invalid input: rejected"
+                );
+                Ok(None)
+            }
+            v => Ok(v),
+        }
+    }
+
     /// Count and report a deadline miss: WARN, Health counter, a line in the run's log.
     pub fn deadline_miss(
         &mut self,

@@ -6,12 +6,20 @@
 //! encoding (alive counter, CRC); the emulated inverters and steering ECU decode the frames;
 //! hold what they decoded over the plant's RK4 steps to tick k + 1 (zero-order hold, as the
 //! multi-process lockstep run does), so both see the bus's quantisation.
+//!
+//! The ECUs' feedback frames of tick k (actual torque, wheel speed, fault) go to the bridge's
+//! [`FeedbackMonitor`] at tick k; the wheels it finds available are the allocator's at tick
+//! k + 1 (in the multi-process run the bridge publishes them after the allocator's tick k),
+//! and the bridge itself zeroes an unavailable wheel at once.
 
 pub mod metrics;
 
 use ddev_allocator::{AllocationInput, AllocationStatus, Allocator, AllocatorConfig};
 use ddev_ampc::{Ampc, AmpcInput, AmpcOutput, Fallback, MpcConfig, MpcStatus};
-use ddev_can::{BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, Ecus, VehicleCodec};
+use ddev_can::{
+    ActuatorStatus, BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, EcuFaults, Ecus,
+    FeedbackMonitor, VehicleCodec, wheel_mask,
+};
 use ddev_dyc::{Dyc, DycConfig, DycInput, DycOutput};
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario};
 use ddev_vehicle::{Path, VehicleParams};
@@ -57,6 +65,8 @@ pub struct SimRow {
     pub torque_nm: [f64; 4],
     pub allocation: AllocationStatus,
     pub target_speed_mps: f64,
+    /// Wheels the allocator could use (bit i = wheel i, FL, FR, RL, RR).
+    pub available_mask: u8,
     /// The vehicle's nearest path point (the reference position).
     pub x_ref_m: f64,
     pub y_ref_m: f64,
@@ -79,6 +89,8 @@ pub struct Simulation {
     allocator: Allocator,
     bus_tx: BridgeTx,
     ecus: Ecus,
+    feedback: FeedbackMonitor,
+    actuators: ActuatorStatus,
     steps_per_tick: usize,
     tick: u64,
     commands: Commands,
@@ -104,7 +116,8 @@ impl Simulation {
             BridgeConfig::new(&setup.params, &setup.bridge, p),
             codec.clone(),
         );
-        let ecus = Ecus::new(codec, setup.bridge.ecu_timeout_ticks);
+        let ecus = Ecus::new(codec.clone(), setup.bridge.ecu_timeout_ticks);
+        let feedback = FeedbackMonitor::new(codec, setup.bridge.feedback_timeout_ticks);
         Ok(Self {
             setup,
             plant,
@@ -113,6 +126,8 @@ impl Simulation {
             allocator,
             bus_tx,
             ecus,
+            feedback,
+            actuators: ActuatorStatus::default(),
             steps_per_tick: steps as usize,
             tick: 0,
             commands: Commands::default(),
@@ -141,6 +156,11 @@ impl Simulation {
     /// to the next tick. Returns the row of this tick.
     pub fn step(&mut self) -> SimRow {
         let o = self.plant.outputs(&self.commands);
+        self.ecus
+            .set_faults(ecu_faults(&self.setup.scenario, o.t_s));
+        let feedback = self
+            .ecus
+            .feedback(o.motor_torque_nm, o.wheel_speed_radps, o.delta_rad);
         let mu = self.plant.friction().nominal_mu(o.distance_m);
         let (target, target_accel) = self.setup.scenario.speed.target_and_accel(
             o.distance_m,
@@ -165,14 +185,16 @@ impl Simulation {
             mz_nm: dyc.mz_nm,
             wheel_load_n: self.allocator.wheel_loads_from_accel(o.ax_mps2, o.ay_mps2),
             mu: [mu; 4],
-            available: [true; 4],
+            available: self.actuators.available,
         });
+        let available_mask = wheel_mask(&self.actuators.available);
+        self.actuators = self.feedback.receive(feedback.iter().flatten());
         let cmd = BridgeCommand {
             seq: self.tick + 1,
             torque_nm: alloc.torque_nm,
             delta_rad: ampc.delta_rad,
         };
-        let (_, frames) = self.bus_tx.send(Some(&cmd));
+        let (_, frames) = self.bus_tx.send(Some(&cmd), self.actuators.available);
         let (torque_nm, delta_rad) = self.ecus.receive(&frames);
         self.commands = Commands {
             torque_nm,
@@ -187,6 +209,7 @@ impl Simulation {
             torque_nm: alloc.torque_nm,
             allocation: alloc.status,
             target_speed_mps: target,
+            available_mask,
             x_ref_m: nearest.x,
             y_ref_m: nearest.y,
         };
@@ -204,6 +227,15 @@ impl Simulation {
             on_row(&row);
         }
         summary.finish()
+    }
+}
+
+/// The emulated ECUs' faults of a scenario at time `t_s`.
+pub fn ecu_faults(scenario: &Scenario, t_s: f64) -> EcuFaults {
+    let a = scenario.faults_at(t_s);
+    EcuFaults {
+        motor_fault: a.motor,
+        silent: a.silent_inverter,
     }
 }
 

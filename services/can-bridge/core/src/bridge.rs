@@ -15,6 +15,9 @@ pub struct BridgeFile {
     pub delta_rate_max_radps: f64,
     /// CAN timeout of the emulated inverters (vehicle side), ticks.
     pub ecu_timeout_ticks: u32,
+    /// The bridge's timeout on each ECU's feedback frames, ticks: a silent inverter's wheel
+    /// is then unavailable (zero torque; the allocator re-allocates on the others).
+    pub feedback_timeout_ticks: u32,
 }
 
 impl ddev_vehicle::Validate for BridgeFile {
@@ -31,6 +34,13 @@ impl ddev_vehicle::Validate for BridgeFile {
             return Err(ddev_vehicle::FieldError::new(
                 "ecu_timeout_ticks",
                 self.ecu_timeout_ticks,
+                "allowed: [1, 100]",
+            ));
+        }
+        if !(1..=100).contains(&self.feedback_timeout_ticks) {
+            return Err(ddev_vehicle::FieldError::new(
+                "feedback_timeout_ticks",
+                self.feedback_timeout_ticks,
                 "allowed: [1, 100]",
             ));
         }
@@ -157,8 +167,14 @@ impl Bridge {
         Ok(())
     }
 
-    /// One tick: `cmd` is this tick's command, if one arrived.
+    /// One tick with every wheel available: `cmd` is this tick's command, if one arrived.
     pub fn tick(&mut self, cmd: Option<&BridgeCommand>) -> BridgeOutput {
+        self.tick_on(cmd, [true; 4])
+    }
+
+    /// One tick: `cmd` is this tick's command, if one arrived; a wheel not `available`
+    /// (faulted or silent inverter, see [`crate::feedback`]) gets zero torque at once.
+    pub fn tick_on(&mut self, cmd: Option<&BridgeCommand>, available: [bool; 4]) -> BridgeOutput {
         let mut rejected = None;
         match cmd.map(|c| (c, self.validate(c))) {
             Some((c, Ok(()))) => {
@@ -192,6 +208,11 @@ impl Bridge {
         if self.safe {
             self.target_torque = [0.0; 4];
             self.target_delta = self.delta; // hold
+        }
+        for (t, ok) in self.target_torque.iter_mut().zip(available) {
+            if !ok {
+                *t = 0.0;
+            }
         }
         let dt = self.cfg.period_s;
         let dt_max = self.cfg.torque_rate_max_nmps * dt;

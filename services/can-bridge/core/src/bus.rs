@@ -32,17 +32,22 @@ impl BridgeTx {
         &self.bridge
     }
 
-    /// Apply the safety rules to this tick's command (if one arrived) and encode the frames.
+    /// Apply the safety rules to this tick's command (if one arrived) and encode the frames;
+    /// a wheel not `available` gets zero torque with its enable bit cleared.
     /// A value the DBC cannot carry is impossible after the bridge's limits; should it happen,
     /// that frame goes out as zero torque (or held steering) with the enable bit cleared.
-    pub fn send(&mut self, cmd: Option<&BridgeCommand>) -> (BridgeOutput, TickFrames) {
-        let out = self.bridge.tick(cmd);
+    pub fn send(
+        &mut self,
+        cmd: Option<&BridgeCommand>,
+        available: [bool; 4],
+    ) -> (BridgeOutput, TickFrames) {
+        let out = self.bridge.tick_on(cmd, available);
         let c = self.counter;
         self.counter = (self.counter + 1) & 0x0F;
         let enable = !out.safe_state;
         let torque = |i: usize| {
             self.codec
-                .torque_cmd(i, out.torque_nm[i], enable, c)
+                .torque_cmd(i, out.torque_nm[i], enable && available[i], c)
                 .or_else(|_| self.codec.torque_cmd(i, 0.0, false, c))
         };
         let steer = self
@@ -65,6 +70,18 @@ impl BridgeTx {
     }
 }
 
+/// Feedback frames of one tick: four inverters, then the steering ECU; `None` = silent.
+pub type FeedbackFrames = [Option<Frame>; 5];
+
+/// Faults of the emulated vehicle side (a scenario's `[[faults]]`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct EcuFaults {
+    /// Inverter i has failed: its motor gives no torque and its feedback says Fault = 1.
+    pub motor_fault: [bool; 4],
+    /// Inverter i sends no feedback (it still follows its commands).
+    pub silent: [bool; 4],
+}
+
 /// Counters of the vehicle side.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct EcuCounters {
@@ -84,6 +101,8 @@ pub struct Ecus {
     torque_nm: [f64; 4],
     delta_rad: f64,
     counters: EcuCounters,
+    faults: EcuFaults,
+    fb_counter: u8,
 }
 
 impl Ecus {
@@ -97,7 +116,50 @@ impl Ecus {
             torque_nm: [0.0; 4],
             delta_rad: 0.0,
             counters: EcuCounters::default(),
+            faults: EcuFaults::default(),
+            fb_counter: 0,
         }
+    }
+
+    /// Apply the faults of this moment (from the scenario's schedule).
+    pub fn set_faults(&mut self, faults: EcuFaults) {
+        self.faults = faults;
+    }
+
+    /// The feedback frames the ECUs send this tick: actual torque, wheel speed and fault of
+    /// each inverter, the actual steering angle. A value the DBC cannot carry leaves its
+    /// frame out (the bridge then sees that ECU silent).
+    pub fn feedback(
+        &mut self,
+        torque_actual_nm: [f64; 4],
+        wheel_speed_radps: [f64; 4],
+        delta_actual_rad: f64,
+    ) -> FeedbackFrames {
+        let c = self.fb_counter;
+        self.fb_counter = (c + 1) & 0x0F;
+        let (codec, faults) = (&self.codec, self.faults);
+        let motor = |i: usize| {
+            (!faults.silent[i])
+                .then(|| {
+                    codec
+                        .motor_feedback(
+                            i,
+                            torque_actual_nm[i],
+                            wheel_speed_radps[i],
+                            faults.motor_fault[i],
+                            c,
+                        )
+                        .ok()
+                })
+                .flatten()
+        };
+        [
+            motor(0),
+            motor(1),
+            motor(2),
+            motor(3),
+            codec.steering_feedback(delta_actual_rad, false, c).ok(),
+        ]
     }
 
     pub fn counters(&self) -> EcuCounters {
@@ -145,6 +207,11 @@ impl Ecus {
                 }
             }
         }
+        for (t, failed) in self.torque_nm.iter_mut().zip(self.faults.motor_fault) {
+            if failed {
+                *t = 0.0; // a failed inverter drives nothing
+            }
+        }
         (self.torque_nm, self.delta_rad)
     }
 }
@@ -177,7 +244,7 @@ mod tests {
                 torque_nm: [123.44, -50.0, 0.0, 499.97],
                 delta_rad: 0.001 * seq as f64,
             };
-            let (_, frames) = tx.send(Some(&cmd));
+            let (_, frames) = tx.send(Some(&cmd), [true; 4]);
             last = ecus.receive(&frames);
         }
         assert_eq!(
@@ -188,11 +255,14 @@ mod tests {
         assert!((last.1 - 0.005).abs() < 1e-12);
         assert_eq!(ecus.counters().e2e_errors, 0);
         // a corrupted frame is dropped; four missing ticks in a row zero the inverter
-        let (_, mut frames) = tx.send(Some(&BridgeCommand {
-            seq: 6,
-            torque_nm: [200.0; 4],
-            delta_rad: 0.0,
-        }));
+        let (_, mut frames) = tx.send(
+            Some(&BridgeCommand {
+                seq: 6,
+                torque_nm: [200.0; 4],
+                delta_rad: 0.0,
+            }),
+            [true; 4],
+        );
         frames[0].data[0] ^= 1;
         let (t, _) = ecus.receive(&frames);
         assert_eq!(t[0], 123.4, "kept the last good value");

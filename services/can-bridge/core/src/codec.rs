@@ -220,6 +220,22 @@ impl VehicleCodec {
         ))
     }
 
+    /// Whether `id` is the steering ECU's feedback frame.
+    pub fn is_steering_feedback(&self, id: u32) -> bool {
+        self.steering_fb.id == id
+    }
+
+    /// Decode the steering feedback frame: (actual angle, fault).
+    pub fn decode_steering_feedback(&self, frame: &Frame) -> Option<(f64, bool)> {
+        let f = &self.steering_fb;
+        (f.id == frame.id).then(|| {
+            (
+                f.value.decode(&frame.data),
+                f.fault.decode(&frame.data) > 0.5,
+            )
+        })
+    }
+
     /// Steering feedback: actual angle and fault flag.
     pub fn steering_feedback(
         &self,

@@ -25,6 +25,64 @@ pub struct Scenario {
     pub friction: Friction,
     #[serde(default)]
     pub initial: InitialSpec,
+    /// `[[faults]]`: actuator faults injected at given times (issue 8).
+    #[serde(default)]
+    pub faults: Vec<FaultSpec>,
+}
+
+/// One injected fault of the emulated vehicle side.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSpec {
+    pub kind: FaultKind,
+    /// FL, FR, RL or RR.
+    pub wheel: Wheel,
+    pub at_s: f64,
+    /// End of the fault (default: to the end of the run).
+    pub until_s: Option<f64>,
+}
+
+/// What fails.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// The hub motor's inverter fails: no torque, Fault = 1 in its feedback frame.
+    Motor,
+    /// The inverter sends no feedback frames (it still follows its commands).
+    SilentInverter,
+}
+
+/// A wheel position.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+pub enum Wheel {
+    FL,
+    FR,
+    RL,
+    RR,
+}
+
+impl Wheel {
+    /// Index in the FL, FR, RL, RR order.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s.to_ascii_uppercase().as_str() {
+            "FL" => Wheel::FL,
+            "FR" => Wheel::FR,
+            "RL" => Wheel::RL,
+            "RR" => Wheel::RR,
+            _ => return None,
+        })
+    }
+}
+
+/// The faults active at one moment, per wheel.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ActiveFaults {
+    pub motor: [bool; 4],
+    pub silent_inverter: [bool; 4],
 }
 
 /// `[initial]`: pose and velocities at t = 0 (all default to 0; `vx_mps` defaults to the
@@ -63,6 +121,21 @@ impl Scenario {
         }
     }
 
+    /// The faults active at time `t_s`.
+    pub fn faults_at(&self, t_s: f64) -> ActiveFaults {
+        let mut a = ActiveFaults::default();
+        for f in &self.faults {
+            if t_s >= f.at_s && f.until_s.is_none_or(|u| t_s < u) {
+                let w = f.wheel.index();
+                match f.kind {
+                    FaultKind::Motor => a.motor[w] = true,
+                    FaultKind::SilentInverter => a.silent_inverter[w] = true,
+                }
+            }
+        }
+        a
+    }
+
     /// The reference path as an arc-length curve.
     pub fn build_path(&self) -> Path {
         Path::from_spec(&self.path)
@@ -89,7 +162,22 @@ impl Validate for Scenario {
             check_range("vy_mps", i.vy_mps, -20.0, 20.0)?;
             check_range("yaw_rate_radps", i.yaw_rate_radps, -5.0, 5.0)
         })()
-        .map_err(|e| e.within("initial"))
+        .map_err(|e| e.within("initial"))?;
+        for (i, f) in self.faults.iter().enumerate() {
+            (|| {
+                check_range("at_s", f.at_s, 0.0, self.duration_s)?;
+                match f.until_s {
+                    Some(u) if u.is_nan() || u <= f.at_s => Err(FieldError::new(
+                        "until_s",
+                        u,
+                        format!("allowed: after at_s = {}", f.at_s),
+                    )),
+                    _ => Ok(()),
+                }
+            })()
+            .map_err(|e| e.within(&format!("faults[{i}]")))?;
+        }
+        Ok(())
     }
 }
 

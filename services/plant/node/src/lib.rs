@@ -2,19 +2,23 @@
 //! the CAN frames of tick k, decodes them as the emulated inverters and steering ECU would,
 //! and integrates to k + 1. Lockstep: it waits for all five frames of tick k. Realtime: it
 //! ticks on an absolute periodic timer and applies what arrived by the next tick (zero-order
-//! hold); frames of tick k not there by then are a deadline miss. Writes its state trace.
+//! hold); frames of tick k not there by then are a deadline miss. Before each state it sends
+//! the ECUs' feedback frames (actual torque, wheel speed, fault; the scenario's `[[faults]]`
+//! make an inverter fail or fall silent). Writes its state trace.
 
 use std::io::Write;
 
-use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
+use ddev_can::{BridgeFile, EcuFaults, Ecus, Frame, VehicleCodec};
 use ddev_plant::{Commands, Plant, Scenario, trace};
 use ddev_runtime::loading::{load, vehicle};
 use std::time::Duration;
 
-use ddev_runtime::can_port::CanRx;
+use ddev_runtime::can_port::{CanRx, CanTx};
 use ddev_runtime::clock::{PeriodicTimer, Wake, monotonic_ns};
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
-use ddev_types::{Header, NodeState, RECORDED, Stage, VEHICLE_STATE, VehicleState};
+use ddev_types::{
+    CAN_BUS, CAN_FEEDBACK, Header, NodeState, RECORDED, Stage, VEHICLE_STATE, VehicleState,
+};
 use iceoryx2::prelude::*;
 
 /// Plant outputs ↔ wire, in one place (the recorder of `ddev run` reads the state back).
@@ -42,6 +46,15 @@ pub mod convert {
             mu,
             distance_m: o.distance_m,
             time_s: o.t_s,
+        }
+    }
+
+    /// The emulated ECUs' faults of the scenario at time `t_s` (the same rule as `ddev sim`).
+    pub fn ecu_faults(scenario: &ddev_plant::Scenario, t_s: f64) -> super::EcuFaults {
+        let a = scenario.faults_at(t_s);
+        super::EcuFaults {
+            motor_fault: a.motor,
+            silent: a.silent_inverter,
         }
     }
 
@@ -81,7 +94,8 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let steps = plant.steps_per(spec.period_s());
     let node = create_node("plant", &spec.prefix)?;
     let out = Pub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
-    let bus = CanRx::open(&node, &spec.topology.can)?;
+    let bus = CanRx::open(&node, &spec.topology.can, &CAN_BUS)?;
+    let feedback = CanTx::open(&node, &spec.topology.can, &CAN_FEEDBACK)?;
     let recorded = match spec.recorder && spec.lockstep() {
         true => Some(Sub::<Header>::open(&node, &RECORDED)?),
         false => None,
@@ -90,8 +104,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let mut csv = std::io::BufWriter::new(std::fs::File::create(&spec.plant_csv)?);
     writeln!(csv, "{}", trace::HEADER)?;
     ddev_runtime::ready("plant");
-    // the three controllers read the state
+    // the three controllers read the state, the bridge the feedback
     out.wait_for_subscribers(spec.subscribers(3), LOCKSTEP_TIMEOUT)?;
+    feedback.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
     mon.set_state(NodeState::Running);
     let mut commands = Commands::default();
     let mut frames: Vec<Frame> = Vec::with_capacity(MAX_FRAMES);
@@ -101,6 +116,14 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         let o = plant.outputs(&commands);
         writeln!(csv, "{}", trace::row(&o))?;
         let mut s = convert::to_wire(k, &o, plant.friction().nominal_mu(o.distance_m));
+        ecus.set_faults(convert::ecu_faults(&scenario, o.t_s));
+        for f in ecus
+            .feedback(o.motor_torque_nm, o.wheel_speed_radps, o.delta_rad)
+            .iter()
+            .flatten()
+        {
+            feedback.send(s.header, f)?;
+        }
         s.header.trace.stamp(Stage::StatePublished, monotonic_ns());
         out.send(s)?;
         mon.publish_health(&s.header)?;
@@ -143,7 +166,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let c = ecus.counters();
     mon.report(&[
         ("ecu_e2e_errors", c.e2e_errors),
+        ("ecu_unknown_ids", c.unknown_ids),
         ("ecu_timeouts", c.timeouts),
+        ("ecu_malformed_frames", bus.malformed()),
     ]);
     Ok(())
 }

@@ -1,0 +1,157 @@
+//! The bridge's receive side: the hub-motor inverters' and the steering ECU's feedback frames,
+//! E2E-checked and decoded through the DBC, and which wheels the allocator may use.
+//!
+//! A wheel is unavailable when its inverter reports a fault (latched: a faulted inverter
+//! needs a service action, here a restart of the bridge) or has been silent — no valid
+//! feedback frame — for more than `timeout_ticks` ticks (it is available again once valid
+//! frames return). An unavailable wheel gets zero torque with its enable bit cleared, and
+//! the allocator re-allocates [F_x, M_z] on the others (eq. 30-33 with ū_i = 0).
+
+use crate::codec::{Frame, VehicleCodec};
+use crate::e2e::{E2eError, E2eReceiver};
+
+/// What the bridge knows of the actuators after this tick's feedback.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActuatorStatus {
+    /// Wheel i may be driven (FL, FR, RL, RR).
+    pub available: [bool; 4],
+    /// Inverter i reported a fault (latched).
+    pub motor_fault: [bool; 4],
+    /// No valid feedback from inverter i for more than the timeout.
+    pub motor_silent: [bool; 4],
+    /// Last valid feedback: actual torque, N m, and wheel speed, rad/s.
+    pub torque_actual_nm: [f64; 4],
+    pub wheel_speed_radps: [f64; 4],
+    /// The steering ECU reported a fault, or was silent for more than the timeout.
+    pub steering_fault: bool,
+    pub steering_silent: bool,
+}
+
+impl Default for ActuatorStatus {
+    fn default() -> Self {
+        Self {
+            available: [true; 4],
+            motor_fault: [false; 4],
+            motor_silent: [false; 4],
+            torque_actual_nm: [0.0; 4],
+            wheel_speed_radps: [0.0; 4],
+            steering_fault: false,
+            steering_silent: false,
+        }
+    }
+}
+
+/// Bit i set = wheel i (FL, FR, RL, RR).
+pub fn wheel_mask(flags: &[bool; 4]) -> u8 {
+    flags
+        .iter()
+        .enumerate()
+        .fold(0, |m, (i, f)| m | (u8::from(*f) << i))
+}
+
+/// Counters for Health.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FeedbackCounters {
+    pub accepted: u64,
+    pub crc_errors: u64,
+    pub counter_errors: u64,
+    pub unknown_ids: u64,
+    /// Times an ECU went silent (one per episode).
+    pub timeouts: u64,
+    /// Inverters that reported a fault (one per inverter, latched).
+    pub motor_faults: u64,
+}
+
+/// The bridge's view of the actuators.
+#[derive(Debug, Clone)]
+pub struct FeedbackMonitor {
+    codec: VehicleCodec,
+    rx: [E2eReceiver; 5],
+    since_fresh: [u32; 5],
+    timeout_ticks: u32,
+    status: ActuatorStatus,
+    counters: FeedbackCounters,
+}
+
+impl FeedbackMonitor {
+    /// Every ECU counts as fresh at start-up; silence is a timeout after `timeout_ticks`.
+    pub fn new(codec: VehicleCodec, timeout_ticks: u32) -> Self {
+        Self {
+            codec,
+            rx: [E2eReceiver::default(); 5],
+            since_fresh: [0; 5],
+            timeout_ticks,
+            status: ActuatorStatus::default(),
+            counters: FeedbackCounters::default(),
+        }
+    }
+
+    pub fn counters(&self) -> FeedbackCounters {
+        self.counters
+    }
+
+    pub fn status(&self) -> ActuatorStatus {
+        self.status
+    }
+
+    /// Take the feedback frames of one tick (any number, any order; the bridge's own command
+    /// ids are skipped, ids the DBC does not declare are counted as unknown and ignored).
+    pub fn receive<'a>(&mut self, frames: impl IntoIterator<Item = &'a Frame>) -> ActuatorStatus {
+        let mut fresh = [false; 5];
+        for f in frames {
+            let slot = match self.codec.decode_motor_feedback(f) {
+                Some((i, ..)) => i,
+                None if self.codec.is_steering_feedback(f.id) => 4,
+                // the bridge's own command frames (SocketCAN loops them back): not feedback
+                None if self.codec.command_kind(f.id).is_some() => continue,
+                None => {
+                    self.counters.unknown_ids += 1;
+                    continue;
+                }
+            };
+            match self.rx[slot].check(f.id, &f.data) {
+                Err(E2eError::Crc) => self.counters.crc_errors += 1,
+                Err(E2eError::Counter { .. }) => self.counters.counter_errors += 1,
+                Ok(()) => {
+                    self.counters.accepted += 1;
+                    fresh[slot] = true;
+                    self.take(slot, f);
+                }
+            }
+        }
+        for (slot, is_fresh) in fresh.iter().enumerate() {
+            let n = &mut self.since_fresh[slot];
+            *n = if *is_fresh { 0 } else { n.saturating_add(1) };
+            if *n == self.timeout_ticks + 1 {
+                self.counters.timeouts += 1;
+            }
+            let silent = *n > self.timeout_ticks;
+            match slot {
+                4 => self.status.steering_silent = silent,
+                i => self.status.motor_silent[i] = silent,
+            }
+        }
+        let s = &mut self.status;
+        for i in 0..4 {
+            s.available[i] = !s.motor_fault[i] && !s.motor_silent[i];
+        }
+        self.status
+    }
+
+    fn take(&mut self, slot: usize, f: &Frame) {
+        if slot == 4 {
+            if let Some((_, fault)) = self.codec.decode_steering_feedback(f) {
+                self.status.steering_fault |= fault;
+            }
+            return;
+        }
+        if let Some((i, torque, speed, fault)) = self.codec.decode_motor_feedback(f) {
+            self.status.torque_actual_nm[i] = torque;
+            self.status.wheel_speed_radps[i] = speed;
+            if fault && !self.status.motor_fault[i] {
+                self.status.motor_fault[i] = true;
+                self.counters.motor_faults += 1;
+            }
+        }
+    }
+}
