@@ -42,6 +42,7 @@ fn main() {
         },
         dyc_enabled: true,
         control_period_s: 0.01,
+        solver_fault_every: 0,
     };
     let Ok(mut sim) = Simulation::new(setup) else {
         return;

@@ -3,36 +3,18 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 
+mod support;
+
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
 
-use ddev_allocator::AllocatorConfig;
-use ddev_ampc::MpcConfig;
-use ddev_dyc::DycConfig;
-use ddev_plant::Scenario;
-use ddev_sim::{SimSetup, Simulation, Summary};
-use ddev_vehicle::VehicleParams;
-
-fn configs() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
-}
+use ddev_sim::{Simulation, Summary};
 
 /// Run (scenario, [(label, mpc file, dyc)]) and return the summaries by label.
 fn run(scenario: &str, variants: &[(&str, &str, bool)]) -> HashMap<String, Summary> {
-    let c = configs();
     variants
         .iter()
         .map(|(label, mpc, dyc)| {
-            let setup = SimSetup {
-                params: VehicleParams::paper().unwrap(),
-                scenario: Scenario::load(&c.join("scenarios").join(scenario)).unwrap(),
-                mpc: MpcConfig::load(&c.join("controllers").join(mpc)).unwrap(),
-                dyc: DycConfig::load(&c.join("controllers/dyc.toml")).unwrap(),
-                allocator: AllocatorConfig::load(&c.join("controllers/allocator.toml")).unwrap(),
-                bridge: ddev_vehicle::config::load_toml(&c.join("can/bridge.toml")).unwrap(),
-                dyc_enabled: *dyc,
-                control_period_s: 0.01,
-            };
+            let setup = support::setup(scenario, mpc, *dyc);
             let s = Simulation::new(setup).unwrap().run(|_| {});
             (label.to_string(), s)
         })

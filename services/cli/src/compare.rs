@@ -69,6 +69,11 @@ pub struct Variant {
     pub r_delta: Option<f64>,
     /// The paper's RMS values for this variant, in the order of `columns`.
     pub paper: Option<Vec<f64>>,
+    /// Allocator config, relative to the experiment file (default: the embedded one).
+    pub allocator: Option<PathBuf>,
+    /// Actuator faults of this variant, added to the scenario's (`[[variant.faults]]`).
+    #[serde(default)]
+    pub faults: Vec<ddev_plant::FaultSpec>,
 }
 
 /// `[[delta]]`: a ΔRMS row, (RMS_other − RMS_first)/RMS_other·100 (positive: `first` better).
@@ -154,11 +159,15 @@ fn setup_for(exp_dir: &Path, exp: &Experiment, v: &Variant) -> anyhow::Result<Si
         dyc: v.dyc,
         mpc_config: Some(exp_dir.join(&v.mpc)),
         dyc_config: None,
-        allocator_config: None,
+        allocator_config: v.allocator.as_ref().map(|p| exp_dir.join(p)),
         vehicle: None,
         period_ms: 10,
+        faults: Vec::new(),
     }
     .setup(Some(&scenario))?;
+    base.scenario.faults.extend(v.faults.iter().copied());
+    ddev_vehicle::config::Validate::validate(&base.scenario)
+        .map_err(|e| anyhow::anyhow!("variant {}: {e}", v.label))?;
     if v.np.is_some() || v.q_y.is_some() || v.r_delta.is_some() {
         let Schedule::Fixed { np, q_y, r_delta } = base.mpc.schedule else {
             anyhow::bail!(

@@ -9,6 +9,7 @@ mod bench;
 mod compare;
 mod embedded;
 mod explain;
+mod fault;
 mod monitor;
 mod open_loop;
 mod plot;

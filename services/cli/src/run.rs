@@ -20,6 +20,7 @@ use ddev_types::{
     VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
 
+use crate::fault::Fault;
 use crate::supervisor::Supervisor;
 use crate::{embedded, sim};
 
@@ -88,6 +89,75 @@ fn materialise(
     std::fs::write(&target, default.1)
         .with_context(|| format!("{}: cannot write", target.display()))?;
     Ok(target)
+}
+
+/// The scenario file the plant reads: the given (or embedded) one, with the `--fault`
+/// actuator faults appended as `[[faults]]` tables when there are any.
+fn scenario_file(dir: &Path, args: &Args) -> anyhow::Result<PathBuf> {
+    let given = materialise(dir, args.scenario.as_ref(), embedded::SCENARIO_DLC_72)?;
+    let faults: Vec<_> = args
+        .variant
+        .faults
+        .iter()
+        .filter_map(|f| match f {
+            Fault::Actuator(a) => Some(crate::fault::to_toml(a)),
+            _ => None,
+        })
+        .collect();
+    if faults.is_empty() {
+        return Ok(given);
+    }
+    let mut text = std::fs::read_to_string(&given)
+        .with_context(|| format!("{}: cannot read", given.display()))?;
+    text.push_str(
+        "
+# --fault
+",
+    );
+    text.extend(faults);
+    let target = dir.join("scenario_with_faults.toml");
+    std::fs::write(&target, text).with_context(|| format!("{}: cannot write", target.display()))?;
+    Ok(target)
+}
+
+/// A signal `--fault kill:`/`stop:` sends, `at` after the plant started.
+struct Signal {
+    at: Duration,
+    node: String,
+    signal: libc::c_int,
+    what: &'static str,
+}
+
+fn signal_schedule(faults: &[Fault]) -> Vec<Signal> {
+    let at = Duration::from_secs_f64;
+    let mut s = Vec::new();
+    for f in faults {
+        match f {
+            Fault::Kill { node, at_s } => s.push(Signal {
+                at: at(*at_s),
+                node: node.clone(),
+                signal: libc::SIGKILL,
+                what: "SIGKILL",
+            }),
+            Fault::Stop { node, at_s, for_s } => {
+                s.push(Signal {
+                    at: at(*at_s),
+                    node: node.clone(),
+                    signal: libc::SIGSTOP,
+                    what: "SIGSTOP",
+                });
+                s.push(Signal {
+                    at: at(at_s + for_s),
+                    node: node.clone(),
+                    signal: libc::SIGCONT,
+                    what: "SIGCONT",
+                });
+            }
+            _ => {}
+        }
+    }
+    s.sort_by_key(|x| x.at);
+    s
 }
 
 /// `ddev run`'s own iceoryx2 node: subscribes to the control topics and records every tick
@@ -279,7 +349,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         period_ms: v.period_ms,
         topology,
         vehicle: v.vehicle.clone(),
-        scenario: materialise(&dir, args.scenario.as_ref(), embedded::SCENARIO_DLC_72)?,
+        scenario: scenario_file(&dir, args)?,
         mpc: materialise(&dir, v.mpc_config.as_ref(), mpc_default)?,
         dyc: materialise(&dir, v.dyc_config.as_ref(), embedded::DYC)?,
         allocator: materialise(&dir, v.allocator_config.as_ref(), embedded::ALLOCATOR)?,
@@ -293,7 +363,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         recorder: true,
         crash: args.inject_crash.clone(),
         delay: args.inject_delay.clone(),
+        solver_fault_every: 0,
     };
+    let mut spec = spec;
+    for f in &v.faults {
+        match f {
+            Fault::Solver { every } => spec.solver_fault_every = *every,
+            Fault::Crash(c) => spec.crash = Some(c.clone()),
+            Fault::Delay(d) => spec.delay = Some(d.clone()),
+            _ => {}
+        }
+    }
+    let mut signals = signal_schedule(&v.faults).into_iter().peekable();
     std::fs::write(&spec.deadline_log, "")?;
     std::fs::create_dir_all(&spec.cycles_dir)?;
     let _ = std::fs::remove_file(&spec.latency_json);
@@ -348,6 +429,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut failure = None;
     // until the plant (the clock) is done, or SIGINT/SIGTERM ended the recording
     while !sup.finished("plant") && !recorder.is_finished() {
+        while let Some(sig) = signals.next_if(|s| s.at <= wall.elapsed()) {
+            if let Err(e) = sup.signal(&sig.node, sig.signal, sig.what) {
+                eprintln!("ddev run: {e:#}");
+            }
+        }
         if let Err(e) = sup.poll() {
             failure = Some(e);
             break;

@@ -7,6 +7,7 @@ use anyhow::Context;
 use ddev_sim::{SimRow, SimSetup, Simulation, Summary, fallback_name, status_name};
 
 use crate::embedded;
+use crate::fault::Fault;
 
 /// Which upper-layer controller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -49,12 +50,26 @@ pub struct VariantArgs {
     /// Control period, ms (every stage).
     #[arg(long, default_value_t = 10)]
     pub period_ms: u32,
+    /// Inject a fault (repeatable): motor:RL@1.0[..2.5], silent:FR@1.0, solver:every=10;
+    /// with `ddev run` also kill:NODE@T, stop:NODE@T+D, crash:NODE@TICK, delay:NODE=MS@every N.
+    #[arg(long = "fault", value_name = "SPEC")]
+    pub faults: Vec<Fault>,
 }
 
 impl VariantArgs {
     /// The closed-loop set-up for `scenario` (None: the embedded default).
     pub fn setup(&self, scenario: Option<&PathBuf>) -> anyhow::Result<SimSetup> {
-        let scenario = crate::load_scenario(scenario, embedded::SCENARIO_DLC_72)?;
+        let mut scenario = crate::load_scenario(scenario, embedded::SCENARIO_DLC_72)?;
+        let mut solver_fault_every = 0;
+        for f in &self.faults {
+            match f {
+                Fault::Actuator(a) => scenario.faults.push(*a),
+                Fault::Solver { every } => solver_fault_every = *every,
+                _ => {}
+            }
+        }
+        ddev_vehicle::config::Validate::validate(&scenario)
+            .map_err(|e| anyhow::anyhow!("--fault: {e}"))?;
         let mpc_default = match self.controller {
             Controller::Ampc => embedded::AMPC,
             Controller::LtvMpc => embedded::LTV_MPC_40,
@@ -68,6 +83,7 @@ impl VariantArgs {
             bridge: embedded::load_or(None, embedded::BRIDGE)?,
             dyc_enabled: self.dyc,
             control_period_s: f64::from(self.period_ms) / 1000.0,
+            solver_fault_every,
         })
     }
 
@@ -209,6 +225,9 @@ pub fn print_summary(label: &str, s: &Summary) {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
+    if let Some(f) = args.variant.faults.iter().find(|f| f.needs_processes()) {
+        anyhow::bail!("--fault {f:?}: a process fault needs `ddev run` (separate processes)");
+    }
     let setup = args.variant.setup(args.scenario.as_ref())?;
     let label = args.variant.label();
     let name = setup.scenario.name.clone();

@@ -182,6 +182,26 @@ impl Supervisor {
         Ok(())
     }
 
+    /// Send `signal` (SIGKILL, SIGSTOP, SIGCONT, …) to the running process of `name`.
+    pub fn signal(&mut self, name: &str, signal: libc::c_int, what: &str) -> anyhow::Result<()> {
+        let p = self
+            .procs
+            .iter()
+            .find(|p| p.name == name && p.exit.is_none())
+            .with_context(|| format!("--fault: node {name} is not running"))?;
+        let pid = libc::pid_t::try_from(p.child.id())?;
+        // SAFETY: kill(2) on a child we spawned and have not reaped.
+        if unsafe { libc::kill(pid, signal) } != 0 {
+            anyhow::bail!(
+                "--fault: {what} {name}: {}",
+                std::io::Error::last_os_error()
+            );
+        }
+        self.events
+            .push(format!("fault: {what} {name} (pid {pid})"));
+        Ok(())
+    }
+
     pub fn finished(&self, name: &str) -> bool {
         self.procs
             .iter()

@@ -77,6 +77,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         allocator_config: None,
         vehicle: None,
         period_ms: 10,
+        faults: Vec::new(),
     };
     let mut base = variant.setup(args.scenario.as_ref())?;
     if args.base.is_none() {

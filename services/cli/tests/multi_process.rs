@@ -69,6 +69,7 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
         bridge: load_toml(&c.join("can/bridge.toml")).unwrap(),
         dyc_enabled: true,
         control_period_s: 0.01,
+        solver_fault_every: 0,
     };
     let mut single = format!("{}\n", trace::HEADER);
     let mut allocated = Vec::new();
@@ -113,5 +114,67 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
         last[1],
         last[2]
     );
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// With faults injected (`--fault`): a hub motor that fails, an inverter that falls silent
+/// and a solver that hits its iteration limit every 7th tick, `ddev run`'s processes (the
+/// feedback frames over the virtual bus, the bridge's actuator status to the allocator) give
+/// the same CSV as `ddev sim` byte for byte, and the lost wheels show in it.
+#[test]
+fn lockstep_multi_process_equals_the_in_process_simulation_under_faults() {
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+    let out = std::env::temp_dir().join(format!("ddev-run-faults-{}", std::process::id()));
+    let faults = [
+        "--fault",
+        "motor:RL@1.0",
+        "--fault",
+        "silent:FR@2.0..3.0",
+        "--fault",
+        "solver:every=7",
+    ];
+    let run = |cmd: &[&str], dir: &Path| {
+        let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+            .args(cmd)
+            .args(faults)
+            .arg("--out")
+            .arg(dir)
+            .current_dir(root)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let scenario = "configs/scenarios/dlc_62kmh.toml";
+    run(&["run", "--scenario", scenario, "--dyc"], &out);
+    let printed = run(&["sim", scenario, "--dyc"], &out.join("sim"));
+    assert!(printed.contains("fallbacks 128"), "{printed}");
+    let a = std::fs::read_to_string(out.join("dlc_62kmh_ampc_dyc.csv")).unwrap();
+    let b = std::fs::read_to_string(out.join("sim/dlc_62kmh_ampc_dyc.csv")).unwrap();
+    assert_eq!(a.lines().count(), 901);
+    for (k, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        assert_eq!(x, y, "row {k} differs");
+    }
+    // wheels_available (FL FR RL RR): RL out from t = 1.01 s; FR out while silent
+    let col = a
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "wheels_available")
+        .unwrap();
+    let at = |t: &str| {
+        a.lines()
+            .find(|l| l.starts_with(&format!("{t},")))
+            .unwrap()
+            .split(',')
+            .nth(col)
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(at("0.500"), "1111");
+    assert_eq!(at("1.500"), "1101");
+    assert_eq!(at("2.500"), "1001");
+    assert_eq!(at("4.000"), "1101");
     std::fs::remove_dir_all(&out).ok();
 }

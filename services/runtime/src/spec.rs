@@ -242,6 +242,9 @@ pub struct RunSpec {
     pub recorder: bool,
     pub crash: Option<Crash>,
     pub delay: Option<Delay>,
+    /// Fault injection: every n-th AMPC QP ends at its iteration limit (0 = off).
+    #[serde(default)]
+    pub solver_fault_every: u64,
 }
 
 impl RunSpec {

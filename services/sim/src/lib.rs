@@ -40,6 +40,8 @@ pub struct SimSetup {
     pub dyc_enabled: bool,
     /// Control tick, s (every stage).
     pub control_period_s: f64,
+    /// Fault injection: every n-th AMPC QP ends at its iteration limit (0 = off).
+    pub solver_fault_every: u64,
 }
 
 /// Why a simulation could not be built.
@@ -108,7 +110,8 @@ impl Simulation {
             return Err(SimError::Period(p));
         }
         let path: Path = setup.scenario.build_path();
-        let ampc = Ampc::new(&setup.params, setup.mpc.clone(), path, p)?;
+        let mut ampc = Ampc::new(&setup.params, setup.mpc.clone(), path, p)?;
+        ampc.inject_solver_fault_every(setup.solver_fault_every);
         let dyc = Dyc::new(&setup.params, setup.dyc, p)?;
         let allocator = Allocator::new(&setup.params, setup.allocator);
         let codec = VehicleCodec::ddev()?;

@@ -41,6 +41,15 @@ pub struct AllocatorConfig {
     /// Lowest wheel load the load-transfer estimate reports, as a fraction of the static load
     /// (a lifted wheel then keeps a tiny torque bound instead of an invalid zero load).
     pub min_load_fraction: f64,
+    /// Re-allocate on the available wheels when one is lost (default). `false` allocates on
+    /// four wheels whatever the bridge reports (for comparison only: the lost wheel's share
+    /// of [F_x, M_z] is then simply missing).
+    #[serde(default = "yes")]
+    pub reallocate_on_fault: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for AllocatorConfig {
@@ -49,6 +58,7 @@ impl Default for AllocatorConfig {
             solver: SolverChoice::ActiveSet,
             soft: SoftWeights::default(),
             min_load_fraction: 0.05,
+            reallocate_on_fault: true,
         }
     }
 }
@@ -152,7 +162,7 @@ impl Allocator {
         for i in 0..4 {
             let grip = input.mu[i] * input.wheel_load_n[i] * r;
             w[i] = 1.0 / (grip * grip);
-            ub[i] = if input.available[i] {
+            ub[i] = if input.available[i] || !self.cfg.reallocate_on_fault {
                 grip.min(self.t_max)
             } else {
                 0.0

@@ -202,6 +202,9 @@ pub struct Ampc {
     active_set: active_set::ActiveSet,
     /// Solves the active-set solver handed to clarabel.
     active_set_giveups: u64,
+    /// Fault injection: every n-th step's QP "hits its iteration limit" (0 = off).
+    solver_fault_every: u64,
+    steps: u64,
 }
 
 /// The QP densely, for the active-set solver (sized at start-up).
@@ -290,6 +293,8 @@ impl Ampc {
             },
             active_set: active_set::ActiveSet::new(cfg.nc + 1, MpcQp::n_rows(&shape)),
             active_set_giveups: 0,
+            solver_fault_every: 0,
+            steps: 0,
         };
         // a representative problem for clarabel's equilibration: on the path at 15 m/s
         let p0 = me.path.at(0.0);
@@ -508,8 +513,16 @@ impl Ampc {
         (params, proj, path_end)
     }
 
+    /// Fault injection (`--fault solver:every=N`): from now on every `n`-th step's QP ends as
+    /// if it had hit its iteration limit (status `MaxIterations`, no solution), so the
+    /// fallback path runs; 0 switches it off. Deterministic: it counts steps, not time.
+    pub fn inject_solver_fault_every(&mut self, n: u64) {
+        self.solver_fault_every = n;
+    }
+
     /// One control step.
     pub fn step(&mut self, inp: &AmpcInput) -> AmpcOutput {
+        self.steps += 1;
         let mut out = AmpcOutput {
             delta_rad: self.u_prev,
             params: self.cfg.schedule.params(if inp.vx_mps.is_finite() {
@@ -538,12 +551,18 @@ impl Ampc {
             wrap_angle(inp.yaw_rad + (inp.vy_mps / inp.vx_mps).atan() - proj.point.heading);
         out.path_end = path_end;
         let nc = self.cfg.nc;
-        let dense_ok = self.cfg.qp_solver == QpSolver::ActiveSet
+        let forced_fault = self.solver_fault_every > 0 && self.steps % self.solver_fault_every == 0;
+        let dense_ok = !forced_fault
+            && self.cfg.qp_solver == QpSolver::ActiveSet
             && self.solve_active_set().is_some_and(|it| {
                 out.iterations = it;
                 true
             });
-        let sol: &[f64] = if dense_ok {
+        let sol: &[f64] = if forced_fault {
+            out.status = MpcStatus::MaxIterations;
+            out.iterations = self.cfg.max_iter;
+            &[]
+        } else if dense_ok {
             out.status = MpcStatus::Solved;
             &self.dense.z
         } else {

@@ -98,6 +98,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         cfg.time_limit_fraction = 0.0; // deterministic: no wall-clock limit
     }
     let mut ampc = Ampc::new(&params, cfg, scenario.build_path(), spec.period_s())?;
+    ampc.inject_solver_fault_every(spec.solver_fault_every);
     let node = create_node("ampc", &spec.prefix)?;
     let state = Sub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
     let out = Pub::<SteeringCmd>::open(&node, &STEERING_CMD)?;

@@ -35,6 +35,7 @@ pub fn realtime_spec(tag: &str, out: &Path, ticks: u64) -> RunSpec {
         recorder: false,
         crash: None,
         delay: None,
+        solver_fault_every: 0,
     }
 }
 

@@ -1,0 +1,229 @@
+//! `--fault <spec>`: the faults a user injects to reproduce each case of issue 8, one grammar
+//! for `ddev sim` and `ddev run` (repeatable):
+//!
+//! | spec | what | where |
+//! |---|---|---|
+//! | `motor:RL@1.0[..2.5]` | hub motor RL fails at t = 1.0 s (until 2.5 s): no torque, Fault = 1 in its feedback | sim, run |
+//! | `silent:FR@1.0[..2.5]` | inverter FR sends no feedback frames | sim, run |
+//! | `solver:every=10` | every 10th AMPC QP ends at its iteration limit (fallback command) | sim, run |
+//! | `kill:ampc@2.0` | SIGKILL the node 2.0 s after the run starts (the supervisor restarts it) | run, realtime |
+//! | `stop:dyc@2.0+0.5` | SIGSTOP the node at 2.0 s, SIGCONT 0.5 s later | run, realtime |
+//! | `crash:ampc@200` | the node exits with a failure at tick 200, once | run, realtime |
+//! | `delay:ampc=15@every 100` | the node's work on ticks 100, 200, … takes 15 ms longer | run |
+
+use ddev_plant::{FaultKind, FaultSpec, Wheel};
+use ddev_runtime::spec::{Crash, Delay, NODES};
+
+/// One injected fault.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Fault {
+    /// A fault of the emulated vehicle side (scenario `[[faults]]`).
+    Actuator(FaultSpec),
+    /// Every n-th AMPC QP ends at its iteration limit.
+    Solver {
+        every: u64,
+    },
+    /// SIGKILL a node at a time after the start.
+    Kill {
+        node: String,
+        at_s: f64,
+    },
+    /// SIGSTOP a node at a time, SIGCONT after a while.
+    Stop {
+        node: String,
+        at_s: f64,
+        for_s: f64,
+    },
+    Crash(Crash),
+    Delay(Delay),
+}
+
+const USAGE: &str = "motor:WHEEL@T[..T2], silent:WHEEL@T[..T2], solver:every=N, kill:NODE@T, \
+                     stop:NODE@T+D, crash:NODE@TICK, delay:NODE=MS[@every N]";
+
+fn seconds(s: &str, what: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim_end_matches('s')
+        .parse()
+        .map_err(|_| format!("{what} {s:?}: not a number of seconds"))?;
+    if !(v.is_finite() && (0.0..=86_400.0).contains(&v)) {
+        return Err(format!("{what} {s:?}: allowed [0, 86400] s"));
+    }
+    Ok(v)
+}
+
+fn node(s: &str) -> Result<String, String> {
+    if NODES.contains(&s) {
+        Ok(s.to_string())
+    } else {
+        Err(format!("{s:?}: not a node ({})", NODES.join(", ")))
+    }
+}
+
+fn actuator(kind: FaultKind, rest: &str) -> Result<Fault, String> {
+    let (wheel, times) = rest
+        .split_once('@')
+        .ok_or_else(|| format!("{rest:?}: expected WHEEL@T[..T2], e.g. RL@1.0"))?;
+    let wheel = Wheel::parse(wheel).ok_or_else(|| format!("{wheel:?}: not FL, FR, RL or RR"))?;
+    let (at, until) = match times.split_once("..") {
+        Some((a, u)) => (seconds(a, "start")?, Some(seconds(u, "end")?)),
+        None => (seconds(times, "start")?, None),
+    };
+    if until.is_some_and(|u| u <= at) {
+        return Err(format!("{times:?}: the end must come after the start"));
+    }
+    Ok(Fault::Actuator(FaultSpec {
+        kind,
+        wheel,
+        at_s: at,
+        until_s: until,
+    }))
+}
+
+impl std::str::FromStr for Fault {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (kind, rest) = s
+            .split_once(':')
+            .ok_or_else(|| format!("{s:?}: expected KIND:ARGS, one of {USAGE}"))?;
+        match kind {
+            "motor" => actuator(FaultKind::Motor, rest),
+            "silent" => actuator(FaultKind::SilentInverter, rest),
+            "solver" => {
+                let n = rest
+                    .strip_prefix("every=")
+                    .and_then(|n| n.parse::<u64>().ok())
+                    .filter(|n| *n >= 1)
+                    .ok_or_else(|| format!("{rest:?}: expected every=N with N >= 1"))?;
+                Ok(Fault::Solver { every: n })
+            }
+            "kill" => {
+                let (n, at) = rest
+                    .split_once('@')
+                    .ok_or_else(|| format!("{rest:?}: expected NODE@T, e.g. ampc@2.0"))?;
+                Ok(Fault::Kill {
+                    node: node(n)?,
+                    at_s: seconds(at, "time")?,
+                })
+            }
+            "stop" => {
+                let (n, times) = rest
+                    .split_once('@')
+                    .ok_or_else(|| format!("{rest:?}: expected NODE@T+D, e.g. dyc@2.0+0.5"))?;
+                let (at, d) = times
+                    .split_once('+')
+                    .ok_or_else(|| format!("{times:?}: expected T+D, e.g. 2.0+0.5"))?;
+                Ok(Fault::Stop {
+                    node: node(n)?,
+                    at_s: seconds(at, "time")?,
+                    for_s: seconds(d, "duration")?,
+                })
+            }
+            "crash" => rest.parse().map(Fault::Crash),
+            "delay" => rest.parse().map(Fault::Delay),
+            _ => Err(format!("{kind:?}: unknown fault; one of {USAGE}")),
+        }
+    }
+}
+
+impl Fault {
+    /// Whether only a multi-process run can inject it.
+    pub fn needs_processes(&self) -> bool {
+        matches!(
+            self,
+            Fault::Kill { .. } | Fault::Stop { .. } | Fault::Crash(_) | Fault::Delay(_)
+        )
+    }
+}
+
+/// A fault as a scenario's `[[faults]]` table (appended to the run's scenario file).
+pub fn to_toml(f: &FaultSpec) -> String {
+    let kind = match f.kind {
+        FaultKind::Motor => "motor",
+        FaultKind::SilentInverter => "silent_inverter",
+    };
+    let wheel = ["FL", "FR", "RL", "RR"][f.wheel.index()];
+    let mut t = format!(
+        "\n[[faults]]\nkind = \"{kind}\"\nwheel = \"{wheel}\"\nat_s = {:?}\n",
+        f.at_s
+    );
+    if let Some(u) = f.until_s {
+        t.push_str(&format!("until_s = {u:?}\n"));
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_fault_kind_parses_and_bad_ones_say_why() {
+        assert_eq!(
+            "motor:RL@1.0..2.5".parse::<Fault>(),
+            Ok(Fault::Actuator(FaultSpec {
+                kind: FaultKind::Motor,
+                wheel: Wheel::RL,
+                at_s: 1.0,
+                until_s: Some(2.5)
+            }))
+        );
+        assert!(matches!(
+            "silent:fr@3".parse::<Fault>(),
+            Ok(Fault::Actuator(FaultSpec {
+                kind: FaultKind::SilentInverter,
+                wheel: Wheel::FR,
+                ..
+            }))
+        ));
+        assert_eq!(
+            "solver:every=10".parse::<Fault>(),
+            Ok(Fault::Solver { every: 10 })
+        );
+        assert_eq!(
+            "stop:dyc@2.0+0.5".parse::<Fault>(),
+            Ok(Fault::Stop {
+                node: "dyc".into(),
+                at_s: 2.0,
+                for_s: 0.5
+            })
+        );
+        assert!(matches!(
+            "kill:plant@1".parse::<Fault>(),
+            Ok(Fault::Kill { .. })
+        ));
+        assert!(matches!(
+            "crash:ampc@100".parse::<Fault>(),
+            Ok(Fault::Crash(_))
+        ));
+        for (bad, says) in [
+            ("motor:XX@1", "not FL, FR, RL or RR"),
+            ("motor:RL@2..1", "end must come after"),
+            ("motor:RL", "expected WHEEL@T"),
+            ("solver:every=0", "N >= 1"),
+            ("kill:brake@1", "not a node"),
+            ("stop:dyc@2", "expected T+D"),
+            ("flood:x", "unknown fault"),
+            ("motor:RL@-1", "allowed [0, 86400]"),
+        ] {
+            let e = bad.parse::<Fault>().unwrap_err();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn an_actuator_fault_round_trips_through_a_scenario_table() {
+        let Ok(Fault::Actuator(f)) = "motor:RL@1.25..4".parse::<Fault>() else {
+            panic!()
+        };
+        let text = format!(
+            "name = \"x\"\nduration_s = 8.0\n[path]\nkind = \"double_lane_change\"\nlength_m = \
+             250.0\n[speed]\nkind = \"constant\"\nspeed_kmh = 62.0\n[friction]\nkind = \
+             \"uniform\"\nmu = 0.6\n{}",
+            to_toml(&f)
+        );
+        let s: ddev_plant::Scenario =
+            ddev_vehicle::config::parse_toml(&text, std::path::Path::new("s.toml")).unwrap();
+        assert_eq!(s.faults, vec![f]);
+    }
+}
