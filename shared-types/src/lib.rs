@@ -20,12 +20,12 @@ mod validate;
 pub use header::{Header, Stage, Trace};
 pub use health::{Health, NodeState};
 pub use messages::{
-    ActuatorStatus, CanFrame, ChassisDemand, Message, SolverStatus, SteeringCmd, VehicleState,
-    WheelTorqueCmd,
+    ActuatorStatus, CanFrame, ChassisDemand, Message, PlantCheckpoint, SolverStatus, SteeringCmd,
+    VehicleState, WheelTorqueCmd,
 };
 pub use topics::{
-    ACTUATOR_STATUS, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, HEALTH, RECORDED, STEERING_CMD, TOPICS,
-    Topic, VEHICLE_STATE, WHEEL_TORQUE_CMD, health_topic,
+    ACTUATOR_STATUS, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, HEALTH, PLANT_CHECKPOINT, RECORDED,
+    STEERING_CMD, TOPICS, Topic, VEHICLE_STATE, WHEEL_TORQUE_CMD, health_topic,
 };
 pub use validate::{Limits, ValidationError};
 

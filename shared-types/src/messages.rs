@@ -296,6 +296,45 @@ impl ActuatorStatus {
     }
 }
 
+/// The plant's integrator state after tick `header.seq` (`ddev/plant/checkpoint`, kept as
+/// the topic's history): a restarted plant process continues from it instead of from t = 0.
+/// Simulation only; on the vehicle the vehicle is the plant.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ddev.PlantCheckpoint.v1")]
+#[repr(C)]
+pub struct PlantCheckpoint {
+    pub header: Header,
+    /// The two-track model's 17 states and its last accelerations (`TwoTrack::snapshot`).
+    pub state: [f64; 19],
+    /// The commands the actuators held (FL, FR, RL, RR torque, N m; steering, rad).
+    pub torque_nm: [f64; 4],
+    pub delta_rad: f64,
+}
+
+impl Default for PlantCheckpoint {
+    fn default() -> Self {
+        Self {
+            header: Header::default(),
+            state: [0.0; 19],
+            torque_nm: [0.0; 4],
+            delta_rad: 0.0,
+        }
+    }
+}
+
+impl PlantCheckpoint {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        if self.state.iter().any(|v| !v.is_finite()) {
+            return Err(ValidationError::Invalid {
+                field: "state",
+                reason: "not finite",
+            });
+        }
+        sym4("torque_nm", &self.torque_nm, Limits::WHEEL_TORQUE_NM)?;
+        sym("delta_rad", self.delta_rad, Limits::STEER_RAD)
+    }
+}
+
 /// A classic CAN frame on the virtual bus (`ddev/can/<bus>`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[type_name("ddev.CanFrame.v1")]
@@ -510,5 +549,6 @@ message!(
     WheelTorqueCmd,
     CanFrame,
     ActuatorStatus,
+    PlantCheckpoint,
     crate::Health
 );

@@ -50,6 +50,12 @@ pub const ACTUATOR_STATUS: Topic = Topic {
     type_name: "ddev.ActuatorStatus.v1",
     producer: "can-bridge",
 };
+/// The plant's integrator state after each tick (history 1: a restarted plant reads it).
+pub const PLANT_CHECKPOINT: Topic = Topic {
+    name: "ddev/plant/checkpoint",
+    type_name: "ddev.PlantCheckpoint.v1",
+    producer: "plant",
+};
 
 /// `ddev run`'s recorder acknowledges each recorded tick (payload: that tick's Header), and
 /// the plant waits for it, so recording is part of the lockstep and loses nothing.

@@ -16,8 +16,9 @@ use ddev_runtime::latency::{HopStats, format_table};
 use ddev_runtime::spec::{Crash, Delay, NODES};
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, Topology, create_node};
 use ddev_types::{
-    CHASSIS_DEMAND, ChassisDemand, Header, Message, RECORDED, STEERING_CMD, Stage, SteeringCmd,
-    VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
+    CHASSIS_DEMAND, ChassisDemand, Header, Health, Message, NodeState, PLANT_CHECKPOINT,
+    PlantCheckpoint, RECORDED, STEERING_CMD, Stage, SteeringCmd, VEHICLE_STATE, VehicleState,
+    WHEEL_TORQUE_CMD, WheelTorqueCmd, health_topic,
 };
 
 use crate::fault::Fault;
@@ -170,8 +171,13 @@ struct Recorder {
     steering: Sub<SteeringCmd>,
     demand: Sub<ChassisDemand>,
     torque: Sub<WheelTorqueCmd>,
+    checkpoint: Sub<PlantCheckpoint>,
+    bridge_health: Sub<Health>,
     ack: Pub<Header>,
 }
+
+/// The plant's latest checkpoint, as the recorder saw it (for restarting a killed plant).
+type LastCheckpoint = Arc<std::sync::Mutex<Option<PlantCheckpoint>>>;
 
 /// What the recorder saw.
 struct Recording {
@@ -191,6 +197,12 @@ impl Recorder {
             steering: Sub::open_buffered(&node, &STEERING_CMD, N)?,
             demand: Sub::open_buffered(&node, &CHASSIS_DEMAND, N)?,
             torque: Sub::open_buffered(&node, &WHEEL_TORQUE_CMD, N)?,
+            checkpoint: Sub::open(&node, &PLANT_CHECKPOINT)?,
+            bridge_health: Sub::open_buffered(
+                &node,
+                &health_topic("can-bridge").context("topic")?,
+                N,
+            )?,
             ack: Pub::open(&node, &RECORDED)?,
             node,
         })
@@ -225,6 +237,7 @@ impl Recorder {
         setup: &ddev_sim::SimSetup,
         csv_path: &Path,
         stop: &AtomicBool,
+        last_checkpoint: &LastCheckpoint,
     ) -> anyhow::Result<Recording> {
         let path = setup.scenario.build_path();
         let mut summary = ddev_sim::SummaryBuilder::new(setup.control_period_s);
@@ -265,14 +278,22 @@ impl Recorder {
                 incomplete += 1;
                 continue;
             };
+            if let Some(c) = self.checkpoint.latest()?
+                && let Ok(mut last) = last_checkpoint.lock()
+            {
+                *last = Some(c);
+            }
             let published = s.header.trace.get(Stage::StatePublished).unwrap_or(0);
             let c = Self::take(&self.steering, k, spec, published)?;
             let d = Self::take(&self.demand, k, spec, published)?;
             let t = Self::take(&self.torque, k, spec, published)?;
-            let (Some(c), Some(d), Some(t)) = (c, d, t) else {
-                incomplete += 1;
-                continue;
-            };
+            let h = Self::take(&self.bridge_health, k, spec, published)?;
+            let complete = c.is_some() && d.is_some() && t.is_some();
+            let (c, d, t) = (
+                c.unwrap_or_default(),
+                d.unwrap_or_default(),
+                t.unwrap_or_default(),
+            );
             let ampc = ddev_ampc_node::convert::from_wire(&c);
             let nearest = path.at(ampc.s_m);
             let (target, _) = setup.scenario.speed.target_and_accel(
@@ -290,11 +311,28 @@ impl Recorder {
                 allocation: ddev_allocator::AllocationStatus::Exact,
                 target_speed_mps: target,
                 available_mask: t.wheel_available_mask,
+                bridge_safe_state: h.is_some_and(|h| h.state == NodeState::SafeState as u8),
                 x_ref_m: nearest.x,
                 y_ref_m: nearest.y,
             };
+            let mut record = sim::csv_record(&row);
+            // an outage (realtime): the messages that did not come leave their cells blank
+            for (missing, columns) in [
+                (c.header.seq != k, sim::AMPC_COLUMNS),
+                (d.header.seq != k, sim::DYC_COLUMNS),
+                (t.header.seq != k, sim::ALLOCATOR_COLUMNS),
+                (h.is_none(), &["bridge_safe_state"][..]),
+            ] {
+                if missing {
+                    sim::blank(&mut record, columns);
+                }
+            }
+            w.write_record(record)?;
+            if !complete {
+                incomplete += 1;
+                continue;
+            }
             summary.add(&row);
-            w.write_record(sim::csv_record(&row))?;
             rows += 1;
             if spec.lockstep() {
                 self.ack.send(Header::new(k, s.header.sim_time_ns))?;
@@ -364,6 +402,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         crash: args.inject_crash.clone(),
         delay: args.inject_delay.clone(),
         solver_fault_every: 0,
+        plant_checkpoint: Some(dir.join("plant_checkpoint.txt")),
     };
     let mut spec = spec;
     for f in &v.faults {
@@ -399,6 +438,19 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         spec.topology.supervision,
         !spec.lockstep(),
     )?;
+    let last_checkpoint = LastCheckpoint::default();
+    if let Some(path) = spec.plant_checkpoint.clone() {
+        let last_checkpoint = last_checkpoint.clone();
+        // a killed plant continues from its last checkpoint (the simulated world waits)
+        sup.before_restart(move |name| {
+            let last = last_checkpoint.lock().ok().and_then(|c| *c);
+            if let (Some(c), "plant") = (last, name)
+                && let Err(e) = ddev_plant_node::checkpoint::write(&path, &c)
+            {
+                eprintln!("ddev run: {}: {e}", path.display());
+            }
+        });
+    }
     let nodes = spec.topology.nodes.clone();
     for name in nodes.iter().filter(|n| *n != "plant") {
         sup.start(name)?;
@@ -406,13 +458,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // the recorder's subscriptions exist before the plant starts the first tick, and it
     // reads beside the loop (iceoryx2 ports stay in the thread that made them)
     let stop = Arc::new(AtomicBool::new(false));
-    let (spec2, setup2, csv2, stop2) =
-        (spec.clone(), setup.clone(), csv_path.clone(), stop.clone());
+    let (spec2, setup2, csv2, stop2, last2) = (
+        spec.clone(),
+        setup.clone(),
+        csv_path.clone(),
+        stop.clone(),
+        last_checkpoint.clone(),
+    );
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let recorder = std::thread::spawn(move || -> anyhow::Result<Recording> {
         let r = Recorder::open(&spec2.prefix);
         let _ = ready_tx.send(r.is_ok());
-        r?.record(&spec2, &setup2, &csv2, &stop2)
+        r?.record(&spec2, &setup2, &csv2, &stop2, &last2)
     });
     anyhow::ensure!(
         ready_rx.recv().unwrap_or(false),

@@ -129,6 +129,7 @@ pub const CSV_HEADER: &[&str] = &[
     "torque_rl_nm",
     "torque_rr_nm",
     "wheels_available",
+    "bridge_safe_state",
     "solver_status",
     "solver_iterations",
     "fallback",
@@ -162,10 +163,50 @@ pub fn csv_record(r: &SimRow) -> Vec<String> {
     ];
     v.extend(r.torque_nm.iter().map(|t| f(*t)));
     v.push(format!("{:04b}", r.available_mask.reverse_bits() >> 4));
+    v.push(u8::from(r.bridge_safe_state).to_string());
     v.push(status_name(r.ampc.status).into());
     v.push(r.ampc.iterations.to_string());
     v.push(fallback_name(r.ampc.fallback).into());
     v
+}
+
+/// The columns each stage's message fills (a realtime run leaves them empty on a tick whose
+/// message did not come: an outage shows as blank cells, not as made-up values).
+pub const AMPC_COLUMNS: &[&str] = &[
+    "s_m",
+    "y_ref_m",
+    "lateral_error_m",
+    "heading_error_rad",
+    "delta_cmd_rad",
+    "np",
+    "q_y",
+    "r_delta",
+    "solver_status",
+    "solver_iterations",
+    "fallback",
+];
+pub const DYC_COLUMNS: &[&str] = &[
+    "yaw_rate_ref_radps",
+    "yaw_rate_error_radps",
+    "dyc_active",
+    "mz_nm",
+    "fx_n",
+];
+pub const ALLOCATOR_COLUMNS: &[&str] = &[
+    "torque_fl_nm",
+    "torque_fr_nm",
+    "torque_rl_nm",
+    "torque_rr_nm",
+    "wheels_available",
+];
+
+/// Blank the cells of `columns` in a record of [`CSV_HEADER`].
+pub fn blank(record: &mut [String], columns: &[&str]) {
+    for (cell, name) in record.iter_mut().zip(CSV_HEADER) {
+        if columns.contains(name) {
+            cell.clear();
+        }
+    }
 }
 
 /// Run one variant; write its CSV when `csv` is given. Returns the summary and the rows.

@@ -34,6 +34,9 @@ pub struct Supervisor {
     procs: Vec<Proc>,
     /// What happened, for the summary (restarts, kills).
     pub events: Vec<String>,
+    /// Called with a node's name before it is restarted (the plant's checkpoint is written
+    /// there); a plant is restarted only when this is set.
+    before_restart: Option<Box<dyn FnMut(&str)>>,
 }
 
 /// The last line a node wrote to its log (its error, when it failed).
@@ -63,7 +66,13 @@ impl Supervisor {
             realtime,
             procs: Vec::new(),
             events: Vec::new(),
+            before_restart: None,
         })
+    }
+
+    /// Run `f(name)` before each restart; with it, a failed plant is restarted too.
+    pub fn before_restart(&mut self, f: impl FnMut(&str) + 'static) {
+        self.before_restart = Some(Box::new(f));
     }
 
     fn spawn(&self, name: &str, incarnation: u32) -> anyhow::Result<(Child, Receiver<String>)> {
@@ -152,7 +161,7 @@ impl Supervisor {
             let may_restart = self.realtime
                 && self.policy.restart == Restart::OnFailure
                 && p.restarts < self.policy.max_restarts
-                && p.name != "plant";
+                && (p.name != "plant" || self.before_restart.is_some());
             if !may_restart {
                 p.exit = Some(status);
                 anyhow::bail!(
@@ -169,6 +178,9 @@ impl Supervisor {
             let (name, n) = (p.name.clone(), p.restarts + 1);
             let t = Instant::now();
             std::thread::sleep(Duration::from_millis(self.policy.restart_delay_ms));
+            if let Some(f) = &mut self.before_restart {
+                f(&name);
+            }
             let (child, lines) = self.spawn(&name, n)?;
             let p = &mut self.procs[i];
             p.child = child;

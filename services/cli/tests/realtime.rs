@@ -6,63 +6,13 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 
 use std::os::unix::process::CommandExt;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
-fn root() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
-}
+mod common;
 
-fn out_dir(tag: &str) -> PathBuf {
-    std::env::temp_dir().join(format!("ddev-rt-{tag}-{}", std::process::id()))
-}
-
-fn prefix(tag: &str) -> String {
-    format!("ddevtest_{tag}_{}_", std::process::id())
-}
-
-fn ddev_run(args: &[&str], out: &Path, prefix: &str) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_ddev"));
-    c.arg("run")
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .args(["--prefix", prefix])
-        .current_dir(root());
-    c
-}
-
-/// iceoryx2 files of `prefix` in /dev/shm and under its root path.
-fn leftovers(prefix: &str) -> Vec<String> {
-    ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"]
-        .iter()
-        .filter_map(|d| std::fs::read_dir(d).ok())
-        .flat_map(|r| {
-            r.flatten()
-                .map(|e| e.file_name().to_string_lossy().to_string())
-        })
-        .filter(|n| n.starts_with(prefix))
-        .collect()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn extra(report: &str, node: &str, key: &str) -> u64 {
-    let line = report
-        .lines()
-        .find(|l| l.trim_start().starts_with(node) && l.contains("ticks"))
-        .unwrap_or_else(|| panic!("no line for {node} in\n{report}"));
-    line.split(" · ")
-        .find_map(|f| f.trim().strip_prefix(&format!("{key} ")))
-        .map_or(0, |v| v.trim().parse().unwrap())
-}
+use common::{ddev_run, extra, leftovers, out_dir, prefix, text};
 
 #[test]
 fn a_crashed_node_is_restarted_and_the_bridge_holds_the_safe_state_meanwhile() {

@@ -283,14 +283,21 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         }
     }
 
-    /// Block until a notification arrives or `timeout` passes; `true` when notified.
+    /// Block until a notification arrives or `timeout` passes; `true` when notified. An
+    /// EINTR that no termination signal caused (a SIGSTOP/SIGCONT) is just an early return.
     pub fn wait(&self, timeout: Duration) -> Result<bool, RuntimeError> {
+        use iceoryx2::port::listener::ListenerWaitError;
         let err = topic_err(self.topic);
         let mut woke = false;
-        self.listener
-            .timed_wait(|_| woke = true, timeout)
-            .map_err(|e| err(&e))?;
-        Ok(woke)
+        match self.listener.timed_wait(|_| woke = true, timeout) {
+            Ok(_) => Ok(woke),
+            Err(ListenerWaitError::InterruptSignal)
+                if !iceoryx2_bb_posix::signal::SignalHandler::termination_requested() =>
+            {
+                Ok(woke)
+            }
+            Err(e) => Err(err(&e)),
+        }
     }
 }
 

@@ -245,6 +245,10 @@ pub struct RunSpec {
     /// Fault injection: every n-th AMPC QP ends at its iteration limit (0 = off).
     #[serde(default)]
     pub solver_fault_every: u64,
+    /// Where `ddev run` leaves the plant's last checkpoint before restarting a killed plant
+    /// (realtime); the restarted plant continues from it.
+    #[serde(default)]
+    pub plant_checkpoint: Option<PathBuf>,
 }
 
 impl RunSpec {
@@ -306,10 +310,14 @@ impl RunSpec {
             .map(|d| (std::time::Duration::from_secs_f64(d.ms * 1e-3), d.every))
     }
 
-    /// The tick at which `node` is to crash on purpose, if any (first incarnation only:
-    /// `ddev run` sets `DDEV_INCARNATION` for restarts).
+    /// Whether this process is a restart (`ddev run` sets `DDEV_INCARNATION`).
+    pub fn restarted() -> bool {
+        std::env::var("DDEV_INCARNATION").is_ok_and(|v| v != "0")
+    }
+
+    /// The tick at which `node` is to crash on purpose, if any (first incarnation only).
     pub fn crash_tick(&self, node: &str) -> Option<u64> {
-        let first = std::env::var("DDEV_INCARNATION").map_or(true, |v| v == "0");
+        let first = !Self::restarted();
         self.crash
             .as_ref()
             .filter(|c| c.node == node && first)

@@ -14,6 +14,7 @@ use std::time::Duration;
 use ddev_types::{Header, Health, Message, NodeState, Stage, health_topic};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2_bb_posix::signal::SignalHandler;
 use serde::{Deserialize, Serialize};
 
 use std::sync::Arc;
@@ -392,7 +393,18 @@ impl Monitor {
                 CallbackProgression::Continue
             }
         };
-        let run = waitset.wait_and_process(on_event).map_err(|e| ws_err(&e))?;
+        let mut on_event = on_event;
+        let run = loop {
+            let r = waitset
+                .wait_and_process(&mut on_event)
+                .map_err(|e| ws_err(&e))?;
+            // an EINTR of the WaitSet's epoll is an "Interrupt" whatever caused it; after a
+            // SIGSTOP/SIGCONT (a stalled process resuming) no signal asked us to end: go on
+            if r == WaitSetRunResult::Interrupt && !SignalHandler::termination_requested() {
+                continue;
+            }
+            break r;
+        };
         self.state = NodeState::Stopping;
         match run {
             WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => Ok(Ended::Signal),

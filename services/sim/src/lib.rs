@@ -69,6 +69,8 @@ pub struct SimRow {
     pub target_speed_mps: f64,
     /// Wheels the allocator could use (bit i = wheel i, FL, FR, RL, RR).
     pub available_mask: u8,
+    /// The CAN bridge held the safe state (zero torque, steering held) this tick.
+    pub bridge_safe_state: bool,
     /// The vehicle's nearest path point (the reference position).
     pub x_ref_m: f64,
     pub y_ref_m: f64,
@@ -197,7 +199,7 @@ impl Simulation {
             torque_nm: alloc.torque_nm,
             delta_rad: ampc.delta_rad,
         };
-        let (_, frames) = self.bus_tx.send(Some(&cmd), self.actuators.available);
+        let (sent, frames) = self.bus_tx.send(Some(&cmd), self.actuators.available);
         let (torque_nm, delta_rad) = self.ecus.receive(&frames);
         self.commands = Commands {
             torque_nm,
@@ -213,6 +215,7 @@ impl Simulation {
             allocation: alloc.status,
             target_speed_mps: target,
             available_mask,
+            bridge_safe_state: sent.safe_state,
             x_ref_m: nearest.x,
             y_ref_m: nearest.y,
         };

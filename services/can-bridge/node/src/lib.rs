@@ -62,9 +62,15 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let mut latency = HopLatency::new(spec.topology.budgets)?;
     // the candump log of the bus (can-utils' canplayer and python-can read it)
     let mut log = match can.log {
-        true => Some(std::io::BufWriter::new(std::fs::File::create(
-            &spec.can_log,
-        )?)),
+        // a restarted bridge carries on with the log of the one before it
+        true => Some(std::io::BufWriter::new(
+            std::fs::File::options()
+                .create(true)
+                .write(true)
+                .append(RunSpec::restarted())
+                .truncate(!RunSpec::restarted())
+                .open(&spec.can_log)?,
+        )),
         false => None,
     };
     ddev_runtime::ready("can-bridge");

@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used, dead_code)]
 
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 use ddev_runtime::{RunSpec, Topology};
 use ddev_vehicle::config::load_toml;
@@ -36,6 +37,7 @@ pub fn realtime_spec(tag: &str, out: &Path, ticks: u64) -> RunSpec {
         crash: None,
         delay: None,
         solver_fault_every: 0,
+        plant_checkpoint: None,
     }
 }
 
@@ -44,4 +46,54 @@ pub fn write_spec(spec: &RunSpec, out: &Path) -> PathBuf {
     let path = out.join("run.toml");
     std::fs::write(&path, toml::to_string(spec).unwrap()).unwrap();
     path
+}
+
+pub fn out_dir(tag: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("ddev-rt-{tag}-{}", std::process::id()))
+}
+
+pub fn prefix(tag: &str) -> String {
+    format!("ddevtest_{tag}_{}_", std::process::id())
+}
+
+pub fn ddev_run(args: &[&str], out: &Path, prefix: &str) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ddev"));
+    c.arg("run")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .args(["--prefix", prefix])
+        .current_dir(root());
+    c
+}
+
+/// iceoryx2 files of `prefix` in /dev/shm and under its root path.
+pub fn leftovers(prefix: &str) -> Vec<String> {
+    ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"]
+        .iter()
+        .filter_map(|d| std::fs::read_dir(d).ok())
+        .flat_map(|r| {
+            r.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+        })
+        .filter(|n| n.starts_with(prefix))
+        .collect()
+}
+
+pub fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+pub fn extra(report: &str, node: &str, key: &str) -> u64 {
+    let line = report
+        .lines()
+        .find(|l| l.trim_start().starts_with(node) && l.contains("ticks"))
+        .unwrap_or_else(|| panic!("no line for {node} in\n{report}"));
+    line.split(" · ")
+        .find_map(|f| f.trim().strip_prefix(&format!("{key} ")))
+        .map_or(0, |v| v.trim().parse().unwrap())
 }

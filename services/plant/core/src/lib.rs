@@ -9,7 +9,7 @@ pub mod two_track;
 
 pub use friction::Friction;
 pub use scenario::{ActiveFaults, FaultKind, FaultSpec, Scenario, Wheel};
-pub use two_track::{Commands, InitialState, PlantOutputs, TwoTrack};
+pub use two_track::{Commands, InitialState, PlantOutputs, SNAPSHOT_LEN, TwoTrack};
 
 use ddev_vehicle::VehicleParams;
 
@@ -64,6 +64,20 @@ impl Plant {
 
     pub fn time_s(&self) -> f64 {
         self.model.time_s()
+    }
+
+    /// The integrator state (see [`TwoTrack::snapshot`]).
+    pub fn snapshot(&self) -> [f64; two_track::SNAPSHOT_LEN] {
+        self.model.snapshot()
+    }
+
+    /// Continue from a snapshot; `Err` when it holds a non-finite value (nothing changed).
+    pub fn restore(&mut self, s: &[f64; two_track::SNAPSHOT_LEN]) -> Result<(), ()> {
+        if s.iter().any(|v| !v.is_finite()) {
+            return Err(());
+        }
+        self.model.restore(s);
+        Ok(())
     }
 
     pub fn dt(&self) -> f64 {

@@ -19,6 +19,9 @@ use ddev_vehicle::{GRAVITY_MPS2, VehicleParams};
 /// Integration state.
 pub type PlantVector = SVector<f64, 17>;
 
+/// Length of [`TwoTrack::snapshot`].
+pub const SNAPSHOT_LEN: usize = 19;
+
 /// Indices into [`PlantVector`].
 mod ix {
     pub const X: usize = 0;
@@ -285,6 +288,22 @@ impl TwoTrack {
         self.x += (k1 + (k2 + k3) * 2.0 + k4) * (dt / 6.0);
         self.ax = e1.ax;
         self.ay = e1.ay;
+    }
+
+    /// The whole integrator state: the 17 states, then the accelerations of the last step.
+    pub fn snapshot(&self) -> [f64; SNAPSHOT_LEN] {
+        let mut s = [0.0; SNAPSHOT_LEN];
+        s[..17].copy_from_slice(self.x.as_slice());
+        s[17] = self.ax;
+        s[18] = self.ay;
+        s
+    }
+
+    /// Continue from a [`TwoTrack::snapshot`] (a restarted plant process resumes there).
+    pub fn restore(&mut self, s: &[f64; SNAPSHOT_LEN]) {
+        self.x.as_mut_slice().copy_from_slice(&s[..17]);
+        self.ax = s[17];
+        self.ay = s[18];
     }
 
     /// Travelled distance, m.

@@ -17,7 +17,8 @@ use ddev_runtime::can_port::{CanRx, CanTx};
 use ddev_runtime::clock::{PeriodicTimer, Wake, monotonic_ns};
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
-    CAN_BUS, CAN_FEEDBACK, Header, NodeState, RECORDED, Stage, VEHICLE_STATE, VehicleState,
+    CAN_BUS, CAN_FEEDBACK, Header, NodeState, PLANT_CHECKPOINT, PlantCheckpoint, RECORDED, Stage,
+    VEHICLE_STATE, VehicleState,
 };
 use iceoryx2::prelude::*;
 
@@ -81,6 +82,49 @@ pub mod convert {
     }
 }
 
+/// The plant's checkpoint file (`ddev run` writes the last one before restarting a killed
+/// plant): one line, `seq sim_time_ns` then the 19 state values, 4 torques and the steering
+/// angle; Rust prints an f64 so that it parses back to the same bits.
+pub mod checkpoint {
+    use ddev_types::{Header, PlantCheckpoint};
+    use std::path::Path;
+
+    pub fn write(path: &Path, c: &PlantCheckpoint) -> std::io::Result<()> {
+        let mut line = format!("{} {}", c.header.seq, c.header.sim_time_ns);
+        for v in c.state.iter().chain(&c.torque_nm).chain([&c.delta_rad]) {
+            line.push_str(&format!(" {v}"));
+        }
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, line + "\n")?;
+        std::fs::rename(tmp, path)
+    }
+
+    pub fn read(path: &Path) -> anyhow::Result<PlantCheckpoint> {
+        let text = std::fs::read_to_string(path)?;
+        let mut it = text.split_whitespace();
+        let mut next = || {
+            it.next()
+                .ok_or_else(|| anyhow::anyhow!("{}: too short", path.display()))
+        };
+        let seq: u64 = next()?.parse()?;
+        let t_ns: u64 = next()?.parse()?;
+        let mut v = [0.0; 24];
+        for x in &mut v {
+            *x = next()?.parse()?;
+        }
+        let mut c = PlantCheckpoint {
+            header: Header::new(seq, t_ns),
+            ..PlantCheckpoint::default()
+        };
+        c.state.copy_from_slice(&v[..19]);
+        c.torque_nm.copy_from_slice(&v[19..23]);
+        c.delta_rad = v[23];
+        c.validate()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        Ok(c)
+    }
+}
+
 /// Frames that may arrive in one tick (five per tick; more only after a late tick).
 const MAX_FRAMES: usize = 32;
 
@@ -101,17 +145,47 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         false => None,
     };
     let mut mon = Monitor::open(&node, "plant", spec)?;
-    let mut csv = std::io::BufWriter::new(std::fs::File::create(&spec.plant_csv)?);
-    writeln!(csv, "{}", trace::HEADER)?;
+    let save = Pub::<PlantCheckpoint>::open(&node, &PLANT_CHECKPOINT)?;
+    let mut commands = Commands::default();
+    let mut first_tick = 0;
+    // a restarted plant (realtime) continues from the checkpoint `ddev run` left for it
+    let resume = match (&spec.plant_checkpoint, RunSpec::restarted()) {
+        (Some(path), true) if path.exists() => Some(checkpoint::read(path)?),
+        _ => None,
+    };
+    if let Some(c) = &resume {
+        plant
+            .restore(&c.state)
+            .map_err(|()| anyhow::anyhow!("checkpoint: state not finite"))?;
+        commands = Commands {
+            torque_nm: c.torque_nm,
+            delta_rad: c.delta_rad,
+        };
+        first_tick = c.header.seq;
+        tracing::warn!(
+            tick = first_tick,
+            "plant restarted: continuing from its checkpoint"
+        );
+    }
+    let mut csv = std::io::BufWriter::new(
+        std::fs::File::options()
+            .create(true)
+            .write(true)
+            .append(resume.is_some())
+            .truncate(resume.is_none())
+            .open(&spec.plant_csv)?,
+    );
+    if resume.is_none() {
+        writeln!(csv, "{}", trace::HEADER)?;
+    }
     ddev_runtime::ready("plant");
     // the three controllers read the state, the bridge the feedback
     out.wait_for_subscribers(spec.subscribers(3), LOCKSTEP_TIMEOUT)?;
     feedback.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
     mon.set_state(NodeState::Running);
-    let mut commands = Commands::default();
     let mut frames: Vec<Frame> = Vec::with_capacity(MAX_FRAMES);
     let mut timer = PeriodicTimer::start(Duration::from_millis(u64::from(spec.period_ms)));
-    for k in 0..spec.ticks {
+    for k in first_tick..spec.ticks {
         let start = monotonic_ns();
         let o = plant.outputs(&commands);
         writeln!(csv, "{}", trace::row(&o))?;
@@ -161,6 +235,12 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             delta_rad,
         };
         plant.advance(&commands, steps);
+        save.send(PlantCheckpoint {
+            header: Header::new(k + 1, (plant.time_s() * 1e9).round() as u64),
+            state: plant.snapshot(),
+            torque_nm: commands.torque_nm,
+            delta_rad: commands.delta_rad,
+        })?;
     }
     csv.flush()?;
     let c = ecus.counters();
