@@ -12,9 +12,9 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use ddev_can::{BridgeConfig, BridgeFile, CommandKind, Frame, VehicleCodec};
+use ddev_can::{BridgeConfig, BridgeFile, CommandKind, Ecus, Frame, VehicleCodec};
 use ddev_runtime::{Pub, RunSpec, Sub, create_node};
-use ddev_types::{CAN_BUS, CanFrame, Header, WHEEL_TORQUE_CMD, WheelTorqueCmd};
+use ddev_types::{CAN_BUS, CAN_FEEDBACK, CanFrame, Header, WHEEL_TORQUE_CMD, WheelTorqueCmd};
 use ddev_vehicle::config::load_toml;
 
 #[test]
@@ -25,7 +25,8 @@ fn bad_and_stale_commands_never_reach_the_motors() {
     let bridge_path = out.join("bridge.toml");
     std::fs::write(
         &bridge_path,
-        "stale_ticks = 3\ntorque_rate_max_nmps = 5000.0\ndelta_rate_max_radps = 1.0\necu_timeout_ticks = 5\n",
+        "stale_ticks = 3\ntorque_rate_max_nmps = 5000.0\ndelta_rate_max_radps = 1.0\n\
+         ecu_timeout_ticks = 5\nfeedback_timeout_ticks = 3\n",
     )
     .unwrap();
     let file: BridgeFile = load_toml(&bridge_path).unwrap();
@@ -38,9 +39,12 @@ fn bad_and_stale_commands_never_reach_the_motors() {
     };
     let spec_path = common::write_spec(&spec, &out);
 
-    // the test is the allocator (publisher) and the vehicle bus (subscriber)
+    // the test is the allocator (publisher), the vehicle bus (subscriber) and the inverters'
+    // feedback (without it the bridge would take every wheel out after its timeout)
     let node = create_node("tester", &spec.prefix).unwrap();
     let cmds = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD).unwrap();
+    let feedback = Pub::<CanFrame>::open(&node, &CAN_FEEDBACK).unwrap();
+    let mut ecus = Ecus::new(VehicleCodec::ddev().unwrap(), 5);
     let bus = Sub::<CanFrame>::open_buffered(&node, &CAN_BUS, 64).unwrap();
     let mut bridge = Command::new(env!("CARGO_BIN_EXE_ddev"))
         .args(["node", "can-bridge", "--spec"])
@@ -56,7 +60,19 @@ fn bad_and_stale_commands_never_reach_the_motors() {
         .unwrap();
 
     let t_max = cfg.t_max_nm;
-    let send = |seq: u64, t: f64| {
+    let mut send = |seq: u64, t: f64| {
+        for f in ecus.feedback([0.0; 4], [50.0; 4], 0.0).iter().flatten() {
+            feedback
+                .send(CanFrame {
+                    header: Header::new(seq, 0),
+                    id: f.id,
+                    len: 8,
+                    extended: 0,
+                    _pad: [0; 2],
+                    data: f.data,
+                })
+                .unwrap();
+        }
         let mut h = Header::new(seq, seq * 10_000_000);
         h.trace.stamp(ddev_types::Stage::StatePublished, 1);
         cmds.send(WheelTorqueCmd {

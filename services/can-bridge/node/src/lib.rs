@@ -75,7 +75,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     };
     ddev_runtime::ready("can-bridge");
     bus.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
-    status.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
+    if spec.lockstep() {
+        status.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?; // the allocator's next tick
+    }
     let period_ns = u64::from(spec.period_ms) * 1_000_000;
     let mut last = Header::new(0, 0);
     let mut log_err = None;

@@ -181,7 +181,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     ddev_runtime::ready("plant");
     // the three controllers read the state, the bridge the feedback
     out.wait_for_subscribers(spec.subscribers(3), LOCKSTEP_TIMEOUT)?;
-    feedback.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
+    if spec.lockstep() {
+        feedback.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
+    }
     mon.set_state(NodeState::Running);
     let mut frames: Vec<Frame> = Vec::with_capacity(MAX_FRAMES);
     let mut timer = PeriodicTimer::start(Duration::from_millis(u64::from(spec.period_ms)));
