@@ -367,6 +367,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let dir = std::fs::canonicalize(&args.out)?;
     let topology: Topology = embedded::load_or(args.topology.as_ref(), embedded::DEPLOY_LOCKSTEP)?;
+    if let Err(cause) = topology.check_period(args.variant.period_ms) {
+        let file = args
+            .topology
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(embedded::DEPLOY_LOCKSTEP.0));
+        return Err(ddev_vehicle::config::ConfigError::Invalid { file, cause }.into());
+    }
     let setup = args.variant.setup(args.scenario.as_ref())?;
     let duration_s = args.duration.unwrap_or(setup.scenario.duration_s);
     anyhow::ensure!(

@@ -95,7 +95,14 @@ pub struct Topology {
 
 impl Validate for Topology {
     fn validate(&self) -> Result<(), FieldError> {
-        check_positive("deadline_tolerance_ms", self.deadline_tolerance_ms, 1000.0)?;
+        if !(self.deadline_tolerance_ms > 0.0 && self.deadline_tolerance_ms <= 1000.0) {
+            return Err(FieldError::new(
+                "deadline_tolerance_ms",
+                self.deadline_tolerance_ms,
+                "allowed: (0, 1000] (an input's deadline, the period plus this, must be longer \
+                 than its period)",
+            ));
+        }
         let b = &self.budgets;
         for (field, v) in [
             ("budgets.transport_us", b.transport_us),
@@ -118,7 +125,7 @@ impl Validate for Topology {
             return Err(FieldError::new(
                 "nodes",
                 n,
-                format!("one of {}", NODES.join(", ")),
+                format!("allowed: one of {}", NODES.join(", ")),
             ));
         }
         for (n, r) in &self.rt {
@@ -126,7 +133,7 @@ impl Validate for Topology {
                 return Err(FieldError::new(
                     "rt",
                     n,
-                    format!("one of {}", NODES.join(", ")),
+                    format!("allowed: one of {}", NODES.join(", ")),
                 ));
             }
             if r.priority > 99 {
@@ -137,11 +144,85 @@ impl Validate for Topology {
                 ));
             }
         }
+        if let Some(n) = self
+            .nodes
+            .iter()
+            .enumerate()
+            .find_map(|(i, n)| self.nodes[..i].contains(n).then_some(n))
+        {
+            return Err(FieldError::new(
+                "nodes",
+                n,
+                "allowed: each node once (it is listed twice)",
+            ));
+        }
+        // every topic a listed node reads must have its publisher listed
+        for (reader, inputs) in NODE_INPUTS {
+            if !self.nodes.iter().any(|n| n == reader) {
+                continue;
+            }
+            for (topic, publisher) in *inputs {
+                if !self.nodes.iter().any(|n| n == publisher) {
+                    return Err(FieldError::new(
+                        "nodes",
+                        format!("[{}]", self.nodes.join(", ")),
+                        format!(
+                            "allowed: a topology where every topic read has its publisher; \
+                             {topic} (read by {reader}) needs {publisher}"
+                        ),
+                    ));
+                }
+            }
+        }
         if self.nodes.last().map(String::as_str) != Some("plant") {
             return Err(FieldError::new(
                 "nodes",
                 self.nodes.join(", "),
                 "a list ending with the plant (the clock source)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The topics each node reads, with the node that publishes each.
+const NODE_INPUTS: &[(&str, &[(&str, &str)])] = &[
+    ("ampc", &[("ddev/plant/vehicle_state", "plant")]),
+    (
+        "dyc",
+        &[
+            ("ddev/ampc/steering_cmd", "ampc"),
+            ("ddev/plant/vehicle_state", "plant"),
+        ],
+    ),
+    (
+        "allocator",
+        &[
+            ("ddev/dyc/chassis_demand", "dyc"),
+            ("ddev/plant/vehicle_state", "plant"),
+            ("ddev/can/actuator_status", "can-bridge"),
+        ],
+    ),
+    (
+        "can-bridge",
+        &[
+            ("ddev/allocator/wheel_torque_cmd", "allocator"),
+            ("ddev/can/vehicle_fb", "plant"),
+        ],
+    ),
+    ("plant", &[("ddev/can/vehicle", "can-bridge")]),
+];
+
+impl Topology {
+    /// The checks that need the control period: a cycle's end-to-end budget (its deadline)
+    /// must fit in one period.
+    pub fn check_period(&self, period_ms: u32) -> Result<(), FieldError> {
+        let period_us = f64::from(period_ms) * 1e3;
+        if self.budgets.end_to_end_us > period_us {
+            return Err(FieldError::new(
+                "budgets.end_to_end_us",
+                self.budgets.end_to_end_us,
+                format!("allowed: at most the control period, {period_us} µs"),
             ));
         }
         Ok(())
