@@ -135,7 +135,7 @@ fn a_silent_inverter_is_detected_after_the_timeout_and_its_wheel_gets_zero_torqu
     let mut bus = Bus::new();
     bus.tick(|_| {});
     bus.ecus.set_faults(EcuFaults {
-        silent: [false, true, false, false],
+        silent_inverter: [false, true, false, false],
         ..EcuFaults::default()
     });
     for n in 1..=TIMEOUT {
@@ -173,7 +173,7 @@ fn a_motor_fault_is_latched_and_the_failed_motor_drives_nothing() {
     let mut bus = Bus::new();
     bus.tick(|_| {});
     bus.ecus.set_faults(EcuFaults {
-        motor_fault: [false, false, true, false],
+        motor: [false, false, true, false],
         ..EcuFaults::default()
     });
     let t = bus.tick(|_| {});

@@ -153,3 +153,36 @@ fn a_solver_that_hits_its_iteration_limit_every_kth_tick_falls_back_and_tracking
         base.rms_lateral_error_m
     );
 }
+
+#[test]
+fn command_frames_with_a_bad_crc_are_dropped_and_the_inverter_times_out_to_zero_torque() {
+    let (base, _) = run(support::setup("dlc_62kmh.toml", "ampc.toml", true));
+    let mut setup = support::setup("dlc_62kmh.toml", "ampc.toml", true);
+    setup.scenario.faults.push(FaultSpec {
+        kind: FaultKind::BadCrc,
+        wheel: Wheel::FL,
+        at_s: FAULT_AT_S,
+        until_s: Some(FAULT_AT_S + 0.5),
+    });
+    let (got, rows) = run(setup);
+    // the allocator still asks FL for torque; the inverter, seeing only bad frames, drops them
+    // and after its CAN timeout (5 ticks) drives nothing; after the fault it follows again
+    let during = &rows[(FAULT_AT_S / 0.01) as usize + 20..((FAULT_AT_S + 0.5) / 0.01) as usize];
+    assert!(
+        during.iter().any(|r| r.torque_nm[0].abs() > 1.0),
+        "FL is commanded"
+    );
+    assert!(
+        max_abs(during, |r| r.plant.motor_torque_nm[0]) < 1.0,
+        "FL drives nothing"
+    );
+    let after = &rows[((FAULT_AT_S + 0.6) / 0.01) as usize..];
+    assert!(
+        after
+            .iter()
+            .any(|r| r.plant.motor_torque_nm[0].abs() > 50.0),
+        "FL drives again after the fault"
+    );
+    assert!(max_abs(&rows, |r| r.plant.beta_rad).to_degrees() < 3.0);
+    assert!(got.rms_lateral_error_m < 1.2 * base.rms_lateral_error_m);
+}

@@ -5,6 +5,7 @@
 //! |---|---|---|
 //! | `motor:RL@1.0[..2.5]` | hub motor RL fails at t = 1.0 s (until 2.5 s): no torque, Fault = 1 in its feedback | sim, run |
 //! | `silent:FR@1.0[..2.5]` | inverter FR sends no feedback frames | sim, run |
+//! | `crc:FL@1.0[..1.5]` | FL's torque command frames arrive with a bad CRC | sim, run |
 //! | `solver:every=10` | every 10th AMPC QP ends at its iteration limit (fallback command) | sim, run |
 //! | `kill:ampc@2.0` | SIGKILL the node 2.0 s after the run starts (the supervisor restarts it) | run, realtime |
 //! | `stop:dyc@2.0+0.5` | SIGSTOP the node at 2.0 s, SIGCONT 0.5 s later | run, realtime |
@@ -38,7 +39,8 @@ pub enum Fault {
     Delay(Delay),
 }
 
-const USAGE: &str = "motor:WHEEL@T[..T2], silent:WHEEL@T[..T2], solver:every=N, kill:NODE@T, \
+const USAGE: &str = "motor:WHEEL@T[..T2], silent:WHEEL@T[..T2], crc:WHEEL@T[..T2], \
+                     solver:every=N, kill:NODE@T, \
                      stop:NODE@T+D, crash:NODE@TICK, delay:NODE=MS[@every N]";
 
 fn seconds(s: &str, what: &str) -> Result<f64, String> {
@@ -89,6 +91,7 @@ impl std::str::FromStr for Fault {
         match kind {
             "motor" => actuator(FaultKind::Motor, rest),
             "silent" => actuator(FaultKind::SilentInverter, rest),
+            "crc" => actuator(FaultKind::BadCrc, rest),
             "solver" => {
                 let n = rest
                     .strip_prefix("every=")
@@ -141,6 +144,7 @@ pub fn to_toml(f: &FaultSpec) -> String {
     let kind = match f.kind {
         FaultKind::Motor => "motor",
         FaultKind::SilentInverter => "silent_inverter",
+        FaultKind::BadCrc => "bad_crc",
     };
     let wheel = ["FL", "FR", "RL", "RR"][f.wheel.index()];
     let mut t = format!(

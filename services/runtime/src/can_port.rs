@@ -252,6 +252,35 @@ mod tests {
     }
 
     #[test]
+    fn a_frame_of_the_wrong_length_on_the_virtual_bus_is_dropped_and_counted() {
+        use ddev_types::CAN_FEEDBACK;
+        let prefix = format!("ddevtest_len_{}_", std::process::id());
+        let node = crate::create_node("len_test", &prefix).unwrap();
+        let spec = CanSpec {
+            backend: CanBackend::Virtual,
+            interface: "vcan0".into(),
+            log: false,
+        };
+        let rx = CanRx::open(&node, &spec, &CAN_FEEDBACK).unwrap();
+        let tx = Pub::<CanFrame>::open(&node, &CAN_FEEDBACK).unwrap();
+        let frame = |len: u8, id: u32| CanFrame {
+            header: Header::new(1, 0),
+            id,
+            len,
+            data: [7; 8],
+            ..CanFrame::default()
+        };
+        tx.send(frame(3, 0x200)).unwrap(); // too short for any message of the DBC
+        tx.send(frame(8, 0x900)).unwrap(); // an 11-bit id cannot be 0x900
+        tx.send(frame(8, 0x200)).unwrap(); // fine
+        let mut got = Vec::new();
+        rx.drain(|_, f| got.push(f)).unwrap();
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].id, 0x200);
+        assert_eq!(rx.malformed(), 2);
+    }
+
+    #[test]
     fn socketcan_is_selectable_and_a_missing_interface_is_a_clear_error() {
         let spec = CanSpec {
             backend: CanBackend::Socketcan,

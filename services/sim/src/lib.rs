@@ -17,8 +17,8 @@ pub mod metrics;
 use ddev_allocator::{AllocationInput, AllocationStatus, Allocator, AllocatorConfig};
 use ddev_ampc::{Ampc, AmpcInput, AmpcOutput, Fallback, MpcConfig, MpcStatus};
 use ddev_can::{
-    ActuatorStatus, BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, EcuFaults, Ecus,
-    FeedbackMonitor, VehicleCodec, wheel_mask,
+    ActuatorStatus, BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, Ecus, FeedbackMonitor,
+    VehicleCodec, wheel_mask,
 };
 use ddev_dyc::{Dyc, DycConfig, DycInput, DycOutput};
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario};
@@ -161,8 +161,7 @@ impl Simulation {
     /// to the next tick. Returns the row of this tick.
     pub fn step(&mut self) -> SimRow {
         let o = self.plant.outputs(&self.commands);
-        self.ecus
-            .set_faults(ecu_faults(&self.setup.scenario, o.t_s));
+        self.ecus.set_faults(self.setup.scenario.faults_at(o.t_s));
         let feedback = self
             .ecus
             .feedback(o.motor_torque_nm, o.wheel_speed_radps, o.delta_rad);
@@ -233,15 +232,6 @@ impl Simulation {
             on_row(&row);
         }
         summary.finish()
-    }
-}
-
-/// The emulated ECUs' faults of a scenario at time `t_s`.
-pub fn ecu_faults(scenario: &Scenario, t_s: f64) -> EcuFaults {
-    let a = scenario.faults_at(t_s);
-    EcuFaults {
-        motor_fault: a.motor,
-        silent: a.silent_inverter,
     }
 }
 

@@ -10,6 +10,7 @@
 //! Pure and deterministic: no clock, no I/O beyond reading a config file, no logging.
 
 pub mod config;
+pub mod faults;
 pub mod params;
 pub mod path;
 pub mod single_track;
@@ -18,6 +19,7 @@ pub mod tire;
 pub mod two_dof;
 
 pub use config::{ConfigError, FieldError, Validate};
+pub use faults::ActuatorFaults;
 pub use params::{GRAVITY_MPS2, VehicleParams};
 pub use path::{Path, PathPoint, PathSpec, Projection};
 pub use speed_profile::SpeedProfile;

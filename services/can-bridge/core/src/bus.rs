@@ -74,13 +74,7 @@ impl BridgeTx {
 pub type FeedbackFrames = [Option<Frame>; 5];
 
 /// Faults of the emulated vehicle side (a scenario's `[[faults]]`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct EcuFaults {
-    /// Inverter i has failed: its motor gives no torque and its feedback says Fault = 1.
-    pub motor_fault: [bool; 4],
-    /// Inverter i sends no feedback (it still follows its commands).
-    pub silent: [bool; 4],
-}
+pub type EcuFaults = ddev_vehicle::ActuatorFaults;
 
 /// Counters of the vehicle side.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -139,14 +133,14 @@ impl Ecus {
         self.fb_counter = (c + 1) & 0x0F;
         let (codec, faults) = (&self.codec, self.faults);
         let motor = |i: usize| {
-            (!faults.silent[i])
+            (!faults.silent_inverter[i])
                 .then(|| {
                     codec
                         .motor_feedback(
                             i,
                             torque_actual_nm[i],
                             wheel_speed_radps[i],
-                            faults.motor_fault[i],
+                            faults.motor[i],
                             c,
                         )
                         .ok()
@@ -179,7 +173,11 @@ impl Ecus {
                 CommandKind::Torque(i) => i,
                 CommandKind::Steering => 4,
             };
-            if self.rx[slot].check(f.id, &f.data).is_err() {
+            let mut data = f.data;
+            if slot < 4 && self.faults.bad_crc[slot] {
+                data[7] ^= 0x5A; // the fault: the frame is damaged on its way
+            }
+            if self.rx[slot].check(f.id, &data).is_err() {
                 self.counters.e2e_errors += 1;
                 continue;
             }
@@ -207,7 +205,7 @@ impl Ecus {
                 }
             }
         }
-        for (t, failed) in self.torque_nm.iter_mut().zip(self.faults.motor_fault) {
+        for (t, failed) in self.torque_nm.iter_mut().zip(self.faults.motor) {
             if failed {
                 *t = 0.0; // a failed inverter drives nothing
             }

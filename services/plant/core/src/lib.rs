@@ -8,7 +8,7 @@ pub mod scenario;
 pub mod two_track;
 
 pub use friction::Friction;
-pub use scenario::{ActiveFaults, FaultKind, FaultSpec, Scenario, Wheel};
+pub use scenario::{FaultKind, FaultSpec, Scenario, Wheel};
 pub use two_track::{Commands, InitialState, PlantOutputs, SNAPSHOT_LEN, TwoTrack};
 
 use ddev_vehicle::VehicleParams;

@@ -8,7 +8,7 @@ use serde::Deserialize;
 use ddev_vehicle::config::{
     ConfigError, FieldError, Validate, check_positive, check_range, load_toml,
 };
-use ddev_vehicle::{Path, PathSpec, SpeedProfile};
+use ddev_vehicle::{ActuatorFaults, Path, PathSpec, SpeedProfile};
 
 use crate::friction::Friction;
 use crate::two_track::InitialState;
@@ -50,6 +50,9 @@ pub enum FaultKind {
     Motor,
     /// The inverter sends no feedback frames (it still follows its commands).
     SilentInverter,
+    /// The wheel's torque command frames arrive with a bad CRC (a damaged harness): the
+    /// inverter drops them and, after its CAN timeout, drives nothing.
+    BadCrc,
 }
 
 /// A wheel position.
@@ -76,13 +79,6 @@ impl Wheel {
             _ => return None,
         })
     }
-}
-
-/// The faults active at one moment, per wheel.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct ActiveFaults {
-    pub motor: [bool; 4],
-    pub silent_inverter: [bool; 4],
 }
 
 /// `[initial]`: pose and velocities at t = 0 (all default to 0; `vx_mps` defaults to the
@@ -122,14 +118,15 @@ impl Scenario {
     }
 
     /// The faults active at time `t_s`.
-    pub fn faults_at(&self, t_s: f64) -> ActiveFaults {
-        let mut a = ActiveFaults::default();
+    pub fn faults_at(&self, t_s: f64) -> ActuatorFaults {
+        let mut a = ActuatorFaults::default();
         for f in &self.faults {
             if t_s >= f.at_s && f.until_s.is_none_or(|u| t_s < u) {
                 let w = f.wheel.index();
                 match f.kind {
                     FaultKind::Motor => a.motor[w] = true,
                     FaultKind::SilentInverter => a.silent_inverter[w] = true,
+                    FaultKind::BadCrc => a.bad_crc[w] = true,
                 }
             }
         }

@@ -8,7 +8,7 @@
 
 use std::io::Write;
 
-use ddev_can::{BridgeFile, EcuFaults, Ecus, Frame, VehicleCodec};
+use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
 use ddev_plant::{Commands, Plant, Scenario, trace};
 use ddev_runtime::loading::{load, vehicle};
 use std::time::Duration;
@@ -47,15 +47,6 @@ pub mod convert {
             mu,
             distance_m: o.distance_m,
             time_s: o.t_s,
-        }
-    }
-
-    /// The emulated ECUs' faults of the scenario at time `t_s` (the same rule as `ddev sim`).
-    pub fn ecu_faults(scenario: &ddev_plant::Scenario, t_s: f64) -> super::EcuFaults {
-        let a = scenario.faults_at(t_s);
-        super::EcuFaults {
-            motor_fault: a.motor,
-            silent: a.silent_inverter,
         }
     }
 
@@ -192,7 +183,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         let o = plant.outputs(&commands);
         writeln!(csv, "{}", trace::row(&o))?;
         let mut s = convert::to_wire(k, &o, plant.friction().nominal_mu(o.distance_m));
-        ecus.set_faults(convert::ecu_faults(&scenario, o.t_s));
+        ecus.set_faults(scenario.faults_at(o.t_s));
         for f in ecus
             .feedback(o.motor_torque_nm, o.wheel_speed_radps, o.delta_rad)
             .iter()
