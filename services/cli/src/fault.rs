@@ -129,6 +129,33 @@ impl std::str::FromStr for Fault {
     }
 }
 
+impl std::fmt::Display for Fault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Fault::Actuator(a) => {
+                let what = match a.kind {
+                    FaultKind::Motor => "hub motor fails",
+                    FaultKind::SilentInverter => "inverter silent",
+                    FaultKind::BadCrc => "command frames with a bad CRC",
+                };
+                let wheel = ["FL", "FR", "RL", "RR"][a.wheel.index()];
+                write!(f, "{wheel} {what} from t = {} s", a.at_s)?;
+                match a.until_s {
+                    Some(u) => write!(f, " to {u} s"),
+                    None => Ok(()),
+                }
+            }
+            Fault::Solver { every } => write!(f, "every {every}th AMPC QP at its iteration limit"),
+            Fault::Kill { node, at_s } => write!(f, "SIGKILL {node} at {at_s} s"),
+            Fault::Stop { node, at_s, for_s } => {
+                write!(f, "SIGSTOP {node} at {at_s} s for {for_s} s")
+            }
+            Fault::Crash(c) => write!(f, "{} exits with a failure at tick {}", c.node, c.tick),
+            Fault::Delay(d) => write!(f, "{} {} ms slower every {} ticks", d.node, d.ms, d.every),
+        }
+    }
+}
+
 impl Fault {
     /// Whether only a multi-process run can inject it.
     pub fn needs_processes(&self) -> bool {

@@ -530,6 +530,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     let recording = recording?;
     print_run(&spec, &setup, &sup, &recording, elapsed, &label)?;
+    for f in &v.faults {
+        println!("  fault       {f}");
+    }
     println!("  csv         {}", csv_path.display());
     println!("  plant trace {}", spec.plant_csv.display());
     if spec.topology.can.log {

@@ -290,6 +290,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         summary.duration_s / elapsed.max(1e-9)
     );
     print_summary(&label, &summary);
+    for f in &args.variant.faults {
+        println!("  fault       {f}");
+    }
+    if let Some(r) = rows.iter().find(|r| r.available_mask != 0x0F) {
+        println!(
+            "  wheels      first lost at t = {:.2} s (available FL FR RL RR: {:04b})",
+            r.plant.t_s,
+            r.available_mask.reverse_bits() >> 4
+        );
+    }
     if let Some(p) = csv {
         println!("  csv {}", p.display());
     }

@@ -6,7 +6,7 @@
 
 use crate::bridge::{Bridge, BridgeCommand, BridgeConfig, BridgeOutput};
 use crate::codec::{CommandKind, Frame, VehicleCodec};
-use crate::e2e::E2eReceiver;
+use crate::e2e::WatchedSenders;
 
 /// Frames of one tick: four torque commands, then the steering command.
 pub type TickFrames = [Frame; 5];
@@ -89,9 +89,7 @@ pub struct EcuCounters {
 #[derive(Debug, Clone)]
 pub struct Ecus {
     codec: VehicleCodec,
-    rx: [E2eReceiver; 5],
-    since_fresh: [u32; 5],
-    timeout_ticks: u32,
+    senders: WatchedSenders<5>,
     torque_nm: [f64; 4],
     delta_rad: f64,
     counters: EcuCounters,
@@ -104,9 +102,7 @@ impl Ecus {
     pub fn new(codec: VehicleCodec, timeout_ticks: u32) -> Self {
         Self {
             codec,
-            rx: [E2eReceiver::default(); 5],
-            since_fresh: [0; 5],
-            timeout_ticks,
+            senders: WatchedSenders::new(timeout_ticks),
             torque_nm: [0.0; 4],
             delta_rad: 0.0,
             counters: EcuCounters::default(),
@@ -163,7 +159,6 @@ impl Ecus {
     /// Take this tick's frames (any number, any order); returns the torques and the steering
     /// angle the actuators now follow.
     pub fn receive(&mut self, frames: &[Frame]) -> ([f64; 4], f64) {
-        let mut fresh = [false; 5];
         for f in frames {
             let Some((kind, value, enable)) = self.codec.decode_cmd(f) else {
                 self.counters.unknown_ids += 1;
@@ -177,12 +172,11 @@ impl Ecus {
             if slot < 4 && self.faults.bad_crc[slot] {
                 data[7] ^= 0x5A; // the fault: the frame is damaged on its way
             }
-            if self.rx[slot].check(f.id, &data).is_err() {
+            if self.senders.check(slot, f.id, &data).is_err() {
                 self.counters.e2e_errors += 1;
                 continue;
             }
             self.counters.accepted += 1;
-            fresh[slot] = true;
             match kind {
                 CommandKind::Torque(i) => self.torque_nm[i] = if enable { value } else { 0.0 },
                 CommandKind::Steering => {
@@ -192,17 +186,10 @@ impl Ecus {
                 }
             }
         }
-        for slot in 0..5 {
-            if fresh[slot] {
-                self.since_fresh[slot] = 0;
-            } else {
-                self.since_fresh[slot] = self.since_fresh[slot].saturating_add(1);
-                if self.since_fresh[slot] == self.timeout_ticks + 1 {
-                    self.counters.timeouts += 1;
-                }
-                if self.since_fresh[slot] > self.timeout_ticks && slot < 4 {
-                    self.torque_nm[slot] = 0.0; // inverter timeout; the steering ECU holds
-                }
+        self.counters.timeouts += self.senders.end_tick();
+        for (i, t) in self.torque_nm.iter_mut().enumerate() {
+            if self.senders.timed_out(i) {
+                *t = 0.0; // inverter timeout; the steering ECU holds
             }
         }
         for (t, failed) in self.torque_nm.iter_mut().zip(self.faults.motor) {

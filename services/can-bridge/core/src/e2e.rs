@@ -59,6 +59,53 @@ impl E2eReceiver {
     }
 }
 
+/// The receive side of `N` senders, one slot each (e.g. five ECUs): every frame is
+/// E2E-checked ([`E2eReceiver`]), and a sender with no valid frame for more than
+/// `timeout_ticks` ticks has timed out until its next valid one. Both ends of the vehicle bus
+/// use it: the inverters on the commands, the bridge on the feedback.
+#[derive(Debug, Clone, Copy)]
+pub struct WatchedSenders<const N: usize> {
+    rx: [E2eReceiver; N],
+    since_fresh: [u32; N],
+    fresh: [bool; N],
+    timeout_ticks: u32,
+}
+
+impl<const N: usize> WatchedSenders<N> {
+    /// Every sender counts as fresh at start-up.
+    pub fn new(timeout_ticks: u32) -> Self {
+        Self {
+            rx: [E2eReceiver::default(); N],
+            since_fresh: [0; N],
+            fresh: [false; N],
+            timeout_ticks,
+        }
+    }
+
+    /// Check a frame of sender `slot`; a valid one makes the sender fresh this tick.
+    pub fn check(&mut self, slot: usize, id: u32, data: &[u8; 8]) -> Result<(), E2eError> {
+        self.rx[slot].check(id, data)?;
+        self.fresh[slot] = true;
+        Ok(())
+    }
+
+    /// Close the tick; returns how many senders timed out just now (once per episode).
+    pub fn end_tick(&mut self) -> u64 {
+        let mut new = 0;
+        for (n, fresh) in self.since_fresh.iter_mut().zip(&mut self.fresh) {
+            *n = if *fresh { 0 } else { n.saturating_add(1) };
+            new += u64::from(*n == self.timeout_ticks + 1);
+            *fresh = false;
+        }
+        new
+    }
+
+    /// Whether sender `slot` has been silent for more than the timeout.
+    pub fn timed_out(&self, slot: usize) -> bool {
+        self.since_fresh[slot] > self.timeout_ticks
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,7 +8,7 @@
 //! the allocator re-allocates [F_x, M_z] on the others (eq. 30-33 with ū_i = 0).
 
 use crate::codec::{Frame, VehicleCodec};
-use crate::e2e::{E2eError, E2eReceiver};
+use crate::e2e::{E2eError, WatchedSenders};
 
 /// What the bridge knows of the actuators after this tick's feedback.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,9 +66,7 @@ pub struct FeedbackCounters {
 #[derive(Debug, Clone)]
 pub struct FeedbackMonitor {
     codec: VehicleCodec,
-    rx: [E2eReceiver; 5],
-    since_fresh: [u32; 5],
-    timeout_ticks: u32,
+    senders: WatchedSenders<5>,
     status: ActuatorStatus,
     counters: FeedbackCounters,
 }
@@ -78,9 +76,7 @@ impl FeedbackMonitor {
     pub fn new(codec: VehicleCodec, timeout_ticks: u32) -> Self {
         Self {
             codec,
-            rx: [E2eReceiver::default(); 5],
-            since_fresh: [0; 5],
-            timeout_ticks,
+            senders: WatchedSenders::new(timeout_ticks),
             status: ActuatorStatus::default(),
             counters: FeedbackCounters::default(),
         }
@@ -97,7 +93,6 @@ impl FeedbackMonitor {
     /// Take the feedback frames of one tick (any number, any order; the bridge's own command
     /// ids are skipped, ids the DBC does not declare are counted as unknown and ignored).
     pub fn receive<'a>(&mut self, frames: impl IntoIterator<Item = &'a Frame>) -> ActuatorStatus {
-        let mut fresh = [false; 5];
         for f in frames {
             let slot = match self.codec.decode_motor_feedback(f) {
                 Some((i, ..)) => i,
@@ -109,30 +104,20 @@ impl FeedbackMonitor {
                     continue;
                 }
             };
-            match self.rx[slot].check(f.id, &f.data) {
+            match self.senders.check(slot, f.id, &f.data) {
                 Err(E2eError::Crc) => self.counters.crc_errors += 1,
                 Err(E2eError::Counter { .. }) => self.counters.counter_errors += 1,
                 Ok(()) => {
                     self.counters.accepted += 1;
-                    fresh[slot] = true;
                     self.take(slot, f);
                 }
             }
         }
-        for (slot, is_fresh) in fresh.iter().enumerate() {
-            let n = &mut self.since_fresh[slot];
-            *n = if *is_fresh { 0 } else { n.saturating_add(1) };
-            if *n == self.timeout_ticks + 1 {
-                self.counters.timeouts += 1;
-            }
-            let silent = *n > self.timeout_ticks;
-            match slot {
-                4 => self.status.steering_silent = silent,
-                i => self.status.motor_silent[i] = silent,
-            }
-        }
+        self.counters.timeouts += self.senders.end_tick();
         let s = &mut self.status;
+        s.steering_silent = self.senders.timed_out(4);
         for i in 0..4 {
+            s.motor_silent[i] = self.senders.timed_out(i);
             s.available[i] = !s.motor_fault[i] && !s.motor_silent[i];
         }
         self.status
