@@ -36,8 +36,11 @@ pub struct Supervisor {
     pub events: Vec<String>,
     /// Called with a node's name before it is restarted (the plant's checkpoint is written
     /// there); a plant is restarted only when this is set.
-    before_restart: Option<Box<dyn FnMut(&str)>>,
+    before_restart: Option<BeforeRestart>,
 }
+
+/// What runs before a node's restart (given its name).
+type BeforeRestart = Box<dyn FnMut(&str)>;
 
 /// The last line a node wrote to its log (its error, when it failed).
 fn last_line(log: &Path) -> Option<String> {

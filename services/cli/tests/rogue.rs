@@ -53,6 +53,9 @@ fn state(k: u64) -> VehicleState {
 
 const DELTA: f64 = 0.01;
 
+/// A kind of garbage and how to make it for tick k.
+type Garbage = (&'static str, fn(u64) -> SteeringCmd);
+
 fn steering(seq: u64, delta: f64) -> SteeringCmd {
     SteeringCmd {
         header: Header::new(seq, seq * 10_000_000),
@@ -100,20 +103,17 @@ fn a_second_publisher_is_refused_and_garbage_never_reaches_a_frame() {
     assert!(Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD).is_err());
 
     // (2) garbage where the rogue may publish: every 4th tick, in place of the valid command
-    let garbage: [(&str, Box<dyn Fn(u64) -> SteeringCmd>); 7] = [
-        ("NaN", Box::new(|k| steering(k, f64::NAN))),
-        ("+Inf", Box::new(|k| steering(k, f64::INFINITY))),
-        ("huge", Box::new(|k| steering(k, 1e300))),
-        (
-            "unknown status",
-            Box::new(|k| SteeringCmd {
-                status: 200,
-                ..steering(k, DELTA)
-            }),
-        ),
-        ("repeated seq", Box::new(|k| steering(k - 1, 0.3))),
-        ("out of order", Box::new(|k| steering(k - 3, 0.3))),
-        ("stale", Box::new(|_| steering(1, 0.3))),
+    let garbage: [Garbage; 7] = [
+        ("NaN", |k| steering(k, f64::NAN)),
+        ("+Inf", |k| steering(k, f64::INFINITY)),
+        ("huge", |k| steering(k, 1e300)),
+        ("unknown status", |k| SteeringCmd {
+            status: 200,
+            ..steering(k, DELTA)
+        }),
+        ("repeated seq", |k| steering(k - 1, 0.3)),
+        ("out of order", |k| steering(k - 3, 0.3)),
+        ("stale", |_| steering(1, 0.3)),
     ];
     let mut ecus = Ecus::new(VehicleCodec::ddev().unwrap(), 5);
     let mut frames: Vec<Frame> = Vec::new();

@@ -551,7 +551,8 @@ impl Ampc {
             wrap_angle(inp.yaw_rad + (inp.vy_mps / inp.vx_mps).atan() - proj.point.heading);
         out.path_end = path_end;
         let nc = self.cfg.nc;
-        let forced_fault = self.solver_fault_every > 0 && self.steps % self.solver_fault_every == 0;
+        let forced_fault =
+            self.solver_fault_every > 0 && self.steps.is_multiple_of(self.solver_fault_every);
         let dense_ok = !forced_fault
             && self.cfg.qp_solver == QpSolver::ActiveSet
             && self.solve_active_set().is_some_and(|it| {

@@ -16,6 +16,11 @@ use ddev_vehicle::VehicleParams;
 /// Default integration step, s (RK4 at 1 ms).
 pub const DEFAULT_DT_S: f64 = 0.001;
 
+/// A plant snapshot with a non-finite value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("plant snapshot holds a non-finite value")]
+pub struct BadSnapshot;
+
 /// The plant of one run: the two-track model on a road, integrated at a fixed step.
 #[derive(Debug, Clone)]
 pub struct Plant {
@@ -71,10 +76,10 @@ impl Plant {
         self.model.snapshot()
     }
 
-    /// Continue from a snapshot; `Err` when it holds a non-finite value (nothing changed).
-    pub fn restore(&mut self, s: &[f64; two_track::SNAPSHOT_LEN]) -> Result<(), ()> {
+    /// Continue from a snapshot; refused (nothing changed) when it holds a non-finite value.
+    pub fn restore(&mut self, s: &[f64; two_track::SNAPSHOT_LEN]) -> Result<(), BadSnapshot> {
         if s.iter().any(|v| !v.is_finite()) {
-            return Err(());
+            return Err(BadSnapshot);
         }
         self.model.restore(s);
         Ok(())

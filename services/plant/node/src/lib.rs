@@ -145,9 +145,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         _ => None,
     };
     if let Some(c) = &resume {
-        plant
-            .restore(&c.state)
-            .map_err(|()| anyhow::anyhow!("checkpoint: state not finite"))?;
+        plant.restore(&c.state)?;
         commands = Commands {
             torque_nm: c.torque_nm,
             delta_rad: c.delta_rad,
