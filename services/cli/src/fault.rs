@@ -9,6 +9,7 @@
 //! | `solver:every=10` | every 10th AMPC QP ends at its iteration limit (fallback command) | sim, run |
 //! | `kill:ampc@2.0` | SIGKILL the node 2.0 s after the run starts (the supervisor restarts it) | run, realtime |
 //! | `stop:dyc@2.0+0.5` | SIGSTOP the node at 2.0 s, SIGCONT 0.5 s later | run, realtime |
+//! | `garbage:ampc@1.0..1.5` | the AMPC publishes garbage (NaN, Inf, 1e300, unknown status, repeated seq) | run |
 //! | `crash:ampc@200` | the node exits with a failure at tick 200, once | run, realtime |
 //! | `delay:ampc=15@every 100` | the node's work on ticks 100, 200, … takes 15 ms longer | run |
 
@@ -35,13 +36,19 @@ pub enum Fault {
         at_s: f64,
         for_s: f64,
     },
+    /// The AMPC publishes garbage between two times.
+    Garbage {
+        from_s: f64,
+        to_s: f64,
+    },
     Crash(Crash),
     Delay(Delay),
 }
 
 const USAGE: &str = "motor:WHEEL@T[..T2], silent:WHEEL@T[..T2], crc:WHEEL@T[..T2], \
                      solver:every=N, kill:NODE@T, \
-                     stop:NODE@T+D, crash:NODE@TICK, delay:NODE=MS[@every N]";
+                     stop:NODE@T+D, garbage:ampc@T..T2, crash:NODE@TICK, \
+                     delay:NODE=MS[@every N]";
 
 fn seconds(s: &str, what: &str) -> Result<f64, String> {
     let v: f64 = s
@@ -122,6 +129,17 @@ impl std::str::FromStr for Fault {
                     for_s: seconds(d, "duration")?,
                 })
             }
+            "garbage" => {
+                let (from, to) = rest
+                    .strip_prefix("ampc@")
+                    .and_then(|t| t.split_once(".."))
+                    .ok_or_else(|| format!("{rest:?}: expected ampc@T..T2 (the AMPC only)"))?;
+                let (from_s, to_s) = (seconds(from, "start")?, seconds(to, "end")?);
+                if to_s <= from_s {
+                    return Err(format!("{rest:?}: the end must come after the start"));
+                }
+                Ok(Fault::Garbage { from_s, to_s })
+            }
             "crash" => rest.parse().map(Fault::Crash),
             "delay" => rest.parse().map(Fault::Delay),
             _ => Err(format!("{kind:?}: unknown fault; one of {USAGE}")),
@@ -150,6 +168,9 @@ impl std::fmt::Display for Fault {
             Fault::Stop { node, at_s, for_s } => {
                 write!(f, "SIGSTOP {node} at {at_s} s for {for_s} s")
             }
+            Fault::Garbage { from_s, to_s } => {
+                write!(f, "the AMPC publishes garbage from {from_s} s to {to_s} s")
+            }
             Fault::Crash(c) => write!(f, "{} exits with a failure at tick {}", c.node, c.tick),
             Fault::Delay(d) => write!(f, "{} {} ms slower every {} ticks", d.node, d.ms, d.every),
         }
@@ -161,7 +182,11 @@ impl Fault {
     pub fn needs_processes(&self) -> bool {
         matches!(
             self,
-            Fault::Kill { .. } | Fault::Stop { .. } | Fault::Crash(_) | Fault::Delay(_)
+            Fault::Kill { .. }
+                | Fault::Stop { .. }
+                | Fault::Garbage { .. }
+                | Fault::Crash(_)
+                | Fault::Delay(_)
         )
     }
 }
@@ -235,6 +260,7 @@ mod tests {
             ("kill:brake@1", "not a node"),
             ("stop:dyc@2", "expected T+D"),
             ("flood:x", "unknown fault"),
+            ("garbage:dyc@1..2", "the AMPC only"),
             ("motor:RL@-1", "allowed [0, 86400]"),
         ] {
             let e = bad.parse::<Fault>().unwrap_err();

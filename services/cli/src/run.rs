@@ -410,6 +410,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         delay: args.inject_delay.clone(),
         solver_fault_every: 0,
         plant_checkpoint: Some(dir.join("plant_checkpoint.txt")),
+        ampc_garbage_ticks: None,
     };
     let mut spec = spec;
     for f in &v.faults {
@@ -417,6 +418,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             Fault::Solver { every } => spec.solver_fault_every = *every,
             Fault::Crash(c) => spec.crash = Some(c.clone()),
             Fault::Delay(d) => spec.delay = Some(d.clone()),
+            Fault::Garbage { from_s, to_s } => {
+                let tick = |t: f64| (t / setup.control_period_s).round() as u64;
+                spec.ampc_garbage_ticks = Some((tick(*from_s), tick(*to_s)));
+            }
             _ => {}
         }
     }

@@ -215,3 +215,50 @@ fn sigstop_then_sigcont_of_each_node_is_attributed_held_safe_and_recovered() {
         std::fs::remove_dir_all(&out).ok();
     }
 }
+
+#[test]
+fn garbage_from_the_ampc_is_rejected_counted_and_never_reaches_a_frame() {
+    let (out, p) = (out_dir("garbage"), prefix("garbage"));
+    let o = ddev_run(
+        &[
+            "configs/deploy/realtime.toml",
+            "--dyc",
+            "--duration",
+            "3",
+            "--fault",
+            "garbage:ampc@1.0..1.3",
+        ],
+        &out,
+        &p,
+    )
+    .output()
+    .unwrap();
+    let report = text(&o);
+    assert!(o.status.success(), "{report}");
+    // 30 ticks of garbage (a few may be lost to lateness on a loaded machine, never counted
+    // as accepted): the DYC rejects them, the bridge holds the safe state meanwhile
+    let rejected = extra(&report, "dyc", "invalid inputs");
+    assert!(
+        (20..=30).contains(&rejected),
+        "dyc rejected {rejected}\n{report}"
+    );
+    assert!(
+        extra(&report, "can-bridge", "safe_state_entries") >= 1,
+        "{report}"
+    );
+    let codec = VehicleCodec::ddev().unwrap();
+    let max = ddev_vehicle::VehicleParams::paper()
+        .unwrap()
+        .steering
+        .max_angle_rad;
+    let log = std::fs::read_to_string(out.join("can.log")).unwrap();
+    for (n, l) in log.lines().enumerate() {
+        let (_, _, f) = candump::parse_line(l, n + 1).unwrap();
+        if let Some((CommandKind::Steering, d, _)) = codec.decode_cmd(&f) {
+            assert!(d.is_finite() && d.abs() <= max, "steering frame {d}");
+        }
+    }
+    assert_resumed("ampc", &out);
+    assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -330,6 +330,10 @@ pub struct RunSpec {
     /// (realtime); the restarted plant continues from it.
     #[serde(default)]
     pub plant_checkpoint: Option<PathBuf>,
+    /// Fault injection (`--fault garbage:ampc@T..T2`): the AMPC publishes garbage (NaN, Inf,
+    /// huge values, an unknown status, a repeated seq) on the ticks in [from, to).
+    #[serde(default)]
+    pub ampc_garbage_ticks: Option<(u64, u64)>,
 }
 
 impl RunSpec {

@@ -9,6 +9,19 @@ use ddev_types::{
     Header, STEERING_CMD, SolverStatus, Stage, SteeringCmd, VEHICLE_STATE, VehicleState,
 };
 
+/// Fault injection (`--fault garbage:ampc@T..T2`): the command of tick k made garbage of
+/// one of five kinds in turn — every one the DYC must reject and count.
+fn garbage(mut c: SteeringCmd) -> SteeringCmd {
+    match c.header.seq % 5 {
+        0 => c.delta_rad = f64::NAN,
+        1 => c.delta_rad = f64::INFINITY,
+        2 => c.delta_rad = 1e300,
+        3 => c.status = 200,
+        _ => c.header.seq = c.header.seq.saturating_sub(1), // a repeated seq
+    }
+    c
+}
+
 /// Wire ↔ core, in one place.
 pub mod convert {
     use super::*;
@@ -114,8 +127,13 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         let mut header = s.header;
         let o = ampc.step(&convert::input(&s));
         header.trace.stamp(Stage::AmpcPublished, monotonic_ns());
-        let cmd = convert::to_wire(header, &o);
+        let mut cmd = convert::to_wire(header, &o);
         mon.set_status(cmd.status, o.fallback != Fallback::None);
+        if let Some((from, to)) = spec.ampc_garbage_ticks
+            && (from..to).contains(&header.seq)
+        {
+            cmd = garbage(cmd);
+        }
         out.send(cmd)?;
         mon.publish_health(&header)?;
         Ok(spec.flow_after(header.seq))
