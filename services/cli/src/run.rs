@@ -184,6 +184,8 @@ struct Recording {
     summary: ddev_sim::Summary,
     rows: u64,
     incomplete: u64,
+    /// The bridge's safe-state episodes: (first tick, ticks), from its Health.
+    safe_state: Vec<(u64, u64)>,
     /// SIGINT/SIGTERM ended the run early.
     interrupted: bool,
 }
@@ -248,6 +250,7 @@ impl Recorder {
             self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
         }
         let (mut rows, mut incomplete, mut interrupted) = (0, 0, false);
+        let mut safe_state: Vec<(u64, u64)> = Vec::new();
         for k in 0..spec.ticks {
             // the plant is the clock: its state comes every tick, unless the run has ended
             // the plant is the clock: its state comes every tick until the run ends
@@ -315,6 +318,17 @@ impl Recorder {
                 x_ref_m: nearest.x,
                 y_ref_m: nearest.y,
             };
+            // a tick without the bridge's Health (it was late) continues an episode
+            let open = safe_state.last().is_some_and(|(from, n)| from + n == k);
+            match (h.map(|h| h.state == NodeState::SafeState as u8), open) {
+                (Some(true), false) => safe_state.push((k, 1)),
+                (Some(true) | None, true) => {
+                    if let Some((_, n)) = safe_state.last_mut() {
+                        *n += 1;
+                    }
+                }
+                _ => {}
+            }
             let mut record = sim::csv_record(&row);
             // an outage (realtime): the messages that did not come leave their cells blank
             for (missing, columns) in [
@@ -343,6 +357,7 @@ impl Recorder {
             summary: summary.finish(),
             rows,
             incomplete,
+            safe_state,
             interrupted,
         })
     }
@@ -593,6 +608,28 @@ fn print_run(
         "  recorded    {} ticks ({} incomplete: a message of the tick missing)",
         rec.rows, rec.incomplete
     );
+    // the first tick the bridge starts in its safe state until the first valid command
+    let outages: Vec<_> = rec.safe_state.iter().filter(|(k, _)| *k > 0).collect();
+    if !outages.is_empty() {
+        let p = setup.control_period_s;
+        let list: Vec<String> = outages
+            .iter()
+            .take(5)
+            .map(|(k, n)| {
+                format!(
+                    "t = {:.2} s for {:.0} ms",
+                    *k as f64 * p,
+                    *n as f64 * p * 1e3
+                )
+            })
+            .collect();
+        println!(
+            "  safe state  the bridge held zero torque {} time(s): {}{}",
+            outages.len(),
+            list.join(", "),
+            if outages.len() > 5 { ", …" } else { "" }
+        );
+    }
     if let Ok(text) = std::fs::read_to_string(&spec.latency_json) {
         let stats: Vec<HopStats> = serde_json::from_str(&text)?;
         println!(
