@@ -140,6 +140,11 @@ fn kill_9_of_each_node_in_turn_is_survived() {
                 rows.iter().any(|r| r[safe] == "1"),
                 "{node}: no safe-state rows"
             );
+            // and the summary says when and how long
+            assert!(
+                report.contains("safe state  the bridge held zero torque"),
+                "{node}: {report}"
+            );
         }
         assert_resumed(node, &out);
         assert!(leftovers(&p).is_empty(), "{node}: {:?}", leftovers(&p));
