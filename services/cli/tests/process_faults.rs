@@ -89,28 +89,33 @@ fn assert_zero_torque_within_stale_ticks(node: &str, out: &std::path::Path) {
     );
 }
 
+/// A 3 s realtime `ddev run` with `fault`: its output folder, its prefix and what it printed.
+fn run_with(tag: &str, fault: &str) -> (std::path::PathBuf, String, String) {
+    let (out, p) = (out_dir(tag), prefix(tag));
+    let o = ddev_run(
+        &[
+            "configs/deploy/realtime.toml",
+            "--dyc",
+            "--duration",
+            "3",
+            "--fault",
+            fault,
+        ],
+        &out,
+        &p,
+    )
+    .output()
+    .unwrap();
+    let report = text(&o);
+    assert!(o.status.success(), "{fault}: {report}");
+    (out, p, report)
+}
+
 #[test]
 fn kill_9_of_each_node_in_turn_is_survived() {
     for node in NODES {
         let tag = format!("kill{}", node.len());
-        let (out, p) = (out_dir(&tag), prefix(&tag));
-        let fault = format!("kill:{node}@1.0");
-        let o = ddev_run(
-            &[
-                "configs/deploy/realtime.toml",
-                "--dyc",
-                "--duration",
-                "3",
-                "--fault",
-                &fault,
-            ],
-            &out,
-            &p,
-        )
-        .output()
-        .unwrap();
-        let report = text(&o);
-        assert!(o.status.success(), "{node}: {report}");
+        let (out, p, report) = run_with(&tag, &format!("kill:{node}@1.0"));
         assert!(
             report.contains(&format!(
                 "restarted {node} after it failed (signal: 9 (SIGKILL))"
@@ -156,24 +161,7 @@ fn kill_9_of_each_node_in_turn_is_survived() {
 fn sigstop_then_sigcont_of_each_node_is_attributed_held_safe_and_recovered() {
     for (i, node) in NODES.iter().enumerate() {
         let tag = format!("stop{}", node.len());
-        let (out, p) = (out_dir(&tag), prefix(&tag));
-        let fault = format!("stop:{node}@1.0+0.3");
-        let o = ddev_run(
-            &[
-                "configs/deploy/realtime.toml",
-                "--dyc",
-                "--duration",
-                "3",
-                "--fault",
-                &fault,
-            ],
-            &out,
-            &p,
-        )
-        .output()
-        .unwrap();
-        let report = text(&o);
-        assert!(o.status.success(), "{node}: {report}");
+        let (out, p, report) = run_with(&tag, &format!("stop:{node}@1.0+0.3"));
         assert!(
             !report.contains("restarted"),
             "{node}: a stall is not a crash: {report}"
@@ -223,23 +211,7 @@ fn sigstop_then_sigcont_of_each_node_is_attributed_held_safe_and_recovered() {
 
 #[test]
 fn garbage_from_the_ampc_is_rejected_counted_and_never_reaches_a_frame() {
-    let (out, p) = (out_dir("garbage"), prefix("garbage"));
-    let o = ddev_run(
-        &[
-            "configs/deploy/realtime.toml",
-            "--dyc",
-            "--duration",
-            "3",
-            "--fault",
-            "garbage:ampc@1.0..1.3",
-        ],
-        &out,
-        &p,
-    )
-    .output()
-    .unwrap();
-    let report = text(&o);
-    assert!(o.status.success(), "{report}");
+    let (out, p, report) = run_with("garbage", "garbage:ampc@1.0..1.3");
     // 30 ticks of garbage (a few may be lost to lateness on a loaded machine, never counted
     // as accepted): the DYC rejects them, the bridge holds the safe state meanwhile
     let rejected = extra(&report, "dyc", "invalid inputs");
