@@ -162,12 +162,17 @@ pub fn csv_record(r: &SimRow) -> Vec<String> {
         f(r.dyc.fx_n),
     ];
     v.extend(r.torque_nm.iter().map(|t| f(*t)));
-    v.push(format!("{:04b}", r.available_mask.reverse_bits() >> 4));
+    v.push(wheels_text(r.available_mask));
     v.push(u8::from(r.bridge_safe_state).to_string());
     v.push(status_name(r.ampc.status).into());
     v.push(r.ampc.iterations.to_string());
     v.push(fallback_name(r.ampc.fallback).into());
     v
+}
+
+/// A wheel mask (bit i = wheel i) as four digits in the order FL FR RL RR, e.g. `1101`.
+pub fn wheels_text(mask: u8) -> String {
+    format!("{:04b}", mask.reverse_bits() >> 4)
 }
 
 /// The columns each stage's message fills (a realtime run leaves them empty on a tick whose
@@ -295,9 +300,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     if let Some(r) = rows.iter().find(|r| r.available_mask != 0x0F) {
         println!(
-            "  wheels      first lost at t = {:.2} s (available FL FR RL RR: {:04b})",
+            "  wheels      first lost at t = {:.2} s (available FL FR RL RR: {})",
             r.plant.t_s,
-            r.available_mask.reverse_bits() >> 4
+            wheels_text(r.available_mask)
         );
     }
     if let Some(p) = csv {
