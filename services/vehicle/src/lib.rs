@@ -5,6 +5,7 @@
 //! - [`single_track`]: the 3-DOF model of eq. 7, Jacobians (eq. 9-10), eq. 11-13;
 //! - [`two_dof`]: the 2-DOF (β, φ̇) model of eq. 20-21;
 //! - [`path`], [`speed_profile`]: what a scenario asks the vehicle to follow;
+//! - [`sensors`]: the readings of the vehicle's sensors in one tick;
 //! - [`config`]: TOML loading with one-line errors that name file, field and range.
 //!
 //! Pure and deterministic: no clock, no I/O beyond reading a config file, no logging.
@@ -13,6 +14,7 @@ pub mod config;
 pub mod faults;
 pub mod params;
 pub mod path;
+pub mod sensors;
 pub mod single_track;
 pub mod speed_profile;
 pub mod tire;
@@ -22,4 +24,5 @@ pub use config::{ConfigError, FieldError, Validate};
 pub use faults::ActuatorFaults;
 pub use params::{GRAVITY_MPS2, VehicleParams};
 pub use path::{Path, PathPoint, PathSpec, Projection};
+pub use sensors::SensorFrame;
 pub use speed_profile::SpeedProfile;

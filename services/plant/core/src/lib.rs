@@ -5,10 +5,12 @@
 pub mod friction;
 pub mod open_loop;
 pub mod scenario;
+pub mod sensors;
 pub mod two_track;
 
 pub use friction::Friction;
 pub use scenario::{FaultKind, FaultSpec, Scenario, Wheel};
+pub use sensors::{SensorFault, SensorFaultKind, SensorKind, SensorModel, SensorSpec};
 pub use two_track::{Commands, InitialState, PlantOutputs, SNAPSHOT_LEN, TwoTrack};
 
 use ddev_vehicle::VehicleParams;

@@ -11,6 +11,7 @@ use ddev_vehicle::config::{
 use ddev_vehicle::{ActuatorFaults, Path, PathSpec, SpeedProfile};
 
 use crate::friction::Friction;
+use crate::sensors::{SensorFault, SensorModel, SensorSpec, validate_faults};
 use crate::two_track::InitialState;
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -28,6 +29,12 @@ pub struct Scenario {
     /// `[[faults]]`: actuator faults injected at given times (issue 8).
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
+    /// `[sensors]`: noise, bias, rate and latency of the simulated sensors (issue 9).
+    #[serde(default)]
+    pub sensors: SensorSpec,
+    /// `[[sensor_faults]]`: a sensor that stops, sends NaN or jumps.
+    #[serde(default)]
+    pub sensor_faults: Vec<SensorFault>,
 }
 
 /// One injected fault of the emulated vehicle side.
@@ -133,6 +140,11 @@ impl Scenario {
         a
     }
 
+    /// The simulated sensors of this scenario, sampled every `period_s`.
+    pub fn sensor_model(&self, period_s: f64) -> SensorModel {
+        SensorModel::new(self.sensors, self.sensor_faults.clone(), period_s)
+    }
+
     /// The reference path as an arc-length curve.
     pub fn build_path(&self) -> Path {
         Path::from_spec(&self.path)
@@ -174,7 +186,8 @@ impl Validate for Scenario {
             })()
             .map_err(|e| e.within(&format!("faults[{i}]")))?;
         }
-        Ok(())
+        self.sensors.validate().map_err(|e| e.within("sensors"))?;
+        validate_faults(&self.sensor_faults, self.duration_s)
     }
 }
 
