@@ -43,6 +43,13 @@ fn main() {
         dyc_enabled: true,
         control_period_s: 0.01,
         solver_fault_every: 0,
+        state_source: ddev_vehicle::StateSource::Plant,
+        estimator: match ddev_estimator::EstimatorConfig::load(
+            &root.join("controllers/estimator.toml"),
+        ) {
+            Ok(e) => e,
+            Err(e) => return eprintln!("{e}"),
+        },
     };
     let Ok(mut sim) = Simulation::new(setup) else {
         return;

@@ -29,5 +29,8 @@ pub fn setup(scenario: &str, mpc: &str, dyc: bool) -> SimSetup {
         dyc_enabled: dyc,
         control_period_s: 0.01,
         solver_fault_every: 0,
+        state_source: ddev_vehicle::StateSource::Plant,
+        estimator: ddev_estimator::EstimatorConfig::load(&c.join("controllers/estimator.toml"))
+            .unwrap(),
     }
 }

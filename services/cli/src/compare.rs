@@ -74,6 +74,9 @@ pub struct Variant {
     /// Actuator faults of this variant, added to the scenario's (`[[variant.faults]]`).
     #[serde(default)]
     pub faults: Vec<ddev_plant::FaultSpec>,
+    /// The controllers' state: `plant` (ground truth, default) or `estimator`.
+    #[serde(default)]
+    pub state: ddev_vehicle::StateSource,
 }
 
 /// `[[delta]]`: a ΔRMS row, (RMS_other − RMS_first)/RMS_other·100 (positive: `first` better).
@@ -163,8 +166,11 @@ fn setup_for(exp_dir: &Path, exp: &Experiment, v: &Variant) -> anyhow::Result<Si
         vehicle: None,
         period_ms: 10,
         faults: Vec::new(),
+        state: sim::StateArg::Plant,
+        estimator_config: None,
     }
     .setup(Some(&scenario))?;
+    base.state_source = v.state;
     base.scenario.faults.extend(v.faults.iter().copied());
     ddev_vehicle::config::Validate::validate(&base.scenario)
         .map_err(|e| anyhow::anyhow!("variant {}: {e}", v.label))?;

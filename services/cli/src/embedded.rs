@@ -24,6 +24,7 @@ embed!(AMPC_PAPER, "configs/controllers/ampc_paper.toml");
 embed!(LTV_MPC_40, "configs/controllers/ltv_mpc_40kmh.toml");
 embed!(DYC, "configs/controllers/dyc.toml");
 embed!(ALLOCATOR, "configs/controllers/allocator.toml");
+embed!(ESTIMATOR, "configs/controllers/estimator.toml");
 embed!(BRIDGE, "configs/can/bridge.toml");
 embed!(DEPLOY_LOCKSTEP, "configs/deploy/lockstep.toml");
 

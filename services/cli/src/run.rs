@@ -317,6 +317,8 @@ impl Recorder {
                 bridge_safe_state: h.is_some_and(|h| h.state == NodeState::SafeState as u8),
                 x_ref_m: nearest.x,
                 y_ref_m: nearest.y,
+                lateral_error_m: ampc.lateral_error_m,
+                estimate: None,
             };
             // a tick without the bridge's Health (it was late) continues an episode
             let open = safe_state.last().is_some_and(|(from, n)| from + n == k);

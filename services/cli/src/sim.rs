@@ -54,6 +54,29 @@ pub struct VariantArgs {
     /// with `ddev run` also kill:NODE@T, stop:NODE@T+D, crash:NODE@TICK, delay:NODE=MS@every N.
     #[arg(long = "fault", value_name = "SPEC")]
     pub faults: Vec<Fault>,
+    /// Where the controllers' state comes from: the plant's ground truth, or the estimator
+    /// on the simulated sensors (the scenario's [sensors]).
+    #[arg(long, value_enum, default_value = "plant")]
+    pub state: StateArg,
+    /// Estimator config file (default: configs/controllers/estimator.toml).
+    #[arg(long)]
+    pub estimator_config: Option<PathBuf>,
+}
+
+/// `--state plant|estimator`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum StateArg {
+    Plant,
+    Estimator,
+}
+
+impl From<StateArg> for ddev_vehicle::StateSource {
+    fn from(s: StateArg) -> Self {
+        match s {
+            StateArg::Plant => ddev_vehicle::StateSource::Plant,
+            StateArg::Estimator => ddev_vehicle::StateSource::Estimator,
+        }
+    }
 }
 
 impl VariantArgs {
@@ -84,6 +107,8 @@ impl VariantArgs {
             dyc_enabled: self.dyc,
             control_period_s: f64::from(self.period_ms) / 1000.0,
             solver_fault_every,
+            state_source: self.state.into(),
+            estimator: embedded::load_or(self.estimator_config.as_ref(), embedded::ESTIMATOR)?,
         })
     }
 
@@ -268,6 +293,19 @@ pub fn print_summary(label: &str, s: &Summary) {
         "    DYC active {:.2} s   solver failures {}   fallbacks {}   final X {:.1} m at {:.2} m/s",
         s.time_dyc_active_s, s.solver_failures, s.fallbacks, s.final_x_m, s.final_speed_mps
     );
+    if let Some(e) = &s.estimation {
+        println!(
+            "    estimate − truth  RMS: beta {:.3} deg (max {:.3})  beta rate {:.3} deg/s  vx {:.4} m/s  yaw rate {:.3} deg/s  yaw {:.3} deg  position {:.3} m;  {} tick(s) with a part invalid",
+            e.rms_beta_deg,
+            e.max_abs_beta_deg,
+            e.rms_beta_rate_degps,
+            e.rms_vx_mps,
+            e.rms_yaw_rate_degps,
+            e.rms_yaw_deg,
+            e.rms_position_m,
+            e.invalid_ticks
+        );
+    }
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {

@@ -78,6 +78,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         vehicle: None,
         period_ms: 10,
         faults: Vec::new(),
+        state: sim::StateArg::Plant,
+        estimator_config: None,
     };
     let mut base = variant.setup(args.scenario.as_ref())?;
     if args.base.is_none() {

@@ -70,6 +70,8 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
         dyc_enabled: true,
         control_period_s: 0.01,
         solver_fault_every: 0,
+        state_source: ddev_vehicle::StateSource::Plant,
+        estimator: load_toml(&c.join("controllers/estimator.toml")).unwrap(),
     };
     let mut single = format!("{}\n", trace::HEADER);
     let mut allocated = Vec::new();

@@ -11,6 +11,10 @@
 //! [`FeedbackMonitor`] at tick k; the wheels it finds available are the allocator's at tick
 //! k + 1 (in the multi-process run the bridge publishes them after the allocator's tick k),
 //! and the bridge itself zeroes an unavailable wheel at once.
+//!
+//! The controllers read a [`State`]: the plant's ground truth, or (state source `estimator`)
+//! what the estimator makes of the simulated sensors ([`SensorModel`]) and the inverters'
+//! torque feedback of tick k − 1. Every metric is taken on the ground truth.
 
 pub mod metrics;
 
@@ -21,10 +25,14 @@ use ddev_can::{
     VehicleCodec, wheel_mask,
 };
 use ddev_dyc::{Dyc, DycConfig, DycInput, DycOutput};
-use ddev_plant::{Commands, Plant, PlantOutputs, Scenario};
-use ddev_vehicle::{Path, VehicleParams};
+use ddev_estimator::{Estimate, Estimator, EstimatorConfig};
+use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel};
+use ddev_vehicle::{Path, StateSource, Validity, VehicleParams};
 
-pub use metrics::{Summary, SummaryBuilder};
+/// The state the controllers read: an estimate, or the ground truth in the same shape.
+pub type State = Estimate;
+
+pub use metrics::{EstimationErrors, Summary, SummaryBuilder};
 
 /// Everything a closed-loop run is made of.
 #[derive(Debug, Clone)]
@@ -42,6 +50,10 @@ pub struct SimSetup {
     pub control_period_s: f64,
     /// Fault injection: every n-th AMPC QP ends at its iteration limit (0 = off).
     pub solver_fault_every: u64,
+    /// Ground truth or the estimator (`--state`).
+    pub state_source: StateSource,
+    /// configs/controllers/estimator.toml.
+    pub estimator: EstimatorConfig,
 }
 
 /// Why a simulation could not be built.
@@ -74,6 +86,10 @@ pub struct SimRow {
     /// The vehicle's nearest path point (the reference position).
     pub x_ref_m: f64,
     pub y_ref_m: f64,
+    /// The true lateral offset from the path (the AMPC's own is on its input state).
+    pub lateral_error_m: f64,
+    /// What the estimator made of the sensors (state source `estimator`).
+    pub estimate: Option<Estimate>,
 }
 
 impl SimRow {
@@ -98,6 +114,9 @@ pub struct Simulation {
     steps_per_tick: usize,
     tick: u64,
     commands: Commands,
+    estimation: Option<(SensorModel, Estimator)>,
+    path: Path,
+    truth_s_hint: Option<f64>,
 }
 
 impl Simulation {
@@ -112,7 +131,13 @@ impl Simulation {
             return Err(SimError::Period(p));
         }
         let path: Path = setup.scenario.build_path();
-        let mut ampc = Ampc::new(&setup.params, setup.mpc.clone(), path, p)?;
+        let estimation = (setup.state_source == StateSource::Estimator).then(|| {
+            (
+                setup.scenario.sensor_model(p),
+                Estimator::new(&setup.params, setup.estimator, p),
+            )
+        });
+        let mut ampc = Ampc::new(&setup.params, setup.mpc.clone(), path.clone(), p)?;
         ampc.inject_solver_fault_every(setup.solver_fault_every);
         let dyc = Dyc::new(&setup.params, setup.dyc, p)?;
         let allocator = Allocator::new(&setup.params, setup.allocator);
@@ -136,6 +161,9 @@ impl Simulation {
             steps_per_tick: steps as usize,
             tick: 0,
             commands: Commands::default(),
+            estimation,
+            path,
+            truth_s_hint: None,
         })
     }
 
@@ -166,28 +194,29 @@ impl Simulation {
             .ecus
             .feedback(o.motor_torque_nm, o.wheel_speed_radps, o.delta_rad);
         let mu = self.plant.friction().nominal_mu(o.distance_m);
+        let estimate = self.estimation.as_mut().map(|(sensors, estimator)| {
+            let mut frame = sensors.sample(&o);
+            frame.torque_nm = Some(self.actuators.torque_actual_nm);
+            estimator.step(&frame, mu)
+        });
+        let s = estimate.unwrap_or_else(|| ground_truth(&o, mu));
         let (target, target_accel) = self.setup.scenario.speed.target_and_accel(
-            o.distance_m,
-            o.t_s,
-            o.vx_mps,
+            s.distance_m,
+            s.t_s,
+            s.vx_mps,
             self.setup.control_period_s,
         );
-        let ampc = self.ampc.step(&ampc_input(&o, mu));
-        let dyc = self.dyc.step(&DycInput {
-            vx_mps: o.vx_mps,
-            yaw_rate_radps: o.yaw_rate_radps,
-            beta_rad: o.beta_rad,
-            beta_rate_radps: o.beta_rate_radps,
-            delta_rad: o.delta_rad,
-            mu,
-            target_speed_mps: target,
-            target_accel_mps2: target_accel,
-            yaw_control_enabled: self.setup.dyc_enabled,
-        });
+        let ampc = self
+            .ampc
+            .step_on(&state_ampc_input(&s), s.validity.steering_ok());
+        let dyc = self.dyc.step_on(
+            &dyc_input(&s, target, target_accel, self.setup.dyc_enabled),
+            s.validity.speed_ok(),
+        );
         let alloc = self.allocator.allocate(&AllocationInput {
             fx_n: dyc.fx_n,
             mz_nm: dyc.mz_nm,
-            wheel_load_n: self.allocator.wheel_loads_from_accel(o.ax_mps2, o.ay_mps2),
+            wheel_load_n: self.allocator.wheel_loads_from_accel(s.ax_mps2, s.ay_mps2),
             mu: [mu; 4],
             available: self.actuators.available,
         });
@@ -205,6 +234,13 @@ impl Simulation {
             delta_rad,
         };
         let nearest = self.ampc.path().at(ampc.s_m);
+        let lateral_error_m = if estimate.is_some() {
+            let proj = self.path.project(o.x_m, o.y_m, self.truth_s_hint);
+            self.truth_s_hint = Some(proj.point.s);
+            proj.lateral_error_m
+        } else {
+            ampc.lateral_error_m
+        };
         let row = SimRow {
             tick: self.tick,
             plant: o,
@@ -217,6 +253,8 @@ impl Simulation {
             bridge_safe_state: sent.safe_state,
             x_ref_m: nearest.x,
             y_ref_m: nearest.y,
+            lateral_error_m,
+            estimate,
         };
         self.plant.advance(&self.commands, self.steps_per_tick);
         self.tick += 1;
@@ -237,14 +275,68 @@ impl Simulation {
 
 /// What AMPC reads of the plant's state (in-process runs and benches).
 pub fn ampc_input(o: &PlantOutputs, mu: f64) -> AmpcInput {
+    state_ampc_input(&ground_truth(o, mu))
+}
+
+/// What AMPC reads of a state.
+pub fn state_ampc_input(s: &State) -> AmpcInput {
     AmpcInput {
+        x_m: s.x_m,
+        y_m: s.y_m,
+        yaw_rad: s.yaw_rad,
+        vx_mps: s.vx_mps,
+        vy_mps: s.vy_mps,
+        yaw_rate_radps: s.yaw_rate_radps,
+        mu: s.mu,
+    }
+}
+
+/// What the DYC reads of a state; its yaw moment acts only when enabled (`--dyc`) and the
+/// state's lateral part is valid ([`Validity::yaw_control_ok`]).
+pub fn dyc_input(
+    s: &State,
+    target_mps: f64,
+    target_accel_mps2: f64,
+    dyc_enabled: bool,
+) -> DycInput {
+    DycInput {
+        vx_mps: s.vx_mps,
+        yaw_rate_radps: s.yaw_rate_radps,
+        beta_rad: s.beta_rad,
+        beta_rate_radps: s.beta_rate_radps,
+        delta_rad: s.delta_rad,
+        mu: s.mu,
+        target_speed_mps: target_mps,
+        target_accel_mps2,
+        yaw_control_enabled: dyc_enabled && s.validity.yaw_control_ok(),
+    }
+}
+
+/// The plant's state as the controllers read it: every part valid, no uncertainty.
+pub fn ground_truth(o: &PlantOutputs, mu: f64) -> State {
+    Estimate {
+        t_s: o.t_s,
         x_m: o.x_m,
         y_m: o.y_m,
         yaw_rad: o.yaw_rad,
         vx_mps: o.vx_mps,
         vy_mps: o.vy_mps,
         yaw_rate_radps: o.yaw_rate_radps,
+        beta_rad: o.beta_rad,
+        beta_rate_radps: o.beta_rate_radps,
+        ax_mps2: o.ax_mps2,
+        ay_mps2: o.ay_mps2,
+        delta_rad: o.delta_rad,
+        wheel_speed_radps: o.wheel_speed_radps,
+        wheel_load_n: o.wheel_load_n,
         mu,
+        distance_m: o.distance_m,
+        validity: Validity::ALL,
+        sensors_lost: 0,
+        vx_std_mps: 0.0,
+        beta_std_rad: 0.0,
+        yaw_std_rad: 0.0,
+        position_std_m: 0.0,
     }
 }
 

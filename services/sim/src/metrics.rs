@@ -21,6 +21,22 @@ pub struct Summary {
     pub fallbacks: u64,
     pub final_x_m: f64,
     pub final_speed_mps: f64,
+    /// How far the estimate was from the truth (state source `estimator`).
+    pub estimation: Option<EstimationErrors>,
+}
+
+/// RMS of estimate − truth over a run, and how often part of the estimate was invalid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimationErrors {
+    pub rms_beta_deg: f64,
+    pub max_abs_beta_deg: f64,
+    pub rms_beta_rate_degps: f64,
+    pub rms_vx_mps: f64,
+    pub rms_yaw_rate_degps: f64,
+    pub rms_yaw_deg: f64,
+    pub rms_position_m: f64,
+    /// Ticks with a validity bit off.
+    pub invalid_ticks: u64,
 }
 
 /// Accumulates a [`Summary`] row by row.
@@ -39,6 +55,11 @@ pub struct SummaryBuilder {
     fallbacks: u64,
     last_x: f64,
     last_v: f64,
+    /// Σ e² of β, β̇, v_x, r, yaw, position; max |e_β|; estimated ticks; invalid ticks.
+    est_sq: [f64; 6],
+    est_max_beta: f64,
+    est_n: u64,
+    est_invalid: u64,
 }
 
 impl SummaryBuilder {
@@ -57,11 +78,15 @@ impl SummaryBuilder {
             fallbacks: 0,
             last_x: 0.0,
             last_v: 0.0,
+            est_sq: [0.0; 6],
+            est_max_beta: 0.0,
+            est_n: 0,
+            est_invalid: 0,
         }
     }
 
     pub fn add(&mut self, r: &SimRow) {
-        let e = r.ampc.lateral_error_m;
+        let e = r.lateral_error_m;
         let b = r.plant.beta_rad.to_degrees();
         self.n += 1;
         self.sum_e2 += e * e;
@@ -75,6 +100,24 @@ impl SummaryBuilder {
         self.fallbacks += u64::from(r.ampc.fallback != Fallback::None);
         self.last_x = r.plant.x_m;
         self.last_v = r.plant.vx_mps;
+        if let Some(est) = &r.estimate {
+            let p = &r.plant;
+            let eb = (est.beta_rad - p.beta_rad).to_degrees();
+            let errors = [
+                eb,
+                (est.beta_rate_radps - p.beta_rate_radps).to_degrees(),
+                est.vx_mps - p.vx_mps,
+                (est.yaw_rate_radps - p.yaw_rate_radps).to_degrees(),
+                ddev_vehicle::path::wrap_angle(est.yaw_rad - p.yaw_rad).to_degrees(),
+                (est.x_m - p.x_m).hypot(est.y_m - p.y_m),
+            ];
+            for (sq, e) in self.est_sq.iter_mut().zip(errors) {
+                *sq += e * e;
+            }
+            self.est_max_beta = self.est_max_beta.max(eb.abs());
+            self.est_n += 1;
+            self.est_invalid += u64::from(est.validity != ddev_vehicle::Validity::ALL);
+        }
     }
 
     pub fn finish(&self) -> Summary {
@@ -92,6 +135,19 @@ impl SummaryBuilder {
             fallbacks: self.fallbacks,
             final_x_m: self.last_x,
             final_speed_mps: self.last_v,
+            estimation: (self.est_n > 0).then(|| {
+                let rms = |i: usize| (self.est_sq[i] / self.est_n as f64).sqrt();
+                EstimationErrors {
+                    rms_beta_deg: rms(0),
+                    max_abs_beta_deg: self.est_max_beta,
+                    rms_beta_rate_degps: rms(1),
+                    rms_vx_mps: rms(2),
+                    rms_yaw_rate_degps: rms(3),
+                    rms_yaw_deg: rms(4),
+                    rms_position_m: rms(5),
+                    invalid_ticks: self.est_invalid,
+                }
+            }),
         }
     }
 }

@@ -24,5 +24,5 @@ pub use config::{ConfigError, FieldError, Validate};
 pub use faults::ActuatorFaults;
 pub use params::{GRAVITY_MPS2, VehicleParams};
 pub use path::{Path, PathPoint, PathSpec, Projection};
-pub use sensors::SensorFrame;
+pub use sensors::{SensorFrame, StateSource, Validity};
 pub use speed_profile::SpeedProfile;

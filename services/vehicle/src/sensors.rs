@@ -45,3 +45,57 @@ pub struct SensorFrame {
     /// Hub-motor torques from the inverters' CAN feedback (the bridge's last valid frames).
     pub torque_nm: Option<[f64; 4]>,
 }
+
+/// Which parts of a state estimate may be used (the `validity` bits of `VehicleState`), and
+/// what each controller needs. The plant's ground truth has every bit set.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Validity(pub u8);
+
+impl Validity {
+    /// v_x (and the distance travelled).
+    pub const SPEED: u8 = 1;
+    /// v_y, β, β̇ and the yaw rate.
+    pub const LATERAL: u8 = 2;
+    /// Yaw angle.
+    pub const YAW: u8 = 4;
+    /// x, y.
+    pub const POSITION: u8 = 8;
+    pub const ALL: Validity = Validity(15);
+
+    pub fn has(self, bits: u8) -> bool {
+        self.0 & bits == bits
+    }
+    /// AMPC steers only on a complete state; otherwise it holds δ (status `invalid_input`).
+    pub fn steering_ok(self) -> bool {
+        self.has(Self::SPEED | Self::LATERAL | Self::YAW | Self::POSITION)
+    }
+    /// The DYC's yaw moment (eq. 19 reads β, β̇, φ̇) needs the lateral state and v_x;
+    /// without them M_z = 0 and the intervention is off.
+    pub fn yaw_control_ok(self) -> bool {
+        self.has(Self::SPEED | Self::LATERAL)
+    }
+    /// The speed controller needs v_x; without it F_x = 0 (the car coasts).
+    pub fn speed_ok(self) -> bool {
+        self.has(Self::SPEED)
+    }
+}
+
+/// Where the controllers' vehicle state comes from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StateSource {
+    /// The plant's ground truth (controller studies).
+    #[default]
+    Plant,
+    /// The state estimator on the simulated sensors (as on the vehicle).
+    Estimator,
+}
+
+impl StateSource {
+    pub fn name(self) -> &'static str {
+        match self {
+            StateSource::Plant => "plant",
+            StateSource::Estimator => "estimator",
+        }
+    }
+}

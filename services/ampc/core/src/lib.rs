@@ -522,6 +522,12 @@ impl Ampc {
 
     /// One control step.
     pub fn step(&mut self, inp: &AmpcInput) -> AmpcOutput {
+        self.step_on(inp, true)
+    }
+
+    /// One control step on a state estimate: when `state_ok` is false (the estimator flags
+    /// part of the state invalid) no QP is solved and δ is held (status `InvalidInput`).
+    pub fn step_on(&mut self, inp: &AmpcInput, state_ok: bool) -> AmpcOutput {
         self.steps += 1;
         let mut out = AmpcOutput {
             delta_rad: self.u_prev,
@@ -541,6 +547,9 @@ impl Ampc {
         };
         if let Some(status) = inp.rejection() {
             out.status = status;
+            return out;
+        }
+        if !state_ok {
             return out;
         }
         let (params, proj, path_end) = self.prepare(inp);

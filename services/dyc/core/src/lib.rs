@@ -212,6 +212,13 @@ impl Dyc {
 
     /// One control tick.
     pub fn step(&mut self, inp: &DycInput) -> DycOutput {
+        self.step_on(inp, true)
+    }
+
+    /// One tick on a state estimate: without a valid v_x (`speed_ok` false) the input is
+    /// treated as invalid (F_x = M_z = 0, state reset); the yaw moment additionally needs
+    /// the lateral state, which the caller folds into `yaw_control_enabled`.
+    pub fn step_on(&mut self, inp: &DycInput, speed_ok: bool) -> DycOutput {
         let fields = [
             inp.vx_mps,
             inp.yaw_rate_radps,
@@ -237,7 +244,7 @@ impl Dyc {
             k_ff: 0.0,
             status: DycStatus::Ok,
         };
-        if fields.iter().any(|v| !v.is_finite()) || inp.mu <= 0.0 {
+        if fields.iter().any(|v| !v.is_finite()) || inp.mu <= 0.0 || !speed_ok {
             self.intervention.reset();
             self.speed.reset();
             out.status = DycStatus::InvalidInput;

@@ -139,7 +139,11 @@ impl SensorSpec {
         check_range("imu.accel_bias_mps2", i.accel_bias_mps2[1], -2.0, 2.0)?;
         check_range("imu.gyro_bias_radps", i.gyro_bias_radps, -0.1, 0.1)?;
         rate("wheel_speed.rate_hz", self.wheel_speed.rate_hz)?;
-        noise("wheel_speed.noise_radps", self.wheel_speed.noise_radps, 10.0)?;
+        noise(
+            "wheel_speed.noise_radps",
+            self.wheel_speed.noise_radps,
+            10.0,
+        )?;
         rate("steering.rate_hz", self.steering.rate_hz)?;
         noise("steering.noise_rad", self.steering.noise_rad, 0.1)?;
         let g = &self.gnss;
@@ -370,11 +374,13 @@ impl SensorModel {
         if let Some(fault) = self.fault(SensorKind::Imu, t) {
             match fault.kind {
                 Stop => f.imu = None,
-                Nan => f.imu = f.imu.map(|_| ImuReading {
-                    ax_mps2: f64::NAN,
-                    ay_mps2: f64::NAN,
-                    yaw_rate_radps: f64::NAN,
-                }),
+                Nan => {
+                    f.imu = f.imu.map(|_| ImuReading {
+                        ax_mps2: f64::NAN,
+                        ay_mps2: f64::NAN,
+                        yaw_rate_radps: f64::NAN,
+                    })
+                }
                 Jump => {
                     if let Some(i) = f.imu.as_mut() {
                         i.ay_mps2 += fault.offset;
@@ -385,9 +391,11 @@ impl SensorModel {
         if let Some(fault) = self.fault(SensorKind::WheelSpeed, t) {
             match fault.kind {
                 Stop => f.wheels = None,
-                Nan => f.wheels = f.wheels.map(|_| WheelSpeedReading {
-                    omega_radps: [f64::NAN; 4],
-                }),
+                Nan => {
+                    f.wheels = f.wheels.map(|_| WheelSpeedReading {
+                        omega_radps: [f64::NAN; 4],
+                    })
+                }
                 Jump => {
                     if let Some(w) = f.wheels.as_mut() {
                         w.omega_radps[0] += fault.offset;
@@ -398,7 +406,11 @@ impl SensorModel {
         if let Some(fault) = self.fault(SensorKind::Steering, t) {
             match fault.kind {
                 Stop => f.steering = None,
-                Nan => f.steering = f.steering.map(|_| SteeringReading { delta_rad: f64::NAN }),
+                Nan => {
+                    f.steering = f.steering.map(|_| SteeringReading {
+                        delta_rad: f64::NAN,
+                    })
+                }
                 Jump => {
                     if let Some(s) = f.steering.as_mut() {
                         s.delta_rad += fault.offset;
@@ -409,13 +421,15 @@ impl SensorModel {
         if let Some(fault) = self.fault(SensorKind::Gnss, t) {
             match fault.kind {
                 Stop => f.gnss = None,
-                Nan => f.gnss = f.gnss.map(|g| GnssReading {
-                    x_m: f64::NAN,
-                    y_m: f64::NAN,
-                    heading_rad: f64::NAN,
-                    speed_mps: f64::NAN,
-                    ..g
-                }),
+                Nan => {
+                    f.gnss = f.gnss.map(|g| GnssReading {
+                        x_m: f64::NAN,
+                        y_m: f64::NAN,
+                        heading_rad: f64::NAN,
+                        speed_mps: f64::NAN,
+                        ..g
+                    })
+                }
                 Jump => {
                     if let Some(g) = f.gnss.as_mut() {
                         g.x_m += fault.offset;

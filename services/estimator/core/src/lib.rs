@@ -1,0 +1,389 @@
+//! The state estimator (`ddev-estimator`): each control tick it fuses what the sensors sent
+//! ([`SensorFrame`]: IMU, wheel speeds, steering angle, hub-motor torque feedback, GNSS) into
+//! the state the controllers use ([`Estimate`]), with a validity flag per part and its 1σ.
+//!
+//! - v_x, v_y, r and the accelerometer's a_y bias: an EKF on the single-track model with the
+//!   brush tire (eq. 3, eq. 7) and the current μ ([`lateral`], [`model`]);
+//! - β = atan(v_y / v_x) and β̇ from the kinematics (the DYC's eq. 19 reads both);
+//! - yaw and position: dead reckoning between GNSS fixes, each fix applied to the instant it
+//!   describes (the receiver's latency) ([`pose`]).
+//!
+//! Every reading is checked before use: a non-finite or out-of-range value is *rejected*, a
+//! value that contradicts the estimate beyond the gate is *gated* (a jump); both are counted
+//! per sensor. A sensor with nothing accepted for its timeout is flagged lost. Covariances
+//! grow while measurements are missing, and an estimate whose 1σ passes its limit loses its
+//! validity bit ([`Validity`]); the controllers react to the bits.
+//!
+//! Pure and deterministic; no allocation after [`Estimator::new`].
+
+pub mod config;
+pub mod lateral;
+pub mod model;
+pub mod pose;
+
+use ddev_vehicle::VehicleParams;
+use ddev_vehicle::sensors::{SensorFrame, Validity};
+
+pub use config::EstimatorConfig;
+use lateral::{BIAS, LateralFilter, R, Update, VX, VY};
+use model::{ModelInput, VehicleModel};
+use pose::{Fix, PoseFilter};
+
+/// The sensors, as indices of the per-sensor counters and bits of [`Estimate::sensors_lost`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(usize)]
+pub enum Sensor {
+    Imu = 0,
+    WheelSpeed = 1,
+    Steering = 2,
+    Gnss = 3,
+    Torque = 4,
+}
+
+impl Sensor {
+    pub const ALL: [Sensor; 5] = [
+        Sensor::Imu,
+        Sensor::WheelSpeed,
+        Sensor::Steering,
+        Sensor::Gnss,
+        Sensor::Torque,
+    ];
+    pub fn name(self) -> &'static str {
+        ["imu", "wheel_speed", "steering", "gnss", "torque"][self as usize]
+    }
+    pub fn bit(self) -> u8 {
+        1 << self as u8
+    }
+}
+
+/// Plausible ranges of raw readings (beyond them a reading is rejected outright).
+const ACCEL_MAX_MPS2: f64 = 50.0;
+const YAW_RATE_MAX_RADPS: f64 = 5.0;
+const WHEEL_SPEED_MAX_RADPS: f64 = 500.0;
+const STEER_MAX_RAD: f64 = 1.0;
+/// The most the road-wheel angle can move in one tick (10 rad/s, far above any actuator).
+const STEER_STEP_MAX_RAD_PER_S: f64 = 10.0;
+const TORQUE_MAX_NM: f64 = 5000.0;
+const POSITION_MAX_M: f64 = 1.0e6;
+
+/// The estimate of one tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Estimate {
+    pub t_s: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub yaw_rad: f64,
+    pub vx_mps: f64,
+    pub vy_mps: f64,
+    pub yaw_rate_radps: f64,
+    pub beta_rad: f64,
+    pub beta_rate_radps: f64,
+    /// Accelerometer less its estimated bias (the model's while the IMU is out).
+    pub ax_mps2: f64,
+    pub ay_mps2: f64,
+    pub delta_rad: f64,
+    pub wheel_speed_radps: [f64; 4],
+    pub wheel_load_n: [f64; 4],
+    pub mu: f64,
+    pub distance_m: f64,
+    pub validity: Validity,
+    /// Bit [`Sensor::bit`] set: nothing accepted from that sensor for its timeout.
+    pub sensors_lost: u8,
+    /// 1σ of v_x, β, yaw and each position axis.
+    pub vx_std_mps: f64,
+    pub beta_std_rad: f64,
+    pub yaw_std_rad: f64,
+    pub position_std_m: f64,
+}
+
+/// What the estimator refused, per sensor ([`Sensor`] order).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Non-finite or out of range.
+    pub rejected: [u64; 5],
+    /// Beyond the innovation gate (a jump).
+    pub gated: [u64; 5],
+    /// Ticks the sensor was flagged lost.
+    pub lost_ticks: [u64; 5],
+    /// v_x restarted from the wheels after they disagreed with it for too long.
+    pub speed_restarts: u64,
+}
+
+/// The estimator of one run: call [`Estimator::step`] once per control tick.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    cfg: EstimatorConfig,
+    model: VehicleModel,
+    lat: LateralFilter,
+    pose: PoseFilter,
+    dt: f64,
+    started: bool,
+    delta: f64,
+    torque: [f64; 4],
+    accel: (f64, f64),
+    last_ok_s: [f64; 5],
+    wheels_gated_in_row: u32,
+    distance_m: f64,
+    counters: Counters,
+}
+
+impl Estimator {
+    pub fn new(params: &VehicleParams, cfg: EstimatorConfig, period_s: f64) -> Self {
+        let model = VehicleModel::new(params);
+        Self {
+            cfg,
+            model,
+            lat: LateralFilter::new(model, cfg, period_s),
+            pose: PoseFilter::new(cfg),
+            dt: period_s,
+            started: false,
+            delta: 0.0,
+            torque: [0.0; 4],
+            accel: (0.0, 0.0),
+            last_ok_s: [f64::NEG_INFINITY; 5],
+            wheels_gated_in_row: 0,
+            distance_m: 0.0,
+            counters: Counters::default(),
+        }
+    }
+
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    fn reject(&mut self, s: Sensor) {
+        self.counters.rejected[s as usize] += 1;
+    }
+
+    fn gate(&mut self, s: Sensor) {
+        self.counters.gated[s as usize] += 1;
+    }
+
+    fn ok(&mut self, s: Sensor, t_s: f64) {
+        self.last_ok_s[s as usize] = t_s;
+    }
+
+    /// One tick: the readings that arrived, and the road friction μ known to the vehicle.
+    pub fn step(&mut self, f: &SensorFrame, mu: f64) -> Estimate {
+        let t = f.t_s;
+        let mu = if mu.is_finite() && mu > 0.0 { mu } else { 0.1 };
+        // --- checks of the raw readings
+        let imu = f.imu.filter(|i| {
+            i.ax_mps2.abs() <= ACCEL_MAX_MPS2
+                && i.ay_mps2.abs() <= ACCEL_MAX_MPS2
+                && i.yaw_rate_radps.abs() <= YAW_RATE_MAX_RADPS
+        });
+        if f.imu.is_some() && imu.is_none() {
+            self.reject(Sensor::Imu);
+        }
+        let mut wheel_ok = [false; 4];
+        if let Some(w) = f.wheels {
+            for (ok, om) in wheel_ok.iter_mut().zip(w.omega_radps) {
+                *ok = om.abs() <= WHEEL_SPEED_MAX_RADPS;
+            }
+            if wheel_ok.contains(&false) {
+                self.reject(Sensor::WheelSpeed);
+            }
+        }
+        if let Some(s) = f.steering {
+            let step_max = STEER_STEP_MAX_RAD_PER_S * self.dt;
+            if s.delta_rad.abs() > STEER_MAX_RAD || s.delta_rad.is_nan() {
+                self.reject(Sensor::Steering);
+            } else if self.last_ok_s[Sensor::Steering as usize].is_finite()
+                && (s.delta_rad - self.delta).abs() > step_max
+            {
+                self.gate(Sensor::Steering);
+            } else {
+                self.delta = s.delta_rad;
+                self.ok(Sensor::Steering, t);
+            }
+        }
+        if let Some(tq) = f.torque_nm {
+            if tq.iter().all(|v| v.abs() <= TORQUE_MAX_NM) {
+                self.torque = tq;
+                self.ok(Sensor::Torque, t);
+            } else {
+                self.reject(Sensor::Torque);
+            }
+        }
+        let gnss = f.gnss.filter(|g| {
+            let age = t - g.measured_s;
+            g.x_m.abs() <= POSITION_MAX_M
+                && g.y_m.abs() <= POSITION_MAX_M
+                && g.heading_rad.abs() <= 10.0
+                && g.speed_mps.abs() <= 200.0
+                && (0.0..=self.dt * pose::HISTORY as f64).contains(&age)
+        });
+        if f.gnss.is_some() && gnss.is_none() {
+            self.reject(Sensor::Gnss);
+        }
+        let u = ModelInput {
+            delta_rad: self.delta,
+            torque_nm: self.torque,
+            wheel_load_n: self.model.loads.loads_n(self.accel.0, self.accel.1, 0.0),
+            mu,
+        };
+        // --- start on the first IMU and wheel readings
+        if !self.started {
+            if let (Some(i), Some(w)) = (imu, f.wheels)
+                && !wheel_ok.contains(&false)
+            {
+                let vx = self.lat.speed_from_wheels(&w.omega_radps, &u);
+                self.lat.start(vx, i.yaw_rate_radps);
+                self.started = true;
+            } else {
+                return self.output(t, None, (0.0, 0.0), mu, f);
+            }
+        }
+        // --- velocity filter
+        let imu = match imu {
+            Some(i) if self.lat.imu_plausible(i.ay_mps2, i.yaw_rate_radps, &u) => Some(i),
+            Some(_) => {
+                self.gate(Sensor::Imu);
+                None
+            }
+            None => None,
+        };
+        let steering_known = !self.lost(Sensor::Steering, t);
+        let rates = self
+            .lat
+            .predict(imu.map(|i| (i.ax_mps2, i.ay_mps2)), &u, steering_known);
+        if let Some(i) = imu {
+            self.ok(Sensor::Imu, t);
+            let _ = self.lat.update_gyro(i.yaw_rate_radps);
+            let _ = self.lat.update_ay(i.ay_mps2, &u);
+            self.accel = (i.ax_mps2, i.ay_mps2 - self.lat.z[BIAS]);
+        } else {
+            let m = self
+                .model
+                .forces(self.lat.z[VX], self.lat.z[VY], self.lat.z[R], &u);
+            self.accel = (m.ax_mps2, m.ay_mps2);
+        }
+        if let Some(w) = f.wheels {
+            let (mut used, mut gated) = (0, 0);
+            for i in (0..4).filter(|i| wheel_ok[*i]) {
+                used += 1;
+                if self.lat.update_wheel(i, w.omega_radps[i], &u) == Update::Gated {
+                    gated += 1;
+                }
+            }
+            if gated > 0 {
+                self.gate(Sensor::WheelSpeed);
+            }
+            if used > gated {
+                self.ok(Sensor::WheelSpeed, t);
+                self.wheels_gated_in_row = 0;
+            } else if used == 4 {
+                self.wheels_gated_in_row += 1;
+                if self.wheels_gated_in_row >= self.cfg.gate.wheel_reset_ticks {
+                    let vx = self.lat.speed_from_wheels(&w.omega_radps, &u);
+                    self.lat.restart_speed(vx);
+                    self.counters.speed_restarts += 1;
+                    self.wheels_gated_in_row = 0;
+                }
+            }
+        }
+        // --- pose
+        let z = self.lat.z;
+        let p = self.lat.p;
+        self.pose.predict(
+            t,
+            self.dt,
+            (z[VX], z[VY], z[R]),
+            (p[(VX, VX)], p[(VY, VY)], p[(R, R)]),
+        );
+        if let Some(g) = gnss {
+            match self.pose.fix(&g, t, (z[VX], z[VY])) {
+                Fix::Accepted => self.ok(Sensor::Gnss, t),
+                Fix::Rejected => self.gate(Sensor::Gnss),
+            }
+        }
+        self.distance_m += z[VX].hypot(z[VY]) * self.dt;
+        self.output(t, Some(rates), self.accel, mu, f)
+    }
+
+    fn lost(&self, s: Sensor, t_s: f64) -> bool {
+        let to = &self.cfg.timeout;
+        let timeout = match s {
+            Sensor::Imu => to.imu_s,
+            Sensor::WheelSpeed => to.wheel_speed_s,
+            Sensor::Steering => to.steering_s,
+            Sensor::Gnss => to.gnss_s,
+            Sensor::Torque => to.wheel_speed_s,
+        };
+        t_s - self.last_ok_s[s as usize] > timeout + 1e-9
+    }
+
+    fn output(
+        &mut self,
+        t: f64,
+        rates: Option<(f64, f64)>,
+        accel: (f64, f64),
+        mu: f64,
+        f: &SensorFrame,
+    ) -> Estimate {
+        let mut lost = 0;
+        for s in Sensor::ALL {
+            if self.lost(s, t) {
+                lost |= s.bit();
+                self.counters.lost_ticks[s as usize] += 1;
+            }
+        }
+        let z = self.lat.z;
+        let p = self.lat.p;
+        let (vx, vy) = (z[VX], z[VY]);
+        let moving = vx > 0.5;
+        let (beta, beta_rate) = match rates {
+            Some((vx_dot, vy_dot)) if moving => (
+                vy.atan2(vx),
+                (vx * vy_dot - vy * vx_dot) / (vx * vx + vy * vy),
+            ),
+            _ => (0.0, 0.0),
+        };
+        let vx_std = p[(VX, VX)].max(0.0).sqrt();
+        let beta_std = p[(VY, VY)].max(0.0).sqrt() / vx.abs().max(1.0);
+        let yaw_std = self.pose.p_yaw.max(0.0).sqrt();
+        let position_std = self.pose.p_pos.max(0.0).sqrt();
+        let l = self.cfg.limits;
+        let mut v = 0;
+        if self.started {
+            if vx_std <= l.vx_std_mps {
+                v |= Validity::SPEED;
+            }
+            if beta_std <= l.beta_std_rad && rates.is_some() {
+                v |= Validity::LATERAL;
+            }
+            if self.pose.started && yaw_std <= l.yaw_std_rad {
+                v |= Validity::YAW;
+            }
+            if self.pose.started && position_std <= l.position_std_m {
+                v |= Validity::POSITION;
+            }
+        }
+        let wheels = f.wheels.map(|w| w.omega_radps).unwrap_or_default();
+        Estimate {
+            t_s: t,
+            x_m: self.pose.x,
+            y_m: self.pose.y,
+            yaw_rad: self.pose.yaw,
+            vx_mps: vx,
+            vy_mps: vy,
+            yaw_rate_radps: z[R],
+            beta_rad: beta,
+            beta_rate_radps: beta_rate,
+            ax_mps2: accel.0,
+            ay_mps2: accel.1,
+            delta_rad: self.delta,
+            wheel_speed_radps: wheels.map(|w| if w.is_finite() { w } else { 0.0 }),
+            wheel_load_n: self.model.loads.loads_n(accel.0, accel.1, 0.0),
+            mu,
+            distance_m: self.distance_m,
+            validity: Validity(v),
+            sensors_lost: lost,
+            vx_std_mps: vx_std,
+            beta_std_rad: beta_std,
+            yaw_std_rad: yaw_std,
+            position_std_m: position_std,
+        }
+    }
+}
