@@ -12,8 +12,9 @@
 //! | `garbage:ampc@1.0..1.5` | the AMPC publishes garbage (NaN, Inf, 1e300, unknown status, repeated seq) | run |
 //! | `crash:ampc@200` | the node exits with a failure at tick 200, once | run, realtime |
 //! | `delay:ampc=15@every 100` | the node's work on ticks 100, 200, … takes 15 ms longer | run |
+//! | `sensor:imu=stop@2.0[..2.5]` | a sensor (imu, wheel_speed, steering, gnss) stops, sends NaN (`=nan`) or jumps (`=jump`, +5 on its main channel) | sim, run |
 
-use ddev_plant::{FaultKind, FaultSpec, Wheel};
+use ddev_plant::{FaultKind, FaultSpec, SensorFault, SensorFaultKind, SensorKind, Wheel};
 use ddev_runtime::spec::{Crash, Delay, NODES};
 
 /// One injected fault.
@@ -43,12 +44,14 @@ pub enum Fault {
     },
     Crash(Crash),
     Delay(Delay),
+    /// A sensor stops, sends NaN or jumps (scenario `[[sensor_faults]]`).
+    Sensor(SensorFault),
 }
 
 const USAGE: &str = "motor:WHEEL@T[..T2], silent:WHEEL@T[..T2], crc:WHEEL@T[..T2], \
                      solver:every=N, kill:NODE@T, \
                      stop:NODE@T+D, garbage:ampc@T..T2, crash:NODE@TICK, \
-                     delay:NODE=MS[@every N]";
+                     delay:NODE=MS[@every N], sensor:SENSOR=stop|nan|jump@T[..T2]";
 
 fn seconds(s: &str, what: &str) -> Result<f64, String> {
     let v: f64 = s
@@ -69,11 +72,8 @@ fn node(s: &str) -> Result<String, String> {
     }
 }
 
-fn actuator(kind: FaultKind, rest: &str) -> Result<Fault, String> {
-    let (wheel, times) = rest
-        .split_once('@')
-        .ok_or_else(|| format!("{rest:?}: expected WHEEL@T[..T2], e.g. RL@1.0"))?;
-    let wheel = Wheel::parse(wheel).ok_or_else(|| format!("{wheel:?}: not FL, FR, RL or RR"))?;
+/// `T[..T2]`: from T (to T2).
+fn window(times: &str) -> Result<(f64, Option<f64>), String> {
     let (at, until) = match times.split_once("..") {
         Some((a, u)) => (seconds(a, "start")?, Some(seconds(u, "end")?)),
         None => (seconds(times, "start")?, None),
@@ -81,6 +81,39 @@ fn actuator(kind: FaultKind, rest: &str) -> Result<Fault, String> {
     if until.is_some_and(|u| u <= at) {
         return Err(format!("{times:?}: the end must come after the start"));
     }
+    Ok((at, until))
+}
+
+fn sensor(rest: &str) -> Result<Fault, String> {
+    let usage = || format!("{rest:?}: expected SENSOR=stop|nan|jump@T[..T2], e.g. imu=stop@2.0");
+    let (what, times) = rest.split_once('@').ok_or_else(usage)?;
+    let (name, kind) = what.split_once('=').ok_or_else(usage)?;
+    let sensor = SensorKind::parse(name).ok_or_else(|| {
+        let names: Vec<_> = SensorKind::ALL.iter().map(|k| k.name()).collect();
+        format!("{name:?}: not a sensor ({})", names.join(", "))
+    })?;
+    let kind = match kind {
+        "stop" => SensorFaultKind::Stop,
+        "nan" => SensorFaultKind::Nan,
+        "jump" => SensorFaultKind::Jump,
+        _ => return Err(usage()),
+    };
+    let (at_s, until_s) = window(times)?;
+    Ok(Fault::Sensor(SensorFault {
+        sensor,
+        kind,
+        at_s,
+        until_s,
+        offset: 5.0,
+    }))
+}
+
+fn actuator(kind: FaultKind, rest: &str) -> Result<Fault, String> {
+    let (wheel, times) = rest
+        .split_once('@')
+        .ok_or_else(|| format!("{rest:?}: expected WHEEL@T[..T2], e.g. RL@1.0"))?;
+    let wheel = Wheel::parse(wheel).ok_or_else(|| format!("{wheel:?}: not FL, FR, RL or RR"))?;
+    let (at, until) = window(times)?;
     Ok(Fault::Actuator(FaultSpec {
         kind,
         wheel,
@@ -142,6 +175,7 @@ impl std::str::FromStr for Fault {
             }
             "crash" => rest.parse().map(Fault::Crash),
             "delay" => rest.parse().map(Fault::Delay),
+            "sensor" => sensor(rest),
             _ => Err(format!("{kind:?}: unknown fault; one of {USAGE}")),
         }
     }
@@ -173,6 +207,18 @@ impl std::fmt::Display for Fault {
             }
             Fault::Crash(c) => write!(f, "{} exits with a failure at tick {}", c.node, c.tick),
             Fault::Delay(d) => write!(f, "{} {} ms slower every {} ticks", d.node, d.ms, d.every),
+            Fault::Sensor(s) => {
+                let what = match s.kind {
+                    SensorFaultKind::Stop => "stops".to_string(),
+                    SensorFaultKind::Nan => "sends NaN".to_string(),
+                    SensorFaultKind::Jump => format!("jumps by {}", s.offset),
+                };
+                write!(f, "sensor {} {what} from t = {} s", s.sensor.name(), s.at_s)?;
+                match s.until_s {
+                    Some(u) => write!(f, " to {u} s"),
+                    None => Ok(()),
+                }
+            }
         }
     }
 }
@@ -202,6 +248,25 @@ pub fn to_toml(f: &FaultSpec) -> String {
     let mut t = format!(
         "\n[[faults]]\nkind = \"{kind}\"\nwheel = \"{wheel}\"\nat_s = {:?}\n",
         f.at_s
+    );
+    if let Some(u) = f.until_s {
+        t.push_str(&format!("until_s = {u:?}\n"));
+    }
+    t
+}
+
+/// A sensor fault as a scenario's `[[sensor_faults]]` table.
+pub fn sensor_to_toml(f: &SensorFault) -> String {
+    let kind = match f.kind {
+        SensorFaultKind::Stop => "stop",
+        SensorFaultKind::Nan => "nan",
+        SensorFaultKind::Jump => "jump",
+    };
+    let mut t = format!(
+        "\n[[sensor_faults]]\nsensor = \"{}\"\nkind = \"{kind}\"\nat_s = {:?}\noffset = {:?}\n",
+        f.sensor.name(),
+        f.at_s,
+        f.offset
     );
     if let Some(u) = f.until_s {
         t.push_str(&format!("until_s = {u:?}\n"));
@@ -282,5 +347,22 @@ mod tests {
         let s: ddev_plant::Scenario =
             ddev_vehicle::config::parse_toml(&text, std::path::Path::new("s.toml")).unwrap();
         assert_eq!(s.faults, vec![f]);
+        let Ok(Fault::Sensor(g)) = "sensor:gnss=jump@2..3.5".parse::<Fault>() else {
+            panic!()
+        };
+        let s: ddev_plant::Scenario = ddev_vehicle::config::parse_toml(
+            &format!("{text}{}", sensor_to_toml(&g)),
+            std::path::Path::new("s.toml"),
+        )
+        .unwrap();
+        assert_eq!(s.sensor_faults, vec![g]);
+        for (bad, says) in [
+            ("sensor:lidar=stop@1", "not a sensor"),
+            ("sensor:imu=melt@1", "expected SENSOR="),
+            ("sensor:imu=stop@3..2", "end must come after"),
+        ] {
+            let e = bad.parse::<Fault>().unwrap_err();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
     }
 }

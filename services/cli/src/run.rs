@@ -102,6 +102,7 @@ fn scenario_file(dir: &Path, args: &Args) -> anyhow::Result<PathBuf> {
         .iter()
         .filter_map(|f| match f {
             Fault::Actuator(a) => Some(crate::fault::to_toml(a)),
+            Fault::Sensor(s) => Some(crate::fault::sensor_to_toml(s)),
             _ => None,
         })
         .collect();

@@ -87,6 +87,7 @@ impl VariantArgs {
         for f in &self.faults {
             match f {
                 Fault::Actuator(a) => scenario.faults.push(*a),
+                Fault::Sensor(s) => scenario.sensor_faults.push(*s),
                 Fault::Solver { every } => solver_fault_every = *every,
                 _ => {}
             }
@@ -158,6 +159,23 @@ pub const CSV_HEADER: &[&str] = &[
     "solver_status",
     "solver_iterations",
     "fallback",
+    "yaw_rad",
+    "vy_mps",
+    "beta_rate_radps",
+    "est_x_m",
+    "est_y_m",
+    "est_yaw_rad",
+    "est_vx_mps",
+    "est_vy_mps",
+    "est_yaw_rate_radps",
+    "est_beta_rad",
+    "est_beta_rate_radps",
+    "est_valid",
+    "est_sensors_lost",
+    "est_vx_std_mps",
+    "est_beta_std_rad",
+    "est_yaw_std_rad",
+    "est_position_std_m",
 ];
 
 pub fn csv_record(r: &SimRow) -> Vec<String> {
@@ -169,7 +187,7 @@ pub fn csv_record(r: &SimRow) -> Vec<String> {
         f(p.x_m),
         f(p.y_m),
         f(r.y_ref_m),
-        f(r.ampc.lateral_error_m),
+        f(r.lateral_error_m),
         f(r.ampc.heading_error_rad),
         f(p.vx_mps),
         f(r.target_speed_mps),
@@ -192,12 +210,50 @@ pub fn csv_record(r: &SimRow) -> Vec<String> {
     v.push(status_name(r.ampc.status).into());
     v.push(r.ampc.iterations.to_string());
     v.push(fallback_name(r.ampc.fallback).into());
+    v.extend([p.yaw_rad, p.vy_mps, p.beta_rate_radps].map(f));
+    match &r.estimate {
+        Some(e) => {
+            v.extend(
+                [
+                    e.x_m,
+                    e.y_m,
+                    e.yaw_rad,
+                    e.vx_mps,
+                    e.vy_mps,
+                    e.yaw_rate_radps,
+                    e.beta_rad,
+                    e.beta_rate_radps,
+                ]
+                .map(f),
+            );
+            v.push(bits_text(e.validity.0, 4));
+            v.push(bits_text(e.sensors_lost, 5));
+            v.extend(
+                [
+                    e.vx_std_mps,
+                    e.beta_std_rad,
+                    e.yaw_std_rad,
+                    e.position_std_m,
+                ]
+                .map(f),
+            );
+        }
+        None => v.extend(ESTIMATOR_COLUMNS.iter().map(|_| String::new())),
+    }
     v
+}
+
+/// The low `n` bits of `mask`, bit 0 first: `est_valid` is speed, lateral, yaw, position;
+/// `est_sensors_lost` is IMU, wheel speed, steering, GNSS, torque feedback.
+pub fn bits_text(mask: u8, n: usize) -> String {
+    (0..n)
+        .map(|i| if mask & (1 << i) != 0 { '1' } else { '0' })
+        .collect()
 }
 
 /// A wheel mask (bit i = wheel i) as four digits in the order FL FR RL RR, e.g. `1101`.
 pub fn wheels_text(mask: u8) -> String {
-    format!("{:04b}", mask.reverse_bits() >> 4)
+    bits_text(mask, 4)
 }
 
 /// The columns each stage's message fills (a realtime run leaves them empty on a tick whose
@@ -221,6 +277,22 @@ pub const DYC_COLUMNS: &[&str] = &[
     "dyc_active",
     "mz_nm",
     "fx_n",
+];
+pub const ESTIMATOR_COLUMNS: &[&str] = &[
+    "est_x_m",
+    "est_y_m",
+    "est_yaw_rad",
+    "est_vx_mps",
+    "est_vy_mps",
+    "est_yaw_rate_radps",
+    "est_beta_rad",
+    "est_beta_rate_radps",
+    "est_valid",
+    "est_sensors_lost",
+    "est_vx_std_mps",
+    "est_beta_std_rad",
+    "est_yaw_std_rad",
+    "est_position_std_m",
 ];
 pub const ALLOCATOR_COLUMNS: &[&str] = &[
     "torque_fl_nm",

@@ -65,9 +65,10 @@ impl Validity {
     pub fn has(self, bits: u8) -> bool {
         self.0 & bits == bits
     }
-    /// AMPC steers only on a complete state; otherwise it holds δ (status `invalid_input`).
+    /// AMPC steers while v_x, yaw and position are valid (its v_y and r may then be the
+    /// model's prediction); otherwise it holds δ (status `invalid_input`).
     pub fn steering_ok(self) -> bool {
-        self.has(Self::SPEED | Self::LATERAL | Self::YAW | Self::POSITION)
+        self.has(Self::SPEED | Self::YAW | Self::POSITION)
     }
     /// The DYC's yaw moment (eq. 19 reads β, β̇, φ̇) needs the lateral state and v_x;
     /// without them M_z = 0 and the intervention is off.

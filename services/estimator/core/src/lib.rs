@@ -22,7 +22,7 @@ pub mod model;
 pub mod pose;
 
 use ddev_vehicle::VehicleParams;
-use ddev_vehicle::sensors::{SensorFrame, Validity};
+use ddev_vehicle::sensors::{ImuReading, SensorFrame, Validity};
 
 pub use config::EstimatorConfig;
 use lateral::{BIAS, LateralFilter, R, Update, VX, VY};
@@ -64,6 +64,14 @@ const STEER_MAX_RAD: f64 = 1.0;
 /// The most the road-wheel angle can move in one tick (10 rad/s, far above any actuator).
 const STEER_STEP_MAX_RAD_PER_S: f64 = 10.0;
 const TORQUE_MAX_NM: f64 = 5000.0;
+/// The most an IMU channel can change between two readings of a moving car (a jerk of
+/// 150 m/s³, a yaw acceleration of 10 rad/s², at 100 Hz, far above noise): a bigger step is
+/// a jump, and the IMU is suspect until it agrees with the model again.
+const IMU_STEP_MAX_MPS2: f64 = 1.5;
+const IMU_STEP_MAX_RADPS: f64 = 0.1;
+/// Agreement with the model that re-admits a suspect IMU: a_y and r within these.
+const IMU_READMIT_MPS2: f64 = 1.0;
+const IMU_READMIT_RADPS: f64 = 0.05;
 const POSITION_MAX_M: f64 = 1.0e6;
 
 /// The estimate of one tick.
@@ -125,6 +133,11 @@ pub struct Estimator {
     wheels_gated_in_row: u32,
     distance_m: f64,
     counters: Counters,
+    /// The last finite IMU reading (for the step test), and whether the IMU is suspect.
+    last_imu: Option<ImuReading>,
+    imu_suspect: bool,
+    /// The last in-range steering reading (for its step test).
+    last_steering: Option<f64>,
 }
 
 impl Estimator {
@@ -144,6 +157,9 @@ impl Estimator {
             wheels_gated_in_row: 0,
             distance_m: 0.0,
             counters: Counters::default(),
+            last_imu: None,
+            imu_suspect: false,
+            last_steering: None,
         }
     }
 
@@ -186,17 +202,21 @@ impl Estimator {
             }
         }
         if let Some(s) = f.steering {
+            // a step beyond what the actuator can do since the last reading is a jump; after
+            // a loss the first plausible reading is taken as it is
             let step_max = STEER_STEP_MAX_RAD_PER_S * self.dt;
+            let stepped = self
+                .last_steering
+                .is_some_and(|d| (s.delta_rad - d).abs() > step_max);
             if s.delta_rad.abs() > STEER_MAX_RAD || s.delta_rad.is_nan() {
                 self.reject(Sensor::Steering);
-            } else if self.last_ok_s[Sensor::Steering as usize].is_finite()
-                && (s.delta_rad - self.delta).abs() > step_max
-            {
+            } else if stepped && !self.lost(Sensor::Steering, t) {
                 self.gate(Sensor::Steering);
             } else {
                 self.delta = s.delta_rad;
                 self.ok(Sensor::Steering, t);
             }
+            self.last_steering = Some(s.delta_rad).filter(|d| d.abs() <= STEER_MAX_RAD);
         }
         if let Some(tq) = f.torque_nm {
             if tq.iter().all(|v| v.abs() <= TORQUE_MAX_NM) {
@@ -236,14 +256,7 @@ impl Estimator {
             }
         }
         // --- velocity filter
-        let imu = match imu {
-            Some(i) if self.lat.imu_plausible(i.ay_mps2, i.yaw_rate_radps, &u) => Some(i),
-            Some(_) => {
-                self.gate(Sensor::Imu);
-                None
-            }
-            None => None,
-        };
+        let imu = imu.filter(|i| self.imu_trusted(i, &u));
         let steering_known = !self.lost(Sensor::Steering, t);
         let rates = self
             .lat
@@ -251,7 +264,10 @@ impl Estimator {
         if let Some(i) = imu {
             self.ok(Sensor::Imu, t);
             let _ = self.lat.update_gyro(i.yaw_rate_radps);
-            let _ = self.lat.update_ay(i.ay_mps2, &u);
+            // the model's a_y needs the steering angle
+            if steering_known {
+                let _ = self.lat.update_ay(i.ay_mps2, &u);
+            }
             self.accel = (i.ax_mps2, i.ay_mps2 - self.lat.z[BIAS]);
         } else {
             let m = self
@@ -261,7 +277,9 @@ impl Estimator {
         }
         if let Some(w) = f.wheels {
             let (mut used, mut gated) = (0, 0);
-            for i in (0..4).filter(|i| wheel_ok[*i]) {
+            // a front wheel's rolling speed depends on the steering angle
+            let first = if steering_known { 0 } else { 2 };
+            for i in (first..4).filter(|i| wheel_ok[*i]) {
                 used += 1;
                 if self.lat.update_wheel(i, w.omega_radps[i], &u) == Update::Gated {
                     gated += 1;
@@ -273,7 +291,7 @@ impl Estimator {
             if used > gated {
                 self.ok(Sensor::WheelSpeed, t);
                 self.wheels_gated_in_row = 0;
-            } else if used == 4 {
+            } else if used == 4 - first {
                 self.wheels_gated_in_row += 1;
                 if self.wheels_gated_in_row >= self.cfg.gate.wheel_reset_ticks {
                     let vx = self.lat.speed_from_wheels(&w.omega_radps, &u);
@@ -300,6 +318,31 @@ impl Estimator {
         }
         self.distance_m += z[VX].hypot(z[VY]) * self.dt;
         self.output(t, Some(rates), self.accel, mu, f)
+    }
+
+    /// Whether an in-range IMU reading may be used: no step beyond what a car can do since
+    /// the last reading, no contradiction of the estimate beyond the gate; a suspect IMU
+    /// (after a step) comes back only once it agrees with the model again.
+    fn imu_trusted(&mut self, i: &ImuReading, u: &ModelInput) -> bool {
+        let step = self.last_imu.is_some_and(|l| {
+            (i.ax_mps2 - l.ax_mps2).abs() > IMU_STEP_MAX_MPS2
+                || (i.ay_mps2 - l.ay_mps2).abs() > IMU_STEP_MAX_MPS2
+                || (i.yaw_rate_radps - l.yaw_rate_radps).abs() > IMU_STEP_MAX_RADPS
+        });
+        self.last_imu = Some(*i);
+        if step {
+            self.imu_suspect = true;
+        } else if self.imu_suspect {
+            let z = &self.lat.z;
+            let m = self.model.forces(z[VX], z[VY], z[R], u);
+            self.imu_suspect = (i.ay_mps2 - z[BIAS] - m.ay_mps2).abs() > IMU_READMIT_MPS2
+                || (i.yaw_rate_radps - z[R]).abs() > IMU_READMIT_RADPS;
+        }
+        let ok = !self.imu_suspect && self.lat.imu_plausible(i.ay_mps2, i.yaw_rate_radps, u);
+        if !ok {
+            self.gate(Sensor::Imu);
+        }
+        ok
     }
 
     fn lost(&self, s: Sensor, t_s: f64) -> bool {
@@ -350,7 +393,8 @@ impl Estimator {
             if vx_std <= l.vx_std_mps {
                 v |= Validity::SPEED;
             }
-            if beta_std <= l.beta_std_rad && rates.is_some() {
+            let measured = lost & (Sensor::Imu.bit() | Sensor::Steering.bit()) == 0;
+            if beta_std <= l.beta_std_rad && rates.is_some() && measured {
                 v |= Validity::LATERAL;
             }
             if self.pose.started && yaw_std <= l.yaw_std_rad {

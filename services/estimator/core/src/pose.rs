@@ -62,6 +62,9 @@ impl PoseFilter {
 
     /// Advance by `dt` at body velocities (v_x, v_y), yaw rate r with their variances.
     pub fn predict(&mut self, t_s: f64, dt: f64, v: (f64, f64, f64), var: (f64, f64, f64)) {
+        if !self.started {
+            return;
+        }
         let (vx, vy, r) = v;
         let (sy, cy) = self.yaw.sin_cos();
         self.x += dt * (vx * cy - vy * sy);
