@@ -175,6 +175,11 @@ impl Simulation {
         &self.ampc
     }
 
+    /// The estimator, when it is the state source.
+    pub fn estimator(&self) -> Option<&Estimator> {
+        self.estimation.as_ref().map(|(_, e)| e)
+    }
+
     /// Simulated time, s.
     pub fn time_s(&self) -> f64 {
         self.plant.time_s()

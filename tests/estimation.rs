@@ -1,0 +1,224 @@
+//! The state estimator in the closed loop (issue 9): accuracy on the paper's double lane
+//! changes, the paper's Table 5 on estimated state, and bad sensor input.
+//!
+//! Golden values: the targets of issue 9 (β ≤ 0.3° RMS, v_x ≤ 0.1 m/s RMS; within 10 % of
+//! the ground-truth run), and the same run on the plant's ground truth computed here.
+
+#![allow(clippy::unwrap_used)]
+
+mod support;
+
+use ddev_estimator::Sensor;
+use ddev_plant::{SensorFault, SensorFaultKind, SensorKind};
+use ddev_sim::{SimRow, SimSetup, Simulation, Summary};
+use ddev_vehicle::{StateSource, Validity};
+
+fn on_estimate(mut s: SimSetup) -> SimSetup {
+    s.state_source = StateSource::Estimator;
+    s
+}
+
+fn run(setup: SimSetup) -> (Summary, Vec<SimRow>, ddev_estimator::Counters) {
+    let mut sim = Simulation::new(setup).unwrap();
+    let mut rows = Vec::new();
+    let summary = sim.run(|r| rows.push(*r));
+    let counters = sim.estimator().map(|e| *e.counters()).unwrap_or_default();
+    (summary, rows, counters)
+}
+
+#[test]
+fn the_estimate_meets_its_targets_on_both_double_lane_changes() {
+    for scenario in ["dlc_62kmh.toml", "dlc_72kmh.toml"] {
+        let (s, rows, c) = run(on_estimate(support::setup(scenario, "ampc.toml", true)));
+        let e = s.estimation.unwrap();
+        println!("{scenario}: {e:?}");
+        assert!(
+            e.rms_beta_deg <= 0.3,
+            "{scenario}: β RMS {} deg",
+            e.rms_beta_deg
+        );
+        assert!(
+            e.rms_vx_mps <= 0.1,
+            "{scenario}: v_x RMS {} m/s",
+            e.rms_vx_mps
+        );
+        assert!(e.rms_position_m <= 0.1, "{scenario}: {e:?}");
+        // every part is valid once the first GNSS fix is in (50 ms latency)
+        let late_invalid = rows
+            .iter()
+            .filter(|r| r.plant.t_s > 0.1)
+            .filter(|r| r.estimate.unwrap().validity != Validity::ALL)
+            .count();
+        assert_eq!(late_invalid, 0, "{scenario}");
+        assert_eq!(c.rejected, [0; 5], "{scenario}: nothing bad was sent");
+    }
+}
+
+/// Paper Table 5 (72 km/h DLC, μ = 0.6) on estimated state: lateral and yaw-rate-error RMS
+/// within 10 % of the ground-truth run, and the DYC intervenes at the same ticks.
+#[test]
+fn table_5_on_estimated_state_stays_within_ten_percent_of_ground_truth() {
+    for (mpc, dyc) in [
+        ("ltv_mpc_60kmh.toml", true),
+        ("ampc.toml", false),
+        ("ampc.toml", true),
+    ] {
+        let truth = support::setup("dlc_72kmh.toml", mpc, dyc);
+        let (t, t_rows, _) = run(truth.clone());
+        let (e, e_rows, _) = run(on_estimate(truth));
+        let rel = |a: f64, b: f64| (a - b).abs() / b;
+        let label = format!("{mpc} dyc={dyc}");
+        assert!(
+            rel(e.rms_lateral_error_m, t.rms_lateral_error_m) <= 0.10,
+            "{label}: lateral RMS {} vs {}",
+            e.rms_lateral_error_m,
+            t.rms_lateral_error_m
+        );
+        assert!(
+            rel(e.rms_yaw_rate_error_degps, t.rms_yaw_rate_error_degps) <= 0.10,
+            "{label}: yaw-rate error RMS {} vs {}",
+            e.rms_yaw_rate_error_degps,
+            t.rms_yaw_rate_error_degps
+        );
+        if dyc {
+            let agree = t_rows
+                .iter()
+                .zip(&e_rows)
+                .filter(|(a, b)| a.dyc.active == b.dyc.active)
+                .count();
+            let share = agree as f64 / t_rows.len() as f64;
+            assert!(
+                share >= 0.9,
+                "{label}: DYC agrees on {share:.3} of the ticks"
+            );
+            assert!(
+                rel(e.time_dyc_active_s, t.time_dyc_active_s) <= 0.15,
+                "{label}: DYC active {} s vs {} s",
+                e.time_dyc_active_s,
+                t.time_dyc_active_s
+            );
+        }
+    }
+}
+
+const FROM_S: f64 = 3.0;
+const TO_S: f64 = 3.5;
+
+fn with_sensor_fault(sensor: SensorKind, kind: SensorFaultKind) -> SimSetup {
+    let mut s = on_estimate(support::setup("dlc_62kmh.toml", "ampc.toml", true));
+    s.scenario.sensor_faults.push(SensorFault {
+        sensor,
+        kind,
+        at_s: FROM_S,
+        until_s: Some(TO_S),
+        offset: 5.0,
+    });
+    s
+}
+
+/// Each sensor stops, sends NaN, or jumps for 0.5 s in the middle of the 62 km/h double lane
+/// change: the estimator counts it under the right heading, the flags say what is lost, the
+/// DYC's yaw moment stays off while the lateral state is invalid, the car stays stable and on
+/// the path, and every flag is back within 0.3 s of the sensor's recovery.
+#[test]
+fn bad_sensor_input_is_rejected_flagged_and_survived() {
+    let (base, _, _) = run(on_estimate(support::setup(
+        "dlc_62kmh.toml",
+        "ampc.toml",
+        true,
+    )));
+    for sensor in SensorKind::ALL {
+        for kind in [
+            SensorFaultKind::Stop,
+            SensorFaultKind::Nan,
+            SensorFaultKind::Jump,
+        ] {
+            let label = format!("{} {kind:?}", sensor.name());
+            let (s, rows, c) = run(with_sensor_fault(sensor, kind));
+            let i = match sensor {
+                SensorKind::Imu => Sensor::Imu,
+                SensorKind::WheelSpeed => Sensor::WheelSpeed,
+                SensorKind::Steering => Sensor::Steering,
+                SensorKind::Gnss => Sensor::Gnss,
+            } as usize;
+            match kind {
+                // a stop: the sensor is lost after its timeout; GNSS (timeout 0.5 s, the
+                // whole window): the position's 1σ more than doubles while it is away
+                SensorFaultKind::Stop if sensor == SensorKind::Gnss => {
+                    let std_at = |t: f64| {
+                        rows.iter()
+                            .find(|r| r.plant.t_s >= t)
+                            .unwrap()
+                            .estimate
+                            .unwrap()
+                            .position_std_m
+                    };
+                    assert!(std_at(TO_S) > 1.8 * std_at(FROM_S), "{label}")
+                }
+                SensorFaultKind::Stop => assert!(c.lost_ticks[i] > 0, "{label}: {c:?}"),
+                SensorFaultKind::Nan => assert!(c.rejected[i] >= 5, "{label}: {c:?}"),
+                // a jump of 5: out of range for the steering (5 rad), gated for the others
+                SensorFaultKind::Jump => {
+                    assert!(c.rejected[i] + c.gated[i] >= 5, "{label}: {c:?}")
+                }
+            }
+            let during = rows
+                .iter()
+                .filter(|r| (FROM_S + 0.1..TO_S).contains(&r.plant.t_s));
+            for r in during {
+                let v = r.estimate.unwrap().validity;
+                if !v.yaw_control_ok() {
+                    assert_eq!(r.dyc.mz_nm, 0.0, "{label} t {}", r.plant.t_s);
+                }
+                if matches!(sensor, SensorKind::Imu | SensorKind::Steering)
+                    && kind != SensorFaultKind::Jump
+                {
+                    assert!(
+                        !v.has(Validity::LATERAL),
+                        "{label} t {}: {v:?}",
+                        r.plant.t_s
+                    );
+                }
+            }
+            let after = rows
+                .iter()
+                .filter(|r| r.plant.t_s > TO_S + 0.3)
+                .filter(|r| r.estimate.unwrap().validity != Validity::ALL)
+                .count();
+            assert_eq!(after, 0, "{label}: flags still off after recovery");
+            assert!(s.max_abs_beta_deg < 4.0, "{label}: {s:?}");
+            assert!(
+                s.max_abs_lateral_error_m < base.max_abs_lateral_error_m + 0.3,
+                "{label}: {} m",
+                s.max_abs_lateral_error_m
+            );
+        }
+    }
+}
+
+/// The controllers react to the flags: with a position limit the dead reckoning soon passes
+/// (5 cm) and no GNSS for 2 s, AMPC holds δ (status invalid_input, fallback hold) exactly
+/// while the position is invalid, and steers again after.
+#[test]
+fn the_ampc_holds_the_steering_while_the_position_is_invalid() {
+    let mut setup = with_sensor_fault(SensorKind::Gnss, SensorFaultKind::Stop);
+    setup.scenario.sensor_faults[0].until_s = Some(FROM_S + 2.0);
+    setup.estimator.limits.position_std_m = 0.05;
+    let (_, rows, _) = run(setup);
+    let held: Vec<_> = rows
+        .iter()
+        .filter(|r| !r.estimate.unwrap().validity.has(Validity::POSITION))
+        .collect();
+    assert!(held.len() > 20, "position invalid on {} ticks", held.len());
+    for r in &held {
+        assert_eq!(r.ampc.status, ddev_ampc::MpcStatus::InvalidInput);
+        assert_eq!(r.ampc.fallback, ddev_ampc::Fallback::Hold);
+    }
+    for w in rows.windows(2) {
+        if !w[1].estimate.unwrap().validity.has(Validity::POSITION) {
+            assert_eq!(w[1].ampc.delta_rad, w[0].ampc.delta_rad, "δ held");
+        }
+    }
+    let last = rows.last().unwrap();
+    assert!(last.ampc.status.is_usable(), "steering again at the end");
+}
