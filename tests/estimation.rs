@@ -222,3 +222,48 @@ fn the_ampc_holds_the_steering_while_the_position_is_invalid() {
     let last = rows.last().unwrap();
     assert!(last.ampc.status.is_usable(), "steering again at the end");
 }
+
+/// Full drive torque on a slippery road (μ = 0.25, 450 N m on every wheel for 2 s, then
+/// coasting): the wheels spin well ahead of the car, the estimator's v_x does not follow
+/// them (each wheel's slip is corrected for its torque and weighted down by it, a spinning
+/// wheel is gated and the IMU carries v_x).
+#[test]
+fn wheel_spin_under_drive_torque_does_not_fool_the_speed_estimate() {
+    use ddev_estimator::Estimator;
+    use ddev_plant::{Commands, Friction, Plant};
+    let mut setup = support::setup("dlc_62kmh.toml", "ampc.toml", false);
+    setup.scenario.friction = Friction::Uniform { mu: 0.25 };
+    let mut plant = Plant::for_scenario(&setup.params, &setup.scenario);
+    let mut sensors = setup.scenario.sensor_model(0.01);
+    let mut est = Estimator::new(&setup.params, setup.estimator, 0.01);
+    let r_w = setup.params.tire.wheel_radius_m;
+    let (mut sq_est, mut sq_wheels, mut max_slip, mut n) = (0.0, 0.0, 0.0_f64, 0.0);
+    for k in 0..400 {
+        let u = Commands {
+            torque_nm: [if k < 200 { 450.0 } else { 0.0 }; 4],
+            delta_rad: 0.0,
+        };
+        let o = plant.outputs(&u);
+        let mut f = sensors.sample(&o);
+        f.torque_nm = Some(o.motor_torque_nm);
+        let e = est.step(&f, 0.25);
+        let wheels = o.wheel_speed_radps.iter().sum::<f64>() / 4.0 * r_w;
+        if k > 10 {
+            sq_est += (e.vx_mps - o.vx_mps).powi(2);
+            sq_wheels += (wheels - o.vx_mps).powi(2);
+            n += 1.0;
+        }
+        max_slip = max_slip.max(o.slip_ratio.iter().copied().fold(0.0, f64::max));
+        plant.advance(&u, 10);
+    }
+    let (rms_est, rms_wheels) = ((sq_est / n).sqrt(), (sq_wheels / n).sqrt());
+    println!(
+        "max slip {max_slip:.3}, v_x RMS: estimate {rms_est:.4}, mean wheel speed {rms_wheels:.4} m/s"
+    );
+    assert!(max_slip > 0.05, "the wheels do spin ({max_slip})");
+    assert!(
+        rms_wheels > 0.5,
+        "the wheel speeds alone are off by {rms_wheels} m/s"
+    );
+    assert!(rms_est <= 0.1, "the estimate is off by {rms_est} m/s");
+}

@@ -59,3 +59,48 @@ fn plant_dyc_and_allocator_steps_do_not_allocate() {
     let (_, m) = allocations_during(|| std::hint::black_box(vec![1u8; 16]));
     assert!(m >= 1);
 }
+
+/// The estimator's step (and the sensor model feeding it) allocates nothing, with every
+/// sensor arriving, with a GNSS outage and with NaN readings.
+#[test]
+fn estimator_steps_do_not_allocate() {
+    use ddev_estimator::{Estimator, EstimatorConfig};
+    use ddev_plant::{SensorFault, SensorFaultKind, SensorKind};
+    let params = VehicleParams::paper().unwrap();
+    let mut scenario = Scenario::load(&configs().join("scenarios/dlc_72kmh.toml")).unwrap();
+    scenario.sensor_faults = vec![
+        SensorFault {
+            sensor: SensorKind::Gnss,
+            kind: SensorFaultKind::Stop,
+            at_s: 1.0,
+            until_s: Some(1.5),
+            offset: 0.0,
+        },
+        SensorFault {
+            sensor: SensorKind::Imu,
+            kind: SensorFaultKind::Nan,
+            at_s: 2.0,
+            until_s: Some(2.1),
+            offset: 0.0,
+        },
+    ];
+    let cfg = EstimatorConfig::load(&configs().join("controllers/estimator.toml")).unwrap();
+    let mut plant = Plant::for_scenario(&params, &scenario);
+    let mut sensors = scenario.sensor_model(0.01);
+    let mut est = Estimator::new(&params, cfg, 0.01);
+    let u = Commands {
+        torque_nm: [40.0; 4],
+        delta_rad: 0.02,
+    };
+    let mut valid = 0;
+    let (_, n) = allocations_during(|| {
+        for _ in 0..300 {
+            let mut f = sensors.sample(&plant.outputs(&u));
+            f.torque_nm = Some(u.torque_nm);
+            valid += usize::from(est.step(&f, 0.6).validity.steering_ok());
+            plant.advance(&u, 10);
+        }
+    });
+    assert_eq!(n, 0, "heap allocations in 300 estimator ticks");
+    assert!(valid > 250, "the estimate was usable on {valid} ticks");
+}

@@ -47,6 +47,8 @@ pub struct Process {
 pub struct Gate {
     pub sigma: f64,
     pub wheel_reset_ticks: u32,
+    /// A wheel whose drive force |T/r| exceeds this share of μ F_z is left out of v_x.
+    pub wheel_force_utilisation: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -102,6 +104,11 @@ impl Validate for EstimatorConfig {
             ("process.heading_radps", self.process.heading_radps, 1.0),
             ("process.position_mps", self.process.position_mps, 100.0),
             ("gate.sigma", self.gate.sigma, 100.0),
+            (
+                "gate.wheel_force_utilisation",
+                self.gate.wheel_force_utilisation,
+                10.0,
+            ),
             ("timeout.imu_s", self.timeout.imu_s, 10.0),
             ("timeout.wheel_speed_s", self.timeout.wheel_speed_s, 10.0),
             ("timeout.steering_s", self.timeout.steering_s, 10.0),

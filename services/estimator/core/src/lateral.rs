@@ -221,8 +221,8 @@ impl LateralFilter {
     }
 
     /// The speed the wheels say, for a start or restart: the median of the four rolling
-    /// speeds corrected for slip, yaw and steering (all wheels are assumed valid).
-    pub fn speed_from_wheels(&self, omega: &[f64; 4], u: &ModelInput) -> f64 {
+    /// speeds corrected for slip, yaw and steering, and the spread of the four (m/s).
+    pub fn speed_from_wheels(&self, omega: &[f64; 4], u: &ModelInput) -> (f64, f64) {
         let m = &self.model;
         let (sd, cd) = u.delta_rad.sin_cos();
         let mut v = [0.0; 4];
@@ -232,6 +232,6 @@ impl LateralFilter {
             *vi = omega[i] * m.r_w / k / c + self.z[R] * m.wy[i];
         }
         v.sort_by(f64::total_cmp);
-        0.5 * (v[1] + v[2])
+        (0.5 * (v[1] + v[2]), v[3] - v[0])
     }
 }

@@ -73,6 +73,14 @@ const IMU_STEP_MAX_RADPS: f64 = 0.1;
 const IMU_READMIT_MPS2: f64 = 1.0;
 const IMU_READMIT_RADPS: f64 = 0.05;
 const POSITION_MAX_M: f64 = 1.0e6;
+/// Four wheel speeds within this of each other (m/s) agree: only then may v_x restart from
+/// them.
+const WHEEL_AGREEMENT_MPS: f64 = 0.3;
+/// A wheel whose circumferential acceleration differs from the car's by more than this
+/// (m/s²; about 5σ of the difference of two readings at 100 Hz) spins up or down: it is
+/// left out of v_x for [`WHEEL_SETTLE_TICKS`] more ticks.
+const WHEEL_ACCEL_MAX_MPS2: f64 = 10.0;
+const WHEEL_SETTLE_TICKS: u8 = 10;
 
 /// The estimate of one tick.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -115,6 +123,9 @@ pub struct Counters {
     pub lost_ticks: [u64; 5],
     /// v_x restarted from the wheels after they disagreed with it for too long.
     pub speed_restarts: u64,
+    /// Wheel readings left out because the wheel's drive force used more of its friction
+    /// than [`config::Gate::wheel_force_utilisation`] (it slips too much to tell v_x).
+    pub wheels_slipping: u64,
 }
 
 /// The estimator of one run: call [`Estimator::step`] once per control tick.
@@ -138,6 +149,9 @@ pub struct Estimator {
     imu_suspect: bool,
     /// The last in-range steering reading (for its step test).
     last_steering: Option<f64>,
+    /// The last wheel-speed reading, and per wheel the ticks it stays out after spinning.
+    last_omega: Option<[f64; 4]>,
+    wheel_settle: [u8; 4],
 }
 
 impl Estimator {
@@ -160,6 +174,8 @@ impl Estimator {
             last_imu: None,
             imu_suspect: false,
             last_steering: None,
+            last_omega: None,
+            wheel_settle: [0; 4],
         }
     }
 
@@ -248,7 +264,7 @@ impl Estimator {
             if let (Some(i), Some(w)) = (imu, f.wheels)
                 && !wheel_ok.contains(&false)
             {
-                let vx = self.lat.speed_from_wheels(&w.omega_radps, &u);
+                let (vx, _) = self.lat.speed_from_wheels(&w.omega_radps, &u);
                 self.lat.start(vx, i.yaw_rate_radps);
                 self.started = true;
             } else {
@@ -277,9 +293,20 @@ impl Estimator {
         }
         if let Some(w) = f.wheels {
             let (mut used, mut gated) = (0, 0);
-            // a front wheel's rolling speed depends on the steering angle
+            // a front wheel's rolling speed depends on the steering angle; a wheel driven
+            // near its friction limit slips by more than its torque tells
             let first = if steering_known { 0 } else { 2 };
-            for i in (first..4).filter(|i| wheel_ok[*i]) {
+            self.watch_wheel_acceleration(&w.omega_radps, &wheel_ok);
+            let utilisation = |i: usize| {
+                (self.torque[i] / self.model.r_w).abs() / (mu * u.wheel_load_n[i]).max(1.0)
+            };
+            let settle = self.wheel_settle;
+            let gripping = |i: &usize| {
+                utilisation(*i) <= self.cfg.gate.wheel_force_utilisation && settle[*i] == 0
+            };
+            let slipping = (first..4).filter(|i| wheel_ok[*i] && !gripping(i)).count();
+            self.counters.wheels_slipping += slipping as u64;
+            for i in (first..4).filter(|i| wheel_ok[*i]).filter(gripping) {
                 used += 1;
                 if self.lat.update_wheel(i, w.omega_radps[i], &u) == Update::Gated {
                     gated += 1;
@@ -291,10 +318,14 @@ impl Estimator {
             if used > gated {
                 self.ok(Sensor::WheelSpeed, t);
                 self.wheels_gated_in_row = 0;
-            } else if used == 4 - first {
+            } else if used == 4 {
+                // four wheels that agree with each other but not with the filter: the filter
+                // is wrong (spinning wheels rarely agree)
                 self.wheels_gated_in_row += 1;
-                if self.wheels_gated_in_row >= self.cfg.gate.wheel_reset_ticks {
-                    let vx = self.lat.speed_from_wheels(&w.omega_radps, &u);
+                let (vx, spread) = self.lat.speed_from_wheels(&w.omega_radps, &u);
+                if self.wheels_gated_in_row >= self.cfg.gate.wheel_reset_ticks
+                    && spread <= WHEEL_AGREEMENT_MPS
+                {
                     self.lat.restart_speed(vx);
                     self.counters.speed_restarts += 1;
                     self.wheels_gated_in_row = 0;
@@ -343,6 +374,25 @@ impl Estimator {
             self.gate(Sensor::Imu);
         }
         ok
+    }
+
+    /// Mark the wheels that spin up or down against the car (their speed says nothing of
+    /// v_x until they settle).
+    fn watch_wheel_acceleration(&mut self, omega: &[f64; 4], ok: &[bool; 4]) {
+        let ax = self.accel.0;
+        for i in 0..4 {
+            self.wheel_settle[i] = self.wheel_settle[i].saturating_sub(1);
+            if let Some(prev) = self.last_omega
+                && ok[i]
+                && prev[i].is_finite()
+            {
+                let a = (omega[i] - prev[i]) * self.model.r_w / self.dt;
+                if (a - ax).abs() > WHEEL_ACCEL_MAX_MPS2 {
+                    self.wheel_settle[i] = WHEEL_SETTLE_TICKS;
+                }
+            }
+        }
+        self.last_omega = Some(omega.map(|w| if w.is_finite() { w } else { f64::NAN }));
     }
 
     fn lost(&self, s: Sensor, t_s: f64) -> bool {
