@@ -20,12 +20,13 @@ mod validate;
 pub use header::{Header, Stage, Trace};
 pub use health::{Health, NodeState};
 pub use messages::{
-    ActuatorStatus, CanFrame, ChassisDemand, Message, PlantCheckpoint, SolverStatus, SteeringCmd,
-    VehicleState, WheelTorqueCmd,
+    ActuatorStatus, CanFrame, ChassisDemand, GnssFix, ImuSample, Message, PlantCheckpoint,
+    SolverStatus, SteeringAngle, SteeringCmd, VehicleState, WheelSpeeds, WheelTorqueCmd,
 };
 pub use topics::{
-    ACTUATOR_STATUS, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, HEALTH, PLANT_CHECKPOINT, RECORDED,
-    STEERING_CMD, TOPICS, Topic, VEHICLE_STATE, WHEEL_TORQUE_CMD, health_topic,
+    ACTUATOR_STATUS, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, ESTIMATED_STATE, GNSS, HEALTH, IMU,
+    PLANT_CHECKPOINT, RECORDED, STEERING_ANGLE, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE,
+    WHEEL_SPEED, WHEEL_TORQUE_CMD, health_topic,
 };
 pub use validate::{Limits, ValidationError};
 

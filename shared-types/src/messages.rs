@@ -5,10 +5,11 @@ use iceoryx2::prelude::*;
 use crate::header::Header;
 use crate::validate::{Limits, ValidationError, range, sym, sym4};
 
-/// Vehicle state at tick k (`ddev/plant/vehicle_state`), from the plant or the estimator.
-/// Body-frame velocities at the centre of gravity; pose in the map frame.
+/// Vehicle state at tick k: the plant's ground truth (`ddev/plant/vehicle_state`) or the
+/// estimator's estimate (`ddev/estimator/vehicle_state`). Body-frame velocities at the
+/// centre of gravity; pose in the map frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("ddev.VehicleState.v2")]
+#[type_name("ddev.VehicleState.v3")]
 #[repr(C)]
 pub struct VehicleState {
     pub header: Header,
@@ -32,6 +33,18 @@ pub struct VehicleState {
     /// Distance travelled and time since the start of the run (the speed profile's abscissae).
     pub distance_m: f64,
     pub time_s: f64,
+    /// Which parts may be used (bits of `ddev_vehicle::Validity`: 1 speed, 2 lateral, 4 yaw,
+    /// 8 position); the ground truth has all four.
+    pub validity: u8,
+    /// Sensors the estimator has lost (bit 0 IMU, 1 wheel speed, 2 steering, 3 GNSS,
+    /// 4 torque feedback).
+    pub sensors_lost: u8,
+    pub _pad: [u8; 6],
+    /// 1σ of v_x, β, yaw and each position axis (0 for the ground truth).
+    pub vx_std_mps: f64,
+    pub beta_std_rad: f64,
+    pub yaw_std_rad: f64,
+    pub position_std_m: f64,
 }
 
 impl VehicleState {
@@ -65,7 +78,92 @@ impl VehicleState {
         }
         range("mu", self.mu, 0.0, 2.0)?;
         range("distance_m", self.distance_m, 0.0, 1.0e7)?;
-        range("time_s", self.time_s, 0.0, 1.0e7)
+        range("time_s", self.time_s, 0.0, 1.0e7)?;
+        if self.validity > 0x0F || self.sensors_lost > 0x1F {
+            return Err(ValidationError::Invalid {
+                field: "validity",
+                reason: "validity bits 0..3, sensors_lost bits 0..4",
+            });
+        }
+        range("vx_std_mps", self.vx_std_mps, 0.0, 1.0e3)?;
+        range("beta_std_rad", self.beta_std_rad, 0.0, 1.0e3)?;
+        range("yaw_std_rad", self.yaw_std_rad, 0.0, 1.0e3)?;
+        range("position_std_m", self.position_std_m, 0.0, 1.0e7)
+    }
+}
+
+/// The IMU at tick k (`ddev/sensors/imu`): body-frame accelerations at the CG, yaw rate.
+/// The sensor messages carry raw readings: their values are checked, counted and rejected
+/// by the estimator (per sensor), not here.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ddev.ImuSample.v1")]
+#[repr(C)]
+pub struct ImuSample {
+    pub header: Header,
+    /// The tick's instant, s (the estimator's clock, exactly as the plant has it).
+    pub t_s: f64,
+    pub ax_mps2: f64,
+    pub ay_mps2: f64,
+    pub yaw_rate_radps: f64,
+    /// 0: the IMU delivered nothing this tick (a lockstep run's form of a stopped IMU; in
+    /// real time a stopped IMU sends nothing).
+    pub fresh: u8,
+    pub _pad: [u8; 7],
+}
+
+impl ImuSample {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        flag("fresh", self.fresh)
+    }
+}
+
+/// The four wheel-speed sensors at tick k (`ddev/sensors/wheel_speed`), rad/s.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ddev.WheelSpeeds.v1")]
+#[repr(C)]
+pub struct WheelSpeeds {
+    pub header: Header,
+    pub omega_radps: [f64; 4],
+}
+
+impl WheelSpeeds {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        Ok(())
+    }
+}
+
+/// The steering-angle sensor at tick k (`ddev/sensors/steering`), road-wheel angle.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ddev.SteeringAngle.v1")]
+#[repr(C)]
+pub struct SteeringAngle {
+    pub header: Header,
+    pub delta_rad: f64,
+}
+
+impl SteeringAngle {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        Ok(())
+    }
+}
+
+/// A GNSS fix delivered at tick k (`ddev/sensors/gnss`), describing the vehicle at
+/// `measured_s` (earlier: the receiver's latency).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ddev.GnssFix.v1")]
+#[repr(C)]
+pub struct GnssFix {
+    pub header: Header,
+    pub measured_s: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub heading_rad: f64,
+    pub speed_mps: f64,
+}
+
+impl GnssFix {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        Ok(())
     }
 }
 
@@ -550,5 +648,9 @@ message!(
     CanFrame,
     ActuatorStatus,
     PlantCheckpoint,
+    ImuSample,
+    WheelSpeeds,
+    SteeringAngle,
+    GnssFix,
     crate::Health
 );

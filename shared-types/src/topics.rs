@@ -13,7 +13,35 @@ pub struct Topic {
 /// Vehicle state, from the plant (simulation) or the estimator (vehicle).
 pub const VEHICLE_STATE: Topic = Topic {
     name: "ddev/plant/vehicle_state",
-    type_name: "ddev.VehicleState.v2",
+    type_name: "ddev.VehicleState.v3",
+    producer: "plant",
+};
+/// The estimator's vehicle state (topology `state_source = "estimator"`).
+pub const ESTIMATED_STATE: Topic = Topic {
+    name: "ddev/estimator/vehicle_state",
+    type_name: "ddev.VehicleState.v3",
+    producer: "estimator",
+};
+/// The simulated sensors, published by the plant before its state (on the vehicle: the
+/// sensors' gateways).
+pub const IMU: Topic = Topic {
+    name: "ddev/sensors/imu",
+    type_name: "ddev.ImuSample.v1",
+    producer: "plant",
+};
+pub const WHEEL_SPEED: Topic = Topic {
+    name: "ddev/sensors/wheel_speed",
+    type_name: "ddev.WheelSpeeds.v1",
+    producer: "plant",
+};
+pub const STEERING_ANGLE: Topic = Topic {
+    name: "ddev/sensors/steering",
+    type_name: "ddev.SteeringAngle.v1",
+    producer: "plant",
+};
+pub const GNSS: Topic = Topic {
+    name: "ddev/sensors/gnss",
+    type_name: "ddev.GnssFix.v1",
     producer: "plant",
 };
 pub const STEERING_CMD: Topic = Topic {
@@ -66,8 +94,13 @@ pub const RECORDED: Topic = Topic {
 };
 
 /// Every control topic, in pipeline order.
-pub const TOPICS: [Topic; 7] = [
+pub const TOPICS: [Topic; 12] = [
+    IMU,
+    WHEEL_SPEED,
+    STEERING_ANGLE,
+    GNSS,
     VEHICLE_STATE,
+    ESTIMATED_STATE,
     STEERING_CMD,
     CHASSIS_DEMAND,
     WHEEL_TORQUE_CMD,
@@ -85,8 +118,9 @@ const fn health(name: &'static str, producer: &'static str) -> Topic {
 }
 
 /// `ddev/health/<process>`, one per process, published once per tick.
-pub const HEALTH: [Topic; 5] = [
+pub const HEALTH: [Topic; 6] = [
     health("ddev/health/plant", "plant"),
+    health("ddev/health/estimator", "estimator"),
     health("ddev/health/ampc", "ampc"),
     health("ddev/health/dyc", "dyc"),
     health("ddev/health/allocator", "allocator"),

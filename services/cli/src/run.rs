@@ -16,14 +16,15 @@ use ddev_runtime::latency::{HopStats, format_table};
 use ddev_runtime::spec::{Crash, Delay, NODES};
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, Topology, create_node};
 use ddev_types::{
-    CHASSIS_DEMAND, ChassisDemand, Header, Health, Message, NodeState, PLANT_CHECKPOINT,
-    PlantCheckpoint, RECORDED, STEERING_CMD, Stage, SteeringCmd, VEHICLE_STATE, VehicleState,
-    WHEEL_TORQUE_CMD, WheelTorqueCmd, health_topic,
+    CHASSIS_DEMAND, ChassisDemand, ESTIMATED_STATE, Header, Health, Message, NodeState,
+    PLANT_CHECKPOINT, PlantCheckpoint, RECORDED, STEERING_CMD, Stage, SteeringCmd, VEHICLE_STATE,
+    VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd, health_topic,
 };
 
 use crate::fault::Fault;
 use crate::supervisor::Supervisor;
 use crate::{embedded, sim};
+use ddev_vehicle::StateSource;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -72,6 +73,7 @@ pub fn node(args: &NodeArgs) -> anyhow::Result<()> {
         "ampc" => ddev_ampc_node::run(&spec),
         "dyc" => ddev_dyc_node::run(&spec),
         "allocator" => ddev_allocator_node::run(&spec),
+        "estimator" => ddev_estimator_node::run(&spec),
         _ => ddev_can_bridge_node::run(&spec),
     }
 }
@@ -169,6 +171,8 @@ fn signal_schedule(faults: &[Fault]) -> Vec<Signal> {
 struct Recorder {
     node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
     state: Sub<VehicleState>,
+    /// The estimator's state (`state_source = "estimator"`).
+    estimate: Option<Sub<VehicleState>>,
     steering: Sub<SteeringCmd>,
     demand: Sub<ChassisDemand>,
     torque: Sub<WheelTorqueCmd>,
@@ -192,11 +196,15 @@ struct Recording {
 }
 
 impl Recorder {
-    fn open(prefix: &str) -> anyhow::Result<Self> {
+    fn open(prefix: &str, estimating: bool) -> anyhow::Result<Self> {
         let node = create_node("recorder", prefix)?;
         const N: usize = 64;
         Ok(Self {
             state: Sub::open_buffered(&node, &VEHICLE_STATE, N)?,
+            estimate: match estimating {
+                true => Some(Sub::open_buffered(&node, &ESTIMATED_STATE, N)?),
+                false => None,
+            },
             steering: Sub::open_buffered(&node, &STEERING_CMD, N)?,
             demand: Sub::open_buffered(&node, &CHASSIS_DEMAND, N)?,
             torque: Sub::open_buffered(&node, &WHEEL_TORQUE_CMD, N)?,
@@ -243,6 +251,7 @@ impl Recorder {
         last_checkpoint: &LastCheckpoint,
     ) -> anyhow::Result<Recording> {
         let path = setup.scenario.build_path();
+        let mut truth = ddev_sim::TruePathError::new(path.clone());
         let mut summary = ddev_sim::SummaryBuilder::new(setup.control_period_s);
         let mut w = csv::Writer::from_path(csv_path)
             .with_context(|| format!("{}: cannot create", csv_path.display()))?;
@@ -292,7 +301,15 @@ impl Recorder {
             let d = Self::take(&self.demand, k, spec, published)?;
             let t = Self::take(&self.torque, k, spec, published)?;
             let h = Self::take(&self.bridge_health, k, spec, published)?;
-            let complete = c.is_some() && d.is_some() && t.is_some();
+            let e = match &self.estimate {
+                Some(sub) => Self::take(sub, k, spec, published)?,
+                None => None,
+            };
+            let estimate = e.as_ref().map(ddev_estimator_node::convert::from_wire);
+            let complete = c.is_some()
+                && d.is_some()
+                && t.is_some()
+                && (self.estimate.is_none() || e.is_some());
             let (c, d, t) = (
                 c.unwrap_or_default(),
                 d.unwrap_or_default(),
@@ -300,10 +317,12 @@ impl Recorder {
             );
             let ampc = ddev_ampc_node::convert::from_wire(&c);
             let nearest = path.at(ampc.s_m);
+            // the DYC's target, from the state it read
+            let read = estimate.unwrap_or_else(|| ddev_estimator_node::convert::from_wire(&s));
             let (target, _) = setup.scenario.speed.target_and_accel(
-                s.distance_m,
-                s.time_s,
-                s.vx_mps,
+                read.distance_m,
+                read.t_s,
+                read.vx_mps,
                 setup.control_period_s,
             );
             let row = ddev_sim::SimRow {
@@ -318,8 +337,11 @@ impl Recorder {
                 bridge_safe_state: h.is_some_and(|h| h.state == NodeState::SafeState as u8),
                 x_ref_m: nearest.x,
                 y_ref_m: nearest.y,
-                lateral_error_m: ampc.lateral_error_m,
-                estimate: None,
+                lateral_error_m: match estimate {
+                    Some(_) => truth.lateral_error_m(s.x_m, s.y_m),
+                    None => ampc.lateral_error_m,
+                },
+                estimate,
             };
             // a tick without the bridge's Health (it was late) continues an episode
             let open = safe_state.last().is_some_and(|(from, n)| from + n == k);
@@ -338,6 +360,10 @@ impl Recorder {
                 (c.header.seq != k, sim::AMPC_COLUMNS),
                 (d.header.seq != k, sim::DYC_COLUMNS),
                 (t.header.seq != k, sim::ALLOCATOR_COLUMNS),
+                (
+                    self.estimate.is_some() && e.is_none(),
+                    sim::ESTIMATOR_COLUMNS,
+                ),
                 (h.is_none(), &["bridge_safe_state"][..]),
             ] {
                 if missing {
@@ -392,7 +418,19 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .unwrap_or_else(|| PathBuf::from(embedded::DEPLOY_LOCKSTEP.0));
         return Err(ddev_vehicle::config::ConfigError::Invalid { file, cause }.into());
     }
-    let setup = args.variant.setup(args.scenario.as_ref())?;
+    let mut setup = args.variant.setup(args.scenario.as_ref())?;
+    // `--state estimator` or the topology's state_source: the estimator node joins
+    let mut topology = topology;
+    if setup.state_source == StateSource::Estimator
+        || topology.state_source == StateSource::Estimator
+    {
+        setup.state_source = StateSource::Estimator;
+        topology.state_source = StateSource::Estimator;
+        if !topology.nodes.iter().any(|n| n == "estimator") {
+            let at = topology.nodes.len().saturating_sub(1); // before the plant
+            topology.nodes.insert(at, "estimator".into());
+        }
+    }
     let duration_s = args.duration.unwrap_or(setup.scenario.duration_s);
     anyhow::ensure!(
         duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0,
@@ -417,6 +455,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         dyc: materialise(&dir, v.dyc_config.as_ref(), embedded::DYC)?,
         allocator: materialise(&dir, v.allocator_config.as_ref(), embedded::ALLOCATOR)?,
         bridge: materialise(&dir, None, embedded::BRIDGE)?,
+        estimator: Some(materialise(
+            &dir,
+            v.estimator_config.as_ref(),
+            embedded::ESTIMATOR,
+        )?),
         dyc_enabled: v.dyc,
         plant_csv: dir.join("plant_trace.csv"),
         can_log: dir.join("can.log"),
@@ -497,7 +540,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let recorder = std::thread::spawn(move || -> anyhow::Result<Recording> {
-        let r = Recorder::open(&spec2.prefix);
+        let r = Recorder::open(&spec2.prefix, spec2.estimating());
         let _ = ready_tx.send(r.is_ok());
         r?.record(&spec2, &setup2, &csv2, &stop2, &last2)
     });

@@ -44,6 +44,7 @@ fn state(k: u64) -> VehicleState {
         vx_mps: 20.0,
         wheel_speed_radps: [64.0; 4],
         wheel_load_n: [4000.0; 4],
+        validity: 0x0F,
         mu: 0.6,
         distance_m: 0.2 * k as f64,
         time_s: 0.01 * k as f64,

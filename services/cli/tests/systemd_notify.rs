@@ -25,6 +25,7 @@ fn state(k: u64) -> VehicleState {
         vx_mps: 20.0,
         wheel_speed_radps: [63.0; 4],
         wheel_load_n: [3800.0; 4],
+        validity: 0x0F,
         mu: 0.6,
         distance_m: 20.0 * t,
         time_s: t,

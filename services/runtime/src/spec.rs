@@ -3,13 +3,21 @@
 
 use std::path::PathBuf;
 
+use ddev_vehicle::StateSource;
 use ddev_vehicle::config::{FieldError, Validate, check_positive};
 use serde::{Deserialize, Serialize};
 
 use crate::RuntimeError;
 
 /// The node processes of the stack, in start order (downstream first, the clock last).
-pub const NODES: [&str; 5] = ["can-bridge", "allocator", "dyc", "ampc", "plant"];
+pub const NODES: [&str; 6] = [
+    "can-bridge",
+    "allocator",
+    "dyc",
+    "ampc",
+    "estimator",
+    "plant",
+];
 
 /// Which clock drives the ticks (DESIGN.md "Two clocks, one code path").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -91,6 +99,10 @@ pub struct Topology {
     /// Real-time settings per node (`[rt.ampc]` …); a node without an entry runs normally.
     #[serde(default)]
     pub rt: std::collections::BTreeMap<String, crate::rt::RtSettings>,
+    /// Where the controllers' state comes from: `plant` (ground truth) or `estimator` (the
+    /// estimator node on the plant's simulated sensors; it must be listed in `nodes`).
+    #[serde(default)]
+    pub state_source: StateSource,
 }
 
 impl Validate for Topology {
@@ -156,12 +168,25 @@ impl Validate for Topology {
                 "allowed: each node once (it is listed twice)",
             ));
         }
+        let estimating = self.state_source == StateSource::Estimator;
+        if estimating != self.nodes.iter().any(|n| n == "estimator") {
+            return Err(FieldError::new(
+                "state_source",
+                self.state_source.name(),
+                "allowed: \"estimator\" exactly when the estimator is in nodes (and \"plant\" \
+                 without it)",
+            ));
+        }
         // every topic a listed node reads must have its publisher listed
         for (reader, inputs) in NODE_INPUTS {
             if !self.nodes.iter().any(|n| n == reader) {
                 continue;
             }
             for (topic, publisher) in *inputs {
+                let (topic, publisher) = match (*topic, estimating) {
+                    (STATE, true) => ("ddev/estimator/vehicle_state", "estimator"),
+                    other => (other.0, *publisher),
+                };
                 if !self.nodes.iter().any(|n| n == publisher) {
                     return Err(FieldError::new(
                         "nodes",
@@ -185,21 +210,28 @@ impl Validate for Topology {
     }
 }
 
+/// The controllers' state topic (the estimator's instead with `state_source = "estimator"`).
+const STATE: &str = "ddev/plant/vehicle_state";
+
 /// The topics each node reads, with the node that publishes each.
 const NODE_INPUTS: &[(&str, &[(&str, &str)])] = &[
-    ("ampc", &[("ddev/plant/vehicle_state", "plant")]),
+    ("ampc", &[(STATE, "plant")]),
+    (
+        "estimator",
+        &[
+            ("ddev/sensors/imu", "plant"),
+            ("ddev/can/actuator_status", "can-bridge"),
+        ],
+    ),
     (
         "dyc",
-        &[
-            ("ddev/ampc/steering_cmd", "ampc"),
-            ("ddev/plant/vehicle_state", "plant"),
-        ],
+        &[("ddev/ampc/steering_cmd", "ampc"), (STATE, "plant")],
     ),
     (
         "allocator",
         &[
             ("ddev/dyc/chassis_demand", "dyc"),
-            ("ddev/plant/vehicle_state", "plant"),
+            (STATE, "plant"),
             ("ddev/can/actuator_status", "can-bridge"),
         ],
     ),
@@ -308,6 +340,9 @@ pub struct RunSpec {
     pub dyc: PathBuf,
     pub allocator: PathBuf,
     pub bridge: PathBuf,
+    /// configs/controllers/estimator.toml (needed with `state_source = "estimator"`).
+    #[serde(default)]
+    pub estimator: Option<PathBuf>,
     pub dyc_enabled: bool,
     /// Where the plant writes its state trace.
     pub plant_csv: PathBuf,
@@ -373,6 +408,20 @@ impl RunSpec {
 
     pub fn lockstep(&self) -> bool {
         self.topology.clock == Clock::Lockstep
+    }
+
+    /// Whether the controllers run on the estimator's state.
+    pub fn estimating(&self) -> bool {
+        self.topology.state_source == StateSource::Estimator
+    }
+
+    /// The topic the controllers read their state from.
+    pub fn state_topic(&self) -> ddev_types::Topic {
+        if self.estimating() {
+            ddev_types::ESTIMATED_STATE
+        } else {
+            ddev_types::VEHICLE_STATE
+        }
     }
 
     /// How long a stage waits for its input before that is a deadline miss: the period plus

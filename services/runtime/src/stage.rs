@@ -209,6 +209,30 @@ impl Monitor {
         }
     }
 
+    /// An optional side input of tick `k` (a sensor that may not have sent this tick): it was
+    /// published before the trigger if at all, so this does not wait; `None` when it is not
+    /// there (not a deadline miss: the consumer tracks the sensor's silence). Invalid samples
+    /// are rejected and counted.
+    pub fn side_optional<T: Message>(
+        &mut self,
+        sub: &Sub<T>,
+        k: u64,
+    ) -> Result<Option<T>, RuntimeError> {
+        match sub.take_seq(k, std::time::Duration::ZERO)? {
+            Some(v) if v.check().is_err() => {
+                self.counters.invalid_inputs += 1;
+                tracing::warn!(
+                    node = self.name,
+                    topic = sub.topic(),
+                    seq = k,
+                    "invalid input: rejected"
+                );
+                Ok(None)
+            }
+            v => Ok(v),
+        }
+    }
+
     /// A latest-value side input published after tick `k` of its producer (e.g. the bridge's
     /// actuator status of tick k − 1 beside demand k): lockstep takes exactly tick `k`'s, as
     /// [`Monitor::side`]; realtime takes the newest there, without waiting, and `None` (keep

@@ -115,8 +115,28 @@ pub struct Simulation {
     tick: u64,
     commands: Commands,
     estimation: Option<(SensorModel, Estimator)>,
+    truth: TruePathError,
+}
+
+/// The vehicle's true lateral offset from the path, tick by tick (on estimated state the
+/// AMPC's own offset is the estimate's).
+#[derive(Debug, Clone)]
+pub struct TruePathError {
     path: Path,
-    truth_s_hint: Option<f64>,
+    s_hint: Option<f64>,
+}
+
+impl TruePathError {
+    pub fn new(path: Path) -> Self {
+        Self { path, s_hint: None }
+    }
+
+    /// The offset of the true position (x, y), m (positive: left of the path).
+    pub fn lateral_error_m(&mut self, x_m: f64, y_m: f64) -> f64 {
+        let proj = self.path.project(x_m, y_m, self.s_hint);
+        self.s_hint = Some(proj.point.s);
+        proj.lateral_error_m
+    }
 }
 
 impl Simulation {
@@ -162,8 +182,7 @@ impl Simulation {
             tick: 0,
             commands: Commands::default(),
             estimation,
-            path,
-            truth_s_hint: None,
+            truth: TruePathError::new(path),
         })
     }
 
@@ -199,10 +218,13 @@ impl Simulation {
             .ecus
             .feedback(o.motor_torque_nm, o.wheel_speed_radps, o.delta_rad);
         let mu = self.plant.friction().nominal_mu(o.distance_m);
+        let friction = self.plant.friction();
         let estimate = self.estimation.as_mut().map(|(sensors, estimator)| {
             let mut frame = sensors.sample(&o);
-            frame.torque_nm = Some(self.actuators.torque_actual_nm);
-            estimator.step(&frame, mu)
+            // the inverters' feedback of tick k − 1 (none before the first)
+            frame.torque_nm = (self.tick > 0).then_some(self.actuators.torque_actual_nm);
+            // the road's μ where the estimate says the car is (as the estimator node does)
+            estimator.step(&frame, friction.nominal_mu(estimator.distance_m()))
         });
         let s = estimate.unwrap_or_else(|| ground_truth(&o, mu));
         let (target, target_accel) = self.setup.scenario.speed.target_and_accel(
@@ -239,12 +261,9 @@ impl Simulation {
             delta_rad,
         };
         let nearest = self.ampc.path().at(ampc.s_m);
-        let lateral_error_m = if estimate.is_some() {
-            let proj = self.path.project(o.x_m, o.y_m, self.truth_s_hint);
-            self.truth_s_hint = Some(proj.point.s);
-            proj.lateral_error_m
-        } else {
-            ampc.lateral_error_m
+        let lateral_error_m = match estimate {
+            Some(_) => self.truth.lateral_error_m(o.x_m, o.y_m),
+            None => ampc.lateral_error_m,
         };
         let row = SimRow {
             tick: self.tick,

@@ -8,7 +8,7 @@ use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, CHASSIS_DEMAND, ChassisDemand, SolverStatus, Stage,
-    VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
+    VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
 
 /// Bit i of a wheel mask → wheel i available.
@@ -22,7 +22,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let cfg: AllocatorConfig = load(&spec.allocator)?;
     let allocator = Allocator::new(&params, cfg);
     let node = create_node("allocator", &spec.prefix)?;
-    let state = Sub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
+    let state = Sub::<VehicleState>::open(&node, &spec.state_topic())?;
     let demand = Sub::<ChassisDemand>::open(&node, &CHASSIS_DEMAND)?;
     let actuators = Sub::<ActuatorStatus>::open(&node, &ACTUATOR_STATUS)?;
     let out = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD)?;

@@ -5,9 +5,7 @@ use ddev_plant::Scenario;
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
-use ddev_types::{
-    Header, STEERING_CMD, SolverStatus, Stage, SteeringCmd, VEHICLE_STATE, VehicleState,
-};
+use ddev_types::{Header, STEERING_CMD, SolverStatus, Stage, SteeringCmd, VehicleState};
 
 /// Fault injection (`--fault garbage:ampc@T..T2`): the command of tick k made garbage of
 /// one of five kinds in turn — every one the DYC must reject and count.
@@ -113,7 +111,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let mut ampc = Ampc::new(&params, cfg, scenario.build_path(), spec.period_s())?;
     ampc.inject_solver_fault_every(spec.solver_fault_every);
     let node = create_node("ampc", &spec.prefix)?;
-    let state = Sub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
+    let state = Sub::<VehicleState>::open(&node, &spec.state_topic())?;
     let out = Pub::<SteeringCmd>::open(&node, &STEERING_CMD)?;
     let mut mon = Monitor::open(&node, "ampc", spec)?;
     ddev_runtime::ready("ampc");
@@ -125,7 +123,8 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             return Ok(Flow::Continue);
         };
         let mut header = s.header;
-        let o = ampc.step(&convert::input(&s));
+        let usable = ddev_vehicle::Validity(s.validity).steering_ok();
+        let o = ampc.step_on(&convert::input(&s), usable);
         header.trace.stamp(Stage::AmpcPublished, monotonic_ns());
         let mut cmd = convert::to_wire(header, &o);
         mon.set_status(cmd.status, o.fallback != Fallback::None);

@@ -5,9 +5,7 @@ use ddev_plant::Scenario;
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
-use ddev_types::{
-    CHASSIS_DEMAND, ChassisDemand, STEERING_CMD, Stage, SteeringCmd, VEHICLE_STATE, VehicleState,
-};
+use ddev_types::{CHASSIS_DEMAND, ChassisDemand, STEERING_CMD, Stage, SteeringCmd, VehicleState};
 
 /// Wire ↔ core, in one place.
 pub mod convert {
@@ -46,7 +44,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let cfg: DycConfig = load(&spec.dyc)?;
     let mut dyc = Dyc::new(&params, cfg, spec.period_s())?;
     let node = create_node("dyc", &spec.prefix)?;
-    let state = Sub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
+    let state = Sub::<VehicleState>::open(&node, &spec.state_topic())?;
     let steering = Sub::<SteeringCmd>::open(&node, &STEERING_CMD)?;
     let out = Pub::<ChassisDemand>::open(&node, &CHASSIS_DEMAND)?;
     let mut mon = Monitor::open(&node, "dyc", spec)?;
@@ -64,17 +62,21 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             scenario
                 .speed
                 .target_and_accel(s.distance_m, s.time_s, s.vx_mps, spec.period_s());
-        let o = dyc.step(&DycInput {
-            vx_mps: s.vx_mps,
-            yaw_rate_radps: s.yaw_rate_radps,
-            beta_rad: s.beta_rad,
-            beta_rate_radps: s.beta_rate_radps,
-            delta_rad: s.delta_rad,
-            mu: s.mu,
-            target_speed_mps: target,
-            target_accel_mps2: accel,
-            yaw_control_enabled: spec.dyc_enabled,
-        });
+        let valid = ddev_vehicle::Validity(s.validity);
+        let o = dyc.step_on(
+            &DycInput {
+                vx_mps: s.vx_mps,
+                yaw_rate_radps: s.yaw_rate_radps,
+                beta_rad: s.beta_rad,
+                beta_rate_radps: s.beta_rate_radps,
+                delta_rad: s.delta_rad,
+                mu: s.mu,
+                target_speed_mps: target,
+                target_accel_mps2: accel,
+                yaw_control_enabled: spec.dyc_enabled && valid.yaw_control_ok(),
+            },
+            valid.speed_ok(),
+        );
         header.trace.stamp(Stage::DycPublished, monotonic_ns());
         out.send(ChassisDemand {
             header,

@@ -183,6 +183,11 @@ impl Estimator {
         &self.counters
     }
 
+    /// Distance travelled by the estimate so far, m (where to look up the road's μ).
+    pub fn distance_m(&self) -> f64 {
+        self.distance_m
+    }
+
     fn reject(&mut self, s: Sensor) {
         self.counters.rejected[s as usize] += 1;
     }

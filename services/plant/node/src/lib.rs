@@ -17,8 +17,9 @@ use ddev_runtime::can_port::{CanRx, CanTx};
 use ddev_runtime::clock::{PeriodicTimer, Wake, monotonic_ns};
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
-    CAN_BUS, CAN_FEEDBACK, Header, NodeState, PLANT_CHECKPOINT, PlantCheckpoint, RECORDED, Stage,
-    VEHICLE_STATE, VehicleState,
+    CAN_BUS, CAN_FEEDBACK, GNSS, GnssFix, Header, IMU, ImuSample, NodeState, PLANT_CHECKPOINT,
+    PlantCheckpoint, RECORDED, STEERING_ANGLE, Stage, SteeringAngle, VEHICLE_STATE, VehicleState,
+    WHEEL_SPEED, WheelSpeeds,
 };
 use iceoryx2::prelude::*;
 
@@ -47,6 +48,8 @@ pub mod convert {
             mu,
             distance_m: o.distance_m,
             time_s: o.t_s,
+            validity: ddev_vehicle::Validity::ALL.0,
+            ..VehicleState::default()
         }
     }
 
@@ -116,6 +119,50 @@ pub mod checkpoint {
     }
 }
 
+/// The simulated sensors' topics (with `state_source = "estimator"`).
+struct SensorPorts {
+    imu: Pub<ImuSample>,
+    wheels: Pub<WheelSpeeds>,
+    steering: Pub<SteeringAngle>,
+    gnss: Pub<GnssFix>,
+}
+
+impl SensorPorts {
+    fn open(node: &Node<ipc::Service>) -> anyhow::Result<Self> {
+        Ok(Self {
+            imu: Pub::open(node, &IMU)?,
+            wheels: Pub::open(node, &WHEEL_SPEED)?,
+            steering: Pub::open(node, &STEERING_ANGLE)?,
+            gnss: Pub::open(node, &GNSS)?,
+        })
+    }
+
+    /// What the sensors report of tick `header.seq`; the IMU last (the estimator's trigger).
+    /// A silent IMU sends nothing in real time; in lockstep it sends `fresh = 0`, so that
+    /// the run goes on deterministically.
+    fn send(
+        &self,
+        header: Header,
+        f: &ddev_vehicle::SensorFrame,
+        lockstep: bool,
+    ) -> anyhow::Result<()> {
+        let m = ddev_estimator_node::convert::sensors_to_wire(header, f);
+        if let Some(w) = m.wheels {
+            self.wheels.send(w)?;
+        }
+        if let Some(s) = m.steering {
+            self.steering.send(s)?;
+        }
+        if let Some(g) = m.gnss {
+            self.gnss.send(g)?;
+        }
+        if m.imu.fresh == 1 || lockstep {
+            self.imu.send(m.imu)?;
+        }
+        Ok(())
+    }
+}
+
 /// Frames that may arrive in one tick (five per tick; more only after a late tick).
 const MAX_FRAMES: usize = 32;
 
@@ -129,6 +176,13 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let steps = plant.steps_per(spec.period_s());
     let node = create_node("plant", &spec.prefix)?;
     let out = Pub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
+    let mut sensors = match spec.estimating() {
+        true => Some((
+            scenario.sensor_model(spec.period_s()),
+            SensorPorts::open(&node)?,
+        )),
+        false => None,
+    };
     let bus = CanRx::open(&node, &spec.topology.can, &CAN_BUS)?;
     let feedback = CanTx::open(&node, &spec.topology.can, &CAN_FEEDBACK)?;
     let recorded = match spec.recorder && spec.lockstep() {
@@ -168,8 +222,15 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         writeln!(csv, "{}", trace::HEADER)?;
     }
     ddev_runtime::ready("plant");
-    // the three controllers read the state, the bridge the feedback
-    out.wait_for_subscribers(spec.subscribers(3), LOCKSTEP_TIMEOUT)?;
+    // the three controllers read the state (or the estimator the sensors), the bridge the
+    // feedback
+    match &sensors {
+        Some((_, ports)) => {
+            out.wait_for_subscribers(spec.subscribers(0), LOCKSTEP_TIMEOUT)?;
+            ports.imu.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
+        }
+        None => out.wait_for_subscribers(spec.subscribers(3), LOCKSTEP_TIMEOUT)?,
+    }
     if spec.lockstep() {
         feedback.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
     }
@@ -190,6 +251,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             feedback.send(s.header, f)?;
         }
         s.header.trace.stamp(Stage::StatePublished, monotonic_ns());
+        if let Some((model, ports)) = sensors.as_mut() {
+            ports.send(s.header, &model.sample(&o), spec.lockstep())?;
+        }
         out.send(s)?;
         mon.publish_health(&s.header)?;
         mon.record_cycle(k, start, monotonic_ns());

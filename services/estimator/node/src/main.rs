@@ -1,0 +1,16 @@
+//! `ddev-estimator`: the estimator process. Usage: `ddev-estimator --spec RUN.toml` (written by `ddev run`).
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match ddev_runtime::RunSpec::from_args()
+        .map_err(anyhow::Error::from)
+        .and_then(|spec| ddev_estimator_node::run(&spec))
+    {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ddev-estimator: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
