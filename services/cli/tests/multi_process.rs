@@ -180,3 +180,66 @@ fn lockstep_multi_process_equals_the_in_process_simulation_under_faults() {
     assert_eq!(at("4.000"), "1101");
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// On estimated state (`--state estimator`: the estimator process on the plant's sensor
+/// topics, the controllers on `ddev/estimator/vehicle_state`), with sensor faults (an IMU
+/// that stops, wheel speeds that send NaN, a GNSS that jumps), `ddev run` and `ddev sim`
+/// give the same CSV byte for byte, truth and estimate side by side; the estimator's report
+/// counts what it refused.
+#[test]
+fn lockstep_on_estimated_state_equals_the_in_process_simulation() {
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+    let out = std::env::temp_dir().join(format!("ddev-run-estimator-{}", std::process::id()));
+    let args = [
+        "--dyc",
+        "--state",
+        "estimator",
+        "--fault",
+        "sensor:imu=stop@3.0..3.3",
+        "--fault",
+        "sensor:wheel_speed=nan@2.0..2.5",
+        "--fault",
+        "sensor:gnss=jump@4.0..5.0",
+    ];
+    let run = |cmd: &[&str], dir: &Path| {
+        let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+            .args(cmd)
+            .args(args)
+            .arg("--out")
+            .arg(dir)
+            .current_dir(root)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let scenario = "configs/scenarios/dlc_62kmh.toml";
+    let printed = run(&["run", "--scenario", scenario], &out);
+    assert!(printed.contains("6 processes"), "{printed}");
+    for counted in ["imu_lost_ticks", "wheel_speed_rejected 50", "gnss_gated"] {
+        assert!(printed.contains(counted), "{counted}: {printed}");
+    }
+    run(&["sim", scenario], &out.join("sim"));
+    let a = std::fs::read_to_string(out.join("dlc_62kmh_ampc_dyc.csv")).unwrap();
+    let b = std::fs::read_to_string(out.join("sim/dlc_62kmh_ampc_dyc.csv")).unwrap();
+    assert_eq!(a.lines().count(), 901);
+    for (k, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        assert_eq!(x, y, "row {k} differs");
+    }
+    // the estimate is there, and its flags show the IMU's outage (lateral bit off)
+    let header: Vec<&str> = a.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|c| *c == name).unwrap();
+    let row = |t: &str| -> Vec<String> {
+        a.lines()
+            .find(|l| l.starts_with(&format!("{t},")))
+            .unwrap()
+            .split(',')
+            .map(String::from)
+            .collect()
+    };
+    assert_eq!(row("1.000")[col("est_valid")], "1111");
+    assert_eq!(row("3.200")[col("est_valid")], "1011");
+    assert_eq!(row("3.200")[col("est_sensors_lost")], "10000");
+    assert!(!row("1.000")[col("est_beta_rad")].is_empty());
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -116,15 +116,15 @@ impl LateralFilter {
         self.cfg.noise.accel_mps2.powi(2) + self.cfg.process.model_ay_mps2.powi(2)
     }
 
-    /// Propagate one tick with the IMU's (a_x, a_y) or, without it, the model's. Returns
-    /// (v̇_x, v̇_y) used, for β̇.
+    /// Propagate by `dt` (one tick, or more after a skipped one) with the IMU's (a_x, a_y)
+    /// or, without it, the model's. Returns (v̇_x, v̇_y) used, for β̇.
     pub fn predict(
         &mut self,
+        dt: f64,
         imu: Option<(f64, f64)>,
         u: &ModelInput,
         steering_known: bool,
     ) -> (f64, f64) {
-        let dt = self.dt;
         let (f, jac) = self.forces_with_jacobian(u);
         let (vx, vy, r, b) = (self.z[VX], self.z[VY], self.z[R], self.z[BIAS]);
         let mut fm = M4::identity();
@@ -166,7 +166,7 @@ impl LateralFilter {
         let q = V4::new(
             (pc.vx_mps2 * k).powi(2) * dt,
             (pc.vy_mps2 * k * ks).powi(2) * dt,
-            (pc.yaw_accel_radps2 * ks).powi(2) * dt,
+            (pc.yaw_accel_radps2 * k * ks).powi(2) * dt,
             pc.ay_bias_mps2.powi(2) * dt,
         );
         self.p = fm * self.p * fm.transpose() + M4::from_diagonal(&q);

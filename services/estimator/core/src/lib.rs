@@ -81,6 +81,8 @@ const WHEEL_AGREEMENT_MPS: f64 = 0.3;
 /// left out of v_x for [`WHEEL_SETTLE_TICKS`] more ticks.
 const WHEEL_ACCEL_MAX_MPS2: f64 = 10.0;
 const WHEEL_SETTLE_TICKS: u8 = 10;
+/// The longest step the filters take at once (after skipped ticks), in ticks.
+const MAX_STEP_TICKS: f64 = 5.0;
 
 /// The estimate of one tick.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -147,6 +149,8 @@ pub struct Estimator {
     /// The last finite IMU reading (for the step test), and whether the IMU is suspect.
     last_imu: Option<ImuReading>,
     imu_suspect: bool,
+    /// When the last step was, s.
+    last_t_s: Option<f64>,
     /// The last in-range steering reading (for its step test).
     last_steering: Option<f64>,
     /// The last wheel-speed reading, and per wheel the ticks it stays out after spinning.
@@ -161,7 +165,7 @@ impl Estimator {
             cfg,
             model,
             lat: LateralFilter::new(model, cfg, period_s),
-            pose: PoseFilter::new(cfg),
+            pose: PoseFilter::new(cfg, period_s),
             dt: period_s,
             started: false,
             delta: 0.0,
@@ -174,6 +178,7 @@ impl Estimator {
             last_imu: None,
             imu_suspect: false,
             last_steering: None,
+            last_t_s: None,
             last_omega: None,
             wheel_settle: [0; 4],
         }
@@ -279,9 +284,14 @@ impl Estimator {
         // --- velocity filter
         let imu = imu.filter(|i| self.imu_trusted(i, &u));
         let steering_known = !self.lost(Sensor::Steering, t);
-        let rates = self
-            .lat
-            .predict(imu.map(|i| (i.ax_mps2, i.ay_mps2)), &u, steering_known);
+        // the time since the last step: one tick, or more after a skipped one (realtime)
+        let dt = match self.last_t_s {
+            Some(l) if t > l => (t - l).min(MAX_STEP_TICKS * self.dt),
+            _ => self.dt,
+        };
+        self.last_t_s = Some(t);
+        let imu_accel = imu.map(|i| (i.ax_mps2, i.ay_mps2));
+        let rates = self.lat.predict(dt, imu_accel, &u, steering_known);
         if let Some(i) = imu {
             self.ok(Sensor::Imu, t);
             let _ = self.lat.update_gyro(i.yaw_rate_radps);
@@ -342,7 +352,7 @@ impl Estimator {
         let p = self.lat.p;
         self.pose.predict(
             t,
-            self.dt,
+            dt,
             (z[VX], z[VY], z[R]),
             (p[(VX, VX)], p[(VY, VY)], p[(R, R)]),
         );
@@ -352,7 +362,7 @@ impl Estimator {
                 Fix::Rejected => self.gate(Sensor::Gnss),
             }
         }
-        self.distance_m += z[VX].hypot(z[VY]) * self.dt;
+        self.distance_m += z[VX].hypot(z[VY]) * dt;
         self.output(t, Some(rates), self.accel, mu, f)
     }
 

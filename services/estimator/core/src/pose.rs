@@ -38,6 +38,8 @@ pub struct PoseFilter {
     head: usize,
     len: usize,
     cfg: EstimatorConfig,
+    /// The tick, s (a fix matches the history entry within 0.6 of it).
+    dt: f64,
 }
 
 fn wrap(a: f64) -> f64 {
@@ -45,7 +47,7 @@ fn wrap(a: f64) -> f64 {
 }
 
 impl PoseFilter {
-    pub fn new(cfg: EstimatorConfig) -> Self {
+    pub fn new(cfg: EstimatorConfig, dt: f64) -> Self {
         Self {
             x: 0.0,
             y: 0.0,
@@ -57,6 +59,7 @@ impl PoseFilter {
             head: 0,
             len: 0,
             cfg,
+            dt,
         }
     }
 
@@ -93,7 +96,7 @@ impl PoseFilter {
                     .abs()
                     .total_cmp(&(self.history[*b].t_s - t_s).abs())
             })
-            .filter(|i| (self.history[*i].t_s - t_s).abs() < 0.006)
+            .filter(|i| (self.history[*i].t_s - t_s).abs() < 0.6 * self.dt)
     }
 
     /// Fuse a fix: the first one starts the pose (carried to the present with v).

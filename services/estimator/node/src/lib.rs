@@ -179,20 +179,24 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let mut mon = Monitor::open(&node, "estimator", spec)?;
     ddev_runtime::ready("estimator");
     out.wait_for_subscribers(spec.subscribers(3), LOCKSTEP_TIMEOUT)?;
-    let period_s = spec.period_s();
-    // the tick to step next, and its time, for a tick whose IMU did not come (realtime)
-    let mut next = (0_u64, 0.0_f64);
+    // the last tick stepped, and the torque feedback last received
+    let mut last_k = None;
     let mut torque = None;
     // the trace has no estimator stages: the state's "published" stamp becomes the
     // estimator's, so the per-hop latency downstream reads as with the plant's state
     mon.run(&imu, Stage::StatePublished, |mon, input| {
+        // without the IMU (realtime: it fell silent) the newest wheel speeds set the tick
+        let mut w = None;
         let (header, t_s, sample) = match input {
             Input::Sample(i) => (i.header, i.t_s, Some(i)),
-            Input::Missed if !spec.lockstep() && next.0 > 0 => (
-                Header::new(next.0, (next.1 * 1e9).round() as u64),
-                next.1,
-                None,
-            ),
+            Input::Missed if !spec.lockstep() => match mon.side_latest(&wheels, 0)? {
+                Some(ws) if last_k.is_none_or(|l| ws.header.seq > l) => {
+                    w = Some(ws);
+                    let h = Header::new(ws.header.seq, ws.header.sim_time_ns);
+                    (h, ws.header.sim_time_ns as f64 * 1e-9, None)
+                }
+                _ => return Ok(Flow::Continue),
+            },
             Input::Missed => return Ok(Flow::Continue),
         };
         let k = header.seq;
@@ -201,7 +205,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         {
             torque = Some(a.torque_actual_nm);
         }
-        let w = mon.side_optional(&wheels, k)?;
+        if w.is_none() {
+            w = mon.side_optional(&wheels, k)?;
+        }
         let s = mon.side_optional(&steering, k)?;
         let g = mon.side_optional(&gnss, k)?;
         let frame = convert::frame_from_wire(
@@ -218,7 +224,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         header.trace.stamp(Stage::StatePublished, monotonic_ns());
         out.send(convert::to_wire(header, &e))?;
         mon.publish_health(&header)?;
-        next = (k + 1, t_s + period_s);
+        last_k = Some(k);
         Ok(spec.flow_after(k))
     })?;
     let c = est.counters();
