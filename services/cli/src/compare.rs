@@ -278,6 +278,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
     }
     let _ = writeln!(report);
+    if outcomes.iter().any(|o| o.summary.estimation.is_some()) {
+        let _ = writeln!(report, "{}", estimation_markdown(&outcomes));
+    }
     for (file, caption) in &figures {
         let _ = writeln!(report, "![{caption}]({file})\n");
     }
@@ -291,6 +294,45 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         outcomes.len()
     );
     Ok(())
+}
+
+/// How far each estimated variant's estimate was from the truth, and how closely its DYC
+/// intervened at the ground-truth run's ticks (the variant of the same label without `_est`).
+fn estimation_markdown(outcomes: &[Outcome]) -> String {
+    let mut t = String::from(
+        "| variant (estimated state) | β error RMS (deg) | β error max (deg) | v_x error RMS (m/s) | yaw-rate error RMS (deg/s) | position error RMS (m) | ticks with a part invalid | DYC active (s) | DYC agrees with ground truth (% of ticks) |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for o in outcomes {
+        let Some(e) = &o.summary.estimation else {
+            continue;
+        };
+        let truth = outcomes.iter().find(|t| {
+            t.summary.estimation.is_none()
+                && o.variant.label.strip_suffix("_est") == Some(t.variant.label.as_str())
+        });
+        let agree = truth.map_or("–".to_string(), |t| {
+            let same = t
+                .rows
+                .iter()
+                .zip(&o.rows)
+                .filter(|(a, b)| a.dyc.active == b.dyc.active)
+                .count();
+            format!("{:.1}", 100.0 * same as f64 / t.rows.len().max(1) as f64)
+        });
+        let _ = writeln!(
+            t,
+            "| {} | {:.3} | {:.3} | {:.4} | {:.3} | {:.3} | {} | {:.2} | {agree} |",
+            o.variant.label,
+            e.rms_beta_deg,
+            e.max_abs_beta_deg,
+            e.rms_vx_mps,
+            e.rms_yaw_rate_degps,
+            e.rms_position_m,
+            e.invalid_ticks,
+            o.summary.time_dyc_active_s,
+        );
+    }
+    t
 }
 
 fn table_markdown(exp: &Experiment, outcomes: &[Outcome]) -> String {
@@ -438,6 +480,25 @@ fn figures(
             "Direct yaw moment",
             "M_z (N m)",
             &|r| r.dyc.mz_nm,
+            None,
+        )?;
+        chart(
+            "dyc_active.png",
+            "DYC intervention (eq. 19)",
+            "active (0/1)",
+            &|r| f64::from(u8::from(r.dyc.active)),
+            None,
+        )?;
+    }
+    if outcomes.iter().any(|o| o.summary.estimation.is_some()) {
+        chart(
+            "sideslip_estimate_error.png",
+            "Sideslip estimate − truth (0 on ground truth)",
+            "β error (deg)",
+            &|r| {
+                r.estimate
+                    .map_or(0.0, |e| (e.beta_rad - r.plant.beta_rad).to_degrees())
+            },
             None,
         )?;
     }

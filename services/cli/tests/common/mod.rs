@@ -27,6 +27,7 @@ pub fn realtime_spec(tag: &str, out: &Path, ticks: u64) -> RunSpec {
         dyc: c.join("controllers/dyc.toml"),
         allocator: c.join("controllers/allocator.toml"),
         bridge: c.join("can/bridge.toml"),
+        estimator: None,
         dyc_enabled: true,
         plant_csv: out.join("plant.csv"),
         can_log: out.join("can.log"),

@@ -299,7 +299,7 @@ impl SensorModel {
     }
 
     fn due(&self, k: usize) -> bool {
-        self.tick % self.every[k] == 0
+        self.tick.is_multiple_of(self.every[k])
     }
 
     fn fault(&self, sensor: SensorKind, t_s: f64) -> Option<SensorFault> {
