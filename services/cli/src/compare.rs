@@ -483,10 +483,10 @@ fn figures(
             None,
         )?;
         chart(
-            "dyc_active.png",
-            "DYC intervention (eq. 19)",
-            "active (0/1)",
-            &|r| f64::from(u8::from(r.dyc.active)),
+            "phase_plane.png",
+            "Stability index |B1 β̇ + B2 β| of eq. 19 (the DYC may act above 1)",
+            "index",
+            &|r| r.dyc.phase_plane,
             None,
         )?;
     }
