@@ -14,6 +14,7 @@ use ddev_allocator::AllocatorConfig;
 use ddev_ampc::MpcConfig;
 use ddev_can::BridgeFile;
 use ddev_dyc::DycConfig;
+use ddev_estimator::EstimatorConfig;
 use ddev_plant::Scenario;
 use ddev_runtime::Topology;
 use ddev_vehicle::VehicleParams;
@@ -48,7 +49,7 @@ fn every_malformed_case_is_one_line_naming_file_field_and_allowed_range() {
         (
             "unknown key (topology)",
             edited::<Topology>(topology, "[can]\n", "[can]\nbitrate = 500000\n"),
-            "realtime.toml:10: can.bitrate: unknown field `bitrate`",
+            "realtime.toml:13: can.bitrate: unknown field `bitrate`",
         ),
         (
             "wrong type (vehicle)",
@@ -116,6 +117,47 @@ fn every_malformed_case_is_one_line_naming_file_field_and_allowed_range() {
             "dlc_62kmh.toml:8: faults.wheel: unknown variant `XL`, expected one of `FL`, `FR`, `RL`, `RR`",
         ),
         (
+            "unknown key (estimator)",
+            edited::<EstimatorConfig>(
+                "controllers/estimator.toml",
+                "[gate]\n",
+                "[gate]\nsigmas = 3\n",
+            ),
+            "estimator.toml:",
+        ),
+        (
+            "out of range (estimator)",
+            edited::<EstimatorConfig>("controllers/estimator.toml", "sigma = 5.0", "sigma = -1.0"),
+            "estimator.toml: gate.sigma = -1: allowed:",
+        ),
+        (
+            "out of range (scenario sensors)",
+            edited::<Scenario>(
+                "scenarios/dlc_62kmh.toml",
+                "[path]",
+                "[sensors.gnss]\nlatency_s = 2.0\n\n[path]",
+            ),
+            "dlc_62kmh.toml: sensors.gnss.latency_s = 2: allowed: [0, 0.5]",
+        ),
+        (
+            "unknown sensor (scenario sensor fault)",
+            edited::<Scenario>(
+                "scenarios/dlc_62kmh.toml",
+                "[path]",
+                "[[sensor_faults]]\nsensor = \"lidar\"\nkind = \"stop\"\nat_s = 1.0\n\n[path]",
+            ),
+            "dlc_62kmh.toml:7: sensor_faults.sensor: unknown variant `lidar`, expected one of `imu`",
+        ),
+        (
+            "estimator state source without the estimator node",
+            edited::<Topology>(
+                topology,
+                "state_source = \"plant\"",
+                "state_source = \"estimator\"",
+            ),
+            "realtime.toml: state_source = estimator: allowed: \"estimator\" exactly when the estimator is in nodes",
+        ),
+        (
             "missing file",
             load_toml::<Scenario>(Path::new("no/such/scenario.toml"))
                 .unwrap_err()
@@ -176,7 +218,7 @@ fn every_malformed_case_is_one_line_naming_file_field_and_allowed_range() {
                 nodes,
                 r#"nodes = ["can-bridge", "brakes", "plant"]"#,
             ),
-            "realtime.toml: nodes = brakes: allowed: one of can-bridge, allocator, dyc, ampc, plant",
+            "realtime.toml: nodes = brakes: allowed: one of can-bridge, allocator, dyc, ampc, estimator, plant",
         ),
     ];
     let mut failed = Vec::new();

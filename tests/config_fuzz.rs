@@ -135,6 +135,7 @@ proptest! {
         survives::<MpcConfig>("controllers/ltv_mpc_40kmh.toml", &edits);
         survives::<DycConfig>("controllers/dyc.toml", &edits);
         survives::<AllocatorConfig>("controllers/allocator.toml", &edits);
+        survives::<ddev_estimator::EstimatorConfig>("controllers/estimator.toml", &edits);
         survives::<BridgeFile>("can/bridge.toml", &edits);
         survives::<Topology>("deploy/realtime.toml", &edits);
     }
