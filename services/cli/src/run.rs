@@ -492,6 +492,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let _ = std::fs::remove_file(&spec.latency_json);
     for name in NODES {
         let _ = std::fs::remove_file(dir.join(format!("{name}.log")));
+        let _ = std::fs::remove_file(spec.cycles_dir.join(format!("{name}.csv")));
     }
     // iceoryx2's own CLI reads ./config/iceoryx2.toml: with the run's prefix in it,
     // `cd <out> && iox2 service list` shows this run's topics

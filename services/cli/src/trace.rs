@@ -12,7 +12,14 @@ use anyhow::Context;
 use serde_json::{Value, json};
 
 /// Pipeline order: each stage's slice of tick k flows into the next one's.
-const PIPELINE: [&str; 5] = ["plant", "ampc", "dyc", "allocator", "can-bridge"];
+const PIPELINE: [&str; 6] = [
+    "plant",
+    "estimator",
+    "ampc",
+    "dyc",
+    "allocator",
+    "can-bridge",
+];
 
 struct Slice {
     seq: u64,
@@ -88,20 +95,23 @@ pub fn write_chrome_trace(
             n_slices += 1;
         }
     }
-    for hop in 0..PIPELINE.len() - 1 {
-        for (seq, (_, end)) in &by_seq[hop] {
-            let Some((start, _)) = by_seq[hop + 1].get(seq) else {
+    // flows between the stages that ran (no estimator on ground truth)
+    let present: Vec<usize> = slices.iter().map(|(pid, _)| *pid).collect();
+    for pair in present.windows(2) {
+        let (from, to) = (pair[0], pair[1]);
+        for (seq, (_, end)) in &by_seq[from] {
+            let Some((start, _)) = by_seq[to].get(seq) else {
                 continue;
             };
-            let id = seq * 8 + hop as u64;
-            let name = format!("{}→{}", PIPELINE[hop], PIPELINE[hop + 1]);
+            let id = seq * 8 + from as u64;
+            let name = format!("{}→{}", PIPELINE[from], PIPELINE[to]);
             events.push(
-                json!({"ph": "s", "name": name, "cat": "hop", "id": id, "pid": hop,
+                json!({"ph": "s", "name": name, "cat": "hop", "id": id, "pid": from,
                 "tid": 0, "ts": us(end.saturating_sub(1))}),
             );
             events.push(
                 json!({"ph": "f", "bp": "e", "name": name, "cat": "hop", "id": id,
-                "pid": hop + 1, "tid": 0, "ts": us(*start)}),
+                "pid": to, "tid": 0, "ts": us(*start)}),
             );
         }
     }
