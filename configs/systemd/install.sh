@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 root="${1:-/}"
 bin="${BIN:-target/release}"
-for n in plant ampc dyc allocator can-bridge; do
+for n in plant estimator ampc dyc allocator can-bridge; do
     install -D -m 0755 "$bin/ddev-$n" "$root/usr/bin/ddev-$n"
 done
 install -D -m 0755 "$bin/ddev" "$root/usr/bin/ddev"

@@ -475,12 +475,18 @@ mod tests {
         spec.topology.validate().unwrap();
         assert_eq!(spec.topology.clock, Clock::Realtime);
         assert_eq!(spec.topology.can.backend, CanBackend::Socketcan);
+        let estimator = spec.estimator.clone().unwrap();
+        assert!(
+            spec.estimating(),
+            "on the vehicle the controllers run on the estimate"
+        );
         for p in [
             &spec.scenario,
             &spec.mpc,
             &spec.dyc,
             &spec.allocator,
             &spec.bridge,
+            &estimator,
         ] {
             let rel = p.strip_prefix("/etc/ddev").unwrap();
             assert!(root.join("configs").join(rel).is_file(), "{}", p.display());
