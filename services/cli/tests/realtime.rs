@@ -341,3 +341,59 @@ fn bench_latency_compares_iceoryx2_with_unix_domain_sockets() {
     );
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// On estimated state in real time, the IMU falls silent for 0.3 s: the estimator counts it
+/// (its trigger's deadline misses, the IMU lost), keeps publishing on the wheel speeds' tick,
+/// so the controllers go on without a safe state, and every part of the estimate is valid
+/// again at the end.
+#[test]
+fn a_silent_imu_in_real_time_degrades_the_estimate_not_the_control() {
+    let (out, p) = (out_dir("imu"), prefix("imu"));
+    let o = ddev_run(
+        &[
+            "configs/deploy/realtime.toml",
+            "--dyc",
+            "--state",
+            "estimator",
+            "--duration",
+            "3",
+            "--fault",
+            "sensor:imu=stop@1.0..1.3",
+        ],
+        &out,
+        &p,
+    )
+    .output()
+    .unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("6 processes"), "{t}");
+    assert!(extra(&t, "estimator", "imu_lost_ticks") >= 10, "{t}");
+    let log = std::fs::read_to_string(out.join("deadline_misses.jsonl")).unwrap();
+    let missed = log
+        .lines()
+        .filter(|l| l.contains("\"node\":\"estimator\"") && l.contains("ddev/sensors/imu"))
+        .count();
+    assert!(missed >= 10, "{missed} misses of the IMU\n{log}");
+    assert_eq!(extra(&t, "can-bridge", "safe_state_entries"), 0, "{t}");
+    let csv = std::fs::read_to_string(out.join("dlc_72kmh_ampc_dyc.csv")).unwrap();
+    let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let valid = head.iter().position(|c| *c == "est_valid").unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    // the lateral bit was off while the IMU was away, and every bit is back at the end
+    assert!(
+        rows.iter().any(|r| r[valid] == "1011"),
+        "no lateral outage flagged"
+    );
+    let last = &rows[rows.len() - 50..];
+    assert!(
+        last.iter().filter(|r| r[valid] == "1111").count() >= 45,
+        "the estimate is not valid again at the end"
+    );
+    assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
+    std::fs::remove_dir_all(&out).ok();
+}
