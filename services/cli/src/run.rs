@@ -255,7 +255,7 @@ impl Recorder {
         let mut summary = ddev_sim::SummaryBuilder::new(setup.control_period_s);
         let mut w = csv::Writer::from_path(csv_path)
             .with_context(|| format!("{}: cannot create", csv_path.display()))?;
-        w.write_record(sim::CSV_HEADER)?;
+        w.write_record(sim::csv_header())?;
         if spec.lockstep() {
             self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
         }

@@ -127,8 +127,8 @@ impl VariantArgs {
     }
 }
 
-/// CSV header (units in the names).
-pub const CSV_HEADER: &[&str] = &[
+/// The CSV's columns before the estimate's (units in the names).
+const STATE_COLUMNS: &[&str] = &[
     "t_s",
     "s_m",
     "x_m",
@@ -162,21 +162,12 @@ pub const CSV_HEADER: &[&str] = &[
     "yaw_rad",
     "vy_mps",
     "beta_rate_radps",
-    "est_x_m",
-    "est_y_m",
-    "est_yaw_rad",
-    "est_vx_mps",
-    "est_vy_mps",
-    "est_yaw_rate_radps",
-    "est_beta_rad",
-    "est_beta_rate_radps",
-    "est_valid",
-    "est_sensors_lost",
-    "est_vx_std_mps",
-    "est_beta_std_rad",
-    "est_yaw_std_rad",
-    "est_position_std_m",
 ];
+
+/// The CSV header: the run's columns, then the estimate's ([`ESTIMATOR_COLUMNS`]).
+pub fn csv_header() -> impl Iterator<Item = &'static str> {
+    STATE_COLUMNS.iter().chain(ESTIMATOR_COLUMNS).copied()
+}
 
 pub fn csv_record(r: &SimRow) -> Vec<String> {
     let f = |v: f64| format!("{v:.6e}");
@@ -302,10 +293,10 @@ pub const ALLOCATOR_COLUMNS: &[&str] = &[
     "wheels_available",
 ];
 
-/// Blank the cells of `columns` in a record of [`CSV_HEADER`].
+/// Blank the cells of `columns` in a record of [`csv_header`].
 pub fn blank(record: &mut [String], columns: &[&str]) {
-    for (cell, name) in record.iter_mut().zip(CSV_HEADER) {
-        if columns.contains(name) {
+    for (cell, name) in record.iter_mut().zip(csv_header()) {
+        if columns.contains(&name) {
             cell.clear();
         }
     }
@@ -321,7 +312,7 @@ pub fn run_variant(
         Some(p) => {
             let mut w = csv::Writer::from_path(p)
                 .with_context(|| format!("{}: cannot create", p.display()))?;
-            w.write_record(CSV_HEADER)?;
+            w.write_record(csv_header())?;
             Some(w)
         }
         None => None,
