@@ -61,6 +61,19 @@ impl BrushTire {
     }
 }
 
+/// Combined slip: (F_x, F_y) scaled back onto the friction ellipse of radius `f_max` = μ F_z
+/// when it lies outside (the plant's tires and the estimator's model).
+#[inline(always)]
+pub fn friction_ellipse(fx0: f64, fy0: f64, f_max: f64) -> (f64, f64) {
+    let n2 = fx0 * fx0 + fy0 * fy0;
+    let k = if n2 > f_max * f_max && n2 > 0.0 {
+        f_max / n2.sqrt()
+    } else {
+        1.0
+    };
+    (fx0 * k, fy0 * k)
+}
+
 /// Brush lateral force of eq. 3 from tan(α). `ca` > 0 per tire, `fz` ≥ 0.
 pub fn brush_lateral_force_tan(ca: f64, mu: f64, fz: f64, tan_alpha: f64) -> f64 {
     BrushTire::new(ca, mu, fz).force_tan(tan_alpha)

@@ -6,7 +6,7 @@
 
 use ddev_vehicle::VehicleParams;
 use ddev_vehicle::params::LoadTransfer;
-use ddev_vehicle::tire::BrushTire;
+use ddev_vehicle::tire::{BrushTire, friction_ellipse};
 
 /// Lower bound of a wheel's longitudinal speed when forming tan α, m/s (as the plant).
 const SPEED_FLOOR_MPS: f64 = 0.5;
@@ -86,14 +86,7 @@ impl VehicleModel {
             let tire = BrushTire::new(self.ca[i], u.mu, u.wheel_load_n[i]);
             let fx0 = u.torque_nm[i] / self.r_w;
             let fy0 = tire.force_tan(v_lat / v_long.abs().max(SPEED_FLOOR_MPS));
-            let fmax = tire.f_max();
-            let n2 = fx0 * fx0 + fy0 * fy0;
-            let k = if n2 > fmax * fmax && n2 > 0.0 {
-                fmax / n2.sqrt()
-            } else {
-                1.0
-            };
-            let (fx, fy) = (fx0 * k, fy0 * k);
+            let (fx, fy) = friction_ellipse(fx0, fy0, tire.f_max());
             let fxb = fx * c - fy * s;
             let fyb = fx * s + fy * c;
             fxb_sum += fxb;

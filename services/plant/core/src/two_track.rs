@@ -13,7 +13,7 @@
 use nalgebra::SVector;
 
 use ddev_vehicle::params::LoadTransfer;
-use ddev_vehicle::tire::BrushTire;
+use ddev_vehicle::tire::{BrushTire, friction_ellipse};
 use ddev_vehicle::{GRAVITY_MPS2, VehicleParams};
 
 /// Integration state.
@@ -202,14 +202,7 @@ impl Model {
             let fmax = tires[i].f_max();
             let fx0 = self.cx * slip;
             let fy0 = tires[i].force_tan(tan_alpha);
-            // friction ellipse
-            let n2 = fx0 * fx0 + fy0 * fy0;
-            let k = if n2 > fmax * fmax && n2 > 0.0 {
-                fmax / n2.sqrt()
-            } else {
-                1.0
-            };
-            let (fx, fy) = (fx0 * k, fy0 * k);
+            let (fx, fy) = friction_ellipse(fx0, fy0, fmax);
             let fxb = fx * c - fy * s;
             let fyb = fx * s + fy * c;
             fx_body += fxb;
