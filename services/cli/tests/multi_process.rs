@@ -119,13 +119,27 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// `ddev <cmd> <extra> --out <dir>` from the repository root; what it printed (it must succeed).
+fn ddev(cmd: &[&str], extra: &[&str], dir: &Path) -> String {
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+    let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(cmd)
+        .args(extra)
+        .arg("--out")
+        .arg(dir)
+        .current_dir(root)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
 /// With faults injected (`--fault`): a hub motor that fails, an inverter that falls silent
 /// and a solver that hits its iteration limit every 7th tick, `ddev run`'s processes (the
 /// feedback frames over the virtual bus, the bridge's actuator status to the allocator) give
 /// the same CSV as `ddev sim` byte for byte, and the lost wheels show in it.
 #[test]
 fn lockstep_multi_process_equals_the_in_process_simulation_under_faults() {
-    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
     let out = std::env::temp_dir().join(format!("ddev-run-faults-{}", std::process::id()));
     let faults = [
         "--fault",
@@ -135,18 +149,7 @@ fn lockstep_multi_process_equals_the_in_process_simulation_under_faults() {
         "--fault",
         "solver:every=7",
     ];
-    let run = |cmd: &[&str], dir: &Path| {
-        let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
-            .args(cmd)
-            .args(faults)
-            .arg("--out")
-            .arg(dir)
-            .current_dir(root)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        String::from_utf8_lossy(&o.stdout).to_string()
-    };
+    let run = |cmd: &[&str], dir: &Path| ddev(cmd, &faults, dir);
     let scenario = "configs/scenarios/dlc_62kmh.toml";
     run(&["run", "--scenario", scenario, "--dyc"], &out);
     let printed = run(&["sim", scenario, "--dyc"], &out.join("sim"));
@@ -188,7 +191,6 @@ fn lockstep_multi_process_equals_the_in_process_simulation_under_faults() {
 /// counts what it refused.
 #[test]
 fn lockstep_on_estimated_state_equals_the_in_process_simulation() {
-    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
     let out = std::env::temp_dir().join(format!("ddev-run-estimator-{}", std::process::id()));
     let args = [
         "--dyc",
@@ -201,18 +203,7 @@ fn lockstep_on_estimated_state_equals_the_in_process_simulation() {
         "--fault",
         "sensor:gnss=jump@4.0..5.0",
     ];
-    let run = |cmd: &[&str], dir: &Path| {
-        let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
-            .args(cmd)
-            .args(args)
-            .arg("--out")
-            .arg(dir)
-            .current_dir(root)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        String::from_utf8_lossy(&o.stdout).to_string()
-    };
+    let run = |cmd: &[&str], dir: &Path| ddev(cmd, &args, dir);
     let scenario = "configs/scenarios/dlc_62kmh.toml";
     let printed = run(&["run", "--scenario", scenario], &out);
     assert!(printed.contains("6 processes"), "{printed}");
