@@ -189,9 +189,9 @@ mod tests {
     fn reference() -> serde_json::Value {
         let text = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/reference/lqr_golden.json"
+            "/../../tests/data/lqr_golden.json"
         ))
-        .expect("shared/reference/lqr_golden.json beside the repository");
+        .expect("tests/data/lqr_golden.json in the repository");
         serde_json::from_str(&text).unwrap()
     }
 

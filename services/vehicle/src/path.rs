@@ -13,7 +13,7 @@ use crate::config::{FieldError, Validate, check_positive, check_range};
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum PathSpec {
     /// The classic tanh double lane change (Gong et al.'s MPC textbook; constants in
-    /// `shared/reference/dlc_paths.json`): Y goes 0 → 4.05 → −1.65 m over X ≈ 15..75 m.
+    /// `tests/data/dlc_paths.json`): Y goes 0 → 4.05 → −1.65 m over X ≈ 15..75 m.
     DoubleLaneChange { length_m: f64 },
     /// ISO 3888-1 (severe lane change) centre line for a vehicle of the given width.
     Iso3888_1 { vehicle_width_m: f64, length_m: f64 },
@@ -447,7 +447,7 @@ mod tests {
     fn reference() -> serde_json::Value {
         let text = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/reference/dlc_paths.json"
+            "/../../tests/data/dlc_paths.json"
         ))
         .unwrap();
         serde_json::from_str(&text).unwrap()
