@@ -3,7 +3,7 @@
 #   cargo build --release --bins
 #   sudo configs/systemd/install.sh [ROOT]          # ROOT defaults to /
 # then, on the target: systemd-sysusers; systemd-tmpfiles --create; systemctl daemon-reload;
-# systemctl enable --now ddev.target
+# systemctl enable --now ddev.target      (a HIL bench: systemctl start ddev-hil.target)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 root="${1:-/}"
@@ -17,7 +17,7 @@ for d in vehicle scenarios controllers can deploy; do
     install -m 0644 configs/$d/* "$root/etc/ddev/$d/"
 done
 install -D -m 0644 configs/systemd/run.toml "$root/etc/ddev/run.toml"
-for u in configs/systemd/*.service configs/systemd/ddev.target; do
+for u in configs/systemd/*.service configs/systemd/*.target; do
     install -D -m 0644 "$u" "$root/usr/lib/systemd/system/$(basename "$u")"
 done
 install -D -m 0644 configs/systemd/ddev.sysusers.conf "$root/usr/lib/sysusers.d/ddev.conf"

@@ -117,6 +117,15 @@ impl Validate for Experiment {
         }
         let labels: Vec<&str> = self.variant.iter().map(|v| v.label.as_str()).collect();
         for (i, v) in self.variant.iter().enumerate() {
+            // a label names the variant's files under --out: nothing that leaves the folder
+            let ok = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
+            if v.label.is_empty() || v.label.len() > 64 || !v.label.chars().all(ok) {
+                return Err(FieldError::new(
+                    "variant.label",
+                    format!("{:?}", v.label),
+                    "allowed: 1 to 64 characters of A-Z a-z 0-9 _ - (it names files under --out)",
+                ));
+            }
             if labels[..i].contains(&v.label.as_str()) {
                 return Err(FieldError::new(
                     "variant.label",

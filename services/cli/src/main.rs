@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod cleanup;
 mod compare;
 mod embedded;
 mod explain;

@@ -169,7 +169,7 @@ fn signal_schedule(faults: &[Fault]) -> Vec<Signal> {
 /// the plant waits for that, so nothing is lost; in real time it never holds the loop up, and
 /// a tick with a message missing is counted, not recorded.
 struct Recorder {
-    node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
     state: Sub<VehicleState>,
     /// The estimator's state (`state_source = "estimator"`).
     estimate: Option<Sub<VehicleState>>,
@@ -193,6 +193,53 @@ struct Recording {
     safe_state: Vec<(u64, u64)>,
     /// SIGINT/SIGTERM ended the run early.
     interrupted: bool,
+    /// Rows the CSV did not take (full disk, …), and the first error with the path.
+    csv_failed: u64,
+    csv_error: Option<String>,
+}
+
+/// The recorder's CSV: each row written and flushed at once (a killed run leaves whole rows);
+/// a failure is named once (with the path) and counted, never raised.
+struct CsvOut {
+    w: Option<csv::Writer<std::fs::File>>,
+    path: PathBuf,
+    failed: u64,
+    error: Option<String>,
+}
+
+impl CsvOut {
+    fn create(path: &Path) -> Self {
+        let mut out = Self {
+            w: None,
+            path: path.to_path_buf(),
+            failed: 0,
+            error: None,
+        };
+        match csv::Writer::from_path(path) {
+            Ok(w) => out.w = Some(w),
+            Err(e) => out.fail(&e),
+        }
+        out
+    }
+
+    fn fail(&mut self, e: &dyn std::fmt::Display) {
+        self.failed += 1;
+        if self.error.is_none() {
+            let text = format!("{}: {e}", self.path.display());
+            eprintln!("ddev run: {text} (the run goes on; further failures are counted)");
+            self.error = Some(text);
+        }
+    }
+
+    fn write<I: AsRef<[u8]>>(&mut self, record: impl IntoIterator<Item = I>) {
+        let r = match &mut self.w {
+            Some(w) => w.write_record(record).and_then(|()| Ok(w.flush()?)),
+            None => Err(csv::Error::from(std::io::Error::other("not open"))),
+        };
+        if let Err(e) = r {
+            self.fail(&e);
+        }
+    }
 }
 
 impl Recorder {
@@ -215,7 +262,7 @@ impl Recorder {
                 N,
             )?,
             ack: Pub::open(&node, &RECORDED)?,
-            node,
+            _node: node,
         })
     }
 
@@ -253,18 +300,19 @@ impl Recorder {
         let path = setup.scenario.build_path();
         let mut truth = ddev_sim::TruePathError::new(path.clone());
         let mut summary = ddev_sim::SummaryBuilder::new(setup.control_period_s);
-        let mut w = csv::Writer::from_path(csv_path)
-            .with_context(|| format!("{}: cannot create", csv_path.display()))?;
-        w.write_record(sim::csv_header())?;
+        // an observer: a file that cannot be written is named once and counted, and the
+        // recording (and the control loop) go on; every row is flushed as it is written
+        let mut csv_out = CsvOut::create(csv_path);
+        csv_out.write(sim::csv_header());
         if spec.lockstep() {
             self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
         }
         let (mut rows, mut incomplete, mut interrupted) = (0, 0, false);
         let mut safe_state: Vec<(u64, u64)> = Vec::new();
-        for k in 0..spec.ticks {
+        for k in 0..spec.tick_limit() {
             // the plant is the clock: its state comes every tick, unless the run has ended
             // the plant is the clock: its state comes every tick until the run ends
-            if self.node.wait(Duration::ZERO).is_err() {
+            if ddev_runtime::signals::termination_requested() {
                 interrupted = true; // SIGINT/SIGTERM: iceoryx2's handler saw it
                 break;
             }
@@ -274,7 +322,7 @@ impl Recorder {
                     Some(s) => break Some(s),
                     None if self.state.has_ahead() => break None, // tick k's state was lost
                     None if stop.load(Ordering::Relaxed) => break None,
-                    None if self.node.wait(Duration::ZERO).is_err() => {
+                    None if ddev_runtime::signals::termination_requested() => {
                         interrupted = true;
                         break None;
                     }
@@ -370,7 +418,7 @@ impl Recorder {
                     sim::blank(&mut record, columns);
                 }
             }
-            w.write_record(record)?;
+            csv_out.write(&record);
             if !complete {
                 incomplete += 1;
                 continue;
@@ -381,36 +429,98 @@ impl Recorder {
                 self.ack.send(Header::new(k, s.header.sim_time_ns))?;
             }
         }
-        w.flush()?;
         Ok(Recording {
             summary: summary.finish(),
             rows,
             incomplete,
             safe_state,
             interrupted,
+            csv_failed: csv_out.failed,
+            csv_error: csv_out.error,
         })
     }
 }
 
-/// After every node has exited, iceoryx2 leaves one 16-byte management segment per prefix in
-/// /dev/shm by design; a run's prefix is its own, so the run removes it.
-fn remove_management_segment(prefix: &str) {
-    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-        for e in entries.flatten() {
-            let name = e.file_name();
-            let name = name.to_string_lossy();
-            if name.starts_with(prefix) && name.ends_with(".global_mgmt") {
-                let _ = std::fs::remove_file(e.path());
-            }
+/// The run's prefix: `--prefix` (checked: it becomes part of file names) or `ddev_<pid>_`.
+fn run_prefix(args: &Args) -> anyhow::Result<String> {
+    match &args.prefix {
+        Some(p) => {
+            ddev_runtime::spec::check_prefix("--prefix", p)?;
+            Ok(p.clone())
         }
+        None => Ok(format!("ddev_{}_", std::process::id())),
     }
 }
 
+/// The run's tick count from `--duration` (or the scenario's): at least one control period,
+/// at most a day.
+fn run_ticks(duration_s: f64, period_s: f64, flag: bool) -> anyhow::Result<u64> {
+    let field = if flag { "--duration" } else { "scenario duration_s" };
+    let ticks = (duration_s / period_s).round();
+    if !(duration_s.is_finite() && duration_s <= 86_400.0 && ticks >= 1.0) {
+        anyhow::bail!(ddev_vehicle::config::FieldError::new(
+            field,
+            duration_s,
+            format!("allowed: [{period_s}, 86400] s (at least one control period)")
+        ));
+    }
+    Ok(ticks as u64)
+}
+
+/// `--out` for one run at a time: an exclusive lock on `DIR/.lock`, held until the run ends
+/// (a second run on the same folder is refused, naming it and the holder's pid).
+pub fn lock_out_dir(dir: &Path) -> anyhow::Result<std::fs::File> {
+    use std::io::{Read, Seek, Write};
+    use std::os::fd::AsRawFd;
+    let path = dir.join(".lock");
+    let mut f = std::fs::File::options()
+        .create(true)
+        .truncate(false)
+        .read(true)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("{}: cannot open", path.display()))?;
+    // SAFETY: flock(2) on a file descriptor we own.
+    if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let mut holder = String::new();
+        let _ = f.read_to_string(&mut holder);
+        anyhow::bail!(
+            "--out {}: another run is using this folder (pid {}); choose another --out",
+            dir.display(),
+            holder.trim()
+        );
+    }
+    f.set_len(0)?;
+    f.rewind()?;
+    write!(f, "{}", std::process::id())?;
+    Ok(f)
+}
+
 pub fn run(args: &Args) -> anyhow::Result<()> {
+    // a signal from now on is a clean stop of the whole run, never the default action
+    ddev_runtime::signals::install();
+    // every flag's range first: nothing is created for a run that cannot start
+    let prefix = run_prefix(args)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let dir = std::fs::canonicalize(&args.out)?;
+    let _lock = lock_out_dir(&dir)?;
+    let r = run_in(args, &dir, &prefix);
+    // every exit path: no iceoryx2 file of the run's own prefix is left
+    crate::cleanup::remove_run_files(&prefix);
+    r
+}
+
+fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
+    let dir = dir.to_path_buf();
     let topology: Topology = embedded::load_or(args.topology.as_ref(), embedded::DEPLOY_LOCKSTEP)?;
+    if !ddev_runtime::spec::PERIOD_MS.contains(&args.variant.period_ms) {
+        anyhow::bail!(ddev_vehicle::config::FieldError::new(
+            "--period-ms",
+            args.variant.period_ms,
+            "allowed: 1..=1000 (ms)"
+        ));
+    }
     if let Err(cause) = topology.check_period(args.variant.period_ms) {
         let file = args
             .topology
@@ -432,21 +542,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     let duration_s = args.duration.unwrap_or(setup.scenario.duration_s);
-    anyhow::ensure!(
-        duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0,
-        "--duration {duration_s}: allowed (0, 86400] s"
-    );
+    let ticks = run_ticks(duration_s, setup.control_period_s, args.duration.is_some())?;
     let v = &args.variant;
     let mpc_default = match v.controller {
         sim::Controller::Ampc => embedded::AMPC,
         sim::Controller::LtvMpc => embedded::LTV_MPC_40,
     };
     let spec = RunSpec {
-        prefix: args
-            .prefix
-            .clone()
-            .unwrap_or_else(|| format!("ddev_{}_", std::process::id())),
-        ticks: (duration_s / setup.control_period_s).round() as u64,
+        prefix: prefix.to_string(),
+        ticks: Some(ticks),
         period_ms: v.period_ms,
         topology,
         vehicle: v.vehicle.clone(),
@@ -486,6 +590,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             _ => {}
         }
     }
+    ddev_vehicle::config::Validate::validate(&spec)
+        .map_err(|e| anyhow::anyhow!("the run spec: {e}"))?;
     let mut signals = signal_schedule(&v.faults).into_iter().peekable();
     std::fs::write(&spec.deadline_log, "")?;
     std::fs::create_dir_all(&spec.cycles_dir)?;
@@ -560,6 +666,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut failure = None;
     // until the plant (the clock) is done, or SIGINT/SIGTERM ended the recording
     while !sup.finished("plant") && !recorder.is_finished() {
+        if ddev_runtime::signals::termination_requested() {
+            break; // SIGINT/SIGTERM: stop the nodes now (the recorder sees it too)
+        }
         while let Some(sig) = signals.next_if(|s| s.at <= wall.elapsed()) {
             if let Err(e) = sup.signal(&sig.node, sig.signal, sig.what) {
                 eprintln!("ddev run: {e:#}");
@@ -584,7 +693,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let recording = recorder
         .join()
         .map_err(|_| anyhow::anyhow!("the recorder panicked"))?;
-    remove_management_segment(&spec.prefix);
     if let Some(e) = failure {
         return Err(e);
     }
@@ -600,7 +708,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     for f in &v.faults {
         println!("  fault       {f}");
     }
-    println!("  csv         {}", csv_path.display());
+    match &recording.csv_error {
+        None => println!("  csv         {}", csv_path.display()),
+        Some(e) => println!(
+            "  csv         INCOMPLETE: {} write(s) failed, the first: {e}",
+            recording.csv_failed
+        ),
+    }
     println!("  plant trace {}", spec.plant_csv.display());
     if spec.topology.can.log {
         println!(
@@ -617,11 +731,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             path.display()
         );
     }
+    if let Some(e) = &recording.csv_error {
+        anyhow::bail!("the recording is incomplete ({e}); control ran to the end");
+    }
     anyhow::ensure!(
         !recording.interrupted,
         "interrupted by a signal after {} of {} ticks (the results above are partial)",
         recording.rows + recording.incomplete,
-        spec.ticks
+        spec.tick_limit()
     );
     Ok(())
 }

@@ -22,7 +22,22 @@ struct Proc {
     restarts: u32,
     report: Option<NodeReport>,
     exit: Option<ExitStatus>,
+    /// A restart waiting for its time (after the restart delay, or the backoff of a failed try).
+    restart: Option<PendingRestart>,
 }
+
+/// A failed node's restart, not yet done.
+#[derive(Debug, Clone, Copy)]
+struct PendingRestart {
+    at: Instant,
+    failed_at: Instant,
+    status: ExitStatus,
+    /// Failed tries so far.
+    tries: u32,
+}
+
+/// The longest wait between two tries of a failed restart.
+const MAX_BACKOFF_MS: u64 = 2000;
 
 /// The running nodes of one run.
 pub struct Supervisor {
@@ -85,12 +100,14 @@ impl Supervisor {
             .append(true)
             .open(&log)
             .with_context(|| format!("{}: cannot open", log.display()))?;
-        let mut child = Command::new(&self.exe)
-            .args(["node", name, "--spec"])
+        let mut cmd = Command::new(&self.exe);
+        cmd.args(["node", name, "--spec"])
             .arg(&self.spec_path)
             .env("DDEV_INCARNATION", incarnation.to_string())
             .stdout(Stdio::piped())
-            .stderr(stderr)
+            .stderr(stderr);
+        stop_with_parent(&mut cmd);
+        let mut child = cmd
             .spawn()
             .with_context(|| format!("cannot start node {name}"))?;
         let stdout = child.stdout.take().context("child stdout")?;
@@ -107,6 +124,12 @@ impl Supervisor {
             match rx.recv_timeout(Duration::from_millis(50)) {
                 Ok(line) if line.starts_with("READY") => return Ok((child, rx)),
                 Ok(_) => {}
+                Err(RecvTimeoutError::Timeout) if ddev_runtime::signals::termination_requested() => {
+                    // SAFETY: kill(2) on the child we just spawned and have not reaped.
+                    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+                    let _ = child.wait();
+                    anyhow::bail!("interrupted by a signal while node {name} was starting");
+                }
                 Err(RecvTimeoutError::Timeout) if start.elapsed() < START_TIMEOUT => {
                     if let Some(status) = child.try_wait()? {
                         anyhow::bail!(
@@ -137,12 +160,15 @@ impl Supervisor {
             restarts: 0,
             report: None,
             exit: None,
+            restart: None,
         });
         Ok(())
     }
 
-    /// One supervision pass: collect reports, notice exits, restart per policy. Errors when a
-    /// node failed and may not (or may no longer) be restarted.
+    /// One supervision pass: collect reports, notice exits, restart per policy. A restart
+    /// waits `restart_delay_ms` without blocking the pass; a restart that fails (the node does
+    /// not come up) is reported and retried with a doubling delay, each try counted against
+    /// `max_restarts`. Errors when a node failed and may not (or may no longer) be restarted.
     pub fn poll(&mut self) -> anyhow::Result<()> {
         for i in 0..self.procs.len() {
             let p = &mut self.procs[i];
@@ -152,6 +178,12 @@ impl Supervisor {
                 }
             }
             if p.exit.is_some() {
+                continue;
+            }
+            if let Some(r) = p.restart {
+                if Instant::now() >= r.at {
+                    self.restart(i)?;
+                }
                 continue;
             }
             let Some(status) = p.child.try_wait()? else {
@@ -178,21 +210,67 @@ impl Supervisor {
                     self.logs.join(format!("{}.log", p.name)).display()
                 );
             }
-            let (name, n) = (p.name.clone(), p.restarts + 1);
-            let t = Instant::now();
-            std::thread::sleep(Duration::from_millis(self.policy.restart_delay_ms));
-            if let Some(f) = &mut self.before_restart {
-                f(&name);
+            let now = Instant::now();
+            p.restart = Some(PendingRestart {
+                at: now + Duration::from_millis(self.policy.restart_delay_ms),
+                failed_at: now,
+                status,
+                tries: 0,
+            });
+        }
+        Ok(())
+    }
+
+    /// Try the pending restart of node `i`.
+    fn restart(&mut self, i: usize) -> anyhow::Result<()> {
+        let p = &mut self.procs[i];
+        let Some(r) = p.restart else { return Ok(()) };
+        let (name, n) = (p.name.clone(), p.restarts + 1);
+        if n > self.policy.max_restarts {
+            p.exit = Some(r.status);
+            anyhow::bail!(
+                "node {name} failed ({}) and {} restart(s) did not bring it back; see {}",
+                r.status,
+                r.tries,
+                self.logs.join(format!("{name}.log")).display()
+            );
+        }
+        if let Some(f) = &mut self.before_restart {
+            f(&name);
+        }
+        let spawned = self.spawn(&name, n);
+        let p = &mut self.procs[i];
+        p.restarts = n;
+        match spawned {
+            Ok((child, lines)) => {
+                p.child = child;
+                p.lines = lines;
+                p.restart = None;
+                self.events.push(format!(
+                    "restarted {name} after it failed ({}); up again after {:.0} ms",
+                    r.status,
+                    r.failed_at.elapsed().as_secs_f64() * 1e3
+                ));
             }
-            let (child, lines) = self.spawn(&name, n)?;
-            let p = &mut self.procs[i];
-            p.child = child;
-            p.lines = lines;
-            p.restarts = n;
-            self.events.push(format!(
-                "restarted {name} after it failed ({status}); up again after {:.0} ms",
-                t.elapsed().as_secs_f64() * 1e3
-            ));
+            Err(e) => {
+                let backoff = Duration::from_millis(
+                    self.policy
+                        .restart_delay_ms
+                        .max(10)
+                        .saturating_mul(1 << (r.tries + 1).min(8))
+                        .min(MAX_BACKOFF_MS),
+                );
+                p.restart = Some(PendingRestart {
+                    at: Instant::now() + backoff,
+                    tries: r.tries + 1,
+                    ..r
+                });
+                self.events.push(format!(
+                    "restart {n} of {name} failed: {e:#}; retrying in {} ms",
+                    backoff.as_millis()
+                ));
+                eprintln!("ddev run: restart {n} of {name} failed: {e:#}");
+            }
         }
         Ok(())
     }
@@ -232,6 +310,12 @@ impl Supervisor {
                 break;
             }
             std::thread::sleep(Duration::from_millis(5));
+        }
+        // a node waiting for its restart has exited (and was reaped): nothing to signal
+        for p in &mut self.procs {
+            if let Some(r) = p.restart.take() {
+                p.exit = Some(r.status);
+            }
         }
         for p in self.procs.iter().filter(|p| p.exit.is_none()) {
             // SAFETY: kill(2) on a child we spawned and have not reaped.
@@ -285,10 +369,34 @@ impl Supervisor {
 }
 
 impl Drop for Supervisor {
+    /// Every exit path stops the nodes as a stop does: SIGTERM (they release their iceoryx2
+    /// resources), SIGKILL after the stop timeout.
     fn drop(&mut self) {
-        for p in self.procs.iter_mut().filter(|p| p.exit.is_none()) {
-            let _ = p.child.kill();
-            let _ = p.child.wait();
+        if self.procs.iter().any(|p| p.exit.is_none()) {
+            self.stop(Duration::ZERO);
         }
+    }
+}
+
+/// The node gets SIGTERM when the supervisor dies, however it dies (`kill -9` included):
+/// no node runs on unsupervised. (PR_SET_PDEATHSIG follows the spawning thread: the
+/// supervisor spawns from its main thread only.)
+fn stop_with_parent(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: getpid(2) has no preconditions.
+    let parent = unsafe { libc::getpid() };
+    // SAFETY: between fork and exec only async-signal-safe calls: prctl(2) and getppid(2),
+    // and an io::Error made from a raw errno (no allocation).
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // the supervisor died between fork and prctl: do not start at all
+            if libc::getppid() != parent {
+                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+            }
+            Ok(())
+        });
     }
 }

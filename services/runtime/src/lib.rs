@@ -7,10 +7,13 @@ use std::time::Duration;
 
 pub mod can_port;
 pub mod clock;
+pub mod cycles;
 pub mod latency;
 pub mod loading;
+pub mod observer;
 pub mod ports;
 pub mod rt;
+pub mod signals;
 pub mod spec;
 pub mod stage;
 pub mod systemd;

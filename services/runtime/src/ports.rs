@@ -97,9 +97,12 @@ fn service<T: Debug + ZeroCopySend + Copy + 'static>(
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(|e| err(&e))?;
+    // one notifier, the publisher's: no other process can wake the topic's listeners
+    // (and a deadline never counts from a wake-up anyway, see `Monitor::run`)
     let event = node
         .service_builder(&name)
         .event()
+        .max_notifiers(1)
         .open_or_create()
         .map_err(|e| err(&e))?;
     Ok((pubsub, event))

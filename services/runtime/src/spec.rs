@@ -105,8 +105,42 @@ pub struct Topology {
     pub state_source: StateSource,
 }
 
+impl Validate for Supervision {
+    fn validate(&self) -> Result<(), FieldError> {
+        if self.max_restarts > MAX_RESTARTS {
+            return Err(FieldError::new(
+                "supervision.max_restarts",
+                self.max_restarts,
+                format!("allowed: 0..={MAX_RESTARTS}"),
+            ));
+        }
+        if self.restart_delay_ms > MAX_SUPERVISION_MS {
+            return Err(FieldError::new(
+                "supervision.restart_delay_ms",
+                self.restart_delay_ms,
+                format!("allowed: 0..={MAX_SUPERVISION_MS} (ms)"),
+            ));
+        }
+        if !(1..=MAX_SUPERVISION_MS).contains(&self.stop_timeout_ms) {
+            return Err(FieldError::new(
+                "supervision.stop_timeout_ms",
+                self.stop_timeout_ms,
+                format!("allowed: 1..={MAX_SUPERVISION_MS} (ms)"),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The longest a supervision wait may be (a restart delay, a stop timeout), ms: the
+/// supervisor stays responsive to signals, and a node restarts within a minute.
+pub const MAX_SUPERVISION_MS: u64 = 60_000;
+/// The most restarts per node a topology may allow.
+pub const MAX_RESTARTS: u32 = 1000;
+
 impl Validate for Topology {
     fn validate(&self) -> Result<(), FieldError> {
+        self.supervision.validate()?;
         if !(self.deadline_tolerance_ms > 0.0 && self.deadline_tolerance_ms <= 1000.0) {
             return Err(FieldError::new(
                 "deadline_tolerance_ms",
@@ -261,6 +295,76 @@ impl Topology {
     }
 }
 
+/// The most ticks a bounded run may ask for (about 317 years of 10 ms ticks); leave `ticks`
+/// out to run until stopped.
+pub const MAX_TICKS: u64 = 1_000_000_000_000;
+/// The longest run prefix: iceoryx2 puts it in front of every file name of the run.
+pub const MAX_PREFIX_LEN: usize = 40;
+/// The control period's allowed range, ms.
+pub const PERIOD_MS: std::ops::RangeInclusive<u32> = 1..=1000;
+
+/// A run prefix: 1 to [`MAX_PREFIX_LEN`] characters of `A-Z a-z 0-9 _ -` (it becomes part of
+/// file names in /dev/shm and the iceoryx2 root path: no `/`, no dots).
+pub fn check_prefix(field: &str, prefix: &str) -> Result<(), FieldError> {
+    let ok_char = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
+    if prefix.is_empty() || prefix.len() > MAX_PREFIX_LEN || !prefix.chars().all(ok_char) {
+        return Err(FieldError::new(
+            field,
+            format!("{prefix:?}"),
+            format!("allowed: 1 to {MAX_PREFIX_LEN} characters of A-Z a-z 0-9 _ -"),
+        ));
+    }
+    Ok(())
+}
+
+impl Validate for RunSpec {
+    fn validate(&self) -> Result<(), FieldError> {
+        check_prefix("prefix", &self.prefix)?;
+        if let Some(t) = self.ticks
+            && !(1..=MAX_TICKS).contains(&t)
+        {
+            return Err(FieldError::new(
+                "ticks",
+                t,
+                format!("allowed: 1..={MAX_TICKS}, or no `ticks` to run until stopped"),
+            ));
+        }
+        if !PERIOD_MS.contains(&self.period_ms) {
+            return Err(FieldError::new(
+                "period_ms",
+                self.period_ms,
+                "allowed: 1..=1000 (ms)",
+            ));
+        }
+        self.topology.validate().map_err(|e| e.within("topology"))?;
+        self.topology
+            .check_period(self.period_ms)
+            .map_err(|e| e.within("topology"))?;
+        if let Some(c) = &self.crash
+            && !NODES.contains(&c.node.as_str())
+        {
+            return Err(FieldError::new(
+                "crash.node",
+                &c.node,
+                format!("allowed: one of {}", NODES.join(", ")),
+            ));
+        }
+        if let Some(d) = &self.delay {
+            d.check().map_err(|e| FieldError::new("delay", &d.node, e))?;
+        }
+        if let Some((from, to)) = self.ampc_garbage_ticks
+            && from >= to
+        {
+            return Err(FieldError::new(
+                "ampc_garbage_ticks",
+                format!("[{from}, {to}]"),
+                "allowed: [from, to] with from < to",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// A fault to inject on purpose (tests, demonstrations): `<node>@<tick>`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Crash {
@@ -314,14 +418,26 @@ impl std::str::FromStr for Delay {
             .parse()
             .map_err(|_| usage())?;
         let every: u64 = every.parse().map_err(|_| usage())?;
-        if !(ms.is_finite() && ms > 0.0 && ms <= 60_000.0) || every == 0 {
-            return Err(format!("{s:?}: delay in (0, 60000] ms, every N ≥ 1"));
-        }
-        Ok(Self {
+        let d = Self {
             node: node.to_string(),
             ms,
             every,
-        })
+        };
+        d.check().map_err(|e| format!("{s:?}: {e}"))?;
+        Ok(d)
+    }
+}
+
+impl Delay {
+    /// The ranges: (0, 60000] ms, every N ≥ 1, a known node.
+    pub fn check(&self) -> Result<(), String> {
+        if !NODES.contains(&self.node.as_str()) {
+            return Err(format!("{:?}: not a node ({})", self.node, NODES.join(", ")));
+        }
+        if !(self.ms.is_finite() && self.ms > 0.0 && self.ms <= 60_000.0) || self.every == 0 {
+            return Err("allowed: delay in (0, 60000] ms, every N ≥ 1".into());
+        }
+        Ok(())
     }
 }
 
@@ -331,7 +447,9 @@ impl std::str::FromStr for Delay {
 #[serde(deny_unknown_fields)]
 pub struct RunSpec {
     pub prefix: String,
-    pub ticks: u64,
+    /// The run's length in ticks; absent: run until stopped (systemd's default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ticks: Option<u64>,
     pub period_ms: u32,
     pub topology: Topology,
     pub vehicle: Option<PathBuf>,
@@ -372,7 +490,8 @@ pub struct RunSpec {
 }
 
 impl RunSpec {
-    /// Read the spec a node was started with (`--spec FILE`).
+    /// Read and validate the spec a node was started with (`--spec FILE`): every value is
+    /// checked before anything is sized or started by it.
     pub fn from_args() -> Result<Self, RuntimeError> {
         let err = |reason: String| RuntimeError::Node {
             name: "spec".into(),
@@ -384,8 +503,12 @@ impl RunSpec {
             .position(|a| a == "--spec")
             .and_then(|i| args.get(i + 1))
             .ok_or_else(|| err("usage: --spec FILE".into()))?;
-        let text = std::fs::read_to_string(path).map_err(|e| err(format!("{path}: {e}")))?;
-        toml::from_str(&text).map_err(|e| err(format!("{path}: {e}")))
+        ddev_vehicle::config::load_toml(std::path::Path::new(path)).map_err(|e| err(e.to_string()))
+    }
+
+    /// One past the last tick: the tick count, or no end (run until stopped).
+    pub fn tick_limit(&self) -> u64 {
+        self.ticks.unwrap_or(u64::MAX)
     }
 
     /// Subscribers a control topic waits for: its `n` consumers plus the recorder, if any.
@@ -399,7 +522,7 @@ impl RunSpec {
 
     /// After the stage has done tick `seq`: done at the run's last tick.
     pub fn flow_after(&self, seq: u64) -> crate::Flow {
-        if seq + 1 >= self.ticks {
+        if self.ticks.is_some_and(|t| seq + 1 >= t) {
             crate::Flow::Done
         } else {
             crate::Flow::Continue
@@ -472,7 +595,8 @@ mod tests {
         let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
         let text = std::fs::read_to_string(root.join("configs/systemd/run.toml")).unwrap();
         let spec: RunSpec = toml::from_str(&text).unwrap();
-        spec.topology.validate().unwrap();
+        spec.validate().unwrap();
+        assert_eq!(spec.ticks, None, "under systemd a node runs until stopped");
         assert_eq!(spec.topology.clock, Clock::Realtime);
         assert_eq!(spec.topology.can.backend, CanBackend::Socketcan);
         let estimator = spec.estimator.clone().unwrap();
@@ -491,6 +615,55 @@ mod tests {
             let rel = p.strip_prefix("/etc/ddev").unwrap();
             assert!(root.join("configs").join(rel).is_file(), "{}", p.display());
         }
+    }
+
+    fn systemd_spec() -> RunSpec {
+        let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+        let text = std::fs::read_to_string(root.join("configs/systemd/run.toml")).unwrap();
+        toml::from_str(&text).unwrap()
+    }
+
+    /// Every value a node sizes or sleeps by has a range, checked when the spec is read.
+    #[test]
+    fn out_of_range_spec_values_are_refused_naming_the_field() {
+        use ddev_vehicle::config::Validate;
+        let cases: [(&str, fn(&mut RunSpec)); 11] = [
+            ("ticks", |s| s.ticks = Some(i64::MAX as u64)),
+            ("ticks", |s| s.ticks = Some(0)),
+            ("topology.deadline_tolerance_ms", |s| {
+                s.topology.deadline_tolerance_ms = -50.0
+            }),
+            ("topology.deadline_tolerance_ms", |s| {
+                s.topology.deadline_tolerance_ms = 1e300
+            }),
+            ("topology.supervision.restart_delay_ms", |s| {
+                s.topology.supervision.restart_delay_ms = 100_000_000_000
+            }),
+            ("topology.supervision.stop_timeout_ms", |s| {
+                s.topology.supervision.stop_timeout_ms = u64::MAX
+            }),
+            ("period_ms", |s| s.period_ms = 0),
+            ("prefix", |s| s.prefix = "a/b".into()),
+            ("prefix", |s| s.prefix = String::new()),
+            ("prefix", |s| s.prefix = "x".repeat(300)),
+            ("delay", |s| {
+                s.delay = Some(Delay {
+                    node: "ampc".into(),
+                    ms: f64::INFINITY,
+                    every: 1,
+                })
+            }),
+        ];
+        for (field, spoil) in cases {
+            let mut s = systemd_spec();
+            spoil(&mut s);
+            let e = s.validate().expect_err(field);
+            assert_eq!(e.field, field, "{e}");
+            assert!(e.allowed.starts_with("allowed:"), "{e}");
+        }
+        let mut s = systemd_spec();
+        s.ticks = Some(MAX_TICKS);
+        s.validate().unwrap();
     }
 
     #[test]

@@ -21,6 +21,8 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
 use crate::clock::monotonic_ns;
+pub use crate::cycles::Cycle;
+use crate::cycles::{CYCLES_KEPT, CycleRing};
 use crate::systemd::{Heartbeat, notify_stopping, start_watchdog};
 use crate::{Pub, RunSpec, RuntimeError, Sub};
 
@@ -97,17 +99,9 @@ pub struct Monitor {
     heartbeat: Arc<Heartbeat>,
     /// The budget of this stage's own work, µs (the topology's `[budgets]`).
     work_budget_us: Option<f64>,
-    /// Every cycle's work, for the run's trace (allocated once, at start).
-    cycles: Vec<Cycle>,
+    /// The newest cycles' work, for the run's trace (a fixed ring, allocated at start).
+    cycles: CycleRing,
     cycles_path: std::path::PathBuf,
-}
-
-/// One cycle of a stage's work: its tick and CLOCK_MONOTONIC start and end.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Cycle {
-    pub seq: u64,
-    pub start_ns: u64,
-    pub end_ns: u64,
 }
 
 impl Monitor {
@@ -148,8 +142,7 @@ impl Monitor {
             delay: spec.delay_of(name),
             heartbeat,
             work_budget_us: work_budget_us(name, &spec.topology.budgets),
-            // every tick, plus room for the extra cycles of missed inputs
-            cycles: Vec::with_capacity(spec.ticks as usize + spec.ticks as usize / 4 + 64),
+            cycles: CycleRing::new(CYCLES_KEPT),
             cycles_path: spec.cycles_dir.join(format!("{name}.csv")),
         })
     }
@@ -297,16 +290,13 @@ impl Monitor {
         }
     }
 
-    /// Record one cycle of work (no allocation while within the capacity reserved at start;
-    /// beyond it the oldest cycles are kept and the rest counted out).
+    /// Record one cycle of work (no allocation: the newest [`CYCLES_KEPT`] are kept).
     pub fn record_cycle(&mut self, seq: u64, start_ns: u64, end_ns: u64) {
-        if self.cycles.len() < self.cycles.capacity() {
-            self.cycles.push(Cycle {
-                seq,
-                start_ns,
-                end_ns,
-            });
-        }
+        self.cycles.push(Cycle {
+            seq,
+            start_ns,
+            end_ns,
+        });
     }
 
     /// The control loop is alive: one beat per loop cycle (the systemd watchdog pings only
@@ -365,11 +355,11 @@ impl Monitor {
             counters: self.counters,
             extra: extra.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
         };
-        let mut text = String::from("seq,start_ns,end_ns\n");
-        for c in &self.cycles {
-            text.push_str(&format!("{},{},{}\n", c.seq, c.start_ns, c.end_ns));
+        if self.cycles.dropped() > 0 {
+            tracing::info!(node = self.name, dropped = self.cycles.dropped(),
+                "cycle trace: the oldest cycles were overwritten (ring of {CYCLES_KEPT})");
         }
-        if let Err(e) = std::fs::write(&self.cycles_path, text) {
+        if let Err(e) = std::fs::write(&self.cycles_path, self.cycles.to_csv()) {
             tracing::warn!(node = self.name, error = %e, "cycles not written");
         }
         if let Ok(json) = serde_json::to_string(&r) {
@@ -382,6 +372,11 @@ impl Monitor {
     /// Run the stage on `trigger` until `step` says [`Flow::Done`] or a signal arrives. Each
     /// sample is stamped `received` in its trace as it is taken (the stage's work, and any
     /// injected delay, count from there).
+    ///
+    /// The deadline runs from the last **valid sample**, never from the last wake-up: the
+    /// WaitSet only waits (up to the time left), and a notification that brings no valid
+    /// sample (a rogue notifier, a rejected sample) leaves the deadline where it was. After a
+    /// miss the next one is due a deadline later.
     pub fn run<T: Message>(
         &mut self,
         trigger: &Sub<T>,
@@ -396,44 +391,57 @@ impl Monitor {
             .create::<ipc::Service>()
             .map_err(|e| ws_err(&e))?;
         let guard = waitset
-            .attach_deadline(trigger.listener(), self.deadline)
+            .attach_notification(trigger.listener())
             .map_err(|e| ws_err(&e))?;
+        let deadline_ns = u64::try_from(self.deadline.as_nanos()).unwrap_or(u64::MAX);
         self.state = NodeState::Running;
-        let mut outcome: Result<Flow, RuntimeError> = Ok(Flow::Continue);
-        let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
-            self.beat();
-            let r = if id.has_event_from(&guard) {
-                self.on_samples(trigger, received, &mut step)
-            } else if id.has_missed_deadline(&guard) {
-                self.on_missed(trigger, &mut step)
-            } else {
-                Ok(Flow::Continue)
-            };
-            let stop = !matches!(r, Ok(Flow::Continue));
-            outcome = r;
-            if stop {
-                CallbackProgression::Stop
-            } else {
-                CallbackProgression::Continue
-            }
-        };
-        let mut on_event = on_event;
-        let run = loop {
-            let r = waitset
-                .wait_and_process(&mut on_event)
-                .map_err(|e| ws_err(&e))?;
-            // an EINTR of the WaitSet's epoll is an "Interrupt" whatever caused it; after a
-            // SIGSTOP/SIGCONT (a stalled process resuming) no signal asked us to end: go on
-            if r == WaitSetRunResult::Interrupt && !SignalHandler::termination_requested() {
+        let mut valid_ns = self.last_input_ns;
+        let mut due_ns = monotonic_ns().saturating_add(deadline_ns);
+        loop {
+            let now = monotonic_ns();
+            if now >= due_ns {
+                self.beat();
+                due_ns = now.saturating_add(deadline_ns);
+                if self.on_missed(trigger, &mut step)? == Flow::Done {
+                    return Ok(Ended::Done);
+                }
                 continue;
             }
-            break r;
-        };
-        self.state = NodeState::Stopping;
-        match run {
-            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => Ok(Ended::Signal),
-            _ => outcome.map(|_| Ended::Done),
+            let mut outcome: Result<Flow, RuntimeError> = Ok(Flow::Continue);
+            let run = waitset
+                .wait_and_process_once_with_timeout(
+                    |id: WaitSetAttachmentId<ipc::Service>| {
+                        if !id.has_event_from(&guard) {
+                            return CallbackProgression::Continue;
+                        }
+                        self.beat();
+                        outcome = self.on_samples(trigger, received, &mut step);
+                        match outcome {
+                            Ok(Flow::Continue) => CallbackProgression::Continue,
+                            _ => CallbackProgression::Stop,
+                        }
+                    },
+                    Duration::from_nanos(due_ns - now),
+                )
+                .map_err(|e| ws_err(&e))?;
+            if self.last_input_ns != valid_ns {
+                valid_ns = self.last_input_ns;
+                due_ns = valid_ns.saturating_add(deadline_ns);
+            }
+            match run {
+                WaitSetRunResult::TerminationRequest => break,
+                // an EINTR of the WaitSet's epoll is an "Interrupt" whatever caused it; after
+                // a SIGSTOP/SIGCONT (a stalled process resuming) no signal asked us to end
+                WaitSetRunResult::Interrupt if SignalHandler::termination_requested() => break,
+                _ => {}
+            }
+            if outcome? == Flow::Done {
+                self.state = NodeState::Stopping;
+                return Ok(Ended::Done);
+            }
         }
+        self.state = NodeState::Stopping;
+        Ok(Ended::Signal)
     }
 
     fn on_samples<T: Message>(

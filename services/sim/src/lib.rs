@@ -249,6 +249,7 @@ impl Simulation {
         });
         let available_mask = wheel_mask(&self.actuators.available);
         self.actuators = self.feedback.receive(feedback.iter().flatten());
+        self.bus_tx.follow_feedback(&self.actuators);
         let cmd = BridgeCommand {
             seq: self.tick + 1,
             torque_nm: alloc.torque_nm,

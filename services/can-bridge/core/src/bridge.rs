@@ -128,6 +128,22 @@ pub struct Bridge {
 }
 
 impl Bridge {
+    /// Before the first valid command: hold the steering where the wheel is (the steering
+    /// ECU's reported angle, clamped to the limit), so that a restarted bridge's rate limiter
+    /// starts from the wheel, not from 0 rad. Ignored once a command was accepted.
+    pub fn start_steering_from(&mut self, delta_rad: f64) {
+        if self.last_seq.is_none() && delta_rad.is_finite() {
+            let d = delta_rad.clamp(-self.cfg.delta_max_rad, self.cfg.delta_max_rad);
+            self.delta = d;
+            self.target_delta = d;
+        }
+    }
+
+    /// Whether a valid command has been accepted yet.
+    pub fn started(&self) -> bool {
+        self.last_seq.is_some()
+    }
+
     /// A bridge that starts in the safe state (zero torque) until the first valid command.
     pub fn new(cfg: BridgeConfig, initial_delta_rad: f64) -> Self {
         Self {

@@ -32,6 +32,15 @@ impl BridgeTx {
         &self.bridge
     }
 
+    /// Take this tick's view of the actuators before sending: until the first command the
+    /// steering is held where the ECU reports the wheel ([`Bridge::start_steering_from`]), so
+    /// a restarted bridge never steps it back to 0 rad.
+    pub fn follow_feedback(&mut self, found: &crate::ActuatorStatus) {
+        if let (false, Some(angle)) = (self.bridge.started(), found.steering_angle_rad) {
+            self.bridge.start_steering_from(angle);
+        }
+    }
+
     /// Apply the safety rules to this tick's command (if one arrived) and encode the frames;
     /// a wheel not `available` gets zero torque with its enable bit cleared.
     /// A value the DBC cannot carry is impossible after the bridge's limits; should it happen,

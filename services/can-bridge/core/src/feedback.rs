@@ -25,6 +25,8 @@ pub struct ActuatorStatus {
     /// The steering ECU reported a fault, or was silent for more than the timeout.
     pub steering_fault: bool,
     pub steering_silent: bool,
+    /// The steering ECU's last valid reported angle, rad (None until its first valid frame).
+    pub steering_angle_rad: Option<f64>,
 }
 
 impl Default for ActuatorStatus {
@@ -37,6 +39,7 @@ impl Default for ActuatorStatus {
             wheel_speed_radps: [0.0; 4],
             steering_fault: false,
             steering_silent: false,
+            steering_angle_rad: None,
         }
     }
 }
@@ -125,8 +128,9 @@ impl FeedbackMonitor {
 
     fn take(&mut self, slot: usize, f: &Frame) {
         if slot == 4 {
-            if let Some((_, fault)) = self.codec.decode_steering_feedback(f) {
+            if let Some((angle, fault)) = self.codec.decode_steering_feedback(f) {
                 self.status.steering_fault |= fault;
+                self.status.steering_angle_rad = angle.is_finite().then_some(angle);
             }
             return;
         }

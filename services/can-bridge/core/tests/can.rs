@@ -6,7 +6,7 @@ use ddev_can::bridge::{Bridge, BridgeCommand, BridgeConfig, Rejection};
 use ddev_can::candump::{format_line, parse_line};
 use ddev_can::dbc::{DbcLoadError, Layout, SignalLayout};
 use ddev_can::e2e::E2eReceiver;
-use ddev_can::{CommandKind, DDEV_DBC, VehicleCodec};
+use ddev_can::{BridgeTx, CommandKind, DDEV_DBC, Ecus, FeedbackMonitor, VehicleCodec};
 use proptest::prelude::*;
 
 #[test]
@@ -229,4 +229,51 @@ proptest! {
             last = o;
         }
     }
+}
+
+/// Issue 14 defect 5: a restarted bridge takes the steering ECU's reported angle as its
+/// limiter's start (the wheel at −0.0685 rad, the first command −0.0100 rad): the first
+/// frame moves at most one rate step from the wheel, never jumps to 0 rad.
+#[test]
+fn a_restarted_bridge_starts_its_steering_limiter_from_the_ecus_angle() {
+    let codec = VehicleCodec::ddev().unwrap();
+    let cfg = BridgeConfig {
+        delta_rate_max_radps: 1.0, // 0.01 rad per 10 ms tick, as the issue measured
+        ..cfg()
+    };
+    let step = cfg.delta_rate_max_radps * cfg.period_s;
+    let wheel = -0.0685;
+    let mut ecus = Ecus::new(codec.clone(), 5);
+    let mut monitor = FeedbackMonitor::new(codec.clone(), 5);
+    let mut tx = BridgeTx::new(cfg, codec.clone());
+    // the ECUs report before the first command of the restarted bridge
+    let fb = ecus.feedback([0.0; 4], [60.0; 4], wheel);
+    let found = monitor.receive(fb.iter().flatten());
+    let reported = found.steering_angle_rad.unwrap();
+    assert!((reported - wheel).abs() < 1e-4, "{reported}");
+    tx.follow_feedback(&found);
+    let cmd = BridgeCommand {
+        seq: 1,
+        torque_nm: [0.0; 4],
+        delta_rad: -0.0100,
+    };
+    let (out, _) = tx.send(Some(&cmd), found.available);
+    assert!(
+        (out.delta_rad - reported).abs() <= step + 1e-12,
+        "first frame {} rad with the wheel at {reported} rad: a step of {} rad",
+        out.delta_rad,
+        (out.delta_rad - reported).abs()
+    );
+    assert!(out.delta_rad > reported, "it moves toward the command");
+    // without the feedback (today's behaviour) the limiter starts at 0 rad
+    let mut fresh = BridgeTx::new(cfg, codec);
+    let (cold, _) = fresh.send(Some(&cmd), [true; 4]);
+    assert!((cold.delta_rad - reported).abs() > 5.0 * step, "{}", cold.delta_rad);
+    // once a command was accepted, feedback no longer moves the limiter
+    tx.follow_feedback(&ddev_can::ActuatorStatus {
+        steering_angle_rad: Some(0.3),
+        ..found
+    });
+    let (next, _) = tx.send(Some(&BridgeCommand { seq: 2, ..cmd }), found.available);
+    assert!((next.delta_rad - out.delta_rad).abs() <= step + 1e-12);
 }

@@ -7,8 +7,6 @@
 //! (E2E-checked, with its own timeout per ECU), zeroes the wheels it finds faulted or silent,
 //! and publishes what it found (`ddev/can/actuator_status`) for the allocator's next tick.
 
-use std::io::Write;
-
 use ddev_can::candump::format_line;
 use ddev_can::{
     BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, FeedbackMonitor, Frame, VehicleCodec,
@@ -18,6 +16,7 @@ use ddev_runtime::can_port::{CanRx, CanTx};
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::latency::HopLatency;
 use ddev_runtime::loading::{load, vehicle};
+use ddev_runtime::observer::{LogWriter, Open};
 use ddev_runtime::{Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, CAN_BUS, CAN_FEEDBACK, Header, NodeState, Stage,
@@ -60,19 +59,21 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let mut fb_frames: Vec<Frame> = Vec::with_capacity(MAX_FRAMES);
     let mut mon = Monitor::open(&node, "can-bridge", spec)?;
     let mut latency = HopLatency::new(spec.topology.budgets)?;
-    // the candump log of the bus (can-utils' canplayer and python-can read it)
-    let mut log = match can.log {
+    // the candump log of the bus (can-utils' canplayer and python-can read it), written beside
+    // the loop: a full disk is counted, never stops the frames
+    let log = can.log.then(|| {
+        let iface = can.interface.clone();
         // a restarted bridge carries on with the log of the one before it
-        true => Some(std::io::BufWriter::new(
-            std::fs::File::options()
-                .create(true)
-                .write(true)
-                .append(RunSpec::restarted())
-                .truncate(!RunSpec::restarted())
-                .open(&spec.can_log)?,
-        )),
-        false => None,
-    };
+        let open = match RunSpec::restarted() {
+            true => Open::Append,
+            false => Open::Truncate,
+        };
+        let line = move |(t_s, f): &(f64, Frame), out: &mut String| {
+            out.push_str(&format_line(*t_s, &iface, f));
+            out.push('\n');
+        };
+        LogWriter::start(&spec.can_log, open, None, spec.lockstep(), line)
+    });
     ddev_runtime::ready("can-bridge");
     bus.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
     if spec.lockstep() {
@@ -80,7 +81,6 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     }
     let period_ns = u64::from(spec.period_ms) * 1_000_000;
     let mut last = Header::new(0, 0);
-    let mut log_err = None;
     mon.run(&torque, Stage::BridgeReceived, |mon, input| {
         let (mut header, cmd) = match input {
             Input::Sample(c) => (
@@ -106,6 +106,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             }
         })?;
         let found = actuators.receive(&fb_frames);
+        tx.follow_feedback(&found);
         // before this tick's frames, so the allocator's next tick sees it (lockstep order)
         status.send(status_to_wire(header, &found))?;
         let (out, frames) = tx.send(cmd.as_ref(), found.available);
@@ -129,28 +130,34 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
                 );
             }
         }
-        if let Some(w) = &mut log {
-            let t_s = header.sim_time_ns as f64 * 1e-9;
+        if let Some(w) = &log {
+            // lockstep: the simulated time of the tick; realtime: when the frames were sent
+            // (CLOCK_MONOTONIC, as the deadline-miss log and the trace): never made up, never
+            // backwards across a restart
+            let t_ns = match spec.lockstep() {
+                true => header.sim_time_ns,
+                false => header.trace.get(Stage::BridgeSent).unwrap_or_else(monotonic_ns),
+            };
             for f in &frames {
-                if let Err(e) = writeln!(w, "{}", format_line(t_s, &can.interface, f)) {
-                    log_err.get_or_insert(e);
-                }
+                w.record((t_ns as f64 * 1e-9, *f));
             }
         }
         mon.publish_health(&header)?;
         last = header;
         Ok(spec.flow_after(header.seq))
     })?;
-    if let Some(mut w) = log {
-        w.flush()?;
-    }
-    if let Some(e) = log_err {
-        anyhow::bail!("{}: {e}", spec.can_log.display());
-    }
-    std::fs::write(
+    let log = log.map(LogWriter::finish).unwrap_or_default();
+    // an observer's file: a failure is reported, not an exit (the summary must not be lost)
+    let latency_written = match std::fs::write(
         &spec.latency_json,
         serde_json::to_string_pretty(&latency.report())?,
-    )?;
+    ) {
+        Ok(()) => 1,
+        Err(e) => {
+            eprintln!("can-bridge: {}: {e}", spec.latency_json.display());
+            0
+        }
+    };
     let c = tx.bridge().counters();
     let fb = actuators.counters();
     mon.report(&[
@@ -168,6 +175,8 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         ("seq_not_increasing", c.seq_not_increasing),
         ("missing", c.missing),
         ("safe_state_entries", c.safe_state_entries),
+        ("can_log_write_failures", log.failed + log.dropped),
+        ("latency_json_not_written", 1 - latency_written),
     ]);
     Ok(())
 }

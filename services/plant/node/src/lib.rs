@@ -6,11 +6,11 @@
 //! the ECUs' feedback frames (actual torque, wheel speed, fault; the scenario's `[[faults]]`
 //! make an inverter fail or fall silent). Writes its state trace.
 
-use std::io::Write;
 
 use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
 use ddev_plant::{Commands, Plant, Scenario, trace};
 use ddev_runtime::loading::{load, vehicle};
+use ddev_runtime::observer::{LogWriter, Open};
 use std::time::Duration;
 
 use ddev_runtime::can_port::{CanRx, CanTx};
@@ -210,17 +210,22 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             "plant restarted: continuing from its checkpoint"
         );
     }
-    let mut csv = std::io::BufWriter::new(
-        std::fs::File::options()
-            .create(true)
-            .write(true)
-            .append(resume.is_some())
-            .truncate(resume.is_none())
-            .open(&spec.plant_csv)?,
+    // the state trace, written beside the loop (a full disk is counted, never stops the
+    // plant); a restarted plant carries on with the file of the one before it
+    let open = match resume {
+        Some(_) => Open::Append,
+        None => Open::Truncate,
+    };
+    let csv = LogWriter::start(
+        &spec.plant_csv,
+        open,
+        Some(trace::HEADER),
+        spec.lockstep(),
+        |o: &ddev_plant::PlantOutputs, out: &mut String| {
+            out.push_str(&trace::row(o));
+            out.push('\n');
+        },
     );
-    if resume.is_none() {
-        writeln!(csv, "{}", trace::HEADER)?;
-    }
     ddev_runtime::ready("plant");
     // the three controllers read the state (or the estimator the sensors), the bridge the
     // feedback
@@ -237,10 +242,10 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     mon.set_state(NodeState::Running);
     let mut frames: Vec<Frame> = Vec::with_capacity(MAX_FRAMES);
     let mut timer = PeriodicTimer::start(Duration::from_millis(u64::from(spec.period_ms)));
-    for k in first_tick..spec.ticks {
+    for k in first_tick..spec.tick_limit() {
         let start = monotonic_ns();
         let o = plant.outputs(&commands);
-        writeln!(csv, "{}", trace::row(&o))?;
+        csv.record(o);
         let mut s = convert::to_wire(k, &o, plant.friction().nominal_mu(o.distance_m));
         ecus.set_faults(scenario.faults_at(o.t_s));
         for f in ecus
@@ -297,9 +302,10 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             delta_rad: commands.delta_rad,
         })?;
     }
-    csv.flush()?;
+    let csv = csv.finish();
     let c = ecus.counters();
     mon.report(&[
+        ("plant_trace_write_failures", csv.failed + csv.dropped),
         ("ecu_e2e_errors", c.e2e_errors),
         ("ecu_unknown_ids", c.unknown_ids),
         ("ecu_timeouts", c.timeouts),
