@@ -571,6 +571,8 @@ fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
         latency_json: dir.join("latency.json"),
         cycles_dir: dir.join("cycles"),
         recorder: true,
+        publisher_check: ddev_runtime::identity::PublisherCheck::Supervisor,
+        pids_dir: Some(dir.join("pids")),
         crash: args.inject_crash.clone(),
         delay: args.inject_delay.clone(),
         solver_fault_every: 0,
@@ -594,6 +596,13 @@ fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("the run spec: {e}"))?;
     let mut signals = signal_schedule(&v.faults).into_iter().peekable();
     std::fs::write(&spec.deadline_log, "")?;
+    if let Some(pids) = &spec.pids_dir {
+        let _ = std::fs::remove_dir_all(pids);
+        std::fs::create_dir_all(pids)?;
+        // the recorder is this process
+        std::fs::write(ddev_runtime::identity::pid_file(pids, "recorder"), std::process::id().to_string())?;
+    }
+    spec.trust_publishers();
     std::fs::create_dir_all(&spec.cycles_dir)?;
     let _ = std::fs::remove_file(&spec.latency_json);
     for name in NODES {
@@ -617,6 +626,7 @@ fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
         &dir,
         spec.topology.supervision,
         !spec.lockstep(),
+        spec.pids_dir.clone(),
     )?;
     let last_checkpoint = LastCheckpoint::default();
     if let Some(path) = spec.plant_checkpoint.clone() {

@@ -49,6 +49,8 @@ pub struct Supervisor {
     procs: Vec<Proc>,
     /// What happened, for the summary (restarts, kills).
     pub events: Vec<String>,
+    /// Where each node's PID goes (the consumers' publisher check).
+    pids_dir: Option<PathBuf>,
     /// Called with a node's name before it is restarted (the plant's checkpoint is written
     /// there); a plant is restarted only when this is set.
     before_restart: Option<BeforeRestart>,
@@ -75,8 +77,10 @@ impl Supervisor {
         logs: &Path,
         policy: Supervision,
         realtime: bool,
+        pids_dir: Option<PathBuf>,
     ) -> anyhow::Result<Self> {
         Ok(Self {
+            pids_dir,
             exe: std::env::current_exe()?,
             spec_path: spec_path.to_path_buf(),
             logs: logs.to_path_buf(),
@@ -110,6 +114,15 @@ impl Supervisor {
         let mut child = cmd
             .spawn()
             .with_context(|| format!("cannot start node {name}"))?;
+        // the consumers take this node's samples by this PID (publisher_check = "supervisor")
+        if let Some(dir) = &self.pids_dir {
+            let file = ddev_runtime::identity::pid_file(dir, name);
+            if let Err(e) = std::fs::write(&file, child.id().to_string()) {
+                let _ = child.kill();
+                let _ = child.wait();
+                anyhow::bail!("{}: {e}", file.display());
+            }
+        }
         let stdout = child.stdout.take().context("child stdout")?;
         let (tx, rx) = channel();
         std::thread::spawn(move || {

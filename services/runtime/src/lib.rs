@@ -8,6 +8,7 @@ use std::time::Duration;
 pub mod can_port;
 pub mod clock;
 pub mod cycles;
+pub mod identity;
 pub mod latency;
 pub mod loading;
 pub mod observer;

@@ -6,6 +6,7 @@ use std::cell::Cell;
 use std::fmt::Debug;
 use std::time::Duration;
 
+use iceoryx2::identifiers::UniquePublisherId;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -56,14 +57,25 @@ pub struct Pub<T: Debug + ZeroCopySend + Copy + 'static> {
     notifier: Notifier<ipc::Service>,
 }
 
-/// A subscriber of a topic with the listener of its event service.
+/// A subscriber of a topic with the listener of its event service. It takes samples only
+/// from the topic's producer ([`crate::identity`]); others are counted and dropped.
 pub struct Sub<T: Debug + ZeroCopySend + Copy + 'static> {
     topic: &'static str,
+    producer: &'static str,
+    service: PubSubFactory<T>,
     subscriber: Subscriber<ipc::Service, T, ()>,
     listener: Listener<ipc::Service>,
     /// A sample read ahead of the tick asked for (see [`Sub::take_seq`]).
     ahead: Cell<Option<T>>,
+    /// The publisher found to be the producer.
+    trusted: Cell<Option<UniquePublisherId>>,
+    /// The last publisher refused, and when (CLOCK_MONOTONIC ns): checked again 50 ms later
+    /// (the supervisor writes a restarted producer's PID as it starts it).
+    refused: Cell<Option<(UniquePublisherId, u64)>>,
 }
+
+/// How long a refused publisher stays refused before it is checked again.
+const RECHECK_NS: u64 = 50_000_000;
 
 /// Buffer of each subscriber: latest value wins with one spare for lockstep; a CAN bus keeps
 /// every frame of a tick (and then some).
@@ -172,9 +184,13 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         let listener = event.listener_builder().create().map_err(|e| err(&e))?;
         Ok(Self {
             topic: topic.name,
+            producer: topic.producer,
+            service: pubsub,
             subscriber,
             listener,
             ahead: Cell::new(None),
+            trusted: Cell::new(None),
+            refused: Cell::new(None),
         })
     }
 
@@ -204,16 +220,65 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         some
     }
 
-    /// The next sample: the one read ahead, if any, else the oldest waiting.
+    /// The next sample of the producer: the one read ahead, if any, else the oldest waiting
+    /// (a foreign publisher's samples are counted and skipped).
     fn receive_one(&self) -> Result<Option<T>, RuntimeError> {
         if let Some(v) = self.ahead.take() {
             return Ok(Some(v));
         }
-        let sample = self
-            .subscriber
-            .receive()
-            .map_err(|e| topic_err(self.topic)(&e))?;
-        Ok(sample.map(|s| *s.payload()))
+        loop {
+            let sample = self
+                .subscriber
+                .receive()
+                .map_err(|e| topic_err(self.topic)(&e))?;
+            let Some(sample) = sample else {
+                return Ok(None);
+            };
+            if self.from_producer(sample.header().publisher_id()) {
+                return Ok(Some(*sample.payload()));
+            }
+            crate::identity::count_foreign();
+        }
+    }
+
+    /// Whether publisher `id` is the topic's producer (checked once per new publisher).
+    fn from_producer(&self, id: UniquePublisherId) -> bool {
+        let policy = crate::identity::policy();
+        if policy.check == crate::identity::PublisherCheck::Any || self.trusted.get() == Some(id)
+        {
+            return true;
+        }
+        let now = crate::clock::monotonic_ns();
+        if let Some((r, at)) = self.refused.get()
+            && r == id
+            && now.saturating_sub(at) < RECHECK_NS
+        {
+            return false;
+        }
+        use iceoryx2::service::port_factory::PortFactory;
+        let mut pid = None;
+        self.service.dynamic_config().list_publishers(|d| {
+            if d.publisher_id == id {
+                pid = d.node_id.pid::<ipc::Service>().ok().map(|p| p.value());
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        let ok = pid.is_some_and(|p| crate::identity::is_producer(policy, self.producer, p));
+        if ok {
+            self.trusted.set(Some(id));
+        } else {
+            if self.refused.get().is_none_or(|(r, _)| r != id) {
+                tracing::warn!(topic = self.topic, producer = self.producer, pid = ?pid,
+                    "foreign publisher: its samples are dropped");
+                eprintln!(
+                    "{}: a publisher that is not {} (pid {pid:?}): its samples are dropped",
+                    self.topic, self.producer
+                );
+            }
+            self.refused.set(Some((id, now)));
+        }
+        ok
     }
 
     /// Every sample waiting, oldest first.

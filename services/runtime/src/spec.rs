@@ -340,6 +340,15 @@ impl Validate for RunSpec {
         self.topology
             .check_period(self.period_ms)
             .map_err(|e| e.within("topology"))?;
+        if self.publisher_check == crate::identity::PublisherCheck::Supervisor
+            && self.pids_dir.is_none()
+        {
+            return Err(FieldError::new(
+                "pids_dir",
+                "(none)",
+                "allowed: a folder, required with publisher_check = \"supervisor\"",
+            ));
+        }
         if let Some(c) = &self.crash
             && !NODES.contains(&c.node.as_str())
         {
@@ -474,6 +483,12 @@ pub struct RunSpec {
     pub cycles_dir: PathBuf,
     /// Whether `ddev run` records the control topics (one more subscriber on each).
     pub recorder: bool,
+    /// Whose samples a consumer takes: `supervisor` (`ddev run`), `systemd` (the units), or
+    /// `any` (a test rig); see [`crate::identity`].
+    pub publisher_check: crate::identity::PublisherCheck,
+    /// `publisher_check = "supervisor"`: where the supervisor writes each node's PID.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pids_dir: Option<PathBuf>,
     pub crash: Option<Crash>,
     pub delay: Option<Delay>,
     /// Fault injection: every n-th AMPC QP ends at its iteration limit (0 = off).
@@ -503,7 +518,18 @@ impl RunSpec {
             .position(|a| a == "--spec")
             .and_then(|i| args.get(i + 1))
             .ok_or_else(|| err("usage: --spec FILE".into()))?;
-        ddev_vehicle::config::load_toml(std::path::Path::new(path)).map_err(|e| err(e.to_string()))
+        let spec: Self = ddev_vehicle::config::load_toml(std::path::Path::new(path))
+            .map_err(|e| err(e.to_string()))?;
+        spec.trust_publishers();
+        Ok(spec)
+    }
+
+    /// Make this process's consumers take samples only from the publishers this spec trusts.
+    pub fn trust_publishers(&self) {
+        crate::identity::set_policy(crate::identity::Policy {
+            check: self.publisher_check,
+            pids_dir: self.pids_dir.clone(),
+        });
     }
 
     /// One past the last tick: the tick count, or no end (run until stopped).
@@ -597,6 +623,10 @@ mod tests {
         let spec: RunSpec = toml::from_str(&text).unwrap();
         spec.validate().unwrap();
         assert_eq!(spec.ticks, None, "under systemd a node runs until stopped");
+        assert_eq!(
+            spec.publisher_check,
+            crate::identity::PublisherCheck::Systemd
+        );
         assert_eq!(spec.topology.clock, Clock::Realtime);
         assert_eq!(spec.topology.can.backend, CanBackend::Socketcan);
         let estimator = spec.estimator.clone().unwrap();

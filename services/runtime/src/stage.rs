@@ -353,7 +353,14 @@ impl Monitor {
         let r = NodeReport {
             node: self.name.to_string(),
             counters: self.counters,
-            extra: extra.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+            extra: extra
+                .iter()
+                .map(|(k, v)| (k.to_string(), *v))
+                .chain([(
+                    "foreign_publisher".to_string(),
+                    crate::identity::foreign_samples(),
+                )])
+                .collect(),
         };
         if self.cycles.dropped() > 0 {
             tracing::info!(node = self.name, dropped = self.cycles.dropped(),

@@ -35,6 +35,9 @@ pub fn realtime_spec(tag: &str, out: &Path, ticks: u64) -> RunSpec {
         latency_json: out.join("latency.json"),
         cycles_dir: out.to_path_buf(),
         recorder: false,
+        // the tests play producers themselves
+        publisher_check: ddev_runtime::identity::PublisherCheck::Any,
+        pids_dir: None,
         crash: None,
         delay: None,
         solver_fault_every: 0,
