@@ -33,7 +33,10 @@ fn no_source_reads_a_file_beside_the_repository() {
         .filter(|f| std::fs::read_to_string(f).unwrap().contains(&escape))
         .map(|f| f.strip_prefix(root).unwrap().display().to_string())
         .collect();
-    assert!(offenders.is_empty(), "read files outside the repository: {offenders:?}");
+    assert!(
+        offenders.is_empty(),
+        "read files outside the repository: {offenders:?}"
+    );
     for f in [
         "lqr_golden.json",
         "alloc_golden.json",

@@ -441,6 +441,16 @@ impl Recorder {
     }
 }
 
+/// The first write error a node logged for `path` (the observer writes
+/// `ddev: <path>: <error> (…)` to its log once).
+fn first_error(log: &Path, path: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(log).ok()?;
+    let head = format!("ddev: {}: ", path.display());
+    text.lines()
+        .find_map(|l| l.strip_prefix("ddev: ").filter(|_| l.starts_with(&head)))
+        .map(|l| l.split(" (control goes on").next().unwrap_or(l).to_string())
+}
+
 /// The run's prefix: `--prefix` (checked: it becomes part of file names) or `ddev_<pid>_`.
 fn run_prefix(args: &Args) -> anyhow::Result<String> {
     match &args.prefix {
@@ -455,12 +465,16 @@ fn run_prefix(args: &Args) -> anyhow::Result<String> {
 /// The run's tick count from `--duration` (or the scenario's): at least one control period,
 /// at most a day.
 fn run_ticks(duration_s: f64, period_s: f64, flag: bool) -> anyhow::Result<u64> {
-    let field = if flag { "--duration" } else { "scenario duration_s" };
+    let field = if flag {
+        "--duration"
+    } else {
+        "scenario duration_s"
+    };
     let ticks = (duration_s / period_s).round();
     if !(duration_s.is_finite() && duration_s <= 86_400.0 && ticks >= 1.0) {
         anyhow::bail!(ddev_vehicle::config::FieldError::new(
             field,
-            duration_s,
+            ddev_vehicle::config::show(duration_s),
             format!("allowed: [{period_s}, 86400] s (at least one control period)")
         ));
     }
@@ -600,7 +614,10 @@ fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
         let _ = std::fs::remove_dir_all(pids);
         std::fs::create_dir_all(pids)?;
         // the recorder is this process
-        std::fs::write(ddev_runtime::identity::pid_file(pids, "recorder"), std::process::id().to_string())?;
+        std::fs::write(
+            ddev_runtime::identity::pid_file(pids, "recorder"),
+            std::process::id().to_string(),
+        )?;
     }
     spec.trust_publishers();
     std::fs::create_dir_all(&spec.cycles_dir)?;
@@ -725,12 +742,48 @@ fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
             recording.csv_failed
         ),
     }
-    println!("  plant trace {}", spec.plant_csv.display());
-    if spec.topology.can.log {
-        println!(
-            "  CAN log     {} (candump -L; replay with canplayer on a machine with vcan)",
-            spec.can_log.display()
-        );
+    let mut lost: Vec<String> = recording.csv_error.iter().cloned().collect();
+    let reports = sup.reports();
+    let failures = |node: &str, key: &str| {
+        reports
+            .iter()
+            .filter(|(n, ..)| n == node)
+            .filter_map(|(_, r, _)| r.as_ref())
+            .flat_map(|r| r.extra.iter())
+            .filter(|(k, _)| k == key)
+            .map(|(_, v)| *v)
+            .sum::<u64>()
+    };
+    let observers = [
+        (
+            "plant trace",
+            "plant",
+            "plant_trace_write_failures",
+            &spec.plant_csv,
+            "",
+        ),
+        (
+            "CAN log    ",
+            "can-bridge",
+            "can_log_write_failures",
+            &spec.can_log,
+            " (candump -L; replay with canplayer on a machine with vcan)",
+        ),
+    ];
+    for (label, node, key, path, note) in observers {
+        if key == "can_log_write_failures" && !spec.topology.can.log {
+            continue;
+        }
+        match failures(node, key) {
+            0 => println!("  {label} {}{note}", path.display()),
+            n => {
+                let log = dir.join(format!("{node}.log"));
+                let first = first_error(&log, path)
+                    .unwrap_or_else(|| format!("{}: see {}", path.display(), log.display()));
+                println!("  {label} INCOMPLETE: {n} record(s) not written, the first: {first}");
+                lost.push(first);
+            }
+        }
     }
     println!("  node logs   {}/<node>.log", dir.display());
     if let Some(path) = &args.trace {
@@ -741,11 +794,14 @@ fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
             path.display()
         );
     }
-    if let Some(e) = &recording.csv_error {
-        anyhow::bail!("the recording is incomplete ({e}); control ran to the end");
+    if !lost.is_empty() {
+        anyhow::bail!(
+            "the recording is incomplete ({}); control ran to the end",
+            lost.join("; ")
+        );
     }
     anyhow::ensure!(
-        !recording.interrupted,
+        !recording.interrupted && !ddev_runtime::signals::termination_requested(),
         "interrupted by a signal after {} of {} ticks (the results above are partial)",
         recording.rows + recording.incomplete,
         spec.tick_limit()

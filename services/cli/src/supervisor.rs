@@ -137,7 +137,9 @@ impl Supervisor {
             match rx.recv_timeout(Duration::from_millis(50)) {
                 Ok(line) if line.starts_with("READY") => return Ok((child, rx)),
                 Ok(_) => {}
-                Err(RecvTimeoutError::Timeout) if ddev_runtime::signals::termination_requested() => {
+                Err(RecvTimeoutError::Timeout)
+                    if ddev_runtime::signals::termination_requested() =>
+                {
                     // SAFETY: kill(2) on the child we just spawned and have not reaped.
                     unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
                     let _ = child.wait();

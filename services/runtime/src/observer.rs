@@ -101,11 +101,7 @@ impl<T: Send + 'static> LogWriter<T> {
     /// Write what is queued, stop the writer, and say what became of the records.
     pub fn finish(mut self) -> LogStats {
         self.tx = None;
-        let error = self
-            .thread
-            .take()
-            .and_then(|t| t.join().ok())
-            .flatten();
+        let error = self.thread.take().and_then(|t| t.join().ok()).flatten();
         LogStats {
             written: self.counts.written.load(Ordering::Relaxed),
             failed: self.counts.failed.load(Ordering::Relaxed),
@@ -217,7 +213,11 @@ mod tests {
         let w = LogWriter::start(&path, Open::Append, Some("k"), true, line);
         w.record(100);
         w.finish();
-        assert!(std::fs::read_to_string(&path).unwrap().ends_with("99\n100\n"));
+        assert!(
+            std::fs::read_to_string(&path)
+                .unwrap()
+                .ends_with("99\n100\n")
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -232,7 +232,13 @@ mod tests {
         assert_eq!(s.failed + s.dropped, 10, "{s:?}");
         let e = s.error.unwrap();
         assert!(e.starts_with("/dev/full: "), "{e}");
-        let w = LogWriter::start(Path::new("/nonexistent/dir/x"), Open::Truncate, None, false, line);
+        let w = LogWriter::start(
+            Path::new("/nonexistent/dir/x"),
+            Open::Truncate,
+            None,
+            false,
+            line,
+        );
         w.record(1);
         let s = w.finish();
         assert_eq!(s.failed, 1);

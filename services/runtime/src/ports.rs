@@ -244,8 +244,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     /// Whether publisher `id` is the topic's producer (checked once per new publisher).
     fn from_producer(&self, id: UniquePublisherId) -> bool {
         let policy = crate::identity::policy();
-        if policy.check == crate::identity::PublisherCheck::Any || self.trusted.get() == Some(id)
-        {
+        if policy.check == crate::identity::PublisherCheck::Any || self.trusted.get() == Some(id) {
             return true;
         }
         let now = crate::clock::monotonic_ns();

@@ -144,7 +144,7 @@ impl Validate for Topology {
         if !(self.deadline_tolerance_ms > 0.0 && self.deadline_tolerance_ms <= 1000.0) {
             return Err(FieldError::new(
                 "deadline_tolerance_ms",
-                self.deadline_tolerance_ms,
+                ddev_vehicle::config::show(self.deadline_tolerance_ms),
                 "allowed: (0, 1000] (an input's deadline, the period plus this, must be longer \
                  than its period)",
             ));
@@ -359,7 +359,8 @@ impl Validate for RunSpec {
             ));
         }
         if let Some(d) = &self.delay {
-            d.check().map_err(|e| FieldError::new("delay", &d.node, e))?;
+            d.check()
+                .map_err(|e| FieldError::new("delay", &d.node, e))?;
         }
         if let Some((from, to)) = self.ampc_garbage_ticks
             && from >= to
@@ -441,7 +442,11 @@ impl Delay {
     /// The ranges: (0, 60000] ms, every N ≥ 1, a known node.
     pub fn check(&self) -> Result<(), String> {
         if !NODES.contains(&self.node.as_str()) {
-            return Err(format!("{:?}: not a node ({})", self.node, NODES.join(", ")));
+            return Err(format!(
+                "{:?}: not a node ({})",
+                self.node,
+                NODES.join(", ")
+            ));
         }
         if !(self.ms.is_finite() && self.ms > 0.0 && self.ms <= 60_000.0) || self.every == 0 {
             return Err("allowed: delay in (0, 60000] ms, every N ≥ 1".into());

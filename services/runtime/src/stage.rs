@@ -363,8 +363,11 @@ impl Monitor {
                 .collect(),
         };
         if self.cycles.dropped() > 0 {
-            tracing::info!(node = self.name, dropped = self.cycles.dropped(),
-                "cycle trace: the oldest cycles were overwritten (ring of {CYCLES_KEPT})");
+            tracing::info!(
+                node = self.name,
+                dropped = self.cycles.dropped(),
+                "cycle trace: the oldest cycles were overwritten (ring of {CYCLES_KEPT})"
+            );
         }
         if let Err(e) = std::fs::write(&self.cycles_path, self.cycles.to_csv()) {
             tracing::warn!(node = self.name, error = %e, "cycles not written");

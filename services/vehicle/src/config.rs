@@ -35,6 +35,16 @@ impl FieldError {
     }
 }
 
+/// A number as an error message shows it: as written for ordinary magnitudes, in exponent
+/// form for huge or tiny ones (`1e300`, not 301 digits).
+pub fn show(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e15).contains(&v.abs()) {
+        v.to_string()
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// Why a config file could not be used. Display is one line naming file and field.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {

@@ -268,7 +268,11 @@ fn a_restarted_bridge_starts_its_steering_limiter_from_the_ecus_angle() {
     // without the feedback (today's behaviour) the limiter starts at 0 rad
     let mut fresh = BridgeTx::new(cfg, codec);
     let (cold, _) = fresh.send(Some(&cmd), [true; 4]);
-    assert!((cold.delta_rad - reported).abs() > 5.0 * step, "{}", cold.delta_rad);
+    assert!(
+        (cold.delta_rad - reported).abs() > 5.0 * step,
+        "{}",
+        cold.delta_rad
+    );
     // once a command was accepted, feedback no longer moves the limiter
     tx.follow_feedback(&ddev_can::ActuatorStatus {
         steering_angle_rad: Some(0.3),

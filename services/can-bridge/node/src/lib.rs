@@ -136,7 +136,10 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
             // backwards across a restart
             let t_ns = match spec.lockstep() {
                 true => header.sim_time_ns,
-                false => header.trace.get(Stage::BridgeSent).unwrap_or_else(monotonic_ns),
+                false => header
+                    .trace
+                    .get(Stage::BridgeSent)
+                    .unwrap_or_else(monotonic_ns),
             };
             for f in &frames {
                 w.record((t_ns as f64 * 1e-9, *f));

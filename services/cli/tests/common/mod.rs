@@ -18,7 +18,7 @@ pub fn realtime_spec(tag: &str, out: &Path, ticks: u64) -> RunSpec {
     let c = root().join("configs");
     RunSpec {
         prefix: format!("ddevtest_{tag}_{}_", std::process::id()),
-        ticks,
+        ticks: Some(ticks),
         period_ms: 10,
         topology: load_toml::<Topology>(&c.join("deploy/realtime.toml")).unwrap(),
         vehicle: None,

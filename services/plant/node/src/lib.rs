@@ -6,7 +6,6 @@
 //! the ECUs' feedback frames (actual torque, wheel speed, fault; the scenario's `[[faults]]`
 //! make an inverter fail or fall silent). Writes its state trace.
 
-
 use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
 use ddev_plant::{Commands, Plant, Scenario, trace};
 use ddev_runtime::loading::{load, vehicle};

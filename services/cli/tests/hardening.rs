@@ -1,0 +1,608 @@
+//! Deployment hardening (issue 14), against the real node processes and `ddev run`:
+//! - a rogue notifier that wakes the bridge without publishing cannot keep its deadline from
+//!   firing (it is measured from the last valid sample): the bridge goes on sending, and
+//!   zero torque;
+//! - a process that grabs a killed node's publisher slot is not the producer: its samples are
+//!   counted as `foreign_publisher` and never reach a frame, and the node's restart is retried
+//!   until it is back;
+//! - another (unprivileged) user can neither subscribe, publish nor notify;
+//! - a full disk under the recorder, the plant trace and the CAN log stops nothing;
+//! - a killed or early-signalled supervisor leaves no node running;
+//! - bad flags are refused up front, naming the flag, leaving nothing behind.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use ddev_can::candump::parse_line;
+use ddev_can::{CommandKind, Ecus, VehicleCodec};
+use ddev_runtime::{Pub, Sub, create_node};
+use ddev_types::{
+    CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, CanFrame, ChassisDemand, Header, VEHICLE_STATE,
+    VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
+};
+use iceoryx2::prelude::*;
+
+/// The torques (FL, FR, RL, RR) of each tick in a candump log, in order.
+fn torques_in(log: &Path) -> Vec<[f64; 4]> {
+    let codec = VehicleCodec::ddev().unwrap();
+    let text = std::fs::read_to_string(log).unwrap();
+    let mut ticks = Vec::new();
+    let mut cur = [0.0; 4];
+    for (i, l) in text.lines().enumerate() {
+        let (_, _, f) = parse_line(l, i + 1).unwrap();
+        match codec.decode_cmd(&f) {
+            Some((CommandKind::Torque(w), t, _)) => cur[w] = t,
+            Some((CommandKind::Steering, ..)) => ticks.push(cur),
+            None => {}
+        }
+    }
+    ticks
+}
+
+fn wheel_torque(k: u64, t: f64) -> WheelTorqueCmd {
+    WheelTorqueCmd {
+        header: Header::new(k, k * 10_000_000),
+        torque_nm: [t; 4],
+        wheel_available_mask: 0x0F,
+        ..WheelTorqueCmd::default()
+    }
+}
+
+/// Defect 2: with the allocator gone and a rogue notifying the torque topic every 2 ms
+/// without publishing, the bridge still sends every tick's frames and goes to zero torque.
+/// (Before: the WaitSet deadline was reset by each wake-up and no frame went out at all.)
+#[test]
+fn an_empty_wake_up_does_not_reset_the_bridges_deadline() {
+    let out = common::out_dir("notifier");
+    std::fs::create_dir_all(&out).unwrap();
+    let spec = common::realtime_spec("notifier", &out, 10_000);
+    let spec_path = common::write_spec(&spec, &out);
+    let node = create_node("test_plant", &spec.prefix).unwrap();
+    let feedback = Pub::<CanFrame>::open(&node, &CAN_FEEDBACK).unwrap();
+    let bus = Sub::<CanFrame>::open_buffered(&node, &CAN_BUS, 64).unwrap();
+    let torque = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD).unwrap();
+    let mut bridge = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["node", "can-bridge", "--spec"])
+        .arg(&spec_path)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdout = BufReader::new(bridge.stdout.take().unwrap());
+    let mut line = String::new();
+    stdout.read_line(&mut line).unwrap();
+    assert!(line.starts_with("READY"), "{line}");
+    torque
+        .wait_for_subscribers(1, Duration::from_secs(10))
+        .unwrap();
+    let codec = VehicleCodec::ddev().unwrap();
+    let mut ecus = Ecus::new(codec.clone(), 5);
+    let send_feedback = |ecus: &mut Ecus, k: u64| {
+        for f in ecus.feedback([0.0; 4], [64.0; 4], 0.0).iter().flatten() {
+            feedback
+                .send(CanFrame {
+                    header: Header::new(k, 0),
+                    id: f.id,
+                    len: 8,
+                    data: f.data,
+                    ..CanFrame::default()
+                })
+                .unwrap();
+        }
+    };
+    // what the bus carried: (when, torque of FL) per torque frame of FL
+    let mut fl: Vec<(Instant, f64)> = Vec::new();
+    let read_bus = |fl: &mut Vec<(Instant, f64)>| {
+        bus.drain(|f| {
+            let frame = ddev_can::Frame {
+                id: f.id,
+                extended: false,
+                data: f.data,
+            };
+            if let Some((CommandKind::Torque(0), t, _)) = codec.decode_cmd(&frame) {
+                fl.push((Instant::now(), t));
+            }
+        })
+        .unwrap();
+    };
+    // 0.5 s of valid commands: 100 N m on every wheel
+    for k in 0..50 {
+        send_feedback(&mut ecus, k);
+        torque.send(wheel_torque(k, 100.0)).unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+        read_bus(&mut fl);
+    }
+    assert!(
+        fl.last().is_some_and(|(_, t)| *t > 90.0),
+        "the valid commands reached the frames: {:?}",
+        fl.iter().map(|(_, t)| *t).collect::<Vec<_>>()
+    );
+    // the allocator stops; a rogue takes the freed notifier slot and wakes the bridge every
+    // 2 ms without publishing anything
+    drop(torque);
+    let name: ServiceName = WHEEL_TORQUE_CMD.name.try_into().unwrap();
+    let event = node.service_builder(&name).event().open().unwrap();
+    let rogue = event.notifier_builder().create().unwrap();
+    let stopped = Instant::now();
+    let mut k = 50;
+    while stopped.elapsed() < Duration::from_millis(1000) {
+        for _ in 0..5 {
+            rogue.notify().unwrap();
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        send_feedback(&mut ecus, k);
+        k += 1;
+        read_bus(&mut fl);
+    }
+    let after: Vec<f64> = fl
+        .iter()
+        .filter(|(t, _)| *t > stopped)
+        .map(|(_, v)| *v)
+        .collect();
+    bridge.kill().ok();
+    bridge.wait().unwrap();
+    assert!(
+        after.len() >= 60,
+        "the bridge kept sending every tick without input: {} frames in 1 s",
+        after.len()
+    );
+    assert!(
+        after.iter().rev().take(20).all(|t| *t == 0.0),
+        "and went to zero torque (safe state): {:?}",
+        &after[after.len().saturating_sub(20)..]
+    );
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Defect 3 (b, c): `kill -9` of the dyc, and this test process grabs the freed publisher slot
+/// of `ddev/dyc/chassis_demand` and publishes M_z = 3000 N m for 0.25 s. The allocator takes
+/// nothing of it (foreign publisher, counted); the dyc's restart fails while the slot is held
+/// and is retried until it is back; the run goes to its end.
+#[test]
+fn a_hijacked_publisher_slot_reaches_no_frame_and_the_restart_is_retried() {
+    let out = common::out_dir("hijack");
+    let prefix = common::prefix("hijack");
+    let run = common::ddev_run(
+        &[
+            "configs/deploy/realtime.toml",
+            "--duration",
+            "3",
+            "--fault",
+            "kill:dyc@1.0",
+        ],
+        &out,
+        &prefix,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    let node = create_node("rogue", &prefix).unwrap();
+    let state = {
+        let start = Instant::now();
+        loop {
+            if let Ok(s) = Sub::<VehicleState>::open(&node, &VEHICLE_STATE) {
+                break s;
+            }
+            assert!(start.elapsed() < Duration::from_secs(30), "no state topic");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    // just before the kill at 1.0 s; the slot frees once iceoryx2 has cleaned up the dead dyc
+    let start = Instant::now();
+    while state.latest().unwrap().is_none_or(|s| s.header.seq < 90) {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the run never got to 0.9 s"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let rogue = loop {
+        if let Ok(p) = Pub::<ChassisDemand>::open(&node, &CHASSIS_DEMAND) {
+            break p;
+        }
+        assert!(start.elapsed() < Duration::from_secs(30), "slot never free");
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    let grabbed = Instant::now();
+    let mut sent = 0;
+    while grabbed.elapsed() < Duration::from_millis(250) {
+        if let Some(s) = state.latest().unwrap() {
+            let d = ChassisDemand {
+                header: Header::new(s.header.seq, s.header.sim_time_ns),
+                fx_n: 0.0,
+                mz_nm: 3000.0,
+                ..ChassisDemand::default()
+            };
+            rogue.send(d).unwrap();
+            sent += 1;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    drop(rogue);
+    let o = run.wait_with_output().unwrap();
+    let text = common::text(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(sent >= 10, "the rogue published {sent} demands");
+    assert!(
+        common::extra(&text, "allocator", "foreign_publisher") >= 1,
+        "the allocator counted the rogue's samples: {text}"
+    );
+    assert!(text.contains("restarted dyc"), "{text}");
+    assert!(
+        text.contains("restart 1 of dyc failed"),
+        "the slot was held: {text}"
+    );
+    // no M_z on the wheels: without --dyc the left and right torques stay equal
+    for (k, t) in torques_in(&out.join("can.log")).iter().enumerate() {
+        assert!(
+            (t[0] - t[1]).abs() < 5.0 && (t[2] - t[3]).abs() < 5.0,
+            "tick {k}: a yaw moment reached the frames: {t:?}"
+        );
+    }
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Defect 3 (a): iceoryx2's files are the stack user's alone: an unprivileged other user
+/// (`nobody`) can neither subscribe, publish nor notify on a running stack's topics.
+#[test]
+fn another_user_can_neither_subscribe_publish_nor_notify() {
+    if std::env::var("DDEV_PROBE_PREFIX").is_ok() {
+        return; // the probe below, run as nobody
+    }
+    let has_setpriv = Command::new("setpriv").arg("--version").output().is_ok();
+    // SAFETY: getuid(2) has no preconditions.
+    if !has_setpriv || unsafe { libc::getuid() } != 0 {
+        eprintln!("skipped: needs root and setpriv to run a probe as nobody");
+        return;
+    }
+    let prefix = common::prefix("perm");
+    let node = create_node("stack", &prefix).unwrap();
+    let _torque = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD).unwrap();
+    let _bus = Sub::<CanFrame>::open(&node, &CAN_BUS).unwrap();
+    let o = Command::new("setpriv")
+        .args([
+            "--reuid=65534",
+            "--regid=65534",
+            "--clear-groups",
+            "--inh-caps=-all",
+        ])
+        .arg(std::env::current_exe().unwrap())
+        .args(["--exact", "probe_as_another_user", "--nocapture"])
+        .env("DDEV_PROBE_PREFIX", &prefix)
+        .output()
+        .unwrap();
+    let text = common::text(&o);
+    assert!(o.status.success(), "the probe ran as nobody: {text}");
+    for what in ["subscribe", "publish", "notify"] {
+        assert!(
+            text.contains(&format!("PROBE {what}: refused")),
+            "nobody could {what}: {text}"
+        );
+    }
+}
+
+/// Run by the test above as `nobody`: try each access and say what happened.
+#[test]
+fn probe_as_another_user() {
+    let Ok(prefix) = std::env::var("DDEV_PROBE_PREFIX") else {
+        return;
+    };
+    let node = create_node("probe", &prefix);
+    let verdict = |ok: bool| if ok { "ALLOWED" } else { "refused" };
+    let Ok(node) = node else {
+        for what in ["subscribe", "publish", "notify"] {
+            println!("PROBE {what}: refused (no node)");
+        }
+        return;
+    };
+    let sub = Sub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD).is_ok();
+    println!("PROBE subscribe: {}", verdict(sub));
+    let publ = Pub::<CanFrame>::open(&node, &CAN_BUS).is_ok();
+    println!("PROBE publish: {}", verdict(publ));
+    let name: ServiceName = WHEEL_TORQUE_CMD.name.try_into().unwrap();
+    let notify = node
+        .service_builder(&name)
+        .event()
+        .open()
+        .ok()
+        .and_then(|e| e.notifier_builder().create().ok())
+        .is_some_and(|n| n.notify().is_ok());
+    println!("PROBE notify: {}", verdict(notify));
+}
+
+/// Defects 4 and 9: the recorder's CSV, the plant trace and the CAN log all on `/dev/full`:
+/// the realtime run goes to its last tick (the control loop never stops), names each file
+/// once, counts the failures, and the frames still reach the bus.
+#[test]
+fn a_full_disk_stops_no_control_and_names_the_file() {
+    let out = common::out_dir("full");
+    std::fs::create_dir_all(&out).unwrap();
+    for f in ["dlc_72kmh_ampc.csv", "plant_trace.csv", "can.log"] {
+        let _ = std::fs::remove_file(out.join(f));
+        std::os::unix::fs::symlink("/dev/full", out.join(f)).unwrap();
+    }
+    let prefix = common::prefix("full");
+    let o = common::ddev_run(
+        &["configs/deploy/realtime.toml", "--duration", "1"],
+        &out,
+        &prefix,
+    )
+    .output()
+    .unwrap();
+    let text = common::text(&o);
+    assert!(
+        !o.status.success(),
+        "an incomplete recording is an error at the end"
+    );
+    assert!(
+        text.contains("recorded    100 ticks"),
+        "every tick ran and was seen: {text}"
+    );
+    assert!(
+        text.contains("dlc_72kmh_ampc.csv: No space left on device"),
+        "{text}"
+    );
+    assert!(
+        text.contains("plant_trace.csv: No space left on device"),
+        "{text}"
+    );
+    assert!(text.contains("can.log: No space left on device"), "{text}");
+    assert!(
+        common::extra(&text, "plant", "plant_trace_write_failures") >= 99,
+        "{text}"
+    );
+    assert!(
+        common::extra(&text, "can-bridge", "can_log_write_failures") >= 490,
+        "{text}"
+    );
+    assert!(
+        common::extra(&text, "can-bridge", "accepted") >= 95,
+        "{text}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Defect 9: the CAN log and the plant trace are on disk within a tick: after a SIGKILL of the
+/// whole run the files hold the frames and rows up to the kill, in whole lines; in realtime
+/// the CAN log's stamps are the send times (CLOCK_MONOTONIC), strictly increasing per tick.
+#[test]
+fn logs_are_whole_and_current_after_a_sigkill_and_never_go_backwards() {
+    let out = common::out_dir("sigkill");
+    let prefix = common::prefix("sigkill");
+    let mut run = common::ddev_run(
+        &[
+            "configs/deploy/realtime.toml",
+            "--duration",
+            "30",
+            "--fault",
+            "kill:plant@1.0",
+        ],
+        &out,
+        &prefix,
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::null())
+    .spawn()
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(3000));
+    // SAFETY: kill(2) on our child.
+    unsafe { libc::kill(run.id() as i32, libc::SIGKILL) };
+    run.wait().unwrap();
+    let wall = Instant::now();
+    // every node follows its supervisor (PR_SET_PDEATHSIG)
+    while !common::leftovers(&prefix)
+        .iter()
+        .all(|n| n.ends_with(".global_mgmt"))
+        && wall.elapsed() < Duration::from_secs(5)
+    {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let ps = Command::new("pgrep").args(["-f", &prefix]).output();
+    if let Ok(ps) = ps {
+        assert!(
+            String::from_utf8_lossy(&ps.stdout).trim().is_empty(),
+            "nodes left running after kill -9 of ddev run"
+        );
+    }
+    let trace = std::fs::read_to_string(out.join("plant_trace.csv")).unwrap();
+    let rows = trace.lines().count() - 1;
+    assert!(trace.ends_with('\n'), "whole rows only");
+    assert!(rows >= 250, "3 s of 10 ms ticks on disk: {rows} rows");
+    let log = std::fs::read_to_string(out.join("can.log")).unwrap();
+    assert!(log.ends_with('\n'));
+    let mut last = 0.0;
+    let mut lines = 0;
+    for (i, l) in log.lines().enumerate() {
+        let (t, _, _) = parse_line(l, i + 1).unwrap();
+        assert!(
+            t >= last,
+            "line {}: {t} after {last}: the stamps went backwards",
+            i + 1
+        );
+        last = t;
+        lines += 1;
+    }
+    assert!(lines >= 5 * 250, "{lines} frames on disk");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Defect 7: SIGTERM in the first moments of a run (while the nodes start) is a clean stop:
+/// no node left running, no file of the prefix left, not the default action (exit 143).
+#[test]
+fn an_early_sigterm_stops_everything_cleanly() {
+    for delay_ms in [30, 300] {
+        let out = common::out_dir(&format!("early{delay_ms}"));
+        let prefix = common::prefix(&format!("early{delay_ms}"));
+        let run = common::ddev_run(
+            &["configs/deploy/realtime.toml", "--duration", "30"],
+            &out,
+            &prefix,
+        )
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        // SAFETY: kill(2) on our child.
+        unsafe { libc::kill(run.id() as i32, libc::SIGTERM) };
+        let o = run.wait_with_output().unwrap();
+        assert_ne!(
+            o.status.code(),
+            Some(143),
+            "the default action ran: no handler"
+        );
+        assert_eq!(o.status.code(), Some(1), "{}", common::text(&o));
+        let ps = Command::new("pgrep").args(["-f", &prefix]).output();
+        if let Ok(ps) = ps {
+            assert!(String::from_utf8_lossy(&ps.stdout).trim().is_empty());
+        }
+        assert_eq!(common::leftovers(&prefix), Vec::<String>::new());
+        std::fs::remove_dir_all(&out).ok();
+    }
+}
+
+/// Defect 8: every flag's range is checked before anything starts: the error names the flag
+/// (`field = value: allowed: …`), and nothing of the run is left in /dev/shm.
+#[test]
+fn bad_flags_are_refused_up_front_naming_the_flag() {
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &["--duration", "0.001"],
+            "--duration = 0.001: allowed: [0.01, 86400] s",
+        ),
+        (&["--duration", "1e300"], "--duration = 1e300: allowed:"),
+        (&["--period-ms", "0"], "--period-ms = 0: allowed: 1..=1000"),
+        (
+            &["--prefix", "a/b"],
+            "--prefix = \"a/b\": allowed: 1 to 40 characters",
+        ),
+        (&["--prefix", ""], "--prefix = \"\": allowed:"),
+        (&["--prefix", &"x".repeat(300)], "--prefix = \"xxxx"),
+    ];
+    for (i, (args, expected)) in cases.iter().enumerate() {
+        let out = common::out_dir(&format!("flag{i}"));
+        let prefix = common::prefix(&format!("flag{i}"));
+        let mut c = Command::new(env!("CARGO_BIN_EXE_ddev"));
+        c.arg("run")
+            .args(*args)
+            .arg("--out")
+            .arg(&out)
+            .current_dir(common::root());
+        if !args.contains(&"--prefix") {
+            c.args(["--prefix", &prefix]);
+        }
+        let o = c.output().unwrap();
+        let text = common::text(&o);
+        assert!(!o.status.success(), "{args:?} was accepted");
+        assert!(text.contains(expected), "{args:?}: {text}");
+        assert_eq!(text.trim().lines().count(), 1, "one line: {text}");
+        assert_eq!(common::leftovers(&prefix), Vec::<String>::new(), "{args:?}");
+        std::fs::remove_dir_all(&out).ok();
+    }
+}
+
+/// Defect 8: huge supervision values in a topology are refused when it is read (before:
+/// `restart_delay_ms = 1e11` hung `ddev run` in a sleep, deaf to SIGTERM).
+#[test]
+fn huge_supervision_values_are_refused() {
+    let text =
+        std::fs::read_to_string(common::root().join("configs/deploy/realtime.toml")).unwrap();
+    for (from, to, expected) in [
+        (
+            "restart_delay_ms = 100",
+            "restart_delay_ms = 100000000000",
+            "supervision.restart_delay_ms = 100000000000: allowed: 0..=60000",
+        ),
+        (
+            "stop_timeout_ms = 2000",
+            "stop_timeout_ms = 18446744073709551615",
+            "supervision.stop_timeout_ms = 18446744073709551615: allowed: 1..=60000",
+        ),
+        (
+            "deadline_tolerance_ms = 2.0",
+            "deadline_tolerance_ms = 1e300",
+            "deadline_tolerance_ms = 1e300: allowed: (0, 1000]",
+        ),
+    ] {
+        let out = common::out_dir("huge");
+        std::fs::create_dir_all(&out).unwrap();
+        let topo = out.join("huge.toml");
+        std::fs::write(&topo, text.replace(from, to)).unwrap();
+        let started = Instant::now();
+        let o = common::ddev_run(&[topo.to_str().unwrap()], &out, &common::prefix("huge"))
+            .output()
+            .unwrap();
+        let t = common::text(&o);
+        assert!(!o.status.success());
+        assert!(t.contains(expected), "{t}");
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "refused, not slept"
+        );
+        std::fs::remove_dir_all(&out).ok();
+    }
+}
+
+/// Defect 8: two runs on one `--out` folder: the second is refused while the first runs.
+#[test]
+fn a_second_run_on_the_same_out_folder_is_refused() {
+    let out = common::out_dir("twice");
+    let mut first = common::ddev_run(
+        &["configs/deploy/realtime.toml", "--duration", "3"],
+        &out,
+        &common::prefix("twice1"),
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::null())
+    .spawn()
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let o = common::ddev_run(&["--duration", "1"], &out, &common::prefix("twice2"))
+        .output()
+        .unwrap();
+    let text = common::text(&o);
+    first.kill().ok();
+    first.wait().unwrap();
+    assert!(!o.status.success());
+    assert!(
+        text.contains("another run is using this folder (pid"),
+        "{text}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Defect 8: a compare variant's label names files under --out: one that would leave it is
+/// refused when the experiment is read.
+#[test]
+fn a_compare_label_cannot_leave_the_out_folder() {
+    let out = common::out_dir("label");
+    std::fs::create_dir_all(&out).unwrap();
+    let exp = std::fs::read_to_string(common::root().join("configs/experiments/tab3.toml"))
+        .unwrap()
+        .replacen("label = \"ltv_mpc\"", "label = \"../../x\"", 1);
+    let file = out.join("exp.toml");
+    std::fs::write(&file, exp).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .arg("compare")
+        .arg(&file)
+        .arg("--out")
+        .arg(out.join("cmp"))
+        .current_dir(common::root())
+        .output()
+        .unwrap();
+    let text = common::text(&o);
+    assert!(!o.status.success());
+    assert!(
+        text.contains("variant.label = \"../../x\": allowed: 1 to 64 characters"),
+        "{text}"
+    );
+    assert!(!out.join("x.csv").exists() && !out.parent().unwrap().join("x.csv").exists());
+    std::fs::remove_dir_all(&out).ok();
+}
