@@ -587,6 +587,7 @@ fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
         recorder: true,
         publisher_check: ddev_runtime::identity::PublisherCheck::Supervisor,
         pids_dir: Some(dir.join("pids")),
+        iceoryx2_root: None,
         crash: args.inject_crash.clone(),
         delay: args.inject_delay.clone(),
         solver_fault_every: 0,

@@ -24,6 +24,15 @@ fn topic_err(topic: &'static str) -> impl Fn(&dyn Debug) -> RuntimeError {
     }
 }
 
+static ROOT_PATH: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+
+/// Put this process's iceoryx2 files (nodes, services, event sockets) under `dir` instead of
+/// iceoryx2's default /tmp/iceoryx2 (the units use /run/ddev/iceoryx2, the stack user's own).
+/// The first call wins; call it before the first node.
+pub fn set_root_path(dir: &std::path::Path) {
+    let _ = ROOT_PATH.set(dir.to_path_buf());
+}
+
 /// An iceoryx2 node whose resources all carry `prefix` (e.g. `ddev_<run id>_`), with
 /// iceoryx2's SIGINT/SIGTERM handling in place.
 pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, RuntimeError> {
@@ -35,6 +44,12 @@ pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, Runti
     set_log_level_from_env_or(LogLevel::Error);
     let mut cfg = Config::global_config().clone();
     cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| err(&e))?;
+    if let Some(root) = ROOT_PATH.get() {
+        // iceoryx2 wants the directory with its trailing slash
+        let text = format!("{}/", root.display().to_string().trim_end_matches('/'));
+        let path = iceoryx2::prelude::Path::new(text.as_bytes()).map_err(|e| err(&e))?;
+        cfg.global.set_root_path(&path);
+    }
     let node_name: NodeName = name.try_into().map_err(|e| err(&e))?;
     let node = NodeBuilder::new()
         .name(&node_name)

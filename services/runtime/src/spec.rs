@@ -340,6 +340,15 @@ impl Validate for RunSpec {
         self.topology
             .check_period(self.period_ms)
             .map_err(|e| e.within("topology"))?;
+        if let Some(root) = &self.iceoryx2_root
+            && (!root.is_absolute() || root.as_os_str().len() > 200)
+        {
+            return Err(FieldError::new(
+                "iceoryx2_root",
+                root.display(),
+                "allowed: an absolute path of at most 200 bytes",
+            ));
+        }
         if self.publisher_check == crate::identity::PublisherCheck::Supervisor
             && self.pids_dir.is_none()
         {
@@ -491,6 +500,10 @@ pub struct RunSpec {
     /// Whose samples a consumer takes: `supervisor` (`ddev run`), `systemd` (the units), or
     /// `any` (a test rig); see [`crate::identity`].
     pub publisher_check: crate::identity::PublisherCheck,
+    /// Where iceoryx2 keeps its files (nodes, services, event sockets); absent: its default,
+    /// /tmp/iceoryx2. The units use /run/ddev/iceoryx2, a folder of the stack's user alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iceoryx2_root: Option<PathBuf>,
     /// `publisher_check = "supervisor"`: where the supervisor writes each node's PID.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pids_dir: Option<PathBuf>,
@@ -526,6 +539,9 @@ impl RunSpec {
         let spec: Self = ddev_vehicle::config::load_toml(std::path::Path::new(path))
             .map_err(|e| err(e.to_string()))?;
         spec.trust_publishers();
+        if let Some(root) = &spec.iceoryx2_root {
+            crate::ports::set_root_path(root);
+        }
         Ok(spec)
     }
 
