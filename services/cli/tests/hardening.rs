@@ -606,3 +606,60 @@ fn a_compare_label_cannot_leave_the_out_folder() {
     assert!(!out.join("x.csv").exists() && !out.parent().unwrap().join("x.csv").exists());
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// Defect 5, end to end: the bridge is killed mid lane change (δ ≠ 0) and restarted by the
+/// supervisor; in the CAN log the restarted bridge's first steering command continues from
+/// the wheel (the ECU's reported angle), within one rate-limit step plus the actuator's lag —
+/// not a jump to 0 rad.
+#[test]
+fn a_restarted_bridge_does_not_step_the_steering() {
+    let out = common::out_dir("bridge_restart");
+    let prefix = common::prefix("bridge_restart");
+    let o = common::ddev_run(
+        &[
+            "configs/deploy/realtime.toml",
+            "--duration",
+            "4",
+            "--fault",
+            "kill:can-bridge@2.3",
+        ],
+        &out,
+        &prefix,
+    )
+    .output()
+    .unwrap();
+    let text = common::text(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("restarted can-bridge"), "{text}");
+    let codec = VehicleCodec::ddev().unwrap();
+    let log = std::fs::read_to_string(out.join("can.log")).unwrap();
+    let deltas: Vec<f64> = log
+        .lines()
+        .enumerate()
+        .filter_map(|(i, l)| {
+            let (_, _, f) = parse_line(l, i + 1).unwrap();
+            match codec.decode_cmd(&f) {
+                Some((CommandKind::Steering, d, _)) => Some(d),
+                _ => None,
+            }
+        })
+        .collect();
+    let (at, jump) = deltas
+        .windows(2)
+        .enumerate()
+        .map(|(i, w)| (i, (w[1] - w[0]).abs()))
+        .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+    let bridge: ddev_can::BridgeFile =
+        ddev_vehicle::config::load_toml(&common::root().join("configs/can/bridge.toml")).unwrap();
+    let step = bridge.delta_rate_max_radps * 0.01;
+    eprintln!(
+        "largest steering step between two frames: {jump:.4} rad at frame {at} (rate step {step:.4} rad); around it: {:?}",
+        &deltas[at.saturating_sub(2)..(at + 3).min(deltas.len())]
+    );
+    assert!(
+        jump <= 2.0 * step + 2e-4,
+        "a {jump:.4} rad step at steering frame {at}: {:?}",
+        &deltas[at.saturating_sub(3)..(at + 3).min(deltas.len())]
+    );
+    std::fs::remove_dir_all(&out).ok();
+}

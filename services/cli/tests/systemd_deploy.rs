@@ -26,7 +26,14 @@ use ddev_runtime::{Sub, create_node};
 use ddev_types::{CAN_BUS, CanFrame, Health, health_topic};
 
 /// The stack's nodes, in the order their units' `After=` puts them.
-const NODES: [&str; 6] = ["can-bridge", "allocator", "dyc", "ampc", "estimator", "plant"];
+const NODES: [&str; 6] = [
+    "can-bridge",
+    "allocator",
+    "dyc",
+    "ampc",
+    "estimator",
+    "plant",
+];
 
 /// `key=value` lines of a unit's `[Service]` section (repeated keys: the last).
 fn unit(path: &Path) -> BTreeMap<String, String> {
@@ -50,7 +57,10 @@ fn the_vehicle_target_starts_no_plant_and_the_hil_target_adds_it() {
     let dir = common::root().join("configs/systemd");
     let vehicle = wants(&dir.join("ddev.target"));
     for n in ["can-bridge", "allocator", "dyc", "ampc", "estimator"] {
-        assert!(vehicle.contains(&format!("ddev-{n}.service")), "{vehicle:?}");
+        assert!(
+            vehicle.contains(&format!("ddev-{n}.service")),
+            "{vehicle:?}"
+        );
     }
     assert!(
         !vehicle.iter().any(|u| u.contains("plant")),
@@ -66,7 +76,10 @@ fn the_vehicle_target_starts_no_plant_and_the_hil_target_adds_it() {
 /// The folder of the node binaries (beside `ddev`), brought up to date: `cargo test` builds
 /// only the binaries of the package under test, and a stale `ddev-<node>` would test old code.
 fn binaries() -> PathBuf {
-    let dir = Path::new(env!("CARGO_BIN_EXE_ddev")).parent().unwrap().to_path_buf();
+    let dir = Path::new(env!("CARGO_BIN_EXE_ddev"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
     let o = Command::new(env!("CARGO"))
         .args(["build", "--workspace", "--bins"])
         .current_dir(common::root())
@@ -74,7 +87,11 @@ fn binaries() -> PathBuf {
         .unwrap();
     assert!(o.status.success(), "{}", common::text(&o));
     for n in NODES {
-        assert!(dir.join(format!("ddev-{n}")).is_file(), "ddev-{n} in {}", dir.display());
+        assert!(
+            dir.join(format!("ddev-{n}")).is_file(),
+            "ddev-{n} in {}",
+            dir.display()
+        );
     }
     dir
 }
@@ -85,11 +102,21 @@ fn ddev_user() -> bool {
     if unsafe { libc::getuid() } != 0 {
         return false;
     }
-    let exists = || Command::new("id").arg("ddev").output().is_ok_and(|o| o.status.success());
+    let exists = || {
+        Command::new("id")
+            .arg("ddev")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
     if !exists() {
         // as configs/systemd/ddev.sysusers.conf: one static system user
         let _ = Command::new("useradd")
-            .args(["--system", "--no-create-home", "--home-dir", "/var/lib/ddev"])
+            .args([
+                "--system",
+                "--no-create-home",
+                "--home-dir",
+                "/var/lib/ddev",
+            ])
             .args(["--shell", "/usr/sbin/nologin", "ddev"])
             .output();
     }
@@ -100,7 +127,8 @@ fn ddev_user() -> bool {
 fn as_user(as_ddev: bool, program: &str) -> Command {
     if as_ddev {
         let mut c = Command::new("setpriv");
-        c.args(["--reuid=ddev", "--regid=ddev", "--init-groups", "--"]).arg(program);
+        c.args(["--reuid=ddev", "--regid=ddev", "--init-groups", "--"])
+            .arg(program);
         c
     } else {
         Command::new(program)
@@ -162,11 +190,18 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
         .env("BIN", &bin)
         .output()
         .unwrap();
-    assert!(o.status.success(), "install.sh --staging: {}", common::text(&o));
+    assert!(
+        o.status.success(),
+        "install.sh --staging: {}",
+        common::text(&o)
+    );
     let spec_text = std::fs::read_to_string(root.join("etc/ddev/run.toml")).unwrap();
     let spec: ddev_runtime::RunSpec = toml::from_str(&spec_text).unwrap();
     assert_eq!(spec.ticks, None, "the shipped spec runs until stopped");
-    assert_eq!(spec.topology.can.backend, ddev_runtime::spec::CanBackend::Virtual);
+    assert_eq!(
+        spec.topology.can.backend,
+        ddev_runtime::spec::CanBackend::Virtual
+    );
     let notify_dir = root.join("notify");
     std::fs::create_dir_all(&notify_dir).unwrap();
     std::fs::set_permissions(&notify_dir, std::fs::Permissions::from_mode(0o755)).unwrap();
@@ -198,7 +233,11 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
             .stderr(Stdio::from(
                 std::fs::File::create(root.join(format!("{name}.stderr"))).unwrap(),
             ));
-        for kv in u.get("Environment").iter().flat_map(|e| e.split_whitespace()) {
+        for kv in u
+            .get("Environment")
+            .iter()
+            .flat_map(|e| e.split_whitespace())
+        {
             let (k, v) = kv.split_once('=').unwrap();
             c.env(k, v);
         }
@@ -213,11 +252,18 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
         };
         // READY=1 within 2 s, before the next unit starts (After=)
         let ready = loop {
-            let got = n.messages.lock().unwrap().iter().find(|(_, m)| m.contains("READY=1")).map(|(t, _)| *t);
+            let got = n
+                .messages
+                .lock()
+                .unwrap()
+                .iter()
+                .find(|(_, m)| m.contains("READY=1"))
+                .map(|(t, _)| *t);
             if let Some(t) = got {
                 break t;
             }
-            let stderr = std::fs::read_to_string(root.join(format!("{name}.stderr"))).unwrap_or_default();
+            let stderr =
+                std::fs::read_to_string(root.join(format!("{name}.stderr"))).unwrap_or_default();
             assert!(
                 n.started.elapsed() < Duration::from_secs(2),
                 "ddev-{name}: no READY=1 within 2 s: {stderr}"
@@ -242,7 +288,10 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
             .find(|l| l.starts_with(&format!("HEALTH {name} ")))
             .unwrap_or_else(|| panic!("no health line for {name}: {probe_text}"));
         let samples: u64 = line.split_whitespace().nth(2).unwrap().parse().unwrap();
-        assert!(samples >= 200, "{name}: {samples} Health samples in 3 s: {probe_text}");
+        assert!(
+            samples >= 200,
+            "{name}: {samples} Health samples in 3 s: {probe_text}"
+        );
     }
     let frames: u64 = probe_text
         .lines()
@@ -276,10 +325,15 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
             }
             std::thread::sleep(Duration::from_millis(5));
         };
-        let stderr = std::fs::read_to_string(root.join(format!("{}.stderr", n.name))).unwrap_or_default();
+        let stderr =
+            std::fs::read_to_string(root.join(format!("{}.stderr", n.name))).unwrap_or_default();
         assert!(status.success(), "ddev-{}: {status}: {stderr}", n.name);
         assert!(
-            n.messages.lock().unwrap().iter().any(|(_, m)| m.contains("STOPPING=1")),
+            n.messages
+                .lock()
+                .unwrap()
+                .iter()
+                .any(|(_, m)| m.contains("STOPPING=1")),
             "ddev-{}: no STOPPING=1",
             n.name
         );
