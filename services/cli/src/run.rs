@@ -725,6 +725,12 @@ fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
         return Err(e);
     }
     let failed = sup.failed();
+    // a signal stopped the nodes (some exit non-zero mid start-up): that is the cause to name
+    anyhow::ensure!(
+        failed.is_empty() || !ddev_runtime::signals::termination_requested(),
+        "interrupted by a signal; the nodes were stopped (logs in {})",
+        dir.display()
+    );
     anyhow::ensure!(
         failed.is_empty(),
         "nodes failed: {} (logs in {})",

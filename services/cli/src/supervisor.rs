@@ -167,6 +167,10 @@ impl Supervisor {
 
     /// Start `name` and wait until its ports are up.
     pub fn start(&mut self, name: &str) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            !ddev_runtime::signals::termination_requested(),
+            "interrupted by a signal before node {name} was started"
+        );
         let (child, lines) = self.spawn(name, 0)?;
         self.procs.push(Proc {
             name: name.to_string(),

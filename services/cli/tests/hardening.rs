@@ -147,6 +147,12 @@ fn an_empty_wake_up_does_not_reset_the_bridges_deadline() {
         .collect();
     bridge.kill().ok();
     bridge.wait().unwrap();
+    eprintln!(
+        "REPORT rogue notifier: {} notifications in 1 s without a sample; the bridge sent {} FL torque frames in that second; zero torque from frame {:?} on",
+        5 * (k - 50),
+        after.len(),
+        after.iter().position(|t| *t == 0.0)
+    );
     assert!(
         after.len() >= 60,
         "the bridge kept sending every tick without input: {} frames in 1 s",
@@ -229,6 +235,21 @@ fn a_hijacked_publisher_slot_reaches_no_frame_and_the_restart_is_retried() {
     let o = run.wait_with_output().unwrap();
     let text = common::text(&o);
     assert!(o.status.success(), "{text}");
+    let torques = torques_in(&out.join("can.log"));
+    let worst = torques
+        .iter()
+        .map(|t| (t[0] - t[1]).abs().max((t[2] - t[3]).abs()))
+        .fold(0.0, f64::max);
+    eprintln!(
+        "REPORT hijacked slot: the rogue published {sent} demands of M_z = 3000 N m; allocator foreign_publisher {}; {}; largest left-right torque difference on CAN {worst:.1} N m over {} ticks",
+        common::extra(&text, "allocator", "foreign_publisher"),
+        text.lines()
+            .filter(|l| l.contains("supervisor: re"))
+            .map(str::trim)
+            .collect::<Vec<_>>()
+            .join(" | "),
+        torques.len()
+    );
     assert!(sent >= 10, "the rogue published {sent} demands");
     assert!(
         common::extra(&text, "allocator", "foreign_publisher") >= 1,
@@ -280,12 +301,19 @@ fn another_user_can_neither_subscribe_publish_nor_notify() {
         .unwrap();
     let text = common::text(&o);
     assert!(o.status.success(), "the probe ran as nobody: {text}");
+    for l in text.lines().filter(|l| l.starts_with("PROBE")) {
+        eprintln!("REPORT another user: {l}");
+    }
     for what in ["subscribe", "publish", "notify"] {
         assert!(
             text.contains(&format!("PROBE {what}: refused")),
             "nobody could {what}: {text}"
         );
     }
+    let shm = text.lines().find(|l| l.starts_with("PROBE shm: ")).unwrap();
+    let n: usize = shm.split_whitespace().nth(2).unwrap().parse().unwrap();
+    assert!(n >= 3, "the probe saw the stack's segments: {shm}");
+    assert!(shm.ends_with("segments, 0 readable, 0 writable"), "{shm}");
 }
 
 /// Run by the test above as `nobody`: try each access and say what happened.
@@ -296,6 +324,21 @@ fn probe_as_another_user() {
     };
     let node = create_node("probe", &prefix);
     let verdict = |ok: bool| if ok { "ALLOWED" } else { "refused" };
+    // the shared-memory segments themselves, whatever iceoryx2 would let a node do
+    let (mut segments, mut readable, mut writable) = (0, 0, 0);
+    for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        if e.file_name().to_string_lossy().starts_with(&prefix) {
+            segments += 1;
+            readable += usize::from(std::fs::File::open(e.path()).is_ok());
+            writable += usize::from(
+                std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(e.path())
+                    .is_ok(),
+            );
+        }
+    }
+    println!("PROBE shm: {segments} segments, {readable} readable, {writable} writable");
     let Ok(node) = node else {
         for what in ["subscribe", "publish", "notify"] {
             println!("PROBE {what}: refused (no node)");
@@ -337,6 +380,18 @@ fn a_full_disk_stops_no_control_and_names_the_file() {
     .output()
     .unwrap();
     let text = common::text(&o);
+    for l in text
+        .lines()
+        .filter(|l| l.contains("recorded") || l.contains("INCOMPLETE") || l.starts_with("error"))
+    {
+        eprintln!("REPORT full disk: {}", l.trim());
+    }
+    eprintln!(
+        "REPORT full disk: bridge accepted {} commands; can_log_write_failures {}; plant_trace_write_failures {}",
+        common::extra(&text, "can-bridge", "accepted"),
+        common::extra(&text, "can-bridge", "can_log_write_failures"),
+        common::extra(&text, "plant", "plant_trace_write_failures")
+    );
     assert!(
         !o.status.success(),
         "an incomplete recording is an error at the end"
@@ -430,6 +485,9 @@ fn logs_are_whole_and_current_after_a_sigkill_and_never_go_backwards() {
         lines += 1;
     }
     assert!(lines >= 5 * 250, "{lines} frames on disk");
+    eprintln!(
+        "REPORT killed supervisor: kill -9 of ddev run at 3 s: no node left running; plant_trace.csv {rows} whole rows, can.log {lines} frames, stamps never backwards"
+    );
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -453,6 +511,14 @@ fn an_early_sigterm_stops_everything_cleanly() {
         // SAFETY: kill(2) on our child.
         unsafe { libc::kill(run.id() as i32, libc::SIGTERM) };
         let o = run.wait_with_output().unwrap();
+        eprintln!(
+            "REPORT early SIGTERM at {delay_ms} ms: exit {:?}: {}",
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        );
         assert_ne!(
             o.status.code(),
             Some(143),
@@ -500,6 +566,10 @@ fn bad_flags_are_refused_up_front_naming_the_flag() {
         }
         let o = c.output().unwrap();
         let text = common::text(&o);
+        eprintln!(
+            "REPORT bad flag {args:?}: {}",
+            text.trim().chars().take(150).collect::<String>()
+        );
         assert!(!o.status.success(), "{args:?} was accepted");
         assert!(text.contains(expected), "{args:?}: {text}");
         assert_eq!(text.trim().lines().count(), 1, "one line: {text}");
@@ -540,6 +610,11 @@ fn huge_supervision_values_are_refused() {
             .output()
             .unwrap();
         let t = common::text(&o);
+        eprintln!(
+            "REPORT huge value `{to}`: refused in {:.2} s: {}",
+            started.elapsed().as_secs_f64(),
+            t.trim().chars().take(200).collect::<String>()
+        );
         assert!(!o.status.success());
         assert!(t.contains(expected), "{t}");
         assert!(
@@ -653,7 +728,7 @@ fn a_restarted_bridge_does_not_step_the_steering() {
         ddev_vehicle::config::load_toml(&common::root().join("configs/can/bridge.toml")).unwrap();
     let step = bridge.delta_rate_max_radps * 0.01;
     eprintln!(
-        "largest steering step between two frames: {jump:.4} rad at frame {at} (rate step {step:.4} rad); around it: {:?}",
+        "REPORT restarted bridge: largest steering step between two frames: {jump:.4} rad at frame {at} (rate step {step:.4} rad); around it: {:?}",
         &deltas[at.saturating_sub(2)..(at + 3).min(deltas.len())]
     );
     assert!(

@@ -347,6 +347,15 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
             .unwrap();
         assert_eq!(String::from_utf8_lossy(&owner.stdout).trim(), "ddev");
     }
+    // every node stopped cleanly: of the run's iceoryx2 files only the management segment
+    // iceoryx2 keeps per prefix is left (removed here, as `ddev run` does)
+    for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if name.starts_with(&spec.prefix) {
+            assert!(name.ends_with(".global_mgmt"), "left behind: {name}");
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
     let _ = std::fs::remove_dir_all(&root);
 }
 

@@ -56,11 +56,36 @@ pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, Runti
         .config(&cfg)
         .create::<ipc::Service>()
         .map_err(|e| err(&e))?;
+    restrict_management_segment(prefix);
     // iceoryx2 installs its SIGINT/SIGTERM handler on first use: use it now, so a signal
     // during start-up is a clean shutdown too (and not the default action, which would leave
     // the node's resources behind)
     let _ = node.wait(Duration::ZERO);
     Ok(node)
+}
+
+/// iceoryx2 0.10 makes its per-prefix management segment world-writable (0666, for
+/// multi-user set-ups); the stack is one user, so its own is made owner-only (0600): another
+/// user can neither corrupt nor read it.
+fn restrict_management_segment(prefix: &str) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    // SAFETY: getuid(2) has no preconditions.
+    let uid = unsafe { libc::getuid() };
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        if !(name.starts_with(prefix) && name.ends_with(".global_mgmt")) {
+            continue;
+        }
+        if e.metadata()
+            .is_ok_and(|m| m.uid() == uid && m.mode() & 0o077 != 0)
+        {
+            let _ = std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600));
+        }
+    }
 }
 
 /// The only publisher of a topic (max_publishers = 1: a second one is refused), with the

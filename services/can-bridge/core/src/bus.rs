@@ -11,12 +11,22 @@ use crate::e2e::WatchedSenders;
 /// Frames of one tick: four torque commands, then the steering command.
 pub type TickFrames = [Frame; 5];
 
+/// How many ticks a (re)started bridge that reads the ECUs' feedback holds its first command
+/// (safe state: zero torque, steering disabled, which the steering ECU holds) until the
+/// steering ECU has reported the wheel's angle; then the limiter starts there. A silent ECU
+/// does not hold the bridge longer than this.
+pub const WAIT_FOR_WHEEL_TICKS: u32 = 5;
+
 /// The bridge's transmit side.
 #[derive(Debug, Clone)]
 pub struct BridgeTx {
     bridge: Bridge,
     codec: VehicleCodec,
     counter: u8,
+    /// [`BridgeTx::follow_feedback`] is in use: the first command waits for the wheel's angle.
+    reads_feedback: bool,
+    wheel_known: bool,
+    waited: u32,
 }
 
 impl BridgeTx {
@@ -25,6 +35,9 @@ impl BridgeTx {
             bridge: Bridge::new(cfg, 0.0),
             codec,
             counter: 0,
+            reads_feedback: false,
+            wheel_known: false,
+            waited: 0,
         }
     }
 
@@ -35,9 +48,12 @@ impl BridgeTx {
     /// Take this tick's view of the actuators before sending: until the first command the
     /// steering is held where the ECU reports the wheel ([`Bridge::start_steering_from`]), so
     /// a restarted bridge never steps it back to 0 rad.
+    /// Until then the first command waits (at most [`WAIT_FOR_WHEEL_TICKS`]) for the angle.
     pub fn follow_feedback(&mut self, found: &crate::ActuatorStatus) {
+        self.reads_feedback = true;
         if let (false, Some(angle)) = (self.bridge.started(), found.steering_angle_rad) {
             self.bridge.start_steering_from(angle);
+            self.wheel_known = true;
         }
     }
 
@@ -50,7 +66,15 @@ impl BridgeTx {
         cmd: Option<&BridgeCommand>,
         available: [bool; 4],
     ) -> (BridgeOutput, TickFrames) {
-        let out = self.bridge.tick_on(cmd, available);
+        // a bridge that reads feedback takes no first command before it knows the wheel
+        let hold = self.reads_feedback
+            && !self.bridge.started()
+            && !self.wheel_known
+            && self.waited < WAIT_FOR_WHEEL_TICKS;
+        if hold {
+            self.waited += 1;
+        }
+        let out = self.bridge.tick_on(cmd.filter(|_| !hold), available);
         let c = self.counter;
         self.counter = (self.counter + 1) & 0x0F;
         let enable = !out.safe_state;

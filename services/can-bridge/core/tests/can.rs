@@ -281,3 +281,52 @@ fn a_restarted_bridge_starts_its_steering_limiter_from_the_ecus_angle() {
     let (next, _) = tx.send(Some(&BridgeCommand { seq: 2, ..cmd }), found.available);
     assert!((next.delta_rad - out.delta_rad).abs() <= step + 1e-12);
 }
+
+/// A restarted bridge whose first command comes before any steering feedback holds it (safe
+/// state) until the ECU reports the wheel, then starts from there; with a silent steering
+/// ECU it waits no more than `WAIT_FOR_WHEEL_TICKS`.
+#[test]
+fn the_first_command_waits_for_the_wheels_angle() {
+    let codec = VehicleCodec::ddev().unwrap();
+    let cfg = BridgeConfig {
+        delta_rate_max_radps: 1.0,
+        ..cfg()
+    };
+    let step = cfg.delta_rate_max_radps * cfg.period_s;
+    let cmd = |seq| BridgeCommand {
+        seq,
+        torque_nm: [50.0; 4],
+        delta_rad: -0.01,
+    };
+    let mut tx = BridgeTx::new(cfg, codec.clone());
+    let mut monitor = FeedbackMonitor::new(codec.clone(), 5);
+    // tick 1: no feedback yet
+    let none = monitor.receive(std::iter::empty());
+    tx.follow_feedback(&none);
+    let (out, _) = tx.send(Some(&cmd(1)), none.available);
+    assert!(out.safe_state && out.torque_nm == [0.0; 4], "held: {out:?}");
+    // tick 2: the wheel is at -0.0685 rad
+    let mut ecus = Ecus::new(codec.clone(), 5);
+    let fb = ecus.feedback([0.0; 4], [60.0; 4], -0.0685);
+    let found = monitor.receive(fb.iter().flatten());
+    tx.follow_feedback(&found);
+    let (out, _) = tx.send(Some(&cmd(2)), found.available);
+    assert!(!out.safe_state);
+    assert!(
+        (out.delta_rad - -0.0685).abs() <= step + 1e-4,
+        "{}",
+        out.delta_rad
+    );
+    // a silent steering ECU: the bridge takes a command after WAIT_FOR_WHEEL_TICKS
+    let mut tx = BridgeTx::new(cfg, codec);
+    let mut taken = None;
+    for k in 0..20 {
+        tx.follow_feedback(&none);
+        let (out, _) = tx.send(Some(&cmd(k + 1)), [true; 4]);
+        if !out.safe_state {
+            taken = Some(k);
+            break;
+        }
+    }
+    assert_eq!(taken, Some(u64::from(ddev_can::bus::WAIT_FOR_WHEEL_TICKS)));
+}
