@@ -435,6 +435,41 @@ mod tests {
         assert!(sub.latest().unwrap().is_none());
     }
 
+    /// A rogue notifier (issue 14): with its publisher up, no other notifier can be made on
+    /// any topic's event service, so nobody else can wake its listeners.
+    fn no_second_notifier<T: Debug + ZeroCopySend + Copy + 'static>(
+        node: &Node<ipc::Service>,
+        t: &Topic,
+    ) {
+        let _producer = Pub::<T>::open(node, t).unwrap();
+        let name: ServiceName = t.name.try_into().unwrap();
+        let event = node.service_builder(&name).event().open().unwrap();
+        assert!(
+            event.notifier_builder().create().is_err(),
+            "{}: a second notifier was admitted",
+            t.name
+        );
+    }
+
+    #[test]
+    fn a_rogue_notifier_is_refused_on_every_command_topic() {
+        use ddev_types::*;
+        let node = create_node("test_notifiers", &prefix("notifiers")).unwrap();
+        no_second_notifier::<ImuSample>(&node, &IMU);
+        no_second_notifier::<WheelSpeeds>(&node, &WHEEL_SPEED);
+        no_second_notifier::<SteeringAngle>(&node, &STEERING_ANGLE);
+        no_second_notifier::<GnssFix>(&node, &GNSS);
+        no_second_notifier::<VehicleState>(&node, &VEHICLE_STATE);
+        no_second_notifier::<VehicleState>(&node, &ESTIMATED_STATE);
+        no_second_notifier::<SteeringCmd>(&node, &STEERING_CMD);
+        no_second_notifier::<ChassisDemand>(&node, &CHASSIS_DEMAND);
+        no_second_notifier::<WheelTorqueCmd>(&node, &WHEEL_TORQUE_CMD);
+        no_second_notifier::<CanFrame>(&node, &CAN_BUS);
+        no_second_notifier::<CanFrame>(&node, &CAN_FEEDBACK);
+        no_second_notifier::<ActuatorStatus>(&node, &ACTUATOR_STATUS);
+        assert_eq!(TOPICS.len(), 12, "every control topic is checked above");
+    }
+
     #[test]
     fn a_second_publisher_on_a_command_topic_is_refused() {
         let node = create_node("test_node2", &prefix("rogue")).unwrap();
