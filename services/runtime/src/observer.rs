@@ -1,20 +1,23 @@
 //! Observers never stop or slow control (DESIGN.md "Deadlines, health, fail-safe"): a log a
 //! node writes beside its loop (the CAN log, the plant's trace) goes through a bounded queue
 //! to a writer thread. The control thread only copies a record into the queue (no allocation,
-//! no syscall, never blocks: a full queue drops and counts); the writer formats each batch,
-//! writes it with one `write`, and so the file is on disk within a tick of the record (a
-//! SIGKILL loses at most the queue). A file that cannot be opened or written (full disk,
+//! no syscall, never blocks: a full queue drops and counts; lockstep waits instead, losing
+//! nothing); the writer wakes every [`WRITE_PERIOD`] (50 ms), formats the batch and writes it
+//! with one `write`, so a SIGKILL loses at most the last 50 ms. A file that cannot be opened or written (full disk,
 //! `/dev/full`, a read-only folder) is logged once with its path and counted; control goes on.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 
 /// Records a queue holds: 2.5 s of five frames per 10 ms tick.
 pub const QUEUE: usize = 1250;
+
+/// How often the writer writes what is queued: a SIGKILL loses at most this much.
+pub const WRITE_PERIOD: std::time::Duration = std::time::Duration::from_millis(50);
 
 /// What became of the records.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -83,14 +86,17 @@ impl<T: Send + 'static> LogWriter<T> {
     /// Queue one record (never allocates; never blocks unless lossless).
     pub fn record(&self, v: T) {
         if let Some(tx) = &self.tx {
-            if self.lossless {
-                if tx.send(v).is_err() {
-                    self.counts.dropped.fetch_add(1, Ordering::Relaxed);
-                }
-                return;
-            }
             match tx.try_send(v) {
                 Ok(()) => {}
+                // lockstep: wake the writer and wait for room
+                Err(TrySendError::Full(v)) if self.lossless => {
+                    if let Some(t) = &self.thread {
+                        t.thread().unpark();
+                    }
+                    if tx.send(v).is_err() {
+                        self.counts.dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
                 Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
                     self.counts.dropped.fetch_add(1, Ordering::Relaxed);
                 }
@@ -101,7 +107,14 @@ impl<T: Send + 'static> LogWriter<T> {
     /// Write what is queued, stop the writer, and say what became of the records.
     pub fn finish(mut self) -> LogStats {
         self.tx = None;
-        let error = self.thread.take().and_then(|t| t.join().ok()).flatten();
+        let error = self
+            .thread
+            .take()
+            .and_then(|t| {
+                t.thread().unpark();
+                t.join().ok()
+            })
+            .flatten();
         LogStats {
             written: self.counts.written.load(Ordering::Relaxed),
             failed: self.counts.failed.load(Ordering::Relaxed),
@@ -155,17 +168,19 @@ fn write_loop<T>(
     }
     let mut batch: u64 = 0;
     loop {
-        // wait for the next record (or the end), then take whatever else is queued
-        let first = rx.recv();
-        let done = first.is_err();
-        if let Ok(v) = first {
-            format(&v, &mut text);
-            batch += 1;
-            while let Ok(v) = rx.try_recv() {
-                format(&v, &mut text);
-                batch += 1;
+        // wake every WRITE_PERIOD (or when the queue is full in lockstep, or at the end), not
+        // on every record: the control processes keep the CPU between two writes
+        std::thread::park_timeout(WRITE_PERIOD);
+        let done = loop {
+            match rx.try_recv() {
+                Ok(v) => {
+                    format(&v, &mut text);
+                    batch += 1;
+                }
+                Err(TryRecvError::Empty) => break false,
+                Err(TryRecvError::Disconnected) => break true,
             }
-        }
+        };
         if !text.is_empty() {
             match file.as_mut().map(|f| f.write_all(text.as_bytes())) {
                 Some(Ok(())) => {
