@@ -738,3 +738,31 @@ fn a_restarted_bridge_does_not_step_the_steering() {
     );
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// Defect 7: a run that fails to start (here the vcan topology on a kernel without CAN: the
+/// bridge cannot open `vcan0`) leaves nothing of its prefix behind, the management segment
+/// included.
+#[test]
+fn a_failed_start_leaves_no_file_behind() {
+    let out = common::out_dir("failed_start");
+    let prefix = common::prefix("failed_start");
+    let o = common::ddev_run(
+        &["configs/deploy/vcan.toml", "--duration", "1"],
+        &out,
+        &prefix,
+    )
+    .output()
+    .unwrap();
+    let text = common::text(&o);
+    if o.status.success() {
+        eprintln!("skipped: this machine has vcan0 ({text})");
+        return;
+    }
+    assert!(text.contains("node can-bridge did not start"), "{text}");
+    eprintln!(
+        "REPORT failed start: {}",
+        text.trim().lines().last().unwrap_or("")
+    );
+    assert_eq!(common::leftovers(&prefix), Vec::<String>::new());
+    std::fs::remove_dir_all(&out).ok();
+}

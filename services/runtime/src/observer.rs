@@ -7,7 +7,7 @@
 //! `/dev/full`, a read-only folder) is logged once with its path and counted; control goes on.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
@@ -136,7 +136,7 @@ fn open_file(path: &Path, open: Open) -> std::io::Result<std::fs::File> {
 /// The writer thread: batch what is queued, one write per batch; the first error is logged
 /// (with the path) and returned, later ones only counted.
 fn write_loop<T>(
-    path: &PathBuf,
+    path: &Path,
     open: Open,
     header: Option<String>,
     format: &impl Fn(&T, &mut String),

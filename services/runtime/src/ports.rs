@@ -274,7 +274,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
             let Some(sample) = sample else {
                 return Ok(None);
             };
-            if self.from_producer(sample.header().publisher_id()) {
+            if self.is_from_producer(sample.header().publisher_id()) {
                 return Ok(Some(*sample.payload()));
             }
             crate::identity::count_foreign();
@@ -282,7 +282,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     }
 
     /// Whether publisher `id` is the topic's producer (checked once per new publisher).
-    fn from_producer(&self, id: UniquePublisherId) -> bool {
+    fn is_from_producer(&self, id: UniquePublisherId) -> bool {
         let policy = crate::identity::policy();
         if policy.check == crate::identity::PublisherCheck::Any || self.trusted.get() == Some(id) {
             return true;

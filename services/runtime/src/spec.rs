@@ -678,7 +678,8 @@ mod tests {
     #[test]
     fn out_of_range_spec_values_are_refused_naming_the_field() {
         use ddev_vehicle::config::Validate;
-        let cases: [(&str, fn(&mut RunSpec)); 11] = [
+        type Spoil = (&'static str, fn(&mut RunSpec));
+        let cases: [Spoil; 11] = [
             ("ticks", |s| s.ticks = Some(i64::MAX as u64)),
             ("ticks", |s| s.ticks = Some(0)),
             ("topology.deadline_tolerance_ms", |s| {
