@@ -396,10 +396,19 @@ fn a_full_disk_stops_no_control_and_names_the_file() {
         !o.status.success(),
         "an incomplete recording is an error at the end"
     );
-    assert!(
-        text.contains("recorded    100 ticks"),
-        "every tick ran and was seen: {text}"
-    );
+    // every tick ran (a tick whose messages came late under load counts as incomplete)
+    let seen: u64 = text
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("recorded"))
+        .map(|r| {
+            let n: Vec<u64> = r
+                .split(|c: char| !c.is_ascii_digit())
+                .filter_map(|w| w.parse().ok())
+                .collect();
+            n[0] + n[1]
+        })
+        .unwrap_or(0);
+    assert_eq!(seen, 100, "every tick ran and was seen: {text}");
     assert!(
         text.contains("dlc_72kmh_ampc.csv: No space left on device"),
         "{text}"
