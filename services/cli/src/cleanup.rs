@@ -10,13 +10,7 @@ pub fn remove_run_files(prefix: &str) {
     if let Ok(node) = ddev_runtime::create_node("cleanup", prefix) {
         drop(node);
     }
-    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-        for e in entries.flatten() {
-            let name = e.file_name();
-            let name = name.to_string_lossy();
-            if name.starts_with(prefix) && name.ends_with(".global_mgmt") {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
+    for path in ddev_runtime::ports::management_segments(prefix) {
+        let _ = std::fs::remove_file(path);
     }
 }

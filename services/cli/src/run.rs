@@ -441,16 +441,6 @@ impl Recorder {
     }
 }
 
-/// The first write error a node logged for `path` (the observer writes
-/// `ddev: <path>: <error> (…)` to its log once).
-fn first_error(log: &Path, path: &Path) -> Option<String> {
-    let text = std::fs::read_to_string(log).ok()?;
-    let head = format!("ddev: {}: ", path.display());
-    text.lines()
-        .find_map(|l| l.strip_prefix("ddev: ").filter(|_| l.starts_with(&head)))
-        .map(|l| l.split(" (control goes on").next().unwrap_or(l).to_string())
-}
-
 /// The run's prefix: `--prefix` (checked: it becomes part of file names) or `ddev_<pid>_`.
 fn run_prefix(args: &Args) -> anyhow::Result<String> {
     match &args.prefix {
@@ -528,13 +518,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
     let dir = dir.to_path_buf();
     let topology: Topology = embedded::load_or(args.topology.as_ref(), embedded::DEPLOY_LOCKSTEP)?;
-    if !ddev_runtime::spec::PERIOD_MS.contains(&args.variant.period_ms) {
-        anyhow::bail!(ddev_vehicle::config::FieldError::new(
-            "--period-ms",
-            args.variant.period_ms,
-            "allowed: 1..=1000 (ms)"
-        ));
-    }
+    ddev_runtime::spec::check_period_ms("--period-ms", args.variant.period_ms)?;
     if let Err(cause) = topology.check_period(args.variant.period_ms) {
         let file = args
             .topology
@@ -751,15 +735,11 @@ fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
     }
     let mut lost: Vec<String> = recording.csv_error.iter().cloned().collect();
     let reports = sup.reports();
-    let failures = |node: &str, key: &str| {
+    let report_of = |node: &str| {
         reports
             .iter()
             .filter(|(n, ..)| n == node)
-            .filter_map(|(_, r, _)| r.as_ref())
-            .flat_map(|r| r.extra.iter())
-            .filter(|(k, _)| k == key)
-            .map(|(_, v)| *v)
-            .sum::<u64>()
+            .find_map(|(_, r, _)| r.clone())
     };
     let observers = [
         (
@@ -768,6 +748,7 @@ fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
             "plant_trace_write_failures",
             &spec.plant_csv,
             "",
+            true,
         ),
         (
             "CAN log    ",
@@ -775,21 +756,40 @@ fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
             "can_log_write_failures",
             &spec.can_log,
             " (candump -L; replay with canplayer on a machine with vcan)",
+            spec.topology.can.log,
         ),
     ];
-    for (label, node, key, path, note) in observers {
-        if key == "can_log_write_failures" && !spec.topology.can.log {
+    for (label, node, key, path, note, _) in observers.into_iter().filter(|o| o.5) {
+        let r = report_of(node);
+        let failed: u64 = r
+            .iter()
+            .flat_map(|r| &r.extra)
+            .filter(|(k, _)| k == key)
+            .map(|(_, v)| *v)
+            .sum();
+        if failed == 0 {
+            println!("  {label} {}{note}", path.display());
             continue;
         }
-        match failures(node, key) {
-            0 => println!("  {label} {}{note}", path.display()),
-            n => {
-                let log = dir.join(format!("{node}.log"));
-                let first = first_error(&log, path)
-                    .unwrap_or_else(|| format!("{}: see {}", path.display(), log.display()));
-                println!("  {label} INCOMPLETE: {n} record(s) not written, the first: {first}");
-                lost.push(first);
-            }
+        // the node's own word for it (path and error), from its exit report
+        let head = format!("{}: ", path.display());
+        let first = r
+            .iter()
+            .flat_map(|r| &r.notes)
+            .find(|n| n.starts_with(&head))
+            .cloned()
+            .unwrap_or_else(|| format!("{}: see {}/{node}.log", path.display(), dir.display()));
+        println!("  {label} INCOMPLETE: {failed} record(s) not written, the first: {first}");
+        lost.push(first);
+    }
+    // whatever else a node had to say (e.g. latency.json not written)
+    for (node, r, _) in &reports {
+        for n in r
+            .iter()
+            .flat_map(|r| &r.notes)
+            .filter(|n| !lost.contains(n))
+        {
+            println!("  {node:<11} {n}");
         }
     }
     println!("  node logs   {}/<node>.log", dir.display());

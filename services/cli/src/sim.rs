@@ -82,13 +82,7 @@ impl From<StateArg> for ddev_vehicle::StateSource {
 impl VariantArgs {
     /// The closed-loop set-up for `scenario` (None: the embedded default).
     pub fn setup(&self, scenario: Option<&PathBuf>) -> anyhow::Result<SimSetup> {
-        if !ddev_runtime::spec::PERIOD_MS.contains(&self.period_ms) {
-            anyhow::bail!(ddev_vehicle::config::FieldError::new(
-                "--period-ms",
-                self.period_ms,
-                "allowed: 1..=1000 (ms)"
-            ));
-        }
+        ddev_runtime::spec::check_period_ms("--period-ms", self.period_ms)?;
         let mut scenario = crate::load_scenario(scenario, embedded::SCENARIO_DLC_72)?;
         let mut solver_fault_every = 0;
         for f in &self.faults {

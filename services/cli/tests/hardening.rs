@@ -14,7 +14,6 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -67,17 +66,7 @@ fn an_empty_wake_up_does_not_reset_the_bridges_deadline() {
     let feedback = Pub::<CanFrame>::open(&node, &CAN_FEEDBACK).unwrap();
     let bus = Sub::<CanFrame>::open_buffered(&node, &CAN_BUS, 64).unwrap();
     let torque = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD).unwrap();
-    let mut bridge = Command::new(env!("CARGO_BIN_EXE_ddev"))
-        .args(["node", "can-bridge", "--spec"])
-        .arg(&spec_path)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut stdout = BufReader::new(bridge.stdout.take().unwrap());
-    let mut line = String::new();
-    stdout.read_line(&mut line).unwrap();
-    assert!(line.starts_with("READY"), "{line}");
+    let (mut bridge, _stdout) = common::start_node("can-bridge", &spec_path);
     torque
         .wait_for_subscribers(1, Duration::from_secs(10))
         .unwrap();

@@ -11,8 +11,8 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::io::BufRead;
+use std::process::Command;
 use std::time::Duration;
 
 use ddev_can::{CommandKind, Ecus, Frame, VehicleCodec};
@@ -21,21 +21,6 @@ use ddev_types::{
     CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, CanFrame, ChassisDemand, Header, STEERING_CMD,
     SolverStatus, SteeringCmd, VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
-
-fn start(name: &str, spec: &std::path::Path) -> (Child, BufReader<ChildStdout>) {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_ddev"))
-        .args(["node", name, "--spec"])
-        .arg(spec)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut out = BufReader::new(c.stdout.take().unwrap());
-    let mut line = String::new();
-    out.read_line(&mut line).unwrap();
-    assert!(line.starts_with("READY"), "{name}: {line}");
-    (c, out)
-}
 
 fn state(k: u64) -> VehicleState {
     VehicleState {
@@ -84,7 +69,7 @@ fn a_second_publisher_is_refused_and_garbage_never_reaches_a_frame() {
     let bus = Sub::<CanFrame>::open_buffered(&node, &CAN_BUS, 64).unwrap();
     let mut nodes: Vec<_> = ["can-bridge", "allocator", "dyc"]
         .iter()
-        .map(|n| start(n, &spec_path))
+        .map(|n| common::start_node(n, &spec_path))
         .collect();
 
     // (1) one publisher per topic: a second dyc process is refused at start-up …

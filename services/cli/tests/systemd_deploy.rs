@@ -25,15 +25,8 @@ use std::time::{Duration, Instant};
 use ddev_runtime::{Sub, create_node};
 use ddev_types::{CAN_BUS, CanFrame, Health, health_topic};
 
-/// The stack's nodes, in the order their units' `After=` puts them.
-const NODES: [&str; 6] = [
-    "can-bridge",
-    "allocator",
-    "dyc",
-    "ampc",
-    "estimator",
-    "plant",
-];
+/// The stack's nodes, in start order (as their units' `After=` puts them).
+use ddev_runtime::spec::NODES;
 
 /// `key=value` lines of a unit's `[Service]` section (repeated keys: the last).
 fn unit(path: &Path) -> BTreeMap<String, String> {

@@ -147,11 +147,9 @@ fn write_loop<T>(
     let fail = |e: &dyn std::fmt::Display, n: u64, error: &mut Option<String>| {
         counts.failed.fetch_add(n, Ordering::Relaxed);
         if error.is_none() {
-            let text = format!("{}: {e}", path.display());
             tracing::error!(file = %path.display(), error = %e,
-                "cannot write (control goes on; counted)");
-            eprintln!("ddev: {text} (control goes on; further failures are counted)");
-            *error = Some(text);
+                "cannot write (control goes on; further failures are counted)");
+            *error = Some(format!("{}: {e}", path.display()));
         }
     };
     let mut file = match open_file(path, open) {

@@ -71,21 +71,28 @@ fn restrict_management_segment(prefix: &str) {
     use std::os::unix::fs::{MetadataExt, PermissionsExt};
     // SAFETY: getuid(2) has no preconditions.
     let uid = unsafe { libc::getuid() };
-    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
-        return;
-    };
-    for e in entries.flatten() {
-        let name = e.file_name();
-        let name = name.to_string_lossy();
-        if !(name.starts_with(prefix) && name.ends_with(".global_mgmt")) {
-            continue;
-        }
-        if e.metadata()
-            .is_ok_and(|m| m.uid() == uid && m.mode() & 0o077 != 0)
-        {
-            let _ = std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600));
+    for path in management_segments(prefix) {
+        if std::fs::metadata(&path).is_ok_and(|m| m.uid() == uid && m.mode() & 0o077 != 0) {
+            let _ = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600));
         }
     }
+}
+
+/// The management segment(s) iceoryx2 keeps in /dev/shm for `prefix` (one per prefix and
+/// iceoryx2 version); it stays after every node has exited, by design.
+pub fn management_segments(prefix: &str) -> Vec<std::path::PathBuf> {
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter(|e| {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            name.starts_with(prefix) && name.ends_with(".global_mgmt")
+        })
+        .map(|e| e.path())
+        .collect()
 }
 
 /// The only publisher of a topic (max_publishers = 1: a second one is refused), with the
@@ -310,10 +317,6 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
             if self.refused.get().is_none_or(|(r, _)| r != id) {
                 tracing::warn!(topic = self.topic, producer = self.producer, pid = ?pid,
                     "foreign publisher: its samples are dropped");
-                eprintln!(
-                    "{}: a publisher that is not {} (pid {pid:?}): its samples are dropped",
-                    self.topic, self.producer
-                );
             }
             self.refused.set(Some((id, now)));
         }

@@ -303,6 +303,18 @@ pub const MAX_PREFIX_LEN: usize = 40;
 /// The control period's allowed range, ms.
 pub const PERIOD_MS: std::ops::RangeInclusive<u32> = 1..=1000;
 
+/// A control period in [`PERIOD_MS`]; `field` names it (`period_ms`, `--period-ms`).
+pub fn check_period_ms(field: &str, period_ms: u32) -> Result<(), FieldError> {
+    if !PERIOD_MS.contains(&period_ms) {
+        return Err(FieldError::new(
+            field,
+            period_ms,
+            format!("allowed: {}..={} (ms)", PERIOD_MS.start(), PERIOD_MS.end()),
+        ));
+    }
+    Ok(())
+}
+
 /// A run prefix: 1 to [`MAX_PREFIX_LEN`] characters of `A-Z a-z 0-9 _ -` (it becomes part of
 /// file names in /dev/shm and the iceoryx2 root path: no `/`, no dots).
 pub fn check_prefix(field: &str, prefix: &str) -> Result<(), FieldError> {
@@ -329,13 +341,7 @@ impl Validate for RunSpec {
                 format!("allowed: 1..={MAX_TICKS}, or no `ticks` to run until stopped"),
             ));
         }
-        if !PERIOD_MS.contains(&self.period_ms) {
-            return Err(FieldError::new(
-                "period_ms",
-                self.period_ms,
-                "allowed: 1..=1000 (ms)",
-            ));
-        }
+        check_period_ms("period_ms", self.period_ms)?;
         self.topology.validate().map_err(|e| e.within("topology"))?;
         self.topology
             .check_period(self.period_ms)
@@ -358,14 +364,8 @@ impl Validate for RunSpec {
                 "allowed: a folder, required with publisher_check = \"supervisor\"",
             ));
         }
-        if let Some(c) = &self.crash
-            && !NODES.contains(&c.node.as_str())
-        {
-            return Err(FieldError::new(
-                "crash.node",
-                &c.node,
-                format!("allowed: one of {}", NODES.join(", ")),
-            ));
+        if let Some(c) = &self.crash {
+            check_node("crash.node", &c.node)?;
         }
         if let Some(d) = &self.delay {
             d.check()
@@ -384,6 +384,18 @@ impl Validate for RunSpec {
     }
 }
 
+/// A node name of [`NODES`]; `field` names where it was given.
+fn check_node(field: &str, node: &str) -> Result<(), FieldError> {
+    if !NODES.contains(&node) {
+        return Err(FieldError::new(
+            field,
+            node,
+            format!("allowed: one of {}", NODES.join(", ")),
+        ));
+    }
+    Ok(())
+}
+
 /// A fault to inject on purpose (tests, demonstrations): `<node>@<tick>`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Crash {
@@ -397,9 +409,7 @@ impl std::str::FromStr for Crash {
         let (node, tick) = s
             .split_once('@')
             .ok_or_else(|| format!("{s:?}: expected <node>@<tick>, e.g. ampc@100"))?;
-        if !NODES.contains(&node) {
-            return Err(format!("{node:?}: not a node ({})", NODES.join(", ")));
-        }
+        check_node("node", node).map_err(|e| format!("{node:?}: {}", e.allowed))?;
         let tick = tick
             .parse()
             .map_err(|_| format!("{tick:?}: not a tick number"))?;

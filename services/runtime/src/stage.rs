@@ -68,6 +68,10 @@ pub struct NodeReport {
     pub counters: Counters,
     /// Node-specific counters (the bridge's rejections and safe-state entries, …).
     pub extra: Vec<(String, u64)>,
+    /// What the supervisor should show the user (e.g. a log file that could not be written,
+    /// with its path and error).
+    #[serde(default)]
+    pub notes: Vec<String>,
 }
 
 /// The budget of a stage's own work (the plant's is its period, checked by its clock).
@@ -102,6 +106,8 @@ pub struct Monitor {
     /// The newest cycles' work, for the run's trace (a fixed ring, allocated at start).
     cycles: CycleRing,
     cycles_path: std::path::PathBuf,
+    /// For the exit report's `notes`.
+    notes: Vec<String>,
 }
 
 impl Monitor {
@@ -144,6 +150,7 @@ impl Monitor {
             work_budget_us: work_budget_us(name, &spec.topology.budgets),
             cycles: CycleRing::new(CYCLES_KEPT),
             cycles_path: spec.cycles_dir.join(format!("{name}.csv")),
+            notes: Vec::new(),
         })
     }
 
@@ -299,6 +306,11 @@ impl Monitor {
         });
     }
 
+    /// A line for the exit report (not on the control path: at the end of the run).
+    pub fn note(&mut self, text: impl Into<String>) {
+        self.notes.push(text.into());
+    }
+
     /// The control loop is alive: one beat per loop cycle (the systemd watchdog pings only
     /// while this advances).
     pub fn beat(&self) {
@@ -361,6 +373,7 @@ impl Monitor {
                     crate::identity::foreign_samples(),
                 )])
                 .collect(),
+            notes: self.notes.clone(),
         };
         if self.cycles.dropped() > 0 {
             tracing::info!(

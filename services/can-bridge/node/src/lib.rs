@@ -157,10 +157,13 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     ) {
         Ok(()) => 1,
         Err(e) => {
-            eprintln!("can-bridge: {}: {e}", spec.latency_json.display());
+            mon.note(format!("{}: {e}", spec.latency_json.display()));
             0
         }
     };
+    if let Some(e) = &log.error {
+        mon.note(e.clone());
+    }
     let c = tx.bridge().counters();
     let fb = actuators.counters();
     mon.report(&[

@@ -54,6 +54,30 @@ pub fn write_spec(spec: &RunSpec, out: &Path) -> PathBuf {
     path
 }
 
+/// Start `ddev node <name> --spec <spec>` and wait for its READY line; its stdout stays open
+/// for the DONE report.
+pub fn start_node(
+    name: &str,
+    spec: &Path,
+) -> (
+    std::process::Child,
+    std::io::BufReader<std::process::ChildStdout>,
+) {
+    use std::io::BufRead;
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["node", name, "--spec"])
+        .arg(spec)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = std::io::BufReader::new(c.stdout.take().unwrap());
+    let mut line = String::new();
+    out.read_line(&mut line).unwrap();
+    assert!(line.starts_with("READY"), "{name}: {line}");
+    (c, out)
+}
+
 pub fn out_dir(tag: &str) -> PathBuf {
     std::env::temp_dir().join(format!("ddev-rt-{tag}-{}", std::process::id()))
 }

@@ -302,6 +302,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         })?;
     }
     let csv = csv.finish();
+    if let Some(e) = &csv.error {
+        mon.note(e.clone());
+    }
     let c = ecus.counters();
     mon.report(&[
         ("plant_trace_write_failures", csv.failed + csv.dropped),
