@@ -56,7 +56,7 @@ fn main() {
     };
     let mut states = Vec::new();
     sim.run(|r| {
-        states.push(ddev_sim::ampc_input(&r.plant, 0.6));
+        states.push(r.plant.ground_truth(0.6));
     });
     let states: Vec<_> = states.into_iter().skip(100).take(500).collect();
     println!(

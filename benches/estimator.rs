@@ -46,7 +46,7 @@ fn main() {
         .iter()
         .map(|r| {
             let mut f = sensors.sample(&r.plant);
-            f.torque_nm = Some(r.plant.motor_torque_nm);
+            f.torque_nm = Some(r.plant.wheels.motor_torque_nm);
             f
         })
         .collect();

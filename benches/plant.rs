@@ -3,7 +3,8 @@
 //! 1 s divided by the reported time per iteration.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use ddev_plant::{Commands, Friction, InitialState, Plant};
+use ddev_plant::{Commands, Friction, Plant};
+use ddev_vehicle::State;
 use ddev_vehicle::VehicleParams;
 use std::hint::black_box;
 
@@ -11,7 +12,7 @@ fn plant_one_simulated_second(c: &mut Criterion) {
     let Ok(params) = VehicleParams::paper() else {
         return;
     };
-    let init = InitialState {
+    let init = State {
         vx_mps: 62.0 / 3.6,
         ..Default::default()
     };

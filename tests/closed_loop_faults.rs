@@ -40,7 +40,7 @@ fn max_abs(rows: &[SimRow], f: impl Fn(&SimRow) -> f64) -> f64 {
 /// The vehicle stays stable and on the path: sideslip, lateral error and speed stay near the
 /// no-fault run's.
 fn assert_stable(label: &str, got: &Summary, rows: &[SimRow], base: &Summary) {
-    let beta_max_deg = max_abs(rows, |r| r.plant.beta_rad).to_degrees();
+    let beta_max_deg = max_abs(rows, |r| r.plant.state.beta_rad).to_degrees();
     assert!(
         beta_max_deg < 3.0,
         "{label}: max |beta| {beta_max_deg:.2} deg"
@@ -75,21 +75,21 @@ fn a_failed_hub_motor_is_taken_out_and_the_other_three_keep_the_vehicle_stable()
         assert_eq!(
             r.available_mask, 0x0F,
             "t = {}: all four before the fault",
-            r.plant.t_s
+            r.plant.state.t_s
         );
     }
     // the fault is in the feedback of tick k; the allocator sees it at k + 1
     for r in &rows[fault_tick + 1..] {
-        assert_eq!(r.available_mask, 0b1011, "t = {}", r.plant.t_s);
+        assert_eq!(r.available_mask, 0b1011, "t = {}", r.plant.state.t_s);
         assert_eq!(
             r.torque_nm[2], 0.0,
             "t = {}: nothing allocated to RL",
-            r.plant.t_s
+            r.plant.state.t_s
         );
     }
     // the plant's RL motor torque decays to zero (its lag), the others carry the demand
     let late = &rows[fault_tick + 50..];
-    assert!(max_abs(late, |r| r.plant.motor_torque_nm[2]) < 1e-3);
+    assert!(max_abs(late, |r| r.plant.wheels.motor_torque_nm[2]) < 1e-3);
     assert!(late.iter().any(|r| r.torque_nm[0].abs() > 100.0));
 }
 
@@ -119,10 +119,10 @@ fn a_silent_inverter_is_taken_out_after_the_feedback_timeout() {
     // the wheel out at f+timeout, and the allocator sees that one tick later
     let out_from = fault_tick + timeout + 1;
     for r in &rows[..out_from] {
-        assert_eq!(r.available_mask, 0x0F, "t = {}", r.plant.t_s);
+        assert_eq!(r.available_mask, 0x0F, "t = {}", r.plant.state.t_s);
     }
     for r in &rows[out_from..] {
-        assert_eq!(r.available_mask, 0b0111, "t = {}", r.plant.t_s);
+        assert_eq!(r.available_mask, 0b0111, "t = {}", r.plant.state.t_s);
         assert_eq!(r.torque_nm[3], 0.0);
     }
 }
@@ -137,7 +137,7 @@ fn a_solver_that_hits_its_iteration_limit_every_kth_tick_falls_back_and_tracking
     assert_eq!(got.solver_failures, ticks / 5, "every 5th of {ticks} ticks");
     assert_eq!(got.fallbacks, ticks / 5, "each one a fallback command");
     for r in rows.iter().filter(|r| (r.tick + 1) % 5 == 0) {
-        assert_eq!(r.ampc.status, ddev_ampc::MpcStatus::MaxIterations);
+        assert_eq!(r.ampc.status, ddev_vehicle::SolverStatus::MaxIterations);
         assert_eq!(
             r.ampc.fallback,
             ddev_ampc::Fallback::PreviousPlan,
@@ -173,16 +173,16 @@ fn command_frames_with_a_bad_crc_are_dropped_and_the_inverter_times_out_to_zero_
         "FL is commanded"
     );
     assert!(
-        max_abs(during, |r| r.plant.motor_torque_nm[0]) < 1.0,
+        max_abs(during, |r| r.plant.wheels.motor_torque_nm[0]) < 1.0,
         "FL drives nothing"
     );
     let after = &rows[((FAULT_AT_S + 0.6) / 0.01) as usize..];
     assert!(
         after
             .iter()
-            .any(|r| r.plant.motor_torque_nm[0].abs() > 50.0),
+            .any(|r| r.plant.wheels.motor_torque_nm[0].abs() > 50.0),
         "FL drives again after the fault"
     );
-    assert!(max_abs(&rows, |r| r.plant.beta_rad).to_degrees() < 3.0);
+    assert!(max_abs(&rows, |r| r.plant.state.beta_rad).to_degrees() < 3.0);
     assert!(got.rms_lateral_error_m < 1.2 * base.rms_lateral_error_m);
 }

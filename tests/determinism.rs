@@ -38,7 +38,7 @@ fn two_runs_of_every_scenario_are_bit_identical() {
         assert_eq!(a, b, "{}", path.display());
         assert!(
             a.iter()
-                .all(|o| o.x_m.is_finite() && o.yaw_rate_radps.is_finite())
+                .all(|o| o.state.x_m.is_finite() && o.state.yaw_rate_radps.is_finite())
         );
         n += 1;
     }

@@ -46,7 +46,7 @@ fn the_estimate_meets_its_targets_on_both_double_lane_changes() {
         // every part is valid once the first GNSS fix is in (50 ms latency)
         let late_invalid = rows
             .iter()
-            .filter(|r| r.plant.t_s > 0.1)
+            .filter(|r| r.plant.state.t_s > 0.1)
             .filter(|r| r.estimate.unwrap().validity != Validity::ALL)
             .count();
         assert_eq!(late_invalid, 0, "{scenario}");
@@ -147,7 +147,7 @@ fn bad_sensor_input_is_rejected_flagged_and_survived() {
                 SensorFaultKind::Stop if sensor == SensorKind::Gnss => {
                     let std_at = |t: f64| {
                         rows.iter()
-                            .find(|r| r.plant.t_s >= t)
+                            .find(|r| r.plant.state.t_s >= t)
                             .unwrap()
                             .estimate
                             .unwrap()
@@ -164,11 +164,11 @@ fn bad_sensor_input_is_rejected_flagged_and_survived() {
             }
             let during = rows
                 .iter()
-                .filter(|r| (FROM_S + 0.1..TO_S).contains(&r.plant.t_s));
+                .filter(|r| (FROM_S + 0.1..TO_S).contains(&r.plant.state.t_s));
             for r in during {
                 let v = r.estimate.unwrap().validity;
                 if !v.yaw_control_ok() {
-                    assert_eq!(r.dyc.mz_nm, 0.0, "{label} t {}", r.plant.t_s);
+                    assert_eq!(r.dyc.mz_nm, 0.0, "{label} t {}", r.plant.state.t_s);
                 }
                 if matches!(sensor, SensorKind::Imu | SensorKind::Steering)
                     && kind != SensorFaultKind::Jump
@@ -176,13 +176,13 @@ fn bad_sensor_input_is_rejected_flagged_and_survived() {
                     assert!(
                         !v.has(Validity::LATERAL),
                         "{label} t {}: {v:?}",
-                        r.plant.t_s
+                        r.plant.state.t_s
                     );
                 }
             }
             let after = rows
                 .iter()
-                .filter(|r| r.plant.t_s > TO_S + 0.3)
+                .filter(|r| r.plant.state.t_s > TO_S + 0.3)
                 .filter(|r| r.estimate.unwrap().validity != Validity::ALL)
                 .count();
             assert_eq!(after, 0, "{label}: flags still off after recovery");
@@ -211,7 +211,7 @@ fn the_ampc_holds_the_steering_while_the_position_is_invalid() {
         .collect();
     assert!(held.len() > 20, "position invalid on {} ticks", held.len());
     for r in &held {
-        assert_eq!(r.ampc.status, ddev_ampc::MpcStatus::InvalidInput);
+        assert_eq!(r.ampc.status, ddev_vehicle::SolverStatus::InvalidInput);
         assert_eq!(r.ampc.fallback, ddev_ampc::Fallback::Hold);
     }
     for w in rows.windows(2) {
@@ -245,15 +245,15 @@ fn wheel_spin_under_drive_torque_does_not_fool_the_speed_estimate() {
         };
         let o = plant.outputs(&u);
         let mut f = sensors.sample(&o);
-        f.torque_nm = Some(o.motor_torque_nm);
+        f.torque_nm = Some(o.wheels.motor_torque_nm);
         let e = est.step(&f, 0.25);
-        let wheels = o.wheel_speed_radps.iter().sum::<f64>() / 4.0 * r_w;
+        let wheels = o.state.wheel_speed_radps.iter().sum::<f64>() / 4.0 * r_w;
         if k > 10 {
-            sq_est += (e.vx_mps - o.vx_mps).powi(2);
-            sq_wheels += (wheels - o.vx_mps).powi(2);
+            sq_est += (e.vx_mps - o.state.vx_mps).powi(2);
+            sq_wheels += (wheels - o.state.vx_mps).powi(2);
             n += 1.0;
         }
-        max_slip = max_slip.max(o.slip_ratio.iter().copied().fold(0.0, f64::max));
+        max_slip = max_slip.max(o.wheels.slip_ratio.iter().copied().fold(0.0, f64::max));
         plant.advance(&u, 10);
     }
     let (rms_est, rms_wheels) = ((sq_est / n).sqrt(), (sq_wheels / n).sqrt());

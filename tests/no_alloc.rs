@@ -30,11 +30,11 @@ fn plant_dyc_and_allocator_steps_do_not_allocate() {
         for k in 0..300 {
             let o = plant.outputs(&u);
             let d = dyc.step(&DycInput {
-                vx_mps: o.vx_mps,
-                yaw_rate_radps: o.yaw_rate_radps,
-                beta_rad: o.beta_rad,
-                beta_rate_radps: o.beta_rate_radps,
-                delta_rad: o.delta_rad,
+                vx_mps: o.state.vx_mps,
+                yaw_rate_radps: o.state.yaw_rate_radps,
+                beta_rad: o.state.beta_rad,
+                beta_rate_radps: o.state.beta_rate_radps,
+                delta_rad: o.state.delta_rad,
                 mu: 0.6,
                 target_speed_mps: 20.0,
                 target_accel_mps2: 0.0,
@@ -43,7 +43,7 @@ fn plant_dyc_and_allocator_steps_do_not_allocate() {
             let a = allocator.allocate(&AllocationInput {
                 fx_n: d.fx_n,
                 mz_nm: d.mz_nm,
-                wheel_load_n: allocator.wheel_loads_from_accel(o.ax_mps2, o.ay_mps2),
+                wheel_load_n: allocator.wheel_loads_from_accel(o.state.ax_mps2, o.state.ay_mps2),
                 mu: [0.6; 4],
                 available: [true; 4],
             });

@@ -14,14 +14,17 @@
 mod header;
 mod health;
 mod messages;
+pub mod sensors;
+mod state;
 mod topics;
 mod validate;
 
+pub use ddev_vehicle::SolverStatus;
 pub use header::{Header, Stage, Trace};
 pub use health::{Health, NodeState};
 pub use messages::{
     ActuatorStatus, CanFrame, ChassisDemand, GnssFix, ImuSample, Message, PlantCheckpoint,
-    SolverStatus, SteeringAngle, SteeringCmd, VehicleState, WheelSpeeds, WheelTorqueCmd,
+    SteeringAngle, SteeringCmd, VehicleState, WheelSpeeds, WheelTorqueCmd,
 };
 pub use topics::{
     ACTUATOR_STATUS, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, ESTIMATED_STATE, GNSS, HEALTH, IMU,

@@ -2,6 +2,7 @@
 
 use iceoryx2::prelude::*;
 
+use crate::SolverStatus;
 use crate::header::Header;
 use crate::validate::{Limits, ValidationError, range, sym, sym4};
 
@@ -164,51 +165,6 @@ pub struct GnssFix {
 impl GnssFix {
     pub fn validate(&self) -> Result<(), ValidationError> {
         Ok(())
-    }
-}
-
-/// Outcome of an optimisation (AMPC QP, allocation QP), as it travels on the wire.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-#[repr(u8)]
-pub enum SolverStatus {
-    /// No solve this tick (e.g. DYC inactive).
-    #[default]
-    NotRun = 0,
-    Solved = 1,
-    AlmostSolved = 2,
-    MaxIterations = 3,
-    MaxTime = 4,
-    PrimalInfeasible = 5,
-    DualInfeasible = 6,
-    NumericalError = 7,
-    /// The input was rejected before solving (e.g. NaN in the state).
-    InvalidInput = 8,
-    /// Below the controller's lowest speed: no solve, command held.
-    LowSpeed = 9,
-}
-
-impl SolverStatus {
-    /// Decode a wire byte; `None` for an unknown code.
-    pub fn from_u8(code: u8) -> Option<Self> {
-        use SolverStatus::*;
-        [
-            NotRun,
-            Solved,
-            AlmostSolved,
-            MaxIterations,
-            MaxTime,
-            PrimalInfeasible,
-            DualInfeasible,
-            NumericalError,
-            InvalidInput,
-            LowSpeed,
-        ]
-        .into_iter()
-        .find(|s| *s as u8 == code)
-    }
-    /// Whether the solution may be applied as computed (no fallback needed).
-    pub fn is_usable(self) -> bool {
-        matches!(self, SolverStatus::Solved | SolverStatus::AlmostSolved)
     }
 }
 

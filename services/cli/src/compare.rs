@@ -399,9 +399,9 @@ fn figures(
 ) -> anyhow::Result<Vec<(String, String)>> {
     let over_t = exp.plot_over_time;
     let (x_label, xv): (&str, fn(&SimRow) -> f64) = if over_t {
-        ("t (s)", |r| r.plant.t_s)
+        ("t (s)", |r| r.plant.state.t_s)
     } else {
-        ("X (m)", |r| r.plant.x_m)
+        ("X (m)", |r| r.plant.state.x_m)
     };
     let mut made = Vec::new();
     type Pick<'a> = &'a dyn Fn(&SimRow) -> f64;
@@ -437,7 +437,7 @@ fn figures(
         Ok(())
     };
     let path_x: Pick<'_> = if over_t {
-        &|r: &SimRow| r.plant.t_s
+        &|r: &SimRow| r.plant.state.t_s
     } else {
         &|r: &SimRow| r.x_ref_m
     };
@@ -445,7 +445,7 @@ fn figures(
         "path.png",
         "Tracking path",
         "Y (m)",
-        &|r| r.plant.y_m,
+        &|r| r.plant.state.y_m,
         Some((path_x, &|r| r.y_ref_m)),
     )?;
     chart(
@@ -459,14 +459,14 @@ fn figures(
         "yaw_rate.png",
         "Yaw rate",
         "yaw rate (deg/s)",
-        &|r| r.plant.yaw_rate_radps.to_degrees(),
+        &|r| r.plant.state.yaw_rate_radps.to_degrees(),
         None,
     )?;
     chart(
         "sideslip.png",
         "Sideslip angle",
         "β (deg)",
-        &|r| r.plant.beta_rad.to_degrees(),
+        &|r| r.plant.state.beta_rad.to_degrees(),
         None,
     )?;
     chart(
@@ -480,7 +480,7 @@ fn figures(
         "front_wheel_angle.png",
         "Front wheel angle",
         "δ_f (deg)",
-        &|r| r.plant.delta_rad.to_degrees(),
+        &|r| r.plant.state.delta_rad.to_degrees(),
         None,
     )?;
     if outcomes.iter().any(|o| o.variant.dyc) {
@@ -506,7 +506,7 @@ fn figures(
             "β error (deg)",
             &|r| {
                 r.estimate
-                    .map_or(0.0, |e| (e.beta_rad - r.plant.beta_rad).to_degrees())
+                    .map_or(0.0, |e| (e.beta_rad - r.plant.state.beta_rad).to_degrees())
             },
             None,
         )?;
@@ -536,7 +536,7 @@ fn figures(
         "speed.png",
         "Longitudinal speed",
         "v_x (km/h)",
-        &|r| r.plant.vx_mps * 3.6,
+        &|r| r.plant.state.vx_mps * 3.6,
         Some((&xv, &|r| r.target_speed_mps * 3.6)),
     )?;
     if outcomes.iter().any(|o| o.variant.dyc) {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use ddev_ampc::MpcQp;
-use ddev_sim::{SimRow, Simulation, status_name};
+use ddev_sim::{SimRow, Simulation};
 use serde::Serialize;
 
 use crate::sim;
@@ -193,16 +193,16 @@ fn explained(sim: &Simulation, row: &SimRow, label: &str) -> Explained {
         scenario: sim.setup().scenario.name.clone(),
         controller: label.to_string(),
         tick: row.tick,
-        t_s: p.t_s,
+        t_s: p.state.t_s,
         state: State {
-            x_m: p.x_m,
-            y_m: p.y_m,
-            yaw_rad: p.yaw_rad,
-            vx_mps: p.vx_mps,
-            vy_mps: p.vy_mps,
-            yaw_rate_radps: p.yaw_rate_radps,
-            beta_rad: p.beta_rad,
-            mu: sim.setup().scenario.friction.nominal_mu(p.distance_m),
+            x_m: p.state.x_m,
+            y_m: p.state.y_m,
+            yaw_rad: p.state.yaw_rad,
+            vx_mps: p.state.vx_mps,
+            vy_mps: p.state.vy_mps,
+            yaw_rate_radps: p.state.yaw_rate_radps,
+            beta_rad: p.state.beta_rad,
+            mu: sim.setup().scenario.friction.nominal_mu(p.state.distance_m),
             delta_prev_rad: ws.qp.u_prev,
         },
         frame: Frame {
@@ -224,9 +224,9 @@ fn explained(sim: &Simulation, row: &SimRow, label: &str) -> Explained {
             delta_increment_max_rad: cfg.delta_increment_max_rad,
             beta_max_rad: cfg.beta_max_rad,
             yaw_rate_max_radps: cfg.yaw_rate_limit_factor
-                * sim.setup().scenario.friction.nominal_mu(p.distance_m)
+                * sim.setup().scenario.friction.nominal_mu(p.state.distance_m)
                 * ddev_vehicle::GRAVITY_MPS2
-                / p.vx_mps,
+                / p.state.vx_mps,
             cornering_stiffness_front_n_per_rad: ws.cornering_stiffness[0],
             cornering_stiffness_rear_n_per_rad: ws.cornering_stiffness[1],
         },
@@ -249,12 +249,12 @@ fn explained(sim: &Simulation, row: &SimRow, label: &str) -> Explained {
             stability_steps: ws.stability_steps.clone(),
         },
         solution: Solution {
-            status: status_name(row.ampc.status).into(),
+            status: row.ampc.status.name().into(),
             iterations: row.ampc.iterations,
             delta_u_rad: ws.delta_u.clone(),
             slack: row.ampc.slack,
             delta_cmd_rad: row.ampc.delta_rad,
-            fallback: ddev_sim::fallback_name(row.ampc.fallback).into(),
+            fallback: row.ampc.fallback.name().into(),
         },
         predicted_outputs: pairs(&ws.eta_pred),
         reference_outputs: pairs(&ws.eta_ref),
@@ -271,7 +271,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     for _ in 0..sim.ticks() {
         let row = sim.step();
         let reached = match at {
-            At::Time(t) => row.plant.t_s >= t - 1e-9,
+            At::Time(t) => row.plant.state.t_s >= t - 1e-9,
             At::ArcLength(s) => row.ampc.s_m >= s,
         };
         if reached {

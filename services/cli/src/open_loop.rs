@@ -75,24 +75,24 @@ pub fn csv_header() -> Vec<String> {
 
 fn csv_row(o: &PlantOutputs) -> Vec<f64> {
     let mut r = vec![
-        o.t_s,
-        o.x_m,
-        o.y_m,
-        o.yaw_rad,
-        o.vx_mps,
-        o.vy_mps,
-        o.yaw_rate_radps,
-        o.beta_rad,
-        o.ax_mps2,
-        o.ay_mps2,
-        o.delta_rad,
+        o.state.t_s,
+        o.state.x_m,
+        o.state.y_m,
+        o.state.yaw_rad,
+        o.state.vx_mps,
+        o.state.vy_mps,
+        o.state.yaw_rate_radps,
+        o.state.beta_rad,
+        o.state.ax_mps2,
+        o.state.ay_mps2,
+        o.state.delta_rad,
     ];
     for a in [
-        o.wheel_speed_radps,
-        o.wheel_load_n,
-        o.slip_ratio,
-        o.slip_angle_rad,
-        o.motor_torque_nm,
+        o.state.wheel_speed_radps,
+        o.state.wheel_load_n,
+        o.wheels.slip_ratio,
+        o.wheels.slip_angle_rad,
+        o.wheels.motor_torque_nm,
     ] {
         r.extend_from_slice(&a);
     }
@@ -165,11 +165,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     println!(
         "  final      X = {:.2} m   Y = {:.3} m   yaw = {:.4} rad   vx = {:.3} m/s ({:.1} km/h)",
-        last.x_m,
-        last.y_m,
-        last.yaw_rad,
-        last.vx_mps,
-        last.vx_mps * 3.6
+        last.state.x_m,
+        last.state.y_m,
+        last.state.yaw_rad,
+        last.state.vx_mps,
+        last.state.vx_mps * 3.6
     );
     println!(
         "  peak       |ay| = {:.3} m/s^2 ({:.3} g)   |yaw rate| = {:.4} rad/s   |beta| = {:.3} deg   |slip angle| = {:.3} deg",
@@ -181,11 +181,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     println!(
         "  end        yaw rate = {:.4} rad/s   ay = {:.3} m/s^2   delta = {:.4} rad   r/delta = {}",
-        last.yaw_rate_radps,
-        last.ay_mps2,
-        last.delta_rad,
-        if last.delta_rad.abs() > 1e-6 {
-            format!("{:.3} 1/s", last.yaw_rate_radps / last.delta_rad)
+        last.state.yaw_rate_radps,
+        last.state.ay_mps2,
+        last.state.delta_rad,
+        if last.state.delta_rad.abs() > 1e-6 {
+            format!(
+                "{:.3} 1/s",
+                last.state.yaw_rate_radps / last.state.delta_rad
+            )
         } else {
             "n/a".into()
         }
@@ -211,10 +214,11 @@ struct Stats {
 
 impl Stats {
     fn add(&mut self, o: &PlantOutputs) {
-        self.ay = self.ay.max(o.ay_mps2.abs());
-        self.r = self.r.max(o.yaw_rate_radps.abs());
-        self.beta = self.beta.max(o.beta_rad.abs());
+        self.ay = self.ay.max(o.state.ay_mps2.abs());
+        self.r = self.r.max(o.state.yaw_rate_radps.abs());
+        self.beta = self.beta.max(o.state.beta_rad.abs());
         self.alpha = o
+            .wheels
             .slip_angle_rad
             .iter()
             .fold(self.alpha, |m, a| m.max(a.abs()));

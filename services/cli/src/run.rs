@@ -353,7 +353,7 @@ impl Recorder {
                 Some(sub) => Self::take(sub, k, spec, published)?,
                 None => None,
             };
-            let estimate = e.as_ref().map(ddev_estimator_node::convert::from_wire);
+            let estimate = e.as_ref().map(VehicleState::state);
             let complete = c.is_some()
                 && d.is_some()
                 && t.is_some()
@@ -366,7 +366,7 @@ impl Recorder {
             let ampc = ddev_ampc_node::convert::from_wire(&c);
             let nearest = path.at(ampc.s_m);
             // the DYC's target, from the state it read
-            let read = estimate.unwrap_or_else(|| ddev_estimator_node::convert::from_wire(&s));
+            let read = estimate.unwrap_or_else(|| s.state());
             let (target, _) = setup.scenario.speed.target_and_accel(
                 read.distance_m,
                 read.t_s,

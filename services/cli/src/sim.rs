@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use ddev_sim::{SimRow, SimSetup, Simulation, Summary, fallback_name, status_name};
+use ddev_sim::{SimRow, SimSetup, Simulation, Summary};
 
 use crate::embedded;
 use crate::fault::Fault;
@@ -174,20 +174,20 @@ pub fn csv_record(r: &SimRow) -> Vec<String> {
     let f = |v: f64| format!("{v:.6e}");
     let p = &r.plant;
     let mut v = vec![
-        format!("{:.3}", p.t_s),
+        format!("{:.3}", p.state.t_s),
         f(r.ampc.s_m),
-        f(p.x_m),
-        f(p.y_m),
+        f(p.state.x_m),
+        f(p.state.y_m),
         f(r.y_ref_m),
         f(r.lateral_error_m),
         f(r.ampc.heading_error_rad),
-        f(p.vx_mps),
+        f(p.state.vx_mps),
         f(r.target_speed_mps),
-        f(p.yaw_rate_radps),
+        f(p.state.yaw_rate_radps),
         f(r.dyc.yaw_rate_ref_radps),
         f(r.yaw_rate_error_radps()),
-        f(p.beta_rad),
-        f(p.delta_rad),
+        f(p.state.beta_rad),
+        f(p.state.delta_rad),
         f(r.ampc.delta_rad),
         r.ampc.params.np.to_string(),
         f(r.ampc.params.q_y),
@@ -199,10 +199,10 @@ pub fn csv_record(r: &SimRow) -> Vec<String> {
     v.extend(r.torque_nm.iter().map(|t| f(*t)));
     v.push(wheels_text(r.available_mask));
     v.push(u8::from(r.bridge_safe_state).to_string());
-    v.push(status_name(r.ampc.status).into());
+    v.push(r.ampc.status.name().into());
     v.push(r.ampc.iterations.to_string());
-    v.push(fallback_name(r.ampc.fallback).into());
-    v.extend([p.yaw_rad, p.vy_mps, p.beta_rate_radps].map(f));
+    v.push(r.ampc.fallback.name().into());
+    v.extend([p.state.yaw_rad, p.state.vy_mps, p.state.beta_rate_radps].map(f));
     match &r.estimate {
         Some(e) => {
             v.extend(
@@ -403,7 +403,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let Some(r) = rows.iter().find(|r| r.available_mask != 0x0F) {
         println!(
             "  wheels      first lost at t = {:.2} s (available FL FR RL RR: {})",
-            r.plant.t_s,
+            r.plant.state.t_s,
             wheels_text(r.available_mask)
         );
     }

@@ -19,18 +19,15 @@
 pub mod metrics;
 
 use ddev_allocator::{AllocationInput, AllocationStatus, Allocator, AllocatorConfig};
-use ddev_ampc::{Ampc, AmpcInput, AmpcOutput, Fallback, MpcConfig, MpcStatus};
+use ddev_ampc::{Ampc, AmpcOutput, MpcConfig};
 use ddev_can::{
     ActuatorStatus, BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, Ecus, FeedbackMonitor,
     VehicleCodec, wheel_mask,
 };
 use ddev_dyc::{Dyc, DycConfig, DycInput, DycOutput};
-use ddev_estimator::{Estimate, Estimator, EstimatorConfig};
+use ddev_estimator::{Estimator, EstimatorConfig};
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel};
-use ddev_vehicle::{Path, StateSource, Validity, VehicleParams};
-
-/// The state the controllers read: an estimate, or the ground truth in the same shape.
-pub type State = Estimate;
+use ddev_vehicle::{Path, State, StateSource, VehicleParams};
 
 pub use metrics::{EstimationErrors, Summary, SummaryBuilder};
 
@@ -89,13 +86,13 @@ pub struct SimRow {
     /// The true lateral offset from the path (the AMPC's own is on its input state).
     pub lateral_error_m: f64,
     /// What the estimator made of the sensors (state source `estimator`).
-    pub estimate: Option<Estimate>,
+    pub estimate: Option<State>,
 }
 
 impl SimRow {
     /// φ̇ − φ̇_ref (eq. 24 reference).
     pub fn yaw_rate_error_radps(&self) -> f64 {
-        self.plant.yaw_rate_radps - self.dyc.yaw_rate_ref_radps
+        self.plant.state.yaw_rate_radps - self.dyc.yaw_rate_ref_radps
     }
 }
 
@@ -213,11 +210,14 @@ impl Simulation {
     /// to the next tick. Returns the row of this tick.
     pub fn step(&mut self) -> SimRow {
         let o = self.plant.outputs(&self.commands);
-        self.ecus.set_faults(self.setup.scenario.faults_at(o.t_s));
-        let feedback = self
-            .ecus
-            .feedback(o.motor_torque_nm, o.wheel_speed_radps, o.delta_rad);
-        let mu = self.plant.friction().nominal_mu(o.distance_m);
+        self.ecus
+            .set_faults(self.setup.scenario.faults_at(o.state.t_s));
+        let feedback = self.ecus.feedback(
+            o.wheels.motor_torque_nm,
+            o.state.wheel_speed_radps,
+            o.state.delta_rad,
+        );
+        let mu = self.plant.friction().nominal_mu(o.state.distance_m);
         let friction = self.plant.friction();
         let estimate = self.estimation.as_mut().map(|(sensors, estimator)| {
             let mut frame = sensors.sample(&o);
@@ -226,20 +226,15 @@ impl Simulation {
             // the road's μ where the estimate says the car is (as the estimator node does)
             estimator.step(&frame, friction.nominal_mu(estimator.distance_m()))
         });
-        let s = estimate.unwrap_or_else(|| ground_truth(&o, mu));
-        let (target, target_accel) = self.setup.scenario.speed.target_and_accel(
-            s.distance_m,
-            s.t_s,
-            s.vx_mps,
+        let s = estimate.unwrap_or_else(|| o.ground_truth(mu));
+        let ampc = self.ampc.step_on(&s, s.validity.steering_ok());
+        let dyc_in = DycInput::from_state(
+            &s,
+            &self.setup.scenario.speed,
             self.setup.control_period_s,
+            self.setup.dyc_enabled,
         );
-        let ampc = self
-            .ampc
-            .step_on(&state_ampc_input(&s), s.validity.steering_ok());
-        let dyc = self.dyc.step_on(
-            &dyc_input(&s, target, target_accel, self.setup.dyc_enabled),
-            s.validity.speed_ok(),
-        );
+        let dyc = self.dyc.step_on(&dyc_in, s.validity.speed_ok());
         let alloc = self.allocator.allocate(&AllocationInput {
             fx_n: dyc.fx_n,
             mz_nm: dyc.mz_nm,
@@ -263,7 +258,7 @@ impl Simulation {
         };
         let nearest = self.ampc.path().at(ampc.s_m);
         let lateral_error_m = match estimate {
-            Some(_) => self.truth.lateral_error_m(o.x_m, o.y_m),
+            Some(_) => self.truth.lateral_error_m(o.state.x_m, o.state.y_m),
             None => ampc.lateral_error_m,
         };
         let row = SimRow {
@@ -273,7 +268,7 @@ impl Simulation {
             dyc,
             torque_nm: alloc.torque_nm,
             allocation: alloc.status,
-            target_speed_mps: target,
+            target_speed_mps: dyc_in.target_speed_mps,
             available_mask,
             bridge_safe_state: sent.safe_state,
             x_ref_m: nearest.x,
@@ -295,96 +290,5 @@ impl Simulation {
             on_row(&row);
         }
         summary.finish()
-    }
-}
-
-/// What AMPC reads of the plant's state (in-process runs and benches).
-pub fn ampc_input(o: &PlantOutputs, mu: f64) -> AmpcInput {
-    state_ampc_input(&ground_truth(o, mu))
-}
-
-/// What AMPC reads of a state.
-pub fn state_ampc_input(s: &State) -> AmpcInput {
-    AmpcInput {
-        x_m: s.x_m,
-        y_m: s.y_m,
-        yaw_rad: s.yaw_rad,
-        vx_mps: s.vx_mps,
-        vy_mps: s.vy_mps,
-        yaw_rate_radps: s.yaw_rate_radps,
-        mu: s.mu,
-    }
-}
-
-/// What the DYC reads of a state; its yaw moment acts only when enabled (`--dyc`) and the
-/// state's lateral part is valid ([`Validity::yaw_control_ok`]).
-pub fn dyc_input(
-    s: &State,
-    target_mps: f64,
-    target_accel_mps2: f64,
-    dyc_enabled: bool,
-) -> DycInput {
-    DycInput {
-        vx_mps: s.vx_mps,
-        yaw_rate_radps: s.yaw_rate_radps,
-        beta_rad: s.beta_rad,
-        beta_rate_radps: s.beta_rate_radps,
-        delta_rad: s.delta_rad,
-        mu: s.mu,
-        target_speed_mps: target_mps,
-        target_accel_mps2,
-        yaw_control_enabled: dyc_enabled && s.validity.yaw_control_ok(),
-    }
-}
-
-/// The plant's state as the controllers read it: every part valid, no uncertainty.
-pub fn ground_truth(o: &PlantOutputs, mu: f64) -> State {
-    Estimate {
-        t_s: o.t_s,
-        x_m: o.x_m,
-        y_m: o.y_m,
-        yaw_rad: o.yaw_rad,
-        vx_mps: o.vx_mps,
-        vy_mps: o.vy_mps,
-        yaw_rate_radps: o.yaw_rate_radps,
-        beta_rad: o.beta_rad,
-        beta_rate_radps: o.beta_rate_radps,
-        ax_mps2: o.ax_mps2,
-        ay_mps2: o.ay_mps2,
-        delta_rad: o.delta_rad,
-        wheel_speed_radps: o.wheel_speed_radps,
-        wheel_load_n: o.wheel_load_n,
-        mu,
-        distance_m: o.distance_m,
-        validity: Validity::ALL,
-        sensors_lost: 0,
-        vx_std_mps: 0.0,
-        beta_std_rad: 0.0,
-        yaw_std_rad: 0.0,
-        position_std_m: 0.0,
-    }
-}
-
-/// Short name of a solver status for CSVs and summaries.
-pub fn status_name(s: MpcStatus) -> &'static str {
-    match s {
-        MpcStatus::Solved => "solved",
-        MpcStatus::AlmostSolved => "almost_solved",
-        MpcStatus::MaxIterations => "max_iterations",
-        MpcStatus::MaxTime => "max_time",
-        MpcStatus::PrimalInfeasible => "primal_infeasible",
-        MpcStatus::DualInfeasible => "dual_infeasible",
-        MpcStatus::NumericalError => "numerical_error",
-        MpcStatus::InvalidInput => "invalid_input",
-        MpcStatus::LowSpeed => "low_speed",
-    }
-}
-
-/// Short name of a fallback.
-pub fn fallback_name(f: Fallback) -> &'static str {
-    match f {
-        Fallback::None => "none",
-        Fallback::PreviousPlan => "previous_plan",
-        Fallback::Hold => "hold",
     }
 }

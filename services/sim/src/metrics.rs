@@ -87,29 +87,29 @@ impl SummaryBuilder {
 
     pub fn add(&mut self, r: &SimRow) {
         let e = r.lateral_error_m;
-        let b = r.plant.beta_rad.to_degrees();
+        let b = r.plant.state.beta_rad.to_degrees();
         self.n += 1;
         self.sum_e2 += e * e;
         self.max_e = self.max_e.max(e.abs());
-        self.sum_r2 += r.plant.yaw_rate_radps.to_degrees().powi(2);
+        self.sum_r2 += r.plant.state.yaw_rate_radps.to_degrees().powi(2);
         self.sum_re2 += r.yaw_rate_error_radps().to_degrees().powi(2);
         self.sum_b2 += b * b;
         self.max_b = self.max_b.max(b.abs());
         self.dyc_ticks += u64::from(r.dyc.active);
         self.failures += u64::from(!r.ampc.status.is_usable());
         self.fallbacks += u64::from(r.ampc.fallback != Fallback::None);
-        self.last_x = r.plant.x_m;
-        self.last_v = r.plant.vx_mps;
+        self.last_x = r.plant.state.x_m;
+        self.last_v = r.plant.state.vx_mps;
         if let Some(est) = &r.estimate {
             let p = &r.plant;
-            let eb = (est.beta_rad - p.beta_rad).to_degrees();
+            let eb = (est.beta_rad - p.state.beta_rad).to_degrees();
             let errors = [
                 eb,
-                (est.beta_rate_radps - p.beta_rate_radps).to_degrees(),
-                est.vx_mps - p.vx_mps,
-                (est.yaw_rate_radps - p.yaw_rate_radps).to_degrees(),
-                ddev_vehicle::path::wrap_angle(est.yaw_rad - p.yaw_rad).to_degrees(),
-                (est.x_m - p.x_m).hypot(est.y_m - p.y_m),
+                (est.beta_rate_radps - p.state.beta_rate_radps).to_degrees(),
+                est.vx_mps - p.state.vx_mps,
+                (est.yaw_rate_radps - p.state.yaw_rate_radps).to_degrees(),
+                ddev_vehicle::path::wrap_angle(est.yaw_rad - p.state.yaw_rad).to_degrees(),
+                (est.x_m - p.state.x_m).hypot(est.y_m - p.state.y_m),
             ];
             for (sq, e) in self.est_sq.iter_mut().zip(errors) {
                 *sq += e * e;

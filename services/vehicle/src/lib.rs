@@ -5,6 +5,7 @@
 //! - [`single_track`]: the 3-DOF model of eq. 7, Jacobians (eq. 9-10), eq. 11-13;
 //! - [`two_dof`]: the 2-DOF (β, φ̇) model of eq. 20-21;
 //! - [`path`], [`speed_profile`]: what a scenario asks the vehicle to follow;
+//! - [`state`]: the one vehicle state all stages share, and the solver status;
 //! - [`sensors`]: the readings of the vehicle's sensors in one tick;
 //! - [`config`]: TOML loading with one-line errors that name file, field and range.
 //!
@@ -17,6 +18,7 @@ pub mod path;
 pub mod sensors;
 pub mod single_track;
 pub mod speed_profile;
+pub mod state;
 pub mod tire;
 pub mod two_dof;
 
@@ -26,3 +28,4 @@ pub use params::{GRAVITY_MPS2, VehicleParams};
 pub use path::{Path, PathPoint, PathSpec, Projection};
 pub use sensors::{SensorFrame, StateSource, Validity};
 pub use speed_profile::SpeedProfile;
+pub use state::{SolverStatus, State};

@@ -25,9 +25,11 @@ pub mod table;
 use nalgebra::{SMatrix, SVector};
 
 use ddev_vehicle::path::wrap_angle;
-use ddev_vehicle::single_track::{SingleTrack, SlipRatios, State, augment, discretise, idx};
+use ddev_vehicle::single_track::{
+    SingleTrack, SlipRatios, State as ModelState, augment, discretise, idx,
+};
 use ddev_vehicle::tire::effective_cornering_stiffness;
-use ddev_vehicle::{GRAVITY_MPS2, Path, VehicleParams};
+use ddev_vehicle::{GRAVITY_MPS2, Path, SolverStatus, State, VehicleParams};
 
 pub use config::{Frame, MpcConfig, QpSolver, Schedule};
 pub use qp::{MpcQp, QpBuildError, QpData, QpShape};
@@ -36,83 +38,67 @@ pub use table::{AmpcTable, MpcParams};
 type Aug = SVector<f64, 8>;
 type AugMat = SMatrix<f64, 8, 8>;
 
-/// The vehicle state the controller needs.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AmpcInput {
-    pub x_m: f64,
-    pub y_m: f64,
-    pub yaw_rad: f64,
-    pub vx_mps: f64,
-    pub vy_mps: f64,
-    pub yaw_rate_radps: f64,
-    pub mu: f64,
-}
-
-impl AmpcInput {
-    /// Why a step would not solve for this input: NaN/Inf or μ ≤ 0, or v_x ≤ 0.5 m/s.
-    pub fn rejection(&self) -> Option<MpcStatus> {
-        let vals = [
-            self.x_m,
-            self.y_m,
-            self.yaw_rad,
-            self.vx_mps,
-            self.vy_mps,
-            self.yaw_rate_radps,
-            self.mu,
-        ];
-        if vals.iter().any(|v| !v.is_finite()) || self.mu <= 0.0 {
-            Some(MpcStatus::InvalidInput)
-        } else if self.vx_mps <= 0.5 {
-            Some(MpcStatus::LowSpeed)
-        } else {
-            None
-        }
+/// Why a step would not solve for state `s`: NaN/Inf in what it reads or μ ≤ 0, or
+/// v_x ≤ 0.5 m/s (the model of eq. 7 divides by v_x).
+pub fn rejection(s: &State) -> Option<SolverStatus> {
+    let vals = [
+        s.x_m,
+        s.y_m,
+        s.yaw_rad,
+        s.vx_mps,
+        s.vy_mps,
+        s.yaw_rate_radps,
+        s.mu,
+    ];
+    if vals.iter().any(|v| !v.is_finite()) || s.mu <= 0.0 {
+        Some(SolverStatus::InvalidInput)
+    } else if s.vx_mps <= 0.5 {
+        Some(SolverStatus::LowSpeed)
+    } else {
+        None
     }
 }
 
-/// Outcome of a step (the solver's status, or why no solve was attempted).
+fn status_from_clarabel(s: clarabel::solver::SolverStatus) -> SolverStatus {
+    use clarabel::solver::SolverStatus as S;
+    match s {
+        S::Solved => SolverStatus::Solved,
+        S::AlmostSolved => SolverStatus::AlmostSolved,
+        S::MaxIterations => SolverStatus::MaxIterations,
+        S::MaxTime => SolverStatus::MaxTime,
+        S::PrimalInfeasible | S::AlmostPrimalInfeasible => SolverStatus::PrimalInfeasible,
+        S::DualInfeasible | S::AlmostDualInfeasible => SolverStatus::DualInfeasible,
+        _ => SolverStatus::NumericalError,
+    }
+}
+
+/// What the command is when the solve did not give one; its `u8` is the wire code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MpcStatus {
-    Solved,
-    AlmostSolved,
-    MaxIterations,
-    MaxTime,
-    PrimalInfeasible,
-    DualInfeasible,
-    NumericalError,
-    /// NaN/Inf in the state or μ ≤ 0: no solve.
-    InvalidInput,
-    /// v_x ≤ 0.5 m/s (the model divides by v_x): no solve.
-    LowSpeed,
-}
-
-impl MpcStatus {
-    pub fn is_usable(self) -> bool {
-        matches!(self, MpcStatus::Solved | MpcStatus::AlmostSolved)
-    }
-
-    fn from_clarabel(s: clarabel::solver::SolverStatus) -> Self {
-        use clarabel::solver::SolverStatus as S;
-        match s {
-            S::Solved => MpcStatus::Solved,
-            S::AlmostSolved => MpcStatus::AlmostSolved,
-            S::MaxIterations => MpcStatus::MaxIterations,
-            S::MaxTime => MpcStatus::MaxTime,
-            S::PrimalInfeasible | S::AlmostPrimalInfeasible => MpcStatus::PrimalInfeasible,
-            S::DualInfeasible | S::AlmostDualInfeasible => MpcStatus::DualInfeasible,
-            _ => MpcStatus::NumericalError,
-        }
-    }
-}
-
-/// What the command is when the solve did not give one.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
 pub enum Fallback {
-    None,
+    None = 0,
     /// The next move of the last good plan.
-    PreviousPlan,
+    PreviousPlan = 1,
     /// δ held at its last value.
-    Hold,
+    Hold = 2,
+}
+
+impl Fallback {
+    /// Decode a wire byte; `None` for an unknown code.
+    pub fn from_u8(code: u8) -> Option<Self> {
+        [Self::None, Self::PreviousPlan, Self::Hold]
+            .into_iter()
+            .find(|f| *f as u8 == code)
+    }
+
+    /// Short name for CSVs and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::PreviousPlan => "previous_plan",
+            Self::Hold => "hold",
+        }
+    }
 }
 
 /// Output of one step.
@@ -120,7 +106,7 @@ pub enum Fallback {
 pub struct AmpcOutput {
     pub delta_rad: f64,
     pub params: MpcParams,
-    pub status: MpcStatus,
+    pub status: SolverStatus,
     pub iterations: u32,
     pub slack: f64,
     pub fallback: Fallback,
@@ -171,7 +157,7 @@ pub struct Workspace {
     /// The cornering stiffness used (per tire, paper's sign).
     pub cornering_stiffness: [f64; 2],
     /// State in the QP frame.
-    pub state: State,
+    pub state: ModelState,
     /// Free-response state at each step (8 per step), steps 0..=N_p.
     z_free: Vec<Aug>,
     /// Ã^k B̃, k = 0..N_p−1.
@@ -261,7 +247,7 @@ impl Ampc {
             stability_steps: vec![0; cfg.stability_points],
             delta_u: vec![0.0; cfg.nc],
             cornering_stiffness: [0.0; 2],
-            state: State::zeros(),
+            state: ModelState::zeros(),
             z_free: vec![Aug::zeros(); np_max + 1],
             v_b: vec![Aug::zeros(); np_max],
         };
@@ -298,14 +284,9 @@ impl Ampc {
         };
         // a representative problem for clarabel's equilibration: on the path at 15 m/s
         let p0 = me.path.at(0.0);
-        let nominal = AmpcInput {
-            x_m: p0.x,
-            y_m: p0.y,
-            yaw_rad: p0.heading,
-            vx_mps: 15.0,
-            vy_mps: 0.0,
-            yaw_rate_radps: 0.0,
+        let nominal = State {
             mu: 0.8,
+            ..State::at(p0.x, p0.y, p0.heading, 15.0, 0.0, 0.0)
         };
         me.prepare(&nominal);
         me.qp = MpcQp::new(shape, &me.ws.qp)?;
@@ -342,8 +323,8 @@ impl Ampc {
 
     /// Linearise, condense and build this cycle's QP without solving it (for `explain` and the
     /// naive-solver benchmark baseline). `None` for input a step would reject.
-    pub fn prepare_qp(&mut self, inp: &AmpcInput) -> Option<&QpData> {
-        if inp.rejection().is_some() {
+    pub fn prepare_qp(&mut self, inp: &State) -> Option<&QpData> {
+        if rejection(inp).is_some() {
             return None;
         }
         self.prepare(inp);
@@ -352,7 +333,7 @@ impl Ampc {
 
     /// Build this cycle's linearisation, prediction and QP data into the workspace.
     /// Returns the parameters used, the projection and whether the path end was reached.
-    fn prepare(&mut self, inp: &AmpcInput) -> (MpcParams, ddev_vehicle::Projection, bool) {
+    fn prepare(&mut self, inp: &State) -> (MpcParams, ddev_vehicle::Projection, bool) {
         let cfg = &self.cfg;
         let t = cfg.sample_time_s;
         let params = cfg.schedule.params(inp.vx_mps);
@@ -376,7 +357,7 @@ impl Ampc {
             Frame::Global => inp.yaw_rad,
         };
         let beta = (inp.vy_mps / inp.vx_mps).atan();
-        let mut x0 = State::zeros();
+        let mut x0 = ModelState::zeros();
         x0[idx::VY] = inp.vy_mps;
         x0[idx::VX] = inp.vx_mps;
         x0[idx::YAW] = yaw;
@@ -521,13 +502,13 @@ impl Ampc {
     }
 
     /// One control step.
-    pub fn step(&mut self, inp: &AmpcInput) -> AmpcOutput {
+    pub fn step(&mut self, inp: &State) -> AmpcOutput {
         self.step_on(inp, true)
     }
 
     /// One control step on a state estimate: when `state_ok` is false (the estimator flags
     /// part of the state invalid) no QP is solved and δ is held (status `InvalidInput`).
-    pub fn step_on(&mut self, inp: &AmpcInput, state_ok: bool) -> AmpcOutput {
+    pub fn step_on(&mut self, inp: &State, state_ok: bool) -> AmpcOutput {
         self.steps += 1;
         let mut out = AmpcOutput {
             delta_rad: self.u_prev,
@@ -536,7 +517,7 @@ impl Ampc {
             } else {
                 0.0
             }),
-            status: MpcStatus::InvalidInput,
+            status: SolverStatus::InvalidInput,
             iterations: 0,
             slack: 0.0,
             fallback: Fallback::Hold,
@@ -545,7 +526,7 @@ impl Ampc {
             heading_error_rad: 0.0,
             path_end: false,
         };
-        if let Some(status) = inp.rejection() {
+        if let Some(status) = rejection(inp) {
             out.status = status;
             return out;
         }
@@ -569,18 +550,18 @@ impl Ampc {
                 true
             });
         let sol: &[f64] = if forced_fault {
-            out.status = MpcStatus::MaxIterations;
+            out.status = SolverStatus::MaxIterations;
             out.iterations = self.cfg.max_iter;
             &[]
         } else if dense_ok {
-            out.status = MpcStatus::Solved;
+            out.status = SolverStatus::Solved;
             &self.dense.z
         } else {
             if self.cfg.qp_solver == QpSolver::ActiveSet {
                 self.active_set_giveups += 1;
             }
             let res = self.qp.solve(&self.ws.qp);
-            out.status = MpcStatus::from_clarabel(res.status);
+            out.status = status_from_clarabel(res.status);
             out.iterations = res.iterations;
             self.qp.solution()
         };

@@ -3,11 +3,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 
 use ddev_ampc::qp::MpcQp;
-use ddev_ampc::{
-    Ampc, AmpcInput, AmpcTable, Fallback, Frame, MpcConfig, MpcStatus, QpSolver, Schedule,
-};
+use ddev_ampc::{Ampc, AmpcTable, Fallback, Frame, MpcConfig, QpSolver, Schedule};
 use ddev_vehicle::config::parse_toml;
-use ddev_vehicle::{Path, PathSpec, VehicleParams};
+use ddev_vehicle::{Path, PathSpec, SolverStatus, State, VehicleParams};
 use nalgebra::SVector;
 
 fn config_dir() -> std::path::PathBuf {
@@ -25,8 +23,8 @@ fn straight() -> Path {
     })
 }
 
-fn state(y: f64, vx: f64) -> AmpcInput {
-    AmpcInput {
+fn state(y: f64, vx: f64) -> State {
+    State {
         x_m: 20.0,
         y_m: y,
         yaw_rad: 0.0,
@@ -34,6 +32,7 @@ fn state(y: f64, vx: f64) -> AmpcInput {
         vy_mps: 0.0,
         yaw_rate_radps: 0.0,
         mu: 0.8,
+        ..State::default()
     }
 }
 
@@ -52,7 +51,7 @@ fn prediction_matrices_equal_the_hand_expansion_of_eq_14() {
         r_delta: 100.0,
     };
     let mut m = ampc(c, straight());
-    let inp = AmpcInput {
+    let inp = State {
         x_m: 20.0,
         y_m: -0.4,
         yaw_rad: 0.05,
@@ -60,6 +59,7 @@ fn prediction_matrices_equal_the_hand_expansion_of_eq_14() {
         vy_mps: 0.2,
         yaw_rate_radps: 0.03,
         mu: 0.8,
+        ..State::default()
     };
     m.step(&inp);
     let ws = m.workspace().clone();
@@ -153,7 +153,7 @@ fn every_solution_respects_the_increment_and_angle_bounds() {
     };
     let mut last = 0.0;
     for k in 0..200 {
-        let inp = AmpcInput {
+        let inp = State {
             x_m: 100.0 * rnd(),
             y_m: 6.0 * rnd() - 2.0,
             yaw_rad: 0.6 * rnd() - 0.3,
@@ -161,6 +161,7 @@ fn every_solution_respects_the_increment_and_angle_bounds() {
             vy_mps: 1.0 * rnd() - 0.5,
             yaw_rate_radps: 0.6 * rnd() - 0.3,
             mu: 0.6,
+            ..State::default()
         };
         let out = m.step(&inp);
         assert!(out.delta_rad.abs() <= u_max + 1e-12);
@@ -198,7 +199,7 @@ fn update_and_resolve_equals_a_fresh_solver() {
     .enumerate()
     {
         let p = m.path().at(x);
-        let out = m.step(&AmpcInput {
+        let out = m.step(&State {
             x_m: p.x,
             y_m: p.y + dy,
             yaw_rad: p.heading + 0.01,
@@ -206,8 +207,9 @@ fn update_and_resolve_equals_a_fresh_solver() {
             vy_mps: 0.0,
             yaw_rate_radps: p.curvature * vx,
             mu: 0.6,
+            ..State::default()
         });
-        assert_eq!(out.status, MpcStatus::Solved, "step {k}");
+        assert_eq!(out.status, SolverStatus::Solved, "step {k}");
         let ws = m.workspace();
         let mut fresh = MpcQp::new(shape, &ws.qp).unwrap();
         let res = fresh.solve(&ws.qp);
@@ -324,27 +326,27 @@ fn bad_input_gives_a_status_and_never_a_nan_command() {
     let mut m = ampc(cfg("ampc.toml"), straight());
     let first = m.step(&state(-0.5, 10.0)).delta_rad;
     for bad in [
-        AmpcInput {
+        State {
             y_m: f64::NAN,
             ..state(0.0, 10.0)
         },
-        AmpcInput {
+        State {
             yaw_rate_radps: f64::INFINITY,
             ..state(0.0, 10.0)
         },
-        AmpcInput {
+        State {
             mu: 0.0,
             ..state(0.0, 10.0)
         },
     ] {
         let out = m.step(&bad);
-        assert_eq!(out.status, MpcStatus::InvalidInput);
+        assert_eq!(out.status, SolverStatus::InvalidInput);
         assert_eq!(out.fallback, Fallback::Hold);
         assert_eq!(out.delta_rad, first, "held");
     }
     for vx in [0.5, 0.1, -3.0] {
         let out = m.step(&state(0.0, vx));
-        assert_eq!(out.status, MpcStatus::LowSpeed);
+        assert_eq!(out.status, SolverStatus::LowSpeed);
         assert!(out.delta_rad.is_finite());
     }
     // near the end of a short path the horizon runs past it: flagged, command finite
@@ -353,7 +355,7 @@ fn bad_input_gives_a_status_and_never_a_nan_command() {
         length_m: 30.0,
     });
     let mut m = ampc(cfg("ampc.toml"), short);
-    let out = m.step(&AmpcInput {
+    let out = m.step(&State {
         x_m: 25.0,
         ..state(0.3, 20.0)
     });
@@ -417,7 +419,7 @@ fn the_path_frame_makes_the_command_independent_of_where_the_map_is() {
     let mut a = ampc(cfg("ampc.toml"), Path::from_points(&dlc_points()));
     let mut b = ampc(cfg("ampc.toml"), Path::from_points(&moved));
     for (x, y, yaw) in [(20.0, 0.2, 0.02), (40.0, 1.9, 0.15), (55.0, 3.2, 0.0)] {
-        let inp = AmpcInput {
+        let inp = State {
             x_m: x,
             y_m: y,
             yaw_rad: yaw,
@@ -425,8 +427,9 @@ fn the_path_frame_makes_the_command_independent_of_where_the_map_is() {
             vy_mps: 0.1,
             yaw_rate_radps: 0.05,
             mu: 0.6,
+            ..State::default()
         };
-        let moved_inp = AmpcInput {
+        let moved_inp = State {
             x_m: c * x - s * y + tx,
             y_m: s * x + c * y + ty,
             yaw_rad: yaw + ang,
@@ -447,7 +450,7 @@ fn on_the_double_lane_change_the_path_frame_equals_the_global_y_form_where_the_p
     let mut b = ampc(g, path);
     for x in [0.0, 5.0, 120.0] {
         let y = ddev_vehicle::path::double_lane_change(x).0;
-        let inp = AmpcInput {
+        let inp = State {
             x_m: x,
             y_m: y - 0.3,
             yaw_rad: 0.0,
@@ -455,6 +458,7 @@ fn on_the_double_lane_change_the_path_frame_equals_the_global_y_form_where_the_p
             vy_mps: 0.0,
             yaw_rate_radps: 0.0,
             mu: 0.6,
+            ..State::default()
         };
         let (da, db) = (a.step(&inp).delta_rad, b.step(&inp).delta_rad);
         assert!(
@@ -491,7 +495,7 @@ fn the_active_set_solver_matches_clarabel() {
         let x = 120.0 * rnd();
         let p = m.path().at(x);
         let vx = 2.0 + 20.0 * rnd();
-        let inp = AmpcInput {
+        let inp = State {
             x_m: p.x,
             y_m: p.y + 1.0 * rnd() - 0.5,
             yaw_rad: p.heading + 0.2 * rnd() - 0.1,
@@ -499,6 +503,7 @@ fn the_active_set_solver_matches_clarabel() {
             vy_mps: 0.6 * rnd() - 0.3,
             yaw_rate_radps: p.curvature * vx + 0.2 * rnd() - 0.1,
             mu: 0.6,
+            ..State::default()
         };
         let Some(data) = m.prepare_qp(&inp) else {
             continue;
@@ -577,7 +582,7 @@ fn a_failed_solve_reports_its_status_and_falls_back() {
     let mut m = ampc(c, straight());
     for _ in 0..3 {
         let out = m.step(&state(-1.0, 15.0));
-        assert_eq!(out.status, MpcStatus::MaxIterations);
+        assert_eq!(out.status, SolverStatus::MaxIterations);
         assert_eq!(out.fallback, Fallback::Hold);
         assert_eq!(out.delta_rad, 0.0);
     }
@@ -587,12 +592,12 @@ fn a_failed_solve_reports_its_status_and_falls_back() {
     let mut m = ampc(good, straight());
     let first = m.step(&state(-1.0, 15.0));
     assert_eq!(first.fallback, Fallback::None);
-    let bad = m.step(&AmpcInput {
+    let bad = m.step(&State {
         mu: f64::NAN,
         ..state(-1.0, 15.0)
     });
     assert_eq!(
         (bad.status, bad.fallback),
-        (MpcStatus::InvalidInput, Fallback::Hold)
+        (SolverStatus::InvalidInput, Fallback::Hold)
     );
 }

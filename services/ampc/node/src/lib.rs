@@ -1,6 +1,6 @@
 //! The AMPC process: vehicle state k in, steering command k out (either clock).
 
-use ddev_ampc::{Ampc, AmpcInput, AmpcOutput, Fallback, MpcConfig, MpcStatus};
+use ddev_ampc::{Ampc, AmpcOutput, Fallback, MpcConfig};
 use ddev_plant::Scenario;
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::loading::{load, vehicle};
@@ -25,31 +25,6 @@ pub mod convert {
     use super::*;
     use ddev_ampc::MpcParams;
 
-    pub fn input(s: &VehicleState) -> AmpcInput {
-        AmpcInput {
-            x_m: s.x_m,
-            y_m: s.y_m,
-            yaw_rad: s.yaw_rad,
-            vx_mps: s.vx_mps,
-            vy_mps: s.vy_mps,
-            yaw_rate_radps: s.yaw_rate_radps,
-            mu: s.mu,
-        }
-    }
-
-    const STATUS: [(MpcStatus, SolverStatus); 9] = [
-        (MpcStatus::Solved, SolverStatus::Solved),
-        (MpcStatus::AlmostSolved, SolverStatus::AlmostSolved),
-        (MpcStatus::MaxIterations, SolverStatus::MaxIterations),
-        (MpcStatus::MaxTime, SolverStatus::MaxTime),
-        (MpcStatus::PrimalInfeasible, SolverStatus::PrimalInfeasible),
-        (MpcStatus::DualInfeasible, SolverStatus::DualInfeasible),
-        (MpcStatus::NumericalError, SolverStatus::NumericalError),
-        (MpcStatus::InvalidInput, SolverStatus::InvalidInput),
-        (MpcStatus::LowSpeed, SolverStatus::LowSpeed),
-    ];
-    const FALLBACK: [Fallback; 3] = [Fallback::None, Fallback::PreviousPlan, Fallback::Hold];
-
     /// The step's output as it goes on the wire, for tick `header.seq`.
     pub fn to_wire(header: Header, o: &AmpcOutput) -> SteeringCmd {
         SteeringCmd {
@@ -63,11 +38,8 @@ pub mod convert {
             s_m: o.s_m,
             lateral_error_m: o.lateral_error_m,
             heading_error_rad: o.heading_error_rad,
-            status: STATUS
-                .iter()
-                .find(|(m, _)| *m == o.status)
-                .map_or(SolverStatus::InvalidInput, |(_, w)| *w) as u8,
-            fallback: FALLBACK.iter().position(|f| *f == o.fallback).unwrap_or(2) as u8,
+            status: o.status as u8,
+            fallback: o.fallback as u8,
             path_end: u8::from(o.path_end),
             _pad: [0; 5],
         }
@@ -82,16 +54,10 @@ pub mod convert {
                 q_y: c.q_y,
                 r_delta: c.r_delta,
             },
-            status: STATUS
-                .iter()
-                .find(|(_, w)| *w as u8 == c.status)
-                .map_or(MpcStatus::InvalidInput, |(m, _)| *m),
+            status: SolverStatus::from_u8(c.status).unwrap_or(SolverStatus::InvalidInput),
             iterations: c.iterations,
             slack: c.slack,
-            fallback: FALLBACK
-                .get(usize::from(c.fallback))
-                .copied()
-                .unwrap_or(Fallback::Hold),
+            fallback: Fallback::from_u8(c.fallback).unwrap_or(Fallback::Hold),
             s_m: c.s_m,
             lateral_error_m: c.lateral_error_m,
             heading_error_rad: c.heading_error_rad,
@@ -124,7 +90,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         };
         let mut header = s.header;
         let usable = ddev_vehicle::Validity(s.validity).steering_ok();
-        let o = ampc.step_on(&convert::input(&s), usable);
+        let o = ampc.step_on(&s.state(), usable);
         header.trace.stamp(Stage::AmpcPublished, monotonic_ns());
         let mut cmd = convert::to_wire(header, &o);
         mon.set_status(cmd.status, o.fallback != Fallback::None);

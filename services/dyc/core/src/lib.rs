@@ -27,7 +27,7 @@ use ddev_vehicle::config::{
     ConfigError, FieldError, Validate, check_positive, check_range, load_toml,
 };
 use ddev_vehicle::two_dof::TwoDof;
-use ddev_vehicle::{GRAVITY_MPS2, VehicleParams};
+use ddev_vehicle::{GRAVITY_MPS2, SpeedProfile, State, VehicleParams};
 
 pub use intervention::{Intervention, InterventionConfig, InterventionState};
 pub use lqr::{CareError, LqrGains};
@@ -116,6 +116,27 @@ pub struct DycInput {
     pub target_accel_mps2: f64,
     /// Whether the yaw-moment part may act (the `--dyc` switch; off: F_x only).
     pub yaw_control_enabled: bool,
+}
+
+impl DycInput {
+    /// What the DYC reads of state `s` at tick period `period_s` (the one assembly `ddev sim`
+    /// and the DYC node share): the speed target and its feed-forward from the scenario's
+    /// profile; the yaw moment acts only when enabled (`--dyc`) and the state's lateral part
+    /// is valid ([`ddev_vehicle::Validity::yaw_control_ok`]).
+    pub fn from_state(s: &State, speed: &SpeedProfile, period_s: f64, dyc_enabled: bool) -> Self {
+        let (target, accel) = speed.target_and_accel(s.distance_m, s.t_s, s.vx_mps, period_s);
+        Self {
+            vx_mps: s.vx_mps,
+            yaw_rate_radps: s.yaw_rate_radps,
+            beta_rad: s.beta_rad,
+            beta_rate_radps: s.beta_rate_radps,
+            delta_rad: s.delta_rad,
+            mu: s.mu,
+            target_speed_mps: target,
+            target_accel_mps2: accel,
+            yaw_control_enabled: dyc_enabled && s.validity.yaw_control_ok(),
+        }
+    }
 }
 
 /// Outcome of one tick.

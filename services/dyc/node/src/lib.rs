@@ -58,25 +58,9 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         let Some(s) = mon.side(&state, header.seq)? else {
             return Ok(Flow::Continue);
         };
-        let (target, accel) =
-            scenario
-                .speed
-                .target_and_accel(s.distance_m, s.time_s, s.vx_mps, spec.period_s());
-        let valid = ddev_vehicle::Validity(s.validity);
-        let o = dyc.step_on(
-            &DycInput {
-                vx_mps: s.vx_mps,
-                yaw_rate_radps: s.yaw_rate_radps,
-                beta_rad: s.beta_rad,
-                beta_rate_radps: s.beta_rate_radps,
-                delta_rad: s.delta_rad,
-                mu: s.mu,
-                target_speed_mps: target,
-                target_accel_mps2: accel,
-                yaw_control_enabled: spec.dyc_enabled && valid.yaw_control_ok(),
-            },
-            valid.speed_ok(),
-        );
+        let s = s.state();
+        let input = DycInput::from_state(&s, &scenario.speed, spec.period_s(), spec.dyc_enabled);
+        let o = dyc.step_on(&input, s.validity.speed_ok());
         header.trace.stamp(Stage::DycPublished, monotonic_ns());
         out.send(ChassisDemand {
             header,

@@ -1,6 +1,6 @@
 //! The state estimator (`ddev-estimator`): each control tick it fuses what the sensors sent
 //! ([`SensorFrame`]: IMU, wheel speeds, steering angle, hub-motor torque feedback, GNSS) into
-//! the state the controllers use ([`Estimate`]), with a validity flag per part and its 1σ.
+//! the state the controllers use ([`State`]), with a validity flag per part and its 1σ.
 //!
 //! - v_x, v_y, r and the accelerometer's a_y bias: an EKF on the single-track model with the
 //!   brush tire (eq. 3, eq. 7) and the current μ ([`lateral`], [`model`]);
@@ -21,15 +21,15 @@ pub mod lateral;
 pub mod model;
 pub mod pose;
 
-use ddev_vehicle::VehicleParams;
 use ddev_vehicle::sensors::{ImuReading, SensorFrame, Validity};
+use ddev_vehicle::{State, VehicleParams};
 
 pub use config::EstimatorConfig;
 use lateral::{BIAS, LateralFilter, R, Update, VX, VY};
 use model::{ModelInput, VehicleModel};
 use pose::{Fix, PoseFilter};
 
-/// The sensors, as indices of the per-sensor counters and bits of [`Estimate::sensors_lost`].
+/// The sensors, as indices of the per-sensor counters and bits of [`State::sensors_lost`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(usize)]
 pub enum Sensor {
@@ -83,36 +83,6 @@ const WHEEL_ACCEL_MAX_MPS2: f64 = 10.0;
 const WHEEL_SETTLE_TICKS: u8 = 10;
 /// The longest step the filters take at once (after skipped ticks), in ticks.
 const MAX_STEP_TICKS: f64 = 5.0;
-
-/// The estimate of one tick.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Estimate {
-    pub t_s: f64,
-    pub x_m: f64,
-    pub y_m: f64,
-    pub yaw_rad: f64,
-    pub vx_mps: f64,
-    pub vy_mps: f64,
-    pub yaw_rate_radps: f64,
-    pub beta_rad: f64,
-    pub beta_rate_radps: f64,
-    /// Accelerometer less its estimated bias (the model's while the IMU is out).
-    pub ax_mps2: f64,
-    pub ay_mps2: f64,
-    pub delta_rad: f64,
-    pub wheel_speed_radps: [f64; 4],
-    pub wheel_load_n: [f64; 4],
-    pub mu: f64,
-    pub distance_m: f64,
-    pub validity: Validity,
-    /// Bit [`Sensor::bit`] set: nothing accepted from that sensor for its timeout.
-    pub sensors_lost: u8,
-    /// 1σ of v_x, β, yaw and each position axis.
-    pub vx_std_mps: f64,
-    pub beta_std_rad: f64,
-    pub yaw_std_rad: f64,
-    pub position_std_m: f64,
-}
 
 /// What the estimator refused, per sensor ([`Sensor`] order).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -206,7 +176,7 @@ impl Estimator {
     }
 
     /// One tick: the readings that arrived, and the road friction μ known to the vehicle.
-    pub fn step(&mut self, f: &SensorFrame, mu: f64) -> Estimate {
+    pub fn step(&mut self, f: &SensorFrame, mu: f64) -> State {
         let t = f.t_s;
         let mu = if mu.is_finite() && mu > 0.0 { mu } else { 0.1 };
         // --- checks of the raw readings
@@ -429,7 +399,7 @@ impl Estimator {
         accel: (f64, f64),
         mu: f64,
         f: &SensorFrame,
-    ) -> Estimate {
+    ) -> State {
         let mut lost = 0;
         for s in Sensor::ALL {
             if self.lost(s, t) {
@@ -470,7 +440,7 @@ impl Estimator {
             }
         }
         let wheels = f.wheels.map(|w| w.omega_radps).unwrap_or_default();
-        Estimate {
+        State {
             t_s: t,
             x_m: self.pose.x,
             y_m: self.pose.y,

@@ -11,9 +11,9 @@ pub mod two_track;
 pub use friction::Friction;
 pub use scenario::{FaultKind, FaultSpec, Scenario, Wheel};
 pub use sensors::{SensorFault, SensorFaultKind, SensorKind, SensorModel, SensorSpec};
-pub use two_track::{Commands, InitialState, PlantOutputs, SNAPSHOT_LEN, TwoTrack};
+pub use two_track::{Commands, PlantOutputs, SNAPSHOT_LEN, TwoTrack, WheelOutputs};
 
-use ddev_vehicle::VehicleParams;
+use ddev_vehicle::{State, VehicleParams};
 
 /// Default integration step, s (RK4 at 1 ms).
 pub const DEFAULT_DT_S: f64 = 0.001;
@@ -32,7 +32,7 @@ pub struct Plant {
 }
 
 impl Plant {
-    pub fn new(params: &VehicleParams, friction: Friction, init: &InitialState, dt: f64) -> Self {
+    pub fn new(params: &VehicleParams, friction: Friction, init: &State, dt: f64) -> Self {
         Self {
             model: TwoTrack::new(params, init),
             friction,
@@ -109,17 +109,17 @@ pub mod trace {
     pub const HEADER: &str = "t_s,x_m,y_m,yaw_rad,vx_mps,vy_mps,yaw_rate_radps,delta_rad,torque_fl_nm,torque_fr_nm,torque_rl_nm,torque_rr_nm";
 
     pub fn row(o: &PlantOutputs) -> String {
-        let t = o.motor_torque_nm;
+        let t = o.wheels.motor_torque_nm;
         format!(
             "{},{},{},{},{},{},{},{},{},{},{},{}",
-            o.t_s,
-            o.x_m,
-            o.y_m,
-            o.yaw_rad,
-            o.vx_mps,
-            o.vy_mps,
-            o.yaw_rate_radps,
-            o.delta_rad,
+            o.state.t_s,
+            o.state.x_m,
+            o.state.y_m,
+            o.state.yaw_rad,
+            o.state.vx_mps,
+            o.state.vy_mps,
+            o.state.yaw_rate_radps,
+            o.state.delta_rad,
             t[0],
             t[1],
             t[2],

@@ -12,7 +12,7 @@ use ddev_vehicle::{ActuatorFaults, Path, PathSpec, SpeedProfile};
 
 use crate::friction::Friction;
 use crate::sensors::{SensorFault, SensorModel, SensorSpec, validate_faults};
-use crate::two_track::InitialState;
+use ddev_vehicle::State;
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -112,16 +112,10 @@ impl Scenario {
     }
 
     /// The initial state of the run.
-    pub fn initial_state(&self) -> InitialState {
+    pub fn initial_state(&self) -> State {
         let i = &self.initial;
-        InitialState {
-            x_m: i.x_m,
-            y_m: i.y_m,
-            yaw_rad: i.yaw_rad,
-            vx_mps: i.vx_mps.unwrap_or_else(|| self.speed.target_mps(0.0, 0.0)),
-            vy_mps: i.vy_mps,
-            yaw_rate_radps: i.yaw_rate_radps,
-        }
+        let vx = i.vx_mps.unwrap_or_else(|| self.speed.target_mps(0.0, 0.0));
+        State::at(i.x_m, i.y_m, i.yaw_rad, vx, i.vy_mps, i.yaw_rate_radps)
     }
 
     /// The faults active at time `t_s`.

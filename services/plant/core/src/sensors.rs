@@ -312,7 +312,7 @@ impl SensorModel {
     /// What the sensors report at the plant's instant `o` (one control tick). The torque
     /// feedback is left to the CAN side.
     pub fn sample(&mut self, o: &PlantOutputs) -> SensorFrame {
-        let t = o.t_s;
+        let t = o.state.t_s;
         let mut f = SensorFrame {
             t_s: t,
             ..SensorFrame::default()
@@ -321,22 +321,24 @@ impl SensorModel {
             let s = self.spec.imu;
             let n = &mut self.noise[0];
             f.imu = Some(ImuReading {
-                ax_mps2: o.ax_mps2 + s.accel_bias_mps2[0] + n.sample(s.accel_noise_mps2),
-                ay_mps2: o.ay_mps2 + s.accel_bias_mps2[1] + n.sample(s.accel_noise_mps2),
-                yaw_rate_radps: o.yaw_rate_radps + s.gyro_bias_radps + n.sample(s.gyro_noise_radps),
+                ax_mps2: o.state.ax_mps2 + s.accel_bias_mps2[0] + n.sample(s.accel_noise_mps2),
+                ay_mps2: o.state.ay_mps2 + s.accel_bias_mps2[1] + n.sample(s.accel_noise_mps2),
+                yaw_rate_radps: o.state.yaw_rate_radps
+                    + s.gyro_bias_radps
+                    + n.sample(s.gyro_noise_radps),
             });
         }
         if self.due(1) {
             let sigma = self.spec.wheel_speed.noise_radps;
             let n = &mut self.noise[1];
             f.wheels = Some(WheelSpeedReading {
-                omega_radps: o.wheel_speed_radps.map(|w| w + n.sample(sigma)),
+                omega_radps: o.state.wheel_speed_radps.map(|w| w + n.sample(sigma)),
             });
         }
         if self.due(2) {
             let sigma = self.spec.steering.noise_rad;
             f.steering = Some(SteeringReading {
-                delta_rad: o.delta_rad + self.noise[2].sample(sigma),
+                delta_rad: o.state.delta_rad + self.noise[2].sample(sigma),
             });
         }
         if self.due(3) && self.pending_len < PENDING {
@@ -344,10 +346,10 @@ impl SensorModel {
             let n = &mut self.noise[3];
             self.pending[self.pending_len] = GnssReading {
                 measured_s: t,
-                x_m: o.x_m + n.sample(g.position_noise_m),
-                y_m: o.y_m + n.sample(g.position_noise_m),
-                heading_rad: o.yaw_rad + n.sample(g.heading_noise_rad),
-                speed_mps: o.vx_mps.hypot(o.vy_mps) + n.sample(g.speed_noise_mps),
+                x_m: o.state.x_m + n.sample(g.position_noise_m),
+                y_m: o.state.y_m + n.sample(g.position_noise_m),
+                heading_rad: o.state.yaw_rad + n.sample(g.heading_noise_rad),
+                speed_mps: o.state.vx_mps.hypot(o.state.vy_mps) + n.sample(g.speed_noise_mps),
             };
             self.pending_len += 1;
         }
@@ -465,11 +467,13 @@ mod tests {
     use super::*;
 
     fn outputs(t: f64) -> PlantOutputs {
-        PlantOutputs {
+        let state = ddev_vehicle::State {
             t_s: t,
-            x_m: 10.0 * t,
-            vx_mps: 10.0,
             wheel_speed_radps: [33.0; 4],
+            ..ddev_vehicle::State::at(10.0 * t, 0.0, 0.0, 10.0, 0.0, 0.0)
+        };
+        PlantOutputs {
+            state,
             ..PlantOutputs::default()
         }
     }

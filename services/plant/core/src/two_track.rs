@@ -14,7 +14,7 @@ use nalgebra::SVector;
 
 use ddev_vehicle::params::LoadTransfer;
 use ddev_vehicle::tire::{BrushTire, friction_ellipse};
-use ddev_vehicle::{GRAVITY_MPS2, VehicleParams};
+use ddev_vehicle::{GRAVITY_MPS2, State, Validity, VehicleParams};
 
 /// Integration state.
 pub type PlantVector = SVector<f64, 17>;
@@ -44,37 +44,26 @@ pub struct Commands {
     pub delta_rad: f64,
 }
 
-/// Initial condition of a run.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct InitialState {
-    pub x_m: f64,
-    pub y_m: f64,
-    pub yaw_rad: f64,
-    pub vx_mps: f64,
-    pub vy_mps: f64,
-    pub yaw_rate_radps: f64,
-}
-
-/// Everything a user or a controller reads off the plant at one instant.
+/// Everything a user or a controller reads off the plant at one instant: the vehicle's
+/// [`State`] (every part valid, μ the mean of the wheels') and what each wheel does.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PlantOutputs {
-    pub t_s: f64,
-    pub x_m: f64,
-    pub y_m: f64,
-    pub yaw_rad: f64,
-    pub vx_mps: f64,
-    pub vy_mps: f64,
-    pub yaw_rate_radps: f64,
-    pub beta_rad: f64,
-    pub beta_rate_radps: f64,
-    /// Body-frame accelerations at the CG (v̇_x − v_y r, v̇_y + v_x r).
-    pub ax_mps2: f64,
-    pub ay_mps2: f64,
-    pub delta_rad: f64,
-    pub distance_m: f64,
-    pub wheel_speed_radps: [f64; 4],
+    pub state: State,
+    pub wheels: WheelOutputs,
+}
+
+impl PlantOutputs {
+    /// The plant's state as the controllers read it, with the road's μ as the state source
+    /// knows it: every part valid, no uncertainty.
+    pub fn ground_truth(&self, mu: f64) -> State {
+        State { mu, ..self.state }
+    }
+}
+
+/// What each wheel does (FL, FR, RL, RR), beyond the state's speeds and loads.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WheelOutputs {
     pub motor_torque_nm: [f64; 4],
-    pub wheel_load_n: [f64; 4],
     pub slip_ratio: [f64; 4],
     /// Slip angle in the paper's sign (α = atan(v_lat / v_long) of the wheel).
     pub slip_angle_rad: [f64; 4],
@@ -248,7 +237,7 @@ pub struct TwoTrack {
 
 impl TwoTrack {
     /// A plant at `init`, wheels rolling without slip, actuators at rest.
-    pub fn new(params: &VehicleParams, init: &InitialState) -> Self {
+    pub fn new(params: &VehicleParams, init: &State) -> Self {
         let model = Model::new(params);
         let mut x = PlantVector::zeros();
         x[ix::X] = init.x_m;
@@ -319,14 +308,8 @@ impl TwoTrack {
         let (vx, vy) = (x[ix::VX], x[ix::VY]);
         let v2 = (vx * vx + vy * vy).max(1e-6);
         let pick = |start: usize| [x[start], x[start + 1], x[start + 2], x[start + 3]];
-        PlantOutputs {
+        let state = State {
             t_s: x[ix::TIME],
-            x_m: x[ix::X],
-            y_m: x[ix::Y],
-            yaw_rad: x[ix::YAW],
-            vx_mps: vx,
-            vy_mps: vy,
-            yaw_rate_radps: x[ix::R],
             beta_rad: vy.atan2(vx.abs().max(1e-3)),
             beta_rate_radps: (vx * dx[ix::VY] - vy * dx[ix::VX]) / v2,
             ax_mps2: ev.ax,
@@ -334,14 +317,20 @@ impl TwoTrack {
             delta_rad: x[ix::DELTA],
             distance_m: x[ix::DIST],
             wheel_speed_radps: pick(ix::OMEGA),
-            motor_torque_nm: pick(ix::TORQUE),
             wheel_load_n: ev.fz,
+            mu: mu.iter().sum::<f64>() / 4.0,
+            validity: Validity::ALL,
+            ..State::at(x[ix::X], x[ix::Y], x[ix::YAW], vx, vy, x[ix::R])
+        };
+        let wheels = WheelOutputs {
+            motor_torque_nm: pick(ix::TORQUE),
             slip_ratio: ev.slip,
             slip_angle_rad: ev.tan_alpha.map(f64::atan),
             fx_n: ev.fx,
             fy_n: ev.fy,
             mu: *mu,
-        }
+        };
+        PlantOutputs { state, wheels }
     }
 
     /// Static loads, m·g split by axle (for tests and summaries).

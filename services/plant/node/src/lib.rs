@@ -22,54 +22,22 @@ use ddev_types::{
 };
 use iceoryx2::prelude::*;
 
-/// Plant outputs ↔ wire, in one place (the recorder of `ddev run` reads the state back).
+/// Plant outputs ↔ wire (the recorder of `ddev run` reads the state back).
 pub mod convert {
     use ddev_plant::PlantOutputs;
     use ddev_types::{Header, VehicleState};
 
-    /// The state of tick `k` as it goes on the wire.
+    /// The ground truth of tick `k` as it goes on the wire.
     pub fn to_wire(k: u64, o: &PlantOutputs, mu: f64) -> VehicleState {
-        VehicleState {
-            header: Header::new(k, (o.t_s * 1e9).round() as u64),
-            x_m: o.x_m,
-            y_m: o.y_m,
-            yaw_rad: o.yaw_rad,
-            vx_mps: o.vx_mps,
-            vy_mps: o.vy_mps,
-            yaw_rate_radps: o.yaw_rate_radps,
-            beta_rad: o.beta_rad,
-            beta_rate_radps: o.beta_rate_radps,
-            ax_mps2: o.ax_mps2,
-            ay_mps2: o.ay_mps2,
-            delta_rad: o.delta_rad,
-            wheel_speed_radps: o.wheel_speed_radps,
-            wheel_load_n: o.wheel_load_n,
-            mu,
-            distance_m: o.distance_m,
-            time_s: o.t_s,
-            validity: ddev_vehicle::Validity::ALL.0,
-            ..VehicleState::default()
-        }
+        let header = Header::new(k, (o.state.t_s * 1e9).round() as u64);
+        VehicleState::from_state(header, &o.ground_truth(mu))
     }
 
-    /// What the wire carries of the outputs back (the rest, e.g. slips, stays in the plant).
+    /// What the wire carries of the outputs back (the wheels' forces and slips stay in the
+    /// plant).
     pub fn from_wire(s: &VehicleState) -> PlantOutputs {
         PlantOutputs {
-            t_s: s.time_s,
-            x_m: s.x_m,
-            y_m: s.y_m,
-            yaw_rad: s.yaw_rad,
-            vx_mps: s.vx_mps,
-            vy_mps: s.vy_mps,
-            yaw_rate_radps: s.yaw_rate_radps,
-            beta_rad: s.beta_rad,
-            beta_rate_radps: s.beta_rate_radps,
-            ax_mps2: s.ax_mps2,
-            ay_mps2: s.ay_mps2,
-            delta_rad: s.delta_rad,
-            distance_m: s.distance_m,
-            wheel_speed_radps: s.wheel_speed_radps,
-            wheel_load_n: s.wheel_load_n,
+            state: s.state(),
             ..Default::default()
         }
     }
@@ -145,7 +113,7 @@ impl SensorPorts {
         f: &ddev_vehicle::SensorFrame,
         lockstep: bool,
     ) -> anyhow::Result<()> {
-        let m = ddev_estimator_node::convert::sensors_to_wire(header, f);
+        let m = ddev_types::sensors::sensors_to_wire(header, f);
         if let Some(w) = m.wheels {
             self.wheels.send(w)?;
         }
@@ -245,10 +213,14 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         let start = monotonic_ns();
         let o = plant.outputs(&commands);
         csv.record(o);
-        let mut s = convert::to_wire(k, &o, plant.friction().nominal_mu(o.distance_m));
-        ecus.set_faults(scenario.faults_at(o.t_s));
+        let mut s = convert::to_wire(k, &o, plant.friction().nominal_mu(o.state.distance_m));
+        ecus.set_faults(scenario.faults_at(o.state.t_s));
         for f in ecus
-            .feedback(o.motor_torque_nm, o.wheel_speed_radps, o.delta_rad)
+            .feedback(
+                o.wheels.motor_torque_nm,
+                o.state.wheel_speed_radps,
+                o.state.delta_rad,
+            )
             .iter()
             .flatten()
         {
