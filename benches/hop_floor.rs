@@ -12,17 +12,21 @@ use std::time::Duration;
 
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::{Pub, Sub, create_node};
-use ddev_types::{Header, Stage, Topic};
+use ddev_types::{Header, Stamp, Topic};
 
 const PING: Topic = Topic {
     name: "bench/ping",
     type_name: "ddev.Header.v1",
-    producer: "ping",
+    producer: ddev_types::NodeId::Bench,
+    readers: &[],
+    recorded: false,
 };
 const PONG: Topic = Topic {
     name: "bench/pong",
     type_name: "ddev.Header.v1",
-    producer: "pong",
+    producer: ddev_types::NodeId::Bench,
+    readers: &[],
+    recorded: false,
 };
 const N: usize = 2000;
 /// seq marks how the pong process is to wait for the next ping.
@@ -41,7 +45,7 @@ fn pong(prefix: &str) -> anyhow::Result<()> {
         let Some(mut h) = ping.latest()? else {
             continue;
         };
-        h.trace.stamp(Stage::AmpcReceived, monotonic_ns());
+        h.trace.stamp(Stamp::AmpcReceived, monotonic_ns());
         if h.seq == u64::MAX {
             return Ok(());
         }
@@ -95,11 +99,11 @@ fn main() -> anyhow::Result<()> {
         for i in 0..N as u64 {
             let mut h = Header::new(first + i, 0);
             let t0 = monotonic_ns();
-            h.trace.stamp(Stage::StatePublished, t0);
+            h.trace.stamp(Stamp::StatePublished, t0);
             out.send(h)?;
             send_cost.push(monotonic_ns() - t0);
             let r = back.wait_for(Duration::from_secs(2), |r| r.seq == first + i)?;
-            if let Some(ns) = r.trace.span_ns(Stage::StatePublished, Stage::AmpcReceived) {
+            if let Some(ns) = r.trace.span_ns(Stamp::StatePublished, Stamp::AmpcReceived) {
                 one_way.push(ns);
             }
             std::thread::sleep(pause);

@@ -14,18 +14,20 @@
 mod header;
 mod health;
 mod messages;
+mod nodes;
 pub mod sensors;
 mod state;
 mod topics;
 mod validate;
 
 pub use ddev_vehicle::SolverStatus;
-pub use header::{Header, Stage, Trace};
+pub use header::{Header, Stamp, Trace};
 pub use health::{Health, NodeState};
 pub use messages::{
     ActuatorStatus, CanFrame, ChassisDemand, GnssFix, ImuSample, Message, PlantCheckpoint,
     SteeringAngle, SteeringCmd, VehicleState, WheelSpeeds, WheelTorqueCmd,
 };
+pub use nodes::NodeId;
 pub use topics::{
     ACTUATOR_STATUS, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, ESTIMATED_STATE, GNSS, HEALTH, IMU,
     PLANT_CHECKPOINT, RECORDED, STEERING_ANGLE, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE,

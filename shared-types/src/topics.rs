@@ -1,88 +1,138 @@
-//! The topic table: every iceoryx2 publish-subscribe service of the stack, in one place.
-//! Each topic has an event service of the same name for wake-ups and deadlines.
+//! The topic table: every iceoryx2 publish-subscribe service of the stack, with its one
+//! producer and its readers, in one place. The run spec's topology check, the subscriber
+//! counts a publisher waits for, the publisher identity check and `ddev monitor`'s rows are
+//! derived from it. Each topic has an event service of the same name for wake-ups and
+//! deadlines (one notifier: its producer).
 
-/// One topic: its name, the type on it and the one process allowed to publish.
+use crate::NodeId::{self, Allocator, Ampc, CanBridge, Dyc, Estimator, Plant, Recorder};
+
+/// One topic: its name, the type on it, the one process allowed to publish and the
+/// processes that read it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Topic {
     pub name: &'static str,
     /// `#[type_name]` of the payload.
     pub type_name: &'static str,
-    pub producer: &'static str,
+    pub producer: NodeId,
+    /// The stack's readers (not `ddev run`'s recorder, see [`Topic::recorded`]).
+    pub readers: &'static [NodeId],
+    /// Whether `ddev run`'s recorder reads it too (a lockstep publisher then waits for it).
+    pub recorded: bool,
 }
+
+impl Topic {
+    /// The readers of this topic under a state source: the controllers read the
+    /// estimator's state instead of the plant's when `estimating`.
+    pub fn readers(&self, estimating: bool) -> &'static [NodeId] {
+        match (self.name, estimating) {
+            (n, true) if n == VEHICLE_STATE.name => &[],
+            (n, false) if n == ESTIMATED_STATE.name => &[],
+            _ => self.readers,
+        }
+    }
+}
+
+const CONTROLLERS: &[NodeId] = &[Ampc, Dyc, Allocator];
 
 /// Vehicle state, from the plant (simulation) or the estimator (vehicle).
 pub const VEHICLE_STATE: Topic = Topic {
     name: "ddev/plant/vehicle_state",
     type_name: "ddev.VehicleState.v3",
-    producer: "plant",
+    producer: Plant,
+    readers: CONTROLLERS,
+    recorded: true,
 };
 /// The estimator's vehicle state (topology `state_source = "estimator"`).
 pub const ESTIMATED_STATE: Topic = Topic {
     name: "ddev/estimator/vehicle_state",
     type_name: "ddev.VehicleState.v3",
-    producer: "estimator",
+    producer: Estimator,
+    readers: CONTROLLERS,
+    recorded: true,
 };
 /// The simulated sensors, published by the plant before its state (on the vehicle: the
 /// sensors' gateways).
 pub const IMU: Topic = Topic {
     name: "ddev/sensors/imu",
     type_name: "ddev.ImuSample.v1",
-    producer: "plant",
+    producer: Plant,
+    readers: &[Estimator],
+    recorded: false,
 };
 pub const WHEEL_SPEED: Topic = Topic {
     name: "ddev/sensors/wheel_speed",
     type_name: "ddev.WheelSpeeds.v1",
-    producer: "plant",
+    producer: Plant,
+    readers: &[Estimator],
+    recorded: false,
 };
 pub const STEERING_ANGLE: Topic = Topic {
     name: "ddev/sensors/steering",
     type_name: "ddev.SteeringAngle.v1",
-    producer: "plant",
+    producer: Plant,
+    readers: &[Estimator],
+    recorded: false,
 };
 pub const GNSS: Topic = Topic {
     name: "ddev/sensors/gnss",
     type_name: "ddev.GnssFix.v1",
-    producer: "plant",
+    producer: Plant,
+    readers: &[Estimator],
+    recorded: false,
 };
 pub const STEERING_CMD: Topic = Topic {
     name: "ddev/ampc/steering_cmd",
     type_name: "ddev.SteeringCmd.v2",
-    producer: "ampc",
+    producer: Ampc,
+    readers: &[Dyc],
+    recorded: true,
 };
 pub const CHASSIS_DEMAND: Topic = Topic {
     name: "ddev/dyc/chassis_demand",
     type_name: "ddev.ChassisDemand.v1",
-    producer: "dyc",
+    producer: Dyc,
+    readers: &[Allocator],
+    recorded: true,
 };
 pub const WHEEL_TORQUE_CMD: Topic = Topic {
     name: "ddev/allocator/wheel_torque_cmd",
     type_name: "ddev.WheelTorqueCmd.v1",
-    producer: "allocator",
+    producer: Allocator,
+    readers: &[CanBridge],
+    recorded: true,
 };
 /// The virtual CAN bus `ddev/can/<bus>`; this is the default bus.
 pub const CAN_BUS: Topic = Topic {
     name: "ddev/can/vehicle",
     type_name: "ddev.CanFrame.v1",
-    producer: "can-bridge",
+    producer: CanBridge,
+    readers: &[Plant],
+    recorded: false,
 };
 /// The ECUs' feedback frames on the virtual bus (in a vehicle they share the one CAN bus;
 /// over iceoryx2 each direction is its own topic, one publisher each).
 pub const CAN_FEEDBACK: Topic = Topic {
     name: "ddev/can/vehicle_fb",
     type_name: "ddev.CanFrame.v1",
-    producer: "plant",
+    producer: Plant,
+    readers: &[CanBridge],
+    recorded: false,
 };
 /// The bridge's view of the actuators, for the allocator.
 pub const ACTUATOR_STATUS: Topic = Topic {
     name: "ddev/can/actuator_status",
     type_name: "ddev.ActuatorStatus.v1",
-    producer: "can-bridge",
+    producer: CanBridge,
+    readers: &[Allocator, Estimator],
+    recorded: false,
 };
 /// The plant's integrator state after each tick (history 1: a restarted plant reads it).
 pub const PLANT_CHECKPOINT: Topic = Topic {
     name: "ddev/plant/checkpoint",
     type_name: "ddev.PlantCheckpoint.v1",
-    producer: "plant",
+    producer: Plant,
+    readers: &[Recorder],
+    recorded: false,
 };
 
 /// `ddev run`'s recorder acknowledges each recorded tick (payload: that tick's Header), and
@@ -90,7 +140,9 @@ pub const PLANT_CHECKPOINT: Topic = Topic {
 pub const RECORDED: Topic = Topic {
     name: "ddev/run/recorded",
     type_name: "ddev.Header.v1",
-    producer: "recorder",
+    producer: Recorder,
+    readers: &[Plant],
+    recorded: false,
 };
 
 /// Every control topic, in pipeline order.
@@ -109,27 +161,30 @@ pub const TOPICS: [Topic; 12] = [
     ACTUATOR_STATUS,
 ];
 
-const fn health(name: &'static str, producer: &'static str) -> Topic {
+const fn health(name: &'static str, producer: NodeId) -> Topic {
     Topic {
         name,
         type_name: "ddev.Health.v1",
         producer,
+        // `ddev monitor`, the supervisor (and the recorder, the bridge's) read it
+        readers: &[],
+        recorded: false,
     }
 }
 
 /// `ddev/health/<process>`, one per process, published once per tick.
 pub const HEALTH: [Topic; 6] = [
-    health("ddev/health/plant", "plant"),
-    health("ddev/health/estimator", "estimator"),
-    health("ddev/health/ampc", "ampc"),
-    health("ddev/health/dyc", "dyc"),
-    health("ddev/health/allocator", "allocator"),
-    health("ddev/health/can-bridge", "can-bridge"),
+    health("ddev/health/plant", Plant),
+    health("ddev/health/estimator", Estimator),
+    health("ddev/health/ampc", Ampc),
+    health("ddev/health/dyc", Dyc),
+    health("ddev/health/allocator", Allocator),
+    health("ddev/health/can-bridge", CanBridge),
 ];
 
 /// Health topic of a process: `ddev/health/<process>`.
 pub fn health_topic(process: &str) -> Option<Topic> {
-    HEALTH.into_iter().find(|t| t.producer == process)
+    HEALTH.into_iter().find(|t| t.producer.name() == process)
 }
 
 #[cfg(test)]
@@ -151,5 +206,14 @@ mod tests {
             Some("ddev/health/ampc")
         );
         assert!(health_topic("nobody").is_none());
+        // every process has its health topic, and nothing reads a topic it produces
+        for n in NodeId::PROCESSES {
+            assert!(health_topic(n.name()).is_some(), "{n:?}");
+        }
+        for t in TOPICS {
+            assert!(!t.readers.contains(&t.producer), "{}", t.name);
+        }
+        assert_eq!(VEHICLE_STATE.readers(true), &[] as &[NodeId]);
+        assert_eq!(ESTIMATED_STATE.readers(true), CONTROLLERS);
     }
 }

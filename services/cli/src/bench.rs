@@ -18,7 +18,7 @@ use std::time::Duration;
 use anyhow::Context;
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
 use ddev_runtime::{Pub, Sub, create_node};
-use ddev_types::{Header, Stage, Topic};
+use ddev_types::{Header, Stamp, Topic};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 
@@ -81,11 +81,11 @@ const HOP_TOPICS: [Topic; 5] = [
     topic("bench/hop4"),
 ];
 /// (received, published) stamps of relay i.
-const STAMPS: [(Stage, Stage); 4] = [
-    (Stage::AmpcReceived, Stage::AmpcPublished),
-    (Stage::DycReceived, Stage::DycPublished),
-    (Stage::AllocatorReceived, Stage::AllocatorPublished),
-    (Stage::BridgeReceived, Stage::BridgeSent),
+const STAMPS: [(Stamp, Stamp); 4] = [
+    (Stamp::AmpcReceived, Stamp::AmpcPublished),
+    (Stamp::DycReceived, Stamp::DycPublished),
+    (Stamp::AllocatorReceived, Stamp::AllocatorPublished),
+    (Stamp::BridgeReceived, Stamp::BridgeSent),
 ];
 const STOP: u64 = u64::MAX;
 
@@ -93,7 +93,9 @@ const fn topic(name: &'static str) -> Topic {
     Topic {
         name,
         type_name: "ddev.BenchMsg.v1",
-        producer: "bench",
+        producer: ddev_types::NodeId::Bench,
+        readers: &[],
+        recorded: false,
     }
 }
 
@@ -268,7 +270,7 @@ fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<Histo
             header: Header::new(k, k * 10_000_000),
             body: [0; 160],
         };
-        m.header.trace.stamp(Stage::StatePublished, monotonic_ns());
+        m.header.trace.stamp(Stamp::StatePublished, monotonic_ns());
         port.send(&m)?;
         let Some(back) = port.recv(Duration::from_millis(100))? else {
             lost += 1;
@@ -277,12 +279,12 @@ fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<Histo
         let t = monotonic_ns();
         let tr = &back.header.trace;
         let spans = [
-            tr.span_ns(Stage::StatePublished, Stage::AmpcReceived),
-            tr.span_ns(Stage::AmpcPublished, Stage::DycReceived),
-            tr.span_ns(Stage::DycPublished, Stage::AllocatorReceived),
-            tr.span_ns(Stage::AllocatorPublished, Stage::BridgeReceived),
-            tr.get(Stage::BridgeSent).map(|s| t.saturating_sub(s)),
-            tr.get(Stage::StatePublished).map(|s| t.saturating_sub(s)),
+            tr.span_ns(Stamp::StatePublished, Stamp::AmpcReceived),
+            tr.span_ns(Stamp::AmpcPublished, Stamp::DycReceived),
+            tr.span_ns(Stamp::DycPublished, Stamp::AllocatorReceived),
+            tr.span_ns(Stamp::AllocatorPublished, Stamp::BridgeReceived),
+            tr.get(Stamp::BridgeSent).map(|s| t.saturating_sub(s)),
+            tr.get(Stamp::StatePublished).map(|s| t.saturating_sub(s)),
         ];
         for (h, s) in hist.iter_mut().zip(spans) {
             if let Some(ns) = s {
@@ -298,7 +300,7 @@ fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<Histo
     };
     stop.header
         .trace
-        .stamp(Stage::StatePublished, monotonic_ns());
+        .stamp(Stamp::StatePublished, monotonic_ns());
     port.send(&stop)?;
     let _ = port.recv(Duration::from_secs(1));
     for c in &mut children {

@@ -17,7 +17,7 @@ use ddev_runtime::spec::{Crash, Delay, NODES};
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, Topology, create_node};
 use ddev_types::{
     CHASSIS_DEMAND, ChassisDemand, ESTIMATED_STATE, Header, Health, Message, NodeState,
-    PLANT_CHECKPOINT, PlantCheckpoint, RECORDED, STEERING_CMD, Stage, SteeringCmd, VEHICLE_STATE,
+    PLANT_CHECKPOINT, PlantCheckpoint, RECORDED, STEERING_CMD, Stamp, SteeringCmd, VEHICLE_STATE,
     VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd, health_topic,
 };
 
@@ -70,9 +70,9 @@ pub fn node(args: &NodeArgs) -> anyhow::Result<()> {
     let spec = RunSpec::from_args()?;
     match args.name.as_str() {
         "plant" => ddev_plant_node::run(&spec),
-        "ampc" => ddev_ampc_node::run(&spec),
-        "dyc" => ddev_dyc_node::run(&spec),
-        "allocator" => ddev_allocator_node::run(&spec),
+        "ampc" => ddev_ampc_node::run(&spec).map_err(Into::into),
+        "dyc" => ddev_dyc_node::run(&spec).map_err(Into::into),
+        "allocator" => ddev_allocator_node::run(&spec).map_err(Into::into),
         "estimator" => ddev_estimator_node::run(&spec),
         _ => ddev_can_bridge_node::run(&spec),
     }
@@ -344,7 +344,7 @@ impl Recorder {
             {
                 *last = Some(c);
             }
-            let published = s.header.trace.get(Stage::StatePublished).unwrap_or(0);
+            let published = s.header.trace.get(Stamp::StatePublished).unwrap_or(0);
             let c = Self::take(&self.steering, k, spec, published)?;
             let d = Self::take(&self.demand, k, spec, published)?;
             let t = Self::take(&self.torque, k, spec, published)?;

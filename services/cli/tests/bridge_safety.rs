@@ -74,7 +74,7 @@ fn bad_and_stale_commands_never_reach_the_motors() {
                 .unwrap();
         }
         let mut h = Header::new(seq, seq * 10_000_000);
-        h.trace.stamp(ddev_types::Stage::StatePublished, 1);
+        h.trace.stamp(ddev_types::Stamp::StatePublished, 1);
         cmds.send(WheelTorqueCmd {
             header: h,
             torque_nm: [t, -t, t, -t],

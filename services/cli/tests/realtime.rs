@@ -182,7 +182,7 @@ fn iox2_lists_the_topics_and_nodes_of_a_running_run() {
         "ampc",
         "dyc",
         "allocator",
-        "can_bridge",
+        "can-bridge",
         "recorder",
     ] {
         assert!(

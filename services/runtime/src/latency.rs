@@ -1,7 +1,7 @@
 //! Per-hop latency of every cycle from the `Trace` stamps (HDR histograms, ns), the budget
 //! check that names the hop a late cycle spent its time in, and the report `ddev run` prints.
 
-use ddev_types::{Stage, Trace};
+use ddev_types::{Stamp, Trace};
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
@@ -11,13 +11,13 @@ use crate::spec::Budgets;
 #[derive(Debug, Clone, Copy)]
 pub struct Hop {
     pub name: &'static str,
-    pub from: Stage,
-    pub to: Stage,
+    pub from: Stamp,
+    pub to: Stamp,
     /// A transport hop (between processes) rather than a stage's own work.
     pub transport: bool,
 }
 
-const fn hop(name: &'static str, from: Stage, to: Stage, transport: bool) -> Hop {
+const fn hop(name: &'static str, from: Stamp, to: Stamp, transport: bool) -> Hop {
     Hop {
         name,
         from,
@@ -30,33 +30,33 @@ const fn hop(name: &'static str, from: Stage, to: Stage, transport: bool) -> Hop
 pub const HOPS: [Hop; 9] = [
     hop(
         "plant→ampc",
-        Stage::StatePublished,
-        Stage::AmpcReceived,
+        Stamp::StatePublished,
+        Stamp::AmpcReceived,
         true,
     ),
-    hop("ampc", Stage::AmpcReceived, Stage::AmpcPublished, false),
-    hop("ampc→dyc", Stage::AmpcPublished, Stage::DycReceived, true),
-    hop("dyc", Stage::DycReceived, Stage::DycPublished, false),
+    hop("ampc", Stamp::AmpcReceived, Stamp::AmpcPublished, false),
+    hop("ampc→dyc", Stamp::AmpcPublished, Stamp::DycReceived, true),
+    hop("dyc", Stamp::DycReceived, Stamp::DycPublished, false),
     hop(
         "dyc→allocator",
-        Stage::DycPublished,
-        Stage::AllocatorReceived,
+        Stamp::DycPublished,
+        Stamp::AllocatorReceived,
         true,
     ),
     hop(
         "allocator",
-        Stage::AllocatorReceived,
-        Stage::AllocatorPublished,
+        Stamp::AllocatorReceived,
+        Stamp::AllocatorPublished,
         false,
     ),
     hop(
         "allocator→bridge",
-        Stage::AllocatorPublished,
-        Stage::BridgeReceived,
+        Stamp::AllocatorPublished,
+        Stamp::BridgeReceived,
         true,
     ),
-    hop("bridge", Stage::BridgeReceived, Stage::BridgeSent, false),
-    hop("state→CAN", Stage::StatePublished, Stage::BridgeSent, false),
+    hop("bridge", Stamp::BridgeReceived, Stamp::BridgeSent, false),
+    hop("state→CAN", Stamp::StatePublished, Stamp::BridgeSent, false),
 ];
 
 fn budget_us(b: &Budgets, i: usize) -> f64 {
@@ -206,10 +206,10 @@ mod tests {
         ] {
             let mut t = Trace::default();
             let mut now = 1_000_000u64;
-            for s in Stage::ALL {
+            for s in Stamp::ALL {
                 now += match s {
-                    Stage::AmpcPublished => ampc_ns,
-                    Stage::DycReceived => hop_ns,
+                    Stamp::AmpcPublished => ampc_ns,
+                    Stamp::DycReceived => hop_ns,
                     _ => 10_000,
                 };
                 t.stamp(s, now);

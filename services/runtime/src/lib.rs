@@ -14,6 +14,7 @@ pub mod loading;
 pub mod observer;
 pub mod ports;
 pub mod rt;
+pub mod run_stage;
 pub mod signals;
 pub mod spec;
 pub mod stage;
@@ -21,6 +22,7 @@ pub mod systemd;
 pub mod telemetry;
 
 pub use ports::{Pub, Sub, create_node};
+pub use run_stage::{Stage, run_stage};
 pub use spec::{Clock, RunSpec, Topology};
 pub use stage::{Ended, Flow, Input, Monitor};
 
@@ -33,6 +35,28 @@ pub enum RuntimeError {
     Topic { topic: &'static str, reason: String },
     #[error("CAN {interface}: {reason}")]
     Can { interface: String, reason: String },
+    /// A config file the spec names (its file, field and allowed range are in the error).
+    #[error(transparent)]
+    Config(#[from] ddev_vehicle::ConfigError),
+    /// A stage's core refused its configuration.
+    #[error("{stage}: {source}")]
+    Build {
+        stage: &'static str,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+impl RuntimeError {
+    /// For `map_err`: the core of `stage` could not be built.
+    pub fn build<E: std::error::Error + Send + Sync + 'static>(
+        stage: &'static str,
+    ) -> impl FnOnce(E) -> RuntimeError {
+        move |e| RuntimeError::Build {
+            stage,
+            source: Box::new(e),
+        }
+    }
 }
 
 /// Tell the supervisor that this node's ports are up: one line on stdout for `ddev run`,

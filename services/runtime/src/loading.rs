@@ -7,10 +7,7 @@ use crate::RunSpec;
 
 /// Load a config file named by the spec, with the file in the error.
 pub fn load<T: DeserializeOwned + Validate>(path: &std::path::Path) -> anyhow_free::Result<T> {
-    load_toml(path).map_err(|e| crate::RuntimeError::Node {
-        name: "config".into(),
-        reason: e.to_string(),
-    })
+    Ok(load_toml(path)?)
 }
 
 /// The vehicle of the run (the paper's when the spec names none).

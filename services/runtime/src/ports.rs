@@ -231,7 +231,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         let listener = event.listener_builder().create().map_err(|e| err(&e))?;
         Ok(Self {
             topic: topic.name,
-            producer: topic.producer,
+            producer: topic.producer.name(),
             service: pubsub,
             subscriber,
             listener,

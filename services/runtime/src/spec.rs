@@ -8,15 +8,16 @@ use ddev_vehicle::config::{FieldError, Validate, check_positive};
 use serde::{Deserialize, Serialize};
 
 use crate::RuntimeError;
+use ddev_types::{NodeId, TOPICS};
 
 /// The node processes of the stack, in start order (downstream first, the clock last).
 pub const NODES: [&str; 6] = [
-    "can-bridge",
-    "allocator",
-    "dyc",
-    "ampc",
-    "estimator",
-    "plant",
+    NodeId::PROCESSES[0].name(),
+    NodeId::PROCESSES[1].name(),
+    NodeId::PROCESSES[2].name(),
+    NodeId::PROCESSES[3].name(),
+    NodeId::PROCESSES[4].name(),
+    NodeId::PROCESSES[5].name(),
 ];
 
 /// Which clock drives the ticks (DESIGN.md "Two clocks, one code path").
@@ -211,23 +212,20 @@ impl Validate for Topology {
                  without it)",
             ));
         }
-        // every topic a listed node reads must have its publisher listed
-        for (reader, inputs) in NODE_INPUTS {
-            if !self.nodes.iter().any(|n| n == reader) {
-                continue;
-            }
-            for (topic, publisher) in *inputs {
-                let (topic, publisher) = match (*topic, estimating) {
-                    (STATE, true) => ("ddev/estimator/vehicle_state", "estimator"),
-                    other => (other.0, *publisher),
-                };
-                if !self.nodes.iter().any(|n| n == publisher) {
+        // every topic a listed node reads must have its publisher listed (the topic table)
+        let listed = |n: NodeId| self.nodes.iter().any(|m| m == n.name());
+        for t in TOPICS {
+            for reader in t.readers(estimating).iter().filter(|r| listed(**r)) {
+                if !listed(t.producer) {
                     return Err(FieldError::new(
                         "nodes",
                         format!("[{}]", self.nodes.join(", ")),
                         format!(
                             "allowed: a topology where every topic read has its publisher; \
-                             {topic} (read by {reader}) needs {publisher}"
+                             {} (read by {}) needs {}",
+                            t.name,
+                            reader.name(),
+                            t.producer.name()
                         ),
                     ));
                 }
@@ -243,41 +241,6 @@ impl Validate for Topology {
         Ok(())
     }
 }
-
-/// The controllers' state topic (the estimator's instead with `state_source = "estimator"`).
-const STATE: &str = "ddev/plant/vehicle_state";
-
-/// The topics each node reads, with the node that publishes each.
-const NODE_INPUTS: &[(&str, &[(&str, &str)])] = &[
-    ("ampc", &[(STATE, "plant")]),
-    (
-        "estimator",
-        &[
-            ("ddev/sensors/imu", "plant"),
-            ("ddev/can/actuator_status", "can-bridge"),
-        ],
-    ),
-    (
-        "dyc",
-        &[("ddev/ampc/steering_cmd", "ampc"), (STATE, "plant")],
-    ),
-    (
-        "allocator",
-        &[
-            ("ddev/dyc/chassis_demand", "dyc"),
-            (STATE, "plant"),
-            ("ddev/can/actuator_status", "can-bridge"),
-        ],
-    ),
-    (
-        "can-bridge",
-        &[
-            ("ddev/allocator/wheel_torque_cmd", "allocator"),
-            ("ddev/can/vehicle_fb", "plant"),
-        ],
-    ),
-    ("plant", &[("ddev/can/vehicle", "can-bridge")]),
-];
 
 impl Topology {
     /// The checks that need the control period: a cycle's end-to-end budget (its deadline)
@@ -568,9 +531,15 @@ impl RunSpec {
         self.ticks.unwrap_or(u64::MAX)
     }
 
-    /// Subscribers a control topic waits for: its `n` consumers plus the recorder, if any.
-    pub fn subscribers(&self, n: usize) -> usize {
-        n + usize::from(self.recorder)
+    /// Subscribers a publisher of `topic` waits for (lockstep): its readers in this topology
+    /// (the topic table) plus the recorder, if it records the topic.
+    pub fn subscribers_of(&self, topic: &ddev_types::Topic) -> usize {
+        let readers = topic.readers(self.estimating());
+        let listed = readers
+            .iter()
+            .filter(|r| self.topology.nodes.iter().any(|n| n == r.name()))
+            .count();
+        listed + usize::from(self.recorder && topic.recorded)
     }
 
     pub fn period_s(&self) -> f64 {

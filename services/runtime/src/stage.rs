@@ -11,7 +11,7 @@
 use std::io::Write;
 use std::time::Duration;
 
-use ddev_types::{Header, Health, Message, NodeState, Stage, health_topic};
+use ddev_types::{Header, Health, Message, NodeState, Stamp, health_topic};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use iceoryx2_bb_posix::signal::SignalHandler;
@@ -403,7 +403,7 @@ impl Monitor {
     pub fn run<T: Message>(
         &mut self,
         trigger: &Sub<T>,
-        received: Stage,
+        received: Stamp,
         mut step: impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
     ) -> Result<Ended, RuntimeError> {
         let ws_err = |e: &dyn std::fmt::Debug| RuntimeError::Topic {
@@ -470,7 +470,7 @@ impl Monitor {
     fn on_samples<T: Message>(
         &mut self,
         trigger: &Sub<T>,
-        received: Stage,
+        received: Stamp,
         step: &mut impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
     ) -> Result<Flow, RuntimeError> {
         trigger.consume_events()?;

@@ -235,13 +235,10 @@ impl Simulation {
             self.setup.dyc_enabled,
         );
         let dyc = self.dyc.step_on(&dyc_in, s.validity.speed_ok());
-        let alloc = self.allocator.allocate(&AllocationInput {
-            fx_n: dyc.fx_n,
-            mz_nm: dyc.mz_nm,
-            wheel_load_n: self.allocator.wheel_loads_from_accel(s.ax_mps2, s.ay_mps2),
-            mu: [mu; 4],
-            available: self.actuators.available,
-        });
+        let demand = [dyc.fx_n, dyc.mz_nm];
+        let available = self.actuators.available;
+        let request = AllocationInput::from_demand(&self.allocator, demand, &s, mu, available);
+        let alloc = self.allocator.allocate(&request);
         let available_mask = wheel_mask(&self.actuators.available);
         self.actuators = self.feedback.receive(feedback.iter().flatten());
         self.bus_tx.follow_feedback(&self.actuators);

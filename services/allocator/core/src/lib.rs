@@ -15,9 +15,9 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use ddev_vehicle::VehicleParams;
 use ddev_vehicle::config::{ConfigError, FieldError, Validate, load_toml};
 use ddev_vehicle::params::LoadTransfer;
+use ddev_vehicle::{SolverStatus, State, VehicleParams};
 
 pub use problem::{Qp, SoftWeights};
 
@@ -89,6 +89,27 @@ pub struct AllocationInput {
     pub available: [bool; 4],
 }
 
+impl AllocationInput {
+    /// The request of one tick (the one assembly `ddev sim` and the allocator node share):
+    /// the demand [F_x, M_z], the wheel loads from state `s`'s accelerations, `mu` under all
+    /// four wheels, on the `available` wheels.
+    pub fn from_demand(
+        allocator: &Allocator,
+        demand: [f64; 2],
+        s: &State,
+        mu: f64,
+        available: [bool; 4],
+    ) -> Self {
+        Self {
+            fx_n: demand[0],
+            mz_nm: demand[1],
+            wheel_load_n: allocator.wheel_loads_from_accel(s.ax_mps2, s.ay_mps2),
+            mu: [mu; 4],
+            available,
+        }
+    }
+}
+
 /// What was wrong with an input; the allocation is then zero torque.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum InputError {
@@ -111,6 +132,17 @@ pub enum AllocationStatus {
     InvalidInput(InputError),
     /// The selected solver failed (clarabel only): zero torque.
     SolverFailed,
+}
+
+impl AllocationStatus {
+    /// As the wire and Health report it: a met or saturated demand is solved.
+    pub fn solver_status(self) -> SolverStatus {
+        match self {
+            Self::Exact | Self::Saturated => SolverStatus::Solved,
+            Self::InvalidInput(_) => SolverStatus::InvalidInput,
+            Self::SolverFailed => SolverStatus::NumericalError,
+        }
+    }
 }
 
 /// Result of one allocation.

@@ -2,75 +2,96 @@
 //! on the wheels the CAN bridge found available after its tick k − 1
 //! (`ddev/can/actuator_status`; all four until the first status).
 
-use ddev_allocator::{AllocationInput, AllocationStatus, Allocator, AllocatorConfig};
+use ddev_allocator::{AllocationInput, Allocator, AllocatorConfig};
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::loading::{load, vehicle};
-use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
-use ddev_types::{
-    ACTUATOR_STATUS, ActuatorStatus, CHASSIS_DEMAND, ChassisDemand, SolverStatus, Stage,
-    VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
+use ddev_runtime::{
+    Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage, Sub,
 };
+use ddev_types::{
+    ACTUATOR_STATUS, ActuatorStatus, CHASSIS_DEMAND, ChassisDemand, NodeId, SolverStatus, Stamp,
+    Topic, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
+};
+use iceoryx2::prelude::*;
 
-/// Bit i of a wheel mask → wheel i available.
-fn available(mask: u8) -> [bool; 4] {
-    [0, 1, 2, 3].map(|i| mask & (1 << i) != 0)
+/// The allocator stage: its core, the state and actuator status beside the trigger.
+pub struct AllocatorStage {
+    allocator: Allocator,
+    state: Sub<VehicleState>,
+    actuators: Sub<ActuatorStatus>,
+    out: Pub<WheelTorqueCmd>,
+    /// The wheels available (bit i = wheel i), as of the bridge's last status.
+    mask: u8,
 }
 
-pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
-    ddev_runtime::telemetry::init_tracing();
-    let params = vehicle(spec)?;
-    let cfg: AllocatorConfig = load(&spec.allocator)?;
-    let allocator = Allocator::new(&params, cfg);
-    let node = create_node("allocator", &spec.prefix)?;
-    let state = Sub::<VehicleState>::open(&node, &spec.state_topic())?;
-    let demand = Sub::<ChassisDemand>::open(&node, &CHASSIS_DEMAND)?;
-    let actuators = Sub::<ActuatorStatus>::open(&node, &ACTUATOR_STATUS)?;
-    let out = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD)?;
-    let mut mask = 0x0F;
-    let mut mon = Monitor::open(&node, "allocator", spec)?;
-    ddev_runtime::ready("allocator");
-    out.wait_for_subscribers(spec.subscribers(1), LOCKSTEP_TIMEOUT)?;
-    mon.run(&demand, Stage::AllocatorReceived, |mon, input| {
+impl Stage for AllocatorStage {
+    const NODE: NodeId = NodeId::Allocator;
+    const RECEIVED: Stamp = Stamp::AllocatorReceived;
+    type Trigger = ChassisDemand;
+
+    fn trigger(_spec: &RunSpec) -> Topic {
+        CHASSIS_DEMAND
+    }
+
+    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
+        let cfg: AllocatorConfig = load(&spec.allocator)?;
+        Ok(Self {
+            allocator: Allocator::new(&vehicle(spec)?, cfg),
+            state: Sub::open(node, &spec.state_topic())?,
+            actuators: Sub::open(node, &ACTUATOR_STATUS)?,
+            out: Pub::open(node, &WHEEL_TORQUE_CMD)?,
+            mask: 0x0F,
+        })
+    }
+
+    fn wait_for_readers(&self, spec: &RunSpec) -> Result<(), RuntimeError> {
+        let n = spec.subscribers_of(&WHEEL_TORQUE_CMD);
+        self.out.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)
+    }
+
+    fn tick(
+        &mut self,
+        mon: &mut Monitor,
+        spec: &RunSpec,
+        input: Input<ChassisDemand>,
+    ) -> Result<Flow, RuntimeError> {
         let Input::Sample(d) = input else {
             return Ok(Flow::Continue);
         };
         let mut header = d.header;
-        let Some(s) = mon.side(&state, header.seq)? else {
+        let Some(s) = mon.side(&self.state, header.seq)? else {
             return Ok(Flow::Continue);
         };
-        if header.seq > 0 {
-            // the bridge's status after its tick k − 1 (lockstep: exactly that one)
-            if let Some(a) = mon.side_latest(&actuators, header.seq - 1)? {
-                mask = a.available_mask;
-            }
+        // the bridge's status after its tick k − 1 (lockstep: exactly that one)
+        if header.seq > 0
+            && let Some(a) = mon.side_latest(&self.actuators, header.seq - 1)?
+        {
+            self.mask = a.available_mask;
         }
-        let a = allocator.allocate(&AllocationInput {
-            fx_n: d.fx_n,
-            mz_nm: d.mz_nm,
-            wheel_load_n: allocator.wheel_loads_from_accel(s.ax_mps2, s.ay_mps2),
-            mu: [s.mu; 4],
-            available: available(mask),
-        });
-        let status = match a.status {
-            AllocationStatus::Exact | AllocationStatus::Saturated => SolverStatus::Solved,
-            AllocationStatus::InvalidInput(_) => SolverStatus::InvalidInput,
-            AllocationStatus::SolverFailed => SolverStatus::NumericalError,
-        };
+        let available = [0, 1, 2, 3].map(|i| self.mask & (1 << i) != 0);
+        let demand = [d.fx_n, d.mz_nm];
+        let input =
+            AllocationInput::from_demand(&self.allocator, demand, &s.state(), s.mu, available);
+        let a = self.allocator.allocate(&input);
+        let status = a.status.solver_status();
         mon.set_status(status as u8, status != SolverStatus::Solved);
         header
             .trace
-            .stamp(Stage::AllocatorPublished, monotonic_ns());
-        out.send(WheelTorqueCmd {
+            .stamp(Stamp::AllocatorPublished, monotonic_ns());
+        self.out.send(WheelTorqueCmd {
             header,
             torque_nm: a.torque_nm,
             delta_rad: d.delta_rad,
-            wheel_available_mask: mask,
+            wheel_available_mask: self.mask,
             status: status as u8,
             _pad: [0; 6],
         })?;
         mon.publish_health(&header)?;
         Ok(spec.flow_after(header.seq))
-    })?;
-    mon.report(&[]);
-    Ok(())
+    }
+}
+
+/// The allocator process (`ddev node allocator`, `ddev-allocator`).
+pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
+    ddev_runtime::run_stage::<AllocatorStage>(spec)
 }

@@ -1,108 +1,79 @@
-//! The AMPC process: vehicle state k in, steering command k out (either clock).
+//! The AMPC process: vehicle state k in (the trigger), steering command k out (either clock).
 
-use ddev_ampc::{Ampc, AmpcOutput, Fallback, MpcConfig};
+use ddev_ampc::{Ampc, Fallback, MpcConfig};
 use ddev_plant::Scenario;
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::loading::{load, vehicle};
-use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
-use ddev_types::{Header, STEERING_CMD, SolverStatus, Stage, SteeringCmd, VehicleState};
+use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage};
+use ddev_types::{NodeId, STEERING_CMD, Stamp, SteeringCmd, Topic, VehicleState};
+use iceoryx2::prelude::*;
 
-/// Fault injection (`--fault garbage:ampc@T..T2`): the command of tick k made garbage of
-/// one of five kinds in turn — every one the DYC must reject and count.
-fn garbage(mut c: SteeringCmd) -> SteeringCmd {
-    match c.header.seq % 5 {
-        0 => c.delta_rad = f64::NAN,
-        1 => c.delta_rad = f64::INFINITY,
-        2 => c.delta_rad = 1e300,
-        3 => c.status = 200,
-        _ => c.header.seq = c.header.seq.saturating_sub(1), // a repeated seq
-    }
-    c
+pub mod convert;
+mod garbage;
+
+/// The AMPC stage: its core and the command out.
+pub struct AmpcStage {
+    ampc: Ampc,
+    out: Pub<SteeringCmd>,
 }
 
-/// Wire ↔ core, in one place.
-pub mod convert {
-    use super::*;
-    use ddev_ampc::MpcParams;
+impl Stage for AmpcStage {
+    const NODE: NodeId = NodeId::Ampc;
+    const RECEIVED: Stamp = Stamp::AmpcReceived;
+    type Trigger = VehicleState;
 
-    /// The step's output as it goes on the wire, for tick `header.seq`.
-    pub fn to_wire(header: Header, o: &AmpcOutput) -> SteeringCmd {
-        SteeringCmd {
-            header,
-            delta_rad: o.delta_rad,
-            np: o.params.np as u32,
-            iterations: o.iterations,
-            q_y: o.params.q_y,
-            r_delta: o.params.r_delta,
-            slack: o.slack,
-            s_m: o.s_m,
-            lateral_error_m: o.lateral_error_m,
-            heading_error_rad: o.heading_error_rad,
-            status: o.status as u8,
-            fallback: o.fallback as u8,
-            path_end: u8::from(o.path_end),
-            _pad: [0; 5],
+    fn trigger(spec: &RunSpec) -> Topic {
+        spec.state_topic()
+    }
+
+    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
+        let scenario: Scenario = load(&spec.scenario)?;
+        let mut cfg: MpcConfig = load(&spec.mpc)?;
+        if spec.lockstep() {
+            cfg.time_limit_fraction = 0.0; // deterministic: no wall-clock limit
         }
+        let path = scenario.build_path();
+        let mut ampc = Ampc::new(&vehicle(spec)?, cfg, path, spec.period_s())
+            .map_err(RuntimeError::build("AMPC"))?;
+        ampc.inject_solver_fault_every(spec.solver_fault_every);
+        let out = Pub::open(node, &STEERING_CMD)?;
+        Ok(Self { ampc, out })
     }
 
-    /// The output back from the wire (for recording a run).
-    pub fn from_wire(c: &SteeringCmd) -> AmpcOutput {
-        AmpcOutput {
-            delta_rad: c.delta_rad,
-            params: MpcParams {
-                np: c.np as usize,
-                q_y: c.q_y,
-                r_delta: c.r_delta,
-            },
-            status: SolverStatus::from_u8(c.status).unwrap_or(SolverStatus::InvalidInput),
-            iterations: c.iterations,
-            slack: c.slack,
-            fallback: Fallback::from_u8(c.fallback).unwrap_or(Fallback::Hold),
-            s_m: c.s_m,
-            lateral_error_m: c.lateral_error_m,
-            heading_error_rad: c.heading_error_rad,
-            path_end: c.path_end == 1,
-        }
+    fn wait_for_readers(&self, spec: &RunSpec) -> Result<(), RuntimeError> {
+        let n = spec.subscribers_of(&STEERING_CMD);
+        self.out.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)
     }
-}
 
-pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
-    ddev_runtime::telemetry::init_tracing();
-    let params = vehicle(spec)?;
-    let scenario: Scenario = load(&spec.scenario)?;
-    let mut cfg: MpcConfig = load(&spec.mpc)?;
-    if spec.lockstep() {
-        cfg.time_limit_fraction = 0.0; // deterministic: no wall-clock limit
-    }
-    let mut ampc = Ampc::new(&params, cfg, scenario.build_path(), spec.period_s())?;
-    ampc.inject_solver_fault_every(spec.solver_fault_every);
-    let node = create_node("ampc", &spec.prefix)?;
-    let state = Sub::<VehicleState>::open(&node, &spec.state_topic())?;
-    let out = Pub::<SteeringCmd>::open(&node, &STEERING_CMD)?;
-    let mut mon = Monitor::open(&node, "ampc", spec)?;
-    ddev_runtime::ready("ampc");
-    out.wait_for_subscribers(spec.subscribers(1), LOCKSTEP_TIMEOUT)?;
-    mon.run(&state, Stage::AmpcReceived, |mon, input| {
+    fn tick(
+        &mut self,
+        mon: &mut Monitor,
+        spec: &RunSpec,
+        input: Input<VehicleState>,
+    ) -> Result<Flow, RuntimeError> {
         // without a fresh state there is nothing to steer by: the DYC and the bridge see
         // the missing command and count it
         let Input::Sample(s) = input else {
             return Ok(Flow::Continue);
         };
         let mut header = s.header;
-        let usable = ddev_vehicle::Validity(s.validity).steering_ok();
-        let o = ampc.step_on(&s.state(), usable);
-        header.trace.stamp(Stage::AmpcPublished, monotonic_ns());
+        let state = s.state();
+        let o = self.ampc.step_on(&state, state.validity.steering_ok());
+        header.trace.stamp(Stamp::AmpcPublished, monotonic_ns());
         let mut cmd = convert::to_wire(header, &o);
         mon.set_status(cmd.status, o.fallback != Fallback::None);
         if let Some((from, to)) = spec.ampc_garbage_ticks
             && (from..to).contains(&header.seq)
         {
-            cmd = garbage(cmd);
+            cmd = garbage::garbage(cmd);
         }
-        out.send(cmd)?;
+        self.out.send(cmd)?;
         mon.publish_health(&header)?;
         Ok(spec.flow_after(header.seq))
-    })?;
-    mon.report(&[]);
-    Ok(())
+    }
+}
+
+/// The AMPC process (`ddev node ampc`, `ddev-ampc`).
+pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
+    ddev_runtime::run_stage::<AmpcStage>(spec)
 }

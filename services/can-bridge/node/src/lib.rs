@@ -19,7 +19,7 @@ use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::observer::{LogWriter, Open};
 use ddev_runtime::{Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
-    ACTUATOR_STATUS, ActuatorStatus, CAN_BUS, CAN_FEEDBACK, Header, NodeState, Stage,
+    ACTUATOR_STATUS, ActuatorStatus, CAN_BUS, CAN_FEEDBACK, Header, NodeState, Stamp,
     WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
 
@@ -77,11 +77,12 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     ddev_runtime::ready("can-bridge");
     bus.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
     if spec.lockstep() {
-        status.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?; // the allocator's next tick
+        // the allocator's next tick (and the estimator's)
+        status.wait_for_subscribers(spec.subscribers_of(&ACTUATOR_STATUS), LOCKSTEP_TIMEOUT)?;
     }
     let period_ns = u64::from(spec.period_ms) * 1_000_000;
     let mut last = Header::new(0, 0);
-    mon.run(&torque, Stage::BridgeReceived, |mon, input| {
+    mon.run(&torque, Stamp::BridgeReceived, |mon, input| {
         let (mut header, cmd) = match input {
             Input::Sample(c) => (
                 c.header,
@@ -97,7 +98,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
                 None,
             ),
         };
-        header.trace.stamp(Stage::BridgeReceived, monotonic_ns());
+        header.trace.stamp(Stamp::BridgeReceived, monotonic_ns());
         // lockstep: the feedback of this tick was sent before its state, so it is all here
         fb_frames.clear();
         feedback.drain(|_, f| {
@@ -117,7 +118,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         for f in &frames {
             bus.send(header, f)?;
         }
-        header.trace.stamp(Stage::BridgeSent, monotonic_ns());
+        header.trace.stamp(Stamp::BridgeSent, monotonic_ns());
         if cmd.is_some() {
             let over = latency.record(&header.trace);
             if let (Some(o), false) = (over, spec.lockstep()) {
@@ -138,7 +139,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
                 true => header.sim_time_ns,
                 false => header
                     .trace
-                    .get(Stage::BridgeSent)
+                    .get(Stamp::BridgeSent)
                     .unwrap_or_else(monotonic_ns),
             };
             for f in &frames {

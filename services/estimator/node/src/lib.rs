@@ -15,7 +15,7 @@ use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, ESTIMATED_STATE, GNSS, GnssFix, Header, IMU, ImuSample,
-    STEERING_ANGLE, Stage, SteeringAngle, VehicleState, WHEEL_SPEED, WheelSpeeds,
+    STEERING_ANGLE, Stamp, SteeringAngle, VehicleState, WHEEL_SPEED, WheelSpeeds,
 };
 
 pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
@@ -37,13 +37,13 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     let out = Pub::<VehicleState>::open(&node, &ESTIMATED_STATE)?;
     let mut mon = Monitor::open(&node, "estimator", spec)?;
     ddev_runtime::ready("estimator");
-    out.wait_for_subscribers(spec.subscribers(3), LOCKSTEP_TIMEOUT)?;
+    out.wait_for_subscribers(spec.subscribers_of(&ESTIMATED_STATE), LOCKSTEP_TIMEOUT)?;
     // the last tick stepped, and the torque feedback last received
     let mut last_k = None;
     let mut torque = None;
     // the trace has no estimator stages: the state's "published" stamp becomes the
     // estimator's, so the per-hop latency downstream reads as with the plant's state
-    mon.run(&imu, Stage::StatePublished, |mon, input| {
+    mon.run(&imu, Stamp::StatePublished, |mon, input| {
         // without the IMU (realtime: it fell silent) the newest wheel speeds set the tick
         let mut w = None;
         let (header, t_s, sample) = match input {
@@ -80,7 +80,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         let mu = scenario.friction.nominal_mu(est.distance_m());
         let e = est.step(&frame, mu);
         let mut header = header;
-        header.trace.stamp(Stage::StatePublished, monotonic_ns());
+        header.trace.stamp(Stamp::StatePublished, monotonic_ns());
         out.send(VehicleState::from_state(header, &e))?;
         mon.publish_health(&header)?;
         last_k = Some(k);

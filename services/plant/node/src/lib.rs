@@ -17,7 +17,7 @@ use ddev_runtime::clock::{PeriodicTimer, Wake, monotonic_ns};
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
     CAN_BUS, CAN_FEEDBACK, GNSS, GnssFix, Header, IMU, ImuSample, NodeState, PLANT_CHECKPOINT,
-    PlantCheckpoint, RECORDED, STEERING_ANGLE, Stage, SteeringAngle, VEHICLE_STATE, VehicleState,
+    PlantCheckpoint, RECORDED, STEERING_ANGLE, Stamp, SteeringAngle, VEHICLE_STATE, VehicleState,
     WHEEL_SPEED, WheelSpeeds,
 };
 use iceoryx2::prelude::*;
@@ -196,12 +196,11 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
     ddev_runtime::ready("plant");
     // the three controllers read the state (or the estimator the sensors), the bridge the
     // feedback
-    match &sensors {
-        Some((_, ports)) => {
-            out.wait_for_subscribers(spec.subscribers(0), LOCKSTEP_TIMEOUT)?;
-            ports.imu.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
-        }
-        None => out.wait_for_subscribers(spec.subscribers(3), LOCKSTEP_TIMEOUT)?,
+    out.wait_for_subscribers(spec.subscribers_of(&VEHICLE_STATE), LOCKSTEP_TIMEOUT)?;
+    if let Some((_, ports)) = &sensors {
+        ports
+            .imu
+            .wait_for_subscribers(spec.subscribers_of(&IMU), LOCKSTEP_TIMEOUT)?;
     }
     if spec.lockstep() {
         feedback.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
@@ -226,7 +225,7 @@ pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
         {
             feedback.send(s.header, f)?;
         }
-        s.header.trace.stamp(Stage::StatePublished, monotonic_ns());
+        s.header.trace.stamp(Stamp::StatePublished, monotonic_ns());
         if let Some((model, ports)) = sensors.as_mut() {
             ports.send(s.header, &model.sample(&o), spec.lockstep())?;
         }

@@ -1,0 +1,45 @@
+//! Wire ↔ core, in one place.
+
+use ddev_ampc::MpcParams;
+use ddev_ampc::{AmpcOutput, Fallback};
+use ddev_types::{Header, SolverStatus, SteeringCmd};
+
+/// The step's output as it goes on the wire, for tick `header.seq`.
+pub fn to_wire(header: Header, o: &AmpcOutput) -> SteeringCmd {
+    SteeringCmd {
+        header,
+        delta_rad: o.delta_rad,
+        np: o.params.np as u32,
+        iterations: o.iterations,
+        q_y: o.params.q_y,
+        r_delta: o.params.r_delta,
+        slack: o.slack,
+        s_m: o.s_m,
+        lateral_error_m: o.lateral_error_m,
+        heading_error_rad: o.heading_error_rad,
+        status: o.status as u8,
+        fallback: o.fallback as u8,
+        path_end: u8::from(o.path_end),
+        _pad: [0; 5],
+    }
+}
+
+/// The output back from the wire (for recording a run).
+pub fn from_wire(c: &SteeringCmd) -> AmpcOutput {
+    AmpcOutput {
+        delta_rad: c.delta_rad,
+        params: MpcParams {
+            np: c.np as usize,
+            q_y: c.q_y,
+            r_delta: c.r_delta,
+        },
+        status: SolverStatus::from_u8(c.status).unwrap_or(SolverStatus::InvalidInput),
+        iterations: c.iterations,
+        slack: c.slack,
+        fallback: Fallback::from_u8(c.fallback).unwrap_or(Fallback::Hold),
+        s_m: c.s_m,
+        lateral_error_m: c.lateral_error_m,
+        heading_error_rad: c.heading_error_rad,
+        path_end: c.path_end == 1,
+    }
+}

@@ -1,0 +1,65 @@
+//! The one set-up, loop and report every triggered stage shares: a node crate implements
+//! [`Stage`] (its pure core behind its ports) and calls [`run_stage`]. The plant, the clock of
+//! the run, has its own loop (it is not triggered by a topic).
+//!
+//! What `run_stage` does, in order: tracing; the iceoryx2 node; the trigger subscriber; the
+//! stage's own ports ([`Stage::open`]); the [`Monitor`] (Health, deadline log, RT settings,
+//! watchdog); READY; in lockstep, wait for the readers of its outputs
+//! ([`Stage::wait_for_readers`]); the loop ([`Monitor::run`]); the exit report with the
+//! stage's own counters ([`Stage::finish`]).
+
+use ddev_types::{Message, NodeId, Stamp, Topic};
+use iceoryx2::prelude::*;
+
+use crate::{Flow, Input, Monitor, RunSpec, RuntimeError, Sub, create_node};
+
+/// One control stage of the pipeline.
+pub trait Stage: Sized {
+    /// Which process this is (its name, health topic, budget, unit).
+    const NODE: NodeId;
+    /// The trace point stamped when a trigger sample is taken.
+    const RECEIVED: Stamp;
+    /// The sample that starts a tick.
+    type Trigger: Message;
+
+    /// The trigger's topic under this spec (the state topic depends on the state source).
+    fn trigger(spec: &RunSpec) -> Topic;
+
+    /// Build the core from the spec's configs and open the stage's other ports.
+    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError>;
+
+    /// After READY: wait until the readers of the stage's outputs are there (lockstep
+    /// start-up; [`RunSpec::subscribers_of`] counts them).
+    fn wait_for_readers(&self, spec: &RunSpec) -> Result<(), RuntimeError>;
+
+    /// One tick: the trigger's newest valid sample, or [`Input::Missed`].
+    fn tick(
+        &mut self,
+        mon: &mut Monitor,
+        spec: &RunSpec,
+        input: Input<Self::Trigger>,
+    ) -> Result<Flow, RuntimeError>;
+
+    /// After the loop: the stage's own counters for the exit report (its notes go to `mon`).
+    fn finish(self, _mon: &mut Monitor, _spec: &RunSpec) -> Vec<(&'static str, u64)> {
+        Vec::new()
+    }
+}
+
+/// Run stage `S` under `spec` until its last tick or a signal.
+pub fn run_stage<S: Stage>(spec: &RunSpec) -> Result<(), RuntimeError> {
+    crate::telemetry::init_tracing();
+    let name = S::NODE.name();
+    let node = create_node(name, &spec.prefix)?;
+    let trigger = Sub::<S::Trigger>::open(&node, &S::trigger(spec))?;
+    let mut stage = S::open(spec, &node)?;
+    let mut mon = Monitor::open(&node, name, spec)?;
+    crate::ready(name);
+    stage.wait_for_readers(spec)?;
+    mon.run(&trigger, S::RECEIVED, |mon, input| {
+        stage.tick(mon, spec, input)
+    })?;
+    let extra = stage.finish(&mut mon, spec);
+    mon.report(&extra);
+    Ok(())
+}

@@ -1,0 +1,54 @@
+//! The processes of the stack, by name: one enum instead of strings, so that a node's name,
+//! its health topic, its budget and its unit name cannot drift apart.
+
+/// One process of the stack (and `ddev run`'s recorder, a reader of the topics).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum NodeId {
+    Plant,
+    Estimator,
+    Ampc,
+    Dyc,
+    Allocator,
+    CanBridge,
+    Recorder,
+    /// A benchmark's own ping-pong topics (`ddev bench`, the hop-floor bench).
+    Bench,
+}
+
+impl NodeId {
+    /// The six node processes, in the order `ddev run` starts them (consumers first, the
+    /// plant, the clock source, last).
+    pub const PROCESSES: [NodeId; 6] = [
+        NodeId::CanBridge,
+        NodeId::Allocator,
+        NodeId::Dyc,
+        NodeId::Ampc,
+        NodeId::Estimator,
+        NodeId::Plant,
+    ];
+
+    /// The name in topologies, health topics, pid files and `ddev-<name>` unit names.
+    pub const fn name(self) -> &'static str {
+        match self {
+            NodeId::Plant => "plant",
+            NodeId::Estimator => "estimator",
+            NodeId::Ampc => "ampc",
+            NodeId::Dyc => "dyc",
+            NodeId::Allocator => "allocator",
+            NodeId::CanBridge => "can-bridge",
+            NodeId::Recorder => "recorder",
+            NodeId::Bench => "bench",
+        }
+    }
+
+    /// The process of that name; `None` for anything else.
+    pub fn from_name(name: &str) -> Option<NodeId> {
+        Self::PROCESSES.into_iter().find(|n| n.name() == name)
+    }
+}
+
+impl std::fmt::Display for NodeId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
