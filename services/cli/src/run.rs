@@ -73,8 +73,8 @@ pub fn node(args: &NodeArgs) -> anyhow::Result<()> {
         "ampc" => ddev_ampc_node::run(&spec).map_err(Into::into),
         "dyc" => ddev_dyc_node::run(&spec).map_err(Into::into),
         "allocator" => ddev_allocator_node::run(&spec).map_err(Into::into),
-        "estimator" => ddev_estimator_node::run(&spec),
-        _ => ddev_can_bridge_node::run(&spec),
+        "estimator" => ddev_estimator_node::run(&spec).map_err(Into::into),
+        _ => ddev_can_bridge_node::run(&spec).map_err(Into::into),
     }
 }
 

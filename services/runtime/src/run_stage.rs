@@ -41,7 +41,7 @@ pub trait Stage: Sized {
     ) -> Result<Flow, RuntimeError>;
 
     /// After the loop: the stage's own counters for the exit report (its notes go to `mon`).
-    fn finish(self, _mon: &mut Monitor, _spec: &RunSpec) -> Vec<(&'static str, u64)> {
+    fn finish(self, _mon: &mut Monitor, _spec: &RunSpec) -> Vec<(String, u64)> {
         Vec::new()
     }
 }
@@ -60,6 +60,7 @@ pub fn run_stage<S: Stage>(spec: &RunSpec) -> Result<(), RuntimeError> {
         stage.tick(mon, spec, input)
     })?;
     let extra = stage.finish(&mut mon, spec);
+    let extra: Vec<(&str, u64)> = extra.iter().map(|(n, v)| (n.as_str(), *v)).collect();
     mon.report(&extra);
     Ok(())
 }

@@ -1,84 +1,10 @@
 //! The DYC process: steering command k (the trigger) and state k in, chassis demand k out.
 
-use ddev_dyc::{Dyc, DycConfig, DycInput};
-use ddev_plant::Scenario;
-use ddev_runtime::clock::monotonic_ns;
-use ddev_runtime::loading::{load, vehicle};
-use ddev_runtime::{
-    Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage, Sub,
-};
-use ddev_types::{
-    CHASSIS_DEMAND, ChassisDemand, NodeId, STEERING_CMD, Stamp, SteeringCmd, Topic, VehicleState,
-};
-use iceoryx2::prelude::*;
-
 pub mod convert;
+mod stage;
 
-/// The DYC stage: its core, the state beside the trigger, the demand out.
-pub struct DycStage {
-    dyc: Dyc,
-    scenario: Scenario,
-    state: Sub<VehicleState>,
-    out: Pub<ChassisDemand>,
-}
-
-impl Stage for DycStage {
-    const NODE: NodeId = NodeId::Dyc;
-    const RECEIVED: Stamp = Stamp::DycReceived;
-    type Trigger = SteeringCmd;
-
-    fn trigger(_spec: &RunSpec) -> Topic {
-        STEERING_CMD
-    }
-
-    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
-        let cfg: DycConfig = load(&spec.dyc)?;
-        Ok(Self {
-            dyc: Dyc::new(&vehicle(spec)?, cfg, spec.period_s())
-                .map_err(RuntimeError::build("DYC"))?,
-            scenario: load(&spec.scenario)?,
-            state: Sub::open(node, &spec.state_topic())?,
-            out: Pub::open(node, &CHASSIS_DEMAND)?,
-        })
-    }
-
-    fn wait_for_readers(&self, spec: &RunSpec) -> Result<(), RuntimeError> {
-        let n = spec.subscribers_of(&CHASSIS_DEMAND);
-        self.out.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)
-    }
-
-    fn tick(
-        &mut self,
-        mon: &mut Monitor,
-        spec: &RunSpec,
-        input: Input<SteeringCmd>,
-    ) -> Result<Flow, RuntimeError> {
-        let Input::Sample(c) = input else {
-            return Ok(Flow::Continue);
-        };
-        let mut header = c.header;
-        let Some(s) = mon.side(&self.state, header.seq)? else {
-            return Ok(Flow::Continue);
-        };
-        let s = s.state();
-        let speed = &self.scenario.speed;
-        let input = DycInput::from_state(&s, speed, spec.period_s(), spec.dyc_enabled);
-        let o = self.dyc.step_on(&input, s.validity.speed_ok());
-        header.trace.stamp(Stamp::DycPublished, monotonic_ns());
-        self.out.send(ChassisDemand {
-            header,
-            fx_n: o.fx_n,
-            mz_nm: o.mz_nm,
-            delta_rad: c.delta_rad,
-            yaw_rate_ref_radps: o.yaw_rate_ref_radps,
-            phase_plane: o.phase_plane,
-            dyc_active: u8::from(o.active),
-            _pad: [0; 7],
-        })?;
-        mon.publish_health(&header)?;
-        Ok(spec.flow_after(header.seq))
-    }
-}
+use ddev_runtime::{RunSpec, RuntimeError};
+pub use stage::DycStage;
 
 /// The DYC process (`ddev node dyc`, `ddev-dyc`).
 pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {

@@ -1,0 +1,71 @@
+//! The AMPC's [`Stage`].
+
+use ddev_ampc::{Ampc, Fallback, MpcConfig};
+use ddev_plant::Scenario;
+use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::loading::{load, vehicle};
+use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage};
+use ddev_types::{NodeId, STEERING_CMD, Stamp, SteeringCmd, Topic, VehicleState};
+use iceoryx2::prelude::*;
+
+/// The AMPC stage: its core and the command out.
+pub struct AmpcStage {
+    ampc: Ampc,
+    out: Pub<SteeringCmd>,
+}
+
+impl Stage for AmpcStage {
+    const NODE: NodeId = NodeId::Ampc;
+    const RECEIVED: Stamp = Stamp::AmpcReceived;
+    type Trigger = VehicleState;
+
+    fn trigger(spec: &RunSpec) -> Topic {
+        spec.state_topic()
+    }
+
+    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
+        let scenario: Scenario = load(&spec.scenario)?;
+        let mut cfg: MpcConfig = load(&spec.mpc)?;
+        if spec.lockstep() {
+            cfg.time_limit_fraction = 0.0; // deterministic: no wall-clock limit
+        }
+        let path = scenario.build_path();
+        let mut ampc = Ampc::new(&vehicle(spec)?, cfg, path, spec.period_s())
+            .map_err(RuntimeError::build("AMPC"))?;
+        ampc.inject_solver_fault_every(spec.solver_fault_every);
+        let out = Pub::open(node, &STEERING_CMD)?;
+        Ok(Self { ampc, out })
+    }
+
+    fn wait_for_readers(&self, spec: &RunSpec) -> Result<(), RuntimeError> {
+        let n = spec.subscribers_of(&STEERING_CMD);
+        self.out.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)
+    }
+
+    fn tick(
+        &mut self,
+        mon: &mut Monitor,
+        spec: &RunSpec,
+        input: Input<VehicleState>,
+    ) -> Result<Flow, RuntimeError> {
+        // without a fresh state there is nothing to steer by: the DYC and the bridge see
+        // the missing command and count it
+        let Input::Sample(s) = input else {
+            return Ok(Flow::Continue);
+        };
+        let mut header = s.header;
+        let state = s.state();
+        let o = self.ampc.step_on(&state, state.validity.steering_ok());
+        header.trace.stamp(Stamp::AmpcPublished, monotonic_ns());
+        let mut cmd = crate::convert::to_wire(header, &o);
+        mon.set_status(cmd.status, o.fallback != Fallback::None);
+        if let Some((from, to)) = spec.ampc_garbage_ticks
+            && (from..to).contains(&header.seq)
+        {
+            cmd = crate::garbage::garbage(cmd);
+        }
+        self.out.send(cmd)?;
+        mon.publish_health(&header)?;
+        Ok(spec.flow_after(header.seq))
+    }
+}

@@ -1,0 +1,230 @@
+//! The bridge's [`Stage`]: wheel torques k in, feedback read, actuator status out, the five
+//! command frames of tick k sent and logged, per-hop latency measured.
+
+use ddev_can::candump::format_line;
+use ddev_can::{
+    BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, FeedbackMonitor, Frame, VehicleCodec,
+    wheel_mask,
+};
+use ddev_runtime::can_port::{CanRx, CanTx};
+use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::latency::HopLatency;
+use ddev_runtime::loading::{load, vehicle};
+use ddev_runtime::observer::{LogWriter, Open};
+use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage};
+use ddev_types::{
+    ACTUATOR_STATUS, ActuatorStatus, CAN_BUS, CAN_FEEDBACK, Header, NodeId, NodeState, Stamp,
+    Topic, WHEEL_TORQUE_CMD, WheelTorqueCmd,
+};
+use iceoryx2::prelude::*;
+
+/// Feedback frames that may wait in one tick (five per tick; more only after a late tick).
+const MAX_FRAMES: usize = 32;
+
+/// The bridge's view of the actuators, as it goes on the wire.
+fn status_to_wire(header: Header, s: &ddev_can::ActuatorStatus) -> ActuatorStatus {
+    ActuatorStatus {
+        header,
+        torque_actual_nm: s.torque_actual_nm,
+        wheel_speed_radps: s.wheel_speed_radps,
+        available_mask: wheel_mask(&s.available),
+        motor_fault_mask: wheel_mask(&s.motor_fault),
+        motor_silent_mask: wheel_mask(&s.motor_silent),
+        steering_flags: u8::from(s.steering_fault) | (u8::from(s.steering_silent) << 1),
+        _pad: [0; 4],
+    }
+}
+
+/// The candump log of the bus (can-utils' canplayer and python-can read it), written beside
+/// the loop: a full disk is counted, never stops the frames.
+type CanLog = LogWriter<(f64, Frame)>;
+
+pub struct BridgeStage {
+    tx: BridgeTx,
+    actuators: FeedbackMonitor,
+    bus: CanTx,
+    feedback: CanRx,
+    status: Pub<ActuatorStatus>,
+    fb_frames: Vec<Frame>,
+    latency: HopLatency,
+    log: Option<CanLog>,
+    period_ns: u64,
+    last: Header,
+}
+
+fn start_log(spec: &RunSpec) -> Option<CanLog> {
+    let can = &spec.topology.can;
+    can.log.then(|| {
+        let iface = can.interface.clone();
+        // a restarted bridge carries on with the log of the one before it
+        let open = match RunSpec::restarted() {
+            true => Open::Append,
+            false => Open::Truncate,
+        };
+        let line = move |(t_s, f): &(f64, Frame), out: &mut String| {
+            out.push_str(&format_line(*t_s, &iface, f));
+            out.push('\n');
+        };
+        LogWriter::start(&spec.can_log, open, None, spec.lockstep(), line)
+    })
+}
+
+impl Stage for BridgeStage {
+    const NODE: NodeId = NodeId::CanBridge;
+    const RECEIVED: Stamp = Stamp::BridgeReceived;
+    type Trigger = WheelTorqueCmd;
+
+    fn trigger(_spec: &RunSpec) -> Topic {
+        WHEEL_TORQUE_CMD
+    }
+
+    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
+        let file: BridgeFile = load(&spec.bridge)?;
+        let codec = VehicleCodec::ddev().map_err(RuntimeError::build("CAN layout"))?;
+        let config = BridgeConfig::new(&vehicle(spec)?, &file, spec.period_s());
+        let can = &spec.topology.can;
+        Ok(Self {
+            tx: BridgeTx::new(config, codec.clone()),
+            actuators: FeedbackMonitor::new(codec, file.feedback_timeout_ticks),
+            bus: CanTx::open(node, can, &CAN_BUS)?,
+            feedback: CanRx::open(node, can, &CAN_FEEDBACK)?,
+            status: Pub::open(node, &ACTUATOR_STATUS)?,
+            fb_frames: Vec::with_capacity(MAX_FRAMES),
+            latency: HopLatency::new(spec.topology.budgets)?,
+            log: start_log(spec),
+            period_ns: u64::from(spec.period_ms) * 1_000_000,
+            last: Header::new(0, 0),
+        })
+    }
+
+    fn wait_for_readers(&self, spec: &RunSpec) -> Result<(), RuntimeError> {
+        self.bus.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
+        if spec.lockstep() {
+            // the allocator's next tick (and the estimator's)
+            let n = spec.subscribers_of(&ACTUATOR_STATUS);
+            self.status.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)?;
+        }
+        Ok(())
+    }
+
+    fn tick(
+        &mut self,
+        mon: &mut Monitor,
+        spec: &RunSpec,
+        input: Input<WheelTorqueCmd>,
+    ) -> Result<Flow, RuntimeError> {
+        let (mut header, cmd) = match input {
+            Input::Sample(c) => (
+                c.header,
+                Some(BridgeCommand {
+                    seq: c.header.seq + 1,
+                    torque_nm: c.torque_nm,
+                    delta_rad: c.delta_rad,
+                }),
+            ),
+            // nothing valid in time: this tick's frames go out all the same
+            Input::Missed => (
+                Header::new(self.last.seq + 1, self.last.sim_time_ns + self.period_ns),
+                None,
+            ),
+        };
+        header.trace.stamp(Stamp::BridgeReceived, monotonic_ns());
+        // lockstep: the feedback of this tick was sent before its state, so it is all here
+        self.fb_frames.clear();
+        let frames_in = &mut self.fb_frames;
+        self.feedback.drain(|_, f| {
+            if frames_in.len() < MAX_FRAMES {
+                frames_in.push(f);
+            }
+        })?;
+        let found = self.actuators.receive(&self.fb_frames);
+        self.tx.follow_feedback(&found);
+        // before this tick's frames, so the allocator's next tick sees it (lockstep order)
+        self.status.send(status_to_wire(header, &found))?;
+        let (out, frames) = self.tx.send(cmd.as_ref(), found.available);
+        mon.set_state(match out.safe_state {
+            true => NodeState::SafeState,
+            false => NodeState::Running,
+        });
+        for f in &frames {
+            self.bus.send(header, f)?;
+        }
+        header.trace.stamp(Stamp::BridgeSent, monotonic_ns());
+        if cmd.is_some() {
+            let over = self.latency.record(&header.trace);
+            if let (Some(o), false) = (over, spec.lockstep()) {
+                let what = format!("hop {}", o.hop);
+                mon.deadline_miss(
+                    &what,
+                    header.seq,
+                    Some((o.budget_us, o.actual_us)),
+                    "over budget",
+                );
+            }
+        }
+        if let Some(w) = &self.log {
+            // lockstep: the simulated time of the tick; realtime: when the frames were sent
+            // (CLOCK_MONOTONIC, as the deadline-miss log and the trace): never made up, never
+            // backwards across a restart
+            let t_ns = match spec.lockstep() {
+                true => header.sim_time_ns,
+                false => header
+                    .trace
+                    .get(Stamp::BridgeSent)
+                    .unwrap_or_else(monotonic_ns),
+            };
+            for f in &frames {
+                w.record((t_ns as f64 * 1e-9, *f));
+            }
+        }
+        mon.publish_health(&header)?;
+        self.last = header;
+        Ok(spec.flow_after(header.seq))
+    }
+
+    /// The log and the latency report are observers' files: a failure is a note in the
+    /// report, not an exit (the summary must not be lost).
+    fn finish(self, mon: &mut Monitor, spec: &RunSpec) -> Vec<(String, u64)> {
+        let log = self.log.map(LogWriter::finish).unwrap_or_default();
+        // an observer's file: a failure is reported, not an exit (the summary must not be lost)
+        let latency_written = match std::fs::write(
+            &spec.latency_json,
+            serde_json::to_string_pretty(&self.latency.report()).unwrap_or_default(),
+        ) {
+            Ok(()) => 1,
+            Err(e) => {
+                mon.note(format!("{}: {e}", spec.latency_json.display()));
+                0
+            }
+        };
+        if let Some(e) = &log.error {
+            mon.note(e.clone());
+        }
+        let c = self.tx.bridge().counters();
+        let fb = self.actuators.counters();
+        vec![
+            ("feedback_accepted".to_string(), fb.accepted),
+            ("feedback_crc_errors".to_string(), fb.crc_errors),
+            ("feedback_counter_errors".to_string(), fb.counter_errors),
+            ("feedback_unknown_ids".to_string(), fb.unknown_ids),
+            (
+                "feedback_malformed_frames".to_string(),
+                self.feedback.malformed(),
+            ),
+            ("feedback_timeouts".to_string(), fb.timeouts),
+            ("motor_faults".to_string(), fb.motor_faults),
+            ("accepted".to_string(), c.accepted),
+            ("not_finite".to_string(), c.not_finite),
+            ("torque_over_limit".to_string(), c.torque_over_limit),
+            ("steering_over_limit".to_string(), c.steering_over_limit),
+            ("seq_not_increasing".to_string(), c.seq_not_increasing),
+            ("missing".to_string(), c.missing),
+            ("safe_state_entries".to_string(), c.safe_state_entries),
+            (
+                "can_log_write_failures".to_string(),
+                log.failed + log.dropped,
+            ),
+            ("latency_json_not_written".to_string(), 1 - latency_written),
+        ]
+    }
+}
