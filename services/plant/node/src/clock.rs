@@ -1,0 +1,247 @@
+//! The plant's loop: it is the clock of the run, so it has its own (no trigger topic).
+//! [`PlantNode::open`] sets up, [`PlantNode::tick`] does one tick, [`PlantNode::finish`]
+//! reports.
+
+use std::time::Duration;
+
+use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
+use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel, trace};
+use ddev_runtime::can_port::{CanRx, CanTx};
+use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
+use ddev_runtime::loading::{load, vehicle};
+use ddev_runtime::observer::{LogWriter, Open};
+use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
+use ddev_types::{
+    CAN_BUS, CAN_FEEDBACK, Header, IMU, NodeId, NodeState, PLANT_CHECKPOINT, PlantCheckpoint,
+    RECORDED, Stamp, VEHICLE_STATE, VehicleState,
+};
+use iceoryx2::prelude::*;
+
+use crate::frames::{MAX_FRAMES, lockstep_frames, next_tick, realtime_frames};
+use crate::sensor_ports::SensorPorts;
+use crate::{checkpoint, convert};
+
+/// Whether the loop goes on after a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Next {
+    Tick,
+    /// SIGINT/SIGTERM.
+    Stop,
+}
+
+pub struct PlantNode<'a> {
+    spec: &'a RunSpec,
+    scenario: Scenario,
+    node: Node<ipc::Service>,
+    plant: Plant,
+    ecus: Ecus,
+    steps: usize,
+    out: Pub<VehicleState>,
+    sensors: Option<(SensorModel, SensorPorts)>,
+    bus: CanRx,
+    feedback: CanTx,
+    recorded: Option<Sub<Header>>,
+    save: Pub<PlantCheckpoint>,
+    pub mon: Monitor,
+    commands: Commands,
+    /// The first tick (a restarted plant's checkpoint's).
+    pub first_tick: u64,
+    csv: LogWriter<PlantOutputs>,
+    frames: Vec<Frame>,
+    timer: PeriodicTimer,
+}
+
+impl<'a> PlantNode<'a> {
+    pub fn open(spec: &'a RunSpec) -> anyhow::Result<Self> {
+        let scenario: Scenario = load(&spec.scenario)?;
+        let bridge: BridgeFile = load(&spec.bridge)?;
+        let mut plant = Plant::for_scenario(&vehicle(spec)?, &scenario);
+        let ecus = Ecus::new(VehicleCodec::ddev()?, bridge.ecu_timeout_ticks);
+        let steps = plant.steps_per(spec.period_s());
+        let node = create_node(NodeId::Plant.name(), &spec.prefix)?;
+        let out = Pub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
+        let sensors = match spec.estimating() {
+            true => Some((
+                scenario.sensor_model(spec.period_s()),
+                SensorPorts::open(&node)?,
+            )),
+            false => None,
+        };
+        let bus = CanRx::open(&node, &spec.topology.can, &CAN_BUS)?;
+        let feedback = CanTx::open(&node, &spec.topology.can, &CAN_FEEDBACK)?;
+        let recorded = match spec.recorder && spec.lockstep() {
+            true => Some(Sub::<Header>::open(&node, &RECORDED)?),
+            false => None,
+        };
+        let mon = Monitor::open(&node, NodeId::Plant.name(), spec)?;
+        let save = Pub::<PlantCheckpoint>::open(&node, &PLANT_CHECKPOINT)?;
+        let mut commands = Commands::default();
+        let mut first_tick = 0;
+        // a restarted plant (realtime) continues from the checkpoint `ddev run` left for it
+        let resume = match (&spec.plant_checkpoint, RunSpec::restarted()) {
+            (Some(path), true) if path.exists() => Some(checkpoint::read(path)?),
+            _ => None,
+        };
+        if let Some(c) = &resume {
+            plant.restore(&c.state)?;
+            commands = Commands {
+                torque_nm: c.torque_nm,
+                delta_rad: c.delta_rad,
+            };
+            first_tick = c.header.seq;
+            tracing::warn!(
+                tick = first_tick,
+                "plant restarted: continuing from its checkpoint"
+            );
+        }
+        Ok(Self {
+            spec,
+            scenario,
+            node,
+            plant,
+            ecus,
+            steps,
+            out,
+            sensors,
+            bus,
+            feedback,
+            recorded,
+            save,
+            mon,
+            commands,
+            first_tick,
+            csv: start_trace(spec, resume.is_some()),
+            frames: Vec::with_capacity(MAX_FRAMES),
+            timer: PeriodicTimer::start(Duration::from_millis(u64::from(spec.period_ms))),
+        })
+    }
+
+    /// After READY: the three controllers read the state (or the estimator the sensors),
+    /// the bridge the feedback.
+    pub fn wait_for_readers(&mut self) -> anyhow::Result<()> {
+        let spec = self.spec;
+        let n = spec.subscribers_of(&VEHICLE_STATE);
+        self.out.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)?;
+        if let Some((_, ports)) = &self.sensors {
+            let n = spec.subscribers_of(&IMU);
+            ports.imu.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)?;
+        }
+        if spec.lockstep() {
+            self.feedback.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
+        }
+        self.mon.set_state(NodeState::Running);
+        self.timer = PeriodicTimer::start(Duration::from_millis(u64::from(spec.period_ms)));
+        Ok(())
+    }
+
+    /// Tick `k`: feedback, sensors and state out; the frames of the tick in (lockstep: all
+    /// five; realtime: what came by the next tick); integrate to k + 1; checkpoint.
+    pub fn tick(&mut self, k: u64) -> anyhow::Result<Next> {
+        let start = monotonic_ns();
+        self.publish(k)?;
+        self.mon.record_cycle(k, start, monotonic_ns());
+        self.frames.clear();
+        let complete = match self.spec.topology.clock {
+            Clock::Lockstep => {
+                let got = lockstep_frames(&self.bus, k, &mut self.frames)?;
+                if let Some(r) = &self.recorded {
+                    r.wait_for(LOCKSTEP_TIMEOUT, |h| h.seq == k)?;
+                }
+                got
+            }
+            Clock::Realtime => {
+                if !next_tick(&self.node, &mut self.timer) {
+                    return Ok(Next::Stop);
+                }
+                realtime_frames(&self.bus, k, &mut self.frames)?
+            }
+        };
+        if !complete {
+            self.mon.deadline_miss(
+                "CAN frames",
+                k,
+                Some((self.spec.period_s() * 1e6, f64::NAN)),
+                "frames of the tick not all there: holding (ZOH)",
+            );
+        }
+        if self.node.wait(Duration::ZERO).is_err() {
+            return Ok(Next::Stop);
+        }
+        self.advance(k)?;
+        Ok(Next::Tick)
+    }
+
+    /// The ECUs' feedback, the sensors (estimating) and the state of tick `k`.
+    fn publish(&mut self, k: u64) -> anyhow::Result<()> {
+        let o = self.plant.outputs(&self.commands);
+        self.csv.record(o);
+        let mu = self.plant.friction().nominal_mu(o.state.distance_m);
+        let mut s = convert::to_wire(k, &o, mu);
+        self.ecus.set_faults(self.scenario.faults_at(o.state.t_s));
+        let (torque, omega) = (o.wheels.motor_torque_nm, o.state.wheel_speed_radps);
+        let feedback = self.ecus.feedback(torque, omega, o.state.delta_rad);
+        for f in feedback.iter().flatten() {
+            self.feedback.send(s.header, f)?;
+        }
+        s.header.trace.stamp(Stamp::StatePublished, monotonic_ns());
+        if let Some((model, ports)) = self.sensors.as_mut() {
+            ports.send(s.header, &model.sample(&o), self.spec.lockstep())?;
+        }
+        self.out.send(s)?;
+        self.mon.publish_health(&s.header)?;
+        Ok(())
+    }
+
+    /// Decode the frames as the ECUs would, integrate to tick k + 1, send the checkpoint.
+    fn advance(&mut self, k: u64) -> anyhow::Result<()> {
+        let (torque_nm, delta_rad) = self.ecus.receive(&self.frames);
+        self.commands = Commands {
+            torque_nm,
+            delta_rad,
+        };
+        self.plant.advance(&self.commands, self.steps);
+        self.save.send(PlantCheckpoint {
+            header: Header::new(k + 1, (self.plant.time_s() * 1e9).round() as u64),
+            state: self.plant.snapshot(),
+            torque_nm,
+            delta_rad,
+        })?;
+        Ok(())
+    }
+
+    /// The exit report: the trace's write failures and the ECUs' counters.
+    pub fn finish(mut self) {
+        let csv = self.csv.finish();
+        if let Some(e) = &csv.error {
+            self.mon.note(e.clone());
+        }
+        let c = self.ecus.counters();
+        self.mon.report(&[
+            ("plant_trace_write_failures", csv.failed + csv.dropped),
+            ("ecu_e2e_errors", c.e2e_errors),
+            ("ecu_unknown_ids", c.unknown_ids),
+            ("ecu_timeouts", c.timeouts),
+            ("ecu_malformed_frames", self.bus.malformed()),
+        ]);
+    }
+}
+
+/// The state trace, written beside the loop (a full disk is counted, never stops the plant);
+/// a restarted plant carries on with the file of the one before it.
+fn start_trace(spec: &RunSpec, resumed: bool) -> LogWriter<PlantOutputs> {
+    let open = match resumed {
+        true => Open::Append,
+        false => Open::Truncate,
+    };
+    let row = |o: &PlantOutputs, out: &mut String| {
+        out.push_str(&trace::row(o));
+        out.push('\n');
+    };
+    LogWriter::start(
+        &spec.plant_csv,
+        open,
+        Some(trace::HEADER),
+        spec.lockstep(),
+        row,
+    )
+}
