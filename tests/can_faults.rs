@@ -2,7 +2,7 @@
 //! unknown ids and a silent ECU are detected and counted; a silent or faulted inverter makes
 //! its wheel unavailable, and the bridge then sends that wheel zero torque with its enable bit
 //! cleared. (A wrong length never reaches these decoders: the bus ports drop and count it,
-//! `services/runtime/src/can_port.rs`.)
+//! `services/can-bridge/port/src/lib.rs`.)
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 

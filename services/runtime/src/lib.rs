@@ -1,11 +1,9 @@
 //! What every node shares: typed iceoryx2 ports under a run-specific prefix ([`ports`]), the
 //! run spec and deploy topology ([`spec`]), the stage loop with WaitSet deadlines, Health and
-//! the deadline-miss log ([`stage`]), both clocks ([`clock`]), the CAN backends
-//! ([`can_port`]), per-hop latency ([`latency`]), tracing ([`telemetry`]) and config loading.
+//! the deadline-miss log ([`stage`]), both clocks ([`clock`]), per-hop latency ([`latency`]), tracing ([`telemetry`]) and config loading.
 
 use std::time::Duration;
 
-pub mod can_port;
 pub mod clock;
 pub mod cycles;
 pub mod identity;

@@ -6,7 +6,7 @@ use ddev_can::{
     BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, FeedbackMonitor, Frame, VehicleCodec,
     wheel_mask,
 };
-use ddev_runtime::can_port::{CanRx, CanTx};
+use ddev_can_port::{CanRx, CanTx};
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::latency::HopLatency;
 use ddev_runtime::loading::{load, vehicle};

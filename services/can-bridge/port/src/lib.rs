@@ -10,8 +10,8 @@ use ddev_types::{CanFrame, Header, Topic};
 use iceoryx2::prelude::*;
 use socketcan::{CanSocket, EmbeddedFrame, ExtendedId, Id, Socket, StandardId};
 
-use crate::spec::{CanBackend, CanSpec};
-use crate::{Pub, RuntimeError, Sub};
+use ddev_runtime::spec::{CanBackend, CanSpec};
+use ddev_runtime::{Pub, RuntimeError, Sub};
 
 fn can_err(iface: &str, what: &str, e: &dyn std::fmt::Display) -> RuntimeError {
     RuntimeError::Can {
@@ -255,7 +255,7 @@ mod tests {
     fn a_frame_of_the_wrong_length_on_the_virtual_bus_is_dropped_and_counted() {
         use ddev_types::CAN_FEEDBACK;
         let prefix = format!("ddevtest_len_{}_", std::process::id());
-        let node = crate::create_node("len_test", &prefix).unwrap();
+        let node = ddev_runtime::create_node("len_test", &prefix).unwrap();
         let spec = CanSpec {
             backend: CanBackend::Virtual,
             interface: "vcan0".into(),
