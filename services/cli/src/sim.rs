@@ -19,6 +19,16 @@ pub enum Controller {
     Ampc,
 }
 
+impl Controller {
+    /// The embedded MPC config of this controller, when `--mpc-config` is not given.
+    pub fn default_config(self) -> (&'static str, &'static str) {
+        match self {
+            Controller::Ampc => embedded::AMPC,
+            Controller::LtvMpc => embedded::LTV_MPC_40,
+        }
+    }
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// Scenario TOML; default: the embedded 72 km/h double lane change on mu = 0.6.
@@ -83,35 +93,23 @@ impl VariantArgs {
     /// The closed-loop set-up for `scenario` (None: the embedded default).
     pub fn setup(&self, scenario: Option<&PathBuf>) -> anyhow::Result<SimSetup> {
         ddev_runtime::spec::check_period_ms("--period-ms", self.period_ms)?;
-        let mut scenario = crate::load_scenario(scenario, embedded::SCENARIO_DLC_72)?;
-        let mut solver_fault_every = 0;
-        for f in &self.faults {
-            match f {
-                Fault::Actuator(a) => scenario.faults.push(*a),
-                Fault::Sensor(s) => scenario.sensor_faults.push(*s),
-                Fault::Solver { every } => solver_fault_every = *every,
-                _ => {}
-            }
-        }
-        ddev_vehicle::config::Validate::validate(&scenario)
-            .map_err(|e| anyhow::anyhow!("--fault: {e}"))?;
-        let mpc_default = match self.controller {
-            Controller::Ampc => embedded::AMPC,
-            Controller::LtvMpc => embedded::LTV_MPC_40,
-        };
-        Ok(SimSetup {
+        let mut setup = SimSetup {
             params: crate::load_vehicle(self.vehicle.as_ref())?,
-            scenario,
-            mpc: embedded::load_or(self.mpc_config.as_ref(), mpc_default)?,
+            scenario: crate::load_scenario(scenario, embedded::SCENARIO_DLC_72)?,
+            mpc: embedded::load_or(self.mpc_config.as_ref(), self.controller.default_config())?,
             dyc: embedded::load_or(self.dyc_config.as_ref(), embedded::DYC)?,
             allocator: embedded::load_or(self.allocator_config.as_ref(), embedded::ALLOCATOR)?,
             bridge: embedded::load_or(None, embedded::BRIDGE)?,
             dyc_enabled: self.dyc,
             control_period_s: f64::from(self.period_ms) / 1000.0,
-            solver_fault_every,
+            solver_fault_every: 0,
             state_source: self.state.into(),
             estimator: embedded::load_or(self.estimator_config.as_ref(), embedded::ESTIMATOR)?,
-        })
+        };
+        crate::fault::apply_to_setup(&self.faults, &mut setup);
+        ddev_vehicle::config::Validate::validate(&setup.scenario)
+            .map_err(|e| anyhow::anyhow!("--fault: {e}"))?;
+        Ok(setup)
     }
 
     /// `ampc`, `ltv_mpc_dyc`, …

@@ -5,8 +5,8 @@
 use std::time::Duration;
 
 use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
-use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel, trace};
 use ddev_can_port::{CanRx, CanTx};
+use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel, trace};
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
 use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::observer::{LogWriter, Open};

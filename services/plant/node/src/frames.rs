@@ -4,8 +4,8 @@
 use std::time::Duration;
 
 use ddev_can::Frame;
-use ddev_runtime::LOCKSTEP_TIMEOUT;
 use ddev_can_port::CanRx;
+use ddev_runtime::LOCKSTEP_TIMEOUT;
 use ddev_runtime::clock::{PeriodicTimer, Wake};
 use iceoryx2::prelude::*;
 

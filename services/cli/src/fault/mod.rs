@@ -14,6 +14,11 @@
 //! | `delay:ampc=15@every 100` | the node's work on ticks 100, 200, … takes 15 ms longer | run |
 //! | `sensor:imu=stop@2.0[..2.5]` | a sensor (imu, wheel_speed, steering, gnss) stops, sends NaN (`=nan`) or jumps (`=jump`, +5 on its main channel) | sim, run |
 
+mod apply;
+
+pub use apply::{Signal, apply_to_setup, apply_to_spec, scenario_tables, signal_schedule};
+#[cfg(test)]
+use apply::{sensor_to_toml, to_toml};
 use ddev_plant::{FaultKind, FaultSpec, SensorFault, SensorFaultKind, SensorKind, Wheel};
 use ddev_runtime::spec::{Crash, Delay, NODES};
 
@@ -235,43 +240,6 @@ impl Fault {
                 | Fault::Delay(_)
         )
     }
-}
-
-/// A fault as a scenario's `[[faults]]` table (appended to the run's scenario file).
-pub fn to_toml(f: &FaultSpec) -> String {
-    let kind = match f.kind {
-        FaultKind::Motor => "motor",
-        FaultKind::SilentInverter => "silent_inverter",
-        FaultKind::BadCrc => "bad_crc",
-    };
-    let wheel = ["FL", "FR", "RL", "RR"][f.wheel.index()];
-    let mut t = format!(
-        "\n[[faults]]\nkind = \"{kind}\"\nwheel = \"{wheel}\"\nat_s = {:?}\n",
-        f.at_s
-    );
-    if let Some(u) = f.until_s {
-        t.push_str(&format!("until_s = {u:?}\n"));
-    }
-    t
-}
-
-/// A sensor fault as a scenario's `[[sensor_faults]]` table.
-pub fn sensor_to_toml(f: &SensorFault) -> String {
-    let kind = match f.kind {
-        SensorFaultKind::Stop => "stop",
-        SensorFaultKind::Nan => "nan",
-        SensorFaultKind::Jump => "jump",
-    };
-    let mut t = format!(
-        "\n[[sensor_faults]]\nsensor = \"{}\"\nkind = \"{kind}\"\nat_s = {:?}\noffset = {:?}\n",
-        f.sensor.name(),
-        f.at_s,
-        f.offset
-    );
-    if let Some(u) = f.until_s {
-        t.push_str(&format!("until_s = {u:?}\n"));
-    }
-    t
 }
 
 #[cfg(test)]

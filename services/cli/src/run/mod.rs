@@ -1,0 +1,259 @@
+//! `ddev run [TOPOLOGY]`: the stack as separate OS processes over iceoryx2 — plant, AMPC,
+//! DYC, allocator and CAN bridge — in lockstep (deterministic: the same CSV as `ddev sim`) or
+//! in real time (absolute periodic clock, per-hop latency, deadline misses). Starts the nodes
+//! downstream first, records every tick off the topics, supervises (restarts per the
+//! topology), stops everything cleanly, and prints the summary, the per-hop latency and the
+//! deadline misses.
+
+mod recorder;
+mod report;
+mod spec;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use ddev_runtime::RunSpec;
+use ddev_runtime::spec::{Crash, Delay, NODES};
+
+use crate::fault::Signal;
+use crate::sim;
+use crate::supervisor::Supervisor;
+use recorder::{LastCheckpoint, RecordJob, Recorder, Recording};
+
+pub use spec::lock_out_dir;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Deploy topology (configs/deploy/*.toml); default: the embedded lockstep.toml.
+    pub topology: Option<PathBuf>,
+    /// Scenario TOML; default: the embedded 72 km/h double lane change.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    #[command(flatten)]
+    pub variant: sim::VariantArgs,
+    /// Run this long instead of the scenario's duration, s (e.g. a 60 s realtime run).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Output folder (run spec, configs, CSVs, node logs, CAN log, latency, deadline misses).
+    #[arg(long, default_value = "out/run")]
+    pub out: PathBuf,
+    /// iceoryx2 prefix of the run's resources (default: ddev_<pid>_).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Make a node exit with a failure at a tick, once (to show supervision): `ampc@200`.
+    #[arg(long)]
+    pub inject_crash: Option<Crash>,
+    /// Make a node's work take longer on purpose (deadline misses to trace and show):
+    /// `ampc=15@every 100` (ms; every 100th tick), `dyc=2` (every tick).
+    #[arg(long)]
+    pub inject_delay: Option<Delay>,
+    /// Write a Chrome/Perfetto trace of the run (ui.perfetto.dev opens it): a track per
+    /// process, a slice per cycle, flows along the pipeline, an event per deadline miss.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+}
+
+/// The hidden `ddev node <name> --spec FILE`.
+#[derive(clap::Args)]
+pub struct NodeArgs {
+    #[arg(value_parser = NODES)]
+    pub name: String,
+    #[arg(long)]
+    pub spec: PathBuf,
+}
+
+pub fn node(args: &NodeArgs) -> anyhow::Result<()> {
+    let spec = RunSpec::from_args()?;
+    match args.name.as_str() {
+        "plant" => ddev_plant_node::run(&spec),
+        "ampc" => ddev_ampc_node::run(&spec).map_err(Into::into),
+        "dyc" => ddev_dyc_node::run(&spec).map_err(Into::into),
+        "allocator" => ddev_allocator_node::run(&spec).map_err(Into::into),
+        "estimator" => ddev_estimator_node::run(&spec).map_err(Into::into),
+        _ => ddev_can_bridge_node::run(&spec).map_err(Into::into),
+    }
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    // a signal from now on is a clean stop of the whole run, never the default action
+    ddev_runtime::signals::install();
+    // every flag's range first: nothing is created for a run that cannot start
+    let prefix = spec::run_prefix(args)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
+    let dir = std::fs::canonicalize(&args.out)?;
+    let _lock = lock_out_dir(&dir)?;
+    let r = run_in(args, &dir, &prefix);
+    // every exit path: no iceoryx2 file of the run's own prefix is left
+    crate::cleanup::remove_run_files(&prefix);
+    r
+}
+
+fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
+    let (mut spec, setup) = spec::build(args, dir, prefix)?;
+    let v = &args.variant;
+    let signals = crate::fault::signal_schedule(&v.faults);
+    let spec_path = spec::prepare_out_dir(&mut spec, dir)?;
+    let label = v.label();
+    let csv_path = dir.join(format!("{}_{label}.csv", setup.scenario.name));
+    let last_checkpoint = LastCheckpoint::default();
+    let mut sup = start_controllers(&spec, &spec_path, dir, &last_checkpoint)?;
+    // the recorder's subscriptions exist before the plant starts the first tick
+    let stop = Arc::new(AtomicBool::new(false));
+    let recorder = spawn_recorder(RecordJob {
+        spec: spec.clone(),
+        setup: setup.clone(),
+        csv_path: csv_path.clone(),
+        stop: stop.clone(),
+        last_checkpoint,
+    })?;
+    let wall = Instant::now();
+    sup.start("plant")?;
+    eprintln!(
+        "ddev run: {} nodes up (prefix {}); to look inside: cd {} && iox2 node list (or: iox2 service list)",
+        spec.topology.nodes.len(),
+        spec.prefix,
+        dir.display()
+    );
+    let failure = supervise(&mut sup, &recorder, signals, wall);
+    let elapsed = wall.elapsed().as_secs_f64();
+    let grace = match failure.is_some() || !sup.finished("plant") {
+        true => Duration::ZERO, // failed or interrupted: stop the nodes now
+        false => Duration::from_millis(spec.topology.supervision.stop_timeout_ms),
+    };
+    if failure.is_some() {
+        stop.store(true, Ordering::Relaxed);
+    }
+    sup.stop(grace);
+    stop.store(true, Ordering::Relaxed);
+    let recording = recorder
+        .join()
+        .map_err(|_| anyhow::anyhow!("the recorder panicked"))?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    check_nodes(&sup, dir)?;
+    let recording = recording?;
+    report::print_run(&spec, &setup, &sup, &recording, elapsed, &label)?;
+    for f in &v.faults {
+        println!("  fault       {f}");
+    }
+    let lost = report::print_outputs(&spec, &sup, &recording, dir, &csv_path);
+    if let Some(path) = &args.trace {
+        let (slices, misses) =
+            crate::trace::write_chrome_trace(&spec.cycles_dir, &spec.deadline_log, path)?;
+        println!(
+            "  trace       {} ({slices} cycle slices, {misses} deadline misses; open in ui.perfetto.dev)",
+            path.display()
+        );
+    }
+    if !lost.is_empty() {
+        anyhow::bail!(
+            "the recording is incomplete ({}); control ran to the end",
+            lost.join("; ")
+        );
+    }
+    anyhow::ensure!(
+        !recording.interrupted && !ddev_runtime::signals::termination_requested(),
+        "interrupted by a signal after {} of {} ticks (the results above are partial)",
+        recording.rows + recording.incomplete,
+        spec.tick_limit()
+    );
+    Ok(())
+}
+
+/// The supervisor, with every node but the plant started (downstream first). A killed plant
+/// continues from its last checkpoint (the simulated world waits).
+fn start_controllers(
+    spec: &RunSpec,
+    spec_path: &Path,
+    dir: &Path,
+    last_checkpoint: &LastCheckpoint,
+) -> anyhow::Result<Supervisor> {
+    let mut sup = Supervisor::new(
+        spec_path,
+        dir,
+        spec.topology.supervision,
+        !spec.lockstep(),
+        spec.pids_dir.clone(),
+    )?;
+    if let Some(path) = spec.plant_checkpoint.clone() {
+        let last_checkpoint = last_checkpoint.clone();
+        sup.before_restart(move |name| {
+            let last = last_checkpoint.lock().ok().and_then(|c| *c);
+            if let (Some(c), "plant") = (last, name)
+                && let Err(e) = ddev_plant_node::checkpoint::write(&path, &c)
+            {
+                eprintln!("ddev run: {}: {e}", path.display());
+            }
+        });
+    }
+    for name in spec.topology.nodes.iter().filter(|n| *n != "plant") {
+        sup.start(name)?;
+    }
+    Ok(sup)
+}
+
+/// The recorder in its own thread (iceoryx2 ports stay in the thread that made them), once
+/// its subscriptions exist.
+fn spawn_recorder(job: RecordJob) -> anyhow::Result<JoinHandle<anyhow::Result<Recording>>> {
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let recorder = std::thread::spawn(move || -> anyhow::Result<Recording> {
+        let r = Recorder::open(&job.spec.prefix, job.spec.estimating());
+        let _ = ready_tx.send(r.is_ok());
+        r?.record(&job)
+    });
+    anyhow::ensure!(
+        ready_rx.recv().unwrap_or(false),
+        "the recorder could not subscribe"
+    );
+    Ok(recorder)
+}
+
+/// Until the plant (the clock) is done, or SIGINT/SIGTERM ended the recording: sends the
+/// scheduled signals and polls the supervisor (restarts). Returns its failure, if any.
+fn supervise<T>(
+    sup: &mut Supervisor,
+    recorder: &JoinHandle<T>,
+    signals: Vec<Signal>,
+    wall: Instant,
+) -> Option<anyhow::Error> {
+    let mut signals = signals.into_iter().peekable();
+    while !sup.finished("plant") && !recorder.is_finished() {
+        if ddev_runtime::signals::termination_requested() {
+            break; // SIGINT/SIGTERM: stop the nodes now (the recorder sees it too)
+        }
+        while let Some(sig) = signals.next_if(|s| s.at <= wall.elapsed()) {
+            if let Err(e) = sup.signal(&sig.node, sig.signal, sig.what) {
+                eprintln!("ddev run: {e:#}");
+            }
+        }
+        if let Err(e) = sup.poll() {
+            return Some(e);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    None
+}
+
+/// Every node ended well; a signal that stopped them (some exit non-zero mid start-up) is
+/// the cause to name.
+fn check_nodes(sup: &Supervisor, dir: &Path) -> anyhow::Result<()> {
+    let failed = sup.failed();
+    anyhow::ensure!(
+        failed.is_empty() || !ddev_runtime::signals::termination_requested(),
+        "interrupted by a signal; the nodes were stopped (logs in {})",
+        dir.display()
+    );
+    anyhow::ensure!(
+        failed.is_empty(),
+        "nodes failed: {} (logs in {})",
+        failed.join(", "),
+        dir.display()
+    );
+    Ok(())
+}

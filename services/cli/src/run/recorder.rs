@@ -1,0 +1,353 @@
+//! `ddev run`'s own iceoryx2 node: subscribes to the control topics and records every tick
+//! as `ddev sim` does (the same CSV and summary). In lockstep it acknowledges each tick and
+//! the plant waits for that, so nothing is lost; in real time it never holds the loop up, and
+//! a tick with a message missing is counted, not recorded.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, create_node};
+use ddev_types::{
+    CHASSIS_DEMAND, ChassisDemand, ESTIMATED_STATE, Header, Health, Message, NodeState,
+    PLANT_CHECKPOINT, PlantCheckpoint, RECORDED, STEERING_CMD, Stamp, SteeringCmd, VEHICLE_STATE,
+    VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd, health_topic,
+};
+
+use crate::sim;
+
+pub struct Recorder {
+    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    state: Sub<VehicleState>,
+    /// The estimator's state (`state_source = "estimator"`).
+    estimate: Option<Sub<VehicleState>>,
+    steering: Sub<SteeringCmd>,
+    demand: Sub<ChassisDemand>,
+    torque: Sub<WheelTorqueCmd>,
+    checkpoint: Sub<PlantCheckpoint>,
+    bridge_health: Sub<Health>,
+    ack: Pub<Header>,
+}
+
+/// The plant's latest checkpoint, as the recorder saw it (for restarting a killed plant).
+pub type LastCheckpoint = Arc<std::sync::Mutex<Option<PlantCheckpoint>>>;
+
+/// What the recorder saw.
+pub struct Recording {
+    pub summary: ddev_sim::Summary,
+    pub rows: u64,
+    pub incomplete: u64,
+    /// The bridge's safe-state episodes: (first tick, ticks), from its Health.
+    pub safe_state: Vec<(u64, u64)>,
+    /// SIGINT/SIGTERM ended the run early.
+    pub interrupted: bool,
+    /// Rows the CSV did not take (full disk, …), and the first error with the path.
+    pub csv_failed: u64,
+    pub csv_error: Option<String>,
+}
+
+/// What the recorder needs besides its ports: the run, the set-up to summarise with, where
+/// the CSV goes, the stop flag and the checkpoint it keeps for a restarted plant.
+pub struct RecordJob {
+    pub spec: RunSpec,
+    pub setup: ddev_sim::SimSetup,
+    pub csv_path: PathBuf,
+    pub stop: Arc<AtomicBool>,
+    pub last_checkpoint: LastCheckpoint,
+}
+
+/// One tick's messages besides the plant's state (None: did not come in time).
+struct TickMessages {
+    steering: Option<SteeringCmd>,
+    demand: Option<ChassisDemand>,
+    torque: Option<WheelTorqueCmd>,
+    health: Option<Health>,
+    estimate: Option<VehicleState>,
+}
+
+/// The recorder's CSV: each row written and flushed at once (a killed run leaves whole rows);
+/// a failure is named once (with the path) and counted, never raised.
+struct CsvOut {
+    w: Option<csv::Writer<std::fs::File>>,
+    path: PathBuf,
+    failed: u64,
+    error: Option<String>,
+}
+
+impl CsvOut {
+    fn create(path: &Path) -> Self {
+        let mut out = Self {
+            w: None,
+            path: path.to_path_buf(),
+            failed: 0,
+            error: None,
+        };
+        match csv::Writer::from_path(path) {
+            Ok(w) => out.w = Some(w),
+            Err(e) => out.fail(&e),
+        }
+        out
+    }
+
+    fn fail(&mut self, e: &dyn std::fmt::Display) {
+        self.failed += 1;
+        if self.error.is_none() {
+            let text = format!("{}: {e}", self.path.display());
+            eprintln!("ddev run: {text} (the run goes on; further failures are counted)");
+            self.error = Some(text);
+        }
+    }
+
+    fn write<I: AsRef<[u8]>>(&mut self, record: impl IntoIterator<Item = I>) {
+        let r = match &mut self.w {
+            Some(w) => w.write_record(record).and_then(|()| Ok(w.flush()?)),
+            None => Err(csv::Error::from(std::io::Error::other("not open"))),
+        };
+        if let Err(e) = r {
+            self.fail(&e);
+        }
+    }
+}
+
+/// The bridge's safe-state episodes, from its Health each tick: a tick without the bridge's
+/// Health (it was late) continues an episode.
+fn note_safe_state(episodes: &mut Vec<(u64, u64)>, k: u64, health: Option<&Health>) {
+    let open = episodes.last().is_some_and(|(from, n)| from + n == k);
+    match (health.map(|h| h.state == NodeState::SafeState as u8), open) {
+        (Some(true), false) => episodes.push((k, 1)),
+        (Some(true) | None, true) => {
+            if let Some((_, n)) = episodes.last_mut() {
+                *n += 1;
+            }
+        }
+        _ => {}
+    }
+}
+
+impl Recorder {
+    pub fn open(prefix: &str, estimating: bool) -> anyhow::Result<Self> {
+        let node = create_node("recorder", prefix)?;
+        const N: usize = 64;
+        Ok(Self {
+            state: Sub::open_buffered(&node, &VEHICLE_STATE, N)?,
+            estimate: match estimating {
+                true => Some(Sub::open_buffered(&node, &ESTIMATED_STATE, N)?),
+                false => None,
+            },
+            steering: Sub::open_buffered(&node, &STEERING_CMD, N)?,
+            demand: Sub::open_buffered(&node, &CHASSIS_DEMAND, N)?,
+            torque: Sub::open_buffered(&node, &WHEEL_TORQUE_CMD, N)?,
+            checkpoint: Sub::open(&node, &PLANT_CHECKPOINT)?,
+            bridge_health: Sub::open_buffered(
+                &node,
+                &health_topic("can-bridge").context("topic")?,
+                N,
+            )?,
+            ack: Pub::open(&node, &RECORDED)?,
+            _node: node,
+        })
+    }
+
+    /// The sample of tick `k` on `sub`: in lockstep it must come; in real time it has until
+    /// three periods after the state was published (so the recorder never falls behind).
+    fn take<T: Message>(
+        sub: &Sub<T>,
+        k: u64,
+        spec: &RunSpec,
+        published_ns: u64,
+    ) -> anyhow::Result<Option<T>> {
+        if spec.lockstep() {
+            return Ok(Some(sub.take_seq(k, LOCKSTEP_TIMEOUT)?.with_context(
+                || {
+                    format!(
+                        "{}: tick {k} not there within {LOCKSTEP_TIMEOUT:?}",
+                        sub.topic()
+                    )
+                },
+            )?));
+        }
+        let until = published_ns + 3 * u64::from(spec.period_ms) * 1_000_000;
+        let left = Duration::from_nanos(until.saturating_sub(monotonic_ns()));
+        Ok(sub.take_seq(k, left)?)
+    }
+
+    /// The plant's state of tick `k` (the plant is the clock: it comes every tick until the
+    /// run ends); None when it was lost, the run is stopping, or a signal came
+    /// (`interrupted`).
+    fn wait_state(
+        &self,
+        k: u64,
+        spec: &RunSpec,
+        stop: &AtomicBool,
+        interrupted: &mut bool,
+    ) -> anyhow::Result<Option<VehicleState>> {
+        let waiting = Instant::now();
+        loop {
+            match self.state.take_seq(k, Duration::from_millis(100))? {
+                Some(s) => return Ok(Some(s)),
+                None if self.state.has_ahead() => return Ok(None), // tick k's state was lost
+                None if stop.load(Ordering::Relaxed) => return Ok(None),
+                None if ddev_runtime::signals::termination_requested() => {
+                    *interrupted = true;
+                    return Ok(None);
+                }
+                None => anyhow::ensure!(
+                    !spec.lockstep() || waiting.elapsed() < LOCKSTEP_TIMEOUT,
+                    "no state for tick {k} within {LOCKSTEP_TIMEOUT:?}"
+                ),
+            }
+        }
+    }
+
+    /// Tick `k`'s other messages, each with its own time limit.
+    fn messages(&self, k: u64, spec: &RunSpec, s: &VehicleState) -> anyhow::Result<TickMessages> {
+        let published = s.header.trace.get(Stamp::StatePublished).unwrap_or(0);
+        Ok(TickMessages {
+            steering: Self::take(&self.steering, k, spec, published)?,
+            demand: Self::take(&self.demand, k, spec, published)?,
+            torque: Self::take(&self.torque, k, spec, published)?,
+            health: Self::take(&self.bridge_health, k, spec, published)?,
+            estimate: match &self.estimate {
+                Some(sub) => Self::take(sub, k, spec, published)?,
+                None => None,
+            },
+        })
+    }
+
+    pub fn record(&self, job: &RecordJob) -> anyhow::Result<Recording> {
+        let (spec, setup) = (&job.spec, &job.setup);
+        let path = setup.scenario.build_path();
+        let mut truth = ddev_sim::TruePathError::new(path.clone());
+        let mut summary = ddev_sim::SummaryBuilder::new(setup.control_period_s);
+        // an observer: a file that cannot be written is named once and counted, and the
+        // recording (and the control loop) go on; every row is flushed as it is written
+        let mut csv_out = CsvOut::create(&job.csv_path);
+        csv_out.write(sim::csv_header());
+        if spec.lockstep() {
+            self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
+        }
+        let (mut rows, mut incomplete, mut interrupted) = (0, 0, false);
+        let mut safe_state: Vec<(u64, u64)> = Vec::new();
+        for k in 0..spec.tick_limit() {
+            if ddev_runtime::signals::termination_requested() {
+                interrupted = true; // SIGINT/SIGTERM: iceoryx2's handler saw it
+                break;
+            }
+            let Some(s) = self.wait_state(k, spec, &job.stop, &mut interrupted)? else {
+                if job.stop.load(Ordering::Relaxed) || interrupted {
+                    break;
+                }
+                incomplete += 1;
+                continue;
+            };
+            if let Some(c) = self.checkpoint.latest()?
+                && let Ok(mut last) = job.last_checkpoint.lock()
+            {
+                *last = Some(c);
+            }
+            let m = self.messages(k, spec, &s)?;
+            let complete = m.steering.is_some()
+                && m.demand.is_some()
+                && m.torque.is_some()
+                && (self.estimate.is_none() || m.estimate.is_some());
+            let row = sim_row(k, &s, &m, setup, &path, &mut truth);
+            note_safe_state(&mut safe_state, k, m.health.as_ref());
+            csv_out.write(self.csv_record(k, &row, &m));
+            if !complete {
+                incomplete += 1;
+                continue;
+            }
+            summary.add(&row);
+            rows += 1;
+            if spec.lockstep() {
+                self.ack.send(Header::new(k, s.header.sim_time_ns))?;
+            }
+        }
+        Ok(Recording {
+            summary: summary.finish(),
+            rows,
+            incomplete,
+            safe_state,
+            interrupted,
+            csv_failed: csv_out.failed,
+            csv_error: csv_out.error,
+        })
+    }
+
+    /// The row's CSV record; in an outage (realtime) the messages that did not come leave
+    /// their cells blank.
+    fn csv_record(&self, k: u64, row: &ddev_sim::SimRow, m: &TickMessages) -> Vec<String> {
+        let mut record = sim::csv_record(row);
+        // (a message that did not come is its default, of tick 0)
+        let (c, d, t) = (
+            m.steering.unwrap_or_default(),
+            m.demand.unwrap_or_default(),
+            m.torque.unwrap_or_default(),
+        );
+        for (missing, columns) in [
+            (c.header.seq != k, sim::AMPC_COLUMNS),
+            (d.header.seq != k, sim::DYC_COLUMNS),
+            (t.header.seq != k, sim::ALLOCATOR_COLUMNS),
+            (
+                self.estimate.is_some() && m.estimate.is_none(),
+                sim::ESTIMATOR_COLUMNS,
+            ),
+            (m.health.is_none(), &["bridge_safe_state"][..]),
+        ] {
+            if missing {
+                sim::blank(&mut record, columns);
+            }
+        }
+        record
+    }
+}
+
+/// Tick `k` as `ddev sim` would have recorded it, from the messages of the processes.
+fn sim_row(
+    k: u64,
+    s: &VehicleState,
+    m: &TickMessages,
+    setup: &ddev_sim::SimSetup,
+    path: &ddev_vehicle::path::Path,
+    truth: &mut ddev_sim::TruePathError,
+) -> ddev_sim::SimRow {
+    let estimate = m.estimate.as_ref().map(VehicleState::state);
+    let (c, d, t) = (
+        m.steering.unwrap_or_default(),
+        m.demand.unwrap_or_default(),
+        m.torque.unwrap_or_default(),
+    );
+    let ampc = ddev_ampc_node::convert::from_wire(&c);
+    let nearest = path.at(ampc.s_m);
+    // the DYC's target, from the state it read
+    let read = estimate.unwrap_or_else(|| s.state());
+    let (target, _) = setup.scenario.speed.target_and_accel(
+        read.distance_m,
+        read.t_s,
+        read.vx_mps,
+        setup.control_period_s,
+    );
+    ddev_sim::SimRow {
+        tick: k,
+        plant: ddev_plant_node::convert::from_wire(s),
+        ampc,
+        dyc: ddev_dyc_node::convert::from_wire(&d),
+        torque_nm: t.torque_nm,
+        allocation: ddev_allocator::AllocationStatus::Exact,
+        target_speed_mps: target,
+        available_mask: t.wheel_available_mask,
+        bridge_safe_state: m
+            .health
+            .is_some_and(|h| h.state == NodeState::SafeState as u8),
+        x_ref_m: nearest.x,
+        y_ref_m: nearest.y,
+        lateral_error_m: match estimate {
+            Some(_) => truth.lateral_error_m(s.x_m, s.y_m),
+            None => ampc.lateral_error_m,
+        },
+        estimate,
+    }
+}

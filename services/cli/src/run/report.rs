@@ -1,0 +1,206 @@
+//! What `ddev run` prints at the end: the run line and the summary (as `ddev sim`), the
+//! bridge's safe-state episodes, the per-hop latency, the deadline misses and every node's
+//! counters; then where each output went, and which observer lost records.
+
+use std::path::Path;
+
+use ddev_runtime::latency::{HopStats, format_table};
+use ddev_runtime::{Clock, RunSpec};
+
+use super::recorder::Recording;
+use crate::sim;
+use crate::supervisor::Supervisor;
+
+pub fn print_run(
+    spec: &RunSpec,
+    setup: &ddev_sim::SimSetup,
+    sup: &Supervisor,
+    rec: &Recording,
+    elapsed: f64,
+    label: &str,
+) -> anyhow::Result<()> {
+    let ticks = rec.rows + rec.incomplete;
+    let sim_s = ticks as f64 * setup.control_period_s;
+    let clock = match spec.topology.clock {
+        Clock::Lockstep => "lockstep",
+        Clock::Realtime => "realtime",
+    };
+    println!(
+        "ddev run: {} ({label}), {} processes over iceoryx2 in {clock} (prefix {}): {} ticks, {:.1} s simulated in {:.2} s ({:.1}x real time)",
+        setup.scenario.name,
+        spec.topology.nodes.len(),
+        spec.prefix,
+        ticks,
+        sim_s,
+        elapsed,
+        sim_s / elapsed.max(1e-9)
+    );
+    sim::print_summary(label, &rec.summary);
+    println!(
+        "  recorded    {} ticks ({} incomplete: a message of the tick missing)",
+        rec.rows, rec.incomplete
+    );
+    print_safe_state(&rec.safe_state, setup.control_period_s);
+    if let Ok(text) = std::fs::read_to_string(&spec.latency_json) {
+        let stats: Vec<HopStats> = serde_json::from_str(&text)?;
+        println!(
+            "per-hop latency, µs (CLOCK_MONOTONIC stamps in each message's header; {} cycles):",
+            stats.first().map_or(0, |h| h.n)
+        );
+        print!("{}", format_table(&stats));
+    }
+    print_node_counters(spec, sup);
+    Ok(())
+}
+
+/// The bridge's zero-torque episodes after the first tick (it starts in its safe state until
+/// the first valid command).
+fn print_safe_state(episodes: &[(u64, u64)], period_s: f64) {
+    let outages: Vec<_> = episodes.iter().filter(|(k, _)| *k > 0).collect();
+    if outages.is_empty() {
+        return;
+    }
+    let list: Vec<String> = outages
+        .iter()
+        .take(5)
+        .map(|(k, n)| {
+            format!(
+                "t = {:.2} s for {:.0} ms",
+                *k as f64 * period_s,
+                *n as f64 * period_s * 1e3
+            )
+        })
+        .collect();
+    println!(
+        "  safe state  the bridge held zero torque {} time(s): {}{}",
+        outages.len(),
+        list.join(", "),
+        if outages.len() > 5 { ", …" } else { "" }
+    );
+}
+
+/// The deadline misses of every node, then each node's counters from its exit report.
+fn print_node_counters(spec: &RunSpec, sup: &Supervisor) {
+    let reports = sup.reports();
+    let misses: Vec<String> = reports
+        .iter()
+        .map(|(n, r, _)| {
+            let m = r
+                .as_ref()
+                .map_or("?".into(), |r| r.counters.deadline_misses.to_string());
+            format!("{n} {m}")
+        })
+        .collect();
+    let total: u64 = reports
+        .iter()
+        .filter_map(|(_, r, _)| r.as_ref())
+        .map(|r| r.counters.deadline_misses)
+        .sum();
+    println!(
+        "deadline misses: {total} ({}); log {}",
+        misses.join(", "),
+        spec.deadline_log.display()
+    );
+    for (name, r, restarts) in &reports {
+        let Some(r) = r else { continue };
+        let c = &r.counters;
+        let extra: Vec<String> = r
+            .extra
+            .iter()
+            .filter(|(_, v)| *v > 0)
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect();
+        println!(
+            "  {name:<11} ticks {} · invalid inputs {} · seq gaps {} · fallbacks {} · restarts {restarts}{}{}",
+            c.ticks,
+            c.invalid_inputs,
+            c.seq_gaps,
+            c.fallbacks,
+            if extra.is_empty() { "" } else { " · " },
+            extra.join(" · ")
+        );
+    }
+    for e in &sup.events {
+        println!("  supervisor: {e}");
+    }
+}
+
+/// Where each output went: the CSV, the plant trace and the CAN log (or, for an observer
+/// that lost records, how many and its first error), whatever else a node noted, the node
+/// logs. Returns the errors of the outputs that are incomplete.
+pub fn print_outputs(
+    spec: &RunSpec,
+    sup: &Supervisor,
+    rec: &Recording,
+    dir: &Path,
+    csv_path: &Path,
+) -> Vec<String> {
+    match &rec.csv_error {
+        None => println!("  csv         {}", csv_path.display()),
+        Some(e) => println!(
+            "  csv         INCOMPLETE: {} write(s) failed, the first: {e}",
+            rec.csv_failed
+        ),
+    }
+    let mut lost: Vec<String> = rec.csv_error.iter().cloned().collect();
+    let reports = sup.reports();
+    let report_of = |node: &str| {
+        reports
+            .iter()
+            .filter(|(n, ..)| n == node)
+            .find_map(|(_, r, _)| r.clone())
+    };
+    let observers = [
+        (
+            "plant trace",
+            "plant",
+            "plant_trace_write_failures",
+            &spec.plant_csv,
+            "",
+            true,
+        ),
+        (
+            "CAN log    ",
+            "can-bridge",
+            "can_log_write_failures",
+            &spec.can_log,
+            " (candump -L; replay with canplayer on a machine with vcan)",
+            spec.topology.can.log,
+        ),
+    ];
+    for (label, node, key, path, note, _) in observers.into_iter().filter(|o| o.5) {
+        let r = report_of(node);
+        let failed: u64 = r
+            .iter()
+            .flat_map(|r| &r.extra)
+            .filter(|(k, _)| k == key)
+            .map(|(_, v)| *v)
+            .sum();
+        if failed == 0 {
+            println!("  {label} {}{note}", path.display());
+            continue;
+        }
+        // the node's own word for it (path and error), from its exit report
+        let head = format!("{}: ", path.display());
+        let first = r
+            .iter()
+            .flat_map(|r| &r.notes)
+            .find(|n| n.starts_with(&head))
+            .cloned()
+            .unwrap_or_else(|| format!("{}: see {}/{node}.log", path.display(), dir.display()));
+        println!("  {label} INCOMPLETE: {failed} record(s) not written, the first: {first}");
+        lost.push(first);
+    }
+    // whatever else a node had to say (e.g. latency.json not written)
+    for (node, r, _) in &reports {
+        for n in r
+            .iter()
+            .flat_map(|r| &r.notes)
+            .filter(|n| !lost.contains(n))
+        {
+            println!("  {node:<11} {n}");
+        }
+    }
+    println!("  node logs   {}/<node>.log", dir.display());
+    lost
+}

@@ -1,0 +1,209 @@
+//! `ddev run`'s run spec from its flags: the topology, the embedded defaults written into the
+//! output folder, the tick count, the faults; and the output folder made ready (one run at a
+//! time, stale files of a previous run removed, the spec written as `run.toml`).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use ddev_runtime::spec::NODES;
+use ddev_runtime::{RunSpec, Topology};
+use ddev_sim::SimSetup;
+use ddev_vehicle::StateSource;
+
+use super::Args;
+use crate::embedded;
+
+/// The run's spec and the in-process set-up the recorder summarises with. Every flag's range
+/// is checked here, before anything starts.
+pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, SimSetup)> {
+    let mut topology: Topology =
+        embedded::load_or(args.topology.as_ref(), embedded::DEPLOY_LOCKSTEP)?;
+    ddev_runtime::spec::check_period_ms("--period-ms", args.variant.period_ms)?;
+    if let Err(cause) = topology.check_period(args.variant.period_ms) {
+        let file = args
+            .topology
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(embedded::DEPLOY_LOCKSTEP.0));
+        return Err(ddev_vehicle::config::ConfigError::Invalid { file, cause }.into());
+    }
+    let mut setup = args.variant.setup(args.scenario.as_ref())?;
+    // `--state estimator` or the topology's state_source: the estimator node joins
+    if setup.state_source == StateSource::Estimator
+        || topology.state_source == StateSource::Estimator
+    {
+        setup.state_source = StateSource::Estimator;
+        topology.state_source = StateSource::Estimator;
+        if !topology.nodes.iter().any(|n| n == "estimator") {
+            let at = topology.nodes.len().saturating_sub(1); // before the plant
+            topology.nodes.insert(at, "estimator".into());
+        }
+    }
+    let duration_s = args.duration.unwrap_or(setup.scenario.duration_s);
+    let ticks = run_ticks(duration_s, setup.control_period_s, args.duration.is_some())?;
+    let v = &args.variant;
+    let mut spec = RunSpec {
+        prefix: prefix.to_string(),
+        ticks: Some(ticks),
+        period_ms: v.period_ms,
+        topology,
+        vehicle: v.vehicle.clone(),
+        scenario: scenario_file(dir, args)?,
+        mpc: materialise(dir, v.mpc_config.as_ref(), v.controller.default_config())?,
+        dyc: materialise(dir, v.dyc_config.as_ref(), embedded::DYC)?,
+        allocator: materialise(dir, v.allocator_config.as_ref(), embedded::ALLOCATOR)?,
+        bridge: materialise(dir, None, embedded::BRIDGE)?,
+        estimator: Some(materialise(
+            dir,
+            v.estimator_config.as_ref(),
+            embedded::ESTIMATOR,
+        )?),
+        dyc_enabled: v.dyc,
+        plant_csv: dir.join("plant_trace.csv"),
+        can_log: dir.join("can.log"),
+        deadline_log: dir.join("deadline_misses.jsonl"),
+        latency_json: dir.join("latency.json"),
+        cycles_dir: dir.join("cycles"),
+        recorder: true,
+        publisher_check: ddev_runtime::identity::PublisherCheck::Supervisor,
+        pids_dir: Some(dir.join("pids")),
+        iceoryx2_root: None,
+        crash: args.inject_crash.clone(),
+        delay: args.inject_delay.clone(),
+        solver_fault_every: 0,
+        plant_checkpoint: Some(dir.join("plant_checkpoint.txt")),
+        ampc_garbage_ticks: None,
+    };
+    crate::fault::apply_to_spec(&v.faults, &mut spec, setup.control_period_s);
+    ddev_vehicle::config::Validate::validate(&spec)
+        .map_err(|e| anyhow::anyhow!("the run spec: {e}"))?;
+    Ok((spec, setup))
+}
+
+/// The output folder made ready for the run: an empty deadline log, the pid folder (with
+/// the recorder's own pid), no stale latency or cycle files, iceoryx2's CLI config with the
+/// run's prefix, and the spec as `run.toml` (returned), which every node reads.
+pub fn prepare_out_dir(spec: &mut RunSpec, dir: &Path) -> anyhow::Result<PathBuf> {
+    std::fs::write(&spec.deadline_log, "")?;
+    if let Some(pids) = &spec.pids_dir {
+        let _ = std::fs::remove_dir_all(pids);
+        std::fs::create_dir_all(pids)?;
+        // the recorder is this process
+        std::fs::write(
+            ddev_runtime::identity::pid_file(pids, "recorder"),
+            std::process::id().to_string(),
+        )?;
+    }
+    spec.trust_publishers();
+    std::fs::create_dir_all(&spec.cycles_dir)?;
+    let _ = std::fs::remove_file(&spec.latency_json);
+    for name in NODES {
+        let _ = std::fs::remove_file(dir.join(format!("{name}.log")));
+        let _ = std::fs::remove_file(spec.cycles_dir.join(format!("{name}.csv")));
+    }
+    // iceoryx2's own CLI reads ./config/iceoryx2.toml: with the run's prefix in it,
+    // `cd <out> && iox2 service list` shows this run's topics
+    std::fs::create_dir_all(dir.join("config"))?;
+    std::fs::write(
+        dir.join("config/iceoryx2.toml"),
+        format!("[global]\nprefix = \"{}\"\n", spec.prefix),
+    )?;
+    let spec_path = dir.join("run.toml");
+    std::fs::write(&spec_path, toml::to_string(&spec)?)?;
+    Ok(spec_path)
+}
+
+/// `path` if given, else the embedded default written into `dir`.
+fn materialise(
+    dir: &Path,
+    path: Option<&PathBuf>,
+    default: (&str, &str),
+) -> anyhow::Result<PathBuf> {
+    if let Some(p) = path {
+        return Ok(p.clone());
+    }
+    let name = Path::new(default.0).file_name().context("embedded name")?;
+    let target = dir.join(name);
+    std::fs::write(&target, default.1)
+        .with_context(|| format!("{}: cannot write", target.display()))?;
+    Ok(target)
+}
+
+/// The scenario file the plant reads: the given (or embedded) one, with the `--fault`
+/// actuator faults appended as `[[faults]]` tables when there are any.
+fn scenario_file(dir: &Path, args: &Args) -> anyhow::Result<PathBuf> {
+    let given = materialise(dir, args.scenario.as_ref(), embedded::SCENARIO_DLC_72)?;
+    let faults = crate::fault::scenario_tables(&args.variant.faults);
+    if faults.is_empty() {
+        return Ok(given);
+    }
+    let mut text = std::fs::read_to_string(&given)
+        .with_context(|| format!("{}: cannot read", given.display()))?;
+    text.push_str(
+        "
+# --fault
+",
+    );
+    text.extend(faults);
+    let target = dir.join("scenario_with_faults.toml");
+    std::fs::write(&target, text).with_context(|| format!("{}: cannot write", target.display()))?;
+    Ok(target)
+}
+
+/// The run's prefix: `--prefix` (checked: it becomes part of file names) or `ddev_<pid>_`.
+pub fn run_prefix(args: &Args) -> anyhow::Result<String> {
+    match &args.prefix {
+        Some(p) => {
+            ddev_runtime::spec::check_prefix("--prefix", p)?;
+            Ok(p.clone())
+        }
+        None => Ok(format!("ddev_{}_", std::process::id())),
+    }
+}
+
+/// The run's tick count from `--duration` (or the scenario's): at least one control period,
+/// at most a day.
+fn run_ticks(duration_s: f64, period_s: f64, flag: bool) -> anyhow::Result<u64> {
+    let field = if flag {
+        "--duration"
+    } else {
+        "scenario duration_s"
+    };
+    let ticks = (duration_s / period_s).round();
+    if !(duration_s.is_finite() && duration_s <= 86_400.0 && ticks >= 1.0) {
+        anyhow::bail!(ddev_vehicle::config::FieldError::new(
+            field,
+            ddev_vehicle::config::show(duration_s),
+            format!("allowed: [{period_s}, 86400] s (at least one control period)")
+        ));
+    }
+    Ok(ticks as u64)
+}
+
+/// `--out` for one run at a time: an exclusive lock on `DIR/.lock`, held until the run ends
+/// (a second run on the same folder is refused, naming it and the holder's pid).
+pub fn lock_out_dir(dir: &Path) -> anyhow::Result<std::fs::File> {
+    use std::io::{Read, Seek, Write};
+    use std::os::fd::AsRawFd;
+    let path = dir.join(".lock");
+    let mut f = std::fs::File::options()
+        .create(true)
+        .truncate(false)
+        .read(true)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("{}: cannot open", path.display()))?;
+    // SAFETY: flock(2) on a file descriptor we own.
+    if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let mut holder = String::new();
+        let _ = f.read_to_string(&mut holder);
+        anyhow::bail!(
+            "--out {}: another run is using this folder (pid {}); choose another --out",
+            dir.display(),
+            holder.trim()
+        );
+    }
+    f.set_len(0)?;
+    f.rewind()?;
+    write!(f, "{}", std::process::id())?;
+    Ok(f)
+}
