@@ -1,0 +1,142 @@
+//! The markdown of `ddev compare`: the paper's table (RMS, ΔRMS, the paper's values in
+//! parentheses), the estimation table, and `report.md` around them.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::Outcome;
+use super::experiment::Experiment;
+
+fn pct(first: f64, other: f64) -> f64 {
+    (other - first) / other * 100.0
+}
+
+/// How far each estimated variant's estimate was from the truth, and how closely its DYC
+/// intervened at the ground-truth run's ticks (the variant of the same label without `_est`).
+pub fn estimation_markdown(outcomes: &[Outcome]) -> String {
+    let mut t = String::from(
+        "| variant (estimated state) | β error RMS (deg) | β error max (deg) | v_x error RMS (m/s) | yaw-rate error RMS (deg/s) | position error RMS (m) | ticks with a part invalid | DYC active (s) | DYC agrees with ground truth (% of ticks) |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for o in outcomes {
+        let Some(e) = &o.summary.estimation else {
+            continue;
+        };
+        let truth = outcomes.iter().find(|t| {
+            t.summary.estimation.is_none()
+                && o.variant.label.strip_suffix("_est") == Some(t.variant.label.as_str())
+        });
+        let agree = truth.map_or("–".to_string(), |t| {
+            let same = t
+                .rows
+                .iter()
+                .zip(&o.rows)
+                .filter(|(a, b)| a.dyc.active == b.dyc.active)
+                .count();
+            format!("{:.1}", 100.0 * same as f64 / t.rows.len().max(1) as f64)
+        });
+        let _ = writeln!(
+            t,
+            "| {} | {:.3} | {:.3} | {:.4} | {:.3} | {:.3} | {} | {:.2} | {agree} |",
+            o.variant.label,
+            e.rms_beta_deg,
+            e.max_abs_beta_deg,
+            e.rms_vx_mps,
+            e.rms_yaw_rate_degps,
+            e.rms_position_m,
+            e.invalid_ticks,
+            o.summary.time_dyc_active_s,
+        );
+    }
+    t
+}
+
+pub fn table_markdown(exp: &Experiment, outcomes: &[Outcome]) -> String {
+    let mut t = String::new();
+    let _ = write!(t, "| algorithm |");
+    for c in &exp.columns {
+        let _ = write!(t, " {} |", c.header());
+    }
+    let _ = write!(t, "\n|---|");
+    for _ in &exp.columns {
+        let _ = write!(t, "---|");
+    }
+    let _ = writeln!(t);
+    let find = |l: &str| outcomes.iter().find(|o| o.variant.label == l);
+    for o in outcomes {
+        let _ = write!(t, "| {} |", o.variant.label);
+        for (k, c) in exp.columns.iter().enumerate() {
+            let paper = o
+                .variant
+                .paper
+                .as_ref()
+                .map(|p| format!(" ({})", p[k]))
+                .unwrap_or_default();
+            let _ = write!(t, " {:.4}{paper} |", c.value(&o.summary));
+        }
+        let _ = writeln!(t);
+    }
+    for d in &exp.delta {
+        let (Some(a), Some(b)) = (find(&d.first), find(&d.other)) else {
+            continue;
+        };
+        let _ = write!(t, "| ΔRMS {} vs {} (%) |", d.first, d.other);
+        for (k, c) in exp.columns.iter().enumerate() {
+            let paper = d
+                .paper
+                .as_ref()
+                .map(|p| format!(" ({:.2})", p[k]))
+                .unwrap_or_default();
+            let _ = write!(
+                t,
+                " {:.2}{paper} |",
+                pct(c.value(&a.summary), c.value(&b.summary))
+            );
+        }
+        let _ = writeln!(t);
+    }
+    t
+}
+
+/// `report.md`: the title, how it was made, the paper's table, the extremes and counts per
+/// variant, the estimation table (when a variant estimates), and the figures.
+pub fn report_markdown(
+    experiment: &Path,
+    exp: &Experiment,
+    outcomes: &[Outcome],
+    table: &str,
+    figures: &[(String, String)],
+) -> String {
+    let mut report = String::new();
+    let _ = writeln!(report, "# {} — {}\n", exp.name, exp.title);
+    let _ = writeln!(
+        report,
+        "Produced by `ddev compare {}`. RMS over the whole run; yaw-rate error is φ̇ − φ̇_ref (eq. 24). The paper's numbers are in parentheses; its units are not stated (m and deg/s assumed).\n",
+        experiment.display()
+    );
+    let _ = writeln!(report, "{table}\n");
+    let _ = writeln!(
+        report,
+        "| variant | max \\|ΔY\\| (m) | max \\|β\\| (deg) | DYC active (s) | solver failures | fallbacks |\n|---|---|---|---|---|---|"
+    );
+    for o in outcomes {
+        let s = &o.summary;
+        let _ = writeln!(
+            report,
+            "| {} | {:.4} | {:.3} | {:.2} | {} | {} |",
+            o.variant.label,
+            s.max_abs_lateral_error_m,
+            s.max_abs_beta_deg,
+            s.time_dyc_active_s,
+            s.solver_failures,
+            s.fallbacks
+        );
+    }
+    let _ = writeln!(report);
+    if outcomes.iter().any(|o| o.summary.estimation.is_some()) {
+        let _ = writeln!(report, "{}", estimation_markdown(outcomes));
+    }
+    for (file, caption) in figures {
+        let _ = writeln!(report, "![{caption}]({file})\n");
+    }
+    report
+}
