@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod cleanup;
 mod compare;
+mod csv_schema;
 mod embedded;
 mod explain;
 mod fault;

@@ -38,10 +38,15 @@ pub struct Args {
     /// Write `<scenario>_<controller>[_dyc].csv` into this folder.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Print the CSV's columns (name, unit, the stage that fills it) and exit.
+    #[arg(long)]
+    pub columns: bool,
 }
 
-/// Which controllers, with which configuration files.
-#[derive(clap::Args, Clone)]
+/// The one description of a variant — which controllers, with which configuration files,
+/// faults and state source: the flags of `sim`, `run` and `explain`, and what `compare` and
+/// `tune-ampc` build from [`Default`] (which equals the flags' defaults; a test holds it).
+#[derive(clap::Args, Clone, Debug, PartialEq)]
 pub struct VariantArgs {
     #[arg(long, value_enum, default_value = "ampc")]
     pub controller: Controller,
@@ -89,6 +94,23 @@ impl From<StateArg> for ddev_vehicle::StateSource {
     }
 }
 
+impl Default for VariantArgs {
+    fn default() -> Self {
+        Self {
+            controller: Controller::Ampc,
+            dyc: false,
+            mpc_config: None,
+            dyc_config: None,
+            allocator_config: None,
+            vehicle: None,
+            period_ms: 10,
+            faults: Vec::new(),
+            state: StateArg::Plant,
+            estimator_config: None,
+        }
+    }
+}
+
 impl VariantArgs {
     /// The closed-loop set-up for `scenario` (None: the embedded default).
     pub fn setup(&self, scenario: Option<&PathBuf>) -> anyhow::Result<SimSetup> {
@@ -126,181 +148,6 @@ impl VariantArgs {
     }
 }
 
-/// The CSV's columns before the estimate's (units in the names).
-const STATE_COLUMNS: &[&str] = &[
-    "t_s",
-    "s_m",
-    "x_m",
-    "y_m",
-    "y_ref_m",
-    "lateral_error_m",
-    "heading_error_rad",
-    "vx_mps",
-    "target_speed_mps",
-    "yaw_rate_radps",
-    "yaw_rate_ref_radps",
-    "yaw_rate_error_radps",
-    "beta_rad",
-    "delta_rad",
-    "delta_cmd_rad",
-    "np",
-    "q_y",
-    "r_delta",
-    "dyc_active",
-    "mz_nm",
-    "fx_n",
-    "torque_fl_nm",
-    "torque_fr_nm",
-    "torque_rl_nm",
-    "torque_rr_nm",
-    "wheels_available",
-    "bridge_safe_state",
-    "solver_status",
-    "solver_iterations",
-    "fallback",
-    "yaw_rad",
-    "vy_mps",
-    "beta_rate_radps",
-];
-
-/// The CSV header: the run's columns, then the estimate's ([`ESTIMATOR_COLUMNS`]).
-pub fn csv_header() -> impl Iterator<Item = &'static str> {
-    STATE_COLUMNS.iter().chain(ESTIMATOR_COLUMNS).copied()
-}
-
-pub fn csv_record(r: &SimRow) -> Vec<String> {
-    let f = |v: f64| format!("{v:.6e}");
-    let p = &r.plant;
-    let mut v = vec![
-        format!("{:.3}", p.state.t_s),
-        f(r.ampc.s_m),
-        f(p.state.x_m),
-        f(p.state.y_m),
-        f(r.y_ref_m),
-        f(r.lateral_error_m),
-        f(r.ampc.heading_error_rad),
-        f(p.state.vx_mps),
-        f(r.target_speed_mps),
-        f(p.state.yaw_rate_radps),
-        f(r.dyc.yaw_rate_ref_radps),
-        f(r.yaw_rate_error_radps()),
-        f(p.state.beta_rad),
-        f(p.state.delta_rad),
-        f(r.ampc.delta_rad),
-        r.ampc.params.np.to_string(),
-        f(r.ampc.params.q_y),
-        f(r.ampc.params.r_delta),
-        u8::from(r.dyc.active).to_string(),
-        f(r.dyc.mz_nm),
-        f(r.dyc.fx_n),
-    ];
-    v.extend(r.torque_nm.iter().map(|t| f(*t)));
-    v.push(wheels_text(r.available_mask));
-    v.push(u8::from(r.bridge_safe_state).to_string());
-    v.push(r.ampc.status.name().into());
-    v.push(r.ampc.iterations.to_string());
-    v.push(r.ampc.fallback.name().into());
-    v.extend([p.state.yaw_rad, p.state.vy_mps, p.state.beta_rate_radps].map(f));
-    match &r.estimate {
-        Some(e) => {
-            v.extend(
-                [
-                    e.x_m,
-                    e.y_m,
-                    e.yaw_rad,
-                    e.vx_mps,
-                    e.vy_mps,
-                    e.yaw_rate_radps,
-                    e.beta_rad,
-                    e.beta_rate_radps,
-                ]
-                .map(f),
-            );
-            v.push(bits_text(e.validity.0, 4));
-            v.push(bits_text(e.sensors_lost, 5));
-            v.extend(
-                [
-                    e.vx_std_mps,
-                    e.beta_std_rad,
-                    e.yaw_std_rad,
-                    e.position_std_m,
-                ]
-                .map(f),
-            );
-        }
-        None => v.extend(ESTIMATOR_COLUMNS.iter().map(|_| String::new())),
-    }
-    v
-}
-
-/// The low `n` bits of `mask`, bit 0 first: `est_valid` is speed, lateral, yaw, position;
-/// `est_sensors_lost` is IMU, wheel speed, steering, GNSS, torque feedback.
-pub fn bits_text(mask: u8, n: usize) -> String {
-    (0..n)
-        .map(|i| if mask & (1 << i) != 0 { '1' } else { '0' })
-        .collect()
-}
-
-/// A wheel mask (bit i = wheel i) as four digits in the order FL FR RL RR, e.g. `1101`.
-pub fn wheels_text(mask: u8) -> String {
-    bits_text(mask, 4)
-}
-
-/// The columns each stage's message fills (a realtime run leaves them empty on a tick whose
-/// message did not come: an outage shows as blank cells, not as made-up values).
-pub const AMPC_COLUMNS: &[&str] = &[
-    "s_m",
-    "y_ref_m",
-    "lateral_error_m",
-    "heading_error_rad",
-    "delta_cmd_rad",
-    "np",
-    "q_y",
-    "r_delta",
-    "solver_status",
-    "solver_iterations",
-    "fallback",
-];
-pub const DYC_COLUMNS: &[&str] = &[
-    "yaw_rate_ref_radps",
-    "yaw_rate_error_radps",
-    "dyc_active",
-    "mz_nm",
-    "fx_n",
-];
-pub const ESTIMATOR_COLUMNS: &[&str] = &[
-    "est_x_m",
-    "est_y_m",
-    "est_yaw_rad",
-    "est_vx_mps",
-    "est_vy_mps",
-    "est_yaw_rate_radps",
-    "est_beta_rad",
-    "est_beta_rate_radps",
-    "est_valid",
-    "est_sensors_lost",
-    "est_vx_std_mps",
-    "est_beta_std_rad",
-    "est_yaw_std_rad",
-    "est_position_std_m",
-];
-pub const ALLOCATOR_COLUMNS: &[&str] = &[
-    "torque_fl_nm",
-    "torque_fr_nm",
-    "torque_rl_nm",
-    "torque_rr_nm",
-    "wheels_available",
-];
-
-/// Blank the cells of `columns` in a record of [`csv_header`].
-pub fn blank(record: &mut [String], columns: &[&str]) {
-    for (cell, name) in record.iter_mut().zip(csv_header()) {
-        if columns.contains(&name) {
-            cell.clear();
-        }
-    }
-}
-
 /// Run one variant; write its CSV when `csv` is given. Returns the summary and the rows.
 pub fn run_variant(
     setup: SimSetup,
@@ -311,7 +158,7 @@ pub fn run_variant(
         Some(p) => {
             let mut w = csv::Writer::from_path(p)
                 .with_context(|| format!("{}: cannot create", p.display()))?;
-            w.write_record(csv_header())?;
+            w.write_record(crate::csv_schema::header())?;
             Some(w)
         }
         None => None,
@@ -322,7 +169,7 @@ pub fn run_variant(
     let summary = sim.run(|r| {
         rows.push(*r);
         if let Some(w) = writer.as_mut()
-            && let Err(e) = w.write_record(csv_record(r))
+            && let Err(e) = w.write_record(crate::csv_schema::record(r))
         {
             err.get_or_insert(e);
         }
@@ -371,6 +218,10 @@ pub fn print_summary(label: &str, s: &Summary) {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
+    if args.columns {
+        print!("{}", crate::csv_schema::describe());
+        return Ok(());
+    }
     if let Some(f) = args.variant.faults.iter().find(|f| f.needs_processes()) {
         anyhow::bail!("--fault {f:?}: a process fault needs `ddev run` (separate processes)");
     }
@@ -402,7 +253,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         println!(
             "  wheels      first lost at t = {:.2} s (available FL FR RL RR: {})",
             r.plant.state.t_s,
-            wheels_text(r.available_mask)
+            crate::csv_schema::wheels_text(r.available_mask)
         );
     }
     if let Some(p) = csv {

@@ -147,16 +147,10 @@ impl Validate for Experiment {
 pub fn setup_for(exp_dir: &Path, exp: &Experiment, v: &Variant) -> anyhow::Result<SimSetup> {
     let scenario = exp_dir.join(&exp.scenario);
     let mut base = sim::VariantArgs {
-        controller: sim::Controller::Ampc,
         dyc: v.dyc,
         mpc_config: Some(exp_dir.join(&v.mpc)),
-        dyc_config: None,
         allocator_config: v.allocator.as_ref().map(|p| exp_dir.join(p)),
-        vehicle: None,
-        period_ms: 10,
-        faults: Vec::new(),
-        state: sim::StateArg::Plant,
-        estimator_config: None,
+        ..Default::default()
     }
     .setup(Some(&scenario))?;
     base.state_source = v.state;

@@ -17,7 +17,7 @@ use ddev_types::{
     VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd, health_topic,
 };
 
-use crate::sim;
+use crate::csv_schema::{self, Source};
 
 pub struct Recorder {
     _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
@@ -225,7 +225,7 @@ impl Recorder {
         // an observer: a file that cannot be written is named once and counted, and the
         // recording (and the control loop) go on; every row is flushed as it is written
         let mut csv_out = CsvOut::create(&job.csv_path);
-        csv_out.write(sim::csv_header());
+        csv_out.write(csv_schema::header());
         if spec.lockstep() {
             self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
         }
@@ -280,25 +280,25 @@ impl Recorder {
     /// The row's CSV record; in an outage (realtime) the messages that did not come leave
     /// their cells blank.
     fn csv_record(&self, k: u64, row: &ddev_sim::SimRow, m: &TickMessages) -> Vec<String> {
-        let mut record = sim::csv_record(row);
+        let mut record = csv_schema::record(row);
         // (a message that did not come is its default, of tick 0)
         let (c, d, t) = (
             m.steering.unwrap_or_default(),
             m.demand.unwrap_or_default(),
             m.torque.unwrap_or_default(),
         );
-        for (missing, columns) in [
-            (c.header.seq != k, sim::AMPC_COLUMNS),
-            (d.header.seq != k, sim::DYC_COLUMNS),
-            (t.header.seq != k, sim::ALLOCATOR_COLUMNS),
+        for (missing, source) in [
+            (c.header.seq != k, Source::Ampc),
+            (d.header.seq != k, Source::Dyc),
+            (t.header.seq != k, Source::Allocator),
             (
                 self.estimate.is_some() && m.estimate.is_none(),
-                sim::ESTIMATOR_COLUMNS,
+                Source::Estimator,
             ),
-            (m.health.is_none(), &["bridge_safe_state"][..]),
+            (m.health.is_none(), Source::Bridge),
         ] {
             if missing {
-                sim::blank(&mut record, columns);
+                csv_schema::blank(&mut record, source);
             }
         }
         record
