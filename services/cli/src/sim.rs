@@ -261,3 +261,23 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        variant: VariantArgs,
+    }
+
+    #[test]
+    fn the_default_variant_is_the_flags_defaults() {
+        assert_eq!(Flags::parse_from(["ddev"]).variant, VariantArgs::default());
+        let v = Flags::parse_from(["ddev", "--dyc", "--controller", "ltv_mpc"]).variant;
+        assert_eq!(v.label(), "ltv_mpc_dyc");
+        assert_eq!(v.controller.default_config(), embedded::LTV_MPC_40);
+    }
+}

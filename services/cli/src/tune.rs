@@ -53,6 +53,59 @@ pub fn score(s: &Summary) -> f64 {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
+    check_grid(args)?;
+    let variant = sim::VariantArgs {
+        mpc_config: args.base.clone(),
+        ..Default::default()
+    };
+    let mut base = variant.setup(args.scenario.as_ref())?;
+    if args.base.is_none() {
+        base.mpc = embedded::load_or(None, embedded::AMPC_PAPER)?;
+    }
+    let base_text = match &args.base {
+        Some(p) => {
+            std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?
+        }
+        None => embedded::AMPC_PAPER.1.to_string(),
+    };
+    let jobs = grid(args, base.mpc.nc);
+    println!(
+        "ddev tune-ampc: {} speeds x {} parameter sets = {} closed-loop runs",
+        args.speeds.len(),
+        jobs.len() / args.speeds.len().max(1),
+        jobs.len()
+    );
+    let results = run_grid(&base, &jobs);
+    println!(
+        "| speed (km/h) | Np | Qy | R_delta | score | RMS ΔY (m) | RMS yaw-rate err (deg/s) | RMS β (deg) |\n|---|---|---|---|---|---|---|---|"
+    );
+    let mut points = Vec::new();
+    for &kmh in &args.speeds {
+        if let Some(p) = best_at(kmh, &results)? {
+            points.push(p);
+        }
+    }
+    // hold below the first speed down to 5 km/h (the paper's low-speed rule)
+    if let Some(first) = points.first().copied()
+        && first[0] > 5.0
+    {
+        points.insert(0, [5.0, first[1], first[2], first[3]]);
+    }
+    let text = table_text(args, &base_text, &points);
+    // the written file must load as a controller config
+    let _: ddev_ampc::MpcConfig = ddev_vehicle::config::parse_toml(&text, &args.out)
+        .context("the tuned table does not validate")?;
+    if let Some(dir) = args.out.parent() {
+        std::fs::create_dir_all(dir).ok();
+    }
+    std::fs::write(&args.out, text)
+        .with_context(|| format!("{}: cannot write", args.out.display()))?;
+    println!("  table {}", args.out.display());
+    Ok(())
+}
+
+/// The grid within the paper's limits.
+fn check_grid(args: &Args) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.speeds.iter().all(|v| (5.0..=150.0).contains(v)),
         "--speeds: allowed 5..150 km/h"
@@ -69,46 +122,29 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.r_delta.iter().all(|r| *r > 0.0),
         "--r-delta: allowed > 0"
     );
-    let variant = sim::VariantArgs {
-        controller: sim::Controller::Ampc,
-        dyc: false,
-        mpc_config: args.base.clone(),
-        dyc_config: None,
-        allocator_config: None,
-        vehicle: None,
-        period_ms: 10,
-        faults: Vec::new(),
-        state: sim::StateArg::Plant,
-        estimator_config: None,
-    };
-    let mut base = variant.setup(args.scenario.as_ref())?;
-    if args.base.is_none() {
-        base.mpc = embedded::load_or(None, embedded::AMPC_PAPER)?;
-    }
-    let base_text = match &args.base {
-        Some(p) => {
-            std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?
-        }
-        None => embedded::AMPC_PAPER.1.to_string(),
-    };
+    Ok(())
+}
+
+/// Every grid point of every speed, with N_p no shorter than the control horizon `nc`.
+fn grid(args: &Args, nc: usize) -> Vec<GridPoint> {
     let mut jobs = Vec::new();
     for &kmh in &args.speeds {
         for &np in &args.np {
             for &q_y in &args.q_y {
                 for &r in &args.r_delta {
-                    if np >= base.mpc.nc {
+                    if np >= nc {
                         jobs.push((kmh, np, q_y, r));
                     }
                 }
             }
         }
     }
-    println!(
-        "ddev tune-ampc: {} speeds x {} parameter sets = {} closed-loop runs",
-        args.speeds.len(),
-        jobs.len() / args.speeds.len().max(1),
-        jobs.len()
-    );
+    jobs
+}
+
+/// Each grid point as a fixed LTV MPC at its constant speed, over 60 % of the path (5..60 s),
+/// in parallel with a progress bar.
+fn run_grid(base: &SimSetup, jobs: &[GridPoint]) -> Vec<(GridPoint, anyhow::Result<Summary>)> {
     let bar = indicatif::ProgressBar::new(jobs.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -116,7 +152,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let results: Vec<(GridPoint, anyhow::Result<Summary>)> = jobs
+    let results = jobs
         .par_iter()
         .map(|&(kmh, np, q_y, r)| {
             let mut s: SimSetup = base.clone();
@@ -137,37 +173,38 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         })
         .collect();
     bar.finish_and_clear();
-    let mut points = Vec::new();
-    println!(
-        "| speed (km/h) | Np | Qy | R_delta | score | RMS ΔY (m) | RMS yaw-rate err (deg/s) | RMS β (deg) |\n|---|---|---|---|---|---|---|---|"
-    );
-    for &kmh in &args.speeds {
-        let mut best: Option<((usize, f64, f64), Summary, f64)> = None;
-        for ((v, np, q, r), res) in &results {
-            if *v != kmh {
-                continue;
-            }
-            let s = res.as_ref().map_err(|e| anyhow::anyhow!("{e}"))?;
-            let j = score(s);
-            if best.as_ref().is_none_or(|(_, _, bj)| j < *bj) {
-                best = Some(((*np, *q, *r), *s, j));
-            }
-        }
-        let Some(((np, q, r), s, j)) = best else {
+    results
+}
+
+/// The best grid point at speed `kmh` (lowest [`score`]), printed as a table row:
+/// `[kmh, Np, Qy, R_delta]`.
+fn best_at(
+    kmh: f64,
+    results: &[(GridPoint, anyhow::Result<Summary>)],
+) -> anyhow::Result<Option<[f64; 4]>> {
+    let mut best: Option<((usize, f64, f64), Summary, f64)> = None;
+    for ((v, np, q, r), res) in results {
+        if *v != kmh {
             continue;
-        };
-        println!(
-            "| {kmh} | {np} | {q} | {r} | {j:.3} | {:.4} | {:.3} | {:.3} |",
-            s.rms_lateral_error_m, s.rms_yaw_rate_error_degps, s.rms_beta_deg
-        );
-        points.push([kmh, np as f64, q, r]);
+        }
+        let s = res.as_ref().map_err(|e| anyhow::anyhow!("{e}"))?;
+        let j = score(s);
+        if best.as_ref().is_none_or(|(_, _, bj)| j < *bj) {
+            best = Some(((*np, *q, *r), *s, j));
+        }
     }
-    // hold below the first speed down to 5 km/h (the paper's low-speed rule)
-    if let Some(first) = points.first().copied()
-        && first[0] > 5.0
-    {
-        points.insert(0, [5.0, first[1], first[2], first[3]]);
-    }
+    let Some(((np, q, r), s, j)) = best else {
+        return Ok(None);
+    };
+    println!(
+        "| {kmh} | {np} | {q} | {r} | {j:.3} | {:.4} | {:.3} | {:.3} |",
+        s.rms_lateral_error_m, s.rms_yaw_rate_error_degps, s.rms_beta_deg
+    );
+    Ok(Some([kmh, np as f64, q, r]))
+}
+
+/// The AMPC table config: the base file's common settings, then the schedule's points.
+fn table_text(args: &Args, base_text: &str, points: &[[f64; 4]]) -> String {
     let common = base_text
         .split("\n[schedule]")
         .next()
@@ -200,18 +237,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         text,
         "\n[schedule]\nkind = \"adaptive\"\n# [speed_kmh, Np, Qy, R_delta]; held outside the first and last rows.\npoints = ["
     );
-    for p in &points {
+    for p in points {
         let _ = writeln!(text, "  [{:.1}, {}, {:.1}, {:.1}],", p[0], p[1], p[2], p[3]);
     }
     let _ = writeln!(text, "]");
-    // the written file must load as a controller config
-    let _: ddev_ampc::MpcConfig = ddev_vehicle::config::parse_toml(&text, &args.out)
-        .context("the tuned table does not validate")?;
-    if let Some(dir) = args.out.parent() {
-        std::fs::create_dir_all(dir).ok();
-    }
-    std::fs::write(&args.out, text)
-        .with_context(|| format!("{}: cannot write", args.out.display()))?;
-    println!("  table {}", args.out.display());
-    Ok(())
+    text
 }
