@@ -62,50 +62,16 @@ impl ActiveSet {
     pub fn solve(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> Result<u32, ActiveSetError> {
         let (n, m) = (qp.n, qp.m);
         debug_assert!(n <= self.n_max && m <= self.m_max);
-        let row = |i: usize| &qp.a[i * n..(i + 1) * n];
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>();
         let scale_b = qp.b.iter().fold(1.0_f64, |s, v| s.max(v.abs()));
         let feas_tol = 1e-9 * scale_b;
-        if (0..m).any(|i| dot(row(i), x) > qp.b[i] + feas_tol) {
+        if (0..m).any(|i| dot(row(qp, i), x) > qp.b[i] + feas_tol) {
             return Err(ActiveSetError::InfeasibleStart);
         }
-        self.working.clear();
-        self.in_working[..m].iter_mut().for_each(|w| *w = false);
-        // start with the rows active at x (at most n, independent ones are not checked here;
-        // a dependent set shows up as a singular KKT and is dropped below)
-        for i in 0..m {
-            if self.working.len() < n
-                && (dot(row(i), x) - qp.b[i]).abs() <= feas_tol
-                && !self.dependent_box(qp, i)
-            {
-                self.working.push(i);
-                self.in_working[i] = true;
-            }
-        }
+        self.start_working_set(qp, x, feas_tol);
         let cap = 10 * (n + m) as u32;
         for iter in 1..=cap {
-            let w = self.working.len();
-            let k = n + w;
-            // gradient at x
-            for r in 0..n {
-                self.grad[r] = qp.g[r] + dot(&qp.h[r * n..(r + 1) * n], x);
-            }
-            // KKT [[H, A_Wᵀ], [A_W, 0]] [p; λ] = [−∇f; 0]
-            let kkt = &mut self.kkt[..k * k];
-            kkt.iter_mut().for_each(|v| *v = 0.0);
-            for r in 0..n {
-                kkt[r * k..r * k + n].copy_from_slice(&qp.h[r * n..(r + 1) * n]);
-                self.rhs[r] = -self.grad[r];
-            }
-            for (j, &c) in self.working.iter().enumerate() {
-                for r in 0..n {
-                    let v = qp.a[c * n + r];
-                    kkt[r * k + n + j] = v;
-                    kkt[(n + j) * k + r] = v;
-                }
-                self.rhs[n + j] = 0.0;
-            }
-            if !lu_solve(kkt, &mut self.rhs[..k], &mut self.perm[..k], k) {
+            let k = n + self.working.len();
+            if !self.solve_kkt(qp, x) {
                 // a dependent working set: drop the newest row and retry
                 if let Some(c) = self.working.pop() {
                     self.in_working[c] = false;
@@ -118,36 +84,14 @@ impl ActiveSet {
             let x_norm = x.iter().fold(1.0_f64, |s, v| s.max(v.abs()));
             if p_norm <= 1e-12 * x_norm {
                 // optimal if every multiplier is non-negative; else drop the most negative
-                let (mut j_min, mut l_min) = (usize::MAX, -1e-12);
-                for (j, l) in lambda.iter().enumerate() {
-                    if *l < l_min {
-                        (j_min, l_min) = (j, *l);
-                    }
-                }
-                if j_min == usize::MAX {
+                let Some(j) = most_negative(lambda) else {
                     return Ok(iter);
-                }
-                let c = self.working.remove(j_min);
+                };
+                let c = self.working.remove(j);
                 self.in_working[c] = false;
                 continue;
             }
-            // longest feasible step along p
-            let mut alpha = 1.0;
-            let mut blocking = None;
-            for i in 0..m {
-                if self.in_working[i] {
-                    continue;
-                }
-                let ap = dot(row(i), p);
-                if ap > 1e-14 {
-                    let slack = (qp.b[i] - dot(row(i), x)).max(0.0);
-                    let t = slack / ap;
-                    if t < alpha {
-                        alpha = t;
-                        blocking = Some(i);
-                    }
-                }
-            }
+            let (alpha, blocking) = longest_step(qp, x, p, &self.in_working);
             for (xi, pi) in x.iter_mut().zip(p) {
                 *xi += alpha * pi;
             }
@@ -163,6 +107,47 @@ impl ActiveSet {
         Err(ActiveSetError::IterationCap)
     }
 
+    /// The working set at the start: the rows active at `x` (at most n; independence is not
+    /// checked here: a dependent set shows up as a singular KKT and is dropped).
+    fn start_working_set(&mut self, qp: &DenseQp<'_>, x: &[f64], feas_tol: f64) {
+        self.working.clear();
+        self.in_working[..qp.m].iter_mut().for_each(|w| *w = false);
+        for i in 0..qp.m {
+            if self.working.len() < qp.n
+                && (dot(row(qp, i), x) - qp.b[i]).abs() <= feas_tol
+                && !self.dependent_box(qp, i)
+            {
+                self.working.push(i);
+                self.in_working[i] = true;
+            }
+        }
+    }
+
+    /// The step and multipliers at `x`: KKT [[H, A_Wᵀ], [A_W, 0]] [p; λ] = [−∇f; 0], solved
+    /// into `rhs`. False when the KKT matrix is singular.
+    fn solve_kkt(&mut self, qp: &DenseQp<'_>, x: &[f64]) -> bool {
+        let n = qp.n;
+        let k = n + self.working.len();
+        for r in 0..n {
+            self.grad[r] = qp.g[r] + dot(&qp.h[r * n..(r + 1) * n], x);
+        }
+        let kkt = &mut self.kkt[..k * k];
+        kkt.iter_mut().for_each(|v| *v = 0.0);
+        for r in 0..n {
+            kkt[r * k..r * k + n].copy_from_slice(&qp.h[r * n..(r + 1) * n]);
+            self.rhs[r] = -self.grad[r];
+        }
+        for (j, &c) in self.working.iter().enumerate() {
+            for r in 0..n {
+                let v = qp.a[c * n + r];
+                kkt[r * k + n + j] = v;
+                kkt[(n + j) * k + r] = v;
+            }
+            self.rhs[n + j] = 0.0;
+        }
+        lu_solve(kkt, &mut self.rhs[..k], &mut self.perm[..k], k)
+    }
+
     /// Whether row `i` is the opposite side of a box row already in the working set (both
     /// sides of one bound cannot be active unless the box is empty).
     fn dependent_box(&self, qp: &DenseQp<'_>, i: usize) -> bool {
@@ -171,6 +156,52 @@ impl ActiveSet {
             .iter()
             .any(|&c| (0..n).all(|r| (qp.a[c * n + r] + qp.a[i * n + r]).abs() <= 1e-15))
     }
+}
+
+/// Row `i` of A.
+fn row<'a>(qp: &DenseQp<'a>, i: usize) -> &'a [f64] {
+    &qp.a[i * qp.n..(i + 1) * qp.n]
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>()
+}
+
+/// The working-set index of the most negative multiplier (below −1e-12), if any.
+fn most_negative(lambda: &[f64]) -> Option<usize> {
+    let (mut j_min, mut l_min) = (None, -1e-12);
+    for (j, l) in lambda.iter().enumerate() {
+        if *l < l_min {
+            (j_min, l_min) = (Some(j), *l);
+        }
+    }
+    j_min
+}
+
+/// The longest feasible step along `p` (at most 1) and the row that blocks it.
+fn longest_step(
+    qp: &DenseQp<'_>,
+    x: &[f64],
+    p: &[f64],
+    in_working: &[bool],
+) -> (f64, Option<usize>) {
+    let mut alpha = 1.0;
+    let mut blocking = None;
+    for i in 0..qp.m {
+        if in_working[i] {
+            continue;
+        }
+        let ap = dot(row(qp, i), p);
+        if ap > 1e-14 {
+            let slack = (qp.b[i] - dot(row(qp, i), x)).max(0.0);
+            let t = slack / ap;
+            if t < alpha {
+                alpha = t;
+                blocking = Some(i);
+            }
+        }
+    }
+    (alpha, blocking)
 }
 
 /// Solve the k×k row-major system in place by LU with partial pivoting; `rhs` becomes the
