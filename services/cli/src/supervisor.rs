@@ -11,8 +11,8 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use ddev_runtime::monitor::NodeReport;
 use ddev_runtime::spec::{Restart, Supervision};
-use ddev_runtime::stage::NodeReport;
 
 /// One supervised node process.
 struct Proc {

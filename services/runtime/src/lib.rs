@@ -1,6 +1,6 @@
 //! What every node shares: typed iceoryx2 ports under a run-specific prefix ([`ports`]), the
 //! run spec and deploy topology ([`spec`]), the stage loop with WaitSet deadlines, Health and
-//! the deadline-miss log ([`stage`]), both clocks ([`clock`]), per-hop latency ([`latency`]), tracing ([`telemetry`]) and config loading.
+//! the deadline-miss log ([`monitor`]), both clocks ([`clock`]), per-hop latency ([`latency`]), tracing ([`telemetry`]) and config loading.
 
 use std::time::Duration;
 
@@ -9,20 +9,20 @@ pub mod cycles;
 pub mod identity;
 pub mod latency;
 pub mod loading;
+pub mod monitor;
 pub mod observer;
 pub mod ports;
 pub mod rt;
 pub mod run_stage;
 pub mod signals;
 pub mod spec;
-pub mod stage;
 pub mod systemd;
 pub mod telemetry;
 
+pub use monitor::{Ended, Flow, Input, Monitor};
 pub use ports::{Pub, Sub, create_node};
 pub use run_stage::{Stage, run_stage};
 pub use spec::{Clock, RunSpec, Topology};
-pub use stage::{Ended, Flow, Input, Monitor};
 
 /// Why a port could not be opened or used. The iceoryx2 error text is kept.
 #[derive(Debug, thiserror::Error)]

@@ -1,0 +1,71 @@
+//! Deadlines: a miss is a WARN trace event, a Health counter (shared with the systemd
+//! watchdog thread) and one line in the run's deadline-miss log (JSON lines, O_APPEND: the
+//! lines of several processes stay whole); a stage's own work is checked against its budget.
+
+use std::io::Write;
+use std::sync::atomic::Ordering;
+
+use super::Monitor;
+use crate::clock::monotonic_ns;
+
+/// The budget of a stage's own work (the plant's is its period, checked by its clock).
+pub(super) fn work_budget_us(name: &str, b: &crate::spec::Budgets) -> Option<f64> {
+    match name {
+        "ampc" => Some(b.ampc_us),
+        "dyc" => Some(b.dyc_us),
+        "allocator" => Some(b.allocator_us),
+        "can-bridge" => Some(b.bridge_us),
+        _ => None,
+    }
+}
+
+impl Monitor {
+    /// Count and report a deadline miss: WARN, Health counter, a line in the run's log.
+    pub fn deadline_miss(
+        &mut self,
+        what: &str,
+        tick: u64,
+        budget_actual_us: Option<(f64, f64)>,
+        cause: &str,
+    ) {
+        self.counters.deadline_misses += 1;
+        self.heartbeat
+            .deadline_misses
+            .store(self.counters.deadline_misses, Ordering::Relaxed);
+        let (budget, actual) = budget_actual_us.unwrap_or((
+            self.deadline.as_secs_f64() * 1e6,
+            (monotonic_ns().saturating_sub(self.last_input_ns)) as f64 * 1e-3,
+        ));
+        tracing::warn!(
+            node = self.name,
+            what,
+            tick,
+            budget_us = budget,
+            actual_us = actual,
+            cause,
+            "deadline miss"
+        );
+        let line = serde_json::json!({
+            "node": self.name, "tick": tick, "what": what,
+            "budget_us": budget, "actual_us": actual, "cause": cause,
+            "t_ns": monotonic_ns(),
+        });
+        if let Some(f) = &mut self.log {
+            // one write per line: O_APPEND keeps the lines of several processes whole
+            let _ = f.write_all(format!("{line}\n").as_bytes());
+        }
+    }
+
+    /// This stage's own work of tick `seq` against its budget (realtime): the late hop names
+    /// itself.
+    pub(super) fn check_budget(&mut self, seq: u64, start_ns: u64, end_ns: u64) {
+        let actual_us = (end_ns - start_ns) as f64 * 1e-3;
+        if let Some(budget) = self
+            .work_budget_us
+            .filter(|b| actual_us > *b && !self.lockstep)
+        {
+            let what = format!("hop {}", self.name);
+            self.deadline_miss(&what, seq, Some((budget, actual_us)), "over budget");
+        }
+    }
+}

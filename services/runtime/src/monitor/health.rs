@@ -1,0 +1,67 @@
+//! What a node tells the outside: Health each tick (the alive counter advances, the
+//! heartbeat the systemd watchdog reads), and at exit the report `ddev run` reads (`DONE
+//! {json}` on stdout), systemd's STOPPING=1 and the cycle trace.
+
+use std::io::Write;
+use std::sync::atomic::Ordering;
+
+use ddev_types::{Header, Health};
+
+use super::{CYCLES_KEPT, Monitor, NodeReport};
+use crate::RuntimeError;
+use crate::systemd::notify_stopping;
+
+impl Monitor {
+    /// Publish this tick's Health (once per tick: the alive counter advances).
+    pub fn publish_health(&mut self, header: &Header) -> Result<(), RuntimeError> {
+        self.counters.ticks += 1;
+        self.beat();
+        self.health
+            .send(Health {
+                header: Header::new(header.seq, header.sim_time_ns),
+                alive_counter: self.counters.ticks,
+                deadline_misses: self.counters.deadline_misses,
+                invalid_inputs: self.counters.invalid_inputs,
+                seq_gaps: self.counters.seq_gaps,
+                fallbacks: self.counters.fallbacks,
+                state: self.state as u8,
+                last_status: self.last_status,
+                _pad: [0; 6],
+            })
+            .map(|_| ())
+    }
+
+    /// Tell `ddev run` the final counters (`DONE {json}` on stdout) and systemd STOPPING=1.
+    pub fn report(&self, extra: &[(&str, u64)]) {
+        self.heartbeat.stop.store(true, Ordering::Relaxed);
+        notify_stopping(self.name, self.counters.ticks);
+        let r = NodeReport {
+            node: self.name.to_string(),
+            counters: self.counters,
+            extra: extra
+                .iter()
+                .map(|(k, v)| (k.to_string(), *v))
+                .chain([(
+                    "foreign_publisher".to_string(),
+                    crate::identity::foreign_samples(),
+                )])
+                .collect(),
+            notes: self.notes.clone(),
+        };
+        if self.cycles.dropped() > 0 {
+            tracing::info!(
+                node = self.name,
+                dropped = self.cycles.dropped(),
+                "cycle trace: the oldest cycles were overwritten (ring of {CYCLES_KEPT})"
+            );
+        }
+        if let Err(e) = std::fs::write(&self.cycles_path, self.cycles.to_csv()) {
+            tracing::warn!(node = self.name, error = %e, "cycles not written");
+        }
+        if let Ok(json) = serde_json::to_string(&r) {
+            let mut out = std::io::stdout();
+            let _ = writeln!(out, "DONE {json}");
+            let _ = out.flush();
+        }
+    }
+}

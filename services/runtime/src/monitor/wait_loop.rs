@@ -1,0 +1,147 @@
+//! The wait loop: the trigger's listener in a WaitSet with the input deadline as the
+//! timeout; each wake-up takes the newest sample, admits it and calls the stage; a deadline
+//! passed calls the stage with [`Input::Missed`].
+
+use std::time::Duration;
+
+use ddev_types::{Message, NodeState, Stamp};
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2_bb_posix::signal::SignalHandler;
+
+use super::{Ended, Flow, Input, Monitor};
+use crate::clock::monotonic_ns;
+use crate::{RuntimeError, Sub};
+
+impl Monitor {
+    /// Run the stage on `trigger` until `step` says [`Flow::Done`] or a signal arrives. Each
+    /// sample is stamped `received` in its trace as it is taken (the stage's work, and any
+    /// injected delay, count from there).
+    ///
+    /// The deadline runs from the last **valid sample**, never from the last wake-up: the
+    /// WaitSet only waits (up to the time left), and a notification that brings no valid
+    /// sample (a rogue notifier, a rejected sample) leaves the deadline where it was. After a
+    /// miss the next one is due a deadline later.
+    pub fn run<T: Message>(
+        &mut self,
+        trigger: &Sub<T>,
+        received: Stamp,
+        mut step: impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
+    ) -> Result<Ended, RuntimeError> {
+        let ws_err = |e: &dyn std::fmt::Debug| RuntimeError::Topic {
+            topic: trigger.topic(),
+            reason: format!("waitset: {e:?}"),
+        };
+        let waitset = WaitSetBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|e| ws_err(&e))?;
+        let guard = waitset
+            .attach_notification(trigger.listener())
+            .map_err(|e| ws_err(&e))?;
+        let deadline_ns = u64::try_from(self.deadline.as_nanos()).unwrap_or(u64::MAX);
+        self.state = NodeState::Running;
+        let mut valid_ns = self.last_input_ns;
+        let mut due_ns = monotonic_ns().saturating_add(deadline_ns);
+        loop {
+            let now = monotonic_ns();
+            if now >= due_ns {
+                self.beat();
+                due_ns = now.saturating_add(deadline_ns);
+                if self.on_missed(trigger, &mut step)? == Flow::Done {
+                    return Ok(Ended::Done);
+                }
+                continue;
+            }
+            let mut outcome: Result<Flow, RuntimeError> = Ok(Flow::Continue);
+            let run = waitset
+                .wait_and_process_once_with_timeout(
+                    |id: WaitSetAttachmentId<ipc::Service>| {
+                        if !id.has_event_from(&guard) {
+                            return CallbackProgression::Continue;
+                        }
+                        self.beat();
+                        outcome = self.on_samples(trigger, received, &mut step);
+                        match outcome {
+                            Ok(Flow::Continue) => CallbackProgression::Continue,
+                            _ => CallbackProgression::Stop,
+                        }
+                    },
+                    Duration::from_nanos(due_ns - now),
+                )
+                .map_err(|e| ws_err(&e))?;
+            if self.last_input_ns != valid_ns {
+                valid_ns = self.last_input_ns;
+                due_ns = valid_ns.saturating_add(deadline_ns);
+            }
+            match run {
+                WaitSetRunResult::TerminationRequest => break,
+                // an EINTR of the WaitSet's epoll is an "Interrupt" whatever caused it; after
+                // a SIGSTOP/SIGCONT (a stalled process resuming) no signal asked us to end
+                WaitSetRunResult::Interrupt if SignalHandler::termination_requested() => break,
+                _ => {}
+            }
+            if outcome? == Flow::Done {
+                self.state = NodeState::Stopping;
+                return Ok(Ended::Done);
+            }
+        }
+        self.state = NodeState::Stopping;
+        Ok(Ended::Signal)
+    }
+
+    fn on_samples<T: Message>(
+        &mut self,
+        trigger: &Sub<T>,
+        received: Stamp,
+        step: &mut impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
+    ) -> Result<Flow, RuntimeError> {
+        trigger.consume_events()?;
+        // latest value wins: a stage that fell behind acts on the newest (gaps are counted)
+        let mut newest = None;
+        trigger.drain(|v| newest = Some(v))?;
+        let Some(v) = newest else {
+            return Ok(Flow::Continue);
+        };
+        let now = monotonic_ns();
+        let Some(mut v) = self.admit(trigger.topic(), v) else {
+            return step(self, Input::Missed);
+        };
+        v.header_mut().trace.stamp(received, now);
+        self.last_input_ns = now;
+        let seq = v.header().seq;
+        self.injection.maybe_crash(seq);
+        self.injection.maybe_delay(seq);
+        let flow = step(self, Input::Sample(v))?;
+        let end = monotonic_ns();
+        self.record_cycle(seq, now, end);
+        self.check_budget(seq, now, end);
+        Ok(flow)
+    }
+
+    fn on_missed<T: Message>(
+        &mut self,
+        trigger: &Sub<T>,
+        step: &mut impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
+    ) -> Result<Flow, RuntimeError> {
+        if self.lockstep {
+            return Err(RuntimeError::Topic {
+                topic: trigger.topic(),
+                reason: format!(
+                    "no input for {:?} (lockstep: has a node died?)",
+                    self.deadline
+                ),
+            });
+        }
+        let Some(last) = self.last_seq else {
+            return Ok(Flow::Continue); // not started yet: nothing is late
+        };
+        let tick = last + 1;
+        self.deadline_miss(
+            &format!("input {}", trigger.topic()),
+            tick,
+            None,
+            "input late",
+        );
+        step(self, Input::Missed)
+    }
+}
