@@ -1,0 +1,265 @@
+//! The deploy topology, `configs/deploy/*.toml`: clock, CAN backend, latency budgets,
+//! supervision, the nodes, RT settings and the state source, checked on load.
+
+use ddev_types::{NodeId, TOPICS};
+use ddev_vehicle::StateSource;
+use ddev_vehicle::config::{FieldError, Validate, check_positive};
+use serde::{Deserialize, Serialize};
+
+use super::NODES;
+
+/// Which clock drives the ticks (DESIGN.md "Two clocks, one code path").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Clock {
+    /// The plant waits for tick k's CAN frames before it integrates: deterministic.
+    Lockstep,
+    /// The plant ticks on an absolute periodic timer and applies what arrived (ZOH).
+    Realtime,
+}
+
+/// Where the bridge's frames go and the emulated ECUs read them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CanBackend {
+    /// The virtual CAN bus over iceoryx2 (`ddev/can/vehicle`).
+    Virtual,
+    /// A Linux CAN interface (`can0` on the vehicle, `vcan0` on a bench).
+    Socketcan,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanSpec {
+    pub backend: CanBackend,
+    /// SocketCAN interface; also the interface name in the candump log.
+    pub interface: String,
+    /// Log every frame the bridge sends in candump -L format (can-utils, python-can).
+    pub log: bool,
+}
+
+/// Per-hop latency budgets (µs) the bridge checks in realtime mode; a cycle over budget is a
+/// deadline miss named after the hop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Budgets {
+    /// Each hop between processes (publish → the next stage has it).
+    pub transport_us: f64,
+    pub ampc_us: f64,
+    pub dyc_us: f64,
+    pub allocator_us: f64,
+    pub bridge_us: f64,
+    /// State published → CAN frames sent.
+    pub end_to_end_us: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Restart {
+    Never,
+    OnFailure,
+}
+
+/// How `ddev run` supervises the nodes (as systemd would with `Restart=`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Supervision {
+    /// Realtime only: a lockstep run cannot continue without the crashed node's tick.
+    pub restart: Restart,
+    pub max_restarts: u32,
+    /// Wait this long before a restart (systemd's `RestartSec=`).
+    pub restart_delay_ms: u64,
+    /// SIGTERM, then SIGKILL after this long.
+    pub stop_timeout_ms: u64,
+}
+
+/// A deploy topology, `configs/deploy/<name>.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Topology {
+    pub clock: Clock,
+    /// Realtime: a node's input deadline is the control period plus this jitter allowance.
+    pub deadline_tolerance_ms: f64,
+    pub can: CanSpec,
+    pub budgets: Budgets,
+    pub supervision: Supervision,
+    /// The processes, started in this order (the clock source, the plant, last).
+    pub nodes: Vec<String>,
+    /// Real-time settings per node (`[rt.ampc]` …); a node without an entry runs normally.
+    #[serde(default)]
+    pub rt: std::collections::BTreeMap<String, crate::rt::RtSettings>,
+    /// Where the controllers' state comes from: `plant` (ground truth) or `estimator` (the
+    /// estimator node on the plant's simulated sensors; it must be listed in `nodes`).
+    #[serde(default)]
+    pub state_source: StateSource,
+}
+
+impl Validate for Supervision {
+    fn validate(&self) -> Result<(), FieldError> {
+        if self.max_restarts > MAX_RESTARTS {
+            return Err(FieldError::new(
+                "supervision.max_restarts",
+                self.max_restarts,
+                format!("allowed: 0..={MAX_RESTARTS}"),
+            ));
+        }
+        if self.restart_delay_ms > MAX_SUPERVISION_MS {
+            return Err(FieldError::new(
+                "supervision.restart_delay_ms",
+                self.restart_delay_ms,
+                format!("allowed: 0..={MAX_SUPERVISION_MS} (ms)"),
+            ));
+        }
+        if !(1..=MAX_SUPERVISION_MS).contains(&self.stop_timeout_ms) {
+            return Err(FieldError::new(
+                "supervision.stop_timeout_ms",
+                self.stop_timeout_ms,
+                format!("allowed: 1..={MAX_SUPERVISION_MS} (ms)"),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The longest a supervision wait may be (a restart delay, a stop timeout), ms: the
+/// supervisor stays responsive to signals, and a node restarts within a minute.
+pub const MAX_SUPERVISION_MS: u64 = 60_000;
+/// The most restarts per node a topology may allow.
+pub const MAX_RESTARTS: u32 = 1000;
+
+impl Validate for Topology {
+    fn validate(&self) -> Result<(), FieldError> {
+        self.supervision.validate()?;
+        self.check_limits()?;
+        self.check_node_names()?;
+        self.check_wiring()
+    }
+}
+
+impl Topology {
+    /// The deadline tolerance, the budgets and the CAN interface name in their ranges.
+    fn check_limits(&self) -> Result<(), FieldError> {
+        if !(self.deadline_tolerance_ms > 0.0 && self.deadline_tolerance_ms <= 1000.0) {
+            return Err(FieldError::new(
+                "deadline_tolerance_ms",
+                ddev_vehicle::config::show(self.deadline_tolerance_ms),
+                "allowed: (0, 1000] (an input's deadline, the period plus this, must be longer \
+                 than its period)",
+            ));
+        }
+        let b = &self.budgets;
+        for (field, v) in [
+            ("budgets.transport_us", b.transport_us),
+            ("budgets.ampc_us", b.ampc_us),
+            ("budgets.dyc_us", b.dyc_us),
+            ("budgets.allocator_us", b.allocator_us),
+            ("budgets.bridge_us", b.bridge_us),
+            ("budgets.end_to_end_us", b.end_to_end_us),
+        ] {
+            check_positive(field, v, 1e6)?;
+        }
+        if self.can.interface.is_empty() || self.can.interface.len() > 15 {
+            return Err(FieldError::new(
+                "can.interface",
+                &self.can.interface,
+                "1 to 15 characters (a Linux interface name)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Every node of `nodes` and `[rt.*]` is one of [`NODES`]; RT priorities in range.
+    fn check_node_names(&self) -> Result<(), FieldError> {
+        if let Some(n) = self.nodes.iter().find(|n| !NODES.contains(&n.as_str())) {
+            return Err(FieldError::new(
+                "nodes",
+                n,
+                format!("allowed: one of {}", NODES.join(", ")),
+            ));
+        }
+        for (n, r) in &self.rt {
+            if !NODES.contains(&n.as_str()) {
+                return Err(FieldError::new(
+                    "rt",
+                    n,
+                    format!("allowed: one of {}", NODES.join(", ")),
+                ));
+            }
+            if r.priority > 99 {
+                return Err(FieldError::new(
+                    format!("rt.{n}.priority"),
+                    r.priority,
+                    "allowed: 0 (normal) or 1..=99 (SCHED_FIFO)",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The node list as a stack: each node once, the estimator exactly with
+    /// `state_source = "estimator"`, every topic read has its publisher listed (the topic
+    /// table), the plant (the clock) last.
+    fn check_wiring(&self) -> Result<(), FieldError> {
+        if let Some(n) = self
+            .nodes
+            .iter()
+            .enumerate()
+            .find_map(|(i, n)| self.nodes[..i].contains(n).then_some(n))
+        {
+            return Err(FieldError::new(
+                "nodes",
+                n,
+                "allowed: each node once (it is listed twice)",
+            ));
+        }
+        let estimating = self.state_source == StateSource::Estimator;
+        if estimating != self.nodes.iter().any(|n| n == "estimator") {
+            return Err(FieldError::new(
+                "state_source",
+                self.state_source.name(),
+                "allowed: \"estimator\" exactly when the estimator is in nodes (and \"plant\" \
+                 without it)",
+            ));
+        }
+        let listed = |n: NodeId| self.nodes.iter().any(|m| m == n.name());
+        for t in TOPICS {
+            for reader in t.readers(estimating).iter().filter(|r| listed(**r)) {
+                if !listed(t.producer) {
+                    return Err(FieldError::new(
+                        "nodes",
+                        format!("[{}]", self.nodes.join(", ")),
+                        format!(
+                            "allowed: a topology where every topic read has its publisher; \
+                             {} (read by {}) needs {}",
+                            t.name,
+                            reader.name(),
+                            t.producer.name()
+                        ),
+                    ));
+                }
+            }
+        }
+        if self.nodes.last().map(String::as_str) != Some("plant") {
+            return Err(FieldError::new(
+                "nodes",
+                self.nodes.join(", "),
+                "a list ending with the plant (the clock source)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The checks that need the control period: a cycle's end-to-end budget (its deadline)
+    /// must fit in one period.
+    pub fn check_period(&self, period_ms: u32) -> Result<(), FieldError> {
+        let period_us = f64::from(period_ms) * 1e3;
+        if self.budgets.end_to_end_us > period_us {
+            return Err(FieldError::new(
+                "budgets.end_to_end_us",
+                self.budgets.end_to_end_us,
+                format!("allowed: at most the control period, {period_us} µs"),
+            ));
+        }
+        Ok(())
+    }
+}
