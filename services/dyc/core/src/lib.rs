@@ -171,6 +171,27 @@ pub struct DycOutput {
     pub status: DycStatus,
 }
 
+impl DycOutput {
+    /// No force, no moment, status Ok, with the gains of the current speed.
+    fn idle(gains: LqrGains) -> Self {
+        Self {
+            fx_n: 0.0,
+            mz_nm: 0.0,
+            mz_lqr_nm: 0.0,
+            active: false,
+            ramp: 0.0,
+            yaw_rate_ref_radps: 0.0,
+            yaw_rate_d_radps: 0.0,
+            yaw_rate_max_radps: 0.0,
+            yaw_rate_error_radps: 0.0,
+            phase_plane: 0.0,
+            gains,
+            k_ff: 0.0,
+            status: DycStatus::Ok,
+        }
+    }
+}
+
 /// The lower-layer controller.
 #[derive(Debug, Clone)]
 pub struct Dyc {
@@ -249,51 +270,53 @@ impl Dyc {
             inp.mu,
             inp.target_speed_mps,
         ];
-        let gains0 = self.gains_at(inp.vx_mps.abs().min(1e3));
-        let mut out = DycOutput {
-            fx_n: 0.0,
-            mz_nm: 0.0,
-            mz_lqr_nm: 0.0,
-            active: false,
-            ramp: 0.0,
-            yaw_rate_ref_radps: 0.0,
-            yaw_rate_d_radps: 0.0,
-            yaw_rate_max_radps: 0.0,
-            yaw_rate_error_radps: 0.0,
-            phase_plane: 0.0,
-            gains: gains0,
-            k_ff: 0.0,
-            status: DycStatus::Ok,
-        };
+        let mut out = DycOutput::idle(self.gains_at(inp.vx_mps.abs().min(1e3)));
         if fields.iter().any(|v| !v.is_finite()) || inp.mu <= 0.0 || !speed_ok {
             self.intervention.reset();
             self.speed.reset();
             out.status = DycStatus::InvalidInput;
             return out;
         }
-        let p = &self.params;
-        let fx_max = (4.0 * p.motor.peak_torque_nm / p.tire.wheel_radius_m)
-            .min(inp.mu * p.chassis.mass_kg * GRAVITY_MPS2);
-        let feed_forward =
-            self.resistance_n(inp.vx_mps) + p.chassis.mass_kg * inp.target_accel_mps2;
-        out.fx_n = self.speed.update(
-            inp.target_speed_mps,
-            inp.vx_mps,
-            feed_forward,
-            fx_max,
-            self.period_s,
-        );
+        out.fx_n = self.speed_force(inp);
         if inp.vx_mps <= self.cfg.min_speed_mps {
             self.intervention.reset();
             out.status = DycStatus::LowSpeed;
             return out;
         }
+        let gain = self.yaw_rate_gain(inp.vx_mps);
+        self.yaw_reference(inp, gain, &mut out);
+        if !inp.yaw_control_enabled {
+            self.intervention.reset();
+            return out;
+        }
+        self.yaw_moment(inp, &mut out);
+        out
+    }
+
+    /// The speed loop's longitudinal force: resistance and target acceleration fed forward,
+    /// limited by the motors and by friction.
+    fn speed_force(&mut self, inp: &DycInput) -> f64 {
+        let p = &self.params;
+        let fx_max = (4.0 * p.motor.peak_torque_nm / p.tire.wheel_radius_m)
+            .min(inp.mu * p.chassis.mass_kg * GRAVITY_MPS2);
+        let feed_forward =
+            self.resistance_n(inp.vx_mps) + p.chassis.mass_kg * inp.target_accel_mps2;
+        self.speed.update(
+            inp.target_speed_mps,
+            inp.vx_mps,
+            feed_forward,
+            fx_max,
+            self.period_s,
+        )
+    }
+
+    /// The desired yaw rate φ̇_d = G δ (steady state of eq. 20), its friction limit φ̇_max
+    /// (eq. 23) and the limited reference φ̇_ref (eq. 24); the yaw-rate error, the phase-plane index and the feed-forward gain.
+    fn yaw_reference(&self, inp: &DycInput, gain: f64, out: &mut DycOutput) {
         let vx = inp.vx_mps;
-        let gain = self.yaw_rate_gain(vx);
         let r_d = gain * inp.delta_rad;
         let r_max = self.cfg.yaw_rate_limit_factor * inp.mu * GRAVITY_MPS2 / vx;
-        let r_ref = r_d.clamp(-r_max, r_max);
-        out.yaw_rate_ref_radps = r_ref;
+        out.yaw_rate_ref_radps = r_d.clamp(-r_max, r_max);
         out.yaw_rate_d_radps = r_d;
         out.yaw_rate_max_radps = r_max;
         out.yaw_rate_error_radps = inp.yaw_rate_radps - r_d;
@@ -301,16 +324,23 @@ impl Dyc {
             .intervention
             .phase_plane(inp.beta_rad, inp.beta_rate_radps);
         out.k_ff = out.gains.k_ff(gain);
-        if !inp.yaw_control_enabled {
-            self.intervention.reset();
-            return out;
-        }
+    }
+
+    /// The LQR tracking moment (eq. 26-28), capped by friction, ramped in and out by the
+    /// intervention rule (eq. 19).
+    fn yaw_moment(&mut self, inp: &DycInput, out: &mut DycOutput) {
+        let (r_d, r_max, r_ref) = (
+            out.yaw_rate_d_radps,
+            out.yaw_rate_max_radps,
+            out.yaw_rate_ref_radps,
+        );
         let state = self.intervention.update(
             inp.yaw_rate_radps - r_d,
             inp.beta_rad,
             inp.beta_rate_radps,
             self.period_s,
         );
+        let p = &self.params;
         let mz_cap = inp.mu * p.chassis.mass_kg * GRAVITY_MPS2 * p.chassis.track_width_m / 2.0;
         // The steering the limited reference allows: when |φ̇_d| > φ̇_max the linear model's
         // E δ would promise yaw the tires cannot give, and its feed-forward would fight the
@@ -328,6 +358,5 @@ impl Dyc {
         out.mz_nm = state.factor * mz_lqr;
         out.active = state.active;
         out.ramp = state.factor;
-        out
     }
 }
