@@ -162,74 +162,33 @@ struct Solution {
 }
 
 fn explained(sim: &Simulation, row: &SimRow, label: &str) -> Explained {
-    let ampc = sim.ampc();
-    let ws = ampc.workspace();
-    let cfg = ampc.config();
-    let shape = ampc.shape();
-    let nc = cfg.nc;
-    let np = ws.np;
-    let asm = MpcQp::assemble(&shape, &ws.qp);
-    let dense_csc = |m: &clarabel::algebra::CscMatrix<f64>, symmetric: bool| {
-        let mut d = vec![vec![0.0; m.n]; m.m];
-        for j in 0..m.n {
-            for k in m.colptr[j]..m.colptr[j + 1] {
-                d[m.rowval[k]][j] = m.nzval[k];
-                if symmetric {
-                    d[j][m.rowval[k]] = m.nzval[k];
-                }
-            }
-        }
-        d
-    };
-    let unscale = 1.0 / (2.0 * ws.cost_scale);
-    let p = &row.plant;
+    let ws = sim.ampc().workspace();
+    let (np, nc) = (ws.np, sim.ampc().config().nc);
     let pairs = |v: &[f64]| {
         v[..2 * np]
             .chunks_exact(2)
             .map(|c| [c[0], c[1]])
             .collect::<Vec<_>>()
     };
+    let mu = sim
+        .setup()
+        .scenario
+        .friction
+        .nominal_mu(row.plant.state.distance_m);
     Explained {
         scenario: sim.setup().scenario.name.clone(),
         controller: label.to_string(),
         tick: row.tick,
-        t_s: p.state.t_s,
-        state: State {
-            x_m: p.state.x_m,
-            y_m: p.state.y_m,
-            yaw_rad: p.state.yaw_rad,
-            vx_mps: p.state.vx_mps,
-            vy_mps: p.state.vy_mps,
-            yaw_rate_radps: p.state.yaw_rate_radps,
-            beta_rad: p.state.beta_rad,
-            mu: sim.setup().scenario.friction.nominal_mu(p.state.distance_m),
-            delta_prev_rad: ws.qp.u_prev,
-        },
+        t_s: row.plant.state.t_s,
+        state: state_of(row, mu, ws),
         frame: Frame {
-            kind: format!("{:?}", cfg.frame),
+            kind: format!("{:?}", sim.ampc().config().frame),
             origin_x_m: ws.frame[0],
             origin_y_m: ws.frame[1],
             rotation_rad: ws.frame[2],
             state_in_frame: ws.state.iter().copied().collect(),
         },
-        params: Params {
-            np,
-            nc,
-            sample_time_s: cfg.sample_time_s,
-            q_theta: cfg.q_theta,
-            q_y: row.ampc.params.q_y,
-            r_delta: row.ampc.params.r_delta,
-            rho: cfg.rho,
-            delta_max_rad: cfg.delta_max_rad,
-            delta_increment_max_rad: cfg.delta_increment_max_rad,
-            beta_max_rad: cfg.beta_max_rad,
-            yaw_rate_max_radps: cfg.yaw_rate_limit_factor
-                * sim.setup().scenario.friction.nominal_mu(p.state.distance_m)
-                * ddev_vehicle::GRAVITY_MPS2
-                / p.state.vx_mps,
-            cornering_stiffness_front_n_per_rad: ws.cornering_stiffness[0],
-            cornering_stiffness_rear_n_per_rad: ws.cornering_stiffness[1],
-        },
+        params: params_of(sim.ampc(), row, mu),
         linearisation: Linearisation {
             a_d: dense(7, 7, |i, j| ws.a_d[(i, j)]),
             b_d: ws.b_d.iter().copied().collect(),
@@ -238,16 +197,7 @@ fn explained(sim: &Simulation, row: &SimRow, label: &str) -> Explained {
             b_aug: ws.b_aug.iter().copied().collect(),
             theta: dense(2 * np, nc, |i, j| ws.theta[i * nc + j]),
         },
-        qp: Qp {
-            h: dense(nc, nc, |i, j| ws.qp.h[i * nc + j] * unscale),
-            f: ws.qp.g.iter().map(|g| g * unscale).collect(),
-            cost_scale: ws.cost_scale,
-            p: dense_csc(&asm.p, true),
-            q: asm.q.clone(),
-            a: dense_csc(&asm.a, false),
-            b: asm.b.clone(),
-            stability_steps: ws.stability_steps.clone(),
-        },
+        qp: qp_of(sim.ampc()),
         solution: Solution {
             status: row.ampc.status.name().into(),
             iterations: row.ampc.iterations,
@@ -260,6 +210,77 @@ fn explained(sim: &Simulation, row: &SimRow, label: &str) -> Explained {
         reference_outputs: pairs(&ws.eta_ref),
         free_response: pairs(&ws.eta_free),
     }
+}
+
+fn state_of(row: &SimRow, mu: f64, ws: &ddev_ampc::Workspace) -> State {
+    let s = &row.plant.state;
+    State {
+        x_m: s.x_m,
+        y_m: s.y_m,
+        yaw_rad: s.yaw_rad,
+        vx_mps: s.vx_mps,
+        vy_mps: s.vy_mps,
+        yaw_rate_radps: s.yaw_rate_radps,
+        beta_rad: s.beta_rad,
+        mu,
+        delta_prev_rad: ws.qp.u_prev,
+    }
+}
+
+fn params_of(ampc: &ddev_ampc::Ampc, row: &SimRow, mu: f64) -> Params {
+    let (cfg, ws) = (ampc.config(), ampc.workspace());
+    Params {
+        np: ws.np,
+        nc: cfg.nc,
+        sample_time_s: cfg.sample_time_s,
+        q_theta: cfg.q_theta,
+        q_y: row.ampc.params.q_y,
+        r_delta: row.ampc.params.r_delta,
+        rho: cfg.rho,
+        delta_max_rad: cfg.delta_max_rad,
+        delta_increment_max_rad: cfg.delta_increment_max_rad,
+        beta_max_rad: cfg.beta_max_rad,
+        yaw_rate_max_radps: cfg.yaw_rate_limit_factor * mu * ddev_vehicle::GRAVITY_MPS2
+            / row.plant.state.vx_mps,
+        cornering_stiffness_front_n_per_rad: ws.cornering_stiffness[0],
+        cornering_stiffness_rear_n_per_rad: ws.cornering_stiffness[1],
+    }
+}
+
+/// The QP as the paper writes it (H, f unscaled) and as clarabel gets it (P, q, A, b).
+fn qp_of(ampc: &ddev_ampc::Ampc) -> Qp {
+    let ws = ampc.workspace();
+    let nc = ampc.config().nc;
+    let asm = MpcQp::assemble(&ampc.shape(), &ws.qp);
+    let unscale = 1.0 / (2.0 * ws.cost_scale);
+    Qp {
+        h: dense(nc, nc, |i, j| ws.qp.h[i * nc + j] * unscale),
+        f: ws.qp.g.iter().map(|g| g * unscale).collect(),
+        cost_scale: ws.cost_scale,
+        p: dense_csc(&asm.p, true),
+        q: asm.q.clone(),
+        a: dense_csc(&asm.a, false),
+        b: asm.b.clone(),
+        stability_steps: ws.stability_steps.clone(),
+    }
+}
+
+/// A CSC matrix as rows (the upper triangle mirrored when `symmetric`).
+fn dense_csc(m: &clarabel::algebra::CscMatrix<f64>, symmetric: bool) -> Vec<Vec<f64>> {
+    let mut d = vec![vec![0.0; m.n]; m.m];
+    for j in 0..m.n {
+        for k in m.colptr[j]..m.colptr[j + 1] {
+            d[m.rowval[k]][j] = m.nzval[k];
+            if symmetric {
+                d[j][m.rowval[k]] = m.nzval[k];
+            }
+        }
+    }
+    d
+}
+
+fn join(v: &[f64], f: impl Fn(&f64) -> String, sep: &str) -> String {
+    v.iter().map(f).collect::<Vec<_>>().join(sep)
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
@@ -281,6 +302,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     let row = found.with_context(|| format!("--at {}: the run ends before that point", args.at))?;
     let e = explained(&sim, &row, &label);
+    print_explained(&e, &row);
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&e)?;
+        std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))?;
+        println!("  json {}", path.display());
+    }
+    Ok(())
+}
+
+fn print_explained(e: &Explained, row: &SimRow) {
     println!(
         "ddev explain ampc: {} ({}), tick {} at t = {:.2} s, s = {:.2} m",
         e.scenario, e.controller, e.tick, e.t_s, row.ampc.s_m
@@ -322,23 +353,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     println!("  A(k) (eq. 11), rows vy vx phi r Y X beta:");
     for r in &e.linearisation.a_d {
-        println!(
-            "    [{}]",
-            r.iter()
-                .map(|v| format!("{v:>10.5}"))
-                .collect::<Vec<_>>()
-                .join(" ")
-        );
+        println!("    [{}]", join(r, |v| format!("{v:>10.5}"), " "));
     }
-    println!(
-        "  B(k): [{}]",
-        e.linearisation
-            .b_d
-            .iter()
-            .map(|v| format!("{v:.5}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
+    let b = join(&e.linearisation.b_d, |v| format!("{v:.5}"), ", ");
+    println!("  B(k): [{b}]");
     println!(
         "  QP: {} variables, {} rows; status {} in {} iterations; slack {:.3e}",
         e.qp.p.len(),
@@ -347,15 +365,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         e.solution.iterations,
         e.solution.slack
     );
-    println!(
-        "  dU (rad per T): [{}]",
-        e.solution
-            .delta_u_rad
-            .iter()
-            .map(|v| format!("{v:.5}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
+    let du = join(&e.solution.delta_u_rad, |v| format!("{v:.5}"), ", ");
+    println!("  dU (rad per T): [{du}]");
     println!(
         "  delta command {:.5} rad (fallback {})",
         e.solution.delta_cmd_rad, e.solution.fallback
@@ -373,10 +384,4 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             rf[1]
         );
     }
-    if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&e)?;
-        std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))?;
-        println!("  json {}", path.display());
-    }
-    Ok(())
 }

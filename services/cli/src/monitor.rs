@@ -49,21 +49,7 @@ fn status_name(code: u8) -> String {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let prefix = match &args.prefix {
-        Some(p) => p.clone(),
-        None => {
-            let path = args.out.join("run.toml");
-            let text = std::fs::read_to_string(&path).with_context(|| {
-                format!(
-                    "{}: no run there (start one with ddev run, or pass --prefix)",
-                    path.display()
-                )
-            })?;
-            let spec: RunSpec = toml::from_str(&text)
-                .with_context(|| format!("{}: not a run spec", path.display()))?;
-            spec.prefix
-        }
-    };
+    let prefix = run_prefix(args)?;
     anyhow::ensure!(
         args.interval_ms >= 50,
         "--interval-ms {}: at least 50",
@@ -76,6 +62,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .collect::<Result<_, _>>()?;
     let frames = Sub::<CanFrame>::open_buffered(&node, &CAN_BUS, 64)?;
     let mut seen = [Seen::default(); HEALTH.len()];
+    // budgets are not the monitor's to judge
     let budgets = ddev_runtime::spec::Budgets {
         transport_us: f64::MAX,
         ampc_us: f64::MAX,
@@ -109,57 +96,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             })?;
         }
         let dt = start.elapsed().as_secs_f64();
-        let mut table = format!(
-            "ddev monitor — prefix {prefix}, every {:.1} s\n  {:<11} {:<10} {:>8} {:>9} {:>8} {:>8} {:>7} {:>9}  {}\n",
-            dt,
-            "node",
-            "state",
-            "rate Hz",
-            "last tick",
-            "misses",
-            "invalid",
-            "gaps",
-            "fallbacks",
-            "last status"
-        );
-        for (t, s) in HEALTH.iter().zip(seen.iter_mut()) {
-            let Some(h) = s.last else {
-                table.push_str(&format!("  {:<11} (no health yet)\n", t.producer));
-                continue;
-            };
-            let rate = s.prev_alive.map_or("-".to_string(), |p| {
-                format!("{:.1}", h.alive_counter.saturating_sub(p) as f64 / dt)
-            });
-            s.prev_alive = Some(h.alive_counter);
-            table.push_str(&format!(
-                "  {:<11} {:<10} {:>8} {:>9} {:>8} {:>8} {:>7} {:>9}  {}\n",
-                t.producer,
-                state_name(&h),
-                rate,
-                h.header.seq,
-                h.deadline_misses,
-                h.invalid_inputs,
-                h.seq_gaps,
-                h.fallbacks,
-                status_name(h.last_status)
-            ));
-        }
-        let stats = lat.report();
-        if stats.first().is_some_and(|h| h.n > 0) {
-            table.push_str("per-hop latency over the interval, µs:\n");
-            let t = format_table(&stats);
-            // budgets are not the monitor's to judge: drop those two columns
-            // (the frames leave before the bridge stamps "sent": its own hop shows in the
-            // run's latency.json, not here)
-            for (i, line) in t.lines().enumerate() {
-                if i > 0 && stats.get(i - 1).is_some_and(|h| h.n == 0) {
-                    continue;
-                }
-                let keep: String = line.chars().take(70).collect();
-                table.push_str(keep.trim_end());
-                table.push('\n');
-            }
-        }
+        let mut table = health_table(&prefix, dt, &mut seen);
+        table.push_str(&latency_table(&lat.report()));
         if tty {
             print!("\x1b[H\x1b[2J");
         }
@@ -169,4 +107,82 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             return Ok(());
         }
     }
+}
+
+/// `--prefix`, or the prefix in `--out`'s run.toml.
+fn run_prefix(args: &Args) -> anyhow::Result<String> {
+    if let Some(p) = &args.prefix {
+        return Ok(p.clone());
+    }
+    let path = args.out.join("run.toml");
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!(
+            "{}: no run there (start one with ddev run, or pass --prefix)",
+            path.display()
+        )
+    })?;
+    let spec: RunSpec =
+        toml::from_str(&text).with_context(|| format!("{}: not a run spec", path.display()))?;
+    Ok(spec.prefix)
+}
+
+/// One row per node from its latest Health; the rate from the alive counter's advance over
+/// the interval `dt`.
+fn health_table(prefix: &str, dt: f64, seen: &mut [Seen]) -> String {
+    let mut table = format!(
+        "ddev monitor — prefix {prefix}, every {:.1} s\n  {:<11} {:<10} {:>8} {:>9} {:>8} {:>8} {:>7} {:>9}  {}\n",
+        dt,
+        "node",
+        "state",
+        "rate Hz",
+        "last tick",
+        "misses",
+        "invalid",
+        "gaps",
+        "fallbacks",
+        "last status"
+    );
+    for (t, s) in HEALTH.iter().zip(seen.iter_mut()) {
+        let Some(h) = s.last else {
+            table.push_str(&format!("  {:<11} (no health yet)\n", t.producer));
+            continue;
+        };
+        let rate = s.prev_alive.map_or("-".to_string(), |p| {
+            format!("{:.1}", h.alive_counter.saturating_sub(p) as f64 / dt)
+        });
+        s.prev_alive = Some(h.alive_counter);
+        table.push_str(&format!(
+            "  {:<11} {:<10} {:>8} {:>9} {:>8} {:>8} {:>7} {:>9}  {}\n",
+            t.producer,
+            state_name(&h),
+            rate,
+            h.header.seq,
+            h.deadline_misses,
+            h.invalid_inputs,
+            h.seq_gaps,
+            h.fallbacks,
+            status_name(h.last_status)
+        ));
+    }
+    table
+}
+
+/// The per-hop latency of the interval, without the budget columns (not the monitor's to
+/// judge) and without hops that saw nothing (the frames leave before the bridge stamps
+/// "sent": its own hop shows in the run's latency.json, not here).
+fn latency_table(stats: &[ddev_runtime::latency::HopStats]) -> String {
+    let mut table = String::new();
+    if stats.first().is_none_or(|h| h.n == 0) {
+        return table;
+    }
+    table.push_str("per-hop latency over the interval, µs:\n");
+    for (i, line) in format_table(stats).lines().enumerate() {
+        if i > 0 && stats.get(i - 1).is_some_and(|h| h.n == 0) {
+            continue;
+        }
+        let keep: String = line.chars().take(70).collect();
+        table.push_str(keep.trim_end());
+        table.push('\n');
+    }
+    table
 }
