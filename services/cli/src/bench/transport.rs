@@ -1,14 +1,6 @@
-//! `ddev bench latency`: the pipeline's transport in real time, over iceoryx2 and over Unix
-//! domain sockets (the baseline a user would otherwise write), same machine, same run.
-//!
-//! Five processes: this one is the clock (it publishes tick k every 10 ms on an absolute
-//! timer, as the plant does) and four relay stages in pipeline order (ampc, dyc, allocator,
-//! bridge), each of which blocks on its input, stamps its trace and forwards the message; the
-//! bridge's goes back to the clock. Every hop carries the same 256-byte message (a Header with
-//! the CLOCK_MONOTONIC trace, padded to the size of VehicleState). iceoryx2: publish + notify,
-//! the receiver blocked on its listener. UDS: a datagram socket per hop, the receiver blocked
-//! in recv. Prints per-hop and end-to-end p50/p99/p99.9/max and the UDS/iceoryx2 ratio;
-//! writes the percentile distributions (CSV) and a PNG of them.
+//! The benchmark's pipeline: one 256-byte message per hop over iceoryx2 (publish + notify,
+//! the receiver blocked on its listener) or over Unix datagram sockets (blocked in recv);
+//! the relay stages as processes, and the clock that measures every hop.
 
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
@@ -22,34 +14,7 @@ use ddev_types::{Header, Stamp, Topic};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 
-#[derive(clap::Args)]
-pub struct LatencyArgs {
-    /// Cycles per transport (10 ms apart).
-    #[arg(long, default_value_t = 3000)]
-    pub cycles: u64,
-    #[arg(long, default_value = "out/bench")]
-    pub out: PathBuf,
-}
-
-#[derive(clap::Subcommand)]
-pub enum BenchCmd {
-    /// The pipeline over iceoryx2 and over Unix domain sockets, in real time at 100 Hz.
-    Latency(LatencyArgs),
-}
-
-#[derive(clap::Args)]
-pub struct Args {
-    #[command(subcommand)]
-    pub what: BenchCmd,
-}
-
-/// The hidden relay stage: `ddev bench-stage <iox2|uds> <index> <prefix or socket dir>`.
-#[derive(clap::Args)]
-pub struct StageArgs {
-    pub transport: String,
-    pub index: usize,
-    pub place: String,
-}
+use super::StageArgs;
 
 /// One message of every hop: the header and padding to VehicleState's size.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
@@ -72,7 +37,7 @@ impl ddev_types::Message for BenchMsg {
     }
 }
 
-const SIZE: usize = std::mem::size_of::<BenchMsg>();
+pub const SIZE: usize = std::mem::size_of::<BenchMsg>();
 const HOP_TOPICS: [Topic; 5] = [
     topic("bench/hop0"),
     topic("bench/hop1"),
@@ -234,7 +199,7 @@ fn spawn_stages(transport: &str, place: &str) -> anyhow::Result<Vec<Child>> {
 }
 
 /// Hops measured: four between the stages, the way back, and end to end.
-const HOPS: [&str; 6] = [
+pub const HOPS: [&str; 6] = [
     "clock→ampc",
     "ampc→dyc",
     "dyc→allocator",
@@ -243,7 +208,7 @@ const HOPS: [&str; 6] = [
     "end to end",
 ];
 
-fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<Histogram<u64>>> {
+pub fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<Histogram<u64>>> {
     let place = match transport {
         "iox2" => format!("ddevbench_{}_", std::process::id()),
         _ => {
@@ -311,150 +276,4 @@ fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<Histo
         "{transport}: {lost} of {cycles} cycles lost"
     );
     Ok(hist)
-}
-
-/// HdrHistogram's percentile distribution text (values in µs).
-fn hgrm(h: &Histogram<u64>) -> String {
-    let mut s = format!(
-        "{:>12} {:>14} {:>10} {:>14}\n\n",
-        "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
-    );
-    for v in h.iter_quantiles(1) {
-        let p = v.quantile_iterated_to();
-        let inv = if p < 1.0 {
-            1.0 / (1.0 - p)
-        } else {
-            f64::INFINITY
-        };
-        s.push_str(&format!(
-            "{:>12.3} {:>14.12} {:>10} {:>14.2}\n",
-            v.value_iterated_to() as f64 * 1e-3,
-            p,
-            v.count_since_last_iteration(),
-            inv
-        ));
-    }
-    s.push_str(&format!(
-        "#[Mean    = {:>12.3}, StdDeviation   = {:>12.3}]\n#[Max     = {:>12.3}, Total count    = {:>12}]\n",
-        h.mean() * 1e-3,
-        h.stdev() * 1e-3,
-        h.max() as f64 * 1e-3,
-        h.len()
-    ));
-    s
-}
-
-fn q(h: &Histogram<u64>, p: f64) -> f64 {
-    h.value_at_quantile(p) as f64 * 1e-3
-}
-
-pub fn run(args: &Args) -> anyhow::Result<()> {
-    let BenchCmd::Latency(a) = &args.what;
-    anyhow::ensure!(
-        (100..=60_000).contains(&a.cycles),
-        "--cycles {}: allowed [100, 60000]",
-        a.cycles
-    );
-    std::fs::create_dir_all(&a.out)?;
-    println!(
-        "ddev bench latency: 5 processes, {} cycles at 100 Hz per transport, {SIZE}-byte messages",
-        a.cycles
-    );
-    let iox = measure("iox2", a.cycles, &a.out)?;
-    let uds = measure("uds", a.cycles, &a.out)?;
-    println!(
-        "  {:<18} {:>22} {:>22} {:>22} {:>22}  {:>9}",
-        "hop (µs)",
-        "p50 iox2 / uds",
-        "p99 iox2 / uds",
-        "p99.9 iox2 / uds",
-        "max iox2 / uds",
-        "uds/iox2"
-    );
-    let mut csv = String::from("transport,hop,percentile,latency_us\n");
-    let mut series = Vec::new();
-    for (i, hop) in HOPS.iter().enumerate() {
-        let (a_, b) = (&iox[i], &uds[i]);
-        println!(
-            "  {:<18} {:>10.1} / {:<9.1} {:>10.1} / {:<9.1} {:>10.1} / {:<9.1} {:>10.1} / {:<9.1}  {:>8.2}x",
-            hop,
-            q(a_, 0.5),
-            q(b, 0.5),
-            q(a_, 0.99),
-            q(b, 0.99),
-            q(a_, 0.999),
-            q(b, 0.999),
-            a_.max() as f64 * 1e-3,
-            b.max() as f64 * 1e-3,
-            q(b, 0.5) / q(a_, 0.5).max(1e-9)
-        );
-        for (name, h) in [("iox2", a_), ("uds", b)] {
-            let mut points = Vec::new();
-            for p in [
-                0.0, 0.1, 0.25, 0.5, 0.75, 0.9, 0.95, 0.99, 0.995, 0.999, 0.9999, 1.0,
-            ] {
-                let v = q(h, p);
-                csv.push_str(&format!("{name},{hop},{p},{v:.3}\n"));
-                points.push((v, p * 100.0));
-            }
-            if i == HOPS.len() - 1 {
-                series.push((name, points));
-            }
-        }
-    }
-    let e2e = HOPS.len() - 1;
-    let ratio = q(&uds[e2e], 0.5) / q(&iox[e2e], 0.5).max(1e-9);
-    println!(
-        "end to end p50: iceoryx2 {:.1} µs, UDS {:.1} µs: UDS/iceoryx2 = {ratio:.2} ({}; target: iceoryx2 ≥ 3x lower)",
-        q(&iox[e2e], 0.5),
-        q(&uds[e2e], 0.5),
-        if ratio >= 1.0 {
-            format!("iceoryx2 {ratio:.2}x lower")
-        } else {
-            format!("iceoryx2 {:.2}x higher", 1.0 / ratio)
-        }
-    );
-    // the full distributions in HdrHistogram's percentile format (.hgrm: what its plotter
-    // reads), one file per transport and hop
-    for (name, hists) in [("iox2", &iox), ("uds", &uds)] {
-        for (i, h) in hists.iter().enumerate() {
-            let slug = [
-                "clock_ampc",
-                "ampc_dyc",
-                "dyc_allocator",
-                "allocator_bridge",
-                "bridge_clock",
-                "end_to_end",
-            ][i];
-            std::fs::write(a.out.join(format!("{name}_{slug}.hgrm")), hgrm(h))?;
-        }
-    }
-    let csv_path = a.out.join("latency_percentiles.csv");
-    std::fs::write(&csv_path, csv)?;
-    let png = a.out.join("latency_end_to_end.png");
-    let s: Vec<crate::plot::Series> = series
-        .iter()
-        .map(|(name, points)| crate::plot::Series {
-            label: if *name == "iox2" {
-                "iceoryx2"
-            } else {
-                "Unix domain sockets"
-            },
-            points: points.clone(),
-            reference: false,
-        })
-        .collect();
-    crate::plot::line_chart(
-        &png,
-        "end-to-end latency, 4 stages + the way back, 100 Hz",
-        "latency (µs)",
-        "percentile",
-        &s,
-    )?;
-    println!(
-        "  percentiles {}\n  figure      {}",
-        csv_path.display(),
-        png.display()
-    );
-    Ok(())
 }

@@ -1,0 +1,66 @@
+//! `ddev bench latency`: the pipeline's transport in real time, over iceoryx2 and over Unix
+//! domain sockets (the baseline a user would otherwise write), same machine, same run.
+//!
+//! Five processes: this one is the clock (it publishes tick k every 10 ms on an absolute
+//! timer, as the plant does) and four relay stages in pipeline order (ampc, dyc, allocator,
+//! bridge), each of which blocks on its input, stamps its trace and forwards the message; the
+//! bridge's goes back to the clock. Every hop carries the same 256-byte message (a Header with
+//! the CLOCK_MONOTONIC trace, padded to the size of VehicleState). iceoryx2: publish + notify,
+//! the receiver blocked on its listener. UDS: a datagram socket per hop, the receiver blocked
+//! in recv. Prints per-hop and end-to-end p50/p99/p99.9/max and the UDS/iceoryx2 ratio;
+//! writes the percentile distributions (CSV) and a PNG of them.
+
+mod report;
+mod transport;
+
+use std::path::PathBuf;
+
+pub use transport::stage;
+use transport::{SIZE, measure};
+
+#[derive(clap::Args)]
+pub struct LatencyArgs {
+    /// Cycles per transport (10 ms apart).
+    #[arg(long, default_value_t = 3000)]
+    pub cycles: u64,
+    #[arg(long, default_value = "out/bench")]
+    pub out: PathBuf,
+}
+
+#[derive(clap::Subcommand)]
+pub enum BenchCmd {
+    /// The pipeline over iceoryx2 and over Unix domain sockets, in real time at 100 Hz.
+    Latency(LatencyArgs),
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    pub what: BenchCmd,
+}
+
+/// The hidden relay stage: `ddev bench-stage <iox2|uds> <index> <prefix or socket dir>`.
+#[derive(clap::Args)]
+pub struct StageArgs {
+    pub transport: String,
+    pub index: usize,
+    pub place: String,
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let BenchCmd::Latency(a) = &args.what;
+    anyhow::ensure!(
+        (100..=60_000).contains(&a.cycles),
+        "--cycles {}: allowed [100, 60000]",
+        a.cycles
+    );
+    std::fs::create_dir_all(&a.out)?;
+    println!(
+        "ddev bench latency: 5 processes, {} cycles at 100 Hz per transport, {SIZE}-byte messages",
+        a.cycles
+    );
+    let iox = measure("iox2", a.cycles, &a.out)?;
+    let uds = measure("uds", a.cycles, &a.out)?;
+    report::print_hops(&iox, &uds);
+    report::write_outputs(&iox, &uds, &a.out)
+}
