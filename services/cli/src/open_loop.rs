@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use ddev_plant::open_loop::Profile;
-use ddev_plant::{Commands, Plant, PlantOutputs};
+use ddev_plant::{Commands, Plant, PlantOutputs, Scenario};
 use ddev_vehicle::GRAVITY_MPS2;
 
 const DEFAULT_SCENARIO: (&str, &str) = crate::embedded::SCENARIO_OPEN_LOOP;
@@ -111,7 +111,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     anyhow::ensure!(args.sample_ms >= 1, "--sample-ms must be at least 1");
 
-    let mut writer = match &args.csv {
+    let writer = match &args.csv {
         Some(p) => {
             let mut w = csv::Writer::from_path(p)
                 .with_context(|| format!("{}: cannot create", p.display()))?;
@@ -122,11 +122,42 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
 
     let mut plant = Plant::for_scenario(&params, &scenario);
-    let every = plant.steps_per(f64::from(args.sample_ms) / 1000.0);
+    let wall = Instant::now();
+    let (stats, rows) = simulate(
+        &mut plant,
+        &steer,
+        &torque,
+        duration,
+        args.sample_ms,
+        writer,
+    )?;
+    let elapsed = wall.elapsed().as_secs_f64();
+    print_result(args, &scenario, &plant, &stats, duration, elapsed);
+    if let Some(p) = &args.csv {
+        println!(
+            "  csv        {} ({rows} rows x {} columns, every {} ms)",
+            p.display(),
+            csv_header().len(),
+            args.sample_ms
+        );
+    }
+    Ok(())
+}
+
+/// The open-loop run: the profiles applied every plant step, a sample every `sample_ms`
+/// (and the last) into the stats and the CSV. Returns the stats and the rows written.
+fn simulate(
+    plant: &mut Plant,
+    steer: &Profile,
+    torque: &Profile,
+    duration: f64,
+    sample_ms: u32,
+    mut writer: Option<csv::Writer<std::fs::File>>,
+) -> anyhow::Result<(Stats, usize)> {
+    let every = plant.steps_per(f64::from(sample_ms) / 1000.0);
     let steps = (duration / plant.dt()).round() as usize;
     let mut stats = Stats::default();
     let mut rows = 0usize;
-    let wall = Instant::now();
     for k in 0..=steps {
         let t = plant.time_s();
         let tq = torque.at(t);
@@ -146,10 +177,20 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             plant.advance(&u, 1);
         }
     }
-    let elapsed = wall.elapsed().as_secs_f64();
     if let Some(mut w) = writer {
         w.flush()?;
     }
+    Ok((stats, rows))
+}
+
+fn print_result(
+    args: &Args,
+    scenario: &Scenario,
+    plant: &Plant,
+    stats: &Stats,
+    duration: f64,
+    elapsed: f64,
+) {
     let last = plant.outputs(&Commands::default());
     println!(
         "ddev open-loop: {} ({}), {:.1} s simulated in {:.1} ms ({:.0}x real time incl. output)",
@@ -193,15 +234,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "n/a".into()
         }
     );
-    if let Some(p) = &args.csv {
-        println!(
-            "  csv        {} ({rows} rows x {} columns, every {} ms)",
-            p.display(),
-            csv_header().len(),
-            args.sample_ms
-        );
-    }
-    Ok(())
 }
 
 #[derive(Default)]

@@ -56,8 +56,39 @@ pub fn write_chrome_trace(
     out: &Path,
 ) -> anyhow::Result<(usize, usize)> {
     let mut events: Vec<Value> = Vec::new();
+    let (slices, t0) = process_tracks(cycles_dir, &mut events)?;
+    let us = |ns: u64| ns.saturating_sub(t0) as f64 * 1e-3;
+    let mut n_slices = 0;
+    // for the flows: where each stage's slice of tick k is
+    let mut by_seq: Vec<HashMap<u64, (u64, u64)>> = vec![HashMap::new(); PIPELINE.len()];
+    for (pid, s) in &slices {
+        for c in s {
+            events.push(
+                json!({"ph": "X", "name": format!("tick {}", c.seq), "pid": pid,
+                "tid": 0, "ts": us(c.start_ns), "dur": us(c.end_ns) - us(c.start_ns),
+                "args": {"seq": c.seq}}),
+            );
+            by_seq[*pid].insert(c.seq, (c.start_ns, c.end_ns));
+            n_slices += 1;
+        }
+    }
+    let present: Vec<usize> = slices.iter().map(|(pid, _)| *pid).collect();
+    flow_events(&present, &by_seq, &us, &mut events);
+    let n_misses = miss_events(deadline_log, t0, &us, &mut events)?;
+    let trace = json!({"traceEvents": events, "displayTimeUnit": "ms"});
+    std::fs::write(out, serde_json::to_string(&trace)?)
+        .with_context(|| format!("{}: cannot write", out.display()))?;
+    Ok((n_slices, n_misses))
+}
+
+/// A track per process that recorded cycles (name and sort order), its cycles, and the
+/// earliest cycle start (the trace's zero).
+fn process_tracks(
+    cycles_dir: &Path,
+    events: &mut Vec<Value>,
+) -> anyhow::Result<(Vec<(usize, Vec<Slice>)>, u64)> {
     let mut t0 = u64::MAX;
-    let mut slices: Vec<(usize, Vec<Slice>)> = Vec::new();
+    let mut slices = Vec::new();
     for (pid, name) in PIPELINE.iter().enumerate() {
         let path = cycles_dir.join(format!("{name}.csv"));
         if !path.exists() {
@@ -80,23 +111,17 @@ pub fn write_chrome_trace(
         "{}: no cycles recorded",
         cycles_dir.display()
     );
-    let us = |ns: u64| ns.saturating_sub(t0) as f64 * 1e-3;
-    let mut n_slices = 0;
-    // for the flows: where each stage's slice of tick k is
-    let mut by_seq: Vec<HashMap<u64, (u64, u64)>> = vec![HashMap::new(); PIPELINE.len()];
-    for (pid, s) in &slices {
-        for c in s {
-            events.push(
-                json!({"ph": "X", "name": format!("tick {}", c.seq), "pid": pid,
-                "tid": 0, "ts": us(c.start_ns), "dur": us(c.end_ns) - us(c.start_ns),
-                "args": {"seq": c.seq}}),
-            );
-            by_seq[*pid].insert(c.seq, (c.start_ns, c.end_ns));
-            n_slices += 1;
-        }
-    }
-    // flows between the stages that ran (no estimator on ground truth)
-    let present: Vec<usize> = slices.iter().map(|(pid, _)| *pid).collect();
+    Ok((slices, t0))
+}
+
+/// Flows from each stage's slice of tick k to the next stage's (between the stages that ran:
+/// no estimator on ground truth).
+fn flow_events(
+    present: &[usize],
+    by_seq: &[HashMap<u64, (u64, u64)>],
+    us: &dyn Fn(u64) -> f64,
+    events: &mut Vec<Value>,
+) {
     for pair in present.windows(2) {
         let (from, to) = (pair[0], pair[1]);
         for (seq, (_, end)) in &by_seq[from] {
@@ -115,7 +140,16 @@ pub fn write_chrome_trace(
             );
         }
     }
-    let mut n_misses = 0;
+}
+
+/// An instant event per line of the deadline-miss log, on its node's track.
+fn miss_events(
+    deadline_log: &Path,
+    t0: u64,
+    us: &dyn Fn(u64) -> f64,
+    events: &mut Vec<Value>,
+) -> anyhow::Result<usize> {
+    let mut n = 0;
     let log = std::fs::read_to_string(deadline_log).unwrap_or_default();
     for line in log.lines().filter(|l| !l.trim().is_empty()) {
         let m: Value = serde_json::from_str(line)
@@ -128,10 +162,7 @@ pub fn write_chrome_trace(
             m["what"].as_str().unwrap_or("?")), "pid": pid, "tid": 0, "ts": us(t),
             "args": m}),
         );
-        n_misses += 1;
+        n += 1;
     }
-    let trace = json!({"traceEvents": events, "displayTimeUnit": "ms"});
-    std::fs::write(out, serde_json::to_string(&trace)?)
-        .with_context(|| format!("{}: cannot write", out.display()))?;
-    Ok((n_slices, n_misses))
+    Ok(n)
 }
