@@ -81,12 +81,12 @@ pub fn write_chrome_trace(
     Ok((n_slices, n_misses))
 }
 
+/// Each process track's index and its cycles.
+type Tracks = Vec<(usize, Vec<Slice>)>;
+
 /// A track per process that recorded cycles (name and sort order), its cycles, and the
 /// earliest cycle start (the trace's zero).
-fn process_tracks(
-    cycles_dir: &Path,
-    events: &mut Vec<Value>,
-) -> anyhow::Result<(Vec<(usize, Vec<Slice>)>, u64)> {
+fn process_tracks(cycles_dir: &Path, events: &mut Vec<Value>) -> anyhow::Result<(Tracks, u64)> {
     let mut t0 = u64::MAX;
     let mut slices = Vec::new();
     for (pid, name) in PIPELINE.iter().enumerate() {
