@@ -3,6 +3,7 @@
 //! with default settings every step. States are replayed from a closed-loop run of the
 //! 62 km/h double lane change. Also counts heap allocations per step after warm-up.
 
+use ddev_vehicle::config::Load;
 use std::hint::black_box;
 
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT};

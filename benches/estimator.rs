@@ -5,6 +5,7 @@
 //!
 //! Prints median/p99/max from per-call timing, then runs criterion on the same step.
 
+use ddev_vehicle::config::Load;
 use std::hint::black_box;
 
 use criterion::Criterion;

@@ -6,6 +6,7 @@
 //!
 //! Prints median/p99/max from per-call timing, then runs criterion on the same functions.
 
+use ddev_vehicle::config::Load;
 use std::hint::black_box;
 
 use criterion::Criterion;

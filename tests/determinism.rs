@@ -6,6 +6,7 @@
 use ddev_plant::open_loop::Profile;
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario};
 use ddev_vehicle::VehicleParams;
+use ddev_vehicle::config::Load;
 
 fn run(scenario: &Scenario) -> Vec<PlantOutputs> {
     let params = VehicleParams::paper().unwrap();

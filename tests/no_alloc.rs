@@ -7,6 +7,7 @@ use ddev_dyc::{Dyc, DycConfig, DycInput};
 use ddev_plant::{Commands, Plant, Scenario};
 use ddev_system_tests::{CountingAlloc, allocations_during};
 use ddev_vehicle::VehicleParams;
+use ddev_vehicle::config::Load;
 
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;

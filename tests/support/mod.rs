@@ -2,6 +2,7 @@
 
 #![allow(dead_code, clippy::unwrap_used)] // each test uses some of it; a panic is a failure
 
+use ddev_vehicle::config::Load;
 use std::path::{Path, PathBuf};
 
 use ddev_allocator::AllocatorConfig;

@@ -9,7 +9,7 @@ mod bench;
 mod cleanup;
 mod compare;
 mod csv_schema;
-mod embedded;
+use ddev_vehicle::config::embedded;
 mod explain;
 mod fault;
 mod monitor;
@@ -93,13 +93,13 @@ fn load_scenario(
     path: Option<&PathBuf>,
     embedded: (&str, &str),
 ) -> anyhow::Result<ddev_plant::Scenario> {
-    embedded::load_or(path, embedded)
+    Ok(embedded::load_or(path, embedded)?)
 }
 
 /// Load a vehicle file, or the paper's vehicle when `path` is `None`.
 fn load_vehicle(path: Option<&PathBuf>) -> anyhow::Result<ddev_vehicle::VehicleParams> {
     Ok(match path {
-        Some(p) => ddev_vehicle::VehicleParams::load(p)?,
+        Some(p) => ddev_vehicle::config::load_toml(p)?,
         None => ddev_vehicle::VehicleParams::paper()?,
     })
 }

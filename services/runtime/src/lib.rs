@@ -1,6 +1,6 @@
 //! What every node shares: typed iceoryx2 ports under a run-specific prefix ([`ports`]), the
 //! run spec and deploy topology ([`spec`]), the stage loop with WaitSet deadlines, Health and
-//! the deadline-miss log ([`monitor`]), both clocks ([`clock`]), per-hop latency ([`latency`]), tracing ([`telemetry`]) and config loading.
+//! the deadline-miss log ([`monitor`]), both clocks ([`clock`]), per-hop latency ([`latency`]), tracing ([`telemetry`]).
 
 use std::time::Duration;
 
@@ -8,7 +8,6 @@ pub mod clock;
 pub mod cycles;
 pub mod identity;
 pub mod latency;
-pub mod loading;
 pub mod monitor;
 pub mod observer;
 pub mod ports;

@@ -11,7 +11,7 @@
 //!
 //! Pure and deterministic: no clock, no I/O beyond reading a config file, no logging.
 
-pub mod config;
+pub use ddev_config as config;
 pub mod faults;
 pub mod params;
 pub mod path;

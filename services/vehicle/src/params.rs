@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use crate::config::{ConfigError, FieldError, Validate, check_positive, check_range, load_toml};
+use crate::config::{ConfigError, FieldError, Validate, check_positive, check_range};
 
 /// Standard gravity used throughout, m/s².
 pub const GRAVITY_MPS2: f64 = 9.81;
@@ -77,15 +77,10 @@ pub struct Resistance {
 }
 
 impl VehicleParams {
-    /// Load and validate a vehicle file.
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        load_toml(path)
-    }
-
     /// The paper's vehicle, compiled in (the same file as `configs/vehicle/paper.toml`).
     pub fn paper() -> Result<Self, ConfigError> {
-        const TEXT: &str = include_str!("../../../configs/vehicle/paper.toml");
-        crate::config::parse_toml(TEXT, Path::new("configs/vehicle/paper.toml"))
+        let (file, text) = crate::config::embedded::VEHICLE_PAPER;
+        crate::config::parse_toml(text, Path::new(file))
     }
 
     /// Wheelbase L = a + b.

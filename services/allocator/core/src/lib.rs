@@ -11,11 +11,9 @@ pub mod active_set;
 pub mod problem;
 pub mod reference;
 
-use std::path::Path;
-
 use serde::Deserialize;
 
-use ddev_vehicle::config::{ConfigError, FieldError, Validate, load_toml};
+use ddev_vehicle::config::{FieldError, Validate};
 use ddev_vehicle::params::LoadTransfer;
 use ddev_vehicle::{SolverStatus, State, VehicleParams};
 
@@ -60,12 +58,6 @@ impl Default for AllocatorConfig {
             min_load_fraction: 0.05,
             reallocate_on_fault: true,
         }
-    }
-}
-
-impl AllocatorConfig {
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        load_toml(path)
     }
 }
 

@@ -8,6 +8,7 @@ use ddev_allocator::{
     active_set, reference,
 };
 use ddev_vehicle::VehicleParams;
+use ddev_vehicle::config::Load;
 use proptest::prelude::*;
 
 fn allocator(solver: SolverChoice) -> Allocator {

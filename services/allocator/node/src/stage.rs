@@ -2,7 +2,6 @@
 
 use ddev_allocator::{AllocationInput, Allocator, AllocatorConfig};
 use ddev_runtime::clock::monotonic_ns;
-use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::{
     Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage, Sub,
 };
@@ -10,6 +9,7 @@ use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, CHASSIS_DEMAND, ChassisDemand, NodeId, SolverStatus, Stamp,
     Topic, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
+use ddev_vehicle::config::load_toml;
 use iceoryx2::prelude::*;
 
 /// The allocator stage: its core, the state and actuator status beside the trigger.
@@ -32,9 +32,9 @@ impl Stage for AllocatorStage {
     }
 
     fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
-        let cfg: AllocatorConfig = load(&spec.allocator)?;
+        let cfg: AllocatorConfig = load_toml(&spec.allocator)?;
         Ok(Self {
-            allocator: Allocator::new(&vehicle(spec)?, cfg),
+            allocator: Allocator::new(&spec.vehicle_params()?, cfg),
             state: Sub::open(node, &spec.state_topic())?,
             actuators: Sub::open(node, &ACTUATOR_STATUS)?,
             out: Pub::open(node, &WHEEL_TORQUE_CMD)?,

@@ -1,12 +1,8 @@
 //! AMPC / LTV MPC configuration (`configs/controllers/*.toml`).
 
-use std::path::Path;
-
 use serde::Deserialize;
 
-use ddev_vehicle::config::{
-    ConfigError, FieldError, Validate, check_positive, check_range, load_toml,
-};
+use ddev_vehicle::config::{FieldError, Validate, check_positive, check_range};
 
 use crate::table::{AmpcTable, MpcParams, NP_MAX, QY_MIN};
 
@@ -107,12 +103,6 @@ pub struct MpcConfig {
     pub frame: Frame,
     pub qp_solver: QpSolver,
     pub schedule: Schedule,
-}
-
-impl MpcConfig {
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        load_toml(path)
-    }
 }
 
 impl Validate for MpcConfig {

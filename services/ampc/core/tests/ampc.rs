@@ -4,6 +4,7 @@
 
 use ddev_ampc::qp::MpcQp;
 use ddev_ampc::{Ampc, AmpcTable, Fallback, Frame, MpcConfig, QpSolver, Schedule};
+use ddev_vehicle::config::Load;
 use ddev_vehicle::config::parse_toml;
 use ddev_vehicle::{Path, PathSpec, SolverStatus, State, VehicleParams};
 use nalgebra::SVector;

@@ -9,13 +9,13 @@ use ddev_can::{
 use ddev_can_port::{CanRx, CanTx};
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::latency::HopLatency;
-use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::observer::{LogWriter, Open};
 use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage};
 use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, CAN_BUS, CAN_FEEDBACK, Header, NodeId, NodeState, Stamp,
     Topic, WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
+use ddev_vehicle::config::load_toml;
 use iceoryx2::prelude::*;
 
 /// Feedback frames that may wait in one tick (five per tick; more only after a late tick).
@@ -79,9 +79,9 @@ impl Stage for BridgeStage {
     }
 
     fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
-        let file: BridgeFile = load(&spec.bridge)?;
+        let file: BridgeFile = load_toml(&spec.bridge)?;
         let codec = VehicleCodec::ddev().map_err(RuntimeError::build("CAN layout"))?;
-        let config = BridgeConfig::new(&vehicle(spec)?, &file, spec.period_s());
+        let config = BridgeConfig::new(&spec.vehicle_params()?, &file, spec.period_s());
         let can = &spec.topology.can;
         Ok(Self {
             tx: BridgeTx::new(config, codec.clone()),

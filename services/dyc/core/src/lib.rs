@@ -18,14 +18,10 @@ pub mod intervention;
 pub mod lqr;
 pub mod speed;
 
-use std::path::Path;
-
 use nalgebra::Matrix2;
 use serde::Deserialize;
 
-use ddev_vehicle::config::{
-    ConfigError, FieldError, Validate, check_positive, check_range, load_toml,
-};
+use ddev_vehicle::config::{FieldError, Validate, check_positive, check_range};
 use ddev_vehicle::two_dof::TwoDof;
 use ddev_vehicle::{GRAVITY_MPS2, SpeedProfile, State, VehicleParams};
 
@@ -58,12 +54,6 @@ pub struct DycConfig {
     pub lqr: LqrConfig,
     pub intervention: InterventionConfig,
     pub speed: SpeedConfig,
-}
-
-impl DycConfig {
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        load_toml(path)
-    }
 }
 
 impl Validate for DycConfig {

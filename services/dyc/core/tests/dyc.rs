@@ -4,6 +4,7 @@
 
 use ddev_dyc::lqr::LqrGains;
 use ddev_dyc::{Dyc, DycConfig, DycInput, DycStatus};
+use ddev_vehicle::config::Load;
 use ddev_vehicle::two_dof::TwoDof;
 use ddev_vehicle::{GRAVITY_MPS2, VehicleParams};
 use nalgebra::Matrix2;

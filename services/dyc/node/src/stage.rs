@@ -3,13 +3,13 @@
 use ddev_dyc::{Dyc, DycConfig, DycInput};
 use ddev_plant::Scenario;
 use ddev_runtime::clock::monotonic_ns;
-use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::{
     Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage, Sub,
 };
 use ddev_types::{
     CHASSIS_DEMAND, ChassisDemand, NodeId, STEERING_CMD, Stamp, SteeringCmd, Topic, VehicleState,
 };
+use ddev_vehicle::config::load_toml;
 use iceoryx2::prelude::*;
 
 /// The DYC stage: its core, the state beside the trigger, the demand out.
@@ -30,11 +30,11 @@ impl Stage for DycStage {
     }
 
     fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
-        let cfg: DycConfig = load(&spec.dyc)?;
+        let cfg: DycConfig = load_toml(&spec.dyc)?;
         Ok(Self {
-            dyc: Dyc::new(&vehicle(spec)?, cfg, spec.period_s())
+            dyc: Dyc::new(&spec.vehicle_params()?, cfg, spec.period_s())
                 .map_err(RuntimeError::build("DYC"))?,
-            scenario: load(&spec.scenario)?,
+            scenario: load_toml(&spec.scenario)?,
             state: Sub::open(node, &spec.state_topic())?,
             out: Pub::open(node, &CHASSIS_DEMAND)?,
         })

@@ -3,7 +3,7 @@
 
 use serde::Deserialize;
 
-use ddev_vehicle::config::{ConfigError, FieldError, Validate, check_positive, load_toml};
+use ddev_vehicle::config::{FieldError, Validate, check_positive};
 
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -68,12 +68,6 @@ pub struct Limits {
     pub beta_std_rad: f64,
     pub yaw_std_rad: f64,
     pub position_std_m: f64,
-}
-
-impl EstimatorConfig {
-    pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
-        load_toml(path)
-    }
 }
 
 impl Validate for EstimatorConfig {

@@ -5,7 +5,6 @@
 use ddev_estimator::{Estimator, EstimatorConfig, Sensor};
 use ddev_plant::Scenario;
 use ddev_runtime::clock::monotonic_ns;
-use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::{
     Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage, Sub,
 };
@@ -13,6 +12,7 @@ use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, ESTIMATED_STATE, GNSS, GnssFix, Header, IMU, ImuSample,
     NodeId, STEERING_ANGLE, Stamp, SteeringAngle, Topic, VehicleState, WHEEL_SPEED, WheelSpeeds,
 };
+use ddev_vehicle::config::load_toml;
 use iceoryx2::prelude::*;
 
 pub struct EstimatorStage {
@@ -44,10 +44,10 @@ impl Stage for EstimatorStage {
             name: NodeId::Estimator.name().into(),
             reason: "run spec: no estimator config (estimator = FILE)".into(),
         })?;
-        let cfg: EstimatorConfig = load(cfg_path)?;
+        let cfg: EstimatorConfig = load_toml(cfg_path)?;
         Ok(Self {
-            est: Estimator::new(&vehicle(spec)?, cfg, spec.period_s()),
-            scenario: load(&spec.scenario)?,
+            est: Estimator::new(&spec.vehicle_params()?, cfg, spec.period_s()),
+            scenario: load_toml(&spec.scenario)?,
             wheels: Sub::open(node, &WHEEL_SPEED)?,
             steering: Sub::open(node, &STEERING_ANGLE)?,
             gnss: Sub::open(node, &GNSS)?,

@@ -1,13 +1,9 @@
 //! Scenarios (`configs/scenarios/*.toml`): path, speed profile, road friction, initial state
 //! and duration of one run.
 
-use std::path::Path as FsPath;
-
 use serde::Deserialize;
 
-use ddev_vehicle::config::{
-    ConfigError, FieldError, Validate, check_positive, check_range, load_toml,
-};
+use ddev_vehicle::config::{FieldError, Validate, check_positive, check_range};
 use ddev_vehicle::{ActuatorFaults, Path, PathSpec, SpeedProfile};
 
 use crate::friction::Friction;
@@ -107,10 +103,6 @@ pub struct InitialSpec {
 }
 
 impl Scenario {
-    pub fn load(path: &FsPath) -> Result<Self, ConfigError> {
-        load_toml(path)
-    }
-
     /// The initial state of the run.
     pub fn initial_state(&self) -> State {
         let i = &self.initial;
@@ -188,6 +180,7 @@ impl Validate for Scenario {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ddev_vehicle::config::Load;
     use ddev_vehicle::config::parse_toml;
 
     const DLC: &str = r#"
@@ -205,14 +198,14 @@ mu = 0.6
 "#;
 
     fn err(text: &str) -> String {
-        parse_toml::<Scenario>(text, FsPath::new("s.toml"))
+        parse_toml::<Scenario>(text, std::path::Path::new("s.toml"))
             .unwrap_err()
             .to_string()
     }
 
     #[test]
     fn a_scenario_loads_with_defaults() {
-        let s: Scenario = parse_toml(DLC, FsPath::new("s.toml")).unwrap();
+        let s: Scenario = parse_toml(DLC, std::path::Path::new("s.toml")).unwrap();
         assert!((s.initial_state().vx_mps - 62.0 / 3.6).abs() < 1e-12);
         assert!(s.build_path().length() > 240.0);
     }

@@ -8,13 +8,13 @@ use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
 use ddev_can_port::{CanRx, CanTx};
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel, trace};
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
-use ddev_runtime::loading::{load, vehicle};
 use ddev_runtime::observer::{LogWriter, Open};
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
 use ddev_types::{
     CAN_BUS, CAN_FEEDBACK, Header, IMU, NodeId, NodeState, PLANT_CHECKPOINT, PlantCheckpoint,
     RECORDED, Stamp, VEHICLE_STATE, VehicleState,
 };
+use ddev_vehicle::config::load_toml;
 use iceoryx2::prelude::*;
 
 use crate::frames::{MAX_FRAMES, lockstep_frames, next_tick, realtime_frames};
@@ -53,9 +53,9 @@ pub struct PlantNode<'a> {
 
 impl<'a> PlantNode<'a> {
     pub fn open(spec: &'a RunSpec) -> anyhow::Result<Self> {
-        let scenario: Scenario = load(&spec.scenario)?;
-        let bridge: BridgeFile = load(&spec.bridge)?;
-        let mut plant = Plant::for_scenario(&vehicle(spec)?, &scenario);
+        let scenario: Scenario = load_toml(&spec.scenario)?;
+        let bridge: BridgeFile = load_toml(&spec.bridge)?;
+        let mut plant = Plant::for_scenario(&spec.vehicle_params()?, &scenario);
         let ecus = Ecus::new(VehicleCodec::ddev()?, bridge.ecu_timeout_ticks);
         let steps = plant.steps_per(spec.period_s());
         let node = create_node(NodeId::Plant.name(), &spec.prefix)?;

@@ -145,6 +145,15 @@ pub struct RunSpec {
 }
 
 impl RunSpec {
+    /// The vehicle of the run (the paper's when the spec names none).
+    pub fn vehicle_params(&self) -> Result<ddev_vehicle::VehicleParams, RuntimeError> {
+        use ddev_vehicle::config::Load;
+        Ok(match &self.vehicle {
+            Some(p) => ddev_vehicle::VehicleParams::load(p)?,
+            None => ddev_vehicle::VehicleParams::paper()?,
+        })
+    }
+
     /// Read and validate the spec a node was started with (`--spec FILE`): every value is
     /// checked before anything is sized or started by it.
     pub fn from_args() -> Result<Self, RuntimeError> {

@@ -4,9 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
-use ddev_vehicle::config::{Validate, load_toml, parse_toml};
 use serde::de::DeserializeOwned;
+
+use crate::{ConfigError, Validate, load_toml, parse_toml};
 
 macro_rules! embed {
     ($name:ident, $path:literal) => {
@@ -27,15 +27,16 @@ embed!(ALLOCATOR, "configs/controllers/allocator.toml");
 embed!(ESTIMATOR, "configs/controllers/estimator.toml");
 embed!(BRIDGE, "configs/can/bridge.toml");
 embed!(DEPLOY_LOCKSTEP, "configs/deploy/lockstep.toml");
+embed!(VEHICLE_PAPER, "configs/vehicle/paper.toml");
 
-/// Load `path`, or the embedded `default` when `path` is `None`.
+/// Load `path`, or the embedded `default` when `path` is `None` (its errors name it
+/// `<file> (embedded)`).
 pub fn load_or<T: DeserializeOwned + Validate>(
     path: Option<&PathBuf>,
     default: (&str, &str),
-) -> anyhow::Result<T> {
+) -> Result<T, ConfigError> {
     match path {
-        Some(p) => Ok(load_toml(p)?),
-        None => parse_toml(default.1, Path::new(&format!("{} (embedded)", default.0)))
-            .with_context(|| "embedded default"),
+        Some(p) => load_toml(p),
+        None => parse_toml(default.1, Path::new(&format!("{} (embedded)", default.0))),
     }
 }

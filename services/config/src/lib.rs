@@ -1,7 +1,10 @@
-//! TOML configuration: loading with one-line errors, and range validation that names the field.
+//! TOML configuration in one place: loading with one-line errors, range validation that
+//! names the field, and the defaults compiled into the binaries ([`embedded`]).
 //!
 //! Every config struct is `#[serde(deny_unknown_fields)]` and implements [`Validate`]. Errors
 //! read `file:line: field: problem; allowed: range`, one line, so a user knows what to fix.
+
+pub mod embedded;
 
 use std::path::{Path, PathBuf};
 
@@ -68,6 +71,16 @@ pub enum ConfigError {
 pub trait Validate {
     fn validate(&self) -> Result<(), FieldError>;
 }
+
+/// Every validated config loads the same way: `XConfig::load(path)`.
+pub trait Load: DeserializeOwned + Validate {
+    /// Read, parse and validate `path`.
+    fn load(path: &Path) -> Result<Self, ConfigError> {
+        load_toml(path)
+    }
+}
+
+impl<T: DeserializeOwned + Validate> Load for T {}
 
 /// Read, parse and validate a TOML file.
 pub fn load_toml<T: DeserializeOwned + Validate>(path: &Path) -> Result<T, ConfigError> {
