@@ -23,9 +23,18 @@ pub use ports::{Pub, Sub, create_node};
 pub use run_stage::{Stage, run_stage};
 pub use spec::{Clock, RunSpec, Topology};
 
-/// Why a port could not be opened or used. The iceoryx2 error text is kept.
+/// Why a port could not be opened or used, a config not loaded, a core not built.
 #[derive(Debug, thiserror::Error)]
 pub enum RuntimeError {
+    /// An iceoryx2 call failed: on which node or topic, which operation, and iceoryx2's own
+    /// typed error as the source.
+    #[error("{on}: iceoryx2 {op}")]
+    Iceoryx2 {
+        on: String,
+        op: &'static str,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     #[error("iceoryx2 node {name}: {reason}")]
     Node { name: String, reason: String },
     #[error("topic {topic}: {reason}")]
@@ -36,7 +45,7 @@ pub enum RuntimeError {
     #[error(transparent)]
     Config(#[from] ddev_vehicle::ConfigError),
     /// A stage's core refused its configuration.
-    #[error("{stage}: {source}")]
+    #[error("{stage}")]
     Build {
         stage: &'static str,
         #[source]
@@ -45,6 +54,19 @@ pub enum RuntimeError {
 }
 
 impl RuntimeError {
+    /// For `map_err`: iceoryx2's error of operation `op` on `on` (a node or topic name).
+    pub fn iceoryx2<E: std::error::Error + Send + Sync + 'static>(
+        on: impl Into<String>,
+        op: &'static str,
+    ) -> impl FnOnce(E) -> RuntimeError {
+        let on = on.into();
+        move |e| RuntimeError::Iceoryx2 {
+            on,
+            op,
+            source: Box::new(e),
+        }
+    }
+
     /// For `map_err`: the core of `stage` could not be built.
     pub fn build<E: std::error::Error + Send + Sync + 'static>(
         stage: &'static str,

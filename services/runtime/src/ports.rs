@@ -17,11 +17,12 @@ use ddev_types::{Message, Topic};
 
 use crate::RuntimeError;
 
-fn topic_err(topic: &'static str) -> impl Fn(&dyn Debug) -> RuntimeError {
-    move |e| RuntimeError::Topic {
-        topic,
-        reason: format!("{e:?}"),
-    }
+/// For `map_err`: iceoryx2's error of `op` on `topic`.
+fn topic_err<E: std::error::Error + Send + Sync + 'static>(
+    topic: &'static str,
+    op: &'static str,
+) -> impl FnOnce(E) -> RuntimeError {
+    RuntimeError::iceoryx2(topic, op)
 }
 
 static ROOT_PATH: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
@@ -36,26 +37,29 @@ pub fn set_root_path(dir: &std::path::Path) {
 /// An iceoryx2 node whose resources all carry `prefix` (e.g. `ddev_<run id>_`), with
 /// iceoryx2's SIGINT/SIGTERM handling in place.
 pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, RuntimeError> {
-    let err = |e: &dyn Debug| RuntimeError::Node {
-        name: name.to_string(),
-        reason: format!("{e:?}"),
-    };
     // iceoryx2 warns that no iceoryx2.toml was found: we configure it in code
     set_log_level_from_env_or(LogLevel::Error);
     let mut cfg = Config::global_config().clone();
-    cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| err(&e))?;
+    cfg.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(RuntimeError::iceoryx2(format!("node {name}"), "prefix"))?;
     if let Some(root) = ROOT_PATH.get() {
         // iceoryx2 wants the directory with its trailing slash
         let text = format!("{}/", root.display().to_string().trim_end_matches('/'));
-        let path = iceoryx2::prelude::Path::new(text.as_bytes()).map_err(|e| err(&e))?;
+        let path = iceoryx2::prelude::Path::new(text.as_bytes())
+            .map_err(RuntimeError::iceoryx2(format!("node {name}"), "root path"))?;
         cfg.global.set_root_path(&path);
     }
-    let node_name: NodeName = name.try_into().map_err(|e| err(&e))?;
+    let node_name: NodeName = name
+        .try_into()
+        .map_err(RuntimeError::iceoryx2(format!("node {name}"), "node name"))?;
     let node = NodeBuilder::new()
         .name(&node_name)
         .config(&cfg)
         .create::<ipc::Service>()
-        .map_err(|e| err(&e))?;
+        .map_err(RuntimeError::iceoryx2(
+            format!("node {name}"),
+            "create node",
+        ))?;
     restrict_management_segment(prefix);
     // iceoryx2 installs its SIGINT/SIGTERM handler on first use: use it now, so a signal
     // during start-up is a clean shutdown too (and not the default action, which would leave
@@ -145,8 +149,10 @@ fn service<T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     topic: &Topic,
 ) -> Result<(PubSubFactory<T>, EventFactory), RuntimeError> {
-    let err = topic_err(topic.name);
-    let name: ServiceName = topic.name.try_into().map_err(|e| err(&e))?;
+    let name: ServiceName = topic
+        .name
+        .try_into()
+        .map_err(topic_err(topic.name, "service name"))?;
     let pubsub = node
         .service_builder(&name)
         .publish_subscribe::<T>()
@@ -155,7 +161,7 @@ fn service<T: Debug + ZeroCopySend + Copy + 'static>(
         .subscriber_max_buffer_size(MAX_BUFFER)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| err(&e))?;
+        .map_err(topic_err(topic.name, "open publish-subscribe service"))?;
     // one notifier, the publisher's: no other process can wake the topic's listeners
     // (and a deadline never counts from a wake-up anyway, see `Monitor::run`)
     let event = node
@@ -163,16 +169,21 @@ fn service<T: Debug + ZeroCopySend + Copy + 'static>(
         .event()
         .max_notifiers(1)
         .open_or_create()
-        .map_err(|e| err(&e))?;
+        .map_err(topic_err(topic.name, "open event service"))?;
     Ok((pubsub, event))
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
     pub fn open(node: &Node<ipc::Service>, topic: &Topic) -> Result<Self, RuntimeError> {
-        let err = topic_err(topic.name);
         let (pubsub, event) = service::<T>(node, topic)?;
-        let publisher = pubsub.publisher_builder().create().map_err(|e| err(&e))?;
-        let notifier = event.notifier_builder().create().map_err(|e| err(&e))?;
+        let publisher = pubsub
+            .publisher_builder()
+            .create()
+            .map_err(topic_err(topic.name, "create publisher"))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(topic_err(topic.name, "create notifier"))?;
         Ok(Self {
             topic: topic.name,
             service: pubsub,
@@ -197,14 +208,18 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
         }
         self.publisher
             .update_connections()
-            .map_err(|e| topic_err(self.topic)(&e))
+            .map_err(topic_err(self.topic, "update connections"))
     }
 
     /// Send a copy of `value`, then wake the listeners. Returns how many subscribers got it.
     pub fn send(&self, value: T) -> Result<usize, RuntimeError> {
-        let err = topic_err(self.topic);
-        let n = self.publisher.send_copy(value).map_err(|e| err(&e))?;
-        self.notifier.notify().map_err(|e| err(&e))?;
+        let n = self
+            .publisher
+            .send_copy(value)
+            .map_err(topic_err(self.topic, "send"))?;
+        self.notifier
+            .notify()
+            .map_err(topic_err(self.topic, "notify"))?;
         Ok(n)
     }
 }
@@ -221,14 +236,16 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         topic: &Topic,
         n: usize,
     ) -> Result<Self, RuntimeError> {
-        let err = topic_err(topic.name);
         let (pubsub, event) = service::<T>(node, topic)?;
         let subscriber = pubsub
             .subscriber_builder()
             .buffer_size(n.min(MAX_BUFFER))
             .create()
-            .map_err(|e| err(&e))?;
-        let listener = event.listener_builder().create().map_err(|e| err(&e))?;
+            .map_err(topic_err(topic.name, "create subscriber"))?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(topic_err(topic.name, "create listener"))?;
         Ok(Self {
             topic: topic.name,
             producer: topic.producer.name(),
@@ -256,7 +273,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         self.listener
             .try_wait(|_| {})
             .map(|_| ())
-            .map_err(|e| topic_err(self.topic)(&e))
+            .map_err(topic_err(self.topic, "try_wait"))
     }
 
     /// Whether a sample of a later tick was read ahead by [`Sub::take_seq`].
@@ -277,7 +294,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
             let sample = self
                 .subscriber
                 .receive()
-                .map_err(|e| topic_err(self.topic)(&e))?;
+                .map_err(topic_err(self.topic, "receive"))?;
             let Some(sample) = sample else {
                 return Ok(None);
             };
@@ -397,7 +414,6 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     /// EINTR that no termination signal caused (a SIGSTOP/SIGCONT) is just an early return.
     pub fn wait(&self, timeout: Duration) -> Result<bool, RuntimeError> {
         use iceoryx2::port::listener::ListenerWaitError;
-        let err = topic_err(self.topic);
         let mut woke = false;
         match self.listener.timed_wait(|_| woke = true, timeout) {
             Ok(_) => Ok(woke),
@@ -406,7 +422,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
             {
                 Ok(woke)
             }
-            Err(e) => Err(err(&e)),
+            Err(e) => Err(topic_err(self.topic, "timed_wait")(e)),
         }
     }
 }
@@ -420,6 +436,20 @@ mod tests {
     /// (iceoryx2 leaves one 16-byte management file per prefix in /dev/shm by design.)
     fn prefix(tag: &str) -> String {
         format!("ddevtest_{tag}_")
+    }
+
+    #[test]
+    fn an_iceoryx2_error_keeps_its_type_as_the_source() {
+        let Err(e) = create_node("test_node", "bad/prefix") else {
+            panic!("a prefix with a slash is not a file name")
+        };
+        assert!(
+            matches!(&e, RuntimeError::Iceoryx2 { op: "prefix", .. }),
+            "{e:?}"
+        );
+        let source = std::error::Error::source(&e).expect("iceoryx2's error is kept");
+        assert!(!source.to_string().is_empty());
+        assert_eq!(e.to_string(), "node test_node: iceoryx2 prefix");
     }
 
     #[test]

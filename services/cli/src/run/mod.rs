@@ -69,7 +69,7 @@ pub struct NodeArgs {
 pub fn node(args: &NodeArgs) -> anyhow::Result<()> {
     let spec = RunSpec::from_args()?;
     match args.name.as_str() {
-        "plant" => ddev_plant_node::run(&spec),
+        "plant" => ddev_plant_node::run(&spec).map_err(Into::into),
         "ampc" => ddev_ampc_node::run(&spec).map_err(Into::into),
         "dyc" => ddev_dyc_node::run(&spec).map_err(Into::into),
         "allocator" => ddev_allocator_node::run(&spec).map_err(Into::into),

@@ -15,18 +15,27 @@ pub fn write(path: &Path, c: &PlantCheckpoint) -> std::io::Result<()> {
     std::fs::rename(tmp, path)
 }
 
-pub fn read(path: &Path) -> anyhow::Result<PlantCheckpoint> {
-    let text = std::fs::read_to_string(path)?;
-    let mut it = text.split_whitespace();
-    let mut next = || {
-        it.next()
-            .ok_or_else(|| anyhow::anyhow!("{}: too short", path.display()))
+/// Why a checkpoint file could not be read back.
+#[derive(Debug, thiserror::Error)]
+#[error("checkpoint {path}: {reason}")]
+pub struct CheckpointError {
+    pub path: std::path::PathBuf,
+    pub reason: String,
+}
+
+pub fn read(path: &Path) -> Result<PlantCheckpoint, CheckpointError> {
+    let fail = |reason: String| CheckpointError {
+        path: path.to_path_buf(),
+        reason,
     };
-    let seq: u64 = next()?.parse()?;
-    let t_ns: u64 = next()?.parse()?;
+    let text = std::fs::read_to_string(path).map_err(|e| fail(e.to_string()))?;
+    let mut it = text.split_whitespace();
+    let mut next = || it.next().ok_or_else(|| fail("too short".into()));
+    let seq: u64 = next()?.parse().map_err(|e| fail(format!("seq: {e}")))?;
+    let t_ns: u64 = next()?.parse().map_err(|e| fail(format!("time: {e}")))?;
     let mut v = [0.0; 24];
     for x in &mut v {
-        *x = next()?.parse()?;
+        *x = next()?.parse().map_err(|e| fail(format!("value: {e}")))?;
     }
     let mut c = PlantCheckpoint {
         header: Header::new(seq, t_ns),
@@ -35,7 +44,6 @@ pub fn read(path: &Path) -> anyhow::Result<PlantCheckpoint> {
     c.state.copy_from_slice(&v[..19]);
     c.torque_nm.copy_from_slice(&v[19..23]);
     c.delta_rad = v[23];
-    c.validate()
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    c.validate().map_err(|e| fail(e.to_string()))?;
     Ok(c)
 }

@@ -7,6 +7,7 @@ use std::time::Duration;
 use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
 use ddev_can_port::{CanRx, CanTx};
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel, trace};
+use ddev_runtime::RuntimeError;
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
 use ddev_runtime::observer::{LogWriter, Open};
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
@@ -52,11 +53,14 @@ pub struct PlantNode<'a> {
 }
 
 impl<'a> PlantNode<'a> {
-    pub fn open(spec: &'a RunSpec) -> anyhow::Result<Self> {
+    pub fn open(spec: &'a RunSpec) -> Result<Self, RuntimeError> {
         let scenario: Scenario = load_toml(&spec.scenario)?;
         let bridge: BridgeFile = load_toml(&spec.bridge)?;
         let mut plant = Plant::for_scenario(&spec.vehicle_params()?, &scenario);
-        let ecus = Ecus::new(VehicleCodec::ddev()?, bridge.ecu_timeout_ticks);
+        let ecus = Ecus::new(
+            VehicleCodec::ddev().map_err(RuntimeError::build("plant: the DBC"))?,
+            bridge.ecu_timeout_ticks,
+        );
         let steps = plant.steps_per(spec.period_s());
         let node = create_node(NodeId::Plant.name(), &spec.prefix)?;
         let out = Pub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
@@ -79,11 +83,15 @@ impl<'a> PlantNode<'a> {
         let mut first_tick = 0;
         // a restarted plant (realtime) continues from the checkpoint `ddev run` left for it
         let resume = match (&spec.plant_checkpoint, RunSpec::restarted()) {
-            (Some(path), true) if path.exists() => Some(checkpoint::read(path)?),
+            (Some(path), true) if path.exists() => {
+                Some(checkpoint::read(path).map_err(RuntimeError::build("plant"))?)
+            }
             _ => None,
         };
         if let Some(c) = &resume {
-            plant.restore(&c.state)?;
+            plant
+                .restore(&c.state)
+                .map_err(RuntimeError::build("plant: checkpoint"))?;
             commands = Commands {
                 torque_nm: c.torque_nm,
                 delta_rad: c.delta_rad,
@@ -118,7 +126,7 @@ impl<'a> PlantNode<'a> {
 
     /// After READY: the three controllers read the state (or the estimator the sensors),
     /// the bridge the feedback.
-    pub fn wait_for_readers(&mut self) -> anyhow::Result<()> {
+    pub fn wait_for_readers(&mut self) -> Result<(), RuntimeError> {
         let spec = self.spec;
         let n = spec.subscribers_of(&VEHICLE_STATE);
         self.out.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)?;
@@ -136,7 +144,7 @@ impl<'a> PlantNode<'a> {
 
     /// Tick `k`: feedback, sensors and state out; the frames of the tick in (lockstep: all
     /// five; realtime: what came by the next tick); integrate to k + 1; checkpoint.
-    pub fn tick(&mut self, k: u64) -> anyhow::Result<Next> {
+    pub fn tick(&mut self, k: u64) -> Result<Next, RuntimeError> {
         let start = monotonic_ns();
         self.publish(k)?;
         self.mon.record_cycle(k, start, monotonic_ns());
@@ -172,7 +180,7 @@ impl<'a> PlantNode<'a> {
     }
 
     /// The ECUs' feedback, the sensors (estimating) and the state of tick `k`.
-    fn publish(&mut self, k: u64) -> anyhow::Result<()> {
+    fn publish(&mut self, k: u64) -> Result<(), RuntimeError> {
         let o = self.plant.outputs(&self.commands);
         self.csv.record(o);
         let mu = self.plant.friction().nominal_mu(o.state.distance_m);
@@ -193,7 +201,7 @@ impl<'a> PlantNode<'a> {
     }
 
     /// Decode the frames as the ECUs would, integrate to tick k + 1, send the checkpoint.
-    fn advance(&mut self, k: u64) -> anyhow::Result<()> {
+    fn advance(&mut self, k: u64) -> Result<(), RuntimeError> {
         let (torque_nm, delta_rad) = self.ecus.receive(&self.frames);
         self.commands = Commands {
             torque_nm,

@@ -6,6 +6,7 @@ use std::time::Duration;
 use ddev_can::Frame;
 use ddev_can_port::CanRx;
 use ddev_runtime::LOCKSTEP_TIMEOUT;
+use ddev_runtime::RuntimeError;
 use ddev_runtime::clock::{PeriodicTimer, Wake};
 use iceoryx2::prelude::*;
 
@@ -13,7 +14,7 @@ use iceoryx2::prelude::*;
 pub const MAX_FRAMES: usize = 32;
 
 /// Lockstep: wait until all five frames of tick `k` are there (a frame per id).
-pub fn lockstep_frames(bus: &CanRx, k: u64, frames: &mut Vec<Frame>) -> anyhow::Result<bool> {
+pub fn lockstep_frames(bus: &CanRx, k: u64, frames: &mut Vec<Frame>) -> Result<bool, RuntimeError> {
     let start = std::time::Instant::now();
     while frames.len() < 5 {
         bus.drain(|seq, f| {
@@ -22,11 +23,15 @@ pub fn lockstep_frames(bus: &CanRx, k: u64, frames: &mut Vec<Frame>) -> anyhow::
             }
         })?;
         if frames.len() < 5 {
-            anyhow::ensure!(
-                start.elapsed() < LOCKSTEP_TIMEOUT,
-                "tick {k}: {} of 5 CAN frames after {LOCKSTEP_TIMEOUT:?}",
-                frames.len()
-            );
+            if start.elapsed() >= LOCKSTEP_TIMEOUT {
+                return Err(RuntimeError::Topic {
+                    topic: ddev_types::CAN_BUS.name,
+                    reason: format!(
+                        "tick {k}: {} of 5 CAN frames after {LOCKSTEP_TIMEOUT:?}",
+                        frames.len()
+                    ),
+                });
+            }
             bus.wait(Duration::from_millis(5))?;
         }
     }
@@ -35,7 +40,7 @@ pub fn lockstep_frames(bus: &CanRx, k: u64, frames: &mut Vec<Frame>) -> anyhow::
 
 /// Realtime: whatever arrived by now, oldest first (late frames of earlier ticks included:
 /// the ECUs see them as real ones would); `true` when all five of tick `k` are among them.
-pub fn realtime_frames(bus: &CanRx, k: u64, frames: &mut Vec<Frame>) -> anyhow::Result<bool> {
+pub fn realtime_frames(bus: &CanRx, k: u64, frames: &mut Vec<Frame>) -> Result<bool, RuntimeError> {
     let mut of_k = 0;
     bus.drain(|seq, f| {
         if frames.len() < MAX_FRAMES {

@@ -13,11 +13,12 @@ mod frames;
 mod sensor_ports;
 
 use ddev_runtime::RunSpec;
+use ddev_runtime::RuntimeError;
 
 use clock::{Next, PlantNode};
 
 /// The plant process (`ddev node plant`, `ddev-plant`).
-pub fn run(spec: &RunSpec) -> anyhow::Result<()> {
+pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
     ddev_runtime::telemetry::init_tracing();
     let mut plant = PlantNode::open(spec)?;
     ddev_runtime::ready("plant");

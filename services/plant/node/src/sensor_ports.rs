@@ -1,6 +1,7 @@
 //! The simulated sensors' topics (with `state_source = "estimator"`).
 
 use ddev_runtime::Pub;
+use ddev_runtime::RuntimeError;
 use ddev_types::{
     GNSS, GnssFix, Header, IMU, ImuSample, STEERING_ANGLE, SteeringAngle, WHEEL_SPEED, WheelSpeeds,
 };
@@ -15,7 +16,7 @@ pub struct SensorPorts {
 }
 
 impl SensorPorts {
-    pub fn open(node: &Node<ipc::Service>) -> anyhow::Result<Self> {
+    pub fn open(node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
         Ok(Self {
             imu: Pub::open(node, &IMU)?,
             wheels: Pub::open(node, &WHEEL_SPEED)?,
@@ -32,7 +33,7 @@ impl SensorPorts {
         header: Header,
         f: &ddev_vehicle::SensorFrame,
         lockstep: bool,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), RuntimeError> {
         let m = ddev_types::sensors::sensors_to_wire(header, f);
         if let Some(w) = m.wheels {
             self.wheels.send(w)?;

@@ -28,16 +28,12 @@ impl Monitor {
         received: Stamp,
         mut step: impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
     ) -> Result<Ended, RuntimeError> {
-        let ws_err = |e: &dyn std::fmt::Debug| RuntimeError::Topic {
-            topic: trigger.topic(),
-            reason: format!("waitset: {e:?}"),
-        };
         let waitset = WaitSetBuilder::new()
             .create::<ipc::Service>()
-            .map_err(|e| ws_err(&e))?;
+            .map_err(RuntimeError::iceoryx2(trigger.topic(), "create waitset"))?;
         let guard = waitset
             .attach_notification(trigger.listener())
-            .map_err(|e| ws_err(&e))?;
+            .map_err(RuntimeError::iceoryx2(trigger.topic(), "attach to waitset"))?;
         let deadline_ns = u64::try_from(self.deadline.as_nanos()).unwrap_or(u64::MAX);
         self.state = NodeState::Running;
         let mut valid_ns = self.last_input_ns;
@@ -68,7 +64,7 @@ impl Monitor {
                     },
                     Duration::from_nanos(due_ns - now),
                 )
-                .map_err(|e| ws_err(&e))?;
+                .map_err(RuntimeError::iceoryx2(trigger.topic(), "wait"))?;
             if self.last_input_ns != valid_ns {
                 valid_ns = self.last_input_ns;
                 due_ns = valid_ns.saturating_add(deadline_ns);
