@@ -24,10 +24,11 @@ pub use ddev_vehicle::SolverStatus;
 pub use header::{Header, Stamp, Trace};
 pub use health::{Health, NodeState};
 pub use messages::{
-    ActuatorStatus, CanFrame, ChassisDemand, GnssFix, ImuSample, Message, PlantCheckpoint,
-    SteeringAngle, SteeringCmd, VehicleState, WheelSpeeds, WheelTorqueCmd,
+    ActuatorStatus, CanFrame, ChassisDemand, Message, PlantCheckpoint, SteeringCmd, VehicleState,
+    WheelTorqueCmd,
 };
 pub use nodes::NodeId;
+pub use sensors::{GnssFix, ImuSample, SteeringAngle, WheelSpeeds};
 pub use topics::{
     ACTUATOR_STATUS, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, ESTIMATED_STATE, GNSS, HEALTH, IMU,
     PLANT_CHECKPOINT, RECORDED, STEERING_ANGLE, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE,

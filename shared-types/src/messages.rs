@@ -93,81 +93,6 @@ impl VehicleState {
     }
 }
 
-/// The IMU at tick k (`ddev/sensors/imu`): body-frame accelerations at the CG, yaw rate.
-/// The sensor messages carry raw readings: their values are checked, counted and rejected
-/// by the estimator (per sensor), not here.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("ddev.ImuSample.v1")]
-#[repr(C)]
-pub struct ImuSample {
-    pub header: Header,
-    /// The tick's instant, s (the estimator's clock, exactly as the plant has it).
-    pub t_s: f64,
-    pub ax_mps2: f64,
-    pub ay_mps2: f64,
-    pub yaw_rate_radps: f64,
-    /// 0: the IMU delivered nothing this tick (a lockstep run's form of a stopped IMU; in
-    /// real time a stopped IMU sends nothing).
-    pub fresh: u8,
-    pub _pad: [u8; 7],
-}
-
-impl ImuSample {
-    pub fn validate(&self) -> Result<(), ValidationError> {
-        flag("fresh", self.fresh)
-    }
-}
-
-/// The four wheel-speed sensors at tick k (`ddev/sensors/wheel_speed`), rad/s.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("ddev.WheelSpeeds.v1")]
-#[repr(C)]
-pub struct WheelSpeeds {
-    pub header: Header,
-    pub omega_radps: [f64; 4],
-}
-
-impl WheelSpeeds {
-    pub fn validate(&self) -> Result<(), ValidationError> {
-        Ok(())
-    }
-}
-
-/// The steering-angle sensor at tick k (`ddev/sensors/steering`), road-wheel angle.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("ddev.SteeringAngle.v1")]
-#[repr(C)]
-pub struct SteeringAngle {
-    pub header: Header,
-    pub delta_rad: f64,
-}
-
-impl SteeringAngle {
-    pub fn validate(&self) -> Result<(), ValidationError> {
-        Ok(())
-    }
-}
-
-/// A GNSS fix delivered at tick k (`ddev/sensors/gnss`), describing the vehicle at
-/// `measured_s` (earlier: the receiver's latency).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("ddev.GnssFix.v1")]
-#[repr(C)]
-pub struct GnssFix {
-    pub header: Header,
-    pub measured_s: f64,
-    pub x_m: f64,
-    pub y_m: f64,
-    pub heading_rad: f64,
-    pub speed_mps: f64,
-}
-
-impl GnssFix {
-    pub fn validate(&self) -> Result<(), ValidationError> {
-        Ok(())
-    }
-}
-
 /// Upper layer output (`ddev/ampc/steering_cmd`): front road-wheel angle and what produced it.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("ddev.SteeringCmd.v2")]
@@ -433,7 +358,7 @@ impl CanFrame {
     }
 }
 
-fn flag(field: &'static str, v: u8) -> Result<(), ValidationError> {
+pub(crate) fn flag(field: &'static str, v: u8) -> Result<(), ValidationError> {
     if v > 1 {
         return Err(ValidationError::Invalid {
             field,
@@ -604,9 +529,9 @@ message!(
     CanFrame,
     ActuatorStatus,
     PlantCheckpoint,
-    ImuSample,
-    WheelSpeeds,
-    SteeringAngle,
-    GnssFix,
+    crate::ImuSample,
+    crate::WheelSpeeds,
+    crate::SteeringAngle,
+    crate::GnssFix,
     crate::Health
 );
