@@ -1,0 +1,215 @@
+//! The subscribing side of a topic: the newest sample, a tick's sample by seq (reading
+//! ahead keeps a later one), draining, waiting on the listener, and the publisher identity
+//! check (a foreign publisher's samples are counted and skipped).
+
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+
+use ddev_types::{Message, Topic};
+
+use super::*;
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
+    /// A controller's subscriber (latest value wins).
+    pub fn open(node: &Node<ipc::Service>, topic: &Topic) -> Result<Self, RuntimeError> {
+        Self::open_buffered(node, topic, buffer(topic))
+    }
+
+    /// A subscriber that keeps up to `n` samples (≤ 64), e.g. a recorder's.
+    pub fn open_buffered(
+        node: &Node<ipc::Service>,
+        topic: &Topic,
+        n: usize,
+    ) -> Result<Self, RuntimeError> {
+        let (pubsub, event) = service::<T>(node, topic)?;
+        let subscriber = pubsub
+            .subscriber_builder()
+            .buffer_size(n.min(MAX_BUFFER))
+            .create()
+            .map_err(topic_err(topic.name, "create subscriber"))?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(topic_err(topic.name, "create listener"))?;
+        Ok(Self {
+            topic: topic.name,
+            producer: topic.producer.name(),
+            service: pubsub,
+            subscriber,
+            listener,
+            ahead: Cell::new(None),
+            trusted: Cell::new(None),
+            refused: Cell::new(None),
+        })
+    }
+
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+
+    /// The event listener (a WaitSet attaches it with a deadline).
+    pub fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+
+    /// Take the pending wake-ups off the listener (a WaitSet reports them but does not
+    /// consume them).
+    pub fn consume_events(&self) -> Result<(), RuntimeError> {
+        self.listener
+            .try_wait(|_| {})
+            .map(|_| ())
+            .map_err(topic_err(self.topic, "try_wait"))
+    }
+
+    /// Whether a sample of a later tick was read ahead by [`Sub::take_seq`].
+    pub fn has_ahead(&self) -> bool {
+        let v = self.ahead.take();
+        let some = v.is_some();
+        self.ahead.set(v);
+        some
+    }
+
+    /// The next sample of the producer: the one read ahead, if any, else the oldest waiting
+    /// (a foreign publisher's samples are counted and skipped).
+    fn receive_one(&self) -> Result<Option<T>, RuntimeError> {
+        if let Some(v) = self.ahead.take() {
+            return Ok(Some(v));
+        }
+        loop {
+            let sample = self
+                .subscriber
+                .receive()
+                .map_err(topic_err(self.topic, "receive"))?;
+            let Some(sample) = sample else {
+                return Ok(None);
+            };
+            if self.is_from_producer(sample.header().publisher_id()) {
+                return Ok(Some(*sample.payload()));
+            }
+            crate::identity::count_foreign();
+        }
+    }
+
+    /// Whether publisher `id` is the topic's producer (checked once per new publisher).
+    fn is_from_producer(&self, id: UniquePublisherId) -> bool {
+        let policy = crate::identity::policy();
+        if policy.check == crate::identity::PublisherCheck::Any || self.trusted.get() == Some(id) {
+            return true;
+        }
+        let now = crate::clock::monotonic_ns();
+        if let Some((r, at)) = self.refused.get()
+            && r == id
+            && now.saturating_sub(at) < RECHECK_NS
+        {
+            return false;
+        }
+        use iceoryx2::service::port_factory::PortFactory;
+        let mut pid = None;
+        self.service.dynamic_config().list_publishers(|d| {
+            if d.publisher_id == id {
+                pid = d.node_id.pid::<ipc::Service>().ok().map(|p| p.value());
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        let ok = pid.is_some_and(|p| crate::identity::is_producer(policy, self.producer, p));
+        if ok {
+            self.trusted.set(Some(id));
+        } else {
+            if self.refused.get().is_none_or(|(r, _)| r != id) {
+                tracing::warn!(topic = self.topic, producer = self.producer, pid = ?pid,
+                    "foreign publisher: its samples are dropped");
+            }
+            self.refused.set(Some((id, now)));
+        }
+        ok
+    }
+
+    /// Every sample waiting, oldest first.
+    pub fn drain(&self, mut f: impl FnMut(T)) -> Result<usize, RuntimeError> {
+        let mut n = 0;
+        while let Some(v) = self.receive_one()? {
+            f(v);
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// The newest sample waiting, if any (older ones are dropped: latest value wins).
+    pub fn latest(&self) -> Result<Option<T>, RuntimeError> {
+        let mut last = None;
+        self.drain(|v| last = Some(v))?;
+        Ok(last)
+    }
+
+    /// Wait (up to `total`) for the first sample that `accept` takes; others are dropped.
+    pub fn wait_for(
+        &self,
+        total: Duration,
+        mut accept: impl FnMut(&T) -> bool,
+    ) -> Result<T, RuntimeError> {
+        let start = std::time::Instant::now();
+        loop {
+            let mut found = None;
+            self.drain(|v| {
+                if found.is_none() && accept(&v) {
+                    found = Some(v);
+                }
+            })?;
+            if let Some(v) = found {
+                return Ok(v);
+            }
+            if start.elapsed() > total {
+                return Err(RuntimeError::Topic {
+                    topic: self.topic,
+                    reason: format!("no matching sample within {total:?}"),
+                });
+            }
+            self.wait(Duration::from_millis(5))?;
+        }
+    }
+
+    /// Wait up to `timeout` for the sample of tick `k`. Older samples are dropped; a newer one
+    /// means tick k's was lost, and stays for the next call. `None`: not there (lost or late).
+    pub fn take_seq(&self, k: u64, timeout: Duration) -> Result<Option<T>, RuntimeError>
+    where
+        T: Message,
+    {
+        let start = std::time::Instant::now();
+        loop {
+            while let Some(v) = self.receive_one()? {
+                let seq = v.header().seq;
+                if seq == k {
+                    return Ok(Some(v));
+                }
+                if seq > k {
+                    self.ahead.set(Some(v));
+                    return Ok(None);
+                }
+            }
+            let left = timeout.saturating_sub(start.elapsed());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            self.wait(left.min(Duration::from_millis(5)))?;
+        }
+    }
+
+    /// Block until a notification arrives or `timeout` passes; `true` when notified. An
+    /// EINTR that no termination signal caused (a SIGSTOP/SIGCONT) is just an early return.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, RuntimeError> {
+        use iceoryx2::port::listener::ListenerWaitError;
+        let mut woke = false;
+        match self.listener.timed_wait(|_| woke = true, timeout) {
+            Ok(_) => Ok(woke),
+            Err(ListenerWaitError::InterruptSignal)
+                if !iceoryx2_bb_posix::signal::SignalHandler::termination_requested() =>
+            {
+                Ok(woke)
+            }
+            Err(e) => Err(topic_err(self.topic, "timed_wait")(e)),
+        }
+    }
+}
