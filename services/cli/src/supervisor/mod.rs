@@ -3,16 +3,16 @@
 //! per the topology's policy (as systemd would with `Restart=on-failure`), collects each
 //! node's `DONE {json}` report, and stops everything: SIGTERM, then SIGKILL after a timeout.
 
-use std::fs::File;
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::process::{Child, ExitStatus};
+use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use ddev_runtime::monitor::NodeReport;
 use ddev_runtime::spec::{Restart, Supervision};
+
+mod spawn;
 
 /// One supervised node process.
 struct Proc {
@@ -95,74 +95,6 @@ impl Supervisor {
     /// Run `f(name)` before each restart; with it, a failed plant is restarted too.
     pub fn before_restart(&mut self, f: impl FnMut(&str) + 'static) {
         self.before_restart = Some(Box::new(f));
-    }
-
-    fn spawn(&self, name: &str, incarnation: u32) -> anyhow::Result<(Child, Receiver<String>)> {
-        let log = self.logs.join(format!("{name}.log"));
-        let stderr = File::options()
-            .create(true)
-            .append(true)
-            .open(&log)
-            .with_context(|| format!("{}: cannot open", log.display()))?;
-        let mut cmd = Command::new(&self.exe);
-        cmd.args(["node", name, "--spec"])
-            .arg(&self.spec_path)
-            .env("DDEV_INCARNATION", incarnation.to_string())
-            .stdout(Stdio::piped())
-            .stderr(stderr);
-        stop_with_parent(&mut cmd);
-        let mut child = cmd
-            .spawn()
-            .with_context(|| format!("cannot start node {name}"))?;
-        // the consumers take this node's samples by this PID (publisher_check = "supervisor")
-        if let Some(dir) = &self.pids_dir {
-            let file = ddev_runtime::identity::pid_file(dir, name);
-            if let Err(e) = std::fs::write(&file, child.id().to_string()) {
-                let _ = child.kill();
-                let _ = child.wait();
-                anyhow::bail!("{}: {e}", file.display());
-            }
-        }
-        let stdout = child.stdout.take().context("child stdout")?;
-        let (tx, rx) = channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        let start = Instant::now();
-        loop {
-            match rx.recv_timeout(Duration::from_millis(50)) {
-                Ok(line) if line.starts_with("READY") => return Ok((child, rx)),
-                Ok(_) => {}
-                Err(RecvTimeoutError::Timeout)
-                    if ddev_runtime::signals::termination_requested() =>
-                {
-                    // SAFETY: kill(2) on the child we just spawned and have not reaped.
-                    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-                    let _ = child.wait();
-                    anyhow::bail!("interrupted by a signal while node {name} was starting");
-                }
-                Err(RecvTimeoutError::Timeout) if start.elapsed() < START_TIMEOUT => {
-                    if let Some(status) = child.try_wait()? {
-                        anyhow::bail!(
-                            "node {name} did not start ({status}): {}",
-                            last_line(&log).unwrap_or_else(|| format!("see {}", log.display()))
-                        );
-                    }
-                }
-                Err(_) => {
-                    let _ = child.kill();
-                    let status = child.wait()?;
-                    anyhow::bail!(
-                        "node {name} did not start ({status}): {}",
-                        last_line(&log).unwrap_or_else(|| format!("see {}", log.display()))
-                    );
-                }
-            }
-        }
     }
 
     /// Start `name` and wait until its ports are up.
@@ -394,28 +326,5 @@ impl Drop for Supervisor {
         if self.procs.iter().any(|p| p.exit.is_none()) {
             self.stop(Duration::ZERO);
         }
-    }
-}
-
-/// The node gets SIGTERM when the supervisor dies, however it dies (`kill -9` included):
-/// no node runs on unsupervised. (PR_SET_PDEATHSIG follows the spawning thread: the
-/// supervisor spawns from its main thread only.)
-fn stop_with_parent(cmd: &mut Command) {
-    use std::os::unix::process::CommandExt;
-    // SAFETY: getpid(2) has no preconditions.
-    let parent = unsafe { libc::getpid() };
-    // SAFETY: between fork and exec only async-signal-safe calls: prctl(2) and getppid(2),
-    // and an io::Error made from a raw errno (no allocation).
-    unsafe {
-        cmd.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            // the supervisor died between fork and prctl: do not start at all
-            if libc::getppid() != parent {
-                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
-            }
-            Ok(())
-        });
     }
 }
