@@ -8,17 +8,6 @@ use std::sync::atomic::Ordering;
 use super::Monitor;
 use crate::clock::monotonic_ns;
 
-/// The budget of a stage's own work (the plant's is its period, checked by its clock).
-pub(super) fn work_budget_us(name: &str, b: &crate::spec::Budgets) -> Option<f64> {
-    match name {
-        "ampc" => Some(b.ampc_us),
-        "dyc" => Some(b.dyc_us),
-        "allocator" => Some(b.allocator_us),
-        "can-bridge" => Some(b.bridge_us),
-        _ => None,
-    }
-}
-
 impl Monitor {
     /// Count and report a deadline miss: WARN, Health counter, a line in the run's log.
     pub fn deadline_miss(

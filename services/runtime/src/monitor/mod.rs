@@ -140,7 +140,8 @@ impl Monitor {
             log: Some(log),
             injection: injection::Injection::of(name, spec),
             heartbeat,
-            work_budget_us: deadline::work_budget_us(name, &spec.topology.budgets),
+            work_budget_us: ddev_types::NodeId::from_name(name)
+                .and_then(|n| spec.topology.budgets.work_us(n)),
             cycles: CycleRing::new(CYCLES_KEPT),
             cycles_path: spec.cycles_dir.join(format!("{name}.csv")),
             notes: Vec::new(),

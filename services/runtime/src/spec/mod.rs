@@ -313,6 +313,15 @@ mod tests {
 
     /// Every value a node sizes or sleeps by has a range, checked when the spec is read.
     #[test]
+    fn each_stage_has_its_own_work_budget_and_the_clock_none() {
+        let b = systemd_spec().topology.budgets;
+        assert_eq!(b.work_us(NodeId::Ampc), Some(b.ampc_us));
+        assert_eq!(b.work_us(NodeId::CanBridge), Some(b.bridge_us));
+        assert_eq!(b.work_us(NodeId::Plant), None);
+        assert_eq!(b.work_us(NodeId::Estimator), None);
+    }
+
+    #[test]
     fn out_of_range_spec_values_are_refused_naming_the_field() {
         use ddev_vehicle::config::Validate;
         type Spoil = (&'static str, fn(&mut RunSpec));

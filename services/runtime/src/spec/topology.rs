@@ -53,6 +53,20 @@ pub struct Budgets {
     pub end_to_end_us: f64,
 }
 
+impl Budgets {
+    /// The budget of a stage's own work, µs (the plant's is its period, checked by its clock;
+    /// the estimator has none).
+    pub fn work_us(&self, node: NodeId) -> Option<f64> {
+        match node {
+            NodeId::Ampc => Some(self.ampc_us),
+            NodeId::Dyc => Some(self.dyc_us),
+            NodeId::Allocator => Some(self.allocator_us),
+            NodeId::CanBridge => Some(self.bridge_us),
+            _ => None,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Restart {
