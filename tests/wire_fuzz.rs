@@ -6,6 +6,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 
 use ddev_types::{ChassisDemand, Health, SteeringCmd, VehicleState, WheelTorqueCmd};
+use ddev_vehicle::State;
 use proptest::prelude::*;
 
 fn config() -> ProptestConfig {
@@ -33,15 +34,16 @@ proptest! {
 
     #[test]
     fn vehicle_state(v in prop::collection::vec(wild(), 23)) {
-        let s = VehicleState {
+        let state = State {
             x_m: v[0], y_m: v[1], yaw_rad: v[2], vx_mps: v[3], vy_mps: v[4],
             yaw_rate_radps: v[5], beta_rad: v[6], beta_rate_radps: v[7], ax_mps2: v[8],
             ay_mps2: v[9], delta_rad: v[10],
             wheel_speed_radps: [v[11], v[12], v[13], v[14]],
             wheel_load_n: [v[15], v[16], v[17], v[18]],
-            mu: v[19], distance_m: v[20], time_s: v[21],
+            mu: v[19], distance_m: v[20], t_s: v[21],
             ..Default::default()
         };
+        let s = VehicleState::new(Default::default(), state);
         let ok = s.validate().is_ok();
         prop_assert!(!ok || v[..22].iter().all(|x| x.is_finite()));
     }

@@ -37,7 +37,7 @@ const CONTROLLERS: &[NodeId] = &[Ampc, Dyc, Allocator];
 /// Vehicle state, from the plant (simulation) or the estimator (vehicle).
 pub const VEHICLE_STATE: Topic = Topic {
     name: "ddev/plant/vehicle_state",
-    type_name: "ddev.VehicleState.v3",
+    type_name: "ddev.VehicleState.v4",
     producer: Plant,
     readers: CONTROLLERS,
     recorded: true,
@@ -45,7 +45,7 @@ pub const VEHICLE_STATE: Topic = Topic {
 /// The estimator's vehicle state (topology `state_source = "estimator"`).
 pub const ESTIMATED_STATE: Topic = Topic {
     name: "ddev/estimator/vehicle_state",
-    type_name: "ddev.VehicleState.v3",
+    type_name: "ddev.VehicleState.v4",
     producer: Estimator,
     readers: CONTROLLERS,
     recorded: true,

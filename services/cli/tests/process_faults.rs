@@ -46,7 +46,9 @@ fn csv_rows(out: &std::path::Path) -> (Vec<String>, Vec<Vec<String>>) {
 }
 
 /// Control works at the end: the last second's rows are complete (but for a few a loaded
-/// machine delays past the recorder's window) and the bridge is enabled.
+/// machine delays past the recorder's window) and the bridge is enabled. The fault is at 1 s
+/// and the run lasts 4: a restart on a loaded machine (three realtime stacks on two cores)
+/// has taken over a second.
 fn assert_resumed(node: &str, out: &std::path::Path) {
     let (head, rows) = csv_rows(out);
     assert!(rows.len() > 200, "{node}: {} rows", rows.len());
@@ -94,7 +96,7 @@ fn assert_zero_torque_within_stale_ticks(node: &str, out: &std::path::Path) {
     );
 }
 
-/// A 3 s realtime `ddev run` with `fault`: its output folder, its prefix and what it printed.
+/// A 4 s realtime `ddev run` with `fault`: its output folder, its prefix and what it printed.
 fn run_with(tag: &str, fault: &str) -> (std::path::PathBuf, String, String) {
     let (out, p) = (out_dir(tag), prefix(tag));
     let o = ddev_run(
@@ -102,7 +104,7 @@ fn run_with(tag: &str, fault: &str) -> (std::path::PathBuf, String, String) {
             "configs/deploy/realtime.toml",
             "--dyc",
             "--duration",
-            "3",
+            "4",
             "--fault",
             fault,
         ],

@@ -21,20 +21,19 @@ use ddev_types::{
     CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, CanFrame, ChassisDemand, Header, STEERING_CMD,
     SolverStatus, SteeringCmd, VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
+use ddev_vehicle::{State, Validity};
 
 fn state(k: u64) -> VehicleState {
-    VehicleState {
-        header: Header::new(k, k * 10_000_000),
-        x_m: 0.2 * k as f64,
-        vx_mps: 20.0,
+    let state = State {
+        t_s: 0.01 * k as f64,
         wheel_speed_radps: [64.0; 4],
         wheel_load_n: [4000.0; 4],
-        validity: 0x0F,
+        validity: Validity(0x0F),
         mu: 0.6,
         distance_m: 0.2 * k as f64,
-        time_s: 0.01 * k as f64,
-        ..VehicleState::default()
-    }
+        ..State::at(0.2 * k as f64, 0.0, 0.0, 20.0, 0.0, 0.0)
+    };
+    VehicleState::new(Header::new(k, k * 10_000_000), state)
 }
 
 const DELTA: f64 = 0.01;

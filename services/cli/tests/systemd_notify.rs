@@ -16,21 +16,20 @@ use std::time::{Duration, Instant};
 use ddev_runtime::spec::Delay;
 use ddev_runtime::{Pub, RunSpec, Sub, create_node};
 use ddev_types::{Header, STEERING_CMD, SteeringCmd, VEHICLE_STATE, VehicleState};
+use ddev_vehicle::{State, Validity};
 
 fn state(k: u64) -> VehicleState {
     let t = k as f64 * 0.01;
-    VehicleState {
-        header: Header::new(k, k * 10_000_000),
-        x_m: 20.0 * t,
-        vx_mps: 20.0,
+    let state = State {
+        t_s: t,
         wheel_speed_radps: [63.0; 4],
         wheel_load_n: [3800.0; 4],
-        validity: 0x0F,
+        validity: Validity(0x0F),
         mu: 0.6,
         distance_m: 20.0 * t,
-        time_s: t,
-        ..Default::default()
-    }
+        ..State::at(20.0 * t, 0.0, 0.0, 20.0, 0.0, 0.0)
+    };
+    VehicleState::new(Header::new(k, k * 10_000_000), state)
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! The one vehicle state every stage shares: what the plant knows of itself, what the
 //! estimator makes of the sensors, what AMPC (eq. 7's x, y, ψ, v_x, v_y, φ̇) and the DYC
 //! (eq. 20's β, φ̇) read, and what a run records. The wire form, `ddev_types::VehicleState`,
-//! converts to and from it in one place (`ddev_types::state`).
+//! is this state under a message header: nothing is copied field by field.
 //!
 //! Also the one outcome of an optimisation ([`SolverStatus`]) the AMPC, the allocator, the
 //! wire and the reports share.
@@ -9,7 +9,13 @@
 use crate::sensors::Validity;
 
 /// The vehicle's state at one instant (SI units, body frame for velocities).
+///
+/// It is also the wire's payload (`ddev_types::VehicleState` = header + `State`, sent
+/// zero-copy), so it stays `#[repr(C)]` plain data: `f64`s, arrays of them and `u8`s only —
+/// every bit pattern a value, no pointers, enums or bools (a peer's bytes are read as is and
+/// then validated).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
 pub struct State {
     /// Time since the start of the run.
     pub t_s: f64,

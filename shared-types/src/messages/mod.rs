@@ -8,91 +8,67 @@ pub use message::Message;
 use crate::SolverStatus;
 use crate::header::Header;
 use crate::validate::{Limits, ValidationError, range, sym, sym4};
+use ddev_vehicle::State;
 
 /// Vehicle state at tick k: the plant's ground truth (`ddev/plant/vehicle_state`) or the
-/// estimator's estimate (`ddev/estimator/vehicle_state`). Body-frame velocities at the
-/// centre of gravity; pose in the map frame.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("ddev.VehicleState.v3")]
+/// estimator's estimate (`ddev/estimator/vehicle_state`): the one [`State`] under a header.
+/// Body-frame velocities at the centre of gravity; pose in the map frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 #[repr(C)]
 pub struct VehicleState {
     pub header: Header,
-    pub x_m: f64,
-    pub y_m: f64,
-    pub yaw_rad: f64,
-    pub vx_mps: f64,
-    pub vy_mps: f64,
-    pub yaw_rate_radps: f64,
-    /// Sideslip at the CG, atan(vy/vx).
-    pub beta_rad: f64,
-    pub beta_rate_radps: f64,
-    pub ax_mps2: f64,
-    pub ay_mps2: f64,
-    /// Actual road-wheel steering angle (front).
-    pub delta_rad: f64,
-    pub wheel_speed_radps: [f64; 4],
-    pub wheel_load_n: [f64; 4],
-    /// Road friction coefficient as known to the state source.
-    pub mu: f64,
-    /// Distance travelled and time since the start of the run (the speed profile's abscissae).
-    pub distance_m: f64,
-    pub time_s: f64,
-    /// Which parts may be used (bits of `ddev_vehicle::Validity`: 1 speed, 2 lateral, 4 yaw,
-    /// 8 position); the ground truth has all four.
-    pub validity: u8,
-    /// Sensors the estimator has lost (bit 0 IMU, 1 wheel speed, 2 steering, 3 GNSS,
-    /// 4 torque feedback).
-    pub sensors_lost: u8,
-    pub _pad: [u8; 6],
-    /// 1σ of v_x, β, yaw and each position axis (0 for the ground truth).
-    pub vx_std_mps: f64,
-    pub beta_std_rad: f64,
-    pub yaw_std_rad: f64,
-    pub position_std_m: f64,
+    pub state: State,
+}
+
+// SAFETY: `Header` is `ZeroCopySend`; `State` is `#[repr(C)]` plain data (f64, arrays of f64
+// and two `u8`s: every bit pattern is a value, no pointers, no enums, no bools), so the
+// struct is self-contained and `#[repr(C)]` as the trait asks. `State`'s own docs hold it
+// to that; `state_layout_is_the_wire_layout` below pins its size.
+unsafe impl ZeroCopySend for VehicleState {
+    unsafe fn type_name() -> &'static str {
+        crate::topics::VEHICLE_STATE.type_name
+    }
 }
 
 impl VehicleState {
     pub fn validate(&self) -> Result<(), ValidationError> {
-        sym("x_m", self.x_m, Limits::POSITION_M)?;
-        sym("y_m", self.y_m, Limits::POSITION_M)?;
-        sym("yaw_rad", self.yaw_rad, Limits::POSITION_M)?;
-        sym("vx_mps", self.vx_mps, Limits::SPEED_MPS)?;
-        sym("vy_mps", self.vy_mps, Limits::SPEED_MPS)?;
-        sym(
-            "yaw_rate_radps",
-            self.yaw_rate_radps,
-            Limits::YAW_RATE_RADPS,
-        )?;
-        sym("beta_rad", self.beta_rad, std::f64::consts::PI)?;
+        let s = &self.state;
+        sym("x_m", s.x_m, Limits::POSITION_M)?;
+        sym("y_m", s.y_m, Limits::POSITION_M)?;
+        sym("yaw_rad", s.yaw_rad, Limits::POSITION_M)?;
+        sym("vx_mps", s.vx_mps, Limits::SPEED_MPS)?;
+        sym("vy_mps", s.vy_mps, Limits::SPEED_MPS)?;
+        sym("yaw_rate_radps", s.yaw_rate_radps, Limits::YAW_RATE_RADPS)?;
+        sym("beta_rad", s.beta_rad, std::f64::consts::PI)?;
         sym(
             "beta_rate_radps",
-            self.beta_rate_radps,
+            s.beta_rate_radps,
             Limits::YAW_RATE_RADPS * 10.0,
         )?;
-        sym("ax_mps2", self.ax_mps2, Limits::ACCEL_MPS2)?;
-        sym("ay_mps2", self.ay_mps2, Limits::ACCEL_MPS2)?;
-        sym("delta_rad", self.delta_rad, Limits::STEER_RAD)?;
+        sym("ax_mps2", s.ax_mps2, Limits::ACCEL_MPS2)?;
+        sym("ay_mps2", s.ay_mps2, Limits::ACCEL_MPS2)?;
+        sym("delta_rad", s.delta_rad, Limits::STEER_RAD)?;
         sym4(
             "wheel_speed_radps",
-            &self.wheel_speed_radps,
+            &s.wheel_speed_radps,
             Limits::WHEEL_SPEED_RADPS,
         )?;
-        for fz in self.wheel_load_n {
+        for fz in s.wheel_load_n {
             range("wheel_load_n", fz, 0.0, 1.0e5)?;
         }
-        range("mu", self.mu, 0.0, 2.0)?;
-        range("distance_m", self.distance_m, 0.0, 1.0e7)?;
-        range("time_s", self.time_s, 0.0, 1.0e7)?;
-        if self.validity > 0x0F || self.sensors_lost > 0x1F {
+        range("mu", s.mu, 0.0, 2.0)?;
+        range("distance_m", s.distance_m, 0.0, 1.0e7)?;
+        range("t_s", s.t_s, 0.0, 1.0e7)?;
+        if s.validity.0 > 0x0F || s.sensors_lost > 0x1F {
             return Err(ValidationError::Invalid {
                 field: "validity",
                 reason: "validity bits 0..3, sensors_lost bits 0..4",
             });
         }
-        range("vx_std_mps", self.vx_std_mps, 0.0, 1.0e3)?;
-        range("beta_std_rad", self.beta_std_rad, 0.0, 1.0e3)?;
-        range("yaw_std_rad", self.yaw_std_rad, 0.0, 1.0e3)?;
-        range("position_std_m", self.position_std_m, 0.0, 1.0e7)
+        range("vx_std_mps", s.vx_std_mps, 0.0, 1.0e3)?;
+        range("beta_std_rad", s.beta_std_rad, 0.0, 1.0e3)?;
+        range("yaw_std_rad", s.yaw_std_rad, 0.0, 1.0e3)?;
+        range("position_std_m", s.position_std_m, 0.0, 1.0e7)
     }
 }
 

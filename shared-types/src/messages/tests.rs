@@ -1,12 +1,13 @@
 use super::*;
 
 fn state() -> VehicleState {
-    VehicleState {
+    let state = State {
         vx_mps: 20.0,
         wheel_load_n: [4960.0, 4960.0, 4163.0, 4163.0],
         mu: 0.6,
         ..Default::default()
-    }
+    };
+    VehicleState::new(Header::default(), state)
 }
 
 #[test]
@@ -17,7 +18,7 @@ fn a_plausible_state_validates() {
 #[test]
 fn nan_and_inf_fail_with_the_field_named() {
     let mut s = state();
-    s.yaw_rate_radps = f64::NAN;
+    s.state.yaw_rate_radps = f64::NAN;
     assert_eq!(
         s.validate(),
         Err(ValidationError::NotFinite {
@@ -25,7 +26,7 @@ fn nan_and_inf_fail_with_the_field_named() {
         })
     );
     let mut s = state();
-    s.wheel_speed_radps[2] = f64::INFINITY;
+    s.state.wheel_speed_radps[2] = f64::INFINITY;
     assert!(matches!(
         s.validate(),
         Err(ValidationError::NotFinite {
@@ -37,7 +38,7 @@ fn nan_and_inf_fail_with_the_field_named() {
 #[test]
 fn out_of_range_fields_fail() {
     let mut s = state();
-    s.vx_mps = 500.0;
+    s.state.vx_mps = 500.0;
     assert!(matches!(
         s.validate(),
         Err(ValidationError::OutOfRange {
@@ -46,7 +47,7 @@ fn out_of_range_fields_fail() {
         })
     ));
     let mut s = state();
-    s.wheel_load_n[0] = -1.0;
+    s.state.wheel_load_n[0] = -1.0;
     assert!(s.validate().is_err());
 
     let cmd = SteeringCmd {

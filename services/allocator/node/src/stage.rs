@@ -69,7 +69,7 @@ impl Stage for AllocatorStage {
         let available = [0, 1, 2, 3].map(|i| self.mask & (1 << i) != 0);
         let demand = [d.fx_n, d.mz_nm];
         let input =
-            AllocationInput::from_demand(&self.allocator, demand, &s.state(), s.mu, available);
+            AllocationInput::from_demand(&self.allocator, demand, &s.state, s.state.mu, available);
         let a = self.allocator.allocate(&input);
         let status = a.status.solver_status();
         mon.set_status(status as u8, status != SolverStatus::Solved);

@@ -54,7 +54,7 @@ impl Stage for AmpcStage {
             return Ok(Flow::Continue);
         };
         let mut header = s.header;
-        let state = s.state();
+        let state = s.state;
         let o = self.ampc.step_on(&state, state.validity.steering_ok());
         header.trace.stamp(Stamp::AmpcPublished, monotonic_ns());
         let mut cmd = crate::convert::to_wire(header, &o);

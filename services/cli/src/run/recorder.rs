@@ -314,7 +314,7 @@ fn sim_row(
     path: &ddev_vehicle::path::Path,
     truth: &mut ddev_sim::TruePathError,
 ) -> ddev_sim::SimRow {
-    let estimate = m.estimate.as_ref().map(VehicleState::state);
+    let estimate = m.estimate.map(|e| e.state);
     let (c, d, t) = (
         m.steering.unwrap_or_default(),
         m.demand.unwrap_or_default(),
@@ -323,7 +323,7 @@ fn sim_row(
     let ampc = ddev_ampc_node::convert::from_wire(&c);
     let nearest = path.at(ampc.s_m);
     // the DYC's target, from the state it read
-    let read = estimate.unwrap_or_else(|| s.state());
+    let read = estimate.unwrap_or(s.state);
     let (target, _) = setup.scenario.speed.target_and_accel(
         read.distance_m,
         read.t_s,
@@ -345,7 +345,7 @@ fn sim_row(
         x_ref_m: nearest.x,
         y_ref_m: nearest.y,
         lateral_error_m: match estimate {
-            Some(_) => truth.lateral_error_m(s.x_m, s.y_m),
+            Some(_) => truth.lateral_error_m(s.state.x_m, s.state.y_m),
             None => ampc.lateral_error_m,
         },
         estimate,

@@ -58,7 +58,7 @@ impl Stage for DycStage {
         let Some(s) = mon.side(&self.state, header.seq)? else {
             return Ok(Flow::Continue);
         };
-        let s = s.state();
+        let s = s.state;
         let speed = &self.scenario.speed;
         let input = DycInput::from_state(&s, speed, spec.period_s(), spec.dyc_enabled);
         let o = self.dyc.step_on(&input, s.validity.speed_ok());

@@ -99,7 +99,7 @@ impl Stage for EstimatorStage {
         let mu = self.scenario.friction.nominal_mu(self.est.distance_m());
         let e = self.est.step(&frame, mu);
         header.trace.stamp(Stamp::StatePublished, monotonic_ns());
-        self.out.send(VehicleState::from_state(header, &e))?;
+        self.out.send(VehicleState::new(header, e))?;
         mon.publish_health(&header)?;
         self.last_k = Some(k);
         Ok(spec.flow_after(k))

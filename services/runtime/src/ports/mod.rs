@@ -256,14 +256,35 @@ mod tests {
         let node = create_node("test_node", &prefix("latest")).unwrap();
         let publ = Pub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
         let sub = Sub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
+        // every field of the state a different value, so a layout slip would show
+        let mut state = ddev_vehicle::State::at(1.5, -2.25, 0.125, 20.0, -0.5, 0.0625);
+        state.t_s = 3.0;
+        state.beta_rad = -0.02;
+        state.beta_rate_radps = 0.03;
+        state.ax_mps2 = 0.4;
+        state.ay_mps2 = -0.6;
+        state.delta_rad = 0.07;
+        state.wheel_speed_radps = [60.0, 61.0, 62.0, 63.0];
+        state.wheel_load_n = [4000.0, 4100.0, 4200.0, 4300.0];
+        state.mu = 0.85;
+        state.distance_m = 42.0;
+        state.validity = ddev_vehicle::Validity(0b0101);
+        state.sensors_lost = 0b1001;
+        state.vx_std_mps = 0.1;
+        state.beta_std_rad = 0.2;
+        state.yaw_std_rad = 0.3;
+        state.position_std_m = 0.4;
         for k in 1..=3 {
-            let mut s = VehicleState::default();
-            s.header.seq = k;
+            let mut s = VehicleState::new(ddev_types::Header::new(k, k * 10), state);
+            s.state.t_s += k as f64;
             publ.send(s).unwrap();
         }
         assert!(sub.wait(Duration::from_millis(100)).unwrap());
         let got = sub.latest().unwrap().unwrap();
         assert_eq!(got.header.seq, 3, "the buffer keeps the newest");
+        let mut sent = state;
+        sent.t_s += 3.0;
+        assert_eq!(got.state, sent, "the state crosses the wire bit for bit");
         assert!(sub.latest().unwrap().is_none());
     }
 
