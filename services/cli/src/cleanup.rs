@@ -6,8 +6,8 @@
 
 /// Reclaim the run's dead nodes and remove its management segment. Only once every process of
 /// the run has exited (the supervisor has reaped them all).
-pub fn remove_run_files(prefix: &str) {
-    if let Ok(node) = ddev_runtime::create_node("cleanup", prefix) {
+pub fn remove_run_files(prefix: &str, events: ddev_runtime::EventKind) {
+    if let Ok(node) = ddev_runtime::create_node_with("cleanup", prefix, events) {
         drop(node);
     }
     for path in ddev_runtime::ports::management_segments(prefix) {

@@ -19,7 +19,7 @@ pub mod systemd;
 pub mod telemetry;
 
 pub use monitor::{Ended, Flow, Input, Monitor};
-pub use ports::{Pub, Sub, create_node};
+pub use ports::{EventKind, IoxNode, Pub, Sub, create_node, create_node_with};
 pub use run_stage::{Stage, run_stage};
 pub use spec::{Clock, RunSpec, Topology};
 

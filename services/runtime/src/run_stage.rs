@@ -9,9 +9,8 @@
 //! stage's own counters ([`Stage::finish`]).
 
 use ddev_types::{Message, NodeId, Stamp, Topic};
-use iceoryx2::prelude::*;
 
-use crate::{Flow, Input, Monitor, RunSpec, RuntimeError, Sub, create_node};
+use crate::{Flow, Input, Monitor, RunSpec, RuntimeError, Sub};
 
 /// One control stage of the pipeline.
 pub trait Stage: Sized {
@@ -26,7 +25,7 @@ pub trait Stage: Sized {
     fn trigger(spec: &RunSpec) -> Topic;
 
     /// Build the core from the spec's configs and open the stage's other ports.
-    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError>;
+    fn open(spec: &RunSpec, node: &crate::IoxNode) -> Result<Self, RuntimeError>;
 
     /// After READY: wait until the readers of the stage's outputs are there (lockstep
     /// start-up; [`RunSpec::subscribers_of`] counts them).
@@ -50,7 +49,7 @@ pub trait Stage: Sized {
 pub fn run_stage<S: Stage>(spec: &RunSpec) -> Result<(), RuntimeError> {
     crate::telemetry::init_tracing();
     let name = S::NODE.name();
-    let node = create_node(name, &spec.prefix)?;
+    let node = spec.node(name)?;
     let trigger = Sub::<S::Trigger>::open(&node, &S::trigger(spec))?;
     let mut stage = S::open(spec, &node)?;
     let mut mon = Monitor::open(&node, name, spec)?;

@@ -10,7 +10,6 @@ use ddev_types::{
     Topic, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
 use ddev_vehicle::config::load_toml;
-use iceoryx2::prelude::*;
 
 /// The allocator stage: its core, the state and actuator status beside the trigger.
 pub struct AllocatorStage {
@@ -31,7 +30,7 @@ impl Stage for AllocatorStage {
         CHASSIS_DEMAND
     }
 
-    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
+    fn open(spec: &RunSpec, node: &ddev_runtime::IoxNode) -> Result<Self, RuntimeError> {
         let cfg: AllocatorConfig = load_toml(&spec.allocator)?;
         Ok(Self {
             allocator: Allocator::new(&spec.vehicle_params()?, cfg),

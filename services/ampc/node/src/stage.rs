@@ -6,7 +6,6 @@ use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage};
 use ddev_types::{NodeId, STEERING_CMD, Stamp, SteeringCmd, Topic, VehicleState};
 use ddev_vehicle::config::load_toml;
-use iceoryx2::prelude::*;
 
 /// The AMPC stage: its core and the command out.
 pub struct AmpcStage {
@@ -23,7 +22,7 @@ impl Stage for AmpcStage {
         spec.state_topic()
     }
 
-    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
+    fn open(spec: &RunSpec, node: &ddev_runtime::IoxNode) -> Result<Self, RuntimeError> {
         let scenario: Scenario = load_toml(&spec.scenario)?;
         let mut cfg: MpcConfig = load_toml(&spec.mpc)?;
         if spec.lockstep() {

@@ -16,7 +16,6 @@ use ddev_types::{
     Topic, WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
 use ddev_vehicle::config::load_toml;
-use iceoryx2::prelude::*;
 
 /// Feedback frames that may wait in one tick (five per tick; more only after a late tick).
 const MAX_FRAMES: usize = 32;
@@ -78,7 +77,7 @@ impl Stage for BridgeStage {
         WHEEL_TORQUE_CMD
     }
 
-    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
+    fn open(spec: &RunSpec, node: &ddev_runtime::IoxNode) -> Result<Self, RuntimeError> {
         let file: BridgeFile = load_toml(&spec.bridge)?;
         let codec = VehicleCodec::ddev().map_err(RuntimeError::build("CAN layout"))?;
         let config = BridgeConfig::new(&spec.vehicle_params()?, &file, spec.period_s());

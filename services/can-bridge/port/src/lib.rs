@@ -7,7 +7,6 @@ use std::time::Duration;
 
 use ddev_can::Frame;
 use ddev_types::{CanFrame, Header, Topic};
-use iceoryx2::prelude::*;
 use socketcan::{CanSocket, EmbeddedFrame, ExtendedId, Id, Socket, StandardId};
 
 use ddev_runtime::spec::{CanBackend, CanSpec};
@@ -69,7 +68,7 @@ pub enum CanTx {
 
 impl CanTx {
     pub fn open(
-        node: &Node<ipc::Service>,
+        node: &ddev_runtime::IoxNode,
         spec: &CanSpec,
         topic: &Topic,
     ) -> Result<Self, RuntimeError> {
@@ -133,7 +132,7 @@ enum RxPort {
 
 impl CanRx {
     pub fn open(
-        node: &Node<ipc::Service>,
+        node: &ddev_runtime::IoxNode,
         spec: &CanSpec,
         topic: &Topic,
     ) -> Result<Self, RuntimeError> {

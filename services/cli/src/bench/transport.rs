@@ -77,7 +77,7 @@ fn from_bytes(b: &[u8; SIZE]) -> BenchMsg {
 /// The two transports behind one interface: send to the next hop, wait for our input.
 enum Port {
     Iox {
-        _node: Box<Node<ipc::Service>>,
+        _node: Box<ddev_runtime::IoxNode>,
         input: Box<Sub<BenchMsg>>,
         output: Box<Pub<BenchMsg>>,
     },

@@ -55,6 +55,10 @@ pub struct Args {
     /// process, a slice per cycle, flows along the pipeline, an event per deadline miss.
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// How the run's listeners are woken, overriding the topology's `events`: `socket`
+    /// (iceoryx2's Unix datagram sockets) or `semaphore` (a futex wake in shared memory).
+    #[arg(long, env = "DDEV_EVENTS")]
+    pub events: Option<ddev_runtime::EventKind>,
 }
 
 /// The hidden `ddev node <name> --spec FILE`.
@@ -87,14 +91,21 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let dir = std::fs::canonicalize(&args.out)?;
     let _lock = lock_out_dir(&dir)?;
-    let r = run_in(args, &dir, &prefix);
+    let mut events = ddev_runtime::EventKind::default();
+    let r = run_in(args, &dir, &prefix, &mut events);
     // every exit path: no iceoryx2 file of the run's own prefix is left
-    crate::cleanup::remove_run_files(&prefix);
+    crate::cleanup::remove_run_files(&prefix, events);
     r
 }
 
-fn run_in(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<()> {
+fn run_in(
+    args: &Args,
+    dir: &Path,
+    prefix: &str,
+    events: &mut ddev_runtime::EventKind,
+) -> anyhow::Result<()> {
     let (mut spec, setup) = spec::build(args, dir, prefix)?;
+    *events = spec.topology.events;
     let v = &args.variant;
     let signals = crate::fault::signal_schedule(&v.faults);
     let spec_path = spec::prepare_out_dir(&mut spec, dir)?;
@@ -203,7 +214,7 @@ fn start_controllers(
 fn spawn_recorder(job: RecordJob) -> anyhow::Result<JoinHandle<anyhow::Result<Recording>>> {
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let recorder = std::thread::spawn(move || -> anyhow::Result<Recording> {
-        let r = Recorder::open(&job.spec.prefix, job.spec.estimating());
+        let r = Recorder::open(&job.spec);
         let _ = ready_tx.send(r.is_ok());
         r?.record(&job)
     });

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use ddev_runtime::clock::monotonic_ns;
-use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub, create_node};
+use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub};
 use ddev_types::{
     CHASSIS_DEMAND, ChassisDemand, ESTIMATED_STATE, Header, Health, Message, NodeState,
     PLANT_CHECKPOINT, PlantCheckpoint, RECORDED, STEERING_CMD, Stamp, SteeringCmd, VEHICLE_STATE,
@@ -20,7 +20,7 @@ use ddev_types::{
 use crate::csv_schema::{self, Source};
 
 pub struct Recorder {
-    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    _node: ddev_runtime::IoxNode,
     state: Sub<VehicleState>,
     /// The estimator's state (`state_source = "estimator"`).
     estimate: Option<Sub<VehicleState>>,
@@ -128,8 +128,9 @@ fn note_safe_state(episodes: &mut Vec<(u64, u64)>, k: u64, health: Option<&Healt
 }
 
 impl Recorder {
-    pub fn open(prefix: &str, estimating: bool) -> anyhow::Result<Self> {
-        let node = create_node("recorder", prefix)?;
+    pub fn open(spec: &RunSpec) -> anyhow::Result<Self> {
+        let estimating = spec.estimating();
+        let node = spec.node("recorder")?;
         const N: usize = 64;
         Ok(Self {
             state: Sub::open_buffered(&node, &VEHICLE_STATE, N)?,

@@ -10,7 +10,6 @@ use ddev_types::{
     CHASSIS_DEMAND, ChassisDemand, NodeId, STEERING_CMD, Stamp, SteeringCmd, Topic, VehicleState,
 };
 use ddev_vehicle::config::load_toml;
-use iceoryx2::prelude::*;
 
 /// The DYC stage: its core, the state beside the trigger, the demand out.
 pub struct DycStage {
@@ -29,7 +28,7 @@ impl Stage for DycStage {
         STEERING_CMD
     }
 
-    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
+    fn open(spec: &RunSpec, node: &ddev_runtime::IoxNode) -> Result<Self, RuntimeError> {
         let cfg: DycConfig = load_toml(&spec.dyc)?;
         Ok(Self {
             dyc: Dyc::new(&spec.vehicle_params()?, cfg, spec.period_s())

@@ -13,7 +13,6 @@ use ddev_types::{
     NodeId, STEERING_ANGLE, Stamp, SteeringAngle, Topic, VehicleState, WHEEL_SPEED, WheelSpeeds,
 };
 use ddev_vehicle::config::load_toml;
-use iceoryx2::prelude::*;
 
 pub struct EstimatorStage {
     est: Estimator,
@@ -39,7 +38,7 @@ impl Stage for EstimatorStage {
         IMU
     }
 
-    fn open(spec: &RunSpec, node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
+    fn open(spec: &RunSpec, node: &ddev_runtime::IoxNode) -> Result<Self, RuntimeError> {
         let cfg_path = spec.estimator.as_ref().ok_or_else(|| RuntimeError::Node {
             name: NodeId::Estimator.name().into(),
             reason: "run spec: no estimator config (estimator = FILE)".into(),

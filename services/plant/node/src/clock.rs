@@ -10,13 +10,12 @@ use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel, trace};
 use ddev_runtime::RuntimeError;
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
 use ddev_runtime::observer::{LogWriter, Open};
-use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub, create_node};
+use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub};
 use ddev_types::{
     CAN_BUS, CAN_FEEDBACK, Header, IMU, NodeId, NodeState, PLANT_CHECKPOINT, PlantCheckpoint,
     RECORDED, Stamp, VEHICLE_STATE, VehicleState,
 };
 use ddev_vehicle::config::load_toml;
-use iceoryx2::prelude::*;
 
 use crate::frames::{MAX_FRAMES, lockstep_frames, next_tick, realtime_frames};
 use crate::sensor_ports::SensorPorts;
@@ -33,7 +32,7 @@ pub enum Next {
 pub struct PlantNode<'a> {
     spec: &'a RunSpec,
     scenario: Scenario,
-    node: Node<ipc::Service>,
+    node: ddev_runtime::IoxNode,
     plant: Plant,
     ecus: Ecus,
     steps: usize,
@@ -62,7 +61,7 @@ impl<'a> PlantNode<'a> {
             bridge.ecu_timeout_ticks,
         );
         let steps = plant.steps_per(spec.period_s());
-        let node = create_node(NodeId::Plant.name(), &spec.prefix)?;
+        let node = spec.node(NodeId::Plant.name())?;
         let out = Pub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
         let sensors = match spec.estimating() {
             true => Some((

@@ -8,7 +8,6 @@ use ddev_can_port::CanRx;
 use ddev_runtime::LOCKSTEP_TIMEOUT;
 use ddev_runtime::RuntimeError;
 use ddev_runtime::clock::{PeriodicTimer, Wake};
-use iceoryx2::prelude::*;
 
 /// Frames that may arrive in one tick (five per tick; more only after a late tick).
 pub const MAX_FRAMES: usize = 32;
@@ -52,7 +51,7 @@ pub fn realtime_frames(bus: &CanRx, k: u64, frames: &mut Vec<Frame>) -> Result<b
 }
 
 /// Sleep until the next tick; `false` on SIGINT/SIGTERM.
-pub fn next_tick(node: &Node<ipc::Service>, timer: &mut PeriodicTimer) -> bool {
+pub fn next_tick(node: &ddev_runtime::IoxNode, timer: &mut PeriodicTimer) -> bool {
     loop {
         match timer.wait() {
             Wake::Interrupted => {

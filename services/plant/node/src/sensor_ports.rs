@@ -5,7 +5,6 @@ use ddev_runtime::RuntimeError;
 use ddev_types::{
     GNSS, GnssFix, Header, IMU, ImuSample, STEERING_ANGLE, SteeringAngle, WHEEL_SPEED, WheelSpeeds,
 };
-use iceoryx2::prelude::*;
 
 /// The simulated sensors' topics (with `state_source = "estimator"`).
 pub struct SensorPorts {
@@ -16,7 +15,7 @@ pub struct SensorPorts {
 }
 
 impl SensorPorts {
-    pub fn open(node: &Node<ipc::Service>) -> Result<Self, RuntimeError> {
+    pub fn open(node: &ddev_runtime::IoxNode) -> Result<Self, RuntimeError> {
         Ok(Self {
             imu: Pub::open(node, &IMU)?,
             wheels: Pub::open(node, &WHEEL_SPEED)?,

@@ -23,7 +23,6 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use ddev_types::{Health, NodeState, health_topic};
-use iceoryx2::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::clock::monotonic_ns;
@@ -106,7 +105,7 @@ pub struct Monitor {
 
 impl Monitor {
     pub fn open(
-        node: &Node<ipc::Service>,
+        node: &crate::IoxNode,
         name: &'static str,
         spec: &RunSpec,
     ) -> Result<Self, RuntimeError> {

@@ -9,6 +9,8 @@ use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use iceoryx2_bb_posix::signal::SignalHandler;
 
+use iceoryx2::port::listener::Listener;
+
 use super::{Ended, Flow, Input, Monitor};
 use crate::clock::monotonic_ns;
 use crate::{RuntimeError, Sub};
@@ -28,22 +30,35 @@ impl Monitor {
         received: Stamp,
         mut step: impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
     ) -> Result<Ended, RuntimeError> {
+        self.state = NodeState::Running;
+        let ended = match trigger.socket_listener() {
+            Some(listener) => self.run_waitset(listener, trigger, received, &mut step),
+            None => self.run_blocking(trigger, received, &mut step),
+        };
+        self.state = NodeState::Stopping;
+        ended
+    }
+
+    /// Socket events: the listener in a WaitSet, the time left to the deadline its timeout.
+    fn run_waitset<T: Message>(
+        &mut self,
+        listener: &Listener<ipc::Service>,
+        trigger: &Sub<T>,
+        received: Stamp,
+        step: &mut impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
+    ) -> Result<Ended, RuntimeError> {
         let waitset = WaitSetBuilder::new()
             .create::<ipc::Service>()
             .map_err(RuntimeError::iceoryx2(trigger.topic(), "create waitset"))?;
         let guard = waitset
-            .attach_notification(trigger.listener())
+            .attach_notification(listener)
             .map_err(RuntimeError::iceoryx2(trigger.topic(), "attach to waitset"))?;
-        let deadline_ns = u64::try_from(self.deadline.as_nanos()).unwrap_or(u64::MAX);
-        self.state = NodeState::Running;
-        let mut valid_ns = self.last_input_ns;
-        let mut due_ns = monotonic_ns().saturating_add(deadline_ns);
+        let mut due = Due::new(self);
         loop {
-            let now = monotonic_ns();
-            if now >= due_ns {
+            if due.passed() {
                 self.beat();
-                due_ns = now.saturating_add(deadline_ns);
-                if self.on_missed(trigger, &mut step)? == Flow::Done {
+                due.after_miss();
+                if self.on_missed(trigger, step)? == Flow::Done {
                     return Ok(Ended::Done);
                 }
                 continue;
@@ -56,33 +71,62 @@ impl Monitor {
                             return CallbackProgression::Continue;
                         }
                         self.beat();
-                        outcome = self.on_samples(trigger, received, &mut step);
+                        outcome = self.on_samples(trigger, received, step);
                         match outcome {
                             Ok(Flow::Continue) => CallbackProgression::Continue,
                             _ => CallbackProgression::Stop,
                         }
                     },
-                    Duration::from_nanos(due_ns - now),
+                    due.left(),
                 )
                 .map_err(RuntimeError::iceoryx2(trigger.topic(), "wait"))?;
-            if self.last_input_ns != valid_ns {
-                valid_ns = self.last_input_ns;
-                due_ns = valid_ns.saturating_add(deadline_ns);
-            }
+            due.follow(self.last_input_ns);
             match run {
-                WaitSetRunResult::TerminationRequest => break,
+                WaitSetRunResult::TerminationRequest => return Ok(Ended::Signal),
                 // an EINTR of the WaitSet's epoll is an "Interrupt" whatever caused it; after
                 // a SIGSTOP/SIGCONT (a stalled process resuming) no signal asked us to end
-                WaitSetRunResult::Interrupt if SignalHandler::termination_requested() => break,
+                WaitSetRunResult::Interrupt if SignalHandler::termination_requested() => {
+                    return Ok(Ended::Signal);
+                }
                 _ => {}
             }
             if outcome? == Flow::Done {
-                self.state = NodeState::Stopping;
                 return Ok(Ended::Done);
             }
         }
-        self.state = NodeState::Stopping;
-        Ok(Ended::Signal)
+    }
+
+    /// Semaphore events: a blocking wait on the listener that the thread's wake timer ends
+    /// at the deadline (one primitive, no polling; see `ports::events`).
+    fn run_blocking<T: Message>(
+        &mut self,
+        trigger: &Sub<T>,
+        received: Stamp,
+        step: &mut impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
+    ) -> Result<Ended, RuntimeError> {
+        let mut due = Due::new(self);
+        loop {
+            if due.passed() {
+                self.beat();
+                due.after_miss();
+                if self.on_missed(trigger, step)? == Flow::Done {
+                    return Ok(Ended::Done);
+                }
+                continue;
+            }
+            let woke = trigger.wait_until(due.due_ns)?;
+            if SignalHandler::termination_requested() {
+                return Ok(Ended::Signal);
+            }
+            if woke {
+                self.beat();
+                let flow = self.on_samples(trigger, received, step);
+                due.follow(self.last_input_ns);
+                if flow? == Flow::Done {
+                    return Ok(Ended::Done);
+                }
+            }
+        }
     }
 
     fn on_samples<T: Message>(
@@ -139,5 +183,45 @@ impl Monitor {
             "input late",
         );
         step(self, Input::Missed)
+    }
+}
+
+/// When the next input is due: a deadline after the last valid sample (never after a mere
+/// wake-up), or after the last miss.
+struct Due {
+    deadline_ns: u64,
+    valid_ns: u64,
+    due_ns: u64,
+}
+
+impl Due {
+    fn new(mon: &Monitor) -> Self {
+        let deadline_ns = u64::try_from(mon.deadline.as_nanos()).unwrap_or(u64::MAX);
+        Self {
+            deadline_ns,
+            valid_ns: mon.last_input_ns,
+            due_ns: monotonic_ns().saturating_add(deadline_ns),
+        }
+    }
+
+    fn passed(&self) -> bool {
+        monotonic_ns() >= self.due_ns
+    }
+
+    fn left(&self) -> Duration {
+        Duration::from_nanos(self.due_ns.saturating_sub(monotonic_ns()))
+    }
+
+    /// After a miss the next one is due a deadline later.
+    fn after_miss(&mut self) {
+        self.due_ns = monotonic_ns().saturating_add(self.deadline_ns);
+    }
+
+    /// A new valid sample (its time `last_input_ns`) moves the deadline.
+    fn follow(&mut self, last_input_ns: u64) {
+        if last_input_ns != self.valid_ns {
+            self.valid_ns = last_input_ns;
+            self.due_ns = last_input_ns.saturating_add(self.deadline_ns);
+        }
     }
 }

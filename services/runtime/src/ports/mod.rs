@@ -1,6 +1,8 @@
 //! Typed iceoryx2 ports: an iceoryx2 node under a run-specific prefix, so that parallel runs
 //! and tests never collide, and ports that pair each pub-sub topic with its event service of
-//! the same name (notify after send; wait on the listener), with latest-value QoS.
+//! the same name (notify after send; wait on the listener), with latest-value QoS. A run's
+//! services all use one [`EventKind`]: iceoryx2's socket events or semaphore events
+//! ([`events`]); the ports hide which.
 
 use std::cell::Cell;
 use std::fmt::Debug;
@@ -12,12 +14,16 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
 
 use ddev_types::Topic;
 
 use crate::RuntimeError;
 
+pub mod events;
 mod subscriber;
+
+pub use events::{EventKind, SemService, WakeTimer};
 
 /// For `map_err`: iceoryx2's error of `op` on `topic`.
 fn topic_err<E: std::error::Error + Send + Sync + 'static>(
@@ -36,9 +42,49 @@ pub fn set_root_path(dir: &std::path::Path) {
     let _ = ROOT_PATH.set(dir.to_path_buf());
 }
 
+/// An iceoryx2 node of one of the two service types: the run's [`EventKind`].
+pub enum IoxNode {
+    Socket(Node<ipc::Service>),
+    Semaphore(Node<SemService>),
+}
+
+impl IoxNode {
+    pub fn events(&self) -> EventKind {
+        match self {
+            Self::Socket(_) => EventKind::Socket,
+            Self::Semaphore(_) => EventKind::Semaphore,
+        }
+    }
+
+    /// iceoryx2's `Node::wait`: `Err` once a termination signal has arrived.
+    pub fn wait(&self, d: Duration) -> Result<(), RuntimeError> {
+        let r = match self {
+            Self::Socket(n) => n.wait(d),
+            Self::Semaphore(n) => n.wait(d),
+        };
+        r.map_err(RuntimeError::iceoryx2("node", "wait"))
+    }
+}
+
+/// An iceoryx2 node with socket events (see [`create_node_with`]).
+pub fn create_node(name: &str, prefix: &str) -> Result<IoxNode, RuntimeError> {
+    create_node_with(name, prefix, EventKind::Socket)
+}
+
 /// An iceoryx2 node whose resources all carry `prefix` (e.g. `ddev_<run id>_`), with
-/// iceoryx2's SIGINT/SIGTERM handling in place.
-pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, RuntimeError> {
+/// iceoryx2's SIGINT/SIGTERM handling in place, of the service type of `events`.
+pub fn create_node_with(
+    name: &str,
+    prefix: &str,
+    events: EventKind,
+) -> Result<IoxNode, RuntimeError> {
+    Ok(match events {
+        EventKind::Socket => IoxNode::Socket(node_of::<ipc::Service>(name, prefix)?),
+        EventKind::Semaphore => IoxNode::Semaphore(node_of::<SemService>(name, prefix)?),
+    })
+}
+
+fn node_of<S: Service>(name: &str, prefix: &str) -> Result<Node<S>, RuntimeError> {
     // iceoryx2 warns that no iceoryx2.toml was found: we configure it in code
     set_log_level_from_env_or(LogLevel::Error);
     let mut cfg = Config::global_config().clone();
@@ -57,7 +103,7 @@ pub fn create_node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, Runti
     let node = NodeBuilder::new()
         .name(&node_name)
         .config(&cfg)
-        .create::<ipc::Service>()
+        .create::<S>()
         .map_err(RuntimeError::iceoryx2(
             format!("node {name}"),
             "create node",
@@ -105,9 +151,7 @@ pub fn management_segments(prefix: &str) -> Vec<std::path::PathBuf> {
 /// notifier of the topic's event service.
 pub struct Pub<T: Debug + ZeroCopySend + Copy + 'static> {
     topic: &'static str,
-    service: PubSubFactory<T>,
-    publisher: Publisher<ipc::Service, T, ()>,
-    notifier: Notifier<ipc::Service>,
+    ports: ByKind<PubPorts<ipc::Service, T>, PubPorts<SemService, T>>,
 }
 
 /// A subscriber of a topic with the listener of its event service. It takes samples only
@@ -115,9 +159,7 @@ pub struct Pub<T: Debug + ZeroCopySend + Copy + 'static> {
 pub struct Sub<T: Debug + ZeroCopySend + Copy + 'static> {
     topic: &'static str,
     producer: &'static str,
-    service: PubSubFactory<T>,
-    subscriber: Subscriber<ipc::Service, T, ()>,
-    listener: Listener<ipc::Service>,
+    ports: ByKind<SubPorts<ipc::Service, T>, SubPorts<SemService, T>>,
     /// A sample read ahead of the tick asked for (see [`Sub::take_seq`]).
     ahead: Cell<Option<T>>,
     /// The publisher found to be the producer.
@@ -125,6 +167,35 @@ pub struct Sub<T: Debug + ZeroCopySend + Copy + 'static> {
     /// The last publisher refused, and when (CLOCK_MONOTONIC ns): checked again 50 ms later
     /// (the supervisor writes a restarted producer's PID as it starts it).
     refused: Cell<Option<(UniquePublisherId, u64)>>,
+}
+
+/// The same ports on either service type.
+enum ByKind<A, B> {
+    Socket(A),
+    Semaphore(B),
+}
+
+/// `$body` with `$p` bound to the ports of whichever service type `$ports` holds.
+macro_rules! on_ports {
+    ($ports:expr, $p:ident => $body:expr) => {
+        match $ports {
+            ByKind::Socket($p) => $body,
+            ByKind::Semaphore($p) => $body,
+        }
+    };
+}
+use on_ports;
+
+struct PubPorts<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
+    service: PubSubFactory<S, T>,
+    publisher: Publisher<S, T, ()>,
+    notifier: Notifier<S>,
+}
+
+struct SubPorts<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
+    service: PubSubFactory<S, T>,
+    subscriber: Subscriber<S, T, ()>,
+    listener: Listener<S>,
 }
 
 /// How long a refused publisher stays refused before it is checked again.
@@ -143,14 +214,14 @@ fn buffer(topic: &Topic) -> usize {
 /// The most a subscriber of a topic may buffer (a recorder reads behind the control loop).
 const MAX_BUFFER: usize = 64;
 
-type PubSubFactory<T> =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
-type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+type PubSubFactory<S, T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>;
+type EventFactory<S> = iceoryx2::service::port_factory::event::PortFactory<S>;
 
-fn service<T: Debug + ZeroCopySend + Copy + 'static>(
-    node: &Node<ipc::Service>,
+fn service<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<S>,
     topic: &Topic,
-) -> Result<(PubSubFactory<T>, EventFactory), RuntimeError> {
+) -> Result<(PubSubFactory<S, T>, EventFactory<S>), RuntimeError> {
     let name: ServiceName = topic
         .name
         .try_into()
@@ -175,9 +246,9 @@ fn service<T: Debug + ZeroCopySend + Copy + 'static>(
     Ok((pubsub, event))
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
-    pub fn open(node: &Node<ipc::Service>, topic: &Topic) -> Result<Self, RuntimeError> {
-        let (pubsub, event) = service::<T>(node, topic)?;
+impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> PubPorts<S, T> {
+    fn open(node: &Node<S>, topic: &Topic) -> Result<Self, RuntimeError> {
+        let (pubsub, event) = service::<S, T>(node, topic)?;
         let publisher = pubsub
             .publisher_builder()
             .create()
@@ -187,19 +258,35 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
             .create()
             .map_err(topic_err(topic.name, "create notifier"))?;
         Ok(Self {
-            topic: topic.name,
             service: pubsub,
             publisher,
             notifier,
         })
     }
 
+    fn subscribers(&self) -> usize {
+        use iceoryx2::service::port_factory::PortFactory;
+        self.service.dynamic_config().number_of_subscribers()
+    }
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
+    pub fn open(node: &IoxNode, topic: &Topic) -> Result<Self, RuntimeError> {
+        let ports = match node {
+            IoxNode::Socket(n) => ByKind::Socket(PubPorts::open(n, topic)?),
+            IoxNode::Semaphore(n) => ByKind::Semaphore(PubPorts::open(n, topic)?),
+        };
+        Ok(Self {
+            topic: topic.name,
+            ports,
+        })
+    }
+
     /// Wait until at least `n` subscribers exist (lockstep start-up), then connect to them.
     pub fn wait_for_subscribers(&self, n: usize, timeout: Duration) -> Result<(), RuntimeError> {
         use iceoryx2::port::update_connections::UpdateConnections;
-        use iceoryx2::service::port_factory::PortFactory;
         let start = std::time::Instant::now();
-        while self.service.dynamic_config().number_of_subscribers() < n {
+        while on_ports!(&self.ports, p => p.subscribers()) < n {
             if start.elapsed() > timeout {
                 return Err(RuntimeError::Topic {
                     topic: self.topic,
@@ -208,21 +295,22 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
             }
             std::thread::sleep(Duration::from_millis(1));
         }
-        self.publisher
-            .update_connections()
+        on_ports!(&self.ports, p => p.publisher.update_connections())
             .map_err(topic_err(self.topic, "update connections"))
     }
 
     /// Send a copy of `value`, then wake the listeners. Returns how many subscribers got it.
     pub fn send(&self, value: T) -> Result<usize, RuntimeError> {
-        let n = self
-            .publisher
-            .send_copy(value)
-            .map_err(topic_err(self.topic, "send"))?;
-        self.notifier
-            .notify()
-            .map_err(topic_err(self.topic, "notify"))?;
-        Ok(n)
+        on_ports!(&self.ports, p => {
+            let n = p
+                .publisher
+                .send_copy(value)
+                .map_err(topic_err(self.topic, "send"))?;
+            p.notifier
+                .notify()
+                .map_err(topic_err(self.topic, "notify"))?;
+            Ok(n)
+        })
     }
 }
 
@@ -253,7 +341,14 @@ mod tests {
 
     #[test]
     fn a_sample_crosses_and_latest_value_wins() {
-        let node = create_node("test_node", &prefix("latest")).unwrap();
+        for events in [EventKind::Socket, EventKind::Semaphore] {
+            sample_crosses(events);
+        }
+    }
+
+    fn sample_crosses(events: EventKind) {
+        let tag = format!("latest_{}", events.name());
+        let node = create_node_with("test_node", &prefix(&tag), events).unwrap();
         let publ = Pub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
         let sub = Sub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
         // every field of the state a different value, so a layout slip would show
@@ -290,37 +385,60 @@ mod tests {
 
     /// A rogue notifier (issue 14): with its publisher up, no other notifier can be made on
     /// any topic's event service, so nobody else can wake its listeners.
-    fn no_second_notifier<T: Debug + ZeroCopySend + Copy + 'static>(
-        node: &Node<ipc::Service>,
-        t: &Topic,
-    ) {
+    fn no_second_notifier<T: Debug + ZeroCopySend + Copy + 'static>(node: &IoxNode, t: &Topic) {
+        fn second<S: Service>(node: &Node<S>, t: &Topic) -> bool {
+            let name: ServiceName = t.name.try_into().unwrap();
+            let event = node.service_builder(&name).event().open().unwrap();
+            event.notifier_builder().create().is_ok()
+        }
         let _producer = Pub::<T>::open(node, t).unwrap();
-        let name: ServiceName = t.name.try_into().unwrap();
-        let event = node.service_builder(&name).event().open().unwrap();
-        assert!(
-            event.notifier_builder().create().is_err(),
-            "{}: a second notifier was admitted",
-            t.name
-        );
+        let admitted = match node {
+            IoxNode::Socket(n) => second(n, t),
+            IoxNode::Semaphore(n) => second(n, t),
+        };
+        assert!(!admitted, "{}: a second notifier was admitted", t.name);
     }
 
     #[test]
     fn a_rogue_notifier_is_refused_on_every_command_topic() {
         use ddev_types::*;
-        let node = create_node("test_notifiers", &prefix("notifiers")).unwrap();
-        no_second_notifier::<ImuSample>(&node, &IMU);
-        no_second_notifier::<WheelSpeeds>(&node, &WHEEL_SPEED);
-        no_second_notifier::<SteeringAngle>(&node, &STEERING_ANGLE);
-        no_second_notifier::<GnssFix>(&node, &GNSS);
-        no_second_notifier::<VehicleState>(&node, &VEHICLE_STATE);
-        no_second_notifier::<VehicleState>(&node, &ESTIMATED_STATE);
-        no_second_notifier::<SteeringCmd>(&node, &STEERING_CMD);
-        no_second_notifier::<ChassisDemand>(&node, &CHASSIS_DEMAND);
-        no_second_notifier::<WheelTorqueCmd>(&node, &WHEEL_TORQUE_CMD);
-        no_second_notifier::<CanFrame>(&node, &CAN_BUS);
-        no_second_notifier::<CanFrame>(&node, &CAN_FEEDBACK);
-        no_second_notifier::<ActuatorStatus>(&node, &ACTUATOR_STATUS);
+        for events in [EventKind::Socket, EventKind::Semaphore] {
+            let tag = format!("notifiers_{}", events.name());
+            let node = create_node_with("test_notifiers", &prefix(&tag), events).unwrap();
+            no_second_notifier::<ImuSample>(&node, &IMU);
+            no_second_notifier::<WheelSpeeds>(&node, &WHEEL_SPEED);
+            no_second_notifier::<SteeringAngle>(&node, &STEERING_ANGLE);
+            no_second_notifier::<GnssFix>(&node, &GNSS);
+            no_second_notifier::<VehicleState>(&node, &VEHICLE_STATE);
+            no_second_notifier::<VehicleState>(&node, &ESTIMATED_STATE);
+            no_second_notifier::<SteeringCmd>(&node, &STEERING_CMD);
+            no_second_notifier::<ChassisDemand>(&node, &CHASSIS_DEMAND);
+            no_second_notifier::<WheelTorqueCmd>(&node, &WHEEL_TORQUE_CMD);
+            no_second_notifier::<CanFrame>(&node, &CAN_BUS);
+            no_second_notifier::<CanFrame>(&node, &CAN_FEEDBACK);
+            no_second_notifier::<ActuatorStatus>(&node, &ACTUATOR_STATUS);
+        }
         assert_eq!(TOPICS.len(), 12, "every control topic is checked above");
+    }
+
+    /// Semaphore events: a wait ends at its due time with nothing sent (the wake timer), and
+    /// at once when a sample is sent.
+    #[test]
+    fn a_semaphore_wait_ends_at_its_due_time_or_on_a_sample() {
+        let node = create_node_with("test_sem", &prefix("semwait"), EventKind::Semaphore).unwrap();
+        let publ = Pub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
+        let sub = Sub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
+        assert!(sub.socket_listener().is_none());
+        let start = crate::clock::monotonic_ns();
+        let woke = sub.wait_until(start + 30_000_000).unwrap();
+        let waited = crate::clock::monotonic_ns() - start;
+        assert!(!woke);
+        assert!(waited >= 30_000_000, "returned after {waited} ns");
+        publ.send(VehicleState::default()).unwrap();
+        let start = crate::clock::monotonic_ns();
+        assert!(sub.wait_until(start + 5_000_000_000).unwrap());
+        assert!(crate::clock::monotonic_ns() - start < 1_000_000_000);
+        assert!(sub.latest().unwrap().is_some());
     }
 
     #[test]

@@ -4,26 +4,18 @@
 
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::ReceiveError;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
 
 use ddev_types::{Message, Topic};
 
 use super::*;
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
-    /// A controller's subscriber (latest value wins).
-    pub fn open(node: &Node<ipc::Service>, topic: &Topic) -> Result<Self, RuntimeError> {
-        Self::open_buffered(node, topic, buffer(topic))
-    }
-
-    /// A subscriber that keeps up to `n` samples (≤ 64), e.g. a recorder's.
-    pub fn open_buffered(
-        node: &Node<ipc::Service>,
-        topic: &Topic,
-        n: usize,
-    ) -> Result<Self, RuntimeError> {
-        let (pubsub, event) = service::<T>(node, topic)?;
+impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> SubPorts<S, T> {
+    fn open(node: &Node<S>, topic: &Topic, n: usize) -> Result<Self, RuntimeError> {
+        let (pubsub, event) = service::<S, T>(node, topic)?;
         let subscriber = pubsub
             .subscriber_builder()
             .buffer_size(n.min(MAX_BUFFER))
@@ -34,11 +26,51 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
             .create()
             .map_err(topic_err(topic.name, "create listener"))?;
         Ok(Self {
-            topic: topic.name,
-            producer: topic.producer.name(),
             service: pubsub,
             subscriber,
             listener,
+        })
+    }
+
+    /// The next sample and its publisher.
+    fn receive(&self) -> Result<Option<(UniquePublisherId, T)>, ReceiveError> {
+        Ok(self
+            .subscriber
+            .receive()?
+            .map(|s| (s.header().publisher_id(), *s.payload())))
+    }
+
+    /// The PID of publisher `id`'s process, if it is still registered.
+    fn publisher_pid(&self, id: UniquePublisherId) -> Option<i32> {
+        use iceoryx2::service::port_factory::PortFactory;
+        let mut pid = None;
+        self.service.dynamic_config().list_publishers(|d| {
+            if d.publisher_id == id {
+                pid = d.node_id.pid::<S>().ok().map(|p| p.value());
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        pid
+    }
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
+    /// A controller's subscriber (latest value wins).
+    pub fn open(node: &IoxNode, topic: &Topic) -> Result<Self, RuntimeError> {
+        Self::open_buffered(node, topic, buffer(topic))
+    }
+
+    /// A subscriber that keeps up to `n` samples (≤ 64), e.g. a recorder's.
+    pub fn open_buffered(node: &IoxNode, topic: &Topic, n: usize) -> Result<Self, RuntimeError> {
+        let ports = match node {
+            IoxNode::Socket(node) => ByKind::Socket(SubPorts::open(node, topic, n)?),
+            IoxNode::Semaphore(node) => ByKind::Semaphore(SubPorts::open(node, topic, n)?),
+        };
+        Ok(Self {
+            topic: topic.name,
+            producer: topic.producer.name(),
+            ports,
             ahead: Cell::new(None),
             trusted: Cell::new(None),
             refused: Cell::new(None),
@@ -49,16 +81,19 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         self.topic
     }
 
-    /// The event listener (a WaitSet attaches it with a deadline).
-    pub fn listener(&self) -> &Listener<ipc::Service> {
-        &self.listener
+    /// The socket event listener, which a WaitSet attaches with a deadline (`None` for
+    /// semaphore events: wait with [`Sub::wait_until`]).
+    pub fn socket_listener(&self) -> Option<&Listener<ipc::Service>> {
+        match &self.ports {
+            ByKind::Socket(p) => Some(&p.listener),
+            ByKind::Semaphore(_) => None,
+        }
     }
 
     /// Take the pending wake-ups off the listener (a WaitSet reports them but does not
     /// consume them).
     pub fn consume_events(&self) -> Result<(), RuntimeError> {
-        self.listener
-            .try_wait(|_| {})
+        on_ports!(&self.ports, p => p.listener.try_wait(|_| {}))
             .map(|_| ())
             .map_err(topic_err(self.topic, "try_wait"))
     }
@@ -78,15 +113,13 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
             return Ok(Some(v));
         }
         loop {
-            let sample = self
-                .subscriber
-                .receive()
+            let sample = on_ports!(&self.ports, p => p.receive())
                 .map_err(topic_err(self.topic, "receive"))?;
-            let Some(sample) = sample else {
+            let Some((publisher, value)) = sample else {
                 return Ok(None);
             };
-            if self.is_from_producer(sample.header().publisher_id()) {
-                return Ok(Some(*sample.payload()));
+            if self.is_from_producer(publisher) {
+                return Ok(Some(value));
             }
             crate::identity::count_foreign();
         }
@@ -105,15 +138,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         {
             return false;
         }
-        use iceoryx2::service::port_factory::PortFactory;
-        let mut pid = None;
-        self.service.dynamic_config().list_publishers(|d| {
-            if d.publisher_id == id {
-                pid = d.node_id.pid::<ipc::Service>().ok().map(|p| p.value());
-                return CallbackProgression::Stop;
-            }
-            CallbackProgression::Continue
-        });
+        let pid = on_ports!(&self.ports, p => p.publisher_pid(id));
         let ok = pid.is_some_and(|p| crate::identity::is_producer(policy, self.producer, p));
         if ok {
             self.trusted.set(Some(id));
@@ -200,16 +225,58 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     /// Block until a notification arrives or `timeout` passes; `true` when notified. An
     /// EINTR that no termination signal caused (a SIGSTOP/SIGCONT) is just an early return.
     pub fn wait(&self, timeout: Duration) -> Result<bool, RuntimeError> {
-        use iceoryx2::port::listener::ListenerWaitError;
-        let mut woke = false;
-        match self.listener.timed_wait(|_| woke = true, timeout) {
-            Ok(_) => Ok(woke),
-            Err(ListenerWaitError::InterruptSignal)
-                if !iceoryx2_bb_posix::signal::SignalHandler::termination_requested() =>
-            {
-                Ok(woke)
+        match &self.ports {
+            ByKind::Socket(p) => {
+                let mut woke = false;
+                match p.listener.timed_wait(|_| woke = true, timeout) {
+                    Ok(_) => Ok(woke),
+                    Err(ListenerWaitError::InterruptSignal) if !termination_requested() => Ok(woke),
+                    Err(e) => Err(topic_err(self.topic, "timed_wait")(e)),
+                }
             }
-            Err(e) => Err(topic_err(self.topic, "timed_wait")(e)),
+            ByKind::Semaphore(_) => {
+                let timeout_ns = u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX);
+                self.wait_until(crate::clock::monotonic_ns().saturating_add(timeout_ns))
+            }
         }
     }
+
+    /// Semaphore events: block until a notification arrives or CLOCK_MONOTONIC passes
+    /// `due_ns` ([`WakeTimer`]: iceoryx2's own timed wait on a semaphore polls); `true` when
+    /// notified. Socket events: [`Sub::wait`] for the time left.
+    pub fn wait_until(&self, due_ns: u64) -> Result<bool, RuntimeError> {
+        let p = match &self.ports {
+            ByKind::Semaphore(p) => p,
+            ByKind::Socket(_) => {
+                let left = due_ns.saturating_sub(crate::clock::monotonic_ns());
+                return self.wait(Duration::from_nanos(left));
+            }
+        };
+        let mut woke = false;
+        // a wake-up already pending costs no wait
+        p.listener
+            .try_wait(|_| woke = true)
+            .map_err(topic_err(self.topic, "try_wait"))?;
+        if woke || crate::clock::monotonic_ns() >= due_ns {
+            return Ok(woke);
+        }
+        let timer = WakeTimer::this_thread().map_err(|e| RuntimeError::Topic {
+            topic: self.topic,
+            reason: format!("wake timer: {e}"),
+        })?;
+        timer.arm(due_ns);
+        let r = p.listener.blocking_wait(|_| woke = true);
+        timer.disarm();
+        match r {
+            Ok(_) => Ok(woke),
+            // the timer's signal (or a SIGSTOP/SIGCONT): the caller looks at the clock
+            Err(ListenerWaitError::InterruptSignal) if !termination_requested() => Ok(woke),
+            Err(ListenerWaitError::InterruptSignal) => Ok(woke),
+            Err(e) => Err(topic_err(self.topic, "blocking_wait")(e)),
+        }
+    }
+}
+
+fn termination_requested() -> bool {
+    iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
 }

@@ -234,6 +234,11 @@ impl RunSpec {
     /// How long a stage waits for its input before that is a deadline miss: the period plus
     /// the jitter allowance in realtime; in lockstep, [`crate::LOCKSTEP_TIMEOUT`] (then the
     /// run has failed).
+    /// This run's iceoryx2 node `name` (its prefix, its event kind).
+    pub fn node(&self, name: &str) -> Result<crate::IoxNode, crate::RuntimeError> {
+        crate::create_node_with(name, &self.prefix, self.topology.events)
+    }
+
     pub fn input_deadline(&self) -> std::time::Duration {
         match self.topology.clock {
             Clock::Lockstep => crate::LOCKSTEP_TIMEOUT,

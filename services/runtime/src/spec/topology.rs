@@ -106,6 +106,10 @@ pub struct Topology {
     /// estimator node on the plant's simulated sensors; it must be listed in `nodes`).
     #[serde(default)]
     pub state_source: StateSource,
+    /// How listeners are woken in every service of the run: `socket` (iceoryx2's default)
+    /// or `semaphore` (a futex wake; `ddev bench latency` measures both).
+    #[serde(default)]
+    pub events: crate::EventKind,
 }
 
 impl Validate for Supervision {

@@ -1,0 +1,211 @@
+//! How a topic's listeners are woken: iceoryx2's default events (a Unix datagram socket per
+//! listener, which a WaitSet's epoll can wait on with a timeout) or semaphore events (an
+//! unnamed process-shared semaphore in shared memory: a futex wake, no socket).
+//!
+//! iceoryx2 0.10's timed wait on a semaphore event polls (spin, yield, growing sleeps), so a
+//! semaphore listener is only ever waited on without a timeout; the timeout comes from
+//! [`WakeTimer`], a per-thread POSIX timer whose signal interrupts the semaphore wait
+//! (`sem_wait` returns EINTR: the handler is installed without `SA_RESTART`).
+
+use core::fmt::Debug;
+use std::cell::Cell;
+use std::sync::Once;
+
+use iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
+use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
+use iceoryx2_cal::*;
+use serde::{Deserialize, Serialize};
+
+/// The event mechanism of every service of a run (topology `events`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EventKind {
+    /// iceoryx2's default (`ipc::Service`): Unix datagram sockets, waited on in a WaitSet.
+    #[default]
+    Socket,
+    /// [`SemService`]: a semaphore per listener, a blocking wait, [`WakeTimer`] deadlines.
+    Semaphore,
+}
+
+impl EventKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Socket => "socket",
+            Self::Semaphore => "semaphore",
+        }
+    }
+}
+
+impl std::str::FromStr for EventKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "socket" => Ok(Self::Socket),
+            "semaphore" => Ok(Self::Semaphore),
+            _ => Err(format!("events {s:?}: allowed: socket, semaphore")),
+        }
+    }
+}
+
+/// `ipc::Service` with semaphore events (iceoryx2-0.10.0/src/service/ipc.rs, one line
+/// changed: `Event`). Every process of a run uses the same type for every service.
+#[derive(Debug, Clone)]
+pub struct SemService {}
+
+impl iceoryx2::service::Service for SemService {
+    type StaticStorage = static_storage::recommended::Ipc;
+    type ConfigSerializer = serialize::recommended::Recommended;
+    type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
+        dynamic_storage::recommended::PersistentIpc<T>;
+    type Bag = bag::recommended::Recommended;
+    type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
+        dynamic_storage::recommended::Ipc<T>;
+    type ServiceNameHasher = hash::recommended::Recommended;
+    type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
+    type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
+    type Connection = zero_copy_connection::recommended::Ipc;
+    type Event = event::SemaphoreShmCountingBitSet;
+    type Monitoring = monitoring::recommended::Ipc;
+    type Reactor = reactor::recommended::Ipc;
+    type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> =
+        arc_sync_policy::single_threaded::SingleThreaded<T>;
+    type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> =
+        dynamic_storage::recommended::Ipc<KeyType>;
+    type BlackboardPayload = shared_memory::recommended::Ipc<BumpAllocator>;
+    type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
+}
+
+impl iceoryx2::service::internal::ServiceInternal<SemService> for SemService {}
+
+/// The signal of the wake timers (one of the real-time signals, which nothing else here uses).
+fn wake_signal() -> libc::c_int {
+    libc::SIGRTMIN() + 3
+}
+
+extern "C" fn on_wake(_: libc::c_int) {}
+
+/// After the due time the timer fires again every this long, until it is re-armed or
+/// disarmed: a signal that lands just before the thread enters its wait is not lost for more
+/// than this.
+const REPEAT_NS: i64 = 500_000;
+
+/// A POSIX timer on CLOCK_MONOTONIC that signals this thread (and only it) at an absolute
+/// time, so that a blocking semaphore wait returns then. One per thread, made on first use.
+pub struct WakeTimer {
+    id: libc::timer_t,
+}
+
+thread_local! {
+    static TIMER: Cell<Option<libc::timer_t>> = const { Cell::new(None) };
+}
+
+impl WakeTimer {
+    /// This thread's timer.
+    pub fn this_thread() -> std::io::Result<Self> {
+        if let Some(id) = TIMER.get() {
+            return Ok(Self { id });
+        }
+        static HANDLER: Once = Once::new();
+        HANDLER.call_once(|| {
+            // SAFETY: an empty handler is async-signal-safe; no SA_RESTART, so a semaphore
+            // wait it interrupts returns EINTR.
+            unsafe {
+                let mut sa: libc::sigaction = std::mem::zeroed();
+                sa.sa_sigaction = on_wake as *const () as usize;
+                libc::sigemptyset(&mut sa.sa_mask);
+                libc::sigaction(wake_signal(), &sa, std::ptr::null_mut());
+            }
+        });
+        // SAFETY: a zeroed sigevent is valid; SIGEV_THREAD_ID targets this thread's tid.
+        let id = unsafe {
+            let mut ev: libc::sigevent = std::mem::zeroed();
+            ev.sigev_notify = libc::SIGEV_THREAD_ID;
+            ev.sigev_signo = wake_signal();
+            ev.sigev_notify_thread_id = libc::gettid();
+            let mut id: libc::timer_t = std::ptr::null_mut();
+            if libc::timer_create(libc::CLOCK_MONOTONIC, &mut ev, &mut id) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            id
+        };
+        TIMER.set(Some(id));
+        Ok(Self { id })
+    }
+
+    /// Signal this thread at `due_ns` (CLOCK_MONOTONIC) and every 0.5 ms after it.
+    pub fn arm(&self, due_ns: u64) {
+        let due_ns = due_ns.max(1);
+        self.set(
+            libc::TIMER_ABSTIME,
+            libc::timespec {
+                tv_sec: (due_ns / 1_000_000_000) as libc::time_t,
+                tv_nsec: (due_ns % 1_000_000_000) as libc::c_long,
+            },
+            REPEAT_NS,
+        );
+    }
+
+    pub fn disarm(&self) {
+        self.set(
+            0,
+            libc::timespec {
+                tv_sec: 0,
+                tv_nsec: 0,
+            },
+            0,
+        );
+    }
+
+    fn set(&self, flags: libc::c_int, value: libc::timespec, repeat_ns: i64) {
+        let spec = libc::itimerspec {
+            it_interval: libc::timespec {
+                tv_sec: 0,
+                tv_nsec: repeat_ns as libc::c_long,
+            },
+            it_value: value,
+        };
+        // SAFETY: `id` is this thread's live timer; the specs are plain values.
+        unsafe { libc::timer_settime(self.id, flags, &spec, std::ptr::null_mut()) };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::monotonic_ns;
+
+    #[test]
+    fn event_kinds_parse_by_name_and_refuse_others() {
+        for k in [EventKind::Socket, EventKind::Semaphore] {
+            assert_eq!(k.name().parse::<EventKind>(), Ok(k));
+        }
+        assert!("futex".parse::<EventKind>().unwrap_err().contains("socket"));
+    }
+
+    #[test]
+    fn the_wake_timer_interrupts_a_blocking_wait_at_its_due_time() {
+        std::thread::spawn(|| {
+            let timer = WakeTimer::this_thread().unwrap();
+            let start = monotonic_ns();
+            timer.arm(start + 20_000_000);
+            // a blocking read of a pipe nobody writes: only the signal ends it
+            let mut fds = [0; 2];
+            // SAFETY: plain pipe(2) and read(2) on our own descriptors.
+            let r = unsafe {
+                libc::pipe(fds.as_mut_ptr());
+                let mut b = 0u8;
+                libc::read(fds[0], (&mut b as *mut u8).cast(), 1)
+            };
+            let err = std::io::Error::last_os_error();
+            timer.disarm();
+            let waited = monotonic_ns() - start;
+            assert_eq!(r, -1);
+            assert_eq!(err.raw_os_error(), Some(libc::EINTR));
+            assert!(waited >= 20_000_000, "woke after {waited} ns");
+        })
+        .join()
+        .unwrap();
+    }
+}
