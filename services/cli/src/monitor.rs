@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use ddev_runtime::latency::{HopLatency, format_table};
-use ddev_runtime::{RunSpec, Sub, create_node};
+use ddev_runtime::{RunSpec, Sub};
 use ddev_types::{CAN_BUS, CanFrame, HEALTH, Health, NodeState, SolverStatus};
 
 #[derive(clap::Args)]
@@ -19,6 +19,9 @@ pub struct Args {
     /// The run's iceoryx2 prefix (instead of --out).
     #[arg(long)]
     pub prefix: Option<String>,
+    /// With --prefix: the run's event kind (`socket` or `semaphore`; from run.toml otherwise).
+    #[arg(long, env = "DDEV_EVENTS", default_value = "socket")]
+    pub events: ddev_runtime::EventKind,
     /// Refresh interval, ms.
     #[arg(long, default_value_t = 1000)]
     pub interval_ms: u64,
@@ -49,13 +52,13 @@ fn status_name(code: u8) -> String {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let prefix = run_prefix(args)?;
+    let (prefix, events) = run_prefix(args)?;
     anyhow::ensure!(
         args.interval_ms >= 50,
         "--interval-ms {}: at least 50",
         args.interval_ms
     );
-    let node = create_node("monitor", &prefix)?;
+    let node = ddev_runtime::create_node_with("monitor", &prefix, events)?;
     let health: Vec<Sub<Health>> = HEALTH
         .iter()
         .map(|t| Sub::open_buffered(&node, t, 4))
@@ -110,9 +113,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 }
 
 /// `--prefix`, or the prefix in `--out`'s run.toml.
-fn run_prefix(args: &Args) -> anyhow::Result<String> {
+/// The run's prefix and event kind.
+fn run_prefix(args: &Args) -> anyhow::Result<(String, ddev_runtime::EventKind)> {
     if let Some(p) = &args.prefix {
-        return Ok(p.clone());
+        return Ok((p.clone(), args.events));
     }
     let path = args.out.join("run.toml");
     let text = std::fs::read_to_string(&path).with_context(|| {
@@ -123,7 +127,7 @@ fn run_prefix(args: &Args) -> anyhow::Result<String> {
     })?;
     let spec: RunSpec =
         toml::from_str(&text).with_context(|| format!("{}: not a run spec", path.display()))?;
-    Ok(spec.prefix)
+    Ok((spec.prefix, spec.topology.events))
 }
 
 /// One row per node from its latest Health; the rate from the alive counter's advance over

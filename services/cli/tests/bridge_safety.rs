@@ -13,7 +13,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use ddev_can::{BridgeConfig, BridgeFile, CommandKind, Ecus, Frame, VehicleCodec};
-use ddev_runtime::{Pub, RunSpec, Sub, create_node};
+use ddev_runtime::{Pub, RunSpec, Sub};
 use ddev_types::{CAN_BUS, CAN_FEEDBACK, CanFrame, Header, WHEEL_TORQUE_CMD, WheelTorqueCmd};
 use ddev_vehicle::config::load_toml;
 
@@ -41,7 +41,7 @@ fn bad_and_stale_commands_never_reach_the_motors() {
 
     // the test is the allocator (publisher), the vehicle bus (subscriber) and the inverters'
     // feedback (without it the bridge would take every wheel out after its timeout)
-    let node = create_node("tester", &spec.prefix).unwrap();
+    let node = spec.node("tester").unwrap();
     let cmds = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD).unwrap();
     let feedback = Pub::<CanFrame>::open(&node, &CAN_FEEDBACK).unwrap();
     let mut ecus = Ecus::new(VehicleCodec::ddev().unwrap(), 5);

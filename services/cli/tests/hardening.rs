@@ -20,12 +20,12 @@ use std::time::{Duration, Instant};
 
 use ddev_can::candump::parse_line;
 use ddev_can::{CommandKind, Ecus, VehicleCodec};
-use ddev_runtime::{Pub, Sub, create_node};
+use ddev_runtime::ports::BareNotifier;
+use ddev_runtime::{Pub, Sub};
 use ddev_types::{
     CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, CanFrame, ChassisDemand, Header, VEHICLE_STATE,
     VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
 };
-use iceoryx2::prelude::*;
 
 /// The torques (FL, FR, RL, RR) of each tick in a candump log, in order.
 fn torques_in(log: &Path) -> Vec<[f64; 4]> {
@@ -62,7 +62,7 @@ fn an_empty_wake_up_does_not_reset_the_bridges_deadline() {
     std::fs::create_dir_all(&out).unwrap();
     let spec = common::realtime_spec("notifier", &out, 10_000);
     let spec_path = common::write_spec(&spec, &out);
-    let node = create_node("test_plant", &spec.prefix).unwrap();
+    let node = spec.node("test_plant").unwrap();
     let feedback = Pub::<CanFrame>::open(&node, &CAN_FEEDBACK).unwrap();
     let bus = Sub::<CanFrame>::open_buffered(&node, &CAN_BUS, 64).unwrap();
     let torque = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD).unwrap();
@@ -115,9 +115,7 @@ fn an_empty_wake_up_does_not_reset_the_bridges_deadline() {
     // the allocator stops; a rogue takes the freed notifier slot and wakes the bridge every
     // 2 ms without publishing anything
     drop(torque);
-    let name: ServiceName = WHEEL_TORQUE_CMD.name.try_into().unwrap();
-    let event = node.service_builder(&name).event().open().unwrap();
-    let rogue = event.notifier_builder().create().unwrap();
+    let rogue = BareNotifier::open(&node, &WHEEL_TORQUE_CMD).unwrap();
     let stopped = Instant::now();
     let mut k = 50;
     while stopped.elapsed() < Duration::from_millis(1000) {
@@ -178,7 +176,7 @@ fn a_hijacked_publisher_slot_reaches_no_frame_and_the_restart_is_retried() {
     .stderr(Stdio::piped())
     .spawn()
     .unwrap();
-    let node = create_node("rogue", &prefix).unwrap();
+    let node = common::node("rogue", &prefix);
     let state = {
         let start = Instant::now();
         loop {
@@ -273,7 +271,7 @@ fn another_user_can_neither_subscribe_publish_nor_notify() {
         return;
     }
     let prefix = common::prefix("perm");
-    let node = create_node("stack", &prefix).unwrap();
+    let node = common::node("stack", &prefix);
     let _torque = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD).unwrap();
     let _bus = Sub::<CanFrame>::open(&node, &CAN_BUS).unwrap();
     let o = Command::new("setpriv")
@@ -311,7 +309,7 @@ fn probe_as_another_user() {
     let Ok(prefix) = std::env::var("DDEV_PROBE_PREFIX") else {
         return;
     };
-    let node = create_node("probe", &prefix);
+    let node = ddev_runtime::create_node_with("probe", &prefix, common::events());
     let verdict = |ok: bool| if ok { "ALLOWED" } else { "refused" };
     // the shared-memory segments themselves, whatever iceoryx2 would let a node do
     let (mut segments, mut readable, mut writable) = (0, 0, 0);
@@ -338,14 +336,7 @@ fn probe_as_another_user() {
     println!("PROBE subscribe: {}", verdict(sub));
     let publ = Pub::<CanFrame>::open(&node, &CAN_BUS).is_ok();
     println!("PROBE publish: {}", verdict(publ));
-    let name: ServiceName = WHEEL_TORQUE_CMD.name.try_into().unwrap();
-    let notify = node
-        .service_builder(&name)
-        .event()
-        .open()
-        .ok()
-        .and_then(|e| e.notifier_builder().create().ok())
-        .is_some_and(|n| n.notify().is_ok());
+    let notify = BareNotifier::open(&node, &WHEEL_TORQUE_CMD).is_ok_and(|n| n.notify().is_ok());
     println!("PROBE notify: {}", verdict(notify));
 }
 

@@ -16,7 +16,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use ddev_can::{CommandKind, Ecus, Frame, VehicleCodec};
-use ddev_runtime::{Pub, Sub, create_node};
+use ddev_runtime::{Pub, Sub};
 use ddev_types::{
     CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, CanFrame, ChassisDemand, Header, STEERING_CMD,
     SolverStatus, SteeringCmd, VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
@@ -60,7 +60,7 @@ fn a_second_publisher_is_refused_and_garbage_never_reaches_a_frame() {
     const TICKS: u64 = 60;
     let spec = common::realtime_spec("rogue", &out, TICKS);
     let spec_path = common::write_spec(&spec, &out);
-    let node = create_node("rogue", &spec.prefix).unwrap();
+    let node = spec.node("rogue").unwrap();
     // the test is the plant (state, inverter feedback), the rogue AMPC, and the bus reader
     let states = Pub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
     let rogue = Pub::<SteeringCmd>::open(&node, &STEERING_CMD).unwrap();

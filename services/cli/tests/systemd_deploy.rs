@@ -22,7 +22,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use ddev_runtime::{Sub, create_node};
+use ddev_runtime::Sub;
 use ddev_types::{CAN_BUS, CanFrame, Health, health_topic};
 
 /// The stack's nodes, in start order (as their units' `After=` puts them).
@@ -363,7 +363,7 @@ fn probe_the_staged_stack() {
     )
     .unwrap();
     ddev_runtime::ports::set_root_path(spec.iceoryx2_root.as_ref().unwrap());
-    let node = create_node("probe", &spec.prefix).unwrap();
+    let node = spec.node("probe").unwrap();
     let health: Vec<(&str, Sub<Health>)> = NODES
         .iter()
         .map(|n| {

@@ -14,7 +14,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use ddev_runtime::spec::Delay;
-use ddev_runtime::{Pub, RunSpec, Sub, create_node};
+use ddev_runtime::{Pub, RunSpec, Sub};
 use ddev_types::{Header, STEERING_CMD, SteeringCmd, VEHICLE_STATE, VehicleState};
 use ddev_vehicle::{State, Validity};
 
@@ -69,7 +69,7 @@ fn the_watchdog_is_fed_only_while_the_control_loop_runs() {
         }
     });
 
-    let node = create_node("tester", &spec.prefix).unwrap();
+    let node = spec.node("tester").unwrap();
     let states = Pub::<VehicleState>::open(&node, &VEHICLE_STATE).unwrap();
     let _steering = Sub::<SteeringCmd>::open(&node, &STEERING_CMD).unwrap();
     let mut ampc = Command::new(env!("CARGO_BIN_EXE_ddev"))

@@ -1,5 +1,6 @@
-//! SIGINT/SIGTERM for a supervisor (`ddev run`): a handler of our own, installed before the
-//! first child starts, that only sets a flag. A signal at any moment is then a clean stop,
+//! SIGINT/SIGTERM for a supervisor (`ddev run`, before its first child starts) and for a
+//! stage blocked on a semaphore event: a handler of our own that only sets a flag (installed
+//! without SA_RESTART, so a blocked `sem_wait` returns at once). A signal at any moment is then a clean stop,
 //! never the default action that would leave children and files behind, and it cannot be
 //! lost: iceoryx2's own handler reports a signal once, to whichever of its calls asks first
 //! (a `Node::wait` inside a port's set-up, say), while this flag stays set.

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use ddev_runtime::{RunSpec, Topology};
+use ddev_runtime::{EventKind, IoxNode, RunSpec, Topology};
 use ddev_vehicle::config::load_toml;
 
 pub fn root() -> &'static Path {
@@ -20,7 +20,10 @@ pub fn realtime_spec(tag: &str, out: &Path, ticks: u64) -> RunSpec {
         prefix: format!("ddevtest_{tag}_{}_", std::process::id()),
         ticks: Some(ticks),
         period_ms: 10,
-        topology: load_toml::<Topology>(&c.join("deploy/realtime.toml")).unwrap(),
+        topology: Topology {
+            events: events(),
+            ..load_toml::<Topology>(&c.join("deploy/realtime.toml")).unwrap()
+        },
         vehicle: None,
         scenario: c.join("scenarios/dlc_72kmh.toml"),
         mpc: c.join("controllers/ampc.toml"),
@@ -45,6 +48,23 @@ pub fn realtime_spec(tag: &str, out: &Path, ticks: u64) -> RunSpec {
         plant_checkpoint: None,
         ampc_garbage_ticks: None,
     }
+}
+
+/// The event kind the suite's realtime runs use: `DDEV_EVENTS` if set (CI runs the realtime
+/// tests once per kind), else realtime.toml's.
+pub fn events() -> EventKind {
+    match std::env::var("DDEV_EVENTS") {
+        Ok(k) => k.parse().unwrap(),
+        Err(_) => {
+            let c = root().join("configs/deploy/realtime.toml");
+            load_toml::<Topology>(&c).unwrap().events
+        }
+    }
+}
+
+/// A node of the suite's event kind under `prefix` (a test playing a peer of `ddev run`).
+pub fn node(name: &str, prefix: &str) -> IoxNode {
+    ddev_runtime::create_node_with(name, prefix, events()).unwrap()
 }
 
 /// Write `spec` to `out/run.toml` (what `--spec` reads).

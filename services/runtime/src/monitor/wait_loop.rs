@@ -104,6 +104,8 @@ impl Monitor {
         received: Stamp,
         step: &mut impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
     ) -> Result<Ended, RuntimeError> {
+        // a sticky flag, and a handler without SA_RESTART: SIGTERM ends the semaphore wait
+        crate::signals::install();
         let mut due = Due::new(self);
         loop {
             if due.passed() {
@@ -115,7 +117,7 @@ impl Monitor {
                 continue;
             }
             let woke = trigger.wait_until(due.due_ns)?;
-            if SignalHandler::termination_requested() {
+            if crate::signals::termination_requested() {
                 return Ok(Ended::Signal);
             }
             if woke {

@@ -314,6 +314,46 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
     }
 }
 
+/// A notifier on a topic's event service without a publisher: what another process on the
+/// machine could try to make (the tests play that rogue with it). While the producer's
+/// notifier exists it is refused (`max_notifiers = 1`).
+pub struct BareNotifier {
+    topic: &'static str,
+    notifier: ByKind<Notifier<ipc::Service>, Notifier<SemService>>,
+}
+
+impl BareNotifier {
+    pub fn open(node: &IoxNode, topic: &Topic) -> Result<Self, RuntimeError> {
+        fn make<S: Service>(node: &Node<S>, topic: &Topic) -> Result<Notifier<S>, RuntimeError> {
+            let name: ServiceName = topic
+                .name
+                .try_into()
+                .map_err(topic_err(topic.name, "service name"))?;
+            node.service_builder(&name)
+                .event()
+                .open()
+                .map_err(topic_err(topic.name, "open event service"))?
+                .notifier_builder()
+                .create()
+                .map_err(topic_err(topic.name, "create notifier"))
+        }
+        let notifier = match node {
+            IoxNode::Socket(n) => ByKind::Socket(make(n, topic)?),
+            IoxNode::Semaphore(n) => ByKind::Semaphore(make(n, topic)?),
+        };
+        Ok(Self {
+            topic: topic.name,
+            notifier,
+        })
+    }
+
+    pub fn notify(&self) -> Result<(), RuntimeError> {
+        on_ports!(&self.notifier, n => n.notify())
+            .map(|_| ())
+            .map_err(topic_err(self.topic, "notify"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -386,17 +426,13 @@ mod tests {
     /// A rogue notifier (issue 14): with its publisher up, no other notifier can be made on
     /// any topic's event service, so nobody else can wake its listeners.
     fn no_second_notifier<T: Debug + ZeroCopySend + Copy + 'static>(node: &IoxNode, t: &Topic) {
-        fn second<S: Service>(node: &Node<S>, t: &Topic) -> bool {
-            let name: ServiceName = t.name.try_into().unwrap();
-            let event = node.service_builder(&name).event().open().unwrap();
-            event.notifier_builder().create().is_ok()
-        }
         let _producer = Pub::<T>::open(node, t).unwrap();
-        let admitted = match node {
-            IoxNode::Socket(n) => second(n, t),
-            IoxNode::Semaphore(n) => second(n, t),
-        };
-        assert!(!admitted, "{}: a second notifier was admitted", t.name);
+        let second = BareNotifier::open(node, t);
+        assert!(
+            second.is_err(),
+            "{}: a second notifier was admitted",
+            t.name
+        );
     }
 
     #[test]

@@ -269,8 +269,8 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         timer.disarm();
         match r {
             Ok(_) => Ok(woke),
-            // the timer's signal (or a SIGSTOP/SIGCONT): the caller looks at the clock
-            Err(ListenerWaitError::InterruptSignal) if !termination_requested() => Ok(woke),
+            // the timer's signal, a termination signal or a SIGCONT: the caller looks at the
+            // clock and at the signal flag (iceoryx2's reports a signal only once)
             Err(ListenerWaitError::InterruptSignal) => Ok(woke),
             Err(e) => Err(topic_err(self.topic, "blocking_wait")(e)),
         }
