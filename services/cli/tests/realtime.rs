@@ -304,10 +304,10 @@ fn monitor_shows_a_running_stack() {
     std::fs::remove_dir_all(&out).ok();
 }
 
-/// `ddev bench latency` runs both transports through five processes and reports every hop,
+/// `ddev bench latency` runs the three transports through five processes and reports every hop,
 /// the end-to-end ratio, the percentile CSV and the figure.
 #[test]
-fn bench_latency_compares_iceoryx2_with_unix_domain_sockets() {
+fn bench_latency_compares_both_iceoryx2_event_kinds_with_unix_domain_sockets() {
     let out = out_dir("bench");
     let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
         .args(["bench", "latency", "--cycles", "150", "--out"])
@@ -324,10 +324,11 @@ fn bench_latency_compares_iceoryx2_with_unix_domain_sockets() {
     ] {
         assert!(t.contains(hop), "{hop} in\n{t}");
     }
-    assert!(t.contains("UDS/iceoryx2 = "), "{t}");
+    assert!(t.contains("iox2/uds = "), "{t}");
+    assert!(t.contains("iox2-sem/uds = "), "{t}");
     let csv = std::fs::read_to_string(out.join("latency_percentiles.csv")).unwrap();
-    // both transports, six hops, twelve percentiles each, all positive latencies
-    assert_eq!(csv.lines().count(), 1 + 2 * 6 * 12);
+    // three transports, six hops, twelve percentiles each, all positive latencies
+    assert_eq!(csv.lines().count(), 1 + 3 * 6 * 12);
     assert!(
         csv.lines()
             .skip(1)

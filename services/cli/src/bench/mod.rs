@@ -18,6 +18,14 @@ use std::path::PathBuf;
 pub use transport::stage;
 use transport::{SIZE, measure};
 
+/// The transports measured, the baseline (UDS) last: iceoryx2 with its default socket
+/// events, iceoryx2 with semaphore events, Unix datagram sockets.
+const TRANSPORTS: [(&str, &str); 3] = [
+    ("iox2", "iceoryx2, socket events"),
+    ("iox2-sem", "iceoryx2, semaphore events"),
+    ("uds", "Unix domain sockets"),
+];
+
 #[derive(clap::Args)]
 pub struct LatencyArgs {
     /// Cycles per transport (10 ms apart).
@@ -39,7 +47,7 @@ pub struct Args {
     pub what: BenchCmd,
 }
 
-/// The hidden relay stage: `ddev bench-stage <iox2|uds> <index> <prefix or socket dir>`.
+/// The hidden relay stage: `ddev bench-stage <iox2|iox2-sem|uds> <index> <prefix or socket dir>`.
 #[derive(clap::Args)]
 pub struct StageArgs {
     pub transport: String,
@@ -59,8 +67,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "ddev bench latency: 5 processes, {} cycles at 100 Hz per transport, {SIZE}-byte messages",
         a.cycles
     );
-    let iox = measure("iox2", a.cycles, &a.out)?;
-    let uds = measure("uds", a.cycles, &a.out)?;
-    report::print_hops(&iox, &uds);
-    report::write_outputs(&iox, &uds, &a.out)
+    let mut runs = Vec::new();
+    for (name, label) in TRANSPORTS {
+        let hops = measure(name, a.cycles, &a.out)?;
+        runs.push(report::Measured { name, label, hops });
+    }
+    report::print_hops(&runs);
+    report::write_outputs(&runs, &a.out)
 }

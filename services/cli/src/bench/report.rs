@@ -48,65 +48,60 @@ fn q(h: &Histogram<u64>, p: f64) -> f64 {
     h.value_at_quantile(p) as f64 * 1e-3
 }
 
-/// The table of every hop, then the end-to-end ratio.
-pub fn print_hops(iox: &[Histogram<u64>], uds: &[Histogram<u64>]) {
-    println!(
-        "  {:<18} {:>22} {:>22} {:>22} {:>22}  {:>9}",
-        "hop (µs)",
-        "p50 iox2 / uds",
-        "p99 iox2 / uds",
-        "p99.9 iox2 / uds",
-        "max iox2 / uds",
-        "uds/iox2"
-    );
+/// One transport's histograms, a hop each ([`HOPS`]).
+pub struct Measured {
+    /// Short name (CSV, file names) and the figure's label.
+    pub name: &'static str,
+    pub label: &'static str,
+    pub hops: Vec<Histogram<u64>>,
+}
+
+/// The table of every hop (p50 and p99 per transport), then each transport's end-to-end p50
+/// against the last one's (the baseline, UDS).
+pub fn print_hops(runs: &[Measured]) {
+    let Some(base) = runs.last() else { return };
+    print!("  {:<18}", "hop (µs)");
+    for r in runs {
+        print!(" {:>20}", format!("{} p50 / p99", r.name));
+    }
+    println!();
     for (i, hop) in HOPS.iter().enumerate() {
-        let (a_, b) = (&iox[i], &uds[i]);
-        println!(
-            "  {:<18} {:>10.1} / {:<9.1} {:>10.1} / {:<9.1} {:>10.1} / {:<9.1} {:>10.1} / {:<9.1}  {:>8.2}x",
-            hop,
-            q(a_, 0.5),
-            q(b, 0.5),
-            q(a_, 0.99),
-            q(b, 0.99),
-            q(a_, 0.999),
-            q(b, 0.999),
-            a_.max() as f64 * 1e-3,
-            b.max() as f64 * 1e-3,
-            q(b, 0.5) / q(a_, 0.5).max(1e-9)
-        );
+        print!("  {:<18}", hop);
+        for r in runs {
+            print!(" {:>20}", format!("{:.1} / {:.1}", q(&r.hops[i], 0.5), q(&r.hops[i], 0.99)));
+        }
+        println!();
     }
     let e2e = HOPS.len() - 1;
-    let ratio = q(&uds[e2e], 0.5) / q(&iox[e2e], 0.5).max(1e-9);
-    println!(
-        "end to end p50: iceoryx2 {:.1} µs, UDS {:.1} µs: UDS/iceoryx2 = {ratio:.2} ({}; target: iceoryx2 ≥ 3x lower)",
-        q(&iox[e2e], 0.5),
-        q(&uds[e2e], 0.5),
-        if ratio >= 1.0 {
-            format!("iceoryx2 {ratio:.2}x lower")
-        } else {
-            format!("iceoryx2 {:.2}x higher", 1.0 / ratio)
-        }
-    );
+    let b50 = q(&base.hops[e2e], 0.5);
+    for r in &runs[..runs.len() - 1] {
+        let a50 = q(&r.hops[e2e], 0.5);
+        println!(
+            "end to end p50: {} {a50:.1} µs, {} {b50:.1} µs: {}/{} = {:.2} (target: ≤ 0.8)",
+            r.name,
+            base.name,
+            r.name,
+            base.name,
+            a50 / b50.max(1e-9)
+        );
+    }
 }
 
 /// The percentile CSV, one .hgrm per transport and hop, and the end-to-end figure.
-pub fn write_outputs(
-    iox: &[Histogram<u64>],
-    uds: &[Histogram<u64>],
-    out: &Path,
-) -> anyhow::Result<()> {
+pub fn write_outputs(runs: &[Measured], out: &Path) -> anyhow::Result<()> {
     let mut csv = String::from("transport,hop,percentile,latency_us\n");
     for (i, hop) in HOPS.iter().enumerate() {
-        for (name, h) in [("iox2", &iox[i]), ("uds", &uds[i])] {
+        for r in runs {
             for p in PERCENTILES {
-                csv.push_str(&format!("{name},{hop},{p},{:.3}\n", q(h, p)));
+                csv.push_str(&format!("{},{hop},{p},{:.3}\n", r.name, q(&r.hops[i], p)));
             }
         }
     }
     // the full distributions in HdrHistogram's percentile format (.hgrm: what its plotter
     // reads), one file per transport and hop
-    for (name, hists) in [("iox2", iox), ("uds", uds)] {
-        for (i, h) in hists.iter().enumerate() {
+    for r in runs {
+        let name = r.name;
+        for (i, h) in r.hops.iter().enumerate() {
             let slug = [
                 "clock_ampc",
                 "ampc_dyc",
@@ -123,18 +118,14 @@ pub fn write_outputs(
     let png = out.join("latency_end_to_end.png");
     let e2e = HOPS.len() - 1;
     let points = |h: &Histogram<u64>| PERCENTILES.iter().map(|p| (q(h, *p), p * 100.0)).collect();
-    let s = [
-        crate::plot::Series {
-            label: "iceoryx2",
-            points: points(&iox[e2e]),
+    let s: Vec<_> = runs
+        .iter()
+        .map(|r| crate::plot::Series {
+            label: r.label,
+            points: points(&r.hops[e2e]),
             reference: false,
-        },
-        crate::plot::Series {
-            label: "Unix domain sockets",
-            points: points(&uds[e2e]),
-            reference: false,
-        },
-    ];
+        })
+        .collect();
     crate::plot::line_chart(
         &png,
         "end-to-end latency, 4 stages + the way back, 100 Hz",

@@ -1,5 +1,6 @@
 //! The benchmark's pipeline: one 256-byte message per hop over iceoryx2 (publish + notify,
-//! the receiver blocked on its listener) or over Unix datagram sockets (blocked in recv);
+//! the receiver blocked on its listener; socket or semaphore events) or over Unix datagram
+//! sockets (blocked in recv);
 //! the relay stages as processes, and the clock that measures every hop.
 
 use std::os::unix::net::UnixDatagram;
@@ -9,7 +10,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
-use ddev_runtime::{Pub, Sub, create_node};
+use ddev_runtime::{Pub, Sub, create_node_with};
 use ddev_types::{Header, Stamp, Topic};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
@@ -90,8 +91,12 @@ enum Port {
 impl Port {
     fn open(transport: &str, place: &str, input: usize, output: usize) -> anyhow::Result<Self> {
         Ok(match transport {
-            "iox2" => {
-                let node = create_node(&format!("bench{input}"), place)?;
+            "iox2" | "iox2-sem" => {
+                let events = match transport {
+                    "iox2" => ddev_runtime::EventKind::Socket,
+                    _ => ddev_runtime::EventKind::Semaphore,
+                };
+                let node = create_node_with(&format!("bench{input}"), place, events)?;
                 let i = Sub::open(&node, &HOP_TOPICS[input])?;
                 let o = Pub::open(&node, &HOP_TOPICS[output])?;
                 Port::Iox {
@@ -210,7 +215,7 @@ pub const HOPS: [&str; 6] = [
 
 pub fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<Histogram<u64>>> {
     let place = match transport {
-        "iox2" => format!("ddevbench_{}_", std::process::id()),
+        "iox2" | "iox2-sem" => format!("ddevbench_{}_{}_", transport.len(), std::process::id()),
         _ => {
             let d = out.join("uds");
             std::fs::create_dir_all(&d)?;
