@@ -68,7 +68,10 @@ pub fn print_hops(runs: &[Measured]) {
     for (i, hop) in HOPS.iter().enumerate() {
         print!("  {:<18}", hop);
         for r in runs {
-            print!(" {:>20}", format!("{:.1} / {:.1}", q(&r.hops[i], 0.5), q(&r.hops[i], 0.99)));
+            print!(
+                " {:>20}",
+                format!("{:.1} / {:.1}", q(&r.hops[i], 0.5), q(&r.hops[i], 0.99))
+            );
         }
         println!();
     }

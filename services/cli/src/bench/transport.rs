@@ -276,6 +276,10 @@ pub fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<H
     for c in &mut children {
         let _ = c.wait();
     }
+    drop(port);
+    for path in ddev_runtime::ports::management_segments(&place) {
+        let _ = std::fs::remove_file(path);
+    }
     anyhow::ensure!(
         lost * 100 < cycles,
         "{transport}: {lost} of {cycles} cycles lost"
