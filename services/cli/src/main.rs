@@ -60,6 +60,9 @@ enum Command {
     /// One relay stage of `ddev bench latency`.
     #[command(hide = true)]
     BenchStage(bench::StageArgs),
+    /// One subscriber of `ddev bench hop`.
+    #[command(hide = true)]
+    BenchHopSub(bench::HopSubArgs),
     /// One node of `ddev run` (started by it; the same code as the ddev-<name> binaries).
     #[command(hide = true)]
     Node(run::NodeArgs),
@@ -77,6 +80,7 @@ fn main() -> ExitCode {
         Command::Monitor(args) => monitor::run(&args),
         Command::Bench(args) => bench::run(&args),
         Command::BenchStage(args) => bench::stage(&args),
+        Command::BenchHopSub(args) => bench::hop_subscriber(&args),
         Command::Node(args) => run::node(&args),
     };
     match result {

@@ -10,8 +10,12 @@
 //! in recv. Prints per-hop and end-to-end p50/p99/p99.9/max and the UDS/iceoryx2 ratio;
 //! writes the percentile distributions (CSV) and a PNG of them.
 
+mod futex;
+mod hop;
 mod report;
 mod transport;
+
+pub use hop::{HopSubArgs, subscriber as hop_subscriber};
 
 use std::path::PathBuf;
 
@@ -39,6 +43,9 @@ pub struct LatencyArgs {
 pub enum BenchCmd {
     /// The pipeline over iceoryx2 and over Unix domain sockets, in real time at 100 Hz.
     Latency(LatencyArgs),
+    /// One hop, 1 or 3 subscribers, payloads 248 B to 1 MiB: iceoryx2 (both event kinds),
+    /// Unix stream sockets and the raw futex floor.
+    Hop(hop::HopArgs),
 }
 
 #[derive(clap::Args)]
@@ -56,7 +63,10 @@ pub struct StageArgs {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let BenchCmd::Latency(a) = &args.what;
+    let a = match &args.what {
+        BenchCmd::Latency(a) => a,
+        BenchCmd::Hop(h) => return run_hop(h),
+    };
     anyhow::ensure!(
         (100..=60_000).contains(&a.cycles),
         "--cycles {}: allowed [100, 60000]",
@@ -74,4 +84,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     report::print_hops(&runs);
     report::write_outputs(&runs, &a.out)
+}
+
+fn run_hop(a: &hop::HopArgs) -> anyhow::Result<()> {
+    hop::check(a)?;
+    std::fs::create_dir_all(&a.out)?;
+    println!(
+        "ddev bench hop: {} messages at 100 Hz per cell; payloads {:?} B; subscribers {:?}; \
+         spinning not measured (2 cores: no free core per spinning process)",
+        a.cycles, a.payloads, a.subscribers
+    );
+    let cells = hop::measure_all(a)?;
+    report::print_hop_table(&cells);
+    report::write_hop_csv(&cells, &a.out.join("hop_percentiles.csv"))
 }

@@ -143,3 +143,67 @@ pub fn write_outputs(runs: &[Measured], out: &Path) -> anyhow::Result<()> {
     );
     Ok(())
 }
+
+/// `ddev bench hop`'s table: a row per payload and fan-out, p50 / p99 per transport, and
+/// iceoryx2 (semaphore events) against UDS and against the futex floor at p50.
+pub fn print_hop_table(cells: &[super::hop::Cell]) {
+    use super::hop::TRANSPORTS;
+    print!("  {:>9} {:>4}", "payload", "subs");
+    for t in TRANSPORTS
+        .iter()
+        .filter(|t| cells.iter().any(|c| c.transport == **t))
+    {
+        print!(" {:>18}", format!("{t} p50/p99"));
+    }
+    println!("  {:>12} {:>14}", "sem/uds p50", "sem/futex p50");
+    let per_row = TRANSPORTS
+        .iter()
+        .filter(|t| cells.iter().any(|c| c.transport == **t))
+        .count()
+        .max(1);
+    for row in cells.chunks(per_row) {
+        print!("  {:>9} {:>4}", row[0].payload, row[0].subscribers);
+        for c in row {
+            print!(
+                " {:>18}",
+                format!("{:.1}/{:.1}", q(&c.hist, 0.5), q(&c.hist, 0.99))
+            );
+        }
+        let p50 = |t: &str| {
+            row.iter()
+                .find(|c| c.transport == t)
+                .map(|c| q(&c.hist, 0.5))
+        };
+        let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) if b > 0.0 => format!("{:.2}", a / b),
+            _ => "-".into(),
+        };
+        println!(
+            "  {:>12} {:>14}",
+            ratio(p50("iox2-sem"), p50("uds")),
+            ratio(p50("iox2-sem"), p50("futex"))
+        );
+    }
+    println!(
+        "  (µs; every subscriber's latencies pooled; publish stamp taken before the payload is written)"
+    );
+}
+
+/// Every cell's percentiles: transport, payload, subscribers, percentile, µs.
+pub fn write_hop_csv(cells: &[super::hop::Cell], path: &Path) -> anyhow::Result<()> {
+    let mut csv = String::from("transport,payload_bytes,subscribers,percentile,latency_us\n");
+    for c in cells {
+        for p in PERCENTILES {
+            csv.push_str(&format!(
+                "{},{},{},{p},{:.3}\n",
+                c.transport,
+                c.payload,
+                c.subscribers,
+                q(&c.hist, p)
+            ));
+        }
+    }
+    std::fs::write(path, csv)?;
+    println!("  percentiles {}", path.display());
+    Ok(())
+}

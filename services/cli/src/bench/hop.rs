@@ -1,0 +1,428 @@
+//! `ddev bench hop`: one hop, a publisher and 1 or 3 subscriber processes, payloads from the
+//! pipeline's 248 B to 1 MiB, at 100 Hz, each subscriber blocked on its input:
+//!
+//! - `iox2`, `iox2-sem`: iceoryx2 (socket or semaphore events), the payload written in place
+//!   into a loaned slice and read in place (the stamp and the last byte): zero-copy;
+//! - `uds`: a Unix stream socket per subscriber, the whole payload written to each;
+//! - `futex`: the floor: the payload written into a shared segment and one raw futex wake.
+//!
+//! Every transport fills the whole payload each cycle after taking the publish stamp, so the
+//! figures differ only by how the bytes and the wake-up travel.
+
+use std::io::{Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use anyhow::Context;
+use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
+use ddev_runtime::{EventKind, IoxNode, create_node_with};
+use hdrhistogram::Histogram;
+use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
+
+use super::futex::{PAYLOAD, Segment};
+
+/// The transports of the hop matrix, the floor last.
+pub const TRANSPORTS: [&str; 4] = ["iox2", "iox2-sem", "uds", "futex"];
+/// The stamp of the last message: the subscribers stop.
+const STOP: u64 = u64::MAX;
+
+#[derive(clap::Args)]
+pub struct HopArgs {
+    /// Messages per transport, payload and fan-out (10 ms apart).
+    #[arg(long, default_value_t = 500)]
+    pub cycles: u64,
+    /// Payload sizes, bytes (16 ..= 1 MiB).
+    #[arg(long, value_delimiter = ',', default_value = "248,4096,65536,1048576")]
+    pub payloads: Vec<usize>,
+    /// Subscriber counts (fan-out), 1 ..= 3.
+    #[arg(long, value_delimiter = ',', default_value = "1,3")]
+    pub subscribers: Vec<usize>,
+    /// Transports (default: all four).
+    #[arg(long, value_delimiter = ',', default_value = "iox2,iox2-sem,uds,futex")]
+    pub transports: Vec<String>,
+    /// Output folder (CSV).
+    #[arg(long, default_value = "out/bench")]
+    pub out: PathBuf,
+}
+
+/// The hidden subscriber: `ddev bench-hop-sub <transport> <payload> <index> <place>`.
+#[derive(clap::Args)]
+pub struct HopSubArgs {
+    pub transport: String,
+    pub payload: usize,
+    pub index: usize,
+    pub place: String,
+}
+
+/// One cell of the matrix: transport × payload × fan-out, every subscriber's latencies.
+pub struct Cell {
+    pub transport: &'static str,
+    pub payload: usize,
+    pub subscribers: usize,
+    pub hist: Histogram<u64>,
+}
+
+pub fn check(a: &HopArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        (10..=60_000).contains(&a.cycles),
+        "--cycles {}: allowed [10, 60000]",
+        a.cycles
+    );
+    for &p in &a.payloads {
+        anyhow::ensure!(
+            (PAYLOAD..=1 << 20).contains(&p),
+            "--payloads {p}: allowed [{PAYLOAD}, 1048576] bytes"
+        );
+    }
+    for t in &a.transports {
+        anyhow::ensure!(
+            TRANSPORTS.contains(&t.as_str()),
+            "--transports {t}: allowed {}",
+            TRANSPORTS.join(", ")
+        );
+    }
+    for &n in &a.subscribers {
+        anyhow::ensure!((1..=3).contains(&n), "--subscribers {n}: allowed 1 ..= 3");
+    }
+    Ok(())
+}
+
+/// Every cell of the matrix, in order, with a progress bar.
+pub fn measure_all(a: &HopArgs) -> anyhow::Result<Vec<Cell>> {
+    let chosen: Vec<&'static str> = TRANSPORTS
+        .into_iter()
+        .filter(|t| a.transports.iter().any(|c| c == t))
+        .collect();
+    let total = a.payloads.len() * a.subscribers.len() * chosen.len();
+    let bar = indicatif::ProgressBar::new(total as u64);
+    let mut cells = Vec::new();
+    for &payload in &a.payloads {
+        for &subscribers in &a.subscribers {
+            for &transport in &chosen {
+                bar.set_message(format!("{transport} {payload} B ×{subscribers}"));
+                let hist = measure(transport, payload, subscribers, a.cycles, &a.out)?;
+                cells.push(Cell {
+                    transport,
+                    payload,
+                    subscribers,
+                    hist,
+                });
+                bar.inc(1);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    Ok(cells)
+}
+
+fn events(transport: &str) -> EventKind {
+    match transport {
+        "iox2-sem" => EventKind::Semaphore,
+        _ => EventKind::Socket,
+    }
+}
+
+fn service_name(payload: usize) -> String {
+    format!("bench/hop{payload}")
+}
+
+/// The publisher's end of one transport.
+enum Publisher {
+    Iox(Box<IoxPublisher>),
+    Uds(Vec<UnixStream>, Vec<u8>),
+    Futex(Segment),
+}
+
+/// iceoryx2's slice publisher and notifier, on either service type.
+enum IoxPublisher {
+    Socket(IoxPub<ipc::Service>),
+    Semaphore(IoxPub<ddev_runtime::ports::SemService>),
+}
+
+struct IoxPub<S: Service> {
+    _node: Node<S>,
+    publisher: iceoryx2::port::publisher::Publisher<S, [u8], ()>,
+    notifier: iceoryx2::port::notifier::Notifier<S>,
+    service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, [u8], ()>,
+}
+
+impl<S: Service> IoxPub<S> {
+    fn open(node: Node<S>, payload: usize) -> anyhow::Result<Self> {
+        let name: ServiceName = service_name(payload).as_str().try_into()?;
+        let service = node
+            .service_builder(&name)
+            .publish_subscribe::<[u8]>()
+            .max_subscribers(4)
+            .history_size(0)
+            .subscriber_max_buffer_size(4)
+            .enable_safe_overflow(true)
+            .open_or_create()?;
+        let event = node.service_builder(&name).event().open_or_create()?;
+        Ok(Self {
+            publisher: service
+                .publisher_builder()
+                .initial_max_slice_len(payload)
+                .create()?,
+            notifier: event.notifier_builder().create()?,
+            service,
+            _node: node,
+        })
+    }
+
+    fn wait_for(&self, n: usize) -> anyhow::Result<()> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        use iceoryx2::service::port_factory::PortFactory;
+        let start = std::time::Instant::now();
+        while self.service.dynamic_config().number_of_subscribers() < n {
+            anyhow::ensure!(start.elapsed() < Duration::from_secs(10), "no subscribers");
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        self.publisher.update_connections()?;
+        Ok(())
+    }
+
+    fn send(&self, payload: usize, stamp_ns: u64, fill: u8) -> anyhow::Result<()> {
+        let mut s = self.publisher.loan_slice_uninit(payload)?;
+        let bytes = s.payload_mut();
+        // SAFETY: `bytes` is the loaned slice of `payload` bytes; every byte is written.
+        let s = unsafe {
+            let p = bytes.as_mut_ptr().cast::<u8>();
+            std::ptr::write_bytes(p, fill, payload);
+            std::ptr::copy_nonoverlapping(stamp_ns.to_ne_bytes().as_ptr(), p.add(8), 8);
+            s.assume_init()
+        };
+        s.send()?;
+        self.notifier.notify()?;
+        Ok(())
+    }
+}
+
+impl Publisher {
+    fn open(transport: &str, payload: usize, place: &str, subs: usize) -> anyhow::Result<Self> {
+        Ok(match transport {
+            "uds" => {
+                let mut conns = Vec::new();
+                for i in 0..subs {
+                    let path = Path::new(place).join(format!("sub{i}.sock"));
+                    conns.push(UnixStream::connect(&path).context(path.display().to_string())?);
+                }
+                Publisher::Uds(conns, vec![0; payload])
+            }
+            "futex" => Publisher::Futex(Segment::map(place, payload, false)?),
+            _ => {
+                let p = match create_node_with("hop_pub", place, events(transport))? {
+                    IoxNode::Socket(n) => IoxPublisher::Socket(IoxPub::open(n, payload)?),
+                    IoxNode::Semaphore(n) => IoxPublisher::Semaphore(IoxPub::open(n, payload)?),
+                };
+                match &p {
+                    IoxPublisher::Socket(p) => p.wait_for(subs)?,
+                    IoxPublisher::Semaphore(p) => p.wait_for(subs)?,
+                }
+                Publisher::Iox(Box::new(p))
+            }
+        })
+    }
+
+    fn send(&mut self, payload: usize, stamp_ns: u64, fill: u8) -> anyhow::Result<()> {
+        match self {
+            Publisher::Iox(p) => match p.as_ref() {
+                IoxPublisher::Socket(p) => p.send(payload, stamp_ns, fill)?,
+                IoxPublisher::Semaphore(p) => p.send(payload, stamp_ns, fill)?,
+            },
+            Publisher::Uds(conns, buf) => {
+                buf.fill(fill);
+                buf[8..16].copy_from_slice(&stamp_ns.to_ne_bytes());
+                for c in conns {
+                    c.write_all(buf)?;
+                }
+            }
+            Publisher::Futex(seg) => seg.publish(stamp_ns, fill),
+        }
+        Ok(())
+    }
+}
+
+/// Where a transport's resources live: an iceoryx2 prefix, a socket folder, a segment name.
+fn place(transport: &str, payload: usize, out: &Path) -> anyhow::Result<String> {
+    let pid = std::process::id();
+    Ok(match transport {
+        "uds" => {
+            let d = out.join(format!("hop_uds_{payload}"));
+            std::fs::create_dir_all(&d)?;
+            d.to_string_lossy().to_string()
+        }
+        "futex" => format!("ddevhop_{pid}_{payload}"),
+        t => format!("ddevhop_{}_{pid}_{payload}_", t.len()),
+    })
+}
+
+fn spawn(transport: &str, payload: usize, subs: usize, place: &str) -> anyhow::Result<Vec<Child>> {
+    let exe = std::env::current_exe()?;
+    let mut children = Vec::new();
+    for i in 0..subs {
+        let mut c = Command::new(&exe)
+            .args([
+                "bench-hop-sub",
+                transport,
+                &payload.to_string(),
+                &i.to_string(),
+                place,
+            ])
+            .stdout(Stdio::piped())
+            .spawn()?;
+        let mut line = String::new();
+        let out = c.stdout.as_mut().context("stdout")?;
+        let mut byte = [0u8; 1];
+        while out.read(&mut byte)? == 1 && byte[0] != b'\n' {
+            line.push(byte[0] as char);
+        }
+        anyhow::ensure!(
+            line.starts_with("READY"),
+            "hop subscriber {i} did not start"
+        );
+        children.push(c);
+    }
+    Ok(children)
+}
+
+/// One cell: `cycles` messages at 100 Hz to `subs` subscribers; every subscriber's latencies.
+fn measure(
+    transport: &str,
+    payload: usize,
+    subs: usize,
+    cycles: u64,
+    out: &Path,
+) -> anyhow::Result<Histogram<u64>> {
+    let place = place(transport, payload, out)?;
+    let segment = match transport {
+        "futex" => Some(Segment::map(&place, payload, true)?),
+        _ => None,
+    };
+    let mut children = spawn(transport, payload, subs, &place)?;
+    let mut publisher = Publisher::open(transport, payload, &place, subs)?;
+    let mut timer = PeriodicTimer::start(Duration::from_millis(10));
+    for k in 0..cycles {
+        timer.wait();
+        publisher.send(payload, monotonic_ns(), k as u8)?;
+    }
+    // three STOPs (one may be lost in a full buffer); a subscriber gone after the first
+    // closes its socket, so later ones may fail
+    for _ in 0..3 {
+        timer.wait();
+        let _ = publisher.send(payload, STOP, 0);
+    }
+    let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
+    for c in children.iter_mut() {
+        let mut text = String::new();
+        c.stdout
+            .take()
+            .context("stdout")?
+            .read_to_string(&mut text)?;
+        let _ = c.wait();
+        for v in text
+            .split_whitespace()
+            .filter_map(|v| v.parse::<u64>().ok())
+        {
+            let _ = hist.record(v.max(1));
+        }
+    }
+    drop(publisher);
+    drop(segment);
+    if transport == "futex" {
+        let _ = std::fs::remove_file(Path::new("/dev/shm").join(&place));
+    }
+    for path in ddev_runtime::ports::management_segments(&place) {
+        let _ = std::fs::remove_file(path);
+    }
+    anyhow::ensure!(
+        hist.len() * 100 >= cycles * subs as u64 * 95,
+        "{transport} {payload} B ×{subs}: {} of {} messages arrived",
+        hist.len(),
+        cycles * subs as u64
+    );
+    Ok(hist)
+}
+
+/// A subscriber (a child process): prints READY, then every latency (ns) at the end.
+pub fn subscriber(a: &HopSubArgs) -> anyhow::Result<()> {
+    let mut lat: Vec<u64> = Vec::with_capacity(60_000);
+    match a.transport.as_str() {
+        "uds" => {
+            let path = Path::new(&a.place).join(format!("sub{}.sock", a.index));
+            let _ = std::fs::remove_file(&path);
+            let listener = UnixListener::bind(&path)?;
+            println!("READY");
+            let (mut conn, _) = listener.accept()?;
+            let mut buf = vec![0u8; a.payload];
+            loop {
+                conn.read_exact(&mut buf)?;
+                let now = monotonic_ns();
+                let stamp = u64::from_ne_bytes(buf[8..16].try_into()?);
+                if stamp == STOP {
+                    break;
+                }
+                lat.push(now.saturating_sub(stamp));
+            }
+        }
+        "futex" => {
+            let seg = Segment::map(&a.place, a.payload, false)?;
+            println!("READY");
+            let mut seen = 0;
+            loop {
+                let (seq, stamp) = seg.wait(seen);
+                let now = monotonic_ns();
+                seen = seq;
+                if stamp == STOP {
+                    break;
+                }
+                lat.push(now.saturating_sub(stamp));
+            }
+        }
+        t => match create_node_with(&format!("hop_sub{}", a.index), &a.place, events(t))? {
+            IoxNode::Socket(n) => iox_subscribe(&n, a.payload, &mut lat)?,
+            IoxNode::Semaphore(n) => iox_subscribe(&n, a.payload, &mut lat)?,
+        },
+    }
+    let text: Vec<String> = lat.iter().map(u64::to_string).collect();
+    println!("{}", text.join(" "));
+    Ok(())
+}
+
+fn iox_subscribe<S: Service>(
+    node: &Node<S>,
+    payload: usize,
+    lat: &mut Vec<u64>,
+) -> anyhow::Result<()> {
+    let name: ServiceName = service_name(payload).as_str().try_into()?;
+    let service = node
+        .service_builder(&name)
+        .publish_subscribe::<[u8]>()
+        .max_subscribers(4)
+        .history_size(0)
+        .subscriber_max_buffer_size(4)
+        .enable_safe_overflow(true)
+        .open_or_create()?;
+    let event = node.service_builder(&name).event().open_or_create()?;
+    let sub = service.subscriber_builder().buffer_size(4).create()?;
+    let listener = event.listener_builder().create()?;
+    println!("READY");
+    loop {
+        // semaphore events: a blocking wait (their timed wait polls); the publisher's STOP
+        // messages end it
+        listener.blocking_wait(|_| {})?;
+        while let Some(s) = sub.receive()? {
+            let now = monotonic_ns();
+            let bytes = s.payload();
+            let stamp = u64::from_ne_bytes(bytes[8..16].try_into()?);
+            // read in place: the stamp and the last byte, nothing copied
+            std::hint::black_box(bytes[bytes.len() - 1]);
+            if stamp == STOP {
+                return Ok(());
+            }
+            lat.push(now.saturating_sub(stamp));
+        }
+    }
+}
