@@ -343,6 +343,58 @@ fn bench_latency_compares_both_iceoryx2_event_kinds_with_unix_domain_sockets() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// `ddev bench hop` measures every transport, payload and fan-out asked for and writes the
+/// percentile CSV and one CDF figure per cell row.
+#[test]
+fn bench_hop_measures_every_transport_payload_and_fan_out() {
+    let out = out_dir("hop");
+    let child = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["bench", "hop", "--cycles", "20", "--payloads", "248,65536"])
+        .args(["--subscribers", "1,3", "--out"])
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let o = child.wait_with_output().unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(
+        t.contains("sem/uds p50") && t.contains("sem/futex p50"),
+        "{t}"
+    );
+    let csv = std::fs::read_to_string(out.join("hop_percentiles.csv")).unwrap();
+    // four transports, two payloads, two fan-outs, twelve percentiles each
+    assert_eq!(csv.lines().count(), 1 + 4 * 2 * 2 * 12);
+    for t in ["iox2,", "iox2-sem,", "uds,", "futex,"] {
+        assert!(
+            csv.lines()
+                .any(|l| l.starts_with(t) && l.contains(",65536,3,"))
+        );
+    }
+    assert!(
+        csv.lines()
+            .skip(1)
+            .all(|l| l.rsplit(',').next().unwrap().parse::<f64>().unwrap() > 0.0)
+    );
+    for f in ["hop_248B_x1.png", "hop_65536B_x3.png"] {
+        assert!(
+            std::fs::metadata(out.join(f)).unwrap().len() > 10_000,
+            "{f}"
+        );
+    }
+    // nothing left in /dev/shm: the futex segments and iceoryx2's management segments
+    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.starts_with("ddevhop_") && n.contains(&format!("_{pid}_")))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
 /// On estimated state in real time, the IMU falls silent for 0.3 s: the estimator counts it
 /// (its trigger's deadline misses, the IMU lost), keeps publishing on the wheel speeds' tick,
 /// so the controllers go on without a safe state, and every part of the estimate is valid

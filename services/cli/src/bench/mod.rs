@@ -96,5 +96,6 @@ fn run_hop(a: &hop::HopArgs) -> anyhow::Result<()> {
     );
     let cells = hop::measure_all(a)?;
     report::print_hop_table(&cells);
-    report::write_hop_csv(&cells, &a.out.join("hop_percentiles.csv"))
+    report::write_hop_csv(&cells, &a.out.join("hop_percentiles.csv"))?;
+    report::write_hop_figures(&cells, &a.out)
 }

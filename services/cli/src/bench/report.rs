@@ -1,6 +1,6 @@
-//! What `ddev bench latency` prints and writes: per hop and end to end p50/p99/p99.9/max of
-//! both transports with the UDS/iceoryx2 ratio, the percentile table (CSV), the full
-//! distributions (HdrHistogram .hgrm) and a PNG of the end-to-end distributions.
+//! What `ddev bench latency` and `ddev bench hop` print and write: per hop and end to end
+//! p50/p99 of each transport with its ratio to the baseline, the percentile table (CSV), the
+//! full distributions (HdrHistogram .hgrm) and latency CDFs on the log 1/(1−p) axis.
 
 use std::path::Path;
 
@@ -12,6 +12,24 @@ use super::transport::HOPS;
 const PERCENTILES: [f64; 12] = [
     0.0, 0.1, 0.25, 0.5, 0.75, 0.9, 0.95, 0.99, 0.995, 0.999, 0.9999, 1.0,
 ];
+
+/// The y axis of a latency CDF: log10(1/(1−p)), so the tail is spread out (1 = p90, 2 = p99,
+/// 3 = p99.9), as HdrHistogram's plots draw it.
+const CDF_AXIS: &str = "percentile: 1 = p90, 2 = p99, 3 = p99.9, 4 = p99.99";
+
+/// (latency µs, log10(1/(1−p))) from p0 to p99.99 and the maximum (drawn at 1/n).
+fn cdf_points(h: &Histogram<u64>) -> Vec<(f64, f64)> {
+    let mut pts: Vec<(f64, f64)> = (0..=80)
+        .map(|i| {
+            let y = f64::from(i) * 0.05; // 0 ..= 4
+            let p = 1.0 - 10f64.powf(-y);
+            (q(h, p), y)
+        })
+        .collect();
+    let n = h.len().max(2) as f64;
+    pts.push((h.max() as f64 * 1e-3, n.log10().max(4.0)));
+    pts
+}
 
 /// HdrHistogram's percentile distribution text (values in µs).
 fn hgrm(h: &Histogram<u64>) -> String {
@@ -120,12 +138,11 @@ pub fn write_outputs(runs: &[Measured], out: &Path) -> anyhow::Result<()> {
     std::fs::write(&csv_path, csv)?;
     let png = out.join("latency_end_to_end.png");
     let e2e = HOPS.len() - 1;
-    let points = |h: &Histogram<u64>| PERCENTILES.iter().map(|p| (q(h, *p), p * 100.0)).collect();
     let s: Vec<_> = runs
         .iter()
         .map(|r| crate::plot::Series {
             label: r.label,
-            points: points(&r.hops[e2e]),
+            points: cdf_points(&r.hops[e2e]),
             reference: false,
         })
         .collect();
@@ -133,7 +150,7 @@ pub fn write_outputs(runs: &[Measured], out: &Path) -> anyhow::Result<()> {
         &png,
         "end-to-end latency, 4 stages + the way back, 100 Hz",
         "latency (µs)",
-        "percentile",
+        CDF_AXIS,
         &s,
     )?;
     println!(
@@ -205,5 +222,35 @@ pub fn write_hop_csv(cells: &[super::hop::Cell], path: &Path) -> anyhow::Result<
     }
     std::fs::write(path, csv)?;
     println!("  percentiles {}", path.display());
+    Ok(())
+}
+
+/// One CDF figure per payload and fan-out: `hop_<payload>B_x<subscribers>.png`.
+pub fn write_hop_figures(cells: &[super::hop::Cell], out: &Path) -> anyhow::Result<()> {
+    let mut keys: Vec<(usize, usize)> = cells.iter().map(|c| (c.payload, c.subscribers)).collect();
+    keys.dedup();
+    for (payload, subs) in keys {
+        let s: Vec<_> = cells
+            .iter()
+            .filter(|c| c.payload == payload && c.subscribers == subs)
+            .map(|c| crate::plot::Series {
+                label: c.transport,
+                points: cdf_points(&c.hist),
+                reference: false,
+            })
+            .collect();
+        let png = out.join(format!("hop_{payload}B_x{subs}.png"));
+        crate::plot::line_chart(
+            &png,
+            &format!("one hop, {payload} B to {subs} subscriber(s), 100 Hz"),
+            "latency (µs)",
+            CDF_AXIS,
+            &s,
+        )?;
+    }
+    println!(
+        "  figures     {}",
+        out.join("hop_<payload>B_x<n>.png").display()
+    );
     Ok(())
 }
