@@ -124,6 +124,9 @@ impl Monitor {
         if let Some(rt) = spec.topology.rt.get(name) {
             crate::rt::apply(name, rt);
         }
+        if let Some(us) = spec.topology.cpu_latency_us {
+            crate::rt::hold_cpu_latency(name, us);
+        }
         let heartbeat = Arc::new(Heartbeat::default());
         start_watchdog(name, heartbeat.clone());
         Ok(Self {

@@ -330,8 +330,11 @@ mod tests {
     fn out_of_range_spec_values_are_refused_naming_the_field() {
         use ddev_vehicle::config::Validate;
         type Spoil = (&'static str, fn(&mut RunSpec));
-        let cases: [Spoil; 11] = [
+        let cases: [Spoil; 12] = [
             ("ticks", |s| s.ticks = Some(i64::MAX as u64)),
+            ("topology.cpu_latency_us", |s| {
+                s.topology.cpu_latency_us = Some(u32::MAX)
+            }),
             ("ticks", |s| s.ticks = Some(0)),
             ("topology.deadline_tolerance_ms", |s| {
                 s.topology.deadline_tolerance_ms = -50.0

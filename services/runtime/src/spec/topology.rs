@@ -110,6 +110,10 @@ pub struct Topology {
     /// or `semaphore` (a futex wake; `ddev bench latency` measures both).
     #[serde(default)]
     pub events: crate::EventKind,
+    /// Realtime: hold a CPU wake-up latency request of this many µs for the run (0: stay
+    /// out of deep idle states; `/dev/cpu_dma_latency`, a warning where not permitted).
+    #[serde(default)]
+    pub cpu_latency_us: Option<u32>,
 }
 
 impl Validate for Supervision {
@@ -175,6 +179,15 @@ impl Topology {
             ("budgets.end_to_end_us", b.end_to_end_us),
         ] {
             check_positive(field, v, 1e6)?;
+        }
+        if let Some(us) = self.cpu_latency_us
+            && us > crate::rt::MAX_CPU_LATENCY_US
+        {
+            return Err(FieldError::new(
+                "cpu_latency_us",
+                us,
+                format!("allowed: 0..={} (µs)", crate::rt::MAX_CPU_LATENCY_US),
+            ));
         }
         if self.can.interface.is_empty() || self.can.interface.len() > 15 {
             return Err(FieldError::new(
