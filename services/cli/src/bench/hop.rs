@@ -10,7 +10,7 @@
 //! figures differ only by how the bytes and the wake-up travel.
 
 use std::io::{Read, Write};
-use std::os::unix::net::{UnixListener, UnixStream};
+use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -27,7 +27,7 @@ use super::futex::{PAYLOAD, Segment};
 /// The transports of the hop matrix, the floor last.
 pub const TRANSPORTS: [&str; 4] = ["iox2", "iox2-sem", "uds", "futex"];
 /// The stamp of the last message: the subscribers stop.
-const STOP: u64 = u64::MAX;
+pub(super) const STOP: u64 = u64::MAX;
 
 #[derive(clap::Args)]
 pub struct HopArgs {
@@ -118,15 +118,32 @@ pub fn measure_all(a: &HopArgs) -> anyhow::Result<Vec<Cell>> {
     Ok(cells)
 }
 
-fn events(transport: &str) -> EventKind {
+pub(super) fn events(transport: &str) -> EventKind {
     match transport {
         "iox2-sem" => EventKind::Semaphore,
         _ => EventKind::Socket,
     }
 }
 
-fn service_name(payload: usize) -> String {
-    format!("bench/hop{payload}")
+type SliceService<S> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, [u8], ()>;
+type EventService<S> = iceoryx2::service::port_factory::event::PortFactory<S>;
+
+/// The hop's publish-subscribe service of byte slices and its event service.
+pub(super) fn hop_services<S: Service>(
+    node: &Node<S>,
+    payload: usize,
+) -> anyhow::Result<(SliceService<S>, EventService<S>)> {
+    let name: ServiceName = format!("bench/hop{payload}").as_str().try_into()?;
+    let service = node
+        .service_builder(&name)
+        .publish_subscribe::<[u8]>()
+        .max_subscribers(4)
+        .history_size(0)
+        .subscriber_max_buffer_size(4)
+        .enable_safe_overflow(true)
+        .open_or_create()?;
+    let event = node.service_builder(&name).event().open_or_create()?;
+    Ok((service, event))
 }
 
 /// The publisher's end of one transport.
@@ -146,21 +163,12 @@ struct IoxPub<S: Service> {
     _node: Node<S>,
     publisher: iceoryx2::port::publisher::Publisher<S, [u8], ()>,
     notifier: iceoryx2::port::notifier::Notifier<S>,
-    service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, [u8], ()>,
+    service: SliceService<S>,
 }
 
 impl<S: Service> IoxPub<S> {
     fn open(node: Node<S>, payload: usize) -> anyhow::Result<Self> {
-        let name: ServiceName = service_name(payload).as_str().try_into()?;
-        let service = node
-            .service_builder(&name)
-            .publish_subscribe::<[u8]>()
-            .max_subscribers(4)
-            .history_size(0)
-            .subscriber_max_buffer_size(4)
-            .enable_safe_overflow(true)
-            .open_or_create()?;
-        let event = node.service_builder(&name).event().open_or_create()?;
+        let (service, event) = hop_services(&node, payload)?;
         Ok(Self {
             publisher: service
                 .publisher_builder()
@@ -344,85 +352,4 @@ fn measure(
         cycles * subs as u64
     );
     Ok(hist)
-}
-
-/// A subscriber (a child process): prints READY, then every latency (ns) at the end.
-pub fn subscriber(a: &HopSubArgs) -> anyhow::Result<()> {
-    let mut lat: Vec<u64> = Vec::with_capacity(60_000);
-    match a.transport.as_str() {
-        "uds" => {
-            let path = Path::new(&a.place).join(format!("sub{}.sock", a.index));
-            let _ = std::fs::remove_file(&path);
-            let listener = UnixListener::bind(&path)?;
-            println!("READY");
-            let (mut conn, _) = listener.accept()?;
-            let mut buf = vec![0u8; a.payload];
-            loop {
-                conn.read_exact(&mut buf)?;
-                let now = monotonic_ns();
-                let stamp = u64::from_ne_bytes(buf[8..16].try_into()?);
-                if stamp == STOP {
-                    break;
-                }
-                lat.push(now.saturating_sub(stamp));
-            }
-        }
-        "futex" => {
-            let seg = Segment::map(&a.place, a.payload, false)?;
-            println!("READY");
-            let mut seen = 0;
-            loop {
-                let (seq, stamp) = seg.wait(seen);
-                let now = monotonic_ns();
-                seen = seq;
-                if stamp == STOP {
-                    break;
-                }
-                lat.push(now.saturating_sub(stamp));
-            }
-        }
-        t => match create_node_with(&format!("hop_sub{}", a.index), &a.place, events(t))? {
-            IoxNode::Socket(n) => iox_subscribe(&n, a.payload, &mut lat)?,
-            IoxNode::Semaphore(n) => iox_subscribe(&n, a.payload, &mut lat)?,
-        },
-    }
-    let text: Vec<String> = lat.iter().map(u64::to_string).collect();
-    println!("{}", text.join(" "));
-    Ok(())
-}
-
-fn iox_subscribe<S: Service>(
-    node: &Node<S>,
-    payload: usize,
-    lat: &mut Vec<u64>,
-) -> anyhow::Result<()> {
-    let name: ServiceName = service_name(payload).as_str().try_into()?;
-    let service = node
-        .service_builder(&name)
-        .publish_subscribe::<[u8]>()
-        .max_subscribers(4)
-        .history_size(0)
-        .subscriber_max_buffer_size(4)
-        .enable_safe_overflow(true)
-        .open_or_create()?;
-    let event = node.service_builder(&name).event().open_or_create()?;
-    let sub = service.subscriber_builder().buffer_size(4).create()?;
-    let listener = event.listener_builder().create()?;
-    println!("READY");
-    loop {
-        // semaphore events: a blocking wait (their timed wait polls); the publisher's STOP
-        // messages end it
-        listener.blocking_wait(|_| {})?;
-        while let Some(s) = sub.receive()? {
-            let now = monotonic_ns();
-            let bytes = s.payload();
-            let stamp = u64::from_ne_bytes(bytes[8..16].try_into()?);
-            // read in place: the stamp and the last byte, nothing copied
-            std::hint::black_box(bytes[bytes.len() - 1]);
-            if stamp == STOP {
-                return Ok(());
-            }
-            lat.push(now.saturating_sub(stamp));
-        }
-    }
 }

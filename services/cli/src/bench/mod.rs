@@ -12,10 +12,12 @@
 
 mod futex;
 mod hop;
+mod hop_sub;
 mod report;
 mod transport;
 
-pub use hop::{HopSubArgs, subscriber as hop_subscriber};
+pub use hop::HopSubArgs;
+pub use hop_sub::subscriber as hop_subscriber;
 
 use std::path::PathBuf;
 

@@ -56,9 +56,7 @@ impl Monitor {
         let mut due = Due::new(self);
         loop {
             if due.passed() {
-                self.beat();
-                due.after_miss();
-                if self.on_missed(trigger, step)? == Flow::Done {
+                if self.on_due(&mut due, trigger, step)? == Flow::Done {
                     return Ok(Ended::Done);
                 }
                 continue;
@@ -109,9 +107,7 @@ impl Monitor {
         let mut due = Due::new(self);
         loop {
             if due.passed() {
-                self.beat();
-                due.after_miss();
-                if self.on_missed(trigger, step)? == Flow::Done {
+                if self.on_due(&mut due, trigger, step)? == Flow::Done {
                     return Ok(Ended::Done);
                 }
                 continue;
@@ -129,6 +125,18 @@ impl Monitor {
                 }
             }
         }
+    }
+
+    /// The deadline passed without a valid sample: a miss, and the next one a deadline on.
+    fn on_due<T: Message>(
+        &mut self,
+        due: &mut Due,
+        trigger: &Sub<T>,
+        step: &mut impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
+    ) -> Result<Flow, RuntimeError> {
+        self.beat();
+        due.after_miss();
+        self.on_missed(trigger, step)
     }
 
     fn on_samples<T: Message>(

@@ -1,0 +1,86 @@
+//! `ddev bench hop`'s subscriber process: blocked on its input, it stamps each message's
+//! arrival and prints every latency (ns) when the publisher's STOP arrives.
+
+use std::io::Read;
+use std::os::unix::net::UnixListener;
+use std::path::Path;
+
+use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::{IoxNode, create_node_with};
+use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
+
+use super::futex::Segment;
+use super::hop::{HopSubArgs, STOP, events, hop_services};
+
+/// A subscriber (a child process): prints READY, then every latency (ns) at the end.
+pub fn subscriber(a: &HopSubArgs) -> anyhow::Result<()> {
+    let mut lat: Vec<u64> = Vec::with_capacity(60_000);
+    match a.transport.as_str() {
+        "uds" => {
+            let path = Path::new(&a.place).join(format!("sub{}.sock", a.index));
+            let _ = std::fs::remove_file(&path);
+            let listener = UnixListener::bind(&path)?;
+            println!("READY");
+            let (mut conn, _) = listener.accept()?;
+            let mut buf = vec![0u8; a.payload];
+            loop {
+                conn.read_exact(&mut buf)?;
+                let now = monotonic_ns();
+                let stamp = u64::from_ne_bytes(buf[8..16].try_into()?);
+                if stamp == STOP {
+                    break;
+                }
+                lat.push(now.saturating_sub(stamp));
+            }
+        }
+        "futex" => {
+            let seg = Segment::map(&a.place, a.payload, false)?;
+            println!("READY");
+            let mut seen = 0;
+            loop {
+                let (seq, stamp) = seg.wait(seen);
+                let now = monotonic_ns();
+                seen = seq;
+                if stamp == STOP {
+                    break;
+                }
+                lat.push(now.saturating_sub(stamp));
+            }
+        }
+        t => match create_node_with(&format!("hop_sub{}", a.index), &a.place, events(t))? {
+            IoxNode::Socket(n) => iox_subscribe(&n, a.payload, &mut lat)?,
+            IoxNode::Semaphore(n) => iox_subscribe(&n, a.payload, &mut lat)?,
+        },
+    }
+    let text: Vec<String> = lat.iter().map(u64::to_string).collect();
+    println!("{}", text.join(" "));
+    Ok(())
+}
+
+fn iox_subscribe<S: Service>(
+    node: &Node<S>,
+    payload: usize,
+    lat: &mut Vec<u64>,
+) -> anyhow::Result<()> {
+    let (service, event) = hop_services(node, payload)?;
+    let sub = service.subscriber_builder().buffer_size(4).create()?;
+    let listener = event.listener_builder().create()?;
+    println!("READY");
+    loop {
+        // semaphore events: a blocking wait (their timed wait polls); the publisher's STOP
+        // messages end it
+        listener.blocking_wait(|_| {})?;
+        while let Some(s) = sub.receive()? {
+            let now = monotonic_ns();
+            let bytes = s.payload();
+            let stamp = u64::from_ne_bytes(bytes[8..16].try_into()?);
+            // read in place: the stamp and the last byte, nothing copied
+            std::hint::black_box(bytes[bytes.len() - 1]);
+            if stamp == STOP {
+                return Ok(());
+            }
+            lat.push(now.saturating_sub(stamp));
+        }
+    }
+}
