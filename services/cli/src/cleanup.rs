@@ -6,11 +6,57 @@
 
 /// Reclaim the run's dead nodes and remove its management segment. Only once every process of
 /// the run has exited (the supervisor has reaped them all).
+///
+/// iceoryx2 reclaims a dead node with the concepts of the node that finds it: a node killed
+/// in a run of the other event kind under the same prefix (`--prefix` reused) leaves its
+/// event files (a semaphore listener's `.event_mgmt` segment). Whatever of the prefix is
+/// still in /dev/shm once the run is over is therefore removed too: the prefix is the run's.
 pub fn remove_run_files(prefix: &str, events: ddev_runtime::EventKind) {
     if let Ok(node) = ddev_runtime::create_node_with("cleanup", prefix, events) {
         drop(node);
     }
     for path in ddev_runtime::ports::management_segments(prefix) {
         let _ = std::fs::remove_file(path);
+    }
+    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+        for e in entries.flatten() {
+            let own = is_iceoryx2_file_of(&e.file_name().to_string_lossy(), prefix);
+            if own && e.file_type().is_ok_and(|t| t.is_file()) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
+/// Whether `name` is one of iceoryx2's files under `prefix`: the prefix, then iceoryx2's
+/// 40-hex-digit hash and `_` (so a short prefix never matches another program's files).
+fn is_iceoryx2_file_of(name: &str, prefix: &str) -> bool {
+    name.strip_prefix(prefix)
+        .and_then(|rest| rest.get(..41))
+        .is_some_and(|h| h.ends_with('_') && h[..40].bytes().all(|b| b.is_ascii_hexdigit()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_iceoryx2_file_of;
+
+    #[test]
+    fn only_iceoryx2_files_of_the_prefix_are_swept() {
+        let hash = "ab8ac41da13d94ecbca0bad6b9dd636261ec071b";
+        assert!(is_iceoryx2_file_of(
+            &format!("ddev_7_{hash}_31691.event_mgmt"),
+            "ddev_7_"
+        ));
+        assert!(is_iceoryx2_file_of(
+            &format!("a{hash}_node.0_10_0.global_mgmt"),
+            "a"
+        ));
+        // another program's file, another run's prefix, a short name
+        assert!(!is_iceoryx2_file_of("alsa-shm-1234", "a"));
+        assert!(!is_iceoryx2_file_of(
+            &format!("ddev_71_{hash}_1.event_mgmt"),
+            "ddev_7_"
+        ));
+        assert!(!is_iceoryx2_file_of("ddev_7_abc", "ddev_7_"));
     }
 }
