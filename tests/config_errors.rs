@@ -49,7 +49,7 @@ fn every_malformed_case_is_one_line_naming_file_field_and_allowed_range() {
         (
             "unknown key (topology)",
             edited::<Topology>(topology, "[can]\n", "[can]\nbitrate = 500000\n"),
-            "realtime.toml:13: can.bitrate: unknown field `bitrate`",
+            "realtime.toml:17: can.bitrate: unknown field `bitrate`",
         ),
         (
             "wrong type (vehicle)",
