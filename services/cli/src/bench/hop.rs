@@ -339,11 +339,12 @@ fn measure(
     }
     drop(publisher);
     drop(segment);
-    if transport == "futex" {
-        let _ = std::fs::remove_file(Path::new("/dev/shm").join(&place));
-    }
-    for path in ddev_runtime::ports::management_segments(&place) {
-        let _ = std::fs::remove_file(path);
+    match transport {
+        "futex" => {
+            let _ = std::fs::remove_file(Path::new("/dev/shm").join(&place));
+        }
+        "uds" => {}
+        t => crate::cleanup::remove_run_files(&place, events(t)),
     }
     anyhow::ensure!(
         hist.len() * 100 >= cycles * subs as u64 * 95,

@@ -92,10 +92,7 @@ impl Port {
     fn open(transport: &str, place: &str, input: usize, output: usize) -> anyhow::Result<Self> {
         Ok(match transport {
             "iox2" | "iox2-sem" => {
-                let events = match transport {
-                    "iox2" => ddev_runtime::EventKind::Socket,
-                    _ => ddev_runtime::EventKind::Semaphore,
-                };
+                let events = iox_events(transport).unwrap_or_default();
                 let node = create_node_with(&format!("bench{input}"), place, events)?;
                 let i = Sub::open(&node, &HOP_TOPICS[input])?;
                 let o = Pub::open(&node, &HOP_TOPICS[output])?;
@@ -277,12 +274,21 @@ pub fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<H
         let _ = c.wait();
     }
     drop(port);
-    for path in ddev_runtime::ports::management_segments(&place) {
-        let _ = std::fs::remove_file(path);
+    if let Some(events) = iox_events(transport) {
+        crate::cleanup::remove_run_files(&place, events);
     }
     anyhow::ensure!(
         lost * 100 < cycles,
         "{transport}: {lost} of {cycles} cycles lost"
     );
     Ok(hist)
+}
+
+/// The event kind of an iceoryx2 transport (`None` for UDS).
+fn iox_events(transport: &str) -> Option<ddev_runtime::EventKind> {
+    match transport {
+        "iox2" => Some(ddev_runtime::EventKind::Socket),
+        "iox2-sem" => Some(ddev_runtime::EventKind::Semaphore),
+        _ => None,
+    }
 }
