@@ -17,6 +17,7 @@ use ddev_vehicle::VehicleParams;
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
 
+fn cfg_sched(np: usize) -> Schedule { Schedule::Fixed { np, q_y: 4.0, r_delta: 2700.0 } }
 fn main() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
     let (Ok(params), Ok(scenario), Ok(mpc)) = (
@@ -89,7 +90,7 @@ fn main() {
             });
             runs.push((solver, p, allocs, ampc.active_set_giveups()));
         }
-        let Ok(mut prep) = Ampc::new(&params, cfg, path, 0.01) else {
+        let Ok(mut prep) = Ampc::new(&params, cfg.clone(), path, 0.01) else {
             return;
         };
         let shape = prep.shape();
@@ -107,6 +108,18 @@ fn main() {
                 }
             }
         });
+        let prep_only = measure(4000, |i| {
+            black_box(prep.prepare_qp(black_box(&states[i % states.len()])).is_some());
+        });
+        report(&format!("Np = {np:2}: prepare only"), prep_only, "fresh default clarabel", baseline);
+        {
+            let mut c = mpc.clone();
+            c.schedule = cfg_sched(np);
+            let mut a = Ampc::new(&params, c, scenario.build_path(), 0.01).unwrap();
+            let mut hist = std::collections::BTreeMap::new();
+            for s in &states { *hist.entry(a.step(s).iterations).or_insert(0) += 1; }
+            println!("    iterations histogram: {hist:?}");
+        }
         for (solver, p, allocs, giveups) in runs {
             report(
                 &format!("Np = {np:2}, Nc = {}: {solver:?}", mpc.nc),

@@ -317,6 +317,8 @@ impl Ampc {
         self.plan_valid = false;
         self.plan_age = 0;
         self.s_hint = None;
+        self.dense.z.iter_mut().for_each(|v| *v = 0.0);
+        self.active_set.forget();
     }
 
     /// Linearise, condense and build this cycle's QP without solving it (for `explain` and the

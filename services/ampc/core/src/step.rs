@@ -6,7 +6,7 @@
 use ddev_vehicle::path::wrap_angle;
 use ddev_vehicle::{SolverStatus, State};
 
-use crate::{Ampc, AmpcOutput, Fallback, MpcQp, QpSolver, active_set, rejection};
+use crate::{Ampc, AmpcOutput, Fallback, MpcQp, QpData, QpSolver, active_set, rejection};
 
 /// Which solver's solution a step has (none for a forced fault).
 #[derive(Clone, Copy)]
@@ -137,33 +137,46 @@ impl Ampc {
         }
     }
 
-    /// The exact active-set solve of the prepared QP from the feasible start ΔU = 0 with a
-    /// slack that satisfies every soft row. `None` if it gives up.
+    /// The exact active-set solve of the prepared QP, warm-started from the previous solve's
+    /// working set, else from the previous solution made feasible. `None` if it gives up.
     fn solve_active_set(&mut self) -> Option<u32> {
         let shape = self.shape;
         let d = &mut self.dense;
         MpcQp::fill_dense(&shape, &self.ws.qp, &mut d.h, &mut d.g, &mut d.a, &mut d.b);
-        let nc = shape.nc;
-        d.z.iter_mut().for_each(|v| *v = 0.0);
-        let eps0 = self
-            .ws
-            .qp
-            .stab_free
-            .iter()
-            .zip(&self.ws.qp.stab_limit)
-            .map(|(f, l)| f.abs() - l)
-            .fold(0.0, f64::max);
-        d.z[nc] = eps0 * (1.0 + 1e-9) + 1e-12;
         let qp = active_set::DenseQp {
-            n: nc + 1,
+            n: shape.nc + 1,
             m: d.b.len(),
             h: &d.h,
             g: &d.g,
             a: &d.a,
             b: &d.b,
         };
-        self.active_set.solve(&qp, &mut d.z).ok()
+        feasible_start(&self.ws.qp, &qp, &mut d.z);
+        self.active_set.solve_warm(&qp, &mut d.z).ok()
     }
+}
+
+/// Make `z` = [ΔU, ε] feasible, staying near it: each move clipped to its increment bound and
+/// to what keeps u within ±u_max (ΔU = 0 always does), then the smallest slack that satisfies
+/// every soft row (with a margin so that none starts exactly active by rounding).
+fn feasible_start(data: &QpData, qp: &active_set::DenseQp<'_>, z: &mut [f64]) {
+    let nc = qp.n - 1;
+    let mut u = data.u_prev;
+    for v in &mut z[..nc] {
+        let lo = (-data.du_max).max(-data.u_max - u).min(0.0);
+        let hi = data.du_max.min(data.u_max - u).max(0.0);
+        let want = if v.is_finite() { *v } else { 0.0 };
+        *v = want.max(lo).min(hi);
+        u += *v;
+    }
+    let soft = 4 * nc..qp.m - 1;
+    let eps = soft
+        .map(|i| {
+            let r = &qp.a[i * qp.n..i * qp.n + nc];
+            r.iter().zip(&z[..nc]).map(|(a, x)| a * x).sum::<f64>() - qp.b[i]
+        })
+        .fold(0.0, f64::max);
+    z[nc] = eps * (1.0 + 1e-9) + 1e-12;
 }
 
 fn status_from_clarabel(s: clarabel::solver::SolverStatus) -> SolverStatus {
