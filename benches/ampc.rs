@@ -1,7 +1,8 @@
 //! The whole AMPC step (linearise, condense, update, solve) at N_p = 16, 48 and 75, against
 //! the naive baseline in the same run: the same problem built into a fresh clarabel solver
 //! with default settings every step. States are replayed from a closed-loop run of the
-//! 62 km/h double lane change. Also counts heap allocations per step after warm-up.
+//! 62 km/h double lane change. Also counts heap allocations per step after warm-up, prints
+//! the prepare phase alone (the solve is the remainder) and the solver's iterations per step.
 
 use ddev_vehicle::config::Load;
 use std::hint::black_box;
@@ -17,7 +18,6 @@ use ddev_vehicle::VehicleParams;
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
 
-fn cfg_sched(np: usize) -> Schedule { Schedule::Fixed { np, q_y: 4.0, r_delta: 2700.0 } }
 fn main() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
     let (Ok(params), Ok(scenario), Ok(mpc)) = (
@@ -80,6 +80,12 @@ fn main() {
             let Ok(mut ampc) = Ampc::new(&params, c, path.clone(), 0.01) else {
                 return;
             };
+            // iterations per step in one pass in order, from a fresh controller (the warm
+            // start's hit rate: 1 = the previous working set was optimal)
+            let mut iterations = std::collections::BTreeMap::new();
+            for s in &states {
+                *iterations.entry(ampc.step(s).iterations).or_insert(0) += 1;
+            }
             let p = measure(4000, |i| {
                 black_box(ampc.step(black_box(&states[i % states.len()])));
             });
@@ -88,7 +94,7 @@ fn main() {
                     black_box(ampc.step(s));
                 }
             });
-            runs.push((solver, p, allocs, ampc.active_set_giveups()));
+            runs.push((solver, p, allocs, ampc.active_set_giveups(), iterations));
         }
         let Ok(mut prep) = Ampc::new(&params, cfg.clone(), path, 0.01) else {
             return;
@@ -108,19 +114,21 @@ fn main() {
                 }
             }
         });
-        let prep_only = measure(4000, |i| {
-            black_box(prep.prepare_qp(black_box(&states[i % states.len()])).is_some());
+        // the phases: prepare (linearise, condense, cost, stability rows) alone; the solve is
+        // the step's remainder
+        let prepare = measure(4000, |i| {
+            black_box(
+                prep.prepare_qp(black_box(&states[i % states.len()]))
+                    .is_some(),
+            );
         });
-        report(&format!("Np = {np:2}: prepare only"), prep_only, "fresh default clarabel", baseline);
-        {
-            let mut c = mpc.clone();
-            c.schedule = cfg_sched(np);
-            let mut a = Ampc::new(&params, c, scenario.build_path(), 0.01).unwrap();
-            let mut hist = std::collections::BTreeMap::new();
-            for s in &states { *hist.entry(a.step(s).iterations).or_insert(0) += 1; }
-            println!("    iterations histogram: {hist:?}");
-        }
-        for (solver, p, allocs, giveups) in runs {
+        report(
+            &format!("Np = {np:2}: prepare only"),
+            prepare,
+            "fresh default clarabel",
+            baseline,
+        );
+        for (solver, p, allocs, giveups, iterations) in runs {
             report(
                 &format!("Np = {np:2}, Nc = {}: {solver:?}", mpc.nc),
                 p,
@@ -130,6 +138,10 @@ fn main() {
             println!(
                 "    heap allocations per step after warm-up: {:.1}; active-set hand-overs to clarabel: {giveups}",
                 allocs as f64 / 100.0
+            );
+            println!(
+                "    solve (step - prepare) median {:.2} µs; iterations per step (count: steps) {iterations:?}",
+                (p.median_ns - prepare.median_ns) / 1000.0
             );
         }
     }

@@ -138,7 +138,12 @@ impl ActiveSet {
                 for (xi, pi) in x.iter_mut().zip(&self.p) {
                     *xi += pi;
                 }
-                return self.iterate(qp, x, 0);
+                // λ of this step are the multipliers at the new x: optimal if none is negative
+                let Some(j) = most_negative(&self.lambda[..self.working.len()]) else {
+                    return Ok(1);
+                };
+                self.remove_at(j);
+                return self.iterate(qp, x, 1);
             }
         }
         self.cold(qp, x)
@@ -165,7 +170,12 @@ impl ActiveSet {
     }
 
     /// Alg. 16.3 from `x` (feasible, the working rows active, `slack` current).
-    fn iterate(&mut self, qp: &DenseQp<'_>, x: &mut [f64], done: u32) -> Result<u32, ActiveSetError> {
+    fn iterate(
+        &mut self,
+        qp: &DenseQp<'_>,
+        x: &mut [f64],
+        done: u32,
+    ) -> Result<u32, ActiveSetError> {
         let n = qp.n;
         let cap = 10 * (n + qp.m) as u32;
         for iter in done + 1..=done + cap {

@@ -145,8 +145,9 @@ pub struct Workspace {
     pub state: ModelState,
     /// Free-response state at each step (8 per step), steps 0..=N_p.
     z_free: Vec<Aug>,
-    /// Ã^k B̃, k = 0..N_p−1.
+    /// Ã^k B̃, k = 0..N_p−1, and its outputs C̃ Ã^k B̃ (Θ's blocks).
     v_b: Vec<Aug>,
+    c_v: Vec<[f64; 2]>,
 }
 
 /// The LTV MPC / AMPC controller.
@@ -211,6 +212,7 @@ impl Workspace {
             state: ModelState::zeros(),
             z_free: vec![Aug::zeros(); np + 1],
             v_b: vec![Aug::zeros(); np],
+            c_v: vec![[0.0; 2]; np],
         }
     }
 }
@@ -218,13 +220,17 @@ impl Workspace {
 impl DenseBuffers {
     fn new(shape: &QpShape) -> Self {
         let (n, m) = (shape.nc + 1, MpcQp::n_rows(shape));
-        Self {
+        let mut me = Self {
             h: vec![0.0; n * n],
             g: vec![0.0; n],
             a: vec![0.0; m * n],
             b: vec![0.0; m],
             z: vec![0.0; n],
-        }
+        };
+        // the constant rows once; each step updates the rest (`MpcQp::update_dense`)
+        let (h, g, a, b) = (&mut me.h, &mut me.g, &mut me.a, &mut me.b);
+        MpcQp::fill_dense(shape, &QpData::zeros(shape), h, g, a, b);
+        me
     }
 }
 

@@ -137,12 +137,16 @@ impl Ampc {
         z.fixed_rows_mut::<7>(0).copy_from(x0);
         z[7] = self.u_prev;
         ws.z_free[0] = z;
-        for i in 1..=np {
-            ws.z_free[i] = m.a * ws.z_free[i - 1] + m.d;
-        }
         ws.v_b[0] = m.b;
-        for k in 1..np {
-            ws.v_b[k] = m.a * ws.v_b[k - 1];
+        // the two recursions in one loop: independent chains the CPU overlaps
+        for i in 1..np {
+            ws.z_free[i] = m.a * ws.z_free[i - 1] + m.d;
+            ws.v_b[i] = m.a * ws.v_b[i - 1];
+        }
+        ws.z_free[np] = m.a * ws.z_free[np - 1] + m.d;
+        for k in 0..np {
+            let e = m.c * ws.v_b[k];
+            ws.c_v[k] = [e[0], e[1]];
         }
         let mut path_end = false;
         for i in 1..=np {
@@ -150,12 +154,7 @@ impl Ampc {
             ws.eta_free[2 * (i - 1)] = eta[0];
             ws.eta_free[2 * (i - 1) + 1] = eta[1];
             for j in 0..nc {
-                let (th, y) = if j < i {
-                    let e = m.c * ws.v_b[i - 1 - j];
-                    (e[0], e[1])
-                } else {
-                    (0.0, 0.0)
-                };
+                let [th, y] = if j < i { ws.c_v[i - 1 - j] } else { [0.0; 2] };
                 ws.theta[(2 * (i - 1)) * nc + j] = th;
                 ws.theta[(2 * (i - 1) + 1) * nc + j] = y;
             }
@@ -174,26 +173,39 @@ impl Ampc {
     }
 
     /// Step 3: H = ΘᵀQΘ + R, g = ΘᵀQ(η_free − η_ref); P = 2H, q = 2g, scaled so that P's
-    /// largest diagonal entry is 1.
+    /// largest diagonal entry is 1. Θ is block Toeplitz (block (i, j) = C̃ Ã^(i−1−j) B̃ =
+    /// `c_v[i−1−j]`, eq. 14), so H's first row is a sum over the horizon and every other entry
+    /// follows along its diagonal: H(a+1, b+1) = H(a, b) − c_v[N_p−1−a]ᵀ Q c_v[N_p−1−b].
     fn cost(&mut self, params: &MpcParams) {
         let (np, nc) = (self.ws.np, self.cfg.nc);
         let q_w = [self.cfg.q_theta, params.q_y];
         let ws = &mut self.ws;
         let qd = &mut ws.qp;
-        qd.h.iter_mut().for_each(|v| *v = 0.0);
+        let weighted = |u: &[f64; 2], v: &[f64; 2]| q_w[0] * u[0] * v[0] + q_w[1] * u[1] * v[1];
+        // g(a) = Σ_i c_v[i−1−a]ᵀ Q e_i and H(0, b) = Σ_i c_v[i−1]ᵀ Q c_v[i−1−b], summed over
+        // the horizon in the outer loop (N_c independent sums the CPU overlaps)
         qd.g.iter_mut().for_each(|v| *v = 0.0);
-        for row in 0..2 * np {
-            let w = q_w[row % 2];
-            let e = ws.eta_free[row] - ws.eta_ref[row];
-            let th = &ws.theta[row * nc..(row + 1) * nc];
-            for a_i in 0..nc {
-                if th[a_i] == 0.0 {
-                    continue;
-                }
-                qd.g[a_i] += w * th[a_i] * e;
-                for b_i in 0..nc {
-                    qd.h[a_i * nc + b_i] += w * th[a_i] * th[b_i];
-                }
+        qd.h[..nc].iter_mut().for_each(|v| *v = 0.0);
+        for i in 1..=np {
+            let e = [
+                ws.eta_free[2 * (i - 1)] - ws.eta_ref[2 * (i - 1)],
+                ws.eta_free[2 * (i - 1) + 1] - ws.eta_ref[2 * (i - 1) + 1],
+            ];
+            let first = ws.c_v[i - 1];
+            for a in 0..nc.min(i) {
+                qd.g[a] += weighted(&ws.c_v[i - 1 - a], &e);
+                qd.h[a] += weighted(&first, &ws.c_v[i - 1 - a]);
+            }
+        }
+        for a in 0..nc - 1 {
+            for b in a..nc - 1 {
+                let last = weighted(&ws.c_v[np - 1 - a], &ws.c_v[np - 1 - b]);
+                qd.h[(a + 1) * nc + b + 1] = qd.h[a * nc + b] - last;
+            }
+        }
+        for a in 1..nc {
+            for b in 0..a {
+                qd.h[a * nc + b] = qd.h[b * nc + a];
             }
         }
         for j in 0..nc {

@@ -293,12 +293,6 @@ impl MpcQp {
         let (nc, m) = (shape.nc, shape.m_stab);
         let n = nc + 1;
         h.iter_mut().for_each(|v| *v = 0.0);
-        for i in 0..nc {
-            h[i * n..i * n + nc].copy_from_slice(&data.h[i * nc..(i + 1) * nc]);
-        }
-        h[nc * n + nc] = data.rho;
-        g[..nc].copy_from_slice(&data.g);
-        g[nc] = 0.0;
         a.iter_mut().for_each(|v| *v = 0.0);
         for j in 0..nc {
             a[j * n + j] = 1.0;
@@ -309,21 +303,49 @@ impl MpcQp {
             }
         }
         for k in 0..2 * m {
+            a[(4 * nc + 2 * k) * n + nc] = -1.0;
+            a[(4 * nc + 2 * k + 1) * n + nc] = -1.0;
+        }
+        a[(4 * nc + 4 * m) * n + nc] = -1.0;
+        Self::update_dense(shape, data, h, g, a, b);
+    }
+
+    /// The numbers of [`Self::fill_dense`] that change from cycle to cycle (H, g, the
+    /// stability rows' sensitivities, b); the rest of `a` is left as filled.
+    pub fn update_dense(
+        shape: &QpShape,
+        data: &QpData,
+        h: &mut [f64],
+        g: &mut [f64],
+        a: &mut [f64],
+        b: &mut [f64],
+    ) {
+        let (nc, m) = (shape.nc, shape.m_stab);
+        let n = nc + 1;
+        for i in 0..nc {
+            h[i * n..i * n + nc].copy_from_slice(&data.h[i * nc..(i + 1) * nc]);
+        }
+        h[nc * n + nc] = data.rho;
+        g[..nc].copy_from_slice(&data.g);
+        g[nc] = 0.0;
+        for k in 0..2 * m {
             let (up, down) = ((4 * nc + 2 * k) * n, (4 * nc + 2 * k + 1) * n);
             for j in 0..nc {
                 let s = data.stab_rows[k * nc + j];
                 a[up + j] = s;
                 a[down + j] = -s;
             }
-            a[up + nc] = -1.0;
-            a[down + nc] = -1.0;
         }
-        a[(4 * nc + 4 * m) * n + nc] = -1.0;
         Self::fill_b(shape, data, b);
     }
 
     /// The solution z = [ΔU, ε] of the last solve.
     pub fn solution(&self) -> &[f64] {
         &self.solver.solution.x
+    }
+
+    /// The primal slacks s = b − A z and the duals of the rows, of the last solve.
+    pub fn slacks_and_duals(&self) -> (&[f64], &[f64]) {
+        (&self.solver.solution.s, &self.solver.solution.z)
     }
 }

@@ -142,7 +142,7 @@ impl Ampc {
     fn solve_active_set(&mut self) -> Option<u32> {
         let shape = self.shape;
         let d = &mut self.dense;
-        MpcQp::fill_dense(&shape, &self.ws.qp, &mut d.h, &mut d.g, &mut d.a, &mut d.b);
+        MpcQp::update_dense(&shape, &self.ws.qp, &mut d.h, &mut d.g, &mut d.a, &mut d.b);
         let qp = active_set::DenseQp {
             n: shape.nc + 1,
             m: d.b.len(),

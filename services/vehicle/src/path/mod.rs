@@ -248,10 +248,12 @@ impl Path {
     }
 
     /// The point at arc length `s`, clamped to [0, length] (linear interpolation).
+    #[inline]
     pub fn at(&self, s: f64) -> PathPoint {
         let last = self.x.len().saturating_sub(1);
         let u = (s / self.ds).clamp(0.0, last as f64);
-        let i = (u.floor() as usize).min(last.saturating_sub(1));
+        // u ≥ 0 (or NaN, which casts to 0): truncation is the floor
+        let i = (u as usize).min(last.saturating_sub(1));
         let w = if last == 0 { 0.0 } else { u - i as f64 };
         let j = (i + 1).min(last);
         let lerp = |v: &[f64]| v[i] + w * (v[j] - v[i]);
@@ -262,6 +264,37 @@ impl Path {
             heading: lerp(&self.heading),
             curvature: lerp(&self.curvature),
         }
+    }
+
+    /// The sample in `lo..=hi` nearest to (x, y), the first of equals, and its squared
+    /// distance. Four interleaved running minima (independent chains the CPU overlaps),
+    /// merged so that the result is the sequential scan's.
+    fn nearest_sample(&self, x: f64, y: f64, lo: usize, hi: usize) -> (f64, usize) {
+        let d2 = |i: usize| (self.x[i] - x).powi(2) + (self.y[i] - y).powi(2);
+        let mut lanes = [(f64::INFINITY, lo); 4];
+        let mut i = lo;
+        while i + 3 <= hi {
+            for (l, lane) in lanes.iter_mut().enumerate() {
+                let d = d2(i + l);
+                if d < lane.0 {
+                    *lane = (d, i + l);
+                }
+            }
+            i += 4;
+        }
+        for j in i..=hi {
+            let d = d2(j);
+            if d < lanes[0].0 {
+                lanes[0] = (d, j);
+            }
+        }
+        lanes.into_iter().fold((f64::INFINITY, lo), |best, lane| {
+            if lane.0 < best.0 || (lane.0 == best.0 && lane.1 < best.1) {
+                lane
+            } else {
+                best
+            }
+        })
     }
 
     /// Nearest point to (x, y). With `s_hint` (e.g. last tick's s) only a window of ±20 m
@@ -277,13 +310,7 @@ impl Path {
             }
             None => (0, n - 1),
         };
-        let mut best = (f64::INFINITY, lo);
-        for i in lo..=hi {
-            let d = (self.x[i] - x).powi(2) + (self.y[i] - y).powi(2);
-            if d < best.0 {
-                best = (d, i);
-            }
-        }
+        let best = self.nearest_sample(x, y, lo, hi);
         // refine on the neighbouring segments
         let i = best.1;
         let mut s_best = i as f64 * self.ds;

@@ -143,3 +143,48 @@ fn wrap_angle_range() {
     assert!((wrap_angle(-0.5) + 0.5).abs() < 1e-15);
     assert!((wrap_angle(2.0 * PI + 0.1) - 0.1).abs() < 1e-12);
 }
+
+#[test]
+fn the_nearest_sample_is_the_first_minimum_of_a_sequential_scan() {
+    // the interleaved scan against the plain one, on query points near and far from a
+    // curved path, every window length modulo 4, and ties (points equidistant by symmetry)
+    let path = Path::from_spec(&PathSpec::DoubleLaneChange { length_m: 60.0 });
+    let mut seed = 11u64;
+    let mut rnd = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for k in 0..400 {
+        let (x, y) = (70.0 * rnd() - 5.0, 8.0 * rnd() - 2.0);
+        let lo = (k * 7) % 300;
+        let hi = lo + k % 9 + (k % 3) * 100;
+        assert_eq!(
+            path.nearest_sample(x, y, lo, hi),
+            scan_of(&path, x, y, lo, hi),
+            "k = {k}"
+        );
+    }
+    // a straight path and a point on its normal through a sample's midpoint: two equal minima
+    let line = Path::from_spec(&PathSpec::Straight {
+        y_m: 0.0,
+        length_m: 10.0,
+    });
+    let mid = 0.5 * (line.x[41] + line.x[42]);
+    assert_eq!(
+        line.nearest_sample(mid, 1.0, 0, 100),
+        scan_of(&line, mid, 1.0, 0, 100)
+    );
+    assert_eq!(line.nearest_sample(mid, 1.0, 0, 100).1, 41);
+}
+
+/// The plain sequential scan: the first sample of least squared distance.
+fn scan_of(p: &Path, x: f64, y: f64, lo: usize, hi: usize) -> (f64, usize) {
+    let mut best = (f64::INFINITY, lo);
+    for i in lo..=hi {
+        let d = (p.x[i] - x).powi(2) + (p.y[i] - y).powi(2);
+        if d < best.0 {
+            best = (d, i);
+        }
+    }
+    best
+}
