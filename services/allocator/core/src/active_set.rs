@@ -3,8 +3,10 @@
 //! Each of the 3⁴ = 81 patterns fixes every wheel at its lower bound, its upper bound, or
 //! leaves it free; the free wheels solve the equality-constrained (or unconstrained) problem on
 //! that face in closed form. The convex QP's optimum is the optimum on the face of its own
-//! active set, so the cheapest primal-feasible candidate is the global optimum. No iteration,
-//! no tolerance loop, no allocation: about 81 tiny solves.
+//! active set, so the cheapest primal-feasible candidate is the global optimum; a candidate
+//! that also meets the KKT sign conditions is that optimum, so the enumeration (all wheels
+//! free first) stops at it — usually the first pattern, at most 81 tiny solves. No iteration,
+//! no tolerance loop, no allocation.
 
 use nalgebra::{Matrix4, Vector4};
 
@@ -20,8 +22,9 @@ enum Fix {
     Lower,
 }
 
-/// Calls `f` with each pattern; wheels whose bound is 0 are always fixed (at 0).
-fn for_each_pattern(ub: &[f64; 4], mut f: impl FnMut(&[Fix; 4])) {
+/// Calls `f` with each pattern, all wheels free first, until it returns true; wheels whose
+/// bound is 0 are always fixed (at 0).
+fn for_each_pattern(ub: &[f64; 4], mut f: impl FnMut(&[Fix; 4]) -> bool) {
     for code in 0..81u32 {
         let mut p = [Fix::Free; 4];
         let mut c = code;
@@ -38,8 +41,8 @@ fn for_each_pattern(ub: &[f64; 4], mut f: impl FnMut(&[Fix; 4])) {
                 skip = true;
             }
         }
-        if !skip {
-            f(&p);
+        if !skip && f(&p) {
+            return;
         }
     }
 }
@@ -52,7 +55,23 @@ fn fixed_value(fix: Fix, ub: f64) -> f64 {
     }
 }
 
-/// The exact problem: `Some(u)` when the demand is reachable within the bounds.
+/// Whether a fixed wheel's multiplier has the sign of an active bound: the value the wheel
+/// would take if freed (`wish`) lies beyond its bound, on the side it is fixed at (a wheel of
+/// zero width may take either).
+fn bound_is_active(fix: Fix, wish: f64, ub: f64) -> bool {
+    let slack = TOL * (ub + 1.0);
+    match fix {
+        Fix::Free => true,
+        _ if ub == 0.0 => true,
+        Fix::Upper => wish >= ub - slack,
+        Fix::Lower => wish <= -ub + slack,
+    }
+}
+
+/// The exact problem: `Some(u)` when the demand is reachable within the bounds. A candidate
+/// that also satisfies the KKT sign conditions (ν unique, every fixed wheel pushing against
+/// its bound) is the optimum, and the enumeration stops there; otherwise the cheapest
+/// feasible candidate of all 81 wins.
 pub fn solve_exact(qp: &Qp) -> Option<[f64; 4]> {
     let scale = qp.demand[0].abs() + qp.demand[1].abs() + 1.0;
     let mut best: Option<([f64; 4], f64)> = None;
@@ -78,14 +97,17 @@ pub fn solve_exact(qp: &Qp) -> Option<[f64; 4]> {
             m11 += qp.b[1][i] * qp.b[1][i] * wi;
         }
         let det = m00 * m11 - m01 * m01;
+        let mut kkt = false;
         if det > 1e-12 * (m00 * m11).max(f64::MIN_POSITIVE) {
             let nu0 = (m11 * rhs[0] - m01 * rhs[1]) / det;
             let nu1 = (m00 * rhs[1] - m01 * rhs[0]) / det;
+            let wish = |i: usize| (qp.b[0][i] * nu0 + qp.b[1][i] * nu1) / qp.w[i];
             for i in (0..4).filter(|&i| free[i]) {
-                u[i] = (qp.b[0][i] * nu0 + qp.b[1][i] * nu1) / qp.w[i];
+                u[i] = wish(i);
             }
+            kkt = (0..4).all(|i| bound_is_active(p[i], wish(i), qp.ub[i]));
         } else if !solve_rank_one(qp, &free, &rhs, &mut u) {
-            return;
+            return false;
         }
         let feasible = (0..4).all(|i| u[i].abs() <= qp.ub[i] * (1.0 + TOL) + TOL);
         let r = qp.apply(&u);
@@ -95,7 +117,9 @@ pub fn solve_exact(qp: &Qp) -> Option<[f64; 4]> {
             if best.is_none_or(|(_, bc)| c < bc) {
                 best = Some((u, c));
             }
+            return kkt;
         }
+        false
     });
     best.map(|(u, _)| clamp_to_box(u, &qp.ub))
 }
@@ -121,7 +145,9 @@ fn solve_rank_one(qp: &Qp, free: &[bool; 4], rhs: &[f64; 2], u: &mut [f64; 4]) -
     true
 }
 
-/// The soft problem (box constraints only): always has a solution.
+/// The soft problem (box constraints only): always has a solution. A feasible candidate
+/// whose gradient pushes every fixed wheel against its bound is the optimum (KKT), and the
+/// enumeration stops there.
 pub fn solve_soft(qp: &Qp, weights: &SoftWeights) -> [f64; 4] {
     let (h, g) = qp.soft_quadratic(weights);
     let mut best: Option<([f64; 4], f64)> = None;
@@ -141,7 +167,7 @@ pub fn solve_soft(qp: &Qp, weights: &SoftWeights) -> [f64; 4] {
             }
         }
         let Some(x) = m.lu().solve(&rhs) else {
-            return;
+            return false;
         };
         let u = [x[0], x[1], x[2], x[3]];
         if (0..4).all(|i| u[i].abs() <= qp.ub[i] * (1.0 + TOL) + TOL) {
@@ -149,7 +175,13 @@ pub fn solve_soft(qp: &Qp, weights: &SoftWeights) -> [f64; 4] {
             if best.is_none_or(|(_, bc)| c < bc) {
                 best = Some((u, c));
             }
+            // −∂f/∂u_i, scaled by H_ii, is how far the wheel would move if freed
+            return (0..4).all(|i| {
+                let grad = g[i] + (0..4).map(|j| h[i][j] * u[j]).sum::<f64>();
+                bound_is_active(p[i], u[i] - grad / h[i][i], qp.ub[i])
+            });
         }
+        false
     });
     // the all-fixed patterns are always feasible, so `best` is set; zero is the safe default
     best.map_or([0.0; 4], |(u, _)| clamp_to_box(u, &qp.ub))

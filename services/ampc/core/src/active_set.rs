@@ -345,7 +345,7 @@ fn most_negative(lambda: &[f64]) -> Option<usize> {
 }
 
 /// In-place Cholesky of the k×k leading block (lower triangle read and written, stride
-/// `stride`). False when a pivot is not above 1e-12 of the largest diagonal entry.
+/// `stride`). False when a pivot is not above 1e-13 of the largest diagonal entry.
 fn cholesky(a: &mut [f64], k: usize, stride: usize) -> bool {
     let scale = (0..k)
         .map(|i| a[i * stride + i])
@@ -356,7 +356,7 @@ fn cholesky(a: &mut [f64], k: usize, stride: usize) -> bool {
         for c in 0..j {
             d -= a[j * stride + c] * a[j * stride + c];
         }
-        if d <= 1e-12 * scale {
+        if d <= 1e-13 * scale {
             return false;
         }
         let d = d.sqrt();

@@ -148,6 +148,8 @@ pub struct Workspace {
     /// Ã^k B̃, k = 0..N_p−1, and its outputs C̃ Ã^k B̃ (Θ's blocks).
     v_b: Vec<Aug>,
     c_v: Vec<[f64; 2]>,
+    /// Running sums along H's diagonals (N_c).
+    diagonal_sums: Vec<f64>,
 }
 
 /// The LTV MPC / AMPC controller.
@@ -213,6 +215,7 @@ impl Workspace {
             z_free: vec![Aug::zeros(); np + 1],
             v_b: vec![Aug::zeros(); np],
             c_v: vec![[0.0; 2]; np],
+            diagonal_sums: vec![0.0; cfg.nc],
         }
     }
 }

@@ -174,38 +174,37 @@ impl Ampc {
 
     /// Step 3: H = ΘᵀQΘ + R, g = ΘᵀQ(η_free − η_ref); P = 2H, q = 2g, scaled so that P's
     /// largest diagonal entry is 1. Θ is block Toeplitz (block (i, j) = C̃ Ã^(i−1−j) B̃ =
-    /// `c_v[i−1−j]`, eq. 14), so H's first row is a sum over the horizon and every other entry
-    /// follows along its diagonal: H(a+1, b+1) = H(a, b) − c_v[N_p−1−a]ᵀ Q c_v[N_p−1−b].
+    /// `c_v[i−1−j]`, eq. 14), so H(a, a+d) = Σ_{t=d}^{N_p−1−a} c_v[t]ᵀ Q c_v[t−d]: one running
+    /// sum per diagonal d, read off at its last N_c − d terms (the terms in the order of a
+    /// direct sum; no cancellation).
     fn cost(&mut self, params: &MpcParams) {
         let (np, nc) = (self.ws.np, self.cfg.nc);
         let q_w = [self.cfg.q_theta, params.q_y];
         let ws = &mut self.ws;
         let qd = &mut ws.qp;
         let weighted = |u: &[f64; 2], v: &[f64; 2]| q_w[0] * u[0] * v[0] + q_w[1] * u[1] * v[1];
-        // g(a) = Σ_i c_v[i−1−a]ᵀ Q e_i and H(0, b) = Σ_i c_v[i−1]ᵀ Q c_v[i−1−b], summed over
-        // the horizon in the outer loop (N_c independent sums the CPU overlaps)
+        // g(a) = Σ_i c_v[i−1−a]ᵀ Q e_i, summed over the horizon in the outer loop (N_c
+        // independent sums the CPU overlaps)
         qd.g.iter_mut().for_each(|v| *v = 0.0);
-        qd.h[..nc].iter_mut().for_each(|v| *v = 0.0);
         for i in 1..=np {
             let e = [
                 ws.eta_free[2 * (i - 1)] - ws.eta_ref[2 * (i - 1)],
                 ws.eta_free[2 * (i - 1) + 1] - ws.eta_ref[2 * (i - 1) + 1],
             ];
-            let first = ws.c_v[i - 1];
             for a in 0..nc.min(i) {
                 qd.g[a] += weighted(&ws.c_v[i - 1 - a], &e);
-                qd.h[a] += weighted(&first, &ws.c_v[i - 1 - a]);
             }
         }
-        for a in 0..nc - 1 {
-            for b in a..nc - 1 {
-                let last = weighted(&ws.c_v[np - 1 - a], &ws.c_v[np - 1 - b]);
-                qd.h[(a + 1) * nc + b + 1] = qd.h[a * nc + b] - last;
-            }
-        }
-        for a in 1..nc {
-            for b in 0..a {
-                qd.h[a * nc + b] = qd.h[b * nc + a];
+        let diagonals = &mut ws.diagonal_sums[..nc];
+        diagonals.iter_mut().for_each(|v| *v = 0.0);
+        for t in 0..np {
+            for d in 0..nc.min(t + 1) {
+                diagonals[d] += weighted(&ws.c_v[t], &ws.c_v[t - d]);
+                if t + nc >= np + d {
+                    let a = np - 1 - t;
+                    qd.h[a * nc + a + d] = diagonals[d];
+                    qd.h[(a + d) * nc + a] = diagonals[d];
+                }
             }
         }
         for j in 0..nc {
