@@ -74,6 +74,9 @@ fn bound_is_active(fix: Fix, wish: f64, ub: f64) -> bool {
 /// feasible candidate of all 81 wins.
 pub fn solve_exact(qp: &Qp) -> Option<[f64; 4]> {
     let scale = qp.demand[0].abs() + qp.demand[1].abs() + 1.0;
+    if out_of_reach(qp, scale) {
+        return None;
+    }
     let mut best: Option<([f64; 4], f64)> = None;
     for_each_pattern(&qp.ub, |p| {
         let mut u = [0.0; 4];
@@ -124,6 +127,26 @@ pub fn solve_exact(qp: &Qp) -> Option<[f64; 4]> {
     best.map(|(u, _)| clamp_to_box(u, &qp.ub))
 }
 
+/// Whether the demand is provably out of reach: B·box is a zonotope with generators
+/// ū_i B_i; a normal n of one generator bounds it by Σ|nᵀ ū_i B_i|, and a demand beyond that
+/// bound by more than the equality tolerance (`TOL · scale`, Hölder: |nᵀv| ≤ ‖n‖_∞ ‖v‖₁) has
+/// no candidate, on the box widened as the candidates' test widens it. Inconclusive (false) for
+/// degenerate generators.
+fn out_of_reach(qp: &Qp, scale: f64) -> bool {
+    let widened = qp.ub.map(|u| u * (1.0 + TOL) + TOL);
+    (0..4).any(|j| {
+        let n = [-qp.b[1][j], qp.b[0][j]];
+        let n_inf = n[0].abs().max(n[1].abs());
+        if n_inf == 0.0 || qp.ub[j] == 0.0 {
+            return false;
+        }
+        let reach: f64 = (0..4)
+            .map(|i| widened[i] * (n[0] * qp.b[0][i] + n[1] * qp.b[1][i]).abs())
+            .sum();
+        (n[0] * qp.demand[0] + n[1] * qp.demand[1]).abs() > reach + TOL * scale * n_inf
+    })
+}
+
 /// Free wheels all on one side (or none free): B_F has rank ≤ 1. Solve when consistent.
 fn solve_rank_one(qp: &Qp, free: &[bool; 4], rhs: &[f64; 2], u: &mut [f64; 4]) -> bool {
     let Some(first) = (0..4).find(|&i| free[i]) else {
@@ -151,40 +174,82 @@ fn solve_rank_one(qp: &Qp, free: &[bool; 4], rhs: &[f64; 2], u: &mut [f64; 4]) -
 pub fn solve_soft(qp: &Qp, weights: &SoftWeights) -> [f64; 4] {
     let (h, g) = qp.soft_quadratic(weights);
     let mut best: Option<([f64; 4], f64)> = None;
-    for_each_pattern(&qp.ub, |p| {
-        // rows of fixed wheels become u_i = bound; free rows H u + g = 0
-        let mut m = Matrix4::<f64>::zeros();
-        let mut rhs = Vector4::<f64>::zeros();
-        for i in 0..4 {
-            if p[i] == Fix::Free {
-                for j in 0..4 {
-                    m[(i, j)] = h[i][j];
-                }
-                rhs[i] = -g[i];
-            } else {
-                m[(i, i)] = 1.0;
-                rhs[i] = fixed_value(p[i], qp.ub[i]);
-            }
-        }
-        let Some(x) = m.lu().solve(&rhs) else {
+    // whether the face minimum `u` of pattern `p` is the optimum (feasible, KKT signs); keeps
+    // the cheapest feasible candidate. `wish`: where each wheel would go if freed (−∂f/∂u_i
+    // scaled by H_ii from where it is)
+    let wish = |u: &[f64; 4]| {
+        [0, 1, 2, 3].map(|i| {
+            let grad = g[i] + (0..4).map(|j| h[i][j] * u[j]).sum::<f64>();
+            u[i] - grad / h[i][i]
+        })
+    };
+    let mut consider = |p: &[Fix; 4], u: [f64; 4]| {
+        if (0..4).any(|i| u[i].abs() > qp.ub[i] * (1.0 + TOL) + TOL) {
             return false;
-        };
-        let u = [x[0], x[1], x[2], x[3]];
-        if (0..4).all(|i| u[i].abs() <= qp.ub[i] * (1.0 + TOL) + TOL) {
-            let c = qp.soft_cost(&u, weights);
-            if best.is_none_or(|(_, bc)| c < bc) {
-                best = Some((u, c));
-            }
-            // −∂f/∂u_i, scaled by H_ii, is how far the wheel would move if freed
-            return (0..4).all(|i| {
-                let grad = g[i] + (0..4).map(|j| h[i][j] * u[j]).sum::<f64>();
-                bound_is_active(p[i], u[i] - grad / h[i][i], qp.ub[i])
-            });
         }
-        false
-    });
+        let c = qp.soft_cost(&u, weights);
+        if best.is_none_or(|(_, bc)| c < bc) {
+            best = Some((u, c));
+        }
+        let w = wish(&u);
+        (0..4).all(|i| bound_is_active(p[i], w[i], qp.ub[i]))
+    };
+    // primal-dual active-set guesses (each wheel fixed where its wish crosses a bound, from
+    // all free), usually the answer in one or two; else every pattern
+    let mut p = [Fix::Free; 4];
+    let mut found = false;
+    for _ in 0..6 {
+        let Some(u) = soft_face_minimum(&h, &g, &qp.ub, &p) else {
+            break;
+        };
+        if consider(&p, u) {
+            found = true;
+            break;
+        }
+        let w = wish(&u);
+        let next = [0, 1, 2, 3].map(|i| match w[i] {
+            _ if qp.ub[i] == 0.0 => Fix::Upper,
+            v if v > qp.ub[i] => Fix::Upper,
+            v if v < -qp.ub[i] => Fix::Lower,
+            _ => Fix::Free,
+        });
+        if next == p {
+            break;
+        }
+        p = next;
+    }
+    if !found {
+        for_each_pattern(&qp.ub, |p| {
+            soft_face_minimum(&h, &g, &qp.ub, p).is_some_and(|u| consider(p, u))
+        });
+    }
     // the all-fixed patterns are always feasible, so `best` is set; zero is the safe default
     best.map_or([0.0; 4], |(u, _)| clamp_to_box(u, &qp.ub))
+}
+
+/// The soft objective's minimum on the face of pattern `p`: fixed wheels at their bound, the
+/// free ones' rows H u + g = 0. `None` if that system is singular.
+fn soft_face_minimum(
+    h: &[[f64; 4]; 4],
+    g: &[f64; 4],
+    ub: &[f64; 4],
+    p: &[Fix; 4],
+) -> Option<[f64; 4]> {
+    let mut m = Matrix4::<f64>::zeros();
+    let mut rhs = Vector4::<f64>::zeros();
+    for i in 0..4 {
+        if p[i] == Fix::Free {
+            for j in 0..4 {
+                m[(i, j)] = h[i][j];
+            }
+            rhs[i] = -g[i];
+        } else {
+            m[(i, i)] = 1.0;
+            rhs[i] = fixed_value(p[i], ub[i]);
+        }
+    }
+    let x = m.lu().solve(&rhs)?;
+    Some([x[0], x[1], x[2], x[3]])
 }
 
 fn clamp_to_box(u: [f64; 4], ub: &[f64; 4]) -> [f64; 4] {
