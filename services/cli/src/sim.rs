@@ -148,13 +148,14 @@ impl VariantArgs {
     }
 }
 
-/// Run one variant; write its CSV when `csv` is given. Returns the summary and the rows.
+/// Run one variant; write its CSV when `csv` is given (after the loop, from the kept rows:
+/// the timed loop formats nothing). Returns the summary, the rows and the loop's wall time.
 pub fn run_variant(
     setup: SimSetup,
     csv: Option<&std::path::Path>,
 ) -> anyhow::Result<(Summary, Vec<SimRow>, f64)> {
     let mut sim = Simulation::new(setup)?;
-    let mut writer = match csv {
+    let writer = match csv {
         Some(p) => {
             let mut w = csv::Writer::from_path(p)
                 .with_context(|| format!("{}: cannot create", p.display()))?;
@@ -164,21 +165,13 @@ pub fn run_variant(
         None => None,
     };
     let mut rows = Vec::with_capacity(sim.ticks() as usize);
-    let mut err = None;
     let wall = Instant::now();
-    let summary = sim.run(|r| {
-        rows.push(*r);
-        if let Some(w) = writer.as_mut()
-            && let Err(e) = w.write_record(crate::csv_schema::record(r))
-        {
-            err.get_or_insert(e);
-        }
-    });
+    let summary = sim.run(|r| rows.push(*r));
     let elapsed = wall.elapsed().as_secs_f64();
-    if let Some(e) = err {
-        return Err(e.into());
-    }
     if let Some(mut w) = writer {
+        for r in &rows {
+            w.write_record(crate::csv_schema::record(r))?;
+        }
         w.flush()?;
     }
     Ok((summary, rows, elapsed))

@@ -178,6 +178,9 @@ impl ActiveSet {
     ) -> Result<u32, ActiveSetError> {
         let n = qp.n;
         let cap = 10 * (n + qp.m) as u32;
+        // after a full, unblocked step x is the working set's minimum: the next step is zero
+        // but for rounding, which on an ill-conditioned H can stay above any fixed threshold
+        let mut on_minimum = false;
         for iter in done + 1..=done + cap {
             if !self.step(qp, x) {
                 // a dependent working set: drop the newest row and retry
@@ -189,7 +192,8 @@ impl ActiveSet {
             }
             let p_norm = self.p[..n].iter().fold(0.0_f64, |s, v| s.max(v.abs()));
             let x_norm = x.iter().fold(1.0_f64, |s, v| s.max(v.abs()));
-            if p_norm <= 1e-12 * x_norm {
+            if on_minimum || p_norm <= 1e-12 * x_norm {
+                on_minimum = false;
                 // optimal if every multiplier is non-negative; else drop the most negative
                 let Some(j) = most_negative(&self.lambda[..self.working.len()]) else {
                     self.previous.clear();
@@ -206,11 +210,10 @@ impl ActiveSet {
             for i in 0..qp.m {
                 self.slack[i] -= alpha * self.ap[i];
             }
-            if let Some(i) = blocking {
-                if self.working.len() == n {
-                    return Err(ActiveSetError::Singular);
-                }
-                self.add_row(qp, i);
+            match blocking {
+                Some(_) if self.working.len() == n => return Err(ActiveSetError::Singular),
+                Some(i) => self.add_row(qp, i),
+                None => on_minimum = true,
             }
         }
         Err(ActiveSetError::IterationCap)
