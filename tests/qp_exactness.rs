@@ -13,7 +13,7 @@
 
 mod support;
 
-use ddev_ampc::{Ampc, Fallback, MpcQp, Schedule};
+use ddev_ampc::{Ampc, DenseQpData, Fallback, MpcQp, Schedule};
 use ddev_sim::Simulation;
 use nalgebra::{DMatrix, DVector};
 
@@ -34,13 +34,7 @@ fn polished_clarabel(shape: &ddev_ampc::QpShape, data: &ddev_ampc::QpData) -> Op
         return None;
     }
     let (n, m) = (shape.nc + 1, MpcQp::n_rows(&shape));
-    let (mut h, mut g, mut a, mut b) = (
-        vec![0.0; n * n],
-        vec![0.0; n],
-        vec![0.0; m * n],
-        vec![0.0; m],
-    );
-    MpcQp::fill_dense(&shape, data, &mut h, &mut g, &mut a, &mut b);
+    let DenseQpData { h, g, a, b } = DenseQpData::of(&shape, data);
     let (s, z) = qp.slacks_and_duals();
     let guesses: [&dyn Fn(usize) -> bool; 3] =
         [&|i| z[i] > s[i], &|i| s[i] < 1e-8, &|i| s[i] < 1e-6];

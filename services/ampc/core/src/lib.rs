@@ -30,7 +30,7 @@ use ddev_vehicle::single_track::{SingleTrack, State as ModelState};
 use ddev_vehicle::{Path, SolverStatus, State, VehicleParams};
 
 pub use config::{Frame, MpcConfig, QpSolver, Schedule};
-pub use qp::{MpcQp, QpBuildError, QpData, QpShape};
+pub use qp::{DenseQpData, MpcQp, QpBuildError, QpData, QpShape};
 pub use table::{AmpcTable, MpcParams};
 
 type Aug = SVector<f64, 8>;
@@ -181,13 +181,10 @@ pub struct Ampc {
     steps: u64,
 }
 
-/// The QP densely, for the active-set solver (sized at start-up).
+/// The QP densely and the active-set solver's last solution (sized at start-up).
 #[derive(Debug, Clone)]
 struct DenseBuffers {
-    h: Vec<f64>,
-    g: Vec<f64>,
-    a: Vec<f64>,
-    b: Vec<f64>,
+    qp: DenseQpData,
     z: Vec<f64>,
 }
 
@@ -222,18 +219,10 @@ impl Workspace {
 
 impl DenseBuffers {
     fn new(shape: &QpShape) -> Self {
-        let (n, m) = (shape.nc + 1, MpcQp::n_rows(shape));
-        let mut me = Self {
-            h: vec![0.0; n * n],
-            g: vec![0.0; n],
-            a: vec![0.0; m * n],
-            b: vec![0.0; m],
-            z: vec![0.0; n],
-        };
-        // the constant rows once; each step updates the rest (`MpcQp::update_dense`)
-        let (h, g, a, b) = (&mut me.h, &mut me.g, &mut me.a, &mut me.b);
-        MpcQp::fill_dense(shape, &QpData::zeros(shape), h, g, a, b);
-        me
+        Self {
+            qp: DenseQpData::new(shape),
+            z: vec![0.0; shape.nc + 1],
+        }
     }
 }
 

@@ -9,6 +9,8 @@
 //!   −ε ≤ 0
 
 use clarabel::algebra::CscMatrix;
+
+use crate::active_set::DenseQp;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
 };
@@ -281,19 +283,35 @@ impl MpcQp {
         }
     }
 
-    /// The same QP densely (row-major), for the active-set solver: H (n × n), g, A (m × n), b.
-    pub fn fill_dense(
-        shape: &QpShape,
-        data: &QpData,
-        h: &mut [f64],
-        g: &mut [f64],
-        a: &mut [f64],
-        b: &mut [f64],
-    ) {
+    /// The solution z = [ΔU, ε] of the last solve.
+    pub fn solution(&self) -> &[f64] {
+        &self.solver.solution.x
+    }
+
+    /// The primal slacks s = b − A z and the duals of the rows, of the last solve.
+    pub fn slacks_and_duals(&self) -> (&[f64], &[f64]) {
+        (&self.solver.solution.s, &self.solver.solution.z)
+    }
+}
+
+/// The same QP densely (row-major), for the active-set solver: H (n × n), g, A (m × n), b.
+/// Sized and its constant rows filled once ([`DenseQpData::new`]); each cycle
+/// [`DenseQpData::update`] writes the numbers that change.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseQpData {
+    pub h: Vec<f64>,
+    pub g: Vec<f64>,
+    pub a: Vec<f64>,
+    pub b: Vec<f64>,
+}
+
+impl DenseQpData {
+    /// Sized for `shape` (allocates), with the rows that never change: the increment and angle
+    /// bounds and the slack's column.
+    pub fn new(shape: &QpShape) -> Self {
         let (nc, m) = (shape.nc, shape.m_stab);
-        let n = nc + 1;
-        h.iter_mut().for_each(|v| *v = 0.0);
-        a.iter_mut().for_each(|v| *v = 0.0);
+        let (n, rows) = (nc + 1, MpcQp::n_rows(shape));
+        let mut a = vec![0.0; rows * n];
         for j in 0..nc {
             a[j * n + j] = 1.0;
             a[(nc + j) * n + j] = -1.0;
@@ -307,45 +325,51 @@ impl MpcQp {
             a[(4 * nc + 2 * k + 1) * n + nc] = -1.0;
         }
         a[(4 * nc + 4 * m) * n + nc] = -1.0;
-        Self::update_dense(shape, data, h, g, a, b);
+        Self {
+            h: vec![0.0; n * n],
+            g: vec![0.0; n],
+            a,
+            b: vec![0.0; rows],
+        }
     }
 
-    /// The numbers of [`Self::fill_dense`] that change from cycle to cycle (H, g, the
-    /// stability rows' sensitivities, b); the rest of `a` is left as filled.
-    pub fn update_dense(
-        shape: &QpShape,
-        data: &QpData,
-        h: &mut [f64],
-        g: &mut [f64],
-        a: &mut [f64],
-        b: &mut [f64],
-    ) {
+    /// The dense form of `data` (allocates; for tests and references).
+    pub fn of(shape: &QpShape, data: &QpData) -> Self {
+        let mut me = Self::new(shape);
+        me.update(shape, data);
+        me
+    }
+
+    /// Write this cycle's numbers (H, g, the stability rows' sensitivities, b); no allocation.
+    pub fn update(&mut self, shape: &QpShape, data: &QpData) {
         let (nc, m) = (shape.nc, shape.m_stab);
         let n = nc + 1;
         for i in 0..nc {
-            h[i * n..i * n + nc].copy_from_slice(&data.h[i * nc..(i + 1) * nc]);
+            self.h[i * n..i * n + nc].copy_from_slice(&data.h[i * nc..(i + 1) * nc]);
         }
-        h[nc * n + nc] = data.rho;
-        g[..nc].copy_from_slice(&data.g);
-        g[nc] = 0.0;
+        self.h[nc * n + nc] = data.rho;
+        self.g[..nc].copy_from_slice(&data.g);
+        self.g[nc] = 0.0;
         for k in 0..2 * m {
             let (up, down) = ((4 * nc + 2 * k) * n, (4 * nc + 2 * k + 1) * n);
             for j in 0..nc {
                 let s = data.stab_rows[k * nc + j];
-                a[up + j] = s;
-                a[down + j] = -s;
+                self.a[up + j] = s;
+                self.a[down + j] = -s;
             }
         }
-        Self::fill_b(shape, data, b);
+        MpcQp::fill_b(shape, data, &mut self.b);
     }
 
-    /// The solution z = [ΔU, ε] of the last solve.
-    pub fn solution(&self) -> &[f64] {
-        &self.solver.solution.x
-    }
-
-    /// The primal slacks s = b − A z and the duals of the rows, of the last solve.
-    pub fn slacks_and_duals(&self) -> (&[f64], &[f64]) {
-        (&self.solver.solution.s, &self.solver.solution.z)
+    /// The solver's view of it.
+    pub fn qp(&self) -> DenseQp<'_> {
+        DenseQp {
+            n: self.g.len(),
+            m: self.b.len(),
+            h: &self.h,
+            g: &self.g,
+            a: &self.a,
+            b: &self.b,
+        }
     }
 }

@@ -6,7 +6,7 @@
 use ddev_vehicle::path::wrap_angle;
 use ddev_vehicle::{SolverStatus, State};
 
-use crate::{Ampc, AmpcOutput, Fallback, MpcQp, QpData, QpSolver, active_set, rejection};
+use crate::{Ampc, AmpcOutput, Fallback, QpData, QpSolver, active_set, rejection};
 
 /// Which solver's solution a step has (none for a forced fault).
 #[derive(Clone, Copy)]
@@ -140,17 +140,9 @@ impl Ampc {
     /// The exact active-set solve of the prepared QP, warm-started from the previous solve's
     /// working set, else from the previous solution made feasible. `None` if it gives up.
     fn solve_active_set(&mut self) -> Option<u32> {
-        let shape = self.shape;
         let d = &mut self.dense;
-        MpcQp::update_dense(&shape, &self.ws.qp, &mut d.h, &mut d.g, &mut d.a, &mut d.b);
-        let qp = active_set::DenseQp {
-            n: shape.nc + 1,
-            m: d.b.len(),
-            h: &d.h,
-            g: &d.g,
-            a: &d.a,
-            b: &d.b,
-        };
+        d.qp.update(&self.shape, &self.ws.qp);
+        let qp = d.qp.qp();
         feasible_start(&self.ws.qp, &qp, &mut d.z);
         self.active_set.solve_warm(&qp, &mut d.z).ok()
     }

@@ -471,7 +471,8 @@ fn on_the_double_lane_change_the_path_frame_equals_the_global_y_form_where_the_p
 
 #[test]
 fn the_active_set_solver_matches_clarabel() {
-    use ddev_ampc::active_set::{ActiveSet, DenseQp};
+    use ddev_ampc::DenseQpData;
+    use ddev_ampc::active_set::ActiveSet;
     let mut c = cfg("ampc.toml");
     c.solver_tolerance = 1e-10;
     let path = Path::from_spec(&PathSpec::DoubleLaneChange { length_m: 250.0 });
@@ -479,12 +480,7 @@ fn the_active_set_solver_matches_clarabel() {
     let shape = m.shape();
     let (n, rows) = (shape.nc + 1, MpcQp::n_rows(&shape));
     let mut solver = ActiveSet::new(n, rows);
-    let (mut h, mut g, mut a, mut b) = (
-        vec![0.0; n * n],
-        vec![0.0; n],
-        vec![0.0; rows * n],
-        vec![0.0; rows],
-    );
+    let mut dense = DenseQpData::new(&shape);
     let mut seed = 7u64;
     let mut rnd = || {
         seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
@@ -515,7 +511,8 @@ fn the_active_set_solver_matches_clarabel() {
         if res.status != clarabel::solver::SolverStatus::Solved {
             continue; // the reference could not solve it to 1e-10: nothing to compare with
         }
-        MpcQp::fill_dense(&shape, &data, &mut h, &mut g, &mut a, &mut b);
+        dense.update(&shape, &data);
+        let (h, g) = (&dense.h, &dense.g);
         let mut z = vec![0.0; n];
         z[n - 1] = data
             .stab_free
@@ -523,15 +520,7 @@ fn the_active_set_solver_matches_clarabel() {
             .map(|f| f.abs() - 1.0)
             .fold(0.0, f64::max)
             + 1e-9;
-        let qp = DenseQp {
-            n,
-            m: rows,
-            h: &h,
-            g: &g,
-            a: &a,
-            b: &b,
-        };
-        if solver.solve(&qp, &mut z).is_err() {
+        if solver.solve(&dense.qp(), &mut z).is_err() {
             giveups += 1; // at run time clarabel takes over; counted below
             continue;
         }
