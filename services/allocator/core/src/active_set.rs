@@ -112,7 +112,7 @@ pub fn solve_exact(qp: &Qp) -> Option<[f64; 4]> {
         } else if !solve_rank_one(qp, &free, &rhs, &mut u) {
             return false;
         }
-        let feasible = (0..4).all(|i| u[i].abs() <= qp.ub[i] * (1.0 + TOL) + TOL);
+        let feasible = within_box(&u, &qp.ub);
         let r = qp.apply(&u);
         let meets = (r[0] - qp.demand[0]).abs() + (r[1] - qp.demand[1]).abs() <= TOL * scale;
         if feasible && meets {
@@ -133,7 +133,7 @@ pub fn solve_exact(qp: &Qp) -> Option<[f64; 4]> {
 /// no candidate, on the box widened as the candidates' test widens it. Inconclusive (false) for
 /// degenerate generators.
 fn out_of_reach(qp: &Qp, scale: f64) -> bool {
-    let widened = qp.ub.map(|u| u * (1.0 + TOL) + TOL);
+    let widened = qp.ub.map(widened_bound);
     (0..4).any(|j| {
         let n = [-qp.b[1][j], qp.b[0][j]];
         let n_inf = n[0].abs().max(n[1].abs());
@@ -184,7 +184,7 @@ pub fn solve_soft(qp: &Qp, weights: &SoftWeights) -> [f64; 4] {
         })
     };
     let mut consider = |p: &[Fix; 4], u: [f64; 4]| {
-        if (0..4).any(|i| u[i].abs() > qp.ub[i] * (1.0 + TOL) + TOL) {
+        if !within_box(&u, &qp.ub) {
             return false;
         }
         let c = qp.soft_cost(&u, weights);
@@ -250,6 +250,16 @@ fn soft_face_minimum(
     }
     let x = m.lu().solve(&rhs)?;
     Some([x[0], x[1], x[2], x[3]])
+}
+
+/// A bound widened by the feasibility tolerance (the one test of every candidate).
+fn widened_bound(ub: f64) -> f64 {
+    ub * (1.0 + TOL) + TOL
+}
+
+/// Whether every torque lies within its widened bound.
+fn within_box(u: &[f64; 4], ub: &[f64; 4]) -> bool {
+    (0..4).all(|i| u[i].abs() <= widened_bound(ub[i]))
 }
 
 fn clamp_to_box(u: [f64; 4], ub: &[f64; 4]) -> [f64; 4] {
