@@ -12,6 +12,7 @@ mod csv_schema;
 use ddev_vehicle::config::embedded;
 mod explain;
 mod fault;
+mod limits;
 mod monitor;
 mod open_loop;
 mod plot;
@@ -47,6 +48,9 @@ enum Command {
     /// Run the variants of an experiment (configs/experiments/*.toml): the paper's table
     /// beside its numbers, figures like the paper's, CSVs and a markdown report.
     Compare(compare::Args),
+    /// Per controller and road friction, the highest entry speed that passes an ISO 3888
+    /// lane change (no cone struck), by bisection: a table and a figure.
+    Limits(limits::Args),
     /// Build an AMPC speed table by the paper's procedure (section 4.2), automated: a grid
     /// search per speed on the double lane change with a combined metric.
     TuneAmpc(tune::Args),
@@ -76,6 +80,7 @@ fn main() -> ExitCode {
         Command::Explain(args) => explain::run(&args),
         Command::Compare(args) => compare::run(&args),
         Command::TuneAmpc(args) => tune::run(&args),
+        Command::Limits(args) => limits::run(&args),
         Command::Run(args) => run::run(&args),
         Command::Monitor(args) => monitor::run(&args),
         Command::Bench(args) => bench::run(&args),
@@ -106,4 +111,66 @@ fn load_vehicle(path: Option<&PathBuf>) -> anyhow::Result<ddev_vehicle::VehicleP
         Some(p) => ddev_vehicle::config::load_toml(p)?,
         None => ddev_vehicle::VehicleParams::paper()?,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// Every argument of every visible subcommand, and every subcommand, says what it is
+    /// for in `--help` (a new user found eight without a line).
+    #[test]
+    fn every_flag_and_subcommand_has_a_help_line() {
+        fn walk(cmd: &clap::Command, path: &str, missing: &mut Vec<String>, n: &mut usize) {
+            for arg in cmd.get_arguments() {
+                let id = arg.get_id().as_str();
+                if arg.is_hide_set() || id == "help" || id == "version" {
+                    continue;
+                }
+                *n += 1;
+                if arg
+                    .get_help()
+                    .is_none_or(|h| h.to_string().trim().is_empty())
+                {
+                    missing.push(format!("{path} --{id}"));
+                }
+            }
+            for sub in cmd.get_subcommands() {
+                if sub.is_hide_set() || sub.get_name() == "help" {
+                    continue;
+                }
+                let name = format!("{path} {}", sub.get_name());
+                if sub.get_about().is_none() {
+                    missing.push(format!("{name} (the subcommand)"));
+                }
+                walk(sub, &name, missing, n);
+            }
+        }
+        let (mut missing, mut n) = (Vec::new(), 0);
+        walk(&super::Cli::command(), "ddev", &mut missing, &mut n);
+        assert!(n > 50, "only {n} arguments walked");
+        assert!(missing.is_empty(), "no help line: {missing:#?}");
+    }
+
+    /// `--fault`'s help names every kind the parser takes.
+    #[test]
+    fn the_fault_help_lists_every_kind() {
+        let kinds = [
+            "motor", "silent", "crc", "solver", "sensor", "kill", "stop", "garbage", "crash",
+            "delay",
+        ];
+        let cmd = super::Cli::command();
+        let sim = cmd.find_subcommand("sim").unwrap();
+        let arg = sim
+            .get_arguments()
+            .find(|a| a.get_id() == "faults")
+            .unwrap();
+        let help = arg.get_help().unwrap().to_string();
+        for k in kinds {
+            assert!(help.contains(&format!("{k}:")), "{k} missing from {help}");
+            // and the parser knows it (an unknown kind is refused with another message)
+            let err = format!("{k}:?").parse::<crate::fault::Fault>().unwrap_err();
+            assert!(!err.contains("unknown fault"), "{k}: {err}");
+        }
+    }
 }

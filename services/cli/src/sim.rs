@@ -48,6 +48,7 @@ pub struct Args {
 /// `tune-ampc` build from [`Default`] (which equals the flags' defaults; a test holds it).
 #[derive(clap::Args, Clone, Debug, PartialEq)]
 pub struct VariantArgs {
+    /// Upper-layer steering controller.
     #[arg(long, value_enum, default_value = "ampc")]
     pub controller: Controller,
     /// Add LQR direct yaw moment control (the lower layer's M_z).
@@ -56,18 +57,19 @@ pub struct VariantArgs {
     /// MPC config file (overrides the --controller default).
     #[arg(long)]
     pub mpc_config: Option<PathBuf>,
+    /// DYC config file (default: the embedded configs/controllers/dyc.toml).
     #[arg(long)]
     pub dyc_config: Option<PathBuf>,
+    /// Torque allocator config file (default: the embedded configs/controllers/allocator.toml).
     #[arg(long)]
     pub allocator_config: Option<PathBuf>,
+    /// Vehicle parameter file (default: the paper's vehicle, configs/vehicle/paper.toml).
     #[arg(long)]
     pub vehicle: Option<PathBuf>,
     /// Control period, ms (every stage).
     #[arg(long, default_value_t = 10)]
     pub period_ms: u32,
-    /// Inject a fault (repeatable): motor:RL@1.0[..2.5], silent:FR@1.0, solver:every=10;
-    /// with `ddev run` also kill:NODE@T, stop:NODE@T+D, crash:NODE@TICK, delay:NODE=MS@every N.
-    #[arg(long = "fault", value_name = "SPEC")]
+    #[arg(long = "fault", value_name = "SPEC", help = crate::fault::HELP)]
     pub faults: Vec<Fault>,
     /// Where the controllers' state comes from: the plant's ground truth, or the estimator
     /// on the simulated sensors (the scenario's [sensors]).
@@ -210,6 +212,27 @@ pub fn print_summary(label: &str, s: &Summary) {
     }
 }
 
+/// The cone line of an ISO 3888 run: passed, or how many cones and which first.
+pub fn print_cones(score: &ddev_vehicle::path::cones::ConeScore) {
+    let strikes = score.strikes();
+    let verdict = if score.passed() { "passed" } else { "failed" };
+    match strikes.first() {
+        None => print!("    cones           none of {} struck", score.cones().len()),
+        Some(first) => print!(
+            "    cones           {} of {} struck (first at t = {:.2} s: {})",
+            strikes.len(),
+            score.cones().len(),
+            first.t_s,
+            first.cone
+        ),
+    }
+    let missed = score.missed_gates();
+    if !missed.is_empty() {
+        print!(", gates missed (CG outside the lane) {missed:?}");
+    }
+    println!(": {verdict}");
+}
+
 pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.columns {
         print!("{}", crate::csv_schema::describe());
@@ -229,6 +252,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         None => None,
     };
+    let (params, course) = (setup.params.clone(), setup.scenario.path.clone());
     let (summary, rows, elapsed) = run_variant(setup, csv.as_deref())?;
     println!(
         "ddev sim: {name}, {label} ({} ticks of {} ms, {:.1} s simulated in {:.2} s wall, {:.0}x real time)",
@@ -239,6 +263,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         summary.duration_s / elapsed.max(1e-9)
     );
     print_summary(&label, &summary);
+    if let Some(score) = ddev_sim::cone_score(&params, &course, &rows) {
+        print_cones(&score);
+    }
     for f in &args.variant.faults {
         println!("  fault       {f}");
     }

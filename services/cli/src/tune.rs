@@ -23,10 +23,13 @@ pub struct Args {
     /// Speeds of the table, km/h.
     #[arg(long, value_delimiter = ',', default_value = "18,35,40,60,62,72")]
     pub speeds: Vec<f64>,
+    /// Prediction horizons N_p of the grid (each ≤ 75, the paper's limit).
     #[arg(long, value_delimiter = ',', default_value = "12,16,21,30,45,63,75")]
     pub np: Vec<usize>,
+    /// Lateral-error weights Q_y of the grid (each ≥ 2).
     #[arg(long, value_delimiter = ',', default_value = "2,4,20,100,600,2400")]
     pub q_y: Vec<f64>,
+    /// Steering-rate weights R_Δδ of the grid.
     #[arg(long, value_delimiter = ',', default_value = "500,1500,2500,3700")]
     pub r_delta: Vec<f64>,
     /// Scenario whose path and friction are used (its speed is replaced); default: the
@@ -152,20 +155,21 @@ fn run_grid(base: &SimSetup, jobs: &[GridPoint]) -> Vec<(GridPoint, anyhow::Resu
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
+    // one road for every run (only the speed and the MPC change): built once
+    let path = base.scenario.build_path();
     let results = jobs
         .par_iter()
         .map(|&(kmh, np, q_y, r)| {
             let mut s: SimSetup = base.clone();
             s.scenario.speed = SpeedProfile::Constant { speed_kmh: kmh };
             s.scenario.initial.vx_mps = None;
-            let length = s.scenario.build_path().length();
-            s.scenario.duration_s = ((length * 0.6) / (kmh / 3.6)).clamp(5.0, 60.0);
+            s.scenario.duration_s = ((path.length() * 0.6) / (kmh / 3.6)).clamp(5.0, 60.0);
             s.mpc.schedule = Schedule::Fixed {
                 np,
                 q_y,
                 r_delta: r,
             };
-            let out = Simulation::new(s)
+            let out = Simulation::with_path(s, path.clone())
                 .map(|mut sim| sim.run(|_| {}))
                 .map_err(anyhow::Error::from);
             bar.inc(1);

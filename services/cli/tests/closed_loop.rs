@@ -175,3 +175,53 @@ fn explain_json_rebuilds_the_hessian_from_its_own_fields() {
     assert!(v["state"]["x_m"].as_f64().unwrap() >= 39.0);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `ddev sim` on an ISO 3888 course scores its cones; `ddev limits` writes its table, CSV and
+/// figure, and each limit it reports passes while the next speed fails (the bisection's
+/// bracket), checked by `ddev sim` on a scenario written at those speeds.
+#[test]
+fn limits_finds_a_passing_speed_with_a_failing_one_above_it() {
+    let text = ddev(&["sim", "configs/scenarios/iso3888_1_80kmh.toml", "--dyc"]);
+    assert!(
+        text.contains("cones") && text.contains("of 44 struck"),
+        "{text}"
+    );
+    let dir = tmp("limits");
+    let text = ddev(&[
+        "limits",
+        "--mu",
+        "0.6",
+        "--min-kmh",
+        "30",
+        "--max-kmh",
+        "100",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    for want in ["ltv_mpc", "ltv_mpc_dyc", "ampc", "ampc_dyc", "mu = 0.6"] {
+        assert!(text.contains(want), "{want}: {text}");
+    }
+    for f in ["limits.md", "limits.csv", "limits.png"] {
+        assert!(dir.join(f).metadata().unwrap().len() > 0, "{f}");
+    }
+    let csv = std::fs::read_to_string(dir.join("limits.csv")).unwrap();
+    let row = csv.lines().find(|l| l.starts_with("ampc_dyc,")).unwrap();
+    let cells: Vec<&str> = row.split(',').collect();
+    assert_eq!(cells[3], "highest_pass", "{row}");
+    let limit: u32 = cells[2].parse().unwrap();
+    let base = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../configs/scenarios/iso3888_1_80kmh.toml"
+    ))
+    .unwrap();
+    for (kmh, verdict) in [(limit, ": passed"), (limit + 1, ": failed")] {
+        let scenario = dir.join(format!("iso_{kmh}.toml"));
+        let text = base
+            .replace("speed_kmh = 80.0", &format!("speed_kmh = {kmh}.0"))
+            .replace("mu = 0.9", "mu = 0.6");
+        std::fs::write(&scenario, text).unwrap();
+        let out = ddev(&["sim", scenario.to_str().unwrap(), "--dyc"]);
+        let line = out.lines().find(|l| l.contains("cones")).unwrap();
+        assert!(line.ends_with(verdict), "{kmh} km/h: {line}");
+    }
+}

@@ -98,7 +98,8 @@ fn lockstep_outputs_are_byte_identical_to_the_held_hashes() {
             (f.to_string(), u64::from_str_radix(h, 16).unwrap())
         })
         .collect();
-    let differ: Vec<&String> = held
+    // each file once, whether held, produced, or both
+    let differ: std::collections::BTreeSet<&String> = held
         .keys()
         .chain(got.keys())
         .filter(|f| held.get(*f) != got.get(*f))

@@ -435,7 +435,16 @@ fn logs_are_whole_and_current_after_a_sigkill_and_never_go_backwards() {
     .stderr(Stdio::null())
     .spawn()
     .unwrap();
-    std::thread::sleep(Duration::from_millis(3000));
+    // kill once 2.5 s of ticks are on disk (not after a fixed wall time: a loaded machine
+    // starts the processes later), at most 30 s on
+    let trace_path = out.join("plant_trace.csv");
+    let rows_on_disk =
+        || std::fs::read_to_string(&trace_path).map_or(0, |t| t.lines().count().saturating_sub(1));
+    let wall = Instant::now();
+    while rows_on_disk() < 250 && wall.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let seen = rows_on_disk();
     // SAFETY: kill(2) on our child.
     unsafe { libc::kill(run.id() as i32, libc::SIGKILL) };
     run.wait().unwrap();
@@ -458,7 +467,11 @@ fn logs_are_whole_and_current_after_a_sigkill_and_never_go_backwards() {
     let trace = std::fs::read_to_string(out.join("plant_trace.csv")).unwrap();
     let rows = trace.lines().count() - 1;
     assert!(trace.ends_with('\n'), "whole rows only");
-    assert!(rows >= 250, "3 s of 10 ms ticks on disk: {rows} rows");
+    assert!(seen >= 250, "2.5 s of 10 ms ticks within 30 s: {seen} rows");
+    assert!(
+        rows >= seen,
+        "rows on disk before the kill lost: {rows} < {seen}"
+    );
     let log = std::fs::read_to_string(out.join("can.log")).unwrap();
     assert!(log.ends_with('\n'));
     let mut last = 0.0;

@@ -15,6 +15,7 @@ macro_rules! embed {
 }
 
 embed!(SCENARIO_DLC_72, "configs/scenarios/dlc_72kmh.toml");
+embed!(SCENARIO_ISO3888_1, "configs/scenarios/iso3888_1_80kmh.toml");
 embed!(
     SCENARIO_OPEN_LOOP,
     "configs/scenarios/step_steer_72kmh.toml"

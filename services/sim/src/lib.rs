@@ -29,7 +29,7 @@ use ddev_estimator::{Estimator, EstimatorConfig};
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel};
 use ddev_vehicle::{Path, State, StateSource, VehicleParams};
 
-pub use metrics::{EstimationErrors, Summary, SummaryBuilder};
+pub use metrics::{EstimationErrors, Summary, SummaryBuilder, cone_score};
 
 /// Everything a closed-loop run is made of.
 #[derive(Debug, Clone)]
@@ -139,7 +139,15 @@ impl TruePathError {
 impl Simulation {
     /// Build the loop. The MPC's wall-clock time limit is switched off: a lockstep run is a
     /// pure function of its inputs, whatever the machine's load (the iteration cap stays).
-    pub fn new(mut setup: SimSetup) -> Result<Self, SimError> {
+    pub fn new(setup: SimSetup) -> Result<Self, SimError> {
+        let path = setup.scenario.build_path();
+        Self::with_path(setup, path)
+    }
+
+    /// [`Simulation::new`] on a path already built from `setup.scenario.path` (a study that
+    /// runs one road many times, as `ddev tune-ampc`, builds it once; building it is most
+    /// of a short run's set-up).
+    pub fn with_path(mut setup: SimSetup, path: Path) -> Result<Self, SimError> {
         setup.mpc.time_limit_fraction = 0.0;
         let plant = Plant::for_scenario(&setup.params, &setup.scenario);
         let p = setup.control_period_s;
@@ -147,7 +155,6 @@ impl Simulation {
         if !(0.001..=0.1).contains(&p) || (steps * plant.dt() - p).abs() > 1e-9 {
             return Err(SimError::Period(p));
         }
-        let path: Path = setup.scenario.build_path();
         let estimation = (setup.state_source == StateSource::Estimator).then(|| {
             (
                 setup.scenario.sensor_model(p),

@@ -151,3 +151,20 @@ impl SummaryBuilder {
         }
     }
 }
+
+/// The cone strikes of a run on an ISO 3888 course (`None` on the other paths): the body of
+/// `params` at the plant's pose of every row.
+pub fn cone_score(
+    params: &ddev_vehicle::VehicleParams,
+    path: &ddev_vehicle::PathSpec,
+    rows: &[crate::SimRow],
+) -> Option<ddev_vehicle::path::cones::ConeScore> {
+    use ddev_vehicle::path::cones::{ConeScore, Footprint};
+    let gates = path.gates()?;
+    let mut score = ConeScore::new(Footprint::of(params), &gates);
+    for r in rows {
+        let s = &r.plant.state;
+        score.observe(s.t_s, s.x_m, s.y_m, s.yaw_rad);
+    }
+    Some(score)
+}

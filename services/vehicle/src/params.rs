@@ -32,6 +32,11 @@ pub struct Chassis {
     pub cg_to_rear_axle_m: f64,
     pub track_width_m: f64,
     pub cg_height_m: f64,
+    /// Outer dimensions of the body (the footprint ISO 3888 cones are scored against).
+    pub body_length_m: f64,
+    pub body_width_m: f64,
+    /// Front axle to the front of the body.
+    pub front_overhang_m: f64,
 }
 
 /// Tires and wheels. Cornering stiffness per tire with the paper's sign (negative:
@@ -116,7 +121,16 @@ impl Validate for VehicleParams {
             check_positive("cg_to_front_axle_m", c.cg_to_front_axle_m, 10.0)?;
             check_positive("cg_to_rear_axle_m", c.cg_to_rear_axle_m, 10.0)?;
             check_positive("track_width_m", c.track_width_m, 5.0)?;
-            check_positive("cg_height_m", c.cg_height_m, 3.0)
+            check_positive("cg_height_m", c.cg_height_m, 3.0)?;
+            check_range("body_width_m", c.body_width_m, c.track_width_m, 5.0)?;
+            check_positive("front_overhang_m", c.front_overhang_m, 5.0)?;
+            let wheelbase = c.cg_to_front_axle_m + c.cg_to_rear_axle_m;
+            check_range(
+                "body_length_m",
+                c.body_length_m,
+                wheelbase + c.front_overhang_m,
+                30.0,
+            )
         })()
         .map_err(|e| e.within("chassis"))?;
         let t = &self.tire;

@@ -24,14 +24,16 @@ pub struct BrushTire {
 
 impl BrushTire {
     /// `ca` > 0 per tire, `mu` ≥ 0, `fz` ≥ 0.
-    #[inline]
+    #[inline(always)]
     pub fn new(ca: f64, mu: f64, fz: f64) -> Self {
         let f_max = mu * fz;
-        let (inv_3f, inv_27f2) = if f_max > 0.0 {
-            (1.0 / (3.0 * f_max), 1.0 / (27.0 * f_max * f_max))
+        // one division: 1/(27 f²) = (1/(3f))² / 3
+        let inv_3f = if f_max > 0.0 {
+            1.0 / (3.0 * f_max)
         } else {
-            (0.0, 0.0)
+            0.0
         };
+        let inv_27f2 = inv_3f * inv_3f * (1.0 / 3.0);
         Self {
             ca,
             f_max,
@@ -42,35 +44,101 @@ impl BrushTire {
     }
 
     /// μ F_z.
-    #[inline]
+    #[inline(always)]
     pub fn f_max(&self) -> f64 {
         self.f_max
     }
 
     /// Lateral force of eq. 3 from tan(α): the plant has the velocity ratio, so no
     /// trigonometry is needed.
-    #[inline]
+    #[inline(always)]
     pub fn force_tan(&self, tan_alpha: f64) -> f64 {
         let t = tan_alpha;
+        let z = self.ca * t;
+        // both branches computed, one picked (no jump): four wheels can go side by side
+        let adhesion = -z + z * z.abs() * self.inv_3f - z * z * z * self.inv_27f2;
+        let sliding = -self.f_max * t.signum();
         if t.abs() < self.tan_sl {
-            let z = self.ca * t;
-            -z + z * z.abs() * self.inv_3f - z * z * z * self.inv_27f2
+            adhesion
         } else {
-            -self.f_max * t.signum()
+            sliding
         }
     }
+}
+
+/// `[f(0), f(1), f(2), f(3)]`: four values side by side (the wheels FL, FR, RL, RR, or the
+/// plant's four RK4 stages), written out so that it is always inlined (`array::map` and `from_fn` may stay calls, which keeps the plant's
+/// AVX2 build from compiling them for AVX2).
+#[inline(always)]
+pub fn four<T>(mut f: impl FnMut(usize) -> T) -> [T; 4] {
+    [f(0), f(1), f(2), f(3)]
+}
+
+/// Four [`BrushTire`]s side by side (FL, FR, RL, RR), field by field: the layout in which
+/// the plant evaluates its four wheels in paired lanes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BrushTires {
+    ca: [f64; 4],
+    f_max: [f64; 4],
+    tan_sl: [f64; 4],
+    inv_3f: [f64; 4],
+    inv_27f2: [f64; 4],
+}
+
+impl BrushTires {
+    /// The tires at `ca`, `mu`, `fz` per wheel (see [`BrushTire::new`]).
+    #[inline(always)]
+    pub fn new(ca: &[f64; 4], mu: &[f64; 4], fz: &[f64; 4]) -> Self {
+        let t = four(|i| BrushTire::new(ca[i], mu[i], fz[i]));
+        Self {
+            ca: four(|i| t[i].ca),
+            f_max: four(|i| t[i].f_max),
+            tan_sl: four(|i| t[i].tan_sl),
+            inv_3f: four(|i| t[i].inv_3f),
+            inv_27f2: four(|i| t[i].inv_27f2),
+        }
+    }
+
+    /// Wheel `i` as one tire.
+    #[inline(always)]
+    pub fn tire(&self, i: usize) -> BrushTire {
+        BrushTire {
+            ca: self.ca[i],
+            f_max: self.f_max[i],
+            tan_sl: self.tan_sl[i],
+            inv_3f: self.inv_3f[i],
+            inv_27f2: self.inv_27f2[i],
+        }
+    }
+
+    /// μ F_z per wheel.
+    #[inline(always)]
+    pub fn f_max(&self) -> [f64; 4] {
+        self.f_max
+    }
+
+    /// [`BrushTire::force_tan`] of each wheel.
+    #[inline(always)]
+    pub fn force_tan(&self, tan_alpha: &[f64; 4]) -> [f64; 4] {
+        four(|i| self.tire(i).force_tan(tan_alpha[i]))
+    }
+}
+
+/// Whether (F_x, F_y) lies on or inside the friction ellipse of radius `f_max`, where
+/// [`friction_ellipse`] leaves it unchanged.
+#[inline(always)]
+pub fn inside_friction_ellipse(fx0: f64, fy0: f64, f_max: f64) -> bool {
+    fx0 * fx0 + fy0 * fy0 <= f_max * f_max
 }
 
 /// Combined slip: (F_x, F_y) scaled back onto the friction ellipse of radius `f_max` = μ F_z
 /// when it lies outside (the plant's tires and the estimator's model).
 #[inline(always)]
 pub fn friction_ellipse(fx0: f64, fy0: f64, f_max: f64) -> (f64, f64) {
-    let n2 = fx0 * fx0 + fy0 * fy0;
-    let k = if n2 > f_max * f_max && n2 > 0.0 {
-        f_max / n2.sqrt()
-    } else {
-        1.0
-    };
+    if inside_friction_ellipse(fx0, fy0, f_max) {
+        return (fx0, fy0);
+    }
+    let k = f_max / (fx0 * fx0 + fy0 * fy0).sqrt();
     (fx0 * k, fy0 * k)
 }
 

@@ -37,6 +37,7 @@ pub struct LatencyArgs {
     /// Cycles per transport (10 ms apart).
     #[arg(long, default_value_t = 3000)]
     pub cycles: u64,
+    /// Output folder: per-cycle latencies (CSV) and the summary table.
     #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
 }

@@ -53,10 +53,21 @@ pub enum Fault {
     Sensor(SensorFault),
 }
 
-const USAGE: &str = "motor:WHEEL@T[..T2], silent:WHEEL@T[..T2], crc:WHEEL@T[..T2], \
-                     solver:every=N, kill:NODE@T, \
-                     stop:NODE@T+D, garbage:ampc@T..T2, crash:NODE@TICK, \
-                     delay:NODE=MS[@every N], sensor:SENSOR=stop|nan|jump@T[..T2]";
+/// Every kind of fault, one place for the error messages and the `--fault` help.
+macro_rules! usage {
+    () => {
+        "motor:WHEEL@T[..T2], silent:WHEEL@T[..T2], crc:WHEEL@T[..T2], solver:every=N, \
+         sensor:SENSOR=stop|nan|jump@T[..T2]; with `ddev run` also kill:NODE@T, stop:NODE@T+D, \
+         garbage:ampc@T..T2, crash:NODE@TICK, delay:NODE=MS[@every N]"
+    };
+}
+const USAGE: &str = usage!();
+
+/// The help line of `--fault`.
+pub const HELP: &str = concat!(
+    "Inject a fault (repeatable), e.g. motor:RL@1.0..2.5; every kind: ",
+    usage!()
+);
 
 fn seconds(s: &str, what: &str) -> Result<f64, String> {
     let v: f64 = s

@@ -51,11 +51,40 @@ impl Plant {
     }
 
     /// Integrate `steps` fixed steps with the commands held (zero-order hold).
+    ///
+    /// On an x86-64 CPU with AVX2 the same code runs compiled for AVX2 (three-operand
+    /// instructions, wider lanes): the results are bit for bit those of the baseline build,
+    /// since neither build fuses a multiply into an add (a test compares the two).
     pub fn advance(&mut self, u: &Commands, steps: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            unsafe { self.advance_avx2(u, steps) };
+            return;
+        }
+        self.advance_baseline(u, steps);
+    }
+
+    /// [`Plant::advance`] compiled for the target's baseline instruction set.
+    #[inline(always)]
+    fn advance_baseline(&mut self, u: &Commands, steps: usize) {
         for _ in 0..steps {
             let mu = self.friction.wheel_mu(self.model.distance_m());
             self.model.step(u, &mu, self.dt);
         }
+    }
+
+    /// [`Plant::advance`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn advance_avx2(&mut self, u: &Commands, steps: usize) {
+        self.advance_baseline(u, steps);
+    }
+
+    /// [`Plant::advance`] on the baseline build whatever the CPU (to compare the two).
+    #[doc(hidden)]
+    pub fn advance_on_baseline(&mut self, u: &Commands, steps: usize) {
+        self.advance_baseline(u, steps);
     }
 
     /// Number of integration steps in `period_s` (at least one).

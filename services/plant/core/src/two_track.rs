@@ -9,11 +9,16 @@
 //!
 //! Load transfer uses the accelerations of the start of the step (a 1 ms lag that avoids an
 //! algebraic loop). Neither roll nor pitch dynamics are modelled.
+//!
+//! Written for speed (issue 20, docs/benchmarks.md): the four wheels side by side in lanes
+//! without jumps, the per-step constants in a [`StepFrame`], sin/cos by series from anchors
+//! ([`SinCos`]), and the travel (X, Y, distance) of the four RK4 stages after the stages.
+//! `tests/plant_trajectory.rs` holds the motion to the trajectories stored before.
 
 use nalgebra::SVector;
 
 use ddev_vehicle::params::LoadTransfer;
-use ddev_vehicle::tire::{BrushTire, friction_ellipse};
+use ddev_vehicle::tire::{BrushTires, four, friction_ellipse, inside_friction_ellipse};
 use ddev_vehicle::{GRAVITY_MPS2, State, Validity, VehicleParams};
 
 /// Integration state.
@@ -77,7 +82,6 @@ pub struct WheelOutputs {
 #[derive(Debug, Clone, Copy)]
 struct Model {
     m: f64,
-    iz: f64,
     /// Wheel positions from the CG (x forward, y left), FL FR RL RR.
     wx: [f64; 4],
     wy: [f64; 4],
@@ -86,13 +90,16 @@ struct Model {
     cx: f64,
     r_w: f64,
     j_w: f64,
+    inv_j_w: f64,
     slip_floor: f64,
     inv_slip_floor: f64,
     t_max: f64,
-    tau_m: f64,
+    inv_tau_m: f64,
     delta_max: f64,
     rate_max: f64,
-    tau_s: f64,
+    inv_tau_s: f64,
+    inv_m: f64,
+    inv_iz: f64,
     drag: f64,
     c_rr: f64,
 }
@@ -109,7 +116,6 @@ impl Model {
         let car = p.tire.cornering_stiffness_rear_n_per_rad.abs();
         Self {
             m,
-            iz: c.yaw_inertia_kg_m2,
             wx: [a, a, -b, -b],
             wy: [t / 2.0, -t / 2.0, t / 2.0, -t / 2.0],
             loads: LoadTransfer::new(p),
@@ -117,13 +123,16 @@ impl Model {
             cx: p.tire.longitudinal_stiffness_n,
             r_w: p.tire.wheel_radius_m,
             j_w: p.tire.wheel_inertia_kg_m2,
+            inv_j_w: 1.0 / p.tire.wheel_inertia_kg_m2,
             slip_floor: p.tire.slip_speed_floor_mps.max(SLIP_ANGLE_SPEED_FLOOR),
             inv_slip_floor: 1.0 / p.tire.slip_speed_floor_mps.max(SLIP_ANGLE_SPEED_FLOOR),
             t_max: p.motor.peak_torque_nm,
-            tau_m: p.motor.time_constant_s,
+            inv_tau_m: 1.0 / p.motor.time_constant_s,
             delta_max: p.steering.max_angle_rad,
             rate_max: p.steering.max_rate_radps,
-            tau_s: p.steering.time_constant_s,
+            inv_tau_s: 1.0 / p.steering.time_constant_s,
+            inv_m: 1.0 / m,
+            inv_iz: 1.0 / c.yaw_inertia_kg_m2,
             drag: 0.5 * p.resistance.air_density_kg_m3 * p.resistance.drag_area_m2,
             c_rr: p.resistance.rolling_resistance_coeff,
         }
@@ -147,79 +156,217 @@ struct Eval {
     fy: [f64; 4],
 }
 
-impl Model {
-    /// The four tires on the road for one step (μ and F_z are held over a step).
-    fn tires(&self, mu: &[f64; 4], fz: &[f64; 4]) -> [BrushTire; 4] {
-        [0, 1, 2, 3].map(|i| BrushTire::new(self.ca[i], mu[i], fz[i]))
+/// Spacing of the angles at which [`SinCos`] calls libm, rad (a power of two, so that its
+/// multiples are exact).
+const ANCHOR_STEP_RAD: f64 = 1.0 / 64.0;
+
+/// Largest increment for which [`SinCos::near`] uses its series instead of libm: an anchor
+/// step plus a stage's motion. The first terms the series drops, ε⁹/9! and ε¹⁰/10!,
+/// stay below 6e-18 there, far under an ulp of the result.
+const SERIES_MAX_RAD: f64 = 0.05;
+
+/// sin and cos at an anchor angle, and of angles near it without a libm call. Anchors sit
+/// on multiples of [`ANCHOR_STEP_RAD`], so the sin/cos of any angle is a function of that
+/// angle alone (a restored plant computes the same), while libm is called only when the yaw
+/// or the road-wheel angle crosses to the next anchor.
+#[derive(Debug, Clone, Copy)]
+struct SinCos {
+    at: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl Default for SinCos {
+    fn default() -> Self {
+        Self::of(0.0)
+    }
+}
+
+impl SinCos {
+    fn of(at: f64) -> Self {
+        let (sin, cos) = at.sin_cos();
+        Self { at, sin, cos }
     }
 
-    /// ẋ at `x` with commands `u`, the tires of this step and their loads.
+    /// The anchor of `a`, the multiple of [`ANCHOR_STEP_RAD`] next to it toward zero (so
+    /// |a − anchor| < one step): this one when it is, else libm at the new one.
+    #[inline(always)]
+    fn anchor_for(self, a: f64) -> Self {
+        // truncation toward zero (a plain conversion, no libm round); NaN and the
+        // unreachable |a| > 1e17 land on some anchor, from which `near` gives NaN or libm
+        let at = ((a * (1.0 / ANCHOR_STEP_RAD)) as i64) as f64 * ANCHOR_STEP_RAD;
+        if at == self.at { self } else { Self::of(at) }
+    }
+
+    /// (sin a, cos a) by the addition theorem with the Taylor series of ε = a − at (to ε⁸);
+    /// libm's sin_cos when |ε| > [`SERIES_MAX_RAD`].
+    #[inline(always)]
+    fn near(&self, a: f64) -> (f64, f64) {
+        let e = a - self.at;
+        if e.abs() > SERIES_MAX_RAD {
+            return a.sin_cos();
+        }
+        self.series(e)
+    }
+
+    /// [`SinCos::near`] of four angles, side by side when all are within reach.
+    #[inline(always)]
+    fn near4(&self, a: [f64; 4]) -> ([f64; 4], [f64; 4]) {
+        let e = four(|i| a[i] - self.at);
+        let sc = if e.iter().all(|e| e.abs() <= SERIES_MAX_RAD) {
+            four(|i| self.series(e[i]))
+        } else {
+            four(|i| self.near(a[i]))
+        };
+        (four(|i| sc[i].0), four(|i| sc[i].1))
+    }
+
+    #[inline(always)]
+    fn series(&self, e: f64) -> (f64, f64) {
+        let e2 = e * e;
+        // sin ε = ε − ε³/3! + ε⁵/5! − ε⁷/7!;  1 − cos ε = ε²/2! − ε⁴/4! + ε⁶/6! − ε⁸/8!
+        let sin_e =
+            e - e * e2 * (1.0 / 6.0) * (1.0 - e2 * (1.0 / 20.0) * (1.0 - e2 * (1.0 / 42.0)));
+        let one_minus_cos_e = e2
+            * 0.5
+            * (1.0 - e2 * (1.0 / 12.0) * (1.0 - e2 * (1.0 / 30.0) * (1.0 - e2 * (1.0 / 56.0))));
+        (
+            self.sin + (self.cos * sin_e - self.sin * one_minus_cos_e),
+            self.cos - (self.sin * sin_e + self.cos * one_minus_cos_e),
+        )
+    }
+}
+
+/// What holds over one RK4 step: the loads and the tires on the road (μ and F_z), the
+/// clamped commands, and the anchors of the yaw and road-wheel angles.
+#[derive(Debug, Clone, Copy)]
+struct StepFrame {
+    fz: [f64; 4],
+    tires: BrushTires,
+    /// c_rr · ΣF_z, the rolling resistance at full speed.
+    rolling_n: f64,
+    /// The commands held, clamped to the actuators' ranges.
+    torque_cmd: [f64; 4],
+    delta_cmd: f64,
+    yaw: SinCos,
+    delta: SinCos,
+}
+
+/// a + b + c + d as two pairs (a shorter chain of additions than one by one).
+#[inline(always)]
+fn sum4(v: [f64; 4]) -> f64 {
+    (v[0] + v[1]) + (v[2] + v[3])
+}
+
+impl Model {
+    /// The frame of a step with wheel friction `mu`, loads `fz` and the angles' anchors.
+    #[inline(always)]
+    fn frame(
+        &self,
+        u: &Commands,
+        mu: &[f64; 4],
+        fz: [f64; 4],
+        [yaw, delta]: [SinCos; 2],
+    ) -> StepFrame {
+        StepFrame {
+            torque_cmd: four(|i| u.torque_nm[i].clamp(-self.t_max, self.t_max)),
+            delta_cmd: u.delta_rad.clamp(-self.delta_max, self.delta_max),
+            fz,
+            tires: BrushTires::new(&self.ca, mu, &fz),
+            rolling_n: self.c_rr * fz.iter().sum::<f64>(),
+            yaw,
+            delta,
+        }
+    }
+
+    /// d δ/dt of the steering actuator at angle `delta`: a lag toward the clamped command,
+    /// rate-limited. It depends on δ alone, so a step knows its four stage angles up front.
+    #[inline(always)]
+    fn steer_rate(&self, f: &StepFrame, delta: f64) -> f64 {
+        ((f.delta_cmd - delta) * self.inv_tau_s).clamp(-self.rate_max, self.rate_max)
+    }
+
+    /// ẋ at `x` in the step's frame `f` (which holds the commands), but for the travel
+    /// (X, Y, distance), which [`TwoTrack::step`] adds: nothing here depends on it; (sin δ, cos δ) of `x`'s δ are
+    /// passed in (they are known before the stage, off its chain of dependent operations).
     #[inline(always)]
     fn derivative(
         &self,
         x: &PlantVector,
-        u: &Commands,
-        tires: &[BrushTire; 4],
-        fz: &[f64; 4],
+        f: &StepFrame,
+        (sd, cd): (f64, f64),
     ) -> (PlantVector, Eval) {
-        let (vx, vy, r, yaw, delta) = (x[ix::VX], x[ix::VY], x[ix::R], x[ix::YAW], x[ix::DELTA]);
-        let (sd, cd) = delta.sin_cos();
-        let mut dx = PlantVector::zeros();
-        let mut ev = Eval {
-            fz: *fz,
-            ..Eval::default()
+        let (vx, vy, r) = (x[ix::VX], x[ix::VY], x[ix::R]);
+        // The four wheels side by side, lane by lane (the compiler pairs the lanes).
+        // Wheel-centre velocity in the body frame, then in the wheel frame (the front
+        // wheels turned by δ, the rear ones straight):
+        let vxi = four(|i| vx - r * self.wy[i]);
+        let vyi = four(|i| vy + r * self.wx[i]);
+        let to_wheel = |i: usize| {
+            if i < 2 {
+                (vxi[i] * cd + vyi[i] * sd, -vxi[i] * sd + vyi[i] * cd)
+            } else {
+                (vxi[i], vyi[i])
+            }
         };
-        let (mut fx_body, mut fy_body, mut mz) = (0.0, 0.0, 0.0);
-        for i in 0..4 {
-            // wheel-centre velocity in the body frame, then in the wheel frame
-            let vxi = vx - r * self.wy[i];
-            let vyi = vy + r * self.wx[i];
-            let (s, c) = if i < 2 { (sd, cd) } else { (0.0, 1.0) };
-            let v_long = vxi * c + vyi * s;
-            let v_lat = -vxi * s + vyi * c;
-            let omega = x[ix::OMEGA + i];
-            // one division for both ratios: above the slip floor they share the denominator
-            let v_abs = v_long.abs();
-            let inv = 1.0 / v_abs.max(SLIP_ANGLE_SPEED_FLOOR);
-            let inv_slip = if v_abs >= self.slip_floor {
-                inv
+        let v_long = four(|i| to_wheel(i).0);
+        let v_lat = four(|i| to_wheel(i).1);
+        let v_abs = four(|i| v_long[i].abs());
+        let inv = four(|i| 1.0 / v_abs[i].max(SLIP_ANGLE_SPEED_FLOOR));
+        // above the slip floor both ratios share the denominator
+        let slip = four(|i| {
+            let inv_slip = if v_abs[i] >= self.slip_floor {
+                inv[i]
             } else {
                 self.inv_slip_floor
             };
-            let slip = (omega * self.r_w - v_long) * inv_slip;
-            let tan_alpha = v_lat * inv;
-            let fmax = tires[i].f_max();
-            let fx0 = self.cx * slip;
-            let fy0 = tires[i].force_tan(tan_alpha);
-            let (fx, fy) = friction_ellipse(fx0, fy0, fmax);
-            let fxb = fx * c - fy * s;
-            let fyb = fx * s + fy * c;
-            fx_body += fxb;
-            fy_body += fyb;
-            mz += self.wx[i] * fyb - self.wy[i] * fxb;
+            (x[ix::OMEGA + i] * self.r_w - v_long[i]) * inv_slip
+        });
+        let tan_alpha = four(|i| v_lat[i] * inv[i]);
+        let fx0 = four(|i| self.cx * slip[i]);
+        let fy0 = f.tires.force_tan(&tan_alpha);
+        let f_max = f.tires.f_max();
+        // off the friction ellipse is rare: scale only then
+        let (fx, fy) = if (0..4).all(|i| inside_friction_ellipse(fx0[i], fy0[i], f_max[i])) {
+            (fx0, fy0)
+        } else {
+            let scaled = four(|i| friction_ellipse(fx0[i], fy0[i], f_max[i]));
+            (four(|i| scaled[i].0), four(|i| scaled[i].1))
+        };
+        let to_body = |i: usize| {
+            if i < 2 {
+                (fx[i] * cd - fy[i] * sd, fx[i] * sd + fy[i] * cd)
+            } else {
+                (fx[i], fy[i])
+            }
+        };
+        let fxb = four(|i| to_body(i).0);
+        let fyb = four(|i| to_body(i).1);
+        let moment = four(|i| self.wx[i] * fyb[i] - self.wy[i] * fxb[i]);
+        let (fx_body, fy_body, mz) = (sum4(fxb), sum4(fyb), sum4(moment));
+        let mut dx = PlantVector::zeros();
+        for i in 0..4 {
             let torque = x[ix::TORQUE + i];
-            dx[ix::OMEGA + i] = (torque - fx * self.r_w) / self.j_w;
-            let t_cmd = u.torque_nm[i].clamp(-self.t_max, self.t_max);
-            dx[ix::TORQUE + i] = (t_cmd - torque) / self.tau_m;
-            ev.slip[i] = slip;
-            ev.tan_alpha[i] = tan_alpha;
-            ev.fx[i] = fx;
-            ev.fy[i] = fy;
+            dx[ix::OMEGA + i] = (torque - fx[i] * self.r_w) * self.inv_j_w;
+            dx[ix::TORQUE + i] = (f.torque_cmd[i] - torque) * self.inv_tau_m;
         }
-        let fz_total: f64 = fz.iter().sum();
-        let resist = self.drag * vx * vx.abs() + self.c_rr * fz_total * (vx / 0.5).clamp(-1.0, 1.0);
-        ev.ax = (fx_body - resist) / self.m;
-        ev.ay = fy_body / self.m;
-        let (sy, cy) = yaw.sin_cos();
-        dx[ix::X] = vx * cy - vy * sy;
-        dx[ix::Y] = vx * sy + vy * cy;
+        let mut ev = Eval {
+            ax: 0.0,
+            ay: 0.0,
+            fz: f.fz,
+            slip,
+            tan_alpha,
+            fx,
+            fy,
+        };
+        let resist = self.drag * vx * vx.abs() + f.rolling_n * (vx * 2.0).clamp(-1.0, 1.0);
+        ev.ax = (fx_body - resist) * self.inv_m;
+        ev.ay = fy_body * self.inv_m;
         dx[ix::YAW] = r;
         dx[ix::VX] = ev.ax + vy * r;
         dx[ix::VY] = ev.ay - vx * r;
-        dx[ix::R] = mz / self.iz;
-        let d_cmd = u.delta_rad.clamp(-self.delta_max, self.delta_max);
-        dx[ix::DELTA] = ((d_cmd - delta) / self.tau_s).clamp(-self.rate_max, self.rate_max);
-        dx[ix::DIST] = vx.hypot(vy);
+        dx[ix::R] = mz * self.inv_iz;
+        dx[ix::DELTA] = self.steer_rate(f, x[ix::DELTA]);
         dx[ix::TIME] = 1.0;
         (dx, ev)
     }
@@ -233,6 +380,8 @@ pub struct TwoTrack {
     /// Accelerations of the start of the last step (for load transfer).
     ax: f64,
     ay: f64,
+    /// The anchors of the yaw and road-wheel angles last used (a cache: see [`SinCos`]).
+    anchors: [SinCos; 2],
 }
 
 impl TwoTrack {
@@ -255,18 +404,59 @@ impl TwoTrack {
             x,
             ax: 0.0,
             ay: 0.0,
+            anchors: [SinCos::default(); 2],
         }
     }
 
+    /// The anchors of the current yaw and road-wheel angles.
+    #[inline(always)]
+    fn anchors(&self) -> [SinCos; 2] {
+        let [yaw, delta] = self.anchors;
+        [
+            yaw.anchor_for(self.x[ix::YAW]),
+            delta.anchor_for(self.x[ix::DELTA]),
+        ]
+    }
+
+    /// The frame of a step from the current state with wheel friction `mu`.
+    #[inline(always)]
+    fn frame(&self, u: &Commands, mu: &[f64; 4]) -> StepFrame {
+        let fz = self.model.wheel_loads(self.ax, self.ay);
+        self.model.frame(u, mu, fz, self.anchors())
+    }
+
     /// Advance by `dt` seconds with one RK4 step; `mu` per wheel is held over the step.
+    #[inline(always)]
     pub fn step(&mut self, u: &Commands, mu: &[f64; 4], dt: f64) {
+        self.anchors = self.anchors();
         let m = &self.model;
-        let fz = m.wheel_loads(self.ax, self.ay);
-        let tires = m.tires(mu, &fz);
-        let (k1, e1) = m.derivative(&self.x, u, &tires, &fz);
-        let (k2, _) = m.derivative(&(self.x + k1 * (dt / 2.0)), u, &tires, &fz);
-        let (k3, _) = m.derivative(&(self.x + k2 * (dt / 2.0)), u, &tires, &fz);
-        let (k4, _) = m.derivative(&(self.x + k3 * dt), u, &tires, &fz);
+        let f = self.frame(u, mu);
+        // the road-wheel angle of each stage, as the stages below form it, and its sin/cos
+        let d1 = self.x[ix::DELTA];
+        let d2 = d1 + m.steer_rate(&f, d1) * (dt / 2.0);
+        let d3 = d1 + m.steer_rate(&f, d2) * (dt / 2.0);
+        let d4 = d1 + m.steer_rate(&f, d3) * dt;
+        let d = [d1, d2, d3, d4];
+        let steer = four(|s| f.delta.near(d[s]));
+        let mut k1 = m.derivative(&self.x, &f, steer[0]);
+        let x2 = self.x + k1.0 * (dt / 2.0);
+        let mut k2 = m.derivative(&x2, &f, steer[1]);
+        let x3 = self.x + k2.0 * (dt / 2.0);
+        let mut k3 = m.derivative(&x3, &f, steer[2]);
+        let x4 = self.x + k3.0 * dt;
+        let mut k4 = m.derivative(&x4, &f, steer[3]);
+        // the travel (X, Y, distance) of the four stages, side by side: nothing depends on it
+        let stages = [&self.x, &x2, &x3, &x4];
+        let vx = four(|s| stages[s][ix::VX]);
+        let vy = four(|s| stages[s][ix::VY]);
+        let (sy, cy) = f.yaw.near4(four(|s| stages[s][ix::YAW]));
+        for (s, k) in [&mut k1, &mut k2, &mut k3, &mut k4].into_iter().enumerate() {
+            let k = &mut k.0;
+            k[ix::X] = vx[s] * cy[s] - vy[s] * sy[s];
+            k[ix::Y] = vx[s] * sy[s] + vy[s] * cy[s];
+            k[ix::DIST] = (vx[s] * vx[s] + vy[s] * vy[s]).sqrt();
+        }
+        let ((k1, e1), (k2, _), (k3, _), (k4, _)) = (k1, k2, k3, k4);
         self.x += (k1 + (k2 + k3) * 2.0 + k4) * (dt / 6.0);
         self.ax = e1.ax;
         self.ay = e1.ay;
@@ -301,9 +491,10 @@ impl TwoTrack {
     /// All outputs at the current state, evaluated with the commands `u` and friction `mu`
     /// that act on the next step (they set the actuator rates and tire forces reported).
     pub fn outputs(&self, u: &Commands, mu: &[f64; 4]) -> PlantOutputs {
-        let m = &self.model;
-        let fz = m.wheel_loads(self.ax, self.ay);
-        let (dx, ev) = m.derivative(&self.x, u, &m.tires(mu, &fz), &fz);
+        let f = self.frame(u, mu);
+        let (dx, ev) = self
+            .model
+            .derivative(&self.x, &f, f.delta.near(self.x[ix::DELTA]));
         let x = &self.x;
         let (vx, vy) = (x[ix::VX], x[ix::VY]);
         let v2 = (vx * vx + vy * vy).max(1e-6);

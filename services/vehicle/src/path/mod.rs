@@ -6,6 +6,7 @@
 
 use serde::Deserialize;
 
+pub mod cones;
 mod shapes;
 
 use crate::config::{FieldError, Validate, check_positive, check_range};
@@ -27,6 +28,21 @@ pub enum PathSpec {
     Straight { y_m: f64, length_m: f64 },
     /// Polyline through `points` ([X, Y] in m), at least two, X need not be monotonic.
     Points { points: Vec<[f64; 2]> },
+}
+
+impl PathSpec {
+    /// The gates of an ISO 3888 course; `None` for the other paths.
+    pub fn gates(&self) -> Option<[Gate; 3]> {
+        match self {
+            PathSpec::Iso3888_1 {
+                vehicle_width_m, ..
+            } => Some(iso3888_1_gates(*vehicle_width_m)),
+            PathSpec::Iso3888_2 {
+                vehicle_width_m, ..
+            } => Some(iso3888_2_gates(*vehicle_width_m)),
+            _ => None,
+        }
+    }
 }
 
 impl Validate for PathSpec {
@@ -118,23 +134,22 @@ impl Path {
             PathSpec::Iso3888_1 {
                 vehicle_width_m,
                 length_m,
-            } => {
-                let gates = iso3888_1_gates(*vehicle_width_m);
-                Self::from_graph(*length_m, |x| gate_centre_line(&gates, x))
-            }
+            } => Self::through_gates(*length_m, &iso3888_1_gates(*vehicle_width_m)),
             PathSpec::Iso3888_2 {
                 vehicle_width_m,
                 length_m,
-            } => {
-                let gates = iso3888_2_gates(*vehicle_width_m);
-                Self::from_graph(*length_m, |x| gate_centre_line(&gates, x))
-            }
+            } => Self::through_gates(*length_m, &iso3888_2_gates(*vehicle_width_m)),
             PathSpec::Straight { y_m, length_m } => {
                 let y = *y_m;
                 Self::from_graph(*length_m, move |_| (y, 0.0, 0.0))
             }
             PathSpec::Points { points } => Self::from_points(points),
         }
+    }
+
+    /// The centre line through an ISO 3888 course's gates.
+    fn through_gates(length_m: f64, gates: &[Gate; 3]) -> Self {
+        Self::from_graph(length_m, |x| gate_centre_line(gates, x))
     }
 
     /// A path Y = g(X), X ∈ [0, length], from (Y, Y', Y'') with analytic heading and curvature.

@@ -1,0 +1,289 @@
+//! `ddev limits`: per controller and road friction, the highest entry speed at which the
+//! vehicle passes an ISO 3888 lane change — no cone struck and no gate missed (the score of
+//! `ddev_vehicle::path::cones`) — found by bisection to 1 km/h; runs in parallel over the
+//! cores. The speed is held constant over the course (ISO 3888-1 drives it at constant
+//! speed). One table (stdout and `limits.md`), `limits.csv`, and a figure (`limits.png`).
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use ddev_plant::Friction;
+use ddev_sim::{SimSetup, Simulation};
+use ddev_vehicle::config::embedded;
+use ddev_vehicle::{Path, SpeedProfile};
+use rayon::prelude::*;
+
+use crate::plot::{Series, line_chart};
+use crate::sim::{Controller, VariantArgs};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// ISO 3888 scenario whose course and vehicle width are driven (its speed and friction
+    /// are replaced); default: the embedded ISO 3888-1 lane change.
+    pub scenario: Option<PathBuf>,
+    /// Road friction coefficients, one column each.
+    #[arg(long, value_delimiter = ',', default_value = "0.3,0.6,0.9")]
+    pub mu: Vec<f64>,
+    /// Lowest entry speed tried, km/h.
+    #[arg(long, default_value_t = 20)]
+    pub min_kmh: u32,
+    /// Highest entry speed tried, km/h.
+    #[arg(long, default_value_t = 160)]
+    pub max_kmh: u32,
+    /// Also drive every speed from the lowest to the limit found and list the ones that fail
+    /// (bisection assumes that a pass lies below every fail; this shows where it does not).
+    #[arg(long)]
+    pub check_below: bool,
+    /// Output folder (limits.md, limits.csv, limits.png).
+    #[arg(long, default_value = "out/limits")]
+    pub out: PathBuf,
+}
+
+/// The controllers compared: LTV MPC and AMPC, each without and with DYC.
+fn variants() -> [VariantArgs; 4] {
+    let v = |controller, dyc| VariantArgs {
+        controller,
+        dyc,
+        ..Default::default()
+    };
+    [
+        v(Controller::LtvMpc, false),
+        v(Controller::LtvMpc, true),
+        v(Controller::Ampc, false),
+        v(Controller::Ampc, true),
+    ]
+}
+
+/// What bisection found for one controller on one road.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Limit {
+    /// Passes at this speed and fails 1 km/h above it.
+    Passes(u32),
+    /// Fails already at the lowest speed tried.
+    Below(u32),
+    /// Passes even at the highest speed tried.
+    AtLeast(u32),
+}
+
+impl std::fmt::Display for Limit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Limit::Passes(v) => write!(f, "{v}"),
+            Limit::Below(v) => write!(f, "< {v}"),
+            Limit::AtLeast(v) => write!(f, ">= {v}"),
+        }
+    }
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    check(args)?;
+    let scenario = crate::load_scenario(args.scenario.as_ref(), embedded::SCENARIO_ISO3888_1)?;
+    if scenario.path.gates().is_none() {
+        anyhow::bail!(
+            "{}: not an ISO 3888 course (path kind iso3888_1 or iso3888_2)",
+            scenario.name
+        );
+    }
+    let path = scenario.build_path();
+    let jobs: Vec<(usize, usize)> = (0..4)
+        .flat_map(|v| (0..args.mu.len()).map(move |m| (v, m)))
+        .collect();
+    println!(
+        "ddev limits: {} on mu {:?}, {} controllers, entry speeds {}..{} km/h by bisection",
+        scenario.name,
+        args.mu,
+        variants().len(),
+        args.min_kmh,
+        args.max_kmh
+    );
+    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
+    let found: Vec<anyhow::Result<(Limit, Vec<u32>)>> = jobs
+        .par_iter()
+        .map(|&(v, m)| {
+            let mut setup = variants()[v].setup(None)?;
+            setup.scenario = scenario.clone();
+            setup.scenario.friction = Friction::Uniform { mu: args.mu[m] };
+            let limit = bisect(args.min_kmh, args.max_kmh, |kmh| passes(&setup, &path, kmh))?;
+            let mut fails_below = Vec::new();
+            if let (true, Limit::Passes(top) | Limit::AtLeast(top)) = (args.check_below, limit) {
+                for kmh in args.min_kmh..top {
+                    if !passes(&setup, &path, kmh)? {
+                        fails_below.push(kmh);
+                    }
+                }
+            }
+            bar.inc(1);
+            Ok((limit, fails_below))
+        })
+        .collect();
+    bar.finish_and_clear();
+    let mut table = vec![vec![Limit::Below(0); args.mu.len()]; 4];
+    let labels: Vec<String> = variants().iter().map(VariantArgs::label).collect();
+    let mut exceptions = String::new();
+    for (&(v, m), r) in jobs.iter().zip(found) {
+        let (limit, fails_below) = r?;
+        table[v][m] = limit;
+        if !fails_below.is_empty() {
+            let _ = writeln!(
+                exceptions,
+                "- {} on mu = {}: fails below its limit at {fails_below:?} km/h",
+                labels[v], args.mu[m]
+            );
+        }
+    }
+    let mut md = markdown(&scenario.name, &args.mu, &labels, &table);
+    if args.check_below {
+        md += if exceptions.is_empty() {
+            "
+Every speed from the lowest tried to each limit passes.
+"
+        } else {
+            "
+Not monotone (a lower speed fails):
+"
+        };
+        md += &exceptions;
+    }
+    print!("{md}");
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
+    std::fs::write(args.out.join("limits.md"), &md)?;
+    std::fs::write(args.out.join("limits.csv"), csv(&args.mu, &labels, &table))?;
+    let series: Vec<Series<'_>> = labels
+        .iter()
+        .zip(&table)
+        .map(|(label, row)| Series {
+            label,
+            points: args
+                .mu
+                .iter()
+                .zip(row)
+                .filter_map(|(mu, l)| match l {
+                    Limit::Passes(v) | Limit::AtLeast(v) => Some((*mu, f64::from(*v))),
+                    Limit::Below(_) => None,
+                })
+                .collect(),
+            reference: false,
+        })
+        .collect();
+    line_chart(
+        &args.out.join("limits.png"),
+        &format!("{}: highest entry speed with no cone struck", scenario.name),
+        "road friction mu",
+        "entry speed (km/h)",
+        &series,
+    )?;
+    println!("  wrote {}/limits.{{md,csv,png}}", args.out.display());
+    Ok(())
+}
+
+fn check(args: &Args) -> anyhow::Result<()> {
+    if args.mu.is_empty() || args.mu.iter().any(|m| !(0.05..=1.5).contains(m)) {
+        anyhow::bail!("--mu {:?}: allowed values in [0.05, 1.5]", args.mu);
+    }
+    if args.min_kmh < 5 || args.max_kmh > 300 || args.min_kmh >= args.max_kmh {
+        anyhow::bail!(
+            "--min-kmh {} --max-kmh {}: allowed 5 <= min < max <= 300",
+            args.min_kmh,
+            args.max_kmh
+        );
+    }
+    Ok(())
+}
+
+/// Whether the course is passed at a constant `kmh` (duration: the path at that speed).
+fn passes(base: &SimSetup, path: &Path, kmh: u32) -> anyhow::Result<bool> {
+    let mut s = base.clone();
+    let v = f64::from(kmh) / 3.6;
+    s.scenario.speed = SpeedProfile::Constant {
+        speed_kmh: f64::from(kmh),
+    };
+    s.scenario.initial.vx_mps = None;
+    s.scenario.duration_s = (path.length() / v).clamp(1.0, 120.0);
+    let mut rows = Vec::new();
+    Simulation::with_path(s, path.clone())?.run(|r| rows.push(*r));
+    let score = ddev_sim::cone_score(&base.params, &base.scenario.path, &rows)
+        .context("an ISO 3888 course has gates")?;
+    Ok(score.passed())
+}
+
+/// The highest integer speed in [lo, hi] that passes, assuming a pass below every fail.
+fn bisect(
+    lo: u32,
+    hi: u32,
+    mut passes: impl FnMut(u32) -> anyhow::Result<bool>,
+) -> anyhow::Result<Limit> {
+    if !passes(lo)? {
+        return Ok(Limit::Below(lo));
+    }
+    if passes(hi)? {
+        return Ok(Limit::AtLeast(hi));
+    }
+    let (mut ok, mut bad) = (lo, hi);
+    while bad - ok > 1 {
+        let mid = ok + (bad - ok) / 2;
+        if passes(mid)? {
+            ok = mid;
+        } else {
+            bad = mid;
+        }
+    }
+    Ok(Limit::Passes(ok))
+}
+
+fn markdown(name: &str, mu: &[f64], labels: &[String], table: &[Vec<Limit>]) -> String {
+    let mut s = format!(
+        "\n{name}: highest entry speed (km/h) that passes — no cone struck, no gate missed\n\n| controller |"
+    );
+    for m in mu {
+        let _ = write!(s, " mu = {m} |");
+    }
+    s += "\n|---|";
+    s += &"---|".repeat(mu.len());
+    s += "\n";
+    for (label, row) in labels.iter().zip(table) {
+        let _ = write!(s, "| {label} |");
+        for l in row {
+            let _ = write!(s, " {l} |");
+        }
+        s += "\n";
+    }
+    s
+}
+
+fn csv(mu: &[f64], labels: &[String], table: &[Vec<Limit>]) -> String {
+    let mut s = String::from("controller,mu,limit_kmh,bound\n");
+    for (label, row) in labels.iter().zip(table) {
+        for (m, l) in mu.iter().zip(row) {
+            let (v, bound) = match l {
+                Limit::Passes(v) => (v, "highest_pass"),
+                Limit::Below(v) => (v, "fails_at_lowest"),
+                Limit::AtLeast(v) => (v, "passes_at_highest"),
+            };
+            let _ = writeln!(s, "{label},{m},{v},{bound}");
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bisection_finds_the_last_pass_below_the_first_fail() {
+        for limit in [20, 21, 57, 158, 159] {
+            let mut calls = 0;
+            let got = bisect(20, 160, |v| {
+                calls += 1;
+                Ok(v <= limit)
+            })
+            .unwrap();
+            assert_eq!(got, Limit::Passes(limit));
+            assert!(calls <= 2 + 8, "{calls} runs");
+        }
+        assert_eq!(bisect(20, 160, |_| Ok(false)).unwrap(), Limit::Below(20));
+        assert_eq!(bisect(20, 160, |_| Ok(true)).unwrap(), Limit::AtLeast(160));
+    }
+}
