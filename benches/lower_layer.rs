@@ -12,7 +12,7 @@ use std::hint::black_box;
 use criterion::Criterion;
 use ddev_allocator::{AllocationInput, Allocator, AllocatorConfig, SolverChoice, reference};
 use ddev_benches::{Lcg, measure, report};
-use ddev_dyc::{Dyc, DycConfig, DycInput, LqrGains};
+use ddev_dyc::{Dyc, DycConfig, DycInput, LqrGains, PathErrors};
 use ddev_vehicle::VehicleParams;
 use ddev_vehicle::two_dof::TwoDof;
 use nalgebra::Matrix2;
@@ -47,6 +47,12 @@ fn dyc_inputs(n: usize) -> Vec<DycInput> {
             target_speed_mps: 20.0,
             target_accel_mps2: 0.0,
             yaw_control_enabled: true,
+            lateral_state_ok: true,
+            steering_failed: false,
+            path: PathErrors {
+                lateral_error_m: 0.0,
+                course_error_rad: 0.0,
+            },
         })
         .collect()
 }

@@ -26,7 +26,7 @@ fn with_fault(kind: FaultKind, wheel: Wheel) -> SimSetup {
     let mut s = support::setup("dlc_62kmh.toml", "ampc.toml", true);
     s.scenario.faults.push(FaultSpec {
         kind,
-        wheel,
+        wheel: Some(wheel),
         at_s: FAULT_AT_S,
         until_s: None,
     });
@@ -160,7 +160,7 @@ fn command_frames_with_a_bad_crc_are_dropped_and_the_inverter_times_out_to_zero_
     let mut setup = support::setup("dlc_62kmh.toml", "ampc.toml", true);
     setup.scenario.faults.push(FaultSpec {
         kind: FaultKind::BadCrc,
-        wheel: Wheel::FL,
+        wheel: Some(Wheel::FL),
         at_s: FAULT_AT_S,
         until_s: Some(FAULT_AT_S + 0.5),
     });

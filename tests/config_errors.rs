@@ -117,6 +117,24 @@ fn every_malformed_case_is_one_line_naming_file_field_and_allowed_range() {
             "dlc_62kmh.toml:8: faults.wheel: unknown variant `XL`, expected one of `FL`, `FR`, `RL`, `RR`",
         ),
         (
+            "inverter fault without its wheel (scenario fault)",
+            edited::<Scenario>(
+                "scenarios/dlc_62kmh.toml",
+                "[path]",
+                "[[faults]]\nkind = \"motor\"\nat_s = 1.0\n\n[path]",
+            ),
+            "dlc_62kmh.toml: faults[0].wheel = (none): allowed: FL, FR, RL or RR",
+        ),
+        (
+            "steering fault with a wheel (scenario fault)",
+            edited::<Scenario>(
+                "scenarios/dlc_62kmh.toml",
+                "[path]",
+                "[[faults]]\nkind = \"steering_stuck\"\nwheel = \"FL\"\nat_s = 1.0\n\n[path]",
+            ),
+            "dlc_62kmh.toml: faults[0].wheel = FL: allowed: none",
+        ),
+        (
             "unknown key (estimator)",
             edited::<EstimatorConfig>(
                 "controllers/estimator.toml",

@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 
 use ddev_allocator::{AllocationInput, Allocator, AllocatorConfig};
-use ddev_dyc::{Dyc, DycConfig, DycInput};
+use ddev_dyc::{Dyc, DycConfig, DycInput, PathErrors};
 use ddev_plant::{Commands, Plant, Scenario};
 use ddev_system_tests::{CountingAlloc, allocations_during};
 use ddev_vehicle::VehicleParams;
@@ -40,6 +40,13 @@ fn plant_dyc_and_allocator_steps_do_not_allocate() {
                 target_speed_mps: 20.0,
                 target_accel_mps2: 0.0,
                 yaw_control_enabled: true,
+                lateral_state_ok: true,
+                // the steering fails half way: the fallback's path is counted too
+                steering_failed: k >= 150,
+                path: PathErrors {
+                    lateral_error_m: 0.1,
+                    course_error_rad: 0.01,
+                },
             });
             let a = allocator.allocate(&AllocationInput {
                 fx_n: d.fx_n,

@@ -118,12 +118,13 @@ pub const CAN_FEEDBACK: Topic = Topic {
     readers: &[CanBridge],
     recorded: false,
 };
-/// The bridge's view of the actuators, for the allocator.
+/// The bridge's view of the actuators: wheels for the allocator, the steering's health for
+/// the DYC (its fallback), torque feedback for the estimator.
 pub const ACTUATOR_STATUS: Topic = Topic {
     name: "ddev/can/actuator_status",
     type_name: "ddev.ActuatorStatus.v1",
     producer: CanBridge,
-    readers: &[Allocator, Estimator],
+    readers: &[Allocator, Dyc, Estimator],
     recorded: false,
 };
 /// The plant's integrator state after each tick (history 1: a restarted plant reads it).

@@ -24,7 +24,7 @@ use ddev_can::{
     ActuatorStatus, BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, Ecus, FeedbackMonitor,
     VehicleCodec, wheel_mask,
 };
-use ddev_dyc::{Dyc, DycConfig, DycInput, DycOutput};
+use ddev_dyc::{Dyc, DycConfig, DycInput, DycOutput, PathErrors};
 use ddev_estimator::{Estimator, EstimatorConfig};
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel};
 use ddev_vehicle::{Path, State, StateSource, VehicleParams};
@@ -240,6 +240,11 @@ impl Simulation {
             &self.setup.scenario.speed,
             self.setup.control_period_s,
             self.setup.dyc_enabled,
+        )
+        // the bridge's status after tick k − 1 (as the allocator's wheels)
+        .with_steering(
+            self.actuators.steering_failed(),
+            PathErrors::new(ampc.lateral_error_m, ampc.heading_error_rad),
         );
         let dyc = self.dyc.step_on(&dyc_in, s.validity.speed_ok());
         let demand = [dyc.fx_n, dyc.mz_nm];
@@ -258,7 +263,9 @@ impl Simulation {
         let (torque_nm, delta_rad) = self.ecus.receive(&frames);
         self.commands = Commands {
             torque_nm,
-            delta_rad,
+            delta_rad: self
+                .plant
+                .steering_target_rad(delta_rad, self.ecus.steering_is_free()),
         };
         let nearest = self.ampc.path().at(ampc.s_m);
         let lateral_error_m = match estimate {

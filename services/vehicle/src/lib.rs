@@ -23,7 +23,7 @@ pub mod tire;
 pub mod two_dof;
 
 pub use config::{ConfigError, FieldError, Validate};
-pub use faults::ActuatorFaults;
+pub use faults::{ActuatorFaults, SteeringFailure};
 pub use params::{GRAVITY_MPS2, VehicleParams};
 pub use path::{Path, PathPoint, PathSpec, Projection};
 pub use sensors::{SensorFrame, StateSource, Validity};

@@ -134,7 +134,9 @@ pub struct ChassisDemand {
     pub phase_plane: f64,
     /// 1 while DYC intervenes (eq. 19).
     pub dyc_active: u8,
-    pub _pad: [u8; 7],
+    /// 1 while the steering-failure fallback tracks the path by yaw moment (issue 19).
+    pub steering_fallback: u8,
+    pub _pad: [u8; 6],
 }
 
 impl ChassisDemand {
@@ -148,7 +150,8 @@ impl ChassisDemand {
             Limits::YAW_RATE_RADPS,
         )?;
         range("phase_plane", self.phase_plane, 0.0, 1.0e6)?;
-        flag("dyc_active", self.dyc_active)
+        flag("dyc_active", self.dyc_active)?;
+        flag("steering_fallback", self.steering_fallback)
     }
 }
 

@@ -7,6 +7,7 @@
 use crate::bridge::{Bridge, BridgeCommand, BridgeConfig, BridgeOutput};
 use crate::codec::{CommandKind, Frame, VehicleCodec};
 use crate::e2e::WatchedSenders;
+use ddev_vehicle::SteeringFailure;
 
 /// Frames of one tick: four torque commands, then the steering command.
 pub type TickFrames = [Frame; 5];
@@ -128,6 +129,8 @@ pub struct Ecus {
     counters: EcuCounters,
     faults: EcuFaults,
     fb_counter: u8,
+    /// The actual road-wheel angle of the last [`Ecus::feedback`] (a jammed actuator holds it).
+    delta_actual_rad: f64,
 }
 
 impl Ecus {
@@ -141,12 +144,19 @@ impl Ecus {
             counters: EcuCounters::default(),
             faults: EcuFaults::default(),
             fb_counter: 0,
+            delta_actual_rad: 0.0,
         }
     }
 
     /// Apply the faults of this moment (from the scenario's schedule).
     pub fn set_faults(&mut self, faults: EcuFaults) {
         self.faults = faults;
+    }
+
+    /// The steering actuator has lost its torque: the front wheels castor, the caller sets
+    /// the angle they take ([`Ecus::receive`] returns the held one).
+    pub fn steering_is_free(&self) -> bool {
+        self.faults.steering == Some(SteeringFailure::Free)
     }
 
     /// The feedback frames the ECUs send this tick: actual torque, wheel speed and fault of
@@ -160,6 +170,7 @@ impl Ecus {
     ) -> FeedbackFrames {
         let c = self.fb_counter;
         self.fb_counter = (c + 1) & 0x0F;
+        self.delta_actual_rad = delta_actual_rad;
         let (codec, faults) = (&self.codec, self.faults);
         let motor = |i: usize| {
             (!faults.silent_inverter[i])
@@ -181,7 +192,12 @@ impl Ecus {
             motor(1),
             motor(2),
             motor(3),
-            codec.steering_feedback(delta_actual_rad, false, c).ok(),
+            match faults.steering {
+                Some(SteeringFailure::Silent) => None,
+                failed => codec
+                    .steering_feedback(delta_actual_rad, failed.is_some(), c)
+                    .ok(),
+            },
         ]
     }
 
@@ -213,7 +229,7 @@ impl Ecus {
             match kind {
                 CommandKind::Torque(i) => self.torque_nm[i] = if enable { value } else { 0.0 },
                 CommandKind::Steering => {
-                    if enable {
+                    if enable && self.faults.steering.is_none() {
                         self.delta_rad = value;
                     }
                 }
@@ -229,6 +245,10 @@ impl Ecus {
             if failed {
                 *t = 0.0; // a failed inverter drives nothing
             }
+        }
+        if self.faults.steering.is_some() {
+            // a failed actuator follows no command: it holds where the wheel is
+            self.delta_rad = self.delta_actual_rad;
         }
         (self.torque_nm, self.delta_rad)
     }

@@ -29,6 +29,18 @@ pub struct ActuatorStatus {
     pub steering_angle_rad: Option<f64>,
 }
 
+impl ActuatorStatus {
+    /// The steering cannot be relied on: its ECU reported a fault or fell silent.
+    pub fn steering_failed(&self) -> bool {
+        self.steering_fault || self.steering_silent
+    }
+
+    /// The wire's steering flags: bit 0 fault reported, bit 1 silent.
+    pub fn steering_flags(&self) -> u8 {
+        u8::from(self.steering_fault) | (u8::from(self.steering_silent) << 1)
+    }
+}
+
 impl Default for ActuatorStatus {
     fn default() -> Self {
         Self {

@@ -29,7 +29,7 @@ fn status_to_wire(header: Header, s: &ddev_can::ActuatorStatus) -> ActuatorStatu
         available_mask: wheel_mask(&s.available),
         motor_fault_mask: wheel_mask(&s.motor_fault),
         motor_silent_mask: wheel_mask(&s.motor_silent),
-        steering_flags: u8::from(s.steering_fault) | (u8::from(s.steering_silent) << 1),
+        steering_flags: s.steering_flags(),
         _pad: [0; 4],
     }
 }

@@ -101,12 +101,18 @@ pub fn to_toml(f: &FaultSpec) -> String {
         FaultKind::Motor => "motor",
         FaultKind::SilentInverter => "silent_inverter",
         FaultKind::BadCrc => "bad_crc",
+        FaultKind::SteeringStuck => "steering_stuck",
+        FaultKind::SteeringFree => "steering_free",
+        FaultKind::SteeringSilent => "steering_silent",
     };
-    let wheel = ["FL", "FR", "RL", "RR"][f.wheel.index()];
-    let mut t = format!(
-        "\n[[faults]]\nkind = \"{kind}\"\nwheel = \"{wheel}\"\nat_s = {:?}\n",
-        f.at_s
-    );
+    let mut t = format!("\n[[faults]]\nkind = \"{kind}\"\n");
+    if let Some(w) = f.wheel {
+        t.push_str(&format!(
+            "wheel = \"{}\"\n",
+            ["FL", "FR", "RL", "RR"][w.index()]
+        ));
+    }
+    t.push_str(&format!("at_s = {:?}\n", f.at_s));
     if let Some(u) = f.until_s {
         t.push_str(&format!("until_s = {u:?}\n"));
     }

@@ -6,6 +6,7 @@
 //! | `motor:RL@1.0[..2.5]` | hub motor RL fails at t = 1.0 s (until 2.5 s): no torque, Fault = 1 in its feedback | sim, run |
 //! | `silent:FR@1.0[..2.5]` | inverter FR sends no feedback frames | sim, run |
 //! | `crc:FL@1.0[..1.5]` | FL's torque command frames arrive with a bad CRC | sim, run |
+//! | `steering:stuck@1.0[..2.5]` | the steering actuator jams (`free`: castors freely; `silent`: its ECU falls silent) | sim, run |
 //! | `solver:every=10` | every 10th AMPC QP ends at its iteration limit (fallback command) | sim, run |
 //! | `kill:ampc@2.0` | SIGKILL the node 2.0 s after the run starts (the supervisor restarts it) | run, realtime |
 //! | `stop:dyc@2.0+0.5` | SIGSTOP the node at 2.0 s, SIGCONT 0.5 s later | run, realtime |
@@ -56,7 +57,8 @@ pub enum Fault {
 /// Every kind of fault, one place for the error messages and the `--fault` help.
 macro_rules! usage {
     () => {
-        "motor:WHEEL@T[..T2], silent:WHEEL@T[..T2], crc:WHEEL@T[..T2], solver:every=N, \
+        "motor:WHEEL@T[..T2], silent:WHEEL@T[..T2], crc:WHEEL@T[..T2], \
+         steering:stuck|free|silent@T[..T2], solver:every=N, \
          sensor:SENSOR=stop|nan|jump@T[..T2]; with `ddev run` also kill:NODE@T, stop:NODE@T+D, \
          garbage:ampc@T..T2, crash:NODE@TICK, delay:NODE=MS[@every N]"
     };
@@ -132,9 +134,27 @@ fn actuator(kind: FaultKind, rest: &str) -> Result<Fault, String> {
     let (at, until) = window(times)?;
     Ok(Fault::Actuator(FaultSpec {
         kind,
-        wheel,
+        wheel: Some(wheel),
         at_s: at,
         until_s: until,
+    }))
+}
+
+fn steering(rest: &str) -> Result<Fault, String> {
+    let usage = || format!("{rest:?}: expected stuck|free|silent@T[..T2], e.g. stuck@1.0");
+    let (how, times) = rest.split_once('@').ok_or_else(usage)?;
+    let kind = match how {
+        "stuck" => FaultKind::SteeringStuck,
+        "free" => FaultKind::SteeringFree,
+        "silent" => FaultKind::SteeringSilent,
+        _ => return Err(usage()),
+    };
+    let (at_s, until_s) = window(times)?;
+    Ok(Fault::Actuator(FaultSpec {
+        kind,
+        wheel: None,
+        at_s,
+        until_s,
     }))
 }
 
@@ -148,6 +168,7 @@ impl std::str::FromStr for Fault {
             "motor" => actuator(FaultKind::Motor, rest),
             "silent" => actuator(FaultKind::SilentInverter, rest),
             "crc" => actuator(FaultKind::BadCrc, rest),
+            "steering" => steering(rest),
             "solver" => {
                 let n = rest
                     .strip_prefix("every=")
@@ -205,9 +226,15 @@ impl std::fmt::Display for Fault {
                     FaultKind::Motor => "hub motor fails",
                     FaultKind::SilentInverter => "inverter silent",
                     FaultKind::BadCrc => "command frames with a bad CRC",
+                    FaultKind::SteeringStuck => "steering stuck",
+                    FaultKind::SteeringFree => "steering free (no actuator torque)",
+                    FaultKind::SteeringSilent => "steering ECU silent",
                 };
-                let wheel = ["FL", "FR", "RL", "RR"][a.wheel.index()];
-                write!(f, "{wheel} {what} from t = {} s", a.at_s)?;
+                match a.wheel {
+                    Some(w) => write!(f, "{} {what}", ["FL", "FR", "RL", "RR"][w.index()])?,
+                    None => write!(f, "{what}")?,
+                }
+                write!(f, " from t = {} s", a.at_s)?;
                 match a.until_s {
                     Some(u) => write!(f, " to {u} s"),
                     None => Ok(()),
@@ -263,7 +290,7 @@ mod tests {
             "motor:RL@1.0..2.5".parse::<Fault>(),
             Ok(Fault::Actuator(FaultSpec {
                 kind: FaultKind::Motor,
-                wheel: Wheel::RL,
+                wheel: Some(Wheel::RL),
                 at_s: 1.0,
                 until_s: Some(2.5)
             }))
@@ -272,10 +299,19 @@ mod tests {
             "silent:fr@3".parse::<Fault>(),
             Ok(Fault::Actuator(FaultSpec {
                 kind: FaultKind::SilentInverter,
-                wheel: Wheel::FR,
+                wheel: Some(Wheel::FR),
                 ..
             }))
         ));
+        assert_eq!(
+            "steering:free@1..2".parse::<Fault>(),
+            Ok(Fault::Actuator(FaultSpec {
+                kind: FaultKind::SteeringFree,
+                wheel: None,
+                at_s: 1.0,
+                until_s: Some(2.0)
+            }))
+        );
         assert_eq!(
             "solver:every=10".parse::<Fault>(),
             Ok(Fault::Solver { every: 10 })
@@ -306,6 +342,8 @@ mod tests {
             ("flood:x", "unknown fault"),
             ("garbage:dyc@1..2", "the AMPC only"),
             ("motor:RL@-1", "allowed [0, 86400]"),
+            ("steering:bent@1", "expected stuck|free|silent"),
+            ("steering:stuck", "expected stuck|free|silent"),
         ] {
             let e = bad.parse::<Fault>().unwrap_err();
             assert!(e.contains(says), "{bad}: {e}");
@@ -326,6 +364,15 @@ mod tests {
         let s: ddev_plant::Scenario =
             ddev_vehicle::config::parse_toml(&text, std::path::Path::new("s.toml")).unwrap();
         assert_eq!(s.faults, vec![f]);
+        let Ok(Fault::Actuator(st)) = "steering:silent@1.5".parse::<Fault>() else {
+            panic!()
+        };
+        let s: ddev_plant::Scenario = ddev_vehicle::config::parse_toml(
+            &format!("{text}{}", to_toml(&st)),
+            std::path::Path::new("s.toml"),
+        )
+        .unwrap();
+        assert_eq!(s.faults, vec![f, st]);
         let Ok(Fault::Sensor(g)) = "sensor:gnss=jump@2..3.5".parse::<Fault>() else {
             panic!()
         };

@@ -7,13 +7,17 @@
 //!   steering fed to the law is scaled to δ φ̇_ref/φ̇_d, the angle that would give φ̇_ref
 //!   (eq. 25-27 with a consistent W), so the feed-forward never opposes the driver's turn;
 //! - [`intervention`]: eq. 19 with hysteresis, minimum on-time and ramp;
-//! - [`speed`]: PI speed control with anti-windup.
+//! - [`speed`]: PI speed control with anti-windup;
+//! - [`fallback`]: path tracking by yaw moment alone when the steering fails (issue 19),
+//!   designed by [`dlqr`].
 //!
 //! Gain scheduling: the LQR gains are solved at start-up on a grid of v_x (every
 //! `schedule_step_mps`) and interpolated linearly; a step then costs a table lookup instead
 //! of a Riccati solve, is deterministic and allocates nothing. The test
 //! `interpolated_gains_are_close_to_exact` bounds the interpolation error.
 
+pub mod dlqr;
+pub mod fallback;
 pub mod intervention;
 pub mod lqr;
 pub mod speed;
@@ -25,6 +29,7 @@ use ddev_vehicle::config::{FieldError, Validate, check_positive, check_range};
 use ddev_vehicle::two_dof::TwoDof;
 use ddev_vehicle::{GRAVITY_MPS2, SpeedProfile, State, VehicleParams};
 
+pub use fallback::{FallbackConfig, PathErrors, SteeringFallback};
 pub use intervention::{Intervention, InterventionConfig, InterventionState};
 pub use lqr::{CareError, LqrGains};
 pub use speed::{SpeedConfig, SpeedController};
@@ -54,6 +59,7 @@ pub struct DycConfig {
     pub lqr: LqrConfig,
     pub intervention: InterventionConfig,
     pub speed: SpeedConfig,
+    pub fallback: FallbackConfig,
 }
 
 impl Validate for DycConfig {
@@ -78,7 +84,8 @@ impl Validate for DycConfig {
         self.intervention
             .validate()
             .map_err(|e| e.within("intervention"))?;
-        self.speed.validate().map_err(|e| e.within("speed"))
+        self.speed.validate().map_err(|e| e.within("speed"))?;
+        self.fallback.validate().map_err(|e| e.within("fallback"))
     }
 }
 
@@ -106,6 +113,12 @@ pub struct DycInput {
     pub target_accel_mps2: f64,
     /// Whether the yaw-moment part may act (the `--dyc` switch; off: F_x only).
     pub yaw_control_enabled: bool,
+    /// The state's lateral part (β, φ̇) is valid (the fallback needs it, `--dyc` or not).
+    pub lateral_state_ok: bool,
+    /// The steering ECU reported a fault or fell silent (the bridge's status).
+    pub steering_failed: bool,
+    /// The vehicle's errors from the path (the AMPC's projection of this tick).
+    pub path: PathErrors,
 }
 
 impl DycInput {
@@ -125,7 +138,17 @@ impl DycInput {
             target_speed_mps: target,
             target_accel_mps2: accel,
             yaw_control_enabled: dyc_enabled && s.validity.yaw_control_ok(),
+            lateral_state_ok: s.validity.yaw_control_ok(),
+            steering_failed: false,
+            path: PathErrors::new(0.0, 0.0),
         }
+    }
+
+    /// With the steering's health and the path errors the fallback tracks.
+    pub fn with_steering(mut self, steering_failed: bool, path: PathErrors) -> Self {
+        self.steering_failed = steering_failed;
+        self.path = path;
+        self
     }
 }
 
@@ -159,6 +182,8 @@ pub struct DycOutput {
     pub gains: LqrGains,
     pub k_ff: f64,
     pub status: DycStatus,
+    /// The steering-failure fallback is engaged ([`fallback`]).
+    pub steering_fallback: bool,
 }
 
 impl DycOutput {
@@ -178,6 +203,7 @@ impl DycOutput {
             gains,
             k_ff: 0.0,
             status: DycStatus::Ok,
+            steering_fallback: false,
         }
     }
 }
@@ -192,6 +218,7 @@ pub struct Dyc {
     schedule: Vec<LqrGains>,
     intervention: Intervention,
     speed: SpeedController,
+    fallback: SteeringFallback,
 }
 
 impl Dyc {
@@ -216,6 +243,7 @@ impl Dyc {
             schedule,
             intervention: Intervention::new(cfg.intervention),
             speed: SpeedController::new(cfg.speed, params.chassis.mass_kg),
+            fallback: SteeringFallback::new(params, cfg.fallback, &cfg.lqr, period_s)?,
         })
     }
 
@@ -251,6 +279,42 @@ impl Dyc {
     /// treated as invalid (F_x = M_z = 0, state reset); the yaw moment additionally needs
     /// the lateral state, which the caller folds into `yaw_control_enabled`.
     pub fn step_on(&mut self, inp: &DycInput, speed_ok: bool) -> DycOutput {
+        let engaged = self.fallback.switch(inp.steering_failed, inp.vx_mps);
+        let (target, accel) = self
+            .fallback
+            .speed_target(inp.target_speed_mps, inp.target_accel_mps2);
+        let inp = &DycInput {
+            target_speed_mps: target,
+            target_accel_mps2: accel,
+            ..*inp
+        };
+        let mut out = self.normal_step(inp, speed_ok);
+        out.steering_fallback = engaged;
+        let factor = self.fallback.factor();
+        if factor > 0.0 && out.status == DycStatus::Ok && inp.lateral_state_ok {
+            let f = inp.path;
+            if f.lateral_error_m.is_finite() && f.course_error_rad.is_finite() {
+                let mz = self.fallback.moment(
+                    inp.vx_mps,
+                    inp.beta_rad,
+                    inp.yaw_rate_radps,
+                    &f,
+                    self.moment_cap_nm(inp.mu),
+                );
+                out.mz_nm += factor * (mz - out.mz_nm);
+            }
+        }
+        out
+    }
+
+    /// The friction's cap on a yaw moment from the wheels' force difference, μ m g d/2.
+    fn moment_cap_nm(&self, mu: f64) -> f64 {
+        let c = &self.params.chassis;
+        mu * c.mass_kg * GRAVITY_MPS2 * c.track_width_m / 2.0
+    }
+
+    /// The DYC of the paper and the speed loop.
+    fn normal_step(&mut self, inp: &DycInput, speed_ok: bool) -> DycOutput {
         let fields = [
             inp.vx_mps,
             inp.yaw_rate_radps,
@@ -330,8 +394,7 @@ impl Dyc {
             inp.beta_rate_radps,
             self.period_s,
         );
-        let p = &self.params;
-        let mz_cap = inp.mu * p.chassis.mass_kg * GRAVITY_MPS2 * p.chassis.track_width_m / 2.0;
+        let mz_cap = self.moment_cap_nm(inp.mu);
         // The steering the limited reference allows: when |φ̇_d| > φ̇_max the linear model's
         // E δ would promise yaw the tires cannot give, and its feed-forward would fight the
         // steering; with δ_eff = δ φ̇_ref/φ̇_d, X_d = A_d δ_eff and W = δ_eff stay consistent.

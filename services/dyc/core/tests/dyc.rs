@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 
 use ddev_dyc::lqr::LqrGains;
-use ddev_dyc::{Dyc, DycConfig, DycInput, DycStatus};
+use ddev_dyc::{Dyc, DycConfig, DycInput, DycStatus, PathErrors};
 use ddev_vehicle::config::Load;
 use ddev_vehicle::two_dof::TwoDof;
 use ddev_vehicle::{GRAVITY_MPS2, VehicleParams};
@@ -32,6 +32,12 @@ fn input(vx: f64, r: f64, delta: f64) -> DycInput {
         target_speed_mps: vx,
         target_accel_mps2: 0.0,
         yaw_control_enabled: true,
+        lateral_state_ok: true,
+        steering_failed: false,
+        path: PathErrors {
+            lateral_error_m: 0.0,
+            course_error_rad: 0.0,
+        },
     }
 }
 

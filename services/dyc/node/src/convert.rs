@@ -24,5 +24,6 @@ pub fn from_wire(d: &ChassisDemand) -> DycOutput {
         },
         k_ff: 0.0,
         status: DycStatus::Ok,
+        steering_fallback: d.steering_fallback == 1,
     }
 }

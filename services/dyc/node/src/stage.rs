@@ -1,22 +1,27 @@
 //! The DYC's [`Stage`].
 
-use ddev_dyc::{Dyc, DycConfig, DycInput};
+use ddev_dyc::{Dyc, DycConfig, DycInput, PathErrors};
 use ddev_plant::Scenario;
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::{
     Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage, Sub,
 };
 use ddev_types::{
-    CHASSIS_DEMAND, ChassisDemand, NodeId, STEERING_CMD, Stamp, SteeringCmd, Topic, VehicleState,
+    ACTUATOR_STATUS, ActuatorStatus, CHASSIS_DEMAND, ChassisDemand, NodeId, STEERING_CMD, Stamp,
+    SteeringCmd, Topic, VehicleState,
 };
 use ddev_vehicle::config::load_toml;
 
-/// The DYC stage: its core, the state beside the trigger, the demand out.
+/// The DYC stage: its core, the state and the actuators' status beside the trigger, the
+/// demand out.
 pub struct DycStage {
     dyc: Dyc,
     scenario: Scenario,
     state: Sub<VehicleState>,
+    actuators: Sub<ActuatorStatus>,
     out: Pub<ChassisDemand>,
+    /// The steering ECU's flags as of the bridge's last status (0 = healthy).
+    steering_flags: u8,
 }
 
 impl Stage for DycStage {
@@ -35,7 +40,9 @@ impl Stage for DycStage {
                 .map_err(RuntimeError::build("DYC"))?,
             scenario: load_toml(&spec.scenario)?,
             state: Sub::open(node, &spec.state_topic())?,
+            actuators: Sub::open(node, &ACTUATOR_STATUS)?,
             out: Pub::open(node, &CHASSIS_DEMAND)?,
+            steering_flags: 0,
         })
     }
 
@@ -58,8 +65,18 @@ impl Stage for DycStage {
             return Ok(Flow::Continue);
         };
         let s = s.state;
+        // the bridge's status after its tick k − 1 (lockstep: exactly that one)
+        if header.seq > 0
+            && let Some(a) = mon.side_latest(&self.actuators, header.seq - 1)?
+        {
+            self.steering_flags = a.steering_flags;
+        }
         let speed = &self.scenario.speed;
-        let input = DycInput::from_state(&s, speed, spec.period_s(), spec.dyc_enabled);
+        let input = DycInput::from_state(&s, speed, spec.period_s(), spec.dyc_enabled)
+            .with_steering(
+                self.steering_flags != 0,
+                PathErrors::new(c.lateral_error_m, c.heading_error_rad),
+            );
         let o = self.dyc.step_on(&input, s.validity.speed_ok());
         header.trace.stamp(Stamp::DycPublished, monotonic_ns());
         self.out.send(ChassisDemand {
@@ -70,7 +87,8 @@ impl Stage for DycStage {
             yaw_rate_ref_radps: o.yaw_rate_ref_radps,
             phase_plane: o.phase_plane,
             dyc_active: u8::from(o.active),
-            _pad: [0; 7],
+            steering_fallback: u8::from(o.steering_fallback),
+            _pad: [0; 6],
         })?;
         mon.publish_health(&header)?;
         Ok(spec.flow_after(header.seq))

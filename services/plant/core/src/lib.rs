@@ -120,6 +120,21 @@ impl Plant {
         self.dt
     }
 
+    /// The angle free-castoring front wheels take now ([`TwoTrack::castor_angle_rad`]).
+    pub fn castor_angle_rad(&self) -> f64 {
+        self.model.castor_angle_rad()
+    }
+
+    /// The steering angle the actuator follows over the next tick: what the steering ECU
+    /// decoded, or, when the actuator has lost its torque (`free`), the castor angle.
+    pub fn steering_target_rad(&self, decoded_rad: f64, free: bool) -> f64 {
+        if free {
+            self.castor_angle_rad()
+        } else {
+            decoded_rad
+        }
+    }
+
     pub fn model(&self) -> &TwoTrack {
         &self.model
     }

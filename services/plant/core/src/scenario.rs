@@ -4,7 +4,7 @@
 use serde::Deserialize;
 
 use ddev_vehicle::config::{FieldError, Validate, check_positive, check_range};
-use ddev_vehicle::{ActuatorFaults, Path, PathSpec, SpeedProfile};
+use ddev_vehicle::{ActuatorFaults, Path, PathSpec, SpeedProfile, SteeringFailure};
 
 use crate::friction::Friction;
 use crate::sensors::{SensorFault, SensorModel, SensorSpec, validate_faults};
@@ -38,8 +38,10 @@ pub struct Scenario {
 #[serde(deny_unknown_fields)]
 pub struct FaultSpec {
     pub kind: FaultKind,
-    /// FL, FR, RL or RR.
-    pub wheel: Wheel,
+    /// FL, FR, RL or RR: the inverter's wheel (an inverter fault needs one; a steering fault
+    /// has none).
+    #[serde(default)]
+    pub wheel: Option<Wheel>,
     pub at_s: f64,
     /// End of the fault (default: to the end of the run).
     pub until_s: Option<f64>,
@@ -56,6 +58,24 @@ pub enum FaultKind {
     /// The wheel's torque command frames arrive with a bad CRC (a damaged harness): the
     /// inverter drops them and, after its CAN timeout, drives nothing.
     BadCrc,
+    /// The steering actuator jams at its angle (the ECU reports the fault).
+    SteeringStuck,
+    /// The steering actuator loses its torque: the front wheels castor freely.
+    SteeringFree,
+    /// The steering ECU falls silent (no feedback; the actuator holds its angle).
+    SteeringSilent,
+}
+
+impl FaultKind {
+    /// The steering failure this kind injects (`None`: an inverter fault).
+    pub fn steering(self) -> Option<SteeringFailure> {
+        match self {
+            FaultKind::SteeringStuck => Some(SteeringFailure::Stuck),
+            FaultKind::SteeringFree => Some(SteeringFailure::Free),
+            FaultKind::SteeringSilent => Some(SteeringFailure::Silent),
+            FaultKind::Motor | FaultKind::SilentInverter | FaultKind::BadCrc => None,
+        }
+    }
 }
 
 /// A wheel position.
@@ -114,13 +134,22 @@ impl Scenario {
     pub fn faults_at(&self, t_s: f64) -> ActuatorFaults {
         let mut a = ActuatorFaults::default();
         for f in &self.faults {
-            if t_s >= f.at_s && f.until_s.is_none_or(|u| t_s < u) {
-                let w = f.wheel.index();
-                match f.kind {
-                    FaultKind::Motor => a.motor[w] = true,
-                    FaultKind::SilentInverter => a.silent_inverter[w] = true,
-                    FaultKind::BadCrc => a.bad_crc[w] = true,
-                }
+            if t_s < f.at_s || f.until_s.is_some_and(|u| t_s >= u) {
+                continue;
+            }
+            if let Some(steering) = f.kind.steering() {
+                a.steering = Some(steering);
+                continue;
+            }
+            // validated: an inverter fault names its wheel
+            let Some(w) = f.wheel.map(Wheel::index) else {
+                continue;
+            };
+            match f.kind {
+                FaultKind::Motor => a.motor[w] = true,
+                FaultKind::SilentInverter => a.silent_inverter[w] = true,
+                FaultKind::BadCrc => a.bad_crc[w] = true,
+                FaultKind::SteeringStuck | FaultKind::SteeringFree | FaultKind::SteeringSilent => {}
             }
         }
         a
@@ -160,6 +189,23 @@ impl Validate for Scenario {
         .map_err(|e| e.within("initial"))?;
         for (i, f) in self.faults.iter().enumerate() {
             (|| {
+                match (f.kind.steering(), f.wheel) {
+                    (None, None) => {
+                        return Err(FieldError::new(
+                            "wheel",
+                            "(none)",
+                            "allowed: FL, FR, RL or RR (an inverter fault names its wheel)",
+                        ));
+                    }
+                    (Some(_), Some(w)) => {
+                        return Err(FieldError::new(
+                            "wheel",
+                            format!("{w:?}"),
+                            "allowed: none (a steering fault has no wheel)",
+                        ));
+                    }
+                    _ => {}
+                }
                 check_range("at_s", f.at_s, 0.0, self.duration_s)?;
                 match f.until_s {
                     Some(u) if u.is_nan() || u <= f.at_s => Err(FieldError::new(

@@ -525,6 +525,18 @@ impl TwoTrack {
     }
 
     /// Static loads, m·g split by axle (for tests and summaries).
+    /// Where free-castoring front wheels point (a steering actuator without torque): the
+    /// angle at which the front axle's slip angle, and with it its aligning moment, vanishes,
+    /// δ = atan((v_y + a φ̇) / v_x), within the rack's travel. The actuator's lag toward it
+    /// stands for the castor's own settling.
+    pub fn castor_angle_rad(&self) -> f64 {
+        let (vx, vy, r) = (self.x[ix::VX], self.x[ix::VY], self.x[ix::R]);
+        let m = &self.model;
+        ((vy + m.wx[0] * r) / vx.abs().max(m.slip_floor))
+            .atan()
+            .clamp(-m.delta_max, m.delta_max)
+    }
+
     pub fn static_wheel_loads_n(&self) -> [f64; 4] {
         self.model.loads.static_loads_n()
     }

@@ -201,7 +201,10 @@ impl<'a> PlantNode<'a> {
 
     /// Decode the frames as the ECUs would, integrate to tick k + 1, send the checkpoint.
     fn advance(&mut self, k: u64) -> Result<(), RuntimeError> {
-        let (torque_nm, delta_rad) = self.ecus.receive(&self.frames);
+        let (torque_nm, decoded_rad) = self.ecus.receive(&self.frames);
+        let delta_rad = self
+            .plant
+            .steering_target_rad(decoded_rad, self.ecus.steering_is_free());
         self.commands = Commands {
             torque_nm,
             delta_rad,
