@@ -102,6 +102,12 @@ pub const COLUMNS: &[Column] = &[
         Dyc,
         Text(|r| u8::from(r.dyc.active).to_string()),
     ),
+    col(
+        "steering_fallback",
+        "1",
+        Dyc,
+        Text(|r| u8::from(r.dyc.steering_fallback).to_string()),
+    ),
     col("mz_nm", "N m", Dyc, Num(|r| r.dyc.mz_nm)),
     col("fx_n", "N", Dyc, Num(|r| r.dyc.fx_n)),
     col("torque_fl_nm", "N m", Allocator, Num(|r| r.torque_nm[0])),

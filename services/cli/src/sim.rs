@@ -197,6 +197,12 @@ pub fn print_summary(label: &str, s: &Summary) {
         "    DYC active {:.2} s   solver failures {}   fallbacks {}   final X {:.1} m at {:.2} m/s",
         s.time_dyc_active_s, s.solver_failures, s.fallbacks, s.final_x_m, s.final_speed_mps
     );
+    if let Some(from) = s.steering_fallback_from_s {
+        println!(
+            "    steering fallback engaged at t = {from:.2} s, {:.2} s in all (path tracked by yaw moment)",
+            s.steering_fallback_s
+        );
+    }
     if let Some(e) = &s.estimation {
         println!(
             "    estimate − truth  RMS: beta {:.3} deg (max {:.3})  beta rate {:.3} deg/s  vx {:.4} m/s  yaw rate {:.3} deg/s  yaw {:.3} deg  position {:.3} m;  {} tick(s) with a part invalid",

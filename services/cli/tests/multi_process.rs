@@ -184,6 +184,59 @@ fn lockstep_multi_process_equals_the_in_process_simulation_under_faults() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// The steering fails (issue 19): its ECU falls silent for half a second, comes back, and
+/// later the actuator loses its torque (the wheels castor). `ddev run`'s processes (the
+/// steering frames over the virtual bus, the bridge's steering flags to the DYC, the plant's
+/// castoring wheels) give the same CSV as `ddev sim` byte for byte; the fallback engages
+/// twice and hands back once.
+#[test]
+fn lockstep_multi_process_equals_the_in_process_simulation_when_the_steering_fails() {
+    let out = std::env::temp_dir().join(format!("ddev-run-steering-{}", std::process::id()));
+    let faults = [
+        "--fault",
+        "steering:silent@0.5..1.0",
+        "--fault",
+        "steering:free@3.005",
+    ];
+    let run = |cmd: &[&str], dir: &Path| ddev(cmd, &faults, dir);
+    let scenario = "configs/scenarios/dlc_62kmh.toml";
+    run(&["run", "--scenario", scenario, "--dyc"], &out);
+    let printed = run(&["sim", scenario, "--dyc"], &out.join("sim"));
+    assert!(
+        printed.contains("steering fallback engaged at t = 0.54 s"),
+        "{printed}"
+    );
+    let a = std::fs::read_to_string(out.join("dlc_62kmh_ampc_dyc.csv")).unwrap();
+    let b = std::fs::read_to_string(out.join("sim/dlc_62kmh_ampc_dyc.csv")).unwrap();
+    assert_eq!(a.lines().count(), 901);
+    for (k, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        assert_eq!(x, y, "row {k} differs");
+    }
+    let col = a
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "steering_fallback")
+        .unwrap();
+    let flags: String = a
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(col).unwrap())
+        .collect();
+    // engaged from tick 54 (silent from 50, the bridge's 3-tick timeout, the next tick),
+    // handed back one second after the ECU's return, engaged again the tick after the fault
+    // report of tick 301 (the first at t ≥ 3.005 s), to the end
+    let edges: Vec<usize> = (1..flags.len())
+        .filter(|&k| flags.as_bytes()[k] != flags.as_bytes()[k - 1])
+        .collect();
+    assert_eq!(edges.len(), 3, "{edges:?}");
+    assert_eq!(edges[0], 54);
+    assert!((200..=206).contains(&edges[1]), "{edges:?}");
+    assert_eq!(edges[2], 302);
+    std::fs::remove_dir_all(&out).ok();
+}
+
 /// On estimated state (`--state estimator`: the estimator process on the plant's sensor
 /// topics, the controllers on `ddev/estimator/vehicle_state`), with sensor faults (an IMU
 /// that stops, wheel speeds that send NaN, a GNSS that jumps), `ddev run` and `ddev sim`

@@ -21,6 +21,9 @@ pub struct Summary {
     pub fallbacks: u64,
     pub final_x_m: f64,
     pub final_speed_mps: f64,
+    /// The steering-failure fallback: first tick engaged (s) and the time engaged (s).
+    pub steering_fallback_from_s: Option<f64>,
+    pub steering_fallback_s: f64,
     /// How far the estimate was from the truth (state source `estimator`).
     pub estimation: Option<EstimationErrors>,
 }
@@ -55,6 +58,8 @@ pub struct SummaryBuilder {
     fallbacks: u64,
     last_x: f64,
     last_v: f64,
+    fallback_from: Option<f64>,
+    fallback_ticks: u64,
     /// Σ e² of β, β̇, v_x, r, yaw, position; max |e_β|; estimated ticks; invalid ticks.
     est_sq: [f64; 6],
     est_max_beta: f64,
@@ -78,6 +83,8 @@ impl SummaryBuilder {
             fallbacks: 0,
             last_x: 0.0,
             last_v: 0.0,
+            fallback_from: None,
+            fallback_ticks: 0,
             est_sq: [0.0; 6],
             est_max_beta: 0.0,
             est_n: 0,
@@ -100,6 +107,10 @@ impl SummaryBuilder {
         self.fallbacks += u64::from(r.ampc.fallback != Fallback::None);
         self.last_x = r.plant.state.x_m;
         self.last_v = r.plant.state.vx_mps;
+        if r.dyc.steering_fallback {
+            self.fallback_ticks += 1;
+            self.fallback_from.get_or_insert(r.plant.state.t_s);
+        }
         if let Some(est) = &r.estimate {
             let p = &r.plant;
             let eb = (est.beta_rad - p.state.beta_rad).to_degrees();
@@ -135,6 +146,8 @@ impl SummaryBuilder {
             fallbacks: self.fallbacks,
             final_x_m: self.last_x,
             final_speed_mps: self.last_v,
+            steering_fallback_from_s: self.fallback_from,
+            steering_fallback_s: self.fallback_ticks as f64 * self.period,
             estimation: (self.est_n > 0).then(|| {
                 let rms = |i: usize| (self.est_sq[i] / self.est_n as f64).sqrt();
                 EstimationErrors {

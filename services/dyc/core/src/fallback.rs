@@ -265,3 +265,125 @@ fn design_model(p: &VehicleParams, cfg: &FallbackConfig, vx: f64) -> (DMatrix<f6
     let b = DVector::from_column_slice(&[0.0, 0.0, m.b[0], m.b[1]]);
     (a, b)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::DycConfig;
+    use ddev_vehicle::config::Load;
+
+    fn cfg() -> DycConfig {
+        DycConfig::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../configs/controllers/dyc.toml"
+        )))
+        .unwrap()
+    }
+
+    fn fallback(cfg: &DycConfig) -> SteeringFallback {
+        SteeringFallback::new(
+            &VehicleParams::paper().unwrap(),
+            cfg.fallback,
+            &cfg.lqr,
+            0.01,
+        )
+        .unwrap()
+    }
+
+    /// Spectral radius of the sampled design model (front stiffness `fraction`) under −K.
+    fn closed_loop_radius(f: &SteeringFallback, cfg: &DycConfig, vx: f64, fraction: f64) -> f64 {
+        let p = VehicleParams::paper().unwrap();
+        let plant = FallbackConfig {
+            design_front_stiffness_fraction: fraction,
+            ..cfg.fallback
+        };
+        let (a, b) = design_model(&p, &plant, vx);
+        let (phi, gamma) = zero_order_hold(&a, &b, 0.01);
+        let k = DVector::from_column_slice(&f.gains_at(vx));
+        let closed = phi - gamma * k.transpose();
+        closed
+            .complex_eigenvalues()
+            .iter()
+            .map(|l| l.norm())
+            .fold(0.0, f64::max)
+    }
+
+    /// The schedule stabilises its design model (wheels held) at every speed between its grid
+    /// points too, and the free-castoring model (no front force) as well: one gain set
+    /// for the failures the ECU cannot tell apart.
+    #[test]
+    fn the_gains_stabilise_held_and_free_front_wheels_at_every_speed() {
+        let c = cfg();
+        let f = fallback(&c);
+        let mut vx = 3.0;
+        while vx <= c.lqr.schedule_max_mps {
+            for fraction in [1.0, 0.0] {
+                let rho = closed_loop_radius(&f, &c, vx, fraction);
+                assert!(
+                    rho < 1.0,
+                    "vx {vx} m/s, front fraction {fraction}: radius {rho}"
+                );
+            }
+            vx += 0.37;
+        }
+    }
+
+    #[test]
+    fn the_switch_engages_at_once_ramps_and_releases_only_after_the_release_time() {
+        let c = cfg();
+        let mut f = fallback(&c);
+        let handover_ticks = (c.fallback.handover_s / 0.01).round() as usize;
+        let release_ticks = (c.fallback.release_s / 0.01).round() as usize;
+        assert!(!f.switch(false, 17.0));
+        assert_eq!(f.factor(), 0.0);
+        assert!(f.switch(true, 17.0), "engaged on the first failed tick");
+        for _ in 1..handover_ticks {
+            f.switch(true, 17.0);
+            assert!(f.factor() < 1.0);
+        }
+        f.switch(true, 17.0);
+        assert!((f.factor() - 1.0).abs() < 1e-9, "{}", f.factor());
+        // healthy for less than the release time, then a failure again: still engaged
+        for _ in 0..release_ticks - 1 {
+            assert!(f.switch(false, 17.0));
+        }
+        assert!(f.switch(true, 17.0));
+        for _ in 0..release_ticks - 1 {
+            assert!(f.switch(false, 17.0));
+        }
+        assert!(!f.switch(false, 17.0), "released after release_s healthy");
+        assert!(f.factor() < 1.0 && f.factor() > 0.0, "ramps back out");
+    }
+
+    #[test]
+    fn the_speed_target_ramps_down_to_the_safe_speed_and_never_above_the_profile() {
+        let c = cfg();
+        let mut f = fallback(&c);
+        assert_eq!(f.speed_target(17.0, 0.3), (17.0, 0.3), "not engaged");
+        f.switch(true, 17.0);
+        let (t1, a1) = f.speed_target(17.0, 0.0);
+        assert!((t1 - (17.0 - c.fallback.decel_mps2 * 0.01)).abs() < 1e-12);
+        assert_eq!(a1, -c.fallback.decel_mps2);
+        let mut t = t1;
+        for _ in 0..1000 {
+            t = f.speed_target(17.0, 0.0).0;
+        }
+        assert_eq!(t, c.fallback.safe_speed_mps);
+        assert_eq!(
+            f.speed_target(5.0, -1.0),
+            (5.0, -1.0),
+            "a slower profile wins"
+        );
+    }
+
+    #[test]
+    fn a_disabled_fallback_never_engages() {
+        let mut c = cfg();
+        c.fallback.enabled = false;
+        let mut f = fallback(&c);
+        for _ in 0..10 {
+            assert!(!f.switch(true, 17.0));
+        }
+        assert_eq!(f.factor(), 0.0);
+    }
+}
