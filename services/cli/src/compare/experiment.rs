@@ -62,6 +62,9 @@ pub struct Variant {
     /// The controllers' state: `plant` (ground truth, default) or `estimator`.
     #[serde(default)]
     pub state: ddev_vehicle::StateSource,
+    /// Whether the steering-failure fallback may engage (default: as configs/controllers/
+    /// dyc.toml says; `false` shows what the vehicle does without it).
+    pub steering_fallback: Option<bool>,
 }
 
 /// `[[delta]]`: a ΔRMS row, (RMS_other − RMS_first)/RMS_other·100 (positive: `first` better).
@@ -154,6 +157,9 @@ pub fn setup_for(exp_dir: &Path, exp: &Experiment, v: &Variant) -> anyhow::Resul
     }
     .setup(Some(&scenario))?;
     base.state_source = v.state;
+    if let Some(on) = v.steering_fallback {
+        base.dyc.fallback.enabled = on;
+    }
     base.scenario.faults.extend(v.faults.iter().copied());
     ddev_vehicle::config::Validate::validate(&base.scenario)
         .map_err(|e| anyhow::anyhow!("variant {}: {e}", v.label))?;

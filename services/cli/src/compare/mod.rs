@@ -31,6 +31,8 @@ struct Outcome {
     variant: Variant,
     summary: Summary,
     rows: Vec<SimRow>,
+    /// The cone strikes, on an ISO 3888 course.
+    cones: Option<ddev_vehicle::path::cones::ConeScore>,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
@@ -77,8 +79,10 @@ fn run_variants(
     );
     let run_one = |v: &Variant| -> anyhow::Result<(Outcome, f64)> {
         let setup = setup_for(exp_dir, exp, v)?;
+        let (params, course) = (setup.params.clone(), setup.scenario.path.clone());
         let csv = out.join(format!("{}.csv", v.label));
         let (summary, rows, wall) = sim::run_variant(setup, Some(&csv))?;
+        let cones = ddev_sim::cone_score(&params, &course, &rows);
         bar.inc(1);
         bar.set_message(v.label.clone());
         Ok((
@@ -86,6 +90,7 @@ fn run_variants(
                 variant: v.clone(),
                 summary,
                 rows,
+                cones,
             },
             wall,
         ))

@@ -114,13 +114,28 @@ pub fn report_markdown(
         experiment.display()
     );
     let _ = writeln!(report, "{table}\n");
-    let _ = writeln!(
-        report,
-        "| variant | max \\|ΔY\\| (m) | max \\|β\\| (deg) | DYC active (s) | solver failures | fallbacks |\n|---|---|---|---|---|---|"
+    // columns that only some experiments have: cones (an ISO 3888 course), the steering
+    // fallback (a variant whose steering fails)
+    let cones = outcomes.iter().all(|o| o.cones.is_some());
+    let steering = outcomes
+        .iter()
+        .any(|o| o.summary.steering_fallback_from_s.is_some());
+    let mut head = String::from(
+        "| variant | max \\|ΔY\\| (m) | max \\|β\\| (deg) | DYC active (s) | solver failures | fallbacks |",
     );
+    let mut rule = String::from("|---|---|---|---|---|---|");
+    if cones {
+        head.push_str(" cones struck | gates missed | ISO 3888 |");
+        rule.push_str("---|---|---|");
+    }
+    if steering {
+        head.push_str(" steering fallback from (s) | final speed (m/s) |");
+        rule.push_str("---|---|");
+    }
+    let _ = writeln!(report, "{head}\n{rule}");
     for o in outcomes {
         let s = &o.summary;
-        let _ = writeln!(
+        let _ = write!(
             report,
             "| {} | {:.4} | {:.3} | {:.2} | {} | {} |",
             o.variant.label,
@@ -130,6 +145,26 @@ pub fn report_markdown(
             s.solver_failures,
             s.fallbacks
         );
+        if let (true, Some(c)) = (cones, &o.cones) {
+            let verdict = if c.passed() { "passed" } else { "failed" };
+            let _ = write!(
+                report,
+                " {} of {} | {} | {verdict} |",
+                c.strikes().len(),
+                c.cones().len(),
+                c.missed_gates().len()
+            );
+        }
+        if steering {
+            match s.steering_fallback_from_s {
+                Some(t) => {
+                    let _ = write!(report, " {t:.2} |");
+                }
+                None => report.push_str(" – |"),
+            }
+            let _ = write!(report, " {:.2} |", s.final_speed_mps);
+        }
+        report.push('\n');
     }
     let _ = writeln!(report);
     if outcomes.iter().any(|o| o.summary.estimation.is_some()) {

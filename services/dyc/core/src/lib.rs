@@ -294,13 +294,13 @@ impl Dyc {
         if factor > 0.0 && out.status == DycStatus::Ok && inp.lateral_state_ok {
             let f = inp.path;
             if f.lateral_error_m.is_finite() && f.course_error_rad.is_finite() {
-                let mz = self.fallback.moment(
-                    inp.vx_mps,
-                    inp.beta_rad,
-                    inp.yaw_rate_radps,
-                    &f,
-                    self.moment_cap_nm(inp.mu),
-                );
+                // what the motors can still give beside the braking: the vehicle must slow
+                let cap = self
+                    .moment_cap_nm(inp.mu)
+                    .min(self.moment_beside_nm(out.fx_n));
+                let mz =
+                    self.fallback
+                        .moment(inp.vx_mps, inp.beta_rad, inp.yaw_rate_radps, &f, cap);
                 out.mz_nm += factor * (mz - out.mz_nm);
             }
         }
@@ -311,6 +311,14 @@ impl Dyc {
     fn moment_cap_nm(&self, mu: f64) -> f64 {
         let c = &self.params.chassis;
         mu * c.mass_kg * GRAVITY_MPS2 * c.track_width_m / 2.0
+    }
+
+    /// The largest yaw moment the four motors give beside a longitudinal force `fx_n`: each
+    /// wheel's force is within ±T_max/r_w, so (d/2)(4 T_max/r_w − |F_x|).
+    fn moment_beside_nm(&self, fx_n: f64) -> f64 {
+        let p = &self.params;
+        let wheel_n = p.motor.peak_torque_nm / p.tire.wheel_radius_m;
+        p.chassis.track_width_m / 2.0 * (4.0 * wheel_n - fx_n.abs()).max(0.0)
     }
 
     /// The DYC of the paper and the speed loop.
