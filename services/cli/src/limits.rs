@@ -40,19 +40,35 @@ pub struct Args {
     pub out: PathBuf,
 }
 
-/// The controllers compared: LTV MPC and AMPC, each without and with DYC.
-fn variants() -> [VariantArgs; 4] {
+/// The controllers compared, labelled: LTV MPC and AMPC, each without and with DYC, and the
+/// steering-failure fallback (AMPC + DYC with the steering failed from the entry: the front
+/// wheels castoring, or jammed straight ahead) — the fallback also slows the vehicle, so its
+/// rows are entry speeds.
+fn variants() -> Vec<(String, VariantArgs)> {
     let v = |controller, dyc| VariantArgs {
         controller,
         dyc,
         ..Default::default()
     };
-    [
+    let failed = |how: &str| {
+        let mut a = v(Controller::Ampc, true);
+        if let Ok(f) = format!("steering:{how}@0").parse() {
+            a.faults.push(f);
+        }
+        (format!("ampc_dyc_steering_{how}"), a)
+    };
+    let mut list: Vec<(String, VariantArgs)> = [
         v(Controller::LtvMpc, false),
         v(Controller::LtvMpc, true),
         v(Controller::Ampc, false),
         v(Controller::Ampc, true),
     ]
+    .into_iter()
+    .map(|a| (a.label(), a))
+    .collect();
+    list.push(failed("free"));
+    list.push(failed("stuck"));
+    list
 }
 
 /// What bisection found for one controller on one road.
@@ -86,14 +102,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
     }
     let path = scenario.build_path();
-    let jobs: Vec<(usize, usize)> = (0..4)
+    let variants = variants();
+    let jobs: Vec<(usize, usize)> = (0..variants.len())
         .flat_map(|v| (0..args.mu.len()).map(move |m| (v, m)))
         .collect();
     println!(
         "ddev limits: {} on mu {:?}, {} controllers, entry speeds {}..{} km/h by bisection",
         scenario.name,
         args.mu,
-        variants().len(),
+        variants.len(),
         args.min_kmh,
         args.max_kmh
     );
@@ -101,8 +118,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let found: Vec<anyhow::Result<(Limit, Vec<u32>)>> = jobs
         .par_iter()
         .map(|&(v, m)| {
-            let mut setup = variants()[v].setup(None)?;
+            let mut setup = variants[v].1.setup(None)?;
+            let faults = std::mem::take(&mut setup.scenario.faults);
             setup.scenario = scenario.clone();
+            setup.scenario.faults.extend(faults);
             setup.scenario.friction = Friction::Uniform { mu: args.mu[m] };
             let limit = bisect(args.min_kmh, args.max_kmh, |kmh| passes(&setup, &path, kmh))?;
             let mut fails_below = Vec::new();
@@ -118,8 +137,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         })
         .collect();
     bar.finish_and_clear();
-    let mut table = vec![vec![Limit::Below(0); args.mu.len()]; 4];
-    let labels: Vec<String> = variants().iter().map(VariantArgs::label).collect();
+    let mut table = vec![vec![Limit::Below(0); args.mu.len()]; variants.len()];
+    let labels: Vec<String> = variants.into_iter().map(|(l, _)| l).collect();
     let mut exceptions = String::new();
     for (&(v, m), r) in jobs.iter().zip(found) {
         let (limit, fails_below) = r?;
@@ -200,7 +219,13 @@ fn passes(base: &SimSetup, path: &Path, kmh: u32) -> anyhow::Result<bool> {
         speed_kmh: f64::from(kmh),
     };
     s.scenario.initial.vx_mps = None;
-    s.scenario.duration_s = (path.length() / v).clamp(1.0, 120.0);
+    // a run whose steering fails is slowed by the fallback: give it the time to the course's end
+    let slowest = if s.scenario.faults.is_empty() {
+        v
+    } else {
+        v.min(s.dyc.fallback.safe_speed_mps)
+    };
+    s.scenario.duration_s = (path.length() / slowest).clamp(1.0, 120.0);
     let mut rows = Vec::new();
     Simulation::with_path(s, path.clone())?.run(|r| rows.push(*r));
     let score = ddev_sim::cone_score(&base.params, &base.scenario.path, &rows)

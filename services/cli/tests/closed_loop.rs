@@ -198,7 +198,15 @@ fn limits_finds_a_passing_speed_with_a_failing_one_above_it() {
         "--out",
         dir.to_str().unwrap(),
     ]);
-    for want in ["ltv_mpc", "ltv_mpc_dyc", "ampc", "ampc_dyc", "mu = 0.6"] {
+    for want in [
+        "ltv_mpc",
+        "ltv_mpc_dyc",
+        "ampc",
+        "ampc_dyc",
+        "ampc_dyc_steering_free",
+        "ampc_dyc_steering_stuck",
+        "mu = 0.6",
+    ] {
         assert!(text.contains(want), "{want}: {text}");
     }
     for f in ["limits.md", "limits.csv", "limits.png"] {
