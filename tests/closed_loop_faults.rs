@@ -12,15 +12,10 @@
 mod support;
 
 use ddev_plant::{FaultKind, FaultSpec, Wheel};
-use ddev_sim::{SimRow, SimSetup, Simulation, Summary};
+use ddev_sim::{SimRow, SimSetup, Summary};
+use support::{max_abs, run};
 
 const FAULT_AT_S: f64 = 1.0;
-
-fn run(setup: SimSetup) -> (Summary, Vec<SimRow>) {
-    let mut rows = Vec::new();
-    let s = Simulation::new(setup).unwrap().run(|r| rows.push(*r));
-    (s, rows)
-}
 
 fn with_fault(kind: FaultKind, wheel: Wheel) -> SimSetup {
     let mut s = support::setup("dlc_62kmh.toml", "ampc.toml", true);
@@ -31,10 +26,6 @@ fn with_fault(kind: FaultKind, wheel: Wheel) -> SimSetup {
         until_s: None,
     });
     s
-}
-
-fn max_abs(rows: &[SimRow], f: impl Fn(&SimRow) -> f64) -> f64 {
-    rows.iter().map(|r| f(r).abs()).fold(0.0, f64::max)
 }
 
 /// The vehicle stays stable and on the path: sideslip, lateral error and speed stay near the

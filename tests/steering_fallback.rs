@@ -14,15 +14,10 @@
 mod support;
 
 use ddev_plant::{FaultKind, FaultSpec};
-use ddev_sim::{SimRow, SimSetup, Simulation, Summary};
+use ddev_sim::{SimRow, SimSetup};
+use support::{max_abs, run};
 
 const FAULT_AT_S: f64 = 1.0;
-
-fn run(setup: SimSetup) -> (Summary, Vec<SimRow>) {
-    let mut rows = Vec::new();
-    let s = Simulation::new(setup).unwrap().run(|r| rows.push(*r));
-    (s, rows)
-}
 
 fn failing(kind: FaultKind, fallback: bool) -> SimSetup {
     let mut s = support::setup("dlc_62kmh.toml", "ampc.toml", true);
@@ -34,10 +29,6 @@ fn failing(kind: FaultKind, fallback: bool) -> SimSetup {
         until_s: None,
     });
     s
-}
-
-fn max_abs(rows: &[SimRow], f: impl Fn(&SimRow) -> f64) -> f64 {
-    rows.iter().map(|r| f(r).abs()).fold(0.0, f64::max)
 }
 
 fn first_engaged(rows: &[SimRow]) -> Option<u64> {

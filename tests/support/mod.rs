@@ -9,7 +9,7 @@ use ddev_allocator::AllocatorConfig;
 use ddev_ampc::MpcConfig;
 use ddev_dyc::DycConfig;
 use ddev_plant::Scenario;
-use ddev_sim::SimSetup;
+use ddev_sim::{SimRow, SimSetup, Simulation, Summary};
 use ddev_vehicle::VehicleParams;
 
 pub fn configs() -> PathBuf {
@@ -34,4 +34,16 @@ pub fn setup(scenario: &str, mpc: &str, dyc: bool) -> SimSetup {
         estimator: ddev_estimator::EstimatorConfig::load(&c.join("controllers/estimator.toml"))
             .unwrap(),
     }
+}
+
+/// Run a set-up to its end: the summary and every row.
+pub fn run(setup: SimSetup) -> (Summary, Vec<SimRow>) {
+    let mut rows = Vec::new();
+    let s = Simulation::new(setup).unwrap().run(|r| rows.push(*r));
+    (s, rows)
+}
+
+/// The largest |f(row)| over the rows.
+pub fn max_abs(rows: &[SimRow], f: impl Fn(&SimRow) -> f64) -> f64 {
+    rows.iter().map(|r| f(r).abs()).fold(0.0, f64::max)
 }

@@ -134,13 +134,31 @@ fn ddev(cmd: &[&str], extra: &[&str], dir: &Path) -> String {
     String::from_utf8_lossy(&o.stdout).to_string()
 }
 
+/// `ddev run` (lockstep processes) and `ddev sim` of the 62 km/h double lane change with
+/// `--dyc` and `faults`: asserts the two CSVs equal byte for byte; returns what `ddev sim`
+/// printed and the CSV.
+fn run_equals_sim_under(name: &str, faults: &[&str]) -> (String, String) {
+    let out = std::env::temp_dir().join(format!("ddev-run-{name}-{}", std::process::id()));
+    let run = |cmd: &[&str], dir: &Path| ddev(cmd, faults, dir);
+    let scenario = "configs/scenarios/dlc_62kmh.toml";
+    run(&["run", "--scenario", scenario, "--dyc"], &out);
+    let printed = run(&["sim", scenario, "--dyc"], &out.join("sim"));
+    let a = std::fs::read_to_string(out.join("dlc_62kmh_ampc_dyc.csv")).unwrap();
+    let b = std::fs::read_to_string(out.join("sim/dlc_62kmh_ampc_dyc.csv")).unwrap();
+    assert_eq!(a.lines().count(), 901);
+    for (k, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        assert_eq!(x, y, "row {k} differs");
+    }
+    std::fs::remove_dir_all(&out).ok();
+    (printed, a)
+}
+
 /// With faults injected (`--fault`): a hub motor that fails, an inverter that falls silent
 /// and a solver that hits its iteration limit every 7th tick, `ddev run`'s processes (the
 /// feedback frames over the virtual bus, the bridge's actuator status to the allocator) give
 /// the same CSV as `ddev sim` byte for byte, and the lost wheels show in it.
 #[test]
 fn lockstep_multi_process_equals_the_in_process_simulation_under_faults() {
-    let out = std::env::temp_dir().join(format!("ddev-run-faults-{}", std::process::id()));
     let faults = [
         "--fault",
         "motor:RL@1.0",
@@ -149,17 +167,8 @@ fn lockstep_multi_process_equals_the_in_process_simulation_under_faults() {
         "--fault",
         "solver:every=7",
     ];
-    let run = |cmd: &[&str], dir: &Path| ddev(cmd, &faults, dir);
-    let scenario = "configs/scenarios/dlc_62kmh.toml";
-    run(&["run", "--scenario", scenario, "--dyc"], &out);
-    let printed = run(&["sim", scenario, "--dyc"], &out.join("sim"));
+    let (printed, a) = run_equals_sim_under("faults", &faults);
     assert!(printed.contains("fallbacks 128"), "{printed}");
-    let a = std::fs::read_to_string(out.join("dlc_62kmh_ampc_dyc.csv")).unwrap();
-    let b = std::fs::read_to_string(out.join("sim/dlc_62kmh_ampc_dyc.csv")).unwrap();
-    assert_eq!(a.lines().count(), 901);
-    for (k, (x, y)) in a.lines().zip(b.lines()).enumerate() {
-        assert_eq!(x, y, "row {k} differs");
-    }
     // wheels_available (FL FR RL RR): RL out from t = 1.01 s; FR out while silent
     let col = a
         .lines()
@@ -181,7 +190,6 @@ fn lockstep_multi_process_equals_the_in_process_simulation_under_faults() {
     assert_eq!(at("1.500"), "1101");
     assert_eq!(at("2.500"), "1001");
     assert_eq!(at("4.000"), "1101");
-    std::fs::remove_dir_all(&out).ok();
 }
 
 /// The steering fails (issue 19): its ECU falls silent for half a second, comes back, and
@@ -191,27 +199,17 @@ fn lockstep_multi_process_equals_the_in_process_simulation_under_faults() {
 /// twice and hands back once.
 #[test]
 fn lockstep_multi_process_equals_the_in_process_simulation_when_the_steering_fails() {
-    let out = std::env::temp_dir().join(format!("ddev-run-steering-{}", std::process::id()));
     let faults = [
         "--fault",
         "steering:silent@0.5..1.0",
         "--fault",
         "steering:free@3.005",
     ];
-    let run = |cmd: &[&str], dir: &Path| ddev(cmd, &faults, dir);
-    let scenario = "configs/scenarios/dlc_62kmh.toml";
-    run(&["run", "--scenario", scenario, "--dyc"], &out);
-    let printed = run(&["sim", scenario, "--dyc"], &out.join("sim"));
+    let (printed, a) = run_equals_sim_under("steering", &faults);
     assert!(
         printed.contains("steering fallback engaged at t = 0.54 s"),
         "{printed}"
     );
-    let a = std::fs::read_to_string(out.join("dlc_62kmh_ampc_dyc.csv")).unwrap();
-    let b = std::fs::read_to_string(out.join("sim/dlc_62kmh_ampc_dyc.csv")).unwrap();
-    assert_eq!(a.lines().count(), 901);
-    for (k, (x, y)) in a.lines().zip(b.lines()).enumerate() {
-        assert_eq!(x, y, "row {k} differs");
-    }
     let col = a
         .lines()
         .next()
@@ -234,7 +232,6 @@ fn lockstep_multi_process_equals_the_in_process_simulation_when_the_steering_fai
     assert_eq!(edges[0], 54);
     assert!((200..=206).contains(&edges[1]), "{edges:?}");
     assert_eq!(edges[2], 302);
-    std::fs::remove_dir_all(&out).ok();
 }
 
 /// On estimated state (`--state estimator`: the estimator process on the plant's sensor
