@@ -52,6 +52,7 @@ fn main() {
             Ok(e) => e,
             Err(e) => return eprintln!("{e}"),
         },
+        mismatch: ddev_sim::Mismatch::default(),
     };
     let Ok(mut sim) = Simulation::new(setup) else {
         return;

@@ -30,6 +30,7 @@ fn main() {
             solver_fault_every: 0,
             state_source: ddev_vehicle::StateSource::Plant,
             estimator: EstimatorConfig::load(&root.join("controllers/estimator.toml"))?,
+            mismatch: ddev_sim::Mismatch::default(),
         })
     };
     let setup = match load() {

@@ -33,6 +33,7 @@ pub fn setup(scenario: &str, mpc: &str, dyc: bool) -> SimSetup {
         state_source: ddev_vehicle::StateSource::Plant,
         estimator: ddev_estimator::EstimatorConfig::load(&c.join("controllers/estimator.toml"))
             .unwrap(),
+        mismatch: ddev_sim::Mismatch::default(),
     }
 }
 

@@ -129,6 +129,7 @@ impl VariantArgs {
             solver_fault_every: 0,
             state_source: self.state.into(),
             estimator: embedded::load_or(self.estimator_config.as_ref(), embedded::ESTIMATOR)?,
+            mismatch: ddev_sim::Mismatch::default(),
         };
         crate::fault::apply_to_setup(&self.faults, &mut setup);
         ddev_vehicle::config::Validate::validate(&setup.scenario)

@@ -72,6 +72,7 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
         solver_fault_every: 0,
         state_source: ddev_vehicle::StateSource::Plant,
         estimator: load_toml(&c.join("controllers/estimator.toml")).unwrap(),
+        mismatch: ddev_sim::Mismatch::default(),
     };
     let mut single = format!("{}\n", trace::HEADER);
     let mut allocated = Vec::new();

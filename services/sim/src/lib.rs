@@ -51,6 +51,39 @@ pub struct SimSetup {
     pub state_source: StateSource,
     /// configs/controllers/estimator.toml.
     pub estimator: EstimatorConfig,
+    /// How the plant differs from the controllers' model (a robustness study; default: not).
+    pub mismatch: Mismatch,
+}
+
+/// A plant that is not what the controllers assume (issue 19's robustness table): its mass,
+/// yaw inertia and cornering stiffnesses scaled, and the road μ the controllers are told.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Mismatch {
+    /// The plant's mass, yaw inertia and (both axles') cornering stiffness as multiples of
+    /// the controllers' (None: 1).
+    pub mass_scale: Option<f64>,
+    pub yaw_inertia_scale: Option<f64>,
+    pub cornering_scale: Option<f64>,
+    /// The road μ the controllers assume (None: the road's own, a perfect μ estimate).
+    pub assumed_mu: Option<f64>,
+}
+
+impl Mismatch {
+    /// The plant's vehicle: the controllers' `params` with the scales applied.
+    pub fn plant_params(&self, params: &VehicleParams) -> VehicleParams {
+        let mut p = params.clone();
+        p.chassis.mass_kg *= self.mass_scale.unwrap_or(1.0);
+        p.chassis.yaw_inertia_kg_m2 *= self.yaw_inertia_scale.unwrap_or(1.0);
+        let c = self.cornering_scale.unwrap_or(1.0);
+        p.tire.cornering_stiffness_front_n_per_rad *= c;
+        p.tire.cornering_stiffness_rear_n_per_rad *= c;
+        p
+    }
+
+    /// The μ the controllers get where the road has `road_mu`.
+    pub fn mu_told(&self, road_mu: f64) -> f64 {
+        self.assumed_mu.unwrap_or(road_mu)
+    }
 }
 
 /// Why a simulation could not be built.
@@ -149,7 +182,8 @@ impl Simulation {
     /// of a short run's set-up).
     pub fn with_path(mut setup: SimSetup, path: Path) -> Result<Self, SimError> {
         setup.mpc.time_limit_fraction = 0.0;
-        let plant = Plant::for_scenario(&setup.params, &setup.scenario);
+        let plant =
+            Plant::for_scenario(&setup.mismatch.plant_params(&setup.params), &setup.scenario);
         let p = setup.control_period_s;
         let steps = (p / plant.dt()).round();
         if !(0.001..=0.1).contains(&p) || (steps * plant.dt() - p).abs() > 1e-9 {
@@ -224,14 +258,18 @@ impl Simulation {
             o.state.wheel_speed_radps,
             o.state.delta_rad,
         );
-        let mu = self.plant.friction().nominal_mu(o.state.distance_m);
+        let mismatch = self.setup.mismatch;
+        let mu = mismatch.mu_told(self.plant.friction().nominal_mu(o.state.distance_m));
         let friction = self.plant.friction();
         let estimate = self.estimation.as_mut().map(|(sensors, estimator)| {
             let mut frame = sensors.sample(&o);
             // the inverters' feedback of tick k − 1 (none before the first)
             frame.torque_nm = (self.tick > 0).then_some(self.actuators.torque_actual_nm);
             // the road's μ where the estimate says the car is (as the estimator node does)
-            estimator.step(&frame, friction.nominal_mu(estimator.distance_m()))
+            estimator.step(
+                &frame,
+                mismatch.mu_told(friction.nominal_mu(estimator.distance_m())),
+            )
         });
         let s = estimate.unwrap_or_else(|| o.ground_truth(mu));
         let ampc = self.ampc.step_on(&s, s.validity.steering_ok());
@@ -301,5 +339,31 @@ impl Simulation {
             on_row(&row);
         }
         summary.finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mismatch_scales_the_plants_vehicle_only_where_it_says() {
+        let p = VehicleParams::paper().unwrap();
+        assert_eq!(Mismatch::default().plant_params(&p), p);
+        let m = Mismatch {
+            mass_scale: Some(1.2),
+            cornering_scale: Some(0.8),
+            assumed_mu: Some(0.6),
+            ..Default::default()
+        };
+        let q = m.plant_params(&p);
+        assert_eq!(q.chassis.mass_kg, p.chassis.mass_kg * 1.2);
+        assert_eq!(q.chassis.yaw_inertia_kg_m2, p.chassis.yaw_inertia_kg_m2);
+        assert_eq!(
+            q.tire.cornering_stiffness_rear_n_per_rad,
+            p.tire.cornering_stiffness_rear_n_per_rad * 0.8
+        );
+        assert_eq!(m.mu_told(0.45), 0.6);
+        assert_eq!(Mismatch::default().mu_told(0.45), 0.45);
     }
 }

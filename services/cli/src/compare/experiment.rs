@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use ddev_ampc::Schedule;
 use ddev_sim::{SimSetup, Summary};
-use ddev_vehicle::config::{FieldError, Validate};
+use ddev_vehicle::config::{FieldError, Validate, check_range};
 use serde::Deserialize;
 
 use crate::sim;
@@ -65,6 +65,15 @@ pub struct Variant {
     /// Whether the steering-failure fallback may engage (default: as configs/controllers/
     /// dyc.toml says; `false` shows what the vehicle does without it).
     pub steering_fallback: Option<bool>,
+    /// A plant unlike the controllers' model (the robustness table): its mass, yaw inertia
+    /// and cornering stiffness as multiples of `configs/vehicle/paper.toml`'s, in [0.5, 2].
+    pub plant_mass_scale: Option<f64>,
+    pub plant_yaw_inertia_scale: Option<f64>,
+    pub plant_cornering_scale: Option<f64>,
+    /// The road of this variant (default: the scenario's), e.g. `{ kind = "uniform", mu = 0.45 }`.
+    pub road: Option<ddev_plant::Friction>,
+    /// The road μ the controllers assume (default: the road's own).
+    pub assumed_mu: Option<f64>,
 }
 
 /// `[[delta]]`: a ΔRMS row, (RMS_other − RMS_first)/RMS_other·100 (positive: `first` better).
@@ -114,6 +123,25 @@ impl Validate for Experiment {
                     "allowed: 1 to 64 characters of A-Z a-z 0-9 _ - (it names files under --out)",
                 ));
             }
+            for (field, value, lo, hi) in [
+                ("plant_mass_scale", v.plant_mass_scale, 0.5, 2.0),
+                (
+                    "plant_yaw_inertia_scale",
+                    v.plant_yaw_inertia_scale,
+                    0.5,
+                    2.0,
+                ),
+                ("plant_cornering_scale", v.plant_cornering_scale, 0.5, 2.0),
+                ("assumed_mu", v.assumed_mu, 0.05, 1.5),
+            ] {
+                if let Some(x) = value {
+                    check_range(field, x, lo, hi).map_err(|e| e.within(&v.label))?;
+                }
+            }
+            if let Some(road) = &v.road {
+                road.validate()
+                    .map_err(|e| e.within(&format!("{}.road", v.label)))?;
+            }
             if labels[..i].contains(&v.label.as_str()) {
                 return Err(FieldError::new(
                     "variant.label",
@@ -146,6 +174,17 @@ impl Validate for Experiment {
     }
 }
 
+/// The plant-model mismatch of variant `v` (its numbers checked by [`Experiment`]'s
+/// validation when the file loads).
+fn mismatch(v: &Variant) -> ddev_sim::Mismatch {
+    ddev_sim::Mismatch {
+        mass_scale: v.plant_mass_scale,
+        yaw_inertia_scale: v.plant_yaw_inertia_scale,
+        cornering_scale: v.plant_cornering_scale,
+        assumed_mu: v.assumed_mu,
+    }
+}
+
 /// The closed-loop set-up of variant `v` (paths relative to the experiment's folder).
 pub fn setup_for(exp_dir: &Path, exp: &Experiment, v: &Variant) -> anyhow::Result<SimSetup> {
     let scenario = exp_dir.join(&exp.scenario);
@@ -160,6 +199,10 @@ pub fn setup_for(exp_dir: &Path, exp: &Experiment, v: &Variant) -> anyhow::Resul
     if let Some(on) = v.steering_fallback {
         base.dyc.fallback.enabled = on;
     }
+    if let Some(road) = &v.road {
+        base.scenario.friction = road.clone();
+    }
+    base.mismatch = mismatch(v);
     base.scenario.faults.extend(v.faults.iter().copied());
     ddev_vehicle::config::Validate::validate(&base.scenario)
         .map_err(|e| anyhow::anyhow!("variant {}: {e}", v.label))?;
@@ -179,4 +222,49 @@ pub fn setup_for(exp_dir: &Path, exp: &Experiment, v: &Variant) -> anyhow::Resul
             .map_err(|e| anyhow::anyhow!("variant {}: {e}", v.label))?;
     }
     Ok(base)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ddev_vehicle::config::parse_toml;
+
+    const BASE: &str = "name = \"x\"\ntitle = \"t\"\nscenario = \"s.toml\"\ncolumns = \
+                        [\"lateral_error\"]\n\n[[variant]]\nlabel = \"a\"\nmpc = \"m.toml\"\n";
+
+    fn load(extra: &str) -> Result<Experiment, String> {
+        parse_toml::<Experiment>(&format!("{BASE}{extra}"), Path::new("e.toml"))
+            .map_err(|e| e.to_string())
+    }
+
+    /// Every experiment under configs/experiments loads (the robustness and steering-failure
+    /// ones use the variant fields below).
+    #[test]
+    fn every_experiment_in_configs_loads() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/experiments");
+        let mut n = 0;
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            let text = std::fs::read_to_string(&p).unwrap();
+            parse_toml::<Experiment>(&text, &p).unwrap_or_else(|e| panic!("{e}"));
+            n += 1;
+        }
+        assert!(n >= 12, "{n}");
+    }
+
+    #[test]
+    fn a_mismatch_out_of_range_is_refused_with_its_variant_and_field() {
+        let e = load("plant_mass_scale = 5.0\n").unwrap_err();
+        assert!(
+            e.contains("a.plant_mass_scale = 5: allowed: [0.5, 2]"),
+            "{e}"
+        );
+        let e = load("assumed_mu = nan\n").unwrap_err();
+        assert!(e.contains("a.assumed_mu"), "{e}");
+        let e = load("road = { kind = \"uniform\", mu = 9.0 }\n").unwrap_err();
+        assert!(e.contains("a.road.mu = 9"), "{e}");
+        let ok = load("plant_cornering_scale = 0.8\nassumed_mu = 0.6\n").unwrap();
+        let m = mismatch(&ok.variant[0]);
+        assert_eq!((m.cornering_scale, m.assumed_mu), (Some(0.8), Some(0.6)));
+    }
 }
