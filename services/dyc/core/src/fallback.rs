@@ -175,11 +175,6 @@ impl SteeringFallback {
         std::array::from_fn(|s| gi[s] + (gj[s] - gi[s]) * w)
     }
 
-    /// Whether the fallback is engaged (after this tick's [`SteeringFallback::switch`]).
-    pub fn engaged(&self) -> bool {
-        self.engaged
-    }
-
     /// The hand-over factor: 0 = the DYC's moment, 1 = the fallback's.
     pub fn factor(&self) -> f64 {
         self.factor
@@ -240,14 +235,6 @@ impl SteeringFallback {
         let x = [e.lateral_error_m, e.course_error_rad - beta, beta, yaw_rate];
         let cap = cap_nm.min(self.cfg.mz_max_nm);
         (-(0..STATES).map(|i| k[i] * x[i]).sum::<f64>()).clamp(-cap, cap)
-    }
-
-    /// Back to healthy and disengaged (a controller reset).
-    pub fn reset(&mut self) {
-        self.engaged = false;
-        self.healthy_ticks = 0;
-        self.factor = 0.0;
-        self.ramp_mps = None;
     }
 }
 

@@ -313,12 +313,16 @@ impl Dyc {
         mu * c.mass_kg * GRAVITY_MPS2 * c.track_width_m / 2.0
     }
 
+    /// The four motors' largest longitudinal force, 4 T_max/r_w, N.
+    fn motor_force_max_n(&self) -> f64 {
+        let p = &self.params;
+        4.0 * p.motor.peak_torque_nm / p.tire.wheel_radius_m
+    }
+
     /// The largest yaw moment the four motors give beside a longitudinal force `fx_n`: each
     /// wheel's force is within ±T_max/r_w, so (d/2)(4 T_max/r_w − |F_x|).
     fn moment_beside_nm(&self, fx_n: f64) -> f64 {
-        let p = &self.params;
-        let wheel_n = p.motor.peak_torque_nm / p.tire.wheel_radius_m;
-        p.chassis.track_width_m / 2.0 * (4.0 * wheel_n - fx_n.abs()).max(0.0)
+        self.params.chassis.track_width_m / 2.0 * (self.motor_force_max_n() - fx_n.abs()).max(0.0)
     }
 
     /// The DYC of the paper and the speed loop.
@@ -359,7 +363,8 @@ impl Dyc {
     /// limited by the motors and by friction.
     fn speed_force(&mut self, inp: &DycInput) -> f64 {
         let p = &self.params;
-        let fx_max = (4.0 * p.motor.peak_torque_nm / p.tire.wheel_radius_m)
+        let fx_max = self
+            .motor_force_max_n()
             .min(inp.mu * p.chassis.mass_kg * GRAVITY_MPS2);
         let feed_forward =
             self.resistance_n(inp.vx_mps) + p.chassis.mass_kg * inp.target_accel_mps2;
