@@ -17,19 +17,21 @@
 //! torque feedback of tick k − 1. Every metric is taken on the ground truth.
 
 pub mod metrics;
+pub mod stack;
 
-use ddev_allocator::{AllocationInput, AllocationStatus, Allocator, AllocatorConfig};
+use ddev_allocator::{AllocationStatus, AllocatorConfig};
 use ddev_ampc::{Ampc, AmpcOutput, MpcConfig};
 use ddev_can::{
     ActuatorStatus, BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, Ecus, FeedbackMonitor,
     VehicleCodec, wheel_mask,
 };
-use ddev_dyc::{Dyc, DycConfig, DycInput, DycOutput, PathErrors};
+use ddev_dyc::{DycConfig, DycOutput};
 use ddev_estimator::{Estimator, EstimatorConfig};
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel};
 use ddev_vehicle::{Path, State, StateSource, VehicleParams};
 
 pub use metrics::{EstimationErrors, Summary, SummaryBuilder, cone_score};
+pub use stack::{ActuatorView, ControlStack, StackConfig, StackOutput};
 
 /// Everything a closed-loop run is made of.
 #[derive(Debug, Clone)]
@@ -134,9 +136,7 @@ impl SimRow {
 pub struct Simulation {
     setup: SimSetup,
     plant: Plant,
-    ampc: Ampc,
-    dyc: Dyc,
-    allocator: Allocator,
+    controllers: ControlStack,
     bus_tx: BridgeTx,
     ecus: Ecus,
     feedback: FeedbackMonitor,
@@ -146,6 +146,8 @@ pub struct Simulation {
     commands: Commands,
     estimation: Option<(SensorModel, Estimator)>,
     truth: TruePathError,
+    /// The state the controllers read at the last tick.
+    controller_input: State,
 }
 
 /// The vehicle's true lateral offset from the path, tick by tick (on estimated state the
@@ -195,10 +197,19 @@ impl Simulation {
                 Estimator::new(&setup.params, setup.estimator, p),
             )
         });
-        let mut ampc = Ampc::new(&setup.params, setup.mpc.clone(), path.clone(), p)?;
-        ampc.inject_solver_fault_every(setup.solver_fault_every);
-        let dyc = Dyc::new(&setup.params, setup.dyc, p)?;
-        let allocator = Allocator::new(&setup.params, setup.allocator);
+        let mut controllers = ControlStack::new(StackConfig {
+            params: setup.params.clone(),
+            mpc: setup.mpc.clone(),
+            dyc: setup.dyc,
+            allocator: setup.allocator,
+            path: path.clone(),
+            speed: setup.scenario.speed.clone(),
+            dyc_enabled: setup.dyc_enabled,
+            period_s: p,
+        })?;
+        controllers
+            .ampc_mut()
+            .inject_solver_fault_every(setup.solver_fault_every);
         let codec = VehicleCodec::ddev()?;
         let bus_tx = BridgeTx::new(
             BridgeConfig::new(&setup.params, &setup.bridge, p),
@@ -209,9 +220,7 @@ impl Simulation {
         Ok(Self {
             setup,
             plant,
-            ampc,
-            dyc,
-            allocator,
+            controllers,
             bus_tx,
             ecus,
             feedback,
@@ -221,6 +230,7 @@ impl Simulation {
             commands: Commands::default(),
             estimation,
             truth: TruePathError::new(path),
+            controller_input: State::default(),
         })
     }
 
@@ -229,7 +239,13 @@ impl Simulation {
     }
 
     pub fn ampc(&self) -> &Ampc {
-        &self.ampc
+        self.controllers.ampc()
+    }
+
+    /// The state the controllers read at the last tick (the plant's ground truth with the
+    /// μ they are told, or the estimate).
+    pub fn controller_input(&self) -> &State {
+        &self.controller_input
     }
 
     /// The estimator, when it is the state source.
@@ -272,23 +288,18 @@ impl Simulation {
             )
         });
         let s = estimate.unwrap_or_else(|| o.ground_truth(mu));
-        let ampc = self.ampc.step_on(&s, s.validity.steering_ok());
-        let dyc_in = DycInput::from_state(
-            &s,
-            &self.setup.scenario.speed,
-            self.setup.control_period_s,
-            self.setup.dyc_enabled,
-        )
-        // the bridge's status after tick k − 1 (as the allocator's wheels)
-        .with_steering(
-            self.actuators.steering_failed(),
-            PathErrors::new(ampc.lateral_error_m, ampc.heading_error_rad),
-        );
-        let dyc = self.dyc.step_on(&dyc_in, s.validity.speed_ok());
-        let demand = [dyc.fx_n, dyc.mz_nm];
-        let available = self.actuators.available;
-        let request = AllocationInput::from_demand(&self.allocator, demand, &s, mu, available);
-        let alloc = self.allocator.allocate(&request);
+        self.controller_input = s;
+        // the bridge's status after tick k − 1 (the allocator's wheels, the steering's health)
+        let view = ActuatorView {
+            available: self.actuators.available,
+            steering_failed: self.actuators.steering_failed(),
+        };
+        let StackOutput {
+            ampc,
+            target_speed_mps,
+            dyc,
+            allocation: alloc,
+        } = self.controllers.step(&s, mu, view);
         let available_mask = wheel_mask(&self.actuators.available);
         self.actuators = self.feedback.receive(feedback.iter().flatten());
         self.bus_tx.follow_feedback(&self.actuators);
@@ -305,7 +316,7 @@ impl Simulation {
                 .plant
                 .steering_target_rad(delta_rad, self.ecus.steering_is_free()),
         };
-        let nearest = self.ampc.path().at(ampc.s_m);
+        let nearest = self.controllers.ampc().path().at(ampc.s_m);
         let lateral_error_m = match estimate {
             Some(_) => self.truth.lateral_error_m(o.state.x_m, o.state.y_m),
             None => ampc.lateral_error_m,
@@ -317,7 +328,7 @@ impl Simulation {
             dyc,
             torque_nm: alloc.torque_nm,
             allocation: alloc.status,
-            target_speed_mps: dyc_in.target_speed_mps,
+            target_speed_mps,
             available_mask,
             bridge_safe_state: sent.safe_state,
             x_ref_m: nearest.x,
