@@ -11,6 +11,7 @@ mod compare;
 mod csv_schema;
 use ddev_vehicle::config::embedded;
 mod explain;
+mod export_fmu;
 mod fault;
 mod limits;
 mod monitor;
@@ -57,6 +58,9 @@ enum Command {
     /// The stack as separate OS processes over iceoryx2 per a deploy topology (lockstep or
     /// realtime): summary, per-hop latency, deadline misses, supervision, CSV, CAN log, trace.
     Run(run::Args),
+    /// The controller stack (AMPC or LTV MPC, DYC, speed loop, allocator) as an FMI 2.0
+    /// co-simulation FMU for CarSim, CarMaker, Simulink, Dymola or FMPy.
+    ExportFmu(export_fmu::Args),
     /// A live view of a running stack: every node's health and the per-hop latency.
     Monitor(monitor::Args),
     /// Benchmarks: `ddev bench latency` (the pipeline over iceoryx2 vs Unix domain sockets).
@@ -82,6 +86,7 @@ fn main() -> ExitCode {
         Command::TuneAmpc(args) => tune::run(&args),
         Command::Limits(args) => limits::run(&args),
         Command::Run(args) => run::run(&args),
+        Command::ExportFmu(args) => export_fmu::run(&args),
         Command::Monitor(args) => monitor::run(&args),
         Command::Bench(args) => bench::run(&args),
         Command::BenchStage(args) => bench::stage(&args),

@@ -146,8 +146,8 @@ pub struct Simulation {
     commands: Commands,
     estimation: Option<(SensorModel, Estimator)>,
     truth: TruePathError,
-    /// The state the controllers read at the last tick.
-    controller_input: State,
+    /// What the controllers read at the last tick.
+    controller_input: (State, ActuatorView),
 }
 
 /// The vehicle's true lateral offset from the path, tick by tick (on estimated state the
@@ -230,7 +230,7 @@ impl Simulation {
             commands: Commands::default(),
             estimation,
             truth: TruePathError::new(path),
-            controller_input: State::default(),
+            controller_input: (State::default(), ActuatorView::default()),
         })
     }
 
@@ -242,9 +242,9 @@ impl Simulation {
         self.controllers.ampc()
     }
 
-    /// The state the controllers read at the last tick (the plant's ground truth with the
-    /// μ they are told, or the estimate).
-    pub fn controller_input(&self) -> &State {
+    /// What the controllers read at the last tick: the state (the plant's ground truth with
+    /// the μ they are told, or the estimate) and the actuators' status.
+    pub fn controller_input(&self) -> &(State, ActuatorView) {
         &self.controller_input
     }
 
@@ -288,12 +288,12 @@ impl Simulation {
             )
         });
         let s = estimate.unwrap_or_else(|| o.ground_truth(mu));
-        self.controller_input = s;
         // the bridge's status after tick k − 1 (the allocator's wheels, the steering's health)
         let view = ActuatorView {
             available: self.actuators.available,
             steering_failed: self.actuators.steering_failed(),
         };
+        self.controller_input = (s, view);
         let StackOutput {
             ampc,
             target_speed_mps,

@@ -1,0 +1,225 @@
+//! The controller FMU (issue 21) as a user's simulator sees it: `ddev export-fmu` writes it,
+//! FMPy validates it and drives it with the plant's recorded state of the 72 km/h double
+//! lane change, and its commands equal `ddev sim`'s tick by tick.
+//!
+//! FMPy comes from PyPI: `DDEV_PYTHON` names a Python that has it (`.ci/run` makes one);
+//! otherwise the test makes a venv under the target folder and installs it there.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use ddev_sim::{SimSetup, Simulation};
+use ddev_vehicle::State;
+use ddev_vehicle::config::embedded::{self, load_or};
+
+/// `<target>` of this build (the ddev binary is `<target>/<profile>/ddev`).
+fn target_dir() -> PathBuf {
+    Path::new(env!("CARGO_BIN_EXE_ddev"))
+        .parent()
+        .and_then(Path::parent)
+        .unwrap()
+        .to_path_buf()
+}
+
+/// The FMU's shared library, built now (cargo does nothing when it is fresh).
+fn fmu_library() -> PathBuf {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let status = Command::new(cargo)
+        .args(["build", "-p", "ddev-fmu", "--target-dir"])
+        .arg(target_dir())
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .unwrap();
+    assert!(status.success(), "cargo build -p ddev-fmu failed");
+    target_dir().join("debug/libddev_fmu.so")
+}
+
+/// A Python with FMPy.
+fn python() -> PathBuf {
+    if let Ok(p) = std::env::var("DDEV_PYTHON") {
+        return p.into();
+    }
+    let venv = target_dir().join("fmpy-venv");
+    let py = venv.join("bin/python");
+    let has = |py: &Path| {
+        Command::new(py)
+            .args(["-c", "import fmpy"])
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    if !has(&py) {
+        let made = Command::new("python3")
+            .arg("-m")
+            .arg("venv")
+            .arg(&venv)
+            .status();
+        assert!(made.is_ok_and(|s| s.success()), "python3 -m venv failed");
+        let pip = Command::new(venv.join("bin/pip"))
+            .args(["install", "-q", "fmpy==0.3.32"])
+            .status();
+        assert!(pip.is_ok_and(|s| s.success()), "pip install fmpy failed");
+    }
+    py
+}
+
+fn setup() -> SimSetup {
+    SimSetup {
+        params: ddev_vehicle::VehicleParams::paper().unwrap(),
+        scenario: load_or(None, embedded::SCENARIO_DLC_72).unwrap(),
+        mpc: load_or(None, embedded::AMPC).unwrap(),
+        dyc: load_or(None, embedded::DYC).unwrap(),
+        allocator: load_or(None, embedded::ALLOCATOR).unwrap(),
+        bridge: load_or(None, embedded::BRIDGE).unwrap(),
+        dyc_enabled: true,
+        control_period_s: 0.01,
+        solver_fault_every: 0,
+        state_source: ddev_vehicle::StateSource::Plant,
+        estimator: load_or(None, embedded::ESTIMATOR).unwrap(),
+        mismatch: ddev_sim::Mismatch::default(),
+    }
+}
+
+/// The FMU's inputs, written from the state field by field (not through the FMU's own
+/// table, so a variable wired to the wrong field shows).
+fn input_columns(s: &State, available: [bool; 4], steering_failed: bool) -> Vec<(String, String)> {
+    let mut c: Vec<(String, String)> = [
+        ("x_m", s.x_m),
+        ("y_m", s.y_m),
+        ("yaw_rad", s.yaw_rad),
+        ("vx_mps", s.vx_mps),
+        ("vy_mps", s.vy_mps),
+        ("yaw_rate_radps", s.yaw_rate_radps),
+        ("beta_rad", s.beta_rad),
+        ("beta_rate_radps", s.beta_rate_radps),
+        ("ax_mps2", s.ax_mps2),
+        ("ay_mps2", s.ay_mps2),
+        ("delta_rad", s.delta_rad),
+        ("mu", s.mu),
+        ("distance_m", s.distance_m),
+        ("vx_std_mps", s.vx_std_mps),
+        ("beta_std_rad", s.beta_std_rad),
+        ("yaw_std_rad", s.yaw_std_rad),
+        ("position_std_m", s.position_std_m),
+    ]
+    .iter()
+    .map(|(n, v)| (n.to_string(), format!("{v:?}")))
+    .collect();
+    for i in 0..4 {
+        c.push((
+            format!("wheel_speed_radps[{}]", i + 1),
+            format!("{:?}", s.wheel_speed_radps[i]),
+        ));
+        c.push((
+            format!("wheel_load_n[{}]", i + 1),
+            format!("{:?}", s.wheel_load_n[i]),
+        ));
+        c.push((
+            format!("wheel_available[{}]", i + 1),
+            u8::from(available[i]).to_string(),
+        ));
+    }
+    c.push(("validity".into(), s.validity.0.to_string()));
+    c.push(("sensors_lost".into(), s.sensors_lost.to_string()));
+    c.push((
+        "steering_failed".into(),
+        u8::from(steering_failed).to_string(),
+    ));
+    c
+}
+
+#[test]
+fn fmpy_drives_the_exported_controller_to_the_commands_of_ddev_sim() {
+    let dir = std::env::temp_dir().join(format!("ddev-fmu-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fmu = dir.join("ddev_controller.fmu");
+    let out = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["export-fmu", "--dyc", "--library"])
+        .arg(fmu_library())
+        .arg("--out")
+        .arg(&fmu)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("FMI 2.0 co-simulation, ampc_dyc"));
+
+    // the native run: what the controllers read at each tick, and what they commanded
+    let mut sim = Simulation::new(setup()).unwrap();
+    let mut csv = String::new();
+    let mut expected = Vec::new();
+    for k in 0..sim.ticks() {
+        let row = sim.step();
+        let (s, view) = *sim.controller_input();
+        let cols = input_columns(&s, view.available, view.steering_failed);
+        if k == 0 {
+            let names: Vec<_> = cols.iter().map(|(n, _)| n.as_str()).collect();
+            writeln!(csv, "t_s,{}", names.join(",")).unwrap();
+        }
+        let values: Vec<_> = cols.iter().map(|(_, v)| v.as_str()).collect();
+        writeln!(csv, "{:?},{}", s.t_s, values.join(",")).unwrap();
+        expected.push(row);
+    }
+    let inputs = dir.join("inputs.csv");
+    let outputs = dir.join("outputs.csv");
+    std::fs::write(&inputs, csv).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fmu/examples/fmpy_drive.py");
+    let run = Command::new(python())
+        .arg(script)
+        .args([&fmu, &inputs, &outputs])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "fmpy_drive: {}{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+
+    let text = std::fs::read_to_string(&outputs).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let mut worst = 0.0_f64;
+    let mut n = 0;
+    for (line, row) in lines.zip(&expected) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let mut near = |name: &str, want: f64| {
+            let got = v[col(name)];
+            let err = (got - want).abs();
+            worst = worst.max(err);
+            assert!(
+                err <= 1e-9,
+                "tick {}: {name} = {got}, ddev sim {want}",
+                row.tick
+            );
+        };
+        near("delta_cmd_rad", row.ampc.delta_rad);
+        for i in 0..4 {
+            near(&format!("torque_cmd_nm[{}]", i + 1), row.torque_nm[i]);
+        }
+        near("fx_n", row.dyc.fx_n);
+        near("mz_nm", row.dyc.mz_nm);
+        near("yaw_rate_ref_radps", row.dyc.yaw_rate_ref_radps);
+        near("target_speed_mps", row.target_speed_mps);
+        near("lateral_error_m", row.ampc.lateral_error_m);
+        near("ampc_status", f64::from(row.ampc.status as u8));
+        near("dyc_active", f64::from(u8::from(row.dyc.active)));
+        near("inputs_rejected", 0.0);
+        n += 1;
+    }
+    assert_eq!(n, expected.len(), "FMPy stepped every tick");
+    assert!(
+        expected
+            .iter()
+            .any(|r| r.dyc.active && r.dyc.mz_nm.abs() > 100.0),
+        "DYC acted"
+    );
+    println!("{n} ticks: largest difference FMU vs ddev sim {worst:e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,0 +1,661 @@
+//! The FMI 2.0 C interface (fmi2Functions.h, co-simulation). Every entry point checks its
+//! pointers, runs [`Controller`] inside `catch_unwind` (a panic ends as fmi2Fatal, never
+//! across the C boundary) and reports a refused call through the master's logger.
+
+#![allow(non_snake_case)]
+
+use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::PathBuf;
+
+use crate::controller::{Controller, FmuError, Phase, Stepped};
+use crate::variables::{Access, guid};
+
+pub type Status = c_int;
+pub const OK: Status = 0;
+pub const WARNING: Status = 1;
+pub const DISCARD: Status = 2;
+pub const ERROR: Status = 3;
+pub const FATAL: Status = 4;
+
+const CO_SIMULATION: c_int = 1;
+/// fmi2StatusKind
+const LAST_SUCCESSFUL_TIME: c_int = 2;
+const TERMINATED: c_int = 3;
+
+/// The categories `fmi2SetDebugLogging` takes (also written to `modelDescription.xml`).
+pub const LOG_CATEGORIES: [(&str, &str); 3] = [
+    ("logError", "a call refused with fmi2Error or fmi2Fatal"),
+    (
+        "logWarning",
+        "a step whose inputs were rejected (zero torque, angle held)",
+    ),
+    (
+        "logInfo",
+        "life cycle: configuration read, controllers built",
+    ),
+];
+
+type Logger =
+    unsafe extern "C" fn(*mut c_void, *const c_char, Status, *const c_char, *const c_char, ...);
+
+/// fmi2CallbackFunctions.
+#[repr(C)]
+pub struct CallbackFunctions {
+    pub logger: Option<Logger>,
+    pub allocate_memory: *const c_void,
+    pub free_memory: *const c_void,
+    pub step_finished: *const c_void,
+    pub component_environment: *mut c_void,
+}
+
+struct Instance {
+    ctl: Controller,
+    name: CString,
+    logger: Option<Logger>,
+    env: *mut c_void,
+    logging_on: bool,
+    /// What `fmi2GetString` handed out: valid until the next call.
+    strings: Vec<CString>,
+}
+
+impl Instance {
+    fn log(&self, status: Status, category: &CStr, message: &str) {
+        if status == OK && !self.logging_on {
+            return;
+        }
+        let Some(logger) = self.logger else { return };
+        // '#' starts a value-reference escape in FMI log messages
+        let text = CString::new(message.replace('#', "##").replace('\0', " ")).unwrap_or_default();
+        // SAFETY: the master's logger, called as fmi2CallbackLogger with a "%s" format and
+        // one NUL-terminated string, so no text of ours is read as a format.
+        unsafe {
+            logger(
+                self.env,
+                self.name.as_ptr(),
+                status,
+                category.as_ptr(),
+                c"%s".as_ptr(),
+                text.as_ptr(),
+            )
+        };
+    }
+
+    /// The status of a call's result; a refused call is logged and leaves the instance failed.
+    fn report(&mut self, r: Result<(), FmuError>) -> Status {
+        match r {
+            Ok(()) => OK,
+            Err(e) => {
+                self.log(ERROR, c"logError", &e.to_string());
+                self.ctl.fail();
+                ERROR
+            }
+        }
+    }
+}
+
+/// Run `f` on the instance behind `c` (fmi2Error for a null pointer, fmi2Fatal on a panic).
+fn with(c: *mut c_void, f: impl FnOnce(&mut Instance) -> Status) -> Status {
+    if c.is_null() {
+        return ERROR;
+    }
+    let inst = c.cast::<Instance>();
+    // SAFETY: `c` is what fmi2Instantiate returned and fmi2FreeInstance has not freed (the
+    // FMI contract); the master calls one instance from one thread at a time.
+    match catch_unwind(AssertUnwindSafe(|| f(unsafe { &mut *inst }))) {
+        Ok(s) => s,
+        Err(_) => {
+            // SAFETY: as above; the closure's borrow ended with the unwind.
+            let inst = unsafe { &mut *inst };
+            inst.log(FATAL, c"logError", "internal error (panic) in the FMU");
+            inst.ctl.fail();
+            FATAL
+        }
+    }
+}
+
+/// `n` elements at `p` (an empty slice for n = 0; None for a null pointer with n > 0).
+///
+/// # Safety
+/// `p` points to `n` valid elements when not null.
+unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
+    match (n, p.is_null()) {
+        (0, _) => Some(&[]),
+        (_, true) => None,
+        // SAFETY: the caller's contract.
+        _ => Some(unsafe { std::slice::from_raw_parts(p, n) }),
+    }
+}
+
+/// # Safety
+/// As [`slice`], writable.
+unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
+    match (n, p.is_null()) {
+        (0, _) => Some(&mut []),
+        (_, true) => None,
+        // SAFETY: the caller's contract.
+        _ => Some(unsafe { std::slice::from_raw_parts_mut(p, n) }),
+    }
+}
+
+/// The folder a `file://` resource URI names (`file:///a/b`, `file:/a/b`, `file://localhost/a/b`,
+/// with %-escapes).
+pub fn resource_dir(uri: &str) -> Result<PathBuf, FmuError> {
+    let bad = || FmuError::Resources(uri.to_string());
+    let rest = uri.strip_prefix("file:").ok_or_else(bad)?;
+    let path = match rest.strip_prefix("//") {
+        Some(r) => {
+            let slash = r.find('/').ok_or_else(bad)?;
+            match &r[..slash] {
+                "" | "localhost" => &r[slash..],
+                _ => return Err(bad()),
+            }
+        }
+        None => rest,
+    };
+    let mut bytes = Vec::with_capacity(path.len());
+    let mut it = path.bytes();
+    while let Some(b) = it.next() {
+        if b == b'%' {
+            let hex = [it.next().ok_or_else(bad)?, it.next().ok_or_else(bad)?];
+            let s = std::str::from_utf8(&hex).map_err(|_| bad())?;
+            bytes.push(u8::from_str_radix(s, 16).map_err(|_| bad())?);
+        } else {
+            bytes.push(b);
+        }
+    }
+    let s = String::from_utf8(bytes).map_err(|_| bad())?;
+    Ok(PathBuf::from(s))
+}
+
+/// # Safety
+/// `p` is null or a NUL-terminated string.
+unsafe fn text(p: *const c_char) -> Option<String> {
+    // SAFETY: the caller's contract.
+    (!p.is_null()).then(|| unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned())
+}
+
+#[unsafe(no_mangle)]
+pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
+    c"default".as_ptr()
+}
+
+#[unsafe(no_mangle)]
+pub extern "C" fn fmi2GetVersion() -> *const c_char {
+    c"2.0".as_ptr()
+}
+
+/// # Safety
+/// FMI 2.0: the strings are NUL-terminated, `functions` points to the callbacks.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2Instantiate(
+    instance_name: *const c_char,
+    fmu_type: c_int,
+    fmu_guid: *const c_char,
+    resource_location: *const c_char,
+    functions: *const CallbackFunctions,
+    _visible: c_int,
+    logging_on: c_int,
+) -> *mut c_void {
+    let made = catch_unwind(|| {
+        // SAFETY: the FMI contract on the arguments.
+        let (logger, env) = match unsafe { functions.as_ref() } {
+            Some(f) => (f.logger, f.component_environment),
+            None => (None, std::ptr::null_mut()),
+        };
+        // SAFETY: as above.
+        let name = unsafe { text(instance_name) }.unwrap_or_default();
+        let mut inst = Instance {
+            ctl: Controller::new(PathBuf::new()),
+            name: CString::new(name).unwrap_or_default(),
+            logger,
+            env,
+            logging_on: logging_on != 0,
+            strings: Vec::new(),
+        };
+        // SAFETY: as above.
+        let (guid_in, uri) = unsafe { (text(fmu_guid), text(resource_location)) };
+        let checked = if fmu_type != CO_SIMULATION {
+            Err(FmuError::Unsupported("this FMU is for co-simulation only"))
+        } else if guid_in.as_deref() != Some(guid().as_str()) {
+            Err(FmuError::Unsupported(
+                "GUID differs from this binary's: modelDescription.xml was written for another build",
+            ))
+        } else {
+            resource_dir(uri.as_deref().unwrap_or_default())
+        };
+        match checked {
+            Ok(dir) => {
+                inst.ctl = Controller::new(dir);
+                Box::into_raw(Box::new(inst)).cast::<c_void>()
+            }
+            Err(e) => {
+                inst.log(ERROR, c"logError", &format!("fmi2Instantiate: {e}"));
+                std::ptr::null_mut()
+            }
+        }
+    });
+    made.unwrap_or(std::ptr::null_mut())
+}
+
+/// # Safety
+/// `c` is null or what fmi2Instantiate returned, not yet freed.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2FreeInstance(c: *mut c_void) {
+    if !c.is_null() {
+        // SAFETY: the FMI contract: freed once, by the owner.
+        drop(unsafe { Box::from_raw(c.cast::<Instance>()) });
+    }
+}
+
+/// # Safety
+/// FMI 2.0 (`c` from fmi2Instantiate).
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2SetDebugLogging(
+    c: *mut c_void,
+    logging_on: c_int,
+    _n_categories: usize,
+    _categories: *const *const c_char,
+) -> Status {
+    with(c, |i| {
+        i.logging_on = logging_on != 0;
+        OK
+    })
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2SetupExperiment(
+    c: *mut c_void,
+    _tolerance_defined: c_int,
+    _tolerance: f64,
+    start_time: f64,
+    _stop_time_defined: c_int,
+    _stop_time: f64,
+) -> Status {
+    with(c, |i| {
+        let r = i.ctl.setup_experiment(start_time);
+        i.report(r)
+    })
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2EnterInitializationMode(c: *mut c_void) -> Status {
+    with(c, |i| {
+        let r = i.ctl.enter_initialization();
+        i.report(r)
+    })
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2ExitInitializationMode(c: *mut c_void) -> Status {
+    with(c, |i| {
+        let r = i.ctl.exit_initialization();
+        if r.is_ok() {
+            i.log(OK, c"logInfo", "configuration read, controllers built");
+        }
+        i.report(r)
+    })
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2Terminate(c: *mut c_void) -> Status {
+    with(c, |i| {
+        let r = i.ctl.terminate();
+        i.report(r)
+    })
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> Status {
+    with(c, |i| {
+        i.ctl.reset();
+        OK
+    })
+}
+
+/// Get or set `n` values of one base type through `f(access, k)`.
+///
+/// # Safety
+/// `vr` points to `n` value references.
+unsafe fn each(
+    i: &mut Instance,
+    vr: *const c_uint,
+    n: usize,
+    set: bool,
+    mut f: impl FnMut(&mut Instance, Access, usize) -> Result<(), &'static str>,
+) -> Status {
+    // SAFETY: the caller's contract.
+    let Some(refs) = (unsafe { slice(vr, n) }) else {
+        return i.report(Err(FmuError::Unsupported("null value-reference array")));
+    };
+    for (k, &r) in refs.iter().enumerate() {
+        let found = if set {
+            i.ctl.writable(r)
+        } else {
+            crate::controller::var(r).map(|v| (v.name, v.access))
+        };
+        let done = found.and_then(|(name, a)| {
+            f(i, a, k).map_err(|asked| FmuError::WrongType {
+                name,
+                actual: a.type_name(),
+                asked,
+            })
+        });
+        if done.is_err() {
+            return i.report(done);
+        }
+    }
+    OK
+}
+
+macro_rules! get_set {
+    ($get:ident, $set:ident, $variant:ident, $c:ty, $to_c:expr, $from_c:expr) => {
+        /// # Safety
+        /// FMI 2.0: `vr` and `value` point to `n` elements.
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $get(
+            c: *mut c_void,
+            vr: *const c_uint,
+            n: usize,
+            value: *mut $c,
+        ) -> Status {
+            with(c, |i| {
+                // SAFETY: the FMI contract.
+                let Some(out) = (unsafe { slice_mut(value, n) }) else {
+                    return i.report(Err(FmuError::Unsupported("null value array")));
+                };
+                // SAFETY: the FMI contract.
+                unsafe {
+                    each(i, vr, n, false, |i, a, k| match a {
+                        Access::$variant(f) => {
+                            out[k] = $to_c(f(&mut i.ctl.io));
+                            Ok(())
+                        }
+                        _ => Err(stringify!($variant)),
+                    })
+                }
+            })
+        }
+
+        /// # Safety
+        /// FMI 2.0: `vr` and `value` point to `n` elements.
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $set(
+            c: *mut c_void,
+            vr: *const c_uint,
+            n: usize,
+            value: *const $c,
+        ) -> Status {
+            with(c, |i| {
+                // SAFETY: the FMI contract.
+                let Some(input) = (unsafe { slice(value, n) }) else {
+                    return i.report(Err(FmuError::Unsupported("null value array")));
+                };
+                // SAFETY: the FMI contract.
+                unsafe {
+                    each(i, vr, n, true, |i, a, k| match a {
+                        Access::$variant(f) => {
+                            *f(&mut i.ctl.io) = $from_c(input[k]);
+                            Ok(())
+                        }
+                        _ => Err(stringify!($variant)),
+                    })
+                }
+            })
+        }
+    };
+}
+
+get_set!(
+    fmi2GetReal,
+    fmi2SetReal,
+    Real,
+    f64,
+    |v: &mut f64| *v,
+    |v: f64| v
+);
+get_set!(
+    fmi2GetInteger,
+    fmi2SetInteger,
+    Integer,
+    c_int,
+    |v: &mut i32| *v,
+    |v: c_int| v
+);
+get_set!(
+    fmi2GetBoolean,
+    fmi2SetBoolean,
+    Boolean,
+    c_int,
+    |v: &mut bool| c_int::from(*v),
+    |v: c_int| v != 0
+);
+
+/// # Safety
+/// FMI 2.0: `vr` and `value` point to `n` elements; the strings stay valid until the next
+/// call on this instance.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2GetString(
+    c: *mut c_void,
+    vr: *const c_uint,
+    n: usize,
+    value: *mut *const c_char,
+) -> Status {
+    with(c, |i| {
+        // SAFETY: the FMI contract.
+        let Some(out) = (unsafe { slice_mut(value, n) }) else {
+            return i.report(Err(FmuError::Unsupported("null value array")));
+        };
+        i.strings.clear();
+        // SAFETY: the FMI contract.
+        unsafe {
+            each(i, vr, n, false, |i, a, k| match a {
+                Access::String(f) => {
+                    let s = CString::new(f(&mut i.ctl.io).as_str()).unwrap_or_default();
+                    out[k] = s.as_ptr();
+                    i.strings.push(s);
+                    Ok(())
+                }
+                _ => Err("String"),
+            })
+        }
+    })
+}
+
+/// # Safety
+/// FMI 2.0: `vr` and `value` point to `n` elements, each a NUL-terminated string.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2SetString(
+    c: *mut c_void,
+    vr: *const c_uint,
+    n: usize,
+    value: *const *const c_char,
+) -> Status {
+    with(c, |i| {
+        // SAFETY: the FMI contract.
+        let Some(input) = (unsafe { slice(value, n) }) else {
+            return i.report(Err(FmuError::Unsupported("null value array")));
+        };
+        // SAFETY: the FMI contract.
+        unsafe {
+            each(i, vr, n, true, |i, a, k| match a {
+                Access::String(f) => {
+                    *f(&mut i.ctl.io) = text(input[k]).unwrap_or_default();
+                    Ok(())
+                }
+                _ => Err("String"),
+            })
+        }
+    })
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2DoStep(
+    c: *mut c_void,
+    current_communication_point: f64,
+    communication_step_size: f64,
+    _no_set_fmu_state_prior: c_int,
+) -> Status {
+    with(c, |i| {
+        match i
+            .ctl
+            .do_step(current_communication_point, communication_step_size)
+        {
+            Ok(Stepped::Commanded) => OK,
+            Ok(Stepped::InputRejected(why)) => {
+                i.log(
+                    WARNING,
+                    c"logWarning",
+                    &format!(
+                        "t = {current_communication_point} s: input rejected ({why}): zero \
+                         torque, steering angle held"
+                    ),
+                );
+                WARNING
+            }
+            Err(e) => i.report(Err(e)),
+        }
+    })
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2CancelStep(c: *mut c_void) -> Status {
+    with(c, |i| {
+        i.log(ERROR, c"logError", "fmi2CancelStep: steps are synchronous");
+        ERROR
+    })
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2GetStatus(
+    c: *mut c_void,
+    _kind: c_int,
+    _value: *mut Status,
+) -> Status {
+    with(c, |_| DISCARD)
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2GetRealStatus(c: *mut c_void, kind: c_int, value: *mut f64) -> Status {
+    with(c, |i| {
+        if kind != LAST_SUCCESSFUL_TIME || value.is_null() {
+            return DISCARD;
+        }
+        // SAFETY: checked not null; the FMI contract.
+        unsafe { *value = i.ctl.time_s() };
+        OK
+    })
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2GetIntegerStatus(
+    c: *mut c_void,
+    _kind: c_int,
+    _value: *mut c_int,
+) -> Status {
+    with(c, |_| DISCARD)
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2GetBooleanStatus(
+    c: *mut c_void,
+    kind: c_int,
+    value: *mut c_int,
+) -> Status {
+    with(c, |i| {
+        if kind != TERMINATED || value.is_null() {
+            return DISCARD;
+        }
+        // SAFETY: checked not null; the FMI contract.
+        unsafe { *value = c_int::from(i.ctl.phase() == Phase::Terminated) };
+        OK
+    })
+}
+
+/// # Safety
+/// FMI 2.0.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2GetStringStatus(
+    c: *mut c_void,
+    _kind: c_int,
+    _value: *mut *const c_char,
+) -> Status {
+    with(c, |_| DISCARD)
+}
+
+macro_rules! unsupported {
+    ($name:ident, $what:literal, $($arg:ident: $ty:ty),*) => {
+        /// Not supported (the model description says so): fmi2Error.
+        ///
+        /// # Safety
+        /// FMI 2.0.
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $name(c: *mut c_void, $(_: $ty),*) -> Status {
+            with(c, |i| {
+                i.log(ERROR, c"logError", concat!(stringify!($name), ": ", $what));
+                ERROR
+            })
+        }
+    };
+}
+
+unsupported!(fmi2GetFMUstate, "FMU state is not supported", s: *mut *mut c_void);
+unsupported!(fmi2SetFMUstate, "FMU state is not supported", s: *mut c_void);
+unsupported!(fmi2FreeFMUstate, "FMU state is not supported", s: *mut *mut c_void);
+unsupported!(fmi2SerializedFMUstateSize, "FMU state is not supported", s: *mut c_void, n: *mut usize);
+unsupported!(fmi2SerializeFMUstate, "FMU state is not supported", s: *mut c_void, b: *mut c_char, n: usize);
+unsupported!(fmi2DeSerializeFMUstate, "FMU state is not supported", b: *const c_char, n: usize, s: *mut *mut c_void);
+unsupported!(fmi2GetDirectionalDerivative, "no directional derivatives", a: *const c_uint, na: usize, b: *const c_uint, nb: usize, dv: *const f64, df: *mut f64);
+unsupported!(fmi2SetRealInputDerivatives, "inputs are not interpolated", vr: *const c_uint, n: usize, o: *const c_int, v: *const f64);
+unsupported!(fmi2GetRealOutputDerivatives, "no output derivatives", vr: *const c_uint, n: usize, o: *const c_int, v: *mut f64);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resource_uris_of_every_usual_form_name_the_folder() {
+        for uri in [
+            "file:///tmp/a%20b/resources",
+            "file:/tmp/a%20b/resources",
+            "file://localhost/tmp/a%20b/resources",
+        ] {
+            assert_eq!(
+                resource_dir(uri).ok(),
+                Some(PathBuf::from("/tmp/a b/resources")),
+                "{uri}"
+            );
+        }
+        for bad in [
+            "",
+            "/tmp/x",
+            "http://host/x",
+            "file://host/x",
+            "file:///x%2",
+        ] {
+            assert!(resource_dir(bad).is_err(), "{bad}");
+        }
+    }
+}

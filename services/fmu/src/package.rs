@@ -1,0 +1,107 @@
+//! The `.fmu` archive (a zip): `modelDescription.xml`, `binaries/<platform>/ddev_fmu.so`
+//! and the configuration files under `resources/`.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use zip::write::SimpleFileOptions;
+
+use crate::description::MODEL_IDENTIFIER;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PackageError {
+    #[error(
+        "the FMU's shared library was not found (looked at {looked}); build it with \
+         `cargo build --profile fmu -p ddev-fmu`, or name it with --library"
+    )]
+    NoLibrary { looked: String },
+    #[error("FMI 2.0 names binaries for x86_64 Linux (linux64) here; this is {0}")]
+    Platform(&'static str),
+    #[error("{path}: {cause}")]
+    Io {
+        path: PathBuf,
+        cause: std::io::Error,
+    },
+    #[error("{path}: {cause}")]
+    Zip {
+        path: PathBuf,
+        cause: zip::result::ZipError,
+    },
+}
+
+/// The library's file name (`libddev_fmu.so`, as cargo builds it).
+pub fn library_file_name() -> String {
+    format!("lib{MODEL_IDENTIFIER}.so")
+}
+
+/// The FMI 2.0 platform folder of this machine.
+pub fn platform_dir() -> Result<&'static str, PackageError> {
+    if cfg!(all(target_os = "linux", target_arch = "x86_64")) {
+        Ok("linux64")
+    } else {
+        Err(PackageError::Platform(std::env::consts::ARCH))
+    }
+}
+
+/// `explicit`, or the library cargo built beside the running `ddev`: `target/fmu/` (the
+/// `fmu` profile: release with unwinding, so a panic can be caught at the C boundary), then
+/// the executable's own folder (a debug or test build).
+pub fn find_library(explicit: Option<&Path>, exe_dir: &Path) -> Result<PathBuf, PackageError> {
+    let name = library_file_name();
+    let candidates: Vec<PathBuf> = match explicit {
+        Some(p) => vec![p.to_path_buf()],
+        None => vec![exe_dir.join("../fmu").join(&name), exe_dir.join(&name)],
+    };
+    candidates
+        .iter()
+        .find(|p| p.is_file())
+        .cloned()
+        .ok_or_else(|| PackageError::NoLibrary {
+            looked: candidates
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+        })
+}
+
+/// Write the archive to `out` (through a temporary file beside it: an interrupted export
+/// leaves no half-written `.fmu`).
+pub fn write_fmu(
+    out: &Path,
+    model_description: &str,
+    library: &Path,
+    resources: &[(&str, &str)],
+) -> Result<(), PackageError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |cause| PackageError::Io { path, cause }
+    };
+    let zip_err = |cause| PackageError::Zip {
+        path: out.to_path_buf(),
+        cause,
+    };
+    let binary = std::fs::read(library).map_err(io(library))?;
+    let platform = platform_dir()?;
+    let tmp = out.with_extension("fmu.partial");
+    let file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
+    let mut z = zip::ZipWriter::new(file);
+    let deflated =
+        SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    let mut add = |name: &str, bytes: &[u8], mode: u32| -> Result<(), PackageError> {
+        z.start_file(name, deflated.unix_permissions(mode))
+            .map_err(zip_err)?;
+        z.write_all(bytes).map_err(io(out))
+    };
+    add("modelDescription.xml", model_description.as_bytes(), 0o644)?;
+    add(
+        &format!("binaries/{platform}/{MODEL_IDENTIFIER}.so"),
+        &binary,
+        0o755,
+    )?;
+    for (name, text) in resources {
+        add(&format!("resources/{name}"), text.as_bytes(), 0o644)?;
+    }
+    z.finish().map_err(zip_err)?;
+    std::fs::rename(&tmp, out).map_err(io(out))
+}
