@@ -223,3 +223,87 @@ fn fmpy_drives_the_exported_controller_to_the_commands_of_ddev_sim() {
     println!("{n} ticks: largest difference FMU vs ddev sim {worst:e}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// What FMPy's default logger prints of each refused call, and how the calls end.
+const ERRORS_PY: &str = r#"
+import sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+fmu = sys.argv[1]
+md = read_model_description(fmu)
+d = extract(fmu)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+def slave(guid=md.guid):
+    return FMU2Slave(guid=guid, unzipDirectory=d, instanceName="errors",
+                     modelIdentifier=md.coSimulation.modelIdentifier)
+def attempt(what, f):
+    try:
+        f()
+        print("RESULT", what, "accepted", flush=True)
+    except Exception:
+        print("RESULT", what, "refused", flush=True)
+attempt("guid", lambda: slave("{00000000-0000-0000-0000-000000000000}").instantiate())
+s = slave(); s.instantiate(); s.setupExperiment(startTime=0)
+s.setString([vr["scenario_file"]], ["no_such_scenario.toml"])
+s.enterInitializationMode()
+attempt("missing file", s.exitInitializationMode)
+s.freeInstance()
+s = slave(); s.instantiate(); s.setupExperiment(startTime=0)
+s.enterInitializationMode(); s.exitInitializationMode()
+attempt("step 0.02", lambda: s.doStep(0.0, 0.02))
+s.freeInstance()
+s = slave(); s.instantiate(); s.setupExperiment(startTime=0)
+s.enterInitializationMode(); s.exitInitializationMode()
+s.setReal([vr["vx_mps"], vr["mu"]], [20.0, 0.6])
+s.setReal([vr["yaw_rate_radps"]], [float("nan")])
+s.doStep(0.0, 0.01)
+print("RESULT rejected", s.getInteger([vr["inputs_rejected"]])[0],
+      s.getReal([vr["torque_cmd_nm[1]"]])[0], flush=True)
+attempt("set output", lambda: s.setReal([vr["mz_nm"]], [1.0]))
+s.freeInstance()
+"#;
+
+#[test]
+fn refused_calls_end_with_an_fmi_status_and_one_logged_line_each() {
+    let dir = std::env::temp_dir().join(format!("ddev-fmu-err-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fmu = dir.join("c.fmu");
+    let out = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["export-fmu", "--library"])
+        .arg(fmu_library())
+        .arg("--out")
+        .arg(&fmu)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = Command::new(python())
+        .args(["-c", ERRORS_PY])
+        .arg(&fmu)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&run.stdout).to_string();
+    assert!(
+        run.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    for expected in [
+        "RESULT guid refused",
+        "GUID differs from this binary's",
+        "RESULT missing file refused",
+        "no_such_scenario.toml",
+        "RESULT step 0.02 refused",
+        "communication step 0.02 s",
+        "input rejected (yaw_rate_radps is not finite)",
+        "RESULT rejected 1 0.0",
+        "RESULT set output refused",
+        "mz_nm is an output",
+    ] {
+        assert!(text.contains(expected), "missing {expected:?} in:\n{text}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
