@@ -7,9 +7,10 @@ use anyhow::Context;
 use ddev_allocator::AllocatorConfig;
 use ddev_ampc::MpcConfig;
 use ddev_dyc::DycConfig;
+use ddev_fmu::controller::{self, Io, RESOURCE_FILES, VARS};
 use ddev_fmu::description::{Export, model_description};
 use ddev_fmu::package::{find_library, write_fmu};
-use ddev_fmu::variables::{Causality, Io, RESOURCE_FILES, VARS};
+use ddev_fmu::table::Causality;
 use ddev_plant::Scenario;
 use ddev_vehicle::VehicleParams;
 use ddev_vehicle::config::{Validate, embedded};
@@ -87,6 +88,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             scenario.name
         ),
         stop_time_s: scenario.duration_s,
+        step_s: io.params.period_s,
         io,
     };
     let texts = [vehicle, mpc, dyc, alloc, scenario_text];
@@ -95,7 +97,12 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         .zip(&texts)
         .map(|(n, t)| (*n, t.as_str()))
         .collect();
-    write_fmu(&a.out, &model_description(&export), &library, &resources)?;
+    write_fmu(
+        &a.out,
+        &model_description::<controller::Controller>(&export),
+        &library,
+        &resources,
+    )?;
     let count = |c| VARS.iter().filter(|v| v.causality == c).count();
     println!(
         "ddev export-fmu: {} (FMI 2.0 co-simulation, {label}, {} ms step, {} inputs, {} \

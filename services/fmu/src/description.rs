@@ -2,20 +2,22 @@
 
 use std::fmt::Write;
 
-use crate::variables::{Access, Causality, Io, VARS, guid};
+use crate::instance::Model;
+use crate::table::{Access, Causality, guid};
 
 /// The library's file name without extension: the FMI `modelIdentifier`.
 pub const MODEL_IDENTIFIER: &str = "ddev_fmu";
 
 /// What one export fixes besides the table: names and the default experiment.
 #[derive(Debug, Clone)]
-pub struct Export {
+pub struct Export<Io> {
     pub model_name: String,
     pub description: String,
     /// The parameters' start values (the controller choice of the export).
     pub io: Io,
-    /// The scenario's duration (DefaultExperiment stopTime), s.
+    /// The scenario's duration and the communication step (DefaultExperiment), s.
     pub stop_time_s: f64,
+    pub step_s: f64,
 }
 
 /// SI base-unit exponents of each unit the table uses.
@@ -38,7 +40,7 @@ fn escape(s: &str) -> String {
 }
 
 /// The whole document.
-pub fn model_description(e: &Export) -> String {
+pub fn model_description<M: Model>(e: &Export<M::Io>) -> String {
     let mut io = e.io.clone();
     let mut x = String::new();
     let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
@@ -46,7 +48,7 @@ pub fn model_description(e: &Export) -> String {
         x,
         r#"<fmiModelDescription fmiVersion="2.0" modelName="{}" guid="{}" description="{}" generationTool="ddev-control {}" version="{}" variableNamingConvention="structured" numberOfEventIndicators="0">"#,
         escape(&e.model_name),
-        guid(),
+        guid(M::KIND, M::vars()),
         escape(&e.description),
         env!("CARGO_PKG_VERSION"),
         env!("CARGO_PKG_VERSION"),
@@ -71,11 +73,11 @@ pub fn model_description(e: &Export) -> String {
     let _ = writeln!(
         x,
         r#"  <DefaultExperiment startTime="0" stopTime="{}" stepSize="{}"/>"#,
-        e.stop_time_s, io.params.period_s
+        e.stop_time_s, e.step_s
     );
     x.push_str("  <ModelVariables>\n");
     let mut outputs = Vec::new();
-    for (vr, v) in VARS.iter().enumerate() {
+    for (vr, v) in M::vars().iter().enumerate() {
         let (causality, variability) = match (v.causality, v.access) {
             (Causality::Input, Access::Real(_)) => ("input", "continuous"),
             (Causality::Input, _) => ("input", "discrete"),
@@ -121,7 +123,7 @@ pub fn model_description(e: &Export) -> String {
 }
 
 /// A start value as the XML writes it (f64 in the shortest form that reads back exactly).
-fn start_of(access: Access, io: &mut Io) -> String {
+fn start_of<Io>(access: Access<Io>, io: &mut Io) -> String {
     match access {
         Access::Real(f) => format!("{:?}", *f(io)),
         Access::Integer(f) => f(io).to_string(),
@@ -133,6 +135,7 @@ fn start_of(access: Access, io: &mut Io) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::controller::{Controller, Io, VARS};
 
     #[test]
     fn every_variable_is_described_once_with_its_unit_defined() {
@@ -141,8 +144,9 @@ mod tests {
             description: "a <b> & c".into(),
             io: Io::default(),
             stop_time_s: 9.0,
+            step_s: 0.01,
         };
-        let xml = model_description(&e);
+        let xml = model_description::<Controller>(&e);
         assert_eq!(xml.matches("<ScalarVariable ").count(), VARS.len());
         assert!(xml.contains("a &lt;b&gt; &amp; c"));
         for v in VARS.iter().filter(|v| !v.unit.is_empty()) {

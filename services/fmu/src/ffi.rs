@@ -6,10 +6,11 @@
 
 use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use crate::controller::{Controller, FmuError, Phase, Stepped};
-use crate::variables::{Access, guid};
+use crate::controller::Controller;
+use crate::instance::{Component, Fmu, FmuError, Model, Phase, Stepped, Value};
+use crate::table::guid;
 
 pub type Status = c_int;
 pub const OK: Status = 0;
@@ -50,7 +51,7 @@ pub struct CallbackFunctions {
 }
 
 struct Instance {
-    ctl: Controller,
+    comp: Box<dyn Component>,
     name: CString,
     logger: Option<Logger>,
     env: *mut c_void,
@@ -87,7 +88,7 @@ impl Instance {
             Ok(()) => OK,
             Err(e) => {
                 self.log(ERROR, c"logError", &e.to_string());
-                self.ctl.fail();
+                self.comp.fail();
                 ERROR
             }
         }
@@ -108,7 +109,7 @@ fn with(c: *mut c_void, f: impl FnOnce(&mut Instance) -> Status) -> Status {
             // SAFETY: as above; the closure's borrow ended with the unwind.
             let inst = unsafe { &mut *inst };
             inst.log(FATAL, c"logError", "internal error (panic) in the FMU");
-            inst.ctl.fail();
+            inst.comp.fail();
             FATAL
         }
     }
@@ -168,6 +169,14 @@ pub fn resource_dir(uri: &str) -> Result<PathBuf, FmuError> {
     Ok(PathBuf::from(s))
 }
 
+/// The instance of the model whose GUID is `guid` (None: no model of this binary).
+fn component(guid_in: &str, dir: PathBuf) -> Option<Box<dyn Component>> {
+    fn of<M: Model + 'static>(g: &str, dir: &Path) -> Option<Box<dyn Component>> {
+        (g == guid(M::KIND, M::vars())).then(|| Box::new(Fmu::<M>::new(dir.to_path_buf())) as _)
+    }
+    of::<Controller>(guid_in, &dir)
+}
+
 /// # Safety
 /// `p` is null or a NUL-terminated string.
 unsafe fn text(p: *const c_char) -> Option<String> {
@@ -206,7 +215,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
         // SAFETY: as above.
         let name = unsafe { text(instance_name) }.unwrap_or_default();
         let mut inst = Instance {
-            ctl: Controller::new(PathBuf::new()),
+            comp: Box::new(Fmu::<Controller>::new(PathBuf::new())),
             name: CString::new(name).unwrap_or_default(),
             logger,
             env,
@@ -217,16 +226,18 @@ pub unsafe extern "C" fn fmi2Instantiate(
         let (guid_in, uri) = unsafe { (text(fmu_guid), text(resource_location)) };
         let checked = if fmu_type != CO_SIMULATION {
             Err(FmuError::Unsupported("this FMU is for co-simulation only"))
-        } else if guid_in.as_deref() != Some(guid().as_str()) {
-            Err(FmuError::Unsupported(
-                "GUID differs from this binary's: modelDescription.xml was written for another build",
-            ))
         } else {
-            resource_dir(uri.as_deref().unwrap_or_default())
+            resource_dir(uri.as_deref().unwrap_or_default()).and_then(|dir| {
+                component(guid_in.as_deref().unwrap_or_default(), dir).ok_or(
+                    FmuError::Unsupported(
+                        "GUID differs from this binary's: modelDescription.xml was written for another build",
+                    ),
+                )
+            })
         };
         match checked {
-            Ok(dir) => {
-                inst.ctl = Controller::new(dir);
+            Ok(comp) => {
+                inst.comp = comp;
                 Box::into_raw(Box::new(inst)).cast::<c_void>()
             }
             Err(e) => {
@@ -275,7 +286,7 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
     _stop_time: f64,
 ) -> Status {
     with(c, |i| {
-        let r = i.ctl.setup_experiment(start_time);
+        let r = i.comp.setup_experiment(start_time);
         i.report(r)
     })
 }
@@ -285,7 +296,7 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2EnterInitializationMode(c: *mut c_void) -> Status {
     with(c, |i| {
-        let r = i.ctl.enter_initialization();
+        let r = i.comp.enter_initialization();
         i.report(r)
     })
 }
@@ -295,7 +306,7 @@ pub unsafe extern "C" fn fmi2EnterInitializationMode(c: *mut c_void) -> Status {
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2ExitInitializationMode(c: *mut c_void) -> Status {
     with(c, |i| {
-        let r = i.ctl.exit_initialization();
+        let r = i.comp.exit_initialization();
         if r.is_ok() {
             i.log(OK, c"logInfo", "configuration read, controllers built");
         }
@@ -308,7 +319,7 @@ pub unsafe extern "C" fn fmi2ExitInitializationMode(c: *mut c_void) -> Status {
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2Terminate(c: *mut c_void) -> Status {
     with(c, |i| {
-        let r = i.ctl.terminate();
+        let r = i.comp.terminate();
         i.report(r)
     })
 }
@@ -318,48 +329,13 @@ pub unsafe extern "C" fn fmi2Terminate(c: *mut c_void) -> Status {
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> Status {
     with(c, |i| {
-        i.ctl.reset();
+        i.comp.reset();
         OK
     })
 }
 
-/// Get or set `n` values of one base type through `f(access, k)`.
-///
-/// # Safety
-/// `vr` points to `n` value references.
-unsafe fn each(
-    i: &mut Instance,
-    vr: *const c_uint,
-    n: usize,
-    set: bool,
-    mut f: impl FnMut(&mut Instance, Access, usize) -> Result<(), &'static str>,
-) -> Status {
-    // SAFETY: the caller's contract.
-    let Some(refs) = (unsafe { slice(vr, n) }) else {
-        return i.report(Err(FmuError::Unsupported("null value-reference array")));
-    };
-    for (k, &r) in refs.iter().enumerate() {
-        let found = if set {
-            i.ctl.writable(r)
-        } else {
-            crate::controller::var(r).map(|v| (v.name, v.access))
-        };
-        let done = found.and_then(|(name, a)| {
-            f(i, a, k).map_err(|asked| FmuError::WrongType {
-                name,
-                actual: a.type_name(),
-                asked,
-            })
-        });
-        if done.is_err() {
-            return i.report(done);
-        }
-    }
-    OK
-}
-
 macro_rules! get_set {
-    ($get:ident, $set:ident, $variant:ident, $c:ty, $to_c:expr, $from_c:expr) => {
+    ($get:ident, $set:ident, $variant:ident, $c:ty, $kind:expr, $to_c:expr, $from_c:expr) => {
         /// # Safety
         /// FMI 2.0: `vr` and `value` point to `n` elements.
         #[unsafe(no_mangle)]
@@ -371,19 +347,21 @@ macro_rules! get_set {
         ) -> Status {
             with(c, |i| {
                 // SAFETY: the FMI contract.
-                let Some(out) = (unsafe { slice_mut(value, n) }) else {
-                    return i.report(Err(FmuError::Unsupported("null value array")));
+                let (Some(refs), Some(out)) =
+                    (unsafe { slice(vr, n) }, unsafe { slice_mut(value, n) })
+                else {
+                    return i.report(Err(FmuError::Unsupported("null array")));
                 };
-                // SAFETY: the FMI contract.
-                unsafe {
-                    each(i, vr, n, false, |i, a, k| match a {
-                        Access::$variant(f) => {
-                            out[k] = $to_c(f(&mut i.ctl.io));
-                            Ok(())
+                for (k, &r) in refs.iter().enumerate() {
+                    match i.comp.get(r, &$kind) {
+                        Ok(Value::$variant(x)) => out[k] = $to_c(x),
+                        Ok(_) => {
+                            return i.report(Err(FmuError::Unsupported("value of another type")));
                         }
-                        _ => Err(stringify!($variant)),
-                    })
+                        Err(e) => return i.report(Err(e)),
+                    }
                 }
+                OK
             })
         }
 
@@ -398,19 +376,17 @@ macro_rules! get_set {
         ) -> Status {
             with(c, |i| {
                 // SAFETY: the FMI contract.
-                let Some(input) = (unsafe { slice(value, n) }) else {
-                    return i.report(Err(FmuError::Unsupported("null value array")));
+                let (Some(refs), Some(input)) =
+                    (unsafe { slice(vr, n) }, unsafe { slice(value, n) })
+                else {
+                    return i.report(Err(FmuError::Unsupported("null array")));
                 };
-                // SAFETY: the FMI contract.
-                unsafe {
-                    each(i, vr, n, true, |i, a, k| match a {
-                        Access::$variant(f) => {
-                            *f(&mut i.ctl.io) = $from_c(input[k]);
-                            Ok(())
-                        }
-                        _ => Err(stringify!($variant)),
-                    })
+                for (&r, &x) in refs.iter().zip(input) {
+                    if let Err(e) = i.comp.set(r, Value::$variant($from_c(x))) {
+                        return i.report(Err(e));
+                    }
                 }
+                OK
             })
         }
     };
@@ -421,7 +397,8 @@ get_set!(
     fmi2SetReal,
     Real,
     f64,
-    |v: &mut f64| *v,
+    Value::Real(0.0),
+    |v: f64| v,
     |v: f64| v
 );
 get_set!(
@@ -429,7 +406,8 @@ get_set!(
     fmi2SetInteger,
     Integer,
     c_int,
-    |v: &mut i32| *v,
+    Value::Integer(0),
+    |v: i32| v,
     |v: c_int| v
 );
 get_set!(
@@ -437,7 +415,8 @@ get_set!(
     fmi2SetBoolean,
     Boolean,
     c_int,
-    |v: &mut bool| c_int::from(*v),
+    Value::Boolean(false),
+    c_int::from,
     |v: c_int| v != 0
 );
 
@@ -453,22 +432,23 @@ pub unsafe extern "C" fn fmi2GetString(
 ) -> Status {
     with(c, |i| {
         // SAFETY: the FMI contract.
-        let Some(out) = (unsafe { slice_mut(value, n) }) else {
-            return i.report(Err(FmuError::Unsupported("null value array")));
+        let (Some(refs), Some(out)) = (unsafe { slice(vr, n) }, unsafe { slice_mut(value, n) })
+        else {
+            return i.report(Err(FmuError::Unsupported("null array")));
         };
         i.strings.clear();
-        // SAFETY: the FMI contract.
-        unsafe {
-            each(i, vr, n, false, |i, a, k| match a {
-                Access::String(f) => {
-                    let s = CString::new(f(&mut i.ctl.io).as_str()).unwrap_or_default();
+        for (k, &r) in refs.iter().enumerate() {
+            match i.comp.get(r, &Value::String(String::new())) {
+                Ok(Value::String(s)) => {
+                    let s = CString::new(s).unwrap_or_default();
                     out[k] = s.as_ptr();
                     i.strings.push(s);
-                    Ok(())
                 }
-                _ => Err("String"),
-            })
+                Ok(_) => return i.report(Err(FmuError::Unsupported("value of another type"))),
+                Err(e) => return i.report(Err(e)),
+            }
         }
+        OK
     })
 }
 
@@ -483,19 +463,18 @@ pub unsafe extern "C" fn fmi2SetString(
 ) -> Status {
     with(c, |i| {
         // SAFETY: the FMI contract.
-        let Some(input) = (unsafe { slice(value, n) }) else {
-            return i.report(Err(FmuError::Unsupported("null value array")));
+        let (Some(refs), Some(input)) = (unsafe { slice(vr, n) }, unsafe { slice(value, n) })
+        else {
+            return i.report(Err(FmuError::Unsupported("null array")));
         };
-        // SAFETY: the FMI contract.
-        unsafe {
-            each(i, vr, n, true, |i, a, k| match a {
-                Access::String(f) => {
-                    *f(&mut i.ctl.io) = text(input[k]).unwrap_or_default();
-                    Ok(())
-                }
-                _ => Err("String"),
-            })
+        for (&r, &p) in refs.iter().zip(input) {
+            // SAFETY: the FMI contract.
+            let s = unsafe { text(p) }.unwrap_or_default();
+            if let Err(e) = i.comp.set(r, Value::String(s)) {
+                return i.report(Err(e));
+            }
         }
+        OK
     })
 }
 
@@ -510,17 +489,17 @@ pub unsafe extern "C" fn fmi2DoStep(
 ) -> Status {
     with(c, |i| {
         match i
-            .ctl
+            .comp
             .do_step(current_communication_point, communication_step_size)
         {
-            Ok(Stepped::Commanded) => OK,
+            Ok(Stepped::Done) => OK,
             Ok(Stepped::InputRejected(why)) => {
                 i.log(
                     WARNING,
                     c"logWarning",
                     &format!(
-                        "t = {current_communication_point} s: input rejected ({why}): zero \
-                         torque, steering angle held"
+                        "t = {current_communication_point} s: input rejected ({why}): safe \
+                         output (no torque, angle held)"
                     ),
                 );
                 WARNING
@@ -560,7 +539,7 @@ pub unsafe extern "C" fn fmi2GetRealStatus(c: *mut c_void, kind: c_int, value: *
             return DISCARD;
         }
         // SAFETY: checked not null; the FMI contract.
-        unsafe { *value = i.ctl.time_s() };
+        unsafe { *value = i.comp.time_s() };
         OK
     })
 }
@@ -589,7 +568,7 @@ pub unsafe extern "C" fn fmi2GetBooleanStatus(
             return DISCARD;
         }
         // SAFETY: checked not null; the FMI contract.
-        unsafe { *value = c_int::from(i.ctl.phase() == Phase::Terminated) };
+        unsafe { *value = c_int::from(i.comp.phase() == Phase::Terminated) };
         OK
     })
 }

@@ -11,5 +11,6 @@
 pub mod controller;
 pub mod description;
 pub mod ffi;
+pub mod instance;
 pub mod package;
-pub mod variables;
+pub mod table;

@@ -5,17 +5,20 @@
 
 use std::path::{Path, PathBuf};
 
-use ddev_fmu::controller::{Controller, FmuError, Phase, Stepped};
-use ddev_fmu::variables::{Access, Causality, VARS};
+use ddev_fmu::controller::{Controller, VARS};
+use ddev_fmu::instance::{Component, Fmu, FmuError, Phase, Stepped, Value};
+use ddev_fmu::table::Causality;
+
+type Ctl = Fmu<Controller>;
 
 fn configs() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
 }
 
 /// An instance reading the repository's configs (absolute file parameters).
-fn controller() -> Controller {
+fn controller() -> Ctl {
     let c = configs();
-    let mut ctl = Controller::new(PathBuf::from("/nonexistent"));
+    let mut ctl = Ctl::new(PathBuf::from("/nonexistent"));
     let p = &mut ctl.io.params;
     p.vehicle_file = c.join("vehicle/paper.toml").display().to_string();
     p.mpc_file = c.join("controllers/ampc.toml").display().to_string();
@@ -29,18 +32,12 @@ fn vr(name: &str) -> u32 {
     VARS.iter().position(|v| v.name == name).unwrap() as u32
 }
 
-fn set_real(ctl: &mut Controller, name: &str, x: f64) -> Result<(), FmuError> {
-    match ctl.writable(vr(name))?.1 {
-        Access::Real(f) => {
-            *f(&mut ctl.io) = x;
-            Ok(())
-        }
-        _ => panic!("{name} is not a Real"),
-    }
+fn set_real(ctl: &mut Ctl, name: &str, x: f64) -> Result<(), FmuError> {
+    ctl.set(vr(name), Value::Real(x))
 }
 
 /// Initialised, at 20 m/s on the path's start.
-fn running() -> Controller {
+fn running() -> Ctl {
     let mut ctl = controller();
     ctl.setup_experiment(0.0).unwrap();
     ctl.enter_initialization().unwrap();
@@ -57,7 +54,7 @@ fn running() -> Controller {
 #[test]
 fn a_step_commands_torque_and_a_rejected_input_commands_none() {
     let mut ctl = running();
-    assert_eq!(ctl.do_step(0.0, 0.01).unwrap(), Stepped::Commanded);
+    assert_eq!(ctl.do_step(0.0, 0.01).unwrap(), Stepped::Done);
     assert_eq!(ctl.io.out.ampc_status, 1, "AMPC solved");
     assert!(ctl.io.out.torque_cmd_nm.iter().all(|t| t.is_finite()));
     assert!(ctl.io.out.target_speed_mps > 0.0);
@@ -83,7 +80,7 @@ fn a_step_commands_torque_and_a_rejected_input_commands_none() {
     ));
     assert_eq!(ctl.io.out.inputs_rejected, 2);
     ctl.io.validity = 15;
-    assert_eq!(ctl.do_step(0.03, 0.01).unwrap(), Stepped::Commanded);
+    assert_eq!(ctl.do_step(0.03, 0.01).unwrap(), Stepped::Done);
 }
 
 #[test]
@@ -114,6 +111,13 @@ fn the_life_cycle_refuses_calls_out_of_order_and_writes_to_outputs_and_fixed_par
         Err(FmuError::Fixed("dyc_enabled"))
     ));
     assert!(ctl.writable(vr("x_m")).is_ok(), "inputs stay writable");
+    // a value of the wrong type is refused with the variable named
+    let e = ctl
+        .set(vr("x_m"), Value::Integer(3))
+        .unwrap_err()
+        .to_string();
+    assert_eq!(e, "x_m is of type Real, not Integer");
+    assert!(ctl.get(vr("validity"), &Value::Real(0.0)).is_err());
     // one control tick per step: another step size is refused with both numbers named
     let e = ctl.do_step(0.0, 0.02).unwrap_err().to_string();
     assert!(e.contains("0.02") && e.contains("0.01"), "{e}");
