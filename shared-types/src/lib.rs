@@ -18,7 +18,7 @@ mod nodes;
 pub mod sensors;
 mod state;
 mod topics;
-mod validate;
+pub mod validate;
 
 pub use ddev_vehicle::SolverStatus;
 pub use header::{Header, Stamp, Trace};

@@ -48,17 +48,12 @@ impl Limits {
 }
 
 /// `Ok` when `value` is finite and inside `[-limit, limit]`.
-pub(crate) fn sym(field: &'static str, value: f64, limit: f64) -> Result<(), ValidationError> {
+pub fn sym(field: &'static str, value: f64, limit: f64) -> Result<(), ValidationError> {
     range(field, value, -limit, limit)
 }
 
 /// `Ok` when `value` is finite and inside `[min, max]`.
-pub(crate) fn range(
-    field: &'static str,
-    value: f64,
-    min: f64,
-    max: f64,
-) -> Result<(), ValidationError> {
+pub fn range(field: &'static str, value: f64, min: f64, max: f64) -> Result<(), ValidationError> {
     if !value.is_finite() {
         return Err(ValidationError::NotFinite { field });
     }

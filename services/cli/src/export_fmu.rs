@@ -10,7 +10,8 @@ use ddev_dyc::DycConfig;
 use ddev_fmu::controller::{self, Io, RESOURCE_FILES, VARS};
 use ddev_fmu::description::{Export, model_description};
 use ddev_fmu::package::{find_library, write_fmu};
-use ddev_fmu::table::Causality;
+use ddev_fmu::plant;
+use ddev_fmu::table::{Causality, Var};
 use ddev_plant::Scenario;
 use ddev_vehicle::VehicleParams;
 use ddev_vehicle::config::{Validate, embedded};
@@ -45,9 +46,13 @@ pub struct Args {
     /// ddev-fmu`, found beside this executable).
     #[arg(long)]
     pub library: Option<PathBuf>,
-    /// Where to write the FMU.
-    #[arg(long, default_value = "ddev_controller.fmu")]
-    pub out: PathBuf,
+    /// Export our two-track plant (the scenario's initial state and road) instead of the
+    /// controller stack.
+    #[arg(long)]
+    pub plant: bool,
+    /// Where to write the FMU (default: ddev_controller.fmu, or ddev_plant.fmu with --plant).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 /// The text of `path` (or of the embedded default), checked to load as a `T` first.
@@ -63,7 +68,34 @@ fn checked<T: DeserializeOwned + Validate>(
     Ok((value, text))
 }
 
+/// The shared library to package.
+fn library(a: &Args) -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("where is this executable")?;
+    Ok(find_library(
+        a.library.as_deref(),
+        exe.parent().unwrap_or(Path::new(".")),
+    )?)
+}
+
+fn print_done<Io>(out: &Path, what: &str, vars: &[Var<Io>], step_s: f64, lib: &Path, res: &[&str]) {
+    let count = |c| vars.iter().filter(|v| v.causality == c).count();
+    println!(
+        "ddev export-fmu: {} (FMI 2.0 co-simulation, {what}, {} ms step, {} inputs, {} \
+         outputs, {} parameters)",
+        out.display(),
+        step_s * 1000.0,
+        count(Causality::Input),
+        count(Causality::Output),
+        count(Causality::Parameter),
+    );
+    println!("  library   {}", lib.display());
+    println!("  resources {}", res.join(", "));
+}
+
 pub fn run(a: &Args) -> anyhow::Result<()> {
+    if a.plant {
+        return run_plant(a);
+    }
     let (_, vehicle) = checked::<VehicleParams>(a.vehicle.as_ref(), embedded::VEHICLE_PAPER)?;
     let (_, mpc) = checked::<MpcConfig>(a.mpc_config.as_ref(), a.controller.default_config())?;
     let (_, dyc) = checked::<DycConfig>(a.dyc_config.as_ref(), embedded::DYC)?;
@@ -97,23 +129,48 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         .zip(&texts)
         .map(|(n, t)| (*n, t.as_str()))
         .collect();
-    write_fmu(
-        &a.out,
-        &model_description::<controller::Controller>(&export),
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| "ddev_controller.fmu".into());
+    let xml = model_description::<controller::Controller>(&export);
+    write_fmu(&out, &xml, &library, &resources)?;
+    print_done(&out, &label, VARS, export.step_s, &library, &RESOURCE_FILES);
+    Ok(())
+}
+
+/// `--plant`: the two-track plant on the scenario's road, from its initial state.
+fn run_plant(a: &Args) -> anyhow::Result<()> {
+    let (_, vehicle) = checked::<VehicleParams>(a.vehicle.as_ref(), embedded::VEHICLE_PAPER)?;
+    let (scenario, scenario_text) =
+        checked::<Scenario>(a.scenario.as_ref(), embedded::SCENARIO_DLC_72)?;
+    let library = library(a)?;
+    let export = Export {
+        model_name: "ddev_plant".into(),
+        description: format!(
+            "ddev-control two-track plant (brush tires, hub-motor and steering lags) on the \
+             road of {}, from its initial state",
+            scenario.name
+        ),
+        stop_time_s: scenario.duration_s,
+        step_s: 0.01,
+        io: plant::Io::default(),
+    };
+    let resources: Vec<(&str, &str)> = plant::RESOURCE_FILES
+        .iter()
+        .zip([vehicle.as_str(), scenario_text.as_str()])
+        .map(|(n, t)| (*n, t))
+        .collect();
+    let out = a.out.clone().unwrap_or_else(|| "ddev_plant.fmu".into());
+    let xml = model_description::<plant::PlantModel>(&export);
+    write_fmu(&out, &xml, &library, &resources)?;
+    print_done(
+        &out,
+        "two-track plant",
+        plant::VARS,
+        export.step_s,
         &library,
-        &resources,
-    )?;
-    let count = |c| VARS.iter().filter(|v| v.causality == c).count();
-    println!(
-        "ddev export-fmu: {} (FMI 2.0 co-simulation, {label}, {} ms step, {} inputs, {} \
-         outputs, {} parameters)",
-        a.out.display(),
-        export.io.params.period_s * 1000.0,
-        count(Causality::Input),
-        count(Causality::Output),
-        count(Causality::Parameter),
+        &plant::RESOURCE_FILES,
     );
-    println!("  library   {}", library.display());
-    println!("  resources {}", RESOURCE_FILES.join(", "));
     Ok(())
 }

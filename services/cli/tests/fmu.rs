@@ -307,3 +307,136 @@ fn refused_calls_end_with_an_fmi_status_and_one_logged_line_each() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// FMPy steps our plant exported as an FMU with the commands `ddev sim` held at each tick.
+const PLANT_PY: &str = r#"
+import csv, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+fmu, inputs, outputs = sys.argv[1:4]
+problems = validate_fmu(fmu)
+assert not problems, problems
+md = read_model_description(fmu)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+outs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu), instanceName="plant",
+              modelIdentifier=md.coSimulation.modelIdentifier)
+s.instantiate(); s.setupExperiment(startTime=0.0)
+s.enterInitializationMode(); s.exitInitializationMode()
+with open(inputs) as f, open(outputs, "w", newline="") as g:
+    w = csv.writer(g)
+    w.writerow(outs)
+    w.writerow([repr(x) for x in s.getReal([vr[n] for n in outs])])
+    rows = list(csv.DictReader(f))
+    names = [n for n in rows[0] if n != "t_s"]
+    for row in rows:
+        s.setReal([vr[n] for n in names], [float(row[n]) for n in names])
+        s.doStep(float(row["t_s"]), 0.01)
+        w.writerow([repr(x) for x in s.getReal([vr[n] for n in outs])])
+s.terminate(); s.freeInstance()
+"#;
+
+#[test]
+fn our_plant_as_an_fmu_driven_by_fmpy_follows_the_native_plant_bit_for_bit() {
+    let dir = std::env::temp_dir().join(format!("ddev-fmu-plant-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fmu = dir.join("ddev_plant.fmu");
+    let out = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["export-fmu", "--plant", "--library"])
+        .arg(fmu_library())
+        .arg("--out")
+        .arg(&fmu)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let mut sim = Simulation::new(setup()).unwrap();
+    let mut csv = String::from(
+        "t_s,torque_cmd_nm[1],torque_cmd_nm[2],torque_cmd_nm[3],torque_cmd_nm[4],delta_cmd_rad\n",
+    );
+    let mut states = Vec::new();
+    for _ in 0..sim.ticks() {
+        let row = sim.step();
+        states.push(row.plant);
+        let u = *sim.commands();
+        let t = &u.torque_nm;
+        writeln!(
+            csv,
+            "{:?},{:?},{:?},{:?},{:?},{:?}",
+            row.plant.state.t_s, t[0], t[1], t[2], t[3], u.delta_rad
+        )
+        .unwrap();
+    }
+    // the state after the last tick's commands
+    states.push(sim.step().plant);
+    let inputs = dir.join("commands.csv");
+    let outputs = dir.join("plant.csv");
+    std::fs::write(&inputs, csv).unwrap();
+    let run = Command::new(python())
+        .args(["-c", PLANT_PY])
+        .args([&fmu, &inputs, &outputs])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+
+    let text = std::fs::read_to_string(&outputs).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let mut n = 0;
+    for (line, o) in lines.zip(&states) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let want = |name: &str| -> f64 {
+            let s = &o.state;
+            let w = &o.wheels;
+            let idx =
+                |n: &str| -> usize { n[n.len() - 2..n.len() - 1].parse::<usize>().unwrap() - 1 };
+            match name {
+                "t_s" => s.t_s,
+                "x_m" => s.x_m,
+                "y_m" => s.y_m,
+                "yaw_rad" => s.yaw_rad,
+                "vx_mps" => s.vx_mps,
+                "vy_mps" => s.vy_mps,
+                "yaw_rate_radps" => s.yaw_rate_radps,
+                "beta_rad" => s.beta_rad,
+                "beta_rate_radps" => s.beta_rate_radps,
+                "ax_mps2" => s.ax_mps2,
+                "ay_mps2" => s.ay_mps2,
+                "delta_rad" => s.delta_rad,
+                "mu" => s.mu,
+                "distance_m" => s.distance_m,
+                n if n.starts_with("wheel_speed_radps[") => s.wheel_speed_radps[idx(n)],
+                n if n.starts_with("wheel_load_n[") => s.wheel_load_n[idx(n)],
+                n if n.starts_with("motor_torque_nm[") => w.motor_torque_nm[idx(n)],
+                n if n.starts_with("slip_ratio[") => w.slip_ratio[idx(n)],
+                n if n.starts_with("slip_angle_rad[") => w.slip_angle_rad[idx(n)],
+                n if n.starts_with("tire_fx_n[") => w.fx_n[idx(n)],
+                n if n.starts_with("tire_fy_n[") => w.fy_n[idx(n)],
+                n if n.starts_with("wheel_mu[") => w.mu[idx(n)],
+                n => panic!("unexpected output {n}"),
+            }
+        };
+        for (name, got) in header.iter().zip(&v) {
+            assert_eq!(
+                got.to_bits(),
+                want(name).to_bits(),
+                "tick {n}: {name} = {got}, native {}",
+                want(name)
+            );
+        }
+        n += 1;
+    }
+    assert_eq!(n, states.len());
+    assert_eq!(header.len(), 46, "every Real output compared");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use crate::controller::Controller;
 use crate::instance::{Component, Fmu, FmuError, Model, Phase, Stepped, Value};
+use crate::plant::PlantModel;
 use crate::table::guid;
 
 pub type Status = c_int;
@@ -174,7 +175,7 @@ fn component(guid_in: &str, dir: PathBuf) -> Option<Box<dyn Component>> {
     fn of<M: Model + 'static>(g: &str, dir: &Path) -> Option<Box<dyn Component>> {
         (g == guid(M::KIND, M::vars())).then(|| Box::new(Fmu::<M>::new(dir.to_path_buf())) as _)
     }
-    of::<Controller>(guid_in, &dir)
+    of::<Controller>(guid_in, &dir).or_else(|| of::<PlantModel>(guid_in, &dir))
 }
 
 /// # Safety

@@ -13,4 +13,5 @@ pub mod description;
 pub mod ffi;
 pub mod instance;
 pub mod package;
+pub mod plant;
 pub mod table;

@@ -248,6 +248,12 @@ impl Simulation {
         &self.controller_input
     }
 
+    /// The commands the plant holds until the next tick (what the ECUs decoded at the last
+    /// tick; the steering's target).
+    pub fn commands(&self) -> &Commands {
+        &self.commands
+    }
+
     /// The estimator, when it is the state source.
     pub fn estimator(&self) -> Option<&Estimator> {
         self.estimation.as_ref().map(|(_, e)| e)
