@@ -40,7 +40,7 @@ impl Model for PlantModel {
     fn step(&mut self, io: &mut Io, _t_s: f64, h_s: f64) -> Result<Stepped, FmuError> {
         let dt = self.plant.dt();
         let steps = (h_s / dt).round();
-        if !(steps >= 1.0 && steps <= 1e6 && (steps * dt - h_s).abs() <= 1e-9 * h_s) {
+        if !((1.0..=1e6).contains(&steps) && (steps * dt - h_s).abs() <= 1e-9 * h_s) {
             return Err(FmuError::Step {
                 h: h_s,
                 rule: format!("the plant integrates at {dt} s: a positive multiple of it"),
