@@ -157,7 +157,20 @@ pub fn run_variant(
     setup: SimSetup,
     csv: Option<&std::path::Path>,
 ) -> anyhow::Result<(Summary, Vec<SimRow>, f64)> {
-    let mut sim = Simulation::new(setup)?;
+    let mut sim = match &setup.scenario.plant.fmu {
+        Some(fmu) => {
+            let plant = ddev_fmu::host::FmuPlant::open(fmu, &setup.scenario.plant.variables)
+                .with_context(|| format!("[plant] fmu = {}", fmu.display()))?;
+            if !plant.absent.is_empty() {
+                eprintln!(
+                    "note: the plant FMU has no {}: held at 0 (a motor torque: the command)",
+                    plant.absent.join(", ")
+                );
+            }
+            Simulation::with_external_plant(setup, Box::new(plant))?
+        }
+        None => Simulation::new(setup)?,
+    };
     let writer = match csv {
         Some(p) => {
             let mut w = csv::Writer::from_path(p)
@@ -176,6 +189,18 @@ pub fn run_variant(
             w.write_record(crate::csv_schema::record(r))?;
         }
         w.flush()?;
+    }
+    if let Some(f) = sim.failure() {
+        anyhow::bail!(
+            "{f}: run ended after {} of {} ticks{}",
+            rows.len(),
+            sim.ticks(),
+            if csv.is_some() {
+                " (the CSV holds them)"
+            } else {
+                ""
+            }
+        );
     }
     Ok((summary, rows, elapsed))
 }
@@ -260,6 +285,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         None => None,
     };
     let (params, course) = (setup.params.clone(), setup.scenario.path.clone());
+    let plant_fmu = setup.scenario.plant.fmu.clone();
     let (summary, rows, elapsed) = run_variant(setup, csv.as_deref())?;
     println!(
         "ddev sim: {name}, {label} ({} ticks of {} ms, {:.1} s simulated in {:.2} s wall, {:.0}x real time)",
@@ -269,6 +295,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         elapsed,
         summary.duration_s / elapsed.max(1e-9)
     );
+    if let Some(fmu) = &plant_fmu {
+        println!(
+            "  plant       FMU {} (FMI 2.0 co-simulation)",
+            fmu.display()
+        );
+    }
     print_summary(&label, &summary);
     if let Some(score) = ddev_sim::cone_score(&params, &course, &rows) {
         print_cones(&score);

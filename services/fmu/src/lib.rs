@@ -11,6 +11,7 @@
 pub mod controller;
 pub mod description;
 pub mod ffi;
+pub mod host;
 pub mod instance;
 pub mod package;
 pub mod plant;

@@ -18,6 +18,7 @@
 
 pub mod metrics;
 pub mod stack;
+mod vehicle_model;
 
 use ddev_allocator::{AllocationStatus, AllocatorConfig};
 use ddev_ampc::{Ampc, AmpcOutput, MpcConfig};
@@ -27,11 +28,13 @@ use ddev_can::{
 };
 use ddev_dyc::{DycConfig, DycOutput};
 use ddev_estimator::{Estimator, EstimatorConfig};
-use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel};
+use ddev_plant::{Commands, Friction, Plant, PlantOutputs, Scenario, SensorModel};
 use ddev_vehicle::{Path, State, StateSource, VehicleParams};
 
 pub use metrics::{EstimationErrors, Summary, SummaryBuilder, cone_score};
 pub use stack::{ActuatorView, ControlStack, StackConfig, StackOutput};
+pub use vehicle_model::ExternalPlant;
+use vehicle_model::VehicleModel;
 
 /// Everything a closed-loop run is made of.
 #[derive(Debug, Clone)]
@@ -99,6 +102,8 @@ pub enum SimError {
     Period(f64),
     #[error("CAN layout: {0}")]
     Can(#[from] ddev_can::DbcLoadError),
+    #[error("{0}")]
+    ExternalPlant(&'static str),
 }
 
 /// One row of the time series, at tick k.
@@ -135,7 +140,9 @@ impl SimRow {
 #[derive(Debug)]
 pub struct Simulation {
     setup: SimSetup,
-    plant: Plant,
+    plant: VehicleModel,
+    /// The road as the scenario describes it (the μ the controllers are told).
+    road: Friction,
     controllers: ControlStack,
     bus_tx: BridgeTx,
     ecus: Ecus,
@@ -148,6 +155,8 @@ pub struct Simulation {
     truth: TruePathError,
     /// What the controllers read at the last tick.
     controller_input: (State, ActuatorView),
+    /// Why an external plant ended the run.
+    failure: Option<String>,
 }
 
 /// The vehicle's true lateral offset from the path, tick by tick (on estimated state the
@@ -182,13 +191,54 @@ impl Simulation {
     /// [`Simulation::new`] on a path already built from `setup.scenario.path` (a study that
     /// runs one road many times, as `ddev tune-ampc`, builds it once; building it is most
     /// of a short run's set-up).
-    pub fn with_path(mut setup: SimSetup, path: Path) -> Result<Self, SimError> {
-        setup.mpc.time_limit_fraction = 0.0;
+    pub fn with_path(setup: SimSetup, path: Path) -> Result<Self, SimError> {
+        if setup.scenario.plant.fmu.is_some() {
+            return Err(SimError::ExternalPlant(
+                "the scenario's [plant] is an FMU: `ddev sim` loads it; this command runs our \
+                 two-track plant only",
+            ));
+        }
         let plant =
             Plant::for_scenario(&setup.mismatch.plant_params(&setup.params), &setup.scenario);
+        Self::build(setup, path, VehicleModel::Native(plant))
+    }
+
+    /// The loop around an external vehicle model (a vehicle FMU) instead of our plant; the
+    /// scenario's road, faults and sensors apply as they do to ours. Refused with a plant
+    /// mismatch or a steering-free fault (both need our model).
+    pub fn with_external_plant(
+        setup: SimSetup,
+        plant: Box<dyn ExternalPlant>,
+    ) -> Result<Self, SimError> {
+        if setup.mismatch != Mismatch::default() {
+            return Err(SimError::ExternalPlant(
+                "a plant mismatch scales our two-track model, not an external plant",
+            ));
+        }
+        if setup
+            .scenario
+            .faults
+            .iter()
+            .any(|f| f.kind.steering() == Some(ddev_vehicle::SteeringFailure::Free))
+        {
+            return Err(SimError::ExternalPlant(
+                "a steering-free fault castors our model's front wheels; an external plant has \
+                 no castor model",
+            ));
+        }
+        let path = setup.scenario.build_path();
+        Self::build(setup, path, VehicleModel::External(plant))
+    }
+
+    fn build(mut setup: SimSetup, path: Path, plant: VehicleModel) -> Result<Self, SimError> {
+        setup.mpc.time_limit_fraction = 0.0;
         let p = setup.control_period_s;
-        let steps = (p / plant.dt()).round();
-        if !(0.001..=0.1).contains(&p) || (steps * plant.dt() - p).abs() > 1e-9 {
+        let dt = match &plant {
+            VehicleModel::Native(n) => n.dt(),
+            VehicleModel::External(_) => p,
+        };
+        let steps = (p / dt).round();
+        if !(0.001..=0.1).contains(&p) || (steps * dt - p).abs() > 1e-9 {
             return Err(SimError::Period(p));
         }
         let estimation = (setup.state_source == StateSource::Estimator).then(|| {
@@ -218,6 +268,7 @@ impl Simulation {
         let ecus = Ecus::new(codec.clone(), setup.bridge.ecu_timeout_ticks);
         let feedback = FeedbackMonitor::new(codec, setup.bridge.feedback_timeout_ticks);
         Ok(Self {
+            road: setup.scenario.friction.clone(),
             setup,
             plant,
             controllers,
@@ -231,6 +282,7 @@ impl Simulation {
             estimation,
             truth: TruePathError::new(path),
             controller_input: (State::default(), ActuatorView::default()),
+            failure: None,
         })
     }
 
@@ -281,8 +333,8 @@ impl Simulation {
             o.state.delta_rad,
         );
         let mismatch = self.setup.mismatch;
-        let mu = mismatch.mu_told(self.plant.friction().nominal_mu(o.state.distance_m));
-        let friction = self.plant.friction();
+        let mu = mismatch.mu_told(self.road.nominal_mu(o.state.distance_m));
+        let friction = &self.road;
         let estimate = self.estimation.as_mut().map(|(sensors, estimator)| {
             let mut frame = sensors.sample(&o);
             // the inverters' feedback of tick k − 1 (none before the first)
@@ -342,18 +394,33 @@ impl Simulation {
             lateral_error_m,
             estimate,
         };
-        self.plant.advance(&self.commands, self.steps_per_tick);
+        if let Err(e) = self.plant.advance(
+            &self.commands,
+            self.steps_per_tick,
+            self.setup.control_period_s,
+        ) {
+            self.failure = Some(format!("plant at t = {} s: {e}", o.state.t_s));
+        }
         self.tick += 1;
         row
     }
 
-    /// Run the scenario to its end, handing every row to `on_row`.
+    /// Why an external plant ended the run early (None: it ran, or runs, to its end).
+    pub fn failure(&self) -> Option<&str> {
+        self.failure.as_deref()
+    }
+
+    /// Run the scenario to its end (or an external plant's failure), handing every row to
+    /// `on_row`.
     pub fn run(&mut self, mut on_row: impl FnMut(&SimRow)) -> Summary {
         let mut summary = SummaryBuilder::new(self.setup.control_period_s);
         for _ in 0..self.ticks() {
             let row = self.step();
             summary.add(&row);
             on_row(&row);
+            if self.failure.is_some() {
+                break;
+            }
         }
         summary.finish()
     }

@@ -9,7 +9,7 @@ pub mod sensors;
 pub mod two_track;
 
 pub use friction::Friction;
-pub use scenario::{FaultKind, FaultSpec, Scenario, Wheel};
+pub use scenario::{FaultKind, FaultSpec, PlantSpec, Scenario, Wheel};
 pub use sensors::{SensorFault, SensorFaultKind, SensorKind, SensorModel, SensorSpec};
 pub use two_track::{Commands, PlantOutputs, SNAPSHOT_LEN, TwoTrack, WheelOutputs};
 

@@ -31,6 +31,23 @@ pub struct Scenario {
     /// `[[sensor_faults]]`: a sensor that stops, sends NaN or jumps.
     #[serde(default)]
     pub sensor_faults: Vec<SensorFault>,
+    /// `[plant]`: a vehicle FMU to run instead of the two-track model (issue 21).
+    #[serde(default)]
+    pub plant: PlantSpec,
+}
+
+/// `[plant]`: which vehicle model closes the loop.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSpec {
+    /// A co-simulation FMU (FMI 2.0), stepped at the control tick; None: our two-track plant.
+    /// A relative path is taken from the working directory.
+    pub fmu: Option<std::path::PathBuf>,
+    /// `[plant.variables]`: our variable name = the FMU's, where they differ (our names are
+    /// those of `ddev export-fmu --plant`: `torque_cmd_nm[1]`, `x_m`, …). The scenario's
+    /// `[friction]` must describe the FMU's road: the controllers are told μ from it.
+    #[serde(default)]
+    pub variables: std::collections::BTreeMap<String, String>,
 }
 
 /// One injected fault of the emulated vehicle side.

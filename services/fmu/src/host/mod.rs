@@ -1,0 +1,231 @@
+//! A vehicle FMU as the plant of `ddev sim` (issue 21): the archive unpacked, its library
+//! loaded, its variables mapped to ours by name — ours are those of `ddev export-fmu
+//! --plant`, so our own plant FMU needs no mapping — and stepped once per control tick.
+
+mod archive;
+mod library;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use ddev_plant::{Commands, PlantOutputs};
+use ddev_sim::ExternalPlant;
+
+use crate::plant::{Io, VARS};
+use crate::table::{Access, Causality};
+pub use archive::{Description, Variable, parse};
+
+/// Why a vehicle FMU cannot be used (one line each).
+#[derive(Debug, thiserror::Error)]
+pub enum HostError {
+    #[error("{fmu}: {why}")]
+    Archive { fmu: PathBuf, why: String },
+    #[error("{path}: {why}")]
+    Library { path: PathBuf, why: String },
+    #[error("{call} failed ({status}){}", if log.is_empty() { String::new() } else { format!(": {log}") })]
+    Call {
+        call: &'static str,
+        status: String,
+        log: String,
+    },
+    #[error("[plant.variables]: {0}")]
+    Mapping(String),
+    #[error("{0}")]
+    Output(String),
+}
+
+/// Our names the controllers cannot run without; any other output the FMU lacks is held at
+/// 0 (and an absent motor torque is taken as the command: an ideal motor).
+const REQUIRED: &[&str] = &[
+    "x_m",
+    "y_m",
+    "yaw_rad",
+    "vx_mps",
+    "vy_mps",
+    "yaw_rate_radps",
+    "beta_rad",
+    "beta_rate_radps",
+    "ax_mps2",
+    "ay_mps2",
+    "delta_rad",
+    "distance_m",
+    "wheel_speed_radps[1]",
+    "wheel_speed_radps[2]",
+    "wheel_speed_radps[3]",
+    "wheel_speed_radps[4]",
+    "wheel_load_n[1]",
+    "wheel_load_n[2]",
+    "wheel_load_n[3]",
+    "wheel_load_n[4]",
+];
+
+/// A vehicle FMU stepped at the control tick.
+pub struct FmuPlant {
+    // dropped first: the library is closed before its folder goes
+    instance: library::Instance,
+    _unpacked: archive::Unpacked,
+    inputs: Vec<(u32, fn(&mut Io) -> &mut f64)>,
+    outputs: Vec<(u32, fn(&mut Io) -> &mut f64, &'static str)>,
+    input_vr: Vec<u32>,
+    input_values: Vec<f64>,
+    output_vr: Vec<u32>,
+    output_values: Vec<f64>,
+    io: Io,
+    motor_torque_mapped: bool,
+    time_s: f64,
+    /// Our outputs the FMU does not have (held at 0).
+    pub absent: Vec<&'static str>,
+}
+
+impl std::fmt::Debug for FmuPlant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "FmuPlant at t = {} s", self.time_s)
+    }
+}
+
+impl FmuPlant {
+    /// Open `fmu` and initialise it, with `variables` naming the FMU's variable for each of
+    /// ours where the names differ. Nothing is started when any check fails.
+    pub fn open(fmu: &Path, variables: &BTreeMap<String, String>) -> Result<Self, HostError> {
+        if !fmu.is_file() {
+            return Err(HostError::Archive {
+                fmu: fmu.to_path_buf(),
+                why: "no such file".into(),
+            });
+        }
+        for ours in variables.keys() {
+            if !VARS
+                .iter()
+                .any(|v| v.name == ours && v.causality != Causality::Parameter)
+            {
+                return Err(HostError::Mapping(format!(
+                    "{ours} is not one of our plant variables (`ddev export-fmu --plant` lists them)"
+                )));
+            }
+        }
+        let unpacked = archive::unpack(fmu)?;
+        let d = &unpacked.description;
+        let mut inputs = Vec::new();
+        let mut outputs = Vec::new();
+        let mut absent = Vec::new();
+        let mut motor_torque_mapped = true;
+        for v in VARS {
+            let Access::Real(place) = v.access else {
+                continue;
+            };
+            if v.causality == Causality::Parameter {
+                continue;
+            }
+            let theirs = variables.get(v.name).map_or(v.name, String::as_str);
+            match d.variables.get(theirs) {
+                Some(x) if x.kind != "Real" => {
+                    return Err(HostError::Mapping(format!(
+                        "{} = {theirs:?}: a {} in the FMU, not a Real",
+                        v.name, x.kind
+                    )));
+                }
+                Some(x) => match v.causality {
+                    Causality::Input if x.causality == "input" => {
+                        inputs.push((x.value_reference, place))
+                    }
+                    Causality::Output if matches!(x.causality.as_str(), "output" | "local") => {
+                        outputs.push((x.value_reference, place, v.name))
+                    }
+                    _ => {
+                        return Err(HostError::Mapping(format!(
+                            "{} = {theirs:?}: causality {} in the FMU",
+                            v.name, x.causality
+                        )));
+                    }
+                },
+                None if v.causality == Causality::Input || REQUIRED.contains(&v.name) => {
+                    return Err(HostError::Mapping(format!(
+                        "the FMU has no variable {theirs:?} (our {}); name it in [plant.variables]",
+                        v.name
+                    )));
+                }
+                None => {
+                    motor_torque_mapped &= !v.name.starts_with("motor_torque_nm[");
+                    absent.push(v.name);
+                }
+            }
+        }
+        let library = unpacked
+            .dir
+            .join("binaries/linux64")
+            .join(format!("{}.so", d.model_identifier));
+        if !library.is_file() {
+            return Err(HostError::Archive {
+                fmu: fmu.to_path_buf(),
+                why: format!(
+                    "no binaries/linux64/{}.so: the FMU has no binary for x86_64 Linux",
+                    d.model_identifier
+                ),
+            });
+        }
+        let instance = library::Instance::new(
+            &library,
+            &d.guid,
+            &unpacked.dir.join("resources"),
+            "ddev_plant",
+        )?;
+        let mut io = Io::default();
+        // the model's state is ground truth, as our plant's: every part valid
+        io.out.state.validity = ddev_vehicle::Validity::ALL;
+        let mut p = Self {
+            instance,
+            _unpacked: unpacked,
+            input_vr: inputs.iter().map(|(vr, _)| *vr).collect(),
+            input_values: vec![0.0; inputs.len()],
+            output_vr: outputs.iter().map(|(vr, _, _)| *vr).collect(),
+            output_values: vec![0.0; outputs.len()],
+            inputs,
+            outputs,
+            io,
+            motor_torque_mapped,
+            time_s: 0.0,
+            absent,
+        };
+        p.read_outputs()?;
+        Ok(p)
+    }
+
+    /// Every mapped output after a step; a non-finite one ends the run.
+    fn read_outputs(&mut self) -> Result<(), HostError> {
+        self.instance
+            .get_real(&self.output_vr, &mut self.output_values)?;
+        for ((_, place, _), &x) in self.outputs.iter().zip(&self.output_values) {
+            *place(&mut self.io) = x;
+        }
+        if let Some(i) = self.output_values.iter().position(|x| !x.is_finite()) {
+            return Err(HostError::Output(format!(
+                "the FMU's {} is not finite",
+                self.outputs[i].2
+            )));
+        }
+        if !self.motor_torque_mapped {
+            self.io.out.wheels.motor_torque_nm = self.io.u.torque_nm;
+        }
+        Ok(())
+    }
+}
+
+impl ExternalPlant for FmuPlant {
+    fn outputs(&self) -> PlantOutputs {
+        self.io.out
+    }
+
+    fn advance(&mut self, u: &Commands, period_s: f64) -> Result<(), String> {
+        self.io.u = *u;
+        for ((_, place), x) in self.inputs.iter().zip(self.input_values.iter_mut()) {
+            *x = *place(&mut self.io);
+        }
+        let mut step = || -> Result<(), HostError> {
+            self.instance.set_real(&self.input_vr, &self.input_values)?;
+            self.instance.do_step(self.time_s, period_s)?;
+            self.time_s += period_s;
+            self.read_outputs()
+        };
+        step().map_err(|e| e.to_string())
+    }
+}

@@ -1,0 +1,61 @@
+//! The vehicle model that closes the loop: our two-track plant, or an external one (a vehicle
+//! FMU, issue 21) behind [`ExternalPlant`].
+
+use ddev_plant::{Commands, Plant, PlantOutputs};
+
+/// A vehicle model outside this crate, stepped once per control tick.
+pub trait ExternalPlant: std::fmt::Debug + Send {
+    /// The outputs now: after the last step, with the commands it held.
+    fn outputs(&self) -> PlantOutputs;
+    /// Hold `u` for `period_s`; an error ends the run (its text says why).
+    fn advance(&mut self, u: &Commands, period_s: f64) -> Result<(), String>;
+}
+
+// the native plant is the hot path: kept inline rather than boxed like the rare external one
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug)]
+pub(crate) enum VehicleModel {
+    Native(Plant),
+    External(Box<dyn ExternalPlant>),
+}
+
+impl VehicleModel {
+    /// Outputs now, with `u` the commands about to act.
+    pub(crate) fn outputs(&self, u: &Commands) -> PlantOutputs {
+        match self {
+            Self::Native(p) => p.outputs(u),
+            Self::External(p) => p.outputs(),
+        }
+    }
+
+    /// The steering angle the actuator follows (an external model has no castor: checked at
+    /// build time, no steering-free fault runs on it).
+    pub(crate) fn steering_target_rad(&self, decoded_rad: f64, free: bool) -> f64 {
+        match self {
+            Self::Native(p) => p.steering_target_rad(decoded_rad, free),
+            Self::External(_) => decoded_rad,
+        }
+    }
+
+    pub(crate) fn advance(
+        &mut self,
+        u: &Commands,
+        steps: usize,
+        period_s: f64,
+    ) -> Result<(), String> {
+        match self {
+            Self::Native(p) => {
+                p.advance(u, steps);
+                Ok(())
+            }
+            Self::External(p) => p.advance(u, period_s),
+        }
+    }
+
+    pub(crate) fn time_s(&self) -> f64 {
+        match self {
+            Self::Native(p) => p.time_s(),
+            Self::External(p) => p.outputs().state.t_s,
+        }
+    }
+}
