@@ -59,13 +59,16 @@ const REQUIRED: &[&str] = &[
     "wheel_load_n[4]",
 ];
 
+/// Where one of our Real variables lives in the plant's [`Io`].
+type Place = fn(&mut Io) -> &mut f64;
+
 /// A vehicle FMU stepped at the control tick.
 pub struct FmuPlant {
     // dropped first: the library is closed before its folder goes
     instance: library::Instance,
     _unpacked: archive::Unpacked,
-    inputs: Vec<(u32, fn(&mut Io) -> &mut f64)>,
-    outputs: Vec<(u32, fn(&mut Io) -> &mut f64, &'static str)>,
+    inputs: Vec<(u32, Place)>,
+    outputs: Vec<(u32, Place, &'static str)>,
     input_vr: Vec<u32>,
     input_values: Vec<f64>,
     output_vr: Vec<u32>,
