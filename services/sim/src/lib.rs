@@ -18,7 +18,6 @@
 
 pub mod metrics;
 pub mod stack;
-mod vehicle_model;
 
 use ddev_allocator::{AllocationStatus, AllocatorConfig};
 use ddev_ampc::{Ampc, AmpcOutput, MpcConfig};
@@ -28,13 +27,12 @@ use ddev_can::{
 };
 use ddev_dyc::{DycConfig, DycOutput};
 use ddev_estimator::{Estimator, EstimatorConfig};
-use ddev_plant::{Commands, Friction, Plant, PlantOutputs, Scenario, SensorModel};
+use ddev_plant::{Commands, Friction, Plant, PlantOutputs, Scenario, SensorModel, VehicleModel};
 use ddev_vehicle::{Path, State, StateSource, VehicleParams};
 
 pub use metrics::{EstimationErrors, Summary, SummaryBuilder, cone_score};
 pub use stack::{ActuatorView, ControlStack, StackConfig, StackOutput};
-pub use vehicle_model::ExternalPlant;
-use vehicle_model::VehicleModel;
+pub use ddev_plant::ExternalPlant;
 
 /// Everything a closed-loop run is made of.
 #[derive(Debug, Clone)]

@@ -8,8 +8,7 @@ mod library;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use ddev_plant::{Commands, PlantOutputs};
-use ddev_sim::ExternalPlant;
+use ddev_plant::{Commands, ExternalPlant, PlantOutputs};
 
 use crate::plant::{Io, VARS};
 use crate::table::{Access, Causality};
@@ -32,6 +31,20 @@ pub enum HostError {
     Mapping(String),
     #[error("{0}")]
     Output(String),
+}
+
+/// The vehicle model a scenario names: its `[plant] fmu`, or our two-track plant.
+pub fn vehicle_model(
+    params: &ddev_vehicle::VehicleParams,
+    scenario: &ddev_plant::Scenario,
+) -> Result<ddev_plant::VehicleModel, HostError> {
+    Ok(match &scenario.plant.fmu {
+        Some(fmu) => ddev_plant::VehicleModel::External(Box::new(FmuPlant::open(
+            fmu,
+            &scenario.plant.variables,
+        )?)),
+        None => ddev_plant::VehicleModel::Native(ddev_plant::Plant::for_scenario(params, scenario)),
+    })
 }
 
 /// Our names the controllers cannot run without; any other output the FMU lacks is held at

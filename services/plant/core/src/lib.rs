@@ -7,11 +7,13 @@ pub mod open_loop;
 pub mod scenario;
 pub mod sensors;
 pub mod two_track;
+pub mod vehicle_model;
 
 pub use friction::Friction;
 pub use scenario::{FaultKind, FaultSpec, PlantSpec, Scenario, Wheel};
 pub use sensors::{SensorFault, SensorFaultKind, SensorKind, SensorModel, SensorSpec};
 pub use two_track::{Commands, PlantOutputs, SNAPSHOT_LEN, TwoTrack, WheelOutputs};
+pub use vehicle_model::{ExternalPlant, VehicleModel};
 
 use ddev_vehicle::{State, VehicleParams};
 

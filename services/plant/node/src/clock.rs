@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
 use ddev_can_port::{CanRx, CanTx};
-use ddev_plant::{Commands, Plant, PlantOutputs, Scenario, SensorModel, trace};
+use ddev_plant::{Commands, PlantOutputs, SNAPSHOT_LEN, Scenario, SensorModel, VehicleModel, trace};
 use ddev_runtime::RuntimeError;
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
 use ddev_runtime::observer::{LogWriter, Open};
@@ -33,7 +33,7 @@ pub struct PlantNode<'a> {
     spec: &'a RunSpec,
     scenario: Scenario,
     node: ddev_runtime::IoxNode,
-    plant: Plant,
+    plant: VehicleModel,
     ecus: Ecus,
     steps: usize,
     out: Pub<VehicleState>,
@@ -55,7 +55,9 @@ impl<'a> PlantNode<'a> {
     pub fn open(spec: &'a RunSpec) -> Result<Self, RuntimeError> {
         let scenario: Scenario = load_toml(&spec.scenario)?;
         let bridge: BridgeFile = load_toml(&spec.bridge)?;
-        let mut plant = Plant::for_scenario(&spec.vehicle_params()?, &scenario);
+        // our two-track plant, or the scenario's [plant] fmu
+        let mut plant = ddev_fmu::host::vehicle_model(&spec.vehicle_params()?, &scenario)
+            .map_err(RuntimeError::build("plant: [plant] fmu"))?;
         let ecus = Ecus::new(
             VehicleCodec::ddev().map_err(RuntimeError::build("plant: the DBC"))?,
             bridge.ecu_timeout_ticks,
@@ -88,7 +90,12 @@ impl<'a> PlantNode<'a> {
             _ => None,
         };
         if let Some(c) = &resume {
-            plant
+            let VehicleModel::Native(native) = &mut plant else {
+                return Err(RuntimeError::build("plant: checkpoint")(std::io::Error::other(
+                    "a plant FMU cannot continue from a checkpoint: restart the run",
+                )));
+            };
+            native
                 .restore(&c.state)
                 .map_err(RuntimeError::build("plant: checkpoint"))?;
             commands = Commands {
@@ -182,7 +189,7 @@ impl<'a> PlantNode<'a> {
     fn publish(&mut self, k: u64) -> Result<(), RuntimeError> {
         let o = self.plant.outputs(&self.commands);
         self.csv.record(o);
-        let mu = self.plant.friction().nominal_mu(o.state.distance_m);
+        let mu = self.scenario.friction.nominal_mu(o.state.distance_m);
         let mut s = convert::to_wire(k, &o, mu);
         self.ecus.set_faults(self.scenario.faults_at(o.state.t_s));
         let (torque, omega) = (o.wheels.motor_torque_nm, o.state.wheel_speed_radps);
@@ -209,10 +216,13 @@ impl<'a> PlantNode<'a> {
             torque_nm,
             delta_rad,
         };
-        self.plant.advance(&self.commands, self.steps);
+        self.plant
+            .advance(&self.commands, self.steps, self.spec.period_s())
+            .map_err(|e| RuntimeError::build("plant: its FMU")(std::io::Error::other(e)))?;
         self.save.send(PlantCheckpoint {
             header: Header::new(k + 1, (self.plant.time_s() * 1e9).round() as u64),
-            state: self.plant.snapshot(),
+            // an FMU has no snapshot (and no restart continues from one)
+            state: self.plant.snapshot().unwrap_or([0.0; SNAPSHOT_LEN]),
             torque_nm,
             delta_rad,
         })?;

@@ -1,7 +1,7 @@
 //! The vehicle model that closes the loop: our two-track plant, or an external one (a vehicle
 //! FMU, issue 21) behind [`ExternalPlant`].
 
-use ddev_plant::{Commands, Plant, PlantOutputs};
+use crate::{Commands, Plant, PlantOutputs, SNAPSHOT_LEN};
 
 /// A vehicle model outside this crate, stepped once per control tick.
 pub trait ExternalPlant: std::fmt::Debug + Send {
@@ -14,14 +14,14 @@ pub trait ExternalPlant: std::fmt::Debug + Send {
 // the native plant is the hot path: kept inline rather than boxed like the rare external one
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
-pub(crate) enum VehicleModel {
+pub enum VehicleModel {
     Native(Plant),
     External(Box<dyn ExternalPlant>),
 }
 
 impl VehicleModel {
     /// Outputs now, with `u` the commands about to act.
-    pub(crate) fn outputs(&self, u: &Commands) -> PlantOutputs {
+    pub fn outputs(&self, u: &Commands) -> PlantOutputs {
         match self {
             Self::Native(p) => p.outputs(u),
             Self::External(p) => p.outputs(),
@@ -30,14 +30,14 @@ impl VehicleModel {
 
     /// The steering angle the actuator follows (an external model has no castor: checked at
     /// build time, no steering-free fault runs on it).
-    pub(crate) fn steering_target_rad(&self, decoded_rad: f64, free: bool) -> f64 {
+    pub fn steering_target_rad(&self, decoded_rad: f64, free: bool) -> f64 {
         match self {
             Self::Native(p) => p.steering_target_rad(decoded_rad, free),
             Self::External(_) => decoded_rad,
         }
     }
 
-    pub(crate) fn advance(
+    pub fn advance(
         &mut self,
         u: &Commands,
         steps: usize,
@@ -52,7 +52,24 @@ impl VehicleModel {
         }
     }
 
-    pub(crate) fn time_s(&self) -> f64 {
+    /// Integration steps per control tick (an external model steps once per tick).
+    pub fn steps_per(&self, period_s: f64) -> usize {
+        match self {
+            Self::Native(p) => p.steps_per(period_s),
+            Self::External(_) => 1,
+        }
+    }
+
+    /// Our plant's integrator state (a restarted plant node continues from it); None for an
+    /// external model, which cannot be snapshot.
+    pub fn snapshot(&self) -> Option<[f64; SNAPSHOT_LEN]> {
+        match self {
+            Self::Native(p) => Some(p.snapshot()),
+            Self::External(_) => None,
+        }
+    }
+
+    pub fn time_s(&self) -> f64 {
         match self {
             Self::Native(p) => p.time_s(),
             Self::External(p) => p.outputs().state.t_s,
