@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
+use ddev_fmu::host::FmuPlant;
 use ddev_sim::{SimRow, SimSetup, Simulation, Summary};
 
 use crate::embedded;
@@ -157,18 +158,8 @@ pub fn run_variant(
     setup: SimSetup,
     csv: Option<&std::path::Path>,
 ) -> anyhow::Result<(Summary, Vec<SimRow>, f64)> {
-    let mut sim = match &setup.scenario.plant.fmu {
-        Some(fmu) => {
-            let plant = ddev_fmu::host::FmuPlant::open(fmu, &setup.scenario.plant.variables)
-                .with_context(|| format!("[plant] fmu = {}", fmu.display()))?;
-            if !plant.absent.is_empty() {
-                eprintln!(
-                    "note: the plant FMU has no {}: held at 0 (a motor torque: the command)",
-                    plant.absent.join(", ")
-                );
-            }
-            Simulation::with_external_plant(setup, Box::new(plant))?
-        }
+    let mut sim = match plant_fmu(&setup.scenario)? {
+        Some(plant) => Simulation::with_external_plant(setup, Box::new(plant))?,
         None => Simulation::new(setup)?,
     };
     let writer = match csv {
@@ -203,6 +194,23 @@ pub fn run_variant(
         );
     }
     Ok((summary, rows, elapsed))
+}
+
+/// The scenario's `[plant] fmu`, opened and initialised (None: our two-track plant); what
+/// it lacks of our outputs is said once.
+pub fn plant_fmu(scenario: &ddev_plant::Scenario) -> anyhow::Result<Option<FmuPlant>> {
+    let Some(fmu) = &scenario.plant.fmu else {
+        return Ok(None);
+    };
+    let plant = FmuPlant::open(fmu, &scenario.plant.variables)
+        .with_context(|| format!("[plant] fmu = {}", fmu.display()))?;
+    if !plant.absent.is_empty() {
+        eprintln!(
+            "note: the plant FMU has no {}: held at 0 (a motor torque: the command)",
+            plant.absent.join(", ")
+        );
+    }
+    Ok(Some(plant))
 }
 
 pub fn print_summary(label: &str, s: &Summary) {

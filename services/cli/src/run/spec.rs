@@ -27,6 +27,8 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
         return Err(ddev_vehicle::config::ConfigError::Invalid { file, cause }.into());
     }
     let mut setup = args.variant.setup(args.scenario.as_ref())?;
+    // a plant FMU is opened once here: a bad one stops the run before any process starts
+    drop(crate::sim::plant_fmu(&setup.scenario)?);
     // `--state estimator` or the topology's state_source: the estimator node joins
     if setup.state_source == StateSource::Estimator
         || topology.state_source == StateSource::Estimator
