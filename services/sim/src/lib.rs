@@ -30,9 +30,9 @@ use ddev_estimator::{Estimator, EstimatorConfig};
 use ddev_plant::{Commands, Friction, Plant, PlantOutputs, Scenario, SensorModel, VehicleModel};
 use ddev_vehicle::{Path, State, StateSource, VehicleParams};
 
+pub use ddev_plant::ExternalPlant;
 pub use metrics::{EstimationErrors, Summary, SummaryBuilder, cone_score};
 pub use stack::{ActuatorView, ControlStack, StackConfig, StackOutput};
-pub use ddev_plant::ExternalPlant;
 
 /// Everything a closed-loop run is made of.
 #[derive(Debug, Clone)]

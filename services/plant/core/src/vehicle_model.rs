@@ -37,12 +37,7 @@ impl VehicleModel {
         }
     }
 
-    pub fn advance(
-        &mut self,
-        u: &Commands,
-        steps: usize,
-        period_s: f64,
-    ) -> Result<(), String> {
+    pub fn advance(&mut self, u: &Commands, steps: usize, period_s: f64) -> Result<(), String> {
         match self {
             Self::Native(p) => {
                 p.advance(u, steps);

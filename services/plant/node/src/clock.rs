@@ -6,7 +6,9 @@ use std::time::Duration;
 
 use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
 use ddev_can_port::{CanRx, CanTx};
-use ddev_plant::{Commands, PlantOutputs, SNAPSHOT_LEN, Scenario, SensorModel, VehicleModel, trace};
+use ddev_plant::{
+    Commands, PlantOutputs, SNAPSHOT_LEN, Scenario, SensorModel, VehicleModel, trace,
+};
 use ddev_runtime::RuntimeError;
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
 use ddev_runtime::observer::{LogWriter, Open};
@@ -91,9 +93,11 @@ impl<'a> PlantNode<'a> {
         };
         if let Some(c) = &resume {
             let VehicleModel::Native(native) = &mut plant else {
-                return Err(RuntimeError::build("plant: checkpoint")(std::io::Error::other(
-                    "a plant FMU cannot continue from a checkpoint: restart the run",
-                )));
+                return Err(RuntimeError::build("plant: checkpoint")(
+                    std::io::Error::other(
+                        "a plant FMU cannot continue from a checkpoint: restart the run",
+                    ),
+                ));
             };
             native
                 .restore(&c.state)
