@@ -23,11 +23,18 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
     let mut plant = PlantNode::open(spec)?;
     ddev_runtime::ready("plant");
     plant.wait_for_readers()?;
+    let mut ended = Ok(());
     for k in plant.first_tick..spec.tick_limit() {
-        if plant.tick(k)? == Next::Stop {
-            break; // SIGINT/SIGTERM
+        match plant.tick(k) {
+            Ok(Next::Tick) => {}
+            Ok(Next::Stop) => break, // SIGINT/SIGTERM
+            Err(e) => {
+                // e.g. a plant FMU that failed: the trace and counters of the ticks before stay
+                ended = Err(e);
+                break;
+            }
         }
     }
     plant.finish();
-    Ok(())
+    ended
 }
