@@ -331,3 +331,57 @@ fn a_plant_fmu_failing_mid_run_ends_the_run_with_its_message_and_keeps_the_rows(
     );
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn a_plant_fmu_failing_in_a_realtime_run_leaves_the_bridge_sending_zero_torque() {
+    let d = dir("rt");
+    let fmu = failing_fmu(&d, 100, "2.0");
+    let s = scenario(&d, &format!("fmu = {:?}", fmu.display().to_string()));
+    let out = d.join("run");
+    let prefix = format!("ddevtest_fmurt_{}_", std::process::id());
+    let topology = root().join("configs/deploy/realtime.toml");
+    let o = ddev(
+        &[
+            "run",
+            topology.to_str().unwrap(),
+            "--scenario",
+            s.to_str().unwrap(),
+            "--dyc",
+            "--duration",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+            "--prefix",
+            &prefix,
+        ],
+        &d,
+    );
+    let t = text(&o);
+    assert!(!o.status.success(), "{t}");
+    // the restarted plant refuses to continue an FMU from a checkpoint, with that reason
+    assert!(
+        t.contains("a plant FMU cannot continue from a checkpoint"),
+        "{t}"
+    );
+    let codec = ddev_can::VehicleCodec::ddev().unwrap();
+    let log = std::fs::read_to_string(out.join("can.log")).unwrap();
+    let torques: Vec<f64> = log
+        .lines()
+        .enumerate()
+        .filter_map(|(i, l)| ddev_can::candump::parse_line(l, i + 1).ok())
+        .filter_map(|(_, _, f)| match codec.decode_cmd(&f) {
+            Some((ddev_can::CommandKind::Torque(_), v, _)) => Some(v),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        torques.iter().take(200).any(|v| v.abs() > 1.0),
+        "torque before the failure"
+    );
+    let last = &torques[torques.len().saturating_sub(40)..];
+    assert!(
+        last.len() == 40 && last.iter().all(|v| *v == 0.0),
+        "safe state: {last:?}"
+    );
+    std::fs::remove_dir_all(&d).ok();
+}
