@@ -397,7 +397,8 @@ impl Simulation {
             self.steps_per_tick,
             self.setup.control_period_s,
         ) {
-            self.failure = Some(format!("plant at t = {} s: {e}", o.state.t_s));
+            let t_s = self.tick as f64 * self.setup.control_period_s;
+            self.failure = Some(format!("plant at t = {t_s:.2} s: {e}"));
         }
         self.tick += 1;
         row

@@ -89,7 +89,7 @@ pub struct FmuPlant {
     io: Io,
     motor_torque_mapped: bool,
     time_s: f64,
-    /// Our outputs the FMU does not have (held at 0).
+    /// Our outputs the FMU does not have (held at 0; the time: the host's).
     pub absent: Vec<&'static str>,
 }
 
@@ -221,6 +221,9 @@ impl FmuPlant {
         }
         if !self.motor_torque_mapped {
             self.io.out.wheels.motor_torque_nm = self.io.u.torque_nm;
+        }
+        if self.absent.contains(&"t_s") {
+            self.io.out.state.t_s = self.time_s;
         }
         Ok(())
     }
