@@ -112,3 +112,97 @@ fn estimator_steps_do_not_allocate() {
     assert_eq!(n, 0, "heap allocations in 300 estimator ticks");
     assert!(valid > 250, "the estimate was usable on {valid} ticks");
 }
+
+/// The controller FMU's step through its C interface (fmi2SetReal, fmi2DoStep, fmi2GetReal)
+/// allocates nothing after initialisation, a rejected input included (without a logger: a
+/// master's logger gets a formatted warning line). It found the AMPC's speed schedule
+/// copying its table twice a step.
+#[test]
+fn the_controller_fmus_c_interface_does_not_allocate_per_step() {
+    use ddev_fmu::controller::{Controller, VARS};
+    use ddev_fmu::ffi;
+    use ddev_fmu::instance::Model;
+    let res = std::env::temp_dir().join(format!("ddev-noalloc-fmu-{}", std::process::id()));
+    std::fs::create_dir_all(&res).unwrap();
+    for (name, from) in [
+        ("vehicle.toml", "vehicle/paper.toml"),
+        ("mpc.toml", "controllers/ampc.toml"),
+        ("dyc.toml", "controllers/dyc.toml"),
+        ("allocator.toml", "controllers/allocator.toml"),
+        ("scenario.toml", "scenarios/dlc_72kmh.toml"),
+    ] {
+        std::fs::copy(configs().join(from), res.join(name)).unwrap();
+    }
+    let vr = |n: &str| VARS.iter().position(|v| v.name == n).unwrap() as u32;
+    let guid = std::ffi::CString::new(ddev_fmu::table::guid(Controller::KIND, Controller::vars()))
+        .unwrap();
+    let uri = std::ffi::CString::new(format!("file://{}", res.display())).unwrap();
+    let params = VehicleParams::paper().unwrap();
+    let scenario = Scenario::load(&configs().join("scenarios/dlc_72kmh.toml")).unwrap();
+    let mut plant = Plant::for_scenario(&params, &scenario);
+    let ins: Vec<u32> = [
+        "x_m",
+        "y_m",
+        "yaw_rad",
+        "vx_mps",
+        "vy_mps",
+        "yaw_rate_radps",
+        "mu",
+    ]
+    .iter()
+    .map(|n| vr(n))
+    .collect();
+    let loads: Vec<u32> = (1..=4).map(|i| vr(&format!("wheel_load_n[{i}]"))).collect();
+    let outs: Vec<u32> = [
+        "delta_cmd_rad",
+        "torque_cmd_nm[1]",
+        "torque_cmd_nm[2]",
+        "torque_cmd_nm[3]",
+        "torque_cmd_nm[4]",
+    ]
+    .iter()
+    .map(|n| vr(n))
+    .collect();
+    // SAFETY (test): the FMI call sequence with valid pointers and lengths
+    unsafe {
+        let c = ffi::fmi2Instantiate(
+            c"t".as_ptr(),
+            1,
+            guid.as_ptr(),
+            uri.as_ptr(),
+            std::ptr::null(),
+            0,
+            0,
+        );
+        assert!(!c.is_null());
+        assert_eq!(ffi::fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), ffi::OK);
+        assert_eq!(ffi::fmi2EnterInitializationMode(c), ffi::OK);
+        assert_eq!(ffi::fmi2ExitInitializationMode(c), ffi::OK);
+        let mut u = Commands::default();
+        let mut cmd = [0.0; 5];
+        let mut warnings = 0;
+        let (_, n) = allocations_during(|| {
+            for k in 0..300u32 {
+                let o = plant.outputs(&u);
+                let s = &o.state;
+                let yaw_rate = if k == 100 { f64::NAN } else { s.yaw_rate_radps };
+                let v = [s.x_m, s.y_m, s.yaw_rad, s.vx_mps, s.vy_mps, yaw_rate, 0.6];
+                ffi::fmi2SetReal(c, ins.as_ptr(), ins.len(), v.as_ptr());
+                ffi::fmi2SetReal(c, loads.as_ptr(), 4, s.wheel_load_n.as_ptr());
+                let st = ffi::fmi2DoStep(c, f64::from(k) * 0.01, 0.01, 1);
+                warnings += i32::from(st == ffi::WARNING);
+                ffi::fmi2GetReal(c, outs.as_ptr(), outs.len(), cmd.as_mut_ptr());
+                u = Commands {
+                    torque_nm: [cmd[1], cmd[2], cmd[3], cmd[4]],
+                    delta_rad: cmd[0],
+                };
+                plant.advance(&u, 10);
+            }
+        });
+        assert_eq!(n, 0, "heap allocations in 300 FMU steps");
+        assert_eq!(warnings, 1, "the NaN step was rejected");
+        assert!(plant.outputs(&u).state.x_m > 50.0, "the car drove");
+        ffi::fmi2FreeInstance(c);
+    }
+    std::fs::remove_dir_all(&res).ok();
+}

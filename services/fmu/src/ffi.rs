@@ -495,14 +495,17 @@ pub unsafe extern "C" fn fmi2DoStep(
         {
             Ok(Stepped::Done) => OK,
             Ok(Stepped::InputRejected(why)) => {
-                i.log(
-                    WARNING,
-                    c"logWarning",
-                    &format!(
-                        "t = {current_communication_point} s: input rejected ({why}): safe \
+                // the line is formatted only for a master's logger (a step allocates nothing)
+                if i.logger.is_some() {
+                    i.log(
+                        WARNING,
+                        c"logWarning",
+                        &format!(
+                            "t = {current_communication_point} s: input rejected ({why}): safe \
                          output (no torque, angle held)"
-                    ),
-                );
+                        ),
+                    );
+                }
                 WARNING
             }
             Err(e) => i.report(Err(e)),

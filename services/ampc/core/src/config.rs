@@ -21,10 +21,8 @@ pub enum Schedule {
 impl Schedule {
     pub fn params(&self, vx_mps: f64) -> MpcParams {
         match self {
-            Schedule::Adaptive { points } => AmpcTable {
-                points: points.clone(),
-            }
-            .lookup(vx_mps),
+            // per step (twice): the rows in place, not a copy of them
+            Schedule::Adaptive { points } => AmpcTable::lookup_in(points, vx_mps),
             Schedule::Fixed { np, q_y, r_delta } => MpcParams {
                 np: *np,
                 q_y: *q_y,

@@ -32,9 +32,14 @@ pub struct AmpcTable {
 impl AmpcTable {
     /// Parameters at speed `vx_mps`.
     pub fn lookup(&self, vx_mps: f64) -> MpcParams {
+        Self::lookup_in(&self.points, vx_mps)
+    }
+
+    /// [`AmpcTable::lookup`] on rows held elsewhere (the step's schedule: no copy, no
+    /// allocation).
+    pub fn lookup_in(pts: &[TablePoint], vx_mps: f64) -> MpcParams {
         let kmh = vx_mps * 3.6;
-        let pts = &self.points;
-        let row = match pts.as_slice() {
+        let row = match pts {
             [] => [0.0, 1.0, QY_MIN, 1.0],
             [only] => *only,
             [first, .., last] if kmh <= first[0] => *first,
