@@ -15,6 +15,9 @@ use ddev_sim::{SimSetup, Simulation};
 use ddev_vehicle::State;
 use ddev_vehicle::config::embedded::{self, load_or};
 
+mod common;
+use common::export_fmu;
+
 /// `<target>` of this build (the ddev binary is `<target>/<profile>/ddev`).
 fn target_dir() -> PathBuf {
     Path::new(env!("CARGO_BIN_EXE_ddev"))
@@ -22,19 +25,6 @@ fn target_dir() -> PathBuf {
         .and_then(Path::parent)
         .unwrap()
         .to_path_buf()
-}
-
-/// The FMU's shared library, built now (cargo does nothing when it is fresh).
-fn fmu_library() -> PathBuf {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let status = Command::new(cargo)
-        .args(["build", "-p", "ddev-fmu", "--target-dir"])
-        .arg(target_dir())
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .unwrap();
-    assert!(status.success(), "cargo build -p ddev-fmu failed");
-    target_dir().join("debug/libddev_fmu.so")
 }
 
 /// A Python with FMPy.
@@ -135,19 +125,11 @@ fn fmpy_drives_the_exported_controller_to_the_commands_of_ddev_sim() {
     let dir = std::env::temp_dir().join(format!("ddev-fmu-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let fmu = dir.join("ddev_controller.fmu");
-    let out = Command::new(env!("CARGO_BIN_EXE_ddev"))
-        .args(["export-fmu", "--dyc", "--library"])
-        .arg(fmu_library())
-        .arg("--out")
-        .arg(&fmu)
-        .output()
-        .unwrap();
+    let printed = export_fmu(&["--dyc"], &fmu);
     assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        printed.contains("FMI 2.0 co-simulation, ampc_dyc"),
+        "{printed}"
     );
-    assert!(String::from_utf8_lossy(&out.stdout).contains("FMI 2.0 co-simulation, ampc_dyc"));
 
     // the native run: what the controllers read at each tick, and what they commanded
     let mut sim = Simulation::new(setup()).unwrap();
@@ -268,18 +250,7 @@ fn refused_calls_end_with_an_fmi_status_and_one_logged_line_each() {
     let dir = std::env::temp_dir().join(format!("ddev-fmu-err-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let fmu = dir.join("c.fmu");
-    let out = Command::new(env!("CARGO_BIN_EXE_ddev"))
-        .args(["export-fmu", "--library"])
-        .arg(fmu_library())
-        .arg("--out")
-        .arg(&fmu)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    export_fmu(&[], &fmu);
     let run = Command::new(python())
         .args(["-c", ERRORS_PY])
         .arg(&fmu)
@@ -342,18 +313,7 @@ fn our_plant_as_an_fmu_driven_by_fmpy_follows_the_native_plant_bit_for_bit() {
     let dir = std::env::temp_dir().join(format!("ddev-fmu-plant-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let fmu = dir.join("ddev_plant.fmu");
-    let out = Command::new(env!("CARGO_BIN_EXE_ddev"))
-        .args(["export-fmu", "--plant", "--library"])
-        .arg(fmu_library())
-        .arg("--out")
-        .arg(&fmu)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    export_fmu(&["--plant"], &fmu);
 
     let mut sim = Simulation::new(setup()).unwrap();
     let mut csv = String::from(

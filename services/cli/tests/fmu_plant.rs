@@ -8,9 +8,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+mod common;
+use common::{root, text};
 
 fn ddev(args: &[&str], cwd: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_ddev"))
@@ -18,31 +17,6 @@ fn ddev(args: &[&str], cwd: &Path) -> Output {
         .current_dir(cwd)
         .output()
         .unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-/// `<target>/debug/libddev_fmu.so`, built now (nothing to do when fresh).
-fn library() -> PathBuf {
-    let target = Path::new(env!("CARGO_BIN_EXE_ddev"))
-        .parent()
-        .unwrap()
-        .parent()
-        .unwrap();
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let ok = Command::new(cargo)
-        .args(["build", "-p", "ddev-fmu", "--target-dir"])
-        .arg(target)
-        .status()
-        .unwrap();
-    assert!(ok.success());
-    target.join("debug/libddev_fmu.so")
 }
 
 fn dir(tag: &str) -> PathBuf {
@@ -62,19 +36,7 @@ fn scenario(d: &Path, plant: &str) -> PathBuf {
 
 fn export_plant(d: &Path) -> PathBuf {
     let fmu = d.join("ddev_plant.fmu");
-    let lib = library();
-    let o = ddev(
-        &[
-            "export-fmu",
-            "--plant",
-            "--library",
-            lib.to_str().unwrap(),
-            "--out",
-            fmu.to_str().unwrap(),
-        ],
-        d,
-    );
-    assert!(o.status.success(), "{}", text(&o));
+    common::export_fmu(&["--plant"], &fmu);
     fmu
 }
 

@@ -147,3 +147,37 @@ pub fn extra(report: &str, node: &str, key: &str) -> u64 {
         .find_map(|f| f.trim().strip_prefix(&format!("{key} ")))
         .map_or(0, |v| v.trim().parse().unwrap())
 }
+
+/// The FMU's shared library, `<target>/debug/libddev_fmu.so`, built now (cargo does nothing
+/// when it is fresh): `cargo test` builds the crate as a dependency, not its cdylib.
+pub fn fmu_library() -> PathBuf {
+    let target = Path::new(env!("CARGO_BIN_EXE_ddev"))
+        .parent()
+        .unwrap()
+        .parent()
+        .unwrap();
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let status = Command::new(cargo)
+        .args(["build", "-p", "ddev-fmu", "--target-dir"])
+        .arg(target)
+        .current_dir(root())
+        .status()
+        .unwrap();
+    assert!(status.success(), "cargo build -p ddev-fmu failed");
+    target.join("debug/libddev_fmu.so")
+}
+
+/// `ddev export-fmu FLAGS --library <the test build's> --out OUT`; its stdout.
+pub fn export_fmu(flags: &[&str], out: &Path) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .arg("export-fmu")
+        .args(flags)
+        .arg("--library")
+        .arg(fmu_library())
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "export-fmu {flags:?}: {}", text(&o));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
