@@ -150,15 +150,17 @@ impl Supervisor {
                 && (p.name != "plant" || self.before_restart.is_some());
             if !may_restart {
                 p.exit = Some(status);
+                let log = self.logs.join(format!("{}.log", p.name));
                 anyhow::bail!(
-                    "node {} failed ({status}){}; see {}",
+                    "node {} failed ({status}){}{}; see {}",
                     p.name,
+                    own_reason(&log),
                     if self.realtime {
                         ""
                     } else {
                         " — lockstep cannot continue without it"
                     },
-                    self.logs.join(format!("{}.log", p.name)).display()
+                    log.display()
                 );
             }
             let now = Instant::now();
@@ -179,11 +181,13 @@ impl Supervisor {
         let (name, n) = (p.name.clone(), p.restarts + 1);
         if n > self.policy.max_restarts {
             p.exit = Some(r.status);
+            let log = self.logs.join(format!("{name}.log"));
             anyhow::bail!(
-                "node {name} failed ({}) and {} restart(s) did not bring it back; see {}",
+                "node {name} failed ({}){} and {} restart(s) did not bring it back; see {}",
                 r.status,
+                own_reason(&log),
                 r.tries,
-                self.logs.join(format!("{name}.log")).display()
+                log.display()
             );
         }
         if let Some(f) = &mut self.before_restart {
@@ -327,4 +331,26 @@ impl Drop for Supervisor {
             self.stop(Duration::ZERO);
         }
     }
+}
+
+/// The last `error:` line of a node's log — its own reason for exiting — as ": reason", read
+/// from the file's last 64 KiB (empty when there is none).
+fn own_reason(log: &std::path::Path) -> String {
+    use std::io::{Read, Seek, SeekFrom};
+    const TAIL: u64 = 64 * 1024;
+    let Ok(mut f) = std::fs::File::open(log) else {
+        return String::new();
+    };
+    let len = f.metadata().map_or(0, |m| m.len());
+    let mut bytes = Vec::new();
+    if f.seek(SeekFrom::Start(len.saturating_sub(TAIL))).is_err()
+        || f.take(TAIL).read_to_end(&mut bytes).is_err()
+    {
+        return String::new();
+    }
+    String::from_utf8_lossy(&bytes)
+        .lines()
+        .rev()
+        .find_map(|l| l.strip_prefix("error: "))
+        .map_or(String::new(), |e| format!(": {e}"))
 }
