@@ -1,17 +1,24 @@
-//! The FMI 2.0 C interface (fmi2Functions.h, co-simulation). Every entry point checks its
-//! pointers, runs [`Controller`] inside `catch_unwind` (a panic ends as fmi2Fatal, never
-//! across the C boundary) and reports a refused call through the master's logger.
+//! The FMI 2.0 C interface (fmi2Functions.h, co-simulation) of both our models. Every entry
+//! point checks its pointers, runs the instance's model inside `catch_unwind` (a panic ends as
+//! fmi2Fatal, never across the C boundary) and reports a refused call through the master's
+//! logger. Here: instantiation, the life cycle and the step; [`values`]: `fmi2Get*`/`fmi2Set*`;
+//! [`status`]: the status queries and what is not supported.
 
 #![allow(non_snake_case)]
 
-use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 
 use crate::controller::Controller;
-use crate::instance::{Component, Fmu, FmuError, Model, Phase, Stepped, Value};
+use crate::instance::{Component, Fmu, FmuError, Model, Stepped};
 use crate::plant::PlantModel;
 use crate::table::guid;
+
+pub mod status;
+pub mod values;
+pub use status::*;
+pub use values::*;
 
 pub type Status = c_int;
 pub const OK: Status = 0;
@@ -335,150 +342,6 @@ pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> Status {
     })
 }
 
-macro_rules! get_set {
-    ($get:ident, $set:ident, $variant:ident, $c:ty, $kind:expr, $to_c:expr, $from_c:expr) => {
-        /// # Safety
-        /// FMI 2.0: `vr` and `value` point to `n` elements.
-        #[unsafe(no_mangle)]
-        pub unsafe extern "C" fn $get(
-            c: *mut c_void,
-            vr: *const c_uint,
-            n: usize,
-            value: *mut $c,
-        ) -> Status {
-            with(c, |i| {
-                // SAFETY: the FMI contract.
-                let (Some(refs), Some(out)) =
-                    (unsafe { slice(vr, n) }, unsafe { slice_mut(value, n) })
-                else {
-                    return i.report(Err(FmuError::Unsupported("null array")));
-                };
-                for (k, &r) in refs.iter().enumerate() {
-                    match i.comp.get(r, &$kind) {
-                        Ok(Value::$variant(x)) => out[k] = $to_c(x),
-                        Ok(_) => {
-                            return i.report(Err(FmuError::Unsupported("value of another type")));
-                        }
-                        Err(e) => return i.report(Err(e)),
-                    }
-                }
-                OK
-            })
-        }
-
-        /// # Safety
-        /// FMI 2.0: `vr` and `value` point to `n` elements.
-        #[unsafe(no_mangle)]
-        pub unsafe extern "C" fn $set(
-            c: *mut c_void,
-            vr: *const c_uint,
-            n: usize,
-            value: *const $c,
-        ) -> Status {
-            with(c, |i| {
-                // SAFETY: the FMI contract.
-                let (Some(refs), Some(input)) =
-                    (unsafe { slice(vr, n) }, unsafe { slice(value, n) })
-                else {
-                    return i.report(Err(FmuError::Unsupported("null array")));
-                };
-                for (&r, &x) in refs.iter().zip(input) {
-                    if let Err(e) = i.comp.set(r, Value::$variant($from_c(x))) {
-                        return i.report(Err(e));
-                    }
-                }
-                OK
-            })
-        }
-    };
-}
-
-get_set!(
-    fmi2GetReal,
-    fmi2SetReal,
-    Real,
-    f64,
-    Value::Real(0.0),
-    |v: f64| v,
-    |v: f64| v
-);
-get_set!(
-    fmi2GetInteger,
-    fmi2SetInteger,
-    Integer,
-    c_int,
-    Value::Integer(0),
-    |v: i32| v,
-    |v: c_int| v
-);
-get_set!(
-    fmi2GetBoolean,
-    fmi2SetBoolean,
-    Boolean,
-    c_int,
-    Value::Boolean(false),
-    c_int::from,
-    |v: c_int| v != 0
-);
-
-/// # Safety
-/// FMI 2.0: `vr` and `value` point to `n` elements; the strings stay valid until the next
-/// call on this instance.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2GetString(
-    c: *mut c_void,
-    vr: *const c_uint,
-    n: usize,
-    value: *mut *const c_char,
-) -> Status {
-    with(c, |i| {
-        // SAFETY: the FMI contract.
-        let (Some(refs), Some(out)) = (unsafe { slice(vr, n) }, unsafe { slice_mut(value, n) })
-        else {
-            return i.report(Err(FmuError::Unsupported("null array")));
-        };
-        i.strings.clear();
-        for (k, &r) in refs.iter().enumerate() {
-            match i.comp.get(r, &Value::String(String::new())) {
-                Ok(Value::String(s)) => {
-                    let s = CString::new(s).unwrap_or_default();
-                    out[k] = s.as_ptr();
-                    i.strings.push(s);
-                }
-                Ok(_) => return i.report(Err(FmuError::Unsupported("value of another type"))),
-                Err(e) => return i.report(Err(e)),
-            }
-        }
-        OK
-    })
-}
-
-/// # Safety
-/// FMI 2.0: `vr` and `value` point to `n` elements, each a NUL-terminated string.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2SetString(
-    c: *mut c_void,
-    vr: *const c_uint,
-    n: usize,
-    value: *const *const c_char,
-) -> Status {
-    with(c, |i| {
-        // SAFETY: the FMI contract.
-        let (Some(refs), Some(input)) = (unsafe { slice(vr, n) }, unsafe { slice(value, n) })
-        else {
-            return i.report(Err(FmuError::Unsupported("null array")));
-        };
-        for (&r, &p) in refs.iter().zip(input) {
-            // SAFETY: the FMI contract.
-            let s = unsafe { text(p) }.unwrap_or_default();
-            if let Err(e) = i.comp.set(r, Value::String(s)) {
-                return i.report(Err(e));
-            }
-        }
-        OK
-    })
-}
-
 /// # Safety
 /// FMI 2.0.
 #[unsafe(no_mangle)]
@@ -512,107 +375,6 @@ pub unsafe extern "C" fn fmi2DoStep(
         }
     })
 }
-
-/// # Safety
-/// FMI 2.0.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2CancelStep(c: *mut c_void) -> Status {
-    with(c, |i| {
-        i.log(ERROR, c"logError", "fmi2CancelStep: steps are synchronous");
-        ERROR
-    })
-}
-
-/// # Safety
-/// FMI 2.0.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2GetStatus(
-    c: *mut c_void,
-    _kind: c_int,
-    _value: *mut Status,
-) -> Status {
-    with(c, |_| DISCARD)
-}
-
-/// # Safety
-/// FMI 2.0.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2GetRealStatus(c: *mut c_void, kind: c_int, value: *mut f64) -> Status {
-    with(c, |i| {
-        if kind != LAST_SUCCESSFUL_TIME || value.is_null() {
-            return DISCARD;
-        }
-        // SAFETY: checked not null; the FMI contract.
-        unsafe { *value = i.comp.time_s() };
-        OK
-    })
-}
-
-/// # Safety
-/// FMI 2.0.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2GetIntegerStatus(
-    c: *mut c_void,
-    _kind: c_int,
-    _value: *mut c_int,
-) -> Status {
-    with(c, |_| DISCARD)
-}
-
-/// # Safety
-/// FMI 2.0.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2GetBooleanStatus(
-    c: *mut c_void,
-    kind: c_int,
-    value: *mut c_int,
-) -> Status {
-    with(c, |i| {
-        if kind != TERMINATED || value.is_null() {
-            return DISCARD;
-        }
-        // SAFETY: checked not null; the FMI contract.
-        unsafe { *value = c_int::from(i.comp.phase() == Phase::Terminated) };
-        OK
-    })
-}
-
-/// # Safety
-/// FMI 2.0.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2GetStringStatus(
-    c: *mut c_void,
-    _kind: c_int,
-    _value: *mut *const c_char,
-) -> Status {
-    with(c, |_| DISCARD)
-}
-
-macro_rules! unsupported {
-    ($name:ident, $what:literal, $($arg:ident: $ty:ty),*) => {
-        /// Not supported (the model description says so): fmi2Error.
-        ///
-        /// # Safety
-        /// FMI 2.0.
-        #[unsafe(no_mangle)]
-        pub unsafe extern "C" fn $name(c: *mut c_void, $(_: $ty),*) -> Status {
-            with(c, |i| {
-                i.log(ERROR, c"logError", concat!(stringify!($name), ": ", $what));
-                ERROR
-            })
-        }
-    };
-}
-
-unsupported!(fmi2GetFMUstate, "FMU state is not supported", s: *mut *mut c_void);
-unsupported!(fmi2SetFMUstate, "FMU state is not supported", s: *mut c_void);
-unsupported!(fmi2FreeFMUstate, "FMU state is not supported", s: *mut *mut c_void);
-unsupported!(fmi2SerializedFMUstateSize, "FMU state is not supported", s: *mut c_void, n: *mut usize);
-unsupported!(fmi2SerializeFMUstate, "FMU state is not supported", s: *mut c_void, b: *mut c_char, n: usize);
-unsupported!(fmi2DeSerializeFMUstate, "FMU state is not supported", b: *const c_char, n: usize, s: *mut *mut c_void);
-unsupported!(fmi2GetDirectionalDerivative, "no directional derivatives", a: *const c_uint, na: usize, b: *const c_uint, nb: usize, dv: *const f64, df: *mut f64);
-unsupported!(fmi2SetRealInputDerivatives, "inputs are not interpolated", vr: *const c_uint, n: usize, o: *const c_int, v: *const f64);
-unsupported!(fmi2GetRealOutputDerivatives, "no output derivatives", vr: *const c_uint, n: usize, o: *const c_int, v: *mut f64);
 
 #[cfg(test)]
 mod tests {
