@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 
 mod bench;
 mod cleanup;
@@ -27,7 +27,9 @@ mod tune;
 #[command(
     name = "ddev",
     version,
-    about = "ddev-control: AMPC + DYC control stack for a distributed-drive EV"
+    about = "ddev-control: AMPC + DYC control stack for a distributed-drive EV",
+    after_help = "Exit status: 0 done; 1 an error (one line `error: …` on stderr); 2 a bad \
+                  command line (clap's usage message)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -61,6 +63,14 @@ enum Command {
     /// The controller stack (AMPC or LTV MPC, DYC, speed loop, allocator) as an FMI 2.0
     /// co-simulation FMU for CarSim, CarMaker, Simulink, Dymola or FMPy.
     ExportFmu(export_fmu::Args),
+    /// A shell completion script, to stdout (e.g. `ddev completions bash >
+    /// /etc/bash_completion.d/ddev`).
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
+    /// The man page (roff), to stdout: `ddev man > ddev.1; man ./ddev.1`.
+    Man,
     /// A live view of a running stack: every node's health and the per-hop latency.
     Monitor(monitor::Args),
     /// Benchmarks: `ddev bench latency` (the pipeline over iceoryx2 vs Unix domain sockets).
@@ -87,6 +97,13 @@ fn main() -> ExitCode {
         Command::Limits(args) => limits::run(&args),
         Command::Run(args) => run::run(&args),
         Command::ExportFmu(args) => export_fmu::run(&args),
+        Command::Completions { shell } => {
+            clap_complete::generate(shell, &mut Cli::command(), "ddev", &mut std::io::stdout());
+            Ok(())
+        }
+        Command::Man => clap_mangen::Man::new(Cli::command())
+            .render(&mut std::io::stdout())
+            .map_err(Into::into),
         Command::Monitor(args) => monitor::run(&args),
         Command::Bench(args) => bench::run(&args),
         Command::BenchStage(args) => bench::stage(&args),

@@ -1,0 +1,64 @@
+//! What a shell gets: the completion script parses in bash and completes every subcommand,
+//! the man page is roff naming them; a bad command line exits 2, an error 1.
+
+#![allow(clippy::unwrap_used)]
+
+use std::process::Command;
+
+fn ddev(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn the_bash_completion_parses_and_knows_every_subcommand() {
+    let o = ddev(&["completions", "bash"]);
+    assert!(o.status.success());
+    let script = String::from_utf8(o.stdout).unwrap();
+    let file = std::env::temp_dir().join(format!("ddev-completion-{}.bash", std::process::id()));
+    std::fs::write(&file, &script).unwrap();
+    let syntax = Command::new("bash").arg("-n").arg(&file).output().unwrap();
+    assert!(
+        syntax.status.success(),
+        "{}",
+        String::from_utf8_lossy(&syntax.stderr)
+    );
+    // sourced, it completes `ddev ex` to the subcommands that start so
+    let probe = format!(
+        "source {}; COMP_WORDS=(ddev ex); COMP_CWORD=1; _ddev ddev ex ddev; echo \"${{COMPREPLY[@]}}\"",
+        file.display()
+    );
+    let out = Command::new("bash").args(["-c", &probe]).output().unwrap();
+    let words = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        words.contains("explain") && words.contains("export-fmu"),
+        "{words}"
+    );
+    std::fs::remove_file(&file).ok();
+    for shell in ["zsh", "fish", "elvish", "powershell"] {
+        let o = ddev(&["completions", shell]);
+        assert!(
+            o.status.success() && String::from_utf8_lossy(&o.stdout).contains("export-fmu"),
+            "{shell}"
+        );
+    }
+}
+
+#[test]
+fn the_man_page_is_roff_and_the_exit_status_is_as_documented() {
+    let o = ddev(&["man"]);
+    let page = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        page.contains(".TH ddev 1") && page.contains("export\\-fmu"),
+        "{page}"
+    );
+    assert!(page.contains("Exit status"));
+    assert_eq!(ddev(&["no-such-command"]).status.code(), Some(2));
+    assert_eq!(
+        ddev(&["sim", "/no/such/scenario.toml"]).status.code(),
+        Some(1)
+    );
+    assert_eq!(ddev(&["sim", "--columns"]).status.code(), Some(0));
+}
