@@ -106,6 +106,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         println!("{table}");
         refreshes += 1;
+        // one whole interval without a single Health: there is no run to look at
+        anyhow::ensure!(
+            seen.iter().any(|s| s.last.is_some()),
+            "no node under prefix {prefix} published Health in {dt:.1} s: no run there? \
+             (`ddev run` prints its prefix; `--out DIR` reads it from DIR/run.toml)"
+        );
         if args.count.is_some_and(|c| refreshes >= c) {
             return Ok(());
         }

@@ -62,3 +62,30 @@ fn the_man_page_is_roff_and_the_exit_status_is_as_documented() {
     );
     assert_eq!(ddev(&["sim", "--columns"]).status.code(), Some(0));
 }
+
+#[test]
+fn monitor_exits_1_with_a_reason_when_no_run_is_there() {
+    let prefix = format!("ddevtest_nomonitor_{}_", std::process::id());
+    let o = ddev(&[
+        "monitor",
+        "--prefix",
+        &prefix,
+        "--interval-ms",
+        "100",
+        "--count",
+        "20",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!("no node under prefix {prefix} published Health")),
+        "{err}"
+    );
+    // after the first interval, not the twentieth
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout)
+            .matches("ddev monitor")
+            .count(),
+        1
+    );
+}
