@@ -106,12 +106,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         println!("{table}");
         refreshes += 1;
-        // one whole interval without a single Health: there is no run to look at
-        anyhow::ensure!(
-            seen.iter().any(|s| s.last.is_some()),
-            "no node under prefix {prefix} published Health in {dt:.1} s: no run there? \
-             (`ddev run` prints its prefix; `--out DIR` reads it from DIR/run.toml)"
-        );
+        // one whole interval without a single Health: there is no run to look at (and the
+        // files this monitor's own node made under the prefix go with it)
+        if seen.iter().all(|s| s.last.is_none()) {
+            drop((health, frames, node));
+            crate::cleanup::remove_run_files(&prefix, events);
+            anyhow::bail!(
+                "no node under prefix {prefix} published Health in {dt:.1} s: no run there? \
+                 (`ddev run` prints its prefix; `--out DIR` reads it from DIR/run.toml)"
+            );
+        }
         if args.count.is_some_and(|c| refreshes >= c) {
             return Ok(());
         }
