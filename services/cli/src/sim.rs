@@ -42,6 +42,9 @@ pub struct Args {
     /// Print the CSV's columns (name, unit, the stage that fills it) and exit.
     #[arg(long)]
     pub columns: bool,
+    /// Print the summary as one JSON object (stdout) instead of the text lines.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The one description of a variant — which controllers, with which configuration files,
@@ -213,6 +216,39 @@ pub fn plant_fmu(scenario: &ddev_plant::Scenario) -> anyhow::Result<Option<FmuPl
     Ok(Some(plant))
 }
 
+/// `ddev sim --json`: the summary's figures under their names, with units in the names.
+fn summary_json(
+    scenario: &str,
+    label: &str,
+    period_ms: u32,
+    s: &Summary,
+    wall_s: f64,
+    rows: &[SimRow],
+) -> serde_json::Value {
+    let est = s.estimation.as_ref().map(|e| {
+        serde_json::json!({
+            "rms_beta_deg": e.rms_beta_deg, "max_abs_beta_deg": e.max_abs_beta_deg,
+            "rms_beta_rate_degps": e.rms_beta_rate_degps, "rms_vx_mps": e.rms_vx_mps,
+            "rms_yaw_rate_degps": e.rms_yaw_rate_degps, "rms_yaw_deg": e.rms_yaw_deg,
+            "rms_position_m": e.rms_position_m, "invalid_ticks": e.invalid_ticks,
+        })
+    });
+    serde_json::json!({
+        "scenario": scenario, "variant": label, "ticks": rows.len(), "period_ms": period_ms,
+        "simulated_s": s.duration_s, "wall_s": wall_s,
+        "rms_lateral_error_m": s.rms_lateral_error_m,
+        "max_abs_lateral_error_m": s.max_abs_lateral_error_m,
+        "rms_yaw_rate_degps": s.rms_yaw_rate_degps,
+        "rms_yaw_rate_error_degps": s.rms_yaw_rate_error_degps,
+        "rms_beta_deg": s.rms_beta_deg, "max_abs_beta_deg": s.max_abs_beta_deg,
+        "dyc_active_s": s.time_dyc_active_s, "solver_failures": s.solver_failures,
+        "fallbacks": s.fallbacks, "final_x_m": s.final_x_m, "final_speed_mps": s.final_speed_mps,
+        "steering_fallback_from_s": s.steering_fallback_from_s,
+        "steering_fallback_s": s.steering_fallback_s,
+        "estimation": est,
+    })
+}
+
 pub fn print_summary(label: &str, s: &Summary) {
     println!("  {label}");
     println!(
@@ -295,6 +331,23 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let (params, course) = (setup.params.clone(), setup.scenario.path.clone());
     let plant_fmu = setup.scenario.plant.fmu.clone();
     let (summary, rows, elapsed) = run_variant(setup, csv.as_deref())?;
+    if args.json {
+        let score = ddev_sim::cone_score(&params, &course, &rows);
+        let mut j = summary_json(
+            &name,
+            &label,
+            args.variant.period_ms,
+            &summary,
+            elapsed,
+            &rows,
+        );
+        j["iso_cones_struck"] = score.as_ref().map(|s| s.strikes().len()).into();
+        j["iso_passed"] = score.as_ref().map(|s| s.passed()).into();
+        j["csv"] = csv.as_ref().map(|p| p.display().to_string()).into();
+        j["plant_fmu"] = plant_fmu.as_ref().map(|p| p.display().to_string()).into();
+        println!("{j}");
+        return Ok(());
+    }
     println!(
         "ddev sim: {name}, {label} ({} ticks of {} ms, {:.1} s simulated in {:.2} s wall, {:.0}x real time)",
         rows.len(),

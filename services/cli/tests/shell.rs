@@ -89,3 +89,20 @@ fn monitor_exits_1_with_a_reason_when_no_run_is_there() {
         1
     );
 }
+
+#[test]
+fn sim_json_carries_the_figures_the_text_summary_prints() {
+    let j = ddev(&["sim", "--dyc", "--json"]);
+    assert!(j.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&j.stdout).unwrap();
+    let text = String::from_utf8(ddev(&["sim", "--dyc"]).stdout).unwrap();
+    let rms = v["rms_lateral_error_m"].as_f64().unwrap();
+    let max = v["max_abs_lateral_error_m"].as_f64().unwrap();
+    assert!(
+        text.contains(&format!("lateral error   RMS {rms:.4} m   max {max:.4} m")),
+        "{text}"
+    );
+    assert_eq!(v["ticks"], 800);
+    assert_eq!(v["variant"], "ampc_dyc");
+    assert!(v["dyc_active_s"].as_f64().unwrap() > 0.0);
+}
