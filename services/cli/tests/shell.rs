@@ -106,3 +106,40 @@ fn sim_json_carries_the_figures_the_text_summary_prints() {
     assert_eq!(v["variant"], "ampc_dyc");
     assert!(v["dyc_active_s"].as_f64().unwrap() > 0.0);
 }
+
+/// `DDEV_LOG=info`: every node logs its start-up, each state change and a summary line per
+/// second of ticks; the default level (warn) logs none of them.
+#[test]
+fn ddev_log_info_shows_start_up_state_changes_and_a_summary_each_second() {
+    for (level, expect) in [("info", true), ("warn", false)] {
+        let out = std::env::temp_dir().join(format!("ddev-log-{level}-{}", std::process::id()));
+        let prefix = format!("ddevtest_log{level}_{}_", std::process::id());
+        let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+            .args([
+                "run",
+                "--dyc",
+                "--duration",
+                "2.5",
+                "--prefix",
+                &prefix,
+                "--out",
+            ])
+            .arg(&out)
+            .env("DDEV_LOG", level)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        for node in ["plant", "ampc", "dyc", "allocator", "can-bridge"] {
+            let log = std::fs::read_to_string(out.join(format!("{node}.log"))).unwrap();
+            let starting = log.contains(&format!("starting node=\"{node}\""));
+            let running = log.contains("from=Starting to=Running");
+            let summaries = log.matches("summary of the last second of ticks").count();
+            if expect {
+                assert!(starting && running && summaries == 2, "{node}:\n{log}");
+            } else {
+                assert!(!starting && !running && summaries == 0, "{node}:\n{log}");
+            }
+        }
+        std::fs::remove_dir_all(&out).ok();
+    }
+}

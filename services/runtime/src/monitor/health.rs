@@ -16,6 +16,20 @@ impl Monitor {
     pub fn publish_health(&mut self, header: &Header) -> Result<(), RuntimeError> {
         self.counters.ticks += 1;
         self.beat();
+        if self.counters.ticks.is_multiple_of(self.summary_every) {
+            let c = &self.counters;
+            // formatted only when DDEV_LOG enables info
+            tracing::info!(
+                node = self.name,
+                tick = header.seq,
+                ticks = c.ticks,
+                deadline_misses = c.deadline_misses,
+                invalid_inputs = c.invalid_inputs,
+                seq_gaps = c.seq_gaps,
+                fallbacks = c.fallbacks,
+                "summary of the last second of ticks"
+            );
+        }
         self.health
             .send(Health {
                 header: Header::new(header.seq, header.sim_time_ns),

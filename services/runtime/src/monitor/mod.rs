@@ -101,6 +101,8 @@ pub struct Monitor {
     cycles_path: std::path::PathBuf,
     /// For the exit report's `notes`.
     notes: Vec<String>,
+    /// Ticks per second: the period of the `DDEV_LOG=info` summary line.
+    summary_every: u64,
 }
 
 impl Monitor {
@@ -129,6 +131,14 @@ impl Monitor {
         }
         let heartbeat = Arc::new(Heartbeat::default());
         start_watchdog(name, heartbeat.clone());
+        tracing::info!(
+            node = name,
+            prefix = %spec.prefix,
+            clock = ?spec.topology.clock,
+            period_ms = spec.period_ms,
+            events = ?spec.topology.events,
+            "starting"
+        );
         Ok(Self {
             name,
             lockstep: spec.lockstep(),
@@ -147,10 +157,14 @@ impl Monitor {
             cycles: CycleRing::new(CYCLES_KEPT),
             cycles_path: spec.cycles_dir.join(format!("{name}.csv")),
             notes: Vec::new(),
+            summary_every: u64::from(1000 / spec.period_ms.max(1)).max(1),
         })
     }
 
     pub fn set_state(&mut self, s: NodeState) {
+        if s != self.state {
+            tracing::info!(node = self.name, from = ?self.state, to = ?s, "state");
+        }
         self.state = s;
     }
 

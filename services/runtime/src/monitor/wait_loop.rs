@@ -30,12 +30,12 @@ impl Monitor {
         received: Stamp,
         mut step: impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
     ) -> Result<Ended, RuntimeError> {
-        self.state = NodeState::Running;
+        self.set_state(NodeState::Running);
         let ended = match trigger.socket_listener() {
             Some(listener) => self.run_waitset(listener, trigger, received, &mut step),
             None => self.run_blocking(trigger, received, &mut step),
         };
-        self.state = NodeState::Stopping;
+        self.set_state(NodeState::Stopping);
         ended
     }
 
