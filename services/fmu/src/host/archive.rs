@@ -123,6 +123,16 @@ pub fn parse(xml: &str) -> Result<Description, String> {
     let model_identifier = cs
         .attribute("modelIdentifier")
         .ok_or("<CoSimulation> has no modelIdentifier")?;
+    // it names the binary: a C identifier, never a path
+    if model_identifier.is_empty()
+        || !model_identifier
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_')
+    {
+        return Err(format!(
+            "modelIdentifier {model_identifier:?}: not a C identifier"
+        ));
+    }
     let mut variables = HashMap::new();
     let vars = root.children().find(|n| n.has_tag_name("ModelVariables"));
     for v in vars
@@ -156,4 +166,48 @@ pub fn parse(xml: &str) -> Result<Description, String> {
         model_identifier: model_identifier.to_string(),
         variables,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn doc(version: &str, cs: &str) -> String {
+        format!(
+            r#"<fmiModelDescription fmiVersion="{version}" modelName="m" guid="{{g}}">{cs}
+            <ModelVariables>
+              <ScalarVariable name="x_m" valueReference="7" causality="output"><Real/></ScalarVariable>
+              <ScalarVariable name="u" valueReference="1" causality="input"><Real start="0"/></ScalarVariable>
+            </ModelVariables></fmiModelDescription>"#
+        )
+    }
+
+    #[test]
+    fn a_co_simulation_description_is_read_and_every_other_kind_refused_with_its_reason() {
+        let d = parse(&doc("2.0", r#"<CoSimulation modelIdentifier="veh_1"/>"#)).unwrap();
+        assert_eq!(
+            (d.guid.as_str(), d.model_identifier.as_str()),
+            ("{g}", "veh_1")
+        );
+        assert_eq!(d.variables["x_m"].value_reference, 7);
+        assert_eq!(d.variables["u"].causality, "input");
+        for (xml, why) in [
+            (
+                doc("3.0", r#"<CoSimulation modelIdentifier="v"/>"#),
+                "FMI version 3.0",
+            ),
+            (
+                doc("2.0", r#"<ModelExchange modelIdentifier="v"/>"#),
+                "not a co-simulation FMU",
+            ),
+            (
+                doc("2.0", r#"<CoSimulation modelIdentifier="../../evil"/>"#),
+                "not a C identifier",
+            ),
+            ("<notxml".to_string(), "modelDescription.xml"),
+        ] {
+            let e = parse(&xml).unwrap_err();
+            assert!(e.contains(why), "{e}");
+        }
+    }
 }
