@@ -16,16 +16,7 @@ use ddev_vehicle::State;
 use ddev_vehicle::config::embedded::{self, load_or};
 
 mod common;
-use common::export_fmu;
-
-/// `<target>` of this build (the ddev binary is `<target>/<profile>/ddev`).
-fn target_dir() -> PathBuf {
-    Path::new(env!("CARGO_BIN_EXE_ddev"))
-        .parent()
-        .and_then(Path::parent)
-        .unwrap()
-        .to_path_buf()
-}
+use common::{export_fmu, target_dir};
 
 /// A Python with FMPy.
 fn python() -> PathBuf {

@@ -148,14 +148,18 @@ pub fn extra(report: &str, node: &str, key: &str) -> u64 {
         .map_or(0, |v| v.trim().parse().unwrap())
 }
 
+/// `<target>` of this build (the ddev binary is `<target>/<profile>/ddev`).
+pub fn target_dir() -> &'static Path {
+    Path::new(env!("CARGO_BIN_EXE_ddev"))
+        .parent()
+        .and_then(Path::parent)
+        .unwrap()
+}
+
 /// The FMU's shared library, `<target>/debug/libddev_fmu.so`, built now (cargo does nothing
 /// when it is fresh): `cargo test` builds the crate as a dependency, not its cdylib.
 pub fn fmu_library() -> PathBuf {
-    let target = Path::new(env!("CARGO_BIN_EXE_ddev"))
-        .parent()
-        .unwrap()
-        .parent()
-        .unwrap();
+    let target = target_dir();
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let status = Command::new(cargo)
         .args(["build", "-p", "ddev-fmu", "--target-dir"])

@@ -100,7 +100,7 @@ pub struct Instance {
     stepping: bool,
     // boxed: the FMU may keep pointers to both for the instance's lifetime
     log: Box<Log>,
-    _callbacks: Box<CallbackFunctions>,
+    callbacks: Box<CallbackFunctions>,
 }
 
 // SAFETY: the instance is used from one thread at a time (it moves with the simulation that
@@ -167,6 +167,7 @@ impl Instance {
         let setup = sym!("fmi2SetupExperiment", SetupExperiment);
         let enter = sym!("fmi2EnterInitializationMode", Plain);
         let exit = sym!("fmi2ExitInitializationMode", Plain);
+        let log = Box::<Log>::default();
         let mut inst = Self {
             handle,
             comp: std::ptr::null_mut(),
@@ -176,17 +177,16 @@ impl Instance {
             get_real: sym!("fmi2GetReal", GetReal),
             do_step: sym!("fmi2DoStep", DoStep),
             stepping: false,
-            log: Box::default(),
-            _callbacks: Box::new(CallbackFunctions {
-                logger: None,
+            callbacks: Box::new(CallbackFunctions {
+                logger: Some(ddev_fmi2_logger),
                 allocate_memory: allocate as *const c_void,
                 free_memory: free_memory as *const c_void,
                 step_finished: std::ptr::null(),
-                component_environment: std::ptr::null_mut(),
+                // the boxed log's address: it stays put when the box moves into `inst`
+                component_environment: (&*log as *const Log).cast_mut().cast(),
             }),
+            log,
         };
-        inst._callbacks.logger = Some(ddev_fmi2_logger);
-        inst._callbacks.component_environment = (&*inst.log as *const Log).cast_mut().cast();
         let uri = cstring(&format!("file://{}", resources.display()));
         let (name, guid) = (cstring(name), cstring(guid));
         // SAFETY: FMI 2.0: NUL-terminated strings, callbacks valid while the instance lives.
@@ -196,7 +196,7 @@ impl Instance {
                 1,
                 guid.as_ptr(),
                 uri.as_ptr(),
-                &*inst._callbacks,
+                &*inst.callbacks,
                 0,
                 0,
             )

@@ -88,6 +88,8 @@ pub struct FmuPlant {
     output_values: Vec<f64>,
     io: Io,
     motor_torque_mapped: bool,
+    /// The FMU has a `t_s` output (else the rows carry the host's time).
+    time_mapped: bool,
     time_s: f64,
     /// Our outputs the FMU does not have (held at 0; the time: the host's).
     pub absent: Vec<&'static str>,
@@ -199,6 +201,7 @@ impl FmuPlant {
             outputs,
             io,
             motor_torque_mapped,
+            time_mapped: !absent.contains(&"t_s"),
             time_s: 0.0,
             absent,
         };
@@ -222,7 +225,7 @@ impl FmuPlant {
         if !self.motor_torque_mapped {
             self.io.out.wheels.motor_torque_nm = self.io.u.torque_nm;
         }
-        if self.absent.contains(&"t_s") {
+        if !self.time_mapped {
             self.io.out.state.t_s = self.time_s;
         }
         Ok(())
