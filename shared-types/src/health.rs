@@ -31,7 +31,9 @@ impl NodeState {
 }
 
 /// Supervision counters in the spirit of AUTOSAR's watchdog manager: alive, deadline, logical.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+)]
 #[type_name("ddev.Health.v1")]
 #[repr(C)]
 pub struct Health {
@@ -49,6 +51,7 @@ pub struct Health {
     pub state: u8,
     /// Last solver status ([`crate::SolverStatus`] as u8).
     pub last_status: u8,
+    #[serde(skip)]
     pub _pad: [u8; 6],
 }
 

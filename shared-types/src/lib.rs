@@ -24,15 +24,15 @@ pub use ddev_vehicle::SolverStatus;
 pub use header::{Header, Stamp, Trace};
 pub use health::{Health, NodeState};
 pub use messages::{
-    ActuatorStatus, CanFrame, ChassisDemand, Message, PlantCheckpoint, SteeringCmd, VehicleState,
-    WheelTorqueCmd,
+    ActuatorStatus, CanFrame, ChassisDemand, Message, PayloadVisitor, PlantCheckpoint, SteeringCmd,
+    VehicleState, WheelTorqueCmd, visit_payload,
 };
 pub use nodes::NodeId;
 pub use sensors::{GnssFix, ImuSample, SteeringAngle, WheelSpeeds};
 pub use topics::{
     ACTUATOR_STATUS, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, ESTIMATED_STATE, GNSS, HEALTH, IMU,
     PLANT_CHECKPOINT, RECORDED, STEERING_ANGLE, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE,
-    WHEEL_SPEED, WHEEL_TORQUE_CMD, health_topic,
+    WHEEL_SPEED, WHEEL_TORQUE_CMD, all_topics, find_topic, health_topic,
 };
 pub use validate::{Limits, ValidationError};
 

@@ -13,7 +13,9 @@ use crate::validate::ValidationError;
 /// The IMU at tick k (`ddev/sensors/imu`): body-frame accelerations at the CG, yaw rate.
 /// The sensor messages carry raw readings: their values are checked, counted and rejected
 /// by the estimator (per sensor), not here.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+)]
 #[type_name("ddev.ImuSample.v1")]
 #[repr(C)]
 pub struct ImuSample {
@@ -26,6 +28,7 @@ pub struct ImuSample {
     /// 0: the IMU delivered nothing this tick (a lockstep run's form of a stopped IMU; in
     /// real time a stopped IMU sends nothing).
     pub fresh: u8,
+    #[serde(skip)]
     pub _pad: [u8; 7],
 }
 
@@ -36,7 +39,9 @@ impl ImuSample {
 }
 
 /// The four wheel-speed sensors at tick k (`ddev/sensors/wheel_speed`), rad/s.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+)]
 #[type_name("ddev.WheelSpeeds.v1")]
 #[repr(C)]
 pub struct WheelSpeeds {
@@ -51,7 +56,9 @@ impl WheelSpeeds {
 }
 
 /// The steering-angle sensor at tick k (`ddev/sensors/steering`), road-wheel angle.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+)]
 #[type_name("ddev.SteeringAngle.v1")]
 #[repr(C)]
 pub struct SteeringAngle {
@@ -67,7 +74,9 @@ impl SteeringAngle {
 
 /// A GNSS fix delivered at tick k (`ddev/sensors/gnss`), describing the vehicle at
 /// `measured_s` (earlier: the receiver's latency).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+)]
 #[type_name("ddev.GnssFix.v1")]
 #[repr(C)]
 pub struct GnssFix {

@@ -183,6 +183,20 @@ pub const HEALTH: [Topic; 6] = [
     health("ddev/health/can-bridge", CanBridge),
 ];
 
+/// Every topic a run can carry, the control topics first, then the plant's checkpoint and
+/// the health topics (what a recording holds and `ddev echo` can find).
+pub fn all_topics() -> impl Iterator<Item = &'static Topic> {
+    TOPICS
+        .iter()
+        .chain(std::iter::once(&PLANT_CHECKPOINT))
+        .chain(HEALTH.iter())
+}
+
+/// The topic named `name`, if the stack has one.
+pub fn find_topic(name: &str) -> Option<&'static Topic> {
+    all_topics().find(|t| t.name == name)
+}
+
 /// Health topic of a process: `ddev/health/<process>`.
 pub fn health_topic(process: &str) -> Option<Topic> {
     HEALTH.into_iter().find(|t| t.producer.name() == process)

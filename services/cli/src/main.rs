@@ -14,6 +14,7 @@ mod explain;
 mod export_fmu;
 mod fault;
 mod limits;
+mod mcap_out;
 mod monitor;
 mod open_loop;
 mod plot;

@@ -9,6 +9,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use anyhow::Context;
+use ddev_runtime::monitor::DeadlineMiss;
 use serde_json::{Value, json};
 
 /// Pipeline order: each stage's slice of tick k flows into the next one's.
@@ -152,15 +153,13 @@ fn miss_events(
     let mut n = 0;
     let log = std::fs::read_to_string(deadline_log).unwrap_or_default();
     for line in log.lines().filter(|l| !l.trim().is_empty()) {
-        let m: Value = serde_json::from_str(line)
-            .with_context(|| format!("{}: not JSON: {line}", deadline_log.display()))?;
-        let node = m["node"].as_str().unwrap_or("?");
-        let pid = PIPELINE.iter().position(|p| *p == node).unwrap_or(0);
-        let t = m["t_ns"].as_u64().unwrap_or(t0);
+        let m: DeadlineMiss = serde_json::from_str(line)
+            .with_context(|| format!("{}: not a deadline miss: {line}", deadline_log.display()))?;
+        let pid = PIPELINE.iter().position(|p| *p == m.node).unwrap_or(0);
+        let t = if m.t_ns == 0 { t0 } else { m.t_ns };
         events.push(
-            json!({"ph": "i", "s": "p", "name": format!("deadline miss: {}",
-            m["what"].as_str().unwrap_or("?")), "pid": pid, "tid": 0, "ts": us(t),
-            "args": m}),
+            json!({"ph": "i", "s": "p", "name": format!("deadline miss: {}", m.what),
+            "pid": pid, "tid": 0, "ts": us(t), "args": m}),
         );
         n += 1;
     }

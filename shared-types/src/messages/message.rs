@@ -8,7 +8,9 @@ use crate::validate::ValidationError;
 
 /// What every wire message offers a subscriber: its header (tick, time, trace) and its
 /// range check.
-pub trait Message: Copy + std::fmt::Debug + ZeroCopySend + 'static {
+pub trait Message:
+    Copy + std::fmt::Debug + ZeroCopySend + serde::Serialize + schemars::JsonSchema + 'static
+{
     fn header(&self) -> &Header;
     fn header_mut(&mut self) -> &mut Header;
     fn check(&self) -> Result<(), ValidationError>;
@@ -43,3 +45,38 @@ message!(
     crate::GnssFix,
     crate::Health
 );
+
+/// Something to do with a topic's payload type, whichever it is: `ddev echo`, `ddev hz` and
+/// the MCAP recorder subscribe by topic name through it (see [`visit_payload`]).
+pub trait PayloadVisitor {
+    type Out;
+    fn visit<T: Message>(self, topic: &'static crate::Topic) -> Self::Out;
+}
+
+/// Call `v` with the payload type of `topic` (`None`: no message type has its type name).
+pub fn visit_payload<V: PayloadVisitor>(topic: &'static crate::Topic, v: V) -> Option<V::Out> {
+    macro_rules! by_type_name {
+        ($($t:ty),*) => {$(
+            // SAFETY: `type_name` only returns the `#[type_name]` string; it is `unsafe` to
+            // implement (the layout promise), not to call.
+            if topic.type_name == unsafe { <$t as ZeroCopySend>::type_name() } {
+                return Some(v.visit::<$t>(topic));
+            }
+        )*};
+    }
+    by_type_name!(
+        VehicleState,
+        SteeringCmd,
+        ChassisDemand,
+        WheelTorqueCmd,
+        CanFrame,
+        ActuatorStatus,
+        PlantCheckpoint,
+        crate::ImuSample,
+        crate::WheelSpeeds,
+        crate::SteeringAngle,
+        crate::GnssFix,
+        crate::Health
+    );
+    None
+}

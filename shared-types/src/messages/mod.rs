@@ -3,7 +3,7 @@
 use iceoryx2::prelude::*;
 
 mod message;
-pub use message::Message;
+pub use message::{Message, PayloadVisitor, visit_payload};
 
 use crate::SolverStatus;
 use crate::header::Header;
@@ -13,7 +13,7 @@ use ddev_vehicle::State;
 /// Vehicle state at tick k: the plant's ground truth (`ddev/plant/vehicle_state`) or the
 /// estimator's estimate (`ddev/estimator/vehicle_state`): the one [`State`] under a header.
 /// Body-frame velocities at the centre of gravity; pose in the map frame.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, schemars::JsonSchema)]
 #[repr(C)]
 pub struct VehicleState {
     pub header: Header,
@@ -73,7 +73,9 @@ impl VehicleState {
 }
 
 /// Upper layer output (`ddev/ampc/steering_cmd`): front road-wheel angle and what produced it.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+)]
 #[type_name("ddev.SteeringCmd.v2")]
 #[repr(C)]
 pub struct SteeringCmd {
@@ -96,6 +98,7 @@ pub struct SteeringCmd {
     pub fallback: u8,
     /// 1 when the horizon ran past the end of the path.
     pub path_end: u8,
+    #[serde(skip)]
     pub _pad: [u8; 5],
 }
 
@@ -121,7 +124,9 @@ impl SteeringCmd {
 
 /// Lower layer output (`ddev/dyc/chassis_demand`): total drive force and direct yaw moment,
 /// with the steering command passed through so the bridge receives one consistent tick.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+)]
 #[type_name("ddev.ChassisDemand.v1")]
 #[repr(C)]
 pub struct ChassisDemand {
@@ -136,6 +141,7 @@ pub struct ChassisDemand {
     pub dyc_active: u8,
     /// 1 while the steering-failure fallback tracks the path by yaw moment (issue 19).
     pub steering_fallback: u8,
+    #[serde(skip)]
     pub _pad: [u8; 6],
 }
 
@@ -157,7 +163,9 @@ impl ChassisDemand {
 
 /// Allocator output (`ddev/allocator/wheel_torque_cmd`): hub-motor torques and the steering
 /// angle, everything the CAN bridge sends this tick.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+)]
 #[type_name("ddev.WheelTorqueCmd.v1")]
 #[repr(C)]
 pub struct WheelTorqueCmd {
@@ -169,6 +177,7 @@ pub struct WheelTorqueCmd {
     pub wheel_available_mask: u8,
     /// [`SolverStatus`] of the allocation QP.
     pub status: u8,
+    #[serde(skip)]
     pub _pad: [u8; 6],
 }
 
@@ -197,7 +206,9 @@ impl WheelTorqueCmd {
 /// What the CAN bridge knows of the actuators from their feedback frames
 /// (`ddev/can/actuator_status`, once per tick after the bridge's tick): the allocator
 /// re-allocates on the wheels available.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+)]
 #[type_name("ddev.ActuatorStatus.v1")]
 #[repr(C)]
 pub struct ActuatorStatus {
@@ -214,6 +225,7 @@ pub struct ActuatorStatus {
     pub motor_silent_mask: u8,
     /// The steering ECU reported a fault (1) or is silent (2), or both (3).
     pub steering_flags: u8,
+    #[serde(skip)]
     pub _pad: [u8; 4],
 }
 
@@ -260,7 +272,7 @@ impl ActuatorStatus {
 /// The plant's integrator state after tick `header.seq` (`ddev/plant/checkpoint`, kept as
 /// the topic's history): a restarted plant process continues from it instead of from t = 0.
 /// Simulation only; on the vehicle the vehicle is the plant.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
 #[type_name("ddev.PlantCheckpoint.v1")]
 #[repr(C)]
 pub struct PlantCheckpoint {
@@ -297,7 +309,9 @@ impl PlantCheckpoint {
 }
 
 /// A classic CAN frame on the virtual bus (`ddev/can/<bus>`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+)]
 #[type_name("ddev.CanFrame.v1")]
 #[repr(C)]
 pub struct CanFrame {
@@ -308,6 +322,7 @@ pub struct CanFrame {
     pub len: u8,
     /// 1 = extended (29-bit) identifier.
     pub extended: u8,
+    #[serde(skip)]
     pub _pad: [u8; 2],
     pub data: [u8; 8],
 }

@@ -116,3 +116,39 @@ fn solver_status_round_trips() {
     assert!(SolverStatus::AlmostSolved.is_usable());
     assert!(!SolverStatus::MaxTime.is_usable());
 }
+
+/// The schema (as JSON) and one default message serialised (as JSON) of a topic's type.
+struct SchemaAndSample;
+impl PayloadVisitor for SchemaAndSample {
+    type Out = (serde_json::Value, serde_json::Value);
+    fn visit<T: Message>(self, _: &'static crate::Topic) -> Self::Out {
+        let schema = serde_json::to_value(schemars::schema_for!(T)).unwrap_or_default();
+        // SAFETY: a zeroed message is a value: every wire type is plain data (its docs)
+        let zero: T = unsafe { std::mem::zeroed() };
+        (schema, serde_json::to_value(zero).unwrap_or_default())
+    }
+}
+
+#[test]
+fn every_topic_has_a_payload_type_with_a_schema_its_json_follows() {
+    let mut n = 0;
+    for topic in crate::all_topics() {
+        let (schema, sample) = visit_payload(topic, SchemaAndSample)
+            .unwrap_or_else(|| panic!("{}: no message type {}", topic.name, topic.type_name));
+        let properties = schema["properties"].as_object().expect("an object schema");
+        let fields = sample.as_object().expect("a JSON object");
+        // the JSON has exactly the schema's top-level fields, the header first among them,
+        // and no padding
+        let mut a: Vec<_> = properties.keys().collect();
+        let mut b: Vec<_> = fields.keys().collect();
+        a.sort();
+        b.sort();
+        assert_eq!(a, b, "{}", topic.name);
+        assert!(fields.contains_key("header"), "{}", topic.name);
+        assert!(!fields.contains_key("_pad"), "{}", topic.name);
+        n += 1;
+    }
+    assert_eq!(n, crate::TOPICS.len() + 1 + crate::HEALTH.len());
+    assert!(crate::find_topic("ddev/health/ampc").is_some());
+    assert!(crate::find_topic("ddev/nothing").is_none());
+}

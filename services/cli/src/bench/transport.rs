@@ -18,11 +18,12 @@ use iceoryx2::prelude::*;
 use super::StageArgs;
 
 /// One message of every hop: the header and padding to VehicleState's size.
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
 #[type_name("ddev.BenchMsg.v1")]
 #[repr(C)]
 pub struct BenchMsg {
     header: Header,
+    #[serde(skip)]
     body: [u8; 160],
 }
 

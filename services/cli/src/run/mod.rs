@@ -5,9 +5,11 @@
 //! topology), stops everything cleanly, and prints the summary, the per-hop latency and the
 //! deadline misses.
 
+mod mcap_run;
 mod recorder;
 mod report;
 mod spec;
+mod taps;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -59,6 +61,10 @@ pub struct Args {
     /// (iceoryx2's Unix datagram sockets) or `semaphore` (a futex wake in shared memory).
     #[arg(long, env = "DDEV_EVENTS")]
     pub events: Option<ddev_runtime::EventKind>,
+    /// Do not write the run's MCAP recording (`<scenario>_<variant>.mcap`: every topic, the
+    /// CAN frames, Health, deadline misses, the configs; Foxglove opens it).
+    #[arg(long)]
+    pub no_mcap: bool,
 }
 
 /// The hidden `ddev node <name> --spec FILE`.
@@ -111,6 +117,7 @@ fn run_in(
     let spec_path = spec::prepare_out_dir(&mut spec, dir)?;
     let label = v.label();
     let csv_path = dir.join(format!("{}_{label}.csv", setup.scenario.name));
+    let mcap_path = dir.join(format!("{}_{label}.mcap", setup.scenario.name));
     let last_checkpoint = LastCheckpoint::default();
     let mut sup = start_controllers(&spec, &spec_path, dir, &last_checkpoint)?;
     // the recorder's subscriptions exist before the plant starts the first tick
@@ -119,6 +126,7 @@ fn run_in(
         spec: spec.clone(),
         setup: setup.clone(),
         csv_path: csv_path.clone(),
+        mcap_path: (!args.no_mcap).then(|| mcap_path.clone()),
         stop: stop.clone(),
         last_checkpoint,
     })?;
@@ -148,7 +156,10 @@ fn run_in(
         return Err(e);
     }
     check_nodes(&sup, dir)?;
-    let recording = recording?;
+    let mut recording = recording?;
+    if let Some(out) = &mut recording.mcap {
+        mcap_run::finish(out, &spec, &spec_path, &label);
+    }
     report::print_run(&spec, &setup, &sup, &recording, elapsed, &label)?;
     for f in &v.faults {
         println!("  fault       {f}");

@@ -1,7 +1,8 @@
 //! `ddev run`'s own iceoryx2 node: subscribes to the control topics and records every tick
 //! as `ddev sim` does (the same CSV and summary). In lockstep it acknowledges each tick and
 //! the plant waits for that, so nothing is lost; in real time it never holds the loop up, and
-//! a tick with a message missing is counted, not recorded.
+//! a tick with a message missing is counted, not recorded. Every message of every topic
+//! also goes to the run's MCAP file (the tick's own here, the rest through [`super::taps`]).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -13,11 +14,13 @@ use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub};
 use ddev_types::{
     CHASSIS_DEMAND, ChassisDemand, ESTIMATED_STATE, Header, Health, Message, NodeState,
-    PLANT_CHECKPOINT, PlantCheckpoint, RECORDED, STEERING_CMD, Stamp, SteeringCmd, VEHICLE_STATE,
-    VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd, health_topic,
+    PLANT_CHECKPOINT, PlantCheckpoint, RECORDED, STEERING_CMD, Stamp, SteeringCmd, Topic,
+    VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd, health_topic,
 };
 
+use super::taps::{self, Tap};
 use crate::csv_schema::{self, Source};
+use crate::mcap_out::McapOut;
 
 pub struct Recorder {
     _node: ddev_runtime::IoxNode,
@@ -29,6 +32,9 @@ pub struct Recorder {
     torque: Sub<WheelTorqueCmd>,
     checkpoint: Sub<PlantCheckpoint>,
     bridge_health: Sub<Health>,
+    bridge_health_topic: &'static Topic,
+    /// Every other topic, drained into the MCAP file.
+    taps: Vec<Box<dyn Tap>>,
     ack: Pub<Header>,
 }
 
@@ -47,6 +53,8 @@ pub struct Recording {
     /// Rows the CSV did not take (full disk, …), and the first error with the path.
     pub csv_failed: u64,
     pub csv_error: Option<String>,
+    /// The MCAP file, still open: `ddev run` adds the deadline misses and the configs.
+    pub mcap: Option<McapOut>,
 }
 
 /// What the recorder needs besides its ports: the run, the set-up to summarise with, where
@@ -55,6 +63,8 @@ pub struct RecordJob {
     pub spec: RunSpec,
     pub setup: ddev_sim::SimSetup,
     pub csv_path: PathBuf,
+    /// None: `--no-mcap`.
+    pub mcap_path: Option<PathBuf>,
     pub stop: Arc<AtomicBool>,
     pub last_checkpoint: LastCheckpoint,
 }
@@ -132,7 +142,20 @@ impl Recorder {
         let estimating = spec.estimating();
         let node = spec.node("recorder")?;
         const N: usize = 64;
+        let bridge_health = health_topic("can-bridge")
+            .and_then(|t| ddev_types::find_topic(t.name))
+            .context("topic")?;
+        let taken = [
+            VEHICLE_STATE.name,
+            ESTIMATED_STATE.name,
+            STEERING_CMD.name,
+            CHASSIS_DEMAND.name,
+            WHEEL_TORQUE_CMD.name,
+            PLANT_CHECKPOINT.name,
+            bridge_health.name,
+        ];
         Ok(Self {
+            taps: taps::open(&node, &taken)?,
             state: Sub::open_buffered(&node, &VEHICLE_STATE, N)?,
             estimate: match estimating {
                 true => Some(Sub::open_buffered(&node, &ESTIMATED_STATE, N)?),
@@ -141,12 +164,9 @@ impl Recorder {
             steering: Sub::open_buffered(&node, &STEERING_CMD, N)?,
             demand: Sub::open_buffered(&node, &CHASSIS_DEMAND, N)?,
             torque: Sub::open_buffered(&node, &WHEEL_TORQUE_CMD, N)?,
-            checkpoint: Sub::open(&node, &PLANT_CHECKPOINT)?,
-            bridge_health: Sub::open_buffered(
-                &node,
-                &health_topic("can-bridge").context("topic")?,
-                N,
-            )?,
+            checkpoint: Sub::open_buffered(&node, &PLANT_CHECKPOINT, N)?,
+            bridge_health: Sub::open_buffered(&node, bridge_health, N)?,
+            bridge_health_topic: bridge_health,
             ack: Pub::open(&node, &RECORDED)?,
             _node: node,
         })
@@ -226,6 +246,7 @@ impl Recorder {
         // an observer: a file that cannot be written is named once and counted, and the
         // recording (and the control loop) go on; every row is flushed as it is written
         let mut csv_out = CsvOut::create(&job.csv_path);
+        let mut mcap = job.mcap_path.as_deref().map(McapOut::create);
         csv_out.write(csv_schema::header());
         if spec.lockstep() {
             self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
@@ -244,12 +265,23 @@ impl Recorder {
                 incomplete += 1;
                 continue;
             };
-            if let Some(c) = self.checkpoint.latest()?
+            // every checkpoint into the recording; the newest kept for a restarted plant
+            let mut checkpoint = None;
+            self.checkpoint.drain(|c| {
+                if let Some(out) = &mut mcap {
+                    out.write(&PLANT_CHECKPOINT, &c);
+                }
+                checkpoint = Some(c);
+            })?;
+            if let Some(c) = checkpoint
                 && let Ok(mut last) = job.last_checkpoint.lock()
             {
                 *last = Some(c);
             }
             let m = self.messages(k, spec, &s)?;
+            if let Some(out) = &mut mcap {
+                self.to_mcap(out, &s, &m)?;
+            }
             let complete = m.steering.is_some()
                 && m.demand.is_some()
                 && m.torque.is_some()
@@ -267,7 +299,21 @@ impl Recorder {
                 self.ack.send(Header::new(k, s.header.sim_time_ns))?;
             }
         }
+        if let Some(out) = &mut mcap {
+            // the last tick's frames, health and checkpoint come while the nodes stop
+            loop {
+                let stopped = job.stop.load(Ordering::Relaxed);
+                taps::drain(&self.taps, out)?;
+                self.checkpoint
+                    .drain(|c| out.write(&PLANT_CHECKPOINT, &c))?;
+                if stopped || interrupted || ddev_runtime::signals::termination_requested() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
         Ok(Recording {
+            mcap,
             summary: summary.finish(),
             rows,
             incomplete,
@@ -276,6 +322,28 @@ impl Recorder {
             csv_failed: csv_out.failed,
             csv_error: csv_out.error,
         })
+    }
+
+    /// Tick `k`'s messages into the MCAP file, then whatever the taps hold.
+    fn to_mcap(&self, out: &mut McapOut, s: &VehicleState, m: &TickMessages) -> anyhow::Result<()> {
+        out.write(&VEHICLE_STATE, s);
+        if let Some(e) = &m.estimate {
+            out.write(&ESTIMATED_STATE, e);
+        }
+        if let Some(c) = &m.steering {
+            out.write(&STEERING_CMD, c);
+        }
+        if let Some(d) = &m.demand {
+            out.write(&CHASSIS_DEMAND, d);
+        }
+        if let Some(t) = &m.torque {
+            out.write(&WHEEL_TORQUE_CMD, t);
+        }
+        if let Some(h) = &m.health {
+            out.write(self.bridge_health_topic, h);
+        }
+        taps::drain(&self.taps, out)?;
+        Ok(())
     }
 
     /// The row's CSV record; in an outage (realtime) the messages that did not come leave

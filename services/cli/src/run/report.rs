@@ -143,6 +143,17 @@ pub fn print_outputs(
         ),
     }
     let mut lost: Vec<String> = rec.csv_error.iter().cloned().collect();
+    match rec.mcap.as_ref().map(super::mcap_run::describe) {
+        Some(Ok(line)) => println!("{line}"),
+        Some(Err(e)) => {
+            println!(
+                "  mcap        INCOMPLETE: {} write(s) failed, the first: {e}",
+                rec.mcap.as_ref().map_or(0, |m| m.failed)
+            );
+            lost.push(e);
+        }
+        None => {}
+    }
     let reports = sup.reports();
     let report_of = |node: &str| {
         reports

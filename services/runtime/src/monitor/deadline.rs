@@ -8,6 +8,21 @@ use std::sync::atomic::Ordering;
 use super::Monitor;
 use crate::clock::monotonic_ns;
 
+/// One line of the deadline-miss log (`deadline_misses.jsonl`); also a recording's
+/// `ddev/deadline_misses` message.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+pub struct DeadlineMiss {
+    pub node: String,
+    pub tick: u64,
+    /// What was late: `state`, `hop <node>`, …
+    pub what: String,
+    pub budget_us: f64,
+    pub actual_us: f64,
+    pub cause: String,
+    /// CLOCK_MONOTONIC when it was noticed, ns.
+    pub t_ns: u64,
+}
+
 impl Monitor {
     /// Count and report a deadline miss: WARN, Health counter, a line in the run's log.
     pub fn deadline_miss(
@@ -34,14 +49,19 @@ impl Monitor {
             cause,
             "deadline miss"
         );
-        let line = serde_json::json!({
-            "node": self.name, "tick": tick, "what": what,
-            "budget_us": budget, "actual_us": actual, "cause": cause,
-            "t_ns": monotonic_ns(),
-        });
-        if let Some(f) = &mut self.log {
+        let miss = DeadlineMiss {
+            node: self.name.to_string(),
+            tick,
+            what: what.to_string(),
+            budget_us: budget,
+            actual_us: actual,
+            cause: cause.to_string(),
+            t_ns: monotonic_ns(),
+        };
+        if let (Some(f), Ok(mut line)) = (&mut self.log, serde_json::to_string(&miss)) {
             // one write per line: O_APPEND keeps the lines of several processes whole
-            let _ = f.write_all(format!("{line}\n").as_bytes());
+            line.push('\n');
+            let _ = f.write_all(line.as_bytes());
         }
     }
 

@@ -195,7 +195,9 @@ struct PubPorts<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
 struct SubPorts<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
     service: PubSubFactory<S, T>,
     subscriber: Subscriber<S, T, ()>,
-    listener: Listener<S>,
+    /// None for a drain-only subscriber ([`Sub::open_drain_only`]): the producer's notify
+    /// then has one listener less to wake.
+    listener: Option<Listener<S>>,
 }
 
 /// How long a refused publisher stays refused before it is checked again.

@@ -14,17 +14,22 @@ use ddev_types::{Message, Topic};
 use super::*;
 
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> SubPorts<S, T> {
-    fn open(node: &Node<S>, topic: &Topic, n: usize) -> Result<Self, RuntimeError> {
+    fn open(node: &Node<S>, topic: &Topic, n: usize, listen: bool) -> Result<Self, RuntimeError> {
         let (pubsub, event) = service::<S, T>(node, topic)?;
         let subscriber = pubsub
             .subscriber_builder()
             .buffer_size(n.min(MAX_BUFFER))
             .create()
             .map_err(topic_err(topic.name, "create subscriber"))?;
-        let listener = event
-            .listener_builder()
-            .create()
-            .map_err(topic_err(topic.name, "create listener"))?;
+        let listener = match listen {
+            true => Some(
+                event
+                    .listener_builder()
+                    .create()
+                    .map_err(topic_err(topic.name, "create listener"))?,
+            ),
+            false => None,
+        };
         Ok(Self {
             service: pubsub,
             subscriber,
@@ -63,9 +68,25 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
 
     /// A subscriber that keeps up to `n` samples (≤ 64), e.g. a recorder's.
     pub fn open_buffered(node: &IoxNode, topic: &Topic, n: usize) -> Result<Self, RuntimeError> {
+        Self::open_with(node, topic, n, true)
+    }
+
+    /// A subscriber that is only ever drained, never waited on (a recorder's tap): it has no
+    /// listener, so the producer's notify does not wake it (one syscall or futex post less
+    /// on the control path per sample); [`Sub::wait`] on it just sleeps.
+    pub fn open_drain_only(node: &IoxNode, topic: &Topic, n: usize) -> Result<Self, RuntimeError> {
+        Self::open_with(node, topic, n, false)
+    }
+
+    fn open_with(
+        node: &IoxNode,
+        topic: &Topic,
+        n: usize,
+        listen: bool,
+    ) -> Result<Self, RuntimeError> {
         let ports = match node {
-            IoxNode::Socket(node) => ByKind::Socket(SubPorts::open(node, topic, n)?),
-            IoxNode::Semaphore(node) => ByKind::Semaphore(SubPorts::open(node, topic, n)?),
+            IoxNode::Socket(node) => ByKind::Socket(SubPorts::open(node, topic, n, listen)?),
+            IoxNode::Semaphore(node) => ByKind::Semaphore(SubPorts::open(node, topic, n, listen)?),
         };
         Ok(Self {
             topic: topic.name,
@@ -85,7 +106,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     /// semaphore events: wait with [`Sub::wait_until`]).
     pub fn socket_listener(&self) -> Option<&Listener<ipc::Service>> {
         match &self.ports {
-            ByKind::Socket(p) => Some(&p.listener),
+            ByKind::Socket(p) => p.listener.as_ref(),
             ByKind::Semaphore(_) => None,
         }
     }
@@ -93,9 +114,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     /// Take the pending wake-ups off the listener (a WaitSet reports them but does not
     /// consume them).
     pub fn consume_events(&self) -> Result<(), RuntimeError> {
-        on_ports!(&self.ports, p => p.listener.try_wait(|_| {}))
-            .map(|_| ())
-            .map_err(topic_err(self.topic, "try_wait"))
+        on_ports!(&self.ports, p => match &p.listener {
+            Some(l) => l.try_wait(|_| {}).map(|_| ()),
+            None => Ok(()),
+        })
+        .map_err(topic_err(self.topic, "try_wait"))
     }
 
     /// Whether a sample of a later tick was read ahead by [`Sub::take_seq`].
@@ -225,16 +248,23 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     /// Block until a notification arrives or `timeout` passes; `true` when notified. An
     /// EINTR that no termination signal caused (a SIGSTOP/SIGCONT) is just an early return.
     pub fn wait(&self, timeout: Duration) -> Result<bool, RuntimeError> {
+        let listening = on_ports!(&self.ports, p => p.listener.is_some());
+        if !listening {
+            std::thread::sleep(timeout);
+            return Ok(false);
+        }
         match &self.ports {
-            ByKind::Socket(p) => {
+            ByKind::Socket(SubPorts {
+                listener: Some(l), ..
+            }) => {
                 let mut woke = false;
-                match p.listener.timed_wait(|_| woke = true, timeout) {
+                match l.timed_wait(|_| woke = true, timeout) {
                     Ok(_) => Ok(woke),
                     Err(ListenerWaitError::InterruptSignal) if !termination_requested() => Ok(woke),
                     Err(e) => Err(topic_err(self.topic, "timed_wait")(e)),
                 }
             }
-            ByKind::Semaphore(_) => {
+            _ => {
                 let timeout_ns = u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX);
                 self.wait_until(crate::clock::monotonic_ns().saturating_add(timeout_ns))
             }
@@ -245,16 +275,18 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     /// `due_ns` ([`WakeTimer`]: iceoryx2's own timed wait on a semaphore polls); `true` when
     /// notified. Socket events: [`Sub::wait`] for the time left.
     pub fn wait_until(&self, due_ns: u64) -> Result<bool, RuntimeError> {
-        let p = match &self.ports {
-            ByKind::Semaphore(p) => p,
-            ByKind::Socket(_) => {
+        let listener = match &self.ports {
+            ByKind::Semaphore(SubPorts {
+                listener: Some(l), ..
+            }) => l,
+            _ => {
                 let left = due_ns.saturating_sub(crate::clock::monotonic_ns());
                 return self.wait(Duration::from_nanos(left));
             }
         };
         let mut woke = false;
         // a wake-up already pending costs no wait
-        p.listener
+        listener
             .try_wait(|_| woke = true)
             .map_err(topic_err(self.topic, "try_wait"))?;
         if woke || crate::clock::monotonic_ns() >= due_ns {
@@ -265,7 +297,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
             reason: format!("wake timer: {e}"),
         })?;
         timer.arm(due_ns);
-        let r = p.listener.blocking_wait(|_| woke = true);
+        let r = listener.blocking_wait(|_| woke = true);
         timer.disarm();
         match r {
             Ok(_) => Ok(woke),

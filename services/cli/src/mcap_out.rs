@@ -1,0 +1,192 @@
+//! One MCAP file per run (mcap.dev; Foxglove and PlotJuggler open it): every topic as a
+//! channel with the JSON Schema of its wire type (derived from the type: `schemars`), one
+//! JSON message per sample, lz4-compressed chunks, indexed; the run's configs as attachments
+//! and its identity as metadata.
+//!
+//! JSON + JSON Schema because Foxglove decodes it without a plug-in and the schema comes from
+//! the wire types themselves (nothing written twice); it costs ~3× the bytes of the `repr(C)`
+//! form before compression.
+//!
+//! Like the CSV it is an observer: a write that fails (full disk, …) is named once with the
+//! path and counted, the recording goes on without it, and control never waits for it.
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use ddev_types::{Message, Topic};
+
+type Writer = mcap::Writer<BufWriter<std::fs::File>>;
+
+/// The JSON Schema of a wire type, as bytes.
+pub fn schema_json<T: schemars::JsonSchema>() -> Vec<u8> {
+    serde_json::to_vec(&schemars::schema_for!(T)).unwrap_or_default()
+}
+
+pub struct McapOut {
+    w: Option<Writer>,
+    path: PathBuf,
+    /// Channel id per topic name; schema id per type name.
+    channels: HashMap<&'static str, u16>,
+    schemas: HashMap<&'static str, u16>,
+    /// One message's JSON, reused.
+    buf: Vec<u8>,
+    pub messages: u64,
+    pub failed: u64,
+    pub error: Option<String>,
+}
+
+impl McapOut {
+    pub fn create(path: &Path) -> Self {
+        let mut out = Self {
+            w: None,
+            path: path.to_path_buf(),
+            channels: HashMap::new(),
+            schemas: HashMap::new(),
+            buf: Vec::with_capacity(1024),
+            messages: 0,
+            failed: 0,
+            error: None,
+        };
+        let opened = std::fs::File::create(path).map_err(mcap::McapError::from);
+        let writer = opened.and_then(|f| {
+            mcap::WriteOptions::new()
+                .compression(Some(mcap::Compression::Lz4))
+                .profile("")
+                .create(BufWriter::new(f))
+        });
+        match writer {
+            Ok(w) => out.w = Some(w),
+            Err(e) => out.fail(&e),
+        }
+        out
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn fail(&mut self, e: &dyn std::fmt::Display) {
+        self.failed += 1;
+        if self.error.is_none() {
+            let text = format!("{}: {e}", self.path.display());
+            eprintln!("ddev run: {text} (the run goes on; further failures are counted)");
+            self.error = Some(text);
+        }
+    }
+
+    /// The channel of `topic` with payload type `T` (added on first use).
+    pub fn channel<T: schemars::JsonSchema>(&mut self, topic: &'static Topic) -> Option<u16> {
+        self.channel_named(topic.name, topic.type_name, schema_json::<T>)
+    }
+
+    /// A channel by name with its schema (`schema` is called once per type name).
+    pub fn channel_named(
+        &mut self,
+        name: &'static str,
+        type_name: &'static str,
+        schema: impl FnOnce() -> Vec<u8>,
+    ) -> Option<u16> {
+        if let Some(id) = self.channels.get(name) {
+            return Some(*id);
+        }
+        let w = self.w.as_mut()?;
+        let schema_id = match self.schemas.get(type_name) {
+            Some(id) => Ok(*id),
+            None => w.add_schema(type_name, "jsonschema", &schema()),
+        };
+        let added = schema_id.and_then(|s| {
+            self.schemas.insert(type_name, s);
+            w.add_channel(s, name, "json", &BTreeMap::new())
+        });
+        match added {
+            Ok(id) => {
+                self.channels.insert(name, id);
+                Some(id)
+            }
+            Err(e) => {
+                self.fail(&e);
+                None
+            }
+        }
+    }
+
+    /// One message on its topic's channel, at its header's time (simulated or vehicle time).
+    pub fn write<T: Message>(&mut self, topic: &'static Topic, m: &T) {
+        let h = m.header();
+        let (seq, time) = (h.seq, h.sim_time_ns);
+        if let Some(ch) = self.channel::<T>(topic) {
+            self.write_json(ch, seq, time, m);
+        }
+    }
+
+    /// A value as JSON on channel `ch`.
+    pub fn write_json(&mut self, ch: u16, seq: u64, time_ns: u64, value: &impl serde::Serialize) {
+        let Some(w) = self.w.as_mut() else { return };
+        self.buf.clear();
+        let header = mcap::records::MessageHeader {
+            channel_id: ch,
+            // MCAP's sequence is 32 bits: the tick, wrapping after 497 days at 100 Hz
+            sequence: seq as u32,
+            log_time: time_ns,
+            publish_time: time_ns,
+        };
+        let r = serde_json::to_writer(&mut self.buf, value)
+            .map_err(|e| e.to_string())
+            .and_then(|()| {
+                w.write_to_known_channel(&header, &self.buf)
+                    .map_err(|e| e.to_string())
+            });
+        match r {
+            Ok(()) => self.messages += 1,
+            Err(e) => self.fail(&e),
+        }
+    }
+
+    /// A file of the run (a config) as an attachment.
+    pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8]) {
+        let Some(w) = self.w.as_mut() else { return };
+        let r = w.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: name.to_string(),
+            media_type: media_type.to_string(),
+            data: std::borrow::Cow::Borrowed(data),
+        });
+        if let Err(e) = r {
+            self.fail(&e);
+        }
+    }
+
+    /// A metadata record (`ddev.run`: the run's identity).
+    pub fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) {
+        let Some(w) = self.w.as_mut() else { return };
+        let r = w.write_metadata(&mcap::records::Metadata {
+            name: name.to_string(),
+            metadata: entries,
+        });
+        if let Err(e) = r {
+            self.fail(&e);
+        }
+    }
+
+    /// The channels (topics) it holds.
+    pub fn channels(&self) -> usize {
+        self.channels.len()
+    }
+
+    /// Write the summary and index and close the file.
+    pub fn finish(&mut self) {
+        if let Some(mut w) = self.w.take() {
+            let r = w.finish().map_err(|e| e.to_string()).and_then(|_| {
+                w.into_inner()
+                    .into_inner()
+                    .map_err(|e| e.error().to_string())
+                    .and_then(|f| f.sync_all().map_err(|e| e.to_string()))
+            });
+            if let Err(e) = r {
+                self.fail(&e);
+            }
+        }
+    }
+}

@@ -1,0 +1,92 @@
+//! What `ddev run` adds to its MCAP recording once the nodes have stopped: the deadline
+//! misses (from the run's JSON-lines log, on `ddev/deadline_misses`), the run spec and the
+//! config files it names as attachments, and the run's identity as `ddev.run` metadata.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use ddev_runtime::RunSpec;
+use ddev_runtime::monitor::DeadlineMiss;
+
+use crate::mcap_out::{McapOut, schema_json};
+
+/// The channel of the deadline misses (one message per miss, at its tick's time).
+pub const DEADLINE_MISSES: &str = "ddev/deadline_misses";
+
+pub fn finish(out: &mut McapOut, spec: &RunSpec, spec_path: &Path, label: &str) {
+    add_deadline_misses(out, spec);
+    let mut files = vec![spec_path.to_path_buf()];
+    files.extend(
+        [
+            &spec.scenario,
+            &spec.mpc,
+            &spec.dyc,
+            &spec.allocator,
+            &spec.bridge,
+        ]
+        .into_iter()
+        .chain(spec.vehicle.as_ref())
+        .chain(spec.estimator.as_ref())
+        .cloned(),
+    );
+    for f in files {
+        match std::fs::read(&f) {
+            Ok(bytes) => out.attach(&f.display().to_string(), "application/toml", &bytes),
+            Err(e) => eprintln!(
+                "ddev run: {}: {e} (not attached to the recording)",
+                f.display()
+            ),
+        }
+    }
+    let identity = [
+        ("prefix", spec.prefix.clone()),
+        ("clock", format!("{:?}", spec.topology.clock).to_lowercase()),
+        ("events", spec.topology.events.name().to_string()),
+        ("period_ms", spec.period_ms.to_string()),
+        ("variant", label.to_string()),
+        ("scenario", spec.scenario.display().to_string()),
+        ("ddev_version", env!("CARGO_PKG_VERSION").to_string()),
+    ];
+    out.metadata(
+        "ddev.run",
+        identity
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect::<BTreeMap<_, _>>(),
+    );
+    out.finish();
+}
+
+/// The recording's line of `ddev run`'s outputs (`Err`: it is incomplete, with the first
+/// error).
+pub fn describe(out: &McapOut) -> Result<String, String> {
+    match &out.error {
+        None => Ok(format!(
+            "  mcap        {} ({} messages on {} topics; Foxglove opens it)",
+            out.path().display(),
+            out.messages,
+            out.channels()
+        )),
+        Some(e) => Err(e.clone()),
+    }
+}
+
+/// Every line of the run's deadline log that parses, at its tick's time.
+fn add_deadline_misses(out: &mut McapOut, spec: &RunSpec) {
+    let Ok(text) = std::fs::read_to_string(&spec.deadline_log) else {
+        return;
+    };
+    let period_ns = u64::from(spec.period_ms) * 1_000_000;
+    for miss in text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<DeadlineMiss>(l).ok())
+    {
+        if let Some(ch) = out.channel_named(
+            DEADLINE_MISSES,
+            "ddev.DeadlineMiss",
+            schema_json::<DeadlineMiss>,
+        ) {
+            out.write_json(ch, miss.tick, miss.tick.saturating_mul(period_ns), &miss);
+        }
+    }
+}

@@ -1,0 +1,184 @@
+//! `ddev run` records every topic of the run to one MCAP file: read back with the `mcap`
+//! crate (not our writer), every topic is there with its JSON Schema, one message per tick
+//! on the per-tick topics, timestamps monotonic per topic, the messages equal to what the
+//! CSV recorded, the configs attached and the run's identity as metadata.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use common::*;
+
+/// Per topic: (schema name, schema encoding, message encoding, [(log time, JSON)]).
+type Channels = BTreeMap<String, (String, String, String, Vec<(u64, serde_json::Value)>)>;
+
+fn read_channels(bytes: &[u8]) -> Channels {
+    let mut channels = Channels::new();
+    for m in mcap::MessageStream::new(bytes).unwrap() {
+        let m = m.unwrap();
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .expect("every channel has a schema");
+        let e = channels.entry(m.channel.topic.clone()).or_insert_with(|| {
+            (
+                schema.name.clone(),
+                schema.encoding.clone(),
+                m.channel.message_encoding.clone(),
+                Vec::new(),
+            )
+        });
+        e.3.push((m.log_time, serde_json::from_slice(&m.data).unwrap()));
+    }
+    channels
+}
+
+#[test]
+fn a_lockstep_run_records_every_topic_with_its_schema_one_message_per_tick() {
+    let (out, p) = (out_dir("mcap"), prefix("mcap"));
+    let o = ddev_run(
+        &["--dyc", "--duration", "2", "--state", "estimator"],
+        &out,
+        &p,
+    )
+    .output()
+    .unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    let path = out.join("dlc_72kmh_ampc_dyc.mcap");
+    assert!(
+        t.contains(&format!("mcap        {}", path.display())),
+        "{t}"
+    );
+    let bytes = std::fs::read(&path).unwrap();
+    let channels = read_channels(&bytes);
+    let ticks = 200;
+    // every control topic, the sensors, both CAN directions, the actuators, the checkpoint
+    // and every process's Health, at one message per tick
+    let per_tick = [
+        ("ddev/plant/vehicle_state", "ddev.VehicleState.v4"),
+        ("ddev/estimator/vehicle_state", "ddev.VehicleState.v4"),
+        ("ddev/sensors/imu", "ddev.ImuSample.v1"),
+        ("ddev/sensors/wheel_speed", "ddev.WheelSpeeds.v1"),
+        ("ddev/sensors/steering", "ddev.SteeringAngle.v1"),
+        ("ddev/ampc/steering_cmd", "ddev.SteeringCmd.v2"),
+        ("ddev/dyc/chassis_demand", "ddev.ChassisDemand.v1"),
+        ("ddev/allocator/wheel_torque_cmd", "ddev.WheelTorqueCmd.v1"),
+        ("ddev/can/actuator_status", "ddev.ActuatorStatus.v1"),
+        ("ddev/health/plant", "ddev.Health.v1"),
+        ("ddev/health/estimator", "ddev.Health.v1"),
+        ("ddev/health/ampc", "ddev.Health.v1"),
+        ("ddev/health/dyc", "ddev.Health.v1"),
+        ("ddev/health/allocator", "ddev.Health.v1"),
+        ("ddev/health/can-bridge", "ddev.Health.v1"),
+    ];
+    for (topic, type_name) in per_tick {
+        let (schema, schema_enc, enc, msgs) = channels
+            .get(topic)
+            .unwrap_or_else(|| panic!("{topic} missing; have {:?}", channels.keys()));
+        assert_eq!(
+            (schema.as_str(), schema_enc.as_str(), enc.as_str()),
+            (type_name, "jsonschema", "json"),
+            "{topic}"
+        );
+        let seqs: Vec<u64> = msgs
+            .iter()
+            .map(|(_, j)| j["header"]["seq"].as_u64().unwrap())
+            .collect();
+        assert_eq!(
+            seqs,
+            (0..ticks).collect::<Vec<_>>(),
+            "{topic}: one per tick"
+        );
+        // log time = the tick's simulated time: monotonic, 10 ms apart
+        for (k, (time, _)) in msgs.iter().enumerate() {
+            assert_eq!(*time, k as u64 * 10_000_000, "{topic}");
+        }
+    }
+    // the plant's checkpoint after each tick: the state at the start of the next
+    let checkpoints: Vec<u64> = channels["ddev/plant/checkpoint"]
+        .3
+        .iter()
+        .map(|(_, j)| j["header"]["seq"].as_u64().unwrap())
+        .collect();
+    assert_eq!(checkpoints, (1..=ticks).collect::<Vec<_>>());
+    assert_eq!(
+        channels["ddev/plant/checkpoint"].0,
+        "ddev.PlantCheckpoint.v1"
+    );
+    // the CAN frames: several per tick each way, in time order, each with its payload
+    for topic in ["ddev/can/vehicle", "ddev/can/vehicle_fb"] {
+        let msgs = &channels[topic].3;
+        assert!(msgs.len() >= 2 * ticks as usize, "{topic}: {}", msgs.len());
+        assert!(msgs.windows(2).all(|w| w[0].0 <= w[1].0), "{topic}");
+        assert!(
+            msgs.iter()
+                .all(|(_, j)| j["data"].as_array().unwrap().len() == 8)
+        );
+    }
+    assert_eq!(channels["ddev/can/vehicle"].3.len() % ticks as usize, 0);
+    // the schema is the wire type's own: its properties are the JSON's fields
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("indexed");
+    let state_schema = summary
+        .schemas
+        .values()
+        .find(|s| s.name == "ddev.VehicleState.v4")
+        .unwrap();
+    let schema: serde_json::Value = serde_json::from_slice(&state_schema.data).unwrap();
+    let props = schema["properties"]["state"]["$ref"].as_str().unwrap();
+    assert!(props.contains("State"), "{schema}");
+    // the recorded commands are the ones the CSV holds (an independent writer of the same
+    // ticks): δ of every tick, to the CSV's printed digits
+    let csv = std::fs::read_to_string(out.join("dlc_72kmh_ampc_dyc.csv")).unwrap();
+    let mut rows = csv.lines();
+    let head: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let col = head.iter().position(|h| *h == "delta_cmd_rad").unwrap();
+    let steering = &channels["ddev/ampc/steering_cmd"].3;
+    for (row, (_, m)) in rows.zip(steering) {
+        let want = row.split(',').nth(col).unwrap();
+        let got = format!("{:.6e}", m["delta_rad"].as_f64().unwrap());
+        assert_eq!(got, want);
+    }
+    // the configs attached, the run's identity as metadata, chunks compressed
+    let names: Vec<&str> = summary
+        .attachment_indexes
+        .iter()
+        .map(|a| a.name.as_str())
+        .collect();
+    assert!(names.iter().any(|n| n.ends_with("run.toml")), "{names:?}");
+    assert!(
+        names
+            .iter()
+            .any(|n| n.ends_with(".toml") && n.contains("mpc"))
+    );
+    assert!(
+        summary
+            .metadata_indexes
+            .iter()
+            .any(|m| m.name == "ddev.run")
+    );
+    assert!(summary.chunk_indexes.iter().all(|c| c.compression == "lz4"));
+    assert!(leftovers(&p).is_empty());
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn no_mcap_writes_none_and_a_file_that_cannot_be_written_is_named_not_fatal_to_control() {
+    let (out, p) = (out_dir("nomcap"), prefix("nomcap"));
+    let o = ddev_run(&["--duration", "0.5", "--no-mcap"], &out, &p)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(!out.join("dlc_72kmh_ampc.mcap").exists());
+    // the recording's path is a folder: the run ends, says which output is incomplete
+    std::fs::create_dir_all(out.join("dlc_72kmh_ampc.mcap")).unwrap();
+    let o = ddev_run(&["--duration", "0.5"], &out, &p).output().unwrap();
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    assert!(t.contains("mcap        INCOMPLETE"), "{t}");
+    assert!(t.contains("recorded    50 ticks"), "{t}");
+    std::fs::remove_dir_all(&out).ok();
+}
