@@ -28,6 +28,24 @@ pub fn remove_run_files(prefix: &str, events: ddev_runtime::EventKind) {
     }
 }
 
+/// After a tool looked on (`ddev echo`): the prefix's management segment, if nothing else of
+/// the prefix is left (no run there, or it has ended) — never a running stack's files.
+pub fn remove_if_unused(prefix: &str) {
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    let in_use = entries.flatten().any(|e| {
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        is_iceoryx2_file_of(&name, prefix) && !name.ends_with(".global_mgmt")
+    });
+    if !in_use {
+        for path in ddev_runtime::ports::management_segments(prefix) {
+            let _ = std::fs::remove_file(path);
+        }
+    }
+}
+
 /// Whether `name` is one of iceoryx2's files under `prefix`: the prefix, then iceoryx2's
 /// 40-hex-digit hash and `_` (so a short prefix never matches another program's files).
 fn is_iceoryx2_file_of(name: &str, prefix: &str) -> bool {

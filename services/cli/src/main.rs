@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{CommandFactory, Parser, Subcommand};
 
+mod attach;
 mod bench;
 mod cleanup;
 mod compare;
@@ -21,6 +22,7 @@ mod plot;
 mod run;
 mod sim;
 mod supervisor;
+mod topic_tools;
 mod trace;
 mod tune;
 
@@ -74,6 +76,11 @@ enum Command {
     Man,
     /// A live view of a running stack: every node's health and the per-hop latency.
     Monitor(monitor::Args),
+    /// Print a topic of a running stack decoded, one JSON line per sample (`--fields` to
+    /// pick fields): `ddev echo ddev/plant/vehicle_state --fields header.seq,state.vx_mps`.
+    Echo(topic_tools::EchoArgs),
+    /// A topic's rate and period jitter in a running stack, once per window.
+    Hz(topic_tools::HzArgs),
     /// Benchmarks: `ddev bench latency` (the pipeline over iceoryx2 vs Unix domain sockets).
     Bench(bench::Args),
     /// One relay stage of `ddev bench latency`.
@@ -106,6 +113,8 @@ fn main() -> ExitCode {
             .render(&mut std::io::stdout())
             .map_err(Into::into),
         Command::Monitor(args) => monitor::run(&args),
+        Command::Echo(args) => topic_tools::echo(&args),
+        Command::Hz(args) => topic_tools::hz(&args),
         Command::Bench(args) => bench::run(&args),
         Command::BenchStage(args) => bench::stage(&args),
         Command::BenchHopSub(args) => bench::hop_subscriber(&args),

@@ -3,25 +3,16 @@
 //! per-hop latency of the last refresh interval, from the trace the CAN frames carry.
 //! Attaches to a run by its prefix (`--prefix`, or the `run.toml` in `--out`).
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
+use ddev_runtime::Sub;
 use ddev_runtime::latency::{HopLatency, format_table};
-use ddev_runtime::{RunSpec, Sub};
 use ddev_types::{CAN_BUS, CanFrame, HEALTH, Health, NodeState, SolverStatus};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The run's output folder (its run.toml names the prefix).
-    #[arg(long, default_value = "out/run")]
-    pub out: PathBuf,
-    /// The run's iceoryx2 prefix (instead of --out).
-    #[arg(long)]
-    pub prefix: Option<String>,
-    /// With --prefix: the run's event kind (`socket` or `semaphore`; from run.toml otherwise).
-    #[arg(long, env = "DDEV_EVENTS", default_value = "socket")]
-    pub events: ddev_runtime::EventKind,
+    #[command(flatten)]
+    pub run: crate::attach::RunRef,
     /// Refresh interval, ms.
     #[arg(long, default_value_t = 1000)]
     pub interval_ms: u64,
@@ -52,7 +43,7 @@ fn status_name(code: u8) -> String {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let (prefix, events) = run_prefix(args)?;
+    let (prefix, events) = args.run.resolve()?;
     anyhow::ensure!(
         args.interval_ms >= 50,
         "--interval-ms {}: at least 50",
@@ -120,24 +111,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             return Ok(());
         }
     }
-}
-
-/// `--prefix`, or the prefix in `--out`'s run.toml.
-/// The run's prefix and event kind.
-fn run_prefix(args: &Args) -> anyhow::Result<(String, ddev_runtime::EventKind)> {
-    if let Some(p) = &args.prefix {
-        return Ok((p.clone(), args.events));
-    }
-    let path = args.out.join("run.toml");
-    let text = std::fs::read_to_string(&path).with_context(|| {
-        format!(
-            "{}: no run there (start one with ddev run, or pass --prefix)",
-            path.display()
-        )
-    })?;
-    let spec: RunSpec =
-        toml::from_str(&text).with_context(|| format!("{}: not a run spec", path.display()))?;
-    Ok((spec.prefix, spec.topology.events))
 }
 
 /// One row per node from its latest Health; the rate from the alive counter's advance over

@@ -220,9 +220,17 @@ type PubSubFactory<S, T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>;
 type EventFactory<S> = iceoryx2::service::port_factory::event::PortFactory<S>;
 
+/// Whether a port may create its topic's services or only opens a running stack's.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Open {
+    OrCreate,
+    Existing,
+}
+
 fn service<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<S>,
     topic: &Topic,
+    how: Open,
 ) -> Result<(PubSubFactory<S, T>, EventFactory<S>), RuntimeError> {
     let name: ServiceName = topic
         .name
@@ -234,23 +242,29 @@ fn service<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
         .max_publishers(1)
         .history_size(0)
         .subscriber_max_buffer_size(MAX_BUFFER)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(topic_err(topic.name, "open publish-subscribe service"))?;
+        .enable_safe_overflow(true);
+    let op = "open publish-subscribe service";
+    let pubsub = match how {
+        Open::OrCreate => pubsub.open_or_create().map_err(topic_err(topic.name, op)),
+        Open::Existing => pubsub.open().map_err(topic_err(topic.name, op)),
+    }?;
     // one notifier, the publisher's: no other process can wake the topic's listeners
     // (and a deadline never counts from a wake-up anyway, see `Monitor::run`)
-    let event = node
-        .service_builder(&name)
-        .event()
-        .max_notifiers(1)
-        .open_or_create()
-        .map_err(topic_err(topic.name, "open event service"))?;
+    let event = node.service_builder(&name).event().max_notifiers(1);
+    let event = match how {
+        Open::OrCreate => event
+            .open_or_create()
+            .map_err(topic_err(topic.name, "open event service")),
+        Open::Existing => event
+            .open()
+            .map_err(topic_err(topic.name, "open event service")),
+    }?;
     Ok((pubsub, event))
 }
 
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> PubPorts<S, T> {
     fn open(node: &Node<S>, topic: &Topic) -> Result<Self, RuntimeError> {
-        let (pubsub, event) = service::<S, T>(node, topic)?;
+        let (pubsub, event) = service::<S, T>(node, topic, Open::OrCreate)?;
         let publisher = pubsub
             .publisher_builder()
             .create()

@@ -13,9 +13,18 @@ use ddev_types::{Message, Topic};
 
 use super::*;
 
+/// How a subscriber is made: whether it may create the topic's services, and whether it
+/// has a listener.
+#[derive(Clone, Copy)]
+struct How {
+    open: Open,
+    listen: bool,
+}
+
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> SubPorts<S, T> {
-    fn open(node: &Node<S>, topic: &Topic, n: usize, listen: bool) -> Result<Self, RuntimeError> {
-        let (pubsub, event) = service::<S, T>(node, topic)?;
+    fn open(node: &Node<S>, topic: &Topic, n: usize, how: How) -> Result<Self, RuntimeError> {
+        let (pubsub, event) = service::<S, T>(node, topic, how.open)?;
+        let listen = how.listen;
         let subscriber = pubsub
             .subscriber_builder()
             .buffer_size(n.min(MAX_BUFFER))
@@ -68,25 +77,38 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
 
     /// A subscriber that keeps up to `n` samples (≤ 64), e.g. a recorder's.
     pub fn open_buffered(node: &IoxNode, topic: &Topic, n: usize) -> Result<Self, RuntimeError> {
-        Self::open_with(node, topic, n, true)
+        let how = How {
+            open: Open::OrCreate,
+            listen: true,
+        };
+        Self::open_with(node, topic, n, how)
+    }
+
+    /// A running stack's topic, for a tool that looks on (`ddev echo`): it never creates the
+    /// topic's services (an error when no stack runs under the prefix).
+    pub fn attach(node: &IoxNode, topic: &Topic, n: usize) -> Result<Self, RuntimeError> {
+        let how = How {
+            open: Open::Existing,
+            listen: true,
+        };
+        Self::open_with(node, topic, n, how)
     }
 
     /// A subscriber that is only ever drained, never waited on (a recorder's tap): it has no
     /// listener, so the producer's notify does not wake it (one syscall or futex post less
     /// on the control path per sample); [`Sub::wait`] on it just sleeps.
     pub fn open_drain_only(node: &IoxNode, topic: &Topic, n: usize) -> Result<Self, RuntimeError> {
-        Self::open_with(node, topic, n, false)
+        let how = How {
+            open: Open::OrCreate,
+            listen: false,
+        };
+        Self::open_with(node, topic, n, how)
     }
 
-    fn open_with(
-        node: &IoxNode,
-        topic: &Topic,
-        n: usize,
-        listen: bool,
-    ) -> Result<Self, RuntimeError> {
+    fn open_with(node: &IoxNode, topic: &Topic, n: usize, how: How) -> Result<Self, RuntimeError> {
         let ports = match node {
-            IoxNode::Socket(node) => ByKind::Socket(SubPorts::open(node, topic, n, listen)?),
-            IoxNode::Semaphore(node) => ByKind::Semaphore(SubPorts::open(node, topic, n, listen)?),
+            IoxNode::Socket(node) => ByKind::Socket(SubPorts::open(node, topic, n, how)?),
+            IoxNode::Semaphore(node) => ByKind::Semaphore(SubPorts::open(node, topic, n, how)?),
         };
         Ok(Self {
             topic: topic.name,
