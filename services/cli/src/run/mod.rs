@@ -225,7 +225,7 @@ fn start_controllers(
 fn spawn_recorder(job: RecordJob) -> anyhow::Result<JoinHandle<anyhow::Result<Recording>>> {
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let recorder = std::thread::spawn(move || -> anyhow::Result<Recording> {
-        let r = Recorder::open(&job.spec);
+        let r = Recorder::open(&job.spec, job.mcap_path.is_some());
         let _ = ready_tx.send(r.is_ok());
         r?.record(&job)
     });

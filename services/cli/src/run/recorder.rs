@@ -138,7 +138,8 @@ fn note_safe_state(episodes: &mut Vec<(u64, u64)>, k: u64, health: Option<&Healt
 }
 
 impl Recorder {
-    pub fn open(spec: &RunSpec) -> anyhow::Result<Self> {
+    /// The recorder's subscriptions; with `taps`, one on every other topic too (MCAP).
+    pub fn open(spec: &RunSpec, taps: bool) -> anyhow::Result<Self> {
         let estimating = spec.estimating();
         let node = spec.node("recorder")?;
         const N: usize = 64;
@@ -155,7 +156,10 @@ impl Recorder {
             bridge_health.name,
         ];
         Ok(Self {
-            taps: taps::open(&node, &taken)?,
+            taps: match taps {
+                true => taps::open(&node, &taken)?,
+                false => Vec::new(),
+            },
             state: Sub::open_buffered(&node, &VEHICLE_STATE, N)?,
             estimate: match estimating {
                 true => Some(Sub::open_buffered(&node, &ESTIMATED_STATE, N)?),
