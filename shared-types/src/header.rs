@@ -51,7 +51,16 @@ impl Stamp {
 /// CLOCK_MONOTONIC stamps in ns, one per [`Stamp`]; 0 = not stamped yet. Each stage copies
 /// the trace of its input and adds its own two stamps, so the bridge sees the whole cycle.
 #[derive(
-    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    ZeroCopySend,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
 )]
 #[type_name("ddev.Trace.v1")]
 #[repr(C)]
@@ -80,7 +89,16 @@ impl Trace {
 
 /// Header of every message: tick `seq` (k), simulated time, and the trace of the cycle.
 #[derive(
-    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    ZeroCopySend,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
 )]
 #[type_name("ddev.Header.v1")]
 #[repr(C)]

@@ -32,7 +32,16 @@ impl NodeState {
 
 /// Supervision counters in the spirit of AUTOSAR's watchdog manager: alive, deadline, logical.
 #[derive(
-    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    ZeroCopySend,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
 )]
 #[type_name("ddev.Health.v1")]
 #[repr(C)]

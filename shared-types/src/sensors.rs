@@ -14,7 +14,15 @@ use crate::validate::ValidationError;
 /// The sensor messages carry raw readings: their values are checked, counted and rejected
 /// by the estimator (per sensor), not here.
 #[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    ZeroCopySend,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
 )]
 #[type_name("ddev.ImuSample.v1")]
 #[repr(C)]
@@ -40,7 +48,15 @@ impl ImuSample {
 
 /// The four wheel-speed sensors at tick k (`ddev/sensors/wheel_speed`), rad/s.
 #[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    ZeroCopySend,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
 )]
 #[type_name("ddev.WheelSpeeds.v1")]
 #[repr(C)]
@@ -57,7 +73,15 @@ impl WheelSpeeds {
 
 /// The steering-angle sensor at tick k (`ddev/sensors/steering`), road-wheel angle.
 #[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    ZeroCopySend,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
 )]
 #[type_name("ddev.SteeringAngle.v1")]
 #[repr(C)]
@@ -75,7 +99,15 @@ impl SteeringAngle {
 /// A GNSS fix delivered at tick k (`ddev/sensors/gnss`), describing the vehicle at
 /// `measured_s` (earlier: the receiver's latency).
 #[derive(
-    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    ZeroCopySend,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
 )]
 #[type_name("ddev.GnssFix.v1")]
 #[repr(C)]

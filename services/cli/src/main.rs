@@ -19,6 +19,7 @@ mod mcap_out;
 mod monitor;
 mod open_loop;
 mod plot;
+mod replay;
 mod run;
 mod sim;
 mod supervisor;
@@ -76,6 +77,9 @@ enum Command {
     Man,
     /// A live view of a running stack: every node's health and the per-hop latency.
     Monitor(monitor::Args),
+    /// Drive one node (ampc, dyc, allocator, estimator) with the inputs of a `ddev run`
+    /// recording and compare what it publishes with what was recorded, tick by tick.
+    Replay(replay::Args),
     /// Print a topic of a running stack decoded, one JSON line per sample (`--fields` to
     /// pick fields): `ddev echo ddev/plant/vehicle_state --fields header.seq,state.vx_mps`.
     Echo(topic_tools::EchoArgs),
@@ -113,6 +117,7 @@ fn main() -> ExitCode {
             .render(&mut std::io::stdout())
             .map_err(Into::into),
         Command::Monitor(args) => monitor::run(&args),
+        Command::Replay(args) => replay::run(&args),
         Command::Echo(args) => topic_tools::echo(&args),
         Command::Hz(args) => topic_tools::hz(&args),
         Command::Bench(args) => bench::run(&args),

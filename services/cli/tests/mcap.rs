@@ -162,6 +162,42 @@ fn a_lockstep_run_records_every_topic_with_its_schema_one_message_per_tick() {
     );
     assert!(summary.chunk_indexes.iter().all(|c| c.compression == "lz4"));
     assert!(leftovers(&p).is_empty());
+    // the recording drives each controller node alone to the commands it recorded
+    let replay_dir = out.join("replay");
+    let replay = |node: &str, extra: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_ddev"))
+            .args(["replay", path.to_str().unwrap(), "--node", node, "--out"])
+            .arg(&replay_dir)
+            .args(extra)
+            .current_dir(root())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+        text(&o)
+    };
+    for (node, topic) in [
+        ("estimator", "ddev/estimator/vehicle_state"),
+        ("ampc", "ddev/ampc/steering_cmd"),
+        ("dyc", "ddev/dyc/chassis_demand"),
+        ("allocator", "ddev/allocator/wheel_torque_cmd"),
+    ] {
+        let t = replay(node, &[]);
+        let line = t
+            .lines()
+            .find(|l| l.contains(topic))
+            .unwrap_or_else(|| panic!("{t}"));
+        assert!(
+            line.contains("200 compared: 200 identical, 0 differ"),
+            "{node}: {line}"
+        );
+    }
+    // another tuning (the paper's AMPC table) steers otherwise, and the replay says by how much
+    let t = replay(
+        "ampc",
+        &["--config", "mpc=configs/controllers/ampc_paper.toml"],
+    );
+    assert!(t.contains(" differ (largest |Δ| "), "{t}");
+    assert!(!t.contains("200 identical"), "{t}");
     std::fs::remove_dir_all(&out).ok();
 }
 

@@ -48,7 +48,17 @@ pub struct SensorFrame {
 
 /// Which parts of a state estimate may be used (the `validity` bits of `VehicleState`), and
 /// what each controller needs. The plant's ground truth has every bit set.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, schemars::JsonSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[repr(transparent)]
 pub struct Validity(pub u8);
 

@@ -14,7 +14,16 @@ use crate::sensors::Validity;
 /// zero-copy), so it stays `#[repr(C)]` plain data: `f64`s, arrays of them and `u8`s only —
 /// every bit pattern a value, no pointers, enums or bools (a peer's bytes are read as is and
 /// then validated).
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, schemars::JsonSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[repr(C)]
 pub struct State {
     /// Time since the start of the run.

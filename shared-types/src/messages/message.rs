@@ -9,7 +9,13 @@ use crate::validate::ValidationError;
 /// What every wire message offers a subscriber: its header (tick, time, trace) and its
 /// range check.
 pub trait Message:
-    Copy + std::fmt::Debug + ZeroCopySend + serde::Serialize + schemars::JsonSchema + 'static
+    Copy
+    + std::fmt::Debug
+    + ZeroCopySend
+    + serde::Serialize
+    + serde::de::DeserializeOwned
+    + schemars::JsonSchema
+    + 'static
 {
     fn header(&self) -> &Header;
     fn header_mut(&mut self) -> &mut Header;

@@ -18,13 +18,19 @@ use iceoryx2::prelude::*;
 use super::StageArgs;
 
 /// One message of every hop: the header and padding to VehicleState's size.
-#[derive(Debug, Clone, Copy, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, ZeroCopySend, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[type_name("ddev.BenchMsg.v1")]
 #[repr(C)]
 pub struct BenchMsg {
     header: Header,
-    #[serde(skip)]
+    #[serde(skip, default = "zero_body")]
     body: [u8; 160],
+}
+
+fn zero_body() -> [u8; 160] {
+    [0; 160]
 }
 
 impl ddev_types::Message for BenchMsg {

@@ -114,6 +114,10 @@ pub struct Topology {
     /// out of deep idle states; `/dev/cpu_dma_latency`, a warning where not permitted).
     #[serde(default)]
     pub cpu_latency_us: Option<u32>,
+    /// Processes outside this run that publish its topics (`ddev replay` plays them from a
+    /// recording): present for the wiring checks, never started or waited for.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub external: Vec<String>,
 }
 
 impl Validate for Supervision {
@@ -199,8 +203,20 @@ impl Topology {
         Ok(())
     }
 
-    /// Every node of `nodes` and `[rt.*]` is one of [`NODES`]; RT priorities in range.
+    /// Every node of `nodes`, `external` and `[rt.*]` is one of [`NODES`] (an external one
+    /// not in `nodes` too); RT priorities in range.
     fn check_node_names(&self) -> Result<(), FieldError> {
+        if let Some(n) = self
+            .external
+            .iter()
+            .find(|n| !NODES.contains(&n.as_str()) || self.nodes.contains(n))
+        {
+            return Err(FieldError::new(
+                "external",
+                n,
+                format!("allowed: one of {}, not also in nodes", NODES.join(", ")),
+            ));
+        }
         if let Some(n) = self.nodes.iter().find(|n| !NODES.contains(&n.as_str())) {
             return Err(FieldError::new(
                 "nodes",
@@ -244,7 +260,8 @@ impl Topology {
             ));
         }
         let estimating = self.state_source == StateSource::Estimator;
-        if estimating != self.nodes.iter().any(|n| n == "estimator") {
+        let present = |n: &str| self.nodes.iter().chain(&self.external).any(|m| m == n);
+        if estimating != present("estimator") {
             return Err(FieldError::new(
                 "state_source",
                 self.state_source.name(),
@@ -255,7 +272,7 @@ impl Topology {
         let listed = |n: NodeId| self.nodes.iter().any(|m| m == n.name());
         for t in TOPICS {
             for reader in t.readers(estimating).iter().filter(|r| listed(**r)) {
-                if !listed(t.producer) {
+                if !present(t.producer.name()) {
                     return Err(FieldError::new(
                         "nodes",
                         format!("[{}]", self.nodes.join(", ")),
@@ -270,7 +287,9 @@ impl Topology {
                 }
             }
         }
-        if self.nodes.last().map(String::as_str) != Some("plant") {
+        if !self.external.iter().any(|n| n == "plant")
+            && self.nodes.last().map(String::as_str) != Some("plant")
+        {
             return Err(FieldError::new(
                 "nodes",
                 self.nodes.join(", "),

@@ -1,0 +1,247 @@
+//! `ddev replay FILE.mcap --node NODE`: one node of the stack against a recorded drive. The
+//! node is started on its own prefix with the recording's run spec and configs (extracted
+//! from the file; `--config mpc=FILE` swaps one, e.g. a new tuning), the recorded messages
+//! of its inputs are published tick by tick, and what it publishes is compared with what the
+//! recorded run's node published: identical (every field but the trace's clock stamps) or
+//! by how much it differs.
+//!
+//! Lockstep recordings replay in lockstep (tick k's inputs, then wait for the node's
+//! tick k): deterministic, as fast as the node runs. Realtime recordings replay at their
+//! recorded pace (`--rate` scales it).
+
+mod recording;
+mod topics;
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, RunSpec};
+
+use recording::Recording;
+use topics::{Comparison, Input, Output};
+
+/// The nodes a replay can drive (each reads and writes per-tick topics).
+const REPLAYABLE: [&str; 4] = ["ampc", "dyc", "allocator", "estimator"];
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The recording (`ddev run` writes `<out>/<scenario>_<variant>.mcap`).
+    pub file: PathBuf,
+    /// The node to drive with the recorded inputs.
+    #[arg(long, value_parser = REPLAYABLE)]
+    pub node: String,
+    /// Use this config instead of the recorded one: `mpc=configs/controllers/ampc.toml`
+    /// (scenario, vehicle, mpc, dyc, allocator, bridge, estimator); repeatable.
+    #[arg(long = "config", value_name = "NAME=FILE")]
+    pub configs: Vec<String>,
+    /// Realtime recordings: replay this many times faster than recorded (0.1..=100).
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// Folder for the node's spec, logs and the extracted configs.
+    #[arg(long, default_value = "out/replay")]
+    pub out: PathBuf,
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        (0.1..=100.0).contains(&args.rate),
+        "--rate {}: allowed 0.1..=100",
+        args.rate
+    );
+    ddev_runtime::signals::install();
+    let rec = Recording::read(&args.file)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
+    let dir = std::fs::canonicalize(&args.out)?;
+    let _lock = crate::run::lock_out_dir(&dir)?;
+    let spec = node_spec(&rec, args, &dir)?;
+    let r = replay(&rec, &spec, args, &dir);
+    crate::cleanup::remove_run_files(&spec.prefix, spec.topology.events);
+    r
+}
+
+/// The recorded spec, made into a one-node run under a prefix of its own: the node's inputs
+/// come from this process (`publisher_check = "any"`, a test rig's), its outputs go to it.
+fn node_spec(rec: &Recording, args: &Args, dir: &Path) -> anyhow::Result<RunSpec> {
+    let mut spec = rec.spec.clone();
+    spec.prefix = format!("ddev_replay_{}_", std::process::id());
+    spec.topology.external = ddev_runtime::spec::NODES
+        .iter()
+        .filter(|n| **n != args.node && (**n != "estimator" || spec.estimating()))
+        .map(|n| n.to_string())
+        .collect();
+    spec.topology.nodes = vec![args.node.clone()];
+    spec.ticks = Some(rec.ticks);
+    spec.recorder = true;
+    spec.publisher_check = ddev_runtime::identity::PublisherCheck::Any;
+    spec.pids_dir = None;
+    spec.iceoryx2_root = None;
+    spec.crash = None;
+    spec.delay = None;
+    spec.solver_fault_every = 0;
+    spec.ampc_garbage_ticks = None;
+    spec.plant_checkpoint = None;
+    spec.deadline_log = dir.join("deadline_misses.jsonl");
+    spec.latency_json = dir.join("latency.json");
+    spec.cycles_dir = dir.join("cycles");
+    spec.plant_csv = dir.join("plant_trace.csv");
+    spec.can_log = dir.join("can.log");
+    rec.extract_configs(&mut spec, &dir.join("configs"))?;
+    for c in &args.configs {
+        recording::override_config(&mut spec, c)?;
+    }
+    std::fs::write(&spec.deadline_log, "")?;
+    std::fs::create_dir_all(&spec.cycles_dir)?;
+    Ok(spec)
+}
+
+fn replay(rec: &Recording, spec: &RunSpec, args: &Args, dir: &Path) -> anyhow::Result<()> {
+    let node_id = ddev_types::NodeId::from_name(&args.node).context("node")?;
+    let iox = spec.node("replay")?;
+    let inputs = topics::inputs(&iox, spec, node_id, trigger(&args.node, spec))?;
+    let mut outputs = topics::outputs(&iox, node_id)?;
+    let spec_path = dir.join("run.toml");
+    std::fs::write(&spec_path, toml::to_string(spec)?)?;
+    let log = std::fs::File::create(dir.join(format!("{}.log", args.node)))?;
+    let mut child = std::process::Command::new(std::env::current_exe()?)
+        .args(["node", &args.node, "--spec"])
+        .arg(&spec_path)
+        .stdout(std::process::Stdio::piped())
+        .stderr(log.try_clone()?)
+        .spawn()
+        .context("start the node")?;
+    let lockstep = spec.topology.clock == Clock::Lockstep;
+    let r = ready(&mut child, log)
+        .and_then(|()| drive(rec, &inputs, &mut outputs, lockstep, args.rate));
+    let status = match &r {
+        Ok(_) => child.wait()?,
+        Err(_) => {
+            let _ = child.kill();
+            child.wait()?
+        }
+    };
+    let (ticks, invalid) = r?;
+    anyhow::ensure!(
+        status.success(),
+        "{} exited with {status} (log {}/{}.log)",
+        args.node,
+        dir.display(),
+        args.node
+    );
+    print_report(rec, spec, args, ticks, invalid, &outputs);
+    Ok(())
+}
+
+/// The topic whose sample starts the node's tick: published last of a tick's inputs (the
+/// node reads its other inputs of the tick when it comes, as with the plant's sensors).
+fn trigger(node: &str, spec: &RunSpec) -> ddev_types::Topic {
+    use ddev_runtime::Stage;
+    match node {
+        "ampc" => ddev_ampc_node::AmpcStage::trigger(spec),
+        "dyc" => ddev_dyc_node::DycStage::trigger(spec),
+        "allocator" => ddev_allocator_node::AllocatorStage::trigger(spec),
+        _ => ddev_estimator_node::EstimatorStage::trigger(spec),
+    }
+}
+
+/// Until the node says READY (its subscriptions and listeners exist: a tick published before
+/// would wake nobody); its stdout goes on into its log.
+fn ready(child: &mut std::process::Child, mut log: std::fs::File) -> anyhow::Result<()> {
+    use std::io::{BufRead, Write};
+    let stdout = child.stdout.take().context("the node's stdout")?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if line.starts_with("READY") {
+                let _ = tx.send(());
+            }
+            let _ = writeln!(log, "{line}");
+        }
+    });
+    rx.recv_timeout(LOCKSTEP_TIMEOUT)
+        .map_err(|_| anyhow::anyhow!("the node did not start within {LOCKSTEP_TIMEOUT:?}"))
+}
+
+/// Publish each tick's recorded inputs and take the node's outputs of that tick; returns the
+/// ticks replayed and the recorded messages refused by validation (never published).
+fn drive(
+    rec: &Recording,
+    inputs: &[Box<dyn Input>],
+    outputs: &mut [Box<dyn Output>],
+    lockstep: bool,
+    rate: f64,
+) -> anyhow::Result<(u64, u64)> {
+    for i in inputs {
+        i.wait_for_node()?;
+    }
+    let (start, mut invalid) = (Instant::now(), 0);
+    for k in 0..rec.ticks {
+        anyhow::ensure!(
+            !ddev_runtime::signals::termination_requested(),
+            "interrupted at tick {k}"
+        );
+        if !lockstep {
+            let due = Duration::from_secs_f64(rec.time_of(k) / rate);
+            std::thread::sleep(due.saturating_sub(start.elapsed()));
+        }
+        for i in inputs.iter().filter(|i| !i.after_output()) {
+            invalid += i.publish(rec.messages(i.topic(), k))?;
+        }
+        let timeout = match lockstep {
+            true => LOCKSTEP_TIMEOUT,
+            false => Duration::from_millis(100),
+        };
+        for o in outputs.iter_mut() {
+            let recorded = rec.messages(o.topic(), k).first().copied();
+            o.take(k, recorded, timeout)?;
+        }
+        for i in inputs.iter().filter(|i| i.after_output()) {
+            invalid += i.publish(rec.messages(i.topic(), k))?;
+        }
+    }
+    Ok((rec.ticks, invalid))
+}
+
+fn print_report(
+    rec: &Recording,
+    spec: &RunSpec,
+    args: &Args,
+    ticks: u64,
+    invalid: u64,
+    outputs: &[Box<dyn Output>],
+) {
+    println!(
+        "ddev replay: {} → {} ({}, prefix {}): {ticks} ticks of {} s",
+        args.file.display(),
+        args.node,
+        format!("{:?}", spec.topology.clock).to_lowercase(),
+        spec.prefix,
+        rec.spec.period_s()
+    );
+    if invalid > 0 {
+        println!("  refused     {invalid} recorded message(s) failed validation, not published");
+    }
+    for o in outputs {
+        let c: &Comparison = o.comparison();
+        println!(
+            "  {:<32} {} compared: {} identical, {} differ{}{}",
+            o.topic().name,
+            c.compared,
+            c.identical,
+            c.compared - c.identical,
+            match &c.largest {
+                Some((field, d, k)) => format!(" (largest |Δ| {d:.3e} in {field} at tick {k})"),
+                None => String::new(),
+            },
+            match c.missing {
+                0 => String::new(),
+                n => format!("; {n} tick(s) without the node's message"),
+            }
+        );
+    }
+    println!("  node log    {}/{}.log", args.out.display(), args.node);
+}

@@ -1,0 +1,158 @@
+//! A `ddev run` recording read back for a replay: its run spec and configs (attachments),
+//! and every message's JSON by topic and tick.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use ddev_runtime::RunSpec;
+use ddev_types::{Topic, VEHICLE_STATE};
+
+/// The largest recording a replay reads (it is read whole into memory).
+const MAX_BYTES: u64 = 4 << 30;
+
+pub struct Recording {
+    pub spec: RunSpec,
+    /// Ticks recorded (the plant's states).
+    pub ticks: u64,
+    /// Topic → tick → the JSON of its messages of that tick, in recorded order.
+    messages: HashMap<String, BTreeMap<u64, Vec<Vec<u8>>>>,
+    /// Log time of each tick's state, ns.
+    state_times: Vec<u64>,
+    attachments: HashMap<String, Vec<u8>>,
+}
+
+impl Recording {
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let what = || format!("{}", path.display());
+        let size = std::fs::metadata(path).with_context(what)?.len();
+        anyhow::ensure!(
+            size <= MAX_BYTES,
+            "{}: {size} bytes; a replay reads at most {MAX_BYTES}",
+            path.display()
+        );
+        let bytes = std::fs::read(path).with_context(what)?;
+        let summary = mcap::Summary::read(&bytes)
+            .with_context(|| format!("{}: not an MCAP file", path.display()))?
+            .with_context(|| format!("{}: no summary (not closed?)", path.display()))?;
+        let mut attachments = HashMap::new();
+        for index in &summary.attachment_indexes {
+            let a = mcap::read::attachment(&bytes, index).with_context(what)?;
+            attachments.insert(a.name.clone(), a.data.to_vec());
+        }
+        let spec_text = attachments
+            .iter()
+            .find(|(name, _)| name.ends_with("run.toml"))
+            .map(|(_, data)| String::from_utf8_lossy(data).to_string())
+            .with_context(|| {
+                format!(
+                    "{}: no run.toml attached: not a ddev run recording",
+                    path.display()
+                )
+            })?;
+        let spec: RunSpec = toml::from_str(&spec_text)
+            .with_context(|| format!("{}: its run.toml is not a run spec", path.display()))?;
+        let mut messages: HashMap<String, BTreeMap<u64, Vec<Vec<u8>>>> = HashMap::new();
+        let mut state_times = Vec::new();
+        for m in mcap::MessageStream::new(&bytes).with_context(what)? {
+            let m = m.with_context(what)?;
+            let seq = u64::from(m.sequence);
+            if m.channel.topic == VEHICLE_STATE.name {
+                state_times.push(m.log_time);
+            }
+            messages
+                .entry(m.channel.topic.clone())
+                .or_default()
+                .entry(seq)
+                .or_default()
+                .push(m.data.to_vec());
+        }
+        let ticks = state_times.len() as u64;
+        anyhow::ensure!(ticks > 0, "{}: no vehicle state recorded", path.display());
+        Ok(Self {
+            spec,
+            ticks,
+            messages,
+            state_times,
+            attachments,
+        })
+    }
+
+    /// The JSON of `topic`'s messages of tick `k`.
+    pub fn messages(&self, topic: &Topic, k: u64) -> Vec<&[u8]> {
+        self.messages
+            .get(topic.name)
+            .and_then(|by_tick| by_tick.get(&k))
+            .map(|v| v.iter().map(Vec::as_slice).collect())
+            .unwrap_or_default()
+    }
+
+    /// Tick `k`'s time after the first tick, s.
+    pub fn time_of(&self, k: u64) -> f64 {
+        let first = self.state_times.first().copied().unwrap_or(0);
+        let t = usize::try_from(k)
+            .ok()
+            .and_then(|k| self.state_times.get(k))
+            .copied()
+            .unwrap_or(first);
+        t.saturating_sub(first) as f64 * 1e-9
+    }
+
+    /// Write the recorded config files into `dir` and point `spec` at them.
+    pub fn extract_configs(&self, spec: &mut RunSpec, dir: &Path) -> anyhow::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        for (name, path) in config_paths(spec) {
+            let Some(path) = path else { continue };
+            let data = self
+                .attachments
+                .get(&path.display().to_string())
+                .with_context(|| {
+                    format!(
+                        "the recording has no copy of its {name} config {}",
+                        path.display()
+                    )
+                })?;
+            let copy = dir.join(format!("{name}.toml"));
+            std::fs::write(&copy, data)?;
+            *path = copy;
+        }
+        Ok(())
+    }
+}
+
+/// The spec's config files by name (`vehicle` and `estimator` may be absent).
+fn config_paths(spec: &mut RunSpec) -> [(&'static str, Option<&mut PathBuf>); 7] {
+    [
+        ("scenario", Some(&mut spec.scenario)),
+        ("mpc", Some(&mut spec.mpc)),
+        ("dyc", Some(&mut spec.dyc)),
+        ("allocator", Some(&mut spec.allocator)),
+        ("bridge", Some(&mut spec.bridge)),
+        ("vehicle", spec.vehicle.as_mut()),
+        ("estimator", spec.estimator.as_mut()),
+    ]
+}
+
+/// `--config NAME=FILE`: the spec uses FILE for NAME.
+pub fn override_config(spec: &mut RunSpec, arg: &str) -> anyhow::Result<()> {
+    let (name, file) = arg
+        .split_once('=')
+        .with_context(|| format!("--config {arg}: expected NAME=FILE"))?;
+    let file = std::fs::canonicalize(file).with_context(|| format!("--config {arg}: {file}"))?;
+    if name == "vehicle" || name == "estimator" {
+        let slot = match name {
+            "vehicle" => &mut spec.vehicle,
+            _ => &mut spec.estimator,
+        };
+        *slot = Some(file);
+        return Ok(());
+    }
+    let names: Vec<&str> = config_paths(spec).iter().map(|(n, _)| *n).collect();
+    let slot = config_paths(spec)
+        .into_iter()
+        .find(|(n, _)| *n == name)
+        .and_then(|(_, p)| p)
+        .with_context(|| format!("--config {arg}: {name} is not one of {}", names.join(", ")))?;
+    *slot = file;
+    Ok(())
+}
