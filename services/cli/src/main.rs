@@ -16,6 +16,7 @@ mod export_fmu;
 mod fault;
 mod limits;
 mod mcap_out;
+mod mcap_sink;
 mod monitor;
 mod open_loop;
 mod plot;

@@ -38,16 +38,7 @@ pub struct McapOut {
 
 impl McapOut {
     pub fn create(path: &Path) -> Self {
-        let mut out = Self {
-            w: None,
-            path: path.to_path_buf(),
-            channels: HashMap::new(),
-            schemas: HashMap::new(),
-            buf: Vec::with_capacity(1024),
-            messages: 0,
-            failed: 0,
-            error: None,
-        };
+        let mut out = Self::create_closed(path);
         let opened = std::fs::File::create(path).map_err(mcap::McapError::from);
         let writer = opened.and_then(|f| {
             mcap::WriteOptions::new()
@@ -60,6 +51,34 @@ impl McapOut {
             Err(e) => out.fail(&e),
         }
         out
+    }
+
+    /// A recording that could not be made at all (`reason` is its error).
+    pub fn failed(path: &Path, reason: &str) -> Self {
+        let mut out = Self::create_closed(path);
+        out.fail(&reason);
+        out
+    }
+
+    fn create_closed(path: &Path) -> Self {
+        Self {
+            w: None,
+            path: path.to_path_buf(),
+            channels: HashMap::new(),
+            schemas: HashMap::new(),
+            buf: Vec::new(),
+            messages: 0,
+            failed: 0,
+            error: None,
+        }
+    }
+
+    /// `n` messages that never reached the writer (its backlog was full).
+    pub fn lost(&mut self, n: u64) {
+        if n > 0 {
+            self.fail(&format!("{n} message(s) lost: the writer fell behind"));
+            self.failed += n - 1;
+        }
     }
 
     pub fn path(&self) -> &Path {

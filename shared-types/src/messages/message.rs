@@ -11,6 +11,7 @@ use crate::validate::ValidationError;
 pub trait Message:
     Copy
     + std::fmt::Debug
+    + Send
     + ZeroCopySend
     + serde::Serialize
     + serde::de::DeserializeOwned

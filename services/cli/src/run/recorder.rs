@@ -21,6 +21,7 @@ use ddev_types::{
 use super::taps::{self, Tap};
 use crate::csv_schema::{self, Source};
 use crate::mcap_out::McapOut;
+use crate::mcap_sink::McapSink;
 
 pub struct Recorder {
     _node: ddev_runtime::IoxNode,
@@ -250,7 +251,7 @@ impl Recorder {
         // an observer: a file that cannot be written is named once and counted, and the
         // recording (and the control loop) go on; every row is flushed as it is written
         let mut csv_out = CsvOut::create(&job.csv_path);
-        let mut mcap = job.mcap_path.as_deref().map(McapOut::create);
+        let mut mcap = job.mcap_path.as_deref().map(McapSink::spawn);
         csv_out.write(csv_schema::header());
         if spec.lockstep() {
             self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
@@ -273,7 +274,7 @@ impl Recorder {
             let mut checkpoint = None;
             self.checkpoint.drain(|c| {
                 if let Some(out) = &mut mcap {
-                    out.write(&PLANT_CHECKPOINT, &c);
+                    out.write(&PLANT_CHECKPOINT, c);
                 }
                 checkpoint = Some(c);
             })?;
@@ -308,8 +309,7 @@ impl Recorder {
             loop {
                 let stopped = job.stop.load(Ordering::Relaxed);
                 taps::drain(&self.taps, out)?;
-                self.checkpoint
-                    .drain(|c| out.write(&PLANT_CHECKPOINT, &c))?;
+                self.checkpoint.drain(|c| out.write(&PLANT_CHECKPOINT, c))?;
                 if stopped || interrupted || ddev_runtime::signals::termination_requested() {
                     break;
                 }
@@ -317,7 +317,7 @@ impl Recorder {
             }
         }
         Ok(Recording {
-            mcap,
+            mcap: mcap.map(McapSink::finish),
             summary: summary.finish(),
             rows,
             incomplete,
@@ -329,22 +329,27 @@ impl Recorder {
     }
 
     /// Tick `k`'s messages into the MCAP file, then whatever the taps hold.
-    fn to_mcap(&self, out: &mut McapOut, s: &VehicleState, m: &TickMessages) -> anyhow::Result<()> {
-        out.write(&VEHICLE_STATE, s);
+    fn to_mcap(
+        &self,
+        out: &mut McapSink,
+        s: &VehicleState,
+        m: &TickMessages,
+    ) -> anyhow::Result<()> {
+        out.write(&VEHICLE_STATE, *s);
         if let Some(e) = &m.estimate {
-            out.write(&ESTIMATED_STATE, e);
+            out.write(&ESTIMATED_STATE, *e);
         }
         if let Some(c) = &m.steering {
-            out.write(&STEERING_CMD, c);
+            out.write(&STEERING_CMD, *c);
         }
         if let Some(d) = &m.demand {
-            out.write(&CHASSIS_DEMAND, d);
+            out.write(&CHASSIS_DEMAND, *d);
         }
         if let Some(t) = &m.torque {
-            out.write(&WHEEL_TORQUE_CMD, t);
+            out.write(&WHEEL_TORQUE_CMD, *t);
         }
         if let Some(h) = &m.health {
-            out.write(self.bridge_health_topic, h);
+            out.write(self.bridge_health_topic, *h);
         }
         taps::drain(&self.taps, out)?;
         Ok(())
