@@ -1,6 +1,8 @@
 //! The common header of every message: tick, simulated time and per-stage stamps.
 
 use iceoryx2::prelude::*;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
 /// The points of the pipeline whose CLOCK_MONOTONIC stamps travel in [`Trace`], in order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -51,16 +53,7 @@ impl Stamp {
 /// CLOCK_MONOTONIC stamps in ns, one per [`Stamp`]; 0 = not stamped yet. Each stage copies
 /// the trace of its input and adds its own two stamps, so the bridge sees the whole cycle.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    Eq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.Trace.v1")]
 #[repr(C)]
@@ -89,16 +82,7 @@ impl Trace {
 
 /// Header of every message: tick `seq` (k), simulated time, and the trace of the cycle.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    Eq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.Header.v1")]
 #[repr(C)]

@@ -4,6 +4,8 @@ use iceoryx2::prelude::*;
 
 use crate::header::Header;
 use crate::validate::ValidationError;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
 /// Lifecycle state of a node.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -32,16 +34,7 @@ impl NodeState {
 
 /// Supervision counters in the spirit of AUTOSAR's watchdog manager: alive, deadline, logical.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    Eq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.Health.v1")]
 #[repr(C)]

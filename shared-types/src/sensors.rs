@@ -9,20 +9,14 @@ use iceoryx2::prelude::*;
 use crate::Header;
 use crate::messages::flag;
 use crate::validate::ValidationError;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
 /// The IMU at tick k (`ddev/sensors/imu`): body-frame accelerations at the CG, yaw rate.
 /// The sensor messages carry raw readings: their values are checked, counted and rejected
 /// by the estimator (per sensor), not here.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.ImuSample.v1")]
 #[repr(C)]
@@ -48,15 +42,7 @@ impl ImuSample {
 
 /// The four wheel-speed sensors at tick k (`ddev/sensors/wheel_speed`), rad/s.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.WheelSpeeds.v1")]
 #[repr(C)]
@@ -73,15 +59,7 @@ impl WheelSpeeds {
 
 /// The steering-angle sensor at tick k (`ddev/sensors/steering`), road-wheel angle.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.SteeringAngle.v1")]
 #[repr(C)]
@@ -99,15 +77,7 @@ impl SteeringAngle {
 /// A GNSS fix delivered at tick k (`ddev/sensors/gnss`), describing the vehicle at
 /// `measured_s` (earlier: the receiver's latency).
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.GnssFix.v1")]
 #[repr(C)]

@@ -19,6 +19,7 @@ mod mcap_out;
 mod mcap_sink;
 mod monitor;
 mod open_loop;
+mod output_errors;
 mod plot;
 mod replay;
 mod run;

@@ -12,9 +12,11 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use ddev_types::{Message, Topic};
+
+use crate::output_errors::OutputErrors;
 
 type Writer = mcap::Writer<BufWriter<std::fs::File>>;
 
@@ -25,15 +27,13 @@ pub fn schema_json<T: schemars::JsonSchema>() -> Vec<u8> {
 
 pub struct McapOut {
     w: Option<Writer>,
-    path: PathBuf,
     /// Channel id per topic name; schema id per type name.
     channels: HashMap<&'static str, u16>,
     schemas: HashMap<&'static str, u16>,
     /// One message's JSON, reused.
     buf: Vec<u8>,
     pub messages: u64,
-    pub failed: u64,
-    pub error: Option<String>,
+    pub errors: OutputErrors,
 }
 
 impl McapOut {
@@ -63,13 +63,11 @@ impl McapOut {
     fn create_closed(path: &Path) -> Self {
         Self {
             w: None,
-            path: path.to_path_buf(),
             channels: HashMap::new(),
             schemas: HashMap::new(),
             buf: Vec::new(),
             messages: 0,
-            failed: 0,
-            error: None,
+            errors: OutputErrors::new(path),
         }
     }
 
@@ -77,21 +75,16 @@ impl McapOut {
     pub fn lost(&mut self, n: u64) {
         if n > 0 {
             self.fail(&format!("{n} message(s) lost: the writer fell behind"));
-            self.failed += n - 1;
+            self.errors.failed += n - 1;
         }
     }
 
     pub fn path(&self) -> &Path {
-        &self.path
+        &self.errors.path
     }
 
     fn fail(&mut self, e: &dyn std::fmt::Display) {
-        self.failed += 1;
-        if self.error.is_none() {
-            let text = format!("{}: {e}", self.path.display());
-            eprintln!("ddev run: {text} (the run goes on; further failures are counted)");
-            self.error = Some(text);
-        }
+        self.errors.fail(e);
     }
 
     /// The channel of `topic` with payload type `T` (added on first use).

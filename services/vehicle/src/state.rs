@@ -7,6 +7,8 @@
 //! wire and the reports share.
 
 use crate::sensors::Validity;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
 /// The vehicle's state at one instant (SI units, body frame for velocities).
 ///
@@ -14,16 +16,7 @@ use crate::sensors::Validity;
 /// zero-copy), so it stays `#[repr(C)]` plain data: `f64`s, arrays of them and `u8`s only —
 /// every bit pattern a value, no pointers, enums or bools (a peer's bytes are read as is and
 /// then validated).
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
-)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[repr(C)]
 pub struct State {
     /// Time since the start of the run.

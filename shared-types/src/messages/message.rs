@@ -38,20 +38,27 @@ macro_rules! message {
         }
     )*};
 }
-message!(
-    VehicleState,
-    SteeringCmd,
-    ChassisDemand,
-    WheelTorqueCmd,
-    CanFrame,
-    ActuatorStatus,
-    PlantCheckpoint,
-    crate::ImuSample,
-    crate::WheelSpeeds,
-    crate::SteeringAngle,
-    crate::GnssFix,
-    crate::Health
-);
+
+/// Every wire message type, once: `$m!(T1, T2, …)`.
+macro_rules! with_message_types {
+    ($m:ident) => {
+        $m!(
+            VehicleState,
+            SteeringCmd,
+            ChassisDemand,
+            WheelTorqueCmd,
+            CanFrame,
+            ActuatorStatus,
+            PlantCheckpoint,
+            crate::ImuSample,
+            crate::WheelSpeeds,
+            crate::SteeringAngle,
+            crate::GnssFix,
+            crate::Health
+        );
+    };
+}
+with_message_types!(message);
 
 /// Something to do with a topic's payload type, whichever it is: `ddev echo`, `ddev hz` and
 /// the MCAP recorder subscribe by topic name through it (see [`visit_payload`]).
@@ -71,19 +78,6 @@ pub fn visit_payload<V: PayloadVisitor>(topic: &'static crate::Topic, v: V) -> O
             }
         )*};
     }
-    by_type_name!(
-        VehicleState,
-        SteeringCmd,
-        ChassisDemand,
-        WheelTorqueCmd,
-        CanFrame,
-        ActuatorStatus,
-        PlantCheckpoint,
-        crate::ImuSample,
-        crate::WheelSpeeds,
-        crate::SteeringAngle,
-        crate::GnssFix,
-        crate::Health
-    );
+    with_message_types!(by_type_name);
     None
 }

@@ -9,20 +9,13 @@ use crate::SolverStatus;
 use crate::header::Header;
 use crate::validate::{Limits, ValidationError, range, sym, sym4};
 use ddev_vehicle::State;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
 /// Vehicle state at tick k: the plant's ground truth (`ddev/plant/vehicle_state`) or the
 /// estimator's estimate (`ddev/estimator/vehicle_state`): the one [`State`] under a header.
 /// Body-frame velocities at the centre of gravity; pose in the map frame.
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
-)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[repr(C)]
 pub struct VehicleState {
     pub header: Header,
@@ -83,15 +76,7 @@ impl VehicleState {
 
 /// Upper layer output (`ddev/ampc/steering_cmd`): front road-wheel angle and what produced it.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.SteeringCmd.v2")]
 #[repr(C)]
@@ -142,15 +127,7 @@ impl SteeringCmd {
 /// Lower layer output (`ddev/dyc/chassis_demand`): total drive force and direct yaw moment,
 /// with the steering command passed through so the bridge receives one consistent tick.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.ChassisDemand.v1")]
 #[repr(C)]
@@ -189,15 +166,7 @@ impl ChassisDemand {
 /// Allocator output (`ddev/allocator/wheel_torque_cmd`): hub-motor torques and the steering
 /// angle, everything the CAN bridge sends this tick.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.WheelTorqueCmd.v1")]
 #[repr(C)]
@@ -240,15 +209,7 @@ impl WheelTorqueCmd {
 /// (`ddev/can/actuator_status`, once per tick after the bridge's tick): the allocator
 /// re-allocates on the wheels available.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.ActuatorStatus.v1")]
 #[repr(C)]
@@ -313,16 +274,7 @@ impl ActuatorStatus {
 /// The plant's integrator state after tick `header.seq` (`ddev/plant/checkpoint`, kept as
 /// the topic's history): a restarted plant process continues from it instead of from t = 0.
 /// Simulation only; on the vehicle the vehicle is the plant.
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
 #[type_name("ddev.PlantCheckpoint.v1")]
 #[repr(C)]
 pub struct PlantCheckpoint {
@@ -360,16 +312,7 @@ impl PlantCheckpoint {
 
 /// A classic CAN frame on the virtual bus (`ddev/can/<bus>`).
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    Default,
-    PartialEq,
-    Eq,
-    ZeroCopySend,
-    serde::Serialize,
-    serde::Deserialize,
-    schemars::JsonSchema,
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("ddev.CanFrame.v1")]
 #[repr(C)]

@@ -60,7 +60,7 @@ pub fn finish(out: &mut McapOut, spec: &RunSpec, spec_path: &Path, label: &str) 
 /// The recording's line of `ddev run`'s outputs (`Err`: it is incomplete, with the first
 /// error).
 pub fn describe(out: &McapOut) -> Result<String, String> {
-    match &out.error {
+    match &out.errors.error {
         None => Ok(format!(
             "  mcap        {} ({} messages on {} topics; Foxglove opens it)",
             out.path().display(),

@@ -22,6 +22,7 @@ use super::taps::{self, Tap};
 use crate::csv_schema::{self, Source};
 use crate::mcap_out::McapOut;
 use crate::mcap_sink::McapSink;
+use crate::output_errors::OutputErrors;
 
 pub struct Recorder {
     _node: ddev_runtime::IoxNode,
@@ -83,33 +84,20 @@ struct TickMessages {
 /// a failure is named once (with the path) and counted, never raised.
 struct CsvOut {
     w: Option<csv::Writer<std::fs::File>>,
-    path: PathBuf,
-    failed: u64,
-    error: Option<String>,
+    errors: OutputErrors,
 }
 
 impl CsvOut {
     fn create(path: &Path) -> Self {
         let mut out = Self {
             w: None,
-            path: path.to_path_buf(),
-            failed: 0,
-            error: None,
+            errors: OutputErrors::new(path),
         };
         match csv::Writer::from_path(path) {
             Ok(w) => out.w = Some(w),
-            Err(e) => out.fail(&e),
+            Err(e) => out.errors.fail(&e),
         }
         out
-    }
-
-    fn fail(&mut self, e: &dyn std::fmt::Display) {
-        self.failed += 1;
-        if self.error.is_none() {
-            let text = format!("{}: {e}", self.path.display());
-            eprintln!("ddev run: {text} (the run goes on; further failures are counted)");
-            self.error = Some(text);
-        }
     }
 
     fn write<I: AsRef<[u8]>>(&mut self, record: impl IntoIterator<Item = I>) {
@@ -118,7 +106,7 @@ impl CsvOut {
             None => Err(csv::Error::from(std::io::Error::other("not open"))),
         };
         if let Err(e) = r {
-            self.fail(&e);
+            self.errors.fail(&e);
         }
     }
 }
@@ -323,8 +311,8 @@ impl Recorder {
             incomplete,
             safe_state,
             interrupted,
-            csv_failed: csv_out.failed,
-            csv_error: csv_out.error,
+            csv_failed: csv_out.errors.failed,
+            csv_error: csv_out.errors.error,
         })
     }
 

@@ -148,7 +148,7 @@ pub fn print_outputs(
         Some(Err(e)) => {
             println!(
                 "  mcap        INCOMPLETE: {} write(s) failed, the first: {e}",
-                rec.mcap.as_ref().map_or(0, |m| m.failed)
+                rec.mcap.as_ref().map_or(0, |m| m.errors.failed)
             );
             lost.push(e);
         }
