@@ -11,6 +11,7 @@
 //! - every message starts with a [`Header`] (tick `seq`, simulated time, [`Trace`] stamps);
 //! - every message has `validate()`: a subscriber rejects, counts and reports what fails.
 
+mod debug;
 mod header;
 mod health;
 mod messages;
@@ -21,6 +22,7 @@ mod topics;
 pub mod validate;
 
 pub use ddev_vehicle::SolverStatus;
+pub use debug::AmpcDebug;
 pub use header::{Header, Stamp, Trace};
 pub use health::{Health, NodeState};
 pub use messages::{
@@ -30,9 +32,9 @@ pub use messages::{
 pub use nodes::NodeId;
 pub use sensors::{GnssFix, ImuSample, SteeringAngle, WheelSpeeds};
 pub use topics::{
-    ACTUATOR_STATUS, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, ESTIMATED_STATE, GNSS, HEALTH, IMU,
-    PLANT_CHECKPOINT, RECORDED, STEERING_ANGLE, STEERING_CMD, TOPICS, Topic, VEHICLE_STATE,
-    WHEEL_SPEED, WHEEL_TORQUE_CMD, all_topics, find_topic, health_topic,
+    ACTUATOR_STATUS, AMPC_DEBUG, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, ESTIMATED_STATE, GNSS,
+    HEALTH, IMU, PLANT_CHECKPOINT, RECORDED, STEERING_ANGLE, STEERING_CMD, TOPICS, Topic,
+    VEHICLE_STATE, WHEEL_SPEED, WHEEL_TORQUE_CMD, all_topics, find_topic, health_topic,
 };
 pub use validate::{Limits, ValidationError};
 

@@ -127,6 +127,16 @@ pub const ACTUATOR_STATUS: Topic = Topic {
     readers: &[Allocator, Dyc, Estimator],
     recorded: false,
 };
+/// The AMPC's step laid open: predictions, reference, weights, solver effort (every tick;
+/// for recorders and tools, no control process reads it).
+pub const AMPC_DEBUG: Topic = Topic {
+    name: "ddev/ampc/debug",
+    type_name: "ddev.AmpcDebug.v1",
+    producer: Ampc,
+    readers: &[],
+    recorded: false,
+};
+
 /// The plant's integrator state after each tick (history 1: a restarted plant reads it).
 pub const PLANT_CHECKPOINT: Topic = Topic {
     name: "ddev/plant/checkpoint",
@@ -147,7 +157,7 @@ pub const RECORDED: Topic = Topic {
 };
 
 /// Every control topic, in pipeline order.
-pub const TOPICS: [Topic; 12] = [
+pub const TOPICS: [Topic; 13] = [
     IMU,
     WHEEL_SPEED,
     STEERING_ANGLE,
@@ -155,6 +165,7 @@ pub const TOPICS: [Topic; 12] = [
     VEHICLE_STATE,
     ESTIMATED_STATE,
     STEERING_CMD,
+    AMPC_DEBUG,
     CHASSIS_DEMAND,
     WHEEL_TORQUE_CMD,
     CAN_BUS,

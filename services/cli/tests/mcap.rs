@@ -65,6 +65,7 @@ fn a_lockstep_run_records_every_topic_with_its_schema_one_message_per_tick() {
         ("ddev/sensors/wheel_speed", "ddev.WheelSpeeds.v1"),
         ("ddev/sensors/steering", "ddev.SteeringAngle.v1"),
         ("ddev/ampc/steering_cmd", "ddev.SteeringCmd.v2"),
+        ("ddev/ampc/debug", "ddev.AmpcDebug.v1"),
         ("ddev/dyc/chassis_demand", "ddev.ChassisDemand.v1"),
         ("ddev/allocator/wheel_torque_cmd", "ddev.WheelTorqueCmd.v1"),
         ("ddev/can/actuator_status", "ddev.ActuatorStatus.v1"),
@@ -142,6 +143,23 @@ fn a_lockstep_run_records_every_topic_with_its_schema_one_message_per_tick() {
         let got = format!("{:.6e}", m["delta_rad"].as_f64().unwrap());
         assert_eq!(got, want);
     }
+    // the AMPC's debug message is its step's: the same horizon, weights and iterations as
+    // its command, N_p predicted points beside N_p reference points, the first near the
+    // reference (the vehicle starts on the path)
+    let debug = &channels["ddev/ampc/debug"].3;
+    for ((_, d), (_, c)) in debug.iter().zip(steering) {
+        for f in ["np", "q_y", "r_delta", "iterations", "status", "slack"] {
+            assert_eq!(d[f], c[f], "{f}: {d} vs {c}");
+        }
+        let np = d["np"].as_u64().unwrap() as usize;
+        let y = d["predicted_y_m"].as_array().unwrap();
+        assert_eq!(y.len(), 75);
+        assert!(y[np..].iter().all(|v| v.as_f64() == Some(0.0)));
+        assert!(d["step_ns"].as_u64().unwrap() > 0);
+    }
+    let d0 = &debug[0].1;
+    let (y, y_ref) = (&d0["predicted_y_m"], &d0["reference_y_m"]);
+    assert!((y[0].as_f64().unwrap() - y_ref[0].as_f64().unwrap()).abs() < 0.05, "{d0}");
     // the configs attached, the run's identity as metadata, chunks compressed
     let names: Vec<&str> = summary
         .attachment_indexes

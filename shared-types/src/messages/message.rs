@@ -54,7 +54,8 @@ macro_rules! with_message_types {
             crate::WheelSpeeds,
             crate::SteeringAngle,
             crate::GnssFix,
-            crate::Health
+            crate::Health,
+            crate::AmpcDebug
         );
     };
 }

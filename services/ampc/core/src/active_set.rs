@@ -96,6 +96,11 @@ impl ActiveSet {
         }
     }
 
+    /// Rows in the working set of the last successful solve (its active constraints).
+    pub fn last_working_set_len(&self) -> usize {
+        self.previous.len()
+    }
+
     /// Forget the previous working set (the next warm start is a cold one).
     pub fn forget(&mut self) {
         self.previous.clear();

@@ -348,6 +348,16 @@ impl Ampc {
             .map(|c| [c[0], c[1]])
     }
 
+    /// Constraints active at the active-set solver's last solution (its working set).
+    pub fn active_constraints(&self) -> usize {
+        self.active_set.last_working_set_len()
+    }
+
+    /// ΔU of the last solve, one per sample T over the control horizon N_c.
+    pub fn steering_increments(&self) -> &[f64] {
+        &self.ws.delta_u
+    }
+
     /// The reference [θ_ref, Y_ref] of the last step, in the QP frame.
     pub fn reference_outputs(&self) -> impl Iterator<Item = [f64; 2]> + '_ {
         self.ws.eta_ref[..2 * self.ws.np]

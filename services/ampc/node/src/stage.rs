@@ -4,14 +4,21 @@ use ddev_ampc::{Ampc, Fallback, MpcConfig};
 use ddev_plant::Scenario;
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage};
-use ddev_types::{NodeId, STEERING_CMD, Stamp, SteeringCmd, Topic, VehicleState};
+use ddev_types::{
+    AMPC_DEBUG, AmpcDebug, NodeId, STEERING_CMD, Stamp, SteeringCmd, Topic, VehicleState,
+};
 use ddev_vehicle::config::load_toml;
 
 /// The AMPC stage: its core and the command out.
 pub struct AmpcStage {
     ampc: Ampc,
     out: Pub<SteeringCmd>,
+    debug: Pub<AmpcDebug>,
 }
+
+// the debug message holds every horizon the AMPC can have
+const _: () = assert!(ddev_ampc::table::NP_MAX <= AmpcDebug::HORIZON);
+const _: () = assert!(30 <= AmpcDebug::CONTROL); // MpcConfig: nc ≤ 30
 
 impl Stage for AmpcStage {
     const NODE: NodeId = NodeId::Ampc;
@@ -33,7 +40,8 @@ impl Stage for AmpcStage {
             .map_err(RuntimeError::build("AMPC"))?;
         ampc.inject_solver_fault_every(spec.solver_fault_every);
         let out = Pub::open(node, &STEERING_CMD)?;
-        Ok(Self { ampc, out })
+        let debug = Pub::open(node, &AMPC_DEBUG)?;
+        Ok(Self { ampc, out, debug })
     }
 
     fn wait_for_readers(&self, spec: &RunSpec) -> Result<(), RuntimeError> {
@@ -54,8 +62,10 @@ impl Stage for AmpcStage {
         };
         let mut header = s.header;
         let state = s.state;
+        let started = monotonic_ns();
         let o = self.ampc.step_on(&state, state.validity.steering_ok());
-        header.trace.stamp(Stamp::AmpcPublished, monotonic_ns());
+        let ended = monotonic_ns();
+        header.trace.stamp(Stamp::AmpcPublished, ended);
         let mut cmd = crate::convert::to_wire(header, &o);
         mon.set_status(cmd.status, o.fallback != Fallback::None);
         if let Some((from, to)) = spec.ampc_garbage_ticks
@@ -64,6 +74,12 @@ impl Stage for AmpcStage {
             cmd = crate::garbage::garbage(cmd);
         }
         self.out.send(cmd)?;
+        self.debug.send(crate::convert::debug(
+            header,
+            &o,
+            &self.ampc,
+            ended - started,
+        ))?;
         mon.publish_health(&header)?;
         Ok(spec.flow_after(header.seq))
     }

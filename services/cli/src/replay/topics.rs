@@ -196,11 +196,12 @@ pub fn inputs(
         .collect()
 }
 
-/// Subscribers of every control topic `node` produces.
+/// Subscribers of every control topic `node` produces (the recorded ones: its debug topic
+/// holds its own step time, which no replay reproduces).
 pub fn outputs(iox: &IoxNode, node: NodeId) -> anyhow::Result<Vec<Box<dyn Output>>> {
     ddev_types::TOPICS
         .iter()
-        .filter(|t| t.producer == node)
+        .filter(|t| t.producer == node && t.recorded)
         .filter_map(|t| visit_payload(t, OpenOutput(iox)))
         .collect()
 }
