@@ -77,26 +77,26 @@ fn no_second_notifier<T: Debug + ZeroCopySend + Copy + 'static>(node: &IoxNode, 
     );
 }
 
+struct NoSecondNotifier<'a>(&'a IoxNode);
+impl ddev_types::PayloadVisitor for NoSecondNotifier<'_> {
+    type Out = ();
+    fn visit<T: ddev_types::Message>(self, topic: &'static Topic) {
+        no_second_notifier::<T>(self.0, topic);
+    }
+}
+
 #[test]
-fn a_rogue_notifier_is_refused_on_every_command_topic() {
-    use ddev_types::*;
+fn a_rogue_notifier_is_refused_on_every_topic() {
     for events in [EventKind::Socket, EventKind::Semaphore] {
         let tag = format!("notifiers_{}", events.name());
         let node = create_node_with("test_notifiers", &prefix(&tag), events).unwrap();
-        no_second_notifier::<ImuSample>(&node, &IMU);
-        no_second_notifier::<WheelSpeeds>(&node, &WHEEL_SPEED);
-        no_second_notifier::<SteeringAngle>(&node, &STEERING_ANGLE);
-        no_second_notifier::<GnssFix>(&node, &GNSS);
-        no_second_notifier::<VehicleState>(&node, &VEHICLE_STATE);
-        no_second_notifier::<VehicleState>(&node, &ESTIMATED_STATE);
-        no_second_notifier::<SteeringCmd>(&node, &STEERING_CMD);
-        no_second_notifier::<ChassisDemand>(&node, &CHASSIS_DEMAND);
-        no_second_notifier::<WheelTorqueCmd>(&node, &WHEEL_TORQUE_CMD);
-        no_second_notifier::<CanFrame>(&node, &CAN_BUS);
-        no_second_notifier::<CanFrame>(&node, &CAN_FEEDBACK);
-        no_second_notifier::<ActuatorStatus>(&node, &ACTUATOR_STATUS);
+        let mut checked = 0;
+        for t in ddev_types::all_topics() {
+            ddev_types::visit_payload(t, NoSecondNotifier(&node)).unwrap();
+            checked += 1;
+        }
+        assert_eq!(checked, ddev_types::TOPICS.len() + 1 + ddev_types::HEALTH.len());
     }
-    assert_eq!(TOPICS.len(), 12, "every control topic is checked above");
 }
 
 /// Semaphore events: a wait ends at its due time with nothing sent (the wake timer), and
