@@ -159,7 +159,10 @@ fn a_lockstep_run_records_every_topic_with_its_schema_one_message_per_tick() {
     }
     let d0 = &debug[0].1;
     let (y, y_ref) = (&d0["predicted_y_m"], &d0["reference_y_m"]);
-    assert!((y[0].as_f64().unwrap() - y_ref[0].as_f64().unwrap()).abs() < 0.05, "{d0}");
+    assert!(
+        (y[0].as_f64().unwrap() - y_ref[0].as_f64().unwrap()).abs() < 0.05,
+        "{d0}"
+    );
     // the configs attached, the run's identity as metadata, chunks compressed
     let names: Vec<&str> = summary
         .attachment_indexes

@@ -5,6 +5,7 @@
 //! topology), stops everything cleanly, and prints the summary, the per-hop latency and the
 //! deadline misses.
 
+mod csv_out;
 mod mcap_run;
 mod recorder;
 mod report;

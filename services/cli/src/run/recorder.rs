@@ -4,7 +4,7 @@
 //! a tick with a message missing is counted, not recorded. Every message of every topic
 //! also goes to the run's MCAP file (the tick's own here, the rest through [`super::taps`]).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -18,11 +18,11 @@ use ddev_types::{
     VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd, health_topic,
 };
 
+use super::csv_out::CsvOut;
 use super::taps::{self, Tap};
 use crate::csv_schema::{self, Source};
 use crate::mcap_out::McapOut;
 use crate::mcap_sink::McapSink;
-use crate::output_errors::OutputErrors;
 
 pub struct Recorder {
     _node: ddev_runtime::IoxNode,
@@ -78,37 +78,6 @@ struct TickMessages {
     torque: Option<WheelTorqueCmd>,
     health: Option<Health>,
     estimate: Option<VehicleState>,
-}
-
-/// The recorder's CSV: each row written and flushed at once (a killed run leaves whole rows);
-/// a failure is named once (with the path) and counted, never raised.
-struct CsvOut {
-    w: Option<csv::Writer<std::fs::File>>,
-    errors: OutputErrors,
-}
-
-impl CsvOut {
-    fn create(path: &Path) -> Self {
-        let mut out = Self {
-            w: None,
-            errors: OutputErrors::new(path),
-        };
-        match csv::Writer::from_path(path) {
-            Ok(w) => out.w = Some(w),
-            Err(e) => out.errors.fail(&e),
-        }
-        out
-    }
-
-    fn write<I: AsRef<[u8]>>(&mut self, record: impl IntoIterator<Item = I>) {
-        let r = match &mut self.w {
-            Some(w) => w.write_record(record).and_then(|()| Ok(w.flush()?)),
-            None => Err(csv::Error::from(std::io::Error::other("not open"))),
-        };
-        if let Err(e) = r {
-            self.errors.fail(&e);
-        }
-    }
 }
 
 /// The bridge's safe-state episodes, from its Health each tick: a tick without the bridge's

@@ -95,7 +95,10 @@ fn a_rogue_notifier_is_refused_on_every_topic() {
             ddev_types::visit_payload(t, NoSecondNotifier(&node)).unwrap();
             checked += 1;
         }
-        assert_eq!(checked, ddev_types::TOPICS.len() + 1 + ddev_types::HEALTH.len());
+        assert_eq!(
+            checked,
+            ddev_types::TOPICS.len() + 1 + ddev_types::HEALTH.len()
+        );
     }
 }
 
