@@ -1,6 +1,6 @@
 //! The recorder's side of its MCAP file: each message is handed over (a copy) to a writer
-//! thread at the lowest CPU priority (nice 19), which encodes the JSON, compresses the chunks
-//! and writes them. On a loaded machine the control nodes run first and the recording
+//! thread at the lowest CPU priority (nice 19) that wakes every 50 ms, encodes the JSON,
+//! compresses the chunks and writes them. On a loaded machine the control nodes run first and the recording
 //! catches up after; the recorder itself only copies, so it keeps draining its topics. A
 //! message the writer cannot take (a backlog of [`BACKLOG`]) is counted as lost.
 
@@ -31,10 +31,18 @@ impl McapSink {
         let writer = std::thread::spawn(move || {
             lowest_priority();
             let mut out = McapOut::create(&file);
-            for job in rx {
-                job(&mut out);
+            // every 50 ms, whatever has come: woken per message, the writer would take a CPU
+            // just as the AMPC publishes and the DYC wakes (measured: ampc→dyc p50 1.3×)
+            loop {
+                std::thread::sleep(std::time::Duration::from_millis(50));
+                loop {
+                    match rx.try_recv() {
+                        Ok(job) => job(&mut out),
+                        Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                        Err(std::sync::mpsc::TryRecvError::Disconnected) => return out,
+                    }
+                }
             }
-            out
         });
         Self {
             tx,
