@@ -14,8 +14,6 @@ use std::collections::{BTreeMap, HashMap};
 use std::io::BufWriter;
 use std::path::Path;
 
-use ddev_types::{Message, Topic};
-
 use crate::output_errors::OutputErrors;
 
 type Writer = mcap::Writer<BufWriter<std::fs::File>>;
@@ -87,11 +85,6 @@ impl McapOut {
         self.errors.fail(e);
     }
 
-    /// The channel of `topic` with payload type `T` (added on first use).
-    pub fn channel<T: schemars::JsonSchema>(&mut self, topic: &'static Topic) -> Option<u16> {
-        self.channel_named(topic.name, topic.type_name, schema_json::<T>)
-    }
-
     /// A channel by name with its schema (`schema` is called once per type name).
     pub fn channel_named(
         &mut self,
@@ -123,19 +116,20 @@ impl McapOut {
         }
     }
 
-    /// One message on its topic's channel, at its header's time (simulated or vehicle time).
-    pub fn write<T: Message>(&mut self, topic: &'static Topic, m: &T) {
-        let h = m.header();
-        let (seq, time) = (h.seq, h.sim_time_ns);
-        if let Some(ch) = self.channel::<T>(topic) {
-            self.write_json(ch, seq, time, m);
-        }
-    }
-
     /// A value as JSON on channel `ch`.
     pub fn write_json(&mut self, ch: u16, seq: u64, time_ns: u64, value: &impl serde::Serialize) {
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        match serde_json::to_writer(&mut buf, value) {
+            Ok(()) => self.write_bytes(ch, seq, time_ns, &buf),
+            Err(e) => self.fail(&e),
+        }
+        self.buf = buf;
+    }
+
+    /// One message, already JSON, on channel `ch` at `time_ns` (simulated or vehicle time).
+    pub fn write_bytes(&mut self, ch: u16, seq: u64, time_ns: u64, json: &[u8]) {
         let Some(w) = self.w.as_mut() else { return };
-        self.buf.clear();
         let header = mcap::records::MessageHeader {
             channel_id: ch,
             // MCAP's sequence is 32 bits: the tick, wrapping after 497 days at 100 Hz
@@ -143,13 +137,7 @@ impl McapOut {
             log_time: time_ns,
             publish_time: time_ns,
         };
-        let r = serde_json::to_writer(&mut self.buf, value)
-            .map_err(|e| e.to_string())
-            .and_then(|()| {
-                w.write_to_known_channel(&header, &self.buf)
-                    .map_err(|e| e.to_string())
-            });
-        match r {
+        match w.write_to_known_channel(&header, json) {
             Ok(()) => self.messages += 1,
             Err(e) => self.fail(&e),
         }

@@ -5,6 +5,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -189,7 +190,17 @@ fn failing_fmu(d: &Path, fail_after: u32, version: &str) -> PathBuf {
         .unwrap();
     assert!(ok.success(), "cc failed");
     let fmu = d.join(format!("failing_{fail_after}_{version}.fmu"));
-    ddev_fmu::package::write_fmu(&fmu, &fixture_description(version), &so, &[]).unwrap();
+    // an FMU is a zip: the description and the library under binaries/linux64 (written here,
+    // not by ddev-fmu: a test that links the cdylib crate would build it a second time)
+    let mut z = zip::ZipWriter::new(std::fs::File::create(&fmu).unwrap());
+    let opts = zip::write::SimpleFileOptions::default();
+    z.start_file("modelDescription.xml", opts).unwrap();
+    z.write_all(fixture_description(version).as_bytes())
+        .unwrap();
+    z.start_file("binaries/linux64/ddev_fmu.so", opts.unix_permissions(0o755))
+        .unwrap();
+    z.write_all(&std::fs::read(&so).unwrap()).unwrap();
+    z.finish().unwrap();
     fmu
 }
 

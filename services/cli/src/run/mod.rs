@@ -6,11 +6,13 @@
 //! deadline misses.
 
 mod csv_out;
+mod derived;
 mod mcap_run;
 mod recorder;
 mod report;
 mod spec;
 mod taps;
+mod tick_row;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -66,6 +68,11 @@ pub struct Args {
     /// CAN frames, Health, deadline misses, the configs; Foxglove opens it).
     #[arg(long)]
     pub no_mcap: bool,
+    /// Serve the run's topics live on the Foxglove WebSocket protocol, read-only (Foxglove →
+    /// Open connection → Foxglove WebSocket → ws://ADDR; layout: configs/foxglove/dlc.json).
+    /// Bound to loopback unless another address is given; port 0 picks a free one.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 /// The hidden `ddev node <name> --spec FILE`.
@@ -119,6 +126,13 @@ fn run_in(
     let label = v.label();
     let csv_path = dir.join(format!("{}_{label}.csv", setup.scenario.name));
     let mcap_path = dir.join(format!("{}_{label}.mcap", setup.scenario.name));
+    let live = args.foxglove.map(crate::live::bind).transpose()?;
+    if let Some(l) = &live {
+        eprintln!(
+            "ddev run: live view on ws://{} (Foxglove WebSocket; layout configs/foxglove/dlc.json)",
+            l.local_addr()?
+        );
+    }
     let last_checkpoint = LastCheckpoint::default();
     let mut sup = start_controllers(&spec, &spec_path, dir, &last_checkpoint)?;
     // the recorder's subscriptions exist before the plant starts the first tick
@@ -128,6 +142,7 @@ fn run_in(
         setup: setup.clone(),
         csv_path: csv_path.clone(),
         mcap_path: (!args.no_mcap).then(|| mcap_path.clone()),
+        live,
         stop: stop.clone(),
         last_checkpoint,
     })?;
@@ -158,7 +173,7 @@ fn run_in(
     }
     check_nodes(&sup, dir)?;
     let mut recording = recording?;
-    if let Some(out) = &mut recording.mcap {
+    if let Some(out) = &mut recording.outputs.mcap {
         mcap_run::finish(out, &spec, &spec_path, &label);
     }
     report::print_run(&spec, &setup, &sup, &recording, elapsed, &label)?;
@@ -226,7 +241,7 @@ fn start_controllers(
 fn spawn_recorder(job: RecordJob) -> anyhow::Result<JoinHandle<anyhow::Result<Recording>>> {
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let recorder = std::thread::spawn(move || -> anyhow::Result<Recording> {
-        let r = Recorder::open(&job.spec, job.mcap_path.is_some());
+        let r = Recorder::open(&job.spec, job.mcap_path.is_some() || job.live.is_some());
         let _ = ready_tx.send(r.is_ok());
         r?.record(&job)
     });

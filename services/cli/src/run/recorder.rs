@@ -19,10 +19,12 @@ use ddev_types::{
 };
 
 use super::csv_out::CsvOut;
+use super::derived::{self, LATENCY, LATENCY_TYPE, TRACKING, TRACKING_TYPE};
 use super::taps::{self, Tap};
+use super::tick_row::{TickMessages, sim_row};
 use crate::csv_schema::{self, Source};
-use crate::mcap_out::McapOut;
-use crate::mcap_sink::McapSink;
+use crate::live::LiveServer;
+use crate::record_sink::{Finished, RecordSink};
 
 pub struct Recorder {
     _node: ddev_runtime::IoxNode,
@@ -55,8 +57,9 @@ pub struct Recording {
     /// Rows the CSV did not take (full disk, …), and the first error with the path.
     pub csv_failed: u64,
     pub csv_error: Option<String>,
-    /// The MCAP file, still open: `ddev run` adds the deadline misses and the configs.
-    pub mcap: Option<McapOut>,
+    /// The MCAP file (still open: `ddev run` adds the deadline misses and the configs) and
+    /// what the live view did.
+    pub outputs: Finished,
 }
 
 /// What the recorder needs besides its ports: the run, the set-up to summarise with, where
@@ -67,17 +70,10 @@ pub struct RecordJob {
     pub csv_path: PathBuf,
     /// None: `--no-mcap`.
     pub mcap_path: Option<PathBuf>,
+    /// `--foxglove`: the live view's listening socket.
+    pub live: Option<std::net::TcpListener>,
     pub stop: Arc<AtomicBool>,
     pub last_checkpoint: LastCheckpoint,
-}
-
-/// One tick's messages besides the plant's state (None: did not come in time).
-struct TickMessages {
-    steering: Option<SteeringCmd>,
-    demand: Option<ChassisDemand>,
-    torque: Option<WheelTorqueCmd>,
-    health: Option<Health>,
-    estimate: Option<VehicleState>,
 }
 
 /// The bridge's safe-state episodes, from its Health each tick: a tick without the bridge's
@@ -96,7 +92,7 @@ fn note_safe_state(episodes: &mut Vec<(u64, u64)>, k: u64, health: Option<&Healt
 }
 
 impl Recorder {
-    /// The recorder's subscriptions; with `taps`, one on every other topic too (MCAP).
+    /// The recorder's subscriptions; with `taps`, one on every other topic too (MCAP, live).
     pub fn open(spec: &RunSpec, taps: bool) -> anyhow::Result<Self> {
         let estimating = spec.estimating();
         let node = spec.node("recorder")?;
@@ -203,12 +199,21 @@ impl Recorder {
     pub fn record(&self, job: &RecordJob) -> anyhow::Result<Recording> {
         let (spec, setup) = (&job.spec, &job.setup);
         let path = setup.scenario.build_path();
+        let gates = setup.scenario.path.gates();
         let mut truth = ddev_sim::TruePathError::new(path.clone());
         let mut summary = ddev_sim::SummaryBuilder::new(setup.control_period_s);
         // an observer: a file that cannot be written is named once and counted, and the
         // recording (and the control loop) go on; every row is flushed as it is written
         let mut csv_out = CsvOut::create(&job.csv_path);
-        let mut mcap = job.mcap_path.as_deref().map(McapSink::spawn);
+        let live = job.live.as_ref().map(|l| {
+            let listener = l.try_clone().context("the live view's socket")?;
+            let mut channels = crate::live::topic_channels();
+            channels.extend(derived::live_channels());
+            LiveServer::new(listener, channels).context("the live view's socket")
+        });
+        let live = live.transpose()?;
+        let mut mcap = (job.mcap_path.is_some() || live.is_some())
+            .then(|| RecordSink::spawn(job.mcap_path.as_deref(), live));
         csv_out.write(csv_schema::header());
         if spec.lockstep() {
             self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
@@ -249,6 +254,10 @@ impl Recorder {
                 && m.torque.is_some()
                 && (self.estimate.is_none() || m.estimate.is_some());
             let row = sim_row(k, &s, &m, setup, &path, &mut truth);
+            if let Some(out) = &mut mcap {
+                let tracking = derived::tracking(&row, gates.as_ref().map(|g| &g[..]));
+                out.write_named(TRACKING, TRACKING_TYPE, k, s.header.sim_time_ns, tracking);
+            }
             note_safe_state(&mut safe_state, k, m.health.as_ref());
             csv_out.write(self.csv_record(k, &row, &m));
             if !complete {
@@ -274,7 +283,13 @@ impl Recorder {
             }
         }
         Ok(Recording {
-            mcap: mcap.map(McapSink::finish),
+            outputs: match mcap {
+                Some(sink) => sink.finish(),
+                None => Finished {
+                    mcap: None,
+                    live: None,
+                },
+            },
             summary: summary.finish(),
             rows,
             incomplete,
@@ -288,7 +303,7 @@ impl Recorder {
     /// Tick `k`'s messages into the MCAP file, then whatever the taps hold.
     fn to_mcap(
         &self,
-        out: &mut McapSink,
+        out: &mut RecordSink,
         s: &VehicleState,
         m: &TickMessages,
     ) -> anyhow::Result<()> {
@@ -307,6 +322,8 @@ impl Recorder {
         }
         if let Some(h) = &m.health {
             out.write(self.bridge_health_topic, *h);
+            let (seq, time) = (h.header.seq, h.header.sim_time_ns);
+            out.write_named(LATENCY, LATENCY_TYPE, seq, time, derived::latency(seq, h));
         }
         taps::drain(&self.taps, out)?;
         Ok(())
@@ -337,52 +354,5 @@ impl Recorder {
             }
         }
         record
-    }
-}
-
-/// Tick `k` as `ddev sim` would have recorded it, from the messages of the processes.
-fn sim_row(
-    k: u64,
-    s: &VehicleState,
-    m: &TickMessages,
-    setup: &ddev_sim::SimSetup,
-    path: &ddev_vehicle::path::Path,
-    truth: &mut ddev_sim::TruePathError,
-) -> ddev_sim::SimRow {
-    let estimate = m.estimate.map(|e| e.state);
-    let (c, d, t) = (
-        m.steering.unwrap_or_default(),
-        m.demand.unwrap_or_default(),
-        m.torque.unwrap_or_default(),
-    );
-    let ampc = ddev_ampc_node::convert::from_wire(&c);
-    let nearest = path.at(ampc.s_m);
-    // the DYC's target, from the state it read
-    let read = estimate.unwrap_or(s.state);
-    let (target, _) = setup.scenario.speed.target_and_accel(
-        read.distance_m,
-        read.t_s,
-        read.vx_mps,
-        setup.control_period_s,
-    );
-    ddev_sim::SimRow {
-        tick: k,
-        plant: ddev_plant_node::convert::from_wire(s),
-        ampc,
-        dyc: ddev_dyc_node::convert::from_wire(&d),
-        torque_nm: t.torque_nm,
-        allocation: ddev_allocator::AllocationStatus::Exact,
-        target_speed_mps: target,
-        available_mask: t.wheel_available_mask,
-        bridge_safe_state: m
-            .health
-            .is_some_and(|h| h.state == NodeState::SafeState as u8),
-        x_ref_m: nearest.x,
-        y_ref_m: nearest.y,
-        lateral_error_m: match estimate {
-            Some(_) => truth.lateral_error_m(s.state.x_m, s.state.y_m),
-            None => ampc.lateral_error_m,
-        },
-        estimate,
     }
 }

@@ -143,16 +143,22 @@ pub fn print_outputs(
         ),
     }
     let mut lost: Vec<String> = rec.csv_error.iter().cloned().collect();
-    match rec.mcap.as_ref().map(super::mcap_run::describe) {
+    match rec.outputs.mcap.as_ref().map(super::mcap_run::describe) {
         Some(Ok(line)) => println!("{line}"),
         Some(Err(e)) => {
             println!(
                 "  mcap        INCOMPLETE: {} write(s) failed, the first: {e}",
-                rec.mcap.as_ref().map_or(0, |m| m.errors.failed)
+                rec.outputs.mcap.as_ref().map_or(0, |m| m.errors.failed)
             );
             lost.push(e);
         }
         None => {}
+    }
+    if let Some(l) = &rec.outputs.live {
+        println!(
+            "  live view   {} client(s), {} message(s) sent; {} refused, {} dropped (too slow)",
+            l.clients, l.sent, l.refused, l.dropped
+        );
     }
     let reports = sup.reports();
     let report_of = |node: &str| {

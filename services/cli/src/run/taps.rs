@@ -7,11 +7,11 @@
 use ddev_runtime::{IoxNode, Sub};
 use ddev_types::{Message, PayloadVisitor, Topic, visit_payload};
 
-use crate::mcap_sink::McapSink;
+use crate::record_sink::RecordSink;
 
 /// One topic's subscriber, drained into the recording.
 pub trait Tap {
-    fn drain_into(&self, out: &mut McapSink) -> anyhow::Result<usize>;
+    fn drain_into(&self, out: &mut RecordSink) -> anyhow::Result<usize>;
 }
 
 struct TopicTap<T: Message> {
@@ -20,7 +20,7 @@ struct TopicTap<T: Message> {
 }
 
 impl<T: Message> Tap for TopicTap<T> {
-    fn drain_into(&self, out: &mut McapSink) -> anyhow::Result<usize> {
+    fn drain_into(&self, out: &mut RecordSink) -> anyhow::Result<usize> {
         Ok(self.sub.drain(|m| out.write(self.topic, m))?)
     }
 }
@@ -46,6 +46,6 @@ pub fn open(node: &IoxNode, taken: &[&str]) -> anyhow::Result<Vec<Box<dyn Tap>>>
 }
 
 /// Drain every tap (a failed receive is the recorder's error, as for its own topics).
-pub fn drain(taps: &[Box<dyn Tap>], out: &mut McapSink) -> anyhow::Result<usize> {
+pub fn drain(taps: &[Box<dyn Tap>], out: &mut RecordSink) -> anyhow::Result<usize> {
     taps.iter().map(|t| t.drain_into(out)).sum()
 }

@@ -32,7 +32,9 @@ impl Monitor {
         }
         self.health
             .send(Health {
-                header: Header::new(header.seq, header.sim_time_ns),
+                // the tick's header with its trace as far as this node (the bridge's: the
+                // whole pipeline, which the recorder turns into each tick's latency)
+                header: *header,
                 alive_counter: self.counters.ticks,
                 deadline_misses: self.counters.deadline_misses,
                 invalid_inputs: self.counters.invalid_inputs,

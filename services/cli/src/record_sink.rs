@@ -1,0 +1,175 @@
+//! The recorder's outputs besides the CSV: the MCAP file and the live Foxglove view. Each
+//! message is handed over (a copy) to a writer thread at the lowest CPU priority (nice 19)
+//! that wakes every 50 ms, encodes the JSON once, gives it to the MCAP file (which compresses
+//! and writes its chunks) and to the live view's subscribers. On a loaded machine the control
+//! nodes run first and the outputs catch up after; the recorder itself only copies, so it
+//! keeps draining its topics. A message the writer cannot take (a backlog of [`BACKLOG`]) is
+//! counted as lost.
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{SyncSender, TryRecvError, TrySendError};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use ddev_types::{Message, Topic};
+
+use crate::live::{LiveServer, LiveStats};
+use crate::mcap_out::{McapOut, schema_json};
+
+/// Messages waiting for the writer at most (~20 s of a run's topics).
+const BACKLOG: usize = 1 << 16;
+/// How often the writer wakes: woken per message, it would take a CPU just as the AMPC
+/// publishes and the DYC wakes (measured: ampc→dyc p50 1.3×).
+const WAKE: Duration = Duration::from_millis(50);
+
+/// What the writer thread holds.
+pub struct Outputs {
+    pub mcap: Option<McapOut>,
+    pub live: Option<LiveServer>,
+    /// One message's JSON, reused.
+    buf: Vec<u8>,
+}
+
+impl Outputs {
+    /// A wire message on its topic's channel, at its header's time.
+    pub fn write<T: Message>(&mut self, topic: &'static Topic, m: &T) {
+        let h = m.header();
+        let (name, type_name) = (topic.name, topic.type_name);
+        self.write_named(name, type_name, schema_json::<T>, h.seq, h.sim_time_ns, m);
+    }
+
+    /// Any value on a named channel (e.g. the per-tick latency the recorder derives).
+    pub fn write_named(
+        &mut self,
+        name: &'static str,
+        type_name: &'static str,
+        schema: fn() -> Vec<u8>,
+        seq: u64,
+        time_ns: u64,
+        value: &impl serde::Serialize,
+    ) {
+        self.buf.clear();
+        if serde_json::to_writer(&mut self.buf, value).is_err() {
+            return; // our own types always serialise; nothing to record otherwise
+        }
+        if let Some(out) = &mut self.mcap
+            && let Some(ch) = out.channel_named(name, type_name, schema)
+        {
+            out.write_bytes(ch, seq, time_ns, &self.buf);
+        }
+        if let Some(live) = &mut self.live {
+            live.publish(name, time_ns, &self.buf);
+        }
+    }
+}
+
+type Job = Box<dyn FnOnce(&mut Outputs) + Send>;
+
+pub struct RecordSink {
+    tx: SyncSender<Job>,
+    writer: JoinHandle<Outputs>,
+    mcap_path: Option<PathBuf>,
+    dropped: u64,
+}
+
+/// What the writer thread leaves: the MCAP file still open (`ddev run` adds its last
+/// records), and what the live view did.
+pub struct Finished {
+    pub mcap: Option<McapOut>,
+    pub live: Option<LiveStats>,
+}
+
+impl RecordSink {
+    /// The writer thread, with the MCAP file (`mcap`) and/or the live view (`live`).
+    pub fn spawn(mcap: Option<&Path>, live: Option<LiveServer>) -> Self {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(BACKLOG);
+        let file = mcap.map(Path::to_path_buf);
+        let writer = std::thread::spawn(move || {
+            lowest_priority();
+            let mut out = Outputs {
+                mcap: file.as_deref().map(McapOut::create),
+                live,
+                buf: Vec::new(),
+            };
+            loop {
+                std::thread::sleep(WAKE);
+                if let Some(live) = &mut out.live {
+                    live.poll();
+                }
+                let more = loop {
+                    match rx.try_recv() {
+                        Ok(job) => job(&mut out),
+                        Err(TryRecvError::Empty) => break true,
+                        Err(TryRecvError::Disconnected) => break false,
+                    }
+                };
+                if let Some(live) = &mut out.live {
+                    live.flush();
+                }
+                if !more {
+                    return out;
+                }
+            }
+        });
+        Self {
+            tx,
+            writer,
+            mcap_path: mcap.map(Path::to_path_buf),
+            dropped: 0,
+        }
+    }
+
+    /// A message for `topic`'s channel.
+    pub fn write<T: Message>(&mut self, topic: &'static Topic, m: T) {
+        self.send(Box::new(move |out: &mut Outputs| out.write(topic, &m)));
+    }
+
+    /// A value for a named channel.
+    pub fn write_named<V: serde::Serialize + schemars::JsonSchema + Send + 'static>(
+        &mut self,
+        name: &'static str,
+        type_name: &'static str,
+        seq: u64,
+        time_ns: u64,
+        value: V,
+    ) {
+        self.send(Box::new(move |out: &mut Outputs| {
+            out.write_named(name, type_name, schema_json::<V>, seq, time_ns, &value)
+        }));
+    }
+
+    fn send(&mut self, job: Job) {
+        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = self.tx.try_send(job) {
+            self.dropped += 1;
+        }
+    }
+
+    /// Every message written and the live view closed.
+    pub fn finish(self) -> Finished {
+        drop(self.tx);
+        let out = self.writer.join();
+        let (mut mcap, live) = match out {
+            Ok(out) => (out.mcap, out.live.map(LiveServer::close)),
+            Err(_) => (
+                self.mcap_path
+                    .as_deref()
+                    .map(|p| McapOut::failed(p, "the recording's writer thread panicked")),
+                None,
+            ),
+        };
+        if let Some(m) = &mut mcap {
+            m.lost(self.dropped);
+        }
+        Finished { mcap, live }
+    }
+}
+
+/// This thread at nice 19 (Linux: a thread's nice value is its own).
+fn lowest_priority() {
+    // SAFETY: gettid(2) and setpriority(2) have no memory-safety preconditions; a failure
+    // leaves the thread at the process's priority, which is only slower to catch up.
+    unsafe {
+        let tid = libc::gettid();
+        let _ = libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 19);
+    }
+}

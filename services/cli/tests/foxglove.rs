@@ -1,0 +1,294 @@
+//! `ddev run --foxglove`: a real WebSocket client (tungstenite) speaks the Foxglove WebSocket
+//! protocol to a running realtime stack — Server Info, one Advertise with every topic and its
+//! JSON Schema, Subscribe — and receives `ddev/plant/vehicle_state` decoded, tick after tick,
+//! at the tick rate; the derived latency channel carries every hop. The server is read-only
+//! (a client's publishing is ignored), refuses a client without the protocol, and a taken
+//! port is an error before anything starts. The shipped layout names only topics and fields
+//! the server advertises.
+
+#![allow(clippy::unwrap_used)]
+
+mod common;
+
+use std::collections::HashMap;
+use std::io::{BufRead, BufReader};
+use std::net::{SocketAddr, TcpStream};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use common::*;
+use serde_json::Value;
+use tungstenite::client::IntoClientRequest;
+use tungstenite::{Message, WebSocket};
+
+const SUBPROTOCOL: &str = "foxglove.websocket.v1";
+
+fn connect(addr: SocketAddr, protocol: Option<&str>) -> tungstenite::Result<WebSocket<TcpStream>> {
+    let mut req = format!("ws://{addr}/").into_client_request()?;
+    if let Some(p) = protocol {
+        req.headers_mut()
+            .insert("Sec-WebSocket-Protocol", p.parse().unwrap());
+    }
+    let stream = TcpStream::connect(addr).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .unwrap();
+    let (ws, resp) = tungstenite::client(req, stream).map_err(|e| match e {
+        tungstenite::HandshakeError::Failure(e) => e,
+        tungstenite::HandshakeError::Interrupted(_) => panic!("interrupted"),
+    })?;
+    assert_eq!(resp.headers()["Sec-WebSocket-Protocol"], SUBPROTOCOL);
+    Ok(ws)
+}
+
+fn next_json(ws: &mut WebSocket<TcpStream>) -> Value {
+    loop {
+        if let Message::Text(t) = ws.read().unwrap() {
+            return serde_json::from_str(t.as_str()).unwrap();
+        }
+    }
+}
+
+/// The properties of a JSON Schema object, following `$ref`s into `$defs`.
+fn field<'a>(root: &'a Value, schema: &'a Value, name: &str) -> Option<&'a Value> {
+    let schema = resolve(root, schema);
+    // a map's keys are the data's (checked against a message below)
+    let p = match schema.get("properties").and_then(|p| p.get(name)) {
+        Some(p) => p,
+        None => schema
+            .get("additionalProperties")
+            .filter(|a| a.is_object())?,
+    };
+    Some(resolve(root, p))
+}
+
+fn resolve<'a>(root: &'a Value, s: &'a Value) -> &'a Value {
+    let s = match s.get("anyOf").or(s.get("oneOf")) {
+        Some(Value::Array(v)) => v.iter().find(|x| x["type"] != "null").unwrap_or(s),
+        _ => s,
+    };
+    match s.get("$ref").and_then(Value::as_str) {
+        Some(r) => {
+            let name = r.rsplit('/').next().unwrap();
+            resolve(root, &root["$defs"][name])
+        }
+        None => s,
+    }
+}
+
+/// `topic.a.b[0].c` against the advertised schemas: the topic is a channel, every field is in
+/// its schema (an index steps into an array's items).
+fn path_resolves(path: &str, schemas: &HashMap<String, Value>) -> Result<(), String> {
+    let (topic, rest) = schemas
+        .keys()
+        .filter(|t| path.starts_with(&format!("{t}.")))
+        .max_by_key(|t| t.len())
+        .map(|t| (t, &path[t.len() + 1..]))
+        .ok_or_else(|| format!("{path}: no advertised topic"))?;
+    let root = &schemas[topic];
+    let mut at = root;
+    for part in rest.split('.') {
+        let (name, indexed) = match part.split_once('[') {
+            Some((n, _)) => (n, true),
+            None => (part, false),
+        };
+        at = field(root, at, name).ok_or_else(|| format!("{path}: no field {name}"))?;
+        if indexed {
+            at = resolve(
+                root,
+                at.get("items")
+                    .ok_or(format!("{path}: {name} not an array"))?,
+            );
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn a_foxglove_client_receives_the_run_live() {
+    let (out, p) = (out_dir("foxglove"), prefix("foxglove"));
+    let mut child = ddev_run(
+        &[
+            "configs/deploy/realtime.toml",
+            "--dyc",
+            "--duration",
+            "6",
+            "--foxglove",
+            "127.0.0.1:0",
+        ],
+        &out,
+        &p,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    // the address it listens on, from its first lines
+    let mut stderr = BufReader::new(child.stderr.take().unwrap());
+    let addr: SocketAddr = loop {
+        let mut line = String::new();
+        assert!(
+            stderr.read_line(&mut line).unwrap() > 0,
+            "no live-view line"
+        );
+        if let Some(rest) = line.split("live view on ws://").nth(1) {
+            break rest.split_whitespace().next().unwrap().parse().unwrap();
+        }
+    };
+    let drain = std::thread::spawn(move || {
+        let mut rest = String::new();
+        let _ = std::io::Read::read_to_string(&mut stderr, &mut rest);
+        rest
+    });
+    // without the protocol: refused
+    assert!(connect(addr, None).is_err());
+    let mut ws = connect(addr, Some(SUBPROTOCOL)).unwrap();
+    let info = next_json(&mut ws);
+    assert_eq!(info["op"], "serverInfo", "{info}");
+    assert_eq!(
+        info["capabilities"],
+        serde_json::json!([]),
+        "read-only: {info}"
+    );
+    let adv = next_json(&mut ws);
+    assert_eq!(adv["op"], "advertise");
+    let mut ids = HashMap::new();
+    let mut schemas = HashMap::new();
+    for c in adv["channels"].as_array().unwrap() {
+        assert_eq!(c["encoding"], "json");
+        assert_eq!(c["schemaEncoding"], "jsonschema");
+        let topic = c["topic"].as_str().unwrap().to_string();
+        let schema: Value = serde_json::from_str(c["schema"].as_str().unwrap()).unwrap();
+        ids.insert(topic.clone(), c["id"].as_u64().unwrap());
+        schemas.insert(topic, schema);
+    }
+    for t in [
+        "ddev/plant/vehicle_state",
+        "ddev/ampc/debug",
+        "ddev/can/vehicle",
+        "ddev/latency",
+        "ddev/tracking",
+    ] {
+        assert!(ids.contains_key(t), "{t} not advertised: {:?}", ids.keys());
+    }
+    // the shipped layout asks only for what is advertised
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(root().join("configs/foxglove/dlc.json")).unwrap(),
+    )
+    .unwrap();
+    let mut paths = Vec::new();
+    collect_paths(&layout["configById"], &mut paths);
+    assert!(paths.len() >= 10, "{paths:?}");
+    for path in &paths {
+        match path.contains('.') {
+            true => path_resolves(path, &schemas).unwrap(),
+            false => assert!(schemas.contains_key(path), "{path}: no advertised topic"),
+        }
+    }
+    // a client trying to publish is ignored, the connection stays
+    ws.send(Message::text(
+        r#"{"op":"advertise","channels":[{"id":1,"topic":"ddev/ampc/steering_cmd","encoding":"json","schemaName":"x"}]}"#,
+    ))
+    .unwrap();
+    ws.send(Message::binary(vec![1u8, 1, 0, 0, 0, 9, 9]))
+        .unwrap();
+    let (state, latency) = (ids["ddev/plant/vehicle_state"], ids["ddev/latency"]);
+    ws.send(Message::text(
+        serde_json::json!({"op": "subscribe", "subscriptions": [
+            {"id": 7, "channelId": state}, {"id": 8, "channelId": latency}]})
+        .to_string(),
+    ))
+    .unwrap();
+    // two seconds of messages
+    let (mut seqs, mut stamps, mut hops) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut first, mut last_hops) = (None, Value::Null);
+    let until = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < until {
+        let Message::Binary(b) = ws.read().unwrap() else {
+            continue;
+        };
+        assert_eq!(b[0], 0x01, "Message Data");
+        let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
+        let time = u64::from_le_bytes(b[5..13].try_into().unwrap());
+        let msg: Value = serde_json::from_slice(&b[13..]).unwrap();
+        match sub {
+            7 => {
+                let seq = msg["header"]["seq"].as_u64().unwrap();
+                assert_eq!(time, msg["header"]["sim_time_ns"].as_u64().unwrap());
+                let vx = msg["state"]["vx_mps"].as_f64().unwrap();
+                assert!((15.0..25.0).contains(&vx), "the 72 km/h run: {vx}");
+                first.get_or_insert(Instant::now());
+                seqs.push(seq);
+                stamps.push(time);
+            }
+            // (a tick whose state the plant published before the bridge's previous
+            // command has no complete trace: that hop is absent)
+            8 => {
+                if let Some(h) = msg["hops_us"]["state_to_can"].as_f64() {
+                    hops.push(h);
+                    last_hops = msg["hops_us"].clone();
+                }
+            }
+            s => panic!("subscription {s}"),
+        }
+    }
+    let span = first.unwrap().elapsed().as_secs_f64();
+    let rate = (seqs.len() - 1) as f64 / span;
+    assert!((70.0..130.0).contains(&rate), "{} in {span} s", seqs.len());
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "{seqs:?}");
+    assert!(stamps.windows(2).all(|w| w[1] > w[0]));
+    assert!(
+        hops.len() > 100 && hops.iter().all(|h| *h > 0.0),
+        "{hops:?}"
+    );
+    // the layout's hops are the message's
+    for path in paths
+        .iter()
+        .filter_map(|p| p.strip_prefix("ddev/latency.hops_us."))
+    {
+        assert!(last_hops.get(path).is_some(), "{path} not in {last_hops}");
+    }
+    drop(ws);
+    let o = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = drain.join().unwrap();
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("live view   1 client(s)"), "{stdout}");
+    assert!(stdout.contains("1 refused"), "{stdout}");
+    assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
+}
+
+/// Every `value` of a `paths`/`xAxisPath` entry and every `path` string in the layout.
+fn collect_paths(v: &Value, out: &mut Vec<String>) {
+    match v {
+        Value::Object(m) => {
+            for (k, x) in m {
+                match (k.as_str(), x) {
+                    ("value" | "path" | "topicPath", Value::String(s)) if s.contains('/') => {
+                        out.push(s.clone())
+                    }
+                    _ => collect_paths(x, out),
+                }
+            }
+        }
+        Value::Array(a) => a.iter().for_each(|x| collect_paths(x, out)),
+        _ => {}
+    }
+}
+
+#[test]
+fn a_taken_port_is_an_error_before_anything_starts() {
+    let (out, p) = (out_dir("foxglove_taken"), prefix("foxglove_taken"));
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let o = ddev_run(&["--dyc", "--foxglove", &addr], &out, &p)
+        .output()
+        .unwrap();
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    assert!(
+        t.contains(&format!("--foxglove {addr}: cannot listen")),
+        "{t}"
+    );
+    assert!(!t.contains("nodes up"), "{t}");
+}
