@@ -100,12 +100,17 @@ fn compare_writes_every_figure_and_the_report_identically_in_parallel_and_serial
         "wheel_torques.png",
         "yaw_moment.png",
         "speed.png",
+        "beta_phase_plane.png",
+        "wheel_torques_ltv_mpc_dyc.png",
     ] {
         let bytes = std::fs::read(a.join(fig)).unwrap();
         assert!(
             bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000,
             "{fig}"
         );
+        // and the same figure as SVG, with its text as text
+        let svg = std::fs::read_to_string(a.join(fig).with_extension("svg")).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("<text"), "{fig}");
     }
     let report = std::fs::read_to_string(a.join("report.md")).unwrap();
     assert!(report.contains("![Tracking path](path.png)") && report.contains("| ltv_mpc_dyc |"));

@@ -1,14 +1,18 @@
 //! Figures like the paper's Figs. 5-12, from one table of chart definitions ([`CHARTS`]):
 //! every variant's trace of one quantity over X (or t), with the reference where the paper
-//! draws one; then the DYC's intervention lanes and the four wheel torques.
+//! draws one (the path, eq. 24's yaw rate, the target speed), the DYC's thresholds of eq. 19
+//! where they apply, the course's cones with each variant's strikes; then the DYC's
+//! intervention lanes, the β–β̇ phase plane with its stability boundary, and the four wheel
+//! torques of every variant with the DYC. Each as PNG and SVG; titles name the experiment
+//! (manoeuvre, speed, μ).
 
 use std::path::Path;
 
 use ddev_sim::SimRow;
 
-use super::Outcome;
 use super::experiment::Experiment;
-use crate::plot::{Series, line_chart};
+use super::{Outcome, dyc_figures};
+use crate::plot::{Figure, Marks, Series, draw as draw_figure};
 
 /// Which runs a chart needs.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -28,6 +32,18 @@ enum Reference {
     Path,
     /// The target speed, km/h.
     TargetSpeed,
+    /// The DYC's yaw-rate reference (eq. 24), deg/s, of the first variant with the DYC.
+    YawRateRef,
+}
+
+/// The thresholds of eq. 19 a chart draws.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Thresholds {
+    None,
+    /// ±e_on on the yaw-rate error, deg/s.
+    YawRateError,
+    /// The stability index's 1.
+    StabilityIndex,
 }
 
 /// One chart: its file, caption, axis label and the quantity of a row.
@@ -37,6 +53,7 @@ struct Chart {
     y_label: &'static str,
     y: fn(&SimRow) -> f64,
     reference: Reference,
+    thresholds: Thresholds,
     when: When,
 }
 
@@ -48,6 +65,7 @@ const CHARTS: &[Chart] = &[
         y_label: "Y (m)",
         y: |r| r.plant.state.y_m,
         reference: Reference::Path,
+        thresholds: Thresholds::None,
         when: When::Always,
     },
     Chart {
@@ -56,6 +74,7 @@ const CHARTS: &[Chart] = &[
         y_label: "ΔY (m)",
         y: |r| r.ampc.lateral_error_m,
         reference: Reference::None,
+        thresholds: Thresholds::None,
         when: When::Always,
     },
     Chart {
@@ -63,7 +82,8 @@ const CHARTS: &[Chart] = &[
         caption: "Yaw rate",
         y_label: "yaw rate (deg/s)",
         y: |r| r.plant.state.yaw_rate_radps.to_degrees(),
-        reference: Reference::None,
+        reference: Reference::YawRateRef,
+        thresholds: Thresholds::None,
         when: When::Always,
     },
     Chart {
@@ -72,14 +92,16 @@ const CHARTS: &[Chart] = &[
         y_label: "β (deg)",
         y: |r| r.plant.state.beta_rad.to_degrees(),
         reference: Reference::None,
+        thresholds: Thresholds::None,
         when: When::Always,
     },
     Chart {
         file: "yaw_rate_error.png",
         caption: "Yaw-rate error",
-        y_label: "φ̇ − φ̇_ref (deg/s)",
+        y_label: "yaw rate − reference (deg/s)",
         y: |r| r.yaw_rate_error_radps().to_degrees(),
         reference: Reference::None,
+        thresholds: Thresholds::YawRateError,
         when: When::Always,
     },
     Chart {
@@ -88,6 +110,7 @@ const CHARTS: &[Chart] = &[
         y_label: "δ_f (deg)",
         y: |r| r.plant.state.delta_rad.to_degrees(),
         reference: Reference::None,
+        thresholds: Thresholds::None,
         when: When::Always,
     },
     Chart {
@@ -96,14 +119,16 @@ const CHARTS: &[Chart] = &[
         y_label: "M_z (N m)",
         y: |r| r.dyc.mz_nm,
         reference: Reference::None,
+        thresholds: Thresholds::None,
         when: When::AnyDyc,
     },
     Chart {
         file: "phase_plane.png",
-        caption: "Stability index |B1 β̇ + B2 β| of eq. 19 (the DYC may act above 1)",
+        caption: "Stability index |B1 dβ/dt + B2 β| of eq. 19 (the DYC may act above 1)",
         y_label: "index",
         y: |r| r.dyc.phase_plane,
         reference: Reference::None,
+        thresholds: Thresholds::StabilityIndex,
         when: When::AnyDyc,
     },
     Chart {
@@ -115,6 +140,7 @@ const CHARTS: &[Chart] = &[
                 .map_or(0.0, |e| (e.beta_rad - r.plant.state.beta_rad).to_degrees())
         },
         reference: Reference::None,
+        thresholds: Thresholds::None,
         when: When::AnyEstimate,
     },
     Chart {
@@ -123,6 +149,7 @@ const CHARTS: &[Chart] = &[
         y_label: "N_p",
         y: |r| r.ampc.params.np as f64,
         reference: Reference::None,
+        thresholds: Thresholds::None,
         when: When::Always,
     },
     Chart {
@@ -131,6 +158,7 @@ const CHARTS: &[Chart] = &[
         y_label: "Q_y",
         y: |r| r.ampc.params.q_y,
         reference: Reference::None,
+        thresholds: Thresholds::None,
         when: When::Always,
     },
     Chart {
@@ -139,6 +167,7 @@ const CHARTS: &[Chart] = &[
         y_label: "R_Δδ",
         y: |r| r.ampc.params.r_delta,
         reference: Reference::None,
+        thresholds: Thresholds::None,
         when: When::Always,
     },
     Chart {
@@ -147,18 +176,19 @@ const CHARTS: &[Chart] = &[
         y_label: "v_x (km/h)",
         y: |r| r.plant.state.vx_mps * 3.6,
         reference: Reference::TargetSpeed,
+        thresholds: Thresholds::None,
         when: When::Always,
     },
 ];
 
 /// The abscissa of the figures.
-struct Abscissa {
+pub(super) struct Abscissa {
     over_t: bool,
-    label: &'static str,
+    pub label: &'static str,
 }
 
 impl Abscissa {
-    fn of(&self, r: &SimRow) -> f64 {
+    pub fn of(&self, r: &SimRow) -> f64 {
         match self.over_t {
             true => r.plant.state.t_s,
             false => r.plant.state.x_m,
@@ -172,6 +202,7 @@ impl Abscissa {
             Reference::Path if self.over_t => Some((r.plant.state.t_s, r.y_ref_m)),
             Reference::Path => Some((r.x_ref_m, r.y_ref_m)),
             Reference::TargetSpeed => Some((self.of(r), r.target_speed_mps * 3.6)),
+            Reference::YawRateRef => Some((self.of(r), r.dyc.yaw_rate_ref_radps.to_degrees())),
         }
     }
 }
@@ -188,8 +219,17 @@ pub fn draw(
     };
     let any_dyc = outcomes.iter().any(|o| o.variant.dyc);
     let any_estimate = outcomes.iter().any(|o| o.summary.estimation.is_some());
+    let intervention = outcomes.iter().find_map(|o| o.intervention);
+    let labels: Vec<String> = outcomes.iter().map(strike_label).collect();
+    // a path is Y over X whatever the experiment's abscissa
+    let over_x = Abscissa {
+        over_t: false,
+        label: "X (m)",
+    };
     let mut made = Vec::new();
     for c in CHARTS {
+        let is_path = c.file == "path.png";
+        let x = if is_path { &over_x } else { &x };
         let wanted = match c.when {
             When::Always => true,
             When::AnyDyc => any_dyc,
@@ -199,11 +239,17 @@ pub fn draw(
             continue;
         }
         let mut series: Vec<Series<'_>> = Vec::new();
-        if let (Reference::Path | Reference::TargetSpeed, Some(first)) =
-            (c.reference, outcomes.first())
-        {
+        let reference_owner = match c.reference {
+            Reference::None => None,
+            Reference::YawRateRef => outcomes.iter().find(|o| o.variant.dyc),
+            _ => outcomes.first(),
+        };
+        if let Some(first) = reference_owner {
             series.push(Series {
-                label: "reference",
+                label: match c.reference {
+                    Reference::YawRateRef => "reference (eq. 24)",
+                    _ => "reference",
+                },
                 points: first
                     .rows
                     .iter()
@@ -212,92 +258,75 @@ pub fn draw(
                 reference: true,
             });
         }
-        for o in outcomes {
+        for (o, label) in outcomes.iter().zip(&labels) {
             series.push(Series {
-                label: &o.variant.label,
+                label: if is_path { label } else { &o.variant.label },
                 points: o.rows.iter().map(|r| (x.of(r), (c.y)(r))).collect(),
                 reference: false,
             });
         }
-        let title = format!("{} — {}", c.caption, exp.name);
-        line_chart(&out.join(c.file), &title, x.label, c.y_label, &series)?;
+        let title = format!("{} — {}", c.caption, exp.title);
+        let mut fig = Figure::new(title, x.label, c.y_label, series);
+        if let Some(i) = intervention {
+            fig.thresholds = thresholds(c.thresholds, &i);
+        }
+        if is_path {
+            fig.marks = cones(outcomes);
+        }
+        draw_figure(&out.join(c.file), &fig)?;
         made.push((c.file.to_string(), c.caption.to_string()));
     }
     if any_dyc {
-        made.push(dyc_lanes(exp, outcomes, &x, out)?);
+        made.push(dyc_figures::lanes(exp, outcomes, &x, out)?);
     }
-    if let Some(fig) = wheel_torques(exp, outcomes, &x, out)? {
-        made.push(fig);
+    if let Some(i) = intervention {
+        made.push(dyc_figures::phase_plane(exp, outcomes, &i, out)?);
     }
+    made.extend(dyc_figures::wheel_torques(exp, outcomes, &x, out)?);
     Ok(made)
 }
 
-/// One 0/1 lane per variant with DYC, stacked so that overlapping signals stay readable.
-fn dyc_lanes(
-    exp: &Experiment,
-    outcomes: &[Outcome],
-    x: &Abscissa,
-    out: &Path,
-) -> anyhow::Result<(String, String)> {
-    let series: Vec<Series<'_>> = outcomes
-        .iter()
-        .filter(|o| o.variant.dyc)
-        .enumerate()
-        .map(|(k, o)| Series {
-            label: &o.variant.label,
-            points: o
-                .rows
-                .iter()
-                .map(|r| (x.of(r), 1.5 * k as f64 + f64::from(u8::from(r.dyc.active))))
-                .collect(),
-            reference: false,
-        })
-        .collect();
-    line_chart(
-        &out.join("dyc_intervention.png"),
-        &format!("Intervention signal of DYC — {}", exp.name),
-        x.label,
-        "active (0/1), one lane per variant",
-        &series,
-    )?;
-    Ok((
-        "dyc_intervention.png".into(),
-        "Intervention signal of DYC".into(),
-    ))
+/// A variant's label with its cone strikes, on a course with cones.
+fn strike_label(o: &Outcome) -> String {
+    match &o.cones {
+        Some(c) => match c.missed_gates().len() {
+            0 => format!("{} ({} cones struck)", o.variant.label, c.strikes().len()),
+            m => format!(
+                "{} ({} cones struck, {m} gates missed)",
+                o.variant.label,
+                c.strikes().len()
+            ),
+        },
+        None => o.variant.label.clone(),
+    }
 }
 
-/// The four wheel torques of the last variant with DYC (else of the last variant).
-fn wheel_torques(
-    exp: &Experiment,
-    outcomes: &[Outcome],
-    x: &Abscissa,
-    out: &Path,
-) -> anyhow::Result<Option<(String, String)>> {
-    let owner = outcomes
-        .iter()
-        .rev()
-        .find(|o| o.variant.dyc)
-        .or(outcomes.last());
-    let Some(o) = owner else {
-        return Ok(None);
+/// The course's cones (the same for every variant), if it has any.
+fn cones(outcomes: &[Outcome]) -> Vec<Marks> {
+    let Some(score) = outcomes.iter().find_map(|o| o.cones.as_ref()) else {
+        return Vec::new();
     };
-    let names = ["FL", "FR", "RL", "RR"];
-    let series: Vec<Series<'_>> = (0..4)
-        .map(|w| Series {
-            label: names[w],
-            points: o.rows.iter().map(|r| (x.of(r), r.torque_nm[w])).collect(),
-            reference: false,
-        })
-        .collect();
-    line_chart(
-        &out.join("wheel_torques.png"),
-        &format!("Four-wheel torque, {} — {}", o.variant.label, exp.name),
-        x.label,
-        "T (N m)",
-        &series,
-    )?;
-    Ok(Some((
-        "wheel_torques.png".into(),
-        format!("Four-wheel torque ({})", o.variant.label),
-    )))
+    vec![Marks {
+        label: "cones (ISO 3888 gates)".into(),
+        points: score.cones().iter().map(|c| (c.x_m, c.y_m)).collect(),
+    }]
+}
+
+/// The lines of eq. 19 a chart draws, in its units.
+fn thresholds(kind: Thresholds, i: &ddev_dyc::InterventionConfig) -> Vec<(f64, String)> {
+    let e_on = i.yaw_rate_error_threshold_radps.to_degrees();
+    match kind {
+        Thresholds::None => Vec::new(),
+        Thresholds::YawRateError => vec![
+            (
+                e_on,
+                format!(
+                    "±e_on = ±{:.3} rad/s (eq. 19)",
+                    i.yaw_rate_error_threshold_radps
+                ),
+            ),
+            (-e_on, String::new()),
+        ],
+        Thresholds::StabilityIndex => vec![(1.0, "|B1 dβ/dt + B2 β| = 1 (eq. 19)".into())],
+    }
 }

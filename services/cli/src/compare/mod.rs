@@ -1,6 +1,7 @@
 //! `ddev compare`: several controller variants on one scenario; the paper's table format
 //! beside the paper's own numbers, figures like the paper's, and a markdown report.
 
+mod dyc_figures;
 mod experiment;
 mod figures;
 mod report;
@@ -33,6 +34,8 @@ struct Outcome {
     rows: Vec<SimRow>,
     /// The cone strikes, on an ISO 3888 course.
     cones: Option<ddev_vehicle::path::cones::ConeScore>,
+    /// The DYC's thresholds (eq. 19), when the variant has the DYC.
+    intervention: Option<ddev_dyc::InterventionConfig>,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
@@ -80,6 +83,7 @@ fn run_variants(
     let run_one = |v: &Variant| -> anyhow::Result<(Outcome, f64)> {
         let setup = setup_for(exp_dir, exp, v)?;
         let (params, course) = (setup.params.clone(), setup.scenario.path.clone());
+        let intervention = setup.dyc_enabled.then_some(setup.dyc.intervention);
         let csv = out.join(format!("{}.csv", v.label));
         let (summary, rows, wall) = sim::run_variant(setup, Some(&csv))?;
         let cones = ddev_sim::cone_score(&params, &course, &rows);
@@ -91,6 +95,7 @@ fn run_variants(
                 summary,
                 rows,
                 cones,
+                intervention,
             },
             wall,
         ))
