@@ -85,7 +85,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 // one of the five frames of a tick carries its trace to the monitor
                 if last_seq != Some(f.header.seq) {
                     last_seq = Some(f.header.seq);
-                    lat.record(&f.header.trace);
+                    lat.record(&f.header.trace, |_| {});
                 }
             })?;
         }

@@ -125,15 +125,19 @@ fn flow_events(
 ) {
     for pair in present.windows(2) {
         let (from, to) = (pair[0], pair[1]);
-        for (seq, (_, end)) in &by_seq[from] {
+        for (seq, (up_start, up_end)) in &by_seq[from] {
             let Some((start, _)) = by_seq[to].get(seq) else {
                 continue;
             };
+            // the upstream publishes inside its slice (which ends after the publish) and the
+            // downstream starts once it has the message: the arrow leaves the upstream slice
+            // no later than the downstream began, so it never runs backwards
+            let publish = up_end.saturating_sub(1).min(*start).max(*up_start);
             let id = seq * 8 + from as u64;
             let name = format!("{}→{}", PIPELINE[from], PIPELINE[to]);
             events.push(
                 json!({"ph": "s", "name": name, "cat": "hop", "id": id, "pid": from,
-                "tid": 0, "ts": us(end.saturating_sub(1))}),
+                "tid": 0, "ts": us(publish)}),
             );
             events.push(
                 json!({"ph": "f", "bp": "e", "name": name, "cat": "hop", "id": id,

@@ -253,6 +253,37 @@ fn an_injected_delay_is_a_deadline_miss_of_that_hop_in_the_log_and_the_trace() {
             .unwrap();
         assert!(slice["dur"].as_f64().unwrap() >= 15_000.0, "{slice}");
     }
+    // the table's "over" is the log's records of each hop
+    let names = [
+        "plant→ampc",
+        "ampc",
+        "ampc→dyc",
+        "dyc",
+        "dyc→allocator",
+        "allocator",
+        "allocator→bridge",
+        "bridge",
+        "state→CAN",
+    ];
+    for name in names {
+        let row = t
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(name) && l.contains('.'))
+            .unwrap_or_else(|| panic!("no row {name} in\n{t}"));
+        let over: usize = row.split_whitespace().last().unwrap().parse().unwrap();
+        let what = match name {
+            "bridge" => "hop can-bridge".to_string(),
+            n => format!("hop {n}"),
+        };
+        let logged = misses.iter().filter(|m| m["what"] == what.as_str()).count();
+        assert_eq!(
+            over, logged,
+            "{name}: table {over}, log {logged}\n{t}\n{log}"
+        );
+        if name == "ampc" {
+            assert!(over >= 2, "{t}");
+        }
+    }
     // a track per process, and flows along the pipeline
     let tracks = events
         .iter()
@@ -260,6 +291,16 @@ fn an_injected_delay_is_a_deadline_miss_of_that_hop_in_the_log_and_the_trace() {
         .count();
     assert_eq!(tracks, 5);
     assert!(events.iter().filter(|e| e["ph"] == "s").count() > 4 * 200);
+    // every flow leaves its upstream slice no later than it arrives downstream
+    let arrivals: std::collections::HashMap<u64, f64> = events
+        .iter()
+        .filter(|e| e["ph"] == "f")
+        .map(|e| (e["id"].as_u64().unwrap(), e["ts"].as_f64().unwrap()))
+        .collect();
+    for e in events.iter().filter(|e| e["ph"] == "s") {
+        let (id, ts) = (e["id"].as_u64().unwrap(), e["ts"].as_f64().unwrap());
+        assert!(ts <= arrivals[&id], "flow {id} runs backwards: {e}");
+    }
     assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
     std::fs::remove_dir_all(&out).ok();
 }

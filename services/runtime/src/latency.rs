@@ -70,7 +70,7 @@ fn budget_us(b: &Budgets, i: usize) -> f64 {
     }
 }
 
-/// A cycle over budget: the hop (the first one over its budget), its budget and what it took.
+/// A hop over its budget in one cycle: the hop, its budget and what it took.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OverBudget {
     pub hop: &'static str,
@@ -119,10 +119,11 @@ impl HopLatency {
         })
     }
 
-    /// Record one cycle's trace; the first transport hop (or the end-to-end time) over its
-    /// budget, if any. A stage's own work is checked by the stage itself.
-    pub fn record(&mut self, t: &Trace) -> Option<OverBudget> {
-        let mut first = None;
+    /// Record one cycle's trace and call `over` for every transport hop (and the end-to-end
+    /// time) over its budget: those the bridge logs as deadline misses, and the ones counted
+    /// as over budget here. A stage's own work is checked (and logged) by the stage itself,
+    /// so its rows count nothing here (`ddev run`'s table takes them from the stages' log).
+    pub fn record(&mut self, t: &Trace, mut over: impl FnMut(OverBudget)) {
         for (i, h) in HOPS.iter().enumerate() {
             let Some(ns) = t.span_ns(h.from, h.to) else {
                 continue;
@@ -130,18 +131,15 @@ impl HopLatency {
             let _ = self.hist[i].record(ns.max(1));
             let budget = budget_us(&self.budgets, i);
             let actual = ns as f64 * 1e-3;
-            if actual > budget {
+            if actual > budget && (h.transport || i == HOPS.len() - 1) {
                 self.over[i] += 1;
-                if first.is_none() && (h.transport || i == HOPS.len() - 1) {
-                    first = Some(OverBudget {
-                        hop: h.name,
-                        budget_us: budget,
-                        actual_us: actual,
-                    });
-                }
+                over(OverBudget {
+                    hop: h.name,
+                    budget_us: budget,
+                    actual_us: actual,
+                });
             }
         }
-        first
     }
 
     pub fn report(&self) -> Vec<HopStats> {
@@ -214,21 +212,22 @@ mod tests {
                 };
                 t.stamp(s, now);
             }
-            let over = lat.record(&t);
+            let mut over = Vec::new();
+            lat.record(&t, |o| over.push(o));
             if hop_ns > 100_000 {
-                let o = over.unwrap();
-                assert_eq!(o.hop, "ampc→dyc");
-                assert!((o.actual_us - 500.0).abs() < 1e-9);
+                assert_eq!(over.len(), 1, "{over:?}");
+                assert_eq!(over[0].hop, "ampc→dyc");
+                assert!((over[0].actual_us - 500.0).abs() < 1e-9);
             } else {
                 // the AMPC's own 2 ms are its to report, not the bridge's
-                assert!(over.is_none());
+                assert!(over.is_empty(), "{over:?}");
             }
         }
         let r = lat.report();
         assert_eq!(r.len(), HOPS.len());
         assert!(r.iter().all(|h| h.n == 3));
         let ampc = &r[1];
-        assert_eq!(ampc.over_budget, 1);
+        assert_eq!(ampc.over_budget, 0, "the stage's own to count");
         // HDR keeps 3 significant digits
         assert!((ampc.max_us - 2000.0).abs() < 2.0, "{}", ampc.max_us);
         assert_eq!(r[2].over_budget, 1, "ampc→dyc");

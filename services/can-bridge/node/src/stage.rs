@@ -150,16 +150,18 @@ impl Stage for BridgeStage {
         }
         header.trace.stamp(Stamp::BridgeSent, monotonic_ns());
         if cmd.is_some() {
-            let over = self.latency.record(&header.trace);
-            if let (Some(o), false) = (over, spec.lockstep()) {
-                let what = format!("hop {}", o.hop);
-                mon.deadline_miss(
-                    &what,
-                    header.seq,
-                    Some((o.budget_us, o.actual_us)),
-                    "over budget",
-                );
-            }
+            let lockstep = spec.lockstep();
+            self.latency.record(&header.trace, |o| {
+                if !lockstep {
+                    let what = format!("hop {}", o.hop);
+                    mon.deadline_miss(
+                        &what,
+                        header.seq,
+                        Some((o.budget_us, o.actual_us)),
+                        "over budget",
+                    );
+                }
+            });
         }
         if let Some(w) = &self.log {
             // lockstep: the simulated time of the tick; realtime: when the frames were sent

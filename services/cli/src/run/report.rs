@@ -5,6 +5,7 @@
 use std::path::Path;
 
 use ddev_runtime::latency::{HopStats, format_table};
+use ddev_runtime::monitor::DeadlineMiss;
 use ddev_runtime::{Clock, RunSpec};
 
 use super::recorder::Recording;
@@ -42,15 +43,36 @@ pub fn print_run(
     );
     print_safe_state(&rec.safe_state, setup.control_period_s);
     if let Ok(text) = std::fs::read_to_string(&spec.latency_json) {
-        let stats: Vec<HopStats> = serde_json::from_str(&text)?;
+        let mut stats: Vec<HopStats> = serde_json::from_str(&text)?;
+        over_from_log(&mut stats, &spec.deadline_log);
         println!(
-            "per-hop latency, µs (CLOCK_MONOTONIC stamps in each message's header; {} cycles):",
+            "per-hop latency, µs (CLOCK_MONOTONIC stamps in each message's header; {} cycles; \
+             over: the hop's records in deadline_misses.jsonl):",
             stats.first().map_or(0, |h| h.n)
         );
         print!("{}", format_table(&stats));
     }
     print_node_counters(spec, sup);
     Ok(())
+}
+
+/// Each row's "over" is its records in the deadline log, so that the table and the log say
+/// the same: `hop <row>` (a stage's own work as the stage timed it, logged by the stage; a
+/// transport hop and state→CAN as the bridge timed them from the trace). The bridge's own
+/// stage logs as its node, `hop can-bridge`.
+fn over_from_log(stats: &mut [HopStats], log: &Path) {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let misses: Vec<DeadlineMiss> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    for h in stats {
+        let what = match h.hop.as_str() {
+            "bridge" => "hop can-bridge".to_string(),
+            hop => format!("hop {hop}"),
+        };
+        h.over_budget = misses.iter().filter(|m| m.what == what).count() as u64;
+    }
 }
 
 /// The bridge's zero-torque episodes after the first tick (it starts in its safe state until
