@@ -1,13 +1,14 @@
 //! `ddev monitor`: a live view of a running stack — every node's Health (state, rate, last
 //! tick, deadline misses, invalid inputs, seq gaps, fallbacks, last solver status) and the
-//! per-hop latency of the last refresh interval, from the trace the CAN frames carry.
+//! per-hop latency of the last refresh interval (the bridge hop and state→CAN included), from
+//! the trace the bridge's Health carries: every stamp of the tick's pipeline.
 //! Attaches to a run by its prefix (`--prefix`, or the `run.toml` in `--out`).
 
 use std::time::{Duration, Instant};
 
 use ddev_runtime::Sub;
 use ddev_runtime::latency::{HopLatency, format_table};
-use ddev_types::{CAN_BUS, CanFrame, HEALTH, Health, NodeState, SolverStatus};
+use ddev_types::{HEALTH, Health, NodeState, SolverStatus};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -52,9 +53,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let node = ddev_runtime::create_node_with("monitor", &prefix, events)?;
     let health: Vec<Sub<Health>> = HEALTH
         .iter()
-        .map(|t| Sub::open_buffered(&node, t, 4))
+        .map(|t| Sub::open_buffered(&node, t, 16))
         .collect::<Result<_, _>>()?;
-    let frames = Sub::<CanFrame>::open_buffered(&node, &CAN_BUS, 64)?;
+    let bridge = HEALTH
+        .iter()
+        .position(|t| t.producer == ddev_types::NodeId::CanBridge);
     let mut seen = [Seen::default(); HEALTH.len()];
     // budgets are not the monitor's to judge
     let budgets = ddev_runtime::spec::Budgets {
@@ -71,23 +74,19 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     loop {
         let start = Instant::now();
         let mut lat = HopLatency::new(budgets)?;
-        let mut last_seq = None;
         while start.elapsed() < interval {
             if node.wait(Duration::from_millis(5)).is_err() {
                 return Ok(()); // Ctrl-C
             }
-            for (s, sub) in seen.iter_mut().zip(&health) {
-                if let Some(h) = sub.latest()? {
+            for (i, (s, sub)) in seen.iter_mut().zip(&health).enumerate() {
+                sub.drain(|h| {
                     s.last = Some(h);
-                }
+                    // the bridge's Health carries the tick's whole trace
+                    if Some(i) == bridge {
+                        lat.record(&h.header.trace, |_| {});
+                    }
+                })?;
             }
-            frames.drain(|f| {
-                // one of the five frames of a tick carries its trace to the monitor
-                if last_seq != Some(f.header.seq) {
-                    last_seq = Some(f.header.seq);
-                    lat.record(&f.header.trace, |_| {});
-                }
-            })?;
         }
         let dt = start.elapsed().as_secs_f64();
         let mut table = health_table(&prefix, dt, &mut seen);
@@ -100,7 +99,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         // one whole interval without a single Health: there is no run to look at (and the
         // files this monitor's own node made under the prefix go with it)
         if seen.iter().all(|s| s.last.is_none()) {
-            drop((health, frames, node));
+            drop((health, node));
             crate::cleanup::remove_run_files(&prefix, events);
             anyhow::bail!(
                 "no node under prefix {prefix} published Health in {dt:.1} s: no run there? \

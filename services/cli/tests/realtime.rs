@@ -342,6 +342,8 @@ fn monitor_shows_a_running_stack() {
         assert!((50.0..=150.0).contains(&rate), "{line}");
     }
     assert!(second.contains("plant→ampc"), "{t}");
+    // the bridge hop and the whole pipeline too, from the bridge's Health
+    assert!(second.contains("  bridge ") && second.contains("state→CAN"), "{t}");
     std::fs::remove_dir_all(&out).ok();
 }
 
