@@ -343,7 +343,10 @@ fn monitor_shows_a_running_stack() {
     }
     assert!(second.contains("plant→ampc"), "{t}");
     // the bridge hop and the whole pipeline too, from the bridge's Health
-    assert!(second.contains("  bridge ") && second.contains("state→CAN"), "{t}");
+    assert!(
+        second.contains("  bridge ") && second.contains("state→CAN"),
+        "{t}"
+    );
     std::fs::remove_dir_all(&out).ok();
 }
 

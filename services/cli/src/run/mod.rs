@@ -154,7 +154,23 @@ fn run_in(
         spec.prefix,
         dir.display()
     );
-    let failure = supervise(&mut sup, &recorder, signals, wall);
+    // a realtime run takes its duration: a progress line on a terminal (none otherwise)
+    let progress = (!spec.lockstep()).then(|| {
+        let ms = spec.tick_limit() * u64::from(spec.period_ms);
+        let bar = indicatif::ProgressBar::new(ms);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "  {bar:30} {elapsed} of {msg} realtime (Ctrl-C stops it cleanly)",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar.set_message(format!("{:.0} s", ms as f64 / 1e3));
+        bar
+    });
+    let failure = supervise(&mut sup, &recorder, signals, wall, progress.as_ref());
+    if let Some(bar) = progress {
+        bar.finish_and_clear();
+    }
     let elapsed = wall.elapsed().as_secs_f64();
     let grace = match failure.is_some() || !sup.finished("plant") {
         true => Duration::ZERO, // failed or interrupted: stop the nodes now
@@ -259,9 +275,13 @@ fn supervise<T>(
     recorder: &JoinHandle<T>,
     signals: Vec<Signal>,
     wall: Instant,
+    progress: Option<&indicatif::ProgressBar>,
 ) -> Option<anyhow::Error> {
     let mut signals = signals.into_iter().peekable();
     while !sup.finished("plant") && !recorder.is_finished() {
+        if let Some(bar) = progress {
+            bar.set_position(wall.elapsed().as_millis() as u64);
+        }
         if ddev_runtime::signals::termination_requested() {
             break; // SIGINT/SIGTERM: stop the nodes now (the recorder sees it too)
         }
