@@ -25,6 +25,7 @@ mod record_sink;
 mod replay;
 mod run;
 mod sim;
+mod sim_mcap;
 mod supervisor;
 mod topic_tools;
 mod trace;

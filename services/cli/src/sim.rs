@@ -36,9 +36,12 @@ pub struct Args {
     pub scenario: Option<PathBuf>,
     #[command(flatten)]
     pub variant: VariantArgs,
-    /// Write `<scenario>_<controller>[_dyc].csv` into this folder.
+    /// Write `<scenario>_<controller>[_dyc].csv` and its `.mcap` recording into this folder.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// With --out: no MCAP recording (the CSV only).
+    #[arg(long)]
+    pub no_mcap: bool,
     /// Print the CSV's columns (name, unit, the stage that fills it) and exit.
     #[arg(long)]
     pub columns: bool,
@@ -330,7 +333,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let (params, course) = (setup.params.clone(), setup.scenario.path.clone());
     let plant_fmu = setup.scenario.plant.fmu.clone();
+    let recorded = (!args.no_mcap).then(|| setup.clone());
     let (summary, rows, elapsed) = run_variant(setup, csv.as_deref())?;
+    let mcap = match (&csv, recorded) {
+        (Some(p), Some(setup)) => Some(crate::sim_mcap::write(
+            &p.with_extension("mcap"),
+            &setup,
+            &rows,
+            &label,
+        )),
+        _ => None,
+    };
     if args.json {
         let score = ddev_sim::cone_score(&params, &course, &rows);
         let mut j = summary_json(
@@ -344,8 +357,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         j["iso_cones_struck"] = score.as_ref().map(|s| s.strikes().len()).into();
         j["iso_passed"] = score.as_ref().map(|s| s.passed()).into();
         j["csv"] = csv.as_ref().map(|p| p.display().to_string()).into();
+        j["mcap"] = match &mcap {
+            Some(Ok(_)) => csv
+                .as_ref()
+                .map(|p| p.with_extension("mcap").display().to_string()),
+            _ => None,
+        }
+        .into();
         j["plant_fmu"] = plant_fmu.as_ref().map(|p| p.display().to_string()).into();
         println!("{j}");
+        if let Some(Err(e)) = mcap {
+            anyhow::bail!("the MCAP recording is incomplete: {e}");
+        }
         return Ok(());
     }
     println!(
@@ -378,6 +401,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     if let Some(p) = csv {
         println!("  csv {}", p.display());
+    }
+    match mcap {
+        Some(Ok(line)) => println!("{line}"),
+        Some(Err(e)) => anyhow::bail!("the MCAP recording is incomplete: {e}"),
+        None => {}
     }
     Ok(())
 }

@@ -239,3 +239,66 @@ fn no_mcap_writes_none_and_a_file_that_cannot_be_written_is_named_not_fatal_to_c
     assert!(t.contains("recorded    50 ticks"), "{t}");
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// `ddev sim --out` records beside its CSV what the in-process loop computed, on `ddev run`'s
+/// channels and wire types: in lockstep (where the run equals the simulation) every message
+/// of the shared channels equals the run's recording, field by field (the trace's clock
+/// stamps aside), at the same times.
+#[test]
+fn ddev_sim_records_the_same_messages_as_a_lockstep_run() {
+    let (out, p) = (out_dir("simmcap"), prefix("simmcap"));
+    let o = ddev_run(&["--dyc"], &out.join("run"), &p).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let sim_out = out.join("sim");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["sim", "--dyc", "--out"])
+        .arg(&sim_out)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(
+        t.contains("dlc_72kmh_ampc_dyc.mcap (4000 messages on 5 topics"),
+        "{t}"
+    );
+    let read = |p: std::path::PathBuf| read_channels(&std::fs::read(p).unwrap());
+    let run = read(out.join("run/dlc_72kmh_ampc_dyc.mcap"));
+    let sim = read(sim_out.join("dlc_72kmh_ampc_dyc.mcap"));
+    let strip = |mut v: serde_json::Value| {
+        if let Some(h) = v.get_mut("header").and_then(|h| h.as_object_mut()) {
+            h.remove("trace");
+        }
+        v
+    };
+    for topic in [
+        "ddev/plant/vehicle_state",
+        "ddev/ampc/steering_cmd",
+        "ddev/dyc/chassis_demand",
+        "ddev/allocator/wheel_torque_cmd",
+        "ddev/tracking",
+    ] {
+        let (r, s) = (&run[topic], &sim[topic]);
+        assert_eq!((&r.0, &r.1, &r.2), (&s.0, &s.1, &s.2), "{topic}: schema");
+        assert_eq!(s.3.len(), 800, "{topic}");
+        assert_eq!(r.3.len(), s.3.len(), "{topic}");
+        for ((tr, mr), (ts, ms)) in r.3.iter().zip(&s.3) {
+            assert_eq!(tr, ts, "{topic}: log time");
+            assert_eq!(strip(mr.clone()), strip(ms.clone()), "{topic} at {tr} ns");
+        }
+    }
+    // no CAN, sensors or Health: those exist only between processes
+    assert!(!sim.contains_key("ddev/can/vehicle"));
+    // --no-mcap: the CSV only
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["sim", "--no-mcap", "--out"])
+        .arg(out.join("bare"))
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(out.join("bare/dlc_72kmh_ampc.csv").exists());
+    assert!(!out.join("bare/dlc_72kmh_ampc.mcap").exists());
+    assert!(leftovers(&p).is_empty());
+    std::fs::remove_dir_all(&out).ok();
+}

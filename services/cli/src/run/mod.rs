@@ -6,7 +6,7 @@
 //! deadline misses.
 
 mod csv_out;
-mod derived;
+pub mod derived;
 mod mcap_run;
 mod recorder;
 mod report;

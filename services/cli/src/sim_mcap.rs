@@ -1,0 +1,115 @@
+//! `ddev sim --out DIR`'s MCAP recording, beside its CSV: what the in-process loop computed,
+//! on the channels and wire types of `ddev run`'s recording — the plant's state, the
+//! estimate (on the estimated state), the AMPC's, the DYC's and the allocator's commands and
+//! the derived `ddev/tracking` — one message per tick at its simulated time, with the run's
+//! variant as `ddev.run` metadata. The CAN frames, the sensors and Health exist only between
+//! processes: they are in `ddev run`'s recording.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use ddev_sim::{SimRow, SimSetup};
+use ddev_types::{
+    CHASSIS_DEMAND, ChassisDemand, ESTIMATED_STATE, Header, Message, STEERING_CMD, Topic,
+    VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
+};
+
+use crate::mcap_out::{McapOut, schema_json};
+use crate::run::derived::{self, TRACKING, TRACKING_TYPE};
+
+/// Write `rows` to `path`; the recording's line for the summary, or its error.
+pub fn write(
+    path: &Path,
+    setup: &SimSetup,
+    rows: &[SimRow],
+    label: &str,
+) -> Result<String, String> {
+    let mut out = McapOut::create(path);
+    let gates = setup.scenario.path.gates();
+    for r in rows {
+        let k = r.tick;
+        let s = &r.plant.state;
+        let t_ns = (s.t_s * 1e9).round() as u64;
+        let header = Header::new(k, t_ns);
+        let mu = setup.scenario.friction.nominal_mu(s.distance_m);
+        put(
+            &mut out,
+            &VEHICLE_STATE,
+            &ddev_plant_node::convert::to_wire(k, &r.plant, mu),
+        );
+        if let Some(e) = r.estimate {
+            put(&mut out, &ESTIMATED_STATE, &VehicleState::new(header, e));
+        }
+        put(
+            &mut out,
+            &STEERING_CMD,
+            &ddev_ampc_node::convert::to_wire(header, &r.ampc),
+        );
+        put(&mut out, &CHASSIS_DEMAND, &demand(header, r));
+        put(&mut out, &WHEEL_TORQUE_CMD, &torque(header, r));
+        let tracking = derived::tracking(r, gates.as_ref().map(|g| &g[..]));
+        if let Some(ch) =
+            out.channel_named(TRACKING, TRACKING_TYPE, schema_json::<derived::Tracking>)
+        {
+            out.write_json(ch, k, t_ns, &tracking);
+        }
+    }
+    let identity = [
+        ("clock", "in-process (ddev sim)".to_string()),
+        ("variant", label.to_string()),
+        ("scenario", setup.scenario.name.clone()),
+        ("ddev_version", env!("CARGO_PKG_VERSION").to_string()),
+    ];
+    out.metadata(
+        "ddev.run",
+        identity
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect::<BTreeMap<_, _>>(),
+    );
+    out.finish();
+    match &out.errors.error {
+        None => Ok(format!(
+            "  mcap {} ({} messages on {} topics; Foxglove opens it)",
+            path.display(),
+            out.messages,
+            out.channels()
+        )),
+        Some(e) => Err(e.clone()),
+    }
+}
+
+/// A wire message on its topic's channel, at its header's time.
+fn put<T: Message>(out: &mut McapOut, topic: &'static Topic, m: &T) {
+    let h = m.header();
+    if let Some(ch) = out.channel_named(topic.name, topic.type_name, schema_json::<T>) {
+        out.write_json(ch, h.seq, h.sim_time_ns, m);
+    }
+}
+
+/// The DYC's demand of a row, as the DYC node sends it.
+fn demand(header: Header, r: &SimRow) -> ChassisDemand {
+    ChassisDemand {
+        header,
+        fx_n: r.dyc.fx_n,
+        mz_nm: r.dyc.mz_nm,
+        delta_rad: r.ampc.delta_rad,
+        yaw_rate_ref_radps: r.dyc.yaw_rate_ref_radps,
+        phase_plane: r.dyc.phase_plane,
+        dyc_active: u8::from(r.dyc.active),
+        steering_fallback: u8::from(r.dyc.steering_fallback),
+        _pad: [0; 6],
+    }
+}
+
+/// The allocator's command of a row, as the allocator node sends it.
+fn torque(header: Header, r: &SimRow) -> WheelTorqueCmd {
+    WheelTorqueCmd {
+        header,
+        torque_nm: r.torque_nm,
+        delta_rad: r.ampc.delta_rad,
+        wheel_available_mask: r.available_mask,
+        status: r.allocation.solver_status() as u8,
+        _pad: [0; 6],
+    }
+}
