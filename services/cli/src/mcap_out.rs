@@ -170,6 +170,28 @@ impl McapOut {
         }
     }
 
+    /// The run's identity as the `ddev.run` metadata record.
+    pub fn identity(&mut self, entries: &[(&str, String)]) {
+        let map = entries
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect::<BTreeMap<_, _>>();
+        self.metadata("ddev.run", map);
+    }
+
+    /// The recording's line in a summary (`head`: how the line starts), or its first error.
+    pub fn describe(&self, head: &str) -> Result<String, String> {
+        match &self.errors.error {
+            None => Ok(format!(
+                "{head}{} ({} messages on {} topics; Foxglove opens it)",
+                self.path().display(),
+                self.messages,
+                self.channels()
+            )),
+            Some(e) => Err(e.clone()),
+        }
+    }
+
     /// The channels (topics) it holds.
     pub fn channels(&self) -> usize {
         self.channels.len()

@@ -5,7 +5,6 @@
 //! variant as `ddev.run` metadata. The CAN frames, the sensors and Health exist only between
 //! processes: they are in `ddev run`'s recording.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use ddev_sim::{SimRow, SimSetup};
@@ -60,23 +59,9 @@ pub fn write(
         ("scenario", setup.scenario.name.clone()),
         ("ddev_version", env!("CARGO_PKG_VERSION").to_string()),
     ];
-    out.metadata(
-        "ddev.run",
-        identity
-            .into_iter()
-            .map(|(k, v)| (k.to_string(), v))
-            .collect::<BTreeMap<_, _>>(),
-    );
+    out.identity(&identity);
     out.finish();
-    match &out.errors.error {
-        None => Ok(format!(
-            "  mcap {} ({} messages on {} topics; Foxglove opens it)",
-            path.display(),
-            out.messages,
-            out.channels()
-        )),
-        Some(e) => Err(e.clone()),
-    }
+    out.describe("  mcap ")
 }
 
 /// A wire message on its topic's channel, at its header's time.

@@ -2,7 +2,6 @@
 //! misses (from the run's JSON-lines log, on `ddev/deadline_misses`), the run spec and the
 //! config files it names as attachments, and the run's identity as `ddev.run` metadata.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use ddev_runtime::RunSpec;
@@ -47,28 +46,14 @@ pub fn finish(out: &mut McapOut, spec: &RunSpec, spec_path: &Path, label: &str) 
         ("scenario", spec.scenario.display().to_string()),
         ("ddev_version", env!("CARGO_PKG_VERSION").to_string()),
     ];
-    out.metadata(
-        "ddev.run",
-        identity
-            .into_iter()
-            .map(|(k, v)| (k.to_string(), v))
-            .collect::<BTreeMap<_, _>>(),
-    );
+    out.identity(&identity);
     out.finish();
 }
 
 /// The recording's line of `ddev run`'s outputs (`Err`: it is incomplete, with the first
 /// error).
 pub fn describe(out: &McapOut) -> Result<String, String> {
-    match &out.errors.error {
-        None => Ok(format!(
-            "  mcap        {} ({} messages on {} topics; Foxglove opens it)",
-            out.path().display(),
-            out.messages,
-            out.channels()
-        )),
-        Some(e) => Err(e.clone()),
-    }
+    out.describe("  mcap        ")
 }
 
 /// Every line of the run's deadline log that parses, at its tick's time.
