@@ -302,3 +302,51 @@ fn ddev_sim_records_the_same_messages_as_a_lockstep_run() {
     assert!(leftovers(&p).is_empty());
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// A realtime recording replays at its recorded pace (`--rate` faster): the DYC, driven by
+/// the recorded drive, publishes what the recorded DYC did (its inputs are the recording's).
+#[test]
+fn a_realtime_recording_replays_at_its_pace() {
+    let (out, p) = (out_dir("rtreplay"), prefix("rtreplay"));
+    let o = ddev_run(
+        &["configs/deploy/realtime.toml", "--dyc", "--duration", "2"],
+        &out,
+        &p,
+    )
+    .output()
+    .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let file = out.join("dlc_72kmh_ampc_dyc.mcap");
+    let replay = |rate: &str| {
+        let start = std::time::Instant::now();
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_ddev"))
+            .args([
+                "replay",
+                file.to_str().unwrap(),
+                "--node",
+                "dyc",
+                "--rate",
+                rate,
+            ])
+            .current_dir(&out)
+            .output()
+            .unwrap();
+        (text(&o), o.status.success(), start.elapsed().as_secs_f64())
+    };
+    for (rate, at_least_s) in [("1", 1.5), ("4", 0.3)] {
+        let (t, ok, wall) = replay(rate);
+        assert!(ok, "{t}");
+        assert!(t.contains("→ dyc (realtime,"), "{t}");
+        let line = t
+            .lines()
+            .find(|l| l.contains("ddev/dyc/chassis_demand"))
+            .unwrap();
+        let compared: u64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
+        assert!(compared >= 180, "{line}");
+        assert!(line.contains(" 0 differ"), "{line}");
+        // the recorded pace: 2 s of drive take about 2 s (a quarter at --rate 4)
+        assert!(wall >= at_least_s, "--rate {rate}: {wall} s");
+    }
+    assert!(leftovers(&p).is_empty());
+    std::fs::remove_dir_all(&out).ok();
+}
