@@ -50,12 +50,6 @@ pub fn finish(out: &mut McapOut, spec: &RunSpec, spec_path: &Path, label: &str) 
     out.finish();
 }
 
-/// The recording's line of `ddev run`'s outputs (`Err`: it is incomplete, with the first
-/// error).
-pub fn describe(out: &McapOut) -> Result<String, String> {
-    out.describe("  mcap        ")
-}
-
 /// Every line of the run's deadline log that parses, at its tick's time.
 fn add_deadline_misses(out: &mut McapOut, spec: &RunSpec) {
     let Ok(text) = std::fs::read_to_string(&spec.deadline_log) else {

@@ -165,7 +165,12 @@ pub fn print_outputs(
         ),
     }
     let mut lost: Vec<String> = rec.csv_error.iter().cloned().collect();
-    match rec.outputs.mcap.as_ref().map(super::mcap_run::describe) {
+    match rec
+        .outputs
+        .mcap
+        .as_ref()
+        .map(|m| m.describe("  mcap        "))
+    {
         Some(Ok(line)) => println!("{line}"),
         Some(Err(e)) => {
             println!(
