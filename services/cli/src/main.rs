@@ -21,6 +21,7 @@ mod monitor;
 mod open_loop;
 mod output_errors;
 mod plot;
+mod record;
 mod record_sink;
 mod replay;
 mod run;
@@ -79,6 +80,9 @@ enum Command {
     },
     /// The man page (roff), to stdout: `ddev man > ddev.1; man ./ddev.1`.
     Man,
+    /// The recorder of a deployed stack (unit ddev-recorder.service): every topic into
+    /// rotating MCAP files within the disk limits of the spec's `[recording]`, optionally live.
+    Record(record::Args),
     /// A live view of a running stack: every node's health and the per-hop latency.
     Monitor(monitor::Args),
     /// Drive one node (ampc, dyc, allocator, estimator) with the inputs of a `ddev run`
@@ -120,6 +124,7 @@ fn main() -> ExitCode {
         Command::Man => clap_mangen::Man::new(Cli::command())
             .render(&mut std::io::stdout())
             .map_err(Into::into),
+        Command::Record(args) => record::run(&args),
         Command::Monitor(args) => monitor::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::Echo(args) => topic_tools::echo(&args),

@@ -36,11 +36,18 @@ pub struct McapOut {
 
 impl McapOut {
     pub fn create(path: &Path) -> Self {
+        Self::create_chunked(path, mcap::WriteOptions::DEFAULT_CHUNK_SIZE)
+    }
+
+    /// A file whose chunks hold `chunk_bytes` of messages before compression (a file with a
+    /// size limit wants small ones: it grows a chunk at a time).
+    pub fn create_chunked(path: &Path, chunk_bytes: u64) -> Self {
         let mut out = Self::create_closed(path);
         let opened = std::fs::File::create(path).map_err(mcap::McapError::from);
         let writer = opened.and_then(|f| {
             mcap::WriteOptions::new()
                 .compression(Some(mcap::Compression::Lz4))
+                .chunk_size(Some(chunk_bytes))
                 .profile("")
                 .create(BufWriter::new(f))
         });
@@ -190,6 +197,11 @@ impl McapOut {
             )),
             Some(e) => Err(e.clone()),
         }
+    }
+
+    /// How large the file is on disk so far (the chunk being filled not counted).
+    pub fn file_bytes(&self) -> u64 {
+        std::fs::metadata(self.path()).map_or(0, |m| m.len())
     }
 
     /// The channels (topics) it holds.

@@ -15,6 +15,7 @@ use ddev_types::{Message, Topic};
 
 use crate::live::{LiveServer, LiveStats};
 use crate::mcap_out::{McapOut, schema_json};
+use crate::record::folder::Folder;
 
 /// Messages waiting for the writer at most (~20 s of a run's topics).
 const BACKLOG: usize = 1 << 16;
@@ -26,6 +27,8 @@ const WAKE: Duration = Duration::from_millis(50);
 pub struct Outputs {
     pub mcap: Option<McapOut>,
     pub live: Option<LiveServer>,
+    /// `ddev record`: the folder the MCAP files rotate in (None: one file, `ddev run`'s).
+    pub folder: Option<Folder>,
     /// One message's JSON, reused.
     buf: Vec<u8>,
 }
@@ -52,10 +55,17 @@ impl Outputs {
         if serde_json::to_writer(&mut self.buf, value).is_err() {
             return; // our own types always serialise; nothing to record otherwise
         }
-        if let Some(out) = &mut self.mcap
-            && let Some(ch) = out.channel_named(name, type_name, schema)
-        {
-            out.write_bytes(ch, seq, time_ns, &self.buf);
+        match &mut self.mcap {
+            Some(out) => {
+                if let Some(ch) = out.channel_named(name, type_name, schema) {
+                    out.write_bytes(ch, seq, time_ns, &self.buf);
+                }
+            }
+            None => {
+                if let Some(f) = &mut self.folder {
+                    f.unrecorded += 1; // paused: the disk is short of space
+                }
+            }
         }
         if let Some(live) = &mut self.live {
             live.publish(name, time_ns, &self.buf);
@@ -77,20 +87,42 @@ pub struct RecordSink {
 pub struct Finished {
     pub mcap: Option<McapOut>,
     pub live: Option<LiveStats>,
+    pub folder: Option<Folder>,
 }
 
 impl RecordSink {
     /// The writer thread, with the MCAP file (`mcap`) and/or the live view (`live`).
     pub fn spawn(mcap: Option<&Path>, live: Option<LiveServer>) -> Self {
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(BACKLOG);
         let file = mcap.map(Path::to_path_buf);
+        let path = file.clone();
+        Self::spawn_with(path, live, None, move || {
+            file.as_deref().map(McapOut::create)
+        })
+    }
+
+    /// The writer thread with a folder of rotating files (`ddev record`) and/or the live view.
+    pub fn spawn_rotating(folder: Folder, live: Option<LiveServer>) -> Self {
+        Self::spawn_with(None, live, Some(folder), || None)
+    }
+
+    fn spawn_with(
+        mcap_path: Option<PathBuf>,
+        live: Option<LiveServer>,
+        folder: Option<Folder>,
+        open: impl FnOnce() -> Option<McapOut> + Send + 'static,
+    ) -> Self {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(BACKLOG);
         let writer = std::thread::spawn(move || {
             lowest_priority();
             let mut out = Outputs {
-                mcap: file.as_deref().map(McapOut::create),
+                mcap: open(),
                 live,
+                folder,
                 buf: Vec::new(),
             };
+            if let Some(f) = &mut out.folder {
+                f.tend(&mut out.mcap); // the first file
+            }
             loop {
                 std::thread::sleep(WAKE);
                 if let Some(live) = &mut out.live {
@@ -106,6 +138,9 @@ impl RecordSink {
                 if let Some(live) = &mut out.live {
                     live.flush();
                 }
+                if let Some(f) = &mut out.folder {
+                    f.tend(&mut out.mcap);
+                }
                 if !more {
                     return out;
                 }
@@ -114,7 +149,7 @@ impl RecordSink {
         Self {
             tx,
             writer,
-            mcap_path: mcap.map(Path::to_path_buf),
+            mcap_path,
             dropped: 0,
         }
     }
@@ -148,19 +183,23 @@ impl RecordSink {
     pub fn finish(self) -> Finished {
         drop(self.tx);
         let out = self.writer.join();
-        let (mut mcap, live) = match out {
-            Ok(out) => (out.mcap, out.live.map(LiveServer::close)),
+        let (mut mcap, live, mut folder) = match out {
+            Ok(out) => (out.mcap, out.live.map(LiveServer::close), out.folder),
             Err(_) => (
                 self.mcap_path
                     .as_deref()
                     .map(|p| McapOut::failed(p, "the recording's writer thread panicked")),
                 None,
+                None,
             ),
         };
-        if let Some(m) = &mut mcap {
+        if let Some(f) = &mut folder {
+            f.close(&mut mcap); // each file closes itself; the lost are the folder's
+            f.lost += self.dropped;
+        } else if let Some(m) = &mut mcap {
             m.lost(self.dropped);
         }
-        Finished { mcap, live }
+        Finished { mcap, live, folder }
     }
 }
 

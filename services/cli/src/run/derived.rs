@@ -12,13 +12,22 @@ use ddev_runtime::latency::HOPS;
 use ddev_types::Health;
 use ddev_vehicle::path::Gate;
 
-use crate::live::LiveChannel;
+use crate::live::{LiveChannel, LiveServer};
 use crate::mcap_out::schema_json;
 
 pub const LATENCY: &str = "ddev/latency";
 pub const LATENCY_TYPE: &str = "ddev.TickLatency";
 pub const TRACKING: &str = "ddev/tracking";
 pub const TRACKING_TYPE: &str = "ddev.Tracking";
+
+/// The live view on `listener`: every topic of the topic table and the two derived channels.
+pub fn live_server(listener: &std::net::TcpListener) -> anyhow::Result<LiveServer> {
+    use anyhow::Context;
+    let listener = listener.try_clone().context("the live view's socket")?;
+    let mut channels = crate::live::topic_channels();
+    channels.extend(live_channels());
+    LiveServer::new(listener, channels).context("the live view's socket")
+}
 
 /// The live view's channels for the two.
 pub fn live_channels() -> [LiveChannel; 2] {

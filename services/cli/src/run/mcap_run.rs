@@ -14,6 +14,25 @@ pub const DEADLINE_MISSES: &str = "ddev/deadline_misses";
 
 pub fn finish(out: &mut McapOut, spec: &RunSpec, spec_path: &Path, label: &str) {
     add_deadline_misses(out, spec);
+    for (name, bytes) in config_files(spec, spec_path, "ddev run") {
+        out.attach(&name, "application/toml", &bytes);
+    }
+    let identity = [
+        ("prefix", spec.prefix.clone()),
+        ("clock", format!("{:?}", spec.topology.clock).to_lowercase()),
+        ("events", spec.topology.events.name().to_string()),
+        ("period_ms", spec.period_ms.to_string()),
+        ("variant", label.to_string()),
+        ("scenario", spec.scenario.display().to_string()),
+        ("ddev_version", env!("CARGO_PKG_VERSION").to_string()),
+    ];
+    out.identity(&identity);
+    out.finish();
+}
+
+/// The run spec and every config file it names, (path, bytes), as a recording attaches
+/// them; a file that cannot be read is named on stderr (`who: …`) and left out.
+pub fn config_files(spec: &RunSpec, spec_path: &Path, who: &str) -> Vec<(String, Vec<u8>)> {
     let mut files = vec![spec_path.to_path_buf()];
     files.extend(
         [
@@ -28,26 +47,19 @@ pub fn finish(out: &mut McapOut, spec: &RunSpec, spec_path: &Path, label: &str) 
         .chain(spec.estimator.as_ref())
         .cloned(),
     );
-    for f in files {
-        match std::fs::read(&f) {
-            Ok(bytes) => out.attach(&f.display().to_string(), "application/toml", &bytes),
-            Err(e) => eprintln!(
-                "ddev run: {}: {e} (not attached to the recording)",
-                f.display()
-            ),
-        }
-    }
-    let identity = [
-        ("prefix", spec.prefix.clone()),
-        ("clock", format!("{:?}", spec.topology.clock).to_lowercase()),
-        ("events", spec.topology.events.name().to_string()),
-        ("period_ms", spec.period_ms.to_string()),
-        ("variant", label.to_string()),
-        ("scenario", spec.scenario.display().to_string()),
-        ("ddev_version", env!("CARGO_PKG_VERSION").to_string()),
-    ];
-    out.identity(&identity);
-    out.finish();
+    files
+        .into_iter()
+        .filter_map(|f| match std::fs::read(&f) {
+            Ok(bytes) => Some((f.display().to_string(), bytes)),
+            Err(e) => {
+                eprintln!(
+                    "{who}: {}: {e} (not attached to the recording)",
+                    f.display()
+                );
+                None
+            }
+        })
+        .collect()
 }
 
 /// Every line of the run's deadline log that parses, at its tick's time.

@@ -7,11 +7,11 @@
 
 mod csv_out;
 pub mod derived;
-mod mcap_run;
+pub mod mcap_run;
 mod recorder;
 mod report;
 mod spec;
-mod taps;
+pub mod taps;
 mod tick_row;
 
 use std::path::{Path, PathBuf};

@@ -23,7 +23,6 @@ use super::derived::{self, LATENCY, LATENCY_TYPE, TRACKING, TRACKING_TYPE};
 use super::taps::{self, Tap};
 use super::tick_row::{TickMessages, sim_row};
 use crate::csv_schema::{self, Source};
-use crate::live::LiveServer;
 use crate::record_sink::{Finished, RecordSink};
 
 pub struct Recorder {
@@ -205,13 +204,7 @@ impl Recorder {
         // an observer: a file that cannot be written is named once and counted, and the
         // recording (and the control loop) go on; every row is flushed as it is written
         let mut csv_out = CsvOut::create(&job.csv_path);
-        let live = job.live.as_ref().map(|l| {
-            let listener = l.try_clone().context("the live view's socket")?;
-            let mut channels = crate::live::topic_channels();
-            channels.extend(derived::live_channels());
-            LiveServer::new(listener, channels).context("the live view's socket")
-        });
-        let live = live.transpose()?;
+        let live = job.live.as_ref().map(derived::live_server).transpose()?;
         let mut mcap = (job.mcap_path.is_some() || live.is_some())
             .then(|| RecordSink::spawn(job.mcap_path.as_deref(), live));
         csv_out.write(csv_schema::header());
@@ -288,6 +281,7 @@ impl Recorder {
                 None => Finished {
                     mcap: None,
                     live: None,
+                    folder: None,
                 },
             },
             summary: summary.finish(),

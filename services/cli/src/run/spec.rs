@@ -77,6 +77,7 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
         solver_fault_every: 0,
         plant_checkpoint: Some(dir.join("plant_checkpoint.txt")),
         ampc_garbage_ticks: None,
+        recording: None,
     };
     crate::fault::apply_to_spec(&v.faults, &mut spec, setup.control_period_s);
     ddev_vehicle::config::Validate::validate(&spec)

@@ -47,6 +47,7 @@ pub fn realtime_spec(tag: &str, out: &Path, ticks: u64) -> RunSpec {
         solver_fault_every: 0,
         plant_checkpoint: None,
         ampc_garbage_ticks: None,
+        recording: None,
     }
 }
 

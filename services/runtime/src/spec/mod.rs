@@ -3,6 +3,7 @@
 
 mod checks;
 mod injection;
+mod recording;
 mod topology;
 
 use std::path::PathBuf;
@@ -16,6 +17,7 @@ use crate::RuntimeError;
 use checks::check_node;
 pub use checks::{MAX_PREFIX_LEN, MAX_TICKS, PERIOD_MS, check_period_ms, check_prefix};
 pub use injection::{Crash, Delay};
+pub use recording::Recording;
 pub use topology::{
     Budgets, CanBackend, CanSpec, Clock, MAX_RESTARTS, MAX_SUPERVISION_MS, Restart, Supervision,
     Topology,
@@ -65,6 +67,9 @@ impl Validate for RunSpec {
                 "(none)",
                 "allowed: a folder, required with publisher_check = \"supervisor\"",
             ));
+        }
+        if let Some(r) = &self.recording {
+            r.validate().map_err(|e| e.within("recording"))?;
         }
         if let Some(c) = &self.crash {
             check_node("crash.node", &c.node)?;
@@ -142,6 +147,9 @@ pub struct RunSpec {
     /// huge values, an unknown status, a repeated seq) on the ticks in [from, to).
     #[serde(default)]
     pub ampc_garbage_ticks: Option<(u64, u64)>,
+    /// What the systemd recorder (`ddev record`) writes where; absent: it cannot start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recording: Option<Recording>,
 }
 
 impl RunSpec {
@@ -167,8 +175,16 @@ impl RunSpec {
             .position(|a| a == "--spec")
             .and_then(|i| args.get(i + 1))
             .ok_or_else(|| err("usage: --spec FILE".into()))?;
-        let spec: Self = ddev_vehicle::config::load_toml(std::path::Path::new(path))
-            .map_err(|e| err(e.to_string()))?;
+        Self::load(std::path::Path::new(path))
+    }
+
+    /// Read and validate the spec at `path`, then take it as this process's: the publishers
+    /// it trusts and iceoryx2's root folder.
+    pub fn load(path: &std::path::Path) -> Result<Self, RuntimeError> {
+        let spec: Self = ddev_vehicle::config::load_toml(path).map_err(|e| RuntimeError::Node {
+            name: "spec".into(),
+            reason: e.to_string(),
+        })?;
         spec.trust_publishers();
         if let Some(root) = &spec.iceoryx2_root {
             crate::ports::set_root_path(root);

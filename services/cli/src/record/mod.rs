@@ -1,0 +1,156 @@
+//! `ddev record --spec RUN.toml`: the recorder of a deployed stack (unit
+//! `ddev-recorder.service`, off unless enabled). It subscribes to every topic of the run —
+//! sensors, commands, CAN frames both ways, every Health — and writes them to rotating MCAP
+//! files in the spec's `[recording]` folder within its disk limits (see [`folder`]), with
+//! `ddev/latency` derived from the bridge's Health; optionally it serves them live on the
+//! Foxglove WebSocket protocol. A pure observer: drain-only subscribers (no producer waits
+//! for it or wakes it), its writer thread at nice 19, and under systemd its own low CPU and
+//! I/O priority on the non-control core.
+
+pub mod folder;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use ddev_runtime::systemd::{self as sd, Heartbeat};
+use ddev_runtime::{RunSpec, Sub};
+use ddev_types::{Health, health_topic};
+
+use crate::record_sink::RecordSink;
+use crate::run::derived::{self, LATENCY, LATENCY_TYPE};
+use crate::run::taps;
+use folder::Folder;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The run spec of the deployed stack (its prefix, iceoryx2 root and `[recording]`).
+    #[arg(long)]
+    pub spec: PathBuf,
+    /// Record into this folder instead of `recording.dir`.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Instead of `recording.max_file_mib`: begin the next file past this size, MiB.
+    #[arg(long)]
+    pub max_file_mib: Option<f64>,
+    /// Instead of `recording.max_total_mib`: delete the oldest files past this total, MiB.
+    #[arg(long)]
+    pub max_total_mib: Option<f64>,
+    /// Instead of `recording.foxglove`: serve the topics live on this address.
+    #[arg(long, value_name = "ADDR")]
+    pub foxglove: Option<String>,
+}
+
+/// How often the recorder drains its subscribers (each buffers 64 samples: 0.64 s at 100 Hz).
+const DRAIN: Duration = Duration::from_millis(10);
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    ddev_runtime::telemetry::init_tracing();
+    let spec = RunSpec::load(&args.spec)?;
+    let mut limits = spec.recording.clone().with_context(|| {
+        format!(
+            "{}: no [recording] table (dir, max_file_mib, max_total_mib, min_free_mib)",
+            args.spec.display()
+        )
+    })?;
+    if let Some(d) = &args.out {
+        limits.dir = std::path::absolute(d)?;
+    }
+    limits.max_file_mib = args.max_file_mib.unwrap_or(limits.max_file_mib);
+    limits.max_total_mib = args.max_total_mib.unwrap_or(limits.max_total_mib);
+    if args.foxglove.is_some() {
+        limits.foxglove.clone_from(&args.foxglove);
+    }
+    limits
+        .validate()
+        .map_err(|e| anyhow::anyhow!("recording.{e}"))?;
+    // the live view's socket is bound before anything is subscribed: a port in use fails now
+    let live = match &limits.foxglove {
+        Some(a) => Some(crate::live::bind(a.parse()?)?),
+        None => None,
+    };
+    let identity = vec![
+        ("prefix", spec.prefix.clone()),
+        ("spec", args.spec.display().to_string()),
+        ("period_ms", spec.period_ms.to_string()),
+        ("ddev_version", env!("CARGO_PKG_VERSION").to_string()),
+    ];
+    let configs = crate::run::mcap_run::config_files(&spec, &args.spec, "ddev record");
+    let folder = Folder::new(&limits, configs, identity)?;
+    ddev_runtime::signals::install();
+
+    let node = spec.node("recorder")?;
+    let bridge = health_topic("can-bridge")
+        .and_then(|t| ddev_types::find_topic(t.name))
+        .context("the bridge's Health topic")?;
+    let bridge_health = Sub::<Health>::open_drain_only(&node, bridge, 64)?;
+    let taps = taps::open(&node, &[bridge.name])?;
+    let serving = live.as_ref().and_then(|l| l.local_addr().ok());
+    let live = live.as_ref().map(derived::live_server).transpose()?;
+    let mut sink = RecordSink::spawn_rotating(folder, live);
+    eprintln!(
+        "ddev record: {} topics of {} into {} (files of {} MiB, {} MiB in all, paused below {} MiB free){}",
+        taps.len() + 1,
+        spec.prefix,
+        limits.dir.display(),
+        limits.max_file_mib,
+        limits.max_total_mib,
+        limits.min_free_mib,
+        serving.map_or(String::new(), |a| format!("; live view on ws://{a}")),
+    );
+    let beat = Arc::new(Heartbeat::default());
+    sd::start_watchdog("recorder", beat.clone());
+    sd::notify_ready("recorder");
+
+    let (started, mut cycles) = (Instant::now(), 0u64);
+    let mut failure = None;
+    while !ddev_runtime::signals::termination_requested() {
+        let drained = taps::drain(&taps, &mut sink).and_then(|_| {
+            Ok(bridge_health.drain(|h| {
+                sink.write(bridge, h);
+                let (seq, time) = (h.header.seq, h.header.sim_time_ns);
+                sink.write_named(LATENCY, LATENCY_TYPE, seq, time, derived::latency(seq, &h));
+            })?)
+        });
+        if let Err(e) = drained {
+            failure = Some(e);
+            break;
+        }
+        cycles += 1;
+        beat.beats.store(cycles, Ordering::Relaxed);
+        std::thread::sleep(DRAIN);
+    }
+    beat.stop.store(true, Ordering::Relaxed);
+    sd::notify_stopping("recorder", cycles);
+    let finished = sink.finish();
+    if let Some(f) = &finished.folder {
+        eprintln!(
+            "ddev record: {:.1} s: {} file(s) in {}, {} messages; {} deleted to stay within \
+             {} MiB; {} not recorded (short of space: {} pause(s)), {} lost (writer behind)",
+            started.elapsed().as_secs_f64(),
+            f.closed,
+            f.dir().display(),
+            f.messages,
+            f.deleted,
+            limits.max_total_mib,
+            f.unrecorded,
+            f.pauses,
+            f.lost,
+        );
+        if let Some(e) = &f.error {
+            eprintln!("ddev record: warning: {e}");
+        }
+    }
+    if let Some(l) = &finished.live {
+        eprintln!(
+            "ddev record: live view: {} client(s), {} message(s) sent; {} refused, {} dropped",
+            l.clients, l.sent, l.refused, l.dropped
+        );
+    }
+    match failure {
+        Some(e) => Err(e.context("receiving")),
+        None => Ok(()),
+    }
+}
