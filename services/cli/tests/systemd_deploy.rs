@@ -59,8 +59,21 @@ fn the_vehicle_target_starts_no_plant_and_the_hil_target_adds_it() {
         !vehicle.iter().any(|u| u.contains("plant")),
         "the vehicle target starts the simulator: {vehicle:?}"
     );
+    assert!(
+        !vehicle.iter().any(|u| u.contains("recorder")),
+        "the recorder is off on the vehicle unless enabled: {vehicle:?}"
+    );
     let hil = wants(&dir.join("ddev-hil.target"));
-    assert_eq!(hil, ["ddev.target", "ddev-plant.service"]);
+    assert_eq!(
+        hil,
+        ["ddev.target", "ddev-plant.service", "ddev-recorder.service"]
+    );
+    let recorder = unit(&dir.join("ddev-recorder.service"));
+    assert_eq!(recorder["PartOf"], "ddev.target");
+    assert_eq!(
+        recorder["WantedBy"], "ddev.target",
+        "enabling it adds it to the vehicle"
+    );
     let plant = unit(&dir.join("ddev-plant.service"));
     assert_eq!(plant["PartOf"], "ddev-hil.target");
     assert_eq!(plant["WantedBy"], "ddev-hil.target");
@@ -136,6 +149,14 @@ struct Started {
     stop_timeout: Duration,
 }
 
+/// A test that fails part-way leaves no unit's process behind.
+impl Drop for Started {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
 fn listen(socket: UnixDatagram, into: Arc<Mutex<Vec<(Instant, String)>>>) {
     std::thread::spawn(move || {
         socket
@@ -199,16 +220,34 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
     std::fs::create_dir_all(&notify_dir).unwrap();
     std::fs::set_permissions(&notify_dir, std::fs::Permissions::from_mode(0o755)).unwrap();
 
+    // the recorder first (it records from the first tick), once as shipped and once more with
+    // small disk limits (its ExecStart= line plus overrides), then the nodes
+    let small = root.join("var/lib/ddev/small");
+    let small_limits = ["--max-file-mib", "0.2", "--max-total-mib", "0.8"];
+    let mut launches: Vec<(&'static str, &str, Vec<String>)> = vec![
+        ("recorder", "recorder", Vec::new()),
+        ("recorder-small", "recorder", {
+            let mut a = vec!["--out".to_string(), small.display().to_string()];
+            a.extend(small_limits.map(String::from));
+            a
+        }),
+    ];
+    launches.extend(NODES.map(|n| (n, n, Vec::new())));
     let mut nodes: Vec<Started> = Vec::new();
-    for name in NODES {
-        let u = unit(&root.join(format!("usr/lib/systemd/system/ddev-{name}.service")));
+    for (name, unit_name, extra) in launches {
+        let u = unit(&root.join(format!("usr/lib/systemd/system/ddev-{unit_name}.service")));
         assert_eq!(u["Type"], "notify");
         assert_eq!(u["User"], "ddev");
-        let exec: Vec<&str> = u["ExecStart"].split_whitespace().collect();
+        let mut exec: Vec<&str> = u["ExecStart"].split_whitespace().collect();
+        let program = match unit_name {
+            "recorder" => "/usr/bin/ddev".to_string(),
+            n => format!("/usr/bin/ddev-{n}"),
+        };
         assert!(
-            exec[0].ends_with(&format!("/usr/bin/ddev-{name}")),
+            exec[0].ends_with(&program),
             "ExecStart= runs the node's own binary: {exec:?}"
         );
+        exec.extend(extra.iter().map(String::as_str));
         let sock_path = notify_dir.join(format!("{name}.sock"));
         let socket = UnixDatagram::bind(&sock_path).unwrap();
         std::fs::set_permissions(&sock_path, std::fs::Permissions::from_mode(0o777)).unwrap();
@@ -340,6 +379,7 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
             .unwrap();
         assert_eq!(String::from_utf8_lossy(&owner.stdout).trim(), "ddev");
     }
+    recordings_are_whole_and_within_their_limits(&root, &small);
     // every node stopped cleanly: of the run's iceoryx2 files only the management segment
     // iceoryx2 keeps per prefix is left (removed here, as `ddev run` does)
     for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
@@ -350,6 +390,117 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
         }
     }
     let _ = std::fs::remove_dir_all(&root);
+}
+
+/// The recordings of a folder (ours by name), oldest first.
+fn recordings(dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    files.sort();
+    files
+}
+
+/// Per topic, the `header.seq` of each message of an MCAP file (read with the `mcap` crate,
+/// which also checks the summary and index a clean stop writes).
+fn seqs_per_topic(path: &Path) -> BTreeMap<String, Vec<u64>> {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap();
+    assert!(
+        summary.is_some(),
+        "{}: no summary (not closed)",
+        path.display()
+    );
+    let names: Vec<String> = summary
+        .unwrap()
+        .attachment_indexes
+        .iter()
+        .map(|a| a.name.clone())
+        .collect();
+    assert!(
+        names.iter().any(|n| n.ends_with("etc/ddev/run.toml")),
+        "{}: the run spec is attached: {names:?}",
+        path.display()
+    );
+    let mut out: BTreeMap<String, Vec<u64>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let json: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let seq = json["header"]["seq"].as_u64().or(json["tick"].as_u64());
+        out.entry(m.channel.topic.clone())
+            .or_default()
+            .push(seq.unwrap_or(0));
+    }
+    out
+}
+
+/// The shipped recorder left one whole file with every topic of the HIL stack; the one with
+/// small limits rotated, deleted its oldest files to stay within its total and lost no tick
+/// at a rotation.
+fn recordings_are_whole_and_within_their_limits(root: &Path, small: &Path) {
+    use ddev_types::{
+        CAN_FEEDBACK, CHASSIS_DEMAND, ESTIMATED_STATE, STEERING_CMD, VEHICLE_STATE,
+        WHEEL_TORQUE_CMD,
+    };
+    let files = recordings(&root.join("var/lib/ddev/recordings"));
+    assert_eq!(files.len(), 1, "{files:?}");
+    let topics = seqs_per_topic(&files[0]);
+    let mut expected: Vec<String> = [
+        VEHICLE_STATE,
+        ESTIMATED_STATE,
+        STEERING_CMD,
+        CHASSIS_DEMAND,
+        WHEEL_TORQUE_CMD,
+    ]
+    .iter()
+    .map(|t| t.name.to_string())
+    .collect();
+    expected.extend(NODES.map(|n| health_topic(n).unwrap().name.to_string()));
+    expected.push("ddev/latency".into());
+    for t in &expected {
+        let n = topics.get(t).map_or(0, Vec::len);
+        assert!(
+            n >= 250,
+            "{t}: {n} messages in 3 s of control: {:?}",
+            topics.keys()
+        );
+    }
+    for bus in [CAN_BUS.name, CAN_FEEDBACK.name] {
+        let n = topics.get(bus).map_or(0, Vec::len);
+        assert!(n >= 1250, "{bus}: {n} frames");
+    }
+
+    let files = recordings(small);
+    let names: Vec<String> = files
+        .iter()
+        .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    let last: u32 = names.last().unwrap()[16..22].parse().unwrap();
+    assert!(last >= 3, "rotated past 0.2 MiB: {names:?}");
+    assert!(
+        !names[0].ends_with("-000000.mcap"),
+        "the oldest deleted: {names:?}"
+    );
+    let total: u64 = files.iter().map(|f| f.metadata().unwrap().len()).sum();
+    // the total as begun within 0.8 MiB; the last file may exceed 0.2 MiB by a chunk and its
+    // attachments and index
+    assert!(total <= 838_860 + 65_536, "{total} bytes in {names:?}");
+    let mut seqs: Vec<u64> = Vec::new();
+    for f in &files {
+        seqs.extend(&seqs_per_topic(f)[VEHICLE_STATE.name]);
+    }
+    assert!(seqs.len() > 20, "{seqs:?}");
+    for w in seqs.windows(2) {
+        assert_eq!(w[1], w[0] + 1, "a state lost between files {names:?}");
+    }
+    let stderr = std::fs::read_to_string(root.join("recorder-small.stderr")).unwrap();
+    assert!(
+        stderr.contains(" deleted to stay within 0.8 MiB"),
+        "{stderr}"
+    );
 }
 
 /// Run by the test above as the nodes' user: 3 s of every node's Health and the bus.

@@ -181,10 +181,7 @@ impl RunSpec {
     /// Read and validate the spec at `path`, then take it as this process's: the publishers
     /// it trusts and iceoryx2's root folder.
     pub fn load(path: &std::path::Path) -> Result<Self, RuntimeError> {
-        let spec: Self = ddev_vehicle::config::load_toml(path).map_err(|e| RuntimeError::Node {
-            name: "spec".into(),
-            reason: e.to_string(),
-        })?;
+        let spec: Self = ddev_vehicle::config::load_toml(path)?;
         spec.trust_publishers();
         if let Some(root) = &spec.iceoryx2_root {
             crate::ports::set_root_path(root);
