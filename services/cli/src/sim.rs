@@ -220,13 +220,13 @@ pub fn plant_fmu(scenario: &ddev_plant::Scenario) -> anyhow::Result<Option<FmuPl
 }
 
 /// `ddev sim --json`: the summary's figures under their names, with units in the names.
-fn summary_json(
+pub fn summary_json(
     scenario: &str,
     label: &str,
     period_ms: u32,
     s: &Summary,
     wall_s: f64,
-    rows: &[SimRow],
+    ticks: u64,
 ) -> serde_json::Value {
     let est = s.estimation.as_ref().map(|e| {
         serde_json::json!({
@@ -237,7 +237,7 @@ fn summary_json(
         })
     });
     serde_json::json!({
-        "scenario": scenario, "variant": label, "ticks": rows.len(), "period_ms": period_ms,
+        "scenario": scenario, "variant": label, "ticks": ticks, "period_ms": period_ms,
         "simulated_s": s.duration_s, "wall_s": wall_s,
         "rms_lateral_error_m": s.rms_lateral_error_m,
         "max_abs_lateral_error_m": s.max_abs_lateral_error_m,
@@ -352,7 +352,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             args.variant.period_ms,
             &summary,
             elapsed,
-            &rows,
+            rows.len() as u64,
         );
         j["iso_cones_struck"] = score.as_ref().map(|s| s.strikes().len()).into();
         j["iso_passed"] = score.as_ref().map(|s| s.passed()).into();

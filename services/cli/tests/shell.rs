@@ -3,6 +3,7 @@
 
 #![allow(clippy::unwrap_used)]
 
+use std::path::Path;
 use std::process::Command;
 
 fn ddev(args: &[&str]) -> std::process::Output {
@@ -105,6 +106,54 @@ fn sim_json_carries_the_figures_the_text_summary_prints() {
     assert_eq!(v["ticks"], 800);
     assert_eq!(v["variant"], "ampc_dyc");
     assert!(v["dyc_active_s"].as_f64().unwrap() > 0.0);
+}
+
+/// `ddev run --json`: one JSON object on stdout (no text), its figures those of `ddev sim
+/// --json` for the same variant (lockstep equals the in-process loop), the latency of every
+/// hop over every tick, each node's counters and the outputs that exist.
+#[test]
+fn run_json_is_the_report_as_one_object_with_the_sims_figures() {
+    let out = std::env::temp_dir().join(format!("ddev-runjson-{}", std::process::id()));
+    let prefix = format!("ddevtest_runjson_{}_", std::process::id());
+    let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["run", "--dyc", "--json", "--prefix", &prefix])
+        .arg("--out")
+        .arg(&out)
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let sim = ddev(&["sim", "--dyc", "--json"]);
+    let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+    for k in [
+        "rms_lateral_error_m",
+        "max_abs_lateral_error_m",
+        "rms_yaw_rate_degps",
+        "rms_beta_deg",
+        "dyc_active_s",
+        "final_x_m",
+        "ticks",
+    ] {
+        assert_eq!(run[k], sim[k], "{k}");
+    }
+    assert_eq!(run["ticks_recorded"], 800);
+    assert_eq!(run["clock"], "lockstep");
+    let hops = run["latency_us"].as_array().unwrap();
+    assert_eq!(hops.len(), ddev_runtime::latency::HOPS.len());
+    assert!(
+        hops.iter()
+            .all(|h| h["n"] == 800 && h["p50_us"].as_f64().unwrap() > 0.0)
+    );
+    let nodes = run["nodes"].as_object().unwrap();
+    assert_eq!(nodes.len(), 5, "{nodes:?}");
+    assert!(nodes.values().all(|n| n["ticks"] == 800), "{nodes:?}");
+    for k in ["csv", "mcap", "plant_trace"] {
+        let p = run["outputs"][k].as_str().unwrap();
+        assert!(Path::new(p).is_file(), "{k}: {p}");
+    }
+    assert_eq!(run["outputs"]["incomplete"], serde_json::json!([]));
+    let _ = std::fs::remove_dir_all(&out);
 }
 
 /// `DDEV_LOG=info`: every node logs its start-up, each state change and a summary line per

@@ -10,6 +10,7 @@ pub mod derived;
 pub mod mcap_run;
 mod recorder;
 mod report;
+mod report_json;
 mod spec;
 pub mod taps;
 mod tick_row;
@@ -73,6 +74,10 @@ pub struct Args {
     /// Bound to loopback unless another address is given; port 0 picks a free one.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     pub foxglove: Option<std::net::SocketAddr>,
+    /// Print the report as one JSON object on stdout instead of the text (the summary's
+    /// figures, per-hop latency, every node's counters, the outputs).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The hidden `ddev node <name> --spec FILE`.
@@ -192,18 +197,48 @@ fn run_in(
     if let Some(out) = &mut recording.outputs.mcap {
         mcap_run::finish(out, &spec, &spec_path, &label);
     }
-    report::print_run(&spec, &setup, &sup, &recording, elapsed, &label)?;
-    for f in &v.faults {
-        println!("  fault       {f}");
-    }
-    let lost = report::print_outputs(&spec, &sup, &recording, dir, &csv_path);
-    if let Some(path) = &args.trace {
-        let (slices, misses) =
-            crate::trace::write_chrome_trace(&spec.cycles_dir, &spec.deadline_log, path)?;
-        println!(
-            "  trace       {} ({slices} cycle slices, {misses} deadline misses; open in ui.perfetto.dev)",
-            path.display()
-        );
+    let (lines, lost) = report::outputs(&spec, &sup, &recording, dir, &csv_path);
+    let trace = match &args.trace {
+        Some(path) => Some((
+            path,
+            crate::trace::write_chrome_trace(&spec.cycles_dir, &spec.deadline_log, path)?,
+        )),
+        None => None,
+    };
+    if args.json {
+        let facts = report_json::RunFacts {
+            spec: &spec,
+            setup: &setup,
+            sup: &sup,
+            rec: &recording,
+            elapsed_s: elapsed,
+            label: &label,
+            csv: &csv_path,
+            trace: trace.as_ref().map(|(p, _)| p.as_path()),
+            incomplete: &lost,
+        };
+        let mut j = report_json::run_json(&facts)?;
+        j["faults"] = v
+            .faults
+            .iter()
+            .map(|f| f.to_string())
+            .collect::<Vec<_>>()
+            .into();
+        println!("{j}");
+    } else {
+        report::print_run(&spec, &setup, &sup, &recording, elapsed, &label)?;
+        for f in &v.faults {
+            println!("  fault       {f}");
+        }
+        for l in &lines {
+            println!("{l}");
+        }
+        if let Some((path, (slices, misses))) = &trace {
+            println!(
+                "  trace       {} ({slices} cycle slices, {misses} deadline misses; open in ui.perfetto.dev)",
+                path.display()
+            );
+        }
     }
     if !lost.is_empty() {
         anyhow::bail!(

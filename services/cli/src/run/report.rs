@@ -42,9 +42,7 @@ pub fn print_run(
         rec.rows, rec.incomplete
     );
     print_safe_state(&rec.safe_state, setup.control_period_s);
-    if let Ok(text) = std::fs::read_to_string(&spec.latency_json) {
-        let mut stats: Vec<HopStats> = serde_json::from_str(&text)?;
-        over_from_log(&mut stats, &spec.deadline_log);
+    if let Some(stats) = latency_stats(spec)? {
         println!(
             "per-hop latency, µs (CLOCK_MONOTONIC stamps in each message's header; {} cycles; \
              over: the hop's records in deadline_misses.jsonl):",
@@ -54,6 +52,16 @@ pub fn print_run(
     }
     print_node_counters(spec, sup);
     Ok(())
+}
+
+/// The bridge's per-hop statistics (None: it wrote none), each hop's "over" from the log.
+pub fn latency_stats(spec: &RunSpec) -> anyhow::Result<Option<Vec<HopStats>>> {
+    let Ok(text) = std::fs::read_to_string(&spec.latency_json) else {
+        return Ok(None);
+    };
+    let mut stats: Vec<HopStats> = serde_json::from_str(&text)?;
+    over_from_log(&mut stats, &spec.deadline_log);
+    Ok(Some(stats))
 }
 
 /// Each row's "over" is its records in the deadline log, so that the table and the log say
@@ -149,20 +157,21 @@ fn print_node_counters(spec: &RunSpec, sup: &Supervisor) {
 
 /// Where each output went: the CSV, the plant trace and the CAN log (or, for an observer
 /// that lost records, how many and its first error), whatever else a node noted, the node
-/// logs. Returns the errors of the outputs that are incomplete.
-pub fn print_outputs(
+/// logs: the lines to print, and the errors of the outputs that are incomplete.
+pub fn outputs(
     spec: &RunSpec,
     sup: &Supervisor,
     rec: &Recording,
     dir: &Path,
     csv_path: &Path,
-) -> Vec<String> {
+) -> (Vec<String>, Vec<String>) {
+    let mut lines = Vec::new();
     match &rec.csv_error {
-        None => println!("  csv         {}", csv_path.display()),
-        Some(e) => println!(
+        None => lines.push(format!("  csv         {}", csv_path.display())),
+        Some(e) => lines.push(format!(
             "  csv         INCOMPLETE: {} write(s) failed, the first: {e}",
             rec.csv_failed
-        ),
+        )),
     }
     let mut lost: Vec<String> = rec.csv_error.iter().cloned().collect();
     match rec
@@ -171,21 +180,21 @@ pub fn print_outputs(
         .as_ref()
         .map(|m| m.describe("  mcap        "))
     {
-        Some(Ok(line)) => println!("{line}"),
+        Some(Ok(line)) => lines.push(line),
         Some(Err(e)) => {
-            println!(
+            lines.push(format!(
                 "  mcap        INCOMPLETE: {} write(s) failed, the first: {e}",
                 rec.outputs.mcap.as_ref().map_or(0, |m| m.errors.failed)
-            );
+            ));
             lost.push(e);
         }
         None => {}
     }
     if let Some(l) = &rec.outputs.live {
-        println!(
+        lines.push(format!(
             "  live view   {} client(s), {} message(s) sent; {} refused, {} dropped (too slow)",
             l.clients, l.sent, l.refused, l.dropped
-        );
+        ));
     }
     let reports = sup.reports();
     let report_of = |node: &str| {
@@ -221,7 +230,7 @@ pub fn print_outputs(
             .map(|(_, v)| *v)
             .sum();
         if failed == 0 {
-            println!("  {label} {}{note}", path.display());
+            lines.push(format!("  {label} {}{note}", path.display()));
             continue;
         }
         // the node's own word for it (path and error), from its exit report
@@ -232,7 +241,9 @@ pub fn print_outputs(
             .find(|n| n.starts_with(&head))
             .cloned()
             .unwrap_or_else(|| format!("{}: see {}/{node}.log", path.display(), dir.display()));
-        println!("  {label} INCOMPLETE: {failed} record(s) not written, the first: {first}");
+        lines.push(format!(
+            "  {label} INCOMPLETE: {failed} record(s) not written, the first: {first}"
+        ));
         lost.push(first);
     }
     // whatever else a node had to say (e.g. latency.json not written)
@@ -242,9 +253,9 @@ pub fn print_outputs(
             .flat_map(|r| &r.notes)
             .filter(|n| !lost.contains(n))
         {
-            println!("  {node:<11} {n}");
+            lines.push(format!("  {node:<11} {n}"));
         }
     }
-    println!("  node logs   {}/<node>.log", dir.display());
-    lost
+    lines.push(format!("  node logs   {}/<node>.log", dir.display()));
+    (lines, lost)
 }
