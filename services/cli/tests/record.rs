@@ -65,6 +65,16 @@ fn a_missing_table_or_a_bad_limit_is_refused_before_anything_starts() {
         assert!(err.contains(field), "{flags:?}: {err}");
         assert!(err.contains("allowed:"), "{err}");
     }
+    // the live view's port in use: refused before the folder is made or a topic subscribed
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let o = record(&spec, &["--foxglove", &addr]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(&format!("--foxglove {addr}: cannot listen")),
+        "{err}"
+    );
     assert!(
         !out.join("r").exists(),
         "nothing made before the limits were checked"
