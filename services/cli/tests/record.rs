@@ -81,8 +81,17 @@ fn a_missing_table_or_a_bad_limit_is_refused_before_anything_starts() {
     );
 }
 
-/// 100 states at 100 Hz into a recorder, then SIGTERM: its last stderr lines.
-fn record_states(spec: &Path, prefix: &str) -> String {
+/// A deadline-miss log line of tick `tick`, as a node appends it.
+fn miss_line(tick: u64) -> String {
+    format!(
+        "{{\"node\":\"dyc\",\"tick\":{tick},\"what\":\"state\",\"budget_us\":12000.0,\
+         \"actual_us\":15000.0,\"cause\":\"late input\",\"t_ns\":1}}\n"
+    )
+}
+
+/// 100 states at 100 Hz into a recorder (and two deadline misses logged at the 50th), then
+/// SIGTERM: its last stderr lines.
+fn record_states(spec: &Path, prefix: &str, log: &Path) -> String {
     let mut c = Command::new(env!("CARGO_BIN_EXE_ddev"))
         .args(["record", "--spec"])
         .arg(spec)
@@ -101,6 +110,16 @@ fn record_states(spec: &Path, prefix: &str) -> String {
             ..Default::default()
         };
         states.send(s).unwrap();
+        if k == 50 {
+            use std::io::Write;
+            let mut f = std::fs::OpenOptions::new()
+                .append(true)
+                .create(true)
+                .open(log)
+                .unwrap();
+            f.write_all(format!("{}{}", miss_line(49), miss_line(50)).as_bytes())
+                .unwrap();
+        }
         std::thread::sleep(Duration::from_millis(10));
     }
     std::thread::sleep(Duration::from_millis(200));
@@ -119,7 +138,7 @@ fn short_of_space_it_writes_nothing_and_counts_what_it_did_not_record() {
     // more free space asked for than any disk here has
     let (spec, _) = spec_with("recfree", Some(limits(&out.join("rec"), 16_777_216.0)));
     let prefix = common::prefix("recfree");
-    let summary = record_states(&spec, &prefix);
+    let summary = record_states(&spec, &prefix, &out.join("deadline_misses.jsonl"));
     assert!(summary.contains(" 0 file(s) in "), "{summary}");
     let unrecorded: u64 = summary
         .split(" not recorded")
@@ -134,8 +153,15 @@ fn short_of_space_it_writes_nothing_and_counts_what_it_did_not_record() {
     // the same with space: one file with every state, in order
     let out = common::out_dir("recspace");
     let (spec, _) = spec_with("recspace", Some(limits(&out.join("rec"), 1.0)));
-    let summary = record_states(&spec, &common::prefix("recspace"));
+    // a miss logged before the recorder started is not this recording's
+    let log = out.join("deadline_misses.jsonl");
+    std::fs::write(&log, miss_line(7)).unwrap();
+    let summary = record_states(&spec, &common::prefix("recspace"), &log);
     assert!(summary.contains(" 1 file(s) in "), "{summary}");
+    assert!(
+        summary.contains("(2 deadline misses, 0 unparsed"),
+        "{summary}"
+    );
     let file = std::fs::read_dir(out.join("rec"))
         .unwrap()
         .flatten()
@@ -153,5 +179,19 @@ fn short_of_space_it_writes_nothing_and_counts_what_it_did_not_record() {
         })
         .collect();
     assert_eq!(seqs, (0..100).collect::<Vec<u64>>());
+    let misses: Vec<(u64, u64)> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "ddev/deadline_misses")
+        .map(|m| {
+            let j: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            (j["tick"].as_u64().unwrap(), m.log_time)
+        })
+        .collect();
+    assert_eq!(
+        misses,
+        [(49, 490_000_000), (50, 500_000_000)],
+        "at their ticks' time"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }

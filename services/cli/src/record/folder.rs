@@ -14,6 +14,8 @@ use crate::mcap_out::McapOut;
 
 /// How often the free space is looked at.
 const FREE_CHECK: Duration = Duration::from_secs(1);
+/// How long after a failed file the next is begun.
+const RETRY: Duration = Duration::from_secs(1);
 
 pub struct Folder {
     dir: PathBuf,
@@ -28,6 +30,8 @@ pub struct Folder {
     identity: Vec<(&'static str, String)>,
     free_checked: Option<Instant>,
     low_on_space: bool,
+    /// After a file failed (its error named once): when the next may be begun.
+    retry_at: Option<Instant>,
     /// Files closed, messages in them, files deleted to stay within the total.
     pub closed: u64,
     pub messages: u64,
@@ -114,6 +118,7 @@ impl Folder {
             identity,
             free_checked: None,
             low_on_space: false,
+            retry_at: None,
             closed: 0,
             messages: 0,
             deleted: 0,
@@ -131,17 +136,45 @@ impl Folder {
     /// After each batch of the writer: close a full file and begin the next, pause while
     /// space is short, resume when it is back.
     pub fn tend(&mut self, mcap: &mut Option<McapOut>) {
+        let was_low = self.low_on_space;
         let low = self.low_on_space();
+        if low != was_low {
+            eprintln!(
+                "ddev record: {} free on {}: {}",
+                if low {
+                    "less than min_free_mib"
+                } else {
+                    "space again"
+                },
+                self.dir.display(),
+                if low {
+                    "recording paused"
+                } else {
+                    "recording resumed"
+                }
+            );
+        }
+        let may_begin = self.retry_at.is_none_or(|t| Instant::now() >= t);
         match mcap {
             Some(_) if low => {
                 self.close(mcap);
                 self.pauses += 1;
             }
+            // a file that failed (full disk, removed folder, …): closed, the next in a while
+            Some(m) if m.errors.error.is_some() => {
+                // (the error itself was named as it happened, by `OutputErrors`)
+                eprintln!(
+                    "ddev record: {} closed after its error; the next is begun in {RETRY:?}",
+                    m.path().display()
+                );
+                self.close(mcap);
+                self.retry_at = Some(Instant::now() + RETRY);
+            }
             Some(m) if m.file_bytes() >= self.max_file => {
                 self.close(mcap);
                 *mcap = Some(self.begin());
             }
-            None if !low => *mcap = Some(self.begin()),
+            None if !low && may_begin => *mcap = Some(self.begin()),
             _ => {}
         }
     }
@@ -152,10 +185,8 @@ impl Folder {
             m.finish();
             self.messages += m.messages;
             self.closed += 1;
-            if let Some(e) = &m.errors.error
-                && self.error.is_none()
-            {
-                self.error = Some(e.clone());
+            if let Some(e) = &m.errors.error {
+                self.error.get_or_insert_with(|| e.clone());
             }
         }
     }

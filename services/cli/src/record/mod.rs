@@ -7,6 +7,7 @@
 //! for it or wakes it), its writer thread at nice 19, and under systemd its own low CPU and
 //! I/O priority on the non-control core.
 
+mod deadline_tail;
 pub mod folder;
 
 use std::path::PathBuf;
@@ -21,7 +22,9 @@ use ddev_types::{Health, health_topic};
 
 use crate::record_sink::RecordSink;
 use crate::run::derived::{self, LATENCY, LATENCY_TYPE};
+use crate::run::mcap_run::DEADLINE_MISSES;
 use crate::run::taps;
+use deadline_tail::DeadlineTail;
 use folder::Folder;
 
 #[derive(clap::Args)]
@@ -45,6 +48,8 @@ pub struct Args {
 
 /// How often the recorder drains its subscribers (each buffers 64 samples: 0.64 s at 100 Hz).
 const DRAIN: Duration = Duration::from_millis(10);
+/// Every how many drains the deadline log is read (once a second).
+const TAIL_EVERY: u64 = 100;
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     ddev_runtime::telemetry::init_tracing();
@@ -104,6 +109,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     sd::start_watchdog("recorder", beat.clone());
     sd::notify_ready("recorder");
 
+    let mut misses = DeadlineTail::new(spec.deadline_log.clone());
+    let (mut missed, period_ns) = (0u64, u64::from(spec.period_ms) * 1_000_000);
     let (started, mut cycles) = (Instant::now(), 0u64);
     let mut failure = None;
     while !ddev_runtime::signals::termination_requested() {
@@ -118,21 +125,27 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             failure = Some(e);
             break;
         }
+        if cycles.is_multiple_of(TAIL_EVERY) {
+            missed += record_misses(&mut misses, &mut sink, period_ns);
+        }
         cycles += 1;
         beat.beats.store(cycles, Ordering::Relaxed);
         std::thread::sleep(DRAIN);
     }
+    missed += record_misses(&mut misses, &mut sink, period_ns);
     beat.stop.store(true, Ordering::Relaxed);
     sd::notify_stopping("recorder", cycles);
     let finished = sink.finish();
     if let Some(f) = &finished.folder {
         eprintln!(
-            "ddev record: {:.1} s: {} file(s) in {}, {} messages; {} deleted to stay within \
-             {} MiB; {} not recorded (short of space: {} pause(s)), {} lost (writer behind)",
+            "ddev record: {:.1} s: {} file(s) in {}, {} messages ({missed} deadline misses, \
+             {} unparsed log lines); {} deleted to stay within {} MiB; {} not recorded (short \
+             of space: {} pause(s)), {} lost (writer behind)",
             started.elapsed().as_secs_f64(),
             f.closed,
             f.dir().display(),
             f.messages,
+            misses.unparsed,
             f.deleted,
             limits.max_total_mib,
             f.unrecorded,
@@ -153,4 +166,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Some(e) => Err(e.context("receiving")),
         None => Ok(()),
     }
+}
+
+/// The deadline misses logged since the last call, into the recording at their tick's time.
+fn record_misses(misses: &mut DeadlineTail, sink: &mut RecordSink, period_ns: u64) -> u64 {
+    let mut n = 0;
+    misses.poll(|m| {
+        n += 1;
+        let (tick, time) = (m.tick, m.tick.saturating_mul(period_ns));
+        sink.write_named(DEADLINE_MISSES, "ddev.DeadlineMiss", tick, time, m);
+    });
+    n
 }
