@@ -1,7 +1,10 @@
 //! The CAN layout, read from the DBC file at start-up (the single source of the layout):
 //! message ids, lengths and signal bit positions, scaling and ranges.
 
-use can_dbc::{ByteOrder, Dbc, MessageId, NumericValue, ValueType};
+use can_dbc::{
+    AttributeDefinition, AttributeValue, AttributeValueType, ByteOrder, Comment, Dbc, MessageId,
+    NumericValue, ValueDescription, ValueType,
+};
 
 /// Why a DBC cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -28,8 +31,8 @@ pub enum EncodeError {
     },
 }
 
-/// One signal's place and scaling.
-#[derive(Debug, Clone, PartialEq)]
+/// One signal's place and scaling, and what the DBC says of it.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct SignalLayout {
     pub name: String,
     pub start_bit: u32,
@@ -40,6 +43,12 @@ pub struct SignalLayout {
     pub offset: f64,
     pub min: f64,
     pub max: f64,
+    /// The physical unit ("" for a flag, a counter or an enumeration).
+    pub unit: String,
+    /// Its `CM_ SG_` comment.
+    pub comment: Option<String>,
+    /// Its `VAL_` table: raw value → name (an enumeration or a flag's states).
+    pub values: Vec<(i64, String)>,
 }
 
 fn numeric(v: &NumericValue) -> f64 {
@@ -48,6 +57,61 @@ fn numeric(v: &NumericValue) -> f64 {
         NumericValue::Int(i) => *i as f64,
         NumericValue::Double(d) => *d,
     }
+}
+
+fn message_attribute<'a>(dbc: &'a Dbc, id: MessageId, name: &str) -> Option<&'a AttributeValue> {
+    dbc.attribute_values_message
+        .iter()
+        .find(|a| a.message_id == id && a.name == name)
+        .map(|a| &a.value)
+}
+
+/// `GenMsgSendType`'s value as the name its ENUM definition gives it.
+fn send_type(dbc: &Dbc, id: MessageId) -> Option<String> {
+    let index = match message_attribute(dbc, id, "GenMsgSendType")? {
+        AttributeValue::Uint(u) => *u as usize,
+        AttributeValue::Int(i) => usize::try_from(*i).ok()?,
+        AttributeValue::String(s) => return Some(s.clone()),
+        AttributeValue::Double(_) => return None,
+    };
+    dbc.attribute_definitions.iter().find_map(|d| match d {
+        AttributeDefinition::Message(name, AttributeValueType::Enum(names))
+            if name == "GenMsgSendType" =>
+        {
+            names.get(index).cloned()
+        }
+        _ => None,
+    })
+}
+
+fn signal_comment(dbc: &Dbc, id: MessageId, signal: &str) -> Option<String> {
+    dbc.comments.iter().find_map(|c| match c {
+        Comment::Signal {
+            message_id,
+            name,
+            comment,
+        } if *message_id == id && name == signal => Some(comment.clone()),
+        _ => None,
+    })
+}
+
+fn value_table(dbc: &Dbc, id: MessageId, signal: &str) -> Vec<(i64, String)> {
+    dbc.value_descriptions
+        .iter()
+        .find_map(|v| match v {
+            ValueDescription::Signal {
+                message_id,
+                name,
+                value_descriptions,
+            } if *message_id == id && name == signal => Some(
+                value_descriptions
+                    .iter()
+                    .map(|d| (d.id, d.description.clone()))
+                    .collect(),
+            ),
+            _ => None,
+        })
+        .unwrap_or_default()
 }
 
 impl SignalLayout {
@@ -122,13 +186,21 @@ impl SignalLayout {
     }
 }
 
-/// One message's id and signals.
+/// One message's id and signals, its sender and cycle time.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MessageLayout {
     pub name: String,
     pub id: u32,
     pub extended: bool,
     pub signals: Vec<SignalLayout>,
+    /// The node that sends it (`BO_ … : 8 SENDER`).
+    pub sender: String,
+    /// `GenMsgCycleTime`, ms (None: not given).
+    pub cycle_ms: Option<u32>,
+    /// `GenMsgSendType`, by its name in the attribute's definition (`Cyclic`, …).
+    pub send_type: Option<String>,
+    /// Its `CM_ BO_` comment.
+    pub comment: Option<String>,
 }
 
 impl MessageLayout {
@@ -169,6 +241,9 @@ impl Layout {
                     offset: s.offset,
                     min: numeric(&s.min),
                     max: numeric(&s.max),
+                    unit: s.unit.clone(),
+                    comment: signal_comment(&dbc, m.id, &s.name),
+                    values: value_table(&dbc, m.id, &s.name),
                 })
                 .collect();
             messages.push(MessageLayout {
@@ -176,6 +251,17 @@ impl Layout {
                 id,
                 extended,
                 signals,
+                sender: m.transmitter.clone().unwrap_or_default(),
+                cycle_ms: message_attribute(&dbc, m.id, "GenMsgCycleTime").and_then(|v| match v {
+                    AttributeValue::Uint(u) => u32::try_from(*u).ok(),
+                    AttributeValue::Int(i) => u32::try_from(*i).ok(),
+                    _ => None,
+                }),
+                send_type: send_type(&dbc, m.id),
+                comment: dbc.comments.iter().find_map(|c| match c {
+                    Comment::Message { id, comment } if *id == m.id => Some(comment.clone()),
+                    _ => None,
+                }),
             });
         }
         Ok(Self { messages })

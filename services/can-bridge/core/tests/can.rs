@@ -12,7 +12,7 @@ use proptest::prelude::*;
 #[test]
 fn the_dbc_parses_and_names_every_message() {
     let layout = Layout::parse(DDEV_DBC).unwrap();
-    assert_eq!(layout.messages.len(), 10);
+    assert_eq!(layout.messages.len(), 12);
     assert_eq!(layout.message("HubMotorCmd_RR").unwrap().id, 0x103);
     VehicleCodec::new(&layout).unwrap();
     let missing = DDEV_DBC.replace("BO_ 272 SteeringCmd", "BO_ 272 SteerCmd");
@@ -24,6 +24,106 @@ fn the_dbc_parses_and_names_every_message() {
         Err(DbcLoadError::MissingSignal { .. })
     ));
     assert!(Layout::parse("BO_ nonsense").is_err());
+}
+
+/// The shipped DBC is a vehicle-grade file: every message has its sender, a cycle time and a
+/// send type and a comment; every signal a comment, and a unit unless it is an enumeration or
+/// flag (then a `VAL_` table names its states) or the E2E counter/CRC; the signals of a message
+/// do not overlap, and each one's [min, max] is within what its bits can carry.
+#[test]
+fn the_dbc_is_vehicle_grade() {
+    let layout = Layout::parse(DDEV_DBC).unwrap();
+    for m in &layout.messages {
+        let at = &m.name;
+        assert!(!m.sender.is_empty(), "{at}: no sender");
+        assert_eq!(m.cycle_ms, Some(10), "{at}: GenMsgCycleTime");
+        assert_eq!(
+            m.send_type.as_deref(),
+            Some("Cyclic"),
+            "{at}: GenMsgSendType"
+        );
+        assert!(
+            m.comment.as_ref().is_some_and(|c| c.len() > 10),
+            "{at}: no comment"
+        );
+        let mut used = 0u64;
+        for s in &m.signals {
+            let at = format!("{}.{}", m.name, s.name);
+            assert!(
+                s.comment.as_ref().is_some_and(|c| c.len() > 10),
+                "{at}: no comment"
+            );
+            let e2e = s.name == "AliveCounter" || s.name == "CRC";
+            assert!(
+                !s.unit.is_empty() || !s.values.is_empty() || e2e,
+                "{at}: neither a unit nor a value table"
+            );
+            if s.size == 1 {
+                assert_eq!(s.values.len(), 2, "{at}: a flag names both states");
+            }
+            assert!(s.little_endian && s.start_bit + s.size <= 64, "{at}");
+            let bits = ((1u64 << s.size) - 1) << s.start_bit;
+            assert_eq!(used & bits, 0, "{at} overlaps another signal");
+            used |= bits;
+            let (lo, hi) = match s.signed {
+                true => (-(1i64 << (s.size - 1)), (1i64 << (s.size - 1)) - 1),
+                false => (0, (1i64 << s.size) - 1),
+            };
+            let (lo, hi) = (
+                lo as f64 * s.factor + s.offset,
+                hi as f64 * s.factor + s.offset,
+            );
+            assert!(
+                s.min >= lo - 1e-9 && s.max <= hi + 1e-9,
+                "{at}: [{}, {}]",
+                s.min,
+                s.max
+            );
+        }
+    }
+}
+
+/// The IMU and the steering-angle sensor, encoded and decoded from the DBC: each physical
+/// signal at its limits, zero and between, back to half a step; the status names its states.
+#[test]
+fn the_sensor_messages_round_trip_from_the_dbc() {
+    let layout = Layout::parse(DDEV_DBC).unwrap();
+    for (name, id, sender) in [("Imu", 0x220, "IMU"), ("SteeringAngleSensor", 0x230, "SAS")] {
+        let m = layout.message(name).unwrap();
+        assert_eq!((m.id, m.sender.as_str()), (id, sender));
+        let status = m.signal("Status").unwrap();
+        let states: Vec<&str> = status.values.iter().map(|(_, n)| n.as_str()).collect();
+        assert_eq!(states, ["Valid", "Initialising", "Fault", "Invalid"]);
+        for s in m.signals.iter().filter(|s| !s.unit.is_empty()) {
+            for v in [s.min, s.max, 0.0, 0.37 * s.max, 0.61 * s.min] {
+                let mut data = [0xA5u8; 8];
+                s.encode(&mut data, v, "x").unwrap();
+                let back = s.decode(&data);
+                assert!(
+                    (back - v).abs() <= s.factor / 2.0 + 1e-12,
+                    "{name}.{}: {v} -> {back}",
+                    s.name
+                );
+                // the other signals' bits are untouched
+                for o in m.signals.iter().filter(|o| o.name != s.name) {
+                    let mut fresh = [0xA5u8; 8];
+                    let before = o.decode(&fresh);
+                    s.encode(&mut fresh, v, "x").unwrap();
+                    assert_eq!(
+                        o.decode(&fresh),
+                        before,
+                        "{name}: {} moved {}",
+                        s.name,
+                        o.name
+                    );
+                }
+            }
+            assert!(
+                s.encode(&mut [0u8; 8], s.max + 10.0 * s.factor, "x")
+                    .is_err()
+            );
+        }
+    }
 }
 
 #[test]
@@ -62,6 +162,7 @@ fn big_endian_signals_use_the_dbc_bit_numbering() {
         offset: 0.0,
         min: 0.0,
         max: 4095.0,
+        ..Default::default()
     };
     let mut d = [0u8; 8];
     s.encode(&mut d, f64::from(0xABC), "x").unwrap();
