@@ -257,11 +257,13 @@ mod tests {
             ("ddev-0000000100-000001.mcap".to_string(), 30),
             ("ddev-0000000100-000000.mcap".to_string(), 30),
         ];
-        // 100 held + 40 next > 110: the two of the first start go, oldest first
+        // 100 held + 40 next > 100: the two of the first start go, oldest first (80 left)
         assert_eq!(
-            to_delete(&files, 40, 110),
+            to_delete(&files, 40, 100),
             ["ddev-0000000100-000000.mcap", "ddev-0000000100-000001.mcap"]
         );
+        // within 110 after the first
+        assert_eq!(to_delete(&files, 40, 110), ["ddev-0000000100-000000.mcap"]);
         assert!(to_delete(&files, 40, 140).is_empty());
         assert_eq!(to_delete(&files, 0, 0).len(), 3);
     }
