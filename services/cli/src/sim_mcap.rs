@@ -9,8 +9,8 @@ use std::path::Path;
 
 use ddev_sim::{SimRow, SimSetup};
 use ddev_types::{
-    CHASSIS_DEMAND, ChassisDemand, ESTIMATED_STATE, Header, Message, STEERING_CMD, Topic,
-    VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
+    CHASSIS_DEMAND, ESTIMATED_STATE, Header, Message, STEERING_CMD, Topic, VEHICLE_STATE,
+    VehicleState, WHEEL_TORQUE_CMD,
 };
 
 use crate::mcap_out::{McapOut, schema_json};
@@ -44,8 +44,12 @@ pub fn write(
             &STEERING_CMD,
             &ddev_ampc_node::convert::to_wire(header, &r.ampc),
         );
-        put(&mut out, &CHASSIS_DEMAND, &demand(header, r));
-        put(&mut out, &WHEEL_TORQUE_CMD, &torque(header, r));
+        let demand = ddev_dyc_node::convert::to_wire(header, &r.dyc, r.ampc.delta_rad);
+        put(&mut out, &CHASSIS_DEMAND, &demand);
+        let status = r.allocation.solver_status();
+        let (t, delta, mask) = (r.torque_nm, r.ampc.delta_rad, r.available_mask);
+        let torque = ddev_allocator_node::convert::to_wire(header, t, delta, mask, status);
+        put(&mut out, &WHEEL_TORQUE_CMD, &torque);
         let tracking = derived::tracking(r, gates.as_ref().map(|g| &g[..]));
         if let Some(ch) =
             out.channel_named(TRACKING, TRACKING_TYPE, schema_json::<derived::Tracking>)
@@ -69,32 +73,5 @@ fn put<T: Message>(out: &mut McapOut, topic: &'static Topic, m: &T) {
     let h = m.header();
     if let Some(ch) = out.channel_named(topic.name, topic.type_name, schema_json::<T>) {
         out.write_json(ch, h.seq, h.sim_time_ns, m);
-    }
-}
-
-/// The DYC's demand of a row, as the DYC node sends it.
-fn demand(header: Header, r: &SimRow) -> ChassisDemand {
-    ChassisDemand {
-        header,
-        fx_n: r.dyc.fx_n,
-        mz_nm: r.dyc.mz_nm,
-        delta_rad: r.ampc.delta_rad,
-        yaw_rate_ref_radps: r.dyc.yaw_rate_ref_radps,
-        phase_plane: r.dyc.phase_plane,
-        dyc_active: u8::from(r.dyc.active),
-        steering_fallback: u8::from(r.dyc.steering_fallback),
-        _pad: [0; 6],
-    }
-}
-
-/// The allocator's command of a row, as the allocator node sends it.
-fn torque(header: Header, r: &SimRow) -> WheelTorqueCmd {
-    WheelTorqueCmd {
-        header,
-        torque_nm: r.torque_nm,
-        delta_rad: r.ampc.delta_rad,
-        wheel_available_mask: r.available_mask,
-        status: r.allocation.solver_status() as u8,
-        _pad: [0; 6],
     }
 }

@@ -490,7 +490,12 @@ fn recordings_are_whole_and_within_their_limits(root: &Path, small: &Path) {
     assert!(total <= 838_860 + 65_536, "{total} bytes in {names:?}");
     let mut seqs: Vec<u64> = Vec::new();
     for f in &files {
-        seqs.extend(&seqs_per_topic(f)[VEHICLE_STATE.name]);
+        // (the last file may hold no state: it can be begun after the plant stopped)
+        seqs.extend(
+            seqs_per_topic(f)
+                .remove(VEHICLE_STATE.name)
+                .unwrap_or_default(),
+        );
     }
     assert!(seqs.len() > 20, "{seqs:?}");
     for w in seqs.windows(2) {

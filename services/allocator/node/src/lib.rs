@@ -2,6 +2,7 @@
 //! on the wheels the CAN bridge found available after its tick k − 1
 //! (`ddev/can/actuator_status`; all four until the first status).
 
+pub mod convert;
 mod stage;
 
 use ddev_runtime::{RunSpec, RuntimeError};

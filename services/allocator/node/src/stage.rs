@@ -75,14 +75,13 @@ impl Stage for AllocatorStage {
         header
             .trace
             .stamp(Stamp::AllocatorPublished, monotonic_ns());
-        self.out.send(WheelTorqueCmd {
+        self.out.send(crate::convert::to_wire(
             header,
-            torque_nm: a.torque_nm,
-            delta_rad: d.delta_rad,
-            wheel_available_mask: self.mask,
-            status: status as u8,
-            _pad: [0; 6],
-        })?;
+            a.torque_nm,
+            d.delta_rad,
+            self.mask,
+            status,
+        ))?;
         mon.publish_health(&header)?;
         Ok(spec.flow_after(header.seq))
     }

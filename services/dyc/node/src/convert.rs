@@ -1,7 +1,22 @@
 //! Wire ↔ core, in one place.
 
 use ddev_dyc::{DycOutput, DycStatus, LqrGains};
-use ddev_types::ChassisDemand;
+use ddev_types::{ChassisDemand, Header};
+
+/// The chassis demand the DYC node sends for a step's output, with the AMPC's δ passed on.
+pub fn to_wire(header: Header, o: &DycOutput, delta_rad: f64) -> ChassisDemand {
+    ChassisDemand {
+        header,
+        fx_n: o.fx_n,
+        mz_nm: o.mz_nm,
+        delta_rad,
+        yaw_rate_ref_radps: o.yaw_rate_ref_radps,
+        phase_plane: o.phase_plane,
+        dyc_active: u8::from(o.active),
+        steering_fallback: u8::from(o.steering_fallback),
+        _pad: [0; 6],
+    }
+}
 
 /// What the chassis demand carries of the step's output (gains and the unlimited φ̇_d
 /// stay in the process; they are zero here).

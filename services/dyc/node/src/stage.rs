@@ -79,17 +79,8 @@ impl Stage for DycStage {
             );
         let o = self.dyc.step_on(&input, s.validity.speed_ok());
         header.trace.stamp(Stamp::DycPublished, monotonic_ns());
-        self.out.send(ChassisDemand {
-            header,
-            fx_n: o.fx_n,
-            mz_nm: o.mz_nm,
-            delta_rad: c.delta_rad,
-            yaw_rate_ref_radps: o.yaw_rate_ref_radps,
-            phase_plane: o.phase_plane,
-            dyc_active: u8::from(o.active),
-            steering_fallback: u8::from(o.steering_fallback),
-            _pad: [0; 6],
-        })?;
+        self.out
+            .send(crate::convert::to_wire(header, &o, c.delta_rad))?;
         mon.publish_health(&header)?;
         Ok(spec.flow_after(header.seq))
     }
