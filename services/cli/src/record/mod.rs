@@ -21,8 +21,8 @@ use ddev_runtime::{RunSpec, Sub};
 use ddev_types::{Health, health_topic};
 
 use crate::record_sink::RecordSink;
-use crate::run::derived::{self, LATENCY, LATENCY_TYPE};
-use crate::run::mcap_run::DEADLINE_MISSES;
+use crate::run::derived;
+use crate::run::mcap_run::{DEADLINE_MISS_TYPE, DEADLINE_MISSES};
 use crate::run::taps;
 use deadline_tail::DeadlineTail;
 use folder::Folder;
@@ -70,7 +70,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     limits
         .validate()
-        .map_err(|e| anyhow::anyhow!("recording.{e}"))?;
+        .map_err(|e| anyhow::anyhow!("{}", e.within("recording")))?;
     // the live view's socket is bound before anything is subscribed: a port in use fails now
     let live = match &limits.foxglove {
         Some(a) => Some(crate::live::bind(a.parse()?)?),
@@ -115,11 +115,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut failure = None;
     while !ddev_runtime::signals::termination_requested() {
         let drained = taps::drain(&taps, &mut sink).and_then(|_| {
-            Ok(bridge_health.drain(|h| {
-                sink.write(bridge, h);
-                let (seq, time) = (h.header.seq, h.header.sim_time_ns);
-                sink.write_named(LATENCY, LATENCY_TYPE, seq, time, derived::latency(seq, &h));
-            })?)
+            Ok(bridge_health.drain(|h| derived::write_bridge_health(&mut sink, bridge, h))?)
         });
         if let Err(e) = drained {
             failure = Some(e);
@@ -174,7 +170,7 @@ fn record_misses(misses: &mut DeadlineTail, sink: &mut RecordSink, period_ns: u6
     misses.poll(|m| {
         n += 1;
         let (tick, time) = (m.tick, m.tick.saturating_mul(period_ns));
-        sink.write_named(DEADLINE_MISSES, "ddev.DeadlineMiss", tick, time, m);
+        sink.write_named(DEADLINE_MISSES, DEADLINE_MISS_TYPE, tick, time, m);
     });
     n
 }

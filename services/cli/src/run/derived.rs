@@ -9,16 +9,24 @@
 use std::collections::BTreeMap;
 
 use ddev_runtime::latency::HOPS;
-use ddev_types::Health;
+use ddev_types::{Health, Topic};
 use ddev_vehicle::path::Gate;
 
 use crate::live::{LiveChannel, LiveServer};
 use crate::mcap_out::schema_json;
+use crate::record_sink::RecordSink;
 
 pub const LATENCY: &str = "ddev/latency";
 pub const LATENCY_TYPE: &str = "ddev.TickLatency";
 pub const TRACKING: &str = "ddev/tracking";
 pub const TRACKING_TYPE: &str = "ddev.Tracking";
+
+/// The bridge's Health on `topic` and the tick's latency derived from it, into the recording.
+pub fn write_bridge_health(out: &mut RecordSink, topic: &'static Topic, h: Health) {
+    out.write(topic, h);
+    let (seq, time) = (h.header.seq, h.header.sim_time_ns);
+    out.write_named(LATENCY, LATENCY_TYPE, seq, time, latency(seq, &h));
+}
 
 /// The live view on `listener`: every topic of the topic table and the two derived channels.
 pub fn live_server(listener: &std::net::TcpListener) -> anyhow::Result<LiveServer> {

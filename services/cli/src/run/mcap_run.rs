@@ -11,6 +11,7 @@ use crate::mcap_out::{McapOut, schema_json};
 
 /// The channel of the deadline misses (one message per miss, at its tick's time).
 pub const DEADLINE_MISSES: &str = "ddev/deadline_misses";
+pub const DEADLINE_MISS_TYPE: &str = "ddev.DeadlineMiss";
 
 pub fn finish(out: &mut McapOut, spec: &RunSpec, spec_path: &Path, label: &str) {
     add_deadline_misses(out, spec);
@@ -74,7 +75,7 @@ fn add_deadline_misses(out: &mut McapOut, spec: &RunSpec) {
     {
         if let Some(ch) = out.channel_named(
             DEADLINE_MISSES,
-            "ddev.DeadlineMiss",
+            DEADLINE_MISS_TYPE,
             schema_json::<DeadlineMiss>,
         ) {
             out.write_json(ch, miss.tick, miss.tick.saturating_mul(period_ns), &miss);

@@ -19,7 +19,7 @@ use ddev_types::{
 };
 
 use super::csv_out::CsvOut;
-use super::derived::{self, LATENCY, LATENCY_TYPE, TRACKING, TRACKING_TYPE};
+use super::derived::{self, TRACKING, TRACKING_TYPE};
 use super::taps::{self, Tap};
 use super::tick_row::{TickMessages, sim_row};
 use crate::csv_schema::{self, Source};
@@ -315,9 +315,7 @@ impl Recorder {
             out.write(&WHEEL_TORQUE_CMD, *t);
         }
         if let Some(h) = &m.health {
-            out.write(self.bridge_health_topic, *h);
-            let (seq, time) = (h.header.seq, h.header.sim_time_ns);
-            out.write_named(LATENCY, LATENCY_TYPE, seq, time, derived::latency(seq, h));
+            derived::write_bridge_health(out, self.bridge_health_topic, *h);
         }
         taps::drain(&self.taps, out)?;
         Ok(())
