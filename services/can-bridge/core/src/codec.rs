@@ -8,6 +8,9 @@ pub const DDEV_DBC: &str = include_str!("../../../../configs/can/ddev.dbc");
 
 const WHEELS: [&str; 4] = ["FL", "FR", "RL", "RR"];
 
+/// The `VAL_` name of a signal's "signal not available" raw value.
+pub const SNA: &str = "SNA";
+
 /// A classic CAN frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Frame {
@@ -38,6 +41,8 @@ pub struct VehicleCodec {
     steering_cmd: Cmd,
     motor_fb: [Fb; 4],
     steering_fb: Fb,
+    /// The sensors' messages (the IMU's, the steering-angle sensor's): not the actuators'.
+    sensor_ids: [u32; 2],
 }
 
 fn signal(m: &MessageLayout, name: &str) -> Result<SignalLayout, DbcLoadError> {
@@ -95,6 +100,10 @@ impl VehicleCodec {
             steering_cmd: cmd("SteeringCmd", "AngleCmd")?,
             motor_fb: [f(0)?, f(1)?, f(2)?, f(3)?],
             steering_fb: fb("SteeringFb", "AngleActual", false)?,
+            sensor_ids: [
+                layout.message("Imu")?.id,
+                layout.message("SteeringAngleSensor")?.id,
+            ],
         })
     }
 
@@ -176,7 +185,11 @@ impl VehicleCodec {
         let mut data = [0u8; 8];
         f.value.encode(&mut data, value, name)?;
         if let Some(s) = &f.speed {
-            s.encode(&mut data, speed, "WheelSpeed")?;
+            // no valid measurement (not finite, beyond the range): the DBC's SNA, if it has one
+            match (s.encode(&mut data, speed, "WheelSpeed"), s.raw_named(SNA)) {
+                (Err(_), Some(sna)) => s.encode_raw(&mut data, sna),
+                (result, _) => result?,
+            }
         }
         f.fault
             .encode(&mut data, f64::from(u8::from(fault)), "Fault")?;
@@ -207,17 +220,33 @@ impl VehicleCodec {
         )
     }
 
-    /// Decode a hub-motor feedback frame: (wheel, torque, speed, fault).
+    /// The wheel speed of a hub-motor feedback frame: (wheel, what it says).
+    pub fn decode_wheel_speed(&self, frame: &Frame) -> Option<(usize, Measured)> {
+        let i = self.motor_fb.iter().position(|f| f.id == frame.id)?;
+        let s = self.motor_fb[i].speed.as_ref()?;
+        Some((i, Measured::of(s, &frame.data)))
+    }
+
+    /// Decode a hub-motor feedback frame: (wheel, torque, speed, fault); the speed is NaN
+    /// when the inverter sent SNA or a value beyond the DBC's range.
     pub fn decode_motor_feedback(&self, frame: &Frame) -> Option<(usize, f64, f64, bool)> {
         let i = self.motor_fb.iter().position(|f| f.id == frame.id)?;
         let f = &self.motor_fb[i];
-        let speed = f.speed.as_ref().map_or(0.0, |s| s.decode(&frame.data));
+        let speed = f
+            .speed
+            .as_ref()
+            .map_or(0.0, |s| Measured::of(s, &frame.data).value().unwrap_or(f64::NAN));
         Some((
             i,
             f.value.decode(&frame.data),
             speed,
             f.fault.decode(&frame.data) > 0.5,
         ))
+    }
+
+    /// Whether `id` is one of the sensors' messages (the bridge's sensor gateway reads them).
+    pub fn is_sensor_frame(&self, id: u32) -> bool {
+        self.sensor_ids.contains(&id)
     }
 
     /// Whether `id` is the steering ECU's feedback frame.
@@ -251,6 +280,33 @@ impl VehicleCodec {
             counter,
             "AngleActual",
         )
+    }
+}
+
+/// A measured signal as a receiver reads it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Measured {
+    Value(f64),
+    /// The sender's "signal not available" (its `VAL_` SNA).
+    NotAvailable,
+    /// Beyond the DBC's [min, max].
+    OutOfRange,
+}
+
+impl Measured {
+    pub fn of(s: &SignalLayout, data: &[u8; 8]) -> Self {
+        if s.raw_named(SNA) == Some(s.decode_raw(data)) {
+            return Measured::NotAvailable;
+        }
+        s.decode_in_range(data)
+            .map_or(Measured::OutOfRange, Measured::Value)
+    }
+
+    pub fn value(self) -> Option<f64> {
+        match self {
+            Measured::Value(v) => Some(v),
+            _ => None,
+        }
     }
 }
 

@@ -136,19 +136,54 @@ impl SignalLayout {
         })
     }
 
-    /// Raw integer → physical value.
-    pub fn decode(&self, data: &[u8; 8]) -> f64 {
+    /// The raw integer in `data` (sign-extended for a signed signal).
+    pub fn decode_raw(&self, data: &[u8; 8]) -> i64 {
         let mut raw: u64 = 0;
         for (k, pos) in self.bits().enumerate() {
             let bit = (data[(pos / 8) as usize] >> (pos % 8)) & 1;
             raw |= u64::from(bit) << k;
         }
-        let value = if self.signed && self.size < 64 && raw & (1 << (self.size - 1)) != 0 {
+        if self.signed && self.size < 64 && raw & (1 << (self.size - 1)) != 0 {
             raw as i64 - (1i64 << self.size)
         } else {
             raw as i64
-        };
-        value as f64 * self.factor + self.offset
+        }
+    }
+
+    /// Raw integer → physical value.
+    pub fn decode(&self, data: &[u8; 8]) -> f64 {
+        self.decode_raw(data) as f64 * self.factor + self.offset
+    }
+
+    /// The decoded value, if it lies within the DBC's [min, max] (half a step of slack).
+    pub fn decode_in_range(&self, data: &[u8; 8]) -> Option<f64> {
+        let v = self.decode(data);
+        let slack = 0.5 * self.factor.abs();
+        (v >= self.min - slack && v <= self.max + slack).then_some(v)
+    }
+
+    /// The raw value its `VAL_` table names `name` (e.g. a signal's "SNA").
+    pub fn raw_named(&self, name: &str) -> Option<i64> {
+        self.values.iter().find(|(_, n)| n == name).map(|(v, _)| *v)
+    }
+
+    /// Write a raw integer (e.g. a `VAL_` entry) into `data`.
+    pub fn encode_raw(&self, data: &mut [u8; 8], raw: i64) {
+        let raw = (raw as u64)
+            & if self.size >= 64 {
+                u64::MAX
+            } else {
+                (1u64 << self.size) - 1
+            };
+        for (k, pos) in self.bits().enumerate() {
+            let byte = &mut data[(pos / 8) as usize];
+            let mask = 1u8 << (pos % 8);
+            if raw >> k & 1 == 1 {
+                *byte |= mask
+            } else {
+                *byte &= !mask
+            }
+        }
     }
 
     /// Physical value → raw bits written into `data` (rounded to the nearest step).
@@ -166,22 +201,7 @@ impl SignalLayout {
                 max: self.max,
             });
         }
-        let raw = ((value - self.offset) / self.factor).round() as i64;
-        let raw = (raw as u64)
-            & if self.size >= 64 {
-                u64::MAX
-            } else {
-                (1u64 << self.size) - 1
-            };
-        for (k, pos) in self.bits().enumerate() {
-            let byte = &mut data[(pos / 8) as usize];
-            let mask = 1u8 << (pos % 8);
-            if raw >> k & 1 == 1 {
-                *byte |= mask
-            } else {
-                *byte &= !mask
-            }
-        }
+        self.encode_raw(data, ((value - self.offset) / self.factor).round() as i64);
         Ok(())
     }
 }

@@ -112,8 +112,10 @@ impl FeedbackMonitor {
             let slot = match self.codec.decode_motor_feedback(f) {
                 Some((i, ..)) => i,
                 None if self.codec.is_steering_feedback(f.id) => 4,
-                // the bridge's own command frames (SocketCAN loops them back): not feedback
+                // the bridge's own command frames (SocketCAN loops them back) and the sensors'
+                // (the sensor gateway's): not the actuators' feedback
                 None if self.codec.command_kind(f.id).is_some() => continue,
+                None if self.codec.is_sensor_frame(f.id) => continue,
                 None => {
                     self.counters.unknown_ids += 1;
                     continue;
@@ -148,7 +150,9 @@ impl FeedbackMonitor {
         }
         if let Some((i, torque, speed, fault)) = self.codec.decode_motor_feedback(f) {
             self.status.torque_actual_nm[i] = torque;
-            self.status.wheel_speed_radps[i] = speed;
+            if speed.is_finite() {
+                self.status.wheel_speed_radps[i] = speed; // SNA: the last one stays
+            }
             if fault && !self.status.motor_fault[i] {
                 self.status.motor_fault[i] = true;
                 self.counters.motor_faults += 1;
