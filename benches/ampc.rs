@@ -46,6 +46,7 @@ fn main() {
         control_period_s: 0.01,
         solver_fault_every: 0,
         state_source: ddev_vehicle::StateSource::Plant,
+        sensor_link: ddev_vehicle::SensorLink::Bus,
         estimator: match ddev_estimator::EstimatorConfig::load(
             &root.join("controllers/estimator.toml"),
         ) {

@@ -29,6 +29,7 @@ fn main() {
             control_period_s: 0.01,
             solver_fault_every: 0,
             state_source: ddev_vehicle::StateSource::Plant,
+            sensor_link: ddev_vehicle::SensorLink::Bus,
             estimator: EstimatorConfig::load(&root.join("controllers/estimator.toml"))?,
             mismatch: ddev_sim::Mismatch::default(),
         })

@@ -32,6 +32,17 @@ impl Topic {
     }
 }
 
+impl Topic {
+    /// A sensor topic as the bridge's sensor gateway publishes it (the sensors' frames on the
+    /// bus, `[can] sensors = "bus"`): the same service, the bridge its one producer.
+    pub const fn from_gateway(self) -> Topic {
+        Topic {
+            producer: CanBridge,
+            ..self
+        }
+    }
+}
+
 const CONTROLLERS: &[NodeId] = &[Ampc, Dyc, Allocator];
 
 /// Vehicle state, from the plant (simulation) or the estimator (vehicle).

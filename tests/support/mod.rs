@@ -31,6 +31,7 @@ pub fn setup(scenario: &str, mpc: &str, dyc: bool) -> SimSetup {
         control_period_s: 0.01,
         solver_fault_every: 0,
         state_source: ddev_vehicle::StateSource::Plant,
+        sensor_link: ddev_vehicle::SensorLink::Bus,
         estimator: ddev_estimator::EstimatorConfig::load(&c.join("controllers/estimator.toml"))
             .unwrap(),
         mismatch: ddev_sim::Mismatch::default(),

@@ -85,6 +85,27 @@ pub struct VariantArgs {
     /// Estimator config file (default: configs/controllers/estimator.toml).
     #[arg(long)]
     pub estimator_config: Option<PathBuf>,
+    /// On estimated state, how the sensors reach the estimator: `bus` (their CAN frames
+    /// through the bridge's gateway, as on the vehicle; the default) or `direct` (unquantised,
+    /// for the figures without the bus). `ddev run`: default the topology's `[can] sensors`.
+    #[arg(long, value_enum)]
+    pub sensors: Option<SensorArg>,
+}
+
+/// `--sensors bus|direct`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SensorArg {
+    Bus,
+    Direct,
+}
+
+impl From<SensorArg> for ddev_vehicle::SensorLink {
+    fn from(s: SensorArg) -> Self {
+        match s {
+            SensorArg::Bus => ddev_vehicle::SensorLink::Bus,
+            SensorArg::Direct => ddev_vehicle::SensorLink::Direct,
+        }
+    }
 }
 
 /// `--state plant|estimator`.
@@ -116,6 +137,7 @@ impl Default for VariantArgs {
             faults: Vec::new(),
             state: StateArg::Plant,
             estimator_config: None,
+            sensors: None,
         }
     }
 }
@@ -135,6 +157,7 @@ impl VariantArgs {
             control_period_s: f64::from(self.period_ms) / 1000.0,
             solver_fault_every: 0,
             state_source: self.state.into(),
+            sensor_link: self.sensors.map(Into::into).unwrap_or_default(),
             estimator: embedded::load_or(self.estimator_config.as_ref(), embedded::ESTIMATOR)?,
             mismatch: ddev_sim::Mismatch::default(),
         };

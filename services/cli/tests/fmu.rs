@@ -58,6 +58,7 @@ fn setup() -> SimSetup {
         control_period_s: 0.01,
         solver_fault_every: 0,
         state_source: ddev_vehicle::StateSource::Plant,
+        sensor_link: ddev_vehicle::SensorLink::Bus,
         estimator: load_or(None, embedded::ESTIMATOR).unwrap(),
         mismatch: ddev_sim::Mismatch::default(),
     }

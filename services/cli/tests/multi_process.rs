@@ -71,6 +71,7 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
         control_period_s: 0.01,
         solver_fault_every: 0,
         state_source: ddev_vehicle::StateSource::Plant,
+        sensor_link: ddev_vehicle::SensorLink::Bus,
         estimator: load_toml(&c.join("controllers/estimator.toml")).unwrap(),
         mismatch: ddev_sim::Mismatch::default(),
     };
@@ -235,8 +236,9 @@ fn lockstep_multi_process_equals_the_in_process_simulation_when_the_steering_fai
     assert_eq!(edges[2], 302);
 }
 
-/// On estimated state (`--state estimator`: the estimator process on the plant's sensor
-/// topics, the controllers on `ddev/estimator/vehicle_state`), with sensor faults (an IMU
+/// On estimated state (`--state estimator`: the estimator process on the sensor topics the
+/// bridge's gateway decodes from the bus, the controllers on `ddev/estimator/vehicle_state`),
+/// with sensor faults (an IMU
 /// that stops, wheel speeds that send NaN, a GNSS that jumps), `ddev run` and `ddev sim`
 /// give the same CSV byte for byte, truth and estimate side by side; the estimator's report
 /// counts what it refused.
@@ -258,7 +260,15 @@ fn lockstep_on_estimated_state_equals_the_in_process_simulation() {
     let scenario = "configs/scenarios/dlc_62kmh.toml";
     let printed = run(&["run", "--scenario", scenario], &out);
     assert!(printed.contains("6 processes"), "{printed}");
-    for counted in ["imu_lost_ticks", "wheel_speed_rejected 50", "gnss_gated"] {
+    // the sensors cross the bus (the default): the inverters send NaN wheel speeds as SNA and
+    // the stopped IMU (lockstep) status Invalid; the bridge's gateway counts and drops them
+    for counted in [
+        "imu_lost_ticks",
+        "hubmotorfb_fl_not_valid 50",
+        "hubmotorfb_rr_not_valid 50",
+        "imu_not_valid 30",
+        "gnss_gated",
+    ] {
         assert!(printed.contains(counted), "{counted}: {printed}");
     }
     run(&["sim", scenario], &out.join("sim"));

@@ -23,12 +23,12 @@ use ddev_allocator::{AllocationStatus, AllocatorConfig};
 use ddev_ampc::{Ampc, AmpcOutput, MpcConfig};
 use ddev_can::{
     ActuatorStatus, BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, Ecus, FeedbackMonitor,
-    VehicleCodec, wheel_mask,
+    SensorCodec, SensorEcus, SensorGateway, VehicleCodec, wheel_mask, wheel_speeds_sent,
 };
 use ddev_dyc::{DycConfig, DycOutput};
 use ddev_estimator::{Estimator, EstimatorConfig};
 use ddev_plant::{Commands, Friction, Plant, PlantOutputs, Scenario, SensorModel, VehicleModel};
-use ddev_vehicle::{Path, State, StateSource, VehicleParams};
+use ddev_vehicle::{Path, SensorLink, State, StateSource, VehicleParams};
 
 pub use ddev_plant::ExternalPlant;
 pub use metrics::{EstimationErrors, Summary, SummaryBuilder, cone_score};
@@ -52,6 +52,8 @@ pub struct SimSetup {
     pub solver_fault_every: u64,
     /// Ground truth or the estimator (`--state`).
     pub state_source: StateSource,
+    /// On estimated state: the sensors over the bus (as on the vehicle) or direct.
+    pub sensor_link: SensorLink,
     /// configs/controllers/estimator.toml.
     pub estimator: EstimatorConfig,
     /// How the plant differs from the controllers' model (a robustness study; default: not).
@@ -150,6 +152,8 @@ pub struct Simulation {
     tick: u64,
     commands: Commands,
     estimation: Option<(SensorModel, Estimator)>,
+    /// The sensors' side of the bus and the bridge's gateway (sensor link `bus`).
+    sensor_bus: Option<(SensorEcus, SensorGateway)>,
     truth: TruePathError,
     /// What the controllers read at the last tick.
     controller_input: (State, ActuatorView),
@@ -264,6 +268,17 @@ impl Simulation {
             codec.clone(),
         );
         let ecus = Ecus::new(codec.clone(), setup.bridge.ecu_timeout_ticks);
+        let sensor_bus = match (&estimation, setup.sensor_link) {
+            (Some(_), SensorLink::Bus) => Some((
+                SensorEcus::new(SensorCodec::ddev()?, p),
+                SensorGateway::new(
+                    codec.clone(),
+                    SensorCodec::ddev()?,
+                    setup.bridge.feedback_timeout_ticks,
+                ),
+            )),
+            _ => None,
+        };
         let feedback = FeedbackMonitor::new(codec, setup.bridge.feedback_timeout_ticks);
         Ok(Self {
             road: setup.scenario.friction.clone(),
@@ -278,6 +293,7 @@ impl Simulation {
             tick: 0,
             commands: Commands::default(),
             estimation,
+            sensor_bus,
             truth: TruePathError::new(path),
             controller_input: (State::default(), ActuatorView::default()),
             failure: None,
@@ -325,16 +341,26 @@ impl Simulation {
         let o = self.plant.outputs(&self.commands);
         self.ecus
             .set_faults(self.setup.scenario.faults_at(o.state.t_s));
-        let feedback = self.ecus.feedback(
-            o.wheels.motor_torque_nm,
-            o.state.wheel_speed_radps,
-            o.state.delta_rad,
-        );
+        let mut sampled = self
+            .estimation
+            .as_mut()
+            .map(|(sensors, _)| sensors.sample(&o));
+        // over the bus the inverters send the wheel-speed sensors' reading (else the truth)
+        let omega = match (&sampled, &self.sensor_bus) {
+            (Some(f), Some(_)) => wheel_speeds_sent(f),
+            _ => o.state.wheel_speed_radps,
+        };
+        let feedback = self
+            .ecus
+            .feedback(o.wheels.motor_torque_nm, omega, o.state.delta_rad);
+        if let (Some(f), Some((sensors, gateway))) = (&mut sampled, &mut self.sensor_bus) {
+            *f = ddev_can::sensors::over_the_bus(sensors, gateway, f, &feedback, true);
+        }
         let mismatch = self.setup.mismatch;
         let mu = mismatch.mu_told(self.road.nominal_mu(o.state.distance_m));
         let friction = &self.road;
-        let estimate = self.estimation.as_mut().map(|(sensors, estimator)| {
-            let mut frame = sensors.sample(&o);
+        let estimate = self.estimation.as_mut().map(|(_, estimator)| {
+            let mut frame = sampled.unwrap_or_default();
             // the inverters' feedback of tick k − 1 (none before the first)
             frame.torque_nm = (self.tick > 0).then_some(self.actuators.torque_actual_nm);
             // the road's μ where the estimate says the car is (as the estimator node does)

@@ -92,6 +92,29 @@ impl Validity {
     }
 }
 
+/// How the sensors' readings reach the estimator.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SensorLink {
+    /// As on the vehicle: the IMU's and the steering-angle sensor's frames and the inverters'
+    /// wheel speeds cross the CAN bus (the DBC's steps, ranges and status), the bridge's
+    /// gateway decodes them.
+    #[default]
+    Bus,
+    /// The readings as the sensor model makes them, unquantised (the plant publishes the
+    /// sensor topics itself): the estimator's figures without the bus encoding.
+    Direct,
+}
+
+impl SensorLink {
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorLink::Bus => "bus",
+            SensorLink::Direct => "direct",
+        }
+    }
+}
+
 /// Where the controllers' vehicle state comes from.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]

@@ -232,10 +232,9 @@ impl VehicleCodec {
     pub fn decode_motor_feedback(&self, frame: &Frame) -> Option<(usize, f64, f64, bool)> {
         let i = self.motor_fb.iter().position(|f| f.id == frame.id)?;
         let f = &self.motor_fb[i];
-        let speed = f
-            .speed
-            .as_ref()
-            .map_or(0.0, |s| Measured::of(s, &frame.data).value().unwrap_or(f64::NAN));
+        let speed = f.speed.as_ref().map_or(0.0, |s| {
+            Measured::of(s, &frame.data).value().unwrap_or(f64::NAN)
+        });
         Some((
             i,
             f.value.decode(&frame.data),

@@ -78,7 +78,8 @@ impl SensorMessage {
         let status = match values {
             None => self.states.invalid,
             Some(v) => {
-                let ok = (self.values.iter().zip(v)).all(|(s, x)| s.encode(&mut data, *x, "value").is_ok());
+                let ok = (self.values.iter().zip(v))
+                    .all(|(s, x)| s.encode(&mut data, *x, "value").is_ok());
                 if ok {
                     self.states.valid
                 } else {
@@ -174,7 +175,11 @@ impl SensorEcus {
             let rate = self
                 .last_angle_rad
                 .map_or(0.0, |a| (s.delta_rad - a) / self.period_s);
-            let rate = if rate.is_finite() { rate.clamp(r.min, r.max) } else { 0.0 };
+            let rate = if rate.is_finite() {
+                rate.clamp(r.min, r.max)
+            } else {
+                0.0
+            };
             self.last_angle_rad = Some(s.delta_rad).filter(|a| a.is_finite());
             let c = self.count(1);
             self.codec.sas.encode(Some(&[s.delta_rad, rate]), c)
@@ -343,5 +348,35 @@ impl SensorGateway {
                 _ => Err(Refused::NotValid),
             },
         }
+    }
+}
+
+/// The instant of a tick as the bus side knows it: the tick's header time, ns.
+pub fn tick_time_s(sim_time_ns: u64) -> f64 {
+    sim_time_ns as f64 * 1e-9
+}
+
+/// The header time of an instant, ns (as the plant stamps its tick).
+pub fn header_time_ns(t_s: f64) -> u64 {
+    (t_s * 1e9).round() as u64
+}
+
+/// One tick's readings `f` sent by the sensor ECUs beside the inverters' `feedback` (sent
+/// with [`wheel_speeds_sent`]) and read back by the gateway: what the estimator gets over
+/// the bus (`ddev sim`; the multi-process run does the same across its processes). The GNSS
+/// fix is not on the bus; it passes as it is.
+pub fn over_the_bus(
+    sensors: &mut SensorEcus,
+    gateway: &mut SensorGateway,
+    f: &SensorFrame,
+    feedback: &[Option<Frame>],
+    lockstep: bool,
+) -> SensorFrame {
+    let sent = sensors.frames(f, lockstep);
+    let frames = feedback.iter().chain(&sent).flatten();
+    SensorFrame {
+        t_s: tick_time_s(header_time_ns(f.t_s)),
+        gnss: f.gnss,
+        ..gateway.receive(frames)
     }
 }

@@ -10,7 +10,11 @@ const IMU: usize = 4;
 const SAS: usize = 5;
 
 fn gateway() -> SensorGateway {
-    SensorGateway::new(VehicleCodec::ddev().unwrap(), SensorCodec::ddev().unwrap(), 3)
+    SensorGateway::new(
+        VehicleCodec::ddev().unwrap(),
+        SensorCodec::ddev().unwrap(),
+        3,
+    )
 }
 
 fn reading(ax: f64) -> SensorFrame {
@@ -115,12 +119,20 @@ fn values_the_dbc_cannot_carry_go_out_as_a_fault() {
 fn synced() -> (Ecus, SensorEcus, SensorGateway) {
     let (mut ecus, mut sensors) = vehicle();
     let mut gw = gateway();
-    assert!(gw.receive(&tick_frames(&mut ecus, &mut sensors, &reading(1.0))).imu.is_some());
+    assert!(
+        gw.receive(&tick_frames(&mut ecus, &mut sensors, &reading(1.0)))
+            .imu
+            .is_some()
+    );
     (ecus, sensors, gw)
 }
 
 fn imu_id() -> u32 {
-    Layout::parse(ddev_can::DDEV_DBC).unwrap().message("Imu").unwrap().id
+    Layout::parse(ddev_can::DDEV_DBC)
+        .unwrap()
+        .message("Imu")
+        .unwrap()
+        .id
 }
 
 /// Every bad-frame class of the IMU: its reading is not published, the IMU's own counter
@@ -160,8 +172,12 @@ fn each_bad_frame_is_counted_for_its_message_and_not_published() {
     assert!(got.imu.is_none(), "the repeat alone is refused");
     // a value beyond the DBC's range with a valid E2E: AccelX 31 m/s² (range ±30)
     let (mut ecus, mut sensors, mut gw) = synced();
-    let mut f = *tick_frames(&mut ecus, &mut sensors, &reading(1.0)).last().unwrap();
-    imu.signal("AccelX").unwrap().encode_raw(&mut f.data, 31_000);
+    let mut f = *tick_frames(&mut ecus, &mut sensors, &reading(1.0))
+        .last()
+        .unwrap();
+    imu.signal("AccelX")
+        .unwrap()
+        .encode_raw(&mut f.data, 31_000);
     let counter = f.data[6] & 0x0F;
     e2e::protect(f.id, &mut f.data, counter);
     assert!(gw.receive(&[f]).imu.is_none());
@@ -183,9 +199,15 @@ fn each_bad_frame_is_counted_for_its_message_and_not_published() {
     }
     assert!(gw.counters().iter().all(|m| m.timeouts == 1));
     // frames the gateway does not read (the bridge's commands) are skipped, not counted
-    let cmd = VehicleCodec::ddev().unwrap().torque_cmd(0, 1.0, true, 0).unwrap();
+    let cmd = VehicleCodec::ddev()
+        .unwrap()
+        .torque_cmd(0, 1.0, true, 0)
+        .unwrap();
     assert!(!gw.reads(cmd.id));
     let before = gw.counters();
     gw.receive(&[cmd]);
-    assert_eq!(before.map(|m| m.accepted), gw.counters().map(|m| m.accepted));
+    assert_eq!(
+        before.map(|m| m.accepted),
+        gw.counters().map(|m| m.accepted)
+    );
 }

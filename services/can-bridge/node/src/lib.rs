@@ -6,7 +6,11 @@
 //! the hop of every cycle over budget. Each tick it first reads the ECUs' feedback frames
 //! (E2E-checked, with its own timeout per ECU), zeroes the wheels it finds faulted or silent,
 //! and publishes what it found (`ddev/can/actuator_status`) for the allocator's next tick.
+//! With the sensors on the bus, its sensor gateway (a thread beside the command loop) decodes
+//! the IMU's, the steering-angle sensor's and the inverters' wheel-speed frames and publishes
+//! the sensor topics for the estimator.
 
+mod gateway;
 mod stage;
 
 use ddev_runtime::{RunSpec, RuntimeError};

@@ -17,6 +17,8 @@ use ddev_types::{
 };
 use ddev_vehicle::config::load_toml;
 
+use crate::gateway::GatewayThread;
+
 /// Feedback frames that may wait in one tick (five per tick; more only after a late tick).
 const MAX_FRAMES: usize = 32;
 
@@ -49,6 +51,8 @@ pub struct BridgeStage {
     log: Option<CanLog>,
     period_ns: u64,
     last: Header,
+    /// The sensor gateway's thread (the sensors' frames on the bus).
+    gateway: Option<GatewayThread>,
 }
 
 fn start_log(spec: &RunSpec) -> Option<CanLog> {
@@ -93,11 +97,12 @@ impl Stage for BridgeStage {
             log: start_log(spec),
             period_ns: u64::from(spec.period_ms) * 1_000_000,
             last: Header::new(0, 0),
+            gateway: GatewayThread::start(spec, file.feedback_timeout_ticks)?,
         })
     }
 
     fn wait_for_readers(&self, spec: &RunSpec) -> Result<(), RuntimeError> {
-        self.bus.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
+        self.bus.wait_for_receivers(1, LOCKSTEP_TIMEOUT)?;
         if spec.lockstep() {
             // the allocator's next tick (and the estimator's)
             let n = spec.subscribers_of(&ACTUATOR_STATUS);
@@ -187,6 +192,14 @@ impl Stage for BridgeStage {
     /// report, not an exit (the summary must not be lost).
     fn finish(self, mon: &mut Monitor, spec: &RunSpec) -> Vec<(String, u64)> {
         let log = self.log.map(LogWriter::finish).unwrap_or_default();
+        let sensors = match self.gateway.map(GatewayThread::finish) {
+            Some(Ok(counters)) => counters,
+            Some(Err(e)) => {
+                mon.note(e);
+                Vec::new()
+            }
+            None => Vec::new(),
+        };
         // an observer's file: a failure is reported, not an exit (the summary must not be lost)
         let latency_written = match std::fs::write(
             &spec.latency_json,
@@ -227,5 +240,8 @@ impl Stage for BridgeStage {
             ),
             ("latency_json_not_written".to_string(), 1 - latency_written),
         ]
+        .into_iter()
+        .chain(sensors)
+        .collect()
     }
 }

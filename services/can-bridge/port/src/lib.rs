@@ -44,15 +44,28 @@ fn to_socketcan(f: &Frame) -> Option<socketcan::CanFrame> {
 const DLC: usize = 8;
 
 /// A data frame of 8 bytes, or `Err(len)`; remote and error frames are `Err(0)`.
+#[cfg(test)]
 fn from_socketcan(f: &socketcan::CanFrame) -> Result<Frame, usize> {
+    from_socketcan_with_id(f).map_err(|w| w.len)
+}
+
+/// A data frame that is not 8 bytes long (`len` 0: a remote or error frame, `id` 0 then).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WrongLength {
+    pub id: u32,
+    pub len: usize,
+}
+
+fn from_socketcan_with_id(f: &socketcan::CanFrame) -> Result<Frame, WrongLength> {
     let socketcan::CanFrame::Data(d) = f else {
-        return Err(0);
+        return Err(WrongLength { id: 0, len: 0 });
     };
     let (id, extended) = match d.id() {
         Id::Standard(s) => (u32::from(s.as_raw()), false),
         Id::Extended(e) => (e.as_raw(), true),
     };
-    let data: [u8; DLC] = d.data().try_into().map_err(|_| d.data().len())?;
+    let len = d.data().len();
+    let data: [u8; DLC] = d.data().try_into().map_err(|_| WrongLength { id, len })?;
     Ok(Frame { id, extended, data })
 }
 
@@ -81,10 +94,10 @@ impl CanTx {
         })
     }
 
-    /// Lockstep start-up: wait for the receiving side (the virtual bus only).
-    pub fn wait_for_receivers(&self, timeout: Duration) -> Result<(), RuntimeError> {
+    /// Lockstep start-up: wait for `n` receivers (the virtual bus only).
+    pub fn wait_for_receivers(&self, n: usize, timeout: Duration) -> Result<(), RuntimeError> {
         match self {
-            CanTx::Virtual(p) => p.wait_for_subscribers(1, timeout),
+            CanTx::Virtual(p) => p.wait_for_subscribers(n, timeout),
             CanTx::Socketcan { .. } => Ok(()),
         }
     }
@@ -166,17 +179,35 @@ impl CanRx {
 
     /// Every frame waiting, oldest first, with its tick when the bus carries one.
     pub fn drain(&self, mut f: impl FnMut(Option<u64>, Frame)) -> Result<usize, RuntimeError> {
+        self.drain_checked(|h, r| match r {
+            Ok(frame) => f(h.map(|h| h.seq), frame),
+            Err(_) => self.reject(),
+        })
+    }
+
+    /// Every frame waiting, oldest first, with its tick's header when the bus carries one
+    /// (the virtual bus); a frame not 8 bytes long comes as its id and length (it is not
+    /// counted as malformed here: the caller counts it for its message). Frames that fail the
+    /// virtual frame's own check are dropped and counted.
+    pub fn drain_checked(
+        &self,
+        mut f: impl FnMut(Option<Header>, Result<Frame, WrongLength>),
+    ) -> Result<usize, RuntimeError> {
         match &self.port {
             RxPort::Virtual(sub) => sub.drain(|c| {
-                if c.validate().is_err() || usize::from(c.len) != DLC {
+                if c.validate().is_err() {
                     return self.reject();
                 }
+                let len = usize::from(c.len);
                 f(
-                    Some(c.header.seq),
-                    Frame {
-                        id: c.id,
-                        extended: c.extended == 1,
-                        data: c.data,
+                    Some(c.header),
+                    match len == DLC {
+                        true => Ok(Frame {
+                            id: c.id,
+                            extended: c.extended == 1,
+                            data: c.data,
+                        }),
+                        false => Err(WrongLength { id: c.id, len }),
                     },
                 )
             }),
@@ -184,13 +215,10 @@ impl CanRx {
                 let mut n = 0;
                 loop {
                     match socket.read_frame() {
-                        Ok(frame) => match from_socketcan(&frame) {
-                            Ok(fr) => {
-                                f(None, fr);
-                                n += 1;
-                            }
-                            Err(_) => self.reject(),
-                        },
+                        Ok(frame) => {
+                            f(None, from_socketcan_with_id(&frame));
+                            n += 1;
+                        }
                         Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(n),
                         Err(e) => return Err(can_err(interface, "read", &e)),
                     }
@@ -259,6 +287,7 @@ mod tests {
             backend: CanBackend::Virtual,
             interface: "vcan0".into(),
             log: false,
+            sensors: Default::default(),
         };
         let rx = CanRx::open(&node, &spec, &CAN_FEEDBACK).unwrap();
         let tx = Pub::<CanFrame>::open(&node, &CAN_FEEDBACK).unwrap();
@@ -285,6 +314,7 @@ mod tests {
             backend: CanBackend::Socketcan,
             interface: "ddevnocan0".into(),
             log: false,
+            sensors: Default::default(),
         };
         let Err(e) = open_socket(&spec) else {
             panic!("no such interface on a test machine")

@@ -40,6 +40,11 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
             topology.nodes.insert(at, "estimator".into());
         }
     }
+    // `--sensors` or the topology's [can] sensors: both sides of the run see the same link
+    if let Some(link) = args.variant.sensors {
+        topology.can.sensors = link.into();
+    }
+    setup.sensor_link = topology.can.sensors;
     if let Some(events) = args.events {
         topology.events = events;
     }

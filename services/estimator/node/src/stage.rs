@@ -34,8 +34,8 @@ impl Stage for EstimatorStage {
     const RECEIVED: Stamp = Stamp::StatePublished;
     type Trigger = ImuSample;
 
-    fn trigger(_spec: &RunSpec) -> Topic {
-        IMU
+    fn trigger(spec: &RunSpec) -> Topic {
+        spec.sensor_topic(&IMU)
     }
 
     fn open(spec: &RunSpec, node: &ddev_runtime::IoxNode) -> Result<Self, RuntimeError> {
@@ -47,9 +47,9 @@ impl Stage for EstimatorStage {
         Ok(Self {
             est: Estimator::new(&spec.vehicle_params()?, cfg, spec.period_s()),
             scenario: load_toml(&spec.scenario)?,
-            wheels: Sub::open(node, &WHEEL_SPEED)?,
-            steering: Sub::open(node, &STEERING_ANGLE)?,
-            gnss: Sub::open(node, &GNSS)?,
+            wheels: Sub::open(node, &spec.sensor_topic(&WHEEL_SPEED))?,
+            steering: Sub::open(node, &spec.sensor_topic(&STEERING_ANGLE))?,
+            gnss: Sub::open(node, &spec.sensor_topic(&GNSS))?,
             actuators: Sub::open(node, &ACTUATOR_STATUS)?,
             out: Pub::open(node, &ESTIMATED_STATE)?,
             last_k: None,

@@ -4,7 +4,7 @@
 
 use std::time::Duration;
 
-use ddev_can::{BridgeFile, Ecus, Frame, VehicleCodec};
+use ddev_can::{BridgeFile, Ecus, Frame, SensorCodec, SensorEcus, VehicleCodec, wheel_speeds_sent};
 use ddev_can_port::{CanRx, CanTx};
 use ddev_plant::{
     Commands, PlantOutputs, SNAPSHOT_LEN, Scenario, SensorModel, VehicleModel, trace,
@@ -14,14 +14,14 @@ use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
 use ddev_runtime::observer::{LogWriter, Open};
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub};
 use ddev_types::{
-    CAN_BUS, CAN_FEEDBACK, Header, IMU, NodeId, NodeState, PLANT_CHECKPOINT, PlantCheckpoint,
-    RECORDED, Stamp, VEHICLE_STATE, VehicleState,
+    CAN_BUS, CAN_FEEDBACK, Header, NodeId, NodeState, PLANT_CHECKPOINT, PlantCheckpoint, RECORDED,
+    Stamp, VEHICLE_STATE, VehicleState,
 };
 use ddev_vehicle::config::load_toml;
 
 use crate::frames::{MAX_FRAMES, lockstep_frames, next_tick, realtime_frames};
-use crate::sensor_ports::SensorPorts;
 use crate::{checkpoint, convert};
+use ddev_runtime::ports::sensors::{SensorPorts, SensorPublisher};
 
 /// Whether the loop goes on after a tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -40,6 +40,8 @@ pub struct PlantNode<'a> {
     steps: usize,
     out: Pub<VehicleState>,
     sensors: Option<(SensorModel, SensorPorts)>,
+    /// The IMU and the steering-angle sensor on the bus (`[can] sensors = "bus"`).
+    sensor_ecus: Option<SensorEcus>,
     bus: CanRx,
     feedback: CanTx,
     recorded: Option<Sub<Header>>,
@@ -70,7 +72,14 @@ impl<'a> PlantNode<'a> {
         let sensors = match spec.estimating() {
             true => Some((
                 scenario.sensor_model(spec.period_s()),
-                SensorPorts::open(&node)?,
+                SensorPorts::open(&node, spec, SensorPublisher::Plant)?,
+            )),
+            false => None,
+        };
+        let sensor_ecus = match spec.sensors_over_bus() {
+            true => Some(SensorEcus::new(
+                SensorCodec::ddev().map_err(RuntimeError::build("plant: the DBC"))?,
+                spec.period_s(),
             )),
             false => None,
         };
@@ -121,6 +130,7 @@ impl<'a> PlantNode<'a> {
             steps,
             out,
             sensors,
+            sensor_ecus,
             bus,
             feedback,
             recorded,
@@ -141,11 +151,12 @@ impl<'a> PlantNode<'a> {
         let n = spec.subscribers_of(&VEHICLE_STATE);
         self.out.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)?;
         if let Some((_, ports)) = &self.sensors {
-            let n = spec.subscribers_of(&IMU);
-            ports.imu.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)?;
+            ports.wait_for_readers(spec)?;
         }
         if spec.lockstep() {
-            self.feedback.wait_for_receivers(LOCKSTEP_TIMEOUT)?;
+            // the bridge's command loop, and its sensor gateway when the sensors are on the bus
+            let n = 1 + usize::from(spec.sensors_over_bus());
+            self.feedback.wait_for_receivers(n, LOCKSTEP_TIMEOUT)?;
         }
         self.mon.set_state(NodeState::Running);
         self.timer = PeriodicTimer::start(Duration::from_millis(u64::from(spec.period_ms)));
@@ -189,21 +200,42 @@ impl<'a> PlantNode<'a> {
         Ok(Next::Tick)
     }
 
-    /// The ECUs' feedback, the sensors (estimating) and the state of tick `k`.
+    /// The ECUs' feedback, the sensors (estimating) and the state of tick `k`. With the
+    /// sensors on the bus: the GNSS fix first (its topic), then the inverters' feedback
+    /// (their wheel speeds the sensors' reading), the steering-angle sensor's and the IMU's
+    /// frames, the IMU last (the gateway's tick ends with it).
     fn publish(&mut self, k: u64) -> Result<(), RuntimeError> {
         let o = self.plant.outputs(&self.commands);
         self.csv.record(o);
         let mu = self.scenario.friction.nominal_mu(o.state.distance_m);
         let mut s = convert::to_wire(k, &o, mu);
         self.ecus.set_faults(self.scenario.faults_at(o.state.t_s));
-        let (torque, omega) = (o.wheels.motor_torque_nm, o.state.wheel_speed_radps);
-        let feedback = self.ecus.feedback(torque, omega, o.state.delta_rad);
+        let lockstep = self.spec.lockstep();
+        s.header.trace.stamp(Stamp::StatePublished, monotonic_ns());
+        let sampled = self.sensors.as_mut().map(|(model, _)| model.sample(&o));
+        let omega = match (&sampled, &self.sensor_ecus) {
+            (Some(f), Some(_)) => wheel_speeds_sent(f),
+            _ => o.state.wheel_speed_radps,
+        };
+        let feedback = self
+            .ecus
+            .feedback(o.wheels.motor_torque_nm, omega, o.state.delta_rad);
+        if let (Some((_, ports)), Some(f)) = (&self.sensors, &sampled)
+            && self.sensor_ecus.is_some()
+        {
+            ports.send(s.header, f, lockstep)?; // the GNSS fix, before the IMU's frame
+        }
         for f in feedback.iter().flatten() {
             self.feedback.send(s.header, f)?;
         }
-        s.header.trace.stamp(Stamp::StatePublished, monotonic_ns());
-        if let Some((model, ports)) = self.sensors.as_mut() {
-            ports.send(s.header, &model.sample(&o), self.spec.lockstep())?;
+        match (&self.sensors, &sampled, self.sensor_ecus.as_mut()) {
+            (_, Some(f), Some(ecus)) => {
+                for frame in ecus.frames(f, lockstep).iter().flatten() {
+                    self.feedback.send(s.header, frame)?;
+                }
+            }
+            (Some((_, ports)), Some(f), None) => ports.send(s.header, f, lockstep)?,
+            _ => {}
         }
         self.out.send(s)?;
         self.mon.publish_health(&s.header)?;

@@ -10,7 +10,6 @@ pub mod checkpoint;
 mod clock;
 pub mod convert;
 mod frames;
-mod sensor_ports;
 
 use ddev_runtime::RunSpec;
 use ddev_runtime::RuntimeError;

@@ -21,6 +21,7 @@ use ddev_types::Topic;
 use crate::RuntimeError;
 
 pub mod events;
+pub mod sensors;
 mod subscriber;
 
 pub use events::{EventKind, SemService, WakeTimer};

@@ -230,6 +230,21 @@ impl RunSpec {
         self.topology.clock == Clock::Lockstep
     }
 
+    /// Whether the sensors' frames cross the bus (on estimated state, `[can] sensors = "bus"`):
+    /// the bridge's gateway then publishes the IMU, wheel-speed and steering topics.
+    pub fn sensors_over_bus(&self) -> bool {
+        self.estimating() && self.topology.can.sensors == ddev_vehicle::SensorLink::Bus
+    }
+
+    /// A sensor topic with its producer under this spec (the plant, or the bridge's gateway;
+    /// the GNSS fix is the plant's either way: it is not on the bus).
+    pub fn sensor_topic(&self, t: &ddev_types::Topic) -> ddev_types::Topic {
+        match self.sensors_over_bus() && t.name != ddev_types::GNSS.name {
+            true => t.from_gateway(),
+            false => *t,
+        }
+    }
+
     /// Whether the controllers run on the estimator's state.
     pub fn estimating(&self) -> bool {
         self.topology.state_source == StateSource::Estimator

@@ -36,6 +36,11 @@ pub struct CanSpec {
     pub interface: String,
     /// Log every frame the bridge sends in candump -L format (can-utils, python-can).
     pub log: bool,
+    /// On estimated state, how the sensors reach the estimator: `bus` (the plant's sensor
+    /// ECUs send their frames, the bridge's gateway publishes the sensor topics) or `direct`
+    /// (the plant publishes the sensor topics itself).
+    #[serde(default)]
+    pub sensors: ddev_vehicle::SensorLink,
 }
 
 /// Per-hop latency budgets (µs) the bridge checks in realtime mode; a cycle over budget is a

@@ -1,0 +1,91 @@
+//! The sensor topics' publishers: the plant's (sensor link `direct`: all four; `bus`: the
+//! GNSS fix only, the rest go out as CAN frames) or the bridge's sensor gateway's (`bus`:
+//! the IMU, the wheel speeds, the steering angle, decoded from the frames).
+
+use ddev_types::{
+    GNSS, GnssFix, Header, IMU, ImuSample, STEERING_ANGLE, SteeringAngle, WHEEL_SPEED, WheelSpeeds,
+};
+
+use crate::{IoxNode, LOCKSTEP_TIMEOUT, Pub, RunSpec, RuntimeError};
+
+/// Which side publishes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SensorPublisher {
+    Plant,
+    Gateway,
+}
+
+/// The sensor topics one process publishes under a spec.
+pub struct SensorPorts {
+    imu: Option<Pub<ImuSample>>,
+    wheels: Option<Pub<WheelSpeeds>>,
+    steering: Option<Pub<SteeringAngle>>,
+    gnss: Option<Pub<GnssFix>>,
+}
+
+impl SensorPorts {
+    pub fn open(
+        node: &IoxNode,
+        spec: &RunSpec,
+        who: SensorPublisher,
+    ) -> Result<Self, RuntimeError> {
+        let bus = spec.sensors_over_bus();
+        // the plant: all of them without the bus, the GNSS fix (not on the bus) either way
+        let (on_bus, gnss) = match who {
+            SensorPublisher::Plant => (!bus, true),
+            SensorPublisher::Gateway => (bus, false),
+        };
+        let open_if = |yes: bool, t| yes.then(|| spec.sensor_topic(t));
+        Ok(Self {
+            imu: open_if(on_bus, &IMU)
+                .map(|t| Pub::open(node, &t))
+                .transpose()?,
+            wheels: open_if(on_bus, &WHEEL_SPEED)
+                .map(|t| Pub::open(node, &t))
+                .transpose()?,
+            steering: open_if(on_bus, &STEERING_ANGLE)
+                .map(|t| Pub::open(node, &t))
+                .transpose()?,
+            gnss: open_if(gnss, &GNSS)
+                .map(|t| Pub::open(node, &t))
+                .transpose()?,
+        })
+    }
+
+    /// Lockstep start-up: the estimator reads the IMU (its trigger), or at least the GNSS.
+    pub fn wait_for_readers(&self, spec: &RunSpec) -> Result<(), RuntimeError> {
+        if let Some(p) = &self.imu {
+            p.wait_for_subscribers(spec.subscribers_of(&IMU), LOCKSTEP_TIMEOUT)?;
+        } else if let Some(p) = &self.gnss {
+            p.wait_for_subscribers(spec.subscribers_of(&GNSS), LOCKSTEP_TIMEOUT)?;
+        }
+        Ok(())
+    }
+
+    /// What the sensors report of tick `header.seq`, on the topics this side publishes; the
+    /// IMU last (the estimator's trigger). A silent IMU sends nothing in real time; in
+    /// lockstep it sends `fresh = 0`, so that the run goes on deterministically.
+    pub fn send(
+        &self,
+        header: Header,
+        f: &ddev_vehicle::SensorFrame,
+        lockstep: bool,
+    ) -> Result<(), RuntimeError> {
+        let m = ddev_types::sensors::sensors_to_wire(header, f);
+        if let (Some(p), Some(w)) = (&self.wheels, m.wheels) {
+            p.send(w)?;
+        }
+        if let (Some(p), Some(s)) = (&self.steering, m.steering) {
+            p.send(s)?;
+        }
+        if let (Some(p), Some(g)) = (&self.gnss, m.gnss) {
+            p.send(g)?;
+        }
+        if let Some(p) = &self.imu
+            && (m.imu.fresh == 1 || lockstep)
+        {
+            p.send(m.imu)?;
+        }
+        Ok(())
+    }
+}
