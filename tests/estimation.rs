@@ -11,7 +11,7 @@ mod support;
 use ddev_estimator::Sensor;
 use ddev_plant::{SensorFault, SensorFaultKind, SensorKind};
 use ddev_sim::{SimRow, SimSetup, Simulation, Summary};
-use ddev_vehicle::{StateSource, Validity};
+use ddev_vehicle::{SensorLink, StateSource, Validity};
 
 fn on_estimate(mut s: SimSetup) -> SimSetup {
     s.state_source = StateSource::Estimator;
@@ -105,7 +105,12 @@ const FROM_S: f64 = 3.0;
 const TO_S: f64 = 3.5;
 
 fn with_sensor_fault(sensor: SensorKind, kind: SensorFaultKind) -> SimSetup {
+    with_sensor_fault_on(sensor, kind, SensorLink::Bus)
+}
+
+fn with_sensor_fault_on(sensor: SensorKind, kind: SensorFaultKind, link: SensorLink) -> SimSetup {
     let mut s = on_estimate(support::setup("dlc_62kmh.toml", "ampc.toml", true));
+    s.sensor_link = link;
     s.scenario.sensor_faults.push(SensorFault {
         sensor,
         kind,
@@ -117,7 +122,9 @@ fn with_sensor_fault(sensor: SensorKind, kind: SensorFaultKind) -> SimSetup {
 }
 
 /// Each sensor stops, sends NaN, or jumps for 0.5 s in the middle of the 62 km/h double lane
-/// change: the estimator counts it under the right heading, the flags say what is lost, the
+/// change, its readings direct or over the bus: the estimator counts it under the right
+/// heading (over the bus, what the DBC cannot carry — NaN, a 5 rad steering angle — the
+/// bridge's gateway refuses: the estimator has lost it), the flags say what is lost, the
 /// DYC's yaw moment stays off while the lateral state is invalid, the car stays stable and on
 /// the path, and every flag is back within 0.3 s of the sensor's recovery.
 #[test]
@@ -127,14 +134,26 @@ fn bad_sensor_input_is_rejected_flagged_and_survived() {
         "ampc.toml",
         true,
     )));
-    for sensor in SensorKind::ALL {
-        for kind in [
-            SensorFaultKind::Stop,
-            SensorFaultKind::Nan,
-            SensorFaultKind::Jump,
-        ] {
-            let label = format!("{} {kind:?}", sensor.name());
-            let (s, rows, c) = run(with_sensor_fault(sensor, kind));
+    let kinds = [
+        SensorFaultKind::Stop,
+        SensorFaultKind::Nan,
+        SensorFaultKind::Jump,
+    ];
+    let cases = SensorKind::ALL
+        .into_iter()
+        .flat_map(|s| kinds.map(|k| (s, k)));
+    for (link, (sensor, kind)) in [SensorLink::Direct, SensorLink::Bus]
+        .into_iter()
+        .flat_map(|l| cases.clone().map(move |c| (l, c)))
+    {
+        {
+            let label = format!("{} {kind:?} ({})", sensor.name(), link.name());
+            let (s, rows, c) = run(with_sensor_fault_on(sensor, kind, link));
+            // over the bus the gateway refuses what the DBC cannot carry
+            let refused_on_bus = link == SensorLink::Bus
+                && sensor != SensorKind::Gnss
+                && (kind == SensorFaultKind::Nan
+                    || (kind == SensorFaultKind::Jump && sensor == SensorKind::Steering));
             let i = match sensor {
                 SensorKind::Imu => Sensor::Imu,
                 SensorKind::WheelSpeed => Sensor::WheelSpeed,
@@ -156,6 +175,7 @@ fn bad_sensor_input_is_rejected_flagged_and_survived() {
                     assert!(std_at(TO_S) > 1.8 * std_at(FROM_S), "{label}")
                 }
                 SensorFaultKind::Stop => assert!(c.lost_ticks[i] > 0, "{label}: {c:?}"),
+                _ if refused_on_bus => assert!(c.lost_ticks[i] >= 5, "{label}: {c:?}"),
                 SensorFaultKind::Nan => assert!(c.rejected[i] >= 5, "{label}: {c:?}"),
                 // a jump of 5: out of range for the steering (5 rad), gated for the others
                 SensorFaultKind::Jump => {

@@ -295,3 +295,52 @@ fn lockstep_on_estimated_state_equals_the_in_process_simulation() {
     assert!(!row("1.000")[col("est_beta_rad")].is_empty());
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// The HIL bench (`configs/deploy/hil.toml`): the vehicle computer's stack on estimated
+/// state, its only inputs the bus (and the GNSS topic), the plant beyond the bus. `ddev run`
+/// equals `ddev sim --dyc --state estimator` byte for byte, the bridge's sensor gateway took
+/// every sensor frame (six a tick, 800 ticks: four inverters, the IMU, the steering-angle sensor) and
+/// refused none; and the bus's quantisation is really there: the direct link's run differs.
+#[test]
+fn the_hil_bench_through_the_bus_equals_the_in_process_simulation() {
+    let out = std::env::temp_dir().join(format!("ddev-run-hil-{}", std::process::id()));
+    let printed = ddev(&["run", "configs/deploy/hil.toml", "--dyc"], &[], &out);
+    assert!(printed.contains("6 processes"), "{printed}");
+    assert!(printed.contains("sensor_frames_accepted 4800"), "{printed}");
+    for refused in [
+        "_not_valid",
+        "_crc_errors",
+        "_counter_errors",
+        "_late",
+        "_out_of_range",
+    ] {
+        assert!(!printed.contains(refused), "{refused}: {printed}");
+    }
+    ddev(
+        &["sim", "--dyc", "--state", "estimator"],
+        &[],
+        &out.join("sim"),
+    );
+    let direct = ["--sensors", "direct"];
+    ddev(
+        &["sim", "--dyc", "--state", "estimator"],
+        &direct,
+        &out.join("direct"),
+    );
+    let csv = |d: &str| std::fs::read_to_string(out.join(d).join("dlc_72kmh_ampc_dyc.csv"));
+    let (a, b, c) = (
+        csv("").unwrap(),
+        csv("sim").unwrap(),
+        csv("direct").unwrap(),
+    );
+    assert_eq!(a.lines().count(), 801);
+    for (k, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        assert_eq!(x, y, "row {k} differs");
+    }
+    let differ = a.lines().zip(c.lines()).filter(|(x, y)| x != y).count();
+    assert!(
+        differ > 100,
+        "the bus's steps change the estimate: {differ} rows differ"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}
