@@ -33,12 +33,17 @@ impl Topic {
 }
 
 impl Topic {
-    /// A sensor topic as the bridge's sensor gateway publishes it (the sensors' frames on the
-    /// bus, `[can] sensors = "bus"`): the same service, the bridge its one producer.
-    pub const fn from_gateway(self) -> Topic {
-        Topic {
-            producer: CanBridge,
-            ..self
+    /// The topic with its producer: with the sensors' frames on the bus (`[can] sensors =
+    /// "bus"`) the bridge's sensor gateway publishes the IMU, wheel-speed and steering topics
+    /// (the same services); the GNSS fix, not on the bus, and every other topic keep theirs.
+    pub fn as_published(self, sensors_on_bus: bool) -> Topic {
+        let decoded = [IMU.name, WHEEL_SPEED.name, STEERING_ANGLE.name];
+        match sensors_on_bus && decoded.contains(&self.name) {
+            true => Topic {
+                producer: CanBridge,
+                ..self
+            },
+            false => self,
         }
     }
 }

@@ -441,7 +441,8 @@ fn bench_hop_measures_every_transport_payload_and_fan_out() {
     std::fs::remove_dir_all(&out).ok();
 }
 
-/// On estimated state in real time, the IMU falls silent for 0.3 s: the estimator counts it
+/// On estimated state in real time, the sensors over the bus (the default), the IMU falls
+/// silent for 0.3 s (it sends no frame): the estimator counts it
 /// (its trigger's deadline misses, the IMU lost), keeps publishing on the wheel speeds' tick,
 /// so the controllers go on without a safe state, and every part of the estimate is valid
 /// again at the end.

@@ -91,7 +91,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .and_then(|t| ddev_types::find_topic(t.name))
         .context("the bridge's Health topic")?;
     let bridge_health = Sub::<Health>::open_drain_only(&node, bridge, 64)?;
-    let taps = taps::open(&node, &[bridge.name])?;
+    let taps = taps::open(&node, &[bridge.name], spec.sensors_over_bus())?;
     let serving = live.as_ref().and_then(|l| l.local_addr().ok());
     let live = live.as_ref().map(derived::live_server).transpose()?;
     let mut sink = RecordSink::spawn_rotating(folder, live);

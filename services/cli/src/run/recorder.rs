@@ -110,7 +110,7 @@ impl Recorder {
         ];
         Ok(Self {
             taps: match taps {
-                true => taps::open(&node, &taken)?,
+                true => taps::open(&node, &taken, spec.sensors_over_bus())?,
                 false => Vec::new(),
             },
             state: Sub::open_buffered(&node, &VEHICLE_STATE, N)?,

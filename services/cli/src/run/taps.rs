@@ -25,23 +25,29 @@ impl<T: Message> Tap for TopicTap<T> {
     }
 }
 
-struct OpenTap<'a>(&'a IoxNode);
+/// A node, and whether the sensors' frames are on the bus (the gateway publishes them).
+struct OpenTap<'a>(&'a IoxNode, bool);
 
 impl PayloadVisitor for OpenTap<'_> {
     type Out = anyhow::Result<Box<dyn Tap>>;
     fn visit<T: Message>(self, topic: &'static Topic) -> Self::Out {
         Ok(Box::new(TopicTap::<T> {
             topic,
-            sub: Sub::open_drain_only(self.0, topic, 64)?,
+            sub: Sub::open_drain_only(self.0, &topic.as_published(self.1), 64)?,
         }))
     }
 }
 
-/// Taps on every topic of the run but `taken` (the ones the recorder reads per tick).
-pub fn open(node: &IoxNode, taken: &[&str]) -> anyhow::Result<Vec<Box<dyn Tap>>> {
+/// Taps on every topic of the run but `taken` (the ones the recorder reads per tick), each
+/// trusting its producer under the run's sensor link.
+pub fn open(
+    node: &IoxNode,
+    taken: &[&str],
+    sensors_on_bus: bool,
+) -> anyhow::Result<Vec<Box<dyn Tap>>> {
     ddev_types::all_topics()
         .filter(|t| !taken.contains(&t.name))
-        .filter_map(|t| visit_payload(t, OpenTap(node)))
+        .filter_map(|t| visit_payload(t, OpenTap(node, sensors_on_bus)))
         .collect()
 }
 

@@ -239,10 +239,7 @@ impl RunSpec {
     /// A sensor topic with its producer under this spec (the plant, or the bridge's gateway;
     /// the GNSS fix is the plant's either way: it is not on the bus).
     pub fn sensor_topic(&self, t: &ddev_types::Topic) -> ddev_types::Topic {
-        match self.sensors_over_bus() && t.name != ddev_types::GNSS.name {
-            true => t.from_gateway(),
-            false => *t,
-        }
+        t.as_published(self.sensors_over_bus())
     }
 
     /// Whether the controllers run on the estimator's state.
