@@ -85,21 +85,31 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
     // the candump log decodes, with the DBC, back to the allocator's torques (0.1 N m steps)
     let codec = ddev_can::VehicleCodec::ddev().unwrap();
     let log = std::fs::read_to_string(out.join("can.log")).unwrap();
+    // both directions, as `candump -L -x` logs them: each tick the feedback the bridge
+    // received (R), then the commands it sent (T), stamped with the log's epoch plus the tick
     let mut decoded = 0;
+    let mut count = [0; 2];
     for (n, line) in log.lines().enumerate() {
-        let (_, iface, frame) = ddev_can::candump::parse_line(line, n + 1).unwrap();
-        assert_eq!(iface, "vcan0");
-        if let Some((ddev_can::CommandKind::Torque(w), t, _)) = codec.decode_cmd(&frame) {
-            let want = allocated[n / 5][w];
+        let e = ddev_can::candump::parse_entry(line, n + 1).unwrap();
+        assert_eq!(e.iface, "vcan0");
+        let t = e.t_s - ddev_can::candump::LOCKSTEP_EPOCH_S as f64;
+        let tick = (t / 0.01).round() as usize;
+        let sent = e.direction == Some(ddev_can::candump::Direction::Sent);
+        count[usize::from(sent)] += 1;
+        // five feedback frames, then five commands, every tick
+        assert_eq!(n / 10, tick, "line {n}: {line}");
+        assert_eq!(sent, n % 10 >= 5, "line {n}: {line}");
+        if let Some((ddev_can::CommandKind::Torque(w), t, _)) = codec.decode_cmd(&e.frame) {
+            let want = allocated[tick][w];
             assert!(
                 (t - want).abs() <= 0.05 + 1e-9,
-                "tick {} wheel {w}: {t} vs {want}",
-                n / 5
+                "tick {tick} wheel {w}: {t} vs {want}",
             );
             decoded += 1;
         }
     }
     assert_eq!(decoded, 4 * 800);
+    assert_eq!(count, [5 * 800, 5 * 800], "received, sent");
     assert_eq!(multi.lines().count(), 801, "800 ticks and the header");
     for (k, (a, b)) in multi.lines().zip(single.lines()).enumerate() {
         assert_eq!(a, b, "tick {k} differs");

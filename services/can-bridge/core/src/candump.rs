@@ -1,17 +1,55 @@
-//! candump log files (`candump -L` format, read by can-utils' canplayer and python-can):
-//! `(1700000000.123456) vcan0 100#0102030405060708`.
+//! candump log files as can-utils write them (`candump -L -x`: read by canplayer, log2asc and
+//! python-can): `(1767225600.010000) vcan0 100#0102030405060708 T` — the time in seconds
+//! since the Unix epoch, the interface, the frame, and its direction (`T` sent by the bridge,
+//! `R` received by it).
+//!
+//! A realtime run stamps each frame with CLOCK_REALTIME when the bridge sent or received it;
+//! a lockstep run, which has no wall clock, with [`LOCKSTEP_EPOCH_S`] plus the tick's
+//! simulated time (deterministic: the same log on every run).
 
 use crate::codec::Frame;
 
-/// One line of a candump log.
-pub fn format_line(t_s: f64, iface: &str, f: &Frame) -> String {
+/// The epoch of a lockstep run's log: 2026-01-01T00:00:00Z, the simulated time's zero.
+pub const LOCKSTEP_EPOCH_S: u64 = 1_767_225_600;
+
+/// Which way a logged frame went, seen from the bridge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// Sent by the bridge (`T`).
+    Sent,
+    /// Received by the bridge (`R`).
+    Received,
+}
+
+impl Direction {
+    fn mark(self) -> &'static str {
+        match self {
+            Direction::Sent => "T",
+            Direction::Received => "R",
+        }
+    }
+}
+
+/// One line of a candump log; `epoch_ns` since the Unix epoch.
+pub fn format_line(epoch_ns: u64, iface: &str, f: &Frame, dir: Direction) -> String {
     let id = if f.extended {
         format!("{:08X}", f.id)
     } else {
         format!("{:03X}", f.id)
     };
     let data: String = f.data.iter().map(|b| format!("{b:02X}")).collect();
-    format!("({t_s:.6}) {iface} {id}#{data}")
+    let (s, us) = (epoch_ns / 1_000_000_000, epoch_ns % 1_000_000_000 / 1000);
+    format!("({s}.{us:06}) {iface} {id}#{data} {}", dir.mark())
+}
+
+/// One frame of a log: its time (s since the epoch), interface, frame, and direction (None:
+/// a log without it, as plain `candump -L` writes).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Entry {
+    pub t_s: f64,
+    pub iface: String,
+    pub frame: Frame,
+    pub direction: Option<Direction>,
 }
 
 /// Why a line is not a candump frame.
@@ -24,6 +62,11 @@ pub struct ParseError {
 
 /// Parse one line: (time, interface, frame). Only classic 8-byte frames.
 pub fn parse_line(text: &str, line: usize) -> Result<(f64, String, Frame), ParseError> {
+    parse_entry(text, line).map(|e| (e.t_s, e.iface, e.frame))
+}
+
+/// Parse one line with its direction, if it has one.
+pub fn parse_entry(text: &str, line: usize) -> Result<Entry, ParseError> {
     let err = |reason| ParseError { line, reason };
     let mut parts = text.split_whitespace();
     let t = parts.next().ok_or(err("empty"))?;
@@ -48,13 +91,20 @@ pub fn parse_line(text: &str, line: usize) -> Result<(f64, String, Frame), Parse
     for (i, b) in bytes.iter_mut().enumerate() {
         *b = u8::from_str_radix(&data[2 * i..2 * i + 2], 16).map_err(|_| err("bad data"))?;
     }
-    Ok((
-        t,
+    let direction = match parts.next() {
+        None => None,
+        Some("T") => Some(Direction::Sent),
+        Some("R") => Some(Direction::Received),
+        Some(_) => return Err(err("a direction other than T or R")),
+    };
+    Ok(Entry {
+        t_s: t,
         iface,
-        Frame {
+        frame: Frame {
             id,
             extended,
             data: bytes,
         },
-    ))
+        direction,
+    })
 }

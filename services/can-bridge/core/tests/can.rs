@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 
 use ddev_can::bridge::{Bridge, BridgeCommand, BridgeConfig, Rejection};
-use ddev_can::candump::{format_line, parse_line};
+use ddev_can::candump::{Direction, LOCKSTEP_EPOCH_S, format_line, parse_entry, parse_line};
 use ddev_can::dbc::{DbcLoadError, Layout, SignalLayout};
 use ddev_can::e2e::E2eReceiver;
 use ddev_can::{BridgeTx, CommandKind, DDEV_DBC, Ecus, FeedbackMonitor, VehicleCodec};
@@ -174,29 +174,108 @@ fn big_endian_signals_use_the_dbc_bit_numbering() {
 fn a_candump_log_decodes_back_to_the_torques() {
     let c = VehicleCodec::ddev().unwrap();
     let torques = [101.3, -55.0, 0.0, 499.9];
+    let dir = |i: usize| [Direction::Sent, Direction::Received][i % 2];
     let log: Vec<String> = (0..4)
         .map(|i| {
             format_line(
-                1.25 + i as f64 * 1e-4,
+                LOCKSTEP_EPOCH_S * 1_000_000_000 + 1_250_000_000 + i as u64 * 100_000,
                 "vcan0",
                 &c.torque_cmd(i, torques[i], true, 7).unwrap(),
+                dir(i),
             )
         })
         .collect();
+    assert!(
+        log[1].starts_with("(1767225601.250100) vcan0 101#"),
+        "{}",
+        log[1]
+    );
+    assert!(log[0].ends_with(" T") && log[1].ends_with(" R"));
     assert_eq!(log[0].split_whitespace().nth(2).unwrap().len(), 3 + 1 + 16);
     for (i, line) in log.iter().enumerate() {
-        let (t, iface, f) = parse_line(line, i + 1).unwrap();
-        assert!((t - (1.25 + i as f64 * 1e-4)).abs() < 1e-6 && iface == "vcan0");
-        let (kind, v, _) = c.decode_cmd(&f).unwrap();
+        let e = parse_entry(line, i + 1).unwrap();
+        let t = e.t_s - LOCKSTEP_EPOCH_S as f64;
+        assert!((t - (1.25 + i as f64 * 1e-4)).abs() < 1e-6 && e.iface == "vcan0");
+        assert_eq!(e.direction, Some(dir(i)));
+        let (kind, v, _) = c.decode_cmd(&e.frame).unwrap();
         assert_eq!(kind, CommandKind::Torque(i));
         assert!((v - torques[i]).abs() <= 0.05 + 1e-9);
     }
+    // plain `candump -L` lines (no direction) parse too; anything else after the frame fails
+    assert_eq!(
+        parse_entry("(1.0) vcan0 100#0102030405060708", 1)
+            .unwrap()
+            .direction,
+        None
+    );
+    assert!(parse_entry("(1.0) vcan0 100#0102030405060708 X", 1).is_err());
     assert!(
         parse_line("(1.0) vcan0 100#0102", 9)
             .unwrap_err()
             .to_string()
             .contains("line 9")
     );
+}
+
+/// can-utils' own reader takes our log: `log2asc` (Vector ASC) reads every line, in order,
+/// each with its direction (Tx, Rx) and its bytes. `canplayer` needs a CAN interface, which
+/// this machine's kernel lacks. Without can-utils installed the test says so and passes only
+/// outside CI (`.ci/run` installs it).
+#[test]
+fn can_utils_log2asc_reads_our_log() {
+    let c = VehicleCodec::ddev().unwrap();
+    let frames = [
+        (c.torque_cmd(0, 12.3, true, 0).unwrap(), Direction::Sent),
+        (
+            c.motor_feedback(1, 5.0, 60.0, false, 3).unwrap(),
+            Direction::Received,
+        ),
+        (c.steering_cmd(0.01, true, 1).unwrap(), Direction::Sent),
+    ];
+    let text: String = frames
+        .iter()
+        .enumerate()
+        .map(|(i, (f, d))| {
+            let t = LOCKSTEP_EPOCH_S * 1_000_000_000 + i as u64 * 10_000_000;
+            format_line(t, "vcan0", f, *d) + "\n"
+        })
+        .collect();
+    let path = std::env::temp_dir().join(format!("ddev-log2asc-{}.log", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    let out = match std::process::Command::new("log2asc")
+        .arg("-I")
+        .arg(&path)
+        .arg("vcan0")
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) => {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "log2asc: {e} (CI installs can-utils)"
+            );
+            eprintln!("log2asc not installed ({e}): skipped");
+            return;
+        }
+    };
+    std::fs::remove_file(&path).ok();
+    assert!(out.status.success(), "{out:?}");
+    let asc = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<&str> = asc.lines().filter(|l| l.contains(" d 8 ")).collect();
+    assert_eq!(rows.len(), 3, "{asc}");
+    for (row, (f, d)) in rows.iter().zip(&frames) {
+        let want_dir = match d {
+            Direction::Sent => "Tx",
+            Direction::Received => "Rx",
+        };
+        let bytes: String = f.data.iter().map(|b| format!(" {b:02X}")).collect();
+        assert!(
+            row.contains(want_dir) && row.ends_with(&bytes),
+            "{row} vs {f:?}"
+        );
+        assert!(row.contains(&format!(" {:X} ", f.id)), "{row}");
+    }
+    assert!(rows[1].trim_start().starts_with("0.010000"), "{}", rows[1]);
 }
 
 fn cfg() -> BridgeConfig {

@@ -1,13 +1,13 @@
 //! The bridge's [`Stage`]: wheel torques k in, feedback read, actuator status out, the five
 //! command frames of tick k sent and logged, per-hop latency measured.
 
-use ddev_can::candump::format_line;
+use ddev_can::candump::{Direction, LOCKSTEP_EPOCH_S, format_line};
 use ddev_can::{
     BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, FeedbackMonitor, Frame, VehicleCodec,
     wheel_mask,
 };
 use ddev_can_port::{CanRx, CanTx};
-use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::clock::{monotonic_ns, realtime_ns};
 use ddev_runtime::latency::HopLatency;
 use ddev_runtime::observer::{LogWriter, Open};
 use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage};
@@ -36,9 +36,10 @@ fn status_to_wire(header: Header, s: &ddev_can::ActuatorStatus) -> ActuatorStatu
     }
 }
 
-/// The candump log of the bus (can-utils' canplayer and python-can read it), written beside
-/// the loop: a full disk is counted, never stops the frames.
-type CanLog = LogWriter<(f64, Frame)>;
+/// The candump log of the bus as can-utils write it (both directions, epoch stamps: see
+/// [`ddev_can::candump`]), written beside the loop: a full disk is counted, never stops the
+/// frames.
+type CanLog = LogWriter<(u64, Frame, Direction)>;
 
 pub struct BridgeStage {
     tx: BridgeTx,
@@ -64,8 +65,8 @@ fn start_log(spec: &RunSpec) -> Option<CanLog> {
             true => Open::Append,
             false => Open::Truncate,
         };
-        let line = move |(t_s, f): &(f64, Frame), out: &mut String| {
-            out.push_str(&format_line(*t_s, &iface, f));
+        let line = move |(t_ns, f, dir): &(u64, Frame, Direction), out: &mut String| {
+            out.push_str(&format_line(*t_ns, &iface, f, *dir));
             out.push('\n');
         };
         LogWriter::start(&spec.can_log, open, None, spec.lockstep(), line)
@@ -141,6 +142,13 @@ impl Stage for BridgeStage {
                 frames_in.push(f);
             }
         })?;
+        log_frames(
+            &self.log,
+            spec,
+            header.sim_time_ns,
+            &self.fb_frames,
+            Direction::Received,
+        );
         let found = self.actuators.receive(&self.fb_frames);
         self.tx.follow_feedback(&found);
         // before this tick's frames, so the allocator's next tick sees it (lockstep order)
@@ -168,21 +176,13 @@ impl Stage for BridgeStage {
                 }
             });
         }
-        if let Some(w) = &self.log {
-            // lockstep: the simulated time of the tick; realtime: when the frames were sent
-            // (CLOCK_MONOTONIC, as the deadline-miss log and the trace): never made up, never
-            // backwards across a restart
-            let t_ns = match spec.lockstep() {
-                true => header.sim_time_ns,
-                false => header
-                    .trace
-                    .get(Stamp::BridgeSent)
-                    .unwrap_or_else(monotonic_ns),
-            };
-            for f in &frames {
-                w.record((t_ns as f64 * 1e-9, *f));
-            }
-        }
+        log_frames(
+            &self.log,
+            spec,
+            header.sim_time_ns,
+            &frames,
+            Direction::Sent,
+        );
         mon.publish_health(&header)?;
         self.last = header;
         Ok(spec.flow_after(header.seq))
@@ -243,5 +243,31 @@ impl Stage for BridgeStage {
         .into_iter()
         .chain(sensors)
         .collect()
+    }
+}
+
+/// Log a tick's frames, all at one time: lockstep, the tick's; realtime, now (they were just
+/// sent or received).
+fn log_frames(
+    log: &Option<CanLog>,
+    spec: &RunSpec,
+    sim_time_ns: u64,
+    frames: &[Frame],
+    dir: Direction,
+) {
+    if let Some(w) = log {
+        let t_ns = log_time_ns(spec, sim_time_ns);
+        for f in frames {
+            w.record((t_ns, *f, dir));
+        }
+    }
+}
+
+/// A logged frame's time: lockstep, the log's epoch plus the tick's simulated time
+/// (deterministic); realtime, the wall clock now (the frame was just sent or received).
+fn log_time_ns(spec: &RunSpec, sim_time_ns: u64) -> u64 {
+    match spec.lockstep() {
+        true => LOCKSTEP_EPOCH_S * 1_000_000_000 + sim_time_ns,
+        false => realtime_ns(),
     }
 }
