@@ -24,6 +24,7 @@ mod plot;
 mod record;
 mod record_sink;
 mod replay;
+mod replay_can;
 mod run;
 mod sim;
 mod sim_mcap;
@@ -88,6 +89,9 @@ enum Command {
     /// Drive one node (ampc, dyc, allocator, estimator) with the inputs of a `ddev run`
     /// recording and compare what it publishes with what was recorded, tick by tick.
     Replay(replay::Args),
+    /// Feed a recorded bus log (sensor and feedback frames) into the vehicle computer's stack
+    /// at its pace, open loop; the estimate and the commands it would send beside the log's.
+    ReplayCan(replay_can::Args),
     /// Print a topic of a running stack decoded, one JSON line per sample (`--fields` to
     /// pick fields): `ddev echo ddev/plant/vehicle_state --fields header.seq,state.vx_mps`.
     Echo(topic_tools::EchoArgs),
@@ -127,6 +131,7 @@ fn main() -> ExitCode {
         Command::Record(args) => record::run(&args),
         Command::Monitor(args) => monitor::run(&args),
         Command::Replay(args) => replay::run(&args),
+        Command::ReplayCan(args) => replay_can::run(&args),
         Command::Echo(args) => topic_tools::echo(&args),
         Command::Hz(args) => topic_tools::hz(&args),
         Command::Bench(args) => bench::run(&args),

@@ -352,5 +352,78 @@ fn the_hil_bench_through_the_bus_equals_the_in_process_simulation() {
         differ > 100,
         "the bus's steps change the estimate: {differ} rows differ"
     );
+    replay_can_reproduces_the_run(&out);
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// `ddev replay-can` on the HIL run's can.log (and its recording, for the GNSS and the
+/// configs): the stack sends the log's very frames on every tick, and its estimate is the
+/// run's; paced, it takes the log's time over the rate; a bad line is named.
+fn replay_can_reproduces_the_run(out: &Path) {
+    let log = out.join("can.log");
+    let rec = out.join("dlc_72kmh_ampc_dyc.mcap");
+    let (log_s, rec_s) = (log.to_str().unwrap(), rec.to_str().unwrap());
+    let args = ["replay-can", log_s, "--recording", rec_s, "--fast"];
+    let printed = ddev(&args, &[], &out.join("replay"));
+    assert!(
+        printed.contains("800 ticks (5600 frames received, 4000 sent"),
+        "{printed}"
+    );
+    assert!(
+        printed.contains("800 of 800 ticks: the log's frames byte for byte"),
+        "{printed}"
+    );
+    assert!(
+        printed.contains("4800 sensor frames accepted, 0 refused"),
+        "{printed}"
+    );
+    let csv = std::fs::read_to_string(out.join("replay/replay_can.csv")).unwrap();
+    let run = std::fs::read_to_string(out.join("dlc_72kmh_ampc_dyc.csv")).unwrap();
+    let col = |text: &str, name: &str| -> Vec<f64> {
+        let mut lines = text.lines();
+        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let i = head.iter().position(|c| *c == name).unwrap();
+        lines
+            .map(|l| l.split(',').nth(i).unwrap().parse().unwrap())
+            .collect()
+    };
+    // the estimate replayed is the run's (the run's CSV prints it to its digits)
+    let (ours, theirs) = (col(&csv, "est_vx_mps"), col(&run, "est_vx_mps"));
+    assert_eq!(ours.len(), 800);
+    for (k, (a, b)) in ours.iter().zip(&theirs).enumerate() {
+        assert!((a - b).abs() < 1e-4, "tick {k}: {a} vs {b}");
+    }
+    assert!(col(&csv, "frames_equal").iter().all(|v| *v == 1.0));
+    // paced: the first 50 ticks (0.49 s of log) at 5x take at least 0.098 s
+    let head: String = std::fs::read_to_string(&log)
+        .unwrap()
+        .lines()
+        .take(50 * 12)
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let short = out.join("short.log");
+    std::fs::write(&short, head).unwrap();
+    let start = std::time::Instant::now();
+    let short_s = short.to_str().unwrap();
+    let paced = ["replay-can", short_s, "--recording", rec_s, "--rate", "5"];
+    let printed = ddev(&paced, &[], &out.join("paced"));
+    assert!(
+        start.elapsed().as_secs_f64() >= 0.49 / 5.0,
+        "{:?}",
+        start.elapsed()
+    );
+    assert!(printed.contains("50 of 50 ticks"), "{printed}");
+    // a line that is not a candump frame is named
+    let bad = out.join("bad.log");
+    std::fs::write(&bad, "(1767225600.000000) vcan0 200#00\n").unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["replay-can", bad.to_str().unwrap(), "--fast", "--out"])
+        .arg(out.join("bad"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("candump line 1"),
+        "{err}"
+    );
 }

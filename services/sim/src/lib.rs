@@ -106,6 +106,29 @@ pub enum SimError {
     ExternalPlant(&'static str),
 }
 
+impl ControlStack {
+    /// The controllers of a set-up on `path` (its scenario's road), the MPC's wall-clock limit
+    /// off (a lockstep run is a pure function of its inputs), the set-up's solver fault on.
+    pub fn for_setup(setup: &SimSetup, path: Path) -> Result<Self, SimError> {
+        let mut mpc = setup.mpc.clone();
+        mpc.time_limit_fraction = 0.0;
+        let mut controllers = ControlStack::new(StackConfig {
+            params: setup.params.clone(),
+            mpc,
+            dyc: setup.dyc,
+            allocator: setup.allocator,
+            path,
+            speed: setup.scenario.speed.clone(),
+            dyc_enabled: setup.dyc_enabled,
+            period_s: setup.control_period_s,
+        })?;
+        controllers
+            .ampc_mut()
+            .inject_solver_fault_every(setup.solver_fault_every);
+        Ok(controllers)
+    }
+}
+
 /// One row of the time series, at tick k.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimRow {
@@ -249,19 +272,7 @@ impl Simulation {
                 Estimator::new(&setup.params, setup.estimator, p),
             )
         });
-        let mut controllers = ControlStack::new(StackConfig {
-            params: setup.params.clone(),
-            mpc: setup.mpc.clone(),
-            dyc: setup.dyc,
-            allocator: setup.allocator,
-            path: path.clone(),
-            speed: setup.scenario.speed.clone(),
-            dyc_enabled: setup.dyc_enabled,
-            period_s: p,
-        })?;
-        controllers
-            .ampc_mut()
-            .inject_solver_fault_every(setup.solver_fault_every);
+        let controllers = ControlStack::for_setup(&setup, path.clone())?;
         let codec = VehicleCodec::ddev()?;
         let bus_tx = BridgeTx::new(
             BridgeConfig::new(&setup.params, &setup.bridge, p),

@@ -47,6 +47,8 @@ pub fn format_line(epoch_ns: u64, iface: &str, f: &Frame, dir: Direction) -> Str
 #[derive(Debug, Clone, PartialEq)]
 pub struct Entry {
     pub t_s: f64,
+    /// The same time, exact: ns since the epoch (the log's µs).
+    pub t_ns: u64,
     pub iface: String,
     pub frame: Frame,
     pub direction: Option<Direction>,
@@ -60,6 +62,23 @@ pub struct ParseError {
     pub reason: &'static str,
 }
 
+/// `SECONDS.FRACTION` (at most nine fraction digits) → ns, exactly.
+fn parse_time_ns(t: &str) -> Option<u64> {
+    let (s, frac) = t.split_once('.').unwrap_or((t, ""));
+    let digits = |x: &str| !x.is_empty() && x.bytes().all(|b| b.is_ascii_digit());
+    if !digits(s) || !(frac.is_empty() || digits(frac)) || frac.len() > 9 {
+        return None;
+    }
+    let frac_ns = match frac.is_empty() {
+        true => 0,
+        false => frac.parse::<u64>().ok()? * 10u64.pow(9 - frac.len() as u32),
+    };
+    s.parse::<u64>()
+        .ok()?
+        .checked_mul(1_000_000_000)?
+        .checked_add(frac_ns)
+}
+
 /// Parse one line: (time, interface, frame). Only classic 8-byte frames.
 pub fn parse_line(text: &str, line: usize) -> Result<(f64, String, Frame), ParseError> {
     parse_entry(text, line).map(|e| (e.t_s, e.iface, e.frame))
@@ -70,12 +89,11 @@ pub fn parse_entry(text: &str, line: usize) -> Result<Entry, ParseError> {
     let err = |reason| ParseError { line, reason };
     let mut parts = text.split_whitespace();
     let t = parts.next().ok_or(err("empty"))?;
-    let t: f64 = t
+    let t = t
         .strip_prefix('(')
         .and_then(|s| s.strip_suffix(')'))
-        .ok_or(err("no (timestamp)"))?
-        .parse()
-        .map_err(|_| err("bad timestamp"))?;
+        .ok_or(err("no (timestamp)"))?;
+    let t_ns = parse_time_ns(t).ok_or(err("bad timestamp"))?;
     let iface = parts.next().ok_or(err("no interface"))?.to_string();
     let (id, data) = parts
         .next()
@@ -98,7 +116,8 @@ pub fn parse_entry(text: &str, line: usize) -> Result<Entry, ParseError> {
         Some(_) => return Err(err("a direction other than T or R")),
     };
     Ok(Entry {
-        t_s: t,
+        t_s: t_ns as f64 * 1e-9,
+        t_ns,
         iface,
         frame: Frame {
             id,

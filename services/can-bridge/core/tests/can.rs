@@ -197,6 +197,8 @@ fn a_candump_log_decodes_back_to_the_torques() {
         let t = e.t_s - LOCKSTEP_EPOCH_S as f64;
         assert!((t - (1.25 + i as f64 * 1e-4)).abs() < 1e-6 && e.iface == "vcan0");
         assert_eq!(e.direction, Some(dir(i)));
+        let t_ns = LOCKSTEP_EPOCH_S * 1_000_000_000 + 1_250_000_000 + i as u64 * 100_000;
+        assert_eq!(e.t_ns, t_ns, "the time exactly, to the ns");
         let (kind, v, _) = c.decode_cmd(&e.frame).unwrap();
         assert_eq!(kind, CommandKind::Torque(i));
         assert!((v - torques[i]).abs() <= 0.05 + 1e-9);

@@ -10,6 +10,7 @@
 //! recorded pace (`--rate` scales it).
 
 mod recording;
+pub use recording::Recording;
 mod topics;
 
 use std::path::{Path, PathBuf};
@@ -18,7 +19,6 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, RunSpec};
 
-use recording::Recording;
 use topics::{Comparison, Input, Output};
 
 /// The nodes a replay can drive (each reads and writes per-tick topics).
