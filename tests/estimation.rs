@@ -146,73 +146,71 @@ fn bad_sensor_input_is_rejected_flagged_and_survived() {
         .into_iter()
         .flat_map(|l| cases.clone().map(move |c| (l, c)))
     {
-        {
-            let label = format!("{} {kind:?} ({})", sensor.name(), link.name());
-            let (s, rows, c) = run(with_sensor_fault_on(sensor, kind, link));
-            // over the bus the gateway refuses what the DBC cannot carry
-            let refused_on_bus = link == SensorLink::Bus
-                && sensor != SensorKind::Gnss
-                && (kind == SensorFaultKind::Nan
-                    || (kind == SensorFaultKind::Jump && sensor == SensorKind::Steering));
-            let i = match sensor {
-                SensorKind::Imu => Sensor::Imu,
-                SensorKind::WheelSpeed => Sensor::WheelSpeed,
-                SensorKind::Steering => Sensor::Steering,
-                SensorKind::Gnss => Sensor::Gnss,
-            } as usize;
-            match kind {
-                // a stop: the sensor is lost after its timeout; GNSS (timeout 0.5 s, the
-                // whole window): the position's 1σ more than doubles while it is away
-                SensorFaultKind::Stop if sensor == SensorKind::Gnss => {
-                    let std_at = |t: f64| {
-                        rows.iter()
-                            .find(|r| r.plant.state.t_s >= t)
-                            .unwrap()
-                            .estimate
-                            .unwrap()
-                            .position_std_m
-                    };
-                    assert!(std_at(TO_S) > 1.8 * std_at(FROM_S), "{label}")
-                }
-                SensorFaultKind::Stop => assert!(c.lost_ticks[i] > 0, "{label}: {c:?}"),
-                _ if refused_on_bus => assert!(c.lost_ticks[i] >= 5, "{label}: {c:?}"),
-                SensorFaultKind::Nan => assert!(c.rejected[i] >= 5, "{label}: {c:?}"),
-                // a jump of 5: out of range for the steering (5 rad), gated for the others
-                SensorFaultKind::Jump => {
-                    assert!(c.rejected[i] + c.gated[i] >= 5, "{label}: {c:?}")
-                }
+        let label = format!("{} {kind:?} ({})", sensor.name(), link.name());
+        let (s, rows, c) = run(with_sensor_fault_on(sensor, kind, link));
+        // over the bus the gateway refuses what the DBC cannot carry
+        let refused_on_bus = link == SensorLink::Bus
+            && sensor != SensorKind::Gnss
+            && (kind == SensorFaultKind::Nan
+                || (kind == SensorFaultKind::Jump && sensor == SensorKind::Steering));
+        let i = match sensor {
+            SensorKind::Imu => Sensor::Imu,
+            SensorKind::WheelSpeed => Sensor::WheelSpeed,
+            SensorKind::Steering => Sensor::Steering,
+            SensorKind::Gnss => Sensor::Gnss,
+        } as usize;
+        match kind {
+            // a stop: the sensor is lost after its timeout; GNSS (timeout 0.5 s, the
+            // whole window): the position's 1σ more than doubles while it is away
+            SensorFaultKind::Stop if sensor == SensorKind::Gnss => {
+                let std_at = |t: f64| {
+                    rows.iter()
+                        .find(|r| r.plant.state.t_s >= t)
+                        .unwrap()
+                        .estimate
+                        .unwrap()
+                        .position_std_m
+                };
+                assert!(std_at(TO_S) > 1.8 * std_at(FROM_S), "{label}")
             }
-            let during = rows
-                .iter()
-                .filter(|r| (FROM_S + 0.1..TO_S).contains(&r.plant.state.t_s));
-            for r in during {
-                let v = r.estimate.unwrap().validity;
-                if !v.yaw_control_ok() {
-                    assert_eq!(r.dyc.mz_nm, 0.0, "{label} t {}", r.plant.state.t_s);
-                }
-                if matches!(sensor, SensorKind::Imu | SensorKind::Steering)
-                    && kind != SensorFaultKind::Jump
-                {
-                    assert!(
-                        !v.has(Validity::LATERAL),
-                        "{label} t {}: {v:?}",
-                        r.plant.state.t_s
-                    );
-                }
+            SensorFaultKind::Stop => assert!(c.lost_ticks[i] > 0, "{label}: {c:?}"),
+            _ if refused_on_bus => assert!(c.lost_ticks[i] >= 5, "{label}: {c:?}"),
+            SensorFaultKind::Nan => assert!(c.rejected[i] >= 5, "{label}: {c:?}"),
+            // a jump of 5: out of range for the steering (5 rad), gated for the others
+            SensorFaultKind::Jump => {
+                assert!(c.rejected[i] + c.gated[i] >= 5, "{label}: {c:?}")
             }
-            let after = rows
-                .iter()
-                .filter(|r| r.plant.state.t_s > TO_S + 0.3)
-                .filter(|r| r.estimate.unwrap().validity != Validity::ALL)
-                .count();
-            assert_eq!(after, 0, "{label}: flags still off after recovery");
-            assert!(s.max_abs_beta_deg < 4.0, "{label}: {s:?}");
-            assert!(
-                s.max_abs_lateral_error_m < base.max_abs_lateral_error_m + 0.3,
-                "{label}: {} m",
-                s.max_abs_lateral_error_m
-            );
         }
+        let during = rows
+            .iter()
+            .filter(|r| (FROM_S + 0.1..TO_S).contains(&r.plant.state.t_s));
+        for r in during {
+            let v = r.estimate.unwrap().validity;
+            if !v.yaw_control_ok() {
+                assert_eq!(r.dyc.mz_nm, 0.0, "{label} t {}", r.plant.state.t_s);
+            }
+            if matches!(sensor, SensorKind::Imu | SensorKind::Steering)
+                && kind != SensorFaultKind::Jump
+            {
+                assert!(
+                    !v.has(Validity::LATERAL),
+                    "{label} t {}: {v:?}",
+                    r.plant.state.t_s
+                );
+            }
+        }
+        let after = rows
+            .iter()
+            .filter(|r| r.plant.state.t_s > TO_S + 0.3)
+            .filter(|r| r.estimate.unwrap().validity != Validity::ALL)
+            .count();
+        assert_eq!(after, 0, "{label}: flags still off after recovery");
+        assert!(s.max_abs_beta_deg < 4.0, "{label}: {s:?}");
+        assert!(
+            s.max_abs_lateral_error_m < base.max_abs_lateral_error_m + 0.3,
+            "{label}: {} m",
+            s.max_abs_lateral_error_m
+        );
     }
 }
 

@@ -357,10 +357,8 @@ impl Simulation {
             .as_mut()
             .map(|(sensors, _)| sensors.sample(&o));
         // over the bus the inverters send the wheel-speed sensors' reading (else the truth)
-        let omega = match (&sampled, &self.sensor_bus) {
-            (Some(f), Some(_)) => wheel_speeds_sent(f),
-            _ => o.state.wheel_speed_radps,
-        };
+        let on_bus = sampled.as_ref().filter(|_| self.sensor_bus.is_some());
+        let omega = wheel_speeds_sent(on_bus, o.state.wheel_speed_radps);
         let feedback = self
             .ecus
             .feedback(o.wheels.motor_torque_nm, omega, o.state.delta_rad);

@@ -133,10 +133,14 @@ impl SensorCodec {
     }
 }
 
-/// The wheel speeds the inverters send this tick (their `WheelSpeed`): the wheel-speed
-/// sensors' reading, NaN (sent as SNA) when there is none.
-pub fn wheel_speeds_sent(f: &SensorFrame) -> [f64; 4] {
-    f.wheels.map_or([f64::NAN; 4], |w| w.omega_radps)
+/// The wheel speeds the inverters send this tick (their `WheelSpeed`): with the sensors on
+/// the bus (`reading` given) the wheel-speed sensors' reading, NaN (sent as SNA) when it has
+/// none; otherwise the wheels' true speeds.
+pub fn wheel_speeds_sent(reading: Option<&SensorFrame>, truth: [f64; 4]) -> [f64; 4] {
+    match reading {
+        Some(f) => f.wheels.map_or([f64::NAN; 4], |w| w.omega_radps),
+        None => truth,
+    }
 }
 
 /// The vehicle's sensor ECUs: what the IMU and the steering-angle sensor send of a tick's

@@ -1,6 +1,8 @@
 //! The sensors over the bus: the sensor ECUs' frames through the bridge's gateway, and every
 //! class of bad frame counted for its message and never published.
 
+#![allow(clippy::unwrap_used)]
+
 use ddev_can::e2e;
 use ddev_can::{Ecus, Frame, SensorCodec, SensorEcus, SensorGateway, VehicleCodec};
 use ddev_can::{Layout, wheel_speeds_sent};
@@ -37,7 +39,7 @@ fn reading(ax: f64) -> SensorFrame {
 /// One tick's frames as the vehicle sends them: the inverters' feedback (their wheel speeds
 /// the sensors' reading), then the steering-angle sensor's and the IMU's.
 fn tick_frames(ecus: &mut Ecus, sensors: &mut SensorEcus, f: &SensorFrame) -> Vec<Frame> {
-    let fb = ecus.feedback([10.0; 4], wheel_speeds_sent(f), 0.0);
+    let fb = ecus.feedback([10.0; 4], wheel_speeds_sent(Some(f), [0.0; 4]), 0.0);
     fb.iter()
         .flatten()
         .chain(sensors.frames(f, true).iter().flatten())

@@ -213,10 +213,8 @@ impl<'a> PlantNode<'a> {
         let lockstep = self.spec.lockstep();
         s.header.trace.stamp(Stamp::StatePublished, monotonic_ns());
         let sampled = self.sensors.as_mut().map(|(model, _)| model.sample(&o));
-        let omega = match (&sampled, &self.sensor_ecus) {
-            (Some(f), Some(_)) => wheel_speeds_sent(f),
-            _ => o.state.wheel_speed_radps,
-        };
+        let on_bus = sampled.as_ref().filter(|_| self.sensor_ecus.is_some());
+        let omega = wheel_speeds_sent(on_bus, o.state.wheel_speed_radps);
         let feedback = self
             .ecus
             .feedback(o.wheels.motor_torque_nm, omega, o.state.delta_rad);
