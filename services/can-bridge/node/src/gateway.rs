@@ -19,8 +19,9 @@ use ddev_can::sensors::{SENSOR_MESSAGES, tick_time_s};
 use ddev_can::{Frame, SensorCodec, SensorGateway, VehicleCodec};
 use ddev_can_port::CanRx;
 use ddev_runtime::ports::sensors::{SensorPorts, SensorPublisher};
+use ddev_runtime::rt::RtSettings;
 use ddev_runtime::{Flow, RunSpec, RuntimeError};
-use ddev_types::{CAN_FEEDBACK, Header};
+use ddev_types::{CAN_FEEDBACK, Header, NodeId};
 use ddev_vehicle::SensorFrame;
 
 /// The gateway's iceoryx2 node.
@@ -101,6 +102,15 @@ fn run(
             return Ok(Vec::new());
         }
     };
+    // the bridge's real-time settings for this thread too: its priority and CPUs (the memory
+    // lock is the process's, taken by the command loop)
+    if let Some(rt) = spec.topology.rt.get(NodeId::CanBridge.name()) {
+        let own = RtSettings {
+            lock_memory: false,
+            ..rt.clone()
+        };
+        ddev_runtime::rt::apply(NODE, &own);
+    }
     if spec.lockstep() {
         ports.wait_for_readers(spec)?;
     }
