@@ -497,3 +497,46 @@ fn a_silent_imu_in_real_time_degrades_the_estimate_not_the_control() {
     assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// The HIL bench in real time (`configs/deploy/hil_realtime.toml`, as shipped): six
+/// processes, the sensors' frames through the bridge's gateway on the plant's 10 ms timer;
+/// the gateway took the frames of (nearly) every tick and refused none, the estimator ran on
+/// them without losing its IMU, no safe state, and the log carries both directions.
+#[test]
+fn the_hil_bench_runs_in_real_time_through_the_bus() {
+    let (out, p) = (out_dir("hil_rt"), prefix("hil_rt"));
+    let args = [
+        "configs/deploy/hil_realtime.toml",
+        "--dyc",
+        "--duration",
+        "2",
+    ];
+    let o = ddev_run(&args, &out, &p).output().unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("6 processes"), "{t}");
+    // six frames a tick for 200 ticks; a tick's frames may still be in flight at the end
+    let accepted = extra(&t, "can-bridge", "sensor_frames_accepted");
+    assert!((6 * 190..=6 * 200).contains(&accepted), "{accepted}: {t}");
+    for refused in [
+        "imu_crc_errors",
+        "imu_counter_errors",
+        "imu_not_valid",
+        "imu_late",
+    ] {
+        assert_eq!(extra(&t, "can-bridge", refused), 0, "{refused}: {t}");
+    }
+    assert!(extra(&t, "estimator", "imu_lost_ticks") < 5, "{t}");
+    assert_eq!(extra(&t, "can-bridge", "safe_state_entries"), 0, "{t}");
+    let log = std::fs::read_to_string(out.join("can.log")).unwrap();
+    let (sent, received) = (
+        log.lines().filter(|l| l.ends_with(" T")).count(),
+        log.lines().filter(|l| l.ends_with(" R")).count(),
+    );
+    assert!(
+        sent >= 5 * 190 && received >= 7 * 190,
+        "T {sent}, R {received}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+    assert!(leftovers(&p).is_empty());
+}
