@@ -26,7 +26,8 @@ use ddev_vehicle::SensorFrame;
 
 /// The gateway's iceoryx2 node.
 const NODE: &str = "can-bridge-gateway";
-/// Frames taken per wake-up (seven a tick; more only after a late wake-up).
+/// Frames taken per wake-up, and kept for one tick (seven a tick; more only after a late
+/// wake-up, or from a flood).
 const MAX_FRAMES: usize = 64;
 
 /// The running gateway thread.
@@ -121,6 +122,7 @@ fn run(
         ended: None,
         own_tick: 0,
         period_ns: u64::from(spec.period_ms) * 1_000_000,
+        dropped: 0,
     };
     let mut taken: Vec<(Option<Header>, Frame)> = Vec::with_capacity(MAX_FRAMES);
     let wait = Duration::from_millis(u64::from(spec.period_ms));
@@ -145,7 +147,7 @@ fn run(
             break; // SIGINT/SIGTERM
         }
     }
-    Ok(report(&ticks.gateway))
+    Ok(report(&ticks.gateway, ticks.dropped))
 }
 
 /// The frames of the tick being read, and where the ticks stand.
@@ -156,6 +158,8 @@ struct Ticks {
     ended: Option<u64>,
     own_tick: u64,
     period_ns: u64,
+    /// Frames beyond [`MAX_FRAMES`] in one tick, not used.
+    dropped: u64,
 }
 
 impl Ticks {
@@ -173,7 +177,10 @@ impl Ticks {
             _ => None,
         };
         self.current = Some(h);
-        self.frames.push(*f);
+        match self.frames.len() < MAX_FRAMES {
+            true => self.frames.push(*f),
+            false => self.dropped += 1, // a flood of one tick: bounded, counted
+        }
         let own = self.gateway.is_imu(f.id).then(|| self.end(h));
         [ended, own]
     }
@@ -192,12 +199,15 @@ impl Ticks {
 }
 
 /// The exit report: the frames accepted, and every refusal by message and class.
-fn report(gateway: &SensorGateway) -> Vec<(String, u64)> {
+fn report(gateway: &SensorGateway, dropped: u64) -> Vec<(String, u64)> {
     let c = gateway.counters();
     let mut out = vec![(
         "sensor_frames_accepted".to_string(),
         c.iter().map(|m| m.accepted).sum(),
     )];
+    if dropped > 0 {
+        out.push(("sensor_frames_dropped".to_string(), dropped));
+    }
     for (name, m) in SENSOR_MESSAGES.iter().zip(c) {
         let name = name.to_lowercase();
         for (what, n) in [
