@@ -26,6 +26,6 @@ pub use config::{ConfigError, FieldError, Validate};
 pub use faults::{ActuatorFaults, SteeringFailure};
 pub use params::{GRAVITY_MPS2, VehicleParams};
 pub use path::{Path, PathPoint, PathSpec, Projection};
-pub use sensors::{SensorFrame, SensorLink, StateSource, Validity};
+pub use sensors::{GnssReading, SIM_EPOCH_UNIX_S, SensorFrame, SensorLink, StateSource, Validity};
 pub use speed_profile::SpeedProfile;
 pub use state::{SolverStatus, State};

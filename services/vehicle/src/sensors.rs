@@ -22,6 +22,11 @@ pub struct SteeringReading {
     pub delta_rad: f64,
 }
 
+/// The simulated time's zero as a wall-clock instant, s since the Unix epoch:
+/// 2026-01-01T00:00:00Z. A lockstep run's candump stamps and the NMEA sentences' UTC are
+/// this plus the simulated time.
+pub const SIM_EPOCH_UNIX_S: u64 = 1_767_225_600;
+
 /// A GNSS fix (dual antenna: position, heading and speed over ground). It describes the
 /// vehicle at `measured_s`, which is earlier than the tick that delivers it (the receiver's
 /// latency).

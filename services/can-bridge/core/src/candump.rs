@@ -10,7 +10,7 @@
 use crate::codec::Frame;
 
 /// The epoch of a lockstep run's log: 2026-01-01T00:00:00Z, the simulated time's zero.
-pub const LOCKSTEP_EPOCH_S: u64 = 1_767_225_600;
+pub const LOCKSTEP_EPOCH_S: u64 = ddev_vehicle::SIM_EPOCH_UNIX_S;
 
 /// Which way a logged frame went, seen from the bridge.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,0 +1,285 @@
+//! The stack's side of the line: bytes in, checked fixes out. Lines are assembled in a fixed
+//! buffer (a line over [`MAX_LINE`] bytes is dropped whole), each checked against its
+//! checksum and parsed with the `nmea` crate; the GGA, RMC and HDT of one epoch make one fix,
+//! converted to the local frame. Every refusal is counted by class; a lost fix is counted,
+//! never guessed.
+//!
+//! A fix is refused when its receiver reports no solution (GGA quality 0, 6–8, or RMC status
+//! `V`), when it is stale (older than `max_age_s` behind the newest time known: the lockstep
+//! marker's tick, else the newest time on the line; or not newer than the last fix), and when
+//! its epoch is incomplete (a sentence of the next epoch came first).
+
+use chrono::{NaiveTime, Timelike};
+use ddev_vehicle::GnssReading;
+use nmea::ParseResult;
+use serde::Deserialize;
+
+use crate::encode::{MPS_PER_KNOT, checksum, epoch_date};
+use crate::geo::{LocalFrame, psi_rad};
+
+/// The longest line taken, bytes (NMEA 0183 allows 82 with `$` and CRLF; margin for
+/// receivers that exceed it).
+pub const MAX_LINE: usize = 128;
+/// The longest `max_age_s` a configuration may set, s.
+pub const MAX_AGE_LIMIT_S: f64 = 10.0;
+
+/// `[gnss]`: the local frame and the age a fix may have.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IngestConfig {
+    #[serde(flatten)]
+    pub frame: LocalFrame,
+    /// A fix older than this behind the newest time known is stale, s.
+    pub max_age_s: f64,
+}
+
+impl Default for IngestConfig {
+    fn default() -> Self {
+        Self {
+            frame: LocalFrame::default(),
+            max_age_s: 0.2,
+        }
+    }
+}
+
+impl IngestConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        self.frame.validate()?;
+        let a = self.max_age_s;
+        if !(a > 0.0 && a <= MAX_AGE_LIMIT_S) {
+            return Err(format!(
+                "gnss.max_age_s = {a}: allowed: (0, {MAX_AGE_LIMIT_S}]"
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What the ingest read.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// A checked fix.
+    Fix(GnssReading),
+    /// The lockstep marker: what came before it belongs to tick `seq`.
+    Tick { seq: u64, sim_time_ns: u64 },
+}
+
+/// Lines and fixes refused, by class, and fixes accepted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GnssCounters {
+    pub accepted: u64,
+    pub checksum_errors: u64,
+    /// Not a sentence, or one that does not parse (a field out of its format).
+    pub unparsed: u64,
+    /// Lines over [`MAX_LINE`] bytes.
+    pub too_long: u64,
+    pub no_fix: u64,
+    pub stale: u64,
+    pub incomplete: u64,
+}
+
+impl GnssCounters {
+    /// Every counter by name (the node's exit report).
+    pub fn named(&self) -> [(&'static str, u64); 7] {
+        [
+            ("gnss_fixes_accepted", self.accepted),
+            ("gnss_checksum_errors", self.checksum_errors),
+            ("gnss_unparsed", self.unparsed),
+            ("gnss_too_long", self.too_long),
+            ("gnss_no_fix", self.no_fix),
+            ("gnss_stale", self.stale),
+            ("gnss_incomplete", self.incomplete),
+        ]
+    }
+}
+
+/// The sentences of one epoch read so far.
+#[derive(Debug, Clone, Copy, Default)]
+struct Epoch {
+    /// Time of day, centiseconds (from the GGA or the RMC).
+    tod_cs: Option<i64>,
+    /// Position (local frame), `None`: no solution.
+    position: Option<Option<(f64, f64)>>,
+    /// Days since the epoch date and the speed, `None`: status V.
+    rmc: Option<(i64, Option<f64>)>,
+    heading: Option<Option<f64>>,
+}
+
+/// The ingest: line assembly, checks, counters.
+pub struct GnssIngest {
+    cfg: IngestConfig,
+    line: [u8; MAX_LINE],
+    len: usize,
+    overlong: bool,
+    epoch: Epoch,
+    last_fix_s: Option<f64>,
+    /// The newest time known, s (the marker's tick or the line's newest epoch).
+    now_s: Option<f64>,
+    counters: GnssCounters,
+}
+
+impl GnssIngest {
+    pub fn new(cfg: IngestConfig) -> Self {
+        Self {
+            cfg,
+            line: [0; MAX_LINE],
+            len: 0,
+            overlong: false,
+            epoch: Epoch::default(),
+            last_fix_s: None,
+            now_s: None,
+            counters: GnssCounters::default(),
+        }
+    }
+
+    pub fn counters(&self) -> &GnssCounters {
+        &self.counters
+    }
+
+    /// Feed the bytes read; `out` gets every fix completed and every marker, in order.
+    pub fn push(&mut self, bytes: &[u8], out: &mut impl FnMut(Event)) {
+        for &b in bytes {
+            match b {
+                b'\n' | b'\r' => {
+                    if self.overlong {
+                        self.counters.too_long += 1;
+                    } else if self.len > 0 {
+                        let line = self.line;
+                        self.take_line(&line[..self.len], out);
+                    }
+                    self.len = 0;
+                    self.overlong = false;
+                }
+                _ if self.len < MAX_LINE => {
+                    self.line[self.len] = b;
+                    self.len += 1;
+                }
+                _ => self.overlong = true,
+            }
+        }
+    }
+
+    fn take_line(&mut self, line: &[u8], out: &mut impl FnMut(Event)) {
+        let Some(text) = std::str::from_utf8(line)
+            .ok()
+            .filter(|t| t.starts_with('$'))
+        else {
+            self.counters.unparsed += 1;
+            return;
+        };
+        if !checksum_holds(text) {
+            self.counters.checksum_errors += 1;
+            return;
+        }
+        if let Some(body) = text.strip_prefix("$PDDEV,TICK,") {
+            return match parse_tick(body) {
+                Some((seq, ns)) => {
+                    self.now_s = Some(ns as f64 * 1e-9);
+                    out(Event::Tick {
+                        seq,
+                        sim_time_ns: ns,
+                    })
+                }
+                None => self.counters.unparsed += 1,
+            };
+        }
+        match nmea::parse_str(text) {
+            Ok(ParseResult::GGA(g)) => {
+                let valid = g.fix_type.is_some_and(|f| f.is_valid());
+                let pos = match (valid, g.latitude, g.longitude) {
+                    (true, Some(lat), Some(lon)) => Some(self.cfg.frame.to_local(lat, lon)),
+                    _ => None,
+                };
+                if self.begin(g.fix_time) {
+                    self.epoch.position = Some(pos);
+                }
+            }
+            Ok(ParseResult::RMC(r)) => {
+                let valid = r.status_of_fix != nmea::sentences::rmc::RmcStatusOfFix::Invalid;
+                let days = r
+                    .fix_date
+                    .map(|d| d.signed_duration_since(epoch_date()).num_days());
+                let speed = r.speed_over_ground.map(|kn| f64::from(kn) * MPS_PER_KNOT);
+                if let Some(days) = days
+                    && self.begin(r.fix_time)
+                {
+                    self.epoch.rmc = Some((days, speed.filter(|_| valid)));
+                } else if days.is_none() {
+                    self.counters.unparsed += 1;
+                }
+            }
+            Ok(ParseResult::HDT(h)) => {
+                if self.epoch.tod_cs.is_some() {
+                    self.epoch.heading = Some(h.heading.map(|d| psi_rad(f64::from(d))));
+                }
+            }
+            Ok(_) | Err(_) => self.counters.unparsed += 1,
+        }
+        self.complete(out);
+    }
+
+    /// A GGA or RMC of time `t`: joins the epoch being read or begins the next (the one
+    /// being read was incomplete). `false`: no time, not taken.
+    fn begin(&mut self, t: Option<NaiveTime>) -> bool {
+        let Some(t) = t else {
+            self.counters.unparsed += 1;
+            return false;
+        };
+        let tod =
+            i64::from(t.num_seconds_from_midnight()) * 100 + i64::from(t.nanosecond() / 10_000_000);
+        if self.epoch.tod_cs.is_some_and(|e| e != tod) {
+            self.counters.incomplete += 1;
+            self.epoch = Epoch::default();
+        }
+        self.epoch.tod_cs = Some(tod);
+        true
+    }
+
+    /// When the epoch has its three sentences: check it and give out its fix.
+    fn complete(&mut self, out: &mut impl FnMut(Event)) {
+        let e = self.epoch;
+        let (Some(tod), Some(pos), Some((days, speed)), Some(heading)) =
+            (e.tod_cs, e.position, e.rmc, e.heading)
+        else {
+            return;
+        };
+        self.epoch = Epoch::default();
+        let measured_s = (days * 8_640_000 + tod) as f64 / 100.0;
+        let newest = self.now_s.map_or(measured_s, |n| n.max(measured_s));
+        self.now_s = Some(newest);
+        let (Some((x_m, y_m)), Some(speed_mps), Some(heading_rad)) = (pos, speed, heading) else {
+            self.counters.no_fix += 1;
+            return;
+        };
+        if newest - measured_s > self.cfg.max_age_s
+            || self.last_fix_s.is_some_and(|l| measured_s <= l)
+        {
+            self.counters.stale += 1;
+            return;
+        }
+        self.last_fix_s = Some(measured_s);
+        self.counters.accepted += 1;
+        out(Event::Fix(GnssReading {
+            measured_s,
+            x_m,
+            y_m,
+            heading_rad,
+            speed_mps,
+        }));
+    }
+}
+
+/// `$body*hh` with hh the checksum of body.
+fn checksum_holds(text: &str) -> bool {
+    let Some((body, sum)) = text[1..].rsplit_once('*') else {
+        return false;
+    };
+    u8::from_str_radix(sum, 16).is_ok_and(|s| sum.len() == 2 && s == checksum(body.as_bytes()))
+}
+
+/// `<seq>,<ns>*hh` of the lockstep marker.
+fn parse_tick(body: &str) -> Option<(u64, u64)> {
+    let (fields, _) = body.split_once('*')?;
+    let (seq, ns) = fields.split_once(',')?;
+    Some((seq.parse().ok()?, ns.parse().ok()?))
+}

@@ -1,0 +1,14 @@
+//! GNSS over a serial line (NMEA 0183): the sentences a dual-antenna RTK receiver sends
+//! ([`encode`]: the HIL emulator's side), the stack's ingest that checks them and converts
+//! them to the local frame ([`ingest`]), and both ends in one process for `ddev sim`
+//! ([`line`]). Pure: no clock, no I/O, no allocation.
+
+pub mod encode;
+pub mod geo;
+pub mod ingest;
+pub mod line;
+
+pub use encode::Burst;
+pub use geo::LocalFrame;
+pub use ingest::{Event, GnssCounters, GnssIngest, IngestConfig};
+pub use line::{GnssLine, write_tick};

@@ -1,0 +1,68 @@
+//! The serial line end to end: what the receiver (the HIL emulator) writes of one tick and
+//! what the ingest reads of it. `ddev sim` runs both in one process, so that its numbers
+//! carry the line's quantisation exactly as the multi-process run does across the
+//! pseudo-terminal.
+
+use ddev_vehicle::GnssReading;
+
+use crate::encode::Burst;
+use crate::ingest::{Event, GnssIngest, IngestConfig};
+
+/// The receiver's bytes of one tick: the epoch of the fix delivered at it (if any), then, in
+/// lockstep, the marker of the tick. Empty when nothing is delivered.
+pub fn write_tick(
+    burst: &mut Burst,
+    cfg: &IngestConfig,
+    fix: Option<&GnssReading>,
+    seq: u64,
+    sim_time_ns: u64,
+    lockstep: bool,
+) -> std::fmt::Result {
+    burst.clear();
+    let Some(g) = fix else {
+        return Ok(());
+    };
+    burst.epoch(&cfg.frame, g.measured_s, Some(g))?;
+    match lockstep {
+        true => burst.tick(seq, sim_time_ns),
+        false => Ok(()),
+    }
+}
+
+/// The line in one process (`ddev sim`): receiver and ingest.
+pub struct GnssLine {
+    cfg: IngestConfig,
+    burst: Burst,
+    ingest: GnssIngest,
+}
+
+impl GnssLine {
+    pub fn new(cfg: IngestConfig) -> Self {
+        Self {
+            cfg,
+            burst: Burst::default(),
+            ingest: GnssIngest::new(cfg),
+        }
+    }
+
+    /// The fix delivered at tick `seq` as the stack reads it off the line (lockstep).
+    pub fn carry(
+        &mut self,
+        fix: Option<&GnssReading>,
+        seq: u64,
+        sim_time_ns: u64,
+    ) -> Option<GnssReading> {
+        write_tick(&mut self.burst, &self.cfg, fix, seq, sim_time_ns, true).ok()?;
+        let mut read = None;
+        self.ingest.push(self.burst.as_bytes(), &mut |e| {
+            if let Event::Fix(g) = e {
+                read = Some(g);
+            }
+        });
+        read
+    }
+
+    pub fn ingest(&self) -> &GnssIngest {
+        &self.ingest
+    }
+}
