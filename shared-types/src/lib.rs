@@ -33,8 +33,8 @@ pub use nodes::NodeId;
 pub use sensors::{GnssFix, ImuSample, SteeringAngle, WheelSpeeds};
 pub use topics::{
     ACTUATOR_STATUS, AMPC_DEBUG, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, ESTIMATED_STATE, GNSS,
-    HEALTH, IMU, PLANT_CHECKPOINT, RECORDED, STEERING_ANGLE, STEERING_CMD, TOPICS, Topic,
-    VEHICLE_STATE, WHEEL_SPEED, WHEEL_TORQUE_CMD, all_topics, find_topic, health_topic,
+    GNSS_READ, HEALTH, IMU, PLANT_CHECKPOINT, RECORDED, STEERING_ANGLE, STEERING_CMD, TOPICS,
+    Topic, VEHICLE_STATE, WHEEL_SPEED, WHEEL_TORQUE_CMD, all_topics, find_topic, health_topic,
 };
 pub use validate::{Limits, ValidationError};
 

@@ -6,6 +6,8 @@
 pub enum NodeId {
     Plant,
     Estimator,
+    /// The GNSS ingest: NMEA from the receiver's serial line onto the GNSS topic.
+    Gnss,
     Ampc,
     Dyc,
     Allocator,
@@ -16,14 +18,15 @@ pub enum NodeId {
 }
 
 impl NodeId {
-    /// The six node processes, in the order `ddev run` starts them (consumers first, the
+    /// The node processes, in the order `ddev run` starts them (consumers first, the
     /// plant, the clock source, last).
-    pub const PROCESSES: [NodeId; 6] = [
+    pub const PROCESSES: [NodeId; 7] = [
         NodeId::CanBridge,
         NodeId::Allocator,
         NodeId::Dyc,
         NodeId::Ampc,
         NodeId::Estimator,
+        NodeId::Gnss,
         NodeId::Plant,
     ];
 
@@ -32,6 +35,7 @@ impl NodeId {
         match self {
             NodeId::Plant => "plant",
             NodeId::Estimator => "estimator",
+            NodeId::Gnss => "gnss",
             NodeId::Ampc => "ampc",
             NodeId::Dyc => "dyc",
             NodeId::Allocator => "allocator",

@@ -94,6 +94,18 @@ impl GnssFix {
     pub fn validate(&self) -> Result<(), ValidationError> {
         Ok(())
     }
+
+    /// The fix `g` as delivered at tick `header.seq`.
+    pub fn new(header: Header, g: &GnssReading) -> Self {
+        Self {
+            header,
+            measured_s: g.measured_s,
+            x_m: g.x_m,
+            y_m: g.y_m,
+            heading_rad: g.heading_rad,
+            speed_mps: g.speed_mps,
+        }
+    }
 }
 
 /// The sensor messages of one tick (the IMU's always, `fresh = 0` when it sent nothing).
@@ -126,14 +138,7 @@ pub fn sensors_to_wire(header: Header, f: &SensorFrame) -> SensorMessages {
             header,
             delta_rad: s.delta_rad,
         }),
-        gnss: f.gnss.map(|g| GnssFix {
-            header,
-            measured_s: g.measured_s,
-            x_m: g.x_m,
-            y_m: g.y_m,
-            heading_rad: g.heading_rad,
-            speed_mps: g.speed_mps,
-        }),
+        gnss: f.gnss.map(|g| GnssFix::new(header, &g)),
     }
 }
 

@@ -4,7 +4,7 @@
 //! derived from it. Each topic has an event service of the same name for wake-ups and
 //! deadlines (one notifier: its producer).
 
-use crate::NodeId::{self, Allocator, Ampc, CanBridge, Dyc, Estimator, Plant, Recorder};
+use crate::NodeId::{self, Allocator, Ampc, CanBridge, Dyc, Estimator, Gnss, Plant, Recorder};
 
 /// One topic: its name, the type on it, the one process allowed to publish and the
 /// processes that read it.
@@ -33,18 +33,18 @@ impl Topic {
 }
 
 impl Topic {
-    /// The topic with its producer: with the sensors' frames on the bus (`[can] sensors =
+    /// The topic with its producer: with the sensors on the vehicle's lines (`[can] sensors =
     /// "bus"`) the bridge's sensor gateway publishes the IMU, wheel-speed and steering topics
-    /// (the same services); the GNSS fix, not on the bus, and every other topic keep theirs.
+    /// (the same services) and the GNSS ingest the GNSS fix, read off its serial line; every
+    /// other topic keeps its producer.
     pub fn as_published(self, sensors_on_bus: bool) -> Topic {
         let decoded = [IMU.name, WHEEL_SPEED.name, STEERING_ANGLE.name];
-        match sensors_on_bus && decoded.contains(&self.name) {
-            true => Topic {
-                producer: CanBridge,
-                ..self
-            },
-            false => self,
-        }
+        let producer = match sensors_on_bus {
+            true if decoded.contains(&self.name) => CanBridge,
+            true if self.name == GNSS.name => Gnss,
+            _ => self.producer,
+        };
+        Topic { producer, ..self }
     }
 }
 
@@ -172,6 +172,18 @@ pub const RECORDED: Topic = Topic {
     recorded: false,
 };
 
+/// The GNSS ingest acknowledges each lockstep tick it read off its line (payload: that
+/// tick's Header), and the plant (the HIL emulator writing the line) waits for it before it
+/// sends the tick's frames, so the fix is published before the IMU that triggers the
+/// estimator.
+pub const GNSS_READ: Topic = Topic {
+    name: "ddev/gnss/read",
+    type_name: "ddev.Header.v1",
+    producer: Gnss,
+    readers: &[Plant],
+    recorded: false,
+};
+
 /// Every control topic, in pipeline order.
 pub const TOPICS: [Topic; 13] = [
     IMU,
@@ -201,9 +213,10 @@ const fn health(name: &'static str, producer: NodeId) -> Topic {
 }
 
 /// `ddev/health/<process>`, one per process, published once per tick.
-pub const HEALTH: [Topic; 6] = [
+pub const HEALTH: [Topic; 7] = [
     health("ddev/health/plant", Plant),
     health("ddev/health/estimator", Estimator),
+    health("ddev/health/gnss", Gnss),
     health("ddev/health/ampc", Ampc),
     health("ddev/health/dyc", Dyc),
     health("ddev/health/allocator", Allocator),

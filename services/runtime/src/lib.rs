@@ -13,6 +13,7 @@ pub mod observer;
 pub mod ports;
 pub mod rt;
 pub mod run_stage;
+pub mod serial;
 pub mod signals;
 pub mod spec;
 pub mod systemd;

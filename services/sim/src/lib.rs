@@ -27,6 +27,7 @@ use ddev_can::{
 };
 use ddev_dyc::{DycConfig, DycOutput};
 use ddev_estimator::{Estimator, EstimatorConfig};
+use ddev_gnss::{GnssConfig, GnssLine};
 use ddev_plant::{Commands, Friction, Plant, PlantOutputs, Scenario, SensorModel, VehicleModel};
 use ddev_vehicle::{Path, SensorLink, State, StateSource, VehicleParams};
 
@@ -176,7 +177,8 @@ pub struct Simulation {
     commands: Commands,
     estimation: Option<(SensorModel, Estimator)>,
     /// The sensors' side of the bus and the bridge's gateway (sensor link `bus`).
-    sensor_bus: Option<(SensorEcus, SensorGateway)>,
+    /// The sensors over the bus (the DBC) and the GNSS over its serial line (NMEA).
+    sensor_bus: Option<(SensorEcus, SensorGateway, GnssLine)>,
     truth: TruePathError,
     /// What the controllers read at the last tick.
     controller_input: (State, ActuatorView),
@@ -287,6 +289,7 @@ impl Simulation {
                     SensorCodec::ddev()?,
                     setup.bridge.feedback_timeout_ticks,
                 ),
+                GnssLine::new(&GnssConfig::default()),
             )),
             _ => None,
         };
@@ -362,8 +365,11 @@ impl Simulation {
         let feedback = self
             .ecus
             .feedback(o.wheels.motor_torque_nm, omega, o.state.delta_rad);
-        if let (Some(f), Some((sensors, gateway))) = (&mut sampled, &mut self.sensor_bus) {
+        if let (Some(f), Some((sensors, gateway, gnss))) = (&mut sampled, &mut self.sensor_bus) {
+            // the plant's header of the tick: the GNSS line's lockstep marker
+            let ns = ddev_can::sensors::header_time_ns(f.t_s);
             *f = ddev_can::sensors::over_the_bus(sensors, gateway, f, &feedback, true);
+            f.gnss = gnss.carry(f.gnss.as_ref(), self.tick, ns);
         }
         let mismatch = self.setup.mismatch;
         let mu = mismatch.mu_told(self.road.nominal_mu(o.state.distance_m));

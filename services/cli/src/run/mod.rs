@@ -97,7 +97,9 @@ pub fn node(args: &NodeArgs) -> anyhow::Result<()> {
         "dyc" => ddev_dyc_node::run(&spec).map_err(Into::into),
         "allocator" => ddev_allocator_node::run(&spec).map_err(Into::into),
         "estimator" => ddev_estimator_node::run(&spec).map_err(Into::into),
-        _ => ddev_can_bridge_node::run(&spec).map_err(Into::into),
+        "gnss" => ddev_gnss_node::run(&spec).map_err(Into::into),
+        "can-bridge" => ddev_can_bridge_node::run(&spec).map_err(Into::into),
+        other => anyhow::bail!("{other}: not a node ({})", NODES.join(", ")),
     }
 }
 

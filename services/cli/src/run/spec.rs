@@ -45,6 +45,18 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
         topology.can.sensors = link.into();
     }
     setup.sensor_link = topology.can.sensors;
+    // the sensors on the vehicle's lines: the GNSS ingest reads the emulator's serial line
+    // (a pseudo-terminal linked in the run's folder when the topology names no absolute path)
+    let on_lines = topology.state_source == StateSource::Estimator
+        && topology.can.sensors == ddev_vehicle::SensorLink::Bus;
+    topology.nodes.retain(|n| n != "gnss");
+    if on_lines {
+        let at = topology.nodes.len().saturating_sub(1); // before the plant
+        topology.nodes.insert(at, "gnss".into());
+        if Path::new(&topology.gnss.device).is_relative() {
+            topology.gnss.device = dir.join(&topology.gnss.device).display().to_string();
+        }
+    }
     if let Some(events) = args.events {
         topology.events = events;
     }

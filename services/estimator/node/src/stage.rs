@@ -24,7 +24,31 @@ pub struct EstimatorStage {
     out: Pub<VehicleState>,
     /// The last tick stepped, and the torque feedback last received.
     last_k: Option<u64>,
+    /// The time of the last GNSS fix used.
+    last_fix_s: Option<f64>,
     torque: Option<[f64; 4]>,
+}
+
+impl EstimatorStage {
+    /// The GNSS fix delivered at tick `k`. The GNSS ingest in realtime counts its fixes,
+    /// not the ticks: there the newest fix not yet used.
+    fn gnss_fix(
+        &mut self,
+        mon: &mut Monitor,
+        spec: &RunSpec,
+        k: u64,
+    ) -> Result<Option<GnssFix>, RuntimeError> {
+        let g = match spec.lockstep() || !spec.sensors_over_bus() {
+            true => mon.side_optional(&self.gnss, k)?,
+            false => mon
+                .side_latest(&self.gnss, k)?
+                .filter(|g| self.last_fix_s.is_none_or(|l| g.measured_s > l)),
+        };
+        if let Some(g) = &g {
+            self.last_fix_s = Some(g.measured_s);
+        }
+        Ok(g)
+    }
 }
 
 impl Stage for EstimatorStage {
@@ -53,6 +77,7 @@ impl Stage for EstimatorStage {
             actuators: Sub::open(node, &ACTUATOR_STATUS)?,
             out: Pub::open(node, &ESTIMATED_STATE)?,
             last_k: None,
+            last_fix_s: None,
             torque: None,
         })
     }
@@ -92,7 +117,7 @@ impl Stage for EstimatorStage {
             w = mon.side_optional(&self.wheels, k)?;
         }
         let s = mon.side_optional(&self.steering, k)?;
-        let g = mon.side_optional(&self.gnss, k)?;
+        let g = self.gnss_fix(mon, spec, k)?;
         let (imu, w, s, g) = (imu.as_ref(), w.as_ref(), s.as_ref(), g.as_ref());
         let frame = ddev_types::sensors::frame_from_wire(t_s, imu, w, s, g, self.torque);
         let mu = self.scenario.friction.nominal_mu(self.est.distance_m());

@@ -31,6 +31,7 @@ pub fn epoch_date() -> NaiveDate {
 }
 
 /// One tick's bytes, in a fixed buffer.
+#[derive(Debug)]
 pub struct Burst {
     buf: [u8; MAX_BURST],
     len: usize,

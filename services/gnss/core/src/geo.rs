@@ -4,15 +4,12 @@
 //! curvature at the origin: exact at the origin, off by less than a millimetre within 2 km of
 //! it (the error grows with the square of the distance), which covers a test track.
 
-use serde::Deserialize;
-
 /// WGS-84 semi-major axis, m, and first eccentricity squared.
 const A_M: f64 = 6_378_137.0;
 const E2: f64 = 6.694_379_990_14e-3;
 
 /// Where the local frame's origin lies (`[gnss] origin_lat_deg`, `origin_lon_deg`).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LocalFrame {
     pub origin_lat_deg: f64,
     pub origin_lon_deg: f64,
@@ -29,18 +26,6 @@ impl Default for LocalFrame {
 }
 
 impl LocalFrame {
-    /// Refuses an origin off the globe or within 1° of a pole (where east is undefined).
-    pub fn validate(&self) -> Result<(), String> {
-        let (lat, lon) = (self.origin_lat_deg, self.origin_lon_deg);
-        if !(-89.0..=89.0).contains(&lat) {
-            return Err(format!("gnss.origin_lat_deg = {lat}: allowed: [-89, 89]"));
-        }
-        if !(-180.0..=180.0).contains(&lon) {
-            return Err(format!("gnss.origin_lon_deg = {lon}: allowed: [-180, 180]"));
-        }
-        Ok(())
-    }
-
     /// Metres per radian of latitude (north) and of longitude (east) at the origin.
     fn radii(&self) -> (f64, f64) {
         let phi = self.origin_lat_deg.to_radians();

@@ -11,8 +11,9 @@
 
 use chrono::{NaiveTime, Timelike};
 use ddev_vehicle::GnssReading;
+use ddev_vehicle::config::{FieldError, Validate, check_positive, check_range};
 use nmea::ParseResult;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::encode::{MPS_PER_KNOT, checksum, epoch_date};
 use crate::geo::{LocalFrame, psi_rad};
@@ -23,35 +24,70 @@ pub const MAX_LINE: usize = 128;
 /// The longest `max_age_s` a configuration may set, s.
 pub const MAX_AGE_LIMIT_S: f64 = 10.0;
 
-/// `[gnss]`: the local frame and the age a fix may have.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+/// `[gnss]` of a topology: the receiver's serial line, the local frame and the age a fix may
+/// have.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct IngestConfig {
-    #[serde(flatten)]
-    pub frame: LocalFrame,
+pub struct GnssConfig {
+    /// The receiver's serial device (a pseudo-terminal's link on a HIL bench; a relative
+    /// path is in `ddev run`'s output folder).
+    pub device: String,
+    /// The line's speed, baud (ignored by a pseudo-terminal).
+    pub baud: u32,
+    pub origin_lat_deg: f64,
+    pub origin_lon_deg: f64,
     /// A fix older than this behind the newest time known is stale, s.
     pub max_age_s: f64,
 }
 
-impl Default for IngestConfig {
+impl Default for GnssConfig {
     fn default() -> Self {
+        let frame = LocalFrame::default();
         Self {
-            frame: LocalFrame::default(),
+            device: "gnss.tty".into(),
+            baud: 115_200,
+            origin_lat_deg: frame.origin_lat_deg,
+            origin_lon_deg: frame.origin_lon_deg,
             max_age_s: 0.2,
         }
     }
 }
 
-impl IngestConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        self.frame.validate()?;
-        let a = self.max_age_s;
-        if !(a > 0.0 && a <= MAX_AGE_LIMIT_S) {
-            return Err(format!(
-                "gnss.max_age_s = {a}: allowed: (0, {MAX_AGE_LIMIT_S}]"
+/// The line speeds a configuration may set, baud.
+pub const BAUD_RATES: [u32; 9] = [
+    4800, 9600, 19_200, 38_400, 57_600, 115_200, 230_400, 460_800, 921_600,
+];
+
+impl GnssConfig {
+    pub fn frame(&self) -> LocalFrame {
+        LocalFrame {
+            origin_lat_deg: self.origin_lat_deg,
+            origin_lon_deg: self.origin_lon_deg,
+        }
+    }
+}
+
+impl Validate for GnssConfig {
+    /// Every field in its range, named as in the topology (`gnss.<field>`).
+    fn validate(&self) -> Result<(), FieldError> {
+        check_range("gnss.origin_lat_deg", self.origin_lat_deg, -89.0, 89.0)?;
+        check_range("gnss.origin_lon_deg", self.origin_lon_deg, -180.0, 180.0)?;
+        let d = &self.device;
+        if d.is_empty() || d.len() > 200 || d.contains('\0') {
+            return Err(FieldError::new(
+                "gnss.device",
+                format!("{d:?}"),
+                "allowed: a path of 1 to 200 bytes (relative: in `ddev run`'s output folder)",
             ));
         }
-        Ok(())
+        if !BAUD_RATES.contains(&self.baud) {
+            return Err(FieldError::new(
+                "gnss.baud",
+                self.baud,
+                format!("allowed: one of {BAUD_RATES:?}"),
+            ));
+        }
+        check_positive("gnss.max_age_s", self.max_age_s, MAX_AGE_LIMIT_S)
     }
 }
 
@@ -106,8 +142,10 @@ struct Epoch {
 }
 
 /// The ingest: line assembly, checks, counters.
+#[derive(Debug)]
 pub struct GnssIngest {
-    cfg: IngestConfig,
+    frame: LocalFrame,
+    max_age_s: f64,
     line: [u8; MAX_LINE],
     len: usize,
     overlong: bool,
@@ -119,9 +157,10 @@ pub struct GnssIngest {
 }
 
 impl GnssIngest {
-    pub fn new(cfg: IngestConfig) -> Self {
+    pub fn new(cfg: &GnssConfig) -> Self {
         Self {
-            cfg,
+            frame: cfg.frame(),
+            max_age_s: cfg.max_age_s,
             line: [0; MAX_LINE],
             len: 0,
             overlong: false,
@@ -187,7 +226,7 @@ impl GnssIngest {
             Ok(ParseResult::GGA(g)) => {
                 let valid = g.fix_type.is_some_and(|f| f.is_valid());
                 let pos = match (valid, g.latitude, g.longitude) {
-                    (true, Some(lat), Some(lon)) => Some(self.cfg.frame.to_local(lat, lon)),
+                    (true, Some(lat), Some(lon)) => Some(self.frame.to_local(lat, lon)),
                     _ => None,
                 };
                 if self.begin(g.fix_time) {
@@ -251,8 +290,7 @@ impl GnssIngest {
             self.counters.no_fix += 1;
             return;
         };
-        if newest - measured_s > self.cfg.max_age_s
-            || self.last_fix_s.is_some_and(|l| measured_s <= l)
+        if newest - measured_s > self.max_age_s || self.last_fix_s.is_some_and(|l| measured_s <= l)
         {
             self.counters.stale += 1;
             return;

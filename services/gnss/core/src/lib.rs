@@ -10,5 +10,5 @@ pub mod line;
 
 pub use encode::Burst;
 pub use geo::LocalFrame;
-pub use ingest::{Event, GnssCounters, GnssIngest, IngestConfig};
+pub use ingest::{Event, GnssConfig, GnssCounters, GnssIngest};
 pub use line::{GnssLine, write_tick};

@@ -6,40 +6,41 @@
 use ddev_vehicle::GnssReading;
 
 use crate::encode::Burst;
-use crate::ingest::{Event, GnssIngest, IngestConfig};
+use crate::geo::LocalFrame;
+use crate::ingest::{Event, GnssConfig, GnssIngest};
 
-/// The receiver's bytes of one tick: the epoch of the fix delivered at it (if any), then, in
-/// lockstep, the marker of the tick. Empty when nothing is delivered.
+/// The receiver's bytes of one tick: the epoch of the fix delivered at it (if any), then,
+/// with `mark` (lockstep, and every run's last tick), the marker of the tick.
 pub fn write_tick(
     burst: &mut Burst,
-    cfg: &IngestConfig,
+    frame: &LocalFrame,
     fix: Option<&GnssReading>,
     seq: u64,
     sim_time_ns: u64,
-    lockstep: bool,
+    mark: bool,
 ) -> std::fmt::Result {
     burst.clear();
-    let Some(g) = fix else {
-        return Ok(());
-    };
-    burst.epoch(&cfg.frame, g.measured_s, Some(g))?;
-    match lockstep {
+    if let Some(g) = fix {
+        burst.epoch(frame, g.measured_s, Some(g))?;
+    }
+    match mark {
         true => burst.tick(seq, sim_time_ns),
         false => Ok(()),
     }
 }
 
 /// The line in one process (`ddev sim`): receiver and ingest.
+#[derive(Debug)]
 pub struct GnssLine {
-    cfg: IngestConfig,
+    frame: LocalFrame,
     burst: Burst,
     ingest: GnssIngest,
 }
 
 impl GnssLine {
-    pub fn new(cfg: IngestConfig) -> Self {
+    pub fn new(cfg: &GnssConfig) -> Self {
         Self {
-            cfg,
+            frame: cfg.frame(),
             burst: Burst::default(),
             ingest: GnssIngest::new(cfg),
         }
@@ -52,7 +53,15 @@ impl GnssLine {
         seq: u64,
         sim_time_ns: u64,
     ) -> Option<GnssReading> {
-        write_tick(&mut self.burst, &self.cfg, fix, seq, sim_time_ns, true).ok()?;
+        write_tick(
+            &mut self.burst,
+            &self.frame,
+            fix,
+            seq,
+            sim_time_ns,
+            fix.is_some(),
+        )
+        .ok()?;
         let mut read = None;
         self.ingest.push(self.burst.as_bytes(), &mut |e| {
             if let Event::Fix(g) = e {

@@ -3,8 +3,9 @@
 #![allow(clippy::unwrap_used)]
 
 use ddev_gnss::geo::{psi_rad, true_heading_deg};
-use ddev_gnss::{Burst, Event, GnssCounters, GnssIngest, GnssLine, IngestConfig, LocalFrame};
+use ddev_gnss::{Burst, Event, GnssConfig, GnssCounters, GnssIngest, GnssLine, LocalFrame};
 use ddev_vehicle::GnssReading;
+use ddev_vehicle::config::Validate;
 
 fn fix(t: f64) -> GnssReading {
     GnssReading {
@@ -61,7 +62,7 @@ fn every_sentence_the_receiver_writes_is_nmea_0183() {
 
 #[test]
 fn a_fix_round_trips_within_the_lines_resolution() {
-    let mut ingest = GnssIngest::new(IngestConfig::default());
+    let mut ingest = GnssIngest::new(&GnssConfig::default());
     // a second day: the RMC's date carries the day over
     let g = fix(86_400.0 + 12.3);
     let got = fixes(&read(&mut ingest, &epoch_bytes(g.measured_s, Some(&g))));
@@ -82,10 +83,10 @@ fn a_fix_round_trips_within_the_lines_resolution() {
 fn the_same_fix_reads_the_same_in_ddev_sim_and_across_the_line() {
     // ddev sim's line and the emulator → pty → ingest path share the code; reading the
     // same bytes twice gives the same bits
-    let mut line = GnssLine::new(IngestConfig::default());
+    let mut line = GnssLine::new(&GnssConfig::default());
     let g = fix(0.95);
     let a = line.carry(Some(&g), 100, 1_000_000_000).unwrap();
-    let mut ingest = GnssIngest::new(IngestConfig::default());
+    let mut ingest = GnssIngest::new(&GnssConfig::default());
     let b = fixes(&read(&mut ingest, &epoch_bytes(0.95, Some(&g))));
     assert_eq!(vec![a], b);
     assert_eq!(line.carry(None, 101, 1_010_000_000), None);
@@ -98,7 +99,7 @@ fn a_bad_checksum_is_counted_and_its_epoch_gives_no_fix() {
     // one digit of the latitude changed, the checksum left
     let at = bytes.windows(5).position(|w| w == b"4808.").unwrap();
     bytes[at + 5] = if bytes[at + 5] == b'9' { b'8' } else { b'9' };
-    let mut ingest = GnssIngest::new(IngestConfig::default());
+    let mut ingest = GnssIngest::new(&GnssConfig::default());
     assert!(fixes(&read(&mut ingest, &bytes)).is_empty());
     assert_eq!(ingest.counters().checksum_errors, 1);
     // the next epoch's GGA finds the first one without its GGA
@@ -113,7 +114,7 @@ fn a_bad_checksum_is_counted_and_its_epoch_gives_no_fix() {
 
 #[test]
 fn a_receiver_without_a_solution_is_counted_as_no_fix_and_gives_none() {
-    let mut ingest = GnssIngest::new(IngestConfig::default());
+    let mut ingest = GnssIngest::new(&GnssConfig::default());
     assert!(fixes(&read(&mut ingest, &epoch_bytes(2.0, None))).is_empty());
     // a NaN reading cannot be written: the receiver says it has no solution
     let mut nan = fix(2.1);
@@ -130,8 +131,8 @@ fn a_receiver_without_a_solution_is_counted_as_no_fix_and_gives_none() {
 
 #[test]
 fn a_stale_fix_is_counted_and_dropped() {
-    let cfg = IngestConfig::default(); // max_age_s 0.2
-    let mut ingest = GnssIngest::new(cfg);
+    let cfg = GnssConfig::default(); // max_age_s 0.2
+    let mut ingest = GnssIngest::new(&cfg);
     let mut b = Burst::default();
     // the lockstep marker says it is t = 1.0 s; a fix of 0.7 s arrives after it
     b.tick(100, 1_000_000_000).unwrap();
@@ -155,7 +156,7 @@ fn a_stale_fix_is_counted_and_dropped() {
 
 #[test]
 fn garbage_and_overlong_lines_are_counted_and_the_line_recovers() {
-    let mut ingest = GnssIngest::new(IngestConfig::default());
+    let mut ingest = GnssIngest::new(&GnssConfig::default());
     let mut bytes = b"noise\r\n$GNXXX,1*00\r\n".to_vec();
     bytes.extend(std::iter::repeat_n(b'A', 1000));
     bytes.extend(b"\r\n");
@@ -172,7 +173,7 @@ fn garbage_and_overlong_lines_are_counted_and_the_line_recovers() {
 #[test]
 fn a_published_receivers_sentence_passes_the_checksum() {
     // the GGA example of the nmea crate's and gpsd's documentation (a real receiver's line)
-    let mut ingest = GnssIngest::new(IngestConfig::default());
+    let mut ingest = GnssIngest::new(&GnssConfig::default());
     read(
         &mut ingest,
         b"$GPGGA,092750.000,5321.6802,N,00630.3372,W,1,8,1.03,61.7,M,55.2,M,,*76\r\n",
@@ -198,22 +199,31 @@ fn the_local_frame_matches_the_ellipsoids_degree_lengths() {
     assert!((x - lon_m / 1000.0).abs() < 1e-3, "{x} {}", lon_m / 1000.0);
     let (lat, lon) = f.to_geodetic(x, y);
     assert!((lat - 45.001).abs() < 1e-12 && (lon - 7.001).abs() < 1e-12);
-    assert!(
-        LocalFrame {
-            origin_lat_deg: 90.0,
-            ..f
-        }
-        .validate()
-        .is_err()
+    let bad = |c: GnssConfig| c.validate().map_err(|e| e.field);
+    let ok = GnssConfig::default();
+    assert_eq!(bad(ok.clone()), Ok(()));
+    let huge = GnssConfig {
+        max_age_s: 1e300,
+        ..ok.clone()
+    };
+    assert_eq!(bad(huge), Err("gnss.max_age_s".to_string()));
+    assert_eq!(
+        bad(GnssConfig {
+            baud: 1,
+            ..ok.clone()
+        }),
+        Err("gnss.baud".to_string())
     );
-    assert!(
-        IngestConfig {
-            max_age_s: 1e300,
-            ..IngestConfig::default()
-        }
-        .validate()
-        .is_err()
-    );
+    let relative = GnssConfig {
+        device: "tty".into(),
+        ..ok.clone()
+    };
+    assert_eq!(bad(relative), Err("gnss.device".to_string()));
+    let nan = GnssConfig {
+        origin_lat_deg: f64::NAN,
+        ..ok
+    };
+    assert_eq!(bad(nan), Err("gnss.origin_lat_deg".to_string()));
 }
 
 #[test]

@@ -12,7 +12,7 @@ use ddev_plant::{
 use ddev_runtime::RuntimeError;
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
 use ddev_runtime::observer::{LogWriter, Open};
-use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub};
+use ddev_runtime::{Clock, Flow, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub};
 use ddev_types::{
     CAN_BUS, CAN_FEEDBACK, Header, NodeId, NodeState, PLANT_CHECKPOINT, PlantCheckpoint, RECORDED,
     Stamp, VEHICLE_STATE, VehicleState,
@@ -20,6 +20,7 @@ use ddev_types::{
 use ddev_vehicle::config::load_toml;
 
 use crate::frames::{MAX_FRAMES, lockstep_frames, next_tick, realtime_frames};
+use crate::gnss_line::GnssOut;
 use crate::{checkpoint, convert};
 use ddev_runtime::ports::sensors::{SensorPorts, SensorPublisher};
 
@@ -42,6 +43,8 @@ pub struct PlantNode<'a> {
     sensors: Option<(SensorModel, SensorPorts)>,
     /// The IMU and the steering-angle sensor on the bus (`[can] sensors = "bus"`).
     sensor_ecus: Option<SensorEcus>,
+    /// The GNSS receiver on its serial line (`[can] sensors = "bus"`).
+    gnss: Option<GnssOut>,
     bus: CanRx,
     feedback: CanTx,
     recorded: Option<Sub<Header>>,
@@ -81,6 +84,10 @@ impl<'a> PlantNode<'a> {
                 SensorCodec::ddev().map_err(RuntimeError::build("plant: the DBC"))?,
                 spec.period_s(),
             )),
+            false => None,
+        };
+        let gnss = match spec.sensors_over_bus() {
+            true => Some(GnssOut::open(&node, spec)?),
             false => None,
         };
         let bus = CanRx::open(&node, &spec.topology.can, &CAN_BUS)?;
@@ -131,6 +138,7 @@ impl<'a> PlantNode<'a> {
             out,
             sensors,
             sensor_ecus,
+            gnss,
             bus,
             feedback,
             recorded,
@@ -201,7 +209,8 @@ impl<'a> PlantNode<'a> {
     }
 
     /// The ECUs' feedback, the sensors (estimating) and the state of tick `k`. With the
-    /// sensors on the bus: the GNSS fix first (its topic), then the inverters' feedback
+    /// sensors on the vehicle's lines: the GNSS fix first (its serial line; in lockstep
+    /// acknowledged by the stack's ingest before anything else goes), then the inverters' feedback
     /// (their wheel speeds the sensors' reading), the steering-angle sensor's and the IMU's
     /// frames, the IMU last (the gateway's tick ends with it).
     fn publish(&mut self, k: u64) -> Result<(), RuntimeError> {
@@ -218,10 +227,9 @@ impl<'a> PlantNode<'a> {
         let feedback = self
             .ecus
             .feedback(o.wheels.motor_torque_nm, omega, o.state.delta_rad);
-        if let (Some((_, ports)), Some(f)) = (&self.sensors, &sampled)
-            && self.sensor_ecus.is_some()
-        {
-            ports.send(s.header, f, lockstep)?; // the GNSS fix, before the IMU's frame
+        if let (Some(line), Some(f)) = (self.gnss.as_mut(), &sampled) {
+            let last = self.spec.flow_after(k) == Flow::Done;
+            line.send(f.gnss.as_ref(), s.header, last)?; // the GNSS fix, before the IMU's frame
         }
         for f in feedback.iter().flatten() {
             self.feedback.send(s.header, f)?;
@@ -270,12 +278,14 @@ impl<'a> PlantNode<'a> {
             self.mon.note(e.clone());
         }
         let c = self.ecus.counters();
+        let gnss_dropped = self.gnss.as_ref().map_or(0, GnssOut::dropped_bytes);
         self.mon.report(&[
             ("plant_trace_write_failures", csv.failed + csv.dropped),
             ("ecu_e2e_errors", c.e2e_errors),
             ("ecu_unknown_ids", c.unknown_ids),
             ("ecu_timeouts", c.timeouts),
             ("ecu_malformed_frames", self.bus.malformed()),
+            ("gnss_line_dropped_bytes", gnss_dropped),
         ]);
     }
 }

@@ -10,6 +10,7 @@ pub mod checkpoint;
 mod clock;
 pub mod convert;
 mod frames;
+mod gnss_line;
 
 use ddev_runtime::RunSpec;
 use ddev_runtime::RuntimeError;

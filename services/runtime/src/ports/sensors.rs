@@ -1,6 +1,7 @@
-//! The sensor topics' publishers: the plant's (sensor link `direct`: all four; `bus`: the
-//! GNSS fix only, the rest go out as CAN frames) or the bridge's sensor gateway's (`bus`:
-//! the IMU, the wheel speeds, the steering angle, decoded from the frames).
+//! The sensor topics' publishers: the plant's (sensor link `direct`: all four; `bus`: none,
+//! they go out as CAN frames and NMEA sentences) or the bridge's sensor gateway's (`bus`:
+//! the IMU, the wheel speeds, the steering angle, decoded from the frames). The GNSS ingest
+//! publishes the fix it reads off its serial line on its own.
 
 use ddev_types::{
     GNSS, GnssFix, Header, IMU, ImuSample, STEERING_ANGLE, SteeringAngle, WHEEL_SPEED, WheelSpeeds,
@@ -30,9 +31,9 @@ impl SensorPorts {
         who: SensorPublisher,
     ) -> Result<Self, RuntimeError> {
         let bus = spec.sensors_over_bus();
-        // the plant: all of them without the bus, the GNSS fix (not on the bus) either way
+        // the plant: all of them without the bus
         let (on_bus, gnss) = match who {
-            SensorPublisher::Plant => (!bus, true),
+            SensorPublisher::Plant => (!bus, !bus),
             SensorPublisher::Gateway => (bus, false),
         };
         let open_if = |yes: bool, t| yes.then(|| spec.sensor_topic(t));

@@ -24,13 +24,14 @@ pub use topology::{
 };
 
 /// The node processes of the stack, in start order (downstream first, the clock last).
-pub const NODES: [&str; 6] = [
+pub const NODES: [&str; 7] = [
     NodeId::PROCESSES[0].name(),
     NodeId::PROCESSES[1].name(),
     NodeId::PROCESSES[2].name(),
     NodeId::PROCESSES[3].name(),
     NodeId::PROCESSES[4].name(),
     NodeId::PROCESSES[5].name(),
+    NodeId::PROCESSES[6].name(),
 ];
 
 impl Validate for RunSpec {
@@ -236,8 +237,8 @@ impl RunSpec {
         self.estimating() && self.topology.can.sensors == ddev_vehicle::SensorLink::Bus
     }
 
-    /// A sensor topic with its producer under this spec (the plant, or the bridge's gateway;
-    /// the GNSS fix is the plant's either way: it is not on the bus).
+    /// A sensor topic with its producer under this spec (the plant, or on the vehicle's
+    /// lines the bridge's gateway and, for the GNSS fix, the GNSS ingest).
     pub fn sensor_topic(&self, t: &ddev_types::Topic) -> ddev_types::Topic {
         t.as_published(self.sensors_over_bus())
     }

@@ -123,6 +123,10 @@ pub struct Topology {
     /// recording): present for the wiring checks, never started or waited for.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub external: Vec<String>,
+    /// The GNSS receiver's serial line (`[gnss]`), read by the `gnss` node with `[can]
+    /// sensors = "bus"` on estimated state.
+    #[serde(default)]
+    pub gnss: ddev_gnss::GnssConfig,
 }
 
 impl Validate for Supervision {
@@ -198,6 +202,7 @@ impl Topology {
                 format!("allowed: 0..={} (µs)", crate::rt::MAX_CPU_LATENCY_US),
             ));
         }
+        self.gnss.validate()?;
         if self.can.interface.is_empty() || self.can.interface.len() > 15 {
             return Err(FieldError::new(
                 "can.interface",
@@ -274,8 +279,18 @@ impl Topology {
                  without it)",
             ));
         }
+        let on_lines = estimating && self.can.sensors == ddev_vehicle::SensorLink::Bus;
+        if present("gnss") != on_lines {
+            return Err(FieldError::new(
+                "nodes",
+                format!("[{}]", self.nodes.join(", ")),
+                "allowed: the gnss node exactly with the sensors on the vehicle's lines \
+                 (state_source = \"estimator\", [can] sensors = \"bus\"; else the plant \
+                 publishes the GNSS fix)",
+            ));
+        }
         let listed = |n: NodeId| self.nodes.iter().any(|m| m == n.name());
-        for t in TOPICS {
+        for t in TOPICS.map(|t| t.as_published(on_lines)) {
             for reader in t.readers(estimating).iter().filter(|r| listed(**r)) {
                 if !present(t.producer.name()) {
                     return Err(FieldError::new(

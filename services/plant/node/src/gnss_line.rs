@@ -1,0 +1,71 @@
+//! The HIL emulator's GNSS receiver (the sensors on the vehicle's lines): each tick's NMEA
+//! sentences ([`write_tick`]) on a pseudo-terminal linked at `[gnss] device`, where the
+//! stack's `gnss` node reads them. In lockstep a tick with a fix is marked, and the plant
+//! waits for the node's acknowledgement of it before it sends the tick's CAN frames; the
+//! run's last tick is marked in either clock (the node ends with it).
+
+use std::path::Path;
+
+use ddev_gnss::{Burst, LocalFrame, write_tick};
+use ddev_runtime::serial::PtyOut;
+use ddev_runtime::{IoxNode, LOCKSTEP_TIMEOUT, RunSpec, RuntimeError, Sub};
+use ddev_types::{GNSS_READ, Header};
+use ddev_vehicle::GnssReading;
+
+pub struct GnssOut {
+    tty: PtyOut,
+    burst: Burst,
+    frame: LocalFrame,
+    /// Lockstep: the ingest's acknowledgements.
+    read: Option<Sub<Header>>,
+}
+
+fn line_error(e: impl std::fmt::Display) -> RuntimeError {
+    RuntimeError::Node {
+        name: "plant".into(),
+        reason: format!("GNSS line: {e}"),
+    }
+}
+
+impl GnssOut {
+    pub fn open(node: &IoxNode, spec: &RunSpec) -> Result<Self, RuntimeError> {
+        let cfg = &spec.topology.gnss;
+        let tty = PtyOut::open(Path::new(&cfg.device))
+            .map_err(|e| line_error(format!("{}: {e}", cfg.device)))?;
+        let read = match spec.lockstep() {
+            true => Some(Sub::open(node, &GNSS_READ)?),
+            false => None,
+        };
+        Ok(Self {
+            tty,
+            burst: Burst::default(),
+            frame: cfg.frame(),
+            read,
+        })
+    }
+
+    /// The receiver's bytes of the tick of `header` (the fix delivered at it, if any).
+    pub fn send(
+        &mut self,
+        fix: Option<&GnssReading>,
+        header: Header,
+        last: bool,
+    ) -> Result<(), RuntimeError> {
+        let mark = last || (self.read.is_some() && fix.is_some());
+        let (seq, ns) = (header.seq, header.sim_time_ns);
+        write_tick(&mut self.burst, &self.frame, fix, seq, ns, mark).map_err(line_error)?;
+        if self.burst.as_bytes().is_empty() {
+            return Ok(());
+        }
+        self.tty.write(self.burst.as_bytes()).map_err(line_error)?;
+        if let (true, Some(read)) = (mark, &self.read) {
+            read.wait_for(LOCKSTEP_TIMEOUT, |h| h.seq == seq)?;
+        }
+        Ok(())
+    }
+
+    /// Bytes the ingest did not take in time (the terminal's buffer full).
+    pub fn dropped_bytes(&self) -> u64 {
+        self.tty.dropped_bytes
+    }
+}
