@@ -23,7 +23,7 @@ if [ "${1:-}" = "--staging" ]; then
 fi
 root="${1:-/}"
 bin="${BIN:-target/release}"
-for n in plant estimator ampc dyc allocator can-bridge; do
+for n in plant estimator gnss ampc dyc allocator can-bridge; do
     [ -x "$bin/ddev-$n" ] || { echo "$bin/ddev-$n: not built (cargo build --release --bins)" >&2; exit 1; }
     install -D -m 0755 "$bin/ddev-$n" "$root/usr/bin/ddev-$n"
 done

@@ -2,7 +2,8 @@
 //! (`[gnss] device`, raw at `baud`), checks it ([`GnssIngest`]: checksum, fix quality, age,
 //! completeness; every refusal counted) and publishes each fix on `ddev/sensors/gnss`.
 //!
-//! In realtime a fix goes out as soon as its epoch is complete. In lockstep the HIL
+//! In realtime a fix goes out as soon as its epoch is complete, and Health once a period
+//! (the receiver may be silent: a lost fix is reported, not guessed). In lockstep the HIL
 //! emulator marks each tick it wrote a fix in (`$PDDEV,TICK`): the node publishes that fix
 //! with the tick's header, then acknowledges the tick on `ddev/gnss/read`, and the emulator
 //! sends the tick's CAN frames only after it, so the estimator, woken by the IMU's frame,
@@ -12,6 +13,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use ddev_gnss::{Event, GnssIngest};
+use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::serial::SerialIn;
 use ddev_runtime::{Flow, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError};
 use ddev_types::{GNSS, GNSS_READ, GnssFix, Header, NodeId, NodeState};
@@ -57,6 +59,9 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
         })?;
     mon.set_state(NodeState::Running);
     let wait = Duration::from_millis(u64::from(spec.period_ms));
+    let period_ns = u64::from(spec.period_ms) * 1_000_000;
+    // realtime: Health once a period, whether the receiver sent or not
+    let (mut beats, mut next_health_ns) = (0u64, monotonic_ns());
     let mut buf = [0u8; READ_BYTES];
     let mut ended: Result<Flow, RuntimeError> = Ok(Flow::Continue);
     while matches!(ended, Ok(Flow::Continue)) {
@@ -79,6 +84,14 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
                 ended = ports.take(e, &mut mon, spec);
             }
         });
+        if !lockstep && monotonic_ns() >= next_health_ns {
+            let header = Header::new(beats, beats * period_ns);
+            if let Err(e) = mon.publish_health(&header) {
+                ended = Err(e);
+            }
+            beats += 1;
+            next_health_ns = monotonic_ns() + period_ns;
+        }
     }
     let counters = ingest.counters().named();
     mon.report(&counters);
@@ -95,7 +108,6 @@ impl Ports {
                 let header = Header::new(self.published, (g.measured_s * 1e9).round() as u64);
                 self.published += 1;
                 self.out.send(GnssFix::new(header, &g))?;
-                mon.publish_health(&header)?;
             }
             Event::Tick { seq, sim_time_ns } => {
                 let header = Header::new(seq, sim_time_ns);
