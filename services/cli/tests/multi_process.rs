@@ -269,7 +269,8 @@ fn lockstep_on_estimated_state_equals_the_in_process_simulation() {
     let run = |cmd: &[&str], dir: &Path| ddev(cmd, &args, dir);
     let scenario = "configs/scenarios/dlc_62kmh.toml";
     let printed = run(&["run", "--scenario", scenario], &out);
-    assert!(printed.contains("6 processes"), "{printed}");
+    // the stack with its GNSS ingest, which `ddev run` adds on estimated state over the bus
+    assert!(printed.contains("7 processes"), "{printed}");
     // the sensors cross the bus (the default): the inverters send NaN wheel speeds as SNA and
     // the stopped IMU (lockstep) status Invalid; the bridge's gateway counts and drops them
     for counted in [
@@ -307,7 +308,8 @@ fn lockstep_on_estimated_state_equals_the_in_process_simulation() {
 }
 
 /// The HIL bench (`configs/deploy/hil.toml`): the vehicle computer's stack on estimated
-/// state, its only inputs the bus (and the GNSS topic), the plant beyond the bus. `ddev run`
+/// state, its only inputs the bus and the GNSS serial line (a pseudo-terminal), the plant
+/// beyond both. `ddev run`
 /// equals `ddev sim --dyc --state estimator` byte for byte, the bridge's sensor gateway took
 /// every sensor frame (six a tick, 800 ticks: four inverters, the IMU, the steering-angle sensor) and
 /// refused none; and the bus's quantisation is really there: the direct link's run differs.
@@ -315,9 +317,19 @@ fn lockstep_on_estimated_state_equals_the_in_process_simulation() {
 fn the_hil_bench_through_the_bus_equals_the_in_process_simulation() {
     let out = std::env::temp_dir().join(format!("ddev-run-hil-{}", std::process::id()));
     let printed = ddev(&["run", "configs/deploy/hil.toml", "--dyc"], &[], &out);
-    assert!(printed.contains("6 processes"), "{printed}");
+    assert!(printed.contains("7 processes"), "{printed}");
     assert!(printed.contains("sensor_frames_accepted 4800"), "{printed}");
+    // the GNSS over its serial line: every 10 Hz fix of the 8 s read and published
+    assert!(printed.contains("gnss_fixes_accepted 80"), "{printed}");
+    assert!(
+        !out.join("gnss.tty").exists(),
+        "the emulator's link outlived it"
+    );
     for refused in [
+        "gnss_checksum_errors",
+        "gnss_no_fix",
+        "gnss_stale",
+        "gnss_incomplete",
         "_not_valid",
         "_crc_errors",
         "_counter_errors",

@@ -50,7 +50,14 @@ fn the_vehicle_target_starts_no_plant_and_the_hil_target_adds_it() {
     // the vehicle computer's units: the stack with its GNSS ingest, no emulator
     let dir = common::root().join("configs/systemd");
     let vehicle = wants(&dir.join("ddev.target"));
-    for n in ["can-bridge", "allocator", "dyc", "ampc", "estimator", "gnss"] {
+    for n in [
+        "can-bridge",
+        "allocator",
+        "dyc",
+        "ampc",
+        "estimator",
+        "gnss",
+    ] {
         assert!(
             vehicle.contains(&format!("ddev-{n}.service")),
             "{vehicle:?}"
