@@ -498,8 +498,9 @@ fn a_silent_imu_in_real_time_degrades_the_estimate_not_the_control() {
     std::fs::remove_dir_all(&out).ok();
 }
 
-/// The HIL bench in real time (`configs/deploy/hil_realtime.toml`, as shipped): six
-/// processes, the sensors' frames through the bridge's gateway on the plant's 10 ms timer;
+/// The HIL bench in real time (`configs/deploy/hil_realtime.toml`, as shipped): seven
+/// processes, the sensors' frames through the bridge's gateway and the GNSS receiver's NMEA
+/// through the gnss node on the plant's 10 ms timer;
 /// the gateway took the frames of (nearly) every tick and refused none, the estimator ran on
 /// them without losing its IMU, no safe state, and the log carries both directions.
 #[test]
@@ -514,7 +515,11 @@ fn the_hil_bench_runs_in_real_time_through_the_bus() {
     let o = ddev_run(&args, &out, &p).output().unwrap();
     let t = text(&o);
     assert!(o.status.success(), "{t}");
-    assert!(t.contains("6 processes"), "{t}");
+    assert!(t.contains("7 processes"), "{t}");
+    // the 10 Hz fixes off the pseudo-terminal, taken by the estimator as they came (before
+    // the first, 50 ms after the start, it has none: 5 or 6 ticks)
+    assert!(extra(&t, "gnss", "gnss_fixes_accepted") >= 19, "{t}");
+    assert!(extra(&t, "estimator", "gnss_lost_ticks") <= 8, "{t}");
     // six frames a tick for 200 ticks; a tick's frames may still be in flight at the end
     let accepted = extra(&t, "can-bridge", "sensor_frames_accepted");
     assert!((6 * 190..=6 * 200).contains(&accepted), "{accepted}: {t}");

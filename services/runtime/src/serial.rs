@@ -193,3 +193,66 @@ impl Drop for PtyOut {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn dir(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("ddev-serial-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn what_the_emulator_writes_the_reader_reads_whole_and_raw() {
+        let d = dir("line");
+        let link = d.join("gnss.tty");
+        let mut out = PtyOut::open(&link).unwrap();
+        // written before the reader opens it: kept (the emulator holds the other end)
+        out.write(b"$GNHDT,1.000,T*00\r\n").unwrap();
+        let mut line = SerialIn::open(&link, 115_200, Duration::from_secs(1)).unwrap();
+        out.write(b"second\r\n").unwrap();
+        let mut got = Vec::new();
+        let mut buf = [0u8; 64];
+        for _ in 0..100 {
+            let n = line.read(&mut buf, Duration::from_millis(10)).unwrap();
+            got.extend_from_slice(&buf[..n]);
+            if got.ends_with(b"second\r\n") {
+                break;
+            }
+        }
+        // raw: no CR/LF translation, no echo
+        assert_eq!(got, b"$GNHDT,1.000,T*00\r\nsecond\r\n");
+        assert_eq!(out.dropped_bytes, 0);
+        // nothing more: a read waits its timeout and returns 0
+        assert_eq!(line.read(&mut buf, Duration::from_millis(20)).unwrap(), 0);
+        drop(out);
+        assert!(
+            std::fs::symlink_metadata(&link).is_err(),
+            "the link outlived the emulator"
+        );
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn a_device_is_never_replaced_and_the_link_goes_with_the_emulator() {
+        let d = dir("device");
+        let device = d.join("ttyUSB0");
+        std::fs::write(&device, "a real device").unwrap();
+        let e = PtyOut::open(&device).err().unwrap();
+        assert!(e.to_string().contains("not a link"), "{e}");
+        assert_eq!(std::fs::read_to_string(&device).unwrap(), "a real device");
+        // an earlier run's dangling link is replaced
+        let link = d.join("gnss.tty");
+        std::os::unix::fs::symlink("/dev/pts/nonexistent", &link).unwrap();
+        let out = PtyOut::open(&link).unwrap();
+        assert!(std::fs::read_link(&link).unwrap().starts_with("/dev/pts/"));
+        drop(out);
+        // a device that never appears: the reader gives up after its wait
+        let missing = SerialIn::open(&d.join("none"), 115_200, Duration::from_millis(30));
+        assert!(missing.is_err());
+        std::fs::remove_dir_all(&d).ok();
+    }
+}
