@@ -236,7 +236,26 @@ fn every_malformed_case_is_one_line_naming_file_field_and_allowed_range() {
                 nodes,
                 r#"nodes = ["can-bridge", "brakes", "plant"]"#,
             ),
-            "realtime.toml: nodes = brakes: allowed: one of can-bridge, allocator, dyc, ampc, estimator, plant",
+            "realtime.toml: nodes = brakes: allowed: one of can-bridge, allocator, dyc, ampc, estimator, gnss, plant",
+        ),
+        (
+            "a gnss node where the plant publishes the fix",
+            edited::<Topology>(
+                topology,
+                nodes,
+                r#"nodes = ["can-bridge", "allocator", "dyc", "ampc", "gnss", "plant"]"#,
+            ),
+            "realtime.toml: nodes = [can-bridge, allocator, dyc, ampc, gnss, plant]: allowed: the gnss node exactly with the sensors on the vehicle's lines",
+        ),
+        (
+            "a huge GNSS age",
+            edited::<Topology>("deploy/hil.toml", "max_age_s = 0.2", "max_age_s = 1e300"),
+            "hil.toml: gnss.max_age_s = 1e300: allowed: (0, 10]",
+        ),
+        (
+            "a line speed no UART has",
+            edited::<Topology>("deploy/hil.toml", "baud = 115200", "baud = 115201"),
+            "hil.toml: gnss.baud = 115201: allowed: one of [4800, 9600",
         ),
     ];
     let mut failed = Vec::new();

@@ -11,7 +11,7 @@
 
 use chrono::{NaiveTime, Timelike};
 use ddev_vehicle::GnssReading;
-use ddev_vehicle::config::{FieldError, Validate, check_positive, check_range};
+use ddev_vehicle::config::{FieldError, Validate, show};
 use nmea::ParseResult;
 use serde::{Deserialize, Serialize};
 
@@ -70,8 +70,24 @@ impl GnssConfig {
 impl Validate for GnssConfig {
     /// Every field in its range, named as in the topology (`gnss.<field>`).
     fn validate(&self) -> Result<(), FieldError> {
-        check_range("gnss.origin_lat_deg", self.origin_lat_deg, -89.0, 89.0)?;
-        check_range("gnss.origin_lon_deg", self.origin_lon_deg, -180.0, 180.0)?;
+        for (field, v, lo, hi) in [
+            ("gnss.origin_lat_deg", self.origin_lat_deg, -89.0, 89.0),
+            ("gnss.origin_lon_deg", self.origin_lon_deg, -180.0, 180.0),
+            (
+                "gnss.max_age_s",
+                self.max_age_s,
+                f64::MIN_POSITIVE,
+                MAX_AGE_LIMIT_S,
+            ),
+        ] {
+            if !(lo..=hi).contains(&v) {
+                let allowed = match field {
+                    "gnss.max_age_s" => format!("allowed: (0, {hi}] (s)"),
+                    _ => format!("allowed: [{lo}, {hi}] (degrees)"),
+                };
+                return Err(FieldError::new(field, show(v), allowed));
+            }
+        }
         let d = &self.device;
         if d.is_empty() || d.len() > 200 || d.contains('\0') {
             return Err(FieldError::new(
@@ -87,7 +103,7 @@ impl Validate for GnssConfig {
                 format!("allowed: one of {BAUD_RATES:?}"),
             ));
         }
-        check_positive("gnss.max_age_s", self.max_age_s, MAX_AGE_LIMIT_S)
+        Ok(())
     }
 }
 

@@ -214,11 +214,11 @@ fn the_local_frame_matches_the_ellipsoids_degree_lengths() {
         }),
         Err("gnss.baud".to_string())
     );
-    let relative = GnssConfig {
-        device: "tty".into(),
+    let empty = GnssConfig {
+        device: String::new(),
         ..ok.clone()
     };
-    assert_eq!(bad(relative), Err("gnss.device".to_string()));
+    assert_eq!(bad(empty), Err("gnss.device".to_string()));
     let nan = GnssConfig {
         origin_lat_deg: f64::NAN,
         ..ok
