@@ -213,3 +213,29 @@ fn each_bad_frame_is_counted_for_its_message_and_not_published() {
         gw.counters().map(|m| m.accepted)
     );
 }
+
+/// An id the DBC does not declare, among a tick's sensor frames (the class the issue lists
+/// beside late, short, bad counter, bad CRC and out of range): the bridge's feedback check
+/// counts it as unknown, and the gateway's readings are exactly those of the tick without it.
+#[test]
+fn an_unknown_id_is_counted_and_publishes_nothing() {
+    let (mut ecus, mut sensors, mut gw) = synced();
+    let (mut ecus2, mut sensors2, mut gw2) = synced();
+    let fs = tick_frames(&mut ecus, &mut sensors, &reading(1.5));
+    let fs2 = tick_frames(&mut ecus2, &mut sensors2, &reading(1.5));
+    let mut with_stranger = fs.clone();
+    let stranger = Frame {
+        id: 0x7A5,
+        extended: false,
+        data: [0xFF; 8],
+    };
+    let layout = Layout::parse(ddev_can::DDEV_DBC).unwrap();
+    assert!(layout.by_id(stranger.id).is_none());
+    with_stranger.insert(2, stranger);
+    assert_eq!(gw.receive(&with_stranger), gw2.receive(&fs2));
+    let c = gw.counters();
+    assert_eq!(c, gw2.counters(), "not taken for any message");
+    let mut fb = ddev_can::FeedbackMonitor::new(VehicleCodec::ddev().unwrap(), 3);
+    fb.receive(&with_stranger);
+    assert_eq!(fb.counters().unknown_ids, 1);
+}
