@@ -50,11 +50,7 @@ impl SerialIn {
     pub fn open(device: &Path, baud: u32, wait: Duration) -> io::Result<Self> {
         let start = std::time::Instant::now();
         let file = loop {
-            match std::fs::OpenOptions::new()
-                .read(true)
-                .custom_flags_nonblocking()
-                .open(device)
-            {
+            match nonblocking().read(true).open(device) {
                 Ok(f) => break f,
                 Err(e) if e.kind() == io::ErrorKind::NotFound && start.elapsed() < wait => {
                     std::thread::sleep(Duration::from_millis(10));
@@ -99,16 +95,12 @@ impl SerialIn {
     }
 }
 
-/// `O_NONBLOCK` on an open.
-trait NonBlocking {
-    fn custom_flags_nonblocking(&mut self) -> &mut Self;
-}
-
-impl NonBlocking for std::fs::OpenOptions {
-    fn custom_flags_nonblocking(&mut self) -> &mut Self {
-        use std::os::unix::fs::OpenOptionsExt;
-        self.custom_flags(libc::O_NONBLOCK | libc::O_NOCTTY)
-    }
+/// Open options with `O_NONBLOCK` and `O_NOCTTY` (a terminal never becomes ours).
+fn nonblocking() -> std::fs::OpenOptions {
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut o = std::fs::OpenOptions::new();
+    o.custom_flags(libc::O_NONBLOCK | libc::O_NOCTTY);
+    o
 }
 
 /// The emulator's end of a pseudo-terminal, its other end linked at `link`.
@@ -152,12 +144,7 @@ impl PtyOut {
         let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
             .to_string_lossy()
             .into_owned();
-        let slave: OwnedFd = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .custom_flags_nonblocking()
-            .open(&path)?
-            .into();
+        let slave: OwnedFd = nonblocking().read(true).write(true).open(&path)?.into();
         set_raw(&slave, 115_200)?;
         std::os::unix::fs::symlink(&path, link)?;
         Ok(Self {

@@ -21,7 +21,7 @@ pub const MAX_BURST: usize = 512;
 /// Metres per second in a knot.
 pub const MPS_PER_KNOT: f64 = 1852.0 / 3600.0;
 /// Centiseconds in a day.
-const CS_PER_DAY: i64 = 8_640_000;
+pub(crate) const CS_PER_DAY: i64 = 8_640_000;
 /// Units of 1e-7 arc minute in a degree.
 const UNITS_PER_DEG: u64 = 600_000_000;
 

@@ -15,7 +15,7 @@ use ddev_vehicle::config::{FieldError, Validate, show};
 use nmea::ParseResult;
 use serde::{Deserialize, Serialize};
 
-use crate::encode::{MPS_PER_KNOT, checksum, epoch_date};
+use crate::encode::{CS_PER_DAY, MPS_PER_KNOT, checksum, epoch_date};
 use crate::geo::{LocalFrame, psi_rad};
 
 /// The longest line taken, bytes (NMEA 0183 allows 82 with `$` and CRLF; margin for
@@ -299,7 +299,7 @@ impl GnssIngest {
             return;
         };
         self.epoch = Epoch::default();
-        let measured_s = (days * 8_640_000 + tod) as f64 / 100.0;
+        let measured_s = (days * CS_PER_DAY + tod) as f64 / 100.0;
         let newest = self.now_s.map_or(measured_s, |n| n.max(measured_s));
         self.now_s = Some(newest);
         let (Some((x_m, y_m)), Some(speed_mps), Some(heading_rad)) = (pos, speed, heading) else {

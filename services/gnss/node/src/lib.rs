@@ -51,12 +51,12 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
         ports.out.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)?;
     }
     // on a HIL bench the emulator links its pseudo-terminal there once it starts
+    let device_error = |e: std::io::Error| RuntimeError::Node {
+        name: name.into(),
+        reason: format!("gnss.device {}: {e}", cfg.device),
+    };
     let device = Path::new(&cfg.device);
-    let mut line =
-        SerialIn::open(device, cfg.baud, LOCKSTEP_TIMEOUT).map_err(|e| RuntimeError::Node {
-            name: name.into(),
-            reason: format!("gnss.device {}: {e}", cfg.device),
-        })?;
+    let mut line = SerialIn::open(device, cfg.baud, LOCKSTEP_TIMEOUT).map_err(device_error)?;
     mon.set_state(NodeState::Running);
     let wait = Duration::from_millis(u64::from(spec.period_ms));
     let period_ns = u64::from(spec.period_ms) * 1_000_000;
@@ -72,10 +72,7 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
         let n = match line.read(&mut buf, wait) {
             Ok(n) => n,
             Err(e) => {
-                ended = Err(RuntimeError::Node {
-                    name: name.into(),
-                    reason: format!("gnss.device {}: {e}", cfg.device),
-                });
+                ended = Err(device_error(e));
                 break;
             }
         };
