@@ -75,7 +75,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let start = Instant::now();
         let mut lat = HopLatency::new(budgets)?;
         while start.elapsed() < interval {
-            if node.wait(Duration::from_millis(5)).is_err() {
+            std::thread::sleep(Duration::from_millis(5));
+            if ddev_runtime::signals::termination_requested() {
                 return Ok(()); // Ctrl-C
             }
             for (i, (s, sub)) in seen.iter_mut().zip(&health).enumerate() {

@@ -99,7 +99,7 @@ impl PayloadVisitor for Watch<'_> {
         let mut last_sample = monotonic_ns();
         let timeout_ns = u64::try_from(self.timeout.as_nanos()).unwrap_or(u64::MAX);
         loop {
-            if self.node.wait(Duration::ZERO).is_err() {
+            if ddev_runtime::signals::termination_requested() {
                 return Ok(()); // Ctrl-C
             }
             sub.wait(Duration::from_millis(50))?;

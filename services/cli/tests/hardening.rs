@@ -495,11 +495,19 @@ fn logs_are_whole_and_current_after_a_sigkill_and_never_go_backwards() {
 
 /// Defect 7: SIGTERM in the first moments of a run (while the nodes start) is a clean stop:
 /// no node left running, no file of the prefix left, not the default action (exit 143).
+/// Three moments: 30 ms (before any node), 300 ms (among the controllers), and while the
+/// last controller (ampc) comes up — the run then opens its recorder before it sees the
+/// signal at the plant's start, and the recorder's node must be gone before the run's files
+/// are swept (it was not: its node and 27 service tags were left, under load).
 #[test]
 fn an_early_sigterm_stops_everything_cleanly() {
-    for delay_ms in [30, 300] {
-        let out = common::out_dir(&format!("early{delay_ms}"));
-        let prefix = common::prefix(&format!("early{delay_ms}"));
+    for (tag, delay_ms, after_log) in [
+        ("early30", 30, None),
+        ("early300", 300, None),
+        ("earlyampc", 0, Some("ampc.log")),
+    ] {
+        let out = common::out_dir(tag);
+        let prefix = common::prefix(tag);
         let run = common::ddev_run(
             &["configs/deploy/realtime.toml", "--duration", "30"],
             &out,
@@ -510,12 +518,21 @@ fn an_early_sigterm_stops_everything_cleanly() {
         .spawn()
         .unwrap();
         std::thread::sleep(Duration::from_millis(delay_ms));
+        if let Some(log) = after_log {
+            let waiting = std::time::Instant::now();
+            while !out.join(log).exists() {
+                assert!(waiting.elapsed() < Duration::from_secs(60), "no {log}");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
         // SAFETY: kill(2) on our child.
         unsafe { libc::kill(run.id() as i32, libc::SIGTERM) };
+        let signalled = std::time::Instant::now();
         let o = run.wait_with_output().unwrap();
         eprintln!(
-            "REPORT early SIGTERM at {delay_ms} ms: exit {:?}: {}",
+            "REPORT early SIGTERM ({tag}): exit {:?} {:.2} s after the signal: {}",
             o.status.code(),
+            signalled.elapsed().as_secs_f64(),
             String::from_utf8_lossy(&o.stderr)
                 .lines()
                 .last()

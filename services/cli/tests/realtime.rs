@@ -467,7 +467,7 @@ fn a_silent_imu_in_real_time_degrades_the_estimate_not_the_control() {
     .unwrap();
     let t = text(&o);
     assert!(o.status.success(), "{t}");
-    assert!(t.contains("6 processes"), "{t}");
+    assert!(t.contains("7 processes"), "{t}");
     assert!(extra(&t, "estimator", "imu_lost_ticks") >= 10, "{t}");
     let log = std::fs::read_to_string(out.join("deadline_misses.jsonl")).unwrap();
     let missed = log

@@ -93,7 +93,7 @@ fn run(
             SensorGateway::new(vehicle, sensors, timeout_ticks),
         ))
     };
-    let (node, ports, bus, gateway) = match open() {
+    let (_node, ports, bus, gateway) = match open() {
         Ok(opened_ports) => {
             opened.send(Ok(())).ok();
             opened_ports
@@ -143,7 +143,7 @@ fn run(
                 }
             }
         }
-        if node.wait(Duration::ZERO).is_err() {
+        if ddev_runtime::signals::termination_requested() {
             break; // SIGINT/SIGTERM
         }
     }

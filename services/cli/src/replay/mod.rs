@@ -68,7 +68,9 @@ fn node_spec(rec: &Recording, args: &Args, dir: &Path) -> anyhow::Result<RunSpec
     spec.prefix = format!("ddev_replay_{}_", std::process::id());
     spec.topology.external = ddev_runtime::spec::NODES
         .iter()
-        .filter(|n| **n != args.node && (**n != "estimator" || spec.estimating()))
+        .filter(|n| **n != args.node)
+        .filter(|n| **n != "estimator" || spec.estimating())
+        .filter(|n| **n != "gnss" || spec.sensors_over_bus())
         .map(|n| n.to_string())
         .collect();
     spec.topology.nodes = vec![args.node.clone()];

@@ -154,7 +154,14 @@ fn run_in(
         last_checkpoint,
     })?;
     let wall = Instant::now();
-    sup.start("plant")?;
+    if let Err(e) = sup.start("plant") {
+        // (a signal before the plant's start, say): the recorder's node goes before the run's
+        // files are swept, or its files outlive the process
+        stop.store(true, Ordering::Relaxed);
+        sup.stop(Duration::ZERO);
+        let _ = recorder.join();
+        return Err(e);
+    }
     eprintln!(
         "ddev run: {} nodes up (prefix {}); to look inside: cd {} && iox2 node list (or: iox2 service list)",
         spec.topology.nodes.len(),

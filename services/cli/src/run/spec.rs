@@ -47,10 +47,8 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
     setup.sensor_link = topology.can.sensors;
     // the sensors on the vehicle's lines: the GNSS ingest reads the emulator's serial line
     // (a pseudo-terminal linked in the run's folder when the topology names no absolute path)
-    let on_lines = topology.state_source == StateSource::Estimator
-        && topology.can.sensors == ddev_vehicle::SensorLink::Bus;
     topology.nodes.retain(|n| n != "gnss");
-    if on_lines {
+    if topology.sensors_over_bus() {
         let at = topology.nodes.len().saturating_sub(1); // before the plant
         topology.nodes.insert(at, "gnss".into());
         if Path::new(&topology.gnss.device).is_relative() {

@@ -65,7 +65,7 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
     let mut buf = [0u8; READ_BYTES];
     let mut ended: Result<Flow, RuntimeError> = Ok(Flow::Continue);
     while matches!(ended, Ok(Flow::Continue)) {
-        if node.wait(Duration::ZERO).is_err() {
+        if ddev_runtime::signals::termination_requested() {
             break; // SIGINT/SIGTERM
         }
         mon.beat();

@@ -35,7 +35,8 @@ pub enum Next {
 pub struct PlantNode<'a> {
     spec: &'a RunSpec,
     scenario: Scenario,
-    node: ddev_runtime::IoxNode,
+    /// The iceoryx2 node every port here lives on (kept for the plant's life).
+    _node: ddev_runtime::IoxNode,
     plant: VehicleModel,
     ecus: Ecus,
     steps: usize,
@@ -131,7 +132,7 @@ impl<'a> PlantNode<'a> {
         Ok(Self {
             spec,
             scenario,
-            node,
+            _node: node,
             plant,
             ecus,
             steps,
@@ -187,7 +188,7 @@ impl<'a> PlantNode<'a> {
                 got
             }
             Clock::Realtime => {
-                if !next_tick(&self.node, &mut self.timer) {
+                if !next_tick(&mut self.timer) {
                     return Ok(Next::Stop);
                 }
                 realtime_frames(&self.bus, k, &mut self.frames)?
@@ -201,7 +202,7 @@ impl<'a> PlantNode<'a> {
                 "frames of the tick not all there: holding (ZOH)",
             );
         }
-        if self.node.wait(Duration::ZERO).is_err() {
+        if ddev_runtime::signals::termination_requested() {
             return Ok(Next::Stop);
         }
         self.advance(k)?;

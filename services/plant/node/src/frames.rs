@@ -51,11 +51,11 @@ pub fn realtime_frames(bus: &CanRx, k: u64, frames: &mut Vec<Frame>) -> Result<b
 }
 
 /// Sleep until the next tick; `false` on SIGINT/SIGTERM.
-pub fn next_tick(node: &ddev_runtime::IoxNode, timer: &mut PeriodicTimer) -> bool {
+pub fn next_tick(timer: &mut PeriodicTimer) -> bool {
     loop {
         match timer.wait() {
             Wake::Interrupted => {
-                if node.wait(Duration::ZERO).is_err() {
+                if ddev_runtime::signals::termination_requested() {
                     return false;
                 }
             }

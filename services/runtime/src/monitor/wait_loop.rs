@@ -7,7 +7,6 @@ use std::time::Duration;
 use ddev_types::{Message, NodeState, Stamp};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
-use iceoryx2_bb_posix::signal::SignalHandler;
 
 use iceoryx2::port::listener::Listener;
 
@@ -83,7 +82,7 @@ impl Monitor {
                 WaitSetRunResult::TerminationRequest => return Ok(Ended::Signal),
                 // an EINTR of the WaitSet's epoll is an "Interrupt" whatever caused it; after
                 // a SIGSTOP/SIGCONT (a stalled process resuming) no signal asked us to end
-                WaitSetRunResult::Interrupt if SignalHandler::termination_requested() => {
+                WaitSetRunResult::Interrupt if crate::signals::termination_requested() => {
                     return Ok(Ended::Signal);
                 }
                 _ => {}

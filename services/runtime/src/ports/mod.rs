@@ -110,10 +110,9 @@ fn node_of<S: Service>(name: &str, prefix: &str) -> Result<Node<S>, RuntimeError
             "create node",
         ))?;
     restrict_management_segment(prefix);
-    // iceoryx2 installs its SIGINT/SIGTERM handler on first use: use it now, so a signal
-    // during start-up is a clean shutdown too (and not the default action, which would leave
-    // the node's resources behind)
-    let _ = node.wait(Duration::ZERO);
+    // a signal from now on is a clean shutdown (not the default action, which would leave
+    // the node's resources behind), seen by every wait of the process
+    crate::signals::install();
     Ok(node)
 }
 
@@ -299,18 +298,24 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
         })
     }
 
-    /// Wait until at least `n` subscribers exist (lockstep start-up), then connect to them.
+    /// Wait until at least `n` subscribers exist (start-up), then connect to them. SIGINT or
+    /// SIGTERM ends the wait at once (an error naming the signal).
     pub fn wait_for_subscribers(&self, n: usize, timeout: Duration) -> Result<(), RuntimeError> {
         use iceoryx2::port::update_connections::UpdateConnections;
         let start = std::time::Instant::now();
         while on_ports!(&self.ports, p => p.subscribers()) < n {
-            if start.elapsed() > timeout {
-                return Err(RuntimeError::Topic {
-                    topic: self.topic,
-                    reason: format!("fewer than {n} subscribers after {timeout:?}"),
-                });
-            }
-            std::thread::sleep(Duration::from_millis(1));
+            let reason = if crate::signals::termination_requested() {
+                format!("a signal came while waiting for {n} subscribers")
+            } else if start.elapsed() > timeout {
+                format!("fewer than {n} subscribers after {timeout:?}")
+            } else {
+                std::thread::sleep(Duration::from_millis(1));
+                continue;
+            };
+            return Err(RuntimeError::Topic {
+                topic: self.topic,
+                reason,
+            });
         }
         on_ports!(&self.ports, p => p.publisher.update_connections())
             .map_err(topic_err(self.topic, "update connections"))

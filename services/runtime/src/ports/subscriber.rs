@@ -332,5 +332,5 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
 }
 
 fn termination_requested() -> bool {
-    iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+    crate::signals::termination_requested()
 }

@@ -234,7 +234,7 @@ impl RunSpec {
     /// Whether the sensors' frames cross the bus (on estimated state, `[can] sensors = "bus"`):
     /// the bridge's gateway then publishes the IMU, wheel-speed and steering topics.
     pub fn sensors_over_bus(&self) -> bool {
-        self.estimating() && self.topology.can.sensors == ddev_vehicle::SensorLink::Bus
+        self.topology.sensors_over_bus()
     }
 
     /// A sensor topic with its producer under this spec (the plant, or on the vehicle's

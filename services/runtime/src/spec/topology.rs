@@ -172,6 +172,14 @@ impl Validate for Topology {
 }
 
 impl Topology {
+    /// Whether the sensors are on the vehicle's lines (on estimated state, `[can] sensors =
+    /// "bus"`): the IMU, wheel speeds and steering angle as CAN frames, the GNSS on its serial
+    /// line (the gnss node then reads it).
+    pub fn sensors_over_bus(&self) -> bool {
+        self.state_source == StateSource::Estimator
+            && self.can.sensors == ddev_vehicle::SensorLink::Bus
+    }
+
     /// The deadline tolerance, the budgets and the CAN interface name in their ranges.
     fn check_limits(&self) -> Result<(), FieldError> {
         if !(self.deadline_tolerance_ms > 0.0 && self.deadline_tolerance_ms <= 1000.0) {
@@ -279,8 +287,7 @@ impl Topology {
                  without it)",
             ));
         }
-        let on_lines = estimating && self.can.sensors == ddev_vehicle::SensorLink::Bus;
-        if present("gnss") != on_lines {
+        if present("gnss") != self.sensors_over_bus() {
             return Err(FieldError::new(
                 "nodes",
                 format!("[{}]", self.nodes.join(", ")),
@@ -290,7 +297,7 @@ impl Topology {
             ));
         }
         let listed = |n: NodeId| self.nodes.iter().any(|m| m == n.name());
-        for t in TOPICS.map(|t| t.as_published(on_lines)) {
+        for t in TOPICS.map(|t| t.as_published(self.sensors_over_bus())) {
             for reader in t.readers(estimating).iter().filter(|r| listed(**r)) {
                 if !present(t.producer.name()) {
                     return Err(FieldError::new(
