@@ -67,12 +67,13 @@ pub const ESTIMATED_STATE: Topic = Topic {
     recorded: true,
 };
 /// The simulated sensors, published by the plant before its state (on the vehicle: the
-/// sensors' gateways).
+/// sensors' gateways). The GNSS ingest reads the IMU too: in realtime it places each fix
+/// on the IMU's time.
 pub const IMU: Topic = Topic {
     name: "ddev/sensors/imu",
     type_name: "ddev.ImuSample.v1",
     producer: Plant,
-    readers: &[Estimator],
+    readers: &[Estimator, Gnss],
     recorded: false,
 };
 pub const WHEEL_SPEED: Topic = Topic {

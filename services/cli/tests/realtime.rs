@@ -520,6 +520,15 @@ fn the_hil_bench_runs_in_real_time_through_the_bus() {
     // the first, 50 ms after the start, it has none: 5 or 6 ticks)
     assert!(extra(&t, "gnss", "gnss_fixes_accepted") >= 19, "{t}");
     assert!(extra(&t, "estimator", "gnss_lost_ticks") <= 8, "{t}");
+    // the emulator sends real UTC (as a receiver does), some 3e7 s from the bench's stack
+    // time: the ingest dates each fix by its age on the wall clock, on the IMU's time, and
+    // the estimator finds the pose each fix describes (none refused, none gated)
+    for counter in ["gnss_rejected", "gnss_gated"] {
+        assert_eq!(extra(&t, "estimator", counter), 0, "{counter}: {t}");
+    }
+    for counter in ["gnss_stale", "gnss_ahead_of_clock", "gnss_before_imu"] {
+        assert_eq!(extra(&t, "gnss", counter), 0, "{counter}: {t}");
+    }
     // six frames a tick for 200 ticks; a tick's frames may still be in flight at the end
     let accepted = extra(&t, "can-bridge", "sensor_frames_accepted");
     assert!((6 * 190..=6 * 200).contains(&accepted), "{accepted}: {t}");

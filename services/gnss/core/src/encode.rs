@@ -5,9 +5,11 @@
 //! lockstep the emulator ends each tick's bytes with `$PDDEV,TICK,<seq>,<ns>` (a proprietary
 //! sentence, as the candump log's lockstep stamps, so the ingest knows which tick it read).
 //!
-//! Resolution on the line: time 0.01 s, position 1e-7 arc minute (0.19 mm), speed
-//! 0.001 kn, heading 0.001°. UTC is [`ddev_vehicle::SIM_EPOCH_UNIX_S`] plus the simulated
-//! time.
+//! Resolution on the line: time 0.001 s (`hhmmss.sss`, as receivers of 10 Hz and more
+//! send), position 1e-7 arc minute (0.19 mm), speed 0.001 kn, heading 0.001°. UTC is
+//! [`ddev_vehicle::SIM_EPOCH_UNIX_S`] plus the time given to [`Burst::epoch`]: the
+//! simulated time in lockstep and `ddev sim`; a realtime emulator adds its wall clock's
+//! offset, so the stack reads real UTC as on a car.
 
 use std::fmt::Write;
 
@@ -20,8 +22,8 @@ use crate::geo::{LocalFrame, true_heading_deg};
 pub const MAX_BURST: usize = 512;
 /// Metres per second in a knot.
 pub const MPS_PER_KNOT: f64 = 1852.0 / 3600.0;
-/// Centiseconds in a day.
-pub(crate) const CS_PER_DAY: i64 = 8_640_000;
+/// Milliseconds in a day.
+pub(crate) const MS_PER_DAY: i64 = 86_400_000;
 /// Units of 1e-7 arc minute in a degree.
 const UNITS_PER_DEG: u64 = 600_000_000;
 
@@ -74,16 +76,16 @@ impl Burst {
         write!(self, "*{sum:02X}\r\n")
     }
 
-    /// The three sentences of an epoch measured at `measured_s` (simulated time); `None` or a
-    /// reading that is not finite: the receiver has no solution.
+    /// The three sentences of an epoch measured at `measured_s` (s since the epoch date);
+    /// `None` or a reading that is not finite: the receiver has no solution.
     pub fn epoch(
         &mut self,
         frame: &LocalFrame,
         measured_s: f64,
         fix: Option<&GnssReading>,
     ) -> std::fmt::Result {
-        let cs = (measured_s.max(0.0) * 100.0).round() as i64;
-        let (day, tod) = (cs / CS_PER_DAY, cs % CS_PER_DAY);
+        let ms = (measured_s.max(0.0) * 1000.0).round() as i64;
+        let (day, tod) = (ms / MS_PER_DAY, ms % MS_PER_DAY);
         let time = Hms(tod);
         let date = epoch_date()
             .checked_add_days(Days::new(day.unsigned_abs()))
@@ -123,19 +125,19 @@ pub fn checksum(body: &[u8]) -> u8 {
     body.iter().fold(0, |a, b| a ^ b)
 }
 
-/// Time of day, `hhmmss.ss`, from centiseconds.
+/// Time of day, `hhmmss.sss`, from milliseconds.
 struct Hms(i64);
 
 impl std::fmt::Display for Hms {
     fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-        let s = self.0 / 100;
+        let s = self.0 / 1000;
         write!(
             f,
-            "{:02}{:02}{:02}.{:02}",
+            "{:02}{:02}{:02}.{:03}",
             s / 3600,
             s / 60 % 60,
             s % 60,
-            self.0 % 100
+            self.0 % 1000
         )
     }
 }

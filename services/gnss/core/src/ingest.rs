@@ -5,9 +5,11 @@
 //! never guessed.
 //!
 //! A fix is refused when its receiver reports no solution (GGA quality 0, 6–8, or RMC status
-//! `V`), when it is stale (older than `max_age_s` behind the newest time known: the lockstep
-//! marker's tick, else the newest time on the line; or not newer than the last fix), and when
-//! its epoch is incomplete (a sentence of the next epoch came first).
+//! `V`), when it is stale (older than `max_age_s` behind the newest time known: in realtime
+//! the wall clock's UTC ([`GnssIngest::set_wall_clock`]), in lockstep the marker's tick, else
+//! the newest time on the line; or not newer than the last fix), when it is ahead of the wall
+//! clock by more than `max_age_s` (the computer's clock is not synchronised to the
+//! receiver's), and when its epoch is incomplete (a sentence of the next epoch came first).
 
 use chrono::{NaiveTime, Timelike};
 use ddev_vehicle::GnssReading;
@@ -15,7 +17,7 @@ use ddev_vehicle::config::{FieldError, Validate, show};
 use nmea::ParseResult;
 use serde::{Deserialize, Serialize};
 
-use crate::encode::{CS_PER_DAY, MPS_PER_KNOT, checksum, epoch_date};
+use crate::encode::{MPS_PER_KNOT, MS_PER_DAY, checksum, epoch_date};
 use crate::geo::{LocalFrame, psi_rad};
 
 /// The longest line taken, bytes (NMEA 0183 allows 82 with `$` and CRLF; margin for
@@ -127,12 +129,14 @@ pub struct GnssCounters {
     pub too_long: u64,
     pub no_fix: u64,
     pub stale: u64,
+    /// Realtime: fixes dated more than `max_age_s` after the wall clock.
+    pub ahead_of_clock: u64,
     pub incomplete: u64,
 }
 
 impl GnssCounters {
     /// Every counter by name (the node's exit report).
-    pub fn named(&self) -> [(&'static str, u64); 7] {
+    pub fn named(&self) -> [(&'static str, u64); 8] {
         [
             ("gnss_fixes_accepted", self.accepted),
             ("gnss_checksum_errors", self.checksum_errors),
@@ -140,6 +144,7 @@ impl GnssCounters {
             ("gnss_too_long", self.too_long),
             ("gnss_no_fix", self.no_fix),
             ("gnss_stale", self.stale),
+            ("gnss_ahead_of_clock", self.ahead_of_clock),
             ("gnss_incomplete", self.incomplete),
         ]
     }
@@ -148,8 +153,8 @@ impl GnssCounters {
 /// The sentences of one epoch read so far.
 #[derive(Debug, Clone, Copy, Default)]
 struct Epoch {
-    /// Time of day, centiseconds (from the GGA or the RMC).
-    tod_cs: Option<i64>,
+    /// Time of day, ms (from the GGA or the RMC).
+    tod_ms: Option<i64>,
     /// Position (local frame), `None`: no solution.
     position: Option<Option<(f64, f64)>>,
     /// Days since the epoch date and the speed, `None`: status V.
@@ -169,6 +174,8 @@ pub struct GnssIngest {
     last_fix_s: Option<f64>,
     /// The newest time known, s (the marker's tick or the line's newest epoch).
     now_s: Option<f64>,
+    /// Realtime: the wall clock's UTC, s since the epoch date.
+    wall_s: Option<f64>,
     counters: GnssCounters,
 }
 
@@ -183,12 +190,19 @@ impl GnssIngest {
             epoch: Epoch::default(),
             last_fix_s: None,
             now_s: None,
+            wall_s: None,
             counters: GnssCounters::default(),
         }
     }
 
     pub fn counters(&self) -> &GnssCounters {
         &self.counters
+    }
+
+    /// Realtime: the wall clock (CLOCK_REALTIME) as UTC seconds since the epoch date, read
+    /// when the bytes about to be pushed arrived; a fix's age is counted from it.
+    pub fn set_wall_clock(&mut self, utc_s: f64) {
+        self.wall_s = Some(utc_s);
     }
 
     /// Feed the bytes read; `out` gets every fix completed and every marker, in order.
@@ -264,7 +278,7 @@ impl GnssIngest {
                 }
             }
             Ok(ParseResult::HDT(h)) => {
-                if self.epoch.tod_cs.is_some() {
+                if self.epoch.tod_ms.is_some() {
                     self.epoch.heading = Some(h.heading.map(|d| psi_rad(f64::from(d))));
                 }
             }
@@ -281,12 +295,12 @@ impl GnssIngest {
             return false;
         };
         let tod =
-            i64::from(t.num_seconds_from_midnight()) * 100 + i64::from(t.nanosecond() / 10_000_000);
-        if self.epoch.tod_cs.is_some_and(|e| e != tod) {
+            i64::from(t.num_seconds_from_midnight()) * 1000 + i64::from(t.nanosecond() / 1_000_000);
+        if self.epoch.tod_ms.is_some_and(|e| e != tod) {
             self.counters.incomplete += 1;
             self.epoch = Epoch::default();
         }
-        self.epoch.tod_cs = Some(tod);
+        self.epoch.tod_ms = Some(tod);
         true
     }
 
@@ -294,20 +308,24 @@ impl GnssIngest {
     fn complete(&mut self, out: &mut impl FnMut(Event)) {
         let e = self.epoch;
         let (Some(tod), Some(pos), Some((days, speed)), Some(heading)) =
-            (e.tod_cs, e.position, e.rmc, e.heading)
+            (e.tod_ms, e.position, e.rmc, e.heading)
         else {
             return;
         };
         self.epoch = Epoch::default();
-        let measured_s = (days * CS_PER_DAY + tod) as f64 / 100.0;
+        let measured_s = (days * MS_PER_DAY + tod) as f64 / 1000.0;
         let newest = self.now_s.map_or(measured_s, |n| n.max(measured_s));
         self.now_s = Some(newest);
         let (Some((x_m, y_m)), Some(speed_mps), Some(heading_rad)) = (pos, speed, heading) else {
             self.counters.no_fix += 1;
             return;
         };
-        if newest - measured_s > self.max_age_s || self.last_fix_s.is_some_and(|l| measured_s <= l)
-        {
+        let age_s = self.wall_s.map_or(newest, |w| w) - measured_s;
+        if age_s < -self.max_age_s {
+            self.counters.ahead_of_clock += 1;
+            return;
+        }
+        if age_s > self.max_age_s || self.last_fix_s.is_some_and(|l| measured_s <= l) {
             self.counters.stale += 1;
             return;
         }

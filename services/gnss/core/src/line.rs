@@ -9,20 +9,22 @@ use crate::encode::Burst;
 use crate::geo::LocalFrame;
 use crate::ingest::{Event, GnssConfig, GnssIngest};
 
-/// The receiver's bytes of one tick: the epoch of the fix delivered at it (if any), then,
-/// with `mark` (lockstep, and every run's last tick), the marker of the tick.
+/// The receiver's bytes of one tick: the epoch of the fix delivered at it (if any), its time
+/// `utc_offset_s` after the simulated one (0 in lockstep; a realtime emulator's wall-clock
+/// offset), then, with `mark` (lockstep, and every run's last tick), the marker of the tick.
 pub fn write_tick(
     burst: &mut Burst,
     frame: &LocalFrame,
     fix: Option<&GnssReading>,
-    seq: u64,
-    sim_time_ns: u64,
+    utc_offset_s: f64,
+    tick: (u64, u64),
     mark: bool,
 ) -> std::fmt::Result {
     burst.clear();
     if let Some(g) = fix {
-        burst.epoch(frame, g.measured_s, Some(g))?;
+        burst.epoch(frame, g.measured_s + utc_offset_s, Some(g))?;
     }
+    let (seq, sim_time_ns) = tick;
     match mark {
         true => burst.tick(seq, sim_time_ns),
         false => Ok(()),
@@ -57,8 +59,8 @@ impl GnssLine {
             &mut self.burst,
             &self.frame,
             fix,
-            seq,
-            sim_time_ns,
+            0.0,
+            (seq, sim_time_ns),
             fix.is_some(),
         )
         .ok()?;

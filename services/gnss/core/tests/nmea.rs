@@ -54,9 +54,9 @@ fn every_sentence_the_receiver_writes_is_nmea_0183() {
         }
     }
     let text = String::from_utf8(epoch_bytes(g.measured_s, Some(&g))).unwrap();
-    assert!(text.starts_with("$GNGGA,010203.45,4808."), "{text}");
+    assert!(text.starts_with("$GNGGA,010203.450,4808."), "{text}");
     assert!(text.contains(",4,12,"), "RTK fixed quality: {text}");
-    assert!(text.contains("$GNRMC,010203.45,A,"), "{text}");
+    assert!(text.contains("$GNRMC,010203.450,A,"), "{text}");
     assert!(text.contains(",010126,"), "the date 2026-01-01: {text}");
 }
 
@@ -152,6 +152,38 @@ fn a_stale_fix_is_counted_and_dropped() {
     assert!(fixes(&read(&mut ingest, &again)).is_empty());
     assert_eq!(ingest.counters().stale, 2);
     assert_eq!(ingest.counters().accepted, 1);
+}
+
+/// Realtime: the age is counted from the wall clock (UTC now), not from the line: a fix
+/// older than `max_age_s` is stale, one dated more than `max_age_s` after the clock (the
+/// computer's clock not synchronised) is counted apart, and one in between is taken with
+/// its receiver's time to the millisecond.
+#[test]
+fn in_real_time_a_fix_is_aged_by_the_wall_clock() {
+    let mut ingest = GnssIngest::new(&GnssConfig::default()); // max_age_s 0.2
+    let day = 29_000_000.0; // in December 2026
+    for (fix_at, clock, taken) in [
+        (day + 0.100, day + 0.350, false), // 250 ms old: stale
+        (day + 0.700, day + 0.400, false), // 300 ms ahead of the clock
+        (day + 0.505, day + 0.512, true),  // 7 ms old
+    ] {
+        ingest.set_wall_clock(clock);
+        let got = fixes(&read(&mut ingest, &epoch_bytes(fix_at, Some(&fix(fix_at)))));
+        assert_eq!(
+            got.len(),
+            usize::from(taken),
+            "fix at {fix_at}, clock {clock}"
+        );
+        if taken {
+            assert!(
+                (got[0].measured_s - fix_at).abs() < 1e-6,
+                "{}",
+                got[0].measured_s
+            );
+        }
+    }
+    let c = ingest.counters();
+    assert_eq!((c.stale, c.ahead_of_clock, c.accepted), (1, 1, 1));
 }
 
 #[test]

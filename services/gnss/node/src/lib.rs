@@ -2,8 +2,11 @@
 //! (`[gnss] device`, raw at `baud`), checks it ([`GnssIngest`]: checksum, fix quality, age,
 //! completeness; every refusal counted) and publishes each fix on `ddev/sensors/gnss`.
 //!
-//! In realtime a fix goes out as soon as its epoch is complete, and Health once a period
-//! (the receiver may be silent: a lost fix is reported, not guessed). In lockstep the HIL
+//! In realtime a fix goes out as soon as its epoch is complete, dated on the stack's time:
+//! its age on the wall clock (CLOCK_REALTIME, which a vehicle computer keeps synchronised:
+//! chrony or the receiver's PPS) back from when it was read, on the IMU's tick time as seen
+//! arriving here ([`StackClock`]); and Health once a period (the receiver may be silent: a
+//! lost fix is reported, not guessed). In lockstep the HIL
 //! emulator marks each tick it wrote a fix in (`$PDDEV,TICK`): the node publishes that fix
 //! with the tick's header, then acknowledges the tick on `ddev/gnss/read`, and the emulator
 //! sends the tick's CAN frames only after it, so the estimator, woken by the IMU's frame,
@@ -12,12 +15,12 @@
 use std::path::Path;
 use std::time::Duration;
 
-use ddev_gnss::{Event, GnssIngest};
-use ddev_runtime::clock::monotonic_ns;
+use ddev_gnss::{Event, GnssIngest, StackClock};
+use ddev_runtime::clock::{monotonic_ns, realtime_ns};
 use ddev_runtime::serial::SerialIn;
-use ddev_runtime::{Flow, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError};
-use ddev_types::{GNSS, GNSS_READ, GnssFix, Header, NodeId, NodeState};
-use ddev_vehicle::GnssReading;
+use ddev_runtime::{Flow, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Sub};
+use ddev_types::{GNSS, GNSS_READ, GnssFix, Header, IMU, ImuSample, NodeId, NodeState};
+use ddev_vehicle::{GnssReading, SIM_EPOCH_UNIX_S};
 
 /// Bytes taken per read (a tick's sentences are about 250).
 const READ_BYTES: usize = 1024;
@@ -29,6 +32,12 @@ struct Ports {
     published: u64,
     /// Lockstep: the fix read before its tick's marker.
     pending: Option<GnssReading>,
+    /// Realtime: where the stack's time stands on the monotonic clock.
+    stack: StackClock,
+    /// Realtime: when the bytes being pushed arrived, (monotonic, UTC since the epoch date), s.
+    read_at: (f64, f64),
+    /// Realtime: fixes read before the first IMU sample (the stack's time not yet known).
+    before_imu: u64,
 }
 
 pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
@@ -42,7 +51,11 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
         ack: lockstep.then(|| Pub::open(&node, &GNSS_READ)).transpose()?,
         published: 0,
         pending: None,
+        stack: StackClock::default(),
+        read_at: (0.0, 0.0),
+        before_imu: 0,
     };
+    let imu = Sub::<ImuSample>::open(&node, &spec.sensor_topic(&IMU))?;
     let mut mon = Monitor::open(&node, name, spec)?;
     let mut ingest = GnssIngest::new(cfg);
     ddev_runtime::ready(name);
@@ -69,13 +82,30 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
             break; // SIGINT/SIGTERM
         }
         mon.beat();
-        let n = match line.read(&mut buf, wait) {
+        // realtime: woken by the IMU's tick (its arrival is the stack's time here), then the
+        // line's bytes so far; lockstep: the line (the IMU's samples only drained)
+        let line_wait = match lockstep {
+            true => wait,
+            false => match imu.wait(wait) {
+                Ok(_) => Duration::ZERO,
+                Err(_) if ddev_runtime::signals::termination_requested() => break,
+                Err(e) => return Err(e),
+            },
+        };
+        let arrived_s = monotonic_ns() as f64 * 1e-9;
+        imu.drain(|s| ports.stack.sample(s.t_s, arrived_s))?;
+        let n = match line.read(&mut buf, line_wait) {
             Ok(n) => n,
             Err(e) => {
                 ended = Err(device_error(e));
                 break;
             }
         };
+        if !lockstep {
+            let utc_s = realtime_ns() as f64 * 1e-9 - SIM_EPOCH_UNIX_S as f64;
+            ports.read_at = (monotonic_ns() as f64 * 1e-9, utc_s);
+            ingest.set_wall_clock(utc_s);
+        }
         ingest.push(&buf[..n], &mut |e| {
             if matches!(ended, Ok(Flow::Continue)) {
                 ended = ports.take(e, &mut mon, spec);
@@ -87,10 +117,16 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
                 ended = Err(e);
             }
             beats += 1;
-            next_health_ns = monotonic_ns() + period_ns;
+            // on the period's grid (a wake-up a little early is not a period lost), never
+            // a burst to catch up after a stall
+            next_health_ns =
+                (next_health_ns + period_ns).max(monotonic_ns().saturating_sub(period_ns));
         }
     }
-    let counters = ingest.counters().named();
+    let mut counters = ingest.counters().named().to_vec();
+    if !lockstep {
+        counters.push(("gnss_before_imu", ports.before_imu));
+    }
     mon.report(&counters);
     ended.map(|_| ())
 }
@@ -102,9 +138,15 @@ impl Ports {
         match e {
             Event::Fix(g) if spec.lockstep() => self.pending = Some(g),
             Event::Fix(g) => {
-                let header = Header::new(self.published, (g.measured_s * 1e9).round() as u64);
+                let (mono_s, utc_s) = self.read_at;
+                let Some(measured_s) = self.stack.place(mono_s - (utc_s - g.measured_s)) else {
+                    self.before_imu += 1;
+                    return Ok(Flow::Continue);
+                };
+                let header = Header::new(self.published, (measured_s.max(0.0) * 1e9) as u64);
                 self.published += 1;
-                self.out.send(GnssFix::new(header, &g))?;
+                self.out
+                    .send(GnssFix::new(header, &GnssReading { measured_s, ..g }))?;
             }
             Event::Tick { seq, sim_time_ns } => {
                 let header = Header::new(seq, sim_time_ns);

@@ -2,15 +2,18 @@
 //! sentences ([`write_tick`]) on a pseudo-terminal linked at `[gnss] device`, where the
 //! stack's `gnss` node reads them. In lockstep a tick with a fix is marked, and the plant
 //! waits for the node's acknowledgement of it before it sends the tick's CAN frames; the
-//! run's last tick is marked in either clock (the node ends with it).
+//! run's last tick is marked in either clock (the node ends with it). In realtime the
+//! sentences carry real UTC, as a receiver's do: the simulated time plus the wall clock's
+//! offset at the first tick sent (to the ms), so the stack dates the fixes as on a car.
 
 use std::path::Path;
 
 use ddev_gnss::{Burst, LocalFrame, write_tick};
+use ddev_runtime::clock::realtime_ns;
 use ddev_runtime::serial::PtyOut;
 use ddev_runtime::{IoxNode, LOCKSTEP_TIMEOUT, RunSpec, RuntimeError, Sub};
 use ddev_types::{GNSS_READ, Header};
-use ddev_vehicle::GnssReading;
+use ddev_vehicle::{GnssReading, SIM_EPOCH_UNIX_S};
 
 pub struct GnssOut {
     tty: PtyOut,
@@ -18,6 +21,8 @@ pub struct GnssOut {
     frame: LocalFrame,
     /// Lockstep: the ingest's acknowledgements.
     read: Option<Sub<Header>>,
+    /// UTC − simulated time, s (0 in lockstep; realtime: set at the first tick sent).
+    utc_offset_s: Option<f64>,
 }
 
 fn line_error(e: impl std::fmt::Display) -> RuntimeError {
@@ -40,6 +45,7 @@ impl GnssOut {
             tty,
             burst: Burst::default(),
             frame: cfg.frame(),
+            utc_offset_s: spec.lockstep().then_some(0.0),
             read,
         })
     }
@@ -53,7 +59,12 @@ impl GnssOut {
     ) -> Result<(), RuntimeError> {
         let mark = last || (self.read.is_some() && fix.is_some());
         let (seq, ns) = (header.seq, header.sim_time_ns);
-        write_tick(&mut self.burst, &self.frame, fix, seq, ns, mark).map_err(line_error)?;
+        let offset = *self.utc_offset_s.get_or_insert_with(|| {
+            let wall_s = (realtime_ns() as f64 * 1e-9 - SIM_EPOCH_UNIX_S as f64).max(0.0);
+            ((wall_s - ns as f64 * 1e-9) * 1000.0).round() / 1000.0
+        });
+        write_tick(&mut self.burst, &self.frame, fix, offset, (seq, ns), mark)
+            .map_err(line_error)?;
         if self.burst.as_bytes().is_empty() {
             return Ok(());
         }
