@@ -148,9 +148,9 @@ fn bad_sensor_input_is_rejected_flagged_and_survived() {
     {
         let label = format!("{} {kind:?} ({})", sensor.name(), link.name());
         let (s, rows, c) = run(with_sensor_fault_on(sensor, kind, link));
-        // over the bus the gateway refuses what the DBC cannot carry
+        // over the bus the gateway refuses what the DBC cannot carry, and a GNSS reading
+        // that is not finite goes on the line as the receiver's no-solution sentences
         let refused_on_bus = link == SensorLink::Bus
-            && sensor != SensorKind::Gnss
             && (kind == SensorFaultKind::Nan
                 || (kind == SensorFaultKind::Jump && sensor == SensorKind::Steering));
         let i = match sensor {

@@ -342,7 +342,9 @@ fn a_realtime_recording_replays_at_its_pace() {
             .find(|l| l.contains("ddev/dyc/chassis_demand"))
             .unwrap();
         let compared: u64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
-        assert!(compared >= 180, "{line}");
+        // in real time a tick whose output comes more than 100 ms late is not compared (a
+        // loaded machine: 2 cores, the test's other runs beside it); most must be
+        assert!(compared >= 150, "--rate {rate}: {line}\n{t}");
         assert!(line.contains(" 0 differ"), "{line}");
         // the recorded pace: 2 s of drive take about 2 s (a quarter at --rate 4)
         assert!(wall >= at_least_s, "--rate {rate}: {wall} s");
