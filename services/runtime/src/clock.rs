@@ -14,6 +14,12 @@ pub fn monotonic_ns() -> u64 {
     (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// The wall clock as UTC seconds since the simulated time's date zero
+/// ([`ddev_vehicle::SIM_EPOCH_UNIX_S`], 2026-01-01): the time base of the GNSS line.
+pub fn utc_since_sim_epoch_s() -> f64 {
+    realtime_ns() as f64 * 1e-9 - ddev_vehicle::SIM_EPOCH_UNIX_S as f64
+}
+
 /// CLOCK_REALTIME now, ns since the Unix epoch (the wall clock: a log's stamps for other
 /// tools; never for deadlines).
 pub fn realtime_ns() -> u64 {

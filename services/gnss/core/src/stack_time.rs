@@ -45,6 +45,13 @@ impl StackClock {
         let offset = self.offsets[..self.len].iter().copied().reduce(f64::min)?;
         Some(mono_s - offset)
     }
+
+    /// A fix of UTC `measured_utc_s` read at `read_at` = (monotonic, UTC) s, in stack time:
+    /// its age on the wall clock back from the read.
+    pub fn place_fix(&self, measured_utc_s: f64, read_at: (f64, f64)) -> Option<f64> {
+        let (mono_s, utc_s) = read_at;
+        self.place(mono_s - (utc_s - measured_utc_s))
+    }
 }
 
 #[cfg(test)]
@@ -64,6 +71,9 @@ mod tests {
         }
         let placed = c.place(100.5).unwrap();
         assert!((placed - (0.5 - 0.0002)).abs() < 1e-9, "{placed}");
+        // a fix 40 ms old when read at monotonic 100.5 s (UTC 7000.0 s)
+        let fix = c.place_fix(7000.0 - 0.040, (100.5, 7000.0)).unwrap();
+        assert!((fix - (0.46 - 0.0002)).abs() < 1e-9, "{fix}");
     }
 
     /// The offset follows a stack time that falls behind (an IMU that stopped) once the

@@ -16,11 +16,11 @@ use std::path::Path;
 use std::time::Duration;
 
 use ddev_gnss::{Event, GnssIngest, StackClock};
-use ddev_runtime::clock::{monotonic_ns, realtime_ns};
+use ddev_runtime::clock::{monotonic_ns, utc_since_sim_epoch_s};
 use ddev_runtime::serial::SerialIn;
 use ddev_runtime::{Flow, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Sub};
 use ddev_types::{GNSS, GNSS_READ, GnssFix, Header, IMU, ImuSample, NodeId, NodeState};
-use ddev_vehicle::{GnssReading, SIM_EPOCH_UNIX_S};
+use ddev_vehicle::GnssReading;
 
 /// Bytes taken per read (a tick's sentences are about 250).
 const READ_BYTES: usize = 1024;
@@ -102,7 +102,7 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
             }
         };
         if !lockstep {
-            let utc_s = realtime_ns() as f64 * 1e-9 - SIM_EPOCH_UNIX_S as f64;
+            let utc_s = utc_since_sim_epoch_s();
             ports.read_at = (monotonic_ns() as f64 * 1e-9, utc_s);
             ingest.set_wall_clock(utc_s);
         }
@@ -138,8 +138,7 @@ impl Ports {
         match e {
             Event::Fix(g) if spec.lockstep() => self.pending = Some(g),
             Event::Fix(g) => {
-                let (mono_s, utc_s) = self.read_at;
-                let Some(measured_s) = self.stack.place(mono_s - (utc_s - g.measured_s)) else {
+                let Some(measured_s) = self.stack.place_fix(g.measured_s, self.read_at) else {
                     self.before_imu += 1;
                     return Ok(Flow::Continue);
                 };

@@ -9,11 +9,11 @@
 use std::path::Path;
 
 use ddev_gnss::{Burst, LocalFrame, write_tick};
-use ddev_runtime::clock::realtime_ns;
+use ddev_runtime::clock::utc_since_sim_epoch_s;
 use ddev_runtime::serial::PtyOut;
 use ddev_runtime::{IoxNode, LOCKSTEP_TIMEOUT, RunSpec, RuntimeError, Sub};
 use ddev_types::{GNSS_READ, Header};
-use ddev_vehicle::{GnssReading, SIM_EPOCH_UNIX_S};
+use ddev_vehicle::GnssReading;
 
 pub struct GnssOut {
     tty: PtyOut,
@@ -60,7 +60,7 @@ impl GnssOut {
         let mark = last || (self.read.is_some() && fix.is_some());
         let (seq, ns) = (header.seq, header.sim_time_ns);
         let offset = *self.utc_offset_s.get_or_insert_with(|| {
-            let wall_s = (realtime_ns() as f64 * 1e-9 - SIM_EPOCH_UNIX_S as f64).max(0.0);
+            let wall_s = utc_since_sim_epoch_s().max(0.0);
             ((wall_s - ns as f64 * 1e-9) * 1000.0).round() / 1000.0
         });
         write_tick(&mut self.burst, &self.frame, fix, offset, (seq, ns), mark)
