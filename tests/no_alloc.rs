@@ -119,9 +119,9 @@ fn estimator_steps_do_not_allocate() {
 /// copying its table twice a step.
 #[test]
 fn the_controller_fmus_c_interface_does_not_allocate_per_step() {
-    use ddev_fmu::controller::{Controller, VARS};
-    use ddev_fmu::ffi;
-    use ddev_fmu::instance::Model;
+    use ddev_fmi::controller::{Controller, VARS};
+    use ddev_fmi::ffi;
+    use ddev_fmi::instance::Model;
     let res = std::env::temp_dir().join(format!("ddev-noalloc-fmu-{}", std::process::id()));
     std::fs::create_dir_all(&res).unwrap();
     for (name, from) in [
@@ -134,7 +134,7 @@ fn the_controller_fmus_c_interface_does_not_allocate_per_step() {
         std::fs::copy(configs().join(from), res.join(name)).unwrap();
     }
     let vr = |n: &str| VARS.iter().position(|v| v.name == n).unwrap() as u32;
-    let guid = std::ffi::CString::new(ddev_fmu::table::guid(Controller::KIND, Controller::vars()))
+    let guid = std::ffi::CString::new(ddev_fmi::table::guid(Controller::KIND, Controller::vars()))
         .unwrap();
     let uri = std::ffi::CString::new(format!("file://{}", res.display())).unwrap();
     let params = VehicleParams::paper().unwrap();

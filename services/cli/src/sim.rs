@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use ddev_fmu::host::FmuPlant;
+use ddev_fmi::host::FmuPlant;
 use ddev_sim::{SimRow, SimSetup, Simulation, Summary};
 
 use crate::embedded;

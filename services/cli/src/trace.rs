@@ -169,3 +169,42 @@ fn miss_events(
     }
     Ok(n)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn miss(what: &str, actual_us: Option<f64>) -> String {
+        let m = DeadlineMiss {
+            node: "plant".into(),
+            tick: 7,
+            what: what.into(),
+            budget_us: 10_000.0,
+            actual_us,
+            cause: "test".into(),
+            t_ns: 5,
+        };
+        serde_json::to_string(&m).unwrap_or_default()
+    }
+
+    /// A miss that never came (a tick's frames missing: no actual time, `null` in the log)
+    /// is an event like any other, not an unreadable log.
+    #[test]
+    fn a_miss_without_an_actual_time_is_read_back() {
+        let path = std::env::temp_dir().join(format!("ddev-trace-{}.jsonl", std::process::id()));
+        let log = format!(
+            "{}\n{}\n",
+            miss("CAN frames", None),
+            miss("hop plant", Some(12_000.0))
+        );
+        assert!(log.contains("\"actual_us\":null"), "{log}");
+        std::fs::write(&path, log).unwrap_or_default();
+        let mut events = Vec::new();
+        let n = miss_events(&path, 0, &|t| t as f64, &mut events);
+        let _ = std::fs::remove_file(&path);
+        assert_eq!(n.ok(), Some(2));
+        assert_eq!(events[0]["name"], "deadline miss: CAN frames");
+        assert!(events[0]["args"]["actual_us"].is_null());
+        assert_eq!(events[1]["args"]["actual_us"], 12_000.0);
+    }
+}

@@ -142,7 +142,7 @@ fn fmpy_drives_the_exported_controller_to_the_commands_of_ddev_sim() {
     let inputs = dir.join("inputs.csv");
     let outputs = dir.join("outputs.csv");
     std::fs::write(&inputs, csv).unwrap();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fmu/examples/fmpy_drive.py");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fmi/examples/fmpy_drive.py");
     let run = Command::new(python())
         .arg(script)
         .args([&fmu, &inputs, &outputs])

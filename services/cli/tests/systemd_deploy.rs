@@ -90,16 +90,7 @@ fn the_vehicle_target_starts_no_plant_and_the_hil_target_adds_it() {
 /// The folder of the node binaries (beside `ddev`), brought up to date: `cargo test` builds
 /// only the binaries of the package under test, and a stale `ddev-<node>` would test old code.
 fn binaries() -> PathBuf {
-    let dir = Path::new(env!("CARGO_BIN_EXE_ddev"))
-        .parent()
-        .unwrap()
-        .to_path_buf();
-    let o = Command::new(env!("CARGO"))
-        .args(["build", "--workspace", "--bins"])
-        .current_dir(common::root())
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", common::text(&o));
+    let dir = common::workspace_artifacts().join("debug");
     for n in NODES {
         assert!(
             dir.join(format!("ddev-{n}")).is_file(),

@@ -1,18 +1,5 @@
-//! The controller stack as an FMI 2.0 co-simulation FMU (issue 21): the AMPC, DYC, speed
-//! loop and allocator cores — [`ddev_sim::ControlStack`], the code `ddev sim` runs — behind
-//! the FMI C interface, one control tick per `fmi2DoStep`.
-//!
-//! - [`variables`]: the inputs, parameters and outputs (one table for the XML and the calls);
-//! - [`controller`]: the life cycle and the step, without the C boundary;
-//! - [`ffi`]: the `fmi2*` functions of the shared library;
-//! - [`description`], [`package`]: `modelDescription.xml` and the `.fmu` archive of
-//!   `ddev export-fmu`.
+//! The FMU's shared library, `libddev_fmu.so` (`cargo build --profile fmu -p ddev-fmu`):
+//! the `fmi2*` functions of [`ddev_fmi::ffi`] exported from a cdylib. The FMI's
+//! `modelIdentifier` is this library's name (`ddev_fmu`).
 
-pub mod controller;
-pub mod description;
-pub mod ffi;
-pub mod host;
-pub mod instance;
-pub mod package;
-pub mod plant;
-pub mod table;
+pub use ddev_fmi::ffi;

@@ -170,7 +170,7 @@ impl Stage for BridgeStage {
                     mon.deadline_miss(
                         &what,
                         header.seq,
-                        Some((o.budget_us, o.actual_us)),
+                        Some((o.budget_us, Some(o.actual_us))),
                         "over budget",
                     );
                 }

@@ -75,7 +75,7 @@ mod tests {
             tick,
             what: "state".into(),
             budget_us: 12_000.0,
-            actual_us: 15_000.0,
+            actual_us: Some(15_000.0),
             cause: "late input".into(),
             t_ns: tick,
         };

@@ -157,19 +157,39 @@ pub fn target_dir() -> &'static Path {
         .unwrap()
 }
 
-/// The FMU's shared library, `<target>/debug/libddev_fmu.so`, built now (cargo does nothing
-/// when it is fresh): `cargo test` builds the crate as a dependency, not its cdylib.
-pub fn fmu_library() -> PathBuf {
+/// What `cargo test` does not link, brought up to date once per test binary: the node
+/// binaries (`ddev-<node>`, for the systemd units) and the FMU's cdylib. Built as
+/// `cargo build --workspace --lib --bins --tests`, with the features of `cargo test
+/// --workspace` (dev-dependencies on): after that test build it only links what is missing. A
+/// build with other features (`-p ddev-fmu`, or without `--tests`) compiled the dependencies a
+/// second time and overwrote the FMU's unhashed `libddev_fmu.rlib`, so that the next `cargo
+/// test` recompiled `ddev` (8 min of a CI run, 2026-12-21).
+pub fn workspace_artifacts() -> &'static Path {
+    static BUILT: std::sync::OnceLock<()> = std::sync::OnceLock::new();
     let target = target_dir();
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let status = Command::new(cargo)
-        .args(["build", "-p", "ddev-fmu", "--target-dir"])
-        .arg(target)
-        .current_dir(root())
-        .status()
-        .unwrap();
-    assert!(status.success(), "cargo build -p ddev-fmu failed");
-    target.join("debug/libddev_fmu.so")
+    BUILT.get_or_init(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let o = Command::new(cargo)
+            .args([
+                "build",
+                "--workspace",
+                "--lib",
+                "--bins",
+                "--tests",
+                "--target-dir",
+            ])
+            .arg(target)
+            .current_dir(root())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "cargo build --workspace: {}", text(&o));
+    });
+    target
+}
+
+/// The FMU's shared library, `<target>/debug/libddev_fmu.so`.
+pub fn fmu_library() -> PathBuf {
+    workspace_artifacts().join("debug/libddev_fmu.so")
 }
 
 /// `ddev export-fmu FLAGS --library <the test build's> --out OUT`; its stdout.

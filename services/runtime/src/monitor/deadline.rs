@@ -17,7 +17,9 @@ pub struct DeadlineMiss {
     /// What was late: `state`, `hop <node>`, …
     pub what: String,
     pub budget_us: f64,
-    pub actual_us: f64,
+    /// How long it took; `null` when it never came (a tick's CAN frames missing by the next
+    /// tick).
+    pub actual_us: Option<f64>,
     pub cause: String,
     /// CLOCK_MONOTONIC when it was noticed, ns.
     pub t_ns: u64,
@@ -25,11 +27,13 @@ pub struct DeadlineMiss {
 
 impl Monitor {
     /// Count and report a deadline miss: WARN, Health counter, a line in the run's log.
+    /// `budget_actual_us`: the budget and what it took (`None`: never came); without it, this
+    /// stage's input deadline and the time since its last input.
     pub fn deadline_miss(
         &mut self,
         what: &str,
         tick: u64,
-        budget_actual_us: Option<(f64, f64)>,
+        budget_actual_us: Option<(f64, Option<f64>)>,
         cause: &str,
     ) {
         self.counters.deadline_misses += 1;
@@ -38,14 +42,14 @@ impl Monitor {
             .store(self.counters.deadline_misses, Ordering::Relaxed);
         let (budget, actual) = budget_actual_us.unwrap_or((
             self.deadline.as_secs_f64() * 1e6,
-            (monotonic_ns().saturating_sub(self.last_input_ns)) as f64 * 1e-3,
+            Some((monotonic_ns().saturating_sub(self.last_input_ns)) as f64 * 1e-3),
         ));
         tracing::warn!(
             node = self.name,
             what,
             tick,
             budget_us = budget,
-            actual_us = actual,
+            actual_us = actual.unwrap_or(f64::NAN),
             cause,
             "deadline miss"
         );
@@ -74,7 +78,7 @@ impl Monitor {
             .filter(|b| actual_us > *b && !self.lockstep)
         {
             let what = format!("hop {}", self.name);
-            self.deadline_miss(&what, seq, Some((budget, actual_us)), "over budget");
+            self.deadline_miss(&what, seq, Some((budget, Some(actual_us))), "over budget");
         }
     }
 }

@@ -5,9 +5,9 @@
 
 use std::path::{Path, PathBuf};
 
-use ddev_fmu::controller::{Controller, VARS};
-use ddev_fmu::instance::{Component, Fmu, FmuError, Phase, Stepped, Value};
-use ddev_fmu::table::Causality;
+use ddev_fmi::controller::{Controller, VARS};
+use ddev_fmi::instance::{Component, Fmu, FmuError, Phase, Stepped, Value};
+use ddev_fmi::table::Causality;
 
 type Ctl = Fmu<Controller>;
 
