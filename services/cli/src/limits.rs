@@ -3,6 +3,7 @@
 //! `ddev_vehicle::path::cones`) — found by bisection to 1 km/h; runs in parallel over the
 //! cores. The speed is held constant over the course (ISO 3888-1 drives it at constant
 //! speed). One table (stdout and `limits.md`), `limits.csv`, and a figure (`limits.png`).
+//! `--shard I/N` runs part of the (controller, μ) bisections; `ddev merge` writes the table.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -15,9 +16,13 @@ use ddev_vehicle::{Path, SpeedProfile};
 use rayon::prelude::*;
 
 use crate::plot::{Series, line_chart};
+use crate::shard::{self, Shard};
 use crate::sim::{Controller, VariantArgs};
 
-#[derive(clap::Args)]
+/// The command's name in a shard file.
+pub const COMMAND: &str = "limits";
+
+#[derive(clap::Args, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Args {
     /// ISO 3888 scenario whose course and vehicle width are driven (its speed and friction
     /// are replaced); default: the embedded ISO 3888-1 lane change.
@@ -38,6 +43,11 @@ pub struct Args {
     /// Output folder (limits.md, limits.csv, limits.png).
     #[arg(long, default_value = "out/limits")]
     pub out: PathBuf,
+    /// Run only part I (from 0) of N of the bisections and write their results to
+    /// `<out>/limits.shard-I-of-N.json`; `ddev merge` turns the N files into the table.
+    #[arg(long)]
+    #[serde(skip)]
+    pub shard: Option<Shard>,
 }
 
 /// The controllers compared, labelled: LTV MPC and AMPC, each without and with DYC, and the
@@ -72,7 +82,7 @@ fn variants() -> Vec<(String, VariantArgs)> {
 }
 
 /// What bisection found for one controller on one road.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 enum Limit {
     /// Passes at this speed and fails 1 km/h above it.
     Passes(u32),
@@ -92,109 +102,176 @@ impl std::fmt::Display for Limit {
     }
 }
 
+/// One bisection's result: the limit, and the speeds below it that fail (`--check-below`).
+type Found = (Limit, Vec<u32>);
+
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    check(args)?;
-    let scenario = crate::load_scenario(args.scenario.as_ref(), embedded::SCENARIO_ISO3888_1)?;
-    if scenario.path.gates().is_none() {
-        anyhow::bail!(
-            "{}: not an ISO 3888 course (path kind iso3888_1 or iso3888_2)",
-            scenario.name
-        );
+    let study = Study::new(args)?;
+    let mine = Shard::select(args.shard, study.jobs.len());
+    let found = study.run(args, &mine)?;
+    match args.shard {
+        Some(s) => {
+            let given = Args {
+                shard: None,
+                ..args.clone()
+            };
+            let results = mine.into_iter().zip(found).collect();
+            shard::write(&args.out, COMMAND, s, study.jobs.len(), &given, results)?;
+            Ok(())
+        }
+        None => study.report(args, found),
     }
-    let path = scenario.build_path();
-    let variants = variants();
-    let jobs: Vec<(usize, usize)> = (0..variants.len())
-        .flat_map(|v| (0..args.mu.len()).map(move |m| (v, m)))
-        .collect();
-    println!(
-        "ddev limits: {} on mu {:?}, {} controllers, entry speeds {}..{} km/h by bisection",
-        scenario.name,
-        args.mu,
-        variants.len(),
-        args.min_kmh,
-        args.max_kmh
+}
+
+/// The table of a study run in shards, from their files.
+pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
+    let (mut args, found): (Args, Vec<Found>) = shard::read_all(files, COMMAND)?;
+    if let Some(out) = out {
+        args.out = out;
+    }
+    let study = Study::new(&args)?;
+    anyhow::ensure!(
+        found.len() == study.jobs.len(),
+        "the shards hold {} bisections, the study of their arguments has {}",
+        found.len(),
+        study.jobs.len()
     );
-    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
-    let found: Vec<anyhow::Result<(Limit, Vec<u32>)>> = jobs
-        .par_iter()
-        .map(|&(v, m)| {
-            let mut setup = variants[v].1.setup(None)?;
-            let faults = std::mem::take(&mut setup.scenario.faults);
-            setup.scenario = scenario.clone();
-            setup.scenario.faults.extend(faults);
-            setup.scenario.friction = Friction::Uniform { mu: args.mu[m] };
-            let limit = bisect(args.min_kmh, args.max_kmh, |kmh| passes(&setup, &path, kmh))?;
-            let mut fails_below = Vec::new();
-            if let (true, Limit::Passes(top) | Limit::AtLeast(top)) = (args.check_below, limit) {
-                for kmh in args.min_kmh..top {
-                    if !passes(&setup, &path, kmh)? {
-                        fails_below.push(kmh);
-                    }
-                }
-            }
-            bar.inc(1);
-            Ok((limit, fails_below))
-        })
-        .collect();
-    bar.finish_and_clear();
-    let mut table = vec![vec![Limit::Below(0); args.mu.len()]; variants.len()];
-    let labels: Vec<String> = variants.into_iter().map(|(l, _)| l).collect();
-    let mut exceptions = String::new();
-    for (&(v, m), r) in jobs.iter().zip(found) {
-        let (limit, fails_below) = r?;
-        table[v][m] = limit;
-        if !fails_below.is_empty() {
-            let _ = writeln!(
-                exceptions,
-                "- {} on mu = {}: fails below its limit at {fails_below:?} km/h",
-                labels[v], args.mu[m]
+    study.report(&args, found)
+}
+
+/// The course, the controllers and the (controller, μ) bisections of a run of `ddev limits`.
+struct Study {
+    scenario: ddev_plant::Scenario,
+    path: Path,
+    variants: Vec<(String, VariantArgs)>,
+    jobs: Vec<(usize, usize)>,
+}
+
+impl Study {
+    fn new(args: &Args) -> anyhow::Result<Self> {
+        check(args)?;
+        let scenario = crate::load_scenario(args.scenario.as_ref(), embedded::SCENARIO_ISO3888_1)?;
+        if scenario.path.gates().is_none() {
+            anyhow::bail!(
+                "{}: not an ISO 3888 course (path kind iso3888_1 or iso3888_2)",
+                scenario.name
             );
         }
+        let path = scenario.build_path();
+        let variants = variants();
+        let jobs: Vec<(usize, usize)> = (0..variants.len())
+            .flat_map(|v| (0..args.mu.len()).map(move |m| (v, m)))
+            .collect();
+        println!(
+            "ddev limits: {} on mu {:?}, {} controllers, entry speeds {}..{} km/h by bisection",
+            scenario.name,
+            args.mu,
+            variants.len(),
+            args.min_kmh,
+            args.max_kmh
+        );
+        Ok(Self {
+            scenario,
+            path,
+            variants,
+            jobs,
+        })
     }
-    let mut md = markdown(&scenario.name, &args.mu, &labels, &table);
-    if args.check_below {
-        md += if exceptions.is_empty() {
-            "
+
+    /// The bisections `which` (indices into `jobs`), in parallel with a progress bar.
+    fn run(&self, args: &Args, which: &[usize]) -> anyhow::Result<Vec<Found>> {
+        let bar = indicatif::ProgressBar::new(which.len() as u64);
+        let found: Vec<anyhow::Result<Found>> = which
+            .par_iter()
+            .map(|&j| {
+                let (v, m) = self.jobs[j];
+                let mut setup = self.variants[v].1.setup(None)?;
+                let faults = std::mem::take(&mut setup.scenario.faults);
+                setup.scenario = self.scenario.clone();
+                setup.scenario.faults.extend(faults);
+                setup.scenario.friction = Friction::Uniform { mu: args.mu[m] };
+                let path = &self.path;
+                let limit = bisect(args.min_kmh, args.max_kmh, |kmh| passes(&setup, path, kmh))?;
+                let mut fails_below = Vec::new();
+                if let (true, Limit::Passes(top) | Limit::AtLeast(top)) = (args.check_below, limit)
+                {
+                    for kmh in args.min_kmh..top {
+                        if !passes(&setup, path, kmh)? {
+                            fails_below.push(kmh);
+                        }
+                    }
+                }
+                bar.inc(1);
+                Ok((limit, fails_below))
+            })
+            .collect();
+        bar.finish_and_clear();
+        found.into_iter().collect()
+    }
+
+    /// The table (stdout, limits.md), limits.csv and limits.png of every bisection's result.
+    fn report(&self, args: &Args, found: Vec<Found>) -> anyhow::Result<()> {
+        let mut table = vec![vec![Limit::Below(0); args.mu.len()]; self.variants.len()];
+        let labels: Vec<String> = self.variants.iter().map(|(l, _)| l.clone()).collect();
+        let mut exceptions = String::new();
+        for (&(v, m), (limit, fails_below)) in self.jobs.iter().zip(found) {
+            table[v][m] = limit;
+            if !fails_below.is_empty() {
+                let _ = writeln!(
+                    exceptions,
+                    "- {} on mu = {}: fails below its limit at {fails_below:?} km/h",
+                    labels[v], args.mu[m]
+                );
+            }
+        }
+        let mut md = markdown(&self.scenario.name, &args.mu, &labels, &table);
+        if args.check_below {
+            md += if exceptions.is_empty() {
+                "
 Every speed from the lowest tried to each limit passes.
 "
-        } else {
-            "
+            } else {
+                "
 Not monotone (a lower speed fails):
 "
-        };
-        md += &exceptions;
+            };
+            md += &exceptions;
+        }
+        print!("{md}");
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("{}: cannot create", args.out.display()))?;
+        std::fs::write(args.out.join("limits.md"), &md)?;
+        std::fs::write(args.out.join("limits.csv"), csv(&args.mu, &labels, &table))?;
+        let series: Vec<Series<'_>> = labels
+            .iter()
+            .zip(&table)
+            .map(|(label, row)| Series {
+                label,
+                points: args
+                    .mu
+                    .iter()
+                    .zip(row)
+                    .filter_map(|(mu, l)| match l {
+                        Limit::Passes(v) | Limit::AtLeast(v) => Some((*mu, f64::from(*v))),
+                        Limit::Below(_) => None,
+                    })
+                    .collect(),
+                reference: false,
+            })
+            .collect();
+        line_chart(
+            &args.out.join("limits.png"),
+            &format!(
+                "{}: highest entry speed with no cone struck",
+                self.scenario.name
+            ),
+            "road friction mu",
+            "entry speed (km/h)",
+            &series,
+        )?;
+        println!("  wrote {}/limits.{{md,csv,png,svg}}", args.out.display());
+        Ok(())
     }
-    print!("{md}");
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create", args.out.display()))?;
-    std::fs::write(args.out.join("limits.md"), &md)?;
-    std::fs::write(args.out.join("limits.csv"), csv(&args.mu, &labels, &table))?;
-    let series: Vec<Series<'_>> = labels
-        .iter()
-        .zip(&table)
-        .map(|(label, row)| Series {
-            label,
-            points: args
-                .mu
-                .iter()
-                .zip(row)
-                .filter_map(|(mu, l)| match l {
-                    Limit::Passes(v) | Limit::AtLeast(v) => Some((*mu, f64::from(*v))),
-                    Limit::Below(_) => None,
-                })
-                .collect(),
-            reference: false,
-        })
-        .collect();
-    line_chart(
-        &args.out.join("limits.png"),
-        &format!("{}: highest entry speed with no cone struck", scenario.name),
-        "road friction mu",
-        "entry speed (km/h)",
-        &series,
-    )?;
-    println!("  wrote {}/limits.{{md,csv,png}}", args.out.display());
-    Ok(())
 }
 
 fn check(args: &Args) -> anyhow::Result<()> {

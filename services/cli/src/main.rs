@@ -26,6 +26,7 @@ mod record_sink;
 mod replay;
 mod replay_can;
 mod run;
+mod shard;
 mod sim;
 mod sim_mcap;
 mod supervisor;
@@ -67,6 +68,9 @@ enum Command {
     /// Build an AMPC speed table by the paper's procedure (section 4.2), automated: a grid
     /// search per speed on the double lane change with a combined metric.
     TuneAmpc(tune::Args),
+    /// Combine the shard files of a study run as `--shard I/N` parts (`ddev limits`, `ddev
+    /// tune-ampc`) into its tables and figures, the same as one unsharded run writes.
+    Merge(MergeArgs),
     /// The stack as separate OS processes over iceoryx2 per a deploy topology (lockstep or
     /// realtime): summary, per-hop latency, deadline misses, supervision, CSV, CAN log, trace.
     Run(run::Args),
@@ -119,6 +123,7 @@ fn main() -> ExitCode {
         Command::Compare(args) => compare::run(&args),
         Command::TuneAmpc(args) => tune::run(&args),
         Command::Limits(args) => limits::run(&args),
+        Command::Merge(args) => merge(&args),
         Command::Run(args) => run::run(&args),
         Command::ExportFmu(args) => export_fmu::run(&args),
         Command::Completions { shell } => {
@@ -145,6 +150,28 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[derive(clap::Args)]
+struct MergeArgs {
+    /// The N shard files of one study, each I of I/N once (e.g.
+    /// out/limits/limits.shard-*-of-3.json).
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    /// Where the tables and figures go (default: the study's own --out).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+fn merge(args: &MergeArgs) -> anyhow::Result<()> {
+    match shard::command_of(&args.files)?.as_str() {
+        limits::COMMAND => limits::merge(&args.files, args.out.clone()),
+        tune::COMMAND => tune::merge(&args.files, args.out.clone()),
+        other => anyhow::bail!(
+            "{}: shards of `ddev {other}`, which has no merge",
+            args.files[0].display()
+        ),
     }
 }
 

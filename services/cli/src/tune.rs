@@ -5,7 +5,8 @@
 //! Metric (lower is better), one term each for accuracy, yaw stability and sideslip:
 //!   J = RMS(ΔY)/0.1 m + RMS(φ̇ − φ̇_ref)/2 deg/s + RMS(β)/1 deg,
 //! plus 100 per tick whose QP failed. The paper's limits hold: N_p ≤ 75, Q_y ≥ 2, and the
-//! table is held below its first speed (≥ 5 km/h).
+//! table is held below its first speed (≥ 5 km/h). `--shard I/N` runs part of the grid;
+//! `ddev merge` picks the best points of the N shards' files.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -16,9 +17,13 @@ use ddev_sim::{SimSetup, Simulation, Summary};
 use ddev_vehicle::SpeedProfile;
 use rayon::prelude::*;
 
+use crate::shard::{self, Shard};
 use crate::{embedded, sim};
 
-#[derive(clap::Args)]
+/// The command's name in a shard file.
+pub const COMMAND: &str = "tune-ampc";
+
+#[derive(clap::Args, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Args {
     /// Speeds of the table, km/h.
     #[arg(long, value_delimiter = ',', default_value = "18,35,40,60,62,72")]
@@ -42,6 +47,11 @@ pub struct Args {
     /// Where to write the table config.
     #[arg(long, default_value = "out/ampc_tuned.toml")]
     pub out: PathBuf,
+    /// Run only part I (from 0) of N of the grid's runs and write their scores to
+    /// `tune-ampc.shard-I-of-N.json` beside --out; `ddev merge` writes the table.
+    #[arg(long)]
+    #[serde(skip)]
+    pub shard: Option<Shard>,
 }
 
 /// One grid point: speed (km/h), N_p, Q_y, R_Δδ.
@@ -55,56 +65,119 @@ pub fn score(s: &Summary) -> f64 {
         + 100.0 * s.solver_failures as f64
 }
 
+/// What the table needs of one grid point's run (an error: why it did not run).
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+struct Scored {
+    j: f64,
+    rms_lateral_error_m: f64,
+    rms_yaw_rate_error_degps: f64,
+    rms_beta_deg: f64,
+}
+
+type Outcome = Result<Scored, String>;
+
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    check_grid(args)?;
-    let variant = sim::VariantArgs {
-        mpc_config: args.base.clone(),
-        ..Default::default()
-    };
-    let mut base = variant.setup(args.scenario.as_ref())?;
-    if args.base.is_none() {
-        base.mpc = embedded::load_or(None, embedded::AMPC_PAPER)?;
-    }
-    let base_text = match &args.base {
-        Some(p) => {
-            std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?
+    let study = Study::new(args)?;
+    let mine = Shard::select(args.shard, study.jobs.len());
+    let which: Vec<GridPoint> = mine.iter().map(|j| study.jobs[*j]).collect();
+    let outcomes = run_grid(&study.base, &which);
+    match args.shard {
+        Some(s) => {
+            let given = Args {
+                shard: None,
+                ..args.clone()
+            };
+            let dir = args.out.parent().unwrap_or(std::path::Path::new("."));
+            let results = mine.into_iter().zip(outcomes).collect();
+            shard::write(dir, COMMAND, s, study.jobs.len(), &given, results)?;
+            Ok(())
         }
-        None => embedded::AMPC_PAPER.1.to_string(),
-    };
-    let jobs = grid(args, base.mpc.nc);
-    println!(
-        "ddev tune-ampc: {} speeds x {} parameter sets = {} closed-loop runs",
-        args.speeds.len(),
-        jobs.len() / args.speeds.len().max(1),
-        jobs.len()
+        None => study.report(args, &outcomes),
+    }
+}
+
+/// The table of a grid run in shards, from their files.
+pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
+    let (mut args, outcomes): (Args, Vec<Outcome>) = shard::read_all(files, COMMAND)?;
+    if let Some(out) = out {
+        args.out = out;
+    }
+    let study = Study::new(&args)?;
+    anyhow::ensure!(
+        outcomes.len() == study.jobs.len(),
+        "the shards hold {} runs, the grid of their arguments has {}",
+        outcomes.len(),
+        study.jobs.len()
     );
-    let results = run_grid(&base, &jobs);
-    println!(
-        "| speed (km/h) | Np | Qy | R_delta | score | RMS ΔY (m) | RMS yaw-rate err (deg/s) | RMS β (deg) |\n|---|---|---|---|---|---|---|---|"
-    );
-    let mut points = Vec::new();
-    for &kmh in &args.speeds {
-        if let Some(p) = best_at(kmh, &results)? {
-            points.push(p);
+    study.report(&args, &outcomes)
+}
+
+/// The base set-up, its MPC file's text and the grid of a run of `ddev tune-ampc`.
+struct Study {
+    base: SimSetup,
+    base_text: String,
+    jobs: Vec<GridPoint>,
+}
+
+impl Study {
+    fn new(args: &Args) -> anyhow::Result<Self> {
+        check_grid(args)?;
+        let variant = sim::VariantArgs {
+            mpc_config: args.base.clone(),
+            ..Default::default()
+        };
+        let mut base = variant.setup(args.scenario.as_ref())?;
+        if args.base.is_none() {
+            base.mpc = embedded::load_or(None, embedded::AMPC_PAPER)?;
         }
+        let base_text = match &args.base {
+            Some(p) => std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read", p.display()))?,
+            None => embedded::AMPC_PAPER.1.to_string(),
+        };
+        let jobs = grid(args, base.mpc.nc);
+        println!(
+            "ddev tune-ampc: {} speeds x {} parameter sets = {} closed-loop runs",
+            args.speeds.len(),
+            jobs.len() / args.speeds.len().max(1),
+            jobs.len()
+        );
+        Ok(Self {
+            base,
+            base_text,
+            jobs,
+        })
     }
-    // hold below the first speed down to 5 km/h (the paper's low-speed rule)
-    if let Some(first) = points.first().copied()
-        && first[0] > 5.0
-    {
-        points.insert(0, [5.0, first[1], first[2], first[3]]);
+
+    /// The best point per speed (printed as a table) and the table config at `args.out`.
+    fn report(&self, args: &Args, outcomes: &[Outcome]) -> anyhow::Result<()> {
+        println!(
+            "| speed (km/h) | Np | Qy | R_delta | score | RMS ΔY (m) | RMS yaw-rate err (deg/s) | RMS β (deg) |\n|---|---|---|---|---|---|---|---|"
+        );
+        let mut points = Vec::new();
+        for &kmh in &args.speeds {
+            if let Some(p) = best_at(kmh, &self.jobs, outcomes)? {
+                points.push(p);
+            }
+        }
+        // hold below the first speed down to 5 km/h (the paper's low-speed rule)
+        if let Some(first) = points.first().copied()
+            && first[0] > 5.0
+        {
+            points.insert(0, [5.0, first[1], first[2], first[3]]);
+        }
+        let text = table_text(args, &self.base_text, &points);
+        // the written file must load as a controller config
+        let _: ddev_ampc::MpcConfig = ddev_vehicle::config::parse_toml(&text, &args.out)
+            .context("the tuned table does not validate")?;
+        if let Some(dir) = args.out.parent() {
+            std::fs::create_dir_all(dir).ok();
+        }
+        std::fs::write(&args.out, text)
+            .with_context(|| format!("{}: cannot write", args.out.display()))?;
+        println!("  table {}", args.out.display());
+        Ok(())
     }
-    let text = table_text(args, &base_text, &points);
-    // the written file must load as a controller config
-    let _: ddev_ampc::MpcConfig = ddev_vehicle::config::parse_toml(&text, &args.out)
-        .context("the tuned table does not validate")?;
-    if let Some(dir) = args.out.parent() {
-        std::fs::create_dir_all(dir).ok();
-    }
-    std::fs::write(&args.out, text)
-        .with_context(|| format!("{}: cannot write", args.out.display()))?;
-    println!("  table {}", args.out.display());
-    Ok(())
 }
 
 /// The grid within the paper's limits.
@@ -147,7 +220,7 @@ fn grid(args: &Args, nc: usize) -> Vec<GridPoint> {
 
 /// Each grid point as a fixed LTV MPC at its constant speed, over 60 % of the path (5..60 s),
 /// in parallel with a progress bar.
-fn run_grid(base: &SimSetup, jobs: &[GridPoint]) -> Vec<(GridPoint, anyhow::Result<Summary>)> {
+fn run_grid(base: &SimSetup, jobs: &[GridPoint]) -> Vec<Outcome> {
     let bar = indicatif::ProgressBar::new(jobs.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -171,9 +244,15 @@ fn run_grid(base: &SimSetup, jobs: &[GridPoint]) -> Vec<(GridPoint, anyhow::Resu
             };
             let out = Simulation::with_path(s, path.clone())
                 .map(|mut sim| sim.run(|_| {}))
-                .map_err(anyhow::Error::from);
+                .map(|s| Scored {
+                    j: score(&s),
+                    rms_lateral_error_m: s.rms_lateral_error_m,
+                    rms_yaw_rate_error_degps: s.rms_yaw_rate_error_degps,
+                    rms_beta_deg: s.rms_beta_deg,
+                })
+                .map_err(|e| e.to_string());
             bar.inc(1);
-            ((kmh, np, q_y, r), out)
+            out
         })
         .collect();
     bar.finish_and_clear();
@@ -182,27 +261,23 @@ fn run_grid(base: &SimSetup, jobs: &[GridPoint]) -> Vec<(GridPoint, anyhow::Resu
 
 /// The best grid point at speed `kmh` (lowest [`score`]), printed as a table row:
 /// `[kmh, Np, Qy, R_delta]`.
-fn best_at(
-    kmh: f64,
-    results: &[(GridPoint, anyhow::Result<Summary>)],
-) -> anyhow::Result<Option<[f64; 4]>> {
-    let mut best: Option<((usize, f64, f64), Summary, f64)> = None;
-    for ((v, np, q, r), res) in results {
+fn best_at(kmh: f64, jobs: &[GridPoint], outcomes: &[Outcome]) -> anyhow::Result<Option<[f64; 4]>> {
+    let mut best: Option<((usize, f64, f64), Scored)> = None;
+    for ((v, np, q, r), res) in jobs.iter().zip(outcomes) {
         if *v != kmh {
             continue;
         }
-        let s = res.as_ref().map_err(|e| anyhow::anyhow!("{e}"))?;
-        let j = score(s);
-        if best.as_ref().is_none_or(|(_, _, bj)| j < *bj) {
-            best = Some(((*np, *q, *r), *s, j));
+        let s = *res.as_ref().map_err(|e| anyhow::anyhow!("{e}"))?;
+        if best.as_ref().is_none_or(|(_, b)| s.j < b.j) {
+            best = Some(((*np, *q, *r), s));
         }
     }
-    let Some(((np, q, r), s, j)) = best else {
+    let Some(((np, q, r), s)) = best else {
         return Ok(None);
     };
     println!(
-        "| {kmh} | {np} | {q} | {r} | {j:.3} | {:.4} | {:.3} | {:.3} |",
-        s.rms_lateral_error_m, s.rms_yaw_rate_error_degps, s.rms_beta_deg
+        "| {kmh} | {np} | {q} | {r} | {:.3} | {:.4} | {:.3} | {:.3} |",
+        s.j, s.rms_lateral_error_m, s.rms_yaw_rate_error_degps, s.rms_beta_deg
     );
     Ok(Some([kmh, np as f64, q, r]))
 }

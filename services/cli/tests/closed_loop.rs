@@ -238,3 +238,101 @@ fn limits_finds_a_passing_speed_with_a_failing_one_above_it() {
         assert!(line.ends_with(verdict), "{kmh} km/h: {line}");
     }
 }
+
+fn ddev_fails(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(args)
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{args:?} should fail");
+    String::from_utf8(out.stderr).unwrap()
+}
+
+/// The files of a folder, by name, with their bytes (the shard files left out).
+fn outputs(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| !p.to_string_lossy().contains(".shard-"))
+        .map(|p| {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            (name, std::fs::read(&p).unwrap())
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+/// A study in 3 shards merged writes the same files, byte for byte, as the study run whole;
+/// a merge short of a shard is refused and names it.
+#[test]
+fn three_shards_merged_equal_the_unsharded_study() {
+    let dir = tmp("shards");
+    let (whole, parts, merged) = (dir.join("whole"), dir.join("parts"), dir.join("merged"));
+    let limits = [
+        "limits",
+        "--mu",
+        "0.6,0.9",
+        "--min-kmh",
+        "50",
+        "--max-kmh",
+        "70",
+    ];
+    let tune = [
+        "tune-ampc",
+        "--speeds",
+        "40,62",
+        "--np",
+        "16,30",
+        "--q-y",
+        "4,100",
+        "--r-delta",
+        "1500",
+    ];
+    let run = |study: &[&str], out: &str, shard: Option<&str>| {
+        let mut a: Vec<&str> = study.to_vec();
+        a.extend(["--out", out]);
+        if let Some(s) = shard {
+            a.extend(["--shard", s]);
+        }
+        ddev(&a)
+    };
+    let p = |d: &std::path::Path, f: &str| d.join(f).to_string_lossy().into_owned();
+    // limits: an output folder
+    run(&limits, &p(&whole, "limits"), None);
+    for s in ["0/3", "1/3", "2/3"] {
+        let text = run(&limits, &p(&parts, "limits"), Some(s));
+        assert!(text.contains(&format!("shard {s}: 4 of 12 runs")), "{text}");
+    }
+    let shards: Vec<String> = (0..3)
+        .map(|i| p(&parts, &format!("limits/limits.shard-{i}-of-3.json")))
+        .collect();
+    let out = p(&merged, "limits");
+    let mut merge = vec!["merge"];
+    merge.extend(shards.iter().map(String::as_str));
+    merge.extend(["--out", out.as_str()]);
+    let text = ddev(&merge);
+    assert!(text.contains("| ampc_dyc |"), "{text}");
+    let want = outputs(&whole.join("limits"));
+    assert_eq!(want.len(), 4, "limits.md, .csv, .png, .svg");
+    assert_eq!(outputs(&merged.join("limits")), want);
+    let e = ddev_fails(&["merge", &shards[0], &shards[2]]);
+    assert!(e.contains("shards missing: 1/3"), "{e}");
+    // tune-ampc: an output file
+    run(&tune, &p(&whole, "tuned.toml"), None);
+    for s in ["0/3", "1/3", "2/3"] {
+        run(&tune, &p(&parts, "tuned.toml"), Some(s));
+    }
+    let shards: Vec<String> = (0..3)
+        .map(|i| p(&parts, &format!("tune-ampc.shard-{i}-of-3.json")))
+        .collect();
+    let out = p(&merged, "tuned.toml");
+    let mut merge = vec!["merge"];
+    merge.extend(shards.iter().map(String::as_str));
+    merge.extend(["--out", out.as_str()]);
+    ddev(&merge);
+    let read = |d: &std::path::Path| std::fs::read(d.join("tuned.toml")).unwrap();
+    assert_eq!(read(&merged), read(&whole));
+    std::fs::remove_dir_all(&dir).ok();
+}

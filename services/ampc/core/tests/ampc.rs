@@ -13,8 +13,13 @@ fn config_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../configs/controllers")
 }
 
+/// A config of configs/controllers without its wall-clock limit on the solver, as `ddev sim`
+/// runs it: a core's test is deterministic (with the limit, a loaded machine made clarabel
+/// stop at MaxTime in CI).
 fn cfg(name: &str) -> MpcConfig {
-    MpcConfig::load(&config_dir().join(name)).unwrap()
+    let mut c = MpcConfig::load(&config_dir().join(name)).unwrap();
+    c.time_limit_fraction = 0.0;
+    c
 }
 
 fn straight() -> Path {
