@@ -106,6 +106,8 @@ fn the_active_set_solutions_equal_polished_clarabel_on_the_recorded_states() {
     let states: Vec<_> = states.into_iter().skip(100).take(500).collect();
     for np in [16, 48, 75] {
         let mut cfg = mpc.clone();
+        // no wall-clock limit on a fallback solve: the test is deterministic under load
+        cfg.time_limit_fraction = 0.0;
         cfg.schedule = Schedule::Fixed {
             np,
             q_y: 4.0,
