@@ -116,7 +116,8 @@ fn input_columns(s: &State, available: [bool; 4], steering_failed: bool) -> Vec<
 fn fmpy_drives_the_exported_controller_to_the_commands_of_ddev_sim() {
     let dir = std::env::temp_dir().join(format!("ddev-fmu-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let fmu = dir.join("ddev_controller.fmu");
+    // a folder that does not exist yet is made
+    let fmu = dir.join("new/ddev_controller.fmu");
     let printed = export_fmu(&["--dyc"], &fmu);
     assert!(
         printed.contains("FMI 2.0 co-simulation, ampc_dyc"),

@@ -83,6 +83,9 @@ pub fn write_fmu(
     };
     let binary = std::fs::read(library).map_err(io(library))?;
     let platform = platform_dir()?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+    }
     let tmp = out.with_extension("fmu.partial");
     let file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
     let mut z = zip::ZipWriter::new(file);
