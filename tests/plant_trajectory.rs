@@ -2,7 +2,8 @@
 //! stored (issue 20): a speed-up of the plant may change floating-point rounding, never the
 //! motion. Two runs, each against a trajectory stored at commit 7b37767 (before the plant was
 //! made faster) in `tests/data/`:
-//! - the closed loop (AMPC + DYC, ground-truth state), every 10 ms tick;
+//! - the closed loop (AMPC + DYC with that commit's table, `ampc_table_7b37767.toml`,
+//!   ground-truth state), every 10 ms tick;
 //! - the plant alone, open loop (a sine steer and uneven torques, as `determinism.rs`), so
 //!   that a change in the plant cannot hide behind the controllers' feedback.
 //!
@@ -48,7 +49,10 @@ fn row(o: &PlantOutputs) -> [f64; 8] {
 
 fn closed_loop() -> Vec<[f64; 8]> {
     let mut rows = Vec::new();
-    Simulation::new(support::setup("dlc_72kmh.toml", "ampc.toml", true))
+    // the controllers of the stored run: the AMPC table of that commit
+    let mut setup = support::setup("dlc_72kmh.toml", "ampc.toml", true);
+    setup.mpc = ddev_ampc::MpcConfig::load(&file("ampc_table_7b37767.toml")).unwrap();
+    Simulation::new(setup)
         .unwrap()
         .run(|r| rows.push(row(&r.plant)));
     rows

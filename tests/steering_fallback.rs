@@ -123,15 +123,25 @@ fn the_fallback_hands_back_when_a_silent_ecu_returns() {
     // the ECU sends again from tick 200: released one release time later, not before
     assert!(last >= 200 + release_ticks, "released at tick {last}");
     assert!(last <= 200 + release_ticks + 5, "released at tick {last}");
-    // steering again: after the hand-back the wheel follows the AMPC's command as closely as
-    // on a run that never failed (the actuator's lag is all that is left between them)
+    // steering again: after the hand-back the wheel follows the AMPC's command within what a
+    // healthy actuator lags — one full command increment (the MPC's rate bound per sample)
+    // plus the first-order lag at the rate limit, τ · rate — as on a run that never failed
     let lag = |r: &SimRow| r.plant.state.delta_rad - r.ampc.delta_rad;
-    let (_, healthy) = run(support::setup("dlc_62kmh.toml", "ampc.toml", true));
+    let healthy_setup = support::setup("dlc_62kmh.toml", "ampc.toml", true);
+    let steering = &healthy_setup.params.steering;
+    let bound = healthy_setup.mpc.delta_increment_max_rad
+        + steering.time_constant_s * steering.max_rate_radps;
+    let (_, healthy) = run(healthy_setup);
     let follow = max_abs(&rows[last + 100..], lag);
     let follow_healthy = max_abs(&healthy, lag);
     assert!(
-        follow < 1.5 * follow_healthy,
-        "wheel vs command {follow} rad, {follow_healthy} rad on the healthy run"
+        follow_healthy < bound,
+        "healthy: wheel vs command {follow_healthy} rad, bound {bound} rad"
+    );
+    assert!(
+        follow < bound,
+        "after the hand-back: wheel vs command {follow} rad, bound {bound} rad \
+         ({follow_healthy} rad on the healthy run)"
     );
 }
 

@@ -540,9 +540,7 @@ fn the_active_set_solver_matches_clarabel() {
             v
         };
         let (za, zc) = (&z, fresh.solution());
-        // the same optimum: objectives agree (the active set is never worse), and so does the
-        // move that is applied; later moves may differ by up to ~1e-3 rad along directions
-        // the condensed Hessian barely weighs (and the interior point stops short of bounds)
+        // the same optimum: objectives agree (the active set is never worse)
         let (oa, oc) = (obj(za), obj(zc));
         assert!(
             oa <= oc + 1e-9 * oc.abs().max(1e-6),
@@ -552,9 +550,22 @@ fn the_active_set_solver_matches_clarabel() {
             (oa - oc).abs() <= 1e-6 * oc.abs() + 1e-10,
             "objectives agree: {oa} vs {oc}"
         );
+        // and the active set's point is the minimiser: for a convex QP whose minimiser is z*,
+        // ½ (z − z*)ᵀ H (z − z*) ≤ f(z) − f(z*) for every feasible z (first-order optimality),
+        // so clarabel's point may differ from it only along directions H barely weighs (on
+        // ill-conditioned low-speed steps even the first move, up to its rate bound)
+        let d: Vec<f64> = zc.iter().zip(za.iter()).map(|(c, a)| c - a).collect();
+        let mut dhd = 0.0;
+        for i in 0..n {
+            for j in 0..n {
+                dhd += d[i] * h[i * n + j] * d[j];
+            }
+        }
         assert!(
-            (za[0] - zc[0]).abs() < 5e-5,
-            "first move: {} vs {}",
+            0.5 * dhd <= (oc - oa) + 1e-9 * oc.abs().max(1e-6),
+            "½ dᵀHd = {} above the objective gap {} (moves {} vs {})",
+            0.5 * dhd,
+            oc - oa,
             za[0],
             zc[0]
         );

@@ -1,20 +1,24 @@
-//! `ddev tune-ampc`: the paper's table-building procedure (section 4.2), automated. For each
-//! speed, run the double lane change with every (N_p, Q_y, R_Δδ) of a grid as a fixed LTV MPC,
-//! score each run with one combined metric, keep the best, and write an AMPC table config.
-//!
-//! Metric (lower is better), one term each for accuracy, yaw stability and sideslip:
-//!   J = RMS(ΔY)/0.1 m + RMS(φ̇ − φ̇_ref)/2 deg/s + RMS(β)/1 deg,
-//! plus 100 per tick whose QP failed. The paper's limits hold: N_p ≤ 75, Q_y ≥ 2, and the
-//! table is held below its first speed (≥ 5 km/h). `--shard I/N` runs part of the grid;
+//! `ddev tune-ampc`: the paper's table-building procedure (section 4.2), automated, with an
+//! objective that represents the use (issue 19, [`objective`]). For each speed, every
+//! (N_p, Q_y, R_Δδ) of a grid runs as a fixed LTV MPC on the training manoeuvres at that speed;
+//! the table keeps, per speed, the point of lowest summed score — among the points within
+//! [`NEAR_BEST`] of it, the one nearest to the row below (a smooth schedule: the interpolated
+//! table does not swing between unlike neighbours on rounding-level differences), then the
+//! lowest lateral error ([`choose`]). The
+//! report puts the paper's point at each speed (the base file's table) beside the choice, on
+//! the training runs and on the held-out one. The paper's limits hold: N_p ≤ 75, Q_y ≥ 2, and
+//! the table is held below its first speed (≥ 5 km/h). `--shard I/N` runs part of the grid;
 //! `ddev merge` picks the best points of the N shards' files.
+
+mod objective;
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context;
 use ddev_ampc::Schedule;
-use ddev_sim::{SimSetup, Simulation, Summary};
-use ddev_vehicle::SpeedProfile;
+use ddev_sim::SimSetup;
+use objective::{Family, Manoeuvre, Scored};
 use rayon::prelude::*;
 
 use crate::shard::{self, Shard};
@@ -57,24 +61,13 @@ pub struct Args {
 /// One grid point: speed (km/h), N_p, Q_y, R_Δδ.
 type GridPoint = (f64, usize, f64, f64);
 
-/// The combined metric of the module doc.
-pub fn score(s: &Summary) -> f64 {
-    s.rms_lateral_error_m / 0.1
-        + s.rms_yaw_rate_error_degps / 2.0
-        + s.rms_beta_deg / 1.0
-        + 100.0 * s.solver_failures as f64
-}
+/// Points whose objective is within this fraction of the best at a speed count as equally
+/// good; the one nearest to the row below is kept.
+pub const NEAR_BEST: f64 = 0.02;
 
-/// What the table needs of one grid point's run (an error: why it did not run).
-#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
-struct Scored {
-    j: f64,
-    rms_lateral_error_m: f64,
-    rms_yaw_rate_error_degps: f64,
-    rms_beta_deg: f64,
-}
-
-type Outcome = Result<Scored, String>;
+/// A grid point's training runs, in the order of [`Manoeuvre::TRAINING`] (an error: why one
+/// did not run).
+type Outcome = Result<Vec<Scored>, String>;
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let study = Study::new(args)?;
@@ -149,16 +142,73 @@ impl Study {
         })
     }
 
-    /// The best point per speed (printed as a table) and the table config at `args.out`.
+    /// The chosen point per speed, beside the paper's, printed as a table, and the table config
+    /// at `args.out`.
     fn report(&self, args: &Args, outcomes: &[Outcome]) -> anyhow::Result<()> {
+        let family = Family::new(&self.base);
         println!(
-            "| speed (km/h) | Np | Qy | R_delta | score | RMS ΔY (m) | RMS yaw-rate err (deg/s) | RMS β (deg) |\n|---|---|---|---|---|---|---|---|"
+            "objective J = RMS(ΔY)/0.1 m + RMS(yaw-rate error)/2 deg/s + RMS(β)/1 deg per run, summed over: {}; held out: {}",
+            Manoeuvre::TRAINING.map(Manoeuvre::label).join(", "),
+            Manoeuvre::HELD_OUT.label()
         );
-        let mut points = Vec::new();
+        println!(
+            "| speed (km/h) | Np | Qy | R_delta | {} | J | paper's point | its J | held out: J | paper's |\n|---|---|---|---|---|---|---|---|---|---|",
+            Manoeuvre::TRAINING
+                .map(|m| format!("J {}", m.label()))
+                .join(" | ")
+        );
+        let mut points: Vec<[f64; 4]> = Vec::new();
         for &kmh in &args.speeds {
-            if let Some(p) = best_at(kmh, &self.jobs, outcomes)? {
-                points.push(p);
-            }
+            let below = points.last().copied();
+            let Some((p, runs)) = choose(kmh, below, &self.jobs, outcomes)? else {
+                continue;
+            };
+            let paper = self.base.mpc.schedule.params(kmh / 3.6);
+            let paper_runs = with_schedule(
+                &self.base,
+                Schedule::Fixed {
+                    np: paper.np,
+                    q_y: paper.q_y,
+                    r_delta: paper.r_delta,
+                },
+            );
+            let mine_runs = with_schedule(
+                &self.base,
+                Schedule::Fixed {
+                    np: p[1] as usize,
+                    q_y: p[2],
+                    r_delta: p[3],
+                },
+            );
+            let total = |r: &[Scored]| r.iter().map(|s| s.j).sum::<f64>();
+            let paper_train = Manoeuvre::TRAINING
+                .iter()
+                .map(|m| family.run(&paper_runs, *m, kmh))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            let held_out = |s: &SimSetup| {
+                family
+                    .run(s, Manoeuvre::HELD_OUT, kmh)
+                    .map_err(|e| anyhow::anyhow!("{e}"))
+            };
+            println!(
+                "| {kmh} | {} | {} | {} | {} | {:.3} | ({}, {}, {}) | {:.3} | {:.3} | {:.3} |",
+                p[1],
+                p[2],
+                p[3],
+                runs.iter()
+                    .map(|s| format!("{:.3}", s.j))
+                    .collect::<Vec<_>>()
+                    .join(" | "),
+                total(&runs),
+                paper.np,
+                paper.q_y,
+                paper.r_delta,
+                total(&paper_train),
+                held_out(&mine_runs)?.j,
+                held_out(&paper_runs)?.j,
+            );
+            points.push(p);
         }
         // hold below the first speed down to 5 km/h (the paper's low-speed rule)
         if let Some(first) = points.first().copied()
@@ -178,6 +228,13 @@ impl Study {
         println!("  table {}", args.out.display());
         Ok(())
     }
+}
+
+/// `base` with its MPC on `schedule`.
+fn with_schedule(base: &SimSetup, schedule: Schedule) -> SimSetup {
+    let mut s = base.clone();
+    s.mpc.schedule = schedule;
+    s
 }
 
 /// The grid within the paper's limits.
@@ -218,39 +275,26 @@ fn grid(args: &Args, nc: usize) -> Vec<GridPoint> {
     jobs
 }
 
-/// Each grid point as a fixed LTV MPC at its constant speed, over 60 % of the path (5..60 s),
-/// in parallel with a progress bar.
+/// Each grid point as a fixed LTV MPC on the training manoeuvres at its speed, in parallel
+/// with a progress bar.
 fn run_grid(base: &SimSetup, jobs: &[GridPoint]) -> Vec<Outcome> {
     let bar = indicatif::ProgressBar::new(jobs.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
-            "  {bar:40} {pos}/{len} runs  {elapsed} (eta {eta})",
+            "  {bar:40} {pos}/{len} grid points  {elapsed} (eta {eta})",
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    // one road for every run (only the speed and the MPC change): built once
-    let path = base.scenario.build_path();
+    // one set of paths for every run (only the speed and the MPC change): built once
+    let family = Family::new(base);
     let results = jobs
         .par_iter()
-        .map(|&(kmh, np, q_y, r)| {
-            let mut s: SimSetup = base.clone();
-            s.scenario.speed = SpeedProfile::Constant { speed_kmh: kmh };
-            s.scenario.initial.vx_mps = None;
-            s.scenario.duration_s = ((path.length() * 0.6) / (kmh / 3.6)).clamp(5.0, 60.0);
-            s.mpc.schedule = Schedule::Fixed {
-                np,
-                q_y,
-                r_delta: r,
-            };
-            let out = Simulation::with_path(s, path.clone())
-                .map(|mut sim| sim.run(|_| {}))
-                .map(|s| Scored {
-                    j: score(&s),
-                    rms_lateral_error_m: s.rms_lateral_error_m,
-                    rms_yaw_rate_error_degps: s.rms_yaw_rate_error_degps,
-                    rms_beta_deg: s.rms_beta_deg,
-                })
-                .map_err(|e| e.to_string());
+        .map(|&(kmh, np, q_y, r_delta)| {
+            let s = with_schedule(base, Schedule::Fixed { np, q_y, r_delta });
+            let out = Manoeuvre::TRAINING
+                .iter()
+                .map(|m| family.run(&s, *m, kmh))
+                .collect();
             bar.inc(1);
             out
         })
@@ -259,29 +303,43 @@ fn run_grid(base: &SimSetup, jobs: &[GridPoint]) -> Vec<Outcome> {
     results
 }
 
-/// The best grid point at speed `kmh` (lowest [`score`]), printed as a table row:
-/// `[kmh, Np, Qy, R_delta]`.
-fn best_at(kmh: f64, jobs: &[GridPoint], outcomes: &[Outcome]) -> anyhow::Result<Option<[f64; 4]>> {
-    let mut best: Option<((usize, f64, f64), Scored)> = None;
+/// The point kept at speed `kmh`: of the points within [`NEAR_BEST`] of the lowest summed
+/// objective, the one nearest to `below` (the row chosen at the next lower speed) in log N_p,
+/// log Q_y, log R_Δδ; equally near (at the first row: all), the lowest summed lateral error —
+/// at low speed J is flat (β there is the kinematic sideslip, the same for every point) and
+/// the path is what the paper's table is for. Returns `[kmh, Np, Qy, R_delta]` and its runs.
+fn choose(
+    kmh: f64,
+    below: Option<[f64; 4]>,
+    jobs: &[GridPoint],
+    outcomes: &[Outcome],
+) -> anyhow::Result<Option<([f64; 4], Vec<Scored>)>> {
+    let mut at_speed = Vec::new();
     for ((v, np, q, r), res) in jobs.iter().zip(outcomes) {
-        if *v != kmh {
-            continue;
-        }
-        let s = *res.as_ref().map_err(|e| anyhow::anyhow!("{e}"))?;
-        if best.as_ref().is_none_or(|(_, b)| s.j < b.j) {
-            best = Some(((*np, *q, *r), s));
+        if *v == kmh {
+            let runs = res.as_ref().map_err(|e| anyhow::anyhow!("{e}"))?;
+            let j: f64 = runs.iter().map(|s| s.j).sum();
+            at_speed.push(([kmh, *np as f64, *q, *r], j, runs));
         }
     }
-    let Some(((np, q, r), s)) = best else {
+    let Some(best) = at_speed.iter().map(|c| c.1).min_by(f64::total_cmp) else {
         return Ok(None);
     };
-    println!(
-        "| {kmh} | {np} | {q} | {r} | {:.3} | {:.4} | {:.3} | {:.3} |",
-        s.j, s.rms_lateral_error_m, s.rms_yaw_rate_error_degps, s.rms_beta_deg
-    );
-    Ok(Some([kmh, np as f64, q, r]))
+    let lateral = |runs: &[Scored]| runs.iter().map(|s| s.rms_lateral_error_m).sum::<f64>();
+    let distance = |p: &[f64; 4]| match below {
+        Some(b) => (1..4).map(|i| (p[i] / b[i]).ln().powi(2)).sum::<f64>(),
+        None => 0.0,
+    };
+    let chosen = at_speed
+        .iter()
+        .filter(|c| c.1 <= best * (1.0 + NEAR_BEST))
+        .min_by(|a, b| {
+            distance(&a.0)
+                .total_cmp(&distance(&b.0))
+                .then(lateral(a.2).total_cmp(&lateral(b.2)))
+        });
+    Ok(chosen.map(|(p, _, runs)| (*p, runs.to_vec())))
 }
-
 /// The AMPC table config: the base file's common settings, then the schedule's points.
 fn table_text(args: &Args, base_text: &str, points: &[[f64; 4]]) -> String {
     let common = base_text
@@ -295,15 +353,15 @@ fn table_text(args: &Args, base_text: &str, points: &[[f64; 4]]) -> String {
     let mut text = String::new();
     let _ = writeln!(
         text,
-        "# AMPC table tuned on our plant by `ddev tune-ampc` (the paper's section 4.2 procedure,"
-    );
-    let _ = writeln!(
-        text,
-        "# automated): for each speed the double lane change on the scenario's road, every grid point"
-    );
-    let _ = writeln!(
-        text,
-        "# as a fixed LTV MPC, best J = RMS(dY)/0.1 m + RMS(yaw-rate error)/2 deg/s + RMS(beta)/1 deg."
+        "# AMPC table tuned on our plant by `ddev tune-ampc` (the paper's section 4.2 procedure,\n\
+         # automated): at each speed every grid point as a fixed LTV MPC on\n\
+         # {};\n\
+         # best summed J = RMS(dY)/0.1 m + RMS(yaw-rate error)/2 deg/s + RMS(beta)/1 deg; of the\n\
+         # points within {:.0} % of the best the nearest to the row below, then the lowest lateral\n\
+         # error. Held out (reported, not chosen on): {}.",
+        Manoeuvre::TRAINING.map(Manoeuvre::label).join(", "),
+        NEAR_BEST * 100.0,
+        Manoeuvre::HELD_OUT.label()
     );
     let _ = writeln!(
         text,
