@@ -110,3 +110,35 @@ fn a_closed_loop_run_is_deterministic() {
     let b = run("dlc_72kmh.toml", &[("ampc_dyc", "ampc.toml", true)]);
     assert_eq!(a["ampc_dyc"], b["ampc_dyc"]);
 }
+
+/// Issue 19: the table `ddev tune-ampc` built (configs/controllers/ampc.toml) is no worse
+/// than the paper's own points (ampc_paper.toml) in lateral-error RMS on every Table 2-5
+/// manoeuvre, with and without DYC — none of which the tuning drives (it runs fixed points
+/// at constant speeds, ramps at 1.5 and 2 m/s² and ISO 3888-1; tab4 accelerates at up to
+/// 2.3 m/s² from 5 km/h).
+#[test]
+fn the_tuned_table_tracks_no_worse_than_the_papers_points_on_tab2_to_tab5() {
+    for scenario in [
+        "dlc_18kmh.toml",
+        "dlc_62kmh.toml",
+        "dlc_5_65kmh.toml",
+        "dlc_72kmh.toml",
+    ] {
+        for dyc in [false, true] {
+            let r = run(
+                scenario,
+                &[
+                    ("tuned", "ampc.toml", dyc),
+                    ("paper", "ampc_paper.toml", dyc),
+                ],
+            );
+            let (t, p) = (&r["tuned"], &r["paper"]);
+            assert!(
+                t.rms_lateral_error_m <= p.rms_lateral_error_m,
+                "{scenario}, DYC {dyc}: tuned {} m, the paper's points {} m",
+                t.rms_lateral_error_m,
+                p.rms_lateral_error_m
+            );
+        }
+    }
+}

@@ -151,12 +151,14 @@ impl Study {
             Manoeuvre::TRAINING.map(Manoeuvre::label).join(", "),
             Manoeuvre::HELD_OUT.label()
         );
-        println!(
-            "| speed (km/h) | Np | Qy | R_delta | {} | J | paper's point | its J | held out: J | paper's |\n|---|---|---|---|---|---|---|---|---|---|",
+        let head = format!(
+            "| speed (km/h) | Np | Qy | R_delta | {} | J | paper's point | its J | held out: J | paper's |",
             Manoeuvre::TRAINING
                 .map(|m| format!("J {}", m.label()))
                 .join(" | ")
         );
+        let columns = head.matches('|').count() - 1;
+        println!("{head}\n|{}", "---|".repeat(columns));
         let mut points: Vec<[f64; 4]> = Vec::new();
         for &kmh in &args.speeds {
             let below = points.last().copied();
