@@ -46,6 +46,7 @@ fn dyc_inputs(n: usize) -> Vec<DycInput> {
             mu: 0.6,
             target_speed_mps: 20.0,
             target_accel_mps2: 0.0,
+            coasting: false,
             yaw_control_enabled: true,
             lateral_state_ok: true,
             steering_failed: false,

@@ -39,6 +39,7 @@ fn plant_dyc_and_allocator_steps_do_not_allocate() {
                 mu: 0.6,
                 target_speed_mps: 20.0,
                 target_accel_mps2: 0.0,
+                coasting: false,
                 yaw_control_enabled: true,
                 lateral_state_ok: true,
                 // the steering fails half way: the fallback's path is counted too

@@ -288,19 +288,25 @@ fn check(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Whether the course is passed at a constant `kmh` (duration: the path at that speed).
+/// Whether the course is passed at entry speed `kmh`, held or — when the scenario coasts
+/// (ISO 3888-2) — released where the scenario releases it (duration: the path at that speed).
 fn passes(base: &SimSetup, path: &Path, kmh: u32) -> anyhow::Result<bool> {
     let mut s = base.clone();
     let v = f64::from(kmh) / 3.6;
-    s.scenario.speed = SpeedProfile::Constant {
-        speed_kmh: f64::from(kmh),
+    let speed_kmh = f64::from(kmh);
+    s.scenario.speed = match base.scenario.speed {
+        SpeedProfile::CoastFrom { from_m, .. } => SpeedProfile::CoastFrom { speed_kmh, from_m },
+        _ => SpeedProfile::Constant { speed_kmh },
     };
     s.scenario.initial.vx_mps = None;
-    // a run whose steering fails is slowed by the fallback: give it the time to the course's end
-    let slowest = if s.scenario.faults.is_empty() {
-        v
-    } else {
+    // a run whose steering fails is slowed by the fallback, a coasting one by the road: give
+    // it the time to the course's end
+    let slowest = if !s.scenario.faults.is_empty() {
         v.min(s.dyc.fallback.safe_speed_mps)
+    } else if matches!(s.scenario.speed, SpeedProfile::CoastFrom { .. }) {
+        0.7 * v
+    } else {
+        v
     };
     s.scenario.duration_s = (path.length() / slowest).clamp(1.0, 120.0);
     let mut rows = Vec::new();

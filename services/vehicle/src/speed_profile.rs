@@ -19,6 +19,13 @@ pub enum SpeedProfile {
     PiecewiseTime {
         points: Vec<[f64; 2]>,
     },
+    /// ISO 3888-2's entry: `speed_kmh` held up to `from_m` of travel (the entry gate's end),
+    /// then the accelerator released — no drive force, the vehicle coasts (the yaw moment
+    /// still acts: a stability function, as an ESC's braking).
+    CoastFrom {
+        speed_kmh: f64,
+        from_m: f64,
+    },
 }
 
 impl SpeedProfile {
@@ -28,8 +35,14 @@ impl SpeedProfile {
             SpeedProfile::Constant { speed_kmh } => *speed_kmh,
             SpeedProfile::PiecewiseDistance { points } => interpolate(points, s_m),
             SpeedProfile::PiecewiseTime { points } => interpolate(points, t_s),
+            SpeedProfile::CoastFrom { speed_kmh, .. } => *speed_kmh,
         };
         kmh / 3.6
+    }
+
+    /// Whether the accelerator is released at travelled distance `s_m` (no drive force).
+    pub fn coasting(&self, s_m: f64) -> bool {
+        matches!(self, SpeedProfile::CoastFrom { from_m, .. } if s_m >= *from_m)
     }
 
     /// Target speed and its rate of change (forward difference over `h` seconds, advancing the
@@ -43,7 +56,9 @@ impl SpeedProfile {
     /// Highest speed the profile asks for, m/s.
     pub fn max_mps(&self) -> f64 {
         match self {
-            SpeedProfile::Constant { speed_kmh } => *speed_kmh / 3.6,
+            SpeedProfile::Constant { speed_kmh } | SpeedProfile::CoastFrom { speed_kmh, .. } => {
+                *speed_kmh / 3.6
+            }
             SpeedProfile::PiecewiseDistance { points } | SpeedProfile::PiecewiseTime { points } => {
                 points.iter().map(|p| p[1]).fold(0.0, f64::max) / 3.6
             }
@@ -78,6 +93,10 @@ impl Validate for SpeedProfile {
             SpeedProfile::Constant { speed_kmh } => {
                 check_range("speed_kmh", *speed_kmh, 0.0, 300.0)
             }
+            SpeedProfile::CoastFrom { speed_kmh, from_m } => {
+                check_range("speed_kmh", *speed_kmh, 0.0, 300.0)?;
+                check_range("from_m", *from_m, 0.0, 1.0e5)
+            }
             SpeedProfile::PiecewiseDistance { points } | SpeedProfile::PiecewiseTime { points } => {
                 if points.is_empty() {
                     return Err(FieldError::new("points", "[]", "allowed: at least 1 point"));
@@ -102,6 +121,23 @@ impl Validate for SpeedProfile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_coasting_profile_releases_the_accelerator_at_its_distance() {
+        let p = SpeedProfile::CoastFrom {
+            speed_kmh: 60.0,
+            from_m: 12.0,
+        };
+        assert!(!p.coasting(11.99));
+        assert!(p.coasting(12.0));
+        assert!(!SpeedProfile::Constant { speed_kmh: 60.0 }.coasting(1e3));
+        assert_eq!(p.max_mps(), 60.0 / 3.6);
+        let bad = SpeedProfile::CoastFrom {
+            speed_kmh: 60.0,
+            from_m: f64::NAN,
+        };
+        assert!(bad.validate().is_err());
+    }
 
     #[test]
     fn piecewise_profiles_interpolate_and_hold() {

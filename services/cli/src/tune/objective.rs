@@ -169,7 +169,10 @@ fn through(kmh: f64, a: f64) -> SpeedProfile {
 fn travel_time_s(profile: &SpeedProfile, distance_m: f64) -> f64 {
     let mps = |kmh: f64| (kmh / 3.6).max(0.1);
     match profile {
-        SpeedProfile::Constant { speed_kmh } => distance_m / mps(*speed_kmh),
+        // coasting only slows: the time at the entry speed is a lower bound
+        SpeedProfile::Constant { speed_kmh } | SpeedProfile::CoastFrom { speed_kmh, .. } => {
+            distance_m / mps(*speed_kmh)
+        }
         SpeedProfile::PiecewiseDistance { points } => {
             let mut t = 0.0;
             let mut s = 0.0;

@@ -175,6 +175,12 @@ impl SteeringFallback {
         std::array::from_fn(|s| gi[s] + (gj[s] - gi[s]) * w)
     }
 
+    /// Whether the fallback is engaged (the steering failed and has not been healthy for
+    /// `release_s` since).
+    pub fn engaged(&self) -> bool {
+        self.engaged
+    }
+
     /// The hand-over factor: 0 = the DYC's moment, 1 = the fallback's.
     pub fn factor(&self) -> f64 {
         self.factor

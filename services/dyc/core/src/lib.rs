@@ -111,6 +111,9 @@ pub struct DycInput {
     pub target_speed_mps: f64,
     /// Its rate of change (feed-forward), m/s².
     pub target_accel_mps2: f64,
+    /// The accelerator is released (ISO 3888-2's coasting): no drive force unless the
+    /// steering fallback slows the vehicle.
+    pub coasting: bool,
     /// Whether the yaw-moment part may act (the `--dyc` switch; off: F_x only).
     pub yaw_control_enabled: bool,
     /// The state's lateral part (β, φ̇) is valid (the fallback needs it, `--dyc` or not).
@@ -137,6 +140,7 @@ impl DycInput {
             mu: s.mu,
             target_speed_mps: target,
             target_accel_mps2: accel,
+            coasting: speed.coasting(s.distance_m),
             yaw_control_enabled: dyc_enabled && s.validity.yaw_control_ok(),
             lateral_state_ok: s.validity.yaw_control_ok(),
             steering_failed: false,
@@ -362,6 +366,10 @@ impl Dyc {
     /// The speed loop's longitudinal force: resistance and target acceleration fed forward,
     /// limited by the motors and by friction.
     fn speed_force(&mut self, inp: &DycInput) -> f64 {
+        if inp.coasting && !self.fallback.engaged() {
+            self.speed.reset();
+            return 0.0;
+        }
         let p = &self.params;
         let fx_max = self
             .motor_force_max_n()

@@ -31,6 +31,7 @@ fn input(vx: f64, r: f64, delta: f64) -> DycInput {
         mu: 0.6,
         target_speed_mps: vx,
         target_accel_mps2: 0.0,
+        coasting: false,
         yaw_control_enabled: true,
         lateral_state_ok: true,
         steering_failed: false,
@@ -180,4 +181,39 @@ fn bad_config_is_refused() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("lqr.r_mz") && e.contains("allowed"), "{e}");
+}
+
+/// ISO 3888-2's coasting: with the accelerator released the speed loop gives no force, even
+/// 2 m/s below target (held, it drives); the yaw moment still acts; once the steering
+/// fallback is engaged it brakes toward its safe speed, coasting or not.
+#[test]
+fn coasting_releases_the_drive_force_but_not_the_yaw_moment_or_the_fallback() {
+    let held = dyc().step(&DycInput {
+        target_speed_mps: 18.0,
+        ..input(16.0, 0.3, 0.02)
+    });
+    assert!(
+        held.fx_n > 100.0,
+        "held: drives toward the target, {}",
+        held.fx_n
+    );
+    let coasting = dyc().step(&DycInput {
+        target_speed_mps: 18.0,
+        coasting: true,
+        ..input(16.0, 0.3, 0.02)
+    });
+    assert_eq!(coasting.fx_n, 0.0);
+    assert_eq!(coasting.mz_nm, held.mz_nm, "the yaw moment is the same");
+    assert!(coasting.mz_nm != 0.0);
+    let mut d = dyc();
+    let failed = DycInput {
+        coasting: true,
+        steering_failed: true,
+        ..input(20.0, 0.0, 0.0)
+    };
+    let mut fx = 0.0;
+    for _ in 0..50 {
+        fx = d.step(&failed).fx_n;
+    }
+    assert!(fx < -100.0, "the fallback brakes while coasting: {fx}");
 }
