@@ -115,10 +115,16 @@ impl Family {
     pub fn run(&self, base: &SimSetup, m: Manoeuvre, kmh: f64) -> Result<Scored, String> {
         let mut s = base.clone();
         s.scenario.initial.vx_mps = None;
-        let (speed, run_m, path) = match m {
-            Manoeuvre::Held => (constant(kmh), DLC_RUN_M, &self.lane_change),
-            Manoeuvre::Accelerating => (through(kmh, ACCEL_MPS2), DLC_RUN_M, &self.lane_change),
-            Manoeuvre::Braking => (through(kmh, -BRAKE_MPS2), DLC_RUN_M, &self.lane_change),
+        let held = |run_m: f64| (constant(kmh), run_m / (kmh / 3.6).max(0.1));
+        let ramp = |a: f64| {
+            let points = through(kmh, a);
+            let t = ramp_time_s(&points, DLC_RUN_M);
+            (SpeedProfile::PiecewiseDistance { points }, t)
+        };
+        let ((speed, duration_s), path) = match m {
+            Manoeuvre::Held => (held(DLC_RUN_M), &self.lane_change),
+            Manoeuvre::Accelerating => (ramp(ACCEL_MPS2), &self.lane_change),
+            Manoeuvre::Braking => (ramp(-BRAKE_MPS2), &self.lane_change),
             Manoeuvre::Iso3888_1 | Manoeuvre::Iso3888_2 => {
                 let (spec, path) = if m == Manoeuvre::Iso3888_1 {
                     &self.iso_1
@@ -127,10 +133,10 @@ impl Family {
                 };
                 s.scenario.path = spec.clone();
                 let exit = spec.gates().map_or(0.0, |g| g[2].x_end);
-                (constant(kmh), exit + ISO_AFTER_EXIT_M, path)
+                (held(exit + ISO_AFTER_EXIT_M), path)
             }
         };
-        s.scenario.duration_s = travel_time_s(&speed, run_m).clamp(3.0, 60.0);
+        s.scenario.duration_s = duration_s.clamp(3.0, 60.0);
         s.scenario.speed = speed;
         Simulation::with_path(s, path.clone())
             .map(|mut sim| sim.run(|_| {}))
@@ -148,56 +154,44 @@ fn constant(kmh: f64) -> SpeedProfile {
     SpeedProfile::Constant { speed_kmh: kmh }
 }
 
-/// A speed ramp in distance through `kmh` at [`THROUGH_AT_M`], with the speeds at 0 and twice
-/// that distance those of a constant acceleration `a` (m/s², negative: braking), held at
-/// [`RAMP_FLOOR`] of `kmh` (and 5 km/h) at least.
-fn through(kmh: f64, a: f64) -> SpeedProfile {
+/// The points ([distance m, speed km/h]) of a speed ramp through `kmh` at [`THROUGH_AT_M`],
+/// with the speeds at 0 and twice that distance those of a constant acceleration `a` (m/s²,
+/// negative: braking), held at [`RAMP_FLOOR`] of `kmh` (and 5 km/h) at least.
+fn through(kmh: f64, a: f64) -> Vec<[f64; 2]> {
     let v = kmh / 3.6;
     let floor = (RAMP_FLOOR * kmh).max(5.0) / 3.6;
     let at = |ds: f64| (v * v + 2.0 * a * ds).max(floor * floor).sqrt() * 3.6;
-    SpeedProfile::PiecewiseDistance {
-        points: vec![
-            [0.0, at(-THROUGH_AT_M)],
-            [THROUGH_AT_M, kmh],
-            [2.0 * THROUGH_AT_M, at(THROUGH_AT_M)],
-        ],
-    }
+    vec![
+        [0.0, at(-THROUGH_AT_M)],
+        [THROUGH_AT_M, kmh],
+        [2.0 * THROUGH_AT_M, at(THROUGH_AT_M)],
+    ]
 }
 
-/// Time to drive `distance_m` following `profile` (speed linear in distance between its
-/// points: dt = ds / v integrates to a logarithm).
-fn travel_time_s(profile: &SpeedProfile, distance_m: f64) -> f64 {
+/// Time to drive `distance_m` at the speeds of a ramp's `points` ([distance m, speed km/h],
+/// speed linear in distance between them, held after the last: dt = ds / v integrates to a
+/// logarithm).
+fn ramp_time_s(points: &[[f64; 2]], distance_m: f64) -> f64 {
     let mps = |kmh: f64| (kmh / 3.6).max(0.1);
-    match profile {
-        // coasting only slows: the time at the entry speed is a lower bound
-        SpeedProfile::Constant { speed_kmh } | SpeedProfile::CoastFrom { speed_kmh, .. } => {
-            distance_m / mps(*speed_kmh)
-        }
-        SpeedProfile::PiecewiseDistance { points } => {
-            let mut t = 0.0;
-            let mut s = 0.0;
-            for w in points.windows(2) {
-                let (a, b) = (w[0], w[1]);
-                let d = (b[0].min(distance_m) - a[0].max(s)).max(0.0);
-                let (va, vb) = (mps(a[1]), mps(b[1]));
-                t += if (vb - va).abs() < 1e-9 {
-                    d / va
-                } else {
-                    // the whole segment's law, over the part of it driven
-                    let len = b[0] - a[0];
-                    let v_at = |x: f64| va + (vb - va) * (x - a[0]) / len;
-                    let (x0, x1) = (a[0].max(s), a[0].max(s) + d);
-                    len / (vb - va) * (v_at(x1) / v_at(x0)).ln()
-                };
-                s = b[0];
-            }
-            let last = points.last().map_or(1.0, |p| mps(p[1]));
-            t + (distance_m - s).max(0.0) / last
-        }
-        SpeedProfile::PiecewiseTime { points } => {
-            points.last().map_or(0.0, |p| p[0]) + distance_m / mps(profile.max_mps() * 3.6)
-        }
+    let mut t = 0.0;
+    let mut s = 0.0;
+    for w in points.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let d = (b[0].min(distance_m) - a[0].max(s)).max(0.0);
+        let (va, vb) = (mps(a[1]), mps(b[1]));
+        t += if (vb - va).abs() < 1e-9 {
+            d / va
+        } else {
+            // the whole segment's law, over the part of it driven
+            let len = b[0] - a[0];
+            let v_at = |x: f64| va + (vb - va) * (x - a[0]) / len;
+            let (x0, x1) = (a[0].max(s), a[0].max(s) + d);
+            len / (vb - va) * (v_at(x1) / v_at(x0)).ln()
+        };
+        s = b[0];
     }
+    let last = points.last().map_or(1.0, |p| mps(p[1]));
+    t + (distance_m - s).max(0.0) / last
 }
 
 #[cfg(test)]
@@ -208,16 +202,12 @@ mod tests {
     /// (v² = v₀² + 2 a s between the ends), floored at 5 km/h.
     #[test]
     fn a_ramp_passes_the_table_speed_at_the_middle_at_its_acceleration() {
-        let SpeedProfile::PiecewiseDistance { points } = through(62.0, 1.5) else {
-            panic!("a ramp");
-        };
+        let points = through(62.0, 1.5);
         assert_eq!(points[1], [45.0, 62.0]);
         let (v0, v, v2) = (points[0][1] / 3.6, 62.0 / 3.6, points[2][1] / 3.6);
         assert!(((v * v - v0 * v0) / (2.0 * 45.0) - 1.5).abs() < 1e-9);
         assert!(((v2 * v2 - v * v) / (2.0 * 45.0) - 1.5).abs() < 1e-9);
-        let SpeedProfile::PiecewiseDistance { points } = through(18.0, -2.0) else {
-            panic!("a ramp");
-        };
+        let points = through(18.0, -2.0);
         assert!(
             (points[2][1] - 9.0).abs() < 1e-12,
             "braking from 18 km/h at 2 m/s² over 45 m ends at the floor, half the speed"
@@ -228,8 +218,11 @@ mod tests {
     /// The travel time of a linear-in-distance ramp is d/(v_b − v_a) · ln(v_b/v_a), checked
     /// against a fine sum of ds/v.
     #[test]
-    fn travel_time_integrates_ds_over_v() {
-        let p = through(40.0, 1.5);
+    fn a_ramps_time_integrates_ds_over_v() {
+        let points = through(40.0, 1.5);
+        let p = SpeedProfile::PiecewiseDistance {
+            points: points.clone(),
+        };
         let mut t = 0.0;
         let n = 200_000;
         let ds = 110.0 / n as f64;
@@ -237,7 +230,6 @@ mod tests {
             let s = (i as f64 + 0.5) * ds;
             t += ds / p.target_mps(s, 0.0);
         }
-        assert!((travel_time_s(&p, 110.0) - t).abs() < 1e-6, "{t}");
-        assert!((travel_time_s(&constant(36.0), 110.0) - 11.0).abs() < 1e-12);
+        assert!((ramp_time_s(&points, 110.0) - t).abs() < 1e-6, "{t}");
     }
 }
