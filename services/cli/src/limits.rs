@@ -50,7 +50,8 @@ pub struct Args {
     pub shard: Option<Shard>,
 }
 
-/// The controllers compared, labelled: LTV MPC and AMPC, each without and with DYC, and the
+/// The controllers compared, labelled: LTV MPC, AMPC and the friction-aware AMPC (its table
+/// over speed and the road μ it is told), each without and with DYC, and the
 /// steering-failure fallback (AMPC + DYC with the steering failed from the entry: the front
 /// wheels castoring, or jammed straight ahead) — the fallback also slows the vehicle, so its
 /// rows are entry speeds.
@@ -72,6 +73,8 @@ fn variants() -> Vec<(String, VariantArgs)> {
         v(Controller::LtvMpc, true),
         v(Controller::Ampc, false),
         v(Controller::Ampc, true),
+        v(Controller::AmpcMu, false),
+        v(Controller::AmpcMu, true),
     ]
     .into_iter()
     .map(|a| (a.label(), a))

@@ -68,8 +68,8 @@ enum Command {
     /// Build an AMPC speed table by the paper's procedure (section 4.2), automated: a grid
     /// search per speed on the double lane change with a combined metric.
     TuneAmpc(tune::Args),
-    /// Combine the shard files of a study run as `--shard I/N` parts (`ddev limits`, `ddev
-    /// tune-ampc`) into its tables and figures, the same as one unsharded run writes.
+    /// Combine the shard files of a study run as `--shard I/N` parts (`ddev compare`, `ddev
+    /// limits`, `ddev tune-ampc`) into its tables and figures, the same as one unsharded run writes.
     Merge(MergeArgs),
     /// The stack as separate OS processes over iceoryx2 per a deploy topology (lockstep or
     /// realtime): summary, per-hop latency, deadline misses, supervision, CSV, CAN log, trace.
@@ -166,6 +166,7 @@ struct MergeArgs {
 
 fn merge(args: &MergeArgs) -> anyhow::Result<()> {
     match shard::command_of(&args.files)?.as_str() {
+        compare::COMMAND => compare::merge(&args.files, args.out.clone()),
         limits::COMMAND => limits::merge(&args.files, args.out.clone()),
         tune::COMMAND => tune::merge(&args.files, args.out.clone()),
         other => anyhow::bail!(

@@ -1,5 +1,5 @@
 //! Studies larger than one machine: `--shard I/N` runs the I-th of N deterministic parts of a
-//! study's runs (`ddev limits`, `ddev tune-ampc`) and writes their results to a shard file;
+//! study's runs (`ddev compare`, `ddev limits`, `ddev tune-ampc`) and writes their results to a shard file;
 //! `ddev merge` reads the N files and writes the study's tables and figures, byte-identical
 //! to an unsharded run. A cluster's scheduler distributes the N parts (a Slurm job array, a
 //! Kubernetes indexed Job); nothing here schedules.
@@ -217,6 +217,49 @@ where
     Ok((args, results))
 }
 
+/// A result carried bit for bit (NaN, −0 and every float exactly): JSON has no NaN, so the
+/// value goes as the hex of its postcard encoding (`ddev compare`'s closed-loop rows).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Exact<T>(pub T);
+
+impl<T: Serialize> Serialize for Exact<T> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::Error;
+        let bytes = postcard::to_stdvec(&self.0).map_err(S::Error::custom)?;
+        let mut hex = String::with_capacity(2 * bytes.len());
+        for b in bytes {
+            hex.push(char::from(HEX[usize::from(b >> 4)]));
+            hex.push(char::from(HEX[usize::from(b & 0xf)]));
+        }
+        s.serialize_str(&hex)
+    }
+}
+
+impl<'de, T: DeserializeOwned> Deserialize<'de> for Exact<T> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let hex = String::deserialize(d)?;
+        let digit = |c: u8| match c {
+            b'0'..=b'9' => Ok(c - b'0'),
+            b'a'..=b'f' => Ok(c - b'a' + 10),
+            _ => Err(D::Error::custom("not lower-case hex")),
+        };
+        let h = hex.as_bytes();
+        if h.len() % 2 != 0 {
+            return Err(D::Error::custom("hex of odd length"));
+        }
+        let bytes = h
+            .chunks_exact(2)
+            .map(|p| Ok((digit(p[0])? << 4) | digit(p[1])?))
+            .collect::<Result<Vec<u8>, D::Error>>()?;
+        postcard::from_bytes(&bytes)
+            .map(Exact)
+            .map_err(D::Error::custom)
+    }
+}
+
+const HEX: &[u8; 16] = b"0123456789abcdef";
+
 fn read(path: &Path) -> anyhow::Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))
 }
@@ -264,6 +307,27 @@ mod tests {
                 write(dir, "limits", s, runs, &args.to_string(), results).unwrap()
             })
             .collect()
+    }
+
+    #[test]
+    fn an_exact_value_comes_back_bit_for_bit_nan_included() {
+        let v = vec![
+            f64::NAN,
+            -0.0,
+            0.1 + 0.2,
+            f64::MIN_POSITIVE / 3.0,
+            f64::INFINITY,
+        ];
+        let text = serde_json::to_string(&Exact(v.clone())).unwrap();
+        let back: Exact<Vec<f64>> = serde_json::from_str(&text).unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+        assert_eq!(bits(&back.0), bits(&v));
+        for bad in ["\"0\"", "\"zz\"", "\"0A\""] {
+            assert!(
+                serde_json::from_str::<Exact<Vec<f64>>>(bad).is_err(),
+                "{bad}"
+            );
+        }
     }
 
     #[test]

@@ -18,6 +18,10 @@ pub enum Controller {
     LtvMpc,
     /// Adaptive MPC: Np, Qy, R_delta from speed (ampc.toml).
     Ampc,
+    /// Friction-aware AMPC: Np, Qy, R_delta from speed and the road μ it is told
+    /// (ampc_mu.toml).
+    #[value(name = "ampc_mu")]
+    AmpcMu,
 }
 
 impl Controller {
@@ -25,6 +29,7 @@ impl Controller {
     pub fn default_config(self) -> (&'static str, &'static str) {
         match self {
             Controller::Ampc => embedded::AMPC,
+            Controller::AmpcMu => embedded::AMPC_MU,
             Controller::LtvMpc => embedded::LTV_MPC_40,
         }
     }
@@ -171,6 +176,7 @@ impl VariantArgs {
     pub fn label(&self) -> String {
         let c = match self.controller {
             Controller::Ampc => "ampc",
+            Controller::AmpcMu => "ampc_mu",
             Controller::LtvMpc => "ltv_mpc",
         };
         if self.dyc {
@@ -191,24 +197,17 @@ pub fn run_variant(
         Some(plant) => Simulation::with_external_plant(setup, Box::new(plant))?,
         None => Simulation::new(setup)?,
     };
+    // created before the run: a folder that cannot take it fails now, not after the run
     let writer = match csv {
-        Some(p) => {
-            let mut w = csv::Writer::from_path(p)
-                .with_context(|| format!("{}: cannot create", p.display()))?;
-            w.write_record(crate::csv_schema::header())?;
-            Some(w)
-        }
+        Some(p) => Some(csv_writer(p)?),
         None => None,
     };
     let mut rows = Vec::with_capacity(sim.ticks() as usize);
     let wall = Instant::now();
     let summary = sim.run(|r| rows.push(*r));
     let elapsed = wall.elapsed().as_secs_f64();
-    if let Some(mut w) = writer {
-        for r in &rows {
-            w.write_record(crate::csv_schema::record(r))?;
-        }
-        w.flush()?;
+    if let Some(w) = writer {
+        write_rows(w, &rows)?;
     }
     if let Some(f) = sim.failure() {
         anyhow::bail!(
@@ -223,6 +222,26 @@ pub fn run_variant(
         );
     }
     Ok((summary, rows, elapsed))
+}
+
+/// Write `rows` as the CSV of [`crate::csv_schema`] to `path`.
+pub fn write_csv(path: &std::path::Path, rows: &[SimRow]) -> anyhow::Result<()> {
+    write_rows(csv_writer(path)?, rows)
+}
+
+fn csv_writer(path: &std::path::Path) -> anyhow::Result<csv::Writer<std::fs::File>> {
+    let mut w = csv::Writer::from_path(path)
+        .with_context(|| format!("{}: cannot create", path.display()))?;
+    w.write_record(crate::csv_schema::header())?;
+    Ok(w)
+}
+
+fn write_rows(mut w: csv::Writer<std::fs::File>, rows: &[SimRow]) -> anyhow::Result<()> {
+    for r in rows {
+        w.write_record(crate::csv_schema::record(r))?;
+    }
+    w.flush()?;
+    Ok(())
 }
 
 /// The scenario's `[plant] fmu`, opened and initialised (None: our two-track plant); what

@@ -208,6 +208,8 @@ fn limits_finds_a_passing_speed_with_a_failing_one_above_it() {
         "ltv_mpc_dyc",
         "ampc",
         "ampc_dyc",
+        "ampc_mu",
+        "ampc_mu_dyc",
         "ampc_dyc_steering_free",
         "ampc_dyc_steering_stuck",
         "mu = 0.6",
@@ -289,6 +291,8 @@ fn three_shards_merged_equal_the_unsharded_study() {
         "4,100",
         "--r-delta",
         "1500",
+        "--mu",
+        "0.6,0.3",
     ];
     let run = |study: &[&str], out: &str, shard: Option<&str>| {
         let mut a: Vec<&str> = study.to_vec();
@@ -303,7 +307,12 @@ fn three_shards_merged_equal_the_unsharded_study() {
     run(&limits, &p(&whole, "limits"), None);
     for s in ["0/3", "1/3", "2/3"] {
         let text = run(&limits, &p(&parts, "limits"), Some(s));
-        assert!(text.contains(&format!("shard {s}: 4 of 12 runs")), "{text}");
+        // 8 controllers x 2 roads, round robin: 6, 5 and 5 bisections
+        let n = if s == "0/3" { 6 } else { 5 };
+        assert!(
+            text.contains(&format!("shard {s}: {n} of 16 runs")),
+            "{text}"
+        );
     }
     let shards: Vec<String> = (0..3)
         .map(|i| p(&parts, &format!("limits/limits.shard-{i}-of-3.json")))
@@ -334,5 +343,36 @@ fn three_shards_merged_equal_the_unsharded_study() {
     ddev(&merge);
     let read = |d: &std::path::Path| std::fs::read(d.join("tuned.toml")).unwrap();
     assert_eq!(read(&merged), read(&whole));
+    // a table over speed and μ: the first road's rows, then the other road's
+    let table = String::from_utf8(read(&whole)).unwrap();
+    assert!(
+        table.contains("mu = 0.6\npoints = [") && table.contains("[[schedule.roads]]\nmu = 0.3"),
+        "{table}"
+    );
+    // compare: 7 variants with cones, the DYC and a failing steering (every column and
+    // figure kind but the estimator's), CSVs included
+    let compare = ["compare", "configs/experiments/steering_failure_iso.toml"];
+    run(&compare, &p(&whole, "compare"), None);
+    for s in ["0/3", "1/3", "2/3"] {
+        let text = run(&compare, &p(&parts, "compare"), Some(s));
+        assert!(text.contains(&format!("shard {s}: ")), "{text}");
+    }
+    let shards: Vec<String> = (0..3)
+        .map(|i| p(&parts, &format!("compare/compare.shard-{i}-of-3.json")))
+        .collect();
+    let out = p(&merged, "compare");
+    let mut merge = vec!["merge"];
+    merge.extend(shards.iter().map(String::as_str));
+    merge.extend(["--out", out.as_str()]);
+    ddev(&merge);
+    let want = outputs(&whole.join("compare"));
+    assert!(
+        want.len() > 7 + 1 + 3,
+        "CSVs, report, figures: {}",
+        want.len()
+    );
+    assert_eq!(outputs(&merged.join("compare")), want);
+    // the shards wrote no CSV of their own: their rows are in their files
+    assert_eq!(outputs(&parts.join("compare")).len(), 0);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -22,6 +22,7 @@ embed!(
 );
 embed!(AMPC, "configs/controllers/ampc.toml");
 embed!(AMPC_PAPER, "configs/controllers/ampc_paper.toml");
+embed!(AMPC_MU, "configs/controllers/ampc_mu.toml");
 embed!(LTV_MPC_40, "configs/controllers/ltv_mpc_40kmh.toml");
 embed!(DYC, "configs/controllers/dyc.toml");
 embed!(ALLOCATOR, "configs/controllers/allocator.toml");

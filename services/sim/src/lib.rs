@@ -26,13 +26,14 @@ use ddev_can::{
     SensorCodec, SensorEcus, SensorGateway, VehicleCodec, wheel_mask, wheel_speeds_sent,
 };
 use ddev_dyc::{DycConfig, DycOutput};
+use ddev_estimator::friction::{FrictionEstimate, FrictionEstimator};
 use ddev_estimator::{Estimator, EstimatorConfig};
 use ddev_gnss::{GnssConfig, GnssLine};
 use ddev_plant::{Commands, Friction, Plant, PlantOutputs, Scenario, SensorModel, VehicleModel};
 use ddev_vehicle::{Path, SensorLink, State, StateSource, VehicleParams};
 
 pub use ddev_plant::ExternalPlant;
-pub use metrics::{EstimationErrors, Summary, SummaryBuilder, cone_score};
+pub use metrics::{EstimationErrors, FrictionErrors, Summary, SummaryBuilder, cone_score};
 pub use stack::{ActuatorView, ControlStack, StackConfig, StackOutput};
 
 /// Everything a closed-loop run is made of.
@@ -72,6 +73,10 @@ pub struct Mismatch {
     pub cornering_scale: Option<f64>,
     /// The road μ the controllers assume (None: the road's own, a perfect μ estimate).
     pub assumed_mu: Option<f64>,
+    /// The controllers' μ from the friction filter ([`ddev_estimator::friction`]), which
+    /// starts at the μ they are told and is used once confident (issue 19's friction-aware
+    /// AMPC and DYC).
+    pub estimate_mu: bool,
 }
 
 impl Mismatch {
@@ -131,7 +136,7 @@ impl ControlStack {
 }
 
 /// One row of the time series, at tick k.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SimRow {
     pub tick: u64,
     pub plant: PlantOutputs,
@@ -151,6 +156,10 @@ pub struct SimRow {
     pub lateral_error_m: f64,
     /// What the estimator made of the sensors (state source `estimator`).
     pub estimate: Option<State>,
+    /// The road μ the controllers used (told, or the friction filter's).
+    pub mu_used: f64,
+    /// What the friction filter made of the road (mismatch `estimate_mu`).
+    pub friction: Option<FrictionEstimate>,
 }
 
 impl SimRow {
@@ -176,6 +185,8 @@ pub struct Simulation {
     tick: u64,
     commands: Commands,
     estimation: Option<(SensorModel, Estimator)>,
+    /// The road-friction filter (mismatch `estimate_mu`).
+    friction: Option<FrictionEstimator>,
     /// The sensors' side of the bus and the bridge's gateway (sensor link `bus`).
     /// The sensors over the bus (the DBC) and the GNSS over its serial line (NMEA).
     sensor_bus: Option<(SensorEcus, SensorGateway, GnssLine)>,
@@ -274,6 +285,14 @@ impl Simulation {
                 Estimator::new(&setup.params, setup.estimator, p),
             )
         });
+        let friction = setup.mismatch.estimate_mu.then(|| {
+            let road_mu = setup.scenario.friction.nominal_mu(0.0);
+            FrictionEstimator::new(
+                &setup.params,
+                setup.estimator.friction,
+                setup.mismatch.mu_told(road_mu),
+            )
+        });
         let controllers = ControlStack::for_setup(&setup, path.clone())?;
         let codec = VehicleCodec::ddev()?;
         let bus_tx = BridgeTx::new(
@@ -307,6 +326,7 @@ impl Simulation {
             tick: 0,
             commands: Commands::default(),
             estimation,
+            friction,
             sensor_bus,
             truth: TruePathError::new(path),
             controller_input: (State::default(), ActuatorView::default()),
@@ -372,19 +392,29 @@ impl Simulation {
             f.gnss = gnss.carry(f.gnss.as_ref(), self.tick, ns);
         }
         let mismatch = self.setup.mismatch;
-        let mu = mismatch.mu_told(self.road.nominal_mu(o.state.distance_m));
+        let mut mu = mismatch.mu_told(self.road.nominal_mu(o.state.distance_m));
         let friction = &self.road;
+        let felt = self.friction.as_ref();
         let estimate = self.estimation.as_mut().map(|(_, estimator)| {
             let mut frame = sampled.unwrap_or_default();
             // the inverters' feedback of tick k − 1 (none before the first)
             frame.torque_nm = (self.tick > 0).then_some(self.actuators.torque_actual_nm);
-            // the road's μ where the estimate says the car is (as the estimator node does)
-            estimator.step(
-                &frame,
-                mismatch.mu_told(friction.nominal_mu(estimator.distance_m())),
-            )
+            // the road's μ where the estimate says the car is (as the estimator node does),
+            // or the friction filter's once confident
+            let told = mismatch.mu_told(friction.nominal_mu(estimator.distance_m()));
+            estimator.step(&frame, felt.map_or(told, |f| f.used(told)))
         });
-        let s = estimate.unwrap_or_else(|| o.ground_truth(mu));
+        let mut s = estimate.unwrap_or_else(|| o.ground_truth(mu));
+        // the road as felt: the inverters' torques of tick k − 1 drove this state
+        let torque = self.actuators.torque_actual_nm;
+        let period = self.setup.control_period_s;
+        let friction = self
+            .friction
+            .as_mut()
+            .map(|f| f.step(&s, torque, mu, period));
+        if let Some(f) = &friction {
+            (s.mu, mu) = (f.mu_used, f.mu_used);
+        }
         // the bridge's status after tick k − 1 (the allocator's wheels, the steering's health)
         let view = ActuatorView {
             available: self.actuators.available,
@@ -432,6 +462,8 @@ impl Simulation {
             y_ref_m: nearest.y,
             lateral_error_m,
             estimate,
+            mu_used: mu,
+            friction,
         };
         if let Err(e) = self.plant.advance(
             &self.commands,

@@ -5,7 +5,7 @@ use ddev_ampc::Fallback;
 use crate::SimRow;
 
 /// Summary of one closed-loop run. Angles in degrees, rates in deg/s (as the paper's tables).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Summary {
     pub duration_s: f64,
     pub rms_lateral_error_m: f64,
@@ -26,10 +26,26 @@ pub struct Summary {
     pub steering_fallback_s: f64,
     /// How far the estimate was from the truth (state source `estimator`).
     pub estimation: Option<EstimationErrors>,
+    /// RMS of the μ the controllers used − the road's under the car (the mean of its
+    /// wheels').
+    pub rms_mu_error: f64,
+    /// The friction filter over the run (mismatch `estimate_mu`).
+    pub friction: Option<FrictionErrors>,
+}
+
+/// The friction filter over a run, against the road's μ under the car.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FrictionErrors {
+    /// RMS of the filter's estimate − the road's (used or not).
+    pub rms_estimate_error: f64,
+    /// The estimate − the road's at the end of the run.
+    pub final_estimate_error: f64,
+    /// When the estimate first became confident (used), s.
+    pub confident_from_s: Option<f64>,
 }
 
 /// RMS of estimate − truth over a run, and how often part of the estimate was invalid.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EstimationErrors {
     pub rms_beta_deg: f64,
     pub max_abs_beta_deg: f64,
@@ -65,6 +81,12 @@ pub struct SummaryBuilder {
     est_max_beta: f64,
     est_n: u64,
     est_invalid: u64,
+    /// Σ e² of μ used (every tick) and μ estimated; estimated ticks, the last estimate
+    /// error, when first confident.
+    mu_sq: [f64; 2],
+    mu_n: u64,
+    mu_last: f64,
+    mu_confident_from: Option<f64>,
 }
 
 impl SummaryBuilder {
@@ -89,6 +111,10 @@ impl SummaryBuilder {
             est_max_beta: 0.0,
             est_n: 0,
             est_invalid: 0,
+            mu_sq: [0.0; 2],
+            mu_n: 0,
+            mu_last: 0.0,
+            mu_confident_from: None,
         }
     }
 
@@ -129,6 +155,16 @@ impl SummaryBuilder {
             self.est_n += 1;
             self.est_invalid += u64::from(est.validity != ddev_vehicle::Validity::ALL);
         }
+        let road = r.plant.state.mu;
+        self.mu_sq[0] += (r.mu_used - road).powi(2);
+        if let Some(f) = &r.friction {
+            self.mu_sq[1] += (f.mu - road).powi(2);
+            self.mu_n += 1;
+            self.mu_last = f.mu - road;
+            if f.confident {
+                self.mu_confident_from.get_or_insert(r.plant.state.t_s);
+            }
+        }
     }
 
     pub fn finish(&self) -> Summary {
@@ -160,6 +196,12 @@ impl SummaryBuilder {
                     rms_position_m: rms(5),
                     invalid_ticks: self.est_invalid,
                 }
+            }),
+            rms_mu_error: (self.mu_sq[0] / n).sqrt(),
+            friction: (self.mu_n > 0).then(|| FrictionErrors {
+                rms_estimate_error: (self.mu_sq[1] / self.mu_n as f64).sqrt(),
+                final_estimate_error: self.mu_last,
+                confident_from_s: self.mu_confident_from,
             }),
         }
     }

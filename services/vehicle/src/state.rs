@@ -70,7 +70,7 @@ impl State {
 
 /// Outcome of an optimisation (AMPC QP, allocation QP), or why none was attempted; its
 /// `u8` is the wire code.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[repr(u8)]
 pub enum SolverStatus {
     /// No solve this tick (e.g. DYC inactive).

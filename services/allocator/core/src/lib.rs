@@ -103,7 +103,9 @@ impl AllocationInput {
 }
 
 /// What was wrong with an input; the allocation is then zero torque.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, thiserror::Error, serde::Serialize, serde::Deserialize,
+)]
 pub enum InputError {
     #[error("demand is not finite")]
     DemandNotFinite,
@@ -114,7 +116,7 @@ pub enum InputError {
 }
 
 /// Outcome of one allocation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum AllocationStatus {
     /// [F_x, M_z] met exactly within the limits.
     Exact,

@@ -10,19 +10,77 @@ use crate::table::{AmpcTable, MpcParams, NP_MAX, QY_MIN};
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Schedule {
-    /// AMPC: looked up from speed (section 4.2).
+    /// AMPC: looked up from speed (section 4.2), and from the road's μ when the file has
+    /// tables for other roads (`roads`; issue 19's friction-aware AMPC).
     Adaptive {
         points: Vec<crate::table::TablePoint>,
+        /// The road μ of `points` (default 0.6, the paper's).
+        #[serde(default = "paper_mu")]
+        mu: f64,
+        /// `[[schedule.roads]]`: the tables of other roads; between two tables' μ the
+        /// parameters are interpolated, beyond the lowest and highest held.
+        #[serde(default)]
+        roads: Vec<RoadTable>,
     },
     /// LTV MPC with fixed parameters (section 3).
     Fixed { np: usize, q_y: f64, r_delta: f64 },
 }
 
+/// The AMPC table of one road.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoadTable {
+    pub mu: f64,
+    pub points: Vec<crate::table::TablePoint>,
+}
+
+/// At most this many `[[schedule.roads]]`.
+pub const ROADS_MAX: usize = 16;
+
+fn paper_mu() -> f64 {
+    0.6
+}
+
 impl Schedule {
-    pub fn params(&self, vx_mps: f64) -> MpcParams {
+    /// The parameters at speed `vx_mps` on a road of `mu`.
+    pub fn params(&self, vx_mps: f64, mu: f64) -> MpcParams {
         match self {
             // per step (twice): the rows in place, not a copy of them
-            Schedule::Adaptive { points } => AmpcTable::lookup_in(points, vx_mps),
+            Schedule::Adaptive { points, roads, .. } if roads.is_empty() => {
+                AmpcTable::lookup_in(points, vx_mps)
+            }
+            Schedule::Adaptive {
+                points,
+                mu: own,
+                roads,
+            } => {
+                let tables = || {
+                    std::iter::once((*own, points.as_slice()))
+                        .chain(roads.iter().map(|r| (r.mu, r.points.as_slice())))
+                };
+                let below = tables()
+                    .filter(|t| t.0 <= mu)
+                    .max_by(|a, b| a.0.total_cmp(&b.0));
+                let above = tables()
+                    .filter(|t| t.0 >= mu)
+                    .min_by(|a, b| a.0.total_cmp(&b.0));
+                let at = |t: (f64, &[crate::table::TablePoint])| AmpcTable::lookup_in(t.1, vx_mps);
+                match (below, above) {
+                    (Some(b), Some(a)) if a.0 > b.0 => {
+                        let w = (mu - b.0) / (a.0 - b.0);
+                        let (pb, pa) = (at(b), at(a));
+                        let lerp = |x: f64, y: f64| x + w * (y - x);
+                        MpcParams {
+                            np: lerp(pb.np as f64, pa.np as f64).round() as usize,
+                            q_y: lerp(pb.q_y, pa.q_y),
+                            r_delta: lerp(pb.r_delta, pa.r_delta),
+                        }
+                    }
+                    (Some(t), _) | (None, Some(t)) => at(t),
+                    // μ not a number: the file's own road
+                    (None, None) => AmpcTable::lookup_in(points, vx_mps),
+                }
+            }
             Schedule::Fixed { np, q_y, r_delta } => MpcParams {
                 np: *np,
                 q_y: *q_y,
@@ -34,13 +92,24 @@ impl Schedule {
     /// The largest N_p this schedule can ask for (sizes the buffers at start-up).
     pub fn np_max(&self) -> usize {
         match self {
-            Schedule::Adaptive { points } => points
+            Schedule::Adaptive { points, roads, .. } => points
                 .iter()
+                .chain(roads.iter().flat_map(|r| &r.points))
                 .map(|p| p[1] as usize)
                 .max()
                 .unwrap_or(1)
                 .min(NP_MAX),
             Schedule::Fixed { np, .. } => *np,
+        }
+    }
+
+    /// Every table's rows (the file's own first).
+    fn tables(&self) -> Vec<&[crate::table::TablePoint]> {
+        match self {
+            Schedule::Adaptive { points, roads, .. } => std::iter::once(points.as_slice())
+                .chain(roads.iter().map(|r| r.points.as_slice()))
+                .collect(),
+            Schedule::Fixed { .. } => Vec::new(),
         }
     }
 }
@@ -132,11 +201,39 @@ impl Validate for MpcConfig {
             ));
         }
         match &self.schedule {
-            Schedule::Adaptive { points } => AmpcTable {
-                points: points.clone(),
+            Schedule::Adaptive { points, mu, roads } => {
+                check_range("schedule.mu", *mu, 0.05, 1.5)?;
+                if roads.len() > ROADS_MAX {
+                    return Err(FieldError::new(
+                        "schedule.roads",
+                        roads.len(),
+                        format!("allowed: at most {ROADS_MAX} tables"),
+                    ));
+                }
+                let mut seen = vec![*mu];
+                for (i, r) in roads.iter().enumerate() {
+                    let field = format!("schedule.roads[{i}]");
+                    check_range("mu", r.mu, 0.05, 1.5).map_err(|e| e.within(&field))?;
+                    if seen.contains(&r.mu) {
+                        return Err(FieldError::new(
+                            format!("{field}.mu"),
+                            r.mu,
+                            "allowed: a μ no other table has",
+                        ));
+                    }
+                    seen.push(r.mu);
+                    AmpcTable {
+                        points: r.points.clone(),
+                    }
+                    .validate()
+                    .map_err(|e| e.within(&field))?;
+                }
+                AmpcTable {
+                    points: points.clone(),
+                }
+                .validate()
+                .map_err(|e| e.within("schedule"))
             }
-            .validate()
-            .map_err(|e| e.within("schedule")),
             Schedule::Fixed { np, q_y, r_delta } => {
                 if !(1..=NP_MAX).contains(np) {
                     return Err(FieldError::new(
@@ -156,8 +253,11 @@ impl Validate for MpcConfig {
                 check_positive("schedule.r_delta", *r_delta, 1e9)
             }
         }?;
-        if let Schedule::Adaptive { points } = &self.schedule
-            && points.iter().any(|p| (p[1] as usize) < self.nc)
+        if self
+            .schedule
+            .tables()
+            .iter()
+            .any(|t| t.iter().any(|p| (p[1] as usize) < self.nc))
         {
             return Err(FieldError::new(
                 "schedule.points",

@@ -29,7 +29,7 @@ use nalgebra::{SMatrix, SVector};
 use ddev_vehicle::single_track::{SingleTrack, State as ModelState};
 use ddev_vehicle::{Path, SolverStatus, State, VehicleParams};
 
-pub use config::{Frame, MpcConfig, QpSolver, Schedule};
+pub use config::{Frame, MpcConfig, QpSolver, RoadTable, Schedule};
 pub use qp::{DenseQpData, MpcQp, QpBuildError, QpData, QpShape};
 pub use table::{AmpcTable, MpcParams};
 
@@ -58,7 +58,7 @@ pub fn rejection(s: &State) -> Option<SolverStatus> {
 }
 
 /// What the command is when the solve did not give one; its `u8` is the wire code.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[repr(u8)]
 pub enum Fallback {
     None = 0,
@@ -87,7 +87,7 @@ impl Fallback {
 }
 
 /// Output of one step.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AmpcOutput {
     pub delta_rad: f64,
     pub params: MpcParams,

@@ -54,7 +54,7 @@ impl Ampc {
     /// Build this cycle's linearisation, prediction and QP data into the workspace.
     /// Returns the parameters used, the projection and whether the path end was reached.
     pub(crate) fn prepare(&mut self, inp: &State) -> (MpcParams, Projection, bool) {
-        let params = self.cfg.schedule.params(inp.vx_mps);
+        let params = self.cfg.schedule.params(inp.vx_mps, inp.mu);
         let np = params.np.clamp(self.cfg.nc, self.np_max);
         let proj = self.path.project(inp.x_m, inp.y_m, self.s_hint);
         self.s_hint = Some(proj.point.s);

@@ -28,11 +28,14 @@ impl Ampc {
         self.steps += 1;
         let mut out = AmpcOutput {
             delta_rad: self.u_prev,
-            params: self.cfg.schedule.params(if inp.vx_mps.is_finite() {
-                inp.vx_mps
-            } else {
-                0.0
-            }),
+            params: self.cfg.schedule.params(
+                if inp.vx_mps.is_finite() {
+                    inp.vx_mps
+                } else {
+                    0.0
+                },
+                inp.mu,
+            ),
             status: SolverStatus::InvalidInput,
             iterations: 0,
             slack: 0.0,

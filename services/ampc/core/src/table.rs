@@ -11,7 +11,7 @@ pub const NP_MAX: usize = 75;
 pub const QY_MIN: f64 = 2.0;
 
 /// The weights and horizon of one MPC step.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MpcParams {
     pub np: usize,
     pub q_y: f64,

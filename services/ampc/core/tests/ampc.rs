@@ -234,7 +234,7 @@ fn update_and_resolve_equals_a_fresh_solver() {
 #[test]
 fn the_table_returns_the_papers_points_and_clamps_outside() {
     let c = cfg("ampc_paper.toml");
-    let Schedule::Adaptive { points } = &c.schedule else {
+    let Schedule::Adaptive { points, .. } = &c.schedule else {
         panic!("adaptive")
     };
     let table = AmpcTable {
@@ -289,8 +289,8 @@ fn fixed_baselines_equal_the_table_and_share_the_common_settings() {
     ] {
         let f = cfg(name);
         assert_eq!(
-            f.schedule.params(0.0),
-            a.schedule.params(kmh / 3.6),
+            f.schedule.params(0.0, 0.6),
+            a.schedule.params(kmh / 3.6, 0.6),
             "{name}"
         );
         let common = |c: &MpcConfig| {
@@ -402,6 +402,60 @@ fn a_table_whose_speeds_do_not_increase_is_a_config_error() {
         parse_toml::<MpcConfig>(&bad, std::path::Path::new("ampc.toml")).is_err(),
         "Qy < 2"
     );
+}
+
+/// The speed × μ table (issue 19): each road's rows at its μ, interpolated between two roads,
+/// held beyond the lowest and highest; refused with a repeated μ, a bad row or too many roads.
+#[test]
+fn the_speed_by_mu_table_interpolates_between_roads_and_holds_beyond_them() {
+    let text = std::fs::read_to_string(config_dir().join("ampc.toml")).unwrap();
+    let with_roads =
+        format!("{text}\n[[schedule.roads]]\nmu = 0.3\npoints = [[5.0, 40, 2.0, 3000.0]]\n");
+    let c = parse_toml::<MpcConfig>(&with_roads, std::path::Path::new("ampc.toml")).unwrap();
+    let own = cfg("ampc.toml");
+    let v = 62.0 / 3.6;
+    // the file's own table (μ 0.6 by default) at 0.6 and above, the road's at 0.3 and below
+    assert_eq!(c.schedule.params(v, 0.6), own.schedule.params(v, 0.6));
+    assert_eq!(c.schedule.params(v, 0.9), own.schedule.params(v, 0.6));
+    let low = c.schedule.params(v, 0.3);
+    assert_eq!((low.np, low.q_y, low.r_delta), (40, 2.0, 3000.0));
+    assert_eq!(c.schedule.params(v, 0.1), low);
+    // half way: the mean of the two, N_p rounded
+    let (a, m) = (own.schedule.params(v, 0.6), c.schedule.params(v, 0.45));
+    assert_eq!(m.np, ((a.np + 40) as f64 / 2.0).round() as usize);
+    assert!((m.q_y - (a.q_y + 2.0) / 2.0).abs() < 1e-9);
+    assert!((m.r_delta - (a.r_delta + 3000.0) / 2.0).abs() < 1e-9);
+    assert_eq!(c.schedule.np_max(), 40.max(own.schedule.np_max()));
+    // a μ that is not a number: the file's own road
+    assert_eq!(c.schedule.params(v, f64::NAN), a);
+    let err = |t: &str| {
+        parse_toml::<MpcConfig>(t, std::path::Path::new("ampc.toml"))
+            .unwrap_err()
+            .to_string()
+    };
+    let twice = with_roads.replace("mu = 0.3", "mu = 0.6");
+    assert!(
+        err(&twice).contains("schedule.roads[0].mu"),
+        "{}",
+        err(&twice)
+    );
+    let bad_row = with_roads.replace("[[5.0, 40, 2.0, 3000.0]]", "[[5.0, 40, 1.0, 3000.0]]");
+    assert!(
+        err(&bad_row).contains("schedule.roads[0]"),
+        "{}",
+        err(&bad_row)
+    );
+    let short = with_roads.replace("[[5.0, 40, 2.0, 3000.0]]", "[[5.0, 5, 2.0, 3000.0]]");
+    assert!(err(&short).contains("Np < nc"), "{}", err(&short));
+    let many: String = (0..17)
+        .map(|i| {
+            format!(
+                "\n[[schedule.roads]]\nmu = {}\npoints = [[5.0, 40, 2.0, 3000.0]]\n",
+                0.1 + 0.01 * f64::from(i)
+            )
+        })
+        .collect();
+    assert!(err(&format!("{text}{many}")).contains("at most 16"));
 }
 
 fn dlc_points() -> Vec<[f64; 2]> {

@@ -74,6 +74,9 @@ pub struct Variant {
     pub road: Option<ddev_plant::Friction>,
     /// The road μ the controllers assume (default: the road's own).
     pub assumed_mu: Option<f64>,
+    /// The controllers' μ from the friction filter, starting at the assumed μ (default: no).
+    #[serde(default)]
+    pub estimate_mu: bool,
 }
 
 /// `[[delta]]`: a ΔRMS row, (RMS_other − RMS_first)/RMS_other·100 (positive: `first` better).
@@ -182,6 +185,7 @@ fn mismatch(v: &Variant) -> ddev_sim::Mismatch {
         yaw_inertia_scale: v.plant_yaw_inertia_scale,
         cornering_scale: v.plant_cornering_scale,
         assumed_mu: v.assumed_mu,
+        estimate_mu: v.estimate_mu,
     }
 }
 

@@ -22,6 +22,8 @@ enum When {
     AnyDyc,
     /// A variant on the estimated state.
     AnyEstimate,
+    /// A variant whose μ comes from the friction filter.
+    AnyFriction,
 }
 
 /// The reference line of a chart, drawn from the first variant's rows.
@@ -144,6 +146,15 @@ const CHARTS: &[Chart] = &[
         when: When::AnyEstimate,
     },
     Chart {
+        file: "mu_estimate_error.png",
+        caption: "Road friction the controllers use − the road's (friction filter)",
+        y_label: "μ error",
+        y: |r| r.mu_used - r.plant.state.mu,
+        reference: Reference::None,
+        thresholds: Thresholds::None,
+        when: When::AnyFriction,
+    },
+    Chart {
         file: "ampc_np.png",
         caption: "Prediction horizon",
         y_label: "N_p",
@@ -219,6 +230,7 @@ pub fn draw(
     };
     let any_dyc = outcomes.iter().any(|o| o.variant.dyc);
     let any_estimate = outcomes.iter().any(|o| o.summary.estimation.is_some());
+    let any_friction = outcomes.iter().any(|o| o.summary.friction.is_some());
     let intervention = outcomes.iter().find_map(|o| o.intervention);
     let labels: Vec<String> = outcomes.iter().map(strike_label).collect();
     // a path is Y over X whatever the experiment's abscissa
@@ -234,6 +246,7 @@ pub fn draw(
             When::Always => true,
             When::AnyDyc => any_dyc,
             When::AnyEstimate => any_estimate,
+            When::AnyFriction => any_friction,
         };
         if !wanted {
             continue;

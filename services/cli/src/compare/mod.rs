@@ -10,12 +10,17 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use ddev_sim::{SimRow, Summary};
-use ddev_vehicle::config::load_toml;
+use ddev_vehicle::config::parse_toml;
+use serde::{Deserialize, Serialize};
 
+use crate::shard::{self, Exact, Shard};
 use crate::sim;
 use experiment::{Experiment, Variant, setup_for};
 
-#[derive(clap::Args)]
+/// The command's name in a shard file.
+pub const COMMAND: &str = "compare";
+
+#[derive(clap::Args, Clone, Serialize, Deserialize)]
 pub struct Args {
     /// Experiment TOML (configs/experiments/*.toml).
     pub experiment: PathBuf,
@@ -24,7 +29,21 @@ pub struct Args {
     pub out: Option<PathBuf>,
     /// Run the variants one after the other instead of in parallel (same results).
     #[arg(long)]
+    #[serde(skip)]
     pub serial: bool,
+    /// Run only part I (from 0) of N of the variants and write their runs to
+    /// `<out>/compare.shard-I-of-N.json`; `ddev merge` writes the CSVs, figures and report.
+    #[arg(long)]
+    #[serde(skip)]
+    pub shard: Option<Shard>,
+}
+
+/// What a shard file keeps of the study: the arguments as given, and the experiment's text
+/// (the merge draws from it, and shards of differing experiment files do not merge).
+#[derive(Serialize, Deserialize)]
+struct Study {
+    args: Args,
+    experiment_toml: String,
 }
 
 /// One variant's run.
@@ -38,21 +57,95 @@ struct Outcome {
     intervention: Option<ddev_dyc::InterventionConfig>,
 }
 
+/// An [`Outcome`] without its variant (the experiment names it): a shard file's result.
+type Ran = (
+    Summary,
+    Vec<SimRow>,
+    Option<ddev_vehicle::path::cones::ConeScore>,
+    Option<ddev_dyc::InterventionConfig>,
+);
+
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let exp: Experiment = load_toml(&args.experiment)?;
+    let text = std::fs::read_to_string(&args.experiment)
+        .with_context(|| format!("{}: cannot read", args.experiment.display()))?;
+    let exp: Experiment = parse_toml(&text, &args.experiment)?;
     let exp_dir = args.experiment.parent().unwrap_or(Path::new("."));
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out").join(&exp.name));
+    let out = out_dir(args, &exp);
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     println!("ddev compare: {} — {}", exp.name, exp.title);
-    let outcomes = run_variants(&exp, exp_dir, &out, args.serial)?;
-    let table = report::table_markdown(&exp, &outcomes);
+    let mine = Shard::select(args.shard, exp.variant.len());
+    // a shard's rows go to its file; the merge writes the CSVs
+    let csv_dir = args.shard.is_none().then_some(out.as_path());
+    let outcomes = run_variants(&exp, exp_dir, csv_dir, args.serial, &mine)?;
+    match args.shard {
+        Some(s) => {
+            let study = Study {
+                args: Args {
+                    shard: None,
+                    serial: false,
+                    ..args.clone()
+                },
+                experiment_toml: text,
+            };
+            let results = mine
+                .into_iter()
+                .zip(outcomes)
+                .map(|(j, o)| (j, Exact((o.summary, o.rows, o.cones, o.intervention))))
+                .collect();
+            shard::write(&out, COMMAND, s, exp.variant.len(), &study, results)?;
+            Ok(())
+        }
+        None => report(args, &exp, &out, &outcomes),
+    }
+}
+
+/// The CSVs, figures and report of an experiment run in shards, from their files.
+pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
+    let (mut study, ran): (Study, Vec<Exact<Ran>>) = shard::read_all(files, COMMAND)?;
+    if out.is_some() {
+        study.args.out = out;
+    }
+    let exp: Experiment = parse_toml(&study.experiment_toml, &study.args.experiment)?;
+    anyhow::ensure!(
+        ran.len() == exp.variant.len(),
+        "the shards hold {} runs, their experiment has {} variants",
+        ran.len(),
+        exp.variant.len()
+    );
+    let out = out_dir(&study.args, &exp);
+    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+    println!("ddev merge: {} — {}", exp.name, exp.title);
+    let outcomes: Vec<Outcome> = exp
+        .variant
+        .iter()
+        .zip(ran)
+        .map(|(v, Exact((summary, rows, cones, intervention)))| Outcome {
+            variant: v.clone(),
+            summary,
+            rows,
+            cones,
+            intervention,
+        })
+        .collect();
+    for o in &outcomes {
+        sim::write_csv(&out.join(format!("{}.csv", o.variant.label)), &o.rows)?;
+    }
+    report(&study.args, &exp, &out, &outcomes)
+}
+
+fn out_dir(args: &Args, exp: &Experiment) -> PathBuf {
+    args.out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&exp.name))
+}
+
+/// The paper's table (printed), the figures and `report.md` of the outcomes.
+fn report(args: &Args, exp: &Experiment, out: &Path, outcomes: &[Outcome]) -> anyhow::Result<()> {
+    let table = report::table_markdown(exp, outcomes);
     println!("\n{table}");
-    let figures = figures::draw(&exp, &outcomes, &out)?;
+    let figures = figures::draw(exp, outcomes, out)?;
     let report_path = out.join("report.md");
-    let text = report::report_markdown(&args.experiment, &exp, &outcomes, &table, &figures);
+    let text = report::report_markdown(&args.experiment, exp, outcomes, &table, &figures);
     std::fs::write(&report_path, text)
         .with_context(|| format!("{}: cannot write", report_path.display()))?;
     println!(
@@ -64,16 +157,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Every variant's closed loop (in parallel unless `serial`: independent, deterministic runs
-/// give the same results either way), each written as `<label>.csv`, with a progress bar and
-/// a line per variant.
+/// The closed loops of the variants `mine` (in parallel unless `serial`: independent,
+/// deterministic runs give the same results either way), each written as `<label>.csv` into
+/// `csv_dir` when given, with a progress bar and a line per variant.
 fn run_variants(
     exp: &Experiment,
     exp_dir: &Path,
-    out: &Path,
+    csv_dir: Option<&Path>,
     serial: bool,
+    mine: &[usize],
 ) -> anyhow::Result<Vec<Outcome>> {
-    let bar = indicatif::ProgressBar::new(exp.variant.len() as u64);
+    let bar = indicatif::ProgressBar::new(mine.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "  {bar:30} {pos}/{len} variants  {elapsed}  {msg}",
@@ -84,8 +178,8 @@ fn run_variants(
         let setup = setup_for(exp_dir, exp, v)?;
         let (params, course) = (setup.params.clone(), setup.scenario.path.clone());
         let intervention = setup.dyc_enabled.then_some(setup.dyc.intervention);
-        let csv = out.join(format!("{}.csv", v.label));
-        let (summary, rows, wall) = sim::run_variant(setup, Some(&csv))?;
+        let csv = csv_dir.map(|d| d.join(format!("{}.csv", v.label)));
+        let (summary, rows, wall) = sim::run_variant(setup, csv.as_deref())?;
         let cones = ddev_sim::cone_score(&params, &course, &rows);
         bar.inc(1);
         bar.set_message(v.label.clone());
@@ -100,11 +194,12 @@ fn run_variants(
             wall,
         ))
     };
+    let variants: Vec<&Variant> = mine.iter().filter_map(|&j| exp.variant.get(j)).collect();
     let results: Vec<anyhow::Result<(Outcome, f64)>> = if serial {
-        exp.variant.iter().map(run_one).collect()
+        variants.into_iter().map(run_one).collect()
     } else {
         use rayon::prelude::*;
-        exp.variant.par_iter().map(run_one).collect()
+        variants.into_par_iter().map(run_one).collect()
     };
     bar.finish_and_clear();
     let mut outcomes = Vec::with_capacity(results.len());
@@ -113,7 +208,7 @@ fn run_variants(
         println!(
             "  [{}/{}] {:<14} {:.1} s simulated in {:.2} s ({:.0}x real time)",
             i + 1,
-            exp.variant.len(),
+            mine.len(),
             o.variant.label,
             o.summary.duration_s,
             wall,

@@ -50,6 +50,32 @@ pub fn estimation_markdown(outcomes: &[Outcome]) -> String {
     t
 }
 
+/// The road μ each variant's controllers used against the road's, and what the friction
+/// filter made of it (variants with `estimate_mu`).
+pub fn friction_markdown(outcomes: &[Outcome]) -> String {
+    let mut t = String::from(
+        "| variant | μ used − road's, RMS | filter's μ − road's, RMS | at the end | filter confident from (s) |\n|---|---|---|---|---|\n",
+    );
+    for o in outcomes {
+        let s = &o.summary;
+        let _ = write!(t, "| {} | {:.3} |", o.variant.label, s.rms_mu_error);
+        match &s.friction {
+            Some(f) => {
+                let from = f
+                    .confident_from_s
+                    .map_or("never".to_string(), |t| format!("{t:.2}"));
+                let _ = writeln!(
+                    t,
+                    " {:.3} | {:+.3} | {from} |",
+                    f.rms_estimate_error, f.final_estimate_error
+                );
+            }
+            None => t.push_str(" – | – | – |\n"),
+        }
+    }
+    t
+}
+
 pub fn table_markdown(exp: &Experiment, outcomes: &[Outcome]) -> String {
     let mut t = String::new();
     let _ = write!(t, "| algorithm |");
@@ -169,6 +195,9 @@ pub fn report_markdown(
     let _ = writeln!(report);
     if outcomes.iter().any(|o| o.summary.estimation.is_some()) {
         let _ = writeln!(report, "{}", estimation_markdown(outcomes));
+    }
+    if outcomes.iter().any(|o| o.summary.friction.is_some()) {
+        let _ = writeln!(report, "{}", friction_markdown(outcomes));
     }
     for (file, caption) in figures {
         let _ = writeln!(report, "![{caption}]({file})\n");

@@ -57,5 +57,8 @@ pub fn sim_row(
             None => ampc.lateral_error_m,
         },
         estimate,
+        mu_used: read.mu,
+        // the processes' stack has no friction filter (a simulation's `estimate_mu`)
+        friction: None,
     }
 }

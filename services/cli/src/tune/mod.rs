@@ -7,8 +7,10 @@
 //! lowest lateral error ([`choose`]). The
 //! report puts the paper's point at each speed (the base file's table) beside the choice, on
 //! the training runs and on the held-out one. The paper's limits hold: N_p ≤ 75, Q_y ≥ 2, and
-//! the table is held below its first speed (≥ 5 km/h). `--shard I/N` runs part of the grid;
-//! `ddev merge` picks the best points of the N shards' files.
+//! the table is held below its first speed (≥ 5 km/h). `--mu` builds one table per road μ
+//! (the controllers told it), a schedule over speed and μ (issue 19's friction-aware AMPC).
+//! `--shard I/N` runs part of the grid; `ddev merge` picks the best points of the N shards'
+//! files.
 
 mod objective;
 
@@ -45,6 +47,12 @@ pub struct Args {
     /// embedded double lane change on mu = 0.6.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
+    /// Road friction coefficients, one table each, the controllers told the road's μ: the
+    /// first is the file's own `points`, the others `[[schedule.roads]]` (default: the
+    /// scenario's road alone).
+    #[arg(long, value_delimiter = ',')]
+    #[serde(default)]
+    pub mu: Vec<f64>,
     /// MPC file whose common settings the table inherits (default: the embedded ampc_paper.toml).
     #[arg(long)]
     pub base: Option<PathBuf>,
@@ -58,8 +66,11 @@ pub struct Args {
     pub shard: Option<Shard>,
 }
 
-/// One grid point: speed (km/h), N_p, Q_y, R_Δδ.
-type GridPoint = (f64, usize, f64, f64);
+/// One grid point: the road (an index of [`Study::roads`]), speed (km/h), N_p, Q_y, R_Δδ.
+type GridPoint = (usize, f64, usize, f64, f64);
+
+/// At most this many roads (`--mu`), as a table file holds.
+const ROADS_MAX: usize = ddev_ampc::config::ROADS_MAX + 1;
 
 /// Points whose objective is within this fraction of the best at a speed count as equally
 /// good; the one nearest to the row below is kept.
@@ -72,8 +83,12 @@ type Outcome = Result<Vec<Scored>, String>;
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let study = Study::new(args)?;
     let mine = Shard::select(args.shard, study.jobs.len());
-    let which: Vec<GridPoint> = mine.iter().map(|j| study.jobs[*j]).collect();
-    let outcomes = run_grid(&study.base, &which);
+    let which: Vec<GridPoint> = mine
+        .iter()
+        .filter_map(|j| study.jobs.get(*j))
+        .copied()
+        .collect();
+    let outcomes = run_grid(&study.roads, &which);
     match args.shard {
         Some(s) => {
             let given = Args {
@@ -105,10 +120,12 @@ pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
     study.report(&args, &outcomes)
 }
 
-/// The base set-up, its MPC file's text and the grid of a run of `ddev tune-ampc`.
+/// The base set-up, its MPC file's text, the roads and the grid of a run of `ddev tune-ampc`.
 struct Study {
     base: SimSetup,
     base_text: String,
+    /// Per road: its μ (None: the scenario's own road) and the base set-up on it.
+    roads: Vec<(Option<f64>, SimSetup)>,
     jobs: Vec<GridPoint>,
 }
 
@@ -128,16 +145,35 @@ impl Study {
                 .with_context(|| format!("{}: cannot read", p.display()))?,
             None => embedded::AMPC_PAPER.1.to_string(),
         };
-        let jobs = grid(args, base.mpc.nc);
+        let roads: Vec<(Option<f64>, SimSetup)> = if args.mu.is_empty() {
+            vec![(None, base.clone())]
+        } else {
+            args.mu
+                .iter()
+                .map(|&mu| {
+                    let mut s = base.clone();
+                    s.scenario.friction = ddev_plant::Friction::Uniform { mu };
+                    (Some(mu), s)
+                })
+                .collect()
+        };
+        let jobs = grid(args, roads.len(), base.mpc.nc);
+        let per_table = jobs.len() / (args.speeds.len() * roads.len()).max(1);
         println!(
-            "ddev tune-ampc: {} speeds x {} parameter sets = {} closed-loop runs",
+            "ddev tune-ampc: {} speeds x {} parameter sets{} = {} closed-loop runs",
             args.speeds.len(),
-            jobs.len() / args.speeds.len().max(1),
+            per_table,
+            if args.mu.is_empty() {
+                String::new()
+            } else {
+                format!(" x {} roads (mu {:?})", roads.len(), args.mu)
+            },
             jobs.len()
         );
         Ok(Self {
             base,
             base_text,
+            roads,
             jobs,
         })
     }
@@ -151,6 +187,38 @@ impl Study {
             Manoeuvre::TRAINING.map(Manoeuvre::label).join(", "),
             Manoeuvre::HELD_OUT.label()
         );
+        let mut tables: Vec<(Option<f64>, Vec<[f64; 4]>)> = Vec::new();
+        for (road, (mu, base)) in self.roads.iter().enumerate() {
+            if let Some(mu) = mu {
+                println!("\nroad mu = {mu} (the controllers told it):");
+            }
+            let first = tables.first().map(|t| t.1.as_slice());
+            let rows = self.table(&args.speeds, (road, *mu, base), first, &family, outcomes)?;
+            tables.push((*mu, rows));
+        }
+        let text = table_text(args, &self.base_text, &tables);
+        // the written file must load as a controller config
+        let _: ddev_ampc::MpcConfig = ddev_vehicle::config::parse_toml(&text, &args.out)
+            .context("the tuned table does not validate")?;
+        if let Some(dir) = args.out.parent() {
+            std::fs::create_dir_all(dir).ok();
+        }
+        std::fs::write(&args.out, text)
+            .with_context(|| format!("{}: cannot write", args.out.display()))?;
+        println!("  table {}", args.out.display());
+        Ok(())
+    }
+
+    /// The chosen rows of road `road` (of `mu`, its base set-up `base`), printed beside the
+    /// paper's; `first`: the first road's rows, which the others keep near (smooth over μ).
+    fn table(
+        &self,
+        speeds: &[f64],
+        (road, mu, base): (usize, Option<f64>, &SimSetup),
+        first: Option<&[[f64; 4]]>,
+        family: &Family,
+        outcomes: &[Outcome],
+    ) -> anyhow::Result<Vec<[f64; 4]>> {
         let head = format!(
             "| speed (km/h) | Np | Qy | R_delta | {} | J | paper's point | its J | held out: J | paper's |",
             Manoeuvre::TRAINING
@@ -160,14 +228,15 @@ impl Study {
         let columns = head.matches('|').count() - 1;
         println!("{head}\n|{}", "---|".repeat(columns));
         let mut points: Vec<[f64; 4]> = Vec::new();
-        for &kmh in &args.speeds {
-            let below = points.last().copied();
-            let Some((p, runs)) = choose(kmh, below, &self.jobs, outcomes)? else {
+        for &kmh in speeds {
+            let beside = first.and_then(|rows| rows.iter().find(|r| r[0] == kmh));
+            let near: Vec<[f64; 4]> = points.last().into_iter().chain(beside).copied().collect();
+            let Some((p, runs)) = choose(road, kmh, &near, &self.jobs, outcomes)? else {
                 continue;
             };
-            let paper = self.base.mpc.schedule.params(kmh / 3.6);
+            let paper = self.base.mpc.schedule.params(kmh / 3.6, mu.unwrap_or(0.6));
             let paper_runs = with_schedule(
-                &self.base,
+                base,
                 Schedule::Fixed {
                     np: paper.np,
                     q_y: paper.q_y,
@@ -175,7 +244,7 @@ impl Study {
                 },
             );
             let mine_runs = with_schedule(
-                &self.base,
+                base,
                 Schedule::Fixed {
                     np: p[1] as usize,
                     q_y: p[2],
@@ -218,17 +287,7 @@ impl Study {
         {
             points.insert(0, [5.0, first[1], first[2], first[3]]);
         }
-        let text = table_text(args, &self.base_text, &points);
-        // the written file must load as a controller config
-        let _: ddev_ampc::MpcConfig = ddev_vehicle::config::parse_toml(&text, &args.out)
-            .context("the tuned table does not validate")?;
-        if let Some(dir) = args.out.parent() {
-            std::fs::create_dir_all(dir).ok();
-        }
-        std::fs::write(&args.out, text)
-            .with_context(|| format!("{}: cannot write", args.out.display()))?;
-        println!("  table {}", args.out.display());
-        Ok(())
+        Ok(points)
     }
 }
 
@@ -257,18 +316,29 @@ fn check_grid(args: &Args) -> anyhow::Result<()> {
         args.r_delta.iter().all(|r| *r > 0.0),
         "--r-delta: allowed > 0"
     );
+    anyhow::ensure!(
+        args.mu.iter().all(|m| (0.05..=1.5).contains(m)) && args.mu.len() <= ROADS_MAX,
+        "--mu: allowed at most {ROADS_MAX} values in 0.05..1.5"
+    );
+    let mut mus = args.mu.clone();
+    mus.sort_by(f64::total_cmp);
+    mus.dedup();
+    anyhow::ensure!(mus.len() == args.mu.len(), "--mu: a value twice");
     Ok(())
 }
 
-/// Every grid point of every speed, with N_p no shorter than the control horizon `nc`.
-fn grid(args: &Args, nc: usize) -> Vec<GridPoint> {
+/// Every grid point of every speed on each of `roads` roads, with N_p no shorter than the
+/// control horizon `nc`.
+fn grid(args: &Args, roads: usize, nc: usize) -> Vec<GridPoint> {
     let mut jobs = Vec::new();
-    for &kmh in &args.speeds {
-        for &np in &args.np {
-            for &q_y in &args.q_y {
-                for &r in &args.r_delta {
-                    if np >= nc {
-                        jobs.push((kmh, np, q_y, r));
+    for road in 0..roads {
+        for &kmh in &args.speeds {
+            for &np in &args.np {
+                for &q_y in &args.q_y {
+                    for &r in &args.r_delta {
+                        if np >= nc {
+                            jobs.push((road, kmh, np, q_y, r));
+                        }
                     }
                 }
             }
@@ -279,7 +349,7 @@ fn grid(args: &Args, nc: usize) -> Vec<GridPoint> {
 
 /// Each grid point as a fixed LTV MPC on the training manoeuvres at its speed, in parallel
 /// with a progress bar.
-fn run_grid(base: &SimSetup, jobs: &[GridPoint]) -> Vec<Outcome> {
+fn run_grid(roads: &[(Option<f64>, SimSetup)], jobs: &[GridPoint]) -> Vec<Outcome> {
     let bar = indicatif::ProgressBar::new(jobs.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -287,11 +357,17 @@ fn run_grid(base: &SimSetup, jobs: &[GridPoint]) -> Vec<Outcome> {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    // one set of paths for every run (only the speed and the MPC change): built once
-    let family = Family::new(base);
+    // one set of paths for every run (only the road, the speed and the MPC change): built once
+    let Some((_, first)) = roads.first() else {
+        return Vec::new();
+    };
+    let family = Family::new(first);
     let results = jobs
         .par_iter()
-        .map(|&(kmh, np, q_y, r_delta)| {
+        .map(|&(road, kmh, np, q_y, r_delta)| {
+            let Some((_, base)) = roads.get(road) else {
+                return Err(format!("no road {road}"));
+            };
             let s = with_schedule(base, Schedule::Fixed { np, q_y, r_delta });
             let out = Manoeuvre::TRAINING
                 .iter()
@@ -305,20 +381,22 @@ fn run_grid(base: &SimSetup, jobs: &[GridPoint]) -> Vec<Outcome> {
     results
 }
 
-/// The point kept at speed `kmh`: of the points within [`NEAR_BEST`] of the lowest summed
-/// objective, the one nearest to `below` (the row chosen at the next lower speed) in log N_p,
-/// log Q_y, log R_Δδ; equally near (at the first row: all), the lowest summed lateral error —
+/// The point kept at speed `kmh` on road `road`: of the points within [`NEAR_BEST`] of the
+/// lowest summed objective, the one nearest to the rows `near` (the row chosen at the next
+/// lower speed, and on a second road the first road's row at this speed) in log N_p, log Q_y,
+/// log R_Δδ; equally near (at the first row: all), the lowest summed lateral error —
 /// at low speed J is flat (β there is the kinematic sideslip, the same for every point) and
 /// the path is what the paper's table is for. Returns `[kmh, Np, Qy, R_delta]` and its runs.
 fn choose(
+    road: usize,
     kmh: f64,
-    below: Option<[f64; 4]>,
+    near: &[[f64; 4]],
     jobs: &[GridPoint],
     outcomes: &[Outcome],
 ) -> anyhow::Result<Option<([f64; 4], Vec<Scored>)>> {
     let mut at_speed = Vec::new();
-    for ((v, np, q, r), res) in jobs.iter().zip(outcomes) {
-        if *v == kmh {
+    for ((on, v, np, q, r), res) in jobs.iter().zip(outcomes) {
+        if *on == road && *v == kmh {
             let runs = res.as_ref().map_err(|e| anyhow::anyhow!("{e}"))?;
             let j: f64 = runs.iter().map(|s| s.j).sum();
             at_speed.push(([kmh, *np as f64, *q, *r], j, runs));
@@ -328,9 +406,10 @@ fn choose(
         return Ok(None);
     };
     let lateral = |runs: &[Scored]| runs.iter().map(|s| s.rms_lateral_error_m).sum::<f64>();
-    let distance = |p: &[f64; 4]| match below {
-        Some(b) => (1..4).map(|i| (p[i] / b[i]).ln().powi(2)).sum::<f64>(),
-        None => 0.0,
+    let distance = |p: &[f64; 4]| {
+        near.iter()
+            .map(|b| (1..4).map(|i| (p[i] / b[i]).ln().powi(2)).sum::<f64>())
+            .sum::<f64>()
     };
     let chosen = at_speed
         .iter()
@@ -342,8 +421,9 @@ fn choose(
         });
     Ok(chosen.map(|(p, _, runs)| (*p, runs.to_vec())))
 }
-/// The AMPC table config: the base file's common settings, then the schedule's points.
-fn table_text(args: &Args, base_text: &str, points: &[[f64; 4]]) -> String {
+/// The AMPC table config: the base file's common settings, then the schedule's points (the
+/// first road's), then the other roads' tables.
+fn table_text(args: &Args, base_text: &str, tables: &[(Option<f64>, Vec<[f64; 4]>)]) -> String {
     let common = base_text
         .split("\n[schedule]")
         .next()
@@ -365,6 +445,13 @@ fn table_text(args: &Args, base_text: &str, points: &[[f64; 4]]) -> String {
         NEAR_BEST * 100.0,
         Manoeuvre::HELD_OUT.label()
     );
+    if tables.len() > 1 {
+        let _ = writeln!(
+            text,
+            "# On the other roads also nearest to the first road's row at the same speed (smooth\n\
+             # over mu)."
+        );
+    }
     let _ = writeln!(
         text,
         "# Grid: Np {:?}, Qy {:?}, R_delta {:?}.",
@@ -372,13 +459,34 @@ fn table_text(args: &Args, base_text: &str, points: &[[f64; 4]]) -> String {
     );
     let _ = writeln!(text, "name = \"ampc\"");
     let _ = writeln!(text, "{}", common.trim_end());
+    let rows = |text: &mut String, points: &[[f64; 4]]| {
+        for p in points {
+            let _ = writeln!(text, "  [{:.1}, {}, {:.1}, {:.1}],", p[0], p[1], p[2], p[3]);
+        }
+        let _ = writeln!(text, "]");
+    };
     let _ = writeln!(
         text,
-        "\n[schedule]\nkind = \"adaptive\"\n# [speed_kmh, Np, Qy, R_delta]; held outside the first and last rows.\npoints = ["
+        "\n[schedule]\nkind = \"adaptive\"\n# [speed_kmh, Np, Qy, R_delta]; held outside the first and last rows."
     );
-    for p in points {
-        let _ = writeln!(text, "  [{:.1}, {}, {:.1}, {:.1}],", p[0], p[1], p[2], p[3]);
+    let Some(((first_mu, first), others)) = tables.split_first() else {
+        return text;
+    };
+    if let Some(mu) = first_mu {
+        let _ = writeln!(
+            text,
+            "# One table per road mu (the controllers told it); between two, interpolated.\nmu = {mu}"
+        );
     }
-    let _ = writeln!(text, "]");
+    let _ = writeln!(text, "points = [");
+    rows(&mut text, first);
+    for (mu, points) in others {
+        let _ = writeln!(
+            text,
+            "\n[[schedule.roads]]\nmu = {}\npoints = [",
+            mu.unwrap_or(0.6)
+        );
+        rows(&mut text, points);
+    }
     text
 }

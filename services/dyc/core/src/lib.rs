@@ -26,6 +26,7 @@ use nalgebra::Matrix2;
 use serde::Deserialize;
 
 use ddev_vehicle::config::{FieldError, Validate, check_positive, check_range};
+use ddev_vehicle::params::LoadTransfer;
 use ddev_vehicle::two_dof::TwoDof;
 use ddev_vehicle::{GRAVITY_MPS2, SpeedProfile, State, VehicleParams};
 
@@ -157,7 +158,7 @@ impl DycInput {
 }
 
 /// Outcome of one tick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum DycStatus {
     Ok,
     /// v_x below `min_speed_mps`: M_z = 0, speed control still acts.
@@ -167,7 +168,7 @@ pub enum DycStatus {
 }
 
 /// Output of one tick.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DycOutput {
     pub fx_n: f64,
     /// Applied yaw moment (LQR × ramp factor, limited), N m.
@@ -245,7 +246,10 @@ impl Dyc {
             params: params.clone(),
             period_s,
             schedule,
-            intervention: Intervention::new(cfg.intervention),
+            intervention: Intervention::new(cfg.intervention).following_mu(
+                LoadTransfer::new(params).static_loads_n()[2],
+                params.tire.cornering_stiffness_rear_n_per_rad,
+            ),
             speed: SpeedController::new(cfg.speed, params.chassis.mass_kg),
             fallback: SteeringFallback::new(params, cfg.fallback, &cfg.lqr, period_s)?,
         })
@@ -397,7 +401,7 @@ impl Dyc {
         out.yaw_rate_error_radps = inp.yaw_rate_radps - r_d;
         out.phase_plane = self
             .intervention
-            .phase_plane(inp.beta_rad, inp.beta_rate_radps);
+            .phase_plane(inp.beta_rad, inp.beta_rate_radps, inp.mu);
         out.k_ff = out.gains.k_ff(gain);
     }
 
@@ -411,8 +415,8 @@ impl Dyc {
         );
         let state = self.intervention.update(
             inp.yaw_rate_radps - r_d,
-            inp.beta_rad,
-            inp.beta_rate_radps,
+            (inp.beta_rad, inp.beta_rate_radps),
+            inp.mu,
             self.period_s,
         );
         let mz_cap = self.moment_cap_nm(inp.mu);

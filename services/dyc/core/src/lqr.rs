@@ -116,7 +116,7 @@ pub fn lyapunov(ac: &Matrix2<f64>, c: &Matrix2<f64>) -> Option<Matrix2<f64>> {
 }
 
 /// The gains of the control law above.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LqrGains {
     /// K = R⁻¹BᵀP (M_z = −K ξ), per [β, φ̇].
     pub k: [f64; 2],

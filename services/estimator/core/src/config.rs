@@ -13,6 +13,9 @@ pub struct EstimatorConfig {
     pub gate: Gate,
     pub timeout: Timeout,
     pub limits: Limits,
+    /// The road friction filter ([`crate::friction`]); default when the file has none.
+    #[serde(default)]
+    pub friction: crate::friction::FrictionConfig,
 }
 
 /// 1σ of each measurement, as the filter models it.
@@ -114,6 +117,7 @@ impl Validate for EstimatorConfig {
         ] {
             check_positive(f, v, max)?;
         }
+        self.friction.validate().map_err(|e| e.within("friction"))?;
         if self.gate.wheel_reset_ticks == 0 {
             return Err(FieldError::new(
                 "gate.wheel_reset_ticks",

@@ -17,6 +17,7 @@
 //! Pure and deterministic; no allocation after [`Estimator::new`].
 
 pub mod config;
+pub mod friction;
 pub mod lateral;
 pub mod model;
 pub mod pose;

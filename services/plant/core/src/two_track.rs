@@ -51,7 +51,7 @@ pub struct Commands {
 
 /// Everything a user or a controller reads off the plant at one instant: the vehicle's
 /// [`State`] (every part valid, μ the mean of the wheels') and what each wheel does.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlantOutputs {
     pub state: State,
     pub wheels: WheelOutputs,
@@ -66,7 +66,7 @@ impl PlantOutputs {
 }
 
 /// What each wheel does (FL, FR, RL, RR), beyond the state's speeds and loads.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct WheelOutputs {
     pub motor_torque_nm: [f64; 4],
     pub slip_ratio: [f64; 4],

@@ -15,14 +15,14 @@ use crate::VehicleParams;
 pub const MAX_CONE_SPACING_M: f64 = 3.0;
 
 /// Which edge of its gate a cone marks (looking along +X).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Side {
     Left,
     Right,
 }
 
 /// One cone: where it stands, and which gate (0 entry, 1 offset lane, 2 exit) and edge.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Cone {
     pub x_m: f64,
     pub y_m: f64,
@@ -69,7 +69,7 @@ pub fn gate_cones(gates: &[Gate]) -> Vec<Cone> {
 
 /// The body's outline about the CG: a rectangle `front_m` ahead, `rear_m` behind and
 /// `half_width_m` to each side, turned with the yaw angle.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Footprint {
     pub front_m: f64,
     pub rear_m: f64,
@@ -102,7 +102,7 @@ impl Footprint {
 /// A run's cone strikes so far: feed it the poses in time order. A run that drives past a
 /// gate outside its lane (the CG beyond the gate's edges within its length) strikes no cone
 /// of it but fails too: it missed the gate.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct ConeScore {
     footprint: Footprint,
     gates: Vec<Gate>,

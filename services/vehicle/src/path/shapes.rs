@@ -27,7 +27,7 @@ pub fn double_lane_change(x: f64) -> (f64, f64, f64) {
 }
 
 /// One gate of an ISO 3888 course: X range and lateral edges, m.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Gate {
     pub x_start: f64,
     pub x_end: f64,
