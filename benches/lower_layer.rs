@@ -124,6 +124,20 @@ fn main() {
         "DYC step + CARE every tick",
         fresh,
     );
+    // what B1, B2 following μ (issue 19, `design_mu`) costs: the same step with them fixed
+    let mut fixed_cfg = dcfg;
+    fixed_cfg.intervention.design_mu = None;
+    if let Ok(mut fixed) = Dyc::new(&params, fixed_cfg, 0.01) {
+        let f = measure(n, |i| {
+            black_box(fixed.step(black_box(&dins[i % dins.len()])));
+        });
+        report(
+            "DYC step (B1, B2 following mu)",
+            d,
+            "DYC step, B1, B2 fixed",
+            f,
+        );
+    }
 
     let mut crit = Criterion::default().configure_from_args();
     let mut g = crit.benchmark_group("lower_layer");
