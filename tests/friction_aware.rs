@@ -82,12 +82,13 @@ fn the_estimated_mu_reaches_the_tables_and_the_dyc_boundary() {
     let setup = support::setup("iso3888_1_62kmh_mu06.toml", "ampc.toml", true);
     let p = &setup.params;
     let rear = ddev_vehicle::params::LoadTransfer::new(p).static_loads_n()[2];
-    let i = ddev_dyc::Intervention::new(setup.dyc.intervention)
+    let mut i = ddev_dyc::Intervention::new(setup.dyc.intervention)
         .following_mu(rear, p.tire.cornering_stiffness_rear_n_per_rad);
     let mut scaled = 0;
     for r in &rows {
         let s = &r.plant.state;
-        let want = i.phase_plane(s.beta_rad, s.beta_rate_radps, r.mu_used);
+        i.set_road(r.mu_used);
+        let want = i.phase_plane(s.beta_rad, s.beta_rate_radps);
         assert!(
             (r.dyc.phase_plane - want).abs() <= 1e-12 * want.max(1.0),
             "t = {}",

@@ -58,6 +58,9 @@ pub struct Intervention {
     cfg: InterventionConfig,
     /// 3 F_z,r / C_r of the rear wheel (β_lim = atan of it times μ), when B₁, B₂ follow μ.
     rear_slide_per_mu: Option<f64>,
+    /// The road of the last [`Intervention::set_road`] and B₁, B₂'s factor on it (kept: μ
+    /// changes seldom, the two arc tangents are half the step's cost).
+    road: (f64, f64),
     active: bool,
     on_time_s: f64,
     factor: f64,
@@ -80,6 +83,7 @@ impl Intervention {
         Self {
             cfg,
             rear_slide_per_mu: None,
+            road: (f64::NAN, 1.0),
             active: false,
             on_time_s: 0.0,
             factor: 0.0,
@@ -105,9 +109,16 @@ impl Intervention {
         }
     }
 
-    /// |B₁β̇ + B₂β| of eq. 19 on a road of `mu`.
-    pub fn phase_plane(&self, beta: f64, beta_rate: f64, mu: f64) -> f64 {
-        self.boundary_scale(mu) * (self.cfg.b1_s * beta_rate + self.cfg.b2_per_rad * beta).abs()
+    /// The road from now on: B₁, B₂ of [`Intervention::phase_plane`] at its μ.
+    pub fn set_road(&mut self, mu: f64) {
+        if mu.to_bits() != self.road.0.to_bits() {
+            self.road = (mu, self.boundary_scale(mu));
+        }
+    }
+
+    /// |B₁β̇ + B₂β| of eq. 19 on the road of the last [`Intervention::set_road`].
+    pub fn phase_plane(&self, beta: f64, beta_rate: f64) -> f64 {
+        self.road.1 * (self.cfg.b1_s * beta_rate + self.cfg.b2_per_rad * beta).abs()
     }
 
     /// Advance by `dt` with the current yaw-rate error and sideslip state on a road of `mu`.
@@ -118,7 +129,8 @@ impl Intervention {
         mu: f64,
         dt: f64,
     ) -> InterventionState {
-        let phase = self.phase_plane(beta, beta_rate, mu);
+        self.set_road(mu);
+        let phase = self.phase_plane(beta, beta_rate);
         let c = &self.cfg;
         let e = yaw_rate_error.abs();
         let unstable = e > c.yaw_rate_error_threshold_radps || phase > 1.0;
@@ -155,6 +167,7 @@ impl Intervention {
     pub fn reset(&mut self) {
         *self = Self {
             rear_slide_per_mu: self.rear_slide_per_mu,
+            road: self.road,
             ..Self::new(self.cfg)
         };
     }
@@ -263,7 +276,11 @@ mod tests {
         assert!(i.boundary_scale(0.9) < 0.7);
         // a β inside the region on 0.6 is outside on 0.3
         let beta = 0.7 / c.b2_per_rad;
-        assert!(i.phase_plane(beta, 0.0, 0.6) < 1.0 && i.phase_plane(beta, 0.0, 0.3) > 1.0);
+        let mut i = i;
+        i.set_road(0.6);
+        let on_06 = i.phase_plane(beta, 0.0);
+        i.set_road(0.3);
+        assert!(on_06 < 1.0 && i.phase_plane(beta, 0.0) > 1.0);
         // fixed without design_mu, and for a μ that is not a number
         assert_eq!(
             Intervention::new(cfg())

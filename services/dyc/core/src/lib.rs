@@ -358,6 +358,7 @@ impl Dyc {
             return out;
         }
         let gain = self.yaw_rate_gain(inp.vx_mps);
+        self.intervention.set_road(inp.mu);
         self.yaw_reference(inp, gain, &mut out);
         if !inp.yaw_control_enabled {
             self.intervention.reset();
@@ -401,7 +402,7 @@ impl Dyc {
         out.yaw_rate_error_radps = inp.yaw_rate_radps - r_d;
         out.phase_plane = self
             .intervention
-            .phase_plane(inp.beta_rad, inp.beta_rate_radps, inp.mu);
+            .phase_plane(inp.beta_rad, inp.beta_rate_radps);
         out.k_ff = out.gains.k_ff(gain);
     }
 
