@@ -142,3 +142,42 @@ fn the_tuned_table_tracks_no_worse_than_the_papers_points_on_tab2_to_tab5() {
         }
     }
 }
+
+/// What lets `ddev tune-ampc` stop a hopeless grid point early: after every tick,
+/// `Simulation::run_while`'s summary bounds the final one's tracking RMS and failure count
+/// from below, and the bound after the last tick is the final summary.
+#[test]
+fn run_while_bounds_the_final_summary_from_below() {
+    let setup = support::setup("dlc_72kmh.toml", "ampc.toml", true);
+    let whole = Simulation::new(setup.clone()).unwrap().run(|_| {});
+    let mut bounds: Vec<Summary> = Vec::new();
+    let ran = Simulation::new(setup.clone()).unwrap().run_while(|b| {
+        bounds.push(*b);
+        true
+    });
+    assert_eq!(ran, Some(whole));
+    let fields = |s: &Summary| {
+        [
+            s.rms_lateral_error_m,
+            s.rms_yaw_rate_degps,
+            s.rms_yaw_rate_error_degps,
+            s.rms_beta_deg,
+            s.solver_failures as f64,
+        ]
+    };
+    for (k, b) in bounds.iter().enumerate() {
+        for (i, (got, all)) in fields(b).iter().zip(fields(&whole)).enumerate() {
+            assert!(*got <= all, "tick {k}, field {i}: {got} > {all}");
+        }
+    }
+    let last = bounds.last().unwrap();
+    assert_eq!(fields(last), fields(&whole));
+    assert!(fields(&bounds[bounds.len() / 2])[0] < whole.rms_lateral_error_m);
+    // stopped half way: None
+    let mut n = 0;
+    let stopped = Simulation::new(setup).unwrap().run_while(|_| {
+        n += 1;
+        n < bounds.len() / 2
+    });
+    assert_eq!((stopped, n), (None, bounds.len() / 2));
+}

@@ -14,7 +14,7 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 /// The shard files' format; a file of another is refused.
-pub const FORMAT: &str = "ddev-shard 1";
+pub const FORMAT: &str = "ddev-shard 2";
 /// At most this many shards (a larger N only makes empty shards).
 pub const MAX_SHARDS: usize = 10_000;
 /// At most this many runs in a study a merge accepts (checked before anything is allocated).

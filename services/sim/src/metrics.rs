@@ -168,7 +168,21 @@ impl SummaryBuilder {
     }
 
     pub fn finish(&self) -> Summary {
-        let n = self.n.max(1) as f64;
+        self.over(self.n)
+    }
+
+    /// A lower bound of the summary of a run of `ticks` ticks in all, from the ticks added so
+    /// far: the tracking RMS (lateral, yaw rate, its error, β; μ used) taken over the whole run
+    /// as if the remaining ticks added nothing (their sums of squares can only grow), and the
+    /// counts so far. The estimation and friction errors (over their own ticks) and the maxima
+    /// are the run's so far, not bounds.
+    pub fn lower_bound(&self, ticks: u64) -> Summary {
+        self.over(ticks.max(self.n))
+    }
+
+    /// The summary with the tracking RMS taken over `ticks` ticks.
+    fn over(&self, ticks: u64) -> Summary {
+        let n = ticks.max(1) as f64;
         Summary {
             duration_s: self.n as f64 * self.period,
             rms_lateral_error_m: (self.sum_e2 / n).sqrt(),

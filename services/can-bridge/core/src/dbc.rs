@@ -17,6 +17,8 @@ pub enum DbcLoadError {
     MissingSignal { message: String, signal: String },
     #[error("DBC message {0}: only classic 8-byte frames are supported")]
     Length(String),
+    #[error("DBC message {message} signal {signal}: its bits do not lie within the 8-byte frame")]
+    SignalOutsideFrame { message: String, signal: String },
 }
 
 /// Why a value cannot be encoded.
@@ -115,36 +117,45 @@ fn value_table(dbc: &Dbc, id: MessageId, signal: &str) -> Vec<(i64, String)> {
 }
 
 impl SignalLayout {
-    /// Bit positions (0 = bit 0 of byte 0) from least to most significant.
-    fn bits(&self) -> impl Iterator<Item = u32> + '_ {
-        (0..self.size).map(move |k| {
-            if self.little_endian {
-                self.start_bit + k
-            } else {
-                // Motorola: start bit is the MSB in the DBC's sawtooth numbering
-                let msb = self.start_bit;
-                let mut pos = msb;
-                for _ in 0..(self.size - 1 - k) {
-                    pos = if pos.is_multiple_of(8) {
-                        pos + 15
-                    } else {
-                        pos - 1
-                    };
-                }
-                pos
-            }
-        })
+    /// The signal as one field of the frame read as a 64-bit integer: the little-endian
+    /// reading for an Intel signal, the big-endian one for a Motorola signal (whose bits, in
+    /// the DBC's sawtooth numbering, run without a gap there); the shift of its least
+    /// significant bit and its mask. None when it does not lie within the frame (a
+    /// [`Layout`] refuses such a signal).
+    fn field(&self) -> Option<(u32, u64)> {
+        if self.size == 0 || self.size > 64 || self.start_bit >= 64 {
+            return None;
+        }
+        let mask = u64::MAX >> (64 - self.size);
+        let lsb = if self.little_endian {
+            (self.start_bit + self.size <= 64).then_some(self.start_bit)
+        } else {
+            // the MSB's place in the big-endian reading: byte b is bits 8 (7 − b) ..
+            let msb = (7 - self.start_bit / 8) * 8 + self.start_bit % 8;
+            (msb + 1).checked_sub(self.size)
+        }?;
+        Some((lsb, mask))
     }
 
-    /// The raw integer in `data` (sign-extended for a signed signal).
-    pub fn decode_raw(&self, data: &[u8; 8]) -> i64 {
-        let mut raw: u64 = 0;
-        for (k, pos) in self.bits().enumerate() {
-            let bit = (data[(pos / 8) as usize] >> (pos % 8)) & 1;
-            raw |= u64::from(bit) << k;
+    /// The frame as one integer, in the reading of this signal's byte order.
+    fn word(&self, data: &[u8; 8]) -> u64 {
+        if self.little_endian {
+            u64::from_le_bytes(*data)
+        } else {
+            u64::from_be_bytes(*data)
         }
-        if self.signed && self.size < 64 && raw & (1 << (self.size - 1)) != 0 {
-            raw as i64 - (1i64 << self.size)
+    }
+
+    /// The raw integer in `data` (sign-extended for a signed signal; 0 for a signal outside
+    /// the frame).
+    pub fn decode_raw(&self, data: &[u8; 8]) -> i64 {
+        let Some((lsb, mask)) = self.field() else {
+            return 0;
+        };
+        let raw = (self.word(data) >> lsb) & mask;
+        if self.signed {
+            // the sign bit to bit 63, then an arithmetic shift back
+            ((raw << (64 - self.size)) as i64) >> (64 - self.size)
         } else {
             raw as i64
         }
@@ -167,23 +178,18 @@ impl SignalLayout {
         self.values.iter().find(|(_, n)| n == name).map(|(v, _)| *v)
     }
 
-    /// Write a raw integer (e.g. a `VAL_` entry) into `data`.
+    /// Write a raw integer (e.g. a `VAL_` entry) into `data` (nothing for a signal outside
+    /// the frame).
     pub fn encode_raw(&self, data: &mut [u8; 8], raw: i64) {
-        let raw = (raw as u64)
-            & if self.size >= 64 {
-                u64::MAX
-            } else {
-                (1u64 << self.size) - 1
-            };
-        for (k, pos) in self.bits().enumerate() {
-            let byte = &mut data[(pos / 8) as usize];
-            let mask = 1u8 << (pos % 8);
-            if raw >> k & 1 == 1 {
-                *byte |= mask
-            } else {
-                *byte &= !mask
-            }
-        }
+        let Some((lsb, mask)) = self.field() else {
+            return;
+        };
+        let word = (self.word(data) & !(mask << lsb)) | ((raw as u64 & mask) << lsb);
+        *data = if self.little_endian {
+            word.to_le_bytes()
+        } else {
+            word.to_be_bytes()
+        };
     }
 
     /// Physical value → raw bits written into `data` (rounded to the nearest step).
@@ -248,7 +254,7 @@ impl Layout {
                 MessageId::Standard(i) => (u32::from(i), false),
                 MessageId::Extended(i) => (i, true),
             };
-            let signals = m
+            let signals: Vec<SignalLayout> = m
                 .signals
                 .iter()
                 .map(|s| SignalLayout {
@@ -266,6 +272,12 @@ impl Layout {
                     values: value_table(&dbc, m.id, &s.name),
                 })
                 .collect();
+            if let Some(s) = signals.iter().find(|s| s.field().is_none()) {
+                return Err(DbcLoadError::SignalOutsideFrame {
+                    message: m.name.clone(),
+                    signal: s.name.clone(),
+                });
+            }
             messages.push(MessageLayout {
                 name: m.name.clone(),
                 id,
@@ -296,5 +308,120 @@ impl Layout {
 
     pub fn by_id(&self, id: u32) -> Option<&MessageLayout> {
         self.messages.iter().find(|m| m.id == id)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    impl SignalLayout {
+        /// Bit positions (0 = bit 0 of byte 0) from least to most significant.
+        fn bits(&self) -> impl Iterator<Item = u32> + '_ {
+            (0..self.size).map(move |k| {
+                if self.little_endian {
+                    self.start_bit + k
+                } else {
+                    // Motorola: start bit is the MSB in the DBC's sawtooth numbering
+                    let msb = self.start_bit;
+                    let mut pos = msb;
+                    for _ in 0..(self.size - 1 - k) {
+                        pos = if pos.is_multiple_of(8) {
+                            pos + 15
+                        } else {
+                            pos - 1
+                        };
+                    }
+                    pos
+                }
+            })
+        }
+    }
+
+    /// The reading of the frame as one integer equals the DBC's definition bit by bit (bit k
+    /// of the raw value at the k-th position of [`SignalLayout::bits`]), for every place and
+    /// size that fits the frame, in both byte orders, signed and unsigned.
+    #[test]
+    fn the_word_reading_equals_the_bit_by_bit_definition() {
+        let mut seed: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let mut checked = 0;
+        for little_endian in [true, false] {
+            for start_bit in 0..64 {
+                for size in 1..=64 {
+                    for signed in [false, true] {
+                        let s = SignalLayout {
+                            start_bit,
+                            size,
+                            little_endian,
+                            signed,
+                            ..Default::default()
+                        };
+                        let positions: Vec<u32> = s.bits().collect();
+                        if positions.iter().any(|p| *p >= 64) || s.field().is_none() {
+                            assert!(
+                                s.field().is_none() || positions.iter().any(|p| *p >= 64),
+                                "{s:?}"
+                            );
+                            continue;
+                        }
+                        let data = next().to_le_bytes();
+                        let mut raw: u64 = 0;
+                        for (k, pos) in positions.iter().enumerate() {
+                            raw |= u64::from((data[(pos / 8) as usize] >> (pos % 8)) & 1) << k;
+                        }
+                        let want = if signed && raw >> (size - 1) & 1 == 1 {
+                            (i128::from(raw) - (1i128 << size)) as i64
+                        } else {
+                            raw as i64
+                        };
+                        assert_eq!(s.decode_raw(&data), want, "{s:?}");
+                        // writing sets exactly the signal's bits and keeps the others
+                        let value = next() as i64;
+                        let mut written = data;
+                        s.encode_raw(&mut written, value);
+                        for bit in 0..64u32 {
+                            let got = written[(bit / 8) as usize] >> (bit % 8) & 1;
+                            let want = match positions.iter().position(|p| *p == bit) {
+                                Some(k) => (value as u64 >> k & 1) as u8,
+                                None => data[(bit / 8) as usize] >> (bit % 8) & 1,
+                            };
+                            assert_eq!(got, want, "{s:?} bit {bit}");
+                        }
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        // Intel: 64 + 63 + … + 1 places; Motorola as many, twice (signed and not)
+        assert_eq!(checked, 2 * 2 * (64 * 65 / 2));
+    }
+
+    /// A signal whose bits leave the 8-byte frame is refused at load, named.
+    #[test]
+    fn a_signal_outside_the_frame_is_refused() {
+        let dbc = |sg: &str| {
+            format!("VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: A\n\nBO_ 256 M: 8 A\n {sg}\n")
+        };
+        let fits = Layout::parse(&dbc(r#"SG_ X : 48|16@1+ (1,0) [0|65535] "" A"#));
+        assert_eq!(fits.map(|l| l.messages[0].signals[0].size), Ok(16));
+        for sg in [
+            r#"SG_ X : 60|16@1+ (1,0) [0|65535] "" A"#,
+            r#"SG_ X : 58|16@0+ (1,0) [0|65535] "" A"#,
+        ] {
+            assert_eq!(
+                Layout::parse(&dbc(sg)),
+                Err(DbcLoadError::SignalOutsideFrame {
+                    message: "M".into(),
+                    signal: "X".into()
+                }),
+                "{sg}"
+            );
+        }
     }
 }

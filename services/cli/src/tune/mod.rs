@@ -76,19 +76,37 @@ const ROADS_MAX: usize = ddev_ampc::config::ROADS_MAX + 1;
 /// good; the one nearest to the row below is kept.
 pub const NEAR_BEST: f64 = 0.02;
 
-/// A grid point's training runs, in the order of [`Manoeuvre::TRAINING`] (an error: why one
-/// did not run).
-type Outcome = Result<Vec<Scored>, String>;
+/// What became of a grid point's training runs.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+enum Outcome {
+    /// Its runs' scores, in the order of [`Manoeuvre::TRAINING`].
+    Ran(Vec<Scored>),
+    /// Stopped once its summed score exceeded (1 + [`NEAR_BEST`]) × its scout's: never chosen
+    /// ([`run_grid`]).
+    Stopped,
+    /// Why a run did not run.
+    Failed(String),
+}
+
+/// A point's objective: its runs' scores summed.
+fn total(runs: &[Scored]) -> f64 {
+    runs.iter().map(|s| s.j).sum()
+}
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let study = Study::new(args)?;
     let mine = Shard::select(args.shard, study.jobs.len());
-    let which: Vec<GridPoint> = mine
+    let outcomes = run_grid(&study, &mine);
+    let stopped = outcomes
         .iter()
-        .filter_map(|j| study.jobs.get(*j))
-        .copied()
-        .collect();
-    let outcomes = run_grid(&study.roads, &which);
+        .filter(|o| matches!(o, Outcome::Stopped))
+        .count();
+    println!(
+        "  {stopped} of {} grid points stopped early: J above the best so far at their speed by \
+         more than {:.0} %, so never chosen",
+        outcomes.len(),
+        NEAR_BEST * 100.0
+    );
     match args.shard {
         Some(s) => {
             let given = Args {
@@ -251,7 +269,6 @@ impl Study {
                     r_delta: p[3],
                 },
             );
-            let total = |r: &[Scored]| r.iter().map(|s| s.j).sum::<f64>();
             let paper_train = Manoeuvre::TRAINING
                 .iter()
                 .map(|m| family.run(&paper_runs, *m, kmh))
@@ -288,6 +305,53 @@ impl Study {
             points.insert(0, [5.0, first[1], first[2], first[3]]);
         }
         Ok(points)
+    }
+}
+
+impl Study {
+    /// Per grid point, its rank among the points of its road and speed by distance to the
+    /// base table's point there (0: the nearest, a good point; ties in grid order).
+    fn ranks(&self) -> Vec<usize> {
+        let d: Vec<f64> = (0..self.jobs.len())
+            .map(|j| self.distance_to_base(j))
+            .collect();
+        let key = |j: usize| self.jobs.get(j).map(|p| (p.0, p.1.to_bits()));
+        (0..d.len())
+            .map(|j| {
+                (0..d.len())
+                    .filter(|&k| key(k) == key(j))
+                    .filter(|&k| d[k].total_cmp(&d[j]).then(k.cmp(&j)).is_lt())
+                    .count()
+            })
+            .collect()
+    }
+
+    /// How far grid point `j` is from the base table's point at its road and speed.
+    fn distance_to_base(&self, j: usize) -> f64 {
+        let Some(&(road, kmh, np, q_y, r)) = self.jobs.get(j) else {
+            return f64::INFINITY;
+        };
+        let mu = self.roads.get(road).and_then(|r| r.0).unwrap_or(0.6);
+        let p = self.base.mpc.schedule.params(kmh / 3.6, mu);
+        (np as f64 / p.np as f64).ln().powi(2)
+            + (q_y / p.q_y).ln().powi(2)
+            + (r / p.r_delta).ln().powi(2)
+    }
+
+    /// Grid point `j`'s training runs, stopped once their summed score exceeds `limit`.
+    fn point(&self, family: &Family, j: usize, limit: f64) -> Outcome {
+        let Some(&(road, kmh, np, q_y, r_delta)) = self.jobs.get(j) else {
+            return Outcome::Failed(format!("no grid point {j}"));
+        };
+        let Some((_, base)) = self.roads.get(road) else {
+            return Outcome::Failed(format!("no road {road}"));
+        };
+        let s = with_schedule(base, Schedule::Fixed { np, q_y, r_delta });
+        match family.train(&s, kmh, limit) {
+            Ok(Some(runs)) => Outcome::Ran(runs),
+            Ok(None) => Outcome::Stopped,
+            Err(e) => Outcome::Failed(e),
+        }
     }
 }
 
@@ -347,10 +411,25 @@ fn grid(args: &Args, roads: usize, nc: usize) -> Vec<GridPoint> {
     jobs
 }
 
-/// Each grid point as a fixed LTV MPC on the training manoeuvres at its speed, in parallel
-/// with a progress bar.
-fn run_grid(roads: &[(Option<f64>, SimSetup)], jobs: &[GridPoint]) -> Vec<Outcome> {
-    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
+/// Jobs `mine` (indices of the study's grid) as fixed LTV MPCs on the training manoeuvres at
+/// their speed, in parallel with a progress bar, in waves of growing size: at each road and
+/// speed first the grid point nearest the base table's (the scout, which every shard runs),
+/// then the next nearest, the next two, four, … ([`Study::ranks`]). A point stops as soon as
+/// its summed score exceeds (1 + [`NEAR_BEST`]) × the best of the earlier waves at its road
+/// and speed. Such a point cannot be chosen — [`choose`] keeps the points within
+/// [`NEAR_BEST`] of the best, which is at most that — so the table is that of the grid run
+/// whole. Deterministic: a limit comes from the earlier waves' results alone.
+fn run_grid(study: &Study, mine: &[usize]) -> Vec<Outcome> {
+    let ranks = study.ranks();
+    // rank 0 → wave 0, 1 → 1, 2..3 → 2, 4..7 → 3, …
+    let wave = |j: usize| {
+        ranks
+            .get(j)
+            .map_or(0, |r| (usize::BITS - r.leading_zeros()) as usize)
+    };
+    let mut todo = mine.to_vec();
+    todo.extend((0..ranks.len()).filter(|j| ranks[*j] == 0 && !mine.contains(j)));
+    let bar = indicatif::ProgressBar::new(todo.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "  {bar:40} {pos}/{len} grid points  {elapsed} (eta {eta})",
@@ -358,27 +437,49 @@ fn run_grid(roads: &[(Option<f64>, SimSetup)], jobs: &[GridPoint]) -> Vec<Outcom
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     // one set of paths for every run (only the road, the speed and the MPC change): built once
-    let Some((_, first)) = roads.first() else {
+    let Some((_, first)) = study.roads.first() else {
         return Vec::new();
     };
     let family = Family::new(first);
-    let results = jobs
-        .par_iter()
-        .map(|&(road, kmh, np, q_y, r_delta)| {
-            let Some((_, base)) = roads.get(road) else {
-                return Err(format!("no road {road}"));
-            };
-            let s = with_schedule(base, Schedule::Fixed { np, q_y, r_delta });
-            let out = Manoeuvre::TRAINING
-                .iter()
-                .map(|m| family.run(&s, *m, kmh))
-                .collect();
-            bar.inc(1);
-            out
-        })
-        .collect();
+    let at = |j: usize| study.jobs.get(j).map(|p| (p.0, p.1.to_bits()));
+    let mut best: Vec<(Option<(usize, u64)>, f64)> = Vec::new();
+    let mut done: Vec<Option<Outcome>> = vec![None; study.jobs.len()];
+    let last = todo.iter().map(|&j| wave(j)).max().unwrap_or(0);
+    for w in 0..=last {
+        let this: Vec<usize> = todo.iter().copied().filter(|&j| wave(j) == w).collect();
+        let outcomes: Vec<(usize, Outcome)> = this
+            .par_iter()
+            .map(|&j| {
+                let limit = best
+                    .iter()
+                    .find(|b| b.0 == at(j))
+                    .map_or(f64::INFINITY, |b| b.1 * (1.0 + NEAR_BEST));
+                let out = study.point(&family, j, limit);
+                bar.inc(1);
+                (j, out)
+            })
+            .collect();
+        for (j, out) in outcomes {
+            if let Outcome::Ran(runs) = &out {
+                let t = total(runs);
+                match best.iter_mut().find(|b| b.0 == at(j)) {
+                    Some(b) => b.1 = b.1.min(t),
+                    None => best.push((at(j), t)),
+                }
+            }
+            if let Some(slot) = done.get_mut(j) {
+                *slot = Some(out);
+            }
+        }
+    }
     bar.finish_and_clear();
-    results
+    mine.iter()
+        .map(|&j| {
+            done.get_mut(j)
+                .and_then(Option::take)
+                .unwrap_or_else(|| Outcome::Failed(format!("grid point {j} did not run")))
+        })
+        .collect()
 }
 
 /// The point kept at speed `kmh` on road `road`: of the points within [`NEAR_BEST`] of the
@@ -397,9 +498,11 @@ fn choose(
     let mut at_speed = Vec::new();
     for ((on, v, np, q, r), res) in jobs.iter().zip(outcomes) {
         if *on == road && *v == kmh {
-            let runs = res.as_ref().map_err(|e| anyhow::anyhow!("{e}"))?;
-            let j: f64 = runs.iter().map(|s| s.j).sum();
-            at_speed.push(([kmh, *np as f64, *q, *r], j, runs));
+            match res {
+                Outcome::Ran(runs) => at_speed.push(([kmh, *np as f64, *q, *r], total(runs), runs)),
+                Outcome::Stopped => {}
+                Outcome::Failed(e) => anyhow::bail!("{e}"),
+            }
         }
     }
     let Some(best) = at_speed.iter().map(|c| c.1).min_by(f64::total_cmp) else {
@@ -489,4 +592,66 @@ fn table_text(args: &Args, base_text: &str, tables: &[(Option<f64>, Vec<[f64; 4]
         rows(&mut text, points);
     }
     text
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    /// Stopping the points that cannot come near the best changes no choice: a small grid
+    /// with hopeless corners (N_p = 12 at 72 km/h, Q_y = 2 at 18 km/h) run in waves with
+    /// limits and run whole choose the same rows; every point that ran has the whole run's
+    /// scores bit for bit, and every stopped point's whole J is more than NEAR_BEST above the
+    /// best at its speed.
+    #[test]
+    fn stopping_hopeless_points_changes_no_choice() {
+        let args = Args {
+            speeds: vec![18.0, 72.0],
+            np: vec![12, 30, 63],
+            q_y: vec![2.0, 100.0, 2400.0],
+            r_delta: vec![1500.0],
+            scenario: None,
+            mu: Vec::new(),
+            base: None,
+            out: PathBuf::from("unused.toml"),
+            shard: None,
+        };
+        let study = Study::new(&args).unwrap();
+        let all: Vec<usize> = (0..study.jobs.len()).collect();
+        let stopping = run_grid(&study, &all);
+        let family = Family::new(&study.roads[0].1);
+        let whole: Vec<Outcome> = all
+            .iter()
+            .map(|&j| study.point(&family, j, f64::INFINITY))
+            .collect();
+        let j_of = |o: &Outcome| match o {
+            Outcome::Ran(runs) => total(runs),
+            other => panic!("{other:?}"),
+        };
+        let mut stopped = 0;
+        for (j, (s, w)) in stopping.iter().zip(&whole).enumerate() {
+            match s {
+                Outcome::Ran(runs) => assert_eq!(Outcome::Ran(runs.clone()), *w),
+                Outcome::Stopped => {
+                    stopped += 1;
+                    let kmh = study.jobs[j].1;
+                    let best = (0..whole.len())
+                        .filter(|&k| study.jobs[k].1 == kmh)
+                        .map(|k| j_of(&whole[k]))
+                        .fold(f64::INFINITY, f64::min);
+                    assert!(j_of(w) > best * (1.0 + NEAR_BEST), "point {j}");
+                }
+                Outcome::Failed(e) => panic!("{e}"),
+            }
+        }
+        assert!(stopped > 0, "the grid's hopeless corners were not stopped");
+        for kmh in [18.0, 72.0] {
+            let a = choose(0, kmh, &[], &study.jobs, &stopping)
+                .unwrap()
+                .unwrap();
+            let b = choose(0, kmh, &[], &study.jobs, &whole).unwrap().unwrap();
+            assert_eq!(a, b, "{kmh} km/h");
+        }
+    }
 }

@@ -12,7 +12,9 @@
 //! point's (N_p, Q_y, R_Δδ), scored by [`score`]; a point's objective is the sum over the
 //! training runs.
 
-use ddev_sim::{SimSetup, Simulation, Summary};
+use std::cmp::Ordering;
+
+use ddev_sim::{SimSetup, Simulation, Summary, SummaryBuilder};
 use ddev_vehicle::SpeedProfile;
 use ddev_vehicle::path::{Path, PathSpec};
 
@@ -75,7 +77,7 @@ pub fn score(s: &Summary) -> f64 {
 }
 
 /// What the report needs of one run.
-#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Scored {
     pub j: f64,
     pub rms_lateral_error_m: f64,
@@ -113,6 +115,48 @@ impl Family {
 
     /// One run of manoeuvre `m` at table speed `kmh` with the MPC schedule `base.mpc` has.
     pub fn run(&self, base: &SimSetup, m: Manoeuvre, kmh: f64) -> Result<Scored, String> {
+        Ok(scored(&self.start(base, m, kmh)?.run(|_| {})))
+    }
+
+    /// The training runs ([`Manoeuvre::TRAINING`]) at `kmh`, stepped side by side, each as
+    /// [`run`](Self::run) runs it; stopped (`None`) as soon as the sum of their scores' lower
+    /// bounds ([`SummaryBuilder::lower_bound`]: each RMS over its whole run as if the ticks to
+    /// come added nothing) exceeds `limit`: the point's summed score would too. Side by side,
+    /// every lane change of the four counts from the start, and a hopeless point is seen
+    /// sooner than one run after another.
+    pub fn train(
+        &self,
+        base: &SimSetup,
+        kmh: f64,
+        limit: f64,
+    ) -> Result<Option<Vec<Scored>>, String> {
+        let mut runs = Manoeuvre::TRAINING
+            .iter()
+            .map(|&m| self.start(base, m, kmh).map(Running::new))
+            .collect::<Result<Vec<_>, _>>()?;
+        loop {
+            let mut stepped = false;
+            for r in &mut runs {
+                stepped |= r.step();
+            }
+            let bound: f64 = runs
+                .iter()
+                .map(|r| score(&r.summary.lower_bound(r.ticks)))
+                .sum();
+            // a NaN bound runs on (the point's J will be NaN, as without a limit)
+            if bound.partial_cmp(&limit) == Some(Ordering::Greater) {
+                return Ok(None);
+            }
+            if !stepped {
+                return Ok(Some(
+                    runs.iter().map(|r| scored(&r.summary.finish())).collect(),
+                ));
+            }
+        }
+    }
+
+    /// The simulation of manoeuvre `m` at table speed `kmh`.
+    fn start(&self, base: &SimSetup, m: Manoeuvre, kmh: f64) -> Result<Simulation, String> {
         let mut s = base.clone();
         s.scenario.initial.vx_mps = None;
         let held = |run_m: f64| (constant(kmh), run_m / (kmh / 3.6).max(0.1));
@@ -138,15 +182,48 @@ impl Family {
         };
         s.scenario.duration_s = duration_s.clamp(3.0, 60.0);
         s.scenario.speed = speed;
-        Simulation::with_path(s, path.clone())
-            .map(|mut sim| sim.run(|_| {}))
-            .map(|s| Scored {
-                j: score(&s),
-                rms_lateral_error_m: s.rms_lateral_error_m,
-                rms_yaw_rate_error_degps: s.rms_yaw_rate_error_degps,
-                rms_beta_deg: s.rms_beta_deg,
-            })
-            .map_err(|e| e.to_string())
+        Simulation::with_path(s, path.clone()).map_err(|e| e.to_string())
+    }
+}
+
+/// A training run under way: its simulation, its summary so far, its length in ticks.
+struct Running {
+    sim: Simulation,
+    summary: SummaryBuilder,
+    ticks: u64,
+    tick: u64,
+}
+
+impl Running {
+    fn new(sim: Simulation) -> Self {
+        Self {
+            summary: SummaryBuilder::new(sim.setup().control_period_s),
+            ticks: sim.ticks(),
+            tick: 0,
+            sim,
+        }
+    }
+
+    /// One tick as [`Simulation::run`] steps it (to the end, or an external plant's failure);
+    /// false when the run was over.
+    fn step(&mut self) -> bool {
+        if self.tick >= self.ticks || self.sim.failure().is_some() {
+            return false;
+        }
+        let row = self.sim.step();
+        self.summary.add(&row);
+        self.tick += 1;
+        true
+    }
+}
+
+/// What the report needs of a run's summary.
+fn scored(s: &Summary) -> Scored {
+    Scored {
+        j: score(s),
+        rms_lateral_error_m: s.rms_lateral_error_m,
+        rms_yaw_rate_error_degps: s.rms_yaw_rate_error_degps,
+        rms_beta_deg: s.rms_beta_deg,
     }
 }
 
