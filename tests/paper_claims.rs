@@ -7,7 +7,7 @@ mod support;
 
 use std::collections::HashMap;
 
-use ddev_sim::{Simulation, Summary};
+use ddev_sim::{Simulation, Summary, SummaryBuilder};
 
 /// Run (scenario, [(label, mpc file, dyc)]) and return the summaries by label.
 fn run(scenario: &str, variants: &[(&str, &str, bool)]) -> HashMap<String, Summary> {
@@ -144,18 +144,15 @@ fn the_tuned_table_tracks_no_worse_than_the_papers_points_on_tab2_to_tab5() {
 }
 
 /// What lets `ddev tune-ampc` stop a hopeless grid point early: after every tick,
-/// `Simulation::run_while`'s summary bounds the final one's tracking RMS and failure count
-/// from below, and the bound after the last tick is the final summary.
+/// `SummaryBuilder::lower_bound` bounds the final summary's tracking RMS and failure count
+/// from below, grows, and after the last tick is the final summary.
 #[test]
-fn run_while_bounds_the_final_summary_from_below() {
+fn the_summary_so_far_bounds_the_final_one_from_below() {
     let setup = support::setup("dlc_72kmh.toml", "ampc.toml", true);
     let whole = Simulation::new(setup.clone()).unwrap().run(|_| {});
-    let mut bounds: Vec<Summary> = Vec::new();
-    let ran = Simulation::new(setup.clone()).unwrap().run_while(|b| {
-        bounds.push(*b);
-        true
-    });
-    assert_eq!(ran, Some(whole));
+    let mut sim = Simulation::new(setup).unwrap();
+    let ticks = sim.ticks();
+    let mut summary = SummaryBuilder::new(0.01);
     let fields = |s: &Summary| {
         [
             s.rms_lateral_error_m,
@@ -165,19 +162,25 @@ fn run_while_bounds_the_final_summary_from_below() {
             s.solver_failures as f64,
         ]
     };
-    for (k, b) in bounds.iter().enumerate() {
-        for (i, (got, all)) in fields(b).iter().zip(fields(&whole)).enumerate() {
-            assert!(*got <= all, "tick {k}, field {i}: {got} > {all}");
+    let mut before = [0.0; 5];
+    for k in 0..ticks {
+        summary.add(&sim.step());
+        let now = fields(&summary.lower_bound(ticks));
+        for i in 0..5 {
+            assert!(now[i] >= before[i], "tick {k}, field {i}: fell");
+            assert!(
+                now[i] <= fields(&whole)[i],
+                "tick {k}, field {i}: above the final"
+            );
         }
+        if k == ticks / 2 {
+            assert!(
+                now[0] < whole.rms_lateral_error_m,
+                "half way: below the final"
+            );
+        }
+        before = now;
     }
-    let last = bounds.last().unwrap();
-    assert_eq!(fields(last), fields(&whole));
-    assert!(fields(&bounds[bounds.len() / 2])[0] < whole.rms_lateral_error_m);
-    // stopped half way: None
-    let mut n = 0;
-    let stopped = Simulation::new(setup).unwrap().run_while(|_| {
-        n += 1;
-        n < bounds.len() / 2
-    });
-    assert_eq!((stopped, n), (None, bounds.len() / 2));
+    assert_eq!(summary.lower_bound(ticks), summary.finish());
+    assert_eq!(summary.finish(), whole);
 }

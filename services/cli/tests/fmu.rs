@@ -18,8 +18,14 @@ use ddev_vehicle::config::embedded::{self, load_or};
 mod common;
 use common::{export_fmu, target_dir};
 
-/// A Python with FMPy.
+/// A Python with FMPy: `DDEV_PYTHON`, else a venv in target/ made once (the tests of this
+/// binary run in parallel threads: the first makes it, the others wait for it).
 fn python() -> PathBuf {
+    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PYTHON.get_or_init(find_or_make_python).clone()
+}
+
+fn find_or_make_python() -> PathBuf {
     if let Ok(p) = std::env::var("DDEV_PYTHON") {
         return p.into();
     }
@@ -32,9 +38,9 @@ fn python() -> PathBuf {
             .is_ok_and(|s| s.success())
     };
     if !has(&py) {
+        // a venv left half-made by an interrupted run is made anew
         let made = Command::new("python3")
-            .arg("-m")
-            .arg("venv")
+            .args(["-m", "venv", "--clear"])
             .arg(&venv)
             .status();
         assert!(made.is_ok_and(|s| s.success()), "python3 -m venv failed");
