@@ -171,6 +171,11 @@ impl SummaryBuilder {
         self.over(self.n)
     }
 
+    /// The rows added so far.
+    pub fn rows(&self) -> u64 {
+        self.n
+    }
+
     /// A lower bound of the summary of a run of `ticks` ticks in all, from the ticks added so
     /// far: the tracking RMS (lateral, yaw rate, its error, β; μ used) taken over the whole run
     /// as if the remaining ticks added nothing (their sums of squares can only grow), and the

@@ -363,11 +363,9 @@ mod tests {
                             ..Default::default()
                         };
                         let positions: Vec<u32> = s.bits().collect();
-                        if positions.iter().any(|p| *p >= 64) || s.field().is_none() {
-                            assert!(
-                                s.field().is_none() || positions.iter().any(|p| *p >= 64),
-                                "{s:?}"
-                            );
+                        let outside = positions.iter().any(|p| *p >= 64);
+                        assert_eq!(s.field().is_none(), outside, "{s:?}");
+                        if outside {
                             continue;
                         }
                         let data = next().to_le_bytes();

@@ -81,8 +81,8 @@ pub const NEAR_BEST: f64 = 0.02;
 enum Outcome {
     /// Its runs' scores, in the order of [`Manoeuvre::TRAINING`].
     Ran(Vec<Scored>),
-    /// Stopped once its summed score exceeded (1 + [`NEAR_BEST`]) × its scout's: never chosen
-    /// ([`run_grid`]).
+    /// Stopped once its summed score exceeded (1 + [`NEAR_BEST`]) × the best of the earlier
+    /// waves at its road and speed: never chosen ([`run_grid`]).
     Stopped,
     /// Why a run did not run.
     Failed(String),
@@ -211,7 +211,7 @@ impl Study {
                 println!("\nroad mu = {mu} (the controllers told it):");
             }
             let first = tables.first().map(|t| t.1.as_slice());
-            let rows = self.table(&args.speeds, (road, *mu, base), first, &family, outcomes)?;
+            let rows = self.table(&args.speeds, (road, base), first, &family, outcomes)?;
             tables.push((*mu, rows));
         }
         let text = table_text(args, &self.base_text, &tables);
@@ -227,12 +227,12 @@ impl Study {
         Ok(())
     }
 
-    /// The chosen rows of road `road` (of `mu`, its base set-up `base`), printed beside the
+    /// The chosen rows of road `road` (its base set-up `base`), printed beside the
     /// paper's; `first`: the first road's rows, which the others keep near (smooth over μ).
     fn table(
         &self,
         speeds: &[f64],
-        (road, mu, base): (usize, Option<f64>, &SimSetup),
+        (road, base): (usize, &SimSetup),
         first: Option<&[[f64; 4]]>,
         family: &Family,
         outcomes: &[Outcome],
@@ -252,7 +252,7 @@ impl Study {
             let Some((p, runs)) = choose(road, kmh, &near, &self.jobs, outcomes)? else {
                 continue;
             };
-            let paper = self.base.mpc.schedule.params(kmh / 3.6, mu.unwrap_or(0.6));
+            let paper = self.base_point(road, kmh);
             let paper_runs = with_schedule(
                 base,
                 Schedule::Fixed {
@@ -315,15 +315,25 @@ impl Study {
         let d: Vec<f64> = (0..self.jobs.len())
             .map(|j| self.distance_to_base(j))
             .collect();
-        let key = |j: usize| self.jobs.get(j).map(|p| (p.0, p.1.to_bits()));
         (0..d.len())
             .map(|j| {
                 (0..d.len())
-                    .filter(|&k| key(k) == key(j))
+                    .filter(|&k| self.table_of(k) == self.table_of(j))
                     .filter(|&k| d[k].total_cmp(&d[j]).then(k.cmp(&j)).is_lt())
                     .count()
             })
             .collect()
+    }
+
+    /// The road and speed (its bits) grid point `j` belongs to: one table row's points.
+    fn table_of(&self, j: usize) -> Option<(usize, u64)> {
+        self.jobs.get(j).map(|p| (p.0, p.1.to_bits()))
+    }
+
+    /// The base table's point (the paper's) on road `road` at `kmh`.
+    fn base_point(&self, road: usize, kmh: f64) -> ddev_ampc::MpcParams {
+        let mu = self.roads.get(road).and_then(|r| r.0).unwrap_or(0.6);
+        self.base.mpc.schedule.params(kmh / 3.6, mu)
     }
 
     /// How far grid point `j` is from the base table's point at its road and speed.
@@ -331,11 +341,8 @@ impl Study {
         let Some(&(road, kmh, np, q_y, r)) = self.jobs.get(j) else {
             return f64::INFINITY;
         };
-        let mu = self.roads.get(road).and_then(|r| r.0).unwrap_or(0.6);
-        let p = self.base.mpc.schedule.params(kmh / 3.6, mu);
-        (np as f64 / p.np as f64).ln().powi(2)
-            + (q_y / p.q_y).ln().powi(2)
-            + (r / p.r_delta).ln().powi(2)
+        let p = self.base_point(road, kmh);
+        log_distance([np as f64, q_y, r], [p.np as f64, p.q_y, p.r_delta])
     }
 
     /// Grid point `j`'s training runs, stopped once their summed score exceeds `limit`.
@@ -353,6 +360,11 @@ impl Study {
             Err(e) => Outcome::Failed(e),
         }
     }
+}
+
+/// The squared distance of two (N_p, Q_y, R_Δδ) points in log N_p, log Q_y, log R_Δδ.
+fn log_distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x / y).ln().powi(2)).sum()
 }
 
 /// `base` with its MPC on `schedule`.
@@ -441,7 +453,7 @@ fn run_grid(study: &Study, mine: &[usize]) -> Vec<Outcome> {
         return Vec::new();
     };
     let family = Family::new(first);
-    let at = |j: usize| study.jobs.get(j).map(|p| (p.0, p.1.to_bits()));
+    let at = |j: usize| study.table_of(j);
     let mut best: Vec<(Option<(usize, u64)>, f64)> = Vec::new();
     let mut done: Vec<Option<Outcome>> = vec![None; study.jobs.len()];
     let last = todo.iter().map(|&j| wave(j)).max().unwrap_or(0);
@@ -511,7 +523,7 @@ fn choose(
     let lateral = |runs: &[Scored]| runs.iter().map(|s| s.rms_lateral_error_m).sum::<f64>();
     let distance = |p: &[f64; 4]| {
         near.iter()
-            .map(|b| (1..4).map(|i| (p[i] / b[i]).ln().powi(2)).sum::<f64>())
+            .map(|b| log_distance([p[1], p[2], p[3]], [b[1], b[2], b[3]]))
             .sum::<f64>()
     };
     let chosen = at_speed

@@ -191,7 +191,6 @@ struct Running {
     sim: Simulation,
     summary: SummaryBuilder,
     ticks: u64,
-    tick: u64,
 }
 
 impl Running {
@@ -199,7 +198,6 @@ impl Running {
         Self {
             summary: SummaryBuilder::new(sim.setup().control_period_s),
             ticks: sim.ticks(),
-            tick: 0,
             sim,
         }
     }
@@ -207,12 +205,10 @@ impl Running {
     /// One tick as [`Simulation::run`] steps it (to the end, or an external plant's failure);
     /// false when the run was over.
     fn step(&mut self) -> bool {
-        if self.tick >= self.ticks || self.sim.failure().is_some() {
+        if self.summary.rows() >= self.ticks || self.sim.failure().is_some() {
             return false;
         }
-        let row = self.sim.step();
-        self.summary.add(&row);
-        self.tick += 1;
+        self.summary.add(&self.sim.step());
         true
     }
 }
