@@ -196,6 +196,7 @@ fn iox2_lists_the_topics_and_nodes_of_a_running_run() {
 /// `--inject-delay ampc=15@every 100`: the AMPC's work on ticks 100 and 200 takes 15 ms more
 /// than its 5 ms budget; each is a deadline miss attributed to the AMPC's hop, in the log and
 /// in the Chrome/Perfetto trace (parsed here), where the AMPC's slice of that tick is as long.
+/// Run with `--idle-poll`: the SCHED_IDLE spinners change none of it.
 #[test]
 fn an_injected_delay_is_a_deadline_miss_of_that_hop_in_the_log_and_the_trace() {
     let (out, p) = (out_dir("delay"), prefix("delay"));
@@ -210,6 +211,8 @@ fn an_injected_delay_is_a_deadline_miss_of_that_hop_in_the_log_and_the_trace() {
             "ampc=15@every 100",
             "--trace",
             trace_path.to_str().unwrap(),
+            // the CPUs kept out of their idle halt: the deadlines hold with the spinners
+            "--idle-poll",
         ],
         &out,
         &p,
@@ -350,16 +353,21 @@ fn monitor_shows_a_running_stack() {
     std::fs::remove_dir_all(&out).ok();
 }
 
-/// `ddev bench latency` runs the three transports through five processes and reports every hop,
-/// the end-to-end ratio, the percentile CSV and the figure.
+/// `ddev bench latency` runs the four transports (iceoryx2 with both event kinds, UDS, the futex
+/// floor) through five processes and reports every hop, the end-to-end ratios, the percentile
+/// CSV and the figure; nothing is left in /dev/shm.
 #[test]
 fn bench_latency_compares_both_iceoryx2_event_kinds_with_unix_domain_sockets() {
     let out = out_dir("bench");
-    let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+    let child = Command::new(env!("CARGO_BIN_EXE_ddev"))
         .args(["bench", "latency", "--cycles", "150", "--out"])
         .arg(&out)
-        .output()
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .unwrap();
+    let pid = child.id();
+    let o = child.wait_with_output().unwrap();
     let t = text(&o);
     assert!(o.status.success(), "{t}");
     for hop in [
@@ -372,9 +380,14 @@ fn bench_latency_compares_both_iceoryx2_event_kinds_with_unix_domain_sockets() {
     }
     assert!(t.contains("iox2/uds = "), "{t}");
     assert!(t.contains("iox2-sem/uds = "), "{t}");
+    // the floor through the same five processes, and semaphore events against it per hop
+    assert!(
+        t.contains("futex/uds = ") && t.contains("sem/futex p50"),
+        "{t}"
+    );
     let csv = std::fs::read_to_string(out.join("latency_percentiles.csv")).unwrap();
-    // three transports, six hops, twelve percentiles each, all positive latencies
-    assert_eq!(csv.lines().count(), 1 + 3 * 6 * 12);
+    // four transports, six hops, twelve percentiles each, all positive latencies
+    assert_eq!(csv.lines().count(), 1 + 4 * 6 * 12);
     assert!(
         csv.lines()
             .skip(1)
@@ -386,6 +399,13 @@ fn bench_latency_compares_both_iceoryx2_event_kinds_with_unix_domain_sockets() {
             .len()
             > 10_000
     );
+    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.starts_with("ddevbench_") && n.contains(&format!("_{pid}_")))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -396,7 +416,7 @@ fn bench_hop_measures_every_transport_payload_and_fan_out() {
     let out = out_dir("hop");
     let child = Command::new(env!("CARGO_BIN_EXE_ddev"))
         .args(["bench", "hop", "--cycles", "20", "--payloads", "248,65536"])
-        .args(["--subscribers", "1,3", "--out"])
+        .args(["--subscribers", "1,3", "--idle-poll", "--out"])
         .arg(&out)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -410,9 +430,23 @@ fn bench_hop_measures_every_transport_payload_and_fan_out() {
         t.contains("sem/uds p50") && t.contains("sem/futex p50"),
         "{t}"
     );
+    assert!(t.contains("idle poll: "), "{t}");
     let csv = std::fs::read_to_string(out.join("hop_percentiles.csv")).unwrap();
-    // four transports, two payloads, two fan-outs, twelve percentiles each
-    assert_eq!(csv.lines().count(), 1 + 4 * 2 * 2 * 12);
+    // four transports, two payloads, two fan-outs, two latencies (from the write, from data
+    // ready), twelve percentiles each
+    assert_eq!(csv.lines().count(), 1 + 4 * 2 * 2 * 2 * 12);
+    // per cell, the latency from data ready is at most the one from before the write
+    let at = |l: &str| l.rsplit(',').next().unwrap().parse::<f64>().unwrap();
+    let lines: Vec<&str> = csv.lines().skip(1).collect();
+    for cell in lines.chunks(24) {
+        let (write, ready) = cell.split_at(12);
+        assert!(write[0].contains(",write,") && ready[0].contains(",ready,"));
+        // message by message the time from data ready is part of the time from before the
+        // write, so at every percentile
+        for (w, r) in write.iter().zip(ready) {
+            assert!(at(r) <= at(w), "{w} / {r}");
+        }
+    }
     for t in ["iox2,", "iox2-sem,", "uds,", "futex,"] {
         assert!(
             csv.lines()

@@ -113,6 +113,99 @@ pub fn hold_cpu_latency(node: &str, us: u32) -> Option<String> {
     }
 }
 
+/// Keeps CPUs out of their idle halt for as long as it lives: one thread per CPU, pinned
+/// there at SCHED_IDLE (it runs only when nothing else on that CPU can), spinning. What the
+/// kernel's `idle=poll` does, for machines where the CPU latency request has nothing to act
+/// on: a VM without a cpuidle driver halts an idle vCPU whatever `/dev/cpu_dma_latency` says,
+/// and its hypervisor then takes the core away, so every wake-up of a sleeping stage pays
+/// the vCPU's resumption and cold caches (docs/benchmarks.md: ~45 µs per hop here). Costs
+/// every idle cycle of those CPUs as heat: topology `idle_poll = true`, off by default.
+pub struct IdlePoll {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+/// The CPUs this process may run on.
+fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t filled by sched_getaffinity with its size.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    }
+}
+
+/// Pin the calling thread to `cpu` at SCHED_IDLE; what failed, if anything.
+fn become_idle_spinner(cpu: usize) -> Result<(), String> {
+    // SAFETY: a zeroed cpu_set_t with one CPU set; pid 0 is the calling thread.
+    let r = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if r != 0 {
+        return Err(os_err(&format!("idle poll: CPU affinity {cpu}")));
+    }
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: sched_setscheduler on the calling thread with a valid param.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } != 0 {
+        return Err(os_err("idle poll: SCHED_IDLE"));
+    }
+    Ok(())
+}
+
+impl IdlePoll {
+    /// A spinner on every CPU this process may run on. A spinner that cannot be pinned or
+    /// put at SCHED_IDLE does not spin (it would take CPU time from the nodes): a warning,
+    /// as every real-time setting here.
+    pub fn start(node: &str) -> Self {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let mut threads = Vec::new();
+        for cpu in allowed_cpus() {
+            let stop = stop.clone();
+            let name = node.to_string();
+            let t = std::thread::Builder::new()
+                .name(format!("idle-poll-{cpu}"))
+                .spawn(move || {
+                    if let Err(w) = become_idle_spinner(cpu) {
+                        tracing::warn!(
+                            node = name,
+                            "real-time setting not applied, running without it: {w}"
+                        );
+                        return;
+                    }
+                    while !stop.load(Ordering::Relaxed) {
+                        std::hint::spin_loop();
+                    }
+                });
+            match t {
+                Ok(t) => threads.push(t),
+                Err(e) => tracing::warn!(node, "idle poll: thread for CPU {cpu}: {e}"),
+            }
+        }
+        Self { stop, threads }
+    }
+
+    /// How many spinner threads were started (one per allowed CPU).
+    pub fn threads(&self) -> usize {
+        self.threads.len()
+    }
+}
+
+impl Drop for IdlePoll {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -134,6 +227,47 @@ mod tests {
     }
 
     /// The request is in force while the file is held: the kernel reads the value back.
+    /// The spinners run at SCHED_IDLE, one per allowed CPU, and end with the value.
+    #[test]
+    fn idle_poll_spins_at_sched_idle_on_every_allowed_cpu_until_dropped() {
+        let cpus = allowed_cpus();
+        assert!(!cpus.is_empty());
+        let poll = IdlePoll::start("test");
+        assert_eq!(poll.threads(), cpus.len());
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        // every spinner thread of this process is at SCHED_IDLE (policy 5) in /proc
+        let spinners: Vec<(String, i64)> = std::fs::read_dir("/proc/self/task")
+            .unwrap()
+            .flatten()
+            .filter_map(|t| {
+                let comm = std::fs::read_to_string(t.path().join("comm")).ok()?;
+                let stat = std::fs::read_to_string(t.path().join("stat")).ok()?;
+                // field 41 of stat is the policy; the fields after the ")" of the name
+                let after = stat.rsplit_once(')')?.1;
+                let policy = after.split_whitespace().nth(38)?.parse().ok()?;
+                comm.starts_with("idle-poll-")
+                    .then(|| (comm.trim().to_string(), policy))
+            })
+            .collect();
+        assert_eq!(spinners.len(), cpus.len(), "{spinners:?}");
+        assert!(
+            spinners
+                .iter()
+                .all(|(_, p)| *p == i64::from(libc::SCHED_IDLE)),
+            "{spinners:?}"
+        );
+        drop(poll);
+        let left = std::fs::read_dir("/proc/self/task")
+            .unwrap()
+            .flatten()
+            .filter(|t| {
+                std::fs::read_to_string(t.path().join("comm"))
+                    .is_ok_and(|c| c.starts_with("idle-poll-"))
+            })
+            .count();
+        assert_eq!(left, 0);
+    }
+
     #[test]
     fn a_cpu_latency_request_is_held_or_warned() {
         match hold_cpu_latency("test", 0) {

@@ -1,6 +1,7 @@
 //! The physical floor of a hop between processes: a message written in place into a shared
 //! memory segment and a raw futex wake (no library), which no transport can beat. The
-//! segment: a futex word (the sequence number), the publish stamp, then the payload.
+//! segment: a futex word (the sequence number), the publish stamp, then the payload. Used by
+//! `ddev bench hop` (one hop, fan-out) and by `ddev bench latency` (a hop of the pipeline).
 
 use std::sync::atomic::{AtomicU32, Ordering};
 
@@ -52,12 +53,20 @@ impl Segment {
         unsafe { &*self.ptr.add(SEQ).cast::<AtomicU32>() }
     }
 
-    /// Write the payload and the stamp, bump the sequence, wake every waiter.
-    pub fn publish(&self, stamp_ns: u64, fill: u8) {
-        // SAFETY: within the mapping; the readers read the stamp only after the seq moved.
+    /// Fill the payload with `fill` (the producer writing its data in place).
+    pub fn fill(&self, fill: u8) {
+        // SAFETY: the payload part of the mapping.
+        unsafe { std::ptr::write_bytes(self.ptr.add(PAYLOAD), fill, self.len - PAYLOAD) };
+    }
+
+    /// Write the stamps (`ready_ns` into the payload's first 8 bytes), bump the sequence, wake
+    /// every waiter.
+    pub fn publish(&self, stamp_ns: u64, ready_ns: u64) {
+        // SAFETY: within the mapping (len ≥ PAYLOAD + 8, checked by the caller's payload
+        // limits); the readers read the stamps only after the seq moved.
         unsafe {
-            std::ptr::write_bytes(self.ptr.add(PAYLOAD), fill, self.len - PAYLOAD);
             std::ptr::write_volatile(self.ptr.add(STAMP).cast::<u64>(), stamp_ns);
+            std::ptr::write_unaligned(self.ptr.add(PAYLOAD).cast::<u64>(), ready_ns);
         }
         self.seq().fetch_add(1, Ordering::Release);
         // SAFETY: FUTEX_WAKE on our futex word; no other arguments are read.
@@ -71,14 +80,79 @@ impl Segment {
         }
     }
 
-    /// Block until the sequence moves past `seen`; return the new sequence and the stamp.
-    pub fn wait(&self, seen: u32) -> (u32, u64) {
+    /// The pipeline's hop: copy `msg` in after the header words, bump the sequence, wake.
+    pub fn publish_bytes(&self, msg: &[u8]) {
+        assert!(
+            PAYLOAD + msg.len() <= self.len,
+            "message larger than the segment"
+        );
+        // SAFETY: within the mapping (checked above); the reader copies only after the seq
+        // moved, and the pipeline has one message in flight per hop.
+        unsafe { std::ptr::copy_nonoverlapping(msg.as_ptr(), self.ptr.add(PAYLOAD), msg.len()) };
+        self.seq().fetch_add(1, Ordering::Release);
+        // SAFETY: as in `publish`.
+        unsafe {
+            libc::syscall(libc::SYS_futex, self.seq().as_ptr(), libc::FUTEX_WAKE, 1);
+        }
+    }
+
+    /// Block until the sequence moves past `*seen` or `timeout` passes; on a new message copy
+    /// it into `out`, move `*seen` and return true.
+    pub fn wait_bytes(&self, seen: &mut u32, out: &mut [u8], timeout: std::time::Duration) -> bool {
+        assert!(
+            PAYLOAD + out.len() <= self.len,
+            "message larger than the segment"
+        );
+        let start = std::time::Instant::now();
+        loop {
+            let now = self.seq().load(Ordering::Acquire);
+            if now != *seen {
+                // SAFETY: within the mapping (checked above), written before the seq moved.
+                unsafe {
+                    std::ptr::copy_nonoverlapping(
+                        self.ptr.add(PAYLOAD),
+                        out.as_mut_ptr(),
+                        out.len(),
+                    )
+                };
+                *seen = now;
+                return true;
+            }
+            let left = timeout.saturating_sub(start.elapsed());
+            if left.is_zero() {
+                return false;
+            }
+            let ts = libc::timespec {
+                tv_sec: left.as_secs() as libc::time_t,
+                tv_nsec: left.subsec_nanos() as libc::c_long,
+            };
+            // SAFETY: FUTEX_WAIT on our futex word while it still holds `seen`, relative timeout.
+            unsafe {
+                libc::syscall(
+                    libc::SYS_futex,
+                    self.seq().as_ptr(),
+                    libc::FUTEX_WAIT,
+                    *seen,
+                    &ts as *const libc::timespec,
+                );
+            }
+        }
+    }
+
+    /// Block until the sequence moves past `seen`; return the new sequence and the two
+    /// stamps of [`Segment::publish`].
+    pub fn wait(&self, seen: u32) -> (u32, u64, u64) {
         loop {
             let now = self.seq().load(Ordering::Acquire);
             if now != seen {
                 // SAFETY: within the mapping, written before the seq moved.
-                let stamp = unsafe { std::ptr::read_volatile(self.ptr.add(STAMP).cast::<u64>()) };
-                return (now, stamp);
+                let (stamp, ready) = unsafe {
+                    (
+                        std::ptr::read_volatile(self.ptr.add(STAMP).cast::<u64>()),
+                        std::ptr::read_unaligned(self.ptr.add(PAYLOAD).cast::<u64>()),
+                    )
+                };
+                return (now, stamp, ready);
             }
             // SAFETY: FUTEX_WAIT on our futex word while it still holds `seen`.
             unsafe {

@@ -6,7 +6,10 @@
 //! - `uds`: a Unix stream socket per subscriber, the whole payload written to each;
 //! - `futex`: the floor: the payload written into a shared segment and one raw futex wake.
 //!
-//! Every transport fills the whole payload each cycle after taking the publish stamp, so the
+//! Every transport fills the whole payload each cycle (the producer writing its data: in place
+//! for iceoryx2 and the floor, into its own buffer for UDS), and two latencies are taken of
+//! every message: from before the write (the write counted) and from when the data is ready
+//! (the write not counted; iceoryx2's loan, which comes before the write, still is). The
 //! figures differ only by how the bytes and the wake-up travel.
 
 use std::io::{Read, Write};
@@ -22,12 +25,18 @@ use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
 
-use super::futex::{PAYLOAD, Segment};
+use super::futex::Segment;
 
 /// The transports of the hop matrix, the floor last.
 pub const TRANSPORTS: [&str; 4] = ["iox2", "iox2-sem", "uds", "futex"];
 /// The stamp of the last message: the subscribers stop.
 pub(super) const STOP: u64 = u64::MAX;
+/// The smallest payload: the fill byte's word and the two stamps (iceoryx2 and UDS carry
+/// them at bytes 8 and 16; the floor in its header and at its payload's start).
+pub const MIN_PAYLOAD: usize = 24;
+/// Where iceoryx2 and UDS carry the stamps in the payload.
+pub(super) const STAMP_AT: usize = 8;
+pub(super) const READY_AT: usize = 16;
 
 #[derive(clap::Args)]
 pub struct HopArgs {
@@ -46,6 +55,9 @@ pub struct HopArgs {
     /// Output folder (CSV).
     #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
+    /// Keep every CPU out of its idle halt while measuring (see `ddev bench latency`).
+    #[arg(long)]
+    pub idle_poll: bool,
 }
 
 /// The hidden subscriber: `ddev bench-hop-sub <transport> <payload> <index> <place>`.
@@ -62,7 +74,10 @@ pub struct Cell {
     pub transport: &'static str,
     pub payload: usize,
     pub subscribers: usize,
+    /// From before the producer's write of the payload.
     pub hist: Histogram<u64>,
+    /// From when the data is ready (the write not counted).
+    pub ready: Histogram<u64>,
 }
 
 pub fn check(a: &HopArgs) -> anyhow::Result<()> {
@@ -73,8 +88,8 @@ pub fn check(a: &HopArgs) -> anyhow::Result<()> {
     );
     for &p in &a.payloads {
         anyhow::ensure!(
-            (PAYLOAD..=1 << 20).contains(&p),
-            "--payloads {p}: allowed [{PAYLOAD}, 1048576] bytes"
+            (MIN_PAYLOAD..=1 << 20).contains(&p),
+            "--payloads {p}: allowed [{MIN_PAYLOAD}, 1048576] bytes"
         );
     }
     for t in &a.transports {
@@ -103,12 +118,13 @@ pub fn measure_all(a: &HopArgs) -> anyhow::Result<Vec<Cell>> {
         for &subscribers in &a.subscribers {
             for &transport in &chosen {
                 bar.set_message(format!("{transport} {payload} B ×{subscribers}"));
-                let hist = measure(transport, payload, subscribers, a.cycles, &a.out)?;
+                let [hist, ready] = measure(transport, payload, subscribers, a.cycles, &a.out)?;
                 cells.push(Cell {
                     transport,
                     payload,
                     subscribers,
                     hist,
+                    ready,
                 });
                 bar.inc(1);
             }
@@ -192,19 +208,33 @@ impl<S: Service> IoxPub<S> {
         Ok(())
     }
 
-    fn send(&self, payload: usize, stamp_ns: u64, fill: u8) -> anyhow::Result<()> {
+    fn send(&self, payload: usize, fill: u8, stop: bool) -> anyhow::Result<()> {
+        let start = monotonic_ns();
         let mut s = self.publisher.loan_slice_uninit(payload)?;
+        let loan_ns = monotonic_ns() - start;
         let bytes = s.payload_mut();
-        // SAFETY: `bytes` is the loaned slice of `payload` bytes; every byte is written.
+        // SAFETY: `bytes` is the loaned slice of `payload` (≥ MIN_PAYLOAD) bytes; every byte
+        // is written.
         let s = unsafe {
             let p = bytes.as_mut_ptr().cast::<u8>();
             std::ptr::write_bytes(p, fill, payload);
-            std::ptr::copy_nonoverlapping(stamp_ns.to_ne_bytes().as_ptr(), p.add(8), 8);
+            // the loan comes before the write but is the transport's: counted in both
+            let (stamp, ready) = stamps(start, monotonic_ns() - loan_ns, stop);
+            std::ptr::copy_nonoverlapping(stamp.to_ne_bytes().as_ptr(), p.add(STAMP_AT), 8);
+            std::ptr::copy_nonoverlapping(ready.to_ne_bytes().as_ptr(), p.add(READY_AT), 8);
             s.assume_init()
         };
         s.send()?;
         self.notifier.notify()?;
         Ok(())
+    }
+}
+
+/// (before the write, data ready), or STOP in both.
+fn stamps(start_ns: u64, ready_ns: u64, stop: bool) -> (u64, u64) {
+    match stop {
+        true => (STOP, STOP),
+        false => (start_ns, ready_ns),
     }
 }
 
@@ -234,20 +264,29 @@ impl Publisher {
         })
     }
 
-    fn send(&mut self, payload: usize, stamp_ns: u64, fill: u8) -> anyhow::Result<()> {
+    /// One message: the stamp, the producer's write of the payload, the second stamp, sent.
+    fn send(&mut self, payload: usize, fill: u8, stop: bool) -> anyhow::Result<()> {
         match self {
             Publisher::Iox(p) => match p.as_ref() {
-                IoxPublisher::Socket(p) => p.send(payload, stamp_ns, fill)?,
-                IoxPublisher::Semaphore(p) => p.send(payload, stamp_ns, fill)?,
+                IoxPublisher::Socket(p) => p.send(payload, fill, stop)?,
+                IoxPublisher::Semaphore(p) => p.send(payload, fill, stop)?,
             },
             Publisher::Uds(conns, buf) => {
+                let start = monotonic_ns();
                 buf.fill(fill);
-                buf[8..16].copy_from_slice(&stamp_ns.to_ne_bytes());
+                let (stamp, ready) = stamps(start, monotonic_ns(), stop);
+                buf[STAMP_AT..STAMP_AT + 8].copy_from_slice(&stamp.to_ne_bytes());
+                buf[READY_AT..READY_AT + 8].copy_from_slice(&ready.to_ne_bytes());
                 for c in conns {
                     c.write_all(buf)?;
                 }
             }
-            Publisher::Futex(seg) => seg.publish(stamp_ns, fill),
+            Publisher::Futex(seg) => {
+                let start = monotonic_ns();
+                seg.fill(fill);
+                let (stamp, ready) = stamps(start, monotonic_ns(), stop);
+                seg.publish(stamp, ready);
+            }
         }
         Ok(())
     }
@@ -296,14 +335,15 @@ fn spawn(transport: &str, payload: usize, subs: usize, place: &str) -> anyhow::R
     Ok(children)
 }
 
-/// One cell: `cycles` messages at 100 Hz to `subs` subscribers; every subscriber's latencies.
+/// One cell: `cycles` messages at 100 Hz to `subs` subscribers; every subscriber's latencies,
+/// from before the write and from data ready.
 fn measure(
     transport: &str,
     payload: usize,
     subs: usize,
     cycles: u64,
     out: &Path,
-) -> anyhow::Result<Histogram<u64>> {
+) -> anyhow::Result<[Histogram<u64>; 2]> {
     let place = place(transport, payload, out)?;
     let segment = match transport {
         "futex" => Some(Segment::map(&place, payload, true)?),
@@ -314,15 +354,16 @@ fn measure(
     let mut timer = PeriodicTimer::start(Duration::from_millis(10));
     for k in 0..cycles {
         timer.wait();
-        publisher.send(payload, monotonic_ns(), k as u8)?;
+        publisher.send(payload, k as u8, false)?;
     }
     // three STOPs (one may be lost in a full buffer); a subscriber gone after the first
     // closes its socket, so later ones may fail
     for _ in 0..3 {
         timer.wait();
-        let _ = publisher.send(payload, STOP, 0);
+        let _ = publisher.send(payload, 0, true);
     }
     let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
+    let mut ready = hist.clone();
     for c in children.iter_mut() {
         let mut text = String::new();
         c.stdout
@@ -330,11 +371,17 @@ fn measure(
             .context("stdout")?
             .read_to_string(&mut text)?;
         let _ = c.wait();
-        for v in text
-            .split_whitespace()
-            .filter_map(|v| v.parse::<u64>().ok())
-        {
-            let _ = hist.record(v.max(1));
+        // a line each: the latencies from before the write, then from data ready
+        let mut lines = text.lines();
+        for h in [&mut hist, &mut ready] {
+            for v in lines
+                .next()
+                .unwrap_or("")
+                .split_whitespace()
+                .filter_map(|v| v.parse::<u64>().ok())
+            {
+                let _ = h.record(v.max(1));
+            }
         }
     }
     drop(publisher);
@@ -352,5 +399,5 @@ fn measure(
         hist.len(),
         cycles * subs as u64
     );
-    Ok(hist)
+    Ok([hist, ready])
 }

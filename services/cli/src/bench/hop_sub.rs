@@ -1,5 +1,6 @@
 //! `ddev bench hop`'s subscriber process: blocked on its input, it stamps each message's
-//! arrival and prints every latency (ns) when the publisher's STOP arrives.
+//! arrival and, when the publisher's STOP arrives, prints every latency (ns) from before the
+//! producer's write, then (a second line) from data ready.
 
 use std::io::Read;
 use std::os::unix::net::UnixListener;
@@ -11,11 +12,34 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
 
 use super::futex::Segment;
-use super::hop::{HopSubArgs, STOP, events, hop_services};
+use super::hop::{HopSubArgs, READY_AT, STAMP_AT, STOP, events, hop_services};
 
-/// A subscriber (a child process): prints READY, then every latency (ns) at the end.
+/// Latencies from before the write and from data ready, ns.
+struct Latencies {
+    written: Vec<u64>,
+    ready: Vec<u64>,
+}
+
+impl Latencies {
+    fn push(&mut self, now: u64, stamp: u64, ready: u64) {
+        self.written.push(now.saturating_sub(stamp));
+        self.ready.push(now.saturating_sub(ready));
+    }
+}
+
+fn stamps_of(bytes: &[u8]) -> anyhow::Result<(u64, u64)> {
+    let word = |at: usize| -> anyhow::Result<u64> {
+        Ok(u64::from_ne_bytes(bytes[at..at + 8].try_into()?))
+    };
+    Ok((word(STAMP_AT)?, word(READY_AT)?))
+}
+
+/// A subscriber (a child process): prints READY, then its latencies (two lines) at the end.
 pub fn subscriber(a: &HopSubArgs) -> anyhow::Result<()> {
-    let mut lat: Vec<u64> = Vec::with_capacity(60_000);
+    let mut lat = Latencies {
+        written: Vec::with_capacity(60_000),
+        ready: Vec::with_capacity(60_000),
+    };
     match a.transport.as_str() {
         "uds" => {
             let path = Path::new(&a.place).join(format!("sub{}.sock", a.index));
@@ -27,11 +51,11 @@ pub fn subscriber(a: &HopSubArgs) -> anyhow::Result<()> {
             loop {
                 conn.read_exact(&mut buf)?;
                 let now = monotonic_ns();
-                let stamp = u64::from_ne_bytes(buf[8..16].try_into()?);
+                let (stamp, ready) = stamps_of(&buf)?;
                 if stamp == STOP {
                     break;
                 }
-                lat.push(now.saturating_sub(stamp));
+                lat.push(now, stamp, ready);
             }
         }
         "futex" => {
@@ -39,13 +63,13 @@ pub fn subscriber(a: &HopSubArgs) -> anyhow::Result<()> {
             println!("READY");
             let mut seen = 0;
             loop {
-                let (seq, stamp) = seg.wait(seen);
+                let (seq, stamp, ready) = seg.wait(seen);
                 let now = monotonic_ns();
                 seen = seq;
                 if stamp == STOP {
                     break;
                 }
-                lat.push(now.saturating_sub(stamp));
+                lat.push(now, stamp, ready);
             }
         }
         t => match create_node_with(&format!("hop_sub{}", a.index), &a.place, events(t))? {
@@ -53,15 +77,17 @@ pub fn subscriber(a: &HopSubArgs) -> anyhow::Result<()> {
             IoxNode::Semaphore(n) => iox_subscribe(&n, a.payload, &mut lat)?,
         },
     }
-    let text: Vec<String> = lat.iter().map(u64::to_string).collect();
-    println!("{}", text.join(" "));
+    for l in [&lat.written, &lat.ready] {
+        let text: Vec<String> = l.iter().map(u64::to_string).collect();
+        println!("{}", text.join(" "));
+    }
     Ok(())
 }
 
 fn iox_subscribe<S: Service>(
     node: &Node<S>,
     payload: usize,
-    lat: &mut Vec<u64>,
+    lat: &mut Latencies,
 ) -> anyhow::Result<()> {
     let (service, event) = hop_services(node, payload)?;
     let sub = service.subscriber_builder().buffer_size(4).create()?;
@@ -74,13 +100,13 @@ fn iox_subscribe<S: Service>(
         while let Some(s) = sub.receive()? {
             let now = monotonic_ns();
             let bytes = s.payload();
-            let stamp = u64::from_ne_bytes(bytes[8..16].try_into()?);
-            // read in place: the stamp and the last byte, nothing copied
+            let (stamp, ready) = stamps_of(bytes)?;
+            // read in place: the stamps and the last byte, nothing copied
             std::hint::black_box(bytes[bytes.len() - 1]);
             if stamp == STOP {
                 return Ok(());
             }
-            lat.push(now.saturating_sub(stamp));
+            lat.push(now, stamp, ready);
         }
     }
 }

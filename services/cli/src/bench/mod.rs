@@ -4,11 +4,13 @@
 //! Five processes: this one is the clock (it publishes tick k every 10 ms on an absolute
 //! timer, as the plant does) and four relay stages in pipeline order (ampc, dyc, allocator,
 //! bridge), each of which blocks on its input, stamps its trace and forwards the message; the
-//! bridge's goes back to the clock. Every hop carries the same 256-byte message (a Header with
+//! bridge's goes back to the clock. Every hop carries the same 248-byte message (a Header with
 //! the CLOCK_MONOTONIC trace, padded to the size of VehicleState). iceoryx2: publish + notify,
 //! the receiver blocked on its listener. UDS: a datagram socket per hop, the receiver blocked
-//! in recv. Prints per-hop and end-to-end p50/p99/p99.9/max and the UDS/iceoryx2 ratio;
-//! writes the percentile distributions (CSV) and a PNG of them.
+//! in recv. The floor: the message copied into a shared segment per hop and one raw futex
+//! wake, which no transport can beat. Prints per-hop and end-to-end p50/p99, each transport
+//! against UDS and iceoryx2 (semaphore events) against the floor hop by hop; writes the
+//! percentile distributions (CSV, .hgrm) and a CDF figure.
 
 mod futex;
 mod hop;
@@ -24,12 +26,13 @@ use std::path::PathBuf;
 pub use transport::stage;
 use transport::{SIZE, measure};
 
-/// The transports measured, the baseline (UDS) last: iceoryx2 with its default socket
-/// events, iceoryx2 with semaphore events, Unix datagram sockets.
-const TRANSPORTS: [(&str, &str); 3] = [
+/// The transports measured: iceoryx2 with its default socket events, iceoryx2 with semaphore
+/// events, Unix datagram sockets (the baseline), and the floor (a raw futex per hop).
+const TRANSPORTS: [(&str, &str); 4] = [
     ("iox2", "iceoryx2, socket events"),
     ("iox2-sem", "iceoryx2, semaphore events"),
     ("uds", "Unix domain sockets"),
+    ("futex", "raw futex (the floor)"),
 ];
 
 #[derive(clap::Args)]
@@ -40,6 +43,20 @@ pub struct LatencyArgs {
     /// Output folder: per-cycle latencies (CSV) and the summary table.
     #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
+    /// Keep every CPU out of its idle halt while measuring (a SCHED_IDLE spinner per CPU,
+    /// as a realtime topology's `idle_poll`); every transport runs under it alike.
+    #[arg(long)]
+    pub idle_poll: bool,
+}
+
+/// The spinners of `--idle-poll` for the measurement, and the line saying so.
+fn idle_poll(on: bool) -> Option<ddev_runtime::rt::IdlePoll> {
+    let poll = on.then(|| ddev_runtime::rt::IdlePoll::start("ddev bench"))?;
+    println!(
+        "  idle poll: {} CPUs kept out of their idle halt (a SCHED_IDLE spinner each)",
+        poll.threads()
+    );
+    Some(poll)
 }
 
 #[derive(clap::Subcommand)]
@@ -57,7 +74,7 @@ pub struct Args {
     pub what: BenchCmd,
 }
 
-/// The hidden relay stage: `ddev bench-stage <iox2|iox2-sem|uds> <index> <prefix or socket dir>`.
+/// The hidden relay stage: `ddev bench-stage <iox2|iox2-sem|uds|futex> <index> <prefix or socket dir>`.
 #[derive(clap::Args)]
 pub struct StageArgs {
     pub transport: String,
@@ -80,6 +97,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "ddev bench latency: 5 processes, {} cycles at 100 Hz per transport, {SIZE}-byte messages",
         a.cycles
     );
+    let _poll = idle_poll(a.idle_poll);
     let mut runs = Vec::new();
     for (name, label) in TRANSPORTS {
         let hops = measure(name, a.cycles, &a.out)?;
@@ -97,6 +115,7 @@ fn run_hop(a: &hop::HopArgs) -> anyhow::Result<()> {
          spinning not measured (2 cores: no free core per spinning process)",
         a.cycles, a.payloads, a.subscribers
     );
+    let _poll = idle_poll(a.idle_poll);
     let cells = hop::measure_all(a)?;
     report::print_hop_table(&cells);
     report::write_hop_csv(&cells, &a.out.join("hop_percentiles.csv"))?;

@@ -74,13 +74,18 @@ pub struct Measured {
     pub hops: Vec<Histogram<u64>>,
 }
 
-/// The table of every hop (p50 and p99 per transport), then each transport's end-to-end p50
-/// against the last one's (the baseline, UDS).
+/// The table of every hop (p50 and p99 per transport); each transport's end-to-end p50
+/// against UDS's (the baseline); iceoryx2 with semaphore events against the floor, hop by hop.
 pub fn print_hops(runs: &[Measured]) {
-    let Some(base) = runs.last() else { return };
     print!("  {:<18}", "hop (µs)");
     for r in runs {
         print!(" {:>20}", format!("{} p50 / p99", r.name));
+    }
+    let find = |name: &str| runs.iter().find(|r| r.name == name);
+    let (sem, floor) = (find("iox2-sem"), find("futex"));
+    let p50 = |r: &Measured, i: usize| q(&r.hops[i], 0.5);
+    if sem.is_some() && floor.is_some() {
+        print!(" {:>14}", "sem/futex p50");
     }
     println!();
     for (i, hop) in HOPS.iter().enumerate() {
@@ -88,17 +93,25 @@ pub fn print_hops(runs: &[Measured]) {
         for r in runs {
             print!(
                 " {:>20}",
-                format!("{:.1} / {:.1}", q(&r.hops[i], 0.5), q(&r.hops[i], 0.99))
+                format!("{:.1} / {:.1}", p50(r, i), q(&r.hops[i], 0.99))
             );
+        }
+        if let (Some(s), Some(f)) = (sem, floor) {
+            print!(" {:>14}", format!("{:.2}", p50(s, i) / p50(f, i).max(1e-9)));
         }
         println!();
     }
     let e2e = HOPS.len() - 1;
-    let b50 = q(&base.hops[e2e], 0.5);
-    for r in &runs[..runs.len() - 1] {
-        let a50 = q(&r.hops[e2e], 0.5);
+    let Some(base) = find("uds") else { return };
+    let b50 = p50(base, e2e);
+    for r in runs.iter().filter(|r| r.name != base.name) {
+        let a50 = p50(r, e2e);
+        let what = match r.name {
+            "futex" => "the floor: no transport beats it",
+            _ => "target: ≤ 0.8",
+        };
         println!(
-            "end to end p50: {} {a50:.1} µs, {} {b50:.1} µs: {}/{} = {:.2} (target: ≤ 0.8)",
+            "end to end p50: {} {a50:.1} µs, {} {b50:.1} µs: {}/{} = {:.2} ({what})",
             r.name,
             base.name,
             r.name,
@@ -161,63 +174,77 @@ pub fn write_outputs(runs: &[Measured], out: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `ddev bench hop`'s table: a row per payload and fan-out, p50 / p99 per transport, and
-/// iceoryx2 (semaphore events) against UDS and against the futex floor at p50.
+/// The two latencies of a hop cell: from before the producer's write, from data ready.
+const FROM: [&str; 2] = ["write", "ready"];
+
+fn of<'a>(c: &'a super::hop::Cell, from: &str) -> &'a Histogram<u64> {
+    match from {
+        "write" => &c.hist,
+        _ => &c.ready,
+    }
+}
+
+/// `ddev bench hop`'s table: two rows per payload and fan-out (latency from before the
+/// producer's write, and from data ready), p50 / p99 per transport, and iceoryx2 (semaphore
+/// events) against UDS and against the futex floor at p50.
 pub fn print_hop_table(cells: &[super::hop::Cell]) {
     use super::hop::TRANSPORTS;
-    print!("  {:>9} {:>4}", "payload", "subs");
-    for t in TRANSPORTS
-        .iter()
-        .filter(|t| cells.iter().any(|c| c.transport == **t))
-    {
+    let shown: Vec<&str> = TRANSPORTS
+        .into_iter()
+        .filter(|t| cells.iter().any(|c| c.transport == *t))
+        .collect();
+    print!("  {:>9} {:>4} {:>5}", "payload", "subs", "from");
+    for t in &shown {
         print!(" {:>18}", format!("{t} p50/p99"));
     }
     println!("  {:>12} {:>14}", "sem/uds p50", "sem/futex p50");
-    let per_row = TRANSPORTS
-        .iter()
-        .filter(|t| cells.iter().any(|c| c.transport == **t))
-        .count()
-        .max(1);
-    for row in cells.chunks(per_row) {
-        print!("  {:>9} {:>4}", row[0].payload, row[0].subscribers);
-        for c in row {
+    for row in cells.chunks(shown.len().max(1)) {
+        for from in FROM {
             print!(
-                " {:>18}",
-                format!("{:.1}/{:.1}", q(&c.hist, 0.5), q(&c.hist, 0.99))
+                "  {:>9} {:>4} {:>5}",
+                row[0].payload, row[0].subscribers, from
+            );
+            for c in row {
+                let h = of(c, from);
+                print!(" {:>18}", format!("{:.1}/{:.1}", q(h, 0.5), q(h, 0.99)));
+            }
+            let p50 = |t: &str| {
+                row.iter()
+                    .find(|c| c.transport == t)
+                    .map(|c| q(of(c, from), 0.5))
+            };
+            let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
+                (Some(a), Some(b)) if b > 0.0 => format!("{:.2}", a / b),
+                _ => "-".into(),
+            };
+            println!(
+                "  {:>12} {:>14}",
+                ratio(p50("iox2-sem"), p50("uds")),
+                ratio(p50("iox2-sem"), p50("futex"))
             );
         }
-        let p50 = |t: &str| {
-            row.iter()
-                .find(|c| c.transport == t)
-                .map(|c| q(&c.hist, 0.5))
-        };
-        let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
-            (Some(a), Some(b)) if b > 0.0 => format!("{:.2}", a / b),
-            _ => "-".into(),
-        };
-        println!(
-            "  {:>12} {:>14}",
-            ratio(p50("iox2-sem"), p50("uds")),
-            ratio(p50("iox2-sem"), p50("futex"))
-        );
     }
     println!(
-        "  (µs; every subscriber's latencies pooled; publish stamp taken before the payload is written)"
+        "  (µs; every subscriber's latencies pooled; write: from before the producer writes the \
+         payload; ready: from when it has (iceoryx2's loan counted))"
     );
 }
 
-/// Every cell's percentiles: transport, payload, subscribers, percentile, µs.
+/// Every cell's percentiles: transport, payload, subscribers, from (write | ready),
+/// percentile, µs.
 pub fn write_hop_csv(cells: &[super::hop::Cell], path: &Path) -> anyhow::Result<()> {
-    let mut csv = String::from("transport,payload_bytes,subscribers,percentile,latency_us\n");
+    let mut csv = String::from("transport,payload_bytes,subscribers,from,percentile,latency_us\n");
     for c in cells {
-        for p in PERCENTILES {
-            csv.push_str(&format!(
-                "{},{},{},{p},{:.3}\n",
-                c.transport,
-                c.payload,
-                c.subscribers,
-                q(&c.hist, p)
-            ));
+        for from in FROM {
+            for p in PERCENTILES {
+                csv.push_str(&format!(
+                    "{},{},{},{from},{p},{:.3}\n",
+                    c.transport,
+                    c.payload,
+                    c.subscribers,
+                    q(of(c, from), p)
+                ));
+            }
         }
     }
     std::fs::write(path, csv)?;
@@ -225,7 +252,8 @@ pub fn write_hop_csv(cells: &[super::hop::Cell], path: &Path) -> anyhow::Result<
     Ok(())
 }
 
-/// One CDF figure per payload and fan-out: `hop_<payload>B_x<subscribers>.png`.
+/// One CDF figure per payload and fan-out, latency from data ready:
+/// `hop_<payload>B_x<subscribers>.png`.
 pub fn write_hop_figures(cells: &[super::hop::Cell], out: &Path) -> anyhow::Result<()> {
     let mut keys: Vec<(usize, usize)> = cells.iter().map(|c| (c.payload, c.subscribers)).collect();
     keys.dedup();
@@ -235,14 +263,14 @@ pub fn write_hop_figures(cells: &[super::hop::Cell], out: &Path) -> anyhow::Resu
             .filter(|c| c.payload == payload && c.subscribers == subs)
             .map(|c| crate::plot::Series {
                 label: c.transport,
-                points: cdf_points(&c.hist),
+                points: cdf_points(&c.ready),
                 reference: false,
             })
             .collect();
         let png = out.join(format!("hop_{payload}B_x{subs}.png"));
         crate::plot::line_chart(
             &png,
-            &format!("one hop, {payload} B to {subs} subscriber(s), 100 Hz"),
+            &format!("one hop, {payload} B to {subs} subscriber(s), 100 Hz, from data ready"),
             "latency (µs)",
             CDF_AXIS,
             &s,

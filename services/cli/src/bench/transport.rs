@@ -1,6 +1,6 @@
-//! The benchmark's pipeline: one 256-byte message per hop over iceoryx2 (publish + notify,
-//! the receiver blocked on its listener; socket or semaphore events) or over Unix datagram
-//! sockets (blocked in recv);
+//! The benchmark's pipeline: one 248-byte message per hop over iceoryx2 (publish + notify,
+//! the receiver blocked on its listener; socket or semaphore events), over Unix datagram
+//! sockets (blocked in recv) or over the floor, a shared segment and a raw futex per hop;
 //! the relay stages as processes, and the clock that measures every hop.
 
 use std::os::unix::net::UnixDatagram;
@@ -10,12 +10,14 @@ use std::time::Duration;
 
 use anyhow::Context;
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
+use ddev_runtime::ports::WakeTimer;
 use ddev_runtime::{Pub, Sub, create_node_with};
 use ddev_types::{Header, Stamp, Topic};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 
 use super::StageArgs;
+use super::futex::Segment;
 
 /// One message of every hop: the header and padding to VehicleState's size.
 #[derive(
@@ -93,7 +95,21 @@ enum Port {
         input: UnixDatagram,
         output: PathBuf,
     },
+    /// The floor: a shared segment per hop and a raw futex wake (no library).
+    Futex {
+        input: Segment,
+        seen: std::cell::Cell<u32>,
+        /// The next stage's segment, mapped at the first send (the stage may start later).
+        output: std::cell::OnceCell<Segment>,
+        output_name: String,
+    },
 }
+
+/// The futex segment of hop `i` (`/dev/shm/<place>hop<i>`), the header words and one message.
+fn segment_name(place: &str, i: usize) -> String {
+    format!("{place}hop{i}")
+}
+const SEGMENT_LEN: usize = super::futex::PAYLOAD + SIZE;
 
 impl Port {
     fn open(transport: &str, place: &str, input: usize, output: usize) -> anyhow::Result<Self> {
@@ -109,6 +125,12 @@ impl Port {
                     output: Box::new(o),
                 }
             }
+            "futex" => Port::Futex {
+                input: Segment::map(&segment_name(place, input), SEGMENT_LEN, true)?,
+                seen: std::cell::Cell::new(0),
+                output: std::cell::OnceCell::new(),
+                output_name: segment_name(place, output),
+            },
             _ => {
                 let path = Path::new(place).join(format!("hop{input}.sock"));
                 let _ = std::fs::remove_file(&path);
@@ -129,24 +151,39 @@ impl Port {
             Port::Uds { input, output } => {
                 input.send_to(&to_bytes(m), output)?;
             }
+            Port::Futex {
+                output,
+                output_name,
+                ..
+            } => {
+                let seg = match output.get() {
+                    Some(s) => s,
+                    None => {
+                        let s = Segment::map(output_name, SEGMENT_LEN, false)?;
+                        output.get_or_init(|| s)
+                    }
+                };
+                seg.publish_bytes(&to_bytes(m));
+            }
         }
         Ok(())
     }
 
-    /// Block until the next message (None after `timeout`).
+    /// Block until the next message (None after `timeout`). iceoryx2 with semaphore events,
+    /// as a stack's node: the wake timer stays armed until [`WakeTimer::disarm_this_thread`]
+    /// after the stage has forwarded the message.
     fn recv(&self, timeout: Duration) -> anyhow::Result<Option<BenchMsg>> {
         match self {
             Port::Iox { input, .. } => {
-                let start = std::time::Instant::now();
+                let due = monotonic_ns().saturating_add(timeout.as_nanos() as u64);
                 loop {
                     if let Some(m) = input.latest()? {
                         return Ok(Some(m));
                     }
-                    let left = timeout.saturating_sub(start.elapsed());
-                    if left.is_zero() {
+                    if monotonic_ns() >= due {
                         return Ok(None);
                     }
-                    input.wait(left)?;
+                    input.wait_until_armed(due)?;
                 }
             }
             Port::Uds { input, .. } => {
@@ -158,6 +195,13 @@ impl Port {
                     Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(None),
                     Err(e) => Err(e.into()),
                 }
+            }
+            Port::Futex { input, seen, .. } => {
+                let mut buf = [0u8; SIZE];
+                let mut s = seen.get();
+                let got = input.wait_bytes(&mut s, &mut buf, timeout);
+                seen.set(s);
+                Ok(got.then(|| from_bytes(&buf)))
             }
         }
     }
@@ -181,6 +225,7 @@ pub fn stage(args: &StageArgs) -> anyhow::Result<()> {
         let stop = m.header.seq == STOP;
         m.header.trace.stamp(tx, monotonic_ns());
         port.send(&m)?;
+        WakeTimer::disarm_this_thread();
         if stop {
             return Ok(());
         }
@@ -220,6 +265,7 @@ pub const HOPS: [&str; 6] = [
 pub fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<Histogram<u64>>> {
     let place = match transport {
         "iox2" | "iox2-sem" => format!("ddevbench_{}_{}_", transport.len(), std::process::id()),
+        "futex" => format!("ddevbench_futex_{}_", std::process::id()),
         _ => {
             let d = out.join("uds");
             std::fs::create_dir_all(&d)?;
@@ -246,7 +292,9 @@ pub fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<H
         };
         m.header.trace.stamp(Stamp::StatePublished, monotonic_ns());
         port.send(&m)?;
-        let Some(back) = port.recv(Duration::from_millis(100))? else {
+        let back = port.recv(Duration::from_millis(100))?;
+        WakeTimer::disarm_this_thread();
+        let Some(back) = back else {
             lost += 1;
             continue;
         };
@@ -277,12 +325,18 @@ pub fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<H
         .stamp(Stamp::StatePublished, monotonic_ns());
     port.send(&stop)?;
     let _ = port.recv(Duration::from_secs(1));
+    WakeTimer::disarm_this_thread();
     for c in &mut children {
         let _ = c.wait();
     }
     drop(port);
     if let Some(events) = iox_events(transport) {
         crate::cleanup::remove_run_files(&place, events);
+    }
+    if transport == "futex" {
+        for i in 0..5 {
+            let _ = std::fs::remove_file(Path::new("/dev/shm").join(segment_name(&place, i)));
+        }
     }
     anyhow::ensure!(
         lost * 100 < cycles,

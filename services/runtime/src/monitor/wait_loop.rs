@@ -111,17 +111,27 @@ impl Monitor {
                 }
                 continue;
             }
-            let woke = trigger.wait_until(due.due_ns)?;
+            // the timer is disarmed after the step has published, not between the wake-up
+            // and the sample (one syscall off every hop's latency)
+            let woke = trigger.wait_until_armed(due.due_ns);
+            let flow = match woke {
+                Ok(true) if !crate::signals::termination_requested() => {
+                    self.beat();
+                    let flow = self.on_samples(trigger, received, step);
+                    due.follow(self.last_input_ns);
+                    Some(flow)
+                }
+                _ => None,
+            };
+            crate::ports::WakeTimer::disarm_this_thread();
+            woke?;
             if crate::signals::termination_requested() {
                 return Ok(Ended::Signal);
             }
-            if woke {
-                self.beat();
-                let flow = self.on_samples(trigger, received, step);
-                due.follow(self.last_input_ns);
-                if flow? == Flow::Done {
-                    return Ok(Ended::Done);
-                }
+            if let Some(flow) = flow
+                && flow? == Flow::Done
+            {
+                return Ok(Ended::Done);
             }
         }
     }

@@ -99,6 +99,8 @@ pub struct WakeTimer {
 
 thread_local! {
     static TIMER: Cell<Option<libc::timer_t>> = const { Cell::new(None) };
+    /// Whether this thread's timer may still be armed (so a disarm is needed at all).
+    static ARMED: Cell<bool> = const { Cell::new(false) };
 }
 
 impl WakeTimer {
@@ -137,6 +139,7 @@ impl WakeTimer {
     /// Signal this thread at `due_ns` (CLOCK_MONOTONIC) and every 0.5 ms after it.
     pub fn arm(&self, due_ns: u64) {
         let due_ns = due_ns.max(1);
+        ARMED.set(true);
         self.set(
             libc::TIMER_ABSTIME,
             libc::timespec {
@@ -148,6 +151,7 @@ impl WakeTimer {
     }
 
     pub fn disarm(&self) {
+        ARMED.set(false);
         self.set(
             0,
             libc::timespec {
@@ -156,6 +160,14 @@ impl WakeTimer {
             },
             0,
         );
+    }
+
+    /// Disarm this thread's timer if it may be armed (no syscall otherwise): what a node
+    /// calls once it has acted on a wake-up of [`crate::Sub::wait_until_armed`].
+    pub fn disarm_this_thread() {
+        if let (true, Some(id)) = (ARMED.get(), TIMER.get()) {
+            Self { id }.disarm();
+        }
     }
 
     fn set(&self, flags: libc::c_int, value: libc::timespec, repeat_ns: i64) {

@@ -297,6 +297,17 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     /// `due_ns` ([`WakeTimer`]: iceoryx2's own timed wait on a semaphore polls); `true` when
     /// notified. Socket events: [`Sub::wait`] for the time left.
     pub fn wait_until(&self, due_ns: u64) -> Result<bool, RuntimeError> {
+        let r = self.wait_until_armed(due_ns);
+        WakeTimer::disarm_this_thread();
+        r
+    }
+
+    /// [`Sub::wait_until`], but the thread's wake timer stays armed after the wake-up: its
+    /// disarm (a syscall) is taken off the path from the wake-up to the sample. The caller
+    /// disarms ([`WakeTimer::disarm_this_thread`]) once it has acted and published, or waits
+    /// again, which re-arms. Until then the timer may still signal the thread at `due_ns`
+    /// (a no-op handler; the node is then past its own deadline anyway).
+    pub fn wait_until_armed(&self, due_ns: u64) -> Result<bool, RuntimeError> {
         let listener = match &self.ports {
             ByKind::Semaphore(SubPorts {
                 listener: Some(l), ..
@@ -320,7 +331,6 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         })?;
         timer.arm(due_ns);
         let r = listener.blocking_wait(|_| woke = true);
-        timer.disarm();
         match r {
             Ok(_) => Ok(woke),
             // the timer's signal, a termination signal or a SIGCONT: the caller looks at the
