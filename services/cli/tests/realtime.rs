@@ -196,7 +196,6 @@ fn iox2_lists_the_topics_and_nodes_of_a_running_run() {
 /// `--inject-delay ampc=15@every 100`: the AMPC's work on ticks 100 and 200 takes 15 ms more
 /// than its 5 ms budget; each is a deadline miss attributed to the AMPC's hop, in the log and
 /// in the Chrome/Perfetto trace (parsed here), where the AMPC's slice of that tick is as long.
-/// Run with `--idle-poll`: the SCHED_IDLE spinners change none of it.
 #[test]
 fn an_injected_delay_is_a_deadline_miss_of_that_hop_in_the_log_and_the_trace() {
     let (out, p) = (out_dir("delay"), prefix("delay"));
@@ -211,8 +210,6 @@ fn an_injected_delay_is_a_deadline_miss_of_that_hop_in_the_log_and_the_trace() {
             "ampc=15@every 100",
             "--trace",
             trace_path.to_str().unwrap(),
-            // the CPUs kept out of their idle halt: the deadlines hold with the spinners
-            "--idle-poll",
         ],
         &out,
         &p,

@@ -114,12 +114,13 @@ pub fn hold_cpu_latency(node: &str, us: u32) -> Option<String> {
 }
 
 /// Keeps CPUs out of their idle halt for as long as it lives: one thread per CPU, pinned
-/// there at SCHED_IDLE (it runs only when nothing else on that CPU can), spinning. What the
-/// kernel's `idle=poll` does, for machines where the CPU latency request has nothing to act
-/// on: a VM without a cpuidle driver halts an idle vCPU whatever `/dev/cpu_dma_latency` says,
-/// and its hypervisor then takes the core away, so every wake-up of a sleeping stage pays
-/// the vCPU's resumption and cold caches (docs/benchmarks.md: ~45 µs per hop here). Costs
-/// every idle cycle of those CPUs as heat: topology `idle_poll = true`, off by default.
+/// there at SCHED_IDLE (it runs only when nothing else on that CPU can), spinning — what the
+/// kernel's `idle=poll` does. A measurement regime of `ddev bench … --idle-poll`: on a VM
+/// without a cpuidle driver an idle vCPU halts whatever `/dev/cpu_dma_latency` says, and
+/// every wake-up of a sleeping stage then pays the vCPU's resumption and cold caches (~45 µs
+/// per hop on the CI machine, ~5 µs with the vCPUs kept running), which hides what the
+/// transports themselves cost. Not offered for runs of the stack: there it cut state→CAN's
+/// median but stalled the tail for milliseconds (docs/benchmarks.md, 2026-12-24).
 pub struct IdlePoll {
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     threads: Vec<std::thread::JoinHandle<()>>,

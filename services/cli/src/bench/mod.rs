@@ -8,7 +8,8 @@
 //! the CLOCK_MONOTONIC trace, padded to the size of VehicleState). iceoryx2: publish + notify,
 //! the receiver blocked on its listener. UDS: a datagram socket per hop, the receiver blocked
 //! in recv. The floor: the message copied into a shared segment per hop and one raw futex
-//! wake, which no transport can beat. Prints per-hop and end-to-end p50/p99, each transport
+//! wake, which no transport can beat. Every transport's pipeline is up at once and the cycles
+//! are dealt out in turns of 100 (1 s each), so the machine's drift falls on all alike. Prints per-hop and end-to-end p50/p99, each transport
 //! against UDS and iceoryx2 (semaphore events) against the floor hop by hop; writes the
 //! percentile distributions (CSV, .hgrm) and a CDF figure.
 
@@ -24,7 +25,7 @@ pub use hop_sub::subscriber as hop_subscriber;
 use std::path::PathBuf;
 
 pub use transport::stage;
-use transport::{SIZE, measure};
+use transport::{SIZE, measure_all};
 
 /// The transports measured: iceoryx2 with its default socket events, iceoryx2 with semaphore
 /// events, Unix datagram sockets (the baseline), and the floor (a raw futex per hop).
@@ -94,15 +95,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     std::fs::create_dir_all(&a.out)?;
     println!(
-        "ddev bench latency: 5 processes, {} cycles at 100 Hz per transport, {SIZE}-byte messages",
+        "ddev bench latency: 5 processes per transport, {} cycles each at 100 Hz in turns of \
+         100, {SIZE}-byte messages",
         a.cycles
     );
     let _poll = idle_poll(a.idle_poll);
-    let mut runs = Vec::new();
-    for (name, label) in TRANSPORTS {
-        let hops = measure(name, a.cycles, &a.out)?;
-        runs.push(report::Measured { name, label, hops });
-    }
+    let names: Vec<&'static str> = TRANSPORTS.iter().map(|(n, _)| *n).collect();
+    let runs: Vec<report::Measured> = measure_all(&names, a.cycles, &a.out)?
+        .into_iter()
+        .zip(TRANSPORTS)
+        .map(|(hops, (name, label))| report::Measured { name, label, hops })
+        .collect();
     report::print_hops(&runs);
     report::write_outputs(&runs, &a.out)
 }

@@ -262,41 +262,59 @@ pub const HOPS: [&str; 6] = [
     "end to end",
 ];
 
-pub fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<Histogram<u64>>> {
-    let place = match transport {
-        "iox2" | "iox2-sem" => format!("ddevbench_{}_{}_", transport.len(), std::process::id()),
-        "futex" => format!("ddevbench_futex_{}_", std::process::id()),
-        _ => {
-            let d = out.join("uds");
-            std::fs::create_dir_all(&d)?;
-            d.to_string_lossy().to_string()
+/// One transport's pipeline: the clock's port, the four stage processes, a histogram per hop.
+struct Pipeline {
+    transport: &'static str,
+    place: String,
+    port: Port,
+    children: Vec<Child>,
+    hist: Vec<Histogram<u64>>,
+    lost: u64,
+}
+
+impl Pipeline {
+    fn open(transport: &'static str, out: &Path) -> anyhow::Result<Self> {
+        let pid = std::process::id();
+        let place = match transport {
+            "iox2" | "iox2-sem" => format!("ddevbench_{}_{pid}_", transport.len()),
+            "futex" => format!("ddevbench_futex_{pid}_"),
+            _ => {
+                let d = out.join("uds");
+                std::fs::create_dir_all(&d)?;
+                d.to_string_lossy().to_string()
+            }
+        };
+        let port = Port::open(transport, &place, 0, 1)?;
+        let children = spawn_stages(transport, &place)?;
+        if let Port::Iox { output, .. } = &port {
+            output.wait_for_subscribers(1, Duration::from_secs(10))?;
         }
-    };
-    let port = Port::open(transport, &place, 0, 1)?;
-    let mut children = spawn_stages(transport, &place)?;
-    if let Port::Iox { output, .. } = &port {
-        output.wait_for_subscribers(1, Duration::from_secs(10))?;
+        let hist = (0..HOPS.len())
+            .map(|_| Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            transport,
+            place,
+            port,
+            children,
+            hist,
+            lost: 0,
+        })
     }
-    let mut hist = (0..HOPS.len())
-        .map(|_| Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3))
-        .collect::<Result<Vec<_>, _>>()?;
-    let mut timer = PeriodicTimer::start(Duration::from_millis(10));
-    let mut lost = 0;
-    let progress = indicatif::ProgressBar::new(cycles);
-    progress.set_message(transport.to_string());
-    for k in 0..cycles {
-        timer.wait();
+
+    /// Tick `k`: the message round the pipeline, every hop's latency recorded.
+    fn cycle(&mut self, k: u64) -> anyhow::Result<()> {
         let mut m = BenchMsg {
             header: Header::new(k, k * 10_000_000),
             body: [0; 160],
         };
         m.header.trace.stamp(Stamp::StatePublished, monotonic_ns());
-        port.send(&m)?;
-        let back = port.recv(Duration::from_millis(100))?;
+        self.port.send(&m)?;
+        let back = self.port.recv(Duration::from_millis(100))?;
         WakeTimer::disarm_this_thread();
         let Some(back) = back else {
-            lost += 1;
-            continue;
+            self.lost += 1;
+            return Ok(());
         };
         let t = monotonic_ns();
         let tr = &back.header.trace;
@@ -308,41 +326,99 @@ pub fn measure(transport: &str, cycles: u64, out: &Path) -> anyhow::Result<Vec<H
             tr.get(Stamp::BridgeSent).map(|s| t.saturating_sub(s)),
             tr.get(Stamp::StatePublished).map(|s| t.saturating_sub(s)),
         ];
-        for (h, s) in hist.iter_mut().zip(spans) {
+        for (h, s) in self.hist.iter_mut().zip(spans) {
             if let Some(ns) = s {
                 let _ = h.record(ns.max(1));
             }
         }
-        progress.inc(1);
+        Ok(())
     }
-    progress.finish_and_clear();
-    let mut stop = BenchMsg {
-        header: Header::new(STOP, 0),
-        body: [0; 160],
-    };
-    stop.header
-        .trace
-        .stamp(Stamp::StatePublished, monotonic_ns());
-    port.send(&stop)?;
-    let _ = port.recv(Duration::from_secs(1));
-    WakeTimer::disarm_this_thread();
-    for c in &mut children {
-        let _ = c.wait();
+
+    /// STOP round the pipeline, the stages waited for, the run's files removed.
+    fn close(mut self, cycles: u64) -> anyhow::Result<Vec<Histogram<u64>>> {
+        let mut stop = BenchMsg {
+            header: Header::new(STOP, 0),
+            body: [0; 160],
+        };
+        stop.header
+            .trace
+            .stamp(Stamp::StatePublished, monotonic_ns());
+        let sent = self.port.send(&stop);
+        let _ = self.port.recv(Duration::from_secs(1));
+        WakeTimer::disarm_this_thread();
+        for c in &mut self.children {
+            if sent.is_err() {
+                let _ = c.kill();
+            }
+            let _ = c.wait();
+        }
+        drop(self.port);
+        if let Some(events) = iox_events(self.transport) {
+            crate::cleanup::remove_run_files(&self.place, events);
+        }
+        if self.transport == "futex" {
+            for i in 0..5 {
+                let seg = segment_name(&self.place, i);
+                let _ = std::fs::remove_file(Path::new("/dev/shm").join(seg));
+            }
+        }
+        sent?;
+        anyhow::ensure!(
+            self.lost * 100 < cycles,
+            "{}: {} of {cycles} cycles lost",
+            self.transport,
+            self.lost
+        );
+        Ok(self.hist)
     }
-    drop(port);
-    if let Some(events) = iox_events(transport) {
-        crate::cleanup::remove_run_files(&place, events);
-    }
-    if transport == "futex" {
-        for i in 0..5 {
-            let _ = std::fs::remove_file(Path::new("/dev/shm").join(segment_name(&place, i)));
+}
+
+/// Cycles a transport runs in a row (1 s at 100 Hz) before the next one has its turn.
+const BLOCK: u64 = 100;
+
+/// Every transport's pipeline at once (all blocked between their turns), the cycles dealt
+/// out in turns of [`BLOCK`], 10 ms apart as in the stack: `cycles` per transport,
+/// interleaved, so that a drift of the machine's load falls on every transport alike. A
+/// histogram per hop and transport.
+pub fn measure_all(
+    transports: &[&'static str],
+    cycles: u64,
+    out: &Path,
+) -> anyhow::Result<Vec<Vec<Histogram<u64>>>> {
+    let mut pipes = Vec::new();
+    for &t in transports {
+        match Pipeline::open(t, out) {
+            Ok(p) => pipes.push(p),
+            Err(e) => {
+                for p in pipes {
+                    let _ = p.close(cycles);
+                }
+                return Err(e);
+            }
         }
     }
-    anyhow::ensure!(
-        lost * 100 < cycles,
-        "{transport}: {lost} of {cycles} cycles lost"
-    );
-    Ok(hist)
+    let mut timer = PeriodicTimer::start(Duration::from_millis(10));
+    let progress = indicatif::ProgressBar::new(cycles * pipes.len() as u64);
+    progress.set_message(transports.join(", "));
+    let mut failed = None;
+    'run: for first in (0..cycles).step_by(BLOCK as usize) {
+        for p in &mut pipes {
+            for k in first..(first + BLOCK).min(cycles) {
+                timer.wait();
+                if let Err(e) = p.cycle(k) {
+                    failed = Some(e);
+                    break 'run;
+                }
+                progress.inc(1);
+            }
+        }
+    }
+    progress.finish_and_clear();
+    let closed: Vec<_> = pipes.into_iter().map(|p| p.close(cycles)).collect();
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    closed.into_iter().collect()
 }
 
 /// The event kind of an iceoryx2 transport (`None` for UDS).

@@ -65,10 +65,6 @@ pub struct Args {
     /// (iceoryx2's Unix datagram sockets) or `semaphore` (a futex wake in shared memory).
     #[arg(long, env = "DDEV_EVENTS")]
     pub events: Option<ddev_runtime::EventKind>,
-    /// Realtime: keep every CPU out of its idle halt for the run (the topology's `idle_poll
-    /// = true`: a SCHED_IDLE spinner per CPU; for VMs, where `cpu_latency_us` cannot).
-    #[arg(long)]
-    pub idle_poll: bool,
     /// Do not write the run's MCAP recording (`<scenario>_<variant>.mcap`: every topic, the
     /// CAN frames, Health, deadline misses, the configs; Foxglove opens it).
     #[arg(long)]
@@ -157,9 +153,6 @@ fn run_in(
         stop: stop.clone(),
         last_checkpoint,
     })?;
-    // realtime: every CPU kept out of its idle halt for the run (topology idle_poll)
-    let _idle_poll = (spec.topology.idle_poll && !spec.lockstep())
-        .then(|| ddev_runtime::rt::IdlePoll::start("ddev run"));
     let wall = Instant::now();
     if let Err(e) = sup.start("plant") {
         // (a signal before the plant's start, say): the recorder's node goes before the run's

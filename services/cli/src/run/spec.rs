@@ -58,7 +58,6 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
     if let Some(events) = args.events {
         topology.events = events;
     }
-    topology.idle_poll |= args.idle_poll;
     let duration_s = args.duration.unwrap_or(setup.scenario.duration_s);
     let ticks = run_ticks(duration_s, setup.control_period_s, args.duration.is_some())?;
     let v = &args.variant;

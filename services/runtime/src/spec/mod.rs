@@ -356,12 +356,8 @@ mod tests {
     fn out_of_range_spec_values_are_refused_naming_the_field() {
         use ddev_vehicle::config::Validate;
         type Spoil = (&'static str, fn(&mut RunSpec));
-        let cases: [Spoil; 13] = [
+        let cases: [Spoil; 12] = [
             ("ticks", |s| s.ticks = Some(i64::MAX as u64)),
-            ("topology.idle_poll", |s| {
-                s.topology.clock = crate::Clock::Lockstep;
-                s.topology.idle_poll = true;
-            }),
             ("topology.cpu_latency_us", |s| {
                 s.topology.cpu_latency_us = Some(u32::MAX)
             }),

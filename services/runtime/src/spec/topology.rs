@@ -119,11 +119,6 @@ pub struct Topology {
     /// out of deep idle states; `/dev/cpu_dma_latency`, a warning where not permitted).
     #[serde(default)]
     pub cpu_latency_us: Option<u32>,
-    /// Realtime: keep every CPU out of its idle halt for the run (`rt::IdlePoll`: a
-    /// SCHED_IDLE spinner per CPU in `ddev run`, what `idle=poll` does), for a VM without a
-    /// cpuidle driver, where `cpu_latency_us` has nothing to act on. Costs the idle time.
-    #[serde(default)]
-    pub idle_poll: bool,
     /// Processes outside this run that publish its topics (`ddev replay` plays them from a
     /// recording): present for the wiring checks, never started or waited for.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -213,13 +208,6 @@ impl Topology {
                 "cpu_latency_us",
                 us,
                 format!("allowed: 0..={} (µs)", crate::rt::MAX_CPU_LATENCY_US),
-            ));
-        }
-        if self.idle_poll && self.clock == Clock::Lockstep {
-            return Err(FieldError::new(
-                "idle_poll",
-                true,
-                "allowed: with clock = \"realtime\" only (a lockstep run never sleeps between ticks)",
             ));
         }
         self.gnss.validate()?;
