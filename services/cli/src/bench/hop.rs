@@ -10,7 +10,8 @@
 //! for iceoryx2 and the floor, into its own buffer for UDS), and two latencies are taken of
 //! every message: from before the write (the write counted) and from when the data is ready
 //! (the write not counted; iceoryx2's loan, which comes before the write, still is). The
-//! figures differ only by how the bytes and the wake-up travel.
+//! figures differ only by how the bytes and the wake-up travel. A row of the matrix (payload ×
+//! fan-out) has every transport up at once and deals out the messages in turns of 100.
 
 use std::io::{Read, Write};
 use std::os::unix::net::UnixStream;
@@ -105,20 +106,21 @@ pub fn check(a: &HopArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Every cell of the matrix, in order, with a progress bar.
+/// Every cell of the matrix, in order, a row (payload × fan-out) at a time with its
+/// transports interleaved, with a progress bar.
 pub fn measure_all(a: &HopArgs) -> anyhow::Result<Vec<Cell>> {
     let chosen: Vec<&'static str> = TRANSPORTS
         .into_iter()
         .filter(|t| a.transports.iter().any(|c| c == t))
         .collect();
-    let total = a.payloads.len() * a.subscribers.len() * chosen.len();
+    let total = a.payloads.len() * a.subscribers.len() * chosen.len() * a.cycles as usize;
     let bar = indicatif::ProgressBar::new(total as u64);
     let mut cells = Vec::new();
     for &payload in &a.payloads {
         for &subscribers in &a.subscribers {
-            for &transport in &chosen {
-                bar.set_message(format!("{transport} {payload} B ×{subscribers}"));
-                let [hist, ready] = measure(transport, payload, subscribers, a.cycles, &a.out)?;
+            bar.set_message(format!("{payload} B ×{subscribers}"));
+            let row = measure_row(&chosen, payload, subscribers, a.cycles, &a.out, &bar)?;
+            for (&transport, [hist, ready]) in chosen.iter().zip(row) {
                 cells.push(Cell {
                     transport,
                     payload,
@@ -126,7 +128,6 @@ pub fn measure_all(a: &HopArgs) -> anyhow::Result<Vec<Cell>> {
                     hist,
                     ready,
                 });
-                bar.inc(1);
             }
         }
     }
@@ -335,69 +336,133 @@ fn spawn(transport: &str, payload: usize, subs: usize, place: &str) -> anyhow::R
     Ok(children)
 }
 
-/// One cell: `cycles` messages at 100 Hz to `subs` subscribers; every subscriber's latencies,
-/// from before the write and from data ready.
-fn measure(
-    transport: &str,
+/// One transport's hop, up: its subscribers spawned, its publisher connected.
+struct Hop {
+    transport: &'static str,
+    place: String,
+    segment: Option<Segment>,
+    children: Vec<Child>,
+    publisher: Publisher,
+}
+
+impl Hop {
+    fn open(
+        transport: &'static str,
+        payload: usize,
+        subs: usize,
+        out: &Path,
+    ) -> anyhow::Result<Self> {
+        let place = place(transport, payload, out)?;
+        let segment = match transport {
+            "futex" => Some(Segment::map(&place, payload, true)?),
+            _ => None,
+        };
+        let children = spawn(transport, payload, subs, &place)?;
+        let publisher = Publisher::open(transport, payload, &place, subs)?;
+        Ok(Self {
+            transport,
+            place,
+            segment,
+            children,
+            publisher,
+        })
+    }
+
+    /// STOP, every subscriber's latencies (from before the write, from data ready), the
+    /// transport's files removed.
+    fn close(mut self, payload: usize, cycles: u64) -> anyhow::Result<[Histogram<u64>; 2]> {
+        // three STOPs (one may be lost in a full buffer); a subscriber gone after the first
+        // closes its socket, so later ones may fail
+        for _ in 0..3 {
+            std::thread::sleep(Duration::from_millis(10));
+            let _ = self.publisher.send(payload, 0, true);
+        }
+        let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
+        let mut ready = hist.clone();
+        for c in self.children.iter_mut() {
+            let mut text = String::new();
+            c.stdout
+                .take()
+                .context("stdout")?
+                .read_to_string(&mut text)?;
+            let _ = c.wait();
+            // a line each: the latencies from before the write, then from data ready
+            let mut lines = text.lines();
+            for h in [&mut hist, &mut ready] {
+                for v in lines
+                    .next()
+                    .unwrap_or("")
+                    .split_whitespace()
+                    .filter_map(|v| v.parse::<u64>().ok())
+                {
+                    let _ = h.record(v.max(1));
+                }
+            }
+        }
+        let subs = self.children.len() as u64;
+        drop(self.publisher);
+        drop(self.segment);
+        match self.transport {
+            "futex" => {
+                let _ = std::fs::remove_file(Path::new("/dev/shm").join(&self.place));
+            }
+            "uds" => {}
+            t => crate::cleanup::remove_run_files(&self.place, events(t)),
+        }
+        anyhow::ensure!(
+            hist.len() * 100 >= cycles * subs * 95,
+            "{} {payload} B ×{subs}: {} of {} messages arrived",
+            self.transport,
+            hist.len(),
+            cycles * subs
+        );
+        Ok([hist, ready])
+    }
+}
+
+/// Messages a transport sends in a row (1 s at 100 Hz) before the next one has its turn.
+const BLOCK: u64 = 100;
+
+/// One row of the matrix (a payload and a fan-out): every transport's hop up at once, the
+/// `cycles` messages each dealt out in turns of [`BLOCK`], 10 ms apart, so that the machine's
+/// drift falls on every transport alike.
+fn measure_row(
+    transports: &[&'static str],
     payload: usize,
     subs: usize,
     cycles: u64,
     out: &Path,
-) -> anyhow::Result<[Histogram<u64>; 2]> {
-    let place = place(transport, payload, out)?;
-    let segment = match transport {
-        "futex" => Some(Segment::map(&place, payload, true)?),
-        _ => None,
-    };
-    let mut children = spawn(transport, payload, subs, &place)?;
-    let mut publisher = Publisher::open(transport, payload, &place, subs)?;
-    let mut timer = PeriodicTimer::start(Duration::from_millis(10));
-    for k in 0..cycles {
-        timer.wait();
-        publisher.send(payload, k as u8, false)?;
-    }
-    // three STOPs (one may be lost in a full buffer); a subscriber gone after the first
-    // closes its socket, so later ones may fail
-    for _ in 0..3 {
-        timer.wait();
-        let _ = publisher.send(payload, 0, true);
-    }
-    let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
-    let mut ready = hist.clone();
-    for c in children.iter_mut() {
-        let mut text = String::new();
-        c.stdout
-            .take()
-            .context("stdout")?
-            .read_to_string(&mut text)?;
-        let _ = c.wait();
-        // a line each: the latencies from before the write, then from data ready
-        let mut lines = text.lines();
-        for h in [&mut hist, &mut ready] {
-            for v in lines
-                .next()
-                .unwrap_or("")
-                .split_whitespace()
-                .filter_map(|v| v.parse::<u64>().ok())
-            {
-                let _ = h.record(v.max(1));
+    bar: &indicatif::ProgressBar,
+) -> anyhow::Result<Vec<[Histogram<u64>; 2]>> {
+    let mut hops = Vec::new();
+    for &t in transports {
+        match Hop::open(t, payload, subs, out) {
+            Ok(h) => hops.push(h),
+            Err(e) => {
+                for h in hops {
+                    let _ = h.close(payload, cycles);
+                }
+                return Err(e);
             }
         }
     }
-    drop(publisher);
-    drop(segment);
-    match transport {
-        "futex" => {
-            let _ = std::fs::remove_file(Path::new("/dev/shm").join(&place));
+    let mut timer = PeriodicTimer::start(Duration::from_millis(10));
+    let mut failed = None;
+    'run: for first in (0..cycles).step_by(BLOCK as usize) {
+        for h in &mut hops {
+            for k in first..(first + BLOCK).min(cycles) {
+                timer.wait();
+                if let Err(e) = h.publisher.send(payload, k as u8, false) {
+                    failed = Some(e);
+                    break 'run;
+                }
+                bar.inc(1);
+            }
         }
-        "uds" => {}
-        t => crate::cleanup::remove_run_files(&place, events(t)),
     }
-    anyhow::ensure!(
-        hist.len() * 100 >= cycles * subs as u64 * 95,
-        "{transport} {payload} B ×{subs}: {} of {} messages arrived",
-        hist.len(),
-        cycles * subs as u64
-    );
-    Ok([hist, ready])
+    let closed: Vec<_> = hops.into_iter().map(|h| h.close(payload, cycles)).collect();
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    closed.into_iter().collect()
 }
