@@ -490,6 +490,8 @@ fn logs_are_whole_and_current_after_a_sigkill_and_never_go_backwards() {
     eprintln!(
         "REPORT killed supervisor: kill -9 of ddev run at 3 s: no node left running; plant_trace.csv {rows} whole rows, can.log {lines} frames, stamps never backwards"
     );
+    // what the killed run left for a next run of its prefix to sweep
+    common::sweep(&prefix);
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -648,10 +650,11 @@ fn huge_supervision_values_are_refused() {
 #[test]
 fn a_second_run_on_the_same_out_folder_is_refused() {
     let out = common::out_dir("twice");
+    let prefix = common::prefix("twice1");
     let mut first = common::ddev_run(
         &["configs/deploy/realtime.toml", "--duration", "3"],
         &out,
-        &common::prefix("twice1"),
+        &prefix,
     )
     .stdout(Stdio::null())
     .stderr(Stdio::null())
@@ -669,6 +672,10 @@ fn a_second_run_on_the_same_out_folder_is_refused() {
         text.contains("another run is using this folder (pid"),
         "{text}"
     );
+    // the killed run's nodes follow it (PR_SET_PDEATHSIG); its files stay for a next run of
+    // the prefix to sweep, which this test is not
+    std::thread::sleep(Duration::from_millis(500));
+    common::sweep(&prefix);
     std::fs::remove_dir_all(&out).ok();
 }
 

@@ -396,14 +396,19 @@ fn bench_latency_compares_both_iceoryx2_event_kinds_with_unix_domain_sockets() {
             .len()
             > 10_000
     );
-    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+    let left = shm_files_of("ddevbench_", pid);
+    assert!(left.is_empty(), "{left:?}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// The files in /dev/shm that a benchmark run (process `pid`) named `<start>…_<pid>_…`.
+fn shm_files_of(start: &str, pid: u32) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
         .unwrap()
         .flatten()
         .map(|e| e.file_name().to_string_lossy().to_string())
-        .filter(|n| n.starts_with("ddevbench_") && n.contains(&format!("_{pid}_")))
-        .collect();
-    assert!(left.is_empty(), "{left:?}");
-    std::fs::remove_dir_all(&out).ok();
+        .filter(|n| n.starts_with(start) && n.contains(&format!("_{pid}_")))
+        .collect()
 }
 
 /// `ddev bench hop` measures every transport, payload and fan-out asked for and writes the
@@ -462,12 +467,7 @@ fn bench_hop_measures_every_transport_payload_and_fan_out() {
         );
     }
     // nothing left in /dev/shm: the futex segments and iceoryx2's management segments
-    let left: Vec<String> = std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().to_string())
-        .filter(|n| n.starts_with("ddevhop_") && n.contains(&format!("_{pid}_")))
-        .collect();
+    let left = shm_files_of("ddevhop_", pid);
     assert!(left.is_empty(), "{left:?}");
     std::fs::remove_dir_all(&out).ok();
 }

@@ -131,6 +131,22 @@ pub fn leftovers(prefix: &str) -> Vec<String> {
         .collect()
 }
 
+/// Remove what a killed run under `prefix` left (its processes are gone): the files of
+/// [`leftovers`], so that a test that kills a run leaves nothing behind in /dev/shm.
+pub fn sweep(prefix: &str) {
+    for d in ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+        let Ok(r) = std::fs::read_dir(d) else {
+            continue;
+        };
+        for e in r.flatten() {
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                let p = e.path();
+                let _ = std::fs::remove_file(&p).or_else(|_| std::fs::remove_dir_all(&p));
+            }
+        }
+    }
+}
+
 pub fn text(o: &Output) -> String {
     format!(
         "{}{}",

@@ -196,6 +196,43 @@ mod tests {
         assert!("futex".parse::<EventKind>().unwrap_err().contains("socket"));
     }
 
+    /// What a node does after a wake-up of `Sub::wait_until_armed`: `disarm_this_thread`
+    /// leaves no signal behind to interrupt the thread's next blocking call.
+    #[test]
+    fn a_timer_disarmed_after_the_wake_up_signals_nothing_later() {
+        std::thread::spawn(|| {
+            let timer = WakeTimer::this_thread().unwrap();
+            let mut fds = [0; 2];
+            // SAFETY: plain pipe(2) on our own descriptors.
+            assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+            let poll_60ms = || {
+                let mut p = libc::pollfd {
+                    fd: fds[0],
+                    events: libc::POLLIN,
+                    revents: 0,
+                };
+                // SAFETY: one valid pollfd; poll(2) is never restarted after a signal
+                let r = unsafe { libc::poll(&mut p, 1, 60) };
+                (r, std::io::Error::last_os_error().raw_os_error())
+            };
+            // left armed: the signal comes at the due time and ends the poll
+            timer.arm(monotonic_ns() + 20_000_000);
+            assert_eq!(poll_60ms(), (-1, Some(libc::EINTR)));
+            // (it repeats every 0.5 ms past its due time until disarmed)
+            WakeTimer::disarm_this_thread();
+            std::thread::sleep(std::time::Duration::from_millis(2));
+            // disarmed before the due time: the poll runs its 60 ms out
+            timer.arm(monotonic_ns() + 20_000_000);
+            WakeTimer::disarm_this_thread();
+            assert_eq!(poll_60ms().0, 0);
+            // disarming a disarmed timer is nothing
+            WakeTimer::disarm_this_thread();
+            assert_eq!(poll_60ms().0, 0);
+        })
+        .join()
+        .unwrap();
+    }
+
     #[test]
     fn the_wake_timer_interrupts_a_blocking_wait_at_its_due_time() {
         std::thread::spawn(|| {
