@@ -59,6 +59,52 @@ impl Segment {
         unsafe { std::ptr::write_bytes(self.ptr.add(PAYLOAD), fill, self.len - PAYLOAD) };
     }
 
+    /// Bump the sequence and wake up to `n` waiters.
+    fn bump_and_wake(&self, n: i32) {
+        self.seq().fetch_add(1, Ordering::Release);
+        // SAFETY: FUTEX_WAKE on our futex word; no other arguments are read.
+        unsafe { libc::syscall(libc::SYS_futex, self.seq().as_ptr(), libc::FUTEX_WAKE, n) };
+    }
+
+    /// Block until the sequence moves past `seen` (the new sequence) or `timeout` passes
+    /// (None; no timeout: wait for ever).
+    fn wait_past(&self, seen: u32, timeout: Option<std::time::Duration>) -> Option<u32> {
+        let start = std::time::Instant::now();
+        loop {
+            let now = self.seq().load(Ordering::Acquire);
+            if now != seen {
+                return Some(now);
+            }
+            let ts = match timeout {
+                Some(t) => {
+                    let left = t.saturating_sub(start.elapsed());
+                    if left.is_zero() {
+                        return None;
+                    }
+                    Some(libc::timespec {
+                        tv_sec: left.as_secs() as libc::time_t,
+                        tv_nsec: left.subsec_nanos() as libc::c_long,
+                    })
+                }
+                None => None,
+            };
+            let ts_ptr = ts
+                .as_ref()
+                .map_or(std::ptr::null(), |t| t as *const libc::timespec);
+            // SAFETY: FUTEX_WAIT on our futex word while it still holds `seen`; a relative
+            // timeout or none.
+            unsafe {
+                libc::syscall(
+                    libc::SYS_futex,
+                    self.seq().as_ptr(),
+                    libc::FUTEX_WAIT,
+                    seen,
+                    ts_ptr,
+                )
+            };
+        }
+    }
+
     /// Write the stamps (`ready_ns` into the payload's first 8 bytes), bump the sequence, wake
     /// every waiter.
     pub fn publish(&self, stamp_ns: u64, ready_ns: u64) {
@@ -68,16 +114,7 @@ impl Segment {
             std::ptr::write_volatile(self.ptr.add(STAMP).cast::<u64>(), stamp_ns);
             std::ptr::write_unaligned(self.ptr.add(PAYLOAD).cast::<u64>(), ready_ns);
         }
-        self.seq().fetch_add(1, Ordering::Release);
-        // SAFETY: FUTEX_WAKE on our futex word; no other arguments are read.
-        unsafe {
-            libc::syscall(
-                libc::SYS_futex,
-                self.seq().as_ptr(),
-                libc::FUTEX_WAKE,
-                i32::MAX,
-            );
-        }
+        self.bump_and_wake(i32::MAX);
     }
 
     /// The pipeline's hop: copy `msg` in after the header words, bump the sequence, wake.
@@ -89,11 +126,7 @@ impl Segment {
         // SAFETY: within the mapping (checked above); the reader copies only after the seq
         // moved, and the pipeline has one message in flight per hop.
         unsafe { std::ptr::copy_nonoverlapping(msg.as_ptr(), self.ptr.add(PAYLOAD), msg.len()) };
-        self.seq().fetch_add(1, Ordering::Release);
-        // SAFETY: as in `publish`.
-        unsafe {
-            libc::syscall(libc::SYS_futex, self.seq().as_ptr(), libc::FUTEX_WAKE, 1);
-        }
+        self.bump_and_wake(1);
     }
 
     /// Block until the sequence moves past `*seen` or `timeout` passes; on a new message copy
@@ -103,68 +136,29 @@ impl Segment {
             PAYLOAD + out.len() <= self.len,
             "message larger than the segment"
         );
-        let start = std::time::Instant::now();
-        loop {
-            let now = self.seq().load(Ordering::Acquire);
-            if now != *seen {
-                // SAFETY: within the mapping (checked above), written before the seq moved.
-                unsafe {
-                    std::ptr::copy_nonoverlapping(
-                        self.ptr.add(PAYLOAD),
-                        out.as_mut_ptr(),
-                        out.len(),
-                    )
-                };
-                *seen = now;
-                return true;
-            }
-            let left = timeout.saturating_sub(start.elapsed());
-            if left.is_zero() {
-                return false;
-            }
-            let ts = libc::timespec {
-                tv_sec: left.as_secs() as libc::time_t,
-                tv_nsec: left.subsec_nanos() as libc::c_long,
-            };
-            // SAFETY: FUTEX_WAIT on our futex word while it still holds `seen`, relative timeout.
-            unsafe {
-                libc::syscall(
-                    libc::SYS_futex,
-                    self.seq().as_ptr(),
-                    libc::FUTEX_WAIT,
-                    *seen,
-                    &ts as *const libc::timespec,
-                );
-            }
-        }
+        let Some(now) = self.wait_past(*seen, Some(timeout)) else {
+            return false;
+        };
+        // SAFETY: within the mapping (checked above), written before the seq moved.
+        unsafe {
+            std::ptr::copy_nonoverlapping(self.ptr.add(PAYLOAD), out.as_mut_ptr(), out.len())
+        };
+        *seen = now;
+        true
     }
 
     /// Block until the sequence moves past `seen`; return the new sequence and the two
     /// stamps of [`Segment::publish`].
     pub fn wait(&self, seen: u32) -> (u32, u64, u64) {
-        loop {
-            let now = self.seq().load(Ordering::Acquire);
-            if now != seen {
-                // SAFETY: within the mapping, written before the seq moved.
-                let (stamp, ready) = unsafe {
-                    (
-                        std::ptr::read_volatile(self.ptr.add(STAMP).cast::<u64>()),
-                        std::ptr::read_unaligned(self.ptr.add(PAYLOAD).cast::<u64>()),
-                    )
-                };
-                return (now, stamp, ready);
-            }
-            // SAFETY: FUTEX_WAIT on our futex word while it still holds `seen`.
-            unsafe {
-                libc::syscall(
-                    libc::SYS_futex,
-                    self.seq().as_ptr(),
-                    libc::FUTEX_WAIT,
-                    seen,
-                    std::ptr::null::<libc::timespec>(),
-                );
-            }
-        }
+        let now = self.wait_past(seen, None).unwrap_or(seen);
+        // SAFETY: within the mapping, written before the seq moved.
+        let (stamp, ready) = unsafe {
+            (
+                std::ptr::read_volatile(self.ptr.add(STAMP).cast::<u64>()),
+                std::ptr::read_unaligned(self.ptr.add(PAYLOAD).cast::<u64>()),
+            )
+        };
+        (now, stamp, ready)
     }
 }
 

@@ -20,7 +20,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use anyhow::Context;
-use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
+use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::{EventKind, IoxNode, create_node_with};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
@@ -420,12 +420,8 @@ impl Hop {
     }
 }
 
-/// Messages a transport sends in a row (1 s at 100 Hz) before the next one has its turn.
-const BLOCK: u64 = 100;
-
 /// One row of the matrix (a payload and a fan-out): every transport's hop up at once, the
-/// `cycles` messages each dealt out in turns of [`BLOCK`], 10 ms apart, so that the machine's
-/// drift falls on every transport alike.
+/// `cycles` messages each dealt out in turns (`super::in_turns`).
 fn measure_row(
     transports: &[&'static str],
     payload: usize,
@@ -434,35 +430,12 @@ fn measure_row(
     out: &Path,
     bar: &indicatif::ProgressBar,
 ) -> anyhow::Result<Vec<[Histogram<u64>; 2]>> {
-    let mut hops = Vec::new();
-    for &t in transports {
-        match Hop::open(t, payload, subs, out) {
-            Ok(h) => hops.push(h),
-            Err(e) => {
-                for h in hops {
-                    let _ = h.close(payload, cycles);
-                }
-                return Err(e);
-            }
-        }
-    }
-    let mut timer = PeriodicTimer::start(Duration::from_millis(10));
-    let mut failed = None;
-    'run: for first in (0..cycles).step_by(BLOCK as usize) {
-        for h in &mut hops {
-            for k in first..(first + BLOCK).min(cycles) {
-                timer.wait();
-                if let Err(e) = h.publisher.send(payload, k as u8, false) {
-                    failed = Some(e);
-                    break 'run;
-                }
-                bar.inc(1);
-            }
-        }
-    }
-    let closed: Vec<_> = hops.into_iter().map(|h| h.close(payload, cycles)).collect();
-    if let Some(e) = failed {
-        return Err(e);
-    }
-    closed.into_iter().collect()
+    super::in_turns(
+        transports,
+        cycles,
+        bar,
+        |t| Hop::open(t, payload, subs, out),
+        |h, k| h.publisher.send(payload, k as u8, false),
+        |h| h.close(payload, cycles),
+    )
 }

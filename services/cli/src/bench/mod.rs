@@ -50,6 +50,53 @@ pub struct LatencyArgs {
     pub idle_poll: bool,
 }
 
+/// Cycles a transport runs in a row (1 s at 100 Hz) before the next one has its turn.
+const BLOCK: u64 = 100;
+
+/// Every transport's end up at once (`open`), `cycles` each dealt out in turns of [`BLOCK`],
+/// 10 ms apart as in the stack (`cycle`), so that a drift of the machine's load falls on
+/// every transport alike; then every end closed (`close`), after a failure too.
+fn in_turns<T, R>(
+    transports: &[&'static str],
+    cycles: u64,
+    bar: &indicatif::ProgressBar,
+    mut open: impl FnMut(&'static str) -> anyhow::Result<T>,
+    mut cycle: impl FnMut(&mut T, u64) -> anyhow::Result<()>,
+    mut close: impl FnMut(T) -> anyhow::Result<R>,
+) -> anyhow::Result<Vec<R>> {
+    let mut ends = Vec::new();
+    for &t in transports {
+        match open(t) {
+            Ok(e) => ends.push(e),
+            Err(err) => {
+                for e in ends {
+                    let _ = close(e);
+                }
+                return Err(err);
+            }
+        }
+    }
+    let mut timer = ddev_runtime::clock::PeriodicTimer::start(std::time::Duration::from_millis(10));
+    let mut failed = None;
+    'run: for first in (0..cycles).step_by(BLOCK as usize) {
+        for e in &mut ends {
+            for k in first..(first + BLOCK).min(cycles) {
+                timer.wait();
+                if let Err(err) = cycle(e, k) {
+                    failed = Some(err);
+                    break 'run;
+                }
+                bar.inc(1);
+            }
+        }
+    }
+    let closed: Vec<_> = ends.into_iter().map(close).collect();
+    if let Some(err) = failed {
+        return Err(err);
+    }
+    closed.into_iter().collect()
+}
+
 /// The spinners of `--idle-poll` for the measurement, and the line saying so.
 fn idle_poll(on: bool) -> Option<ddev_runtime::rt::IdlePoll> {
     let poll = on.then(|| ddev_runtime::rt::IdlePoll::start("ddev bench"))?;

@@ -9,7 +9,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use anyhow::Context;
-use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
+use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::ports::WakeTimer;
 use ddev_runtime::{Pub, Sub, create_node_with};
 use ddev_types::{Header, Stamp, Topic};
@@ -373,52 +373,25 @@ impl Pipeline {
     }
 }
 
-/// Cycles a transport runs in a row (1 s at 100 Hz) before the next one has its turn.
-const BLOCK: u64 = 100;
-
-/// Every transport's pipeline at once (all blocked between their turns), the cycles dealt
-/// out in turns of [`BLOCK`], 10 ms apart as in the stack: `cycles` per transport,
-/// interleaved, so that a drift of the machine's load falls on every transport alike. A
-/// histogram per hop and transport.
+/// Every transport's pipeline at once (all blocked between their turns), `cycles` each
+/// dealt out in turns (`super::in_turns`). A histogram per hop and transport.
 pub fn measure_all(
     transports: &[&'static str],
     cycles: u64,
     out: &Path,
 ) -> anyhow::Result<Vec<Vec<Histogram<u64>>>> {
-    let mut pipes = Vec::new();
-    for &t in transports {
-        match Pipeline::open(t, out) {
-            Ok(p) => pipes.push(p),
-            Err(e) => {
-                for p in pipes {
-                    let _ = p.close(cycles);
-                }
-                return Err(e);
-            }
-        }
-    }
-    let mut timer = PeriodicTimer::start(Duration::from_millis(10));
-    let progress = indicatif::ProgressBar::new(cycles * pipes.len() as u64);
+    let progress = indicatif::ProgressBar::new(cycles * transports.len() as u64);
     progress.set_message(transports.join(", "));
-    let mut failed = None;
-    'run: for first in (0..cycles).step_by(BLOCK as usize) {
-        for p in &mut pipes {
-            for k in first..(first + BLOCK).min(cycles) {
-                timer.wait();
-                if let Err(e) = p.cycle(k) {
-                    failed = Some(e);
-                    break 'run;
-                }
-                progress.inc(1);
-            }
-        }
-    }
+    let r = super::in_turns(
+        transports,
+        cycles,
+        &progress,
+        |t| Pipeline::open(t, out),
+        |p, k| p.cycle(k),
+        |p| p.close(cycles),
+    );
     progress.finish_and_clear();
-    let closed: Vec<_> = pipes.into_iter().map(|p| p.close(cycles)).collect();
-    if let Some(e) = failed {
-        return Err(e);
-    }
-    closed.into_iter().collect()
+    r
 }
 
 /// The event kind of an iceoryx2 transport (`None` for UDS).
