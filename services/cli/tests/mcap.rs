@@ -305,11 +305,21 @@ fn ddev_sim_records_the_same_messages_as_a_lockstep_run() {
 
 /// A realtime recording replays at its recorded pace (`--rate` faster): the DYC, driven by
 /// the recorded drive, publishes what the recorded DYC did (its inputs are the recording's).
+/// The recorded DYC is made to fall behind (25 ms of work every 50 ticks: it then acts on
+/// the newest steering command and skips one); the replay skips those ticks as it did, else
+/// its speed controller's integral would step once more and every later tick differ.
 #[test]
 fn a_realtime_recording_replays_at_its_pace() {
     let (out, p) = (out_dir("rtreplay"), prefix("rtreplay"));
     let o = ddev_run(
-        &["configs/deploy/realtime.toml", "--dyc", "--duration", "2"],
+        &[
+            "configs/deploy/realtime.toml",
+            "--dyc",
+            "--duration",
+            "2",
+            "--inject-delay",
+            "dyc=25@every50",
+        ],
         &out,
         &p,
     )
@@ -346,6 +356,11 @@ fn a_realtime_recording_replays_at_its_pace() {
         // loaded machine: 2 cores, the test's other runs beside it); most must be
         assert!(compared >= 150, "--rate {rate}: {line}\n{t}");
         assert!(line.contains(" 0 differ"), "{line}");
+        let skipped = t
+            .lines()
+            .find(|l| l.trim_start().starts_with("skipped"))
+            .and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok());
+        assert!(skipped.is_some_and(|n| n >= 1), "--rate {rate}: {t}");
         // the recorded pace: 2 s of drive take about 2 s (a quarter at --rate 4)
         assert!(wall >= at_least_s, "--rate {rate}: {wall} s");
     }

@@ -101,7 +101,8 @@ fn node_spec(rec: &Recording, args: &Args, dir: &Path) -> anyhow::Result<RunSpec
 fn replay(rec: &Recording, spec: &RunSpec, args: &Args, dir: &Path) -> anyhow::Result<()> {
     let node_id = ddev_types::NodeId::from_name(&args.node).context("node")?;
     let iox = spec.node("replay")?;
-    let inputs = topics::inputs(&iox, spec, node_id, trigger(&args.node, spec))?;
+    let trigger = trigger(&args.node, spec);
+    let inputs = topics::inputs(&iox, spec, node_id, trigger)?;
     let mut outputs = topics::outputs(&iox, node_id)?;
     let spec_path = dir.join("run.toml");
     std::fs::write(&spec_path, toml::to_string(spec)?)?;
@@ -115,7 +116,7 @@ fn replay(rec: &Recording, spec: &RunSpec, args: &Args, dir: &Path) -> anyhow::R
         .context("start the node")?;
     let lockstep = spec.topology.clock == Clock::Lockstep;
     let r = ready(&mut child, log)
-        .and_then(|()| drive(rec, &inputs, &mut outputs, lockstep, args.rate));
+        .and_then(|()| drive(rec, &inputs, trigger, &mut outputs, lockstep, args.rate));
     let status = match &r {
         Ok(_) => child.wait()?,
         Err(_) => {
@@ -123,7 +124,7 @@ fn replay(rec: &Recording, spec: &RunSpec, args: &Args, dir: &Path) -> anyhow::R
             child.wait()?
         }
     };
-    let (ticks, invalid) = r?;
+    let driven = r?;
     anyhow::ensure!(
         status.success(),
         "{} exited with {status} (log {}/{}.log)",
@@ -131,7 +132,7 @@ fn replay(rec: &Recording, spec: &RunSpec, args: &Args, dir: &Path) -> anyhow::R
         dir.display(),
         args.node
     );
-    print_report(rec, spec, args, ticks, invalid, &outputs);
+    print_report(rec, spec, args, &driven, &outputs);
     Ok(())
 }
 
@@ -168,19 +169,40 @@ fn ready(child: &mut std::process::Child, mut log: std::fs::File) -> anyhow::Res
         .map_err(|_| anyhow::anyhow!("the node did not start within {LOCKSTEP_TIMEOUT:?}"))
 }
 
-/// Publish each tick's recorded inputs and take the node's outputs of that tick; returns the
-/// ticks replayed and the recorded messages refused by validation (never published).
+/// What [`drive`] did.
+#[derive(Clone, Copy)]
+struct Driven {
+    ticks: u64,
+    /// Recorded messages refused by validation (never published).
+    invalid: u64,
+    /// Realtime ticks the recorded node did not act on (its trigger withheld, as it was).
+    skipped: u64,
+}
+
+/// Publish each tick's recorded inputs and take the node's outputs of that tick.
+///
+/// A realtime node that fell behind acts on its newest trigger and skips the ones before
+/// (a seq gap), and a node whose side input came late skips its tick: the recording then
+/// has none of its outputs of that tick. Its state (the speed controller's integral, the
+/// MPC's warm start) did not step then, so the replay withholds that tick's trigger too:
+/// otherwise every later tick would differ.
 fn drive(
     rec: &Recording,
     inputs: &[Box<dyn Input>],
+    trigger: ddev_types::Topic,
     outputs: &mut [Box<dyn Output>],
     lockstep: bool,
     rate: f64,
-) -> anyhow::Result<(u64, u64)> {
+) -> anyhow::Result<Driven> {
     for i in inputs {
         i.wait_for_node()?;
     }
-    let (start, mut invalid) = (Instant::now(), 0);
+    let start = Instant::now();
+    let (mut invalid, mut skipped) = (0, 0);
+    let timeout = match lockstep {
+        true => LOCKSTEP_TIMEOUT,
+        false => Duration::from_millis(100),
+    };
     for k in 0..rec.ticks {
         anyhow::ensure!(
             !ddev_runtime::signals::termination_requested(),
@@ -190,32 +212,46 @@ fn drive(
             let due = Duration::from_secs_f64(rec.time_of(k) / rate);
             std::thread::sleep(due.saturating_sub(start.elapsed()));
         }
+        let acted = lockstep
+            || outputs
+                .iter()
+                .any(|o| !rec.messages(o.topic(), k).is_empty());
         for i in inputs.iter().filter(|i| !i.after_output()) {
-            invalid += i.publish(rec.messages(i.topic(), k))?;
+            if acted || i.topic().name != trigger.name {
+                invalid += i.publish(rec.messages(i.topic(), k))?;
+            }
         }
-        let timeout = match lockstep {
-            true => LOCKSTEP_TIMEOUT,
-            false => Duration::from_millis(100),
-        };
-        for o in outputs.iter_mut() {
-            let recorded = rec.messages(o.topic(), k).first().copied();
-            o.take(k, recorded, timeout)?;
+        if acted {
+            for o in outputs.iter_mut() {
+                let recorded = rec.messages(o.topic(), k).first().copied();
+                o.take(k, recorded, timeout)?;
+            }
+        } else {
+            skipped += 1;
         }
         for i in inputs.iter().filter(|i| i.after_output()) {
             invalid += i.publish(rec.messages(i.topic(), k))?;
         }
     }
-    Ok((rec.ticks, invalid))
+    Ok(Driven {
+        ticks: rec.ticks,
+        invalid,
+        skipped,
+    })
 }
 
 fn print_report(
     rec: &Recording,
     spec: &RunSpec,
     args: &Args,
-    ticks: u64,
-    invalid: u64,
+    driven: &Driven,
     outputs: &[Box<dyn Output>],
 ) {
+    let Driven {
+        ticks,
+        invalid,
+        skipped,
+    } = *driven;
     println!(
         "ddev replay: {} → {} ({}, prefix {}): {ticks} ticks of {} s",
         args.file.display(),
@@ -226,6 +262,13 @@ fn print_report(
     );
     if invalid > 0 {
         println!("  refused     {invalid} recorded message(s) failed validation, not published");
+    }
+    if skipped > 0 {
+        println!(
+            "  skipped     {skipped} tick(s) the recorded {} did not act on (it fell behind or an \
+             input came late): their trigger withheld, as then",
+            args.node
+        );
     }
     for o in outputs {
         let c: &Comparison = o.comparison();
