@@ -265,8 +265,8 @@ fn print_report(
     }
     if skipped > 0 {
         println!(
-            "  skipped     {skipped} tick(s) the recorded {} did not act on (it fell behind or an \
-             input came late): their trigger withheld, as then",
+            "  skipped     {skipped} tick(s) the recorded {} did not act on (it fell behind, or an \
+             input was late or missing): not triggered, as then",
             args.node
         );
     }
