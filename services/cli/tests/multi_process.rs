@@ -7,6 +7,8 @@
 use std::path::Path;
 use std::process::Command;
 
+mod common;
+
 use ddev_plant::trace;
 use ddev_sim::{SimSetup, Simulation};
 use ddev_vehicle::config::load_toml;
@@ -48,15 +50,7 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
     let spec: toml::Table =
         toml::from_str(&std::fs::read_to_string(out.join("run.toml")).unwrap()).unwrap();
     let prefix = spec["prefix"].as_str().unwrap().to_string();
-    let leftovers: Vec<String> = ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"]
-        .iter()
-        .filter_map(|d| std::fs::read_dir(d).ok())
-        .flat_map(|r| {
-            r.flatten()
-                .map(|e| e.file_name().to_string_lossy().to_string())
-        })
-        .filter(|n| n.starts_with(&prefix))
-        .collect();
+    let leftovers = common::leftovers(&prefix);
     assert!(leftovers.is_empty(), "left behind: {leftovers:?}");
 
     let c = root.join("configs");

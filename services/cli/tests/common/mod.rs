@@ -17,7 +17,7 @@ pub fn root() -> &'static Path {
 pub fn realtime_spec(tag: &str, out: &Path, ticks: u64) -> RunSpec {
     let c = root().join("configs");
     RunSpec {
-        prefix: format!("ddevtest_{tag}_{}_", std::process::id()),
+        prefix: prefix(tag),
         ticks: Some(ticks),
         period_ms: 10,
         topology: Topology {
@@ -103,8 +103,44 @@ pub fn out_dir(tag: &str) -> PathBuf {
     std::env::temp_dir().join(format!("ddev-rt-{tag}-{}", std::process::id()))
 }
 
+/// The suite's iceoryx2 prefix of `tag`: `ddevtest_<tag>_<pid>_`. The first call of a test
+/// process sweeps what test processes no longer alive left under theirs (the 16-byte
+/// management segment iceoryx2 keeps per prefix by design, a killed run's files), so runs of
+/// the suite do not pile files up in /dev/shm and /tmp/iceoryx2.
 pub fn prefix(tag: &str) -> String {
+    static SWEPT: std::sync::Once = std::sync::Once::new();
+    SWEPT.call_once(sweep_dead_test_processes);
     format!("ddevtest_{tag}_{}_", std::process::id())
+}
+
+/// Remove the iceoryx2 files of `ddevtest_<tag>_<pid>_` prefixes whose process has exited.
+fn sweep_dead_test_processes() {
+    for d in IOX2_DIRS {
+        let Ok(r) = std::fs::read_dir(d) else {
+            continue;
+        };
+        for e in r.flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if test_pid_of(&name).is_some_and(|pid| !alive(pid)) {
+                let p = e.path();
+                let _ = std::fs::remove_file(&p).or_else(|_| std::fs::remove_dir_all(&p));
+            }
+        }
+    }
+}
+
+/// The PID in a suite's file name (`ddevtest_<tag>_<pid>_…`; tags are one word).
+fn test_pid_of(name: &str) -> Option<i32> {
+    let rest = name.strip_prefix("ddevtest_")?;
+    let (_tag, rest) = rest.split_once('_')?;
+    let (pid, _) = rest.split_once('_')?;
+    pid.parse().ok().filter(|p| *p > 0)
+}
+
+fn alive(pid: i32) -> bool {
+    // SAFETY: kill(2) with signal 0 only checks that the process exists.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
 }
 
 pub fn ddev_run(args: &[&str], out: &Path, prefix: &str) -> Command {
@@ -118,9 +154,18 @@ pub fn ddev_run(args: &[&str], out: &Path, prefix: &str) -> Command {
     c
 }
 
+/// Where iceoryx2 keeps a run's files: its shared memory, and under its root path the nodes,
+/// the services and (socket events) each listener's socket.
+const IOX2_DIRS: [&str; 4] = [
+    "/dev/shm",
+    "/tmp/iceoryx2",
+    "/tmp/iceoryx2/nodes",
+    "/tmp/iceoryx2/services",
+];
+
 /// iceoryx2 files of `prefix` in /dev/shm and under its root path.
 pub fn leftovers(prefix: &str) -> Vec<String> {
-    ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"]
+    IOX2_DIRS
         .iter()
         .filter_map(|d| std::fs::read_dir(d).ok())
         .flat_map(|r| {
@@ -134,7 +179,7 @@ pub fn leftovers(prefix: &str) -> Vec<String> {
 /// Remove what a killed run under `prefix` left (its processes are gone): the files of
 /// [`leftovers`], so that a test that kills a run leaves nothing behind in /dev/shm.
 pub fn sweep(prefix: &str) {
-    for d in ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+    for d in IOX2_DIRS {
         let Ok(r) = std::fs::read_dir(d) else {
             continue;
         };
