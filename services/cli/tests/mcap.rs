@@ -352,7 +352,7 @@ fn a_realtime_recording_replays_at_its_pace() {
             .find(|l| l.contains("ddev/dyc/chassis_demand"))
             .unwrap();
         let compared: u64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
-        // in real time a tick whose output comes more than 100 ms late is not compared (a
+        // in real time a tick whose output comes more than 1 s late is not compared (a
         // loaded machine: 2 cores, the test's other runs beside it); most must be
         assert!(compared >= 150, "--rate {rate}: {line}\n{t}");
         assert!(line.contains(" 0 differ"), "{line}");

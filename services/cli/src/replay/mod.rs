@@ -21,6 +21,9 @@ use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, RunSpec};
 
 use topics::{Comparison, Input, Output};
 
+/// How long a realtime replay waits for the node's output of a tick.
+const REALTIME_OUTPUT_WAIT: Duration = Duration::from_secs(1);
+
 /// The nodes a replay can drive (each reads and writes per-tick topics).
 const REPLAYABLE: [&str; 4] = ["ampc", "dyc", "allocator", "estimator"];
 
@@ -199,9 +202,12 @@ fn drive(
     }
     let start = Instant::now();
     let (mut invalid, mut skipped) = (0, 0);
+    // realtime: the node's output of a tick is waited for up to a second before the next
+    // tick's inputs go out, so a node stalled on a loaded machine is not handed two triggers
+    // at once (it would act on the newer only, and its state step once less than recorded)
     let timeout = match lockstep {
         true => LOCKSTEP_TIMEOUT,
-        false => Duration::from_millis(100),
+        false => REALTIME_OUTPUT_WAIT,
     };
     for k in 0..rec.ticks {
         anyhow::ensure!(
