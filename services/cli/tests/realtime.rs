@@ -585,3 +585,96 @@ fn the_hil_bench_runs_in_real_time_through_the_bus() {
     std::fs::remove_dir_all(&out).ok();
     assert!(leftovers(&p).is_empty());
 }
+
+/// The scheduling policy of process or thread `tid` (SCHED_OTHER 0, SCHED_FIFO 1, SCHED_IDLE 5).
+fn policy(tid: i32) -> i32 {
+    // SAFETY: sched_getscheduler(2) only reads; -1 for a task that is gone.
+    unsafe { libc::sched_getscheduler(tid) }
+}
+
+/// The tasks of process `pid` whose name starts with `name`.
+fn threads_named(pid: i32, name: &str) -> Vec<i32> {
+    let Ok(r) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return Vec::new();
+    };
+    r.flatten()
+        .filter_map(|e| e.file_name().to_string_lossy().parse::<i32>().ok())
+        .filter(|t| {
+            std::fs::read_to_string(format!("/proc/{pid}/task/{t}/comm"))
+                .is_ok_and(|c| c.starts_with(name))
+        })
+        .collect()
+}
+
+/// The child processes of `pid` that run `ddev node …`.
+fn node_children(pid: i32) -> Vec<i32> {
+    let Ok(r) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    r.flatten()
+        .filter_map(|e| e.file_name().to_string_lossy().parse::<i32>().ok())
+        .filter(|c| {
+            let stat = std::fs::read_to_string(format!("/proc/{c}/stat")).unwrap_or_default();
+            // the field after the parenthesised name: state, then the parent's pid
+            let ppid = stat
+                .rsplit_once(')')
+                .and_then(|(_, rest)| rest.split_whitespace().nth(1)?.parse::<i32>().ok());
+            let cmdline = std::fs::read(format!("/proc/{c}/cmdline")).unwrap_or_default();
+            ppid == Some(pid) && cmdline.split(|b| *b == 0).any(|a| a == b"node")
+        })
+        .collect()
+}
+
+/// `configs/deploy/realtime_poll.toml` as it ships: while it runs, every node process is at
+/// SCHED_FIFO and `ddev run` has one SCHED_IDLE spinner per CPU it may use; the run ends as
+/// any other, nothing left. Where SCHED_FIFO is not permitted (not root, no CAP_SYS_NICE),
+/// `ddev run` warns and starts no spinner.
+#[test]
+fn the_idle_poll_topology_runs_every_node_at_fifo_beside_an_idle_spinner_per_cpu() {
+    let (out, p) = (out_dir("idlepoll"), prefix("idlepoll"));
+    let child = ddev_run(
+        &["configs/deploy/realtime_poll.toml", "--duration", "3"],
+        &out,
+        &p,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    let pid = child.id() as i32;
+    let permitted = ddev_runtime::rt::fifo_permitted();
+    // until the five nodes are up (or 2.5 s), then what they and the spinners run at
+    let start = std::time::Instant::now();
+    let mut nodes = Vec::new();
+    while nodes.len() < 5 && start.elapsed() < Duration::from_millis(2500) {
+        std::thread::sleep(Duration::from_millis(100));
+        nodes = node_children(pid);
+    }
+    let node_policies: Vec<i32> = nodes.iter().map(|n| policy(*n)).collect();
+    let spinner_policies: Vec<i32> = threads_named(pid, "idle-poll-")
+        .into_iter()
+        .map(policy)
+        .collect();
+    let o = child.wait_with_output().unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert_eq!(nodes.len(), 5, "{t}");
+    if permitted {
+        let cpus = std::thread::available_parallelism().unwrap().get();
+        assert!(
+            t.contains(&format!(
+                "idle poll: {cpus} CPU(s) kept out of their idle halt"
+            )),
+            "{t}"
+        );
+        assert_eq!(node_policies, [libc::SCHED_FIFO; 5]);
+        assert_eq!(spinner_policies, vec![libc::SCHED_IDLE; cpus]);
+    } else {
+        assert!(t.contains("idle_poll not applied"), "{t}");
+        assert!(spinner_policies.is_empty());
+    }
+    // the spinners end with the run
+    assert!(threads_named(pid, "idle-poll-").is_empty());
+    assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -115,15 +115,28 @@ pub fn hold_cpu_latency(node: &str, us: u32) -> Option<String> {
 
 /// Keeps CPUs out of their idle halt for as long as it lives: one thread per CPU, pinned
 /// there at SCHED_IDLE (it runs only when nothing else on that CPU can), spinning — what the
-/// kernel's `idle=poll` does. A measurement regime of `ddev bench … --idle-poll`: on a VM
-/// without a cpuidle driver an idle vCPU halts whatever `/dev/cpu_dma_latency` says, and
-/// every wake-up of a sleeping stage then pays the vCPU's resumption and cold caches (~45 µs
-/// per hop on the CI machine, ~5 µs with the vCPUs kept running), which hides what the
-/// transports themselves cost. Not offered for runs of the stack: there it cut state→CAN's
-/// median but stalled the tail for milliseconds (docs/benchmarks.md, 2026-12-24).
+/// kernel's `idle=poll` does. On a VM without a cpuidle driver an idle vCPU halts whatever
+/// `/dev/cpu_dma_latency` says, and every wake-up of a sleeping stage then pays the vCPU's
+/// resumption and cold caches (~45 µs per hop on the CI machine, ~5 µs with the vCPUs kept
+/// running). `ddev bench … --idle-poll` measures under it; `ddev run` starts it for a
+/// topology's `idle_poll`, whose nodes must run SCHED_FIFO: a process of normal scheduling
+/// that is runnable, not waking, waits out a spinner's whole scheduler slice (milliseconds;
+/// docs/benchmarks.md, 2026-12-24).
 pub struct IdlePoll {
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+/// Whether this process may make a thread SCHED_FIFO (root, `CAP_SYS_NICE` or an
+/// `RLIMIT_RTPRIO`): tried on a short-lived thread of its own, at priority 1.
+pub fn fifo_permitted() -> bool {
+    std::thread::spawn(|| {
+        let param = libc::sched_param { sched_priority: 1 };
+        // SAFETY: pthread_setschedparam on this thread (which ends here) with a valid param.
+        unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) == 0 }
+    })
+    .join()
+    .unwrap_or(false)
 }
 
 /// The CPUs this process may run on.

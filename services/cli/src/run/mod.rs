@@ -153,6 +153,7 @@ fn run_in(
         stop: stop.clone(),
         last_checkpoint,
     })?;
+    let _idle_poll = idle_poll(&spec);
     let wall = Instant::now();
     if let Err(e) = sup.start("plant") {
         // (a signal before the plant's start, say): the recorder's node goes before the run's
@@ -358,4 +359,27 @@ fn check_nodes(sup: &Supervisor, dir: &Path) -> anyhow::Result<()> {
         dir.display()
     );
     Ok(())
+}
+
+/// Realtime with topology `idle_poll`: every CPU kept out of its idle halt for the run, where
+/// the nodes can run at their SCHED_FIFO priorities (validated: each has one). Where this
+/// process may not make a thread SCHED_FIFO the nodes may not either, and the spinners would
+/// take their CPU for milliseconds: a warning, and no spinners.
+fn idle_poll(spec: &RunSpec) -> Option<ddev_runtime::rt::IdlePoll> {
+    if !spec.topology.idle_poll || spec.lockstep() {
+        return None;
+    }
+    if !ddev_runtime::rt::fifo_permitted() {
+        eprintln!(
+            "ddev run: warning: idle_poll not applied: SCHED_FIFO is not permitted here, so \
+             the nodes run with normal scheduling and the spinners would stall them"
+        );
+        return None;
+    }
+    let poll = ddev_runtime::rt::IdlePoll::start("ddev run");
+    println!(
+        "ddev run: idle poll: {} CPU(s) kept out of their idle halt (a SCHED_IDLE spinner each; the nodes at SCHED_FIFO)",
+        poll.threads()
+    );
+    Some(poll)
 }

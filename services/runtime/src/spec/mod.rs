@@ -356,8 +356,17 @@ mod tests {
     fn out_of_range_spec_values_are_refused_naming_the_field() {
         use ddev_vehicle::config::Validate;
         type Spoil = (&'static str, fn(&mut RunSpec));
-        let cases: [Spoil; 12] = [
+        let cases: [Spoil; 14] = [
             ("ticks", |s| s.ticks = Some(i64::MAX as u64)),
+            ("topology.idle_poll", |s| {
+                s.topology.clock = crate::Clock::Lockstep;
+                s.topology.idle_poll = true;
+            }),
+            // a node of normal scheduling beside the spinners
+            ("topology.idle_poll", |s| {
+                s.topology.idle_poll = true;
+                s.topology.rt.clear();
+            }),
             ("topology.cpu_latency_us", |s| {
                 s.topology.cpu_latency_us = Some(u32::MAX)
             }),
@@ -395,6 +404,12 @@ mod tests {
         }
         let mut s = systemd_spec();
         s.ticks = Some(MAX_TICKS);
+        s.validate().unwrap();
+        // idle_poll with every node at a SCHED_FIFO priority
+        for n in s.topology.nodes.clone() {
+            s.topology.rt.entry(n).or_default().priority = 10;
+        }
+        s.topology.idle_poll = true;
         s.validate().unwrap();
     }
 

@@ -119,6 +119,13 @@ pub struct Topology {
     /// out of deep idle states; `/dev/cpu_dma_latency`, a warning where not permitted).
     #[serde(default)]
     pub cpu_latency_us: Option<u32>,
+    /// Realtime: keep every CPU out of its idle halt for the run ([`crate::rt::IdlePoll`], a
+    /// SCHED_IDLE spinner per CPU in `ddev run`, what `idle=poll` does), for a VM without a
+    /// cpuidle driver, where `cpu_latency_us` has nothing to act on. Every node must then run
+    /// at a SCHED_FIFO priority (`[rt.<node>] priority`): a node of normal scheduling loses
+    /// its CPU to a spinner for a scheduler slice, milliseconds. Costs the CPUs' idle time.
+    #[serde(default)]
+    pub idle_poll: bool,
     /// Processes outside this run that publish its topics (`ddev replay` plays them from a
     /// recording): present for the wiring checks, never started or waited for.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -172,6 +179,36 @@ impl Validate for Topology {
 }
 
 impl Topology {
+    /// `idle_poll`: realtime only, and every node at a SCHED_FIFO priority.
+    fn check_idle_poll(&self) -> Result<(), FieldError> {
+        if !self.idle_poll {
+            return Ok(());
+        }
+        if self.clock == Clock::Lockstep {
+            return Err(FieldError::new(
+                "idle_poll",
+                true,
+                "allowed: with clock = \"realtime\" only (a lockstep run never sleeps between ticks)",
+            ));
+        }
+        let normal = self
+            .nodes
+            .iter()
+            .find(|n| self.rt.get(n.as_str()).is_none_or(|r| r.priority == 0));
+        match normal {
+            Some(n) => Err(FieldError::new(
+                "idle_poll",
+                true,
+                format!(
+                    "allowed: with every node at a SCHED_FIFO priority; [rt.{n}] has none \
+                     (priority = 1..99: a node of normal scheduling loses its CPU to the idle \
+                     spinners for milliseconds)"
+                ),
+            )),
+            None => Ok(()),
+        }
+    }
+
     /// Whether the sensors are on the vehicle's lines (on estimated state, `[can] sensors =
     /// "bus"`): the IMU, wheel speeds and steering angle as CAN frames, the GNSS on its serial
     /// line (the gnss node then reads it).
@@ -210,6 +247,7 @@ impl Topology {
                 format!("allowed: 0..={} (µs)", crate::rt::MAX_CPU_LATENCY_US),
             ));
         }
+        self.check_idle_poll()?;
         self.gnss.validate()?;
         if self.can.interface.is_empty() || self.can.interface.len() > 15 {
             return Err(FieldError::new(
