@@ -377,7 +377,8 @@ fn idle_poll(spec: &RunSpec) -> Option<ddev_runtime::rt::IdlePoll> {
         return None;
     }
     let poll = ddev_runtime::rt::IdlePoll::start("ddev run");
-    println!(
+    // stderr, as every status line of the run (stdout may be `--json`'s report)
+    eprintln!(
         "ddev run: idle poll: {} CPU(s) kept out of their idle halt (a SCHED_IDLE spinner each; the nodes at SCHED_FIFO)",
         poll.threads()
     );
