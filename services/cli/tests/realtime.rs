@@ -633,7 +633,7 @@ fn node_children(pid: i32) -> Vec<i32> {
 fn the_idle_poll_topology_runs_every_node_at_fifo_beside_an_idle_spinner_per_cpu() {
     let (out, p) = (out_dir("idlepoll"), prefix("idlepoll"));
     let child = ddev_run(
-        &["configs/deploy/realtime_poll.toml", "--duration", "3"],
+        &["configs/deploy/realtime_poll.toml", "--duration", "5"],
         &out,
         &p,
     )
@@ -643,24 +643,31 @@ fn the_idle_poll_topology_runs_every_node_at_fifo_beside_an_idle_spinner_per_cpu
     .unwrap();
     let pid = child.id() as i32;
     let permitted = ddev_runtime::rt::fifo_permitted();
-    // until the five nodes are up (or 2.5 s), then what they and the spinners run at
+    let cpus = std::thread::available_parallelism().unwrap().get();
+    // until the five nodes are up and have applied their settings (a node is a child
+    // process a moment before it is SCHED_FIFO), or 3 s
     let start = std::time::Instant::now();
-    let mut nodes = Vec::new();
-    while nodes.len() < 5 && start.elapsed() < Duration::from_millis(2500) {
+    let (mut node_policies, mut spinner_policies) = (Vec::new(), Vec::new());
+    while start.elapsed() < Duration::from_secs(3) {
         std::thread::sleep(Duration::from_millis(100));
-        nodes = node_children(pid);
+        node_policies = node_children(pid).into_iter().map(policy).collect();
+        spinner_policies = threads_named(pid, "idle-poll-")
+            .into_iter()
+            .map(policy)
+            .collect();
+        let settled = node_policies.len() == 5
+            && (!permitted
+                || (node_policies.iter().all(|p| *p == libc::SCHED_FIFO)
+                    && spinner_policies.len() == cpus));
+        if settled {
+            break;
+        }
     }
-    let node_policies: Vec<i32> = nodes.iter().map(|n| policy(*n)).collect();
-    let spinner_policies: Vec<i32> = threads_named(pid, "idle-poll-")
-        .into_iter()
-        .map(policy)
-        .collect();
     let o = child.wait_with_output().unwrap();
     let t = text(&o);
     assert!(o.status.success(), "{t}");
-    assert_eq!(nodes.len(), 5, "{t}");
+    assert_eq!(node_policies.len(), 5, "{t}");
     if permitted {
-        let cpus = std::thread::available_parallelism().unwrap().get();
         assert!(
             t.contains(&format!(
                 "idle poll: {cpus} CPU(s) kept out of their idle halt"
