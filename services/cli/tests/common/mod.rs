@@ -115,16 +115,9 @@ pub fn prefix(tag: &str) -> String {
 
 /// Remove the iceoryx2 files of `ddevtest_<tag>_<pid>_` prefixes whose process has exited.
 fn sweep_dead_test_processes() {
-    for d in IOX2_DIRS {
-        let Ok(r) = std::fs::read_dir(d) else {
-            continue;
-        };
-        for e in r.flatten() {
-            let name = e.file_name().to_string_lossy().to_string();
-            if test_pid_of(&name).is_some_and(|pid| !alive(pid)) {
-                let p = e.path();
-                let _ = std::fs::remove_file(&p).or_else(|_| std::fs::remove_dir_all(&p));
-            }
+    for (name, path) in iox2_files() {
+        if test_pid_of(&name).is_some_and(|pid| !alive(pid)) {
+            remove(&path);
         }
     }
 }
@@ -163,15 +156,25 @@ const IOX2_DIRS: [&str; 4] = [
     "/tmp/iceoryx2/services",
 ];
 
-/// iceoryx2 files of `prefix` in /dev/shm and under its root path.
-pub fn leftovers(prefix: &str) -> Vec<String> {
+/// Every file and folder in [`IOX2_DIRS`]: its name and path.
+fn iox2_files() -> impl Iterator<Item = (String, PathBuf)> {
     IOX2_DIRS
         .iter()
         .filter_map(|d| std::fs::read_dir(d).ok())
         .flat_map(|r| {
             r.flatten()
-                .map(|e| e.file_name().to_string_lossy().to_string())
+                .map(|e| (e.file_name().to_string_lossy().to_string(), e.path()))
         })
+}
+
+fn remove(path: &Path) {
+    let _ = std::fs::remove_file(path).or_else(|_| std::fs::remove_dir_all(path));
+}
+
+/// iceoryx2 files of `prefix` in /dev/shm and under its root path.
+pub fn leftovers(prefix: &str) -> Vec<String> {
+    iox2_files()
+        .map(|(name, _)| name)
         .filter(|n| n.starts_with(prefix))
         .collect()
 }
@@ -179,15 +182,9 @@ pub fn leftovers(prefix: &str) -> Vec<String> {
 /// Remove what a killed run under `prefix` left (its processes are gone): the files of
 /// [`leftovers`], so that a test that kills a run leaves nothing behind in /dev/shm.
 pub fn sweep(prefix: &str) {
-    for d in IOX2_DIRS {
-        let Ok(r) = std::fs::read_dir(d) else {
-            continue;
-        };
-        for e in r.flatten() {
-            if e.file_name().to_string_lossy().starts_with(prefix) {
-                let p = e.path();
-                let _ = std::fs::remove_file(&p).or_else(|_| std::fs::remove_dir_all(&p));
-            }
+    for (name, path) in iox2_files() {
+        if name.starts_with(prefix) {
+            remove(&path);
         }
     }
 }
