@@ -153,19 +153,22 @@ fn an_empty_wake_up_does_not_reset_the_bridges_deadline() {
     std::fs::remove_dir_all(&out).ok();
 }
 
-/// Defect 3 (b, c): `kill -9` of the dyc, and this test process grabs the freed publisher slot
-/// of `ddev/dyc/chassis_demand` and publishes M_z = 3000 N m for 0.25 s. The allocator takes
-/// nothing of it (foreign publisher, counted); the dyc's restart fails while the slot is held
-/// and is retried until it is back; the run goes to its end.
-#[test]
-fn a_hijacked_publisher_slot_reaches_no_frame_and_the_restart_is_retried() {
-    let out = common::out_dir("hijack");
-    let prefix = common::prefix("hijack");
+/// `kill -9` of the dyc; in its restart delay this test process, a process of the stack's
+/// user, writes its own PID where the supervisor once kept the dyc's (`<out>/pids/dyc`),
+/// grabs the freed publisher slot of `ddev/dyc/chassis_demand` and publishes M_z = 3000 N m
+/// for 0.3 s, each sample notified (a semaphore post with semaphore events), its seq the
+/// plant's current one plus `seq_ahead`. The allocator takes nothing of it (a foreign
+/// publisher: not a child of the supervisor), the dyc's restart is retried until the slot is
+/// free, and the restarted dyc, a verified new publisher, is taken at once whatever seq the
+/// rogue sent: control is back within 1 s of the restart.
+fn hijack(tag: &str, seq_ahead: u64) {
+    let out = common::out_dir(tag);
+    let prefix = common::prefix(tag);
     let run = common::ddev_run(
         &[
             "configs/deploy/realtime.toml",
             "--duration",
-            "3",
+            "4",
             "--fault",
             "kill:dyc@1.0",
         ],
@@ -196,6 +199,9 @@ fn a_hijacked_publisher_slot_reaches_no_frame_and_the_restart_is_retried() {
         );
         std::thread::sleep(Duration::from_millis(2));
     }
+    let pids = out.join("pids");
+    std::fs::create_dir_all(&pids).unwrap();
+    std::fs::write(pids.join("dyc"), std::process::id().to_string()).unwrap();
     let rogue = loop {
         if let Ok(p) = Pub::<ChassisDemand>::open(&node, &CHASSIS_DEMAND) {
             break p;
@@ -205,12 +211,13 @@ fn a_hijacked_publisher_slot_reaches_no_frame_and_the_restart_is_retried() {
     };
     let grabbed = Instant::now();
     let mut sent = 0;
-    while grabbed.elapsed() < Duration::from_millis(250) {
+    while grabbed.elapsed() < Duration::from_millis(300) {
         if let Some(s) = state.latest().unwrap() {
             let d = ChassisDemand {
-                header: Header::new(s.header.seq, s.header.sim_time_ns),
+                header: Header::new(s.header.seq + seq_ahead, s.header.sim_time_ns),
                 fx_n: 0.0,
                 mz_nm: 3000.0,
+                delta_rad: 0.05,
                 ..ChassisDemand::default()
             };
             rogue.send(d).unwrap();
@@ -227,9 +234,23 @@ fn a_hijacked_publisher_slot_reaches_no_frame_and_the_restart_is_retried() {
         .iter()
         .map(|t| (t[0] - t[1]).abs().max((t[2] - t[3]).abs()))
         .fold(0.0, f64::max);
+    // the genuine restart: "restarted dyc after it failed (…); up again after N ms"
+    let up_ms: f64 = text
+        .lines()
+        .find_map(|l| l.split("up again after ").nth(1))
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("the dyc came back: {text}"));
+    // the kill is at tick 100; the restart `up_ms` later; the last tick without torque
+    let last_zero = torques
+        .iter()
+        .rposition(|t| t.iter().all(|v| *v == 0.0))
+        .unwrap_or(0);
+    let back_after_restart_s = (last_zero as f64 + 1.0 - 100.0) * 0.01 - up_ms * 1e-3;
     eprintln!(
-        "REPORT hijacked slot: the rogue published {sent} demands of M_z = 3000 N m; allocator foreign_publisher {}; {}; largest left-right torque difference on CAN {worst:.1} N m over {} ticks",
+        "REPORT hijacked slot (seq +{seq_ahead}): the rogue published {sent} demands of M_z = 3000 N m; allocator foreign_publisher {}, invalid inputs {}; {}; largest left-right torque difference on CAN {worst:.1} N m over {} ticks; torque back {back_after_restart_s:.2} s after the restart",
         common::extra(&text, "allocator", "foreign_publisher"),
+        common::extra(&text, "allocator", "invalid inputs"),
         text.lines()
             .filter(|l| l.contains("supervisor: re"))
             .map(str::trim)
@@ -242,19 +263,36 @@ fn a_hijacked_publisher_slot_reaches_no_frame_and_the_restart_is_retried() {
         common::extra(&text, "allocator", "foreign_publisher") >= 1,
         "the allocator counted the rogue's samples: {text}"
     );
-    assert!(text.contains("restarted dyc"), "{text}");
     assert!(
-        text.contains("restart 1 of dyc failed"),
-        "the slot was held: {text}"
+        text.contains(&format!("slot is held by pid {}", std::process::id())),
+        "the failed restart names the slot's holder: {text}"
     );
     // no M_z on the wheels: without --dyc the left and right torques stay equal
-    for (k, t) in torques_in(&out.join("can.log")).iter().enumerate() {
+    for (k, t) in torques.iter().enumerate() {
         assert!(
             (t[0] - t[1]).abs() < 5.0 && (t[2] - t[3]).abs() < 5.0,
             "tick {k}: a yaw moment reached the frames: {t:?}"
         );
     }
+    assert!(
+        back_after_restart_s < 1.0,
+        "torque back {back_after_restart_s:.2} s after the dyc's restart (last tick without torque {last_zero} of {}): {text}",
+        torques.len()
+    );
     std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn a_hijacked_publisher_slot_reaches_no_frame_and_the_restart_is_retried() {
+    hijack("hijack", 0);
+}
+
+/// The same with the rogue's seq a million ticks ahead: a refused publisher moves no
+/// consumer's sequence (before, the genuine dyc was refused as "seq not increasing" to the
+/// end of the run and the wheels got zero torque).
+#[test]
+fn a_rogue_far_ahead_in_seq_does_not_lock_the_restarted_producer_out() {
+    hijack("hijackahead", 1_000_000);
 }
 
 /// Defect 3 (a): iceoryx2's files are the stack user's alone: an unprivileged other user

@@ -5,12 +5,22 @@ use std::time::Duration;
 
 /// CLOCK_MONOTONIC now, ns (never 0 on a running system: 0 means "not stamped").
 pub fn monotonic_ns() -> u64 {
+    clock_ns(libc::CLOCK_MONOTONIC)
+}
+
+/// CLOCK_BOOTTIME now, ns: CLOCK_MONOTONIC plus the time the machine was suspended (the
+/// clock of a process's start time in `/proc/<pid>/stat`).
+pub fn boottime_ns() -> u64 {
+    clock_ns(libc::CLOCK_BOOTTIME)
+}
+
+fn clock_ns(clock: libc::clockid_t) -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
-    // SAFETY: clock_gettime writes one timespec we own; CLOCK_MONOTONIC always exists.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    // SAFETY: clock_gettime writes one timespec we own; the clocks named here always exist.
+    unsafe { libc::clock_gettime(clock, &mut ts) };
     (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
 }
 
@@ -23,13 +33,7 @@ pub fn utc_since_sim_epoch_s() -> f64 {
 /// CLOCK_REALTIME now, ns since the Unix epoch (the wall clock: a log's stamps for other
 /// tools; never for deadlines).
 pub fn realtime_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes one timespec we own; CLOCK_REALTIME always exists.
-    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
-    (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
+    clock_ns(libc::CLOCK_REALTIME)
 }
 
 /// Ticks at start + n · period on CLOCK_MONOTONIC.

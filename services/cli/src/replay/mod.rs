@@ -80,7 +80,6 @@ fn node_spec(rec: &Recording, args: &Args, dir: &Path) -> anyhow::Result<RunSpec
     spec.ticks = Some(rec.ticks);
     spec.recorder = true;
     spec.publisher_check = ddev_runtime::identity::PublisherCheck::Any;
-    spec.pids_dir = None;
     spec.iceoryx2_root = None;
     spec.crash = None;
     spec.delay = None;

@@ -273,13 +273,7 @@ fn start_controllers(
     dir: &Path,
     last_checkpoint: &LastCheckpoint,
 ) -> anyhow::Result<Supervisor> {
-    let mut sup = Supervisor::new(
-        spec_path,
-        dir,
-        spec.topology.supervision,
-        !spec.lockstep(),
-        spec.pids_dir.clone(),
-    )?;
+    let mut sup = Supervisor::new(spec_path, dir, spec.topology.supervision, !spec.lockstep())?;
     if let Some(path) = spec.plant_checkpoint.clone() {
         let last_checkpoint = last_checkpoint.clone();
         sup.before_restart(move |name| {

@@ -85,7 +85,6 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
         cycles_dir: dir.join("cycles"),
         recorder: true,
         publisher_check: ddev_runtime::identity::PublisherCheck::Supervisor,
-        pids_dir: Some(dir.join("pids")),
         iceoryx2_root: None,
         crash: args.inject_crash.clone(),
         delay: args.inject_delay.clone(),
@@ -100,21 +99,13 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
     Ok((spec, setup))
 }
 
-/// The output folder made ready for the run: an empty deadline log, the pid folder (with
-/// the recorder's own pid), no stale latency or cycle files, iceoryx2's CLI config with the
-/// run's prefix, and the spec as `run.toml` (returned), which every node reads.
+/// The output folder made ready for the run: an empty deadline log, no stale latency or
+/// cycle files, iceoryx2's CLI config with the run's prefix, and the spec as `run.toml`
+/// (returned), which every node reads.
 pub fn prepare_out_dir(spec: &mut RunSpec, dir: &Path) -> anyhow::Result<PathBuf> {
     std::fs::write(&spec.deadline_log, "")?;
-    if let Some(pids) = &spec.pids_dir {
-        let _ = std::fs::remove_dir_all(pids);
-        std::fs::create_dir_all(pids)?;
-        // the recorder is this process
-        std::fs::write(
-            ddev_runtime::identity::pid_file(pids, "recorder"),
-            std::process::id().to_string(),
-        )?;
-    }
-    spec.trust_publishers();
+    // this process is the supervisor (and its recorder the producer of the derived topics)
+    spec.trust_publishers(std::process::id() as i32);
     std::fs::create_dir_all(&spec.cycles_dir)?;
     let _ = std::fs::remove_file(&spec.latency_json);
     for name in NODES {

@@ -49,8 +49,6 @@ pub struct Supervisor {
     procs: Vec<Proc>,
     /// What happened, for the summary (restarts, kills).
     pub events: Vec<String>,
-    /// Where each node's PID goes (the consumers' publisher check).
-    pids_dir: Option<PathBuf>,
     /// Called with a node's name before it is restarted (the plant's checkpoint is written
     /// there); a plant is restarted only when this is set.
     before_restart: Option<BeforeRestart>,
@@ -77,10 +75,8 @@ impl Supervisor {
         logs: &Path,
         policy: Supervision,
         realtime: bool,
-        pids_dir: Option<PathBuf>,
     ) -> anyhow::Result<Self> {
         Ok(Self {
-            pids_dir,
             exe: std::env::current_exe()?,
             spec_path: spec_path.to_path_buf(),
             logs: logs.to_path_buf(),

@@ -1,6 +1,7 @@
 //! Starting one node process: `ddev node <name> --spec run.toml`, its stderr appended to
-//! `<name>.log`, its pid written for the publisher check, stopped with its parent, and
-//! ready once it prints `READY` (or failed with the last line of its log).
+//! `<name>.log`, stopped with its parent, and ready once it prints `READY` (or failed with the
+//! last line of its log). Being the supervisor's child started as `node <name>` is what makes
+//! it the producer of its topics to the other nodes (`ddev_runtime::identity`).
 
 use std::fs::File;
 use std::io::{BufRead, BufReader};
@@ -35,15 +36,6 @@ impl Supervisor {
         let mut child = cmd
             .spawn()
             .with_context(|| format!("cannot start node {name}"))?;
-        // the consumers take this node's samples by this PID (publisher_check = "supervisor")
-        if let Some(dir) = &self.pids_dir {
-            let file = ddev_runtime::identity::pid_file(dir, name);
-            if let Err(e) = std::fs::write(&file, child.id().to_string()) {
-                let _ = child.kill();
-                let _ = child.wait();
-                anyhow::bail!("{}: {e}", file.display());
-            }
-        }
         let stdout = child.stdout.take().context("child stdout")?;
         let (tx, rx) = channel();
         std::thread::spawn(move || {

@@ -40,7 +40,6 @@ pub fn realtime_spec(tag: &str, out: &Path, ticks: u64) -> RunSpec {
         recorder: false,
         // the tests play producers themselves
         publisher_check: ddev_runtime::identity::PublisherCheck::Any,
-        pids_dir: None,
         iceoryx2_root: None,
         crash: None,
         delay: None,

@@ -158,6 +158,10 @@ impl Monitor {
         // latest value wins: a stage that fell behind acts on the newest (gaps are counted)
         let mut newest = None;
         trigger.drain(|v| newest = Some(v))?;
+        if trigger.take_new_producer() {
+            // a restarted producer (verified as such) counts its ticks afresh
+            self.last_seq = None;
+        }
         let Some(v) = newest else {
             return Ok(Flow::Continue);
         };

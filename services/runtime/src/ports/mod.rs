@@ -164,9 +164,10 @@ pub struct Sub<T: Debug + ZeroCopySend + Copy + 'static> {
     ahead: Cell<Option<T>>,
     /// The publisher found to be the producer.
     trusted: Cell<Option<UniquePublisherId>>,
-    /// The last publisher refused, and when (CLOCK_MONOTONIC ns): checked again 50 ms later
-    /// (the supervisor writes a restarted producer's PID as it starts it).
+    /// The last publisher refused, and when (CLOCK_MONOTONIC ns): checked again 50 ms later.
     refused: Cell<Option<(UniquePublisherId, u64)>>,
+    /// A verified publisher replaced the trusted one (see [`Sub::take_new_producer`]).
+    new_producer: Cell<bool>,
 }
 
 /// The same ports on either service type.
@@ -265,10 +266,18 @@ fn service<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> PubPorts<S, T> {
     fn open(node: &Node<S>, topic: &Topic) -> Result<Self, RuntimeError> {
         let (pubsub, event) = service::<S, T>(node, topic, Open::OrCreate)?;
-        let publisher = pubsub
-            .publisher_builder()
-            .create()
-            .map_err(topic_err(topic.name, "create publisher"))?;
+        let publisher = pubsub.publisher_builder().create().map_err(|e| {
+            let op = "create publisher";
+            match slot_holders(&pubsub) {
+                Some(who) => RuntimeError::Topic {
+                    topic: topic.name,
+                    reason: format!(
+                        "iceoryx2 {op}: {e:?}: the topic's one publisher slot is held by {who}"
+                    ),
+                },
+                None => topic_err(topic.name, op)(e),
+            }
+        })?;
         let notifier = event
             .notifier_builder()
             .create()
@@ -284,6 +293,22 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> PubPorts<S, T> {
         use iceoryx2::service::port_factory::PortFactory;
         self.service.dynamic_config().number_of_subscribers()
     }
+}
+
+/// Who holds a topic's publisher slots: each holder's PID and command line, for the error
+/// of a producer that cannot start (a killed node's slot taken by another process).
+fn slot_holders<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
+    pubsub: &PubSubFactory<S, T>,
+) -> Option<String> {
+    use iceoryx2::service::port_factory::PortFactory;
+    let mut who = Vec::new();
+    pubsub.dynamic_config().list_publishers(|d| {
+        if let Ok(pid) = d.node_id.pid::<S>() {
+            who.push(crate::identity::describe_process(pid.value()));
+        }
+        CallbackProgression::Continue
+    });
+    (!who.is_empty()).then(|| who.join(", "))
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {

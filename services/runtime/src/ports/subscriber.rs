@@ -54,18 +54,29 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> SubPorts<S, T> {
             .map(|s| (s.header().publisher_id(), *s.payload())))
     }
 
-    /// The PID of publisher `id`'s process, if it is still registered.
-    fn publisher_pid(&self, id: UniquePublisherId) -> Option<i32> {
+    /// The process that made publisher `id`'s node, and when, if it is still registered.
+    fn publisher(&self, id: UniquePublisherId) -> Option<crate::identity::Registered> {
         use iceoryx2::service::port_factory::PortFactory;
-        let mut pid = None;
+        let mut found = None;
         self.service.dynamic_config().list_publishers(|d| {
             if d.publisher_id == id {
-                pid = d.node_id.pid::<S>().ok().map(|p| p.value());
+                let pid = d.node_id.pid::<S>().ok().map(|p| p.value());
+                let created = d.node_id.creation_time::<S>().ok().map(|t| {
+                    t.seconds()
+                        .saturating_mul(1_000_000_000)
+                        .saturating_add(u64::from(t.nanoseconds()))
+                });
+                found =
+                    pid.zip(created)
+                        .map(|(pid, node_created_ns)| crate::identity::Registered {
+                            pid,
+                            node_created_ns,
+                        });
                 return CallbackProgression::Stop;
             }
             CallbackProgression::Continue
         });
-        pid
+        found
     }
 }
 
@@ -117,6 +128,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
             ahead: Cell::new(None),
             trusted: Cell::new(None),
             refused: Cell::new(None),
+            new_producer: Cell::new(false),
         })
     }
 
@@ -183,18 +195,27 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         {
             return false;
         }
-        let pid = on_ports!(&self.ports, p => p.publisher_pid(id));
-        let ok = pid.is_some_and(|p| crate::identity::is_producer(policy, self.producer, p));
+        let who = on_ports!(&self.ports, p => p.publisher(id));
+        let ok = who.is_some_and(|w| crate::identity::is_producer(policy, self.producer, w));
         if ok {
-            self.trusted.set(Some(id));
+            // a verified publisher after another one: the producer restarted
+            if self.trusted.replace(Some(id)).is_some() {
+                self.new_producer.set(true);
+            }
         } else {
             if self.refused.get().is_none_or(|(r, _)| r != id) {
-                tracing::warn!(topic = self.topic, producer = self.producer, pid = ?pid,
-                    "foreign publisher: its samples are dropped");
+                tracing::warn!(topic = self.topic, producer = self.producer,
+                    pid = ?who.map(|w| w.pid), "foreign publisher: its samples are dropped");
             }
             self.refused.set(Some((id, now)));
         }
         ok
+    }
+
+    /// Whether a new verified publisher (a restarted producer) has taken the topic over since
+    /// the last call: its sequence starts afresh. A refused publisher never sets this.
+    pub fn take_new_producer(&self) -> bool {
+        self.new_producer.replace(false)
     }
 
     /// Every sample waiting, oldest first.

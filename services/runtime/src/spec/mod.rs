@@ -60,15 +60,6 @@ impl Validate for RunSpec {
                 "allowed: an absolute path of at most 200 bytes",
             ));
         }
-        if self.publisher_check == crate::identity::PublisherCheck::Supervisor
-            && self.pids_dir.is_none()
-        {
-            return Err(FieldError::new(
-                "pids_dir",
-                "(none)",
-                "allowed: a folder, required with publisher_check = \"supervisor\"",
-            ));
-        }
         if let Some(r) = &self.recording {
             r.validate().map_err(|e| e.within("recording"))?;
         }
@@ -132,9 +123,6 @@ pub struct RunSpec {
     /// /tmp/iceoryx2. The units use /run/ddev/iceoryx2, a folder of the stack's user alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub iceoryx2_root: Option<PathBuf>,
-    /// `publisher_check = "supervisor"`: where the supervisor writes each node's PID.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub pids_dir: Option<PathBuf>,
     pub crash: Option<Crash>,
     pub delay: Option<Delay>,
     /// Fault injection: every n-th AMPC QP ends at its iteration limit (0 = off).
@@ -180,21 +168,23 @@ impl RunSpec {
     }
 
     /// Read and validate the spec at `path`, then take it as this process's: the publishers
-    /// it trusts and iceoryx2's root folder.
+    /// it trusts (a node's supervisor is its parent) and iceoryx2's root folder.
     pub fn load(path: &std::path::Path) -> Result<Self, RuntimeError> {
         let spec: Self = ddev_vehicle::config::load_toml(path)?;
-        spec.trust_publishers();
+        // SAFETY: getppid(2) has no preconditions.
+        spec.trust_publishers(unsafe { libc::getppid() });
         if let Some(root) = &spec.iceoryx2_root {
             crate::ports::set_root_path(root);
         }
         Ok(spec)
     }
 
-    /// Make this process's consumers take samples only from the publishers this spec trusts.
-    pub fn trust_publishers(&self) {
+    /// Make this process's consumers take samples only from the publishers this spec trusts,
+    /// `supervisor` being the PID of the run's supervisor.
+    pub fn trust_publishers(&self, supervisor: i32) {
         crate::identity::set_policy(crate::identity::Policy {
             check: self.publisher_check,
-            pids_dir: self.pids_dir.clone(),
+            supervisor,
         });
     }
 
