@@ -27,12 +27,14 @@ impl RunRef {
             return Ok((p.clone(), self.events));
         }
         let path = self.out.join("run.toml");
-        let text = std::fs::read_to_string(&path).with_context(|| {
-            format!(
-                "{}: no run there (start one with ddev run, or pass --prefix)",
-                path.display()
-            )
-        })?;
+        let text =
+            ddev_vehicle::config::bounded::read_text(&path, ddev_vehicle::config::MAX_CONFIG_BYTES)
+                .with_context(|| {
+                    format!(
+                        "{}: no run there (start one with ddev run, or pass --prefix)",
+                        path.display()
+                    )
+                })?;
         let spec: RunSpec =
             toml::from_str(&text).with_context(|| format!("{}: not a run spec", path.display()))?;
         Ok((spec.prefix, spec.topology.events))

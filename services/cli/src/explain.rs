@@ -306,18 +306,22 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&e)?;
         std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))?;
-        println!("  json {}", path.display());
+        ddev_runtime::outln!("  json {}", path.display());
     }
     Ok(())
 }
 
 fn print_explained(e: &Explained, row: &SimRow) {
-    println!(
+    ddev_runtime::outln!(
         "ddev explain ampc: {} ({}), tick {} at t = {:.2} s, s = {:.2} m",
-        e.scenario, e.controller, e.tick, e.t_s, row.ampc.s_m
+        e.scenario,
+        e.controller,
+        e.tick,
+        e.t_s,
+        row.ampc.s_m
     );
     let s = &e.state;
-    println!(
+    ddev_runtime::outln!(
         "  state      X {:.3} m  Y {:.3} m  yaw {:.4} rad  vx {:.3} m/s  vy {:.4} m/s  yaw rate {:.4} rad/s  beta {:.4} rad  mu {}  delta(k-1) {:.5} rad",
         s.x_m,
         s.y_m,
@@ -330,7 +334,7 @@ fn print_explained(e: &Explained, row: &SimRow) {
         s.delta_prev_rad
     );
     let p = &e.params;
-    println!(
+    ddev_runtime::outln!(
         "  params     Np {}  Nc {}  T {} s  Q_theta {}  Q_y {:.3}  R {:.1}  rho {}  C_f {:.0}  C_r {:.0} N/rad (brush-corrected)",
         p.np,
         p.nc,
@@ -342,7 +346,7 @@ fn print_explained(e: &Explained, row: &SimRow) {
         p.cornering_stiffness_front_n_per_rad,
         p.cornering_stiffness_rear_n_per_rad
     );
-    println!(
+    ddev_runtime::outln!(
         "  lateral error {:.4} m, heading error {:.4} rad; frame {} at ({:.2}, {:.2}) rotated {:.4} rad",
         row.ampc.lateral_error_m,
         row.ampc.heading_error_rad,
@@ -351,13 +355,13 @@ fn print_explained(e: &Explained, row: &SimRow) {
         e.frame.origin_y_m,
         e.frame.rotation_rad
     );
-    println!("  A(k) (eq. 11), rows vy vx phi r Y X beta:");
+    ddev_runtime::outln!("  A(k) (eq. 11), rows vy vx phi r Y X beta:");
     for r in &e.linearisation.a_d {
-        println!("    [{}]", join(r, |v| format!("{v:>10.5}"), " "));
+        ddev_runtime::outln!("    [{}]", join(r, |v| format!("{v:>10.5}"), " "));
     }
     let b = join(&e.linearisation.b_d, |v| format!("{v:.5}"), ", ");
-    println!("  B(k): [{b}]");
-    println!(
+    ddev_runtime::outln!("  B(k): [{b}]");
+    ddev_runtime::outln!(
         "  QP: {} variables, {} rows; status {} in {} iterations; slack {:.3e}",
         e.qp.p.len(),
         e.qp.b.len(),
@@ -366,16 +370,17 @@ fn print_explained(e: &Explained, row: &SimRow) {
         e.solution.slack
     );
     let du = join(&e.solution.delta_u_rad, |v| format!("{v:.5}"), ", ");
-    println!("  dU (rad per T): [{du}]");
-    println!(
+    ddev_runtime::outln!("  dU (rad per T): [{du}]");
+    ddev_runtime::outln!(
         "  delta command {:.5} rad (fallback {})",
-        e.solution.delta_cmd_rad, e.solution.fallback
+        e.solution.delta_cmd_rad,
+        e.solution.fallback
     );
-    println!("  step    theta_pred  theta_ref    Y_pred     Y_ref   (QP frame)");
+    ddev_runtime::outln!("  step    theta_pred  theta_ref    Y_pred     Y_ref   (QP frame)");
     let n = e.predicted_outputs.len();
     for i in (0..n).step_by((n / 8).max(1)).chain(std::iter::once(n - 1)) {
         let (pr, rf) = (e.predicted_outputs[i], e.reference_outputs[i]);
-        println!(
+        ddev_runtime::outln!(
             "  {:>4}  {:>10.5}  {:>10.5}  {:>8.4}  {:>8.4}",
             i + 1,
             pr[0],

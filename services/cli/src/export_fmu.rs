@@ -62,7 +62,9 @@ fn checked<T: DeserializeOwned + Validate>(
 ) -> anyhow::Result<(T, String)> {
     let value = embedded::load_or::<T>(path, default)?;
     let text = match path {
-        Some(p) => std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?,
+        Some(p) => {
+            ddev_vehicle::config::bounded::read_text(p, ddev_vehicle::config::MAX_CONFIG_BYTES)?
+        }
         None => default.1.to_string(),
     };
     Ok((value, text))
@@ -79,7 +81,7 @@ fn library(a: &Args) -> anyhow::Result<PathBuf> {
 
 fn print_done<Io>(out: &Path, what: &str, vars: &[Var<Io>], step_s: f64, lib: &Path, res: &[&str]) {
     let count = |c| vars.iter().filter(|v| v.causality == c).count();
-    println!(
+    ddev_runtime::outln!(
         "ddev export-fmu: {} (FMI 2.0 co-simulation, {what}, {} ms step, {} inputs, {} \
          outputs, {} parameters)",
         out.display(),
@@ -88,8 +90,8 @@ fn print_done<Io>(out: &Path, what: &str, vars: &[Var<Io>], step_s: f64, lib: &P
         count(Causality::Output),
         count(Causality::Parameter),
     );
-    println!("  library   {}", lib.display());
-    println!("  resources {}", res.join(", "));
+    ddev_runtime::outln!("  library   {}", lib.display());
+    ddev_runtime::outln!("  resources {}", res.join(", "));
 }
 
 pub fn run(a: &Args) -> anyhow::Result<()> {

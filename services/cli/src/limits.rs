@@ -165,7 +165,7 @@ impl Study {
         let jobs: Vec<(usize, usize)> = (0..variants.len())
             .flat_map(|v| (0..args.mu.len()).map(move |m| (v, m)))
             .collect();
-        println!(
+        ddev_runtime::outln!(
             "ddev limits: {} on mu {:?}, {} controllers, entry speeds {}..{} km/h by bisection",
             scenario.name,
             args.mu,
@@ -240,7 +240,7 @@ Not monotone (a lower speed fails):
             };
             md += &exceptions;
         }
-        print!("{md}");
+        ddev_runtime::out!("{md}");
         std::fs::create_dir_all(&args.out)
             .with_context(|| format!("{}: cannot create", args.out.display()))?;
         std::fs::write(args.out.join("limits.md"), &md)?;
@@ -272,7 +272,7 @@ Not monotone (a lower speed fails):
             "entry speed (km/h)",
             &series,
         )?;
-        println!("  wrote {}/limits.{{md,csv,png,svg}}", args.out.display());
+        ddev_runtime::outln!("  wrote {}/limits.{{md,csv,png,svg}}", args.out.display());
         Ok(())
     }
 }

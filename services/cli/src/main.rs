@@ -145,9 +145,14 @@ fn main() -> ExitCode {
         Command::Node(args) => run::node(&args),
     };
     match result {
+        // the results were printed, or should have been: stdout that failed is an error
+        Ok(()) if ddev_runtime::console::lost().stdout > 0 => {
+            ddev_runtime::errln!("error: {}", ddev_runtime::console::lost());
+            ExitCode::FAILURE
+        }
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            ddev_runtime::errln!("error: {e:#}");
             ExitCode::FAILURE
         }
     }

@@ -93,9 +93,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let mut table = health_table(&prefix, dt, &mut seen);
         table.push_str(&latency_table(&lat.report()));
         if tty {
-            print!("\x1b[H\x1b[2J");
+            ddev_runtime::out!("\x1b[H\x1b[2J");
         }
-        println!("{table}");
+        ddev_runtime::outln!("{table}");
         refreshes += 1;
         // one whole interval without a single Health: there is no run to look at (and the
         // files this monitor's own node made under the prefix go with it)

@@ -134,7 +134,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let elapsed = wall.elapsed().as_secs_f64();
     print_result(args, &scenario, &plant, &stats, duration, elapsed);
     if let Some(p) = &args.csv {
-        println!(
+        ddev_runtime::outln!(
             "  csv        {} ({rows} rows x {} columns, every {} ms)",
             p.display(),
             csv_header().len(),
@@ -192,7 +192,7 @@ fn print_result(
     elapsed: f64,
 ) {
     let last = plant.outputs(&Commands::default());
-    println!(
+    ddev_runtime::outln!(
         "ddev open-loop: {} ({}), {:.1} s simulated in {:.1} ms ({:.0}x real time incl. output)",
         scenario.name,
         scenario.description,
@@ -200,11 +200,13 @@ fn print_result(
         elapsed * 1e3,
         duration / elapsed.max(1e-9)
     );
-    println!(
+    ddev_runtime::outln!(
         "  steer {}   torque {}   friction {:?}",
-        args.steer, args.torque, scenario.friction
+        args.steer,
+        args.torque,
+        scenario.friction
     );
-    println!(
+    ddev_runtime::outln!(
         "  final      X = {:.2} m   Y = {:.3} m   yaw = {:.4} rad   vx = {:.3} m/s ({:.1} km/h)",
         last.state.x_m,
         last.state.y_m,
@@ -212,7 +214,7 @@ fn print_result(
         last.state.vx_mps,
         last.state.vx_mps * 3.6
     );
-    println!(
+    ddev_runtime::outln!(
         "  peak       |ay| = {:.3} m/s^2 ({:.3} g)   |yaw rate| = {:.4} rad/s   |beta| = {:.3} deg   |slip angle| = {:.3} deg",
         stats.ay,
         stats.ay / GRAVITY_MPS2,
@@ -220,7 +222,7 @@ fn print_result(
         stats.beta.to_degrees(),
         stats.alpha.to_degrees()
     );
-    println!(
+    ddev_runtime::outln!(
         "  end        yaw rate = {:.4} rad/s   ay = {:.3} m/s^2   delta = {:.4} rad   r/delta = {}",
         last.state.yaw_rate_radps,
         last.state.ay_mps2,

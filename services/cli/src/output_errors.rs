@@ -22,7 +22,7 @@ impl OutputErrors {
         self.failed += 1;
         if self.error.is_none() {
             let text = format!("{}: {e}", self.path.display());
-            eprintln!("ddev: {text} (control goes on; further failures are counted)");
+            ddev_runtime::errln!("ddev: {text} (control goes on; further failures are counted)");
             self.error = Some(text);
         }
     }

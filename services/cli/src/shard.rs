@@ -116,7 +116,7 @@ pub fn write<A: Serialize, R: Serialize>(
     let tmp = path.with_extension("json.partial");
     std::fs::write(&tmp, text).with_context(|| format!("{}: cannot write", tmp.display()))?;
     std::fs::rename(&tmp, &path).with_context(|| format!("{}: cannot write", path.display()))?;
-    println!(
+    ddev_runtime::outln!(
         "  shard {shard}: {done} of {runs} runs in {}\n  when all {} shards are done: ddev merge {}/{command}.shard-*-of-{}.json",
         path.display(),
         shard.count,
@@ -260,8 +260,14 @@ impl<'de, T: DeserializeOwned> Deserialize<'de> for Exact<T> {
 
 const HEX: &[u8; 16] = b"0123456789abcdef";
 
+/// The largest shard file read (a compare shard carries its variants' whole time series).
+const MAX_SHARD_BYTES: u64 = 1 << 30;
+
 fn read(path: &Path) -> anyhow::Result<String> {
-    std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))
+    Ok(ddev_vehicle::config::bounded::read_text(
+        path,
+        MAX_SHARD_BYTES,
+    )?)
 }
 
 fn check_format(path: &Path, format: &str) -> anyhow::Result<()> {

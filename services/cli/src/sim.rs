@@ -253,7 +253,7 @@ pub fn plant_fmu(scenario: &ddev_plant::Scenario) -> anyhow::Result<Option<FmuPl
     let plant = FmuPlant::open(fmu, &scenario.plant.variables)
         .with_context(|| format!("[plant] fmu = {}", fmu.display()))?;
     if !plant.absent.is_empty() {
-        eprintln!(
+        ddev_runtime::errln!(
             "note: the plant FMU has no {}: held at 0 (a motor torque: the command)",
             plant.absent.join(", ")
         );
@@ -295,31 +295,38 @@ pub fn summary_json(
 }
 
 pub fn print_summary(label: &str, s: &Summary) {
-    println!("  {label}");
-    println!(
+    ddev_runtime::outln!("  {label}");
+    ddev_runtime::outln!(
         "    lateral error   RMS {:.4} m   max {:.4} m",
-        s.rms_lateral_error_m, s.max_abs_lateral_error_m
+        s.rms_lateral_error_m,
+        s.max_abs_lateral_error_m
     );
-    println!(
+    ddev_runtime::outln!(
         "    yaw rate        RMS {:.3} deg/s   yaw-rate error RMS {:.3} deg/s",
-        s.rms_yaw_rate_degps, s.rms_yaw_rate_error_degps
+        s.rms_yaw_rate_degps,
+        s.rms_yaw_rate_error_degps
     );
-    println!(
+    ddev_runtime::outln!(
         "    sideslip        RMS {:.3} deg   max {:.3} deg",
-        s.rms_beta_deg, s.max_abs_beta_deg
+        s.rms_beta_deg,
+        s.max_abs_beta_deg
     );
-    println!(
+    ddev_runtime::outln!(
         "    DYC active {:.2} s   solver failures {}   fallbacks {}   final X {:.1} m at {:.2} m/s",
-        s.time_dyc_active_s, s.solver_failures, s.fallbacks, s.final_x_m, s.final_speed_mps
+        s.time_dyc_active_s,
+        s.solver_failures,
+        s.fallbacks,
+        s.final_x_m,
+        s.final_speed_mps
     );
     if let Some(from) = s.steering_fallback_from_s {
-        println!(
+        ddev_runtime::outln!(
             "    steering fallback engaged at t = {from:.2} s, {:.2} s in all (path tracked by yaw moment)",
             s.steering_fallback_s
         );
     }
     if let Some(e) = &s.estimation {
-        println!(
+        ddev_runtime::outln!(
             "    estimate − truth  RMS: beta {:.3} deg (max {:.3})  beta rate {:.3} deg/s  vx {:.4} m/s  yaw rate {:.3} deg/s  yaw {:.3} deg  position {:.3} m;  {} tick(s) with a part invalid",
             e.rms_beta_deg,
             e.max_abs_beta_deg,
@@ -338,8 +345,8 @@ pub fn print_cones(score: &ddev_vehicle::path::cones::ConeScore) {
     let strikes = score.strikes();
     let verdict = if score.passed() { "passed" } else { "failed" };
     match strikes.first() {
-        None => print!("    cones           none of {} struck", score.cones().len()),
-        Some(first) => print!(
+        None => ddev_runtime::out!("    cones           none of {} struck", score.cones().len()),
+        Some(first) => ddev_runtime::out!(
             "    cones           {} of {} struck (first at t = {:.2} s: {})",
             strikes.len(),
             score.cones().len(),
@@ -349,14 +356,14 @@ pub fn print_cones(score: &ddev_vehicle::path::cones::ConeScore) {
     }
     let missed = score.missed_gates();
     if !missed.is_empty() {
-        print!(", gates missed (CG outside the lane) {missed:?}");
+        ddev_runtime::out!(", gates missed (CG outside the lane) {missed:?}");
     }
-    println!(": {verdict}");
+    ddev_runtime::outln!(": {verdict}");
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.columns {
-        print!("{}", crate::csv_schema::describe());
+        ddev_runtime::out!("{}", crate::csv_schema::describe());
         return Ok(());
     }
     if let Some(f) = args.variant.faults.iter().find(|f| f.needs_processes()) {
@@ -407,13 +414,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         .into();
         j["plant_fmu"] = plant_fmu.as_ref().map(|p| p.display().to_string()).into();
-        println!("{j}");
+        ddev_runtime::outln!("{j}");
         if let Some(Err(e)) = mcap {
             anyhow::bail!("the MCAP recording is incomplete: {e}");
         }
         return Ok(());
     }
-    println!(
+    ddev_runtime::outln!(
         "ddev sim: {name}, {label} ({} ticks of {} ms, {:.1} s simulated in {:.2} s wall, {:.0}x real time)",
         rows.len(),
         args.variant.period_ms,
@@ -422,7 +429,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         summary.duration_s / elapsed.max(1e-9)
     );
     if let Some(fmu) = &plant_fmu {
-        println!(
+        ddev_runtime::outln!(
             "  plant       FMU {} (FMI 2.0 co-simulation)",
             fmu.display()
         );
@@ -432,20 +439,20 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         print_cones(&score);
     }
     for f in &args.variant.faults {
-        println!("  fault       {f}");
+        ddev_runtime::outln!("  fault       {f}");
     }
     if let Some(r) = rows.iter().find(|r| r.available_mask != 0x0F) {
-        println!(
+        ddev_runtime::outln!(
             "  wheels      first lost at t = {:.2} s (available FL FR RL RR: {})",
             r.plant.state.t_s,
             crate::csv_schema::wheels_text(r.available_mask)
         );
     }
     if let Some(p) = csv {
-        println!("  csv {}", p.display());
+        ddev_runtime::outln!("  csv {}", p.display());
     }
     match mcap {
-        Some(Ok(line)) => println!("{line}"),
+        Some(Ok(line)) => ddev_runtime::outln!("{line}"),
         Some(Err(e)) => anyhow::bail!("the MCAP recording is incomplete: {e}"),
         None => {}
     }

@@ -266,7 +266,7 @@ pub fn hz(args: &HzArgs) -> anyhow::Result<()> {
         if w.times.is_empty() || now < w.start_ns + window_ns {
             return Ok(true);
         }
-        println!("{}", w.line(name, (now - w.start_ns) as f64 * 1e-9));
+        ddev_runtime::outln!("{}", w.line(name, (now - w.start_ns) as f64 * 1e-9));
         windows += 1;
         w = Window {
             start_ns: now,

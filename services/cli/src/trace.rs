@@ -28,9 +28,11 @@ struct Slice {
     end_ns: u64,
 }
 
+/// The largest cycle trace read: a node keeps 65 536 cycles of about 40 bytes.
+const MAX_CYCLES_BYTES: u64 = 16 << 20;
+
 fn read_cycles(path: &Path) -> anyhow::Result<Vec<Slice>> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = ddev_vehicle::config::bounded::read_text(path, MAX_CYCLES_BYTES)?;
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate().skip(1) {
         let f: Vec<u64> = line
@@ -154,20 +156,29 @@ fn miss_events(
     us: &dyn Fn(u64) -> f64,
     events: &mut Vec<Value>,
 ) -> anyhow::Result<usize> {
-    let mut n = 0;
-    let log = std::fs::read_to_string(deadline_log).unwrap_or_default();
-    for line in log.lines().filter(|l| !l.trim().is_empty()) {
-        let m: DeadlineMiss = serde_json::from_str(line)
-            .with_context(|| format!("{}: not a deadline miss: {line}", deadline_log.display()))?;
+    if !deadline_log.exists() {
+        return Ok(0);
+    }
+    let read = ddev_runtime::monitor::read_log(deadline_log, |m: DeadlineMiss| {
         let pid = PIPELINE.iter().position(|p| *p == m.node).unwrap_or(0);
         let t = if m.t_ns == 0 { t0 } else { m.t_ns };
         events.push(
             json!({"ph": "i", "s": "p", "name": format!("deadline miss: {}", m.what),
             "pid": pid, "tid": 0, "ts": us(t), "args": m}),
         );
-        n += 1;
+    });
+    match read {
+        Ok(read) => {
+            if let Some(skipped) = read.skipped() {
+                ddev_runtime::errln!("ddev run --trace: {}: {skipped}", deadline_log.display());
+            }
+            Ok(read.misses as usize)
+        }
+        Err(e) => {
+            ddev_runtime::errln!("ddev run --trace: {e} (the trace has no deadline misses)");
+            Ok(0)
+        }
     }
-    Ok(n)
 }
 
 #[cfg(test)]

@@ -4,6 +4,7 @@
 //! Every config struct is `#[serde(deny_unknown_fields)]` and implements [`Validate`]. Errors
 //! read `file:line: field: problem; allowed: range`, one line, so a user knows what to fix.
 
+pub mod bounded;
 pub mod embedded;
 
 use std::path::{Path, PathBuf};
@@ -82,13 +83,26 @@ pub trait Load: DeserializeOwned + Validate {
 
 impl<T: DeserializeOwned + Validate> Load for T {}
 
-/// Read, parse and validate a TOML file.
+/// The largest config file read (the biggest shipped one is a few KiB).
+pub const MAX_CONFIG_BYTES: u64 = 4 << 20;
+
+/// Read, parse and validate a TOML file (at most [`MAX_CONFIG_BYTES`], a regular file).
 pub fn load_toml<T: DeserializeOwned + Validate>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Read {
+    let text = bounded::read_text(path, MAX_CONFIG_BYTES).map_err(|e| ConfigError::Read {
         file: path.to_path_buf(),
-        cause,
+        cause: match e {
+            bounded::ReadError::Io { cause, .. } => cause,
+            other => std::io::Error::other(strip_file(&other.to_string(), path)),
+        },
     })?;
     parse_toml(&text, path)
+}
+
+/// `message` without the leading `file: ` a [`bounded::ReadError`] starts with (the
+/// config error names the file itself).
+fn strip_file(message: &str, path: &Path) -> String {
+    let prefix = format!("{}: ", path.display());
+    message.strip_prefix(&prefix).unwrap_or(message).to_string()
 }
 
 /// Parse and validate TOML text; `origin` names it in errors.

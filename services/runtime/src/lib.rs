@@ -5,6 +5,7 @@
 use std::time::Duration;
 
 pub mod clock;
+pub mod console;
 pub mod cycles;
 pub mod identity;
 pub mod latency;
@@ -40,6 +41,10 @@ pub enum RuntimeError {
     Node { name: String, reason: String },
     #[error("topic {topic}: {reason}")]
     Topic { topic: &'static str, reason: String },
+    /// SIGINT or SIGTERM came while the node was `during` something (waiting for its
+    /// readers, …): a clean stop, not a failure.
+    #[error("stopped by a signal while {during}")]
+    Stopped { during: String },
     #[error("CAN {interface}: {reason}")]
     Can { interface: String, reason: String },
     /// A config file the spec names (its file, field and allowed range are in the error).
@@ -66,6 +71,11 @@ impl RuntimeError {
             op,
             source: Box::new(e),
         }
+    }
+
+    /// Whether this is a stop a signal asked for ([`RuntimeError::Stopped`]).
+    pub fn is_stop(&self) -> bool {
+        matches!(self, Self::Stopped { .. })
     }
 
     /// For `map_err`: the core of `stage` could not be built.

@@ -54,10 +54,16 @@ pub fn run_stage<S: Stage>(spec: &RunSpec) -> Result<(), RuntimeError> {
     let mut stage = S::open(spec, &node)?;
     let mut mon = Monitor::open(&node, name, spec)?;
     crate::ready(name);
-    stage.wait_for_readers(spec)?;
-    mon.run(&trigger, S::RECEIVED, |mon, input| {
-        stage.tick(mon, spec, input)
-    })?;
+    match stage.wait_for_readers(spec) {
+        // stopped before the first tick: a clean stop, reported as every stop is
+        Err(e) if e.is_stop() => {}
+        r => {
+            r?;
+            mon.run(&trigger, S::RECEIVED, |mon, input| {
+                stage.tick(mon, spec, input)
+            })?;
+        }
+    }
     let extra = stage.finish(&mut mon, spec);
     let extra: Vec<(&str, u64)> = extra.iter().map(|(n, v)| (n.as_str(), *v)).collect();
     mon.report(&extra);

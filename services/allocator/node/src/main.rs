@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ddev-allocator: {e:#}");
+            ddev_runtime::errln!("ddev-allocator: {e:#}");
             ExitCode::FAILURE
         }
     }

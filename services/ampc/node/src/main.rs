@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ddev-ampc: {e:#}");
+            ddev_runtime::errln!("ddev-ampc: {e:#}");
             ExitCode::FAILURE
         }
     }

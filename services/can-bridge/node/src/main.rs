@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ddev-can-bridge: {e:#}");
+            ddev_runtime::errln!("ddev-can-bridge: {e:#}");
             ExitCode::FAILURE
         }
     }

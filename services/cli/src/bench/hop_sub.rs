@@ -45,7 +45,7 @@ pub fn subscriber(a: &HopSubArgs) -> anyhow::Result<()> {
             let path = Path::new(&a.place).join(format!("sub{}.sock", a.index));
             let _ = std::fs::remove_file(&path);
             let listener = UnixListener::bind(&path)?;
-            println!("READY");
+            ddev_runtime::outln!("READY");
             let (mut conn, _) = listener.accept()?;
             let mut buf = vec![0u8; a.payload];
             loop {
@@ -60,7 +60,7 @@ pub fn subscriber(a: &HopSubArgs) -> anyhow::Result<()> {
         }
         "futex" => {
             let seg = Segment::map(&a.place, a.payload, false)?;
-            println!("READY");
+            ddev_runtime::outln!("READY");
             let mut seen = 0;
             loop {
                 let (seq, stamp, ready) = seg.wait(seen);
@@ -79,7 +79,7 @@ pub fn subscriber(a: &HopSubArgs) -> anyhow::Result<()> {
     }
     for l in [&lat.written, &lat.ready] {
         let text: Vec<String> = l.iter().map(u64::to_string).collect();
-        println!("{}", text.join(" "));
+        ddev_runtime::outln!("{}", text.join(" "));
     }
     Ok(())
 }
@@ -92,7 +92,7 @@ fn iox_subscribe<S: Service>(
     let (service, event) = hop_services(node, payload)?;
     let sub = service.subscriber_builder().buffer_size(4).create()?;
     let listener = event.listener_builder().create()?;
-    println!("READY");
+    ddev_runtime::outln!("READY");
     loop {
         // semaphore events: a blocking wait (their timed wait polls); the publisher's STOP
         // messages end it

@@ -100,7 +100,7 @@ fn in_turns<T, R>(
 /// The spinners of `--idle-poll` for the measurement, and the line saying so.
 fn idle_poll(on: bool) -> Option<ddev_runtime::rt::IdlePoll> {
     let poll = on.then(|| ddev_runtime::rt::IdlePoll::start("ddev bench"))?;
-    println!(
+    ddev_runtime::outln!(
         "  idle poll: {} CPUs kept out of their idle halt (a SCHED_IDLE spinner each)",
         poll.threads()
     );
@@ -141,7 +141,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         a.cycles
     );
     std::fs::create_dir_all(&a.out)?;
-    println!(
+    ddev_runtime::outln!(
         "ddev bench latency: 5 processes per transport, {} cycles each at 100 Hz in turns of \
          100, {SIZE}-byte messages",
         a.cycles
@@ -160,10 +160,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 fn run_hop(a: &hop::HopArgs) -> anyhow::Result<()> {
     hop::check(a)?;
     std::fs::create_dir_all(&a.out)?;
-    println!(
+    ddev_runtime::outln!(
         "ddev bench hop: {} messages at 100 Hz per cell; payloads {:?} B; subscribers {:?}; \
          spinning not measured (2 cores: no free core per spinning process)",
-        a.cycles, a.payloads, a.subscribers
+        a.cycles,
+        a.payloads,
+        a.subscribers
     );
     let _poll = idle_poll(a.idle_poll);
     let cells = hop::measure_all(a)?;

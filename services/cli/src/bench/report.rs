@@ -77,29 +77,29 @@ pub struct Measured {
 /// The table of every hop (p50 and p99 per transport); each transport's end-to-end p50
 /// against UDS's (the baseline); iceoryx2 with semaphore events against the floor, hop by hop.
 pub fn print_hops(runs: &[Measured]) {
-    print!("  {:<18}", "hop (µs)");
+    ddev_runtime::out!("  {:<18}", "hop (µs)");
     for r in runs {
-        print!(" {:>20}", format!("{} p50 / p99", r.name));
+        ddev_runtime::out!(" {:>20}", format!("{} p50 / p99", r.name));
     }
     let find = |name: &str| runs.iter().find(|r| r.name == name);
     let (sem, floor) = (find("iox2-sem"), find("futex"));
     let p50 = |r: &Measured, i: usize| q(&r.hops[i], 0.5);
     if sem.is_some() && floor.is_some() {
-        print!(" {:>14}", "sem/futex p50");
+        ddev_runtime::out!(" {:>14}", "sem/futex p50");
     }
-    println!();
+    ddev_runtime::outln!();
     for (i, hop) in HOPS.iter().enumerate() {
-        print!("  {:<18}", hop);
+        ddev_runtime::out!("  {:<18}", hop);
         for r in runs {
-            print!(
+            ddev_runtime::out!(
                 " {:>20}",
                 format!("{:.1} / {:.1}", p50(r, i), q(&r.hops[i], 0.99))
             );
         }
         if let (Some(s), Some(f)) = (sem, floor) {
-            print!(" {:>14}", format!("{:.2}", p50(s, i) / p50(f, i).max(1e-9)));
+            ddev_runtime::out!(" {:>14}", format!("{:.2}", p50(s, i) / p50(f, i).max(1e-9)));
         }
-        println!();
+        ddev_runtime::outln!();
     }
     let e2e = HOPS.len() - 1;
     let Some(base) = find("uds") else { return };
@@ -110,7 +110,7 @@ pub fn print_hops(runs: &[Measured]) {
             "futex" => "the floor: no transport beats it",
             _ => "target: ≤ 0.8",
         };
-        println!(
+        ddev_runtime::outln!(
             "end to end p50: {} {a50:.1} µs, {} {b50:.1} µs: {}/{} = {:.2} ({what})",
             r.name,
             base.name,
@@ -166,7 +166,7 @@ pub fn write_outputs(runs: &[Measured], out: &Path) -> anyhow::Result<()> {
         CDF_AXIS,
         &s,
     )?;
-    println!(
+    ddev_runtime::outln!(
         "  percentiles {}\n  figure      {}",
         csv_path.display(),
         png.display()
@@ -193,20 +193,22 @@ pub fn print_hop_table(cells: &[super::hop::Cell]) {
         .into_iter()
         .filter(|t| cells.iter().any(|c| c.transport == *t))
         .collect();
-    print!("  {:>9} {:>4} {:>5}", "payload", "subs", "from");
+    ddev_runtime::out!("  {:>9} {:>4} {:>5}", "payload", "subs", "from");
     for t in &shown {
-        print!(" {:>18}", format!("{t} p50/p99"));
+        ddev_runtime::out!(" {:>18}", format!("{t} p50/p99"));
     }
-    println!("  {:>12} {:>14}", "sem/uds p50", "sem/futex p50");
+    ddev_runtime::outln!("  {:>12} {:>14}", "sem/uds p50", "sem/futex p50");
     for row in cells.chunks(shown.len().max(1)) {
         for from in FROM {
-            print!(
+            ddev_runtime::out!(
                 "  {:>9} {:>4} {:>5}",
-                row[0].payload, row[0].subscribers, from
+                row[0].payload,
+                row[0].subscribers,
+                from
             );
             for c in row {
                 let h = of(c, from);
-                print!(" {:>18}", format!("{:.1}/{:.1}", q(h, 0.5), q(h, 0.99)));
+                ddev_runtime::out!(" {:>18}", format!("{:.1}/{:.1}", q(h, 0.5), q(h, 0.99)));
             }
             let p50 = |t: &str| {
                 row.iter()
@@ -217,14 +219,14 @@ pub fn print_hop_table(cells: &[super::hop::Cell]) {
                 (Some(a), Some(b)) if b > 0.0 => format!("{:.2}", a / b),
                 _ => "-".into(),
             };
-            println!(
+            ddev_runtime::outln!(
                 "  {:>12} {:>14}",
                 ratio(p50("iox2-sem"), p50("uds")),
                 ratio(p50("iox2-sem"), p50("futex"))
             );
         }
     }
-    println!(
+    ddev_runtime::outln!(
         "  (µs; every subscriber's latencies pooled; write: from before the producer writes the \
          payload; ready: from when it has (iceoryx2's loan counted))"
     );
@@ -248,7 +250,7 @@ pub fn write_hop_csv(cells: &[super::hop::Cell], path: &Path) -> anyhow::Result<
         }
     }
     std::fs::write(path, csv)?;
-    println!("  percentiles {}", path.display());
+    ddev_runtime::outln!("  percentiles {}", path.display());
     Ok(())
 }
 
@@ -276,7 +278,7 @@ pub fn write_hop_figures(cells: &[super::hop::Cell], out: &Path) -> anyhow::Resu
             &s,
         )?;
     }
-    println!(
+    ddev_runtime::outln!(
         "  figures     {}",
         out.join("hop_<payload>B_x<n>.png").display()
     );

@@ -215,7 +215,7 @@ pub fn stage(args: &StageArgs) -> anyhow::Result<()> {
     if let Port::Iox { output, .. } = &port {
         output.wait_for_subscribers(1, Duration::from_secs(10))?;
     }
-    println!("READY");
+    ddev_runtime::outln!("READY");
     let (rx, tx) = STAMPS[i - 1];
     loop {
         let Some(mut m) = port.recv(Duration::from_secs(10))? else {

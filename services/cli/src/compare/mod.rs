@@ -66,13 +66,15 @@ type Ran = (
 );
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let text = std::fs::read_to_string(&args.experiment)
-        .with_context(|| format!("{}: cannot read", args.experiment.display()))?;
+    let text = ddev_vehicle::config::bounded::read_text(
+        &args.experiment,
+        ddev_vehicle::config::MAX_CONFIG_BYTES,
+    )?;
     let exp: Experiment = parse_toml(&text, &args.experiment)?;
     let exp_dir = args.experiment.parent().unwrap_or(Path::new("."));
     let out = out_dir(args, &exp);
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
-    println!("ddev compare: {} — {}", exp.name, exp.title);
+    ddev_runtime::outln!("ddev compare: {} — {}", exp.name, exp.title);
     let mine = Shard::select(args.shard, exp.variant.len());
     // a shard's rows go to its file; the merge writes the CSVs
     let csv_dir = args.shard.is_none().then_some(out.as_path());
@@ -114,7 +116,7 @@ pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
     );
     let out = out_dir(&study.args, &exp);
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
-    println!("ddev merge: {} — {}", exp.name, exp.title);
+    ddev_runtime::outln!("ddev merge: {} — {}", exp.name, exp.title);
     let outcomes: Vec<Outcome> = exp
         .variant
         .iter()
@@ -142,13 +144,13 @@ fn out_dir(args: &Args, exp: &Experiment) -> PathBuf {
 /// The paper's table (printed), the figures and `report.md` of the outcomes.
 fn report(args: &Args, exp: &Experiment, out: &Path, outcomes: &[Outcome]) -> anyhow::Result<()> {
     let table = report::table_markdown(exp, outcomes);
-    println!("\n{table}");
+    ddev_runtime::outln!("\n{table}");
     let figures = figures::draw(exp, outcomes, out)?;
     let report_path = out.join("report.md");
     let text = report::report_markdown(&args.experiment, exp, outcomes, &table, &figures);
     std::fs::write(&report_path, text)
         .with_context(|| format!("{}: cannot write", report_path.display()))?;
-    println!(
+    ddev_runtime::outln!(
         "  report {} ({} figures, {} CSVs)",
         report_path.display(),
         figures.len(),
@@ -205,7 +207,7 @@ fn run_variants(
     let mut outcomes = Vec::with_capacity(results.len());
     for (i, r) in results.into_iter().enumerate() {
         let (o, wall) = r?;
-        println!(
+        ddev_runtime::outln!(
             "  [{}/{}] {:<14} {:.1} s simulated in {:.2} s ({:.0}x real time)",
             i + 1,
             mine.len(),

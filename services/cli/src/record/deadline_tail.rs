@@ -52,7 +52,14 @@ impl DeadlineTail {
         self.partial.extend_from_slice(&chunk);
         let complete = match self.partial.iter().rposition(|b| *b == b'\n') {
             Some(i) => i + 1,
-            None => return,
+            None => {
+                // a line that never ends is not a miss: held at most one line's bound
+                if self.partial.len() > ddev_runtime::monitor::LOG_LIMITS.max_line {
+                    self.partial.clear();
+                    self.unparsed += 1;
+                }
+                return;
+            }
         };
         let lines: Vec<u8> = self.partial.drain(..complete).collect();
         for line in lines.split(|b| *b == b'\n').filter(|l| !l.is_empty()) {

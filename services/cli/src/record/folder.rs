@@ -139,7 +139,7 @@ impl Folder {
         let was_low = self.low_on_space;
         let low = self.low_on_space();
         if low != was_low {
-            eprintln!(
+            ddev_runtime::errln!(
                 "ddev record: {} free on {}: {}",
                 if low {
                     "less than min_free_mib"
@@ -163,7 +163,7 @@ impl Folder {
             // a file that failed (full disk, removed folder, …): closed, the next in a while
             Some(m) if m.errors.error.is_some() => {
                 // (the error itself was named as it happened, by `OutputErrors`)
-                eprintln!(
+                ddev_runtime::errln!(
                     "ddev record: {} closed after its error; the next is begun in {RETRY:?}",
                     m.path().display()
                 );

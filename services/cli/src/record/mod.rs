@@ -95,7 +95,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let serving = live.as_ref().and_then(|l| l.local_addr().ok());
     let live = live.as_ref().map(derived::live_server).transpose()?;
     let mut sink = RecordSink::spawn_rotating(folder, live);
-    eprintln!(
+    ddev_runtime::errln!(
         "ddev record: {} topics of {} into {} (files of {} MiB, {} MiB in all, paused below {} MiB free){}",
         taps.len() + 1,
         spec.prefix,
@@ -133,7 +133,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     sd::notify_stopping("recorder", cycles);
     let finished = sink.finish();
     if let Some(f) = &finished.folder {
-        eprintln!(
+        ddev_runtime::errln!(
             "ddev record: {:.1} s: {} file(s) in {}, {} messages ({missed} deadline misses, \
              {} unparsed log lines); {} deleted to stay within {} MiB; {} not recorded (short \
              of space: {} pause(s)), {} lost (writer behind)",
@@ -149,13 +149,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             f.lost,
         );
         if let Some(e) = &f.error {
-            eprintln!("ddev record: warning: {e}");
+            ddev_runtime::errln!("ddev record: warning: {e}");
         }
     }
     if let Some(l) = &finished.live {
-        eprintln!(
+        ddev_runtime::errln!(
             "ddev record: live view: {} client(s), {} message(s) sent; {} refused, {} dropped",
-            l.clients, l.sent, l.refused, l.dropped
+            l.clients,
+            l.sent,
+            l.refused,
+            l.dropped
         );
     }
     match failure {

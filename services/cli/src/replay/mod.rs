@@ -257,7 +257,7 @@ fn print_report(
         invalid,
         skipped,
     } = *driven;
-    println!(
+    ddev_runtime::outln!(
         "ddev replay: {} → {} ({}, prefix {}): {ticks} ticks of {} s",
         args.file.display(),
         args.node,
@@ -266,10 +266,12 @@ fn print_report(
         rec.spec.period_s()
     );
     if invalid > 0 {
-        println!("  refused     {invalid} recorded message(s) failed validation, not published");
+        ddev_runtime::outln!(
+            "  refused     {invalid} recorded message(s) failed validation, not published"
+        );
     }
     if skipped > 0 {
-        println!(
+        ddev_runtime::outln!(
             "  skipped     {skipped} tick(s) the recorded {} did not act on (it fell behind, or an \
              input was late or missing): not triggered, as then",
             args.node
@@ -277,7 +279,7 @@ fn print_report(
     }
     for o in outputs {
         let c: &Comparison = o.comparison();
-        println!(
+        ddev_runtime::outln!(
             "  {:<32} {} compared: {} identical, {} differ{}{}",
             o.topic().name,
             c.compared,
@@ -293,5 +295,5 @@ fn print_report(
             }
         );
     }
-    println!("  node log    {}/{}.log", args.out.display(), args.node);
+    ddev_runtime::outln!("  node log    {}/{}.log", args.out.display(), args.node);
 }

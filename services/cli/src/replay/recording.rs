@@ -25,13 +25,7 @@ pub struct Recording {
 impl Recording {
     pub fn read(path: &Path) -> anyhow::Result<Self> {
         let what = || format!("{}", path.display());
-        let size = std::fs::metadata(path).with_context(what)?.len();
-        anyhow::ensure!(
-            size <= MAX_BYTES,
-            "{}: {size} bytes; a replay reads at most {MAX_BYTES}",
-            path.display()
-        );
-        let bytes = std::fs::read(path).with_context(what)?;
+        let bytes = ddev_vehicle::config::bounded::read(path, MAX_BYTES)?;
         let summary = mcap::Summary::read(&bytes)
             .with_context(|| format!("{}: not an MCAP file", path.display()))?
             .with_context(|| format!("{}: no summary (not closed?)", path.display()))?;

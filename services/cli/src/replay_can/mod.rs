@@ -86,7 +86,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     };
     if recording.is_none() {
-        eprintln!(
+        ddev_runtime::errln!(
             "ddev replay-can: no --recording: no GNSS fixes (position invalid: AMPC holds δ)"
         );
     }
@@ -138,7 +138,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         line.push_str(&format!(",{}", u8::from(step.frames[..] == tick.sent[..])));
         writeln!(csv, "{line}")?;
         if (k + 1).is_multiple_of(6000) {
-            eprintln!(
+            ddev_runtime::errln!(
                 "ddev replay-can: tick {} ({:.0} s of the log)",
                 k + 1,
                 t_ns as f64 * 1e-9
@@ -237,7 +237,7 @@ impl Summary {
     }
 
     fn print(&self, file: &Path, gateway: &ddev_can::SensorGateway, csv: &Path) {
-        println!(
+        ddev_runtime::outln!(
             "ddev replay-can: {}: {} ticks ({} frames received, {} sent by the recorded stack{})",
             file.display(),
             self.ticks,
@@ -248,19 +248,23 @@ impl Summary {
                 n => format!(", {n} beyond {} a tick not used", ticks::MAX_TICK_FRAMES),
             }
         );
-        println!(
+        ddev_runtime::outln!(
             "  commands    {} of {} ticks: the log's frames byte for byte; over the {} ticks with all five: max |ΔT| {:.1} N m, max |Δδ| {:.4} rad",
-            self.equal, self.ticks, self.compared, self.max_dt_nm, self.max_ddelta_rad
+            self.equal,
+            self.ticks,
+            self.compared,
+            self.max_dt_nm,
+            self.max_ddelta_rad
         );
         let c = gateway.counters();
         let refused: u64 = c
             .iter()
             .map(|m| m.crc_errors + m.counter_errors + m.out_of_range + m.not_valid)
             .sum();
-        println!(
+        ddev_runtime::outln!(
             "  gateway     {} sensor frames accepted, {refused} refused (bad E2E, out of range, not valid)",
             c.iter().map(|m| m.accepted).sum::<u64>()
         );
-        println!("  csv         {}", csv.display());
+        ddev_runtime::outln!("  csv         {}", csv.display());
     }
 }

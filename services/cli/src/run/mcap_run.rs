@@ -50,29 +50,26 @@ pub fn config_files(spec: &RunSpec, spec_path: &Path, who: &str) -> Vec<(String,
     );
     files
         .into_iter()
-        .filter_map(|f| match std::fs::read(&f) {
-            Ok(bytes) => Some((f.display().to_string(), bytes)),
-            Err(e) => {
-                eprintln!(
-                    "{who}: {}: {e} (not attached to the recording)",
-                    f.display()
-                );
-                None
+        .filter_map(|f| {
+            match ddev_vehicle::config::bounded::read(&f, ddev_vehicle::config::MAX_CONFIG_BYTES) {
+                Ok(bytes) => Some((f.display().to_string(), bytes)),
+                Err(e) => {
+                    ddev_runtime::errln!("{who}: {e} (not attached to the recording)");
+                    None
+                }
             }
         })
         .collect()
 }
 
-/// Every line of the run's deadline log that parses, at its tick's time.
+/// Every line of the run's deadline log that parses, at its tick's time (read line by line
+/// within its bounds; a log that cannot be read is named on stderr).
 fn add_deadline_misses(out: &mut McapOut, spec: &RunSpec) {
-    let Ok(text) = std::fs::read_to_string(&spec.deadline_log) else {
+    if !spec.deadline_log.exists() {
         return;
-    };
+    }
     let period_ns = u64::from(spec.period_ms) * 1_000_000;
-    for miss in text
-        .lines()
-        .filter_map(|l| serde_json::from_str::<DeadlineMiss>(l).ok())
-    {
+    let read = ddev_runtime::monitor::read_log(&spec.deadline_log, |miss: DeadlineMiss| {
         if let Some(ch) = out.channel_named(
             DEADLINE_MISSES,
             DEADLINE_MISS_TYPE,
@@ -80,5 +77,8 @@ fn add_deadline_misses(out: &mut McapOut, spec: &RunSpec) {
         ) {
             out.write_json(ch, miss.tick, miss.tick.saturating_mul(period_ns), &miss);
         }
+    });
+    if let Err(e) = read {
+        ddev_runtime::errln!("ddev run: {e} (no deadline misses in the recording)");
     }
 }

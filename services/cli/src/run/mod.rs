@@ -135,7 +135,7 @@ fn run_in(
     let mcap_path = dir.join(format!("{}_{label}.mcap", setup.scenario.name));
     let live = args.foxglove.map(crate::live::bind).transpose()?;
     if let Some(l) = &live {
-        eprintln!(
+        ddev_runtime::errln!(
             "ddev run: live view on ws://{} (Foxglove WebSocket; layout configs/foxglove/dlc.json)",
             l.local_addr()?
         );
@@ -163,7 +163,7 @@ fn run_in(
         let _ = recorder.join();
         return Err(e);
     }
-    eprintln!(
+    ddev_runtime::errln!(
         "ddev run: {} nodes up (prefix {}); to look inside: cd {} && iox2 node list (or: iox2 service list)",
         spec.topology.nodes.len(),
         spec.prefix,
@@ -234,17 +234,17 @@ fn run_in(
             .map(|f| f.to_string())
             .collect::<Vec<_>>()
             .into();
-        println!("{j}");
+        ddev_runtime::outln!("{j}");
     } else {
         report::print_run(&spec, &setup, &sup, &recording, elapsed, &label)?;
         for f in &v.faults {
-            println!("  fault       {f}");
+            ddev_runtime::outln!("  fault       {f}");
         }
         for l in &lines {
-            println!("{l}");
+            ddev_runtime::outln!("{l}");
         }
         if let Some((path, (slices, misses))) = &trace {
-            println!(
+            ddev_runtime::outln!(
                 "  trace       {} ({slices} cycle slices, {misses} deadline misses; open in ui.perfetto.dev)",
                 path.display()
             );
@@ -281,7 +281,7 @@ fn start_controllers(
             if let (Some(c), "plant") = (last, name)
                 && let Err(e) = ddev_plant_node::checkpoint::write(&path, &c)
             {
-                eprintln!("ddev run: {}: {e}", path.display());
+                ddev_runtime::errln!("ddev run: {}: {e}", path.display());
             }
         });
     }
@@ -326,7 +326,7 @@ fn supervise<T>(
         }
         while let Some(sig) = signals.next_if(|s| s.at <= wall.elapsed()) {
             if let Err(e) = sup.signal(&sig.node, sig.signal, sig.what) {
-                eprintln!("ddev run: {e:#}");
+                ddev_runtime::errln!("ddev run: {e:#}");
             }
         }
         if let Err(e) = sup.poll() {
@@ -364,7 +364,7 @@ fn idle_poll(spec: &RunSpec) -> Option<ddev_runtime::rt::IdlePoll> {
         return None;
     }
     if !ddev_runtime::rt::fifo_permitted() {
-        eprintln!(
+        ddev_runtime::errln!(
             "ddev run: warning: idle_poll not applied: SCHED_FIFO is not permitted here, so \
              the nodes run with normal scheduling and the spinners would stall them"
         );
@@ -372,7 +372,7 @@ fn idle_poll(spec: &RunSpec) -> Option<ddev_runtime::rt::IdlePoll> {
     }
     let poll = ddev_runtime::rt::IdlePoll::start("ddev run");
     // stderr, as every status line of the run (stdout may be `--json`'s report)
-    eprintln!(
+    ddev_runtime::errln!(
         "ddev run: idle poll: {} CPU(s) kept out of their idle halt (a SCHED_IDLE spinner each; the nodes at SCHED_FIFO)",
         poll.threads()
     );

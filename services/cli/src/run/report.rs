@@ -26,7 +26,7 @@ pub fn print_run(
         Clock::Lockstep => "lockstep",
         Clock::Realtime => "realtime",
     };
-    println!(
+    ddev_runtime::outln!(
         "ddev run: {} ({label}), {} processes over iceoryx2 in {clock} (prefix {}): {} ticks, {:.1} s simulated in {:.2} s ({:.1}x real time)",
         setup.scenario.name,
         spec.topology.nodes.len(),
@@ -37,49 +37,78 @@ pub fn print_run(
         sim_s / elapsed.max(1e-9)
     );
     sim::print_summary(label, &rec.summary);
-    println!(
+    ddev_runtime::outln!(
         "  recorded    {} ticks ({} incomplete: a message of the tick missing)",
-        rec.rows, rec.incomplete
+        rec.rows,
+        rec.incomplete
     );
     print_safe_state(&rec.safe_state, setup.control_period_s);
-    if let Some(stats) = latency_stats(spec)? {
-        println!(
+    if let Some(stats) = latency_stats(spec) {
+        ddev_runtime::outln!(
             "per-hop latency, µs (CLOCK_MONOTONIC stamps in each message's header; {} cycles; \
              over: the hop's records in deadline_misses.jsonl):",
             stats.first().map_or(0, |h| h.n)
         );
-        print!("{}", format_table(&stats));
+        ddev_runtime::out!("{}", format_table(&stats));
     }
     print_node_counters(spec, sup);
     Ok(())
 }
 
-/// The bridge's per-hop statistics (None: it wrote none), each hop's "over" from the log.
-pub fn latency_stats(spec: &RunSpec) -> anyhow::Result<Option<Vec<HopStats>>> {
-    let Ok(text) = std::fs::read_to_string(&spec.latency_json) else {
-        return Ok(None);
-    };
-    let mut stats: Vec<HopStats> = serde_json::from_str(&text)?;
-    over_from_log(&mut stats, &spec.deadline_log);
-    Ok(Some(stats))
+/// The bridge's per-hop statistics (None: it wrote none, or they cannot be read: said on
+/// stderr, naming the file), each hop's "over" from the log.
+pub fn latency_stats(spec: &RunSpec) -> Option<Vec<HopStats>> {
+    let path = &spec.latency_json;
+    if !path.exists() {
+        return None;
+    }
+    let parsed = ddev_vehicle::config::bounded::read(path, 16 << 20)
+        .map_err(anyhow::Error::from)
+        .and_then(|b| Ok(serde_json::from_slice::<Vec<HopStats>>(&b)?));
+    match parsed {
+        Ok(mut stats) => {
+            over_from_log(&mut stats, &spec.deadline_log);
+            Some(stats)
+        }
+        Err(e) => {
+            ddev_runtime::errln!(
+                "ddev run: latency {}: {e:#} (no latency table)",
+                path.display()
+            );
+            None
+        }
+    }
 }
 
 /// Each row's "over" is its records in the deadline log, so that the table and the log say
 /// the same: `hop <row>` (a stage's own work as the stage timed it, logged by the stage; a
 /// transport hop and state→CAN as the bridge timed them from the trace). The bridge's own
-/// stage logs as its node, `hop can-bridge`.
+/// stage logs as its node, `hop can-bridge`. The log is read line by line within its bounds;
+/// what it held besides misses is said on stderr.
 fn over_from_log(stats: &mut [HopStats], log: &Path) {
-    let text = std::fs::read_to_string(log).unwrap_or_default();
-    let misses: Vec<DeadlineMiss> = text
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect();
-    for h in stats {
-        let what = match h.hop.as_str() {
+    let whats: Vec<String> = stats
+        .iter()
+        .map(|h| match h.hop.as_str() {
             "bridge" => "hop can-bridge".to_string(),
             hop => format!("hop {hop}"),
-        };
-        h.over_budget = misses.iter().filter(|m| m.what == what).count() as u64;
+        })
+        .collect();
+    let mut over = vec![0u64; stats.len()];
+    let read = ddev_runtime::monitor::read_log(log, |m: DeadlineMiss| {
+        if let Some(i) = whats.iter().position(|w| *w == m.what) {
+            over[i] += 1;
+        }
+    });
+    match read {
+        Ok(r) => {
+            if let Some(skipped) = r.skipped() {
+                ddev_runtime::errln!("ddev run: {}: {skipped}", log.display());
+            }
+        }
+        Err(e) => ddev_runtime::errln!("ddev run: {e}"),
+    }
+    for (h, n) in stats.iter_mut().zip(over) {
+        h.over_budget = n;
     }
 }
 
@@ -101,7 +130,7 @@ fn print_safe_state(episodes: &[(u64, u64)], period_s: f64) {
             )
         })
         .collect();
-    println!(
+    ddev_runtime::outln!(
         "  safe state  the bridge held zero torque {} time(s): {}{}",
         outages.len(),
         list.join(", "),
@@ -126,7 +155,7 @@ fn print_node_counters(spec: &RunSpec, sup: &Supervisor) {
         .filter_map(|(_, r, _)| r.as_ref())
         .map(|r| r.counters.deadline_misses)
         .sum();
-    println!(
+    ddev_runtime::outln!(
         "deadline misses: {total} ({}); log {}",
         misses.join(", "),
         spec.deadline_log.display()
@@ -140,7 +169,7 @@ fn print_node_counters(spec: &RunSpec, sup: &Supervisor) {
             .filter(|(_, v)| *v > 0)
             .map(|(k, v)| format!("{k} {v}"))
             .collect();
-        println!(
+        ddev_runtime::outln!(
             "  {name:<11} ticks {} · invalid inputs {} · seq gaps {} · fallbacks {} · restarts {restarts}{}{}",
             c.ticks,
             c.invalid_inputs,
@@ -151,7 +180,7 @@ fn print_node_counters(spec: &RunSpec, sup: &Supervisor) {
         );
     }
     for e in &sup.events {
-        println!("  supervisor: {e}");
+        ddev_runtime::outln!("  supervisor: {e}");
     }
 }
 

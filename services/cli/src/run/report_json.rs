@@ -45,7 +45,7 @@ pub fn run_json(f: &RunFacts) -> anyhow::Result<Value> {
         .map(|(from, n)| json!({"from_tick": from, "ticks": n}))
         .collect::<Vec<_>>()
         .into();
-    j["latency_us"] = serde_json::to_value(super::report::latency_stats(spec)?)?;
+    j["latency_us"] = serde_json::to_value(super::report::latency_stats(spec))?;
     let nodes: serde_json::Map<String, Value> = f
         .sup
         .reports()

@@ -148,8 +148,8 @@ fn scenario_file(dir: &Path, args: &Args) -> anyhow::Result<PathBuf> {
     if faults.is_empty() {
         return Ok(given);
     }
-    let mut text = std::fs::read_to_string(&given)
-        .with_context(|| format!("{}: cannot read", given.display()))?;
+    let mut text =
+        ddev_vehicle::config::bounded::read_text(&given, ddev_vehicle::config::MAX_CONFIG_BYTES)?;
     text.push_str(
         "
 # --fault
@@ -207,7 +207,7 @@ pub fn lock_out_dir(dir: &Path) -> anyhow::Result<std::fs::File> {
     // SAFETY: flock(2) on a file descriptor we own.
     if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
         let mut holder = String::new();
-        let _ = f.read_to_string(&mut holder);
+        let _ = Read::by_ref(&mut f).take(32).read_to_string(&mut holder);
         anyhow::bail!(
             "--out {}: another run is using this folder (pid {}); choose another --out",
             dir.display(),

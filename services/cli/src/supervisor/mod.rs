@@ -57,13 +57,26 @@ pub struct Supervisor {
 /// What runs before a node's restart (given its name).
 type BeforeRestart = Box<dyn FnMut(&str)>;
 
-/// The last line a node wrote to its log (its error, when it failed).
+/// The last line a node wrote to its log (its error, when it failed), from the log's last
+/// 64 KiB.
 fn last_line(log: &Path) -> Option<String> {
-    let text = std::fs::read_to_string(log).ok()?;
-    text.lines()
+    String::from_utf8_lossy(&log_tail(log)?)
+        .lines()
         .rev()
         .find(|l| !l.trim().is_empty())
         .map(|l| l.trim().to_string())
+}
+
+/// The last 64 KiB of a node's log (a regular file; a FIFO or device is not read).
+fn log_tail(log: &Path) -> Option<Vec<u8>> {
+    use std::io::{Read, Seek, SeekFrom};
+    const TAIL: u64 = 64 * 1024;
+    let mut f = ddev_vehicle::config::bounded::open(log).ok()?;
+    let len = f.metadata().map_or(0, |m| m.len());
+    f.seek(SeekFrom::Start(len.saturating_sub(TAIL))).ok()?;
+    let mut bytes = Vec::new();
+    f.take(TAIL).read_to_end(&mut bytes).ok()?;
+    Some(bytes)
 }
 
 /// How long a node may take to report its ports.
@@ -220,7 +233,7 @@ impl Supervisor {
                     "restart {n} of {name} failed: {e:#}; retrying in {} ms",
                     backoff.as_millis()
                 ));
-                eprintln!("ddev run: restart {n} of {name} failed: {e:#}");
+                ddev_runtime::errln!("ddev run: restart {n} of {name} failed: {e:#}");
             }
         }
         Ok(())
@@ -332,18 +345,9 @@ impl Drop for Supervisor {
 /// The last `error:` line of a node's log — its own reason for exiting — as ": reason", read
 /// from the file's last 64 KiB (empty when there is none).
 fn own_reason(log: &std::path::Path) -> String {
-    use std::io::{Read, Seek, SeekFrom};
-    const TAIL: u64 = 64 * 1024;
-    let Ok(mut f) = std::fs::File::open(log) else {
+    let Some(bytes) = log_tail(log) else {
         return String::new();
     };
-    let len = f.metadata().map_or(0, |m| m.len());
-    let mut bytes = Vec::new();
-    if f.seek(SeekFrom::Start(len.saturating_sub(TAIL))).is_err()
-        || f.take(TAIL).read_to_end(&mut bytes).is_err()
-    {
-        return String::new();
-    }
     String::from_utf8_lossy(&bytes)
         .lines()
         .rev()

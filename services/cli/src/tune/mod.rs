@@ -101,7 +101,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .iter()
         .filter(|o| matches!(o, Outcome::Stopped))
         .count();
-    println!(
+    ddev_runtime::outln!(
         "  {stopped} of {} grid points stopped early: J above the best so far at their speed by \
          more than {:.0} %, so never chosen",
         outcomes.len(),
@@ -159,8 +159,9 @@ impl Study {
             base.mpc = embedded::load_or(None, embedded::AMPC_PAPER)?;
         }
         let base_text = match &args.base {
-            Some(p) => std::fs::read_to_string(p)
-                .with_context(|| format!("{}: cannot read", p.display()))?,
+            Some(p) => {
+                ddev_vehicle::config::bounded::read_text(p, ddev_vehicle::config::MAX_CONFIG_BYTES)?
+            }
             None => embedded::AMPC_PAPER.1.to_string(),
         };
         let roads: Vec<(Option<f64>, SimSetup)> = if args.mu.is_empty() {
@@ -177,7 +178,7 @@ impl Study {
         };
         let jobs = grid(args, roads.len(), base.mpc.nc);
         let per_table = jobs.len() / (args.speeds.len() * roads.len()).max(1);
-        println!(
+        ddev_runtime::outln!(
             "ddev tune-ampc: {} speeds x {} parameter sets{} = {} closed-loop runs",
             args.speeds.len(),
             per_table,
@@ -200,7 +201,7 @@ impl Study {
     /// at `args.out`.
     fn report(&self, args: &Args, outcomes: &[Outcome]) -> anyhow::Result<()> {
         let family = Family::new(&self.base);
-        println!(
+        ddev_runtime::outln!(
             "objective J = RMS(ΔY)/0.1 m + RMS(yaw-rate error)/2 deg/s + RMS(β)/1 deg per run, summed over: {}; held out: {}",
             Manoeuvre::TRAINING.map(Manoeuvre::label).join(", "),
             Manoeuvre::HELD_OUT.label()
@@ -208,7 +209,7 @@ impl Study {
         let mut tables: Vec<(Option<f64>, Vec<[f64; 4]>)> = Vec::new();
         for (road, (mu, base)) in self.roads.iter().enumerate() {
             if let Some(mu) = mu {
-                println!("\nroad mu = {mu} (the controllers told it):");
+                ddev_runtime::outln!("\nroad mu = {mu} (the controllers told it):");
             }
             let first = tables.first().map(|t| t.1.as_slice());
             let rows = self.table(&args.speeds, (road, base), first, &family, outcomes)?;
@@ -223,7 +224,7 @@ impl Study {
         }
         std::fs::write(&args.out, text)
             .with_context(|| format!("{}: cannot write", args.out.display()))?;
-        println!("  table {}", args.out.display());
+        ddev_runtime::outln!("  table {}", args.out.display());
         Ok(())
     }
 
@@ -244,7 +245,7 @@ impl Study {
                 .join(" | ")
         );
         let columns = head.matches('|').count() - 1;
-        println!("{head}\n|{}", "---|".repeat(columns));
+        ddev_runtime::outln!("{head}\n|{}", "---|".repeat(columns));
         let mut points: Vec<[f64; 4]> = Vec::new();
         for &kmh in speeds {
             let beside = first.and_then(|rows| rows.iter().find(|r| r[0] == kmh));
@@ -279,7 +280,7 @@ impl Study {
                     .run(s, Manoeuvre::HELD_OUT, kmh)
                     .map_err(|e| anyhow::anyhow!("{e}"))
             };
-            println!(
+            ddev_runtime::outln!(
                 "| {kmh} | {} | {} | {} | {} | {:.3} | ({}, {}, {}) | {:.3} | {:.3} | {:.3} |",
                 p[1],
                 p[2],

@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ddev-dyc: {e:#}");
+            ddev_runtime::errln!("ddev-dyc: {e:#}");
             ExitCode::FAILURE
         }
     }

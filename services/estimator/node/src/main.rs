@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ddev-estimator: {e:#}");
+            ddev_runtime::errln!("ddev-estimator: {e:#}");
             ExitCode::FAILURE
         }
     }

@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ddev-gnss: {e:#}");
+            ddev_runtime::errln!("ddev-gnss: {e:#}");
             ExitCode::FAILURE
         }
     }

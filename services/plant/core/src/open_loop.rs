@@ -12,6 +12,9 @@
 
 use std::path::Path;
 
+/// The largest profile CSV read (a row per sample: hours at 100 Hz fit).
+const MAX_PROFILE_BYTES: u64 = 256 << 20;
+
 /// Why a profile spec could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ProfileError {
@@ -103,7 +106,8 @@ impl Profile {
             file: name.clone(),
             reason,
         };
-        let text = std::fs::read_to_string(file).map_err(|e| fail(format!("cannot read: {e}")))?;
+        let text = ddev_vehicle::config::bounded::read_text(file, MAX_PROFILE_BYTES)
+            .map_err(|e| fail(e.to_string()))?;
         let mut rows: Vec<[f64; 5]> = Vec::new();
         for (i, line) in text.lines().enumerate() {
             let line = line.trim();

@@ -28,7 +28,9 @@ pub fn read(path: &Path) -> Result<PlantCheckpoint, CheckpointError> {
         path: path.to_path_buf(),
         reason,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| fail(e.to_string()))?;
+    // a checkpoint is one line of numbers
+    let text = ddev_vehicle::config::bounded::read_text(path, 64 * 1024)
+        .map_err(|e| fail(e.to_string()))?;
     let mut it = text.split_whitespace();
     let mut next = || it.next().ok_or_else(|| fail("too short".into()));
     let seq: u64 = next()?.parse().map_err(|e| fail(format!("seq: {e}")))?;

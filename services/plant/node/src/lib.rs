@@ -22,9 +22,14 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
     ddev_runtime::telemetry::init_tracing();
     let mut plant = PlantNode::open(spec)?;
     ddev_runtime::ready("plant");
-    plant.wait_for_readers()?;
     let mut ended = Ok(());
-    for k in plant.first_tick..spec.tick_limit() {
+    let first = match plant.wait_for_readers() {
+        Ok(()) => plant.first_tick,
+        // stopped before the first tick: a clean stop, reported as every stop is
+        Err(e) if e.is_stop() => spec.tick_limit(),
+        Err(e) => return Err(e),
+    };
+    for k in first..spec.tick_limit() {
         match plant.tick(k) {
             Ok(Next::Tick) => {}
             Ok(Next::Stop) => break, // SIGINT/SIGTERM

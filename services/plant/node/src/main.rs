@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ddev-plant: {e:#}");
+            ddev_runtime::errln!("ddev-plant: {e:#}");
             ExitCode::FAILURE
         }
     }

@@ -25,6 +25,59 @@ pub struct DeadlineMiss {
     pub t_ns: u64,
 }
 
+/// The bounds of a read of the deadline-miss log: a line is a couple of hundred bytes; the
+/// first 64 MiB hold some 300 000 misses, more than any run worth reading has.
+pub const LOG_LIMITS: ddev_vehicle::config::bounded::LineLimits =
+    ddev_vehicle::config::bounded::LineLimits {
+        max_line: 4096,
+        max_total: 64 << 20,
+    };
+
+/// What a read of the deadline-miss log found besides its misses.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct LogRead {
+    pub misses: u64,
+    /// Lines that are not a deadline miss (garbage, a foreign format), skipped.
+    pub unparsed: u64,
+    pub lines: ddev_vehicle::config::bounded::LineReport,
+}
+
+impl LogRead {
+    /// What was skipped, for a message that names the file (`None`: nothing).
+    pub fn skipped(&self) -> Option<String> {
+        let mut parts: Vec<String> = self.lines.skipped(LOG_LIMITS).into_iter().collect();
+        if self.unparsed > 0 {
+            parts.insert(
+                0,
+                format!("{} line(s) not a deadline miss skipped", self.unparsed),
+            );
+        }
+        (!parts.is_empty()).then(|| parts.join(", "))
+    }
+}
+
+/// Each miss of the deadline-miss log at `path`, read line by line within [`LOG_LIMITS`]
+/// (a huge, endless or garbage file costs one line's memory; a device or FIFO is refused).
+pub fn read_log(
+    path: &std::path::Path,
+    mut each: impl FnMut(DeadlineMiss),
+) -> Result<LogRead, ddev_vehicle::config::bounded::ReadError> {
+    let mut read = LogRead::default();
+    read.lines = ddev_vehicle::config::bounded::for_each_line(path, LOG_LIMITS, |_, line| {
+        if line.trim().is_empty() {
+            return;
+        }
+        match serde_json::from_str::<DeadlineMiss>(line) {
+            Ok(m) => {
+                read.misses += 1;
+                each(m);
+            }
+            Err(_) => read.unparsed += 1,
+        }
+    })?;
+    Ok(read)
+}
+
 impl Monitor {
     /// Count and report a deadline miss: WARN, Health counter, a line in the run's log.
     /// `budget_actual_us`: the budget and what it took (`None`: never came); without it, this

@@ -48,9 +48,26 @@ impl Monitor {
     }
 
     /// Tell `ddev run` the final counters (`DONE {json}` on stdout) and systemd STOPPING=1.
+    /// The log is flushed first, so that the report can say which log lines were lost.
     pub fn report(&self, extra: &[(&str, u64)]) {
         self.heartbeat.stop.store(true, Ordering::Relaxed);
         notify_stopping(self.name, self.counters.ticks);
+        if self.cycles.dropped() > 0 {
+            tracing::info!(
+                node = self.name,
+                dropped = self.cycles.dropped(),
+                "cycle trace: the oldest cycles were overwritten (ring of {CYCLES_KEPT})"
+            );
+        }
+        let mut notes = self.notes.clone();
+        if let Err(e) = std::fs::write(&self.cycles_path, self.cycles.to_csv()) {
+            notes.push(format!(
+                "cycle trace not written: {}: {e}",
+                self.cycles_path.display()
+            ));
+        }
+        crate::telemetry::flush();
+        notes.extend(crate::telemetry::lost());
         let r = NodeReport {
             node: self.name.to_string(),
             counters: self.counters,
@@ -62,18 +79,8 @@ impl Monitor {
                     crate::identity::foreign_samples(),
                 )])
                 .collect(),
-            notes: self.notes.clone(),
+            notes,
         };
-        if self.cycles.dropped() > 0 {
-            tracing::info!(
-                node = self.name,
-                dropped = self.cycles.dropped(),
-                "cycle trace: the oldest cycles were overwritten (ring of {CYCLES_KEPT})"
-            );
-        }
-        if let Err(e) = std::fs::write(&self.cycles_path, self.cycles.to_csv()) {
-            tracing::warn!(node = self.name, error = %e, "cycles not written");
-        }
         if let Ok(json) = serde_json::to_string(&r) {
             let mut out = std::io::stdout();
             let _ = writeln!(out, "DONE {json}");

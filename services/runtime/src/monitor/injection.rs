@@ -24,7 +24,7 @@ impl Injection {
     /// Exit as a crash would at the crash tick (first run only: a restart's spec has none).
     pub(super) fn maybe_crash(&self, k: u64) {
         if self.crash_tick == Some(k) {
-            eprintln!(
+            crate::errln!(
                 "{}: crashing at tick {k} on purpose (--inject-crash)",
                 self.name
             );

@@ -30,7 +30,7 @@ pub use crate::cycles::Cycle;
 use crate::cycles::{CYCLES_KEPT, CycleRing};
 use crate::systemd::{Heartbeat, start_watchdog};
 use crate::{Pub, RunSpec, RuntimeError};
-pub use deadline::DeadlineMiss;
+pub use deadline::{DeadlineMiss, LOG_LIMITS, LogRead, read_log};
 
 /// What a stage is called with.
 #[derive(Debug, Clone, Copy)]

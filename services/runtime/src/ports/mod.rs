@@ -330,7 +330,9 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
         let start = std::time::Instant::now();
         while on_ports!(&self.ports, p => p.subscribers()) < n {
             let reason = if crate::signals::termination_requested() {
-                format!("a signal came while waiting for {n} subscribers")
+                return Err(RuntimeError::Stopped {
+                    during: format!("{} waited for its {n} subscribers", self.topic),
+                });
             } else if start.elapsed() > timeout {
                 format!("fewer than {n} subscribers after {timeout:?}")
             } else {
