@@ -1,10 +1,14 @@
-//! Which running stack a tool attaches to (`ddev monitor`, `ddev echo`, `ddev hz`): the
-//! prefix named in a run folder's run.toml, or a prefix given outright.
+//! Which running stack a tool attaches to (`ddev monitor`, `ddev echo`, `ddev hz`): the run a
+//! run folder's run.toml names, or a prefix given outright (its iceoryx2 folder found among
+//! this user's runs, the user's folder and the units' /run/ddev/iceoryx2).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use ddev_runtime::{EventKind, RunSpec};
+use ddev_runtime::{EventKind, IoxNode, RunSpec};
+
+/// The units' iceoryx2 folder (configs/systemd/run.toml).
+const UNITS_ROOT: &str = "/run/ddev/iceoryx2";
 
 #[derive(clap::Args)]
 pub struct RunRef {
@@ -19,12 +23,40 @@ pub struct RunRef {
     pub events: EventKind,
 }
 
+/// A running stack as a tool reaches it.
+pub struct Attached {
+    pub prefix: String,
+    pub events: EventKind,
+    /// The run's iceoryx2 folder.
+    pub root: PathBuf,
+}
+
+impl Attached {
+    /// A node of the tool's own in the run's folder.
+    pub fn node(&self, name: &str) -> anyhow::Result<IoxNode> {
+        Ok(ddev_runtime::create_node_in(
+            name,
+            &self.prefix,
+            self.events,
+            &self.root,
+        )?)
+    }
+}
+
 impl RunRef {
-    /// The run's prefix and event kind.
-    pub fn resolve(&self) -> anyhow::Result<(String, EventKind)> {
+    /// The run's prefix, event kind and iceoryx2 folder.
+    pub fn resolve(&self) -> anyhow::Result<Attached> {
         if let Some(p) = &self.prefix {
             ddev_runtime::spec::check_prefix("--prefix", p)?;
-            return Ok((p.clone(), self.events));
+            let root = ddev_runtime::ports::root::find_prefix(p, &[Path::new(UNITS_ROOT)])
+                .with_context(|| {
+                    format!("--prefix {p}: no run of this user under that prefix (ddev run prints its prefix)")
+                })?;
+            return Ok(Attached {
+                prefix: p.clone(),
+                events: self.events,
+                root,
+            });
         }
         let path = self.out.join("run.toml");
         let text =
@@ -37,6 +69,20 @@ impl RunRef {
                 })?;
         let spec: RunSpec =
             toml::from_str(&text).with_context(|| format!("{}: not a run spec", path.display()))?;
-        Ok((spec.prefix, spec.topology.events))
+        let root = match spec.iceoryx2_root {
+            Some(r) => r,
+            None => ddev_runtime::ports::process_root()?,
+        };
+        anyhow::ensure!(
+            root.is_dir(),
+            "{}: its run has ended (its iceoryx2 folder {} is gone)",
+            path.display(),
+            root.display()
+        );
+        Ok(Attached {
+            prefix: spec.prefix,
+            events: spec.topology.events,
+            root,
+        })
     }
 }

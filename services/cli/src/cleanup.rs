@@ -1,53 +1,55 @@
-//! What `ddev run` leaves behind, on every exit path (done, failed start, signal): nothing of
-//! its own iceoryx2 prefix. A node that was killed leaves its files; creating one more node
-//! under the prefix has iceoryx2 reclaim every dead node's resources (its
-//! `cleanup-dead-nodes-on-creation`), and the 16-byte management segment iceoryx2 keeps per
-//! prefix by design is removed last.
+//! What a process that made iceoryx2 nodes under a prefix of its own leaves behind: nothing.
+//! A `ddev run` or `ddev replay` has a run folder of its own (`ports::root::RunFolder`),
+//! removed as a whole when it ends. A bench or a tool that works in the user's folder cleans
+//! its prefix there: creating one more node under the prefix has iceoryx2 reclaim every dead
+//! node's resources (its `cleanup-dead-nodes-on-creation`), then what is left of the prefix
+//! (the management segment iceoryx2 keeps per prefix by design) is removed.
 
-/// Reclaim the run's dead nodes and remove its management segment. Only once every process of
-/// the run has exited (the supervisor has reaped them all).
-///
-/// iceoryx2 reclaims a dead node with the concepts of the node that finds it: a node killed
-/// in a run of the other event kind under the same prefix (`--prefix` reused) leaves its
-/// event files (a semaphore listener's `.event_mgmt` segment). Whatever of the prefix is
-/// still in /dev/shm once the run is over is therefore removed too: the prefix is the run's.
-pub fn remove_run_files(prefix: &str, events: ddev_runtime::EventKind) {
+use std::path::Path;
+
+/// Reclaim `prefix`'s dead nodes in this process's root folder and remove its leftover
+/// files. Only once every process under the prefix has exited.
+pub fn remove_prefix_files(prefix: &str, events: ddev_runtime::EventKind) {
     if let Ok(node) = ddev_runtime::create_node_with("cleanup", prefix, events) {
         drop(node);
     }
-    for path in ddev_runtime::ports::management_segments(prefix) {
-        let _ = std::fs::remove_file(path);
-    }
-    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-        for e in entries.flatten() {
-            let own = is_iceoryx2_file_of(&e.file_name().to_string_lossy(), prefix);
-            if own && e.file_type().is_ok_and(|t| t.is_file()) {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
+    if let Ok(root) = ddev_runtime::ports::process_root() {
+        remove_files_of(&root, prefix);
     }
 }
 
-/// After a tool looked on (`ddev echo`): the prefix's management segment, if nothing else of
-/// the prefix is left (no run there, or it has ended) — never a running stack's files.
-pub fn remove_if_unused(prefix: &str) {
-    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
-        return;
-    };
-    let in_use = entries.flatten().any(|e| {
-        let name = e.file_name();
-        let name = name.to_string_lossy();
-        is_iceoryx2_file_of(&name, prefix) && !name.ends_with(".global_mgmt")
-    });
-    if !in_use {
-        for path in ddev_runtime::ports::management_segments(prefix) {
+/// After a tool looked on (`ddev echo`): the prefix's management segment in `root`, if
+/// nothing else of the prefix is left there (no run, or it has ended) — never a running
+/// stack's files.
+pub fn remove_if_unused(root: &Path, prefix: &str) {
+    if !ddev_runtime::ports::root::holds_prefix(root, prefix) {
+        for path in ddev_runtime::ports::management_segments(root, prefix) {
             let _ = std::fs::remove_file(path);
         }
     }
 }
 
+/// Every iceoryx2 file of `prefix` in `root` and its node and service folders.
+fn remove_files_of(root: &Path, prefix: &str) {
+    for dir in [
+        root.to_path_buf(),
+        root.join("nodes"),
+        root.join("services"),
+    ] {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            if is_iceoryx2_file_of(&e.file_name().to_string_lossy(), prefix) {
+                let _ =
+                    std::fs::remove_file(e.path()).or_else(|_| std::fs::remove_dir_all(e.path()));
+            }
+        }
+    }
+}
+
 /// Whether `name` is one of iceoryx2's files under `prefix`: the prefix, then iceoryx2's
-/// 40-hex-digit hash and `_` (so a short prefix never matches another program's files).
+/// 40-hex-digit hash and `_` (so a short prefix never matches another prefix's files).
 fn is_iceoryx2_file_of(name: &str, prefix: &str) -> bool {
     name.strip_prefix(prefix)
         .and_then(|rest| rest.get(..41))

@@ -7,6 +7,7 @@ use clap::{CommandFactory, Parser, Subcommand};
 
 mod attach;
 mod bench;
+mod clean;
 mod cleanup;
 mod compare;
 mod csv_schema;
@@ -85,6 +86,9 @@ enum Command {
     },
     /// The man page (roff), to stdout: `ddev man > ddev.1; man ./ddev.1`.
     Man,
+    /// Remove what runs that could not clean up left: the iceoryx2 folders of this user's
+    /// runs whose supervisor is gone (`kill -9` of `ddev run`), never a live run's.
+    Clean(clean::Args),
     /// The recorder of a deployed stack (unit ddev-recorder.service): every topic into
     /// rotating MCAP files within the disk limits of the spec's `[recording]`, optionally live.
     Record(record::Args),
@@ -133,6 +137,7 @@ fn main() -> ExitCode {
         Command::Man => clap_mangen::Man::new(Cli::command())
             .render(&mut std::io::stdout())
             .map_err(Into::into),
+        Command::Clean(args) => clean::run(&args),
         Command::Record(args) => record::run(&args),
         Command::Monitor(args) => monitor::run(&args),
         Command::Replay(args) => replay::run(&args),

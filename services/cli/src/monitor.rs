@@ -44,13 +44,14 @@ fn status_name(code: u8) -> String {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let (prefix, events) = args.run.resolve()?;
+    let run = args.run.resolve()?;
+    let prefix = run.prefix.clone();
     anyhow::ensure!(
         args.interval_ms >= 50,
         "--interval-ms {}: at least 50",
         args.interval_ms
     );
-    let node = ddev_runtime::create_node_with("monitor", &prefix, events)?;
+    let node = run.node("monitor")?;
     let health: Vec<Sub<Health>> = HEALTH
         .iter()
         .map(|t| Sub::open_buffered(&node, t, 16))
@@ -101,7 +102,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         // files this monitor's own node made under the prefix go with it)
         if seen.iter().all(|s| s.last.is_none()) {
             drop((health, node));
-            crate::cleanup::remove_run_files(&prefix, events);
+            crate::cleanup::remove_if_unused(&run.root, &prefix);
             anyhow::bail!(
                 "no node under prefix {prefix} published Health in {dt:.1} s: no run there? \
                  (`ddev run` prints its prefix; `--out DIR` reads it from DIR/run.toml)"

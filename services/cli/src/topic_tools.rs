@@ -145,9 +145,9 @@ fn watch(
 ) -> anyhow::Result<()> {
     let topic = topic(name)?;
     check_seconds("--timeout", timeout, 0.1..=3600.0)?;
-    let (prefix, events) = run.resolve()?;
+    let run = run.resolve()?;
     let tool = format!("ddev-tool-{}", std::process::id());
-    let node = ddev_runtime::create_node_with(&tool, &prefix, events)?;
+    let node = run.node(&tool)?;
     let watch = Watch {
         node: &node,
         json,
@@ -157,7 +157,7 @@ fn watch(
     let r = visit_payload(topic, watch)
         .unwrap_or_else(|| anyhow::bail!("{}: no message type {}", topic.name, topic.type_name));
     drop(node);
-    crate::cleanup::remove_if_unused(&prefix);
+    crate::cleanup::remove_if_unused(&run.root, &run.prefix);
     r
 }
 

@@ -179,7 +179,7 @@ fn hijack(tag: &str, seq_ahead: u64) {
     .stderr(Stdio::piped())
     .spawn()
     .unwrap();
-    let node = common::node("rogue", &prefix);
+    let node = common::node_of_run("rogue", &prefix, &out);
     let state = {
         let start = Instant::now();
         loop {
@@ -295,8 +295,9 @@ fn a_rogue_far_ahead_in_seq_does_not_lock_the_restarted_producer_out() {
     hijack("hijackahead", 1_000_000);
 }
 
-/// Defect 3 (a): iceoryx2's files are the stack user's alone: an unprivileged other user
-/// (`nobody`) can neither subscribe, publish nor notify on a running stack's topics.
+/// iceoryx2's files are the stack user's alone: an unprivileged other user (`nobody`) can
+/// neither subscribe, publish nor notify on a running stack's topics, cannot list the folder
+/// that holds them, open one of them by its name, or see a single name in /dev/shm.
 #[test]
 fn another_user_can_neither_subscribe_publish_nor_notify() {
     if std::env::var("DDEV_PROBE_PREFIX").is_ok() {
@@ -312,6 +313,10 @@ fn another_user_can_neither_subscribe_publish_nor_notify() {
     let node = common::node("stack", &prefix);
     let _torque = Pub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD).unwrap();
     let _bus = Sub::<CanFrame>::open(&node, &CAN_BUS).unwrap();
+    let root = ddev_runtime::ports::process_root().unwrap();
+    let segment = ddev_runtime::ports::management_segments(&root, &prefix)
+        .pop()
+        .expect("the prefix's management segment");
     let o = Command::new("setpriv")
         .args([
             "--reuid=65534",
@@ -322,6 +327,8 @@ fn another_user_can_neither_subscribe_publish_nor_notify() {
         .arg(std::env::current_exe().unwrap())
         .args(["--exact", "probe_as_another_user", "--nocapture"])
         .env("DDEV_PROBE_PREFIX", &prefix)
+        .env("DDEV_PROBE_ROOT", &root)
+        .env("DDEV_PROBE_FILE", &segment)
         .output()
         .unwrap();
     let text = common::text(&o);
@@ -335,47 +342,143 @@ fn another_user_can_neither_subscribe_publish_nor_notify() {
             "nobody could {what}: {text}"
         );
     }
-    let shm = text.lines().find(|l| l.starts_with("PROBE shm: ")).unwrap();
-    let n: usize = shm.split_whitespace().nth(2).unwrap().parse().unwrap();
-    assert!(n >= 3, "the probe saw the stack's segments: {shm}");
-    assert!(shm.ends_with("segments, 0 readable, 0 writable"), "{shm}");
+    for what in ["list the folder", "open a file", "node in the folder"] {
+        assert!(
+            text.contains(&format!("PROBE {what}: refused")),
+            "nobody could {what}: {text}"
+        );
+    }
+    assert!(
+        text.contains("PROBE /dev/shm: 0 names of the prefix"),
+        "{text}"
+    );
+}
+
+/// Another user cannot keep the stack from starting: as `nobody`, the file iceoryx2 would make
+/// first for the run's prefix (its management segment, 16 bytes, 0666) is put in /dev/shm
+/// under the name iceoryx2 gives it, and a folder under the name of this user's iceoryx2
+/// folder elsewhere; the run starts and runs to its end (its files are in a folder of its own
+/// that no one else can name), and a folder of another user where ours should be is named
+/// with its owner, never used.
+#[test]
+fn another_user_cannot_keep_the_stack_from_starting() {
+    // SAFETY: getuid(2) has no preconditions.
+    let has_setpriv = Command::new("setpriv").arg("--version").output().is_ok();
+    if !has_setpriv || unsafe { libc::getuid() } != 0 {
+        eprintln!("skipped: needs root and setpriv to act as nobody");
+        return;
+    }
+    let prefix = common::prefix("squat");
+    // iceoryx2 0.10's name of a prefix's management segment: the prefix, the hash of "node",
+    // the version
+    let squat = format!(
+        "/dev/shm/{prefix}9204dd183d1c4d8e1ff592a30766ffa6765aa8b5_node.0_10_0.global_mgmt"
+    );
+    let o = Command::new("setpriv")
+        .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+        .args([
+            "sh",
+            "-c",
+            &format!("head -c 16 /dev/urandom > {squat} && chmod 0666 {squat}"),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "nobody made {squat}: {}",
+        common::text(&o)
+    );
+    let out = common::out_dir("squat");
+    let o = common::ddev_run(
+        &["configs/deploy/realtime.toml", "--duration", "1"],
+        &out,
+        &prefix,
+    )
+    .output()
+    .unwrap();
+    let text = common::text(&o);
+    std::fs::remove_file(&squat).ok();
+    eprintln!(
+        "REPORT squatted prefix: nobody's {squat} in place; ddev run {}",
+        o.status
+    );
+    assert!(
+        o.status.success(),
+        "the run started beside nobody's file: {text}"
+    );
+    assert!(
+        text.contains("recorded    100 ticks") || text.contains("recorded     "),
+        "{text}"
+    );
+    // a folder of nobody's where this user's folder would be: named, with its owner
+    let theirs = common::out_dir("theirs");
+    std::fs::create_dir_all(&theirs).unwrap();
+    std::os::unix::fs::chown(&theirs, Some(65534), Some(65534)).unwrap();
+    let e = ddev_runtime::ports::root::ensure_private(&theirs)
+        .unwrap_err()
+        .to_string();
+    eprintln!("REPORT another user's folder in the way: {e}");
+    assert!(e.contains("owned by uid 65534"), "{e}");
+    assert!(e.contains(&theirs.display().to_string()), "{e}");
+    std::fs::remove_dir_all(&theirs).ok();
+    std::fs::remove_dir_all(&out).ok();
 }
 
 /// Run by the test above as `nobody`: try each access and say what happened.
 #[test]
 fn probe_as_another_user() {
-    let Ok(prefix) = std::env::var("DDEV_PROBE_PREFIX") else {
+    let (Ok(prefix), Ok(root), Ok(file)) = (
+        std::env::var("DDEV_PROBE_PREFIX"),
+        std::env::var("DDEV_PROBE_ROOT"),
+        std::env::var("DDEV_PROBE_FILE"),
+    ) else {
         return;
     };
-    let node = ddev_runtime::create_node_with("probe", &prefix, common::events());
     let verdict = |ok: bool| if ok { "ALLOWED" } else { "refused" };
-    // the shared-memory segments themselves, whatever iceoryx2 would let a node do
-    let (mut segments, mut readable, mut writable) = (0, 0, 0);
-    for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
-        if e.file_name().to_string_lossy().starts_with(&prefix) {
-            segments += 1;
-            readable += usize::from(std::fs::File::open(e.path()).is_ok());
-            writable += usize::from(
-                std::fs::OpenOptions::new()
-                    .write(true)
-                    .open(e.path())
-                    .is_ok(),
-            );
+    let names = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .count();
+    println!("PROBE /dev/shm: {names} names of the prefix");
+    println!(
+        "PROBE list the folder: {}",
+        verdict(std::fs::read_dir(&root).is_ok())
+    );
+    let opened = std::fs::File::open(&file).is_ok()
+        || std::fs::OpenOptions::new().write(true).open(&file).is_ok();
+    println!("PROBE open a file: {}", verdict(opened));
+    let theirs = ddev_runtime::create_node_in(
+        "probe",
+        &prefix,
+        common::events(),
+        std::path::Path::new(&root),
+    );
+    println!(
+        "PROBE node in the folder: {}",
+        match &theirs {
+            Ok(_) => "ALLOWED".to_string(),
+            Err(e) => format!("refused ({e})"),
         }
-    }
-    println!("PROBE shm: {segments} segments, {readable} readable, {writable} writable");
+    );
+    // a node of its own where it may make one: the topics are not there
+    let node = ddev_runtime::create_node_with("probe", &prefix, common::events());
     let Ok(node) = node else {
         for what in ["subscribe", "publish", "notify"] {
             println!("PROBE {what}: refused (no node)");
         }
         return;
     };
-    let sub = Sub::<WheelTorqueCmd>::open(&node, &WHEEL_TORQUE_CMD).is_ok();
+    let sub = Sub::<WheelTorqueCmd>::attach(&node, &WHEEL_TORQUE_CMD, 2).is_ok();
     println!("PROBE subscribe: {}", verdict(sub));
-    let publ = Pub::<CanFrame>::open(&node, &CAN_BUS).is_ok();
+    let publ = BareNotifier::open(&node, &CAN_BUS).is_ok();
     println!("PROBE publish: {}", verdict(publ));
     let notify = BareNotifier::open(&node, &WHEEL_TORQUE_CMD).is_ok_and(|n| n.notify().is_ok());
     println!("PROBE notify: {}", verdict(notify));
+    drop(node);
+    if let Ok(own) = ddev_runtime::ports::root::user_folder() {
+        std::fs::remove_dir_all(own).ok();
+    }
 }
 
 /// Defects 4 and 9: the recorder's CSV, the plant trace and the CAN log all on `/dev/full`:

@@ -100,32 +100,78 @@ fn sigterm_stops_every_node_cleanly() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// `kill -9` of a whole run (supervisor and nodes: nothing can clean up) leaves its iceoryx2
+/// folder; `ddev clean` and the start of any later run, under any prefix, remove it, and
+/// never a live run's files: a run going on beside keeps its folder and ends well.
 #[test]
-fn a_killed_run_leaves_nothing_once_the_next_run_has_run() {
-    let (out, p) = (out_dir("kill"), prefix("kill"));
-    let mut child = ddev_run(
-        &["configs/deploy/realtime.toml", "--duration", "20"],
-        &out,
-        &p,
+fn a_killed_run_leaves_nothing_once_the_next_run_or_ddev_clean_has_run() {
+    let killed = |tag: &str| {
+        let (out, p) = (out_dir(tag), prefix(tag));
+        let mut child = ddev_run(
+            &["configs/deploy/realtime.toml", "--duration", "20"],
+            &out,
+            &p,
+        )
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+        std::thread::sleep(Duration::from_millis(2500));
+        // SIGKILL the whole run: supervisor and all five nodes, no chance to clean up
+        unsafe { libc::kill(-(child.id() as i32), libc::SIGKILL) };
+        child.wait().unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+        assert!(
+            !leftovers(&p).is_empty(),
+            "a SIGKILLed run leaves its files (else this test proves nothing)"
+        );
+        std::fs::remove_dir_all(&out).ok();
+        p
+    };
+    // a live run beside, started first (a run's start reclaims dead runs' folders too)
+    let (live_out, live) = (out_dir("killlive"), prefix("killlive"));
+    let live_run = ddev_run(
+        &["configs/deploy/realtime.toml", "--duration", "6"],
+        &live_out,
+        &live,
     )
-    .stdout(Stdio::null())
-    .process_group(0)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
     .spawn()
     .unwrap();
-    std::thread::sleep(Duration::from_millis(2500));
-    // SIGKILL the whole run: supervisor and all five nodes, no chance to clean up
-    unsafe { libc::kill(-(child.id() as i32), libc::SIGKILL) };
-    child.wait().unwrap();
-    std::thread::sleep(Duration::from_millis(200));
+    std::thread::sleep(Duration::from_millis(500));
+    let first = killed("kill");
+    let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .arg("clean")
+        .output()
+        .unwrap();
+    let said = text(&o);
+    eprintln!("REPORT ddev clean: {said}");
+    assert!(o.status.success(), "{said}");
+    assert!(!said.contains("ddev clean: 0 run folder(s)"), "{said}");
+    assert!(leftovers(&first).is_empty(), "{:?}", leftovers(&first));
     assert!(
-        !leftovers(&p).is_empty(),
-        "a SIGKILLed run leaves its shared memory (else this test proves nothing)"
+        !leftovers(&live).is_empty(),
+        "the live run's files stay: {said}"
     );
-    // the next run with the same prefix reclaims the dead nodes' resources
+    let o = live_run.wait_with_output().unwrap();
+    assert!(o.status.success(), "the live run went on: {}", text(&o));
+    assert!(leftovers(&live).is_empty(), "{:?}", leftovers(&live));
+    // the start of the next run, under another prefix, reclaims a killed run's folder
+    let second = killed("kill2");
+    let (out, p) = (out_dir("killnext"), prefix("killnext"));
     let o = ddev_run(&["--duration", "0.5"], &out, &p).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("removed the iceoryx2 folders of"),
+        "{}",
+        text(&o)
+    );
+    assert!(leftovers(&second).is_empty(), "{:?}", leftovers(&second));
     assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
     std::fs::remove_dir_all(&out).ok();
+    std::fs::remove_dir_all(&live_out).ok();
 }
 
 /// iceoryx2's own CLI (`iox2`, crate iceoryx2-cli; `.ci/run` installs it) lists a running

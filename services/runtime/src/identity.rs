@@ -113,7 +113,7 @@ fn started_by(supervisor: i32, producer: &str, who: Registered) -> bool {
     let Some(stat) = ProcStat::of(who.pid) else {
         return false;
     };
-    if stat.ppid != supervisor {
+    if stat.ppid != supervisor || matches!(stat.state, 'Z' | 'X') {
         return false;
     }
     let argv = read_bounded(&format!("/proc/{}/cmdline", who.pid), 4096).unwrap_or_default();
@@ -129,6 +129,8 @@ fn started_by(supervisor: i32, producer: &str, who: Registered) -> bool {
 
 /// The fields of `/proc/<pid>/stat` the check uses.
 struct ProcStat {
+    /// R, S, D, … ; Z: exited, not yet reaped.
+    state: char,
     ppid: i32,
     /// Clock ticks after boot (CLOCK_BOOTTIME) at which the process started.
     start_ticks: u64,
@@ -143,6 +145,7 @@ impl ProcStat {
         let fields: Vec<&str> = rest.split_whitespace().collect();
         // rest starts at field 3 (state): ppid is field 4, starttime field 22
         Some(Self {
+            state: fields.first()?.chars().next()?,
             ppid: fields.get(1)?.parse().ok()?,
             start_ticks: fields.get(19)?.parse().ok()?,
         })
@@ -154,6 +157,19 @@ impl ProcStat {
         let suspended = crate::clock::boottime_ns().saturating_sub(crate::clock::monotonic_ns());
         Some(boot_ns.saturating_sub(suspended))
     }
+}
+
+/// When process `pid` started: clock ticks after boot (None: no such process, or one that
+/// has exited and is not yet reaped).
+pub(crate) fn start_ticks(pid: i32) -> Option<u64> {
+    ProcStat::of(pid)
+        .filter(|s| !matches!(s.state, 'Z' | 'X'))
+        .map(|s| s.start_ticks)
+}
+
+/// A small file as text, at most `limit` bytes (None: unreadable or not UTF-8).
+pub(crate) fn read_bounded_text(path: &str, limit: u64) -> Option<String> {
+    String::from_utf8(read_bounded(path, limit)?).ok()
 }
 
 /// One clock tick of `/proc/<pid>/stat`, ns.

@@ -21,7 +21,7 @@ pub mod systemd;
 pub mod telemetry;
 
 pub use monitor::{Ended, Flow, Input, Monitor};
-pub use ports::{EventKind, IoxNode, Pub, Sub, create_node, create_node_with};
+pub use ports::{EventKind, IoxNode, Pub, Sub, create_node, create_node_in, create_node_with};
 pub use run_stage::{Stage, run_stage};
 pub use spec::{Clock, RunSpec, Topology};
 

@@ -21,6 +21,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use ddev_runtime::clock::monotonic_ns;
+use ddev_runtime::ports::SocketService;
 use ddev_runtime::{EventKind, IoxNode, create_node_with};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
@@ -172,7 +173,7 @@ enum Publisher {
 
 /// iceoryx2's slice publisher and notifier, on either service type.
 enum IoxPublisher {
-    Socket(IoxPub<ipc::Service>),
+    Socket(IoxPub<SocketService>),
     Semaphore(IoxPub<ddev_runtime::ports::SemService>),
 }
 
@@ -407,7 +408,7 @@ impl Hop {
                 let _ = std::fs::remove_file(Path::new("/dev/shm").join(&self.place));
             }
             "uds" => {}
-            t => crate::cleanup::remove_run_files(&self.place, events(t)),
+            t => crate::cleanup::remove_prefix_files(&self.place, events(t)),
         }
         anyhow::ensure!(
             hist.len() * 100 >= cycles * subs * 95,

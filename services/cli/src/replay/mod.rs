@@ -58,15 +58,20 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let dir = std::fs::canonicalize(&args.out)?;
     let _lock = crate::run::lock_out_dir(&dir)?;
-    let spec = node_spec(&rec, args, &dir)?;
-    let r = replay(&rec, &spec, args, &dir);
-    crate::cleanup::remove_run_files(&spec.prefix, spec.topology.events);
-    r
+    // the replay's iceoryx2 files: a folder of its own, removed when it ends
+    let folder = ddev_runtime::ports::root::RunFolder::new()?;
+    let spec = node_spec(&rec, args, &dir, folder.path())?;
+    replay(&rec, &spec, args, &dir)
 }
 
 /// The recorded spec, made into a one-node run under a prefix of its own: the node's inputs
 /// come from this process (`publisher_check = "any"`, a test rig's), its outputs go to it.
-fn node_spec(rec: &Recording, args: &Args, dir: &Path) -> anyhow::Result<RunSpec> {
+fn node_spec(
+    rec: &Recording,
+    args: &Args,
+    dir: &Path,
+    iceoryx2_root: &Path,
+) -> anyhow::Result<RunSpec> {
     let mut spec = rec.spec.clone();
     spec.prefix = format!("ddev_replay_{}_", std::process::id());
     spec.topology.external = ddev_runtime::spec::NODES
@@ -80,7 +85,7 @@ fn node_spec(rec: &Recording, args: &Args, dir: &Path) -> anyhow::Result<RunSpec
     spec.ticks = Some(rec.ticks);
     spec.recorder = true;
     spec.publisher_check = ddev_runtime::identity::PublisherCheck::Any;
-    spec.iceoryx2_root = None;
+    spec.iceoryx2_root = Some(iceoryx2_root.to_path_buf());
     spec.crash = None;
     spec.delay = None;
     spec.solver_fault_every = 0;

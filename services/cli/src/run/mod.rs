@@ -112,21 +112,23 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let dir = std::fs::canonicalize(&args.out)?;
     let _lock = lock_out_dir(&dir)?;
-    let mut events = ddev_runtime::EventKind::default();
-    let r = run_in(args, &dir, &prefix, &mut events);
-    // every exit path: no iceoryx2 file of the run's own prefix is left
-    crate::cleanup::remove_run_files(&prefix, events);
-    r
+    // what runs killed before they could clean up left (never a live run's folder)
+    let reclaimed = ddev_runtime::ports::root::reclaim_dead_runs();
+    if !reclaimed.is_empty() {
+        ddev_runtime::errln!(
+            "ddev run: removed the iceoryx2 folders of {} run(s) whose supervisor is gone",
+            reclaimed.len()
+        );
+    }
+    // every exit path: the run's iceoryx2 folder goes with it (once its nodes are reaped)
+    let folder = ddev_runtime::ports::root::RunFolder::new()?;
+    ddev_runtime::ports::set_root_path(folder.path());
+    run_in(args, &dir, &prefix, folder.path())
 }
 
-fn run_in(
-    args: &Args,
-    dir: &Path,
-    prefix: &str,
-    events: &mut ddev_runtime::EventKind,
-) -> anyhow::Result<()> {
+fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow::Result<()> {
     let (mut spec, setup) = spec::build(args, dir, prefix)?;
-    *events = spec.topology.events;
+    spec.iceoryx2_root = Some(iceoryx2_root.to_path_buf());
     let v = &args.variant;
     let signals = crate::fault::signal_schedule(&v.faults);
     let spec_path = spec::prepare_out_dir(&mut spec, dir)?;

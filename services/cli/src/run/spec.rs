@@ -115,9 +115,14 @@ pub fn prepare_out_dir(spec: &mut RunSpec, dir: &Path) -> anyhow::Result<PathBuf
     // iceoryx2's own CLI reads ./config/iceoryx2.toml: with the run's prefix in it,
     // `cd <out> && iox2 service list` shows this run's topics
     std::fs::create_dir_all(dir.join("config"))?;
+    let root = spec
+        .iceoryx2_root
+        .as_ref()
+        .map(|r| format!("root-path = \"{}/\"\n", r.display()))
+        .unwrap_or_default();
     std::fs::write(
         dir.join("config/iceoryx2.toml"),
-        format!("[global]\nprefix = \"{}\"\n", spec.prefix),
+        format!("[global]\nprefix = \"{}\"\n{root}", spec.prefix),
     )?;
     let spec_path = dir.join("run.toml");
     std::fs::write(&spec_path, toml::to_string(&spec)?)?;

@@ -62,9 +62,32 @@ pub fn events() -> EventKind {
     }
 }
 
-/// A node of the suite's event kind under `prefix` (a test playing a peer of `ddev run`).
+/// A node of the suite's event kind under `prefix` in this process's iceoryx2 folder (a test
+/// playing a peer of a node it started itself).
 pub fn node(name: &str, prefix: &str) -> IoxNode {
     ddev_runtime::create_node_with(name, prefix, events()).unwrap()
+}
+
+/// A node of the suite's event kind in the iceoryx2 folder of the `ddev run` writing to
+/// `out` (a test playing a peer of that run: the folder is named in its run.toml once the
+/// run has begun).
+pub fn node_of_run(name: &str, prefix: &str, out: &Path) -> IoxNode {
+    let start = std::time::Instant::now();
+    loop {
+        let spec = std::fs::read_to_string(out.join("run.toml"))
+            .ok()
+            .and_then(|t| toml::from_str::<RunSpec>(&t).ok())
+            .filter(|s| s.prefix == prefix);
+        if let Some(root) = spec.and_then(|s| s.iceoryx2_root) {
+            return ddev_runtime::create_node_in(name, prefix, events(), &root).unwrap();
+        }
+        assert!(
+            start.elapsed().as_secs() < 30,
+            "no run.toml of prefix {prefix} in {}",
+            out.display()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
 }
 
 /// Write `spec` to `out/run.toml` (what `--spec` reads).
@@ -146,19 +169,31 @@ pub fn ddev_run(args: &[&str], out: &Path, prefix: &str) -> Command {
     c
 }
 
-/// Where iceoryx2 keeps a run's files: its shared memory, and under its root path the nodes,
-/// the services and (socket events) each listener's socket.
-const IOX2_DIRS: [&str; 4] = [
-    "/dev/shm",
-    "/tmp/iceoryx2",
-    "/tmp/iceoryx2/nodes",
-    "/tmp/iceoryx2/services",
-];
+/// Where iceoryx2 files of the suite's runs may be: each iceoryx2 folder of this user (the
+/// user's, every run's) with its node and service folders, and where iceoryx2's defaults put
+/// them (/dev/shm, /tmp/iceoryx2), which nothing of ours may use.
+fn iox2_dirs() -> Vec<PathBuf> {
+    let mut roots: Vec<PathBuf> = ddev_runtime::ports::root::run_folders();
+    roots.extend(ddev_runtime::ports::root::user_folder().ok());
+    roots.push(PathBuf::from("/tmp/iceoryx2"));
+    let mut dirs = vec![PathBuf::from("/dev/shm")];
+    for r in roots {
+        // a node's own folder (named by its id) holds its details and tags
+        let nodes = r.join("nodes");
+        if let Ok(entries) = std::fs::read_dir(&nodes) {
+            dirs.extend(entries.flatten().map(|e| e.path()).filter(|p| p.is_dir()));
+        }
+        dirs.push(nodes);
+        dirs.push(r.join("services"));
+        dirs.push(r);
+    }
+    dirs
+}
 
-/// Every file and folder in [`IOX2_DIRS`]: its name and path.
+/// Every file and folder in [`iox2_dirs`]: its name and path.
 fn iox2_files() -> impl Iterator<Item = (String, PathBuf)> {
-    IOX2_DIRS
-        .iter()
+    iox2_dirs()
+        .into_iter()
         .filter_map(|d| std::fs::read_dir(d).ok())
         .flat_map(|r| {
             r.flatten()

@@ -12,6 +12,7 @@ use iceoryx2::port::listener::Listener;
 
 use super::{Ended, Flow, Input, Monitor};
 use crate::clock::monotonic_ns;
+use crate::ports::SocketService;
 use crate::{RuntimeError, Sub};
 
 impl Monitor {
@@ -41,13 +42,13 @@ impl Monitor {
     /// Socket events: the listener in a WaitSet, the time left to the deadline its timeout.
     fn run_waitset<T: Message>(
         &mut self,
-        listener: &Listener<ipc::Service>,
+        listener: &Listener<SocketService>,
         trigger: &Sub<T>,
         received: Stamp,
         step: &mut impl FnMut(&mut Monitor, Input<T>) -> Result<Flow, RuntimeError>,
     ) -> Result<Ended, RuntimeError> {
         let waitset = WaitSetBuilder::new()
-            .create::<ipc::Service>()
+            .create::<SocketService>()
             .map_err(RuntimeError::iceoryx2(trigger.topic(), "create waitset"))?;
         let guard = waitset
             .attach_notification(listener)
@@ -63,7 +64,7 @@ impl Monitor {
             let mut outcome: Result<Flow, RuntimeError> = Ok(Flow::Continue);
             let run = waitset
                 .wait_and_process_once_with_timeout(
-                    |id: WaitSetAttachmentId<ipc::Service>| {
+                    |id: WaitSetAttachmentId<SocketService>| {
                         if !id.has_event_from(&guard) {
                             return CallbackProgression::Continue;
                         }

@@ -13,6 +13,7 @@ use std::sync::Once;
 
 use iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+use iceoryx2_bb_lock_free::mpmc::counting_bit_set::RelocatableCountingBitSet;
 use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
 use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
 use iceoryx2_cal::*;
@@ -22,7 +23,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum EventKind {
-    /// iceoryx2's default (`ipc::Service`): Unix datagram sockets, waited on in a WaitSet.
+    /// [`SocketService`]: Unix datagram sockets, waited on in a WaitSet.
     #[default]
     Socket,
     /// [`SemService`]: a semaphore per listener, a blocking wait, [`WakeTimer`] deadlines.
@@ -49,35 +50,72 @@ impl std::str::FromStr for EventKind {
     }
 }
 
-/// `ipc::Service` with semaphore events (iceoryx2-0.10.0/src/service/ipc.rs, one line
-/// changed: `Event`). Every process of a run uses the same type for every service.
-#[derive(Debug, Clone)]
-pub struct SemService {}
+/// The service types of a run: `SocketService` (iceoryx2-0.10.0/src/service/ipc.rs) with
+/// every shared-memory segment a file under the run's iceoryx2 root folder instead of a
+/// POSIX shared-memory object in /dev/shm, and the event of `$event`. On tmpfs (the root is
+/// always there: a run's folder in /dev/shm, or /run/ddev/iceoryx2) a file mapping is what a
+/// POSIX shared-memory object is, so nothing on the data path changes; what changes is that
+/// the files live in a folder only the stack's user may enter. In /dev/shm every name is
+/// visible and any user may create one: a file with a predictable name (the management
+/// segment of a prefix, a service's dynamic config) made by another user kept the stack from
+/// starting.
+macro_rules! service_in_root_folder {
+    ($(#[$doc:meta])* $name:ident, $event:ty) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone)]
+        pub struct $name {}
 
-impl iceoryx2::service::Service for SemService {
-    type StaticStorage = static_storage::recommended::Ipc;
-    type ConfigSerializer = serialize::recommended::Recommended;
-    type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-        dynamic_storage::recommended::PersistentIpc<T>;
-    type Bag = bag::recommended::Recommended;
-    type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-        dynamic_storage::recommended::Ipc<T>;
-    type ServiceNameHasher = hash::recommended::Recommended;
-    type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
-    type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
-    type Connection = zero_copy_connection::recommended::Ipc;
-    type Event = event::SemaphoreShmCountingBitSet;
-    type Monitoring = monitoring::recommended::Ipc;
-    type Reactor = reactor::recommended::Ipc;
-    type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> =
-        arc_sync_policy::single_threaded::SingleThreaded<T>;
-    type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> =
-        dynamic_storage::recommended::Ipc<KeyType>;
-    type BlackboardPayload = shared_memory::recommended::Ipc<BumpAllocator>;
-    type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
+        impl iceoryx2::service::Service for $name {
+            type StaticStorage = static_storage::recommended::Ipc;
+            type ConfigSerializer = serialize::recommended::Recommended;
+            type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
+                dynamic_storage::file::Storage<T>;
+            type Bag = bag::recommended::Recommended;
+            type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
+                dynamic_storage::file::Storage<T>;
+            type ServiceNameHasher = hash::recommended::Recommended;
+            type SharedMemory = shared_memory::file::Memory<PoolAllocator>;
+            type ResizableSharedMemory = resizable_shared_memory::dynamic::DynamicMemory<
+                PoolAllocator,
+                shared_memory::file::Memory<PoolAllocator>,
+            >;
+            type Connection = zero_copy_connection::file::Connection;
+            type Event = $event;
+            type Monitoring = monitoring::recommended::Ipc;
+            type Reactor = reactor::recommended::Ipc;
+            type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> =
+                arc_sync_policy::single_threaded::SingleThreaded<T>;
+            type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> =
+                dynamic_storage::file::Storage<KeyType>;
+            type BlackboardPayload = shared_memory::file::Memory<BumpAllocator>;
+            type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
+        }
+
+        impl iceoryx2::service::internal::ServiceInternal<$name> for $name {}
+    };
 }
 
-impl iceoryx2::service::internal::ServiceInternal<SemService> for SemService {}
+service_in_root_folder!(
+    /// Socket events (iceoryx2's default): a Unix datagram socket per listener, which a
+    /// WaitSet's epoll waits on with a timeout.
+    SocketService,
+    event::trigger::unix_datagram_socket::GenericUnixDatagramSocketTrigger<
+        RelocatableCountingBitSet,
+        dynamic_storage::file::Storage<event::trigger::State<RelocatableCountingBitSet, ()>>,
+    >
+);
+
+service_in_root_folder!(
+    /// Semaphore events: an unnamed process-shared semaphore per listener, a blocking wait,
+    /// [`WakeTimer`] deadlines.
+    SemService,
+    event::trigger::semaphore::GenericSemaphoreTrigger<
+        RelocatableCountingBitSet,
+        dynamic_storage::file::Storage<
+            event::trigger::State<RelocatableCountingBitSet, event::trigger::semaphore::SemaphoreMgmt>,
+        >,
+    >
+);
 
 /// The signal of the wake timers (one of the real-time signals, which nothing else here uses).
 fn wake_signal() -> libc::c_int {

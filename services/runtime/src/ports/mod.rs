@@ -21,10 +21,11 @@ use ddev_types::Topic;
 use crate::RuntimeError;
 
 pub mod events;
+pub mod root;
 pub mod sensors;
 mod subscriber;
 
-pub use events::{EventKind, SemService, WakeTimer};
+pub use events::{EventKind, SemService, SocketService, WakeTimer};
 
 /// For `map_err`: iceoryx2's error of `op` on `topic`.
 fn topic_err<E: std::error::Error + Send + Sync + 'static>(
@@ -36,16 +37,28 @@ fn topic_err<E: std::error::Error + Send + Sync + 'static>(
 
 static ROOT_PATH: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
 
-/// Put this process's iceoryx2 files (nodes, services, event sockets) under `dir` instead of
-/// iceoryx2's default /tmp/iceoryx2 (the units use /run/ddev/iceoryx2, the stack user's own).
-/// The first call wins; call it before the first node.
+/// Put this process's iceoryx2 files (nodes, services, segments, event sockets) under `dir`
+/// ([`root`]: a folder only the stack's user may enter). The first call wins; call it before
+/// the first node. Without it a node's files go to the user's folder
+/// ([`root::user_folder`]).
 pub fn set_root_path(dir: &std::path::Path) {
     let _ = ROOT_PATH.set(dir.to_path_buf());
 }
 
+/// The folder this process's nodes use when none is named (see [`set_root_path`]).
+pub fn process_root() -> Result<std::path::PathBuf, RuntimeError> {
+    match ROOT_PATH.get() {
+        Some(dir) => Ok(dir.clone()),
+        None => root::user_folder().map_err(|e| RuntimeError::Node {
+            name: "iceoryx2".into(),
+            reason: e.to_string(),
+        }),
+    }
+}
+
 /// An iceoryx2 node of one of the two service types: the run's [`EventKind`].
 pub enum IoxNode {
-    Socket(Node<ipc::Service>),
+    Socket(Node<SocketService>),
     Semaphore(Node<SemService>),
 }
 
@@ -72,32 +85,49 @@ pub fn create_node(name: &str, prefix: &str) -> Result<IoxNode, RuntimeError> {
     create_node_with(name, prefix, EventKind::Socket)
 }
 
-/// An iceoryx2 node whose resources all carry `prefix` (e.g. `ddev_<run id>_`), with
-/// iceoryx2's SIGINT/SIGTERM handling in place, of the service type of `events`.
+/// An iceoryx2 node whose resources all carry `prefix` (e.g. `ddev_<run id>_`), in this
+/// process's root folder ([`process_root`]), with iceoryx2's SIGINT/SIGTERM handling in
+/// place, of the service type of `events`.
 pub fn create_node_with(
     name: &str,
     prefix: &str,
     events: EventKind,
 ) -> Result<IoxNode, RuntimeError> {
+    create_node_in(name, prefix, events, &process_root()?)
+}
+
+/// [`create_node_with`] in the root folder `root` (a run's: its spec names it).
+pub fn create_node_in(
+    name: &str,
+    prefix: &str,
+    events: EventKind,
+    root: &std::path::Path,
+) -> Result<IoxNode, RuntimeError> {
+    root::ensure_private(root).map_err(|e| RuntimeError::Node {
+        name: name.into(),
+        reason: e.to_string(),
+    })?;
     Ok(match events {
-        EventKind::Socket => IoxNode::Socket(node_of::<ipc::Service>(name, prefix)?),
-        EventKind::Semaphore => IoxNode::Semaphore(node_of::<SemService>(name, prefix)?),
+        EventKind::Socket => IoxNode::Socket(node_of::<SocketService>(name, prefix, root)?),
+        EventKind::Semaphore => IoxNode::Semaphore(node_of::<SemService>(name, prefix, root)?),
     })
 }
 
-fn node_of<S: Service>(name: &str, prefix: &str) -> Result<Node<S>, RuntimeError> {
+fn node_of<S: Service>(
+    name: &str,
+    prefix: &str,
+    root: &std::path::Path,
+) -> Result<Node<S>, RuntimeError> {
     // iceoryx2 warns that no iceoryx2.toml was found: we configure it in code
     set_log_level_from_env_or(LogLevel::Error);
     let mut cfg = Config::global_config().clone();
     cfg.global.prefix = FileName::new(prefix.as_bytes())
         .map_err(RuntimeError::iceoryx2(format!("node {name}"), "prefix"))?;
-    if let Some(root) = ROOT_PATH.get() {
-        // iceoryx2 wants the directory with its trailing slash
-        let text = format!("{}/", root.display().to_string().trim_end_matches('/'));
-        let path = iceoryx2::prelude::Path::new(text.as_bytes())
-            .map_err(RuntimeError::iceoryx2(format!("node {name}"), "root path"))?;
-        cfg.global.set_root_path(&path);
-    }
+    // iceoryx2 wants the directory with its trailing slash
+    let text = format!("{}/", root.display().to_string().trim_end_matches('/'));
+    let path = iceoryx2::prelude::Path::new(text.as_bytes())
+        .map_err(RuntimeError::iceoryx2(format!("node {name}"), "root path"))?;
+    cfg.global.set_root_path(&path);
     let node_name: NodeName = name
         .try_into()
         .map_err(RuntimeError::iceoryx2(format!("node {name}"), "node name"))?;
@@ -109,31 +139,16 @@ fn node_of<S: Service>(name: &str, prefix: &str) -> Result<Node<S>, RuntimeError
             format!("node {name}"),
             "create node",
         ))?;
-    restrict_management_segment(prefix);
     // a signal from now on is a clean shutdown (not the default action, which would leave
     // the node's resources behind), seen by every wait of the process
     crate::signals::install();
     Ok(node)
 }
 
-/// iceoryx2 0.10 makes its per-prefix management segment world-writable (0666, for
-/// multi-user set-ups); the stack is one user, so its own is made owner-only (0600): another
-/// user can neither corrupt nor read it.
-fn restrict_management_segment(prefix: &str) {
-    use std::os::unix::fs::{MetadataExt, PermissionsExt};
-    // SAFETY: getuid(2) has no preconditions.
-    let uid = unsafe { libc::getuid() };
-    for path in management_segments(prefix) {
-        if std::fs::metadata(&path).is_ok_and(|m| m.uid() == uid && m.mode() & 0o077 != 0) {
-            let _ = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600));
-        }
-    }
-}
-
-/// The management segment(s) iceoryx2 keeps in /dev/shm for `prefix` (one per prefix and
+/// The management segment(s) iceoryx2 keeps in `root` for `prefix` (one per prefix and
 /// iceoryx2 version); it stays after every node has exited, by design.
-pub fn management_segments(prefix: &str) -> Vec<std::path::PathBuf> {
-    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+pub fn management_segments(root: &std::path::Path, prefix: &str) -> Vec<std::path::PathBuf> {
+    let Ok(entries) = std::fs::read_dir(root) else {
         return Vec::new();
     };
     entries
@@ -151,7 +166,7 @@ pub fn management_segments(prefix: &str) -> Vec<std::path::PathBuf> {
 /// notifier of the topic's event service.
 pub struct Pub<T: Debug + ZeroCopySend + Copy + 'static> {
     topic: &'static str,
-    ports: ByKind<PubPorts<ipc::Service, T>, PubPorts<SemService, T>>,
+    ports: ByKind<PubPorts<SocketService, T>, PubPorts<SemService, T>>,
 }
 
 /// A subscriber of a topic with the listener of its event service. It takes samples only
@@ -159,7 +174,7 @@ pub struct Pub<T: Debug + ZeroCopySend + Copy + 'static> {
 pub struct Sub<T: Debug + ZeroCopySend + Copy + 'static> {
     topic: &'static str,
     producer: &'static str,
-    ports: ByKind<SubPorts<ipc::Service, T>, SubPorts<SemService, T>>,
+    ports: ByKind<SubPorts<SocketService, T>, SubPorts<SemService, T>>,
     /// A sample read ahead of the tick asked for (see [`Sub::take_seq`]).
     ahead: Cell<Option<T>>,
     /// The publisher found to be the producer.
@@ -368,7 +383,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
 /// notifier exists it is refused (`max_notifiers = 1`).
 pub struct BareNotifier {
     topic: &'static str,
-    notifier: ByKind<Notifier<ipc::Service>, Notifier<SemService>>,
+    notifier: ByKind<Notifier<SocketService>, Notifier<SemService>>,
 }
 
 impl BareNotifier {

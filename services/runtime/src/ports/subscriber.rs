@@ -138,7 +138,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
 
     /// The socket event listener, which a WaitSet attaches with a deadline (`None` for
     /// semaphore events: wait with [`Sub::wait_until`]).
-    pub fn socket_listener(&self) -> Option<&Listener<ipc::Service>> {
+    pub fn socket_listener(&self) -> Option<&Listener<SocketService>> {
         match &self.ports {
             ByKind::Socket(p) => p.listener.as_ref(),
             ByKind::Semaphore(_) => None,

@@ -119,8 +119,9 @@ pub struct RunSpec {
     /// Whose samples a consumer takes: `supervisor` (`ddev run`), `systemd` (the units), or
     /// `any` (a test rig); see [`crate::identity`].
     pub publisher_check: crate::identity::PublisherCheck,
-    /// Where iceoryx2 keeps its files (nodes, services, event sockets); absent: its default,
-    /// /tmp/iceoryx2. The units use /run/ddev/iceoryx2, a folder of the stack's user alone.
+    /// The folder of the run's iceoryx2 files (nodes, services, segments, event sockets), which
+    /// only the stack's user may enter (`ports::root`): `ddev run` makes one per run, the units
+    /// use /run/ddev/iceoryx2; absent: the user's folder, /dev/shm/ddev-<uid>.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub iceoryx2_root: Option<PathBuf>,
     pub crash: Option<Crash>,
@@ -252,7 +253,12 @@ impl RunSpec {
     /// run has failed).
     /// This run's iceoryx2 node `name` (its prefix, its event kind).
     pub fn node(&self, name: &str) -> Result<crate::IoxNode, crate::RuntimeError> {
-        crate::create_node_with(name, &self.prefix, self.topology.events)
+        match &self.iceoryx2_root {
+            Some(root) => {
+                crate::ports::create_node_in(name, &self.prefix, self.topology.events, root)
+            }
+            None => crate::create_node_with(name, &self.prefix, self.topology.events),
+        }
     }
 
     pub fn input_deadline(&self) -> std::time::Duration {
