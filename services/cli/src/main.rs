@@ -18,6 +18,7 @@ mod fault;
 mod limits;
 mod live;
 mod mcap_out;
+mod mcap_salvage;
 mod monitor;
 mod open_loop;
 mod output_errors;
@@ -89,6 +90,9 @@ enum Command {
     /// Remove what runs that could not clean up left: the iceoryx2 folders of this user's
     /// runs whose supervisor is gone (`kill -9` of `ddev run`), never a live run's.
     Clean(clean::Args),
+    /// Write a finished, indexed copy of a recording that was never closed (a run killed
+    /// before its end): every whole record up to the cut, as `mcap recover` does.
+    Recover(mcap_salvage::RecoverArgs),
     /// The recorder of a deployed stack (unit ddev-recorder.service): every topic into
     /// rotating MCAP files within the disk limits of the spec's `[recording]`, optionally live.
     Record(record::Args),
@@ -138,6 +142,7 @@ fn main() -> ExitCode {
             .render(&mut std::io::stdout())
             .map_err(Into::into),
         Command::Clean(args) => clean::run(&args),
+        Command::Recover(args) => mcap_salvage::recover(&args),
         Command::Record(args) => record::run(&args),
         Command::Monitor(args) => monitor::run(&args),
         Command::Replay(args) => replay::run(&args),

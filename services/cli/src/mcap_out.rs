@@ -186,6 +186,15 @@ impl McapOut {
         self.metadata("ddev.run", map);
     }
 
+    /// Close the chunk being filled and hand it to the file (a crash then loses nothing of
+    /// what came before).
+    pub fn end_chunk(&mut self) {
+        let Some(w) = self.w.as_mut() else { return };
+        if let Err(e) = w.flush() {
+            self.fail(&e);
+        }
+    }
+
     /// The recording's line in a summary (`head`: how the line starts), or its first error.
     pub fn describe(&self, head: &str) -> Result<String, String> {
         match &self.errors.error {

@@ -91,12 +91,25 @@ pub struct Finished {
 }
 
 impl RecordSink {
-    /// The writer thread, with the MCAP file (`mcap`) and/or the live view (`live`).
-    pub fn spawn(mcap: Option<&Path>, live: Option<LiveServer>) -> Self {
+    /// The writer thread, with the MCAP file (`mcap`, beginning with `attachments` and the
+    /// `identity` metadata) and/or the live view (`live`).
+    pub fn spawn(
+        mcap: Option<&Path>,
+        live: Option<LiveServer>,
+        attachments: Vec<(String, Vec<u8>)>,
+        identity: Vec<(&'static str, String)>,
+    ) -> Self {
         let file = mcap.map(Path::to_path_buf);
         let path = file.clone();
         Self::spawn_with(path, live, None, move || {
-            file.as_deref().map(McapOut::create)
+            file.as_deref().map(|p| {
+                let mut out = McapOut::create(p);
+                for (name, bytes) in &attachments {
+                    out.attach(name, crate::run::mcap_run::media_type(name), bytes);
+                }
+                out.identity(&identity);
+                out
+            })
         })
     }
 
@@ -137,6 +150,11 @@ impl RecordSink {
                 };
                 if let Some(live) = &mut out.live {
                     live.flush();
+                }
+                // what came this wake is on disk in a chunk of its own: a crash of the
+                // process loses at most the last wake's messages
+                if let Some(m) = &mut out.mcap {
+                    m.end_chunk();
                 }
                 if let Some(f) = &mut out.folder {
                     f.tend(&mut out.mcap);

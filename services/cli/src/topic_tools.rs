@@ -2,7 +2,8 @@
 //! or timed (rate and period jitter per window), as `ros2 topic echo` / `hz` do. Each adds
 //! one subscriber to the topic; no producer ever waits for it (it is not a lockstep reader,
 //! and a full buffer drops its oldest sample): a slow terminal loses samples here, never a
-//! tick of control.
+//! tick of control. With `--mcap FILE` they read a recording instead (finished or not: a
+//! killed run's file up to its cut), timed by the messages' log times.
 
 use std::io::Write;
 use std::time::Duration;
@@ -26,6 +27,9 @@ pub struct EchoArgs {
     /// Give up when no sample has come for this long, s.
     #[arg(long, default_value_t = 5.0)]
     pub timeout: f64,
+    /// Read this recording instead of a running stack.
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub run: RunRef,
 }
@@ -43,6 +47,9 @@ pub struct HzArgs {
     /// Give up when no sample has come for this long, s.
     #[arg(long, default_value_t = 5.0)]
     pub timeout: f64,
+    /// Read this recording instead of a running stack.
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub run: RunRef,
 }
@@ -93,8 +100,12 @@ struct Watch<'a> {
 impl PayloadVisitor for Watch<'_> {
     type Out = anyhow::Result<()>;
     fn visit<T: Message>(self, topic: &'static Topic) -> Self::Out {
-        let sub = Sub::<T>::attach(self.node, topic, 64).map_err(|e| {
-            anyhow::anyhow!("{e}: no run under this prefix? (`ddev run` prints its prefix; `--out DIR` reads it from DIR/run.toml)")
+        let sub = Sub::<T>::attach(self.node, topic, 64).map_err(|e| match e {
+            // every slot taken: the error says so, and how many a topic allows
+            ddev_runtime::RuntimeError::Topic { .. } => anyhow::Error::from(e),
+            _ => anyhow::anyhow!(
+                "{e}: no run under this prefix? (`ddev run` prints its prefix; `--out DIR` reads it from DIR/run.toml)"
+            ),
         })?;
         let mut last_sample = monotonic_ns();
         let timeout_ns = u64::try_from(self.timeout.as_nanos()).unwrap_or(u64::MAX);
@@ -133,6 +144,51 @@ impl PayloadVisitor for Watch<'_> {
             );
         }
     }
+}
+
+/// Every message of `name` in the recording at `path`, in file order, as samples taken at
+/// their log time; a recording cut short is read up to its cut (said on stderr).
+fn from_file(path: &std::path::Path, name: &str, on: OnSample<'_>) -> anyhow::Result<()> {
+    let topic = topic(name)?;
+    let bytes = crate::mcap_salvage::read_file(path)?;
+    let s = crate::mcap_salvage::salvage(&bytes)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    if !s.whole || s.damage.is_some() {
+        ddev_runtime::errln!("{}: {}", path.display(), s.describe());
+    }
+    let channels: Vec<u16> = s
+        .channels
+        .iter()
+        .filter(|(_, c)| c.topic == topic.name)
+        .map(|(id, _)| *id)
+        .collect();
+    anyhow::ensure!(
+        !channels.is_empty(),
+        "{}: no channel {} in the recording",
+        path.display(),
+        topic.name
+    );
+    for (h, data) in s
+        .messages
+        .iter()
+        .filter(|(h, _)| channels.contains(&h.channel_id))
+    {
+        let json: serde_json::Value = serde_json::from_slice(data)
+            .map_err(|e| anyhow::anyhow!("{}: a message of {}: {e}", path.display(), topic.name))?;
+        let header: Header = json
+            .get("header")
+            .and_then(|h| serde_json::from_value(h.clone()).ok())
+            .unwrap_or_else(|| Header::new(u64::from(h.sequence), h.log_time));
+        let sample = Sample {
+            received_ns: h.log_time,
+            header,
+            json: Some(json),
+        };
+        if !on(Some(sample))? {
+            return Ok(());
+        }
+    }
+    Ok(())
 }
 
 /// Attach to the run and watch `name`; the tool's own iceoryx2 files go with it.
@@ -200,7 +256,10 @@ pub fn echo(args: &EchoArgs) -> anyhow::Result<()> {
         n += 1;
         Ok(args.count.is_none_or(|c| n < c))
     };
-    watch(&args.run, &args.topic, args.timeout, true, &mut on)
+    match &args.mcap {
+        Some(file) => from_file(file, &args.topic, &mut on),
+        None => watch(&args.run, &args.topic, args.timeout, true, &mut on),
+    }
 }
 
 /// One window's samples: receive times and seq gaps.
@@ -247,7 +306,15 @@ pub fn hz(args: &HzArgs) -> anyhow::Result<()> {
         ..Window::default()
     };
     let mut windows = 0u64;
+    // live: windows on this machine's clock; a recording: on its messages' log times
+    let on_log_time = args.mcap.is_some();
+    let mut last_ns = 0;
     let mut on = |s: Option<Sample>| -> anyhow::Result<bool> {
+        let now = match (&s, on_log_time) {
+            (Some(s), true) => s.received_ns,
+            _ => monotonic_ns(),
+        };
+        last_ns = now;
         if let Some(s) = s {
             // several samples of one tick (CAN frames) share a seq: only a jump is a gap
             if let Some(last) = w.last_seq
@@ -262,7 +329,6 @@ pub fn hz(args: &HzArgs) -> anyhow::Result<()> {
             }
             w.times.push(s.received_ns);
         }
-        let now = monotonic_ns();
         if w.times.is_empty() || now < w.start_ns + window_ns {
             return Ok(true);
         }
@@ -275,5 +341,16 @@ pub fn hz(args: &HzArgs) -> anyhow::Result<()> {
         };
         Ok(args.count.is_none_or(|c| windows < c))
     };
-    watch(&args.run, &args.topic, args.timeout, false, &mut on)
+    match &args.mcap {
+        Some(file) => {
+            from_file(file, &args.topic, &mut on)?;
+            // the recording's last, partial window
+            if w.times.len() > 1 && args.count.is_none_or(|c| windows < c) {
+                let seconds = (last_ns - w.start_ns) as f64 * 1e-9;
+                ddev_runtime::outln!("{}", w.line(name, seconds.max(1e-9)));
+            }
+            Ok(())
+        }
+        None => watch(&args.run, &args.topic, args.timeout, false, &mut on),
+    }
 }

@@ -8,7 +8,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use ddev_sim::{SimSetup, Simulation};
@@ -16,41 +16,7 @@ use ddev_vehicle::State;
 use ddev_vehicle::config::embedded::{self, load_or};
 
 mod common;
-use common::{export_fmu, target_dir};
-
-/// A Python with FMPy: `DDEV_PYTHON`, else a venv in target/ made once (the tests of this
-/// binary run in parallel threads: the first makes it, the others wait for it).
-fn python() -> PathBuf {
-    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    PYTHON.get_or_init(find_or_make_python).clone()
-}
-
-fn find_or_make_python() -> PathBuf {
-    if let Ok(p) = std::env::var("DDEV_PYTHON") {
-        return p.into();
-    }
-    let venv = target_dir().join("fmpy-venv");
-    let py = venv.join("bin/python");
-    let has = |py: &Path| {
-        Command::new(py)
-            .args(["-c", "import fmpy"])
-            .status()
-            .is_ok_and(|s| s.success())
-    };
-    if !has(&py) {
-        // a venv left half-made by an interrupted run is made anew
-        let made = Command::new("python3")
-            .args(["-m", "venv", "--clear"])
-            .arg(&venv)
-            .status();
-        assert!(made.is_ok_and(|s| s.success()), "python3 -m venv failed");
-        let pip = Command::new(venv.join("bin/pip"))
-            .args(["install", "-q", "fmpy==0.3.32"])
-            .status();
-        assert!(pip.is_ok_and(|s| s.success()), "pip install fmpy failed");
-    }
-    py
-}
+use common::{export_fmu, python};
 
 fn setup() -> SimSetup {
     SimSetup {

@@ -169,12 +169,17 @@ fn a_lockstep_run_records_every_topic_with_its_schema_one_message_per_tick() {
         .iter()
         .map(|a| a.name.as_str())
         .collect();
-    assert!(names.iter().any(|n| n.ends_with("run.toml")), "{names:?}");
-    assert!(
-        names
-            .iter()
-            .any(|n| n.ends_with(".toml") && n.contains("mpc"))
-    );
+    // named by their role, never by a path of the machine that ran it
+    for role in [
+        "run.toml",
+        "scenario.toml",
+        "mpc.toml",
+        "dyc.toml",
+        "allocator.toml",
+    ] {
+        assert!(names.contains(&role), "{role}: {names:?}");
+    }
+    assert!(names.iter().all(|n| !n.contains('/')), "{names:?}");
     assert!(
         summary
             .metadata_indexes
@@ -365,5 +370,140 @@ fn a_realtime_recording_replays_at_its_pace() {
         assert!(wall >= at_least_s, "--rate {rate}: {wall} s");
     }
     assert!(leftovers(&p).is_empty());
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// `kill -9` of the whole run 3 s into a realtime run (supervisor and nodes: nobody closes the
+/// file): the recording has no footer, summary or index. It loses at most the last 100 ms
+/// (every writer wake closes a chunk): its last state is within 10 ticks of the plant's
+/// trace. `ddev echo`/`hz --mcap` and `ddev replay` read it as it is; `ddev recover` writes a
+/// finished, indexed copy that Foxglove's own Python `mcap` reader reads through its index,
+/// every message of every channel decoded, the run's files attached by their role.
+#[test]
+fn a_killed_runs_recording_is_read_and_recovered() {
+    use std::os::unix::process::CommandExt;
+    let (out, p) = (out_dir("killedmcap"), prefix("killedmcap"));
+    let mut run = ddev_run(
+        &["configs/deploy/realtime.toml", "--dyc", "--duration", "20"],
+        &out,
+        &p,
+    )
+    .stdout(std::process::Stdio::null())
+    .stderr(std::process::Stdio::null())
+    .process_group(0)
+    .spawn()
+    .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(3000));
+    // SAFETY: kill(2) of the process group of the child we spawned.
+    unsafe { libc::kill(-(run.id() as i32), libc::SIGKILL) };
+    run.wait().unwrap();
+    let file = out.join("dlc_72kmh_ampc_dyc.mcap");
+    let ddev = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_ddev"))
+            .args(args)
+            .current_dir(&out)
+            .output()
+            .unwrap()
+    };
+    let f = file.to_str().unwrap();
+    let py = |path: &str| {
+        std::process::Command::new(common::python())
+            .arg(common::root().join("services/cli/tests/tools/mcap_counts.py"))
+            .arg(path)
+            .output()
+            .unwrap()
+    };
+    let before = py(f);
+    assert!(
+        !before.status.success(),
+        "the unfinished file has no index: {}",
+        text(&before)
+    );
+    // echo and hz read it up to its cut
+    let o = ddev(&[
+        "echo",
+        "ddev/plant/vehicle_state",
+        "--mcap",
+        f,
+        "--fields",
+        "header.seq",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let seqs: Vec<u64> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v["header.seq"].as_u64())
+        .collect();
+    assert!(seqs.len() > 200, "{} states before the kill", seqs.len());
+    let last = *seqs.last().unwrap();
+    let trace = std::fs::read_to_string(out.join("plant_trace.csv")).unwrap();
+    let traced = trace.lines().count().saturating_sub(1) as u64;
+    eprintln!(
+        "REPORT killed run's recording: {} states, the last tick {last}; the plant's trace {traced} rows; {}",
+        seqs.len(),
+        String::from_utf8_lossy(&o.stderr).trim()
+    );
+    assert!(
+        last + 10 >= traced,
+        "the recording lost more than 100 ms: last state {last}, plant trace {traced} rows"
+    );
+    let o = ddev(&[
+        "hz",
+        "ddev/plant/vehicle_state",
+        "--mcap",
+        f,
+        "--window",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let hz = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        hz.lines().next().is_some_and(|l| l.contains(" Hz ")),
+        "{hz}"
+    );
+    let o = ddev(&["replay", f, "--node", "allocator", "--rate", "4"]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(
+        t.contains("recording   ") && t.contains("unfinished"),
+        "{t}"
+    );
+    // the finished copy, through the outside reader's index
+    let o = ddev(&["recover", f]);
+    assert!(o.status.success(), "{}", text(&o));
+    eprintln!("REPORT ddev recover: {}", text(&o).trim());
+    let copy = out.join("dlc_72kmh_ampc_dyc.recovered.mcap");
+    let after = py(copy.to_str().unwrap());
+    assert!(after.status.success(), "{}", text(&after));
+    let v: serde_json::Value = serde_json::from_slice(&after.stdout).unwrap();
+    let states = v["messages"]["ddev/plant/vehicle_state"]
+        .as_u64()
+        .unwrap_or(0);
+    assert_eq!(states, seqs.len() as u64, "{v}");
+    for role in [
+        "run.toml",
+        "scenario.toml",
+        "mpc.toml",
+        "dyc.toml",
+        "allocator.toml",
+    ] {
+        assert!(
+            v["attachments"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|a| a == role),
+            "{role} attached: {v}"
+        );
+    }
+    assert!(
+        v["metadata"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|m| m == "ddev.run"),
+        "{v}"
+    );
+    common::sweep(&p);
     std::fs::remove_dir_all(&out).ok();
 }

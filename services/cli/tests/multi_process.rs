@@ -432,4 +432,28 @@ fn replay_can_reproduces_the_run(out: &Path) {
         !o.status.success() && err.contains("candump line 1"),
         "{err}"
     );
+    // an empty log, and a log of the commands alone (the main job's: its sensors are not
+    // on the bus), are refused with the reason, not replayed as "0 ticks"
+    let main_job = out.join("main");
+    let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .args(["run", "--duration", "0.3", "--out"])
+        .arg(&main_job)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let empty = out.join("empty.log");
+    std::fs::write(&empty, "").unwrap();
+    for f in [empty, main_job.join("can.log")] {
+        let name = f.display().to_string();
+        let o = Command::new(env!("CARGO_BIN_EXE_ddev"))
+            .args(["replay-can", f.to_str().unwrap(), "--fast", "--out"])
+            .arg(out.join("nothing"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        eprintln!("REPORT replay-can {name}: {}", err.trim());
+        assert_eq!(o.status.code(), Some(1), "{name}: {err}");
+        assert!(err.contains("no sensor frames"), "{name}: {err}");
+        assert!(err.contains("configs/deploy/hil.toml"), "{name}: {err}");
+    }
 }

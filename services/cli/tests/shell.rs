@@ -78,16 +78,17 @@ fn monitor_exits_1_with_a_reason_when_no_run_is_there() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
+    // found out before the first interval: no folder of this user holds the prefix
     assert!(
-        err.contains(&format!("no node under prefix {prefix} published Health")),
+        err.contains(&format!(
+            "--prefix {prefix}: no run of this user under that prefix"
+        )),
         "{err}"
     );
-    // after the first interval, not the twentieth
-    assert_eq!(
+    assert!(
+        o.stdout.is_empty(),
+        "{}",
         String::from_utf8_lossy(&o.stdout)
-            .matches("ddev monitor")
-            .count(),
-        1
     );
 }
 

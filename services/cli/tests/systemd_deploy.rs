@@ -420,8 +420,8 @@ fn seqs_per_topic(path: &Path) -> BTreeMap<String, Vec<u64>> {
         .map(|a| a.name.clone())
         .collect();
     assert!(
-        names.iter().any(|n| n.ends_with("etc/ddev/run.toml")),
-        "{}: the run spec is attached: {names:?}",
+        names.iter().any(|n| n == "run.toml"),
+        "{}: the run spec is attached by its role: {names:?}",
         path.display()
     );
     let mut out: BTreeMap<String, Vec<u64>> = BTreeMap::new();

@@ -88,14 +88,67 @@ fn echo_and_hz_read_a_running_realtime_stack() {
     // after the run: the tools say there is no run and leave nothing of the prefix
     let o = ddev(&["echo", "ampc/steering_cmd"], &out);
     assert_eq!(o.status.code(), Some(1));
-    assert!(
-        text(&o).contains("no run under this prefix"),
-        "{}",
-        text(&o)
-    );
+    assert!(text(&o).contains("its run has ended"), "{}", text(&o));
     let o = ddev(&["hz", "nonsense"], &out);
     assert_eq!(o.status.code(), Some(1));
     assert!(text(&o).contains("no such topic; the topics: ddev/sensors/imu"));
     assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Observers past the topic's subscriber slots: the one that finds them all taken says so,
+/// with how many the topic has and how many are for observers, not "no run there".
+#[test]
+fn an_observer_past_the_topics_slots_is_told_why() {
+    let (out, p) = (out_dir("slots"), prefix("slots"));
+    let child = ddev_run(
+        &["configs/deploy/realtime.toml", "--duration", "8"],
+        &out,
+        &p,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut echoes = Vec::new();
+    let mut refused = None;
+    for _ in 0..10 {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_ddev"))
+            .args(["echo", "ddev/ampc/steering_cmd", "--timeout", "20", "--out"])
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        if let Some(status) = c.try_wait().unwrap() {
+            let mut err = String::new();
+            use std::io::Read;
+            c.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+            refused = Some((status, err, echoes.len()));
+            break;
+        }
+        echoes.push(c);
+    }
+    for mut c in echoes {
+        c.kill().ok();
+        c.wait().ok();
+    }
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let (status, err, running) = refused.expect("an observer was refused");
+    eprintln!("REPORT observer {} refused: {}", running + 1, err.trim());
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("subscriber slots of the topic are taken"),
+        "{err}"
+    );
+    assert!(
+        err.contains("for observers (ddev echo, hz, monitor)"),
+        "{err}"
+    );
+    assert!(!err.contains("no run under this prefix"), "{err}");
+    assert!(running >= 1, "some observers were let in: {err}");
     std::fs::remove_dir_all(&out).ok();
 }

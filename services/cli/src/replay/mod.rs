@@ -270,6 +270,7 @@ fn print_report(
         spec.prefix,
         rec.spec.period_s()
     );
+    ddev_runtime::outln!("  recording   {}", rec.read);
     if invalid > 0 {
         ddev_runtime::outln!(
             "  refused     {invalid} recorded message(s) failed validation, not published"

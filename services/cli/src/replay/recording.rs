@@ -8,9 +8,6 @@ use anyhow::Context;
 use ddev_runtime::RunSpec;
 use ddev_types::{Topic, VEHICLE_STATE};
 
-/// The largest recording a replay reads (it is read whole into memory).
-const MAX_BYTES: u64 = 4 << 30;
-
 pub struct Recording {
     pub spec: RunSpec,
     /// Ticks recorded (the plant's states).
@@ -20,20 +17,22 @@ pub struct Recording {
     /// Log time of each tick's state, ns.
     state_times: Vec<u64>,
     attachments: HashMap<String, Vec<u8>>,
+    /// How the file was read (finished, or where an unfinished one was cut).
+    pub read: String,
 }
 
 impl Recording {
+    /// A recording, finished or not (a run killed before its end: every whole record up to
+    /// the cut).
     pub fn read(path: &Path) -> anyhow::Result<Self> {
         let what = || format!("{}", path.display());
-        let bytes = ddev_vehicle::config::bounded::read(path, MAX_BYTES)?;
-        let summary = mcap::Summary::read(&bytes)
-            .with_context(|| format!("{}: not an MCAP file", path.display()))?
-            .with_context(|| format!("{}: no summary (not closed?)", path.display()))?;
-        let mut attachments = HashMap::new();
-        for index in &summary.attachment_indexes {
-            let a = mcap::read::attachment(&bytes, index).with_context(what)?;
-            attachments.insert(a.name.clone(), a.data.to_vec());
-        }
+        let bytes = crate::mcap_salvage::read_file(path)?;
+        let s = crate::mcap_salvage::salvage(&bytes).with_context(what)?;
+        let attachments: HashMap<String, Vec<u8>> = s
+            .attachments
+            .iter()
+            .map(|a| (a.name.clone(), a.data.to_vec()))
+            .collect();
         let spec_text = attachments
             .iter()
             .find(|(name, _)| name.ends_with("run.toml"))
@@ -48,18 +47,20 @@ impl Recording {
             .with_context(|| format!("{}: its run.toml is not a run spec", path.display()))?;
         let mut messages: HashMap<String, BTreeMap<u64, Vec<Vec<u8>>>> = HashMap::new();
         let mut state_times = Vec::new();
-        for m in mcap::MessageStream::new(&bytes).with_context(what)? {
-            let m = m.with_context(what)?;
-            let seq = u64::from(m.sequence);
-            if m.channel.topic == VEHICLE_STATE.name {
-                state_times.push(m.log_time);
+        for (h, data) in &s.messages {
+            let Some(channel) = s.channels.get(&h.channel_id) else {
+                continue;
+            };
+            let seq = u64::from(h.sequence);
+            if channel.topic == VEHICLE_STATE.name {
+                state_times.push(h.log_time);
             }
             messages
-                .entry(m.channel.topic.clone())
+                .entry(channel.topic.clone())
                 .or_default()
                 .entry(seq)
                 .or_default()
-                .push(m.data.to_vec());
+                .push(data.to_vec());
         }
         let ticks = state_times.len() as u64;
         anyhow::ensure!(ticks > 0, "{}: no vehicle state recorded", path.display());
@@ -69,6 +70,7 @@ impl Recording {
             messages,
             state_times,
             attachments,
+            read: s.describe(),
         })
     }
 
@@ -97,9 +99,11 @@ impl Recording {
         std::fs::create_dir_all(dir)?;
         for (name, path) in config_paths(spec) {
             let Some(path) = path else { continue };
+            // by its role; a recording of an earlier version named it by its path
             let data = self
                 .attachments
-                .get(&path.display().to_string())
+                .get(&format!("{name}.toml"))
+                .or_else(|| self.attachments.get(&path.display().to_string()))
                 .with_context(|| {
                     format!(
                         "the recording has no copy of its {name} config {}",

@@ -90,7 +90,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "ddev replay-can: no --recording: no GNSS fixes (position invalid: AMPC holds δ)"
         );
     }
-    let file = std::fs::File::open(&args.file).with_context(|| args.file.display().to_string())?;
+    let file = ddev_vehicle::config::bounded::open(&args.file)?;
     let codec = VehicleCodec::ddev()?;
     let imu = Layout::parse(ddev_can::DDEV_DBC)?.message("Imu")?.id;
     let mut log = LogTicks::new(std::io::BufReader::new(file), codec.clone(), imu);
@@ -146,6 +146,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     csv.flush()?;
+    if sum.ticks == 0 {
+        drop(csv);
+        let _ = std::fs::remove_file(&csv_path);
+        anyhow::bail!(
+            "{}: no sensor frames (not one IMU frame, id {imu:#x}, in {} line(s)): nothing to \
+             replay. A log with the sensors' frames comes from a run with the sensors on the bus: \
+             `ddev run configs/deploy/hil.toml` or `ddev run --state estimator`",
+            args.file.display(),
+            log.lines_read()
+        );
+    }
     sum.print(&args.file, stack.gateway(), &csv_path);
     Ok(())
 }

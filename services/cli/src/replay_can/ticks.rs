@@ -49,6 +49,11 @@ impl<R: BufRead> LogTicks<R> {
         }
     }
 
+    /// Lines read so far.
+    pub fn lines_read(&self) -> usize {
+        self.line_no
+    }
+
     /// The next whole tick (None at the end of the log; a last tick without its IMU frame is
     /// not one). A line that is not a candump frame is an error naming it.
     pub fn next_tick(&mut self) -> anyhow::Result<Option<LogTick>> {

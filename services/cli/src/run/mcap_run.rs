@@ -13,12 +13,16 @@ use crate::mcap_out::{McapOut, schema_json};
 pub const DEADLINE_MISSES: &str = "ddev/deadline_misses";
 pub const DEADLINE_MISS_TYPE: &str = "ddev.DeadlineMiss";
 
-pub fn finish(out: &mut McapOut, spec: &RunSpec, spec_path: &Path, label: &str) {
+/// What `ddev run` writes last, once the nodes have stopped: the deadline misses; then the
+/// summary and index.
+pub fn finish(out: &mut McapOut, spec: &RunSpec) {
     add_deadline_misses(out, spec);
-    for (name, bytes) in config_files(spec, spec_path, "ddev run") {
-        out.attach(&name, "application/toml", &bytes);
-    }
-    let identity = [
+    out.finish();
+}
+
+/// The run's identity (the `ddev.run` metadata record at the start of its recording).
+pub fn identity(spec: &RunSpec, label: &str) -> Vec<(&'static str, String)> {
+    vec![
         ("prefix", spec.prefix.clone()),
         ("clock", format!("{:?}", spec.topology.clock).to_lowercase()),
         ("events", spec.topology.events.name().to_string()),
@@ -26,33 +30,29 @@ pub fn finish(out: &mut McapOut, spec: &RunSpec, spec_path: &Path, label: &str) 
         ("variant", label.to_string()),
         ("scenario", spec.scenario.display().to_string()),
         ("ddev_version", env!("CARGO_PKG_VERSION").to_string()),
-    ];
-    out.identity(&identity);
-    out.finish();
+    ]
 }
 
-/// The run spec and every config file it names, (path, bytes), as a recording attaches
-/// them; a file that cannot be read is named on stderr (`who: …`) and left out.
+/// The run spec and every config file it names, as a recording attaches them: named by
+/// their role (`run.toml`, `scenario.toml`, `mpc.toml`, …), never by a path of this machine.
+/// A file that cannot be read is named on stderr (`who: …`) and left out.
 pub fn config_files(spec: &RunSpec, spec_path: &Path, who: &str) -> Vec<(String, Vec<u8>)> {
-    let mut files = vec![spec_path.to_path_buf()];
-    files.extend(
-        [
-            &spec.scenario,
-            &spec.mpc,
-            &spec.dyc,
-            &spec.allocator,
-            &spec.bridge,
-        ]
+    let roles = [
+        ("run", Some(spec_path)),
+        ("scenario", Some(spec.scenario.as_path())),
+        ("mpc", Some(spec.mpc.as_path())),
+        ("dyc", Some(spec.dyc.as_path())),
+        ("allocator", Some(spec.allocator.as_path())),
+        ("bridge", Some(spec.bridge.as_path())),
+        ("vehicle", spec.vehicle.as_deref()),
+        ("estimator", spec.estimator.as_deref()),
+    ];
+    roles
         .into_iter()
-        .chain(spec.vehicle.as_ref())
-        .chain(spec.estimator.as_ref())
-        .cloned(),
-    );
-    files
-        .into_iter()
-        .filter_map(|f| {
-            match ddev_vehicle::config::bounded::read(&f, ddev_vehicle::config::MAX_CONFIG_BYTES) {
-                Ok(bytes) => Some((f.display().to_string(), bytes)),
+        .filter_map(|(role, f)| Some((role, f?)))
+        .filter_map(|(role, f)| {
+            match ddev_vehicle::config::bounded::read(f, ddev_vehicle::config::MAX_CONFIG_BYTES) {
+                Ok(bytes) => Some((format!("{role}.toml"), bytes)),
                 Err(e) => {
                     ddev_runtime::errln!("{who}: {e} (not attached to the recording)");
                     None
@@ -60,6 +60,15 @@ pub fn config_files(spec: &RunSpec, spec_path: &Path, who: &str) -> Vec<(String,
             }
         })
         .collect()
+}
+
+/// The media type of an attachment by its name.
+pub fn media_type(name: &str) -> &'static str {
+    match name.rsplit('.').next() {
+        Some("toml") => "application/toml",
+        Some("dbc") => "text/plain",
+        _ => "application/octet-stream",
+    }
 }
 
 /// Every line of the run's deadline log that parses, at its tick's time (read line by line

@@ -152,6 +152,8 @@ fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow
         csv_path: csv_path.clone(),
         mcap_path: (!args.no_mcap).then(|| mcap_path.clone()),
         live,
+        attachments: mcap_run::config_files(&spec, &spec_path, "ddev run"),
+        identity: mcap_run::identity(&spec, &label),
         stop: stop.clone(),
         last_checkpoint,
     })?;
@@ -207,7 +209,7 @@ fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow
     check_nodes(&sup, dir)?;
     let mut recording = recording?;
     if let Some(out) = &mut recording.outputs.mcap {
-        mcap_run::finish(out, &spec, &spec_path, &label);
+        mcap_run::finish(out, &spec);
     }
     let (lines, lost) = report::outputs(&spec, &sup, &recording, dir, &csv_path);
     let trace = match &args.trace {

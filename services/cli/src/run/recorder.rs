@@ -71,6 +71,10 @@ pub struct RecordJob {
     pub mcap_path: Option<PathBuf>,
     /// `--foxglove`: the live view's listening socket.
     pub live: Option<std::net::TcpListener>,
+    /// What the MCAP file begins with (a crash leaves them in it): the run's files by role,
+    /// and its identity.
+    pub attachments: Vec<(String, Vec<u8>)>,
+    pub identity: Vec<(&'static str, String)>,
     pub stop: Arc<AtomicBool>,
     pub last_checkpoint: LastCheckpoint,
 }
@@ -205,8 +209,14 @@ impl Recorder {
         // recording (and the control loop) go on; every row is flushed as it is written
         let mut csv_out = CsvOut::create(&job.csv_path);
         let live = job.live.as_ref().map(derived::live_server).transpose()?;
-        let mut mcap = (job.mcap_path.is_some() || live.is_some())
-            .then(|| RecordSink::spawn(job.mcap_path.as_deref(), live));
+        let mut mcap = (job.mcap_path.is_some() || live.is_some()).then(|| {
+            RecordSink::spawn(
+                job.mcap_path.as_deref(),
+                live,
+                job.attachments.clone(),
+                job.identity.clone(),
+            )
+        });
         csv_out.write(csv_schema::header());
         if spec.lockstep() {
             self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;

@@ -298,3 +298,41 @@ pub fn export_fmu(flags: &[&str], out: &Path) -> String {
     assert!(o.status.success(), "export-fmu {flags:?}: {}", text(&o));
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
+
+/// A Python with the outside tools the tests use (`.ci/python-requirements.txt`: FMPy, the
+/// `mcap` reader, …): `DDEV_PYTHON`, else a venv in target/py-tools made once (the tests of a
+/// binary run in parallel threads: the first makes it, the others wait for it).
+pub fn python() -> PathBuf {
+    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PYTHON.get_or_init(find_or_make_python).clone()
+}
+
+fn find_or_make_python() -> PathBuf {
+    if let Ok(p) = std::env::var("DDEV_PYTHON") {
+        return p.into();
+    }
+    let requirements = root().join(".ci/python-requirements.txt");
+    let venv = target_dir().join("py-tools");
+    let py = venv.join("bin/python");
+    let stamp = venv.join("requirements.txt");
+    let wanted = std::fs::read_to_string(&requirements).unwrap();
+    if std::fs::read_to_string(&stamp).ok().as_deref() != Some(wanted.as_str()) {
+        // a venv left half-made by an interrupted run, or of other requirements, is made anew
+        let made = Command::new("python3")
+            .args(["-m", "venv", "--clear"])
+            .arg(&venv)
+            .status();
+        assert!(made.is_ok_and(|s| s.success()), "python3 -m venv failed");
+        let pip = Command::new(venv.join("bin/pip"))
+            .args(["install", "-q", "-r"])
+            .arg(&requirements)
+            .status();
+        assert!(
+            pip.is_ok_and(|s| s.success()),
+            "pip install -r {} failed",
+            requirements.display()
+        );
+        std::fs::write(&stamp, wanted).unwrap();
+    }
+    py
+}

@@ -29,7 +29,10 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> SubPorts<S, T> {
             .subscriber_builder()
             .buffer_size(n.min(MAX_BUFFER))
             .create()
-            .map_err(topic_err(topic.name, "create subscriber"))?;
+            .map_err(|e| {
+                slots_taken(&pubsub, topic)
+                    .unwrap_or_else(|| topic_err(topic.name, "create subscriber")(e))
+            })?;
         let listener = match listen {
             true => Some(
                 event
@@ -78,6 +81,39 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> SubPorts<S, T> {
         });
         found
     }
+}
+
+/// The error of a subscriber that found every subscriber slot of `topic` taken (None: they
+/// were not): how many the topic has, how many the stack itself takes, how many are left
+/// for observers (`ddev echo`, `hz`, `monitor`).
+fn slots_taken<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
+    pubsub: &PubSubFactory<S, T>,
+    topic: &Topic,
+) -> Option<RuntimeError> {
+    use iceoryx2::service::port_factory::PortFactory;
+    let max = pubsub.static_config().max_subscribers();
+    let now = pubsub.dynamic_config().number_of_subscribers();
+    if now < max {
+        return None;
+    }
+    // the readers of the topic table and the run's recorder
+    let readers = |estimating| {
+        topic
+            .readers(estimating)
+            .iter()
+            .filter(|r| **r != ddev_types::NodeId::Recorder)
+            .count()
+    };
+    let stack = readers(true).max(readers(false)) + 1;
+    Some(RuntimeError::Topic {
+        topic: topic.name,
+        reason: format!(
+            "all {max} subscriber slots of the topic are taken ({now} subscribers): the stack \
+             takes up to {stack}, the other {} are for observers (ddev echo, hz, monitor) at a \
+             time; stop one and try again",
+            max.saturating_sub(stack)
+        ),
+    })
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
