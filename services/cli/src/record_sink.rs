@@ -138,9 +138,6 @@ impl RecordSink {
             }
             loop {
                 std::thread::sleep(WAKE);
-                if let Some(live) = &mut out.live {
-                    live.poll();
-                }
                 let more = loop {
                     match rx.try_recv() {
                         Ok(job) => job(&mut out),
@@ -148,9 +145,6 @@ impl RecordSink {
                         Err(TryRecvError::Disconnected) => break false,
                     }
                 };
-                if let Some(live) = &mut out.live {
-                    live.flush();
-                }
                 // what came this wake is on disk in a chunk of its own: a crash of the
                 // process loses at most the last wake's messages
                 if let Some(m) = &mut out.mcap {
@@ -222,7 +216,7 @@ impl RecordSink {
 }
 
 /// This thread at nice 19 (Linux: a thread's nice value is its own).
-fn lowest_priority() {
+pub fn lowest_priority() {
     // SAFETY: gettid(2) and setpriority(2) have no memory-safety preconditions; a failure
     // leaves the thread at the process's priority, which is only slower to catch up.
     unsafe {

@@ -1,10 +1,12 @@
-//! `ddev run --foxglove`: a real WebSocket client (tungstenite) speaks the Foxglove WebSocket
-//! protocol to a running realtime stack — Server Info, one Advertise with every topic and its
-//! JSON Schema, Subscribe — and receives `ddev/plant/vehicle_state` decoded, tick after tick,
-//! at the tick rate; the derived latency channel carries every hop. The server is read-only
-//! (a client's publishing is ignored), refuses a client without the protocol, and a taken
-//! port is an error before anything starts. The shipped layout names only topics and fields
-//! the server advertises.
+//! `ddev run --foxglove`: a real WebSocket client (tungstenite) speaks the Foxglove SDK's
+//! protocol (`foxglove.sdk.v1`) to a running realtime stack — Server Info, Advertise of every
+//! topic the run publishes with its JSON Schema, Subscribe — and receives
+//! `ddev/plant/vehicle_state` decoded, tick after tick, at the tick rate; the derived latency
+//! channel carries every hop. The server is read-only (a client's publishing is answered
+//! with an error status), refuses a client without the protocol, and a taken port is an
+//! error before anything starts. The shipped layout names only topics and fields the server
+//! advertises. Beside a real client, a slow handshake, eight silent connections and a client
+//! that sends a frame over 64 KiB cost the real client nothing and the recording nothing.
 
 #![allow(clippy::unwrap_used)]
 
@@ -21,7 +23,7 @@ use serde_json::Value;
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
 
-const SUBPROTOCOL: &str = "foxglove.websocket.v1";
+const SUBPROTOCOL: &str = "foxglove.sdk.v1";
 
 fn connect(addr: SocketAddr, protocol: Option<&str>) -> tungstenite::Result<WebSocket<TcpStream>> {
     let mut req = format!("ws://{addr}/").into_client_request()?;
@@ -151,7 +153,7 @@ fn a_foxglove_client_receives_the_run_live() {
         "read-only: {info}"
     );
     let adv = next_json(&mut ws);
-    assert_eq!(adv["op"], "advertise");
+    assert_eq!(adv["op"], "advertise", "{adv}");
     let mut ids = HashMap::new();
     let mut schemas = HashMap::new();
     for c in adv["channels"].as_array().unwrap() {
@@ -201,11 +203,19 @@ fn a_foxglove_client_receives_the_run_live() {
     .unwrap();
     // two seconds of messages
     let (mut seqs, mut stamps, mut hops) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut first, mut last_hops) = (None, Value::Null);
+    let (mut first, mut last_hops, mut statuses) = (None, Value::Null, Vec::new());
     let until = Instant::now() + Duration::from_secs(3);
     while Instant::now() < until {
-        let Message::Binary(b) = ws.read().unwrap() else {
-            continue;
+        let b = match ws.read().unwrap() {
+            Message::Binary(b) => b,
+            Message::Text(t) => {
+                let v: Value = serde_json::from_str(t.as_str()).unwrap();
+                if v["op"] == "status" {
+                    statuses.push(v);
+                }
+                continue;
+            }
+            _ => continue,
         };
         assert_eq!(b[0], 0x01, "Message Data");
         let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
@@ -241,6 +251,11 @@ fn a_foxglove_client_receives_the_run_live() {
         hops.len() > 100 && hops.iter().all(|h| *h > 0.0),
         "{hops:?}"
     );
+    // what a client may not do is answered, and changes nothing
+    assert!(
+        statuses.iter().any(|s| s["level"] == 2),
+        "an error status for the client's publishing: {statuses:?}"
+    );
     // the layout's hops are the message's
     for path in paths
         .iter()
@@ -253,8 +268,7 @@ fn a_foxglove_client_receives_the_run_live() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     let stderr = drain.join().unwrap();
     assert!(o.status.success(), "{stdout}\n{stderr}");
-    assert!(stdout.contains("live view   1 client(s)"), "{stdout}");
-    assert!(stdout.contains("1 refused"), "{stdout}");
+    assert!(stdout.contains("live view   2 connection(s)"), "{stdout}");
     assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
 }
 
@@ -291,4 +305,197 @@ fn a_taken_port_is_an_error_before_anything_starts() {
         "{t}"
     );
     assert!(!t.contains("nodes up"), "{t}");
+}
+
+/// The address a `ddev run --foxglove 127.0.0.1:0` listens on, from its stderr (the rest of
+/// which is drained by the thread returned).
+fn live_address(child: &mut std::process::Child) -> (SocketAddr, std::thread::JoinHandle<String>) {
+    let mut stderr = BufReader::new(child.stderr.take().unwrap());
+    let addr: SocketAddr = loop {
+        let mut line = String::new();
+        assert!(
+            stderr.read_line(&mut line).unwrap() > 0,
+            "no live-view line"
+        );
+        if let Some(rest) = line.split("live view on ws://").nth(1) {
+            break rest.split_whitespace().next().unwrap().parse().unwrap();
+        }
+    };
+    let drain = std::thread::spawn(move || {
+        let mut rest = String::new();
+        let _ = std::io::Read::read_to_string(&mut stderr, &mut rest);
+        rest
+    });
+    (addr, drain)
+}
+
+/// A 60 s realtime run with the live view: beside a real client subscribed to every channel
+/// are eight connections that never send a byte, one that sends its HTTP request a byte
+/// every 1.4 s, and one that sends a 200 KiB frame after its handshake. The real client is
+/// in within a second; from its first message on it receives, channel by channel, every
+/// message the MCAP file holds; the recording loses nothing; the gate timed out the
+/// handshakes and closed the flooding client.
+#[test]
+fn slow_silent_and_flooding_clients_cost_the_real_client_and_the_recording_nothing() {
+    use std::io::Write;
+    let (out, p) = (out_dir("foxabuse"), prefix("foxabuse"));
+    let mut child = ddev_run(
+        &[
+            "configs/deploy/realtime.toml",
+            "--dyc",
+            "--duration",
+            "60",
+            "--foxglove",
+            "127.0.0.1:0",
+        ],
+        &out,
+        &p,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    let (addr, drain) = live_address(&mut child);
+    let silent: Vec<TcpStream> = (0..8).map(|_| TcpStream::connect(addr).unwrap()).collect();
+    let slow = std::thread::spawn(move || {
+        let mut s = TcpStream::connect(addr).unwrap();
+        let req = format!(
+            "GET / HTTP/1.1\r\nHost: {addr}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+             Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\
+             Sec-WebSocket-Protocol: {SUBPROTOCOL}\r\n\r\n"
+        );
+        let mut sent = 0;
+        for b in req.bytes().take(8) {
+            if s.write_all(&[b]).is_err() {
+                break; // closed by the gate
+            }
+            sent += 1;
+            std::thread::sleep(Duration::from_millis(1400));
+        }
+        sent
+    });
+    let flood = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(500));
+        let mut ws = connect(addr, Some(SUBPROTOCOL)).unwrap();
+        let _ = ws.send(Message::binary(vec![0u8; 200 * 1024]));
+        // closed: the reads end
+        let start = Instant::now();
+        while ws.read().is_ok() && start.elapsed() < Duration::from_secs(30) {}
+        start.elapsed()
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let asked = Instant::now();
+    let mut ws = connect(addr, Some(SUBPROTOCOL)).unwrap();
+    let info = next_json(&mut ws);
+    let waited = asked.elapsed();
+    assert_eq!(info["op"], "serverInfo", "{info}");
+    let adv = next_json(&mut ws);
+    let mut topics = HashMap::new();
+    let mut subs = Vec::new();
+    for (i, c) in adv["channels"].as_array().unwrap().iter().enumerate() {
+        topics.insert(i as u32 + 1, c["topic"].as_str().unwrap().to_string());
+        subs.push(serde_json::json!({"id": i + 1, "channelId": c["id"]}));
+    }
+    ws.send(Message::text(
+        serde_json::json!({"op": "subscribe", "subscriptions": subs}).to_string(),
+    ))
+    .unwrap();
+    ws.get_ref()
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    // every message until the run closes the view: log times per topic
+    let mut live: HashMap<String, Vec<u64>> = HashMap::new();
+    while let Ok(m) = ws.read() {
+        if let Message::Binary(b) = m {
+            let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
+            let time = u64::from_le_bytes(b[5..13].try_into().unwrap());
+            live.entry(topics[&sub].clone()).or_default().push(time);
+        }
+    }
+    let o = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+    let stderr = drain.join().unwrap();
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    drop(silent);
+    let slow_sent = slow.join().unwrap();
+    let flood_closed_after = flood.join().unwrap();
+    // the MCAP's messages per topic, by log time
+    let bytes = std::fs::read(out.join("dlc_72kmh_ampc_dyc.mcap")).unwrap();
+    let mut recorded: HashMap<String, Vec<u64>> = HashMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        recorded
+            .entry(m.channel.topic.clone())
+            .or_default()
+            .push(m.log_time);
+    }
+    // from the client's first message on (the run starts ticking as it subscribes)
+    let from = live
+        .values()
+        .filter_map(|t| t.first())
+        .max()
+        .copied()
+        .unwrap()
+        + 10_000_000;
+    let mut compared = 0;
+    // the deadline misses are added to the file from the log after the run: not live
+    recorded.remove("ddev/deadline_misses");
+    for (topic, times) in &recorded {
+        let want = times.iter().filter(|t| **t >= from).count();
+        let got = live
+            .get(topic)
+            .map_or(0, |v| v.iter().filter(|t| **t >= from).count());
+        assert_eq!(
+            got, want,
+            "{topic}: live {got}, recorded {want} (from {from} ns)"
+        );
+        compared += want;
+    }
+    let before: usize = recorded
+        .values()
+        .map(|t| t.iter().filter(|x| **x < from).count())
+        .sum();
+    let live_line = stdout
+        .lines()
+        .find(|l| l.contains("live view"))
+        .unwrap_or("");
+    eprintln!(
+        "REPORT live view under abuse: real client in after {:.0} ms; {compared} messages on {} channels equal to the MCAP's ({before} before its first message at {:.2} s); slow client sent {slow_sent} bytes before it was closed; flooding client closed after {:.0} ms; {live_line}",
+        waited.as_secs_f64() * 1e3,
+        recorded.len(),
+        from as f64 * 1e-9,
+        flood_closed_after.as_secs_f64() * 1e3,
+    );
+    assert!(
+        waited < Duration::from_secs(1),
+        "the real client waited {waited:?}"
+    );
+    assert!(compared > 60 * 100 * 10, "{compared} messages compared");
+    assert!(
+        from < 2_000_000_000,
+        "the client's first message came at {from} ns"
+    );
+    assert!(
+        slow_sent <= 3,
+        "the slow handshake was timed out: {slow_sent} bytes"
+    );
+    assert!(
+        flood_closed_after < Duration::from_secs(5),
+        "{flood_closed_after:?}"
+    );
+    assert!(
+        !stdout.contains("INCOMPLETE") && !stdout.contains("lost"),
+        "{stdout}"
+    );
+    assert!(
+        live_line.contains("closed 1 (frame over 64 KiB)"),
+        "{live_line}"
+    );
+    let timed_out: u64 = live_line
+        .split(", ")
+        .find_map(|p| p.strip_suffix(" handshake(s) timed out"))
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or(0);
+    assert!(timed_out >= 9, "{live_line}");
+    assert!(leftovers(&p).is_empty(), "{:?}", leftovers(&p));
 }

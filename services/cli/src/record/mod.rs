@@ -93,7 +93,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let bridge_health = Sub::<Health>::open_drain_only(&node, bridge, 64)?;
     let taps = taps::open(&node, &[bridge.name], spec.sensors_over_bus())?;
     let serving = live.as_ref().and_then(|l| l.local_addr().ok());
-    let live = live.as_ref().map(derived::live_server).transpose()?;
+    let live = live
+        .as_ref()
+        .map(|l| derived::live_server(l, &spec))
+        .transpose()?;
     let mut sink = RecordSink::spawn_rotating(folder, live);
     ddev_runtime::errln!(
         "ddev record: {} topics of {} into {} (files of {} MiB, {} MiB in all, paused below {} MiB free){}",
@@ -153,13 +156,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     if let Some(l) = &finished.live {
-        ddev_runtime::errln!(
-            "ddev record: live view: {} client(s), {} message(s) sent; {} refused, {} dropped",
-            l.clients,
-            l.sent,
-            l.refused,
-            l.dropped
-        );
+        ddev_runtime::errln!("ddev record: live view: {l}");
     }
     match failure {
         Some(e) => Err(e.context("receiving")),

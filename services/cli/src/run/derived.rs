@@ -28,13 +28,26 @@ pub fn write_bridge_health(out: &mut RecordSink, topic: &'static Topic, h: Healt
     out.write_named(LATENCY, LATENCY_TYPE, seq, time, latency(seq, &h));
 }
 
-/// The live view on `listener`: every topic of the topic table and the two derived channels.
-pub fn live_server(listener: &std::net::TcpListener) -> anyhow::Result<LiveServer> {
+/// The live view on `listener`: the topics that have a producer in the run `spec` describes
+/// (a node of its topology, or the recorder) and the two derived channels.
+pub fn live_server(
+    listener: &std::net::TcpListener,
+    spec: &ddev_runtime::RunSpec,
+) -> anyhow::Result<LiveServer> {
     use anyhow::Context;
     let listener = listener.try_clone().context("the live view's socket")?;
-    let mut channels = crate::live::topic_channels();
+    let on_bus = spec.sensors_over_bus();
+    let runs = |t: &Topic| {
+        let producer = t.as_published(on_bus).producer;
+        producer == ddev_types::NodeId::Recorder
+            || spec.topology.nodes.iter().any(|n| n == producer.name())
+    };
+    let mut channels: Vec<LiveChannel> = crate::live::topic_channels()
+        .into_iter()
+        .filter(|c| ddev_types::find_topic(c.topic).is_some_and(runs))
+        .collect();
     channels.extend(live_channels());
-    LiveServer::new(listener, channels).context("the live view's socket")
+    LiveServer::new(listener, channels)
 }
 
 /// The live view's channels for the two.

@@ -208,7 +208,11 @@ impl Recorder {
         // an observer: a file that cannot be written is named once and counted, and the
         // recording (and the control loop) go on; every row is flushed as it is written
         let mut csv_out = CsvOut::create(&job.csv_path);
-        let live = job.live.as_ref().map(derived::live_server).transpose()?;
+        let live = job
+            .live
+            .as_ref()
+            .map(|l| derived::live_server(l, spec))
+            .transpose()?;
         let mut mcap = (job.mcap_path.is_some() || live.is_some()).then(|| {
             RecordSink::spawn(
                 job.mcap_path.as_deref(),

@@ -220,10 +220,7 @@ pub fn outputs(
         None => {}
     }
     if let Some(l) = &rec.outputs.live {
-        lines.push(format!(
-            "  live view   {} client(s), {} message(s) sent; {} refused, {} dropped (too slow)",
-            l.clients, l.sent, l.refused, l.dropped
-        ));
+        lines.push(format!("  live view   {l}"));
     }
     let reports = sup.reports();
     let report_of = |node: &str| {

@@ -1,0 +1,345 @@
+//! The live view's front door. The Foxglove SDK's server serves each client from a task of
+//! its own with a bounded queue, but it gives a handshake no time limit and takes frames of
+//! any size; the gate in front of it does. It listens on the address the user named and
+//! passes a connection on to the SDK's server (on loopback) only once the client has sent its
+//! whole WebSocket request: within [`HANDSHAKE_TIMEOUT`] and [`MAX_REQUEST`] bytes. It serves
+//! at most [`MAX_CLIENTS`] at a time (the next is told 503 and closed) and has at most
+//! [`MAX_PENDING`] handshakes open, closes a client that sends a frame over
+//! [`MAX_CLIENT_MESSAGE`], and one that has not read what it was sent for [`STALLED`].
+//!
+//! Each served client costs two threads that copy its bytes, each pending handshake one; none
+//! of them is the recorder's, so no client can cost the recording a message.
+
+use std::io::{ErrorKind, Read, Write};
+use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+pub const MAX_CLIENTS: usize = 8;
+pub const MAX_PENDING: usize = 32;
+pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(1);
+pub const MAX_REQUEST: usize = 8 * 1024;
+pub const MAX_CLIENT_MESSAGE: u64 = 64 * 1024;
+/// A client that reads nothing of what it is sent for this long is closed.
+pub const STALLED: Duration = Duration::from_secs(5);
+
+/// What the gate did, for the run's summary.
+#[derive(Debug, Default)]
+pub struct GateCounts {
+    pub served: AtomicU64,
+    pub refused_full: AtomicU64,
+    pub handshake_timeouts: AtomicU64,
+    pub closed_oversize: AtomicU64,
+    pub closed_stalled: AtomicU64,
+}
+
+struct Shared {
+    inner: SocketAddr,
+    stop: AtomicBool,
+    clients: AtomicUsize,
+    pending: AtomicUsize,
+    counts: GateCounts,
+    /// Every open connection (both ends), shut down when the gate closes.
+    open: Mutex<Vec<TcpStream>>,
+}
+
+pub struct Gate {
+    shared: Arc<Shared>,
+    acceptor: Option<JoinHandle<()>>,
+}
+
+impl Gate {
+    /// Pass connections from `listener` (the user's address) to the server at `inner`.
+    pub fn start(listener: TcpListener, inner: SocketAddr) -> std::io::Result<Self> {
+        listener.set_nonblocking(true)?;
+        let shared = Arc::new(Shared {
+            inner,
+            stop: AtomicBool::new(false),
+            clients: AtomicUsize::new(0),
+            pending: AtomicUsize::new(0),
+            counts: GateCounts::default(),
+            open: Mutex::new(Vec::new()),
+        });
+        let s = shared.clone();
+        let acceptor = std::thread::Builder::new()
+            .name("live-gate".into())
+            .spawn(move || accept_loop(&listener, &s))?;
+        Ok(Self {
+            shared,
+            acceptor: Some(acceptor),
+        })
+    }
+
+    pub fn counts(&self) -> &GateCounts {
+        &self.shared.counts
+    }
+
+    /// Stop accepting and close every connection.
+    pub fn close(&mut self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        if let Some(a) = self.acceptor.take() {
+            let _ = a.join();
+        }
+        if let Ok(open) = self.shared.open.lock() {
+            for s in open.iter() {
+                let _ = s.shutdown(Shutdown::Both);
+            }
+        }
+    }
+}
+
+impl Drop for Gate {
+    fn drop(&mut self) {
+        self.close();
+    }
+}
+
+fn accept_loop(listener: &TcpListener, s: &Arc<Shared>) {
+    while !s.stop.load(Ordering::Relaxed) {
+        match listener.accept() {
+            Ok((stream, _)) => {
+                if s.pending.load(Ordering::Relaxed) >= MAX_PENDING {
+                    s.counts.handshake_timeouts.fetch_add(1, Ordering::Relaxed);
+                    continue; // dropped: closed at once
+                }
+                s.pending.fetch_add(1, Ordering::Relaxed);
+                let shared = s.clone();
+                let spawned =
+                    std::thread::Builder::new()
+                        .name("live-conn".into())
+                        .spawn(move || {
+                            let r = serve(stream, &shared);
+                            if r.is_none() {
+                                shared.pending.fetch_sub(1, Ordering::Relaxed);
+                            }
+                        });
+                if spawned.is_err() {
+                    s.pending.fetch_sub(1, Ordering::Relaxed);
+                }
+            }
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(10)),
+        }
+    }
+}
+
+/// One connection: its request within the limits, then both directions copied until either
+/// end closes. `None` when it never became a client (still counted as pending by the caller).
+fn serve(client: TcpStream, s: &Arc<Shared>) -> Option<()> {
+    let _ = client.set_nodelay(true);
+    let Some(request) = read_request(&client) else {
+        s.counts.handshake_timeouts.fetch_add(1, Ordering::Relaxed);
+        return None;
+    };
+    // a client now: no longer pending
+    s.pending.fetch_sub(1, Ordering::Relaxed);
+    if s.clients.fetch_add(1, Ordering::Relaxed) >= MAX_CLIENTS {
+        s.clients.fetch_sub(1, Ordering::Relaxed);
+        s.counts.refused_full.fetch_add(1, Ordering::Relaxed);
+        let mut c = &client;
+        let _ = c.write_all(
+            b"HTTP/1.1 503 Service Unavailable\r\nContent-Length: 0\r\nConnection: close\r\n\r\n",
+        );
+        return Some(());
+    }
+    pass_on(client, &request, s);
+    s.clients.fetch_sub(1, Ordering::Relaxed);
+    Some(())
+}
+
+/// The client's HTTP request, up to its blank line, within the time and size limits.
+fn read_request(client: &TcpStream) -> Option<Vec<u8>> {
+    let deadline = Instant::now() + HANDSHAKE_TIMEOUT;
+    let mut request = Vec::with_capacity(1024);
+    let mut buf = [0u8; 1024];
+    let mut c = client;
+    while !request.windows(4).any(|w| w == b"\r\n\r\n") {
+        let left = deadline.checked_duration_since(Instant::now())?;
+        client
+            .set_read_timeout(Some(left.max(Duration::from_millis(1))))
+            .ok()?;
+        let n = c.read(&mut buf).ok()?;
+        if n == 0 || request.len() + n > MAX_REQUEST {
+            return None;
+        }
+        request.extend_from_slice(&buf[..n]);
+    }
+    client.set_read_timeout(None).ok()?;
+    Some(request)
+}
+
+/// The request to the server, then the bytes both ways until either end closes.
+fn pass_on(client: TcpStream, request: &[u8], s: &Arc<Shared>) {
+    let Ok(mut server) = TcpStream::connect(s.inner) else {
+        return;
+    };
+    let _ = server.set_nodelay(true);
+    if server.write_all(request).is_err() {
+        return;
+    }
+    let (Ok(client_w), Ok(server_r)) = (client.try_clone(), server.try_clone()) else {
+        return;
+    };
+    s.counts.served.fetch_add(1, Ordering::Relaxed);
+    if let Ok(mut open) = s.open.lock() {
+        open.retain(|c| c.peer_addr().is_ok());
+        open.extend(client.try_clone().ok());
+        open.extend(server.try_clone().ok());
+    }
+    let shared = s.clone();
+    let down = std::thread::Builder::new()
+        .name("live-down".into())
+        .spawn(move || to_client(server_r, client_w, &shared));
+    from_client(&client, &server, s);
+    let _ = client.shutdown(Shutdown::Both);
+    let _ = server.shutdown(Shutdown::Both);
+    if let Ok(d) = down {
+        let _ = d.join();
+    }
+}
+
+/// The server's bytes to the client; a client that takes nothing for [`STALLED`] is closed.
+fn to_client(mut server: TcpStream, mut client: TcpStream, s: &Shared) {
+    let _ = client.set_write_timeout(Some(STALLED));
+    let mut buf = vec![0u8; 64 * 1024];
+    loop {
+        let n = match server.read(&mut buf) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => n,
+        };
+        match client.write_all(&buf[..n]) {
+            Ok(()) => {}
+            Err(e) => {
+                if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) {
+                    s.counts.closed_stalled.fetch_add(1, Ordering::Relaxed);
+                }
+                break;
+            }
+        }
+    }
+    let _ = client.shutdown(Shutdown::Both);
+    let _ = server.shutdown(Shutdown::Both);
+}
+
+/// The client's frames to the server, each checked for its size on the way.
+fn from_client(client: &TcpStream, server: &TcpStream, s: &Shared) {
+    let (mut c, mut sv) = (client, server);
+    let mut frames = FrameSizes::default();
+    let mut buf = vec![0u8; 16 * 1024];
+    loop {
+        let n = match c.read(&mut buf) {
+            Ok(0) | Err(_) => return,
+            Ok(n) => n,
+        };
+        if frames.feed(&buf[..n]).is_err() {
+            s.counts.closed_oversize.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        if sv.write_all(&buf[..n]).is_err() {
+            return;
+        }
+    }
+}
+
+/// A WebSocket frame stream's headers, followed through the bytes as they come: each frame's
+/// payload length is checked as soon as its header is whole.
+#[derive(Default)]
+struct FrameSizes {
+    /// Header bytes of the frame being read (at most 14).
+    header: Vec<u8>,
+    /// Payload bytes of the current frame still to come.
+    payload_left: u64,
+}
+
+impl FrameSizes {
+    /// Follow `bytes`; `Err` at a frame whose payload is over [`MAX_CLIENT_MESSAGE`].
+    fn feed(&mut self, mut bytes: &[u8]) -> Result<(), u64> {
+        while !bytes.is_empty() {
+            if self.payload_left > 0 {
+                let take = usize::try_from(self.payload_left)
+                    .unwrap_or(usize::MAX)
+                    .min(bytes.len());
+                self.payload_left -= take as u64;
+                bytes = &bytes[take..];
+                continue;
+            }
+            self.header.push(bytes[0]);
+            bytes = &bytes[1..];
+            if let Some(len) = frame_length(&self.header) {
+                if len > MAX_CLIENT_MESSAGE {
+                    return Err(len);
+                }
+                self.payload_left = len;
+                self.header.clear();
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A frame's payload length once its header is whole (None: more header bytes to come).
+fn frame_length(h: &[u8]) -> Option<u64> {
+    if h.len() < 2 {
+        return None;
+    }
+    let masked = h[1] & 0x80 != 0;
+    let mask = if masked { 4 } else { 0 };
+    let (len, ext) = match h[1] & 0x7f {
+        126 => (None, 2),
+        127 => (None, 8),
+        n => (Some(u64::from(n)), 0),
+    };
+    if h.len() < 2 + ext + mask {
+        return None;
+    }
+    Some(len.unwrap_or_else(|| {
+        h[2..2 + ext]
+            .iter()
+            .fold(0u64, |v, b| (v << 8) | u64::from(*b))
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(len: u64) -> Vec<u8> {
+        let mut f = vec![0x81];
+        match len {
+            0..=125 => f.push(0x80 | len as u8),
+            126..=65535 => {
+                f.push(0x80 | 126);
+                f.extend_from_slice(&(len as u16).to_be_bytes());
+            }
+            _ => {
+                f.push(0x80 | 127);
+                f.extend_from_slice(&len.to_be_bytes());
+            }
+        }
+        f.extend_from_slice(&[1, 2, 3, 4]); // mask
+        f.extend(std::iter::repeat_n(b'x', len.min(200_000) as usize));
+        f
+    }
+
+    #[test]
+    fn frames_are_followed_byte_by_byte_and_a_large_one_is_caught_at_its_header() {
+        let mut s = FrameSizes::default();
+        let mut stream = frame(10);
+        stream.extend(frame(300));
+        stream.extend(frame(MAX_CLIENT_MESSAGE));
+        // a byte at a time: headers split anywhere
+        for b in &stream {
+            assert_eq!(s.feed(std::slice::from_ref(b)), Ok(()));
+        }
+        assert_eq!(
+            s.feed(&frame(MAX_CLIENT_MESSAGE + 1)[..10]),
+            Err(MAX_CLIENT_MESSAGE + 1)
+        );
+        let mut s = FrameSizes::default();
+        assert_eq!(s.feed(&frame(1 << 40)[..14]), Err(1 << 40));
+    }
+}
