@@ -933,3 +933,66 @@ fn a_failed_start_leaves_no_file_behind() {
     assert_eq!(common::leftovers(&prefix), Vec::<String>::new());
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// A run's folder is private by default: the folder 0750, every file 0640 (a vehicle's logs,
+/// configs and recordings are nobody else's), also where an earlier run left it open;
+/// `--umask 022` opens it.
+#[test]
+fn a_runs_folder_is_private_unless_told_otherwise() {
+    use std::os::unix::fs::PermissionsExt;
+    let out = common::out_dir("private");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o777)).unwrap();
+    std::fs::write(out.join("can.log"), "").unwrap();
+    std::fs::set_permissions(out.join("can.log"), std::fs::Permissions::from_mode(0o666)).unwrap();
+    let modes = |out: &Path| {
+        let mut m: Vec<(String, u32)> = std::fs::read_dir(out)
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_type().is_ok_and(|t| !t.is_symlink()))
+            .map(|e| {
+                let mode = e.metadata().unwrap().permissions().mode() & 0o777;
+                (e.file_name().to_string_lossy().to_string(), mode)
+            })
+            .collect();
+        m.push((
+            ".".into(),
+            std::fs::metadata(out).unwrap().permissions().mode() & 0o777,
+        ));
+        m
+    };
+    let prefix = common::prefix("private");
+    let o = common::ddev_run(&["--duration", "0.2"], &out, &prefix)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", common::text(&o));
+    let private = modes(&out);
+    eprintln!("REPORT run folder modes: {private:?}");
+    for (name, mode) in &private {
+        assert_eq!(mode & 0o027, 0, "{name}: {mode:o}");
+    }
+    assert!(
+        private.iter().any(|(n, m)| n == "run.toml" && *m == 0o640),
+        "{private:?}"
+    );
+    assert!(
+        private.iter().any(|(n, m)| n == "." && *m == 0o750),
+        "{private:?}"
+    );
+    assert!(
+        private.iter().any(|(n, m)| n == "can.log" && *m == 0o640),
+        "{private:?}"
+    );
+    let open = common::out_dir("shared");
+    let o = common::ddev_run(&["--duration", "0.2", "--umask", "022"], &open, &prefix)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", common::text(&o));
+    let shared = modes(&open);
+    assert!(
+        shared.iter().any(|(n, m)| n == "run.toml" && *m == 0o644),
+        "--umask 022 opens what the run makes: {shared:?}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+    std::fs::remove_dir_all(&open).ok();
+}

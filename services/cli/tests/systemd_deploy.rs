@@ -379,14 +379,113 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
         assert_eq!(String::from_utf8_lossy(&owner.stdout).trim(), "ddev");
     }
     recordings_are_whole_and_within_their_limits(&root, &small);
-    // every node stopped cleanly: of the run's iceoryx2 files only the management segment
-    // iceoryx2 keeps per prefix is left (removed here, as `ddev run` does)
-    for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
-        let name = e.file_name().to_string_lossy().to_string();
-        if name.starts_with(&spec.prefix) {
-            assert!(name.ends_with(".global_mgmt"), "left behind: {name}");
-            let _ = std::fs::remove_file(e.path());
+    // every node stopped cleanly: nothing of the prefix is left, in /dev/shm or the units'
+    // iceoryx2 folder
+    let left = left_of(&spec);
+    assert!(left.is_empty(), "left behind: {left:?}");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// Files of the spec's prefix in /dev/shm and in its iceoryx2 folder (and its node and
+/// service folders).
+fn left_of(spec: &ddev_runtime::RunSpec) -> Vec<String> {
+    let root = spec.iceoryx2_root.clone().unwrap();
+    let mut dirs = vec![
+        PathBuf::from("/dev/shm"),
+        root.join("nodes"),
+        root.join("services"),
+        root,
+    ];
+    dirs.extend(
+        std::fs::read_dir(&dirs[1])
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path()),
+    );
+    dirs.iter()
+        .filter_map(|d| std::fs::read_dir(d).ok())
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.starts_with(&spec.prefix))
+        .collect()
+}
+
+/// A unit stopped while it waits for its readers (the plant for the controllers, the AMPC
+/// for the DYC: a stack coming up, or going down around it) stops as every stop does: exit 0,
+/// STOPPING=1, and nothing of the prefix left.
+#[test]
+fn a_unit_stopped_while_it_waits_for_its_readers_stops_cleanly() {
+    let bin = binaries();
+    let root = std::env::temp_dir().join(format!("ddev-stage-wait-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let as_ddev = ddev_user();
+    let o = Command::new(common::root().join("configs/systemd/install.sh"))
+        .arg("--staging")
+        .arg(&root)
+        .env("BIN", &bin)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "install.sh --staging: {}",
+        common::text(&o)
+    );
+    let spec: ddev_runtime::RunSpec =
+        toml::from_str(&std::fs::read_to_string(root.join("etc/ddev/run.toml")).unwrap()).unwrap();
+    let notify_dir = root.join("notify");
+    std::fs::create_dir_all(&notify_dir).unwrap();
+    std::fs::set_permissions(&notify_dir, std::fs::Permissions::from_mode(0o755)).unwrap();
+    for name in ["plant", "ampc"] {
+        let u = unit(&root.join(format!("usr/lib/systemd/system/ddev-{name}.service")));
+        let exec: Vec<&str> = u["ExecStart"].split_whitespace().collect();
+        let sock_path = notify_dir.join(format!("{name}.sock"));
+        let socket = UnixDatagram::bind(&sock_path).unwrap();
+        std::fs::set_permissions(&sock_path, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let messages: Arc<Mutex<Vec<(Instant, String)>>> = Arc::default();
+        listen(socket, messages.clone());
+        let child = as_user(as_ddev, exec[0])
+            .args(&exec[1..])
+            .current_dir(&u["WorkingDirectory"])
+            .env("NOTIFY_SOCKET", &sock_path)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let started = Instant::now();
+        while !messages
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|(_, m)| m.contains("READY=1"))
+        {
+            assert!(
+                started.elapsed() < Duration::from_secs(5),
+                "ddev-{name}: no READY=1"
+            );
+            std::thread::sleep(Duration::from_millis(5));
         }
+        // it now waits (up to 10 s) for readers that never come
+        std::thread::sleep(Duration::from_millis(300));
+        // SAFETY: kill(2) on our child.
+        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        let o = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        let stopping = messages
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|(_, m)| m.contains("STOPPING=1"));
+        let left = left_of(&spec);
+        eprintln!(
+            "REPORT SIGTERM while waiting for readers: ddev-{name} {}; STOPPING=1 {stopping}; left {left:?}",
+            o.status
+        );
+        assert!(o.status.success(), "ddev-{name}: {}: {stderr}", o.status);
+        assert!(stopping, "ddev-{name}: no STOPPING=1");
+        assert!(left.is_empty(), "ddev-{name} left {left:?}");
     }
     let _ = std::fs::remove_dir_all(&root);
 }

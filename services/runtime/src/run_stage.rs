@@ -45,8 +45,15 @@ pub trait Stage: Sized {
     }
 }
 
-/// Run stage `S` under `spec` until its last tick or a signal.
+/// Run stage `S` under `spec` until its last tick or a signal; then, its node gone, release
+/// the run's prefix if no other node uses it.
 pub fn run_stage<S: Stage>(spec: &RunSpec) -> Result<(), RuntimeError> {
+    let r = run_stage_with_node::<S>(spec);
+    spec.release();
+    r
+}
+
+fn run_stage_with_node<S: Stage>(spec: &RunSpec) -> Result<(), RuntimeError> {
     crate::telemetry::init_tracing();
     let name = S::NODE.name();
     let node = spec.node(name)?;

@@ -54,6 +54,14 @@ const TAIL_EVERY: u64 = 100;
 pub fn run(args: &Args) -> anyhow::Result<()> {
     ddev_runtime::telemetry::init_tracing();
     let spec = RunSpec::load(&args.spec)?;
+    let r = record(args, &spec);
+    // its node gone: the prefix released if no node of the stack uses it
+    spec.release();
+    r
+}
+
+fn record(args: &Args, spec: &RunSpec) -> anyhow::Result<()> {
+    let spec = spec.clone();
     let mut limits = spec.recording.clone().with_context(|| {
         format!(
             "{}: no [recording] table (dir, max_file_mib, max_total_mib, min_free_mib)",

@@ -50,6 +50,11 @@ pub struct Args {
     /// iceoryx2 prefix of the run's resources (default: ddev_<pid>_).
     #[arg(long)]
     pub prefix: Option<String>,
+    /// The file mode mask of everything the run writes (octal): by default its folders are
+    /// 0750 and its files 0640, a vehicle's logs being private; `--umask 022` opens them to
+    /// every user.
+    #[arg(long, default_value = "027", value_parser = parse_umask)]
+    pub umask: u32,
     /// Make a node exit with a failure at a tick, once (to show supervision): `ampc@200`.
     #[arg(long)]
     pub inject_crash: Option<Crash>,
@@ -103,14 +108,26 @@ pub fn node(args: &NodeArgs) -> anyhow::Result<()> {
     }
 }
 
+/// `--umask`: an octal mode mask of at most 0777.
+fn parse_umask(s: &str) -> Result<u32, String> {
+    u32::from_str_radix(s, 8)
+        .ok()
+        .filter(|m| *m <= 0o777)
+        .ok_or_else(|| format!("{s:?}: allowed: an octal mask 000..=777 (e.g. 027)"))
+}
+
 pub fn run(args: &Args) -> anyhow::Result<()> {
     // a signal from now on is a clean stop of the whole run, never the default action
     ddev_runtime::signals::install();
     // every flag's range first: nothing is created for a run that cannot start
     let prefix = spec::run_prefix(args)?;
+    // everything the run and its nodes (who inherit it) create
+    // SAFETY: umask(2) has no preconditions.
+    unsafe { libc::umask(args.umask as libc::mode_t) };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let dir = std::fs::canonicalize(&args.out)?;
+    restrict(&dir, args.umask);
     let _lock = lock_out_dir(&dir)?;
     // what runs killed before they could clean up left (never a live run's folder)
     let reclaimed = ddev_runtime::ports::root::reclaim_dead_runs();
@@ -124,6 +141,25 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let folder = ddev_runtime::ports::root::RunFolder::new()?;
     ddev_runtime::ports::set_root_path(folder.path());
     run_in(args, &dir, &prefix, folder.path())
+}
+
+/// A folder of ours made before this run (an earlier run's), and what it holds, take the
+/// run's mask too (a file written anew keeps the mode it had).
+fn restrict(dir: &Path, umask: u32) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    // SAFETY: getuid(2) has no preconditions.
+    let me = unsafe { libc::getuid() };
+    let entries = std::fs::read_dir(dir).into_iter().flatten().flatten();
+    for path in std::iter::once(dir.to_path_buf()).chain(entries.map(|e| e.path())) {
+        // not through a link: only what is ours, here
+        if let Ok(m) = std::fs::symlink_metadata(&path)
+            && m.uid() == me
+            && !m.file_type().is_symlink()
+        {
+            let mode = (m.mode() & 0o7777) & !umask;
+            let _ = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode));
+        }
+    }
 }
 
 fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow::Result<()> {

@@ -40,7 +40,15 @@ struct Ports {
     before_imu: u64,
 }
 
+/// The GNSS ingest process; its node gone, the run's prefix is released if no other node
+/// uses it.
 pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
+    let r = run_ingest(spec);
+    spec.release();
+    r
+}
+
+fn run_ingest(spec: &RunSpec) -> Result<(), RuntimeError> {
     ddev_runtime::telemetry::init_tracing();
     let name = NodeId::Gnss.name();
     let node = spec.node(name)?;

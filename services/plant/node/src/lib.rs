@@ -17,8 +17,15 @@ use ddev_runtime::RuntimeError;
 
 use clock::{Next, PlantNode};
 
-/// The plant process (`ddev node plant`, `ddev-plant`).
+/// The plant process (`ddev node plant`, `ddev-plant`); its node gone, the run's prefix is
+/// released if no other node uses it.
 pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
+    let r = run_plant(spec);
+    spec.release();
+    r
+}
+
+fn run_plant(spec: &RunSpec) -> Result<(), RuntimeError> {
     ddev_runtime::telemetry::init_tracing();
     let mut plant = PlantNode::open(spec)?;
     ddev_runtime::ready("plant");

@@ -145,6 +145,26 @@ fn node_of<S: Service>(
     Ok(node)
 }
 
+/// After this process's last node of `prefix` is gone (a clean stop): when no other node of
+/// the prefix has files in `root` (none runs, none died without being reclaimed), the
+/// management segment iceoryx2 keeps per prefix goes too, so that a stopped stack leaves
+/// nothing. A node starting at the same moment still works: its mapping stays valid, and its
+/// id is unique by its PID and time alone.
+pub fn release_prefix(root: &std::path::Path, prefix: &str) {
+    let others = [
+        root.to_path_buf(),
+        root.join("nodes"),
+        root.join("services"),
+    ]
+    .iter()
+    .any(|d| root::holds_prefix(d, prefix));
+    if !others {
+        for path in management_segments(root, prefix) {
+            let _ = std::fs::remove_file(path);
+        }
+    }
+}
+
 /// The management segment(s) iceoryx2 keeps in `root` for `prefix` (one per prefix and
 /// iceoryx2 version); it stays after every node has exited, by design.
 pub fn management_segments(root: &std::path::Path, prefix: &str) -> Vec<std::path::PathBuf> {

@@ -252,6 +252,19 @@ impl RunSpec {
     /// the jitter allowance in realtime; in lockstep, [`crate::LOCKSTEP_TIMEOUT`] (then the
     /// run has failed).
     /// This run's iceoryx2 node `name` (its prefix, its event kind).
+    /// This process's nodes of the run are gone: release what iceoryx2 keeps of the prefix
+    /// when no other node uses it ([`crate::ports::release_prefix`]).
+    pub fn release(&self) {
+        let root = match &self.iceoryx2_root {
+            Some(r) => r.clone(),
+            None => match crate::ports::process_root() {
+                Ok(r) => r,
+                Err(_) => return,
+            },
+        };
+        crate::ports::release_prefix(&root, &self.prefix);
+    }
+
     pub fn node(&self, name: &str) -> Result<crate::IoxNode, crate::RuntimeError> {
         match &self.iceoryx2_root {
             Some(root) => {
