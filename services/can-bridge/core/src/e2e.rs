@@ -39,9 +39,17 @@ pub enum E2eError {
 }
 
 /// Receiver side: checks CRC and that the counter advanced by exactly one.
+///
+/// A frame whose counter is off is refused and does not move the receiver: the sender's next
+/// frame is still taken. So one stray frame that passes the CRC by chance (an 8-bit CRC lets
+/// one in 256 through) costs the sender no frame of its own. The receiver follows a sender
+/// that really jumped (frames lost) once two frames in a row agree: the refused one and the
+/// next after it.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct E2eReceiver {
     last: Option<u8>,
+    /// The counter of the last refused frame: a next frame one after it resynchronises.
+    refused: Option<u8>,
 }
 
 impl E2eReceiver {
@@ -50,12 +58,17 @@ impl E2eReceiver {
             return Err(E2eError::Crc);
         }
         let got = data[6] & 0x0F;
-        let result = match self.last {
-            Some(last) if got != (last + 1) & 0x0F => Err(E2eError::Counter { last, got }),
-            _ => Ok(()),
-        };
-        self.last = Some(got);
-        result
+        let next = |c: u8| (c + 1) & 0x0F;
+        match self.last {
+            Some(last) if got != next(last) && self.refused.is_none_or(|r| got != next(r)) => {
+                self.refused = Some(got);
+                Err(E2eError::Counter { last, got })
+            }
+            _ => {
+                (self.last, self.refused) = (Some(got), None);
+                Ok(())
+            }
+        }
     }
 }
 
@@ -109,6 +122,32 @@ impl<const N: usize> WatchedSenders<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn frame(counter: u8) -> [u8; 8] {
+        let mut d = [1, 2, 3, 4, 5, 6, 0, 0];
+        protect(0x123, &mut d, counter);
+        d
+    }
+
+    /// A stray frame with a wrong counter (it passed the CRC by chance) is refused and costs
+    /// the sender's next frame nothing; a sender that jumped is followed after two frames;
+    /// a stuck counter is refused every time.
+    #[test]
+    fn a_stray_frame_costs_the_sender_nothing_and_a_jump_is_followed() {
+        let mut rx = E2eReceiver::default();
+        assert_eq!(rx.check(0x123, &frame(3)), Ok(()));
+        assert!(rx.check(0x123, &frame(11)).is_err(), "the stray frame");
+        assert_eq!(rx.check(0x123, &frame(4)), Ok(()), "the sender's next");
+        // a jump (frames 5 and 6 lost): refused once, then followed
+        assert!(rx.check(0x123, &frame(7)).is_err());
+        assert_eq!(rx.check(0x123, &frame(8)), Ok(()));
+        assert_eq!(rx.check(0x123, &frame(9)), Ok(()));
+        // stuck
+        assert!(rx.check(0x123, &frame(9)).is_err());
+        assert!(rx.check(0x123, &frame(9)).is_err());
+        assert!(rx.check(0x123, &frame(9)).is_err());
+        assert_eq!(rx.check(0x123, &frame(10)), Ok(()));
+    }
 
     #[test]
     fn crc8_j1850_check_value() {

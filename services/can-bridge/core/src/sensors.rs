@@ -266,6 +266,18 @@ impl SensorGateway {
         self.slot(id).is_some()
     }
 
+    /// Whether a frame of one of its ids is worth keeping for the tick: its CRC holds. One
+    /// whose CRC fails is counted now (and never kept, so that a flood of garbage cannot
+    /// crowd the tick's real frames out); frames of other ids pass.
+    pub fn screen(&mut self, f: &Frame) -> bool {
+        let Some(i) = self.slot(f.id) else {
+            return true;
+        };
+        let ok = crate::e2e::frame_crc(f.id, &f.data) == f.data[7];
+        self.counters[i].crc_errors += u64::from(!ok);
+        ok
+    }
+
     /// A frame of an earlier tick than the one being read: counted, not used.
     pub fn late(&mut self, id: u32) {
         if let Some(i) = self.slot(id) {

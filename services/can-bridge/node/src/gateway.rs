@@ -130,8 +130,12 @@ fn run(
         bus.wait(wait)?;
         taken.clear();
         let gw = &mut ticks.gateway;
+        // a frame whose CRC fails is counted and dropped here: a flood of garbage cannot
+        // crowd out the real frames, nor end a tick with an IMU id of its own
         bus.drain_checked(|h, frame| match frame {
-            Ok(f) if gw.reads(f.id) && taken.len() < MAX_FRAMES => taken.push((h, f)),
+            Ok(f) if gw.reads(f.id) && gw.screen(&f) && taken.len() < MAX_FRAMES => {
+                taken.push((h, f))
+            }
             Ok(_) => {}
             Err(w) => gw.wrong_length(w.id),
         })?;

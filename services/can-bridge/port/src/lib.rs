@@ -150,7 +150,9 @@ impl CanRx {
         topic: &Topic,
     ) -> Result<Self, RuntimeError> {
         let port = match spec.backend {
-            CanBackend::Virtual => RxPort::Virtual(Box::new(Sub::open(node, topic)?)),
+            // the most a subscriber may hold: a burst (a late wake-up, a flood) loses the
+            // fewest frames
+            CanBackend::Virtual => RxPort::Virtual(Box::new(Sub::open_buffered(node, topic, 64)?)),
             CanBackend::Socketcan => {
                 let socket = open_socket(spec)?;
                 socket
