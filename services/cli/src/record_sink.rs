@@ -126,7 +126,7 @@ impl RecordSink {
     ) -> Self {
         let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(BACKLOG);
         let writer = std::thread::spawn(move || {
-            lowest_priority();
+            ddev_runtime::rt::lowest_priority();
             let mut out = Outputs {
                 mcap: open(),
                 live,
@@ -212,15 +212,5 @@ impl RecordSink {
             m.lost(self.dropped);
         }
         Finished { mcap, live, folder }
-    }
-}
-
-/// This thread at nice 19 (Linux: a thread's nice value is its own).
-pub fn lowest_priority() {
-    // SAFETY: gettid(2) and setpriority(2) have no memory-safety preconditions; a failure
-    // leaves the thread at the process's priority, which is only slower to catch up.
-    unsafe {
-        let tid = libc::gettid();
-        let _ = libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 19);
     }
 }

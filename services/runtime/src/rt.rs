@@ -139,6 +139,18 @@ pub fn fifo_permitted() -> bool {
     .unwrap_or(false)
 }
 
+/// The calling thread at nice 19, the lowest CPU priority (Linux: a thread's nice value is
+/// its own): for work beside control that may fall behind and catch up (a recording's
+/// writer, the live view's server).
+pub fn lowest_priority() {
+    // SAFETY: gettid(2) and setpriority(2) have no memory-safety preconditions; a failure
+    // leaves the thread at the process's priority, which is only slower to catch up.
+    unsafe {
+        let tid = libc::gettid();
+        let _ = libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 19);
+    }
+}
+
 /// The CPUs this process may run on.
 fn allowed_cpus() -> Vec<usize> {
     // SAFETY: a zeroed cpu_set_t filled by sched_getaffinity with its size.

@@ -148,7 +148,7 @@ fn serve(
     port: &std::sync::mpsc::Sender<anyhow::Result<u16>>,
     stop: &std::sync::mpsc::Receiver<()>,
 ) {
-    crate::record_sink::lowest_priority();
+    ddev_runtime::rt::lowest_priority();
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build();
