@@ -4,7 +4,8 @@
 //! - [`tire`]: the brush lateral force of eq. 3 and the effective cornering stiffness;
 //! - [`single_track`]: the 3-DOF model of eq. 7, Jacobians (eq. 9-10), eq. 11-13;
 //! - [`two_dof`]: the 2-DOF (β, φ̇) model of eq. 20-21;
-//! - [`path`], [`speed_profile`]: what a scenario asks the vehicle to follow;
+//! - [`path`], [`speed_profile`], [`friction`]: what a scenario asks the vehicle to follow on
+//!   which road, together the [`mission`] every controller reads;
 //! - [`state`]: the one vehicle state all stages share, and the solver status;
 //! - [`sensors`]: the readings of the vehicle's sensors in one tick;
 //! - [`config`]: TOML loading with one-line errors that name file, field and range.
@@ -13,6 +14,8 @@
 
 pub use ddev_config as config;
 pub mod faults;
+pub mod friction;
+pub mod mission;
 pub mod params;
 pub mod path;
 pub mod sensors;
@@ -24,6 +27,8 @@ pub mod two_dof;
 
 pub use config::{ConfigError, FieldError, Validate};
 pub use faults::{ActuatorFaults, SteeringFailure};
+pub use friction::Friction;
+pub use mission::Mission;
 pub use params::{GRAVITY_MPS2, VehicleParams};
 pub use path::{Path, PathPoint, PathSpec, Projection};
 pub use sensors::{GnssReading, SIM_EPOCH_UNIX_S, SensorFrame, SensorLink, StateSource, Validity};

@@ -1,12 +1,12 @@
 //! The AMPC's [`Stage`].
 
 use ddev_ampc::{Ampc, Fallback, MpcConfig};
-use ddev_plant::Scenario;
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage};
 use ddev_types::{
     AMPC_DEBUG, AmpcDebug, NodeId, STEERING_CMD, Stamp, SteeringCmd, Topic, VehicleState,
 };
+use ddev_vehicle::Mission;
 use ddev_vehicle::config::load_toml;
 
 /// The AMPC stage: its core and the command out.
@@ -30,12 +30,12 @@ impl Stage for AmpcStage {
     }
 
     fn open(spec: &RunSpec, node: &ddev_runtime::IoxNode) -> Result<Self, RuntimeError> {
-        let scenario: Scenario = load_toml(&spec.scenario)?;
+        let mission = Mission::load(&spec.scenario)?;
         let mut cfg: MpcConfig = load_toml(&spec.mpc)?;
         if spec.lockstep() {
             cfg.time_limit_fraction = 0.0; // deterministic: no wall-clock limit
         }
-        let path = scenario.build_path();
+        let path = mission.build_path();
         let mut ampc = Ampc::new(&spec.vehicle_params()?, cfg, path, spec.period_s())
             .map_err(RuntimeError::build("AMPC"))?;
         ampc.inject_solver_fault_every(spec.solver_fault_every);

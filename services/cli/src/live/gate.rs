@@ -336,7 +336,7 @@ mod tests {
             assert_eq!(s.feed(std::slice::from_ref(b)), Ok(()));
         }
         assert_eq!(
-            s.feed(&frame(MAX_CLIENT_MESSAGE + 1)[..10]),
+            s.feed(&frame(MAX_CLIENT_MESSAGE + 1)[..14]),
             Err(MAX_CLIENT_MESSAGE + 1)
         );
         let mut s = FrameSizes::default();

@@ -1,7 +1,6 @@
 //! The DYC's [`Stage`].
 
 use ddev_dyc::{Dyc, DycConfig, DycInput, PathErrors};
-use ddev_plant::Scenario;
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::{
     Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage, Sub,
@@ -10,13 +9,14 @@ use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, CHASSIS_DEMAND, ChassisDemand, NodeId, STEERING_CMD, Stamp,
     SteeringCmd, Topic, VehicleState,
 };
+use ddev_vehicle::Mission;
 use ddev_vehicle::config::load_toml;
 
 /// The DYC stage: its core, the state and the actuators' status beside the trigger, the
 /// demand out.
 pub struct DycStage {
     dyc: Dyc,
-    scenario: Scenario,
+    mission: Mission,
     state: Sub<VehicleState>,
     actuators: Sub<ActuatorStatus>,
     out: Pub<ChassisDemand>,
@@ -38,7 +38,7 @@ impl Stage for DycStage {
         Ok(Self {
             dyc: Dyc::new(&spec.vehicle_params()?, cfg, spec.period_s())
                 .map_err(RuntimeError::build("DYC"))?,
-            scenario: load_toml(&spec.scenario)?,
+            mission: Mission::load(&spec.scenario)?,
             state: Sub::open(node, &spec.state_topic())?,
             actuators: Sub::open(node, &ACTUATOR_STATUS)?,
             out: Pub::open(node, &CHASSIS_DEMAND)?,
@@ -71,7 +71,7 @@ impl Stage for DycStage {
         {
             self.steering_flags = a.steering_flags;
         }
-        let speed = &self.scenario.speed;
+        let speed = &self.mission.speed;
         let input = DycInput::from_state(&s, speed, spec.period_s(), spec.dyc_enabled)
             .with_steering(
                 self.steering_flags != 0,

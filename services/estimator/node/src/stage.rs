@@ -3,7 +3,6 @@
 //! bridge's status of tick k − 1.
 
 use ddev_estimator::{Estimator, EstimatorConfig, Sensor};
-use ddev_plant::Scenario;
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::{
     Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage, Sub,
@@ -12,11 +11,12 @@ use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, ESTIMATED_STATE, GNSS, GnssFix, Header, IMU, ImuSample,
     NodeId, STEERING_ANGLE, Stamp, SteeringAngle, Topic, VehicleState, WHEEL_SPEED, WheelSpeeds,
 };
+use ddev_vehicle::Mission;
 use ddev_vehicle::config::load_toml;
 
 pub struct EstimatorStage {
     est: Estimator,
-    scenario: Scenario,
+    mission: Mission,
     wheels: Sub<WheelSpeeds>,
     steering: Sub<SteeringAngle>,
     gnss: Sub<GnssFix>,
@@ -70,7 +70,7 @@ impl Stage for EstimatorStage {
         let cfg: EstimatorConfig = load_toml(cfg_path)?;
         Ok(Self {
             est: Estimator::new(&spec.vehicle_params()?, cfg, spec.period_s()),
-            scenario: load_toml(&spec.scenario)?,
+            mission: Mission::load(&spec.scenario)?,
             wheels: Sub::open(node, &spec.sensor_topic(&WHEEL_SPEED))?,
             steering: Sub::open(node, &spec.sensor_topic(&STEERING_ANGLE))?,
             gnss: Sub::open(node, &spec.sensor_topic(&GNSS))?,
@@ -120,7 +120,7 @@ impl Stage for EstimatorStage {
         let g = self.gnss_fix(mon, spec, k)?;
         let (imu, w, s, g) = (imu.as_ref(), w.as_ref(), s.as_ref(), g.as_ref());
         let frame = ddev_types::sensors::frame_from_wire(t_s, imu, w, s, g, self.torque);
-        let mu = self.scenario.friction.nominal_mu(self.est.distance_m());
+        let mu = self.mission.friction.nominal_mu(self.est.distance_m());
         let e = self.est.step(&frame, mu);
         header.trace.stamp(Stamp::StatePublished, monotonic_ns());
         self.out.send(VehicleState::new(header, e))?;

@@ -2,14 +2,13 @@
 //! ([`two_track`]), road friction ([`friction`]), scenarios ([`scenario`]) and open-loop
 //! input profiles ([`open_loop`]). Pure and deterministic; time is passed in.
 
-pub mod friction;
 pub mod open_loop;
 pub mod scenario;
 pub mod sensors;
 pub mod two_track;
 pub mod vehicle_model;
 
-pub use friction::Friction;
+pub use ddev_vehicle::friction::{self, Friction};
 pub use scenario::{FaultKind, FaultSpec, PlantSpec, Scenario, Wheel};
 pub use sensors::{SensorFault, SensorFaultKind, SensorKind, SensorModel, SensorSpec};
 pub use two_track::{Commands, PlantOutputs, SNAPSHOT_LEN, TwoTrack, WheelOutputs};

@@ -6,8 +6,8 @@ use serde::Deserialize;
 use ddev_vehicle::config::{FieldError, Validate, check_positive, check_range};
 use ddev_vehicle::{ActuatorFaults, Path, PathSpec, SpeedProfile, SteeringFailure};
 
-use crate::friction::Friction;
 use crate::sensors::{SensorFault, SensorModel, SensorSpec, validate_faults};
+use ddev_vehicle::Friction;
 use ddev_vehicle::State;
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]

@@ -2,7 +2,7 @@
 
 use serde::Deserialize;
 
-use ddev_vehicle::config::{FieldError, Validate, check_positive, check_range};
+use crate::config::{FieldError, Validate, check_positive, check_range};
 
 /// Highest friction coefficient accepted (dry racing asphalt is about 1.2).
 pub const MU_MAX: f64 = 1.5;
