@@ -43,7 +43,11 @@ impl McapOut {
     /// size limit wants small ones: it grows a chunk at a time).
     pub fn create_chunked(path: &Path, chunk_bytes: u64) -> Self {
         let mut out = Self::create_closed(path);
-        let opened = std::fs::File::create(path).map_err(mcap::McapError::from);
+        let opened = ddev_vehicle::config::output::create(
+            path,
+            ddev_vehicle::config::output::Open::Truncate,
+        )
+        .map_err(mcap::McapError::from);
         let writer = opened.and_then(|f| {
             mcap::WriteOptions::new()
                 .compression(Some(mcap::Compression::Lz4))

@@ -1,8 +1,10 @@
 //! A recording read back record by record, finished or not. A run killed before it could
 //! close its MCAP file leaves no footer, summary or index, and its last chunk cut off; every
 //! whole record before the cut is still good. [`salvage`] reads them in file order (chunks
-//! unpacked) up to the end of the data section or the first damaged record, and says which;
-//! [`recover`] writes them into a finished, indexed file (as `mcap recover` does).
+//! unpacked) up to the end of the data section or the first record it cannot step over, and
+//! says which; a chunk whose content is damaged (a flipped byte in its compressed data, a
+//! size over [`MAX_CHUNK_BYTES`]) is skipped and counted, and the records after it are read
+//! on. [`recover`] writes them into a finished, indexed file (as `mcap recover` does).
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -13,6 +15,9 @@ use mcap::records::{MessageHeader, Metadata, Record};
 
 /// The largest recording read whole into memory.
 pub const MAX_BYTES: u64 = 4 << 30;
+
+/// The largest chunk unpacked (ours hold at most a few MiB): a larger size is damage.
+pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
 
 /// One channel of a recording.
 #[derive(Debug, Clone)]
@@ -53,6 +58,9 @@ pub struct Salvaged<'a> {
     pub whole: bool,
     /// Where reading stopped early and why (`None`: it did not).
     pub damage: Option<String>,
+    /// Chunks skipped as damaged, and the first one's reason.
+    pub damaged_chunks: u64,
+    pub first_chunk_damage: Option<String>,
 }
 
 impl Salvaged<'_> {
@@ -63,8 +71,15 @@ impl Salvaged<'_> {
             (Some(d), _) => format!("unfinished: {d}"),
             (None, false) => "unfinished: it ends without its data end".to_string(),
         };
+        let skipped = match &self.first_chunk_damage {
+            Some(why) => format!(
+                "; {} damaged chunk(s) skipped (the first: {why})",
+                self.damaged_chunks
+            ),
+            None => String::new(),
+        };
         format!(
-            "{} message(s) on {} channel(s), {} attachment(s), {} metadata record(s); {state}",
+            "{} message(s) on {} channel(s), {} attachment(s), {} metadata record(s); {state}{skipped}",
             self.messages.len(),
             self.channels.len(),
             self.attachments.len(),
@@ -80,14 +95,61 @@ pub fn salvage(bytes: &[u8]) -> anyhow::Result<Salvaged<'_>> {
         "not an MCAP file (it does not start with MCAP's magic bytes)"
     );
     let mut out = Salvaged::default();
-    let records = mcap::read::ChunkFlattener::new_with_options(
+    let records = mcap::read::LinearReader::new_with_options(
         bytes,
         mcap::read::Options::IgnoreEndMagic.into(),
     )?;
     for record in records {
         match record {
-            Ok(Record::Schema { header, data }) => {
-                out.schemas.insert(
+            Ok(Record::Chunk { header, data }) => out.take_chunk(header, &data),
+            Ok(Record::DataEnd(_)) => {
+                out.whole = true;
+                break;
+            }
+            Ok(r) => out.take(r),
+            Err(e) => {
+                out.damage = Some(format!("reading stopped at a damaged or cut record ({e})"));
+                break;
+            }
+        }
+    }
+    Ok(out)
+}
+
+impl<'a> Salvaged<'a> {
+    /// The records of one chunk, up to its first damaged one (the chunk then counted). The
+    /// chunk is unpacked here, into at most [`MAX_CHUNK_BYTES`], its CRC checked, and its
+    /// records read with their lengths bounded by what was unpacked.
+    fn take_chunk(&mut self, header: mcap::records::ChunkHeader, data: &[u8]) {
+        let unpacked = match unpack(&header, data) {
+            Ok(u) => u,
+            Err(why) => return self.damaged(why),
+        };
+        let mut kept = Vec::new();
+        for r in mcap::read::LinearReader::sans_magic(&unpacked) {
+            match r {
+                Ok(r) => kept.push(r.into_owned()),
+                Err(e) => {
+                    self.damaged(e.to_string());
+                    break;
+                }
+            }
+        }
+        for r in kept {
+            self.take(r);
+        }
+    }
+
+    fn damaged(&mut self, why: String) {
+        self.damaged_chunks += 1;
+        self.first_chunk_damage.get_or_insert(why);
+    }
+
+    /// One record (not a chunk) into its place.
+    fn take(&mut self, record: Record<'a>) {
+        match record {
+            Record::Schema { header, data } => {
+                self.schemas.insert(
                     header.id,
                     Schema {
                         name: header.name,
@@ -96,8 +158,8 @@ pub fn salvage(bytes: &[u8]) -> anyhow::Result<Salvaged<'_>> {
                     },
                 );
             }
-            Ok(Record::Channel(c)) => {
-                out.channels.insert(
+            Record::Channel(c) => {
+                self.channels.insert(
                     c.id,
                     Channel {
                         topic: c.topic,
@@ -107,27 +169,46 @@ pub fn salvage(bytes: &[u8]) -> anyhow::Result<Salvaged<'_>> {
                     },
                 );
             }
-            Ok(Record::Message { header, data }) => out.messages.push((header, data)),
-            Ok(Record::Attachment { header, data, .. }) => out.attachments.push(Attachment {
+            Record::Message { header, data } => self.messages.push((header, data)),
+            Record::Attachment { header, data, .. } => self.attachments.push(Attachment {
                 name: header.name,
                 media_type: header.media_type,
                 log_time: header.log_time,
                 create_time: header.create_time,
                 data,
             }),
-            Ok(Record::Metadata(m)) => out.metadata.push(m),
-            Ok(Record::DataEnd(_)) => {
-                out.whole = true;
-                break;
-            }
-            Ok(_) => {}
-            Err(e) => {
-                out.damage = Some(format!("reading stopped at a damaged or cut record ({e})"));
-                break;
-            }
+            Record::Metadata(m) => self.metadata.push(m),
+            _ => {}
         }
     }
-    Ok(out)
+}
+
+/// A chunk's records, unpacked: at most [`MAX_CHUNK_BYTES`], exactly the size its header
+/// gives, with the CRC its header gives (0: none).
+fn unpack(header: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let size = header.uncompressed_size;
+    if size > MAX_CHUNK_BYTES {
+        return Err(format!("{size} bytes unpacked, over the {MAX_CHUNK_BYTES} allowed"));
+    }
+    let unpacked = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "lz4" => {
+            let mut out = Vec::with_capacity(size as usize);
+            lz4::Decoder::new(data)
+                .and_then(|d| d.take(size + 1).read_to_end(&mut out))
+                .map_err(|e| format!("its lz4 data: {e}"))?;
+            out
+        }
+        other => return Err(format!("compression {other:?}: not read")),
+    };
+    if unpacked.len() as u64 != size {
+        return Err(format!("{} bytes unpacked, its header says {size}", unpacked.len()));
+    }
+    if header.uncompressed_crc != 0 && crc32fast::hash(&unpacked) != header.uncompressed_crc {
+        return Err("its CRC does not match".into());
+    }
+    Ok(unpacked)
 }
 
 /// Read `path` (bounded) for [`salvage`].
@@ -138,8 +219,13 @@ pub fn read_file(path: &Path) -> anyhow::Result<Vec<u8>> {
 /// Write what `s` holds into `out` as a finished MCAP file: lz4 chunks, summary and indexes,
 /// every schema, channel, message, attachment and metadata record in its order.
 pub fn write_finished(s: &Salvaged<'_>, out: &Path) -> anyhow::Result<()> {
-    let file =
-        std::fs::File::create(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    // private as the run's files are
+    let file = ddev_vehicle::config::output::create_with_mode(
+        out,
+        ddev_vehicle::config::output::Open::Truncate,
+        0o640,
+    )
+    .with_context(|| format!("{}: cannot create", out.display()))?;
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Lz4))
         .profile("")
@@ -266,5 +352,31 @@ mod tests {
         assert_eq!(run.data.as_ref(), b"x = 1");
         let e = salvage(b"garbage").unwrap_err().to_string();
         assert!(e.starts_with("not an MCAP file"), "{e}");
+    }
+
+    #[test]
+    fn a_damaged_chunk_is_skipped_and_the_rest_read_on() {
+        let whole = recording(200);
+        // the data section's chunks, and where each one's compressed records are
+        let chunks: Vec<usize> = mcap::read::LinearReader::new(&whole)
+            .unwrap()
+            .filter_map(|r| match r.unwrap() {
+                Record::Chunk { header, .. } => Some(header.compressed_size as usize),
+                _ => None,
+            })
+            .collect();
+        assert!(chunks.len() > 10, "{} chunks", chunks.len());
+        // a byte flipped in the middle of the file: inside some chunk's data
+        let mut kept_most = false;
+        for at in (whole.len() / 3..whole.len() / 2).step_by(37) {
+            let mut bad = whole.clone();
+            bad[at] ^= 0x5a;
+            let s = salvage(&bad).unwrap();
+            if s.damaged_chunks == 1 && s.whole {
+                assert!(s.describe().contains("1 damaged chunk(s) skipped"), "{}", s.describe());
+                kept_most |= s.messages.len() >= 170;
+            }
+        }
+        assert!(kept_most, "no flip skipped one chunk and kept the rest");
     }
 }

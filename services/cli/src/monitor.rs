@@ -18,7 +18,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1000)]
     pub interval_ms: u64,
     /// Stop after this many refreshes (default: until Ctrl-C).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub count: Option<u64>,
 }
 
@@ -47,8 +47,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let run = args.run.resolve()?;
     let prefix = run.prefix.clone();
     anyhow::ensure!(
-        args.interval_ms >= 50,
-        "--interval-ms {}: at least 50",
+        (50..=3_600_000).contains(&args.interval_ms),
+        "--interval-ms {}: allowed 50..=3600000 (an hour)",
         args.interval_ms
     );
     let node = run.node("monitor")?;

@@ -22,7 +22,7 @@ pub struct EchoArgs {
     #[arg(long, value_delimiter = ',')]
     pub fields: Vec<String>,
     /// Stop after this many samples (default: until Ctrl-C).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub count: Option<u64>,
     /// Give up when no sample has come for this long, s.
     #[arg(long, default_value_t = 5.0)]
@@ -42,7 +42,7 @@ pub struct HzArgs {
     #[arg(long, default_value_t = 1.0)]
     pub window: f64,
     /// Stop after this many windows (default: until Ctrl-C).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub count: Option<u64>,
     /// Give up when no sample has come for this long, s.
     #[arg(long, default_value_t = 5.0)]

@@ -25,8 +25,39 @@ use tungstenite::{Message, WebSocket};
 
 const SUBPROTOCOL: &str = "foxglove.sdk.v1";
 
-fn connect(addr: SocketAddr, protocol: Option<&str>) -> tungstenite::Result<WebSocket<TcpStream>> {
-    let mut req = format!("ws://{addr}/").into_client_request()?;
+/// Where a run's live view listens, and the URL it printed (with its token).
+#[derive(Clone)]
+struct Live {
+    addr: SocketAddr,
+    url: String,
+}
+
+impl Live {
+    /// From a line `… live view on ws://ADDR/?token=T …`.
+    fn of_line(line: &str) -> Option<Self> {
+        let url = line
+            .split("live view on ")
+            .nth(1)?
+            .split_whitespace()
+            .next()?;
+        let addr = url.strip_prefix("ws://")?.split('/').next()?.parse().ok()?;
+        Some(Self {
+            addr,
+            url: url.to_string(),
+        })
+    }
+}
+
+fn connect(live: &Live, protocol: Option<&str>) -> tungstenite::Result<WebSocket<TcpStream>> {
+    connect_to(live.addr, &live.url, protocol)
+}
+
+fn connect_to(
+    addr: SocketAddr,
+    url: &str,
+    protocol: Option<&str>,
+) -> tungstenite::Result<WebSocket<TcpStream>> {
+    let mut req = url.into_client_request()?;
     if let Some(p) = protocol {
         req.headers_mut()
             .insert("Sec-WebSocket-Protocol", p.parse().unwrap());
@@ -127,14 +158,14 @@ fn a_foxglove_client_receives_the_run_live() {
     .unwrap();
     // the address it listens on, from its first lines
     let mut stderr = BufReader::new(child.stderr.take().unwrap());
-    let addr: SocketAddr = loop {
+    let live = loop {
         let mut line = String::new();
         assert!(
             stderr.read_line(&mut line).unwrap() > 0,
             "no live-view line"
         );
-        if let Some(rest) = line.split("live view on ws://").nth(1) {
-            break rest.split_whitespace().next().unwrap().parse().unwrap();
+        if let Some(l) = Live::of_line(&line) {
+            break l;
         }
     };
     let drain = std::thread::spawn(move || {
@@ -143,8 +174,16 @@ fn a_foxglove_client_receives_the_run_live() {
         rest
     });
     // without the protocol: refused
-    assert!(connect(addr, None).is_err());
-    let mut ws = connect(addr, Some(SUBPROTOCOL)).unwrap();
+    assert!(connect(&live, None).is_err());
+    // without the token, or with another: forbidden
+    let addr = live.addr;
+    for url in [format!("ws://{addr}/"), format!("ws://{addr}/?token=0123")] {
+        match connect_to(addr, &url, Some(SUBPROTOCOL)) {
+            Err(tungstenite::Error::Http(r)) => assert_eq!(r.status(), 403, "{url}"),
+            other => panic!("{url}: {:?}", other.map(|_| ())),
+        }
+    }
+    let mut ws = connect(&live, Some(SUBPROTOCOL)).unwrap();
     let info = next_json(&mut ws);
     assert_eq!(info["op"], "serverInfo", "{info}");
     assert_eq!(
@@ -309,16 +348,16 @@ fn a_taken_port_is_an_error_before_anything_starts() {
 
 /// The address a `ddev run --foxglove 127.0.0.1:0` listens on, from its stderr (the rest of
 /// which is drained by the thread returned).
-fn live_address(child: &mut std::process::Child) -> (SocketAddr, std::thread::JoinHandle<String>) {
+fn live_address(child: &mut std::process::Child) -> (Live, std::thread::JoinHandle<String>) {
     let mut stderr = BufReader::new(child.stderr.take().unwrap());
-    let addr: SocketAddr = loop {
+    let live = loop {
         let mut line = String::new();
         assert!(
             stderr.read_line(&mut line).unwrap() > 0,
             "no live-view line"
         );
-        if let Some(rest) = line.split("live view on ws://").nth(1) {
-            break rest.split_whitespace().next().unwrap().parse().unwrap();
+        if let Some(l) = Live::of_line(&line) {
+            break l;
         }
     };
     let drain = std::thread::spawn(move || {
@@ -326,15 +365,17 @@ fn live_address(child: &mut std::process::Child) -> (SocketAddr, std::thread::Jo
         let _ = std::io::Read::read_to_string(&mut stderr, &mut rest);
         rest
     });
-    (addr, drain)
+    (live, drain)
 }
 
 /// A 60 s realtime run with the live view: beside a real client subscribed to every channel
 /// are eight connections that never send a byte, one that sends its HTTP request a byte
-/// every 1.4 s, and one that sends a 200 KiB frame after its handshake. The real client is
-/// in within a second; from its first message on it receives, channel by channel, every
-/// message the MCAP file holds; the recording loses nothing; the gate timed out the
-/// handshakes and closed the flooding client.
+/// every 1.4 s, one that sends a 200 KiB frame after its handshake, one that sends a
+/// message in 60 000-byte fragments that never ends, and one that floods pings and never
+/// reads. The real client is in within a second; from its first message on it receives,
+/// channel by channel, every message the MCAP file holds; the recording loses nothing; the
+/// gate timed out the handshakes and closed the three floods; the supervisor (the
+/// recorder's process) stays small.
 #[test]
 fn slow_silent_and_flooding_clients_cost_the_real_client_and_the_recording_nothing() {
     use std::io::Write;
@@ -355,7 +396,70 @@ fn slow_silent_and_flooding_clients_cost_the_real_client_and_the_recording_nothi
     .stderr(Stdio::piped())
     .spawn()
     .unwrap();
-    let (addr, drain) = live_address(&mut child);
+    let (live, drain) = live_address(&mut child);
+    let addr = live.addr;
+    let supervisor = child.id();
+    let peak = std::thread::spawn(move || {
+        let mut peak_kib = 0u64;
+        while let Ok(status) = std::fs::read_to_string(format!("/proc/{supervisor}/status")) {
+            let rss = status
+                .lines()
+                .find_map(|l| l.strip_prefix("VmRSS:"))
+                .and_then(|v| v.split_whitespace().next()?.parse().ok())
+                .unwrap_or(0);
+            peak_kib = peak_kib.max(rss);
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        peak_kib
+    });
+    let fragments = {
+        let live = live.clone();
+        std::thread::spawn(move || {
+            let mut ws = connect(&live, Some(SUBPROTOCOL)).unwrap();
+            let start = Instant::now();
+            let mut frame = vec![0u8; 60_000];
+            // a text message's first fragment, then continuations, never the last
+            let mut first = true;
+            while start.elapsed() < Duration::from_secs(20) {
+                frame.fill(b'a');
+                let f = tungstenite::protocol::frame::Frame::message(
+                    frame.clone(),
+                    if first {
+                        tungstenite::protocol::frame::coding::OpCode::Data(
+                            tungstenite::protocol::frame::coding::Data::Text,
+                        )
+                    } else {
+                        tungstenite::protocol::frame::coding::OpCode::Data(
+                            tungstenite::protocol::frame::coding::Data::Continue,
+                        )
+                    },
+                    false,
+                );
+                first = false;
+                if ws
+                    .write(Message::Frame(f))
+                    .and_then(|()| ws.flush())
+                    .is_err()
+                {
+                    break;
+                }
+            }
+            start.elapsed()
+        })
+    };
+    let pings = {
+        let live = live.clone();
+        std::thread::spawn(move || {
+            let ws = connect(&live, Some(SUBPROTOCOL)).unwrap();
+            // the raw socket: pings written, nothing ever read
+            let mut s = ws.into_inner();
+            let mut ping = vec![0x89u8, 0x80 | 125, 1, 2, 3, 4];
+            ping.extend([0u8; 125]);
+            let start = Instant::now();
+            while start.elapsed() < Duration::from_secs(20) && s.write_all(&ping).is_ok() {}
+            start.elapsed()
+        })
+    };
     let silent: Vec<TcpStream> = (0..8).map(|_| TcpStream::connect(addr).unwrap()).collect();
     let slow = std::thread::spawn(move || {
         let mut s = TcpStream::connect(addr).unwrap();
@@ -374,9 +478,11 @@ fn slow_silent_and_flooding_clients_cost_the_real_client_and_the_recording_nothi
         }
         sent
     });
+    let flooder = live.clone();
     let flood = std::thread::spawn(move || {
+        let live = flooder;
         std::thread::sleep(Duration::from_millis(500));
-        let mut ws = connect(addr, Some(SUBPROTOCOL)).unwrap();
+        let mut ws = connect(&live, Some(SUBPROTOCOL)).unwrap();
         let _ = ws.send(Message::binary(vec![0u8; 200 * 1024]));
         // closed: the reads end
         let start = Instant::now();
@@ -385,7 +491,7 @@ fn slow_silent_and_flooding_clients_cost_the_real_client_and_the_recording_nothi
     });
     std::thread::sleep(Duration::from_millis(300));
     let asked = Instant::now();
-    let mut ws = connect(addr, Some(SUBPROTOCOL)).unwrap();
+    let mut ws = connect(&live, Some(SUBPROTOCOL)).unwrap();
     let info = next_json(&mut ws);
     let waited = asked.elapsed();
     assert_eq!(info["op"], "serverInfo", "{info}");
@@ -419,6 +525,9 @@ fn slow_silent_and_flooding_clients_cost_the_real_client_and_the_recording_nothi
     drop(silent);
     let slow_sent = slow.join().unwrap();
     let flood_closed_after = flood.join().unwrap();
+    let fragments_closed_after = fragments.join().unwrap();
+    let pings_closed_after = pings.join().unwrap();
+    let peak_mib = peak.join().unwrap() / 1024;
     // the MCAP's messages per topic, by log time
     let bytes = std::fs::read(out.join("dlc_72kmh_ampc_dyc.mcap")).unwrap();
     let mut recorded: HashMap<String, Vec<u64>> = HashMap::new();
@@ -460,11 +569,13 @@ fn slow_silent_and_flooding_clients_cost_the_real_client_and_the_recording_nothi
         .find(|l| l.contains("live view"))
         .unwrap_or("");
     eprintln!(
-        "REPORT live view under abuse: real client in after {:.0} ms; {compared} messages on {} channels equal to the MCAP's ({before} before its first message at {:.2} s); slow client sent {slow_sent} bytes before it was closed; flooding client closed after {:.0} ms; {live_line}",
+        "REPORT live view under abuse: real client in after {:.0} ms; {compared} messages on {} channels equal to the MCAP's ({before} before its first message at {:.2} s); slow client sent {slow_sent} bytes before it was closed; closed after: 200 KiB frame {:.0} ms, endless fragments {:.0} ms, ping flood {:.0} ms; supervisor peak RSS {peak_mib} MiB; {live_line}",
         waited.as_secs_f64() * 1e3,
         recorded.len(),
         from as f64 * 1e-9,
         flood_closed_after.as_secs_f64() * 1e3,
+        fragments_closed_after.as_secs_f64() * 1e3,
+        pings_closed_after.as_secs_f64() * 1e3,
     );
     assert!(
         waited < Duration::from_secs(1),
@@ -487,8 +598,12 @@ fn slow_silent_and_flooding_clients_cost_the_real_client_and_the_recording_nothi
         !stdout.contains("INCOMPLETE") && !stdout.contains("lost"),
         "{stdout}"
     );
+    for after in [fragments_closed_after, pings_closed_after] {
+        assert!(after < Duration::from_secs(5), "{after:?}");
+    }
+    assert!(peak_mib < 200, "supervisor peak RSS {peak_mib} MiB");
     assert!(
-        live_line.contains("closed 1 (frame over 64 KiB)"),
+        live_line.contains("closed 2 (message over 64 KiB), 1 (flooding)"),
         "{live_line}"
     );
     let timed_out: u64 = live_line

@@ -26,7 +26,7 @@ pub enum ReadError {
 
 /// Open `path` for reading: without blocking on a FIFO, and only if it is a regular file.
 pub fn open(path: &Path) -> Result<File, ReadError> {
-    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    use std::os::unix::fs::OpenOptionsExt;
     let io = |cause| ReadError::Io {
         file: path.to_path_buf(),
         cause,
@@ -40,23 +40,35 @@ pub fn open(path: &Path) -> Result<File, ReadError> {
     if kind.is_file() {
         return Ok(file);
     }
-    let kind = match () {
+    Err(ReadError::NotRegular {
+        file: path.to_path_buf(),
+        kind: kind_of(kind),
+    })
+}
+
+/// What a file that is not a regular one is, in words.
+pub(crate) fn kind_of(kind: std::fs::FileType) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    match () {
         _ if kind.is_dir() => "a folder",
         _ if kind.is_char_device() => "a character device",
         _ if kind.is_block_device() => "a block device",
         _ if kind.is_fifo() => "a FIFO",
         _ if kind.is_socket() => "a socket",
         _ => "not a file",
-    };
-    Err(ReadError::NotRegular {
-        file: path.to_path_buf(),
-        kind,
-    })
+    }
 }
 
 /// The whole of `path`, at most `limit` bytes (a larger file is refused, not cut).
 pub fn read(path: &Path, limit: u64) -> Result<Vec<u8>, ReadError> {
     let file = open(path)?;
+    // a file already over the limit is refused before a byte of it is read
+    if file.metadata().is_ok_and(|m| m.len() > limit) {
+        return Err(ReadError::TooLarge {
+            file: path.to_path_buf(),
+            limit,
+        });
+    }
     let mut bytes = Vec::new();
     file.take(limit.saturating_add(1))
         .read_to_end(&mut bytes)

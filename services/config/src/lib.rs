@@ -6,6 +6,7 @@
 
 pub mod bounded;
 pub mod embedded;
+pub mod output;
 
 use std::path::{Path, PathBuf};
 

@@ -125,12 +125,12 @@ impl<T: Send + 'static> LogWriter<T> {
 }
 
 fn open_file(path: &Path, open: Open) -> std::io::Result<std::fs::File> {
-    std::fs::File::options()
-        .create(true)
-        .write(true)
-        .append(open == Open::Append)
-        .truncate(open == Open::Truncate)
-        .open(path)
+    use ddev_vehicle::config::output;
+    let open = match open {
+        Open::Append => output::Open::Append,
+        Open::Truncate => output::Open::Truncate,
+    };
+    output::create(path, open)
 }
 
 /// The writer thread: batch what is queued, one write per batch; the first error is logged

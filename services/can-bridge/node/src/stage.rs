@@ -201,7 +201,7 @@ impl Stage for BridgeStage {
             None => Vec::new(),
         };
         // an observer's file: a failure is reported, not an exit (the summary must not be lost)
-        let latency_written = match std::fs::write(
+        let latency_written = match ddev_vehicle::config::output::write(
             &spec.latency_json,
             serde_json::to_string_pretty(&self.latency.report()).unwrap_or_default(),
         ) {

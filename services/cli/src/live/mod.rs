@@ -10,6 +10,9 @@
 //!   nobody else anything) and never waits.
 //! - The SDK's server runs on a thread of its own at the lowest CPU priority; the
 //!   [`gate`] in front of it bounds what a client can do before and after its handshake.
+//! - The address alone does not let a client in: the URL printed at the start carries a
+//!   random token (`ws://ADDR/?token=…`) that the gate checks, so another user of the
+//!   computer, who can reach any loopback port, cannot watch the run.
 //! - Read-only: no capability is offered; the SDK answers an unknown channel, a frame it
 //!   cannot parse and any client operation with a `status` message.
 
@@ -37,6 +40,8 @@ pub struct LiveChannel {
 pub struct LiveStats {
     pub clients: u64,
     pub refused: u64,
+    pub refused_token: u64,
+    pub closed_flooding: u64,
     pub handshake_timeouts: u64,
     pub closed_oversize: u64,
     pub closed_stalled: u64,
@@ -47,23 +52,61 @@ impl std::fmt::Display for LiveStats {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} connection(s) to {} channel(s); refused {} (full), {} handshake(s) timed out, closed {} (frame over 64 KiB), {} (stalled)",
+            "{} connection(s) to {} channel(s); refused {} (full), {} (no token), {} handshake(s) timed out, closed {} (message over 64 KiB), {} (flooding), {} (stalled)",
             self.clients,
             self.channels,
             self.refused,
+            self.refused_token,
             self.handshake_timeouts,
             self.closed_oversize,
+            self.closed_flooding,
             self.closed_stalled
         )
     }
 }
 
-/// The listening socket, bound before any node starts (a taken port is an error up front).
-pub fn bind(addr: SocketAddr) -> anyhow::Result<TcpListener> {
-    let listener = TcpListener::bind(addr)
+/// The live view's listening socket, bound before any node starts (a taken port is an
+/// error up front), and the token a client must give.
+pub struct LiveListener {
+    socket: TcpListener,
+    token: String,
+}
+
+impl LiveListener {
+    /// The URL to open in Foxglove.
+    pub fn url(&self) -> anyhow::Result<String> {
+        Ok(format!(
+            "ws://{}/?token={}",
+            self.socket.local_addr()?,
+            self.token
+        ))
+    }
+
+    pub fn try_clone(&self) -> anyhow::Result<Self> {
+        Ok(Self {
+            socket: self.socket.try_clone().context("the live view's socket")?,
+            token: self.token.clone(),
+        })
+    }
+}
+
+pub fn bind(addr: SocketAddr) -> anyhow::Result<LiveListener> {
+    let socket = TcpListener::bind(addr)
         .map_err(|e| anyhow::anyhow!("--foxglove {addr}: cannot listen: {e}"))?;
-    listener.set_nonblocking(true)?;
-    Ok(listener)
+    socket.set_nonblocking(true)?;
+    Ok(LiveListener {
+        socket,
+        token: token()?,
+    })
+}
+
+/// 128 random bits as 32 hex digits.
+fn token() -> anyhow::Result<String> {
+    let mut bytes = [0u8; 16];
+    // SAFETY: getrandom(2) writes at most `len` bytes into the buffer we own.
+    let n = unsafe { libc::getrandom(bytes.as_mut_ptr().cast(), bytes.len(), 0) };
+    anyhow::ensure!(n == 16, "no random bytes for the live view's token");
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
 }
 
 pub struct LiveServer {
@@ -77,7 +120,7 @@ pub struct LiveServer {
 
 impl LiveServer {
     /// The SDK's server on loopback, the gate on `listener` in front of it.
-    pub fn new(listener: TcpListener, channels: Vec<LiveChannel>) -> anyhow::Result<Self> {
+    pub fn new(listener: LiveListener, channels: Vec<LiveChannel>) -> anyhow::Result<Self> {
         let ctx = foxglove::Context::new();
         let (port_tx, port_rx) = std::sync::mpsc::channel();
         let (stop_tx, stop_rx) = std::sync::mpsc::channel::<()>();
@@ -101,7 +144,8 @@ impl LiveServer {
                 .with_context(|| format!("the live view's channel {}", c.topic))?;
             open.insert(c.topic, built);
         }
-        let gate = gate::Gate::start(listener, inner).context("the live view's socket")?;
+        let gate = gate::Gate::start(listener.socket, inner, listener.token)
+            .context("the live view's socket")?;
         Ok(Self {
             open,
             gate,
@@ -133,6 +177,8 @@ impl LiveServer {
         LiveStats {
             clients: c.served.load(Ordering::Relaxed),
             refused: c.refused_full.load(Ordering::Relaxed),
+            refused_token: c.refused_token.load(Ordering::Relaxed),
+            closed_flooding: c.closed_flooding.load(Ordering::Relaxed),
             handshake_timeouts: c.handshake_timeouts.load(Ordering::Relaxed),
             closed_oversize: c.closed_oversize.load(Ordering::Relaxed),
             closed_stalled: c.closed_stalled.load(Ordering::Relaxed),

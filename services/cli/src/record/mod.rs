@@ -100,7 +100,7 @@ fn record(args: &Args, spec: &RunSpec) -> anyhow::Result<()> {
         .context("the bridge's Health topic")?;
     let bridge_health = Sub::<Health>::open_drain_only(&node, bridge, 64)?;
     let taps = taps::open(&node, &[bridge.name], spec.sensors_over_bus())?;
-    let serving = live.as_ref().and_then(|l| l.local_addr().ok());
+    let serving = live.as_ref().and_then(|l| l.url().ok());
     let live = live
         .as_ref()
         .map(|l| derived::live_server(l, &spec))
@@ -114,7 +114,7 @@ fn record(args: &Args, spec: &RunSpec) -> anyhow::Result<()> {
         limits.max_file_mib,
         limits.max_total_mib,
         limits.min_free_mib,
-        serving.map_or(String::new(), |a| format!("; live view on ws://{a}")),
+        serving.map_or(String::new(), |a| format!("; live view on {a}")),
     );
     let beat = Arc::new(Heartbeat::default());
     sd::start_watchdog("recorder", beat.clone());

@@ -54,9 +54,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     ddev_runtime::signals::install();
     let rec = Recording::read(&args.file)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create", args.out.display()))?;
-    let dir = std::fs::canonicalize(&args.out)?;
+    // SAFETY: umask(2) has no preconditions; what the replay writes is private as a run's is.
+    unsafe { libc::umask(0o027) };
+    let dir = crate::run::out_dir::prepare(&args.out, 0o027)?;
     let _lock = crate::run::lock_out_dir(&dir)?;
     // the replay's iceoryx2 files: a folder of its own, removed when it ends
     let folder = ddev_runtime::ports::root::RunFolder::new()?;

@@ -31,11 +31,10 @@ pub fn write_bridge_health(out: &mut RecordSink, topic: &'static Topic, h: Healt
 /// The live view on `listener`: the topics that have a producer in the run `spec` describes
 /// (a node of its topology, or the recorder) and the two derived channels.
 pub fn live_server(
-    listener: &std::net::TcpListener,
+    listener: &crate::live::LiveListener,
     spec: &ddev_runtime::RunSpec,
 ) -> anyhow::Result<LiveServer> {
-    use anyhow::Context;
-    let listener = listener.try_clone().context("the live view's socket")?;
+    let listener = listener.try_clone()?;
     let on_bus = spec.sensors_over_bus();
     let runs = |t: &Topic| {
         let producer = t.as_published(on_bus).producer;

@@ -8,9 +8,11 @@
 mod csv_out;
 pub mod derived;
 pub mod mcap_run;
+pub mod out_dir;
 mod recorder;
 mod report;
 mod report_json;
+mod seal;
 mod spec;
 pub mod taps;
 mod tick_row;
@@ -21,7 +23,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use ddev_runtime::RunSpec;
 use ddev_runtime::spec::{Crash, Delay, NODES};
 
@@ -124,10 +125,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // everything the run and its nodes (who inherit it) create
     // SAFETY: umask(2) has no preconditions.
     unsafe { libc::umask(args.umask as libc::mode_t) };
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create", args.out.display()))?;
-    let dir = std::fs::canonicalize(&args.out)?;
-    restrict(&dir, args.umask);
+    let dir = out_dir::prepare(&args.out, args.umask)?;
     let _lock = lock_out_dir(&dir)?;
     // what runs killed before they could clean up left (never a live run's folder)
     let reclaimed = ddev_runtime::ports::root::reclaim_dead_runs();
@@ -143,25 +141,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     run_in(args, &dir, &prefix, folder.path())
 }
 
-/// A folder of ours made before this run (an earlier run's), and what it holds, take the
-/// run's mask too (a file written anew keeps the mode it had).
-fn restrict(dir: &Path, umask: u32) {
-    use std::os::unix::fs::{MetadataExt, PermissionsExt};
-    // SAFETY: getuid(2) has no preconditions.
-    let me = unsafe { libc::getuid() };
-    let entries = std::fs::read_dir(dir).into_iter().flatten().flatten();
-    for path in std::iter::once(dir.to_path_buf()).chain(entries.map(|e| e.path())) {
-        // not through a link: only what is ours, here
-        if let Ok(m) = std::fs::symlink_metadata(&path)
-            && m.uid() == me
-            && !m.file_type().is_symlink()
-        {
-            let mode = (m.mode() & 0o7777) & !umask;
-            let _ = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode));
-        }
-    }
-}
-
 fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow::Result<()> {
     let (mut spec, setup) = spec::build(args, dir, prefix)?;
     spec.iceoryx2_root = Some(iceoryx2_root.to_path_buf());
@@ -174,12 +153,13 @@ fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow
     let live = args.foxglove.map(crate::live::bind).transpose()?;
     if let Some(l) = &live {
         ddev_runtime::errln!(
-            "ddev run: live view on ws://{} (Foxglove WebSocket; layout configs/foxglove/dlc.json)",
-            l.local_addr()?
+            "ddev run: live view on {} (Foxglove WebSocket; layout configs/foxglove/dlc.json)",
+            l.url()?
         );
     }
+    let (sealed, node_spec) = seal::Sealed::of(&spec)?;
     let last_checkpoint = LastCheckpoint::default();
-    let mut sup = start_controllers(&spec, &spec_path, dir, &last_checkpoint)?;
+    let mut sup = start_controllers(&spec, &sealed, dir, &last_checkpoint)?;
     // the recorder's subscriptions exist before the plant starts the first tick
     let stop = Arc::new(AtomicBool::new(false));
     let recorder = spawn_recorder(RecordJob {
@@ -188,7 +168,8 @@ fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow
         csv_path: csv_path.clone(),
         mcap_path: (!args.no_mcap).then(|| mcap_path.clone()),
         live,
-        attachments: mcap_run::config_files(&spec, &spec_path, "ddev run"),
+        // what the nodes read: the sealed copies
+        attachments: mcap_run::config_files(&node_spec, &spec_path, "ddev run"),
         identity: mcap_run::identity(&spec, &label),
         stop: stop.clone(),
         last_checkpoint,
@@ -309,11 +290,18 @@ fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow
 /// continues from its last checkpoint (the simulated world waits).
 fn start_controllers(
     spec: &RunSpec,
-    spec_path: &Path,
+    sealed: &seal::Sealed,
     dir: &Path,
     last_checkpoint: &LastCheckpoint,
 ) -> anyhow::Result<Supervisor> {
-    let mut sup = Supervisor::new(spec_path, dir, spec.topology.supervision, !spec.lockstep())?;
+    let mut sup = Supervisor::new(
+        sealed.spec_path(),
+        dir,
+        spec.topology.supervision,
+        !spec.lockstep(),
+    )?;
+    let names = sealed.names();
+    sup.explain_with(move |line| names.name_files(line));
     if let Some(path) = spec.plant_checkpoint.clone() {
         let last_checkpoint = last_checkpoint.clone();
         sup.before_restart(move |name| {

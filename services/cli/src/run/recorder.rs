@@ -70,7 +70,7 @@ pub struct RecordJob {
     /// None: `--no-mcap`.
     pub mcap_path: Option<PathBuf>,
     /// `--foxglove`: the live view's listening socket.
-    pub live: Option<std::net::TcpListener>,
+    pub live: Option<crate::live::LiveListener>,
     /// What the MCAP file begins with (a crash leaves them in it): the run's files by role,
     /// and its identity.
     pub attachments: Vec<(String, Vec<u8>)>,

@@ -9,6 +9,7 @@ use ddev_runtime::spec::NODES;
 use ddev_runtime::{RunSpec, Topology};
 use ddev_sim::SimSetup;
 use ddev_vehicle::StateSource;
+use ddev_vehicle::config::output;
 
 use super::Args;
 use crate::embedded;
@@ -103,10 +104,12 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
 /// cycle files, iceoryx2's CLI config with the run's prefix, and the spec as `run.toml`
 /// (returned), which every node reads.
 pub fn prepare_out_dir(spec: &mut RunSpec, dir: &Path) -> anyhow::Result<PathBuf> {
-    std::fs::write(&spec.deadline_log, "")?;
+    output::write(&spec.deadline_log, "")
+        .with_context(|| format!("{}: cannot write", spec.deadline_log.display()))?;
     // this process is the supervisor (and its recorder the producer of the derived topics)
     spec.trust_publishers(std::process::id() as i32);
-    std::fs::create_dir_all(&spec.cycles_dir)?;
+    std::fs::create_dir_all(&spec.cycles_dir)
+        .with_context(|| format!("{}: cannot create", spec.cycles_dir.display()))?;
     let _ = std::fs::remove_file(&spec.latency_json);
     for name in NODES {
         let _ = std::fs::remove_file(dir.join(format!("{name}.log")));
@@ -114,18 +117,22 @@ pub fn prepare_out_dir(spec: &mut RunSpec, dir: &Path) -> anyhow::Result<PathBuf
     }
     // iceoryx2's own CLI reads ./config/iceoryx2.toml: with the run's prefix in it,
     // `cd <out> && iox2 service list` shows this run's topics
-    std::fs::create_dir_all(dir.join("config"))?;
+    std::fs::create_dir_all(dir.join("config"))
+        .with_context(|| format!("{}: cannot create", dir.join("config").display()))?;
     let root = spec
         .iceoryx2_root
         .as_ref()
         .map(|r| format!("root-path = \"{}/\"\n", r.display()))
         .unwrap_or_default();
-    std::fs::write(
-        dir.join("config/iceoryx2.toml"),
+    let iox2_config = dir.join("config/iceoryx2.toml");
+    output::write(
+        &iox2_config,
         format!("[global]\nprefix = \"{}\"\n{root}", spec.prefix),
-    )?;
+    )
+    .with_context(|| format!("{}: cannot write", iox2_config.display()))?;
     let spec_path = dir.join("run.toml");
-    std::fs::write(&spec_path, toml::to_string(&spec)?)?;
+    output::write(&spec_path, toml::to_string(&spec)?)
+        .with_context(|| format!("{}: cannot write", spec_path.display()))?;
     Ok(spec_path)
 }
 
@@ -140,7 +147,7 @@ fn materialise(
     }
     let name = Path::new(default.0).file_name().context("embedded name")?;
     let target = dir.join(name);
-    std::fs::write(&target, default.1)
+    output::write(&target, default.1)
         .with_context(|| format!("{}: cannot write", target.display()))?;
     Ok(target)
 }
@@ -162,7 +169,7 @@ fn scenario_file(dir: &Path, args: &Args) -> anyhow::Result<PathBuf> {
     );
     text.extend(faults);
     let target = dir.join("scenario_with_faults.toml");
-    std::fs::write(&target, text).with_context(|| format!("{}: cannot write", target.display()))?;
+    output::write(&target, text).with_context(|| format!("{}: cannot write", target.display()))?;
     Ok(target)
 }
 
@@ -201,14 +208,23 @@ fn run_ticks(duration_s: f64, period_s: f64, flag: bool) -> anyhow::Result<u64> 
 pub fn lock_out_dir(dir: &Path) -> anyhow::Result<std::fs::File> {
     use std::io::{Read, Seek, Write};
     use std::os::fd::AsRawFd;
+    use std::os::unix::fs::OpenOptionsExt;
     let path = dir.join(".lock");
+    let named = |e: std::io::Error| anyhow::anyhow!("{}: {e}", path.display());
     let mut f = std::fs::File::options()
         .create(true)
         .truncate(false)
         .read(true)
         .write(true)
+        .custom_flags(libc::O_NONBLOCK | libc::O_NOFOLLOW)
         .open(&path)
-        .with_context(|| format!("{}: cannot open", path.display()))?;
+        .map_err(named)?;
+    if !f.metadata().map_err(named)?.is_file() {
+        anyhow::bail!(
+            "{}: not a regular file; remove it (ddev run keeps its lock there)",
+            path.display()
+        );
+    }
     // SAFETY: flock(2) on a file descriptor we own.
     if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
         let mut holder = String::new();
@@ -219,8 +235,8 @@ pub fn lock_out_dir(dir: &Path) -> anyhow::Result<std::fs::File> {
             holder.trim()
         );
     }
-    f.set_len(0)?;
-    f.rewind()?;
-    write!(f, "{}", std::process::id())?;
+    f.set_len(0).map_err(named)?;
+    f.rewind().map_err(named)?;
+    write!(f, "{}", std::process::id()).map_err(named)?;
     Ok(f)
 }

@@ -52,6 +52,8 @@ pub struct Supervisor {
     /// Called with a node's name before it is restarted (the plant's checkpoint is written
     /// there); a plant is restarted only when this is set.
     before_restart: Option<BeforeRestart>,
+    /// A node's error line with the paths of sealed files put back as the files they were.
+    explain: Box<dyn Fn(&str) -> String>,
 }
 
 /// What runs before a node's restart (given its name).
@@ -98,7 +100,14 @@ impl Supervisor {
             procs: Vec::new(),
             events: Vec::new(),
             before_restart: None,
+            explain: Box::new(str::to_string),
         })
+    }
+
+    /// Put `f` to a node's error line before it is shown (it names sealed files as the
+    /// files they were read from).
+    pub fn explain_with(&mut self, f: impl Fn(&str) -> String + 'static) {
+        self.explain = Box::new(f);
     }
 
     /// Run `f(name)` before each restart; with it, a failed plant is restarted too.

@@ -3,7 +3,6 @@
 //! last line of its log). Being the supervisor's child started as `node <name>` is what makes
 //! it the producer of its topics to the other nodes (`ddev_runtime::identity`).
 
-use std::fs::File;
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
@@ -21,12 +20,12 @@ impl Supervisor {
         incarnation: u32,
     ) -> anyhow::Result<(Child, Receiver<String>)> {
         let log = self.logs.join(format!("{name}.log"));
-        let stderr = File::options()
-            .create(true)
-            .append(true)
-            .open(&log)
-            .with_context(|| format!("{}: cannot open", log.display()))?;
-        let mut cmd = Command::new(&self.exe);
+        let stderr =
+            ddev_vehicle::config::output::create(&log, ddev_vehicle::config::output::Open::Append)
+                .with_context(|| format!("{}: cannot open", log.display()))?;
+        // the binary this process runs, even if its file was replaced since (argv[0] as it was)
+        let mut cmd = Command::new("/proc/self/exe");
+        std::os::unix::process::CommandExt::arg0(&mut cmd, &self.exe);
         cmd.args(["node", name, "--spec"])
             .arg(&self.spec_path)
             .env("DDEV_INCARNATION", incarnation.to_string())
@@ -62,7 +61,10 @@ impl Supervisor {
                     if let Some(status) = child.try_wait()? {
                         anyhow::bail!(
                             "node {name} did not start ({status}): {}",
-                            last_line(&log).unwrap_or_else(|| format!("see {}", log.display()))
+                            last_line(&log).map_or_else(
+                                || format!("see {}", log.display()),
+                                |l| (self.explain)(&l)
+                            )
                         );
                     }
                 }
@@ -71,7 +73,10 @@ impl Supervisor {
                     let status = child.wait()?;
                     anyhow::bail!(
                         "node {name} did not start ({status}): {}",
-                        last_line(&log).unwrap_or_else(|| format!("see {}", log.display()))
+                        last_line(&log).map_or_else(
+                            || format!("see {}", log.display()),
+                            |l| (self.explain)(&l)
+                        )
                     );
                 }
             }

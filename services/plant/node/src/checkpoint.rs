@@ -11,7 +11,7 @@ pub fn write(path: &Path, c: &PlantCheckpoint) -> std::io::Result<()> {
         line.push_str(&format!(" {v}"));
     }
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, line + "\n")?;
+    ddev_vehicle::config::output::write(&tmp, line + "\n")?;
     std::fs::rename(tmp, path)
 }
 

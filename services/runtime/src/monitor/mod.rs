@@ -116,14 +116,14 @@ impl Monitor {
             name: name.into(),
             reason: "no health topic for this node".into(),
         })?;
-        let log = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&spec.deadline_log)
-            .map_err(|e| RuntimeError::Node {
-                name: name.into(),
-                reason: format!("{}: {e}", spec.deadline_log.display()),
-            })?;
+        let log = ddev_vehicle::config::output::create(
+            &spec.deadline_log,
+            ddev_vehicle::config::output::Open::Append,
+        )
+        .map_err(|e| RuntimeError::Node {
+            name: name.into(),
+            reason: format!("{}: {e}", spec.deadline_log.display()),
+        })?;
         if let Some(rt) = spec.topology.rt.get(name) {
             crate::rt::apply(name, rt);
         }

@@ -117,25 +117,43 @@ pub fn user_folder() -> Result<PathBuf, RootError> {
 
 /// A new folder for one run, `/dev/shm/ddev-<uid>-<16 random hex digits>` (a name no one can
 /// guess, made with O_EXCL semantics: a folder already there is never taken over), owned by
-/// this process (its owner file).
-pub fn new_run_folder() -> Result<PathBuf, RootError> {
+/// this process: it holds an exclusive lock on the folder's owner file for as long as it
+/// lives (the kernel drops the lock when the process dies, whatever its PID namespace).
+pub fn new_run_folder() -> Result<RunFolder, RootError> {
     loop {
         let dir = Path::new(BASE).join(format!("ddev-{}-{:016x}", uid(), random_u64()));
         match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
             Ok(()) => {
-                let me = std::process::id() as i32;
-                let owner = format!("{me} {}\n", start_ticks(me).unwrap_or(0));
-                std::fs::write(dir.join(OWNER_FILE), owner).map_err(|cause| RootError::Io {
+                let io = |cause| RootError::Io {
                     dir: dir.clone(),
                     cause,
-                })?;
+                };
+                let owner = lock_owner_file(&dir).map_err(io)?;
                 ensure_private(&dir)?;
-                return Ok(dir);
+                return Ok(RunFolder { dir, _owner: owner });
             }
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
             Err(cause) => return Err(RootError::Io { dir, cause }),
         }
     }
+}
+
+/// The owner file of a new run folder, locked, then filled with `pid start_ticks` (for
+/// people: the lock is what tells a live run).
+fn lock_owner_file(dir: &Path) -> std::io::Result<std::fs::File> {
+    use std::io::Write;
+    use std::os::fd::AsRawFd;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(dir.join(OWNER_FILE))?;
+    // SAFETY: flock(2) on a descriptor we own.
+    if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    let me = std::process::id() as i32;
+    write!(f, "{me} {}\n", start_ticks(me).unwrap_or(0))?;
+    Ok(f)
 }
 
 fn random_u64() -> u64 {
@@ -171,27 +189,31 @@ pub fn run_folders() -> Vec<PathBuf> {
     dirs
 }
 
-/// Whether the supervisor that made run folder `dir` still runs (its PID alive with the
-/// same start time). A folder without a readable owner file counts as alive for a minute
-/// after it was made (a run being set up), then as dead.
+/// Whether the supervisor that made run folder `dir` still runs: it holds the lock on the
+/// folder's owner file. A folder whose owner file is missing or empty and not locked is a
+/// run being set up for [`SETUP_GRACE`] after it was made, then a dead one (a run killed in
+/// its first milliseconds).
 pub fn run_is_alive(dir: &Path) -> bool {
-    let owner = crate::identity::read_bounded_text(&dir.join(OWNER_FILE).to_string_lossy(), 256);
-    let parsed = owner.as_deref().and_then(|t| {
-        let mut f = t.split_whitespace();
-        Some((
-            f.next()?.parse::<i32>().ok()?,
-            f.next()?.parse::<u64>().ok()?,
-        ))
-    });
-    match parsed {
-        Some((pid, ticks)) => start_ticks(pid).is_some_and(|t| ticks == 0 || t == ticks),
-        None => std::fs::metadata(dir)
-            .and_then(|m| m.modified())
-            .ok()
-            .and_then(|t| t.elapsed().ok())
-            .is_some_and(|age| age.as_secs() < 60),
+    use std::os::fd::AsRawFd;
+    let owner = dir.join(OWNER_FILE);
+    if let Ok(f) = std::fs::File::open(&owner) {
+        // SAFETY: flock(2) on a descriptor we own (released when it is closed).
+        if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) } != 0 {
+            return true;
+        }
+        if f.metadata().is_ok_and(|m| m.len() > 0) {
+            return false;
+        }
     }
+    std::fs::metadata(dir)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.elapsed().ok())
+        .is_some_and(|age| age < SETUP_GRACE)
 }
+
+/// How long a run folder without a locked owner file counts as being set up.
+pub const SETUP_GRACE: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// Remove the folders of this user's runs whose supervisor is gone (a `kill -9` of `ddev
 /// run` leaves its folder); a live run's folder is never touched. Returns what was removed.
@@ -204,24 +226,27 @@ pub fn reclaim_dead_runs() -> Vec<PathBuf> {
 }
 
 /// A run's folder, removed when dropped (drop it once every node of the run has been reaped
-/// and this process's own nodes are gone).
+/// and this process's own nodes are gone); its owner file stays locked until then.
 #[derive(Debug)]
-pub struct RunFolder(PathBuf);
+pub struct RunFolder {
+    dir: PathBuf,
+    _owner: std::fs::File,
+}
 
 impl RunFolder {
     /// A new folder ([`new_run_folder`]).
     pub fn new() -> Result<Self, RootError> {
-        new_run_folder().map(Self)
+        new_run_folder()
     }
 
     pub fn path(&self) -> &Path {
-        &self.0
+        &self.dir
     }
 }
 
 impl Drop for RunFolder {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+        let _ = std::fs::remove_dir_all(&self.dir);
     }
 }
 
@@ -255,21 +280,47 @@ mod tests {
 
     #[test]
     fn a_run_folder_is_private_owned_and_reclaimed_only_when_its_owner_is_gone() {
-        let dir = new_run_folder().unwrap();
+        let folder = new_run_folder().unwrap();
+        let dir = folder.path().to_path_buf();
         let meta = std::fs::metadata(&dir).unwrap();
         assert_eq!(meta.mode() & 0o777, 0o700);
-        assert!(run_is_alive(&dir), "this process owns it");
+        assert!(run_is_alive(&dir), "this process holds its lock");
         assert!(run_folders().contains(&dir));
         assert!(
             !reclaim_dead_runs().contains(&dir),
             "a live run's folder stays"
         );
         assert!(dir.exists());
-        // a supervisor that is gone: a PID with another start time
-        std::fs::write(dir.join(OWNER_FILE), format!("{} 1\n", std::process::id())).unwrap();
+        drop(folder);
+        assert!(!dir.exists(), "removed with its run");
+        // a folder whose owner file names a process but is not locked: its supervisor is
+        // gone (the kernel drops a lock with the process, whatever its PID namespace)
+        let dead = Path::new(BASE).join(format!("ddev-{}-{:016x}", uid(), random_u64()));
+        std::fs::DirBuilder::new()
+            .mode(0o700)
+            .create(&dead)
+            .unwrap();
+        std::fs::write(dead.join(OWNER_FILE), format!("{} 1\n", std::process::id())).unwrap();
+        assert!(!run_is_alive(&dead));
+        assert!(reclaim_dead_runs().contains(&dead));
+        assert!(!dead.exists());
+    }
+
+    #[test]
+    fn a_folder_killed_in_its_set_up_is_reclaimed_after_the_grace() {
+        let dir = Path::new(BASE).join(format!("ddev-{}-{:016x}", uid(), random_u64()));
+        std::fs::DirBuilder::new().mode(0o700).create(&dir).unwrap();
+        assert!(run_is_alive(&dir), "no owner file yet: being set up");
+        std::fs::write(dir.join(OWNER_FILE), "").unwrap();
+        assert!(run_is_alive(&dir), "an empty owner file, just made");
+        // made before the grace: dead
+        let old = std::time::SystemTime::now() - SETUP_GRACE - std::time::Duration::from_secs(1);
+        std::fs::File::open(&dir)
+            .unwrap()
+            .set_modified(old)
+            .unwrap();
         assert!(!run_is_alive(&dir));
-        assert!(reclaim_dead_runs().contains(&dir));
-        assert!(!dir.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
