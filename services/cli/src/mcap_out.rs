@@ -57,7 +57,7 @@ impl McapOut {
         });
         match writer {
             Ok(w) => out.w = Some(w),
-            Err(e) => out.fail(&e),
+            Err(e) => out.fail_mcap(&e),
         }
         out
     }
@@ -96,6 +96,15 @@ impl McapOut {
         self.errors.fail(e);
     }
 
+    /// A failure of the mcap writer, with the operating system's word for an I/O error (the
+    /// writer's own text for it names none).
+    fn fail_mcap(&mut self, e: &mcap::McapError) {
+        match e {
+            mcap::McapError::Io(io) => self.errors.fail(io),
+            other => self.errors.fail(other),
+        }
+    }
+
     /// A channel by name with its schema (`schema` is called once per type name).
     pub fn channel_named(
         &mut self,
@@ -121,7 +130,7 @@ impl McapOut {
                 Some(id)
             }
             Err(e) => {
-                self.fail(&e);
+                self.fail_mcap(&e);
                 None
             }
         }
@@ -150,7 +159,7 @@ impl McapOut {
         };
         match w.write_to_known_channel(&header, json) {
             Ok(()) => self.messages += 1,
-            Err(e) => self.fail(&e),
+            Err(e) => self.fail_mcap(&e),
         }
     }
 
@@ -165,7 +174,7 @@ impl McapOut {
             data: std::borrow::Cow::Borrowed(data),
         });
         if let Err(e) = r {
-            self.fail(&e);
+            self.fail_mcap(&e);
         }
     }
 
@@ -177,7 +186,7 @@ impl McapOut {
             metadata: entries,
         });
         if let Err(e) = r {
-            self.fail(&e);
+            self.fail_mcap(&e);
         }
     }
 
@@ -195,7 +204,7 @@ impl McapOut {
     pub fn end_chunk(&mut self) {
         let Some(w) = self.w.as_mut() else { return };
         if let Err(e) = w.flush() {
-            self.fail(&e);
+            self.fail_mcap(&e);
         }
     }
 

@@ -189,7 +189,9 @@ fn unpack(header: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, S
     use std::io::Read;
     let size = header.uncompressed_size;
     if size > MAX_CHUNK_BYTES {
-        return Err(format!("{size} bytes unpacked, over the {MAX_CHUNK_BYTES} allowed"));
+        return Err(format!(
+            "{size} bytes unpacked, over the {MAX_CHUNK_BYTES} allowed"
+        ));
     }
     let unpacked = match header.compression.as_str() {
         "" => data.to_vec(),
@@ -203,7 +205,10 @@ fn unpack(header: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, S
         other => return Err(format!("compression {other:?}: not read")),
     };
     if unpacked.len() as u64 != size {
-        return Err(format!("{} bytes unpacked, its header says {size}", unpacked.len()));
+        return Err(format!(
+            "{} bytes unpacked, its header says {size}",
+            unpacked.len()
+        ));
     }
     if header.uncompressed_crc != 0 && crc32fast::hash(&unpacked) != header.uncompressed_crc {
         return Err("its CRC does not match".into());
@@ -373,7 +378,11 @@ mod tests {
             bad[at] ^= 0x5a;
             let s = salvage(&bad).unwrap();
             if s.damaged_chunks == 1 && s.whole {
-                assert!(s.describe().contains("1 damaged chunk(s) skipped"), "{}", s.describe());
+                assert!(
+                    s.describe().contains("1 damaged chunk(s) skipped"),
+                    "{}",
+                    s.describe()
+                );
                 kept_most |= s.messages.len() >= 170;
             }
         }

@@ -228,14 +228,20 @@ fn run_watching_memory(
     )
 }
 
-/// The deadline log a symlink to `/dev/full` (an endless stream of zeros to a reader): the
-/// supervisor does not read it, says which file and why, and stays small.
+/// The deadline log replaced during the run by a symlink to `/dev/full` (an endless stream
+/// of zeros to a reader): the supervisor does not read it, says which file and why, and
+/// stays small. (One there before the run is refused at the start: the run writes its
+/// deadline log anew and writes only to a regular file.)
 #[test]
 fn a_deadline_log_that_never_ends_is_not_read() {
     let (text, _, peak_kib) = run_watching_memory(
         "dlfull",
-        |out| std::os::unix::fs::symlink("/dev/full", out.join("deadline_misses.jsonl")).unwrap(),
         |_| {},
+        |out| {
+            let log = out.join("deadline_misses.jsonl");
+            std::fs::remove_file(&log).unwrap();
+            std::os::unix::fs::symlink("/dev/full", log).unwrap();
+        },
     );
     eprintln!(
         "REPORT deadline log on /dev/full: supervisor peak RSS {} MiB; {}",

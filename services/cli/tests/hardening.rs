@@ -534,11 +534,16 @@ fn a_full_disk_stops_no_control_and_names_the_file() {
         text.contains("dlc_72kmh_ampc.csv: No space left on device"),
         "{text}"
     );
+    // a device where a node's file goes is refused (written only to a regular file), and
+    // counted as every failed write is
     assert!(
-        text.contains("plant_trace.csv: No space left on device"),
+        text.contains("plant_trace.csv: not a regular file (a character device)"),
         "{text}"
     );
-    assert!(text.contains("can.log: No space left on device"), "{text}");
+    assert!(
+        text.contains("can.log: not a regular file (a character device)"),
+        "{text}"
+    );
     assert!(
         common::extra(&text, "plant", "plant_trace_write_failures") >= 99,
         "{text}"
@@ -995,4 +1000,52 @@ fn a_runs_folder_is_private_unless_told_otherwise() {
     );
     std::fs::remove_dir_all(&out).ok();
     std::fs::remove_dir_all(&open).ok();
+}
+
+/// A node stopped (SIGSTOP) across the end of the run: the supervisor continues it with its
+/// SIGTERM, so it stops cleanly, and the run's report is printed whole.
+#[test]
+fn a_node_stopped_across_the_end_of_the_run_stops_cleanly_and_the_report_is_printed() {
+    let (out, p) = (common::out_dir("stopend"), common::prefix("stopend"));
+    let start = std::time::Instant::now();
+    let o = common::ddev_run(
+        &[
+            "configs/deploy/realtime.toml",
+            "--dyc",
+            "--duration",
+            "2",
+            "--fault",
+            "stop:dyc@1.8+5",
+        ],
+        &out,
+        &p,
+    )
+    .output()
+    .unwrap();
+    let took = start.elapsed();
+    let text = common::text(&o);
+    eprintln!(
+        "REPORT dyc stopped across the end: exit {:?} after {:.1} s; {}",
+        o.status.code(),
+        took.as_secs_f64(),
+        text.lines()
+            .find(|l| l.trim_start().starts_with("dyc ") && l.contains(" ticks "))
+            .unwrap_or("(no dyc line)")
+            .trim()
+    );
+    assert!(!text.contains("nodes failed"), "{text}");
+    for node in ["plant", "ampc", "dyc", "allocator", "can-bridge"] {
+        assert!(
+            text.lines()
+                .any(|l| l.trim_start().starts_with(node) && l.contains(" ticks ")),
+            "{node}'s row: {text}"
+        );
+    }
+    assert!(took < std::time::Duration::from_secs(10), "{took:?}");
+    assert!(
+        common::leftovers(&p).is_empty(),
+        "{:?}",
+        common::leftovers(&p)
+    );
+    std::fs::remove_dir_all(&out).ok();
 }

@@ -76,7 +76,11 @@ fn a_folder_another_user_can_change_is_refused_naming_it() {
         assert!(took < Duration::from_secs(5), "{took:?}");
     }
     assert_eq!(std::fs::read_to_string(&canary).unwrap(), "ours");
-    assert_eq!(std::fs::read_dir(&ours).unwrap().count(), 0, "nothing written");
+    assert_eq!(
+        std::fs::read_dir(&ours).unwrap().count(),
+        0,
+        "nothing written"
+    );
     assert!(!open.join("run").join("run.toml").exists());
     std::fs::remove_dir_all(&base).unwrap();
 }
@@ -102,23 +106,55 @@ fn a_fifo_or_a_device_where_the_run_writes_is_named_and_never_waited_for() {
         took.as_secs_f64()
     );
     assert!(!o.status.success(), "{text}");
-    assert!(text.contains("run.toml") && text.contains("a FIFO"), "{text}");
+    assert!(
+        text.contains("run.toml") && text.contains("a FIFO"),
+        "{text}"
+    );
     assert!(took < Duration::from_secs(5), "{took:?}");
-    // the latency table (written by the bridge as it stops) and the recording on /dev/zero:
-    // control runs to the end, the report is printed, both files are named
+    // the latency table made a FIFO during the run (the bridge writes it as it stops; one
+    // there before the run is removed at its start) and the recording on /dev/zero: control
+    // runs to the end, the report is printed, both files are named
     let out = base.join("late");
     std::fs::create_dir_all(&out).unwrap();
-    mkfifo(&out.join("latency.json"));
     std::os::unix::fs::symlink("/dev/zero", out.join("dlc_72kmh_ampc.mcap")).unwrap();
-    let (o, took) = run("outfifo", &out, "2", &[]);
+    let start = Instant::now();
+    let child = common::ddev_run(
+        &["configs/deploy/realtime.toml", "--duration", "2"],
+        &out,
+        &common::prefix("outfifo"),
+    )
+    .stdout(std::process::Stdio::piped())
+    .stderr(std::process::Stdio::piped())
+    .spawn()
+    .unwrap();
+    while !out.join("run.toml").exists() && start.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let _ = std::fs::remove_file(out.join("latency.json"));
+    mkfifo(&out.join("latency.json"));
+    let o = child.wait_with_output().unwrap();
+    let took = start.elapsed();
     let text = common::text(&o);
-    for l in text.lines().filter(|l| l.contains("latency.json") || l.contains(".mcap")) {
+    for l in text
+        .lines()
+        .filter(|l| l.contains("latency.json") || l.contains(".mcap"))
+    {
         eprintln!("REPORT FIFO latency.json, /dev/zero MCAP: {}", l.trim());
     }
     assert!(!text.contains("panicked"), "{text}");
-    assert!(text.contains("can-bridge") && text.contains(" ticks "), "{text}");
-    assert!(text.contains("latency.json"), "{text}");
-    assert!(text.contains("a character device"), "{text}");
+    assert!(
+        text.contains("can-bridge") && text.contains(" ticks "),
+        "{text}"
+    );
+    assert!(
+        text.contains("latency.json: not a regular file (a FIFO)"),
+        "{text}"
+    );
+    assert!(
+        text.contains("dlc_72kmh_ampc.mcap: not a regular file (a character device)"),
+        "{text}"
+    );
     assert!(took < Duration::from_secs(15), "{took:?}");
     std::fs::remove_dir_all(&base).unwrap();
 }
@@ -184,11 +220,16 @@ fn a_config_or_binary_replaced_during_a_restart_is_not_what_the_restarted_node_r
     let text = common::text(&o);
     eprintln!(
         "REPORT dyc.toml replaced during the restart: {}",
-        text.lines().find(|l| l.contains("restarted dyc")).unwrap_or("(no restart line)")
+        text.lines()
+            .find(|l| l.contains("restarted dyc"))
+            .unwrap_or("(no restart line)")
     );
     assert!(o.status.success(), "{text}");
     assert!(text.contains("restarted dyc after it failed"), "{text}");
-    assert!(!text.contains("r_mz"), "the replaced file was not read: {text}");
+    assert!(
+        !text.contains("r_mz"),
+        "the replaced file was not read: {text}"
+    );
     assert_eq!(
         std::fs::read_to_string(out.join("dyc.toml")).unwrap(),
         "r_mz = -1.0\n"
@@ -220,7 +261,13 @@ fn a_config_or_binary_replaced_during_a_restart_is_not_what_the_restarted_node_r
         })
     };
     let o = std::process::Command::new(&exe)
-        .args(["run", "configs/deploy/realtime.toml", "--duration", "3", "--dyc"])
+        .args([
+            "run",
+            "configs/deploy/realtime.toml",
+            "--duration",
+            "3",
+            "--dyc",
+        ])
         .args(["--fault", "kill:dyc@1.0", "--out"])
         .arg(&out)
         .args(["--prefix", &common::prefix("sealedbin")])

@@ -22,14 +22,26 @@ pub enum Open {
 pub fn create_with_mode(path: &Path, open: Open, mode: u32) -> std::io::Result<File> {
     use std::os::unix::fs::OpenOptionsExt;
     use std::os::unix::io::AsRawFd;
-    let file = std::fs::OpenOptions::new()
+    let opened = std::fs::OpenOptions::new()
         .write(true)
         .create(true)
         .append(open == Open::Append)
         // a FIFO is not emptied: the check below refuses it first
         .custom_flags(libc::O_NONBLOCK)
         .mode(mode)
-        .open(path)?;
+        .open(path);
+    let file = match opened {
+        Ok(f) => f,
+        // a FIFO no one reads: opening it without blocking fails with ENXIO
+        Err(e) if e.raw_os_error() == Some(libc::ENXIO) => {
+            let kind = std::fs::metadata(path).map(|m| crate::bounded::kind_of(m.file_type()));
+            return Err(std::io::Error::other(format!(
+                "not a regular file ({}): not written",
+                kind.unwrap_or("not a file")
+            )));
+        }
+        Err(e) => return Err(e),
+    };
     let kind = file.metadata()?.file_type();
     if !kind.is_file() {
         return Err(std::io::Error::other(format!(
@@ -75,7 +87,8 @@ mod tests {
         // SAFETY: mkfifo(3) with a valid C string.
         assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
         // no reader: the open fails at once instead of waiting for one
-        assert!(write(&fifo, b"x").is_err());
+        let e = write(&fifo, b"x").unwrap_err().to_string();
+        assert!(e.contains("a FIFO"), "{e}");
         // a reader there: opened, then refused as a FIFO
         let reader = std::fs::OpenOptions::new()
             .read(true)

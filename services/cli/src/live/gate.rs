@@ -57,8 +57,10 @@ struct Shared {
     clients: AtomicUsize,
     pending: AtomicUsize,
     counts: GateCounts,
-    /// Every open connection (both ends), shut down when the gate closes.
-    open: Mutex<Vec<TcpStream>>,
+    /// Every open connection (both ends, by a number of its own), shut down when the gate
+    /// closes; a connection's are dropped when it ends, which closes its sockets.
+    open: Mutex<Vec<(u64, TcpStream)>>,
+    next_id: AtomicU64,
 }
 
 pub struct Gate {
@@ -78,6 +80,7 @@ impl Gate {
             pending: AtomicUsize::new(0),
             counts: GateCounts::default(),
             open: Mutex::new(Vec::new()),
+            next_id: AtomicU64::new(0),
         });
         let s = shared.clone();
         let acceptor = std::thread::Builder::new()
@@ -100,7 +103,7 @@ impl Gate {
             let _ = a.join();
         }
         if let Ok(open) = self.shared.open.lock() {
-            for s in open.iter() {
+            for (_, s) in open.iter() {
                 let _ = s.shutdown(Shutdown::Both);
             }
         }
@@ -223,10 +226,10 @@ fn pass_on(client: TcpStream, request: &[u8], s: &Arc<Shared>) {
         return;
     };
     s.counts.served.fetch_add(1, Ordering::Relaxed);
+    let id = s.next_id.fetch_add(1, Ordering::Relaxed);
     if let Ok(mut open) = s.open.lock() {
-        open.retain(|c| c.peer_addr().is_ok());
-        open.extend(client.try_clone().ok());
-        open.extend(server.try_clone().ok());
+        open.extend(client.try_clone().ok().map(|c| (id, c)));
+        open.extend(server.try_clone().ok().map(|c| (id, c)));
     }
     let shared = s.clone();
     let down = std::thread::Builder::new()
@@ -237,6 +240,11 @@ fn pass_on(client: TcpStream, request: &[u8], s: &Arc<Shared>) {
     let _ = server.shutdown(Shutdown::Both);
     if let Ok(d) = down {
         let _ = d.join();
+    }
+    // the last handles of this connection: closed (a client still sending gets a reset,
+    // not a full window it waits on)
+    if let Ok(mut open) = s.open.lock() {
+        open.retain(|(i, _)| *i != id);
     }
 }
 

@@ -223,7 +223,8 @@ fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow
     if let Some(e) = failure {
         return Err(e);
     }
-    check_nodes(&sup, dir)?;
+    // a node that ended badly fails the run, after the report of what did run
+    let nodes = check_nodes(&sup, dir);
     let mut recording = recording?;
     if let Some(out) = &mut recording.outputs.mcap {
         mcap_run::finish(out, &spec);
@@ -271,6 +272,7 @@ fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow
             );
         }
     }
+    nodes?;
     if !lost.is_empty() {
         anyhow::bail!(
             "the recording is incomplete ({}); control ran to the end",

@@ -291,8 +291,13 @@ impl Supervisor {
             }
         }
         for p in self.procs.iter().filter(|p| p.exit.is_none()) {
+            // a stopped node (SIGSTOP, a debugger let go) is continued so that it can act
+            // on the SIGTERM and stop cleanly
             // SAFETY: kill(2) on a child we spawned and have not reaped.
-            unsafe { libc::kill(p.child.id() as libc::pid_t, libc::SIGTERM) };
+            unsafe {
+                libc::kill(p.child.id() as libc::pid_t, libc::SIGTERM);
+                libc::kill(p.child.id() as libc::pid_t, libc::SIGCONT);
+            }
         }
         let timeout = Duration::from_millis(self.policy.stop_timeout_ms);
         let deadline = Instant::now() + timeout;
@@ -336,7 +341,10 @@ impl Supervisor {
         self.procs
             .iter()
             .filter(|p| !p.exit.is_some_and(|s| s.success()))
-            .map(|p| p.name.clone())
+            .map(|p| match &p.exit {
+                Some(s) => format!("{} ({s})", p.name),
+                None => format!("{} (not reaped)", p.name),
+            })
             .collect()
     }
 }
