@@ -1049,3 +1049,64 @@ fn a_node_stopped_across_the_end_of_the_run_stops_cleanly_and_the_report_is_prin
     );
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// A run whose supervisor is in a PID namespace of its own (`unshare -pf`, as a container that
+/// shares /dev/shm): its PID there names another process here, yet `ddev clean` beside it
+/// leaves its iceoryx2 folder alone (the supervisor holds the lock on the folder's owner
+/// file), and the run ends well.
+#[test]
+fn ddev_clean_leaves_a_live_run_in_another_pid_namespace_alone() {
+    let (out, p) = (common::out_dir("pidns"), common::prefix("pidns"));
+    let child = Command::new("unshare")
+        .args(["-pf", "--mount-proc"])
+        .arg(env!("CARGO_BIN_EXE_ddev"))
+        .args([
+            "run",
+            "configs/deploy/realtime.toml",
+            "--duration",
+            "3",
+            "--out",
+        ])
+        .arg(&out)
+        .args(["--prefix", &p])
+        .current_dir(common::root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn();
+    let Ok(child) = child else {
+        eprintln!("skipped: no unshare(1)");
+        return;
+    };
+    let start = Instant::now();
+    let folder = loop {
+        let found = ddev_runtime::ports::root::find_prefix(&p, &[]);
+        if let Some(f) = found {
+            break f;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "the run never began"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    let clean = Command::new(env!("CARGO_BIN_EXE_ddev"))
+        .arg("clean")
+        .output()
+        .unwrap();
+    let clean_text = common::text(&clean);
+    let kept = folder.exists();
+    let owner = std::fs::read_to_string(folder.join(".owner")).unwrap_or_default();
+    let o = child.wait_with_output().unwrap();
+    let text = common::text(&o);
+    eprintln!(
+        "REPORT a run in another PID namespace: ddev clean beside it: {}; its folder {} (owner file then: {:?}); run exit {:?}",
+        clean_text.lines().last().unwrap_or("").trim(),
+        if kept { "kept" } else { "REMOVED" },
+        owner.trim(),
+        o.status.code()
+    );
+    assert!(kept, "ddev clean removed a live run's folder: {clean_text}");
+    assert!(o.status.success(), "{text}");
+    std::fs::remove_dir_all(&out).ok();
+}

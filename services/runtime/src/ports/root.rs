@@ -152,7 +152,7 @@ fn lock_owner_file(dir: &Path) -> std::io::Result<std::fs::File> {
         return Err(std::io::Error::last_os_error());
     }
     let me = std::process::id() as i32;
-    write!(f, "{me} {}\n", start_ticks(me).unwrap_or(0))?;
+    writeln!(f, "{me} {}", start_ticks(me).unwrap_or(0))?;
     Ok(f)
 }
 
