@@ -7,9 +7,9 @@
 //! (the next is told 503 and closed) and has at most [`MAX_PENDING`] handshakes open. It
 //! closes a client that sends a message over [`MAX_CLIENT_MESSAGE`] (its fragments added
 //! up), more than [`MAX_FRAMES_PER_S`] frames or [`MAX_BYTES_PER_S`] a second (a flood of
-//! pings makes the server queue a pong for each), and one that has not read what it was
-//! sent for [`STALLED`] (its socket's send buffer is kept small, so that this is the time it
-//! reads nothing, not the time it takes to fill megabytes of kernel buffer).
+//! pings makes the server queue a pong for each), and one that has taken nothing of what it
+//! was sent for [`STALLED`] (counted once the buffers between are full: the gate keeps its
+//! own send buffer small; the client's receive buffer is its kernel's to size).
 //!
 //! Each served client costs two threads that copy its bytes, each pending handshake one; none
 //! of them is the recorder's, so no client can cost the recording a message.
@@ -32,8 +32,9 @@ pub const MAX_FRAMES_PER_S: u64 = 100;
 pub const MAX_BYTES_PER_S: u64 = 256 * 1024;
 /// The window the rates are averaged over (a burst within it is allowed).
 pub const RATE_WINDOW: Duration = Duration::from_secs(2);
-/// The kernel's send buffer for a client (it doubles what it is given).
-const CLIENT_SNDBUF: libc::c_int = 32 * 1024;
+/// The kernel's send buffer for a client (it doubles what it is given): a quarter of a
+/// second of a run's topics, where the kernel would grow it to 4 MiB (seconds of them).
+const CLIENT_SNDBUF: libc::c_int = 128 * 1024;
 /// A client that reads nothing of what it is sent for this long is closed.
 pub const STALLED: Duration = Duration::from_secs(5);
 
@@ -217,8 +218,7 @@ fn pass_on(client: TcpStream, request: &[u8], s: &Arc<Shared>) {
         return;
     };
     let _ = server.set_nodelay(true);
-    small_buffer(&client, libc::SO_SNDBUF);
-    small_buffer(&server, libc::SO_RCVBUF);
+    small_send_buffer(&client);
     if server.write_all(request).is_err() {
         return;
     }
@@ -248,9 +248,9 @@ fn pass_on(client: TcpStream, request: &[u8], s: &Arc<Shared>) {
     }
 }
 
-/// A small kernel buffer on `socket` (`which`: SO_SNDBUF or SO_RCVBUF): a client that stops
-/// reading fills it in a fraction of a second, and the SDK's bounded queue takes over.
-fn small_buffer(socket: &TcpStream, which: libc::c_int) {
+/// A small kernel send buffer on a client's socket: a client that stops reading fills it in
+/// a fraction of a second, and the write timeout then counts the time it reads nothing.
+fn small_send_buffer(socket: &TcpStream) {
     use std::os::fd::AsRawFd;
     let size = CLIENT_SNDBUF;
     // SAFETY: setsockopt(2) on a socket we own, with a c_int of the size given.
@@ -258,7 +258,7 @@ fn small_buffer(socket: &TcpStream, which: libc::c_int) {
         libc::setsockopt(
             socket.as_raw_fd(),
             libc::SOL_SOCKET,
-            which,
+            libc::SO_SNDBUF,
             std::ptr::from_ref(&size).cast(),
             std::mem::size_of::<libc::c_int>() as libc::socklen_t,
         );
