@@ -118,14 +118,22 @@ fn a_killed_run_leaves_nothing_once_the_next_run_or_ddev_clean_has_run() {
         .spawn()
         .unwrap();
         std::thread::sleep(Duration::from_millis(2500));
+        let folder = ddev_runtime::ports::root::find_prefix(&p, &[]);
+        let folder = folder.expect("the run's iceoryx2 folder, with its files, before the kill");
+        assert!(ddev_runtime::ports::root::run_is_alive(&folder));
         // SIGKILL the whole run: supervisor and all five nodes, no chance to clean up
         unsafe { libc::kill(-(child.id() as i32), libc::SIGKILL) };
         child.wait().unwrap();
-        std::thread::sleep(Duration::from_millis(200));
-        assert!(
-            !leftovers(&p).is_empty(),
-            "a SIGKILLed run leaves its files (else this test proves nothing)"
-        );
+        // its files stay, its supervisor's lock is gone (another test's run starting now may
+        // already have reclaimed the folder: any later run does)
+        if folder.exists() {
+            assert!(
+                !ddev_runtime::ports::root::run_is_alive(&folder),
+                "a SIGKILLed run's folder counts as dead"
+            );
+        } else {
+            eprintln!("REPORT the killed run's folder was reclaimed by another run at once");
+        }
         std::fs::remove_dir_all(&out).ok();
         p
     };
