@@ -885,8 +885,10 @@ fn a_restarted_bridge_does_not_step_the_steering() {
         .enumerate()
         .filter_map(|(i, l)| {
             let (_, _, f) = parse_line(l, i + 1).unwrap();
+            // an enabled frame only: a disabled one (the restarted bridge before the ECU has
+            // reported the wheel's angle) the ECU holds against, whatever angle it carries
             match codec.decode_cmd(&f) {
-                Some((CommandKind::Steering, d, _)) => Some(d),
+                Some((CommandKind::Steering, d, true)) => Some(d),
                 _ => None,
             }
         })
