@@ -1,6 +1,5 @@
-//! Observers never stop or slow control (DESIGN.md "Deadlines, health, fail-safe"): a log a
-//! node writes beside its loop (the CAN log, the plant's trace) goes through a bounded queue
-//! to a writer thread. The control thread only copies a record into the queue (no allocation,
+//! Observers never stop or slow control: a log a node writes beside its loop (the CAN log,
+//! the plant's trace) goes through a bounded queue to a writer thread. The control thread only copies a record into the queue (no allocation,
 //! no syscall, never blocks: a full queue drops and counts; lockstep waits instead, losing
 //! nothing); the writer wakes every [`WRITE_PERIOD`] (50 ms), formats the batch and writes it
 //! with one `write`, so a SIGKILL loses at most the last 50 ms. A file that cannot be opened or written (full disk,

@@ -8,7 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use super::NODES;
 
-/// Which clock drives the ticks (DESIGN.md "Two clocks, one code path").
+/// Which clock drives the ticks: lockstep (the plant's tick, deterministic) or realtime (an
+/// absolute periodic timer); the same stages run under both.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Clock {
