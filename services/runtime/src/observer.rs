@@ -1,9 +1,10 @@
-//! Observers never stop or slow control: a log a node writes beside its loop (the CAN log,
-//! the plant's trace) goes through a bounded queue to a writer thread. The control thread only copies a record into the queue (no allocation,
-//! no syscall, never blocks: a full queue drops and counts; lockstep waits instead, losing
-//! nothing); the writer wakes every [`WRITE_PERIOD`] (50 ms), formats the batch and writes it
-//! with one `write`, so a SIGKILL loses at most the last 50 ms. A file that cannot be opened or written (full disk,
-//! `/dev/full`, a read-only folder) is logged once with its path and counted; control goes on.
+//! Observers never stop or slow control: a log a node writes beside its loop (the CAN log, the
+//! plant's trace) goes through a bounded queue to a writer thread. The control thread only
+//! copies a record into the queue (no allocation, no syscall, never blocks: a full queue drops
+//! and counts; lockstep waits instead, losing nothing); the writer wakes every [`WRITE_PERIOD`]
+//! (50 ms), formats the batch and writes it with one `write`, so a SIGKILL loses at most the
+//! last 50 ms. A file that cannot be opened or written (full disk, `/dev/full`, a read-only
+//! folder) is logged once with its path and counted; control goes on.
 
 use std::io::Write;
 use std::path::Path;
