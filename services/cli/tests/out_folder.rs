@@ -159,33 +159,24 @@ fn a_fifo_or_a_device_where_the_run_writes_is_named_and_never_waited_for() {
     std::fs::remove_dir_all(&base).unwrap();
 }
 
-/// The largest |left - right| torque on the bus after `from_s`, from a candump log.
+/// The largest |left - right| torque on the bus after `from_s`, from a candump log decoded
+/// by the DBC's codec.
 fn max_left_right_after(can_log: &Path, from_s: f64) -> f64 {
+    use ddev_can::{CommandKind, VehicleCodec};
+    let codec = VehicleCodec::ddev().unwrap();
     let text = std::fs::read_to_string(can_log).unwrap();
     let mut t0 = None;
     let mut last = [0.0f64; 4];
     let mut worst: f64 = 0.0;
-    for l in text.lines() {
-        let mut f = l.split_whitespace();
-        let (Some(ts), Some(_), Some(frame)) = (f.next(), f.next(), f.next()) else {
-            continue;
-        };
-        let t: f64 = ts.trim_matches(|c| c == '(' || c == ')').parse().unwrap();
+    for (i, l) in text.lines().enumerate() {
+        let (t, _, f) = ddev_can::candump::parse_line(l, i + 1).unwrap();
         let t0 = *t0.get_or_insert(t);
-        let Some((id, data)) = frame.split_once('#') else {
-            continue;
-        };
-        let id = u32::from_str_radix(id, 16).unwrap();
-        if !(0x100..=0x103).contains(&id) || data.len() < 4 {
-            continue;
-        }
-        let raw = i16::from_le_bytes([
-            u8::from_str_radix(&data[0..2], 16).unwrap(),
-            u8::from_str_radix(&data[2..4], 16).unwrap(),
-        ]);
-        last[(id - 0x100) as usize] = f64::from(raw) * 0.1;
-        if t - t0 >= from_s {
-            worst = worst.max(((last[0] + last[2]) - (last[1] + last[3])).abs());
+        if let Some((CommandKind::Torque(w), torque, _)) = codec.decode_cmd(&f) {
+            last[w] = torque;
+            if t - t0 >= from_s {
+                // FL + RL against FR + RR
+                worst = worst.max(((last[0] + last[2]) - (last[1] + last[3])).abs());
+            }
         }
     }
     worst
