@@ -105,7 +105,7 @@ fn record(args: &Args, spec: &RunSpec) -> anyhow::Result<()> {
         .as_ref()
         .map(|l| derived::live_server(l, &spec))
         .transpose()?;
-    let mut sink = RecordSink::spawn_rotating(folder, live);
+    // The opening line comes before the writer starts: its first pause notice follows it.
     ddev_runtime::errln!(
         "ddev record: {} topics of {} into {} (files of {} MiB, {} MiB in all, paused below {} MiB free){}",
         taps.len() + 1,
@@ -116,6 +116,7 @@ fn record(args: &Args, spec: &RunSpec) -> anyhow::Result<()> {
         limits.min_free_mib,
         serving.map_or(String::new(), |a| format!("; live view on {a}")),
     );
+    let mut sink = RecordSink::spawn_rotating(folder, live);
     let beat = Arc::new(Heartbeat::default());
     sd::start_watchdog("recorder", beat.clone());
     sd::notify_ready("recorder");
