@@ -53,16 +53,18 @@ fn the_csv_has_the_documented_columns_and_consistent_rows() {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     assert_eq!(header.len(), 31);
-    // the README documents every column
-    let readme =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
+    // docs/open-loop.md documents every column
+    let doc = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../docs/open-loop.md"
+    ))
+    .unwrap();
     for col in &header {
         let generic = ["_fl", "_fr", "_rl", "_rr"]
             .iter()
             .fold(col.to_string(), |c, w| c.replace(w, "_{fl,fr,rl,rr}"));
-        let documented =
-            readme.contains(&format!("`{col}`")) || readme.contains(&format!("`{generic}`"));
-        assert!(documented, "README documents column {col}");
+        let documented = doc.contains(&format!("`{col}`")) || doc.contains(&format!("`{generic}`"));
+        assert!(documented, "docs/open-loop.md documents column {col}");
     }
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
