@@ -15,7 +15,7 @@ use ddev_vehicle::config::embedded;
 use ddev_vehicle::{Path, SpeedProfile};
 use rayon::prelude::*;
 
-use crate::plot::{Series, line_chart};
+use ddev_plot::{Series, line_chart};
 use crate::shard::{self, Shard};
 use crate::sim::{Controller, VariantArgs};
 

@@ -8,23 +8,16 @@ use clap::{CommandFactory, Parser, Subcommand};
 mod attach;
 mod bench;
 mod clean;
+mod command;
 mod cleanup;
 mod compare;
-mod csv_schema;
 use ddev_vehicle::config::embedded;
 mod explain;
 mod export_fmu;
 mod fault;
 mod limits;
-mod live;
-mod mcap_out;
-mod mcap_salvage;
 mod monitor;
 mod open_loop;
-mod output_errors;
-mod plot;
-mod record;
-mod record_sink;
 mod replay;
 mod replay_can;
 mod run;
@@ -92,10 +85,10 @@ enum Command {
     Clean(clean::Args),
     /// Write a finished, indexed copy of a recording that was never closed (a run killed
     /// before its end): every whole record up to the cut, as `mcap recover` does.
-    Recover(mcap_salvage::RecoverArgs),
+    Recover(command::recover::Args),
     /// The recorder of a deployed stack (unit ddev-recorder.service): every topic into
     /// rotating MCAP files within the disk limits of the spec's `[recording]`, optionally live.
-    Record(record::Args),
+    Record(command::record::Args),
     /// A live view of a running stack: every node's health and the per-hop latency.
     Monitor(monitor::Args),
     /// Drive one node (ampc, dyc, allocator, estimator) with the inputs of a `ddev run`
@@ -142,8 +135,8 @@ fn main() -> ExitCode {
             .render(&mut std::io::stdout())
             .map_err(Into::into),
         Command::Clean(args) => clean::run(&args),
-        Command::Recover(args) => mcap_salvage::recover(&args),
-        Command::Record(args) => record::run(&args),
+        Command::Recover(args) => command::recover::run(&args),
+        Command::Record(args) => command::record::run(&args),
         Command::Monitor(args) => monitor::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::ReplayCan(args) => replay_can::run(&args),

@@ -224,7 +224,7 @@ pub fn run_variant(
     Ok((summary, rows, elapsed))
 }
 
-/// Write `rows` as the CSV of [`crate::csv_schema`] to `path`.
+/// Write `rows` as the CSV of [`ddev_record::csv_schema`] to `path`.
 pub fn write_csv(path: &std::path::Path, rows: &[SimRow]) -> anyhow::Result<()> {
     write_rows(csv_writer(path)?, rows)
 }
@@ -232,13 +232,13 @@ pub fn write_csv(path: &std::path::Path, rows: &[SimRow]) -> anyhow::Result<()> 
 fn csv_writer(path: &std::path::Path) -> anyhow::Result<csv::Writer<std::fs::File>> {
     let mut w = csv::Writer::from_path(path)
         .with_context(|| format!("{}: cannot create", path.display()))?;
-    w.write_record(crate::csv_schema::header())?;
+    w.write_record(ddev_record::csv_schema::header())?;
     Ok(w)
 }
 
 fn write_rows(mut w: csv::Writer<std::fs::File>, rows: &[SimRow]) -> anyhow::Result<()> {
     for r in rows {
-        w.write_record(crate::csv_schema::record(r))?;
+        w.write_record(ddev_record::csv_schema::record(r))?;
     }
     w.flush()?;
     Ok(())
@@ -363,7 +363,7 @@ pub fn print_cones(score: &ddev_vehicle::path::cones::ConeScore) {
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.columns {
-        ddev_runtime::out!("{}", crate::csv_schema::describe());
+        ddev_runtime::out!("{}", ddev_record::csv_schema::describe());
         return Ok(());
     }
     if let Some(f) = args.variant.faults.iter().find(|f| f.needs_processes()) {
@@ -445,7 +445,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         ddev_runtime::outln!(
             "  wheels      first lost at t = {:.2} s (available FL FR RL RR: {})",
             r.plant.state.t_s,
-            crate::csv_schema::wheels_text(r.available_mask)
+            ddev_record::csv_schema::wheels_text(r.available_mask)
         );
     }
     if let Some(p) = csv {

@@ -13,8 +13,8 @@ use ddev_types::{
     VehicleState, WHEEL_TORQUE_CMD,
 };
 
-use crate::mcap_out::{McapOut, schema_json};
-use crate::run::derived::{self, TRACKING, TRACKING_TYPE};
+use ddev_record::mcap_out::{McapOut, schema_json};
+use ddev_record::derived::{self, TRACKING, TRACKING_TYPE};
 
 /// Write `rows` to `path`; the recording's line for the summary, or its error.
 pub fn write(

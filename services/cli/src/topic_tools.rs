@@ -150,8 +150,8 @@ impl PayloadVisitor for Watch<'_> {
 /// their log time; a recording cut short is read up to its cut (said on stderr).
 fn from_file(path: &std::path::Path, name: &str, on: OnSample<'_>) -> anyhow::Result<()> {
     let topic = topic(name)?;
-    let bytes = crate::mcap_salvage::read_file(path)?;
-    let s = crate::mcap_salvage::salvage(&bytes)
+    let bytes = ddev_record::mcap_salvage::read_file(path)?;
+    let s = ddev_record::mcap_salvage::salvage(&bytes)
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     if !s.whole || s.damage.is_some() {
         ddev_runtime::errln!("{}: {}", path.display(), s.describe());

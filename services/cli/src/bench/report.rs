@@ -153,13 +153,13 @@ pub fn write_outputs(runs: &[Measured], out: &Path) -> anyhow::Result<()> {
     let e2e = HOPS.len() - 1;
     let s: Vec<_> = runs
         .iter()
-        .map(|r| crate::plot::Series {
+        .map(|r| ddev_plot::Series {
             label: r.label,
             points: cdf_points(&r.hops[e2e]),
             reference: false,
         })
         .collect();
-    crate::plot::line_chart(
+    ddev_plot::line_chart(
         &png,
         "end-to-end latency, 4 stages + the way back, 100 Hz",
         "latency (µs)",
@@ -263,14 +263,14 @@ pub fn write_hop_figures(cells: &[super::hop::Cell], out: &Path) -> anyhow::Resu
         let s: Vec<_> = cells
             .iter()
             .filter(|c| c.payload == payload && c.subscribers == subs)
-            .map(|c| crate::plot::Series {
+            .map(|c| ddev_plot::Series {
                 label: c.transport,
                 points: cdf_points(&c.ready),
                 reference: false,
             })
             .collect();
         let png = out.join(format!("hop_{payload}B_x{subs}.png"));
-        crate::plot::line_chart(
+        ddev_plot::line_chart(
             &png,
             &format!("one hop, {payload} B to {subs} subscriber(s), 100 Hz, from data ready"),
             "latency (µs)",

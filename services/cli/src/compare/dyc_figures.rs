@@ -8,7 +8,7 @@ use std::path::Path;
 use super::Outcome;
 use super::experiment::Experiment;
 use super::figures::Abscissa;
-use crate::plot::{Figure, Series, draw as draw_figure};
+use ddev_plot::{Figure, Series, draw as draw_figure};
 
 const FILE: &str = "beta_phase_plane.png";
 

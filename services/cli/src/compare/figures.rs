@@ -12,7 +12,7 @@ use ddev_sim::SimRow;
 
 use super::experiment::Experiment;
 use super::{Outcome, dyc_figures};
-use crate::plot::{Figure, Marks, Series, draw as draw_figure};
+use ddev_plot::{Figure, Marks, Series, draw as draw_figure};
 
 /// Which runs a chart needs.
 #[derive(Clone, Copy, PartialEq, Eq)]

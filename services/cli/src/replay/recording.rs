@@ -26,8 +26,8 @@ impl Recording {
     /// the cut).
     pub fn read(path: &Path) -> anyhow::Result<Self> {
         let what = || format!("{}", path.display());
-        let bytes = crate::mcap_salvage::read_file(path)?;
-        let s = crate::mcap_salvage::salvage(&bytes).with_context(what)?;
+        let bytes = ddev_record::mcap_salvage::read_file(path)?;
+        let s = ddev_record::mcap_salvage::salvage(&bytes).with_context(what)?;
         let attachments: HashMap<String, Vec<u8>> = s
             .attachments
             .iter()

@@ -5,17 +5,11 @@
 //! topology), stops everything cleanly, and prints the summary, the per-hop latency and the
 //! deadline misses.
 
-mod csv_out;
-pub mod derived;
-pub mod mcap_run;
 pub mod out_dir;
-mod recorder;
 mod report;
 mod report_json;
 mod seal;
 mod spec;
-pub mod taps;
-mod tick_row;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -29,7 +23,7 @@ use ddev_runtime::spec::{Crash, Delay, NODES};
 use crate::fault::Signal;
 use crate::sim;
 use crate::supervisor::Supervisor;
-use recorder::{LastCheckpoint, RecordJob, Recorder, Recording};
+use ddev_record::run_recorder::{LastCheckpoint, RecordJob, Recorder, Recording};
 
 pub use spec::lock_out_dir;
 
@@ -150,7 +144,7 @@ fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow
     let label = v.label();
     let csv_path = dir.join(format!("{}_{label}.csv", setup.scenario.name));
     let mcap_path = dir.join(format!("{}_{label}.mcap", setup.scenario.name));
-    let live = args.foxglove.map(crate::live::bind).transpose()?;
+    let live = args.foxglove.map(ddev_record::live::bind).transpose()?;
     if let Some(l) = &live {
         ddev_runtime::errln!(
             "ddev run: live view on {} (Foxglove WebSocket; layout configs/foxglove/dlc.json)",
@@ -169,8 +163,8 @@ fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow
         mcap_path: (!args.no_mcap).then(|| mcap_path.clone()),
         live,
         // what the nodes read: the sealed copies
-        attachments: mcap_run::config_files(&node_spec, &spec_path, "ddev run"),
-        identity: mcap_run::identity(&spec, &label),
+        attachments: ddev_record::mcap_run::config_files(&node_spec, &spec_path, "ddev run"),
+        identity: ddev_record::mcap_run::identity(&spec, &label),
         stop: stop.clone(),
         last_checkpoint,
     })?;
@@ -227,7 +221,7 @@ fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow
     let nodes = check_nodes(&sup, dir);
     let mut recording = recording?;
     if let Some(out) = &mut recording.outputs.mcap {
-        mcap_run::finish(out, &spec);
+        ddev_record::mcap_run::finish(out, &spec);
     }
     let (lines, lost) = report::outputs(&spec, &sup, &recording, dir, &csv_path);
     let trace = match &args.trace {

@@ -8,7 +8,7 @@ use ddev_runtime::latency::{HopStats, format_table};
 use ddev_runtime::monitor::DeadlineMiss;
 use ddev_runtime::{Clock, RunSpec};
 
-use super::recorder::Recording;
+use ddev_record::run_recorder::Recording;
 use crate::sim;
 use crate::supervisor::Supervisor;
 

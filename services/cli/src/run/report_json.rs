@@ -7,7 +7,7 @@ use std::path::Path;
 use ddev_runtime::RunSpec;
 use serde_json::{Value, json};
 
-use super::recorder::Recording;
+use ddev_record::run_recorder::Recording;
 use crate::supervisor::Supervisor;
 
 pub struct RunFacts<'a> {

@@ -7,9 +7,6 @@
 //! for it or wakes it), its writer thread at nice 19, and under systemd its own low CPU and
 //! I/O priority on the non-control core.
 
-mod deadline_tail;
-pub mod folder;
-
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -21,28 +18,24 @@ use ddev_runtime::{RunSpec, Sub};
 use ddev_types::{Health, health_topic};
 
 use crate::record_sink::RecordSink;
-use crate::run::derived;
-use crate::run::mcap_run::{DEADLINE_MISS_TYPE, DEADLINE_MISSES};
-use crate::run::taps;
-use deadline_tail::DeadlineTail;
-use folder::Folder;
+use crate::derived;
+use crate::mcap_run::{DEADLINE_MISS_TYPE, DEADLINE_MISSES};
+use crate::taps;
+use crate::deadline_tail::DeadlineTail;
+use crate::folder::Folder;
 
-#[derive(clap::Args)]
-pub struct Args {
+/// What `ddev record` is told: the spec and what overrides its `[recording]`.
+#[derive(Debug, Clone)]
+pub struct RecordOptions {
     /// The run spec of the deployed stack (its prefix, iceoryx2 root and `[recording]`).
-    #[arg(long)]
     pub spec: PathBuf,
     /// Record into this folder instead of `recording.dir`.
-    #[arg(long)]
     pub out: Option<PathBuf>,
     /// Instead of `recording.max_file_mib`: begin the next file past this size, MiB.
-    #[arg(long)]
     pub max_file_mib: Option<f64>,
     /// Instead of `recording.max_total_mib`: delete the oldest files past this total, MiB.
-    #[arg(long)]
     pub max_total_mib: Option<f64>,
     /// Instead of `recording.foxglove`: serve the topics live on this address.
-    #[arg(long, value_name = "ADDR")]
     pub foxglove: Option<String>,
 }
 
@@ -51,7 +44,7 @@ const DRAIN: Duration = Duration::from_millis(10);
 /// Every how many drains the deadline log is read (once a second).
 const TAIL_EVERY: u64 = 100;
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
+pub fn run(args: &RecordOptions) -> anyhow::Result<()> {
     ddev_runtime::telemetry::init_tracing();
     let spec = RunSpec::load(&args.spec)?;
     let r = record(args, &spec);
@@ -60,7 +53,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     r
 }
 
-fn record(args: &Args, spec: &RunSpec) -> anyhow::Result<()> {
+fn record(args: &RecordOptions, spec: &RunSpec) -> anyhow::Result<()> {
     let spec = spec.clone();
     let mut limits = spec.recording.clone().with_context(|| {
         format!(
@@ -90,7 +83,7 @@ fn record(args: &Args, spec: &RunSpec) -> anyhow::Result<()> {
         ("period_ms", spec.period_ms.to_string()),
         ("ddev_version", env!("CARGO_PKG_VERSION").to_string()),
     ];
-    let configs = crate::run::mcap_run::config_files(&spec, &args.spec, "ddev record");
+    let configs = crate::mcap_run::config_files(&spec, &args.spec, "ddev record");
     let folder = Folder::new(&limits, configs, identity)?;
     ddev_runtime::signals::install();
 

@@ -8,22 +8,15 @@ use std::path::Path;
 use std::sync::Once;
 
 use anyhow::Context;
-use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
+mod draw;
+
+use draw::draw_on;
+
 const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-const COLORS: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(90, 90, 90),
-];
 const SIZE: (u32, u32) = (900, 520);
-/// Markers per series (spread so that identical series put theirs in different places).
-const MARKERS: usize = 14;
 
 fn ensure_font() {
     static ONCE: Once = Once::new();
@@ -74,7 +67,7 @@ impl<'a> Figure<'a> {
     }
 
     /// The data's box (x0, x1, y0, y1), padded in y.
-    fn bounds(&self) -> (f64, f64, f64, f64) {
+    pub(crate) fn bounds(&self) -> (f64, f64, f64, f64) {
         let (mut x0, mut x1, mut y0, mut y1) = (
             f64::INFINITY,
             f64::NEG_INFINITY,
@@ -100,7 +93,7 @@ impl<'a> Figure<'a> {
     }
 
     /// The corner whose quarter of the plot holds the fewest points.
-    fn legend_corner(&self) -> SeriesLabelPosition {
+    pub(crate) fn legend_corner(&self) -> SeriesLabelPosition {
         let (x0, x1, y0, y1) = self.bounds();
         let mut count = [0usize; 4]; // UL, UR, LL, LR
         for (x, y) in self.series.iter().flat_map(|s| &s.points) {
@@ -187,171 +180,6 @@ fn downsample(big: &[u8], w: u32, h: u32) -> Vec<u8> {
         }
     }
     out
-}
-
-/// The line, dash and marker of the `i`-th series (colour, pattern and shape all cycle).
-#[derive(Clone, Copy)]
-struct Look {
-    colour: RGBColor,
-    /// 0 solid, 1 dashed, 2 dotted, 3 long dashes.
-    dash: usize,
-    /// 0 circle, 1 triangle, 2 square, 3 cross.
-    marker: usize,
-}
-
-impl Look {
-    fn of(i: usize) -> Self {
-        Self {
-            colour: COLORS[i % COLORS.len()],
-            dash: i % 4,
-            marker: (i / 2 + i) % 4,
-        }
-    }
-}
-
-type DrawResult = Result<(), Box<dyn std::error::Error>>;
-
-fn draw_on<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    fig: &Figure<'_>,
-    s: u32,
-) -> DrawResult
-where
-    DB::ErrorType: 'static,
-{
-    let px = |v: u32| (v * s) as i32;
-    root.fill(&WHITE)?;
-    let (x0, x1, y0, y1) = fig.bounds();
-    let title_size = if fig.title.chars().count() > 80 {
-        16
-    } else {
-        20
-    };
-    let mut chart = ChartBuilder::on(root)
-        .caption(&fig.title, ("sans-serif", px(title_size)))
-        .margin(px(12))
-        .x_label_area_size(px(44))
-        .y_label_area_size(px(70))
-        .build_cartesian_2d(x0..x1, y0..y1)?;
-    chart
-        .configure_mesh()
-        .x_desc(fig.x_label)
-        .y_desc(fig.y_label)
-        .label_style(("sans-serif", px(15)))
-        .axis_desc_style(("sans-serif", px(16)))
-        .light_line_style(RGBColor(235, 235, 235))
-        .bold_line_style(RGBColor(215, 215, 215))
-        .draw()?;
-    for (y, label) in &fig.thresholds {
-        let style = ShapeStyle::from(&RGBColor(120, 120, 120)).stroke_width(s);
-        let anno = chart.draw_series(DashedLineSeries::new(
-            [(x0, *y), (x1, *y)],
-            px(6),
-            px(4),
-            style,
-        ))?;
-        if !label.is_empty() {
-            anno.label(label.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + px(14), y)], style));
-        }
-    }
-    let mut k = 0;
-    for series in &fig.series {
-        let pts = series
-            .points
-            .iter()
-            .copied()
-            .filter(|(x, y)| x.is_finite() && y.is_finite());
-        if series.reference {
-            let style = ShapeStyle::from(&BLACK.mix(0.7)).stroke_width(s);
-            let anno = chart.draw_series(DashedLineSeries::new(pts, px(8), px(5), style))?;
-            if !series.label.is_empty() {
-                anno.label(series.label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + px(14), y)], style));
-            }
-            continue;
-        }
-        let look = Look::of(k);
-        let style = ShapeStyle::from(&look.colour).stroke_width(2 * s);
-        let points: Vec<(f64, f64)> = pts.collect();
-        match look.dash {
-            0 => chart.draw_series(LineSeries::new(points.iter().copied(), style))?,
-            1 => chart.draw_series(DashedLineSeries::new(
-                points.iter().copied(),
-                px(10),
-                px(5),
-                style,
-            ))?,
-            2 => chart.draw_series(DashedLineSeries::new(
-                points.iter().copied(),
-                px(2),
-                px(4),
-                style,
-            ))?,
-            _ => chart.draw_series(DashedLineSeries::new(
-                points.iter().copied(),
-                px(18),
-                px(6),
-                style,
-            ))?,
-        };
-        // markers every len/MARKERS points, offset per series
-        let step = (points.len() / MARKERS).max(1);
-        let offset = (k * step / 3) % step;
-        let marks = points.iter().skip(offset).step_by(step).copied();
-        let (w, r) = (px(14), px(4));
-        let line =
-            move |(x, y)| EmptyElement::at((x, y)) + PathElement::new(vec![(0, 0), (w, 0)], style);
-        let m = ShapeStyle::from(&look.colour).stroke_width(s);
-        let label = series.label;
-        match look.marker {
-            0 => chart
-                .draw_series(marks.map(|p| Circle::new(p, r, m)))?
-                .label(label)
-                .legend(move |c| line(c) + Circle::new((w / 2, 0), r, m)),
-            1 => chart
-                .draw_series(marks.map(|p| TriangleMarker::new(p, r + 1, m)))?
-                .label(label)
-                .legend(move |c| line(c) + TriangleMarker::new((w / 2, 0), r + 1, m)),
-            2 => chart
-                .draw_series(marks.map(|p| Cross::new(p, r, m)))?
-                .label(label)
-                .legend(move |c| line(c) + Cross::new((w / 2, 0), r, m)),
-            _ => chart
-                .draw_series(marks.map(|p| Circle::new(p, r, m.filled())))?
-                .label(label)
-                .legend(move |c| line(c) + Circle::new((w / 2, 0), r, m.filled())),
-        };
-        k += 1;
-    }
-    for m in &fig.marks {
-        let style = ShapeStyle::from(&RGBColor(230, 120, 0)).filled();
-        chart
-            .draw_series(
-                m.points
-                    .iter()
-                    .map(|p| TriangleMarker::new(*p, px(5), style)),
-            )?
-            .label(m.label.as_str())
-            .legend(move |(x, y)| TriangleMarker::new((x + px(10), y), px(5), style));
-    }
-    for (x, y, text) in &fig.notes {
-        chart.draw_series(std::iter::once(Text::new(
-            text.clone(),
-            (*x, *y),
-            ("sans-serif", px(14)).into_font(),
-        )))?;
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font(("sans-serif", px(14)))
-        .legend_area_size(px(22))
-        .margin(px(6))
-        .position(fig.legend_corner())
-        .draw()?;
-    Ok(())
 }
 
 #[cfg(test)]

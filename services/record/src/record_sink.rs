@@ -15,7 +15,7 @@ use ddev_types::{Message, Topic};
 
 use crate::live::{LiveServer, LiveStats};
 use crate::mcap_out::{McapOut, schema_json};
-use crate::record::folder::Folder;
+use crate::folder::Folder;
 
 /// Messages waiting for the writer at most (~20 s of a run's topics).
 const BACKLOG: usize = 1 << 16;
@@ -105,7 +105,7 @@ impl RecordSink {
             file.as_deref().map(|p| {
                 let mut out = McapOut::create(p);
                 for (name, bytes) in &attachments {
-                    out.attach(name, crate::run::mcap_run::media_type(name), bytes);
+                    out.attach(name, crate::mcap_run::media_type(name), bytes);
                 }
                 out.identity(&identity);
                 out

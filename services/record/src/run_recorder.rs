@@ -18,10 +18,10 @@ use ddev_types::{
     VEHICLE_STATE, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd, health_topic,
 };
 
-use super::csv_out::CsvOut;
-use super::derived::{self, TRACKING, TRACKING_TYPE};
-use super::taps::{self, Tap};
-use super::tick_row::{TickMessages, sim_row};
+use crate::csv_out::CsvOut;
+use crate::derived::{self, TRACKING, TRACKING_TYPE};
+use crate::taps::{self, Tap};
+use crate::tick_row::{TickMessages, sim_row};
 use crate::csv_schema::{self, Source};
 use crate::record_sink::{Finished, RecordSink};
 

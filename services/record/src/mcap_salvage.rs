@@ -268,30 +268,19 @@ pub fn write_finished(s: &Salvaged<'_>, out: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `ddev recover FILE [--out COPY]`.
-#[derive(clap::Args)]
-pub struct RecoverArgs {
-    /// The recording (e.g. of a run that was killed before it could close it).
-    pub file: std::path::PathBuf,
-    /// Where the finished copy goes (default: FILE with `.recovered.mcap`).
-    #[arg(long)]
-    pub out: Option<std::path::PathBuf>,
-}
-
-pub fn recover(args: &RecoverArgs) -> anyhow::Result<()> {
-    let bytes = read_file(&args.file)?;
-    let s = salvage(&bytes).with_context(|| args.file.display().to_string())?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| args.file.with_extension("recovered.mcap"));
+/// `ddev recover FILE [--out COPY]`: a finished, indexed copy of `file` at `out` (default:
+/// `file` with `.recovered.mcap`).
+pub fn recover(file: &Path, out: Option<&Path>) -> anyhow::Result<()> {
+    let bytes = read_file(file)?;
+    let s = salvage(&bytes).with_context(|| file.display().to_string())?;
+    let out = out.map_or_else(|| file.with_extension("recovered.mcap"), Path::to_path_buf);
     anyhow::ensure!(
-        out != args.file,
+        out != file,
         "--out {}: the copy must not overwrite the recording",
         out.display()
     );
     write_finished(&s, &out)?;
-    ddev_runtime::outln!("ddev recover: {}: {}", args.file.display(), s.describe());
+    ddev_runtime::outln!("ddev recover: {}: {}", file.display(), s.describe());
     ddev_runtime::outln!("  wrote {} (finished and indexed)", out.display());
     Ok(())
 }
