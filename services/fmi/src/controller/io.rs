@@ -4,7 +4,7 @@
 use ddev_vehicle::{State, Validity};
 
 use crate::table::Var;
-use crate::var;
+use ddev_fmi_host::var;
 
 /// Everything a master can read or write: the inputs of the next step, the parameters fixed
 /// at initialisation and the outputs of the last step.

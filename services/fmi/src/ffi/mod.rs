@@ -20,12 +20,9 @@ pub mod values;
 pub use status::*;
 pub use values::*;
 
-pub type Status = c_int;
-pub const OK: Status = 0;
-pub const WARNING: Status = 1;
-pub const DISCARD: Status = 2;
-pub const ERROR: Status = 3;
-pub const FATAL: Status = 4;
+pub use ddev_fmi_host::fmi2::{
+    CallbackFunctions, DISCARD, ERROR, FATAL, Logger, OK, Status, WARNING,
+};
 
 const CO_SIMULATION: c_int = 1;
 /// fmi2StatusKind
@@ -44,19 +41,6 @@ pub const LOG_CATEGORIES: [(&str, &str); 3] = [
         "life cycle: configuration read, controllers built",
     ),
 ];
-
-type Logger =
-    unsafe extern "C" fn(*mut c_void, *const c_char, Status, *const c_char, *const c_char, ...);
-
-/// fmi2CallbackFunctions.
-#[repr(C)]
-pub struct CallbackFunctions {
-    pub logger: Option<Logger>,
-    pub allocate_memory: *const c_void,
-    pub free_memory: *const c_void,
-    pub step_finished: *const c_void,
-    pub component_environment: *mut c_void,
-}
 
 struct Instance {
     comp: Box<dyn Component>,

@@ -64,7 +64,7 @@ impl<'a> PlantNode<'a> {
         let scenario: Scenario = load_toml(&spec.scenario)?;
         let bridge: BridgeFile = load_toml(&spec.bridge)?;
         // our two-track plant, or the scenario's [plant] fmu
-        let mut plant = ddev_fmi::host::vehicle_model(&spec.vehicle_params()?, &scenario)
+        let mut plant = ddev_fmi_host::vehicle_model(&spec.vehicle_params()?, &scenario)
             .map_err(RuntimeError::build("plant: [plant] fmu"))?;
         let ecus = Ecus::new(
             VehicleCodec::ddev().map_err(RuntimeError::build("plant: the DBC"))?,

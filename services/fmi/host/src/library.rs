@@ -6,7 +6,7 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use super::HostError;
-use crate::ffi::CallbackFunctions;
+use crate::fmi2::CallbackFunctions;
 
 type Instantiate = unsafe extern "C" fn(
     *const c_char,
@@ -25,7 +25,7 @@ type GetReal = unsafe extern "C" fn(*mut c_void, *const c_uint, usize, *mut f64)
 type DoStep = unsafe extern "C" fn(*mut c_void, f64, f64, c_int) -> c_int;
 
 unsafe extern "C" {
-    /// host/logger.c: formats the message, calls [`ddev_fmi2_log_sink`].
+    /// logger.c: formats the message, calls [`ddev_fmi2_log_sink`].
     fn ddev_fmi2_logger(
         env: *mut c_void,
         instance: *const c_char,
@@ -48,7 +48,7 @@ impl Log {
     }
 }
 
-/// Called by host/logger.c with the formatted message.
+/// Called by logger.c with the formatted message.
 ///
 /// # Safety
 /// `env` is the `Log` this host registered; the strings are NUL-terminated or null.
@@ -128,6 +128,69 @@ fn cstring(s: &str) -> CString {
     CString::new(s.replace('\0', "")).unwrap_or_default()
 }
 
+/// The FMI 2.0 functions a host calls, looked up in an open library.
+struct Functions {
+    instantiate: Instantiate,
+    setup: SetupExperiment,
+    enter: Plain,
+    exit: Plain,
+    free_instance: FreeInstance,
+    terminate: Plain,
+    set_real: SetReal,
+    get_real: GetReal,
+    do_step: DoStep,
+}
+
+impl Functions {
+    /// Every function, in the order of the life cycle; `Err` names the first one missing.
+    fn of(handle: *mut c_void) -> Result<Self, &'static str> {
+        macro_rules! sym {
+            ($name:literal, $ty:ty) => {{
+                // SAFETY: `handle` is open; the symbol name is NUL-terminated.
+                let p = unsafe { libc::dlsym(handle, concat!($name, "\0").as_ptr().cast()) };
+                if p.is_null() {
+                    return Err($name);
+                }
+                // SAFETY: an FMI 2.0 library exports this function with this signature.
+                unsafe { std::mem::transmute::<*mut c_void, $ty>(p) }
+            }};
+        }
+        Ok(Self {
+            instantiate: sym!("fmi2Instantiate", Instantiate),
+            setup: sym!("fmi2SetupExperiment", SetupExperiment),
+            enter: sym!("fmi2EnterInitializationMode", Plain),
+            exit: sym!("fmi2ExitInitializationMode", Plain),
+            free_instance: sym!("fmi2FreeInstance", FreeInstance),
+            terminate: sym!("fmi2Terminate", Plain),
+            set_real: sym!("fmi2SetReal", SetReal),
+            get_real: sym!("fmi2GetReal", GetReal),
+            do_step: sym!("fmi2DoStep", DoStep),
+        })
+    }
+}
+
+/// `dlopen` the library at `library` with every function a host calls.
+fn open_library(library: &Path) -> Result<(*mut c_void, Functions), HostError> {
+    let lib_err = |why: String| HostError::Library {
+        path: library.to_path_buf(),
+        why,
+    };
+    let path = cstring(&library.display().to_string());
+    // SAFETY: a NUL-terminated path; the library's initialisers run (it is the FMU's).
+    let handle = unsafe { libc::dlopen(path.as_ptr(), libc::RTLD_NOW | libc::RTLD_LOCAL) };
+    if handle.is_null() {
+        return Err(lib_err(dl_error()));
+    }
+    match Functions::of(handle) {
+        Ok(f) => Ok((handle, f)),
+        Err(name) => {
+            // SAFETY: opened above, nothing of it in use.
+            unsafe { libc::dlclose(handle) };
+            Err(lib_err(format!("no function {name}")))
+        }
+    }
+}
+
 impl Instance {
     /// Load `library`, instantiate the co-simulation model `guid` with `resources`, and run
     /// it through initialisation (start time 0).
@@ -137,45 +200,16 @@ impl Instance {
         resources: &Path,
         name: &str,
     ) -> Result<Self, HostError> {
-        let lib_err = |why: String| HostError::Library {
-            path: library.to_path_buf(),
-            why,
-        };
-        let path = cstring(&library.display().to_string());
-        // SAFETY: a NUL-terminated path; the library's initialisers run (it is the FMU's).
-        let handle = unsafe { libc::dlopen(path.as_ptr(), libc::RTLD_NOW | libc::RTLD_LOCAL) };
-        if handle.is_null() {
-            return Err(lib_err(dl_error()));
-        }
-        let close = |e| {
-            // SAFETY: opened above, nothing of it in use.
-            unsafe { libc::dlclose(handle) };
-            e
-        };
-        macro_rules! sym {
-            ($name:literal, $ty:ty) => {{
-                // SAFETY: `handle` is open; the symbol name is NUL-terminated.
-                let p = unsafe { libc::dlsym(handle, concat!($name, "\0").as_ptr().cast()) };
-                if p.is_null() {
-                    return Err(close(lib_err(format!("no function {}", $name))));
-                }
-                // SAFETY: an FMI 2.0 library exports this function with this signature.
-                unsafe { std::mem::transmute::<*mut c_void, $ty>(p) }
-            }};
-        }
-        let instantiate = sym!("fmi2Instantiate", Instantiate);
-        let setup = sym!("fmi2SetupExperiment", SetupExperiment);
-        let enter = sym!("fmi2EnterInitializationMode", Plain);
-        let exit = sym!("fmi2ExitInitializationMode", Plain);
+        let (handle, f) = open_library(library)?;
         let log = Box::<Log>::default();
         let mut inst = Self {
             handle,
             comp: std::ptr::null_mut(),
-            free_instance: sym!("fmi2FreeInstance", FreeInstance),
-            terminate: sym!("fmi2Terminate", Plain),
-            set_real: sym!("fmi2SetReal", SetReal),
-            get_real: sym!("fmi2GetReal", GetReal),
-            do_step: sym!("fmi2DoStep", DoStep),
+            free_instance: f.free_instance,
+            terminate: f.terminate,
+            set_real: f.set_real,
+            get_real: f.get_real,
+            do_step: f.do_step,
             stepping: false,
             callbacks: Box::new(CallbackFunctions {
                 logger: Some(ddev_fmi2_logger),
@@ -187,33 +221,54 @@ impl Instance {
             }),
             log,
         };
+        inst.instantiate(f.instantiate, name, guid, resources)?;
+        inst.initialise(&f)?;
+        Ok(inst)
+    }
+
+    /// fmi2Instantiate: a co-simulation instance named `name` of the model `guid`, its
+    /// resources at `resources`, the log and the memory callbacks ours.
+    fn instantiate(
+        &mut self,
+        instantiate: Instantiate,
+        name: &str,
+        guid: &str,
+        resources: &Path,
+    ) -> Result<(), HostError> {
         let uri = cstring(&format!("file://{}", resources.display()));
         let (name, guid) = (cstring(name), cstring(guid));
         // SAFETY: FMI 2.0: NUL-terminated strings, callbacks valid while the instance lives.
-        inst.comp = unsafe {
+        self.comp = unsafe {
             instantiate(
                 name.as_ptr(),
                 1,
                 guid.as_ptr(),
                 uri.as_ptr(),
-                &*inst.callbacks,
+                &*self.callbacks,
                 0,
                 0,
             )
         };
-        if inst.comp.is_null() {
-            return Err(inst.refused("fmi2Instantiate", None));
+        if self.comp.is_null() {
+            return Err(self.refused("fmi2Instantiate", None));
         }
+        Ok(())
+    }
+
+    /// Set up the experiment (start time 0, no stop time) and pass initialisation mode.
+    fn initialise(&mut self, f: &Functions) -> Result<(), HostError> {
         // SAFETY: `comp` is a live instance; FMI 2.0 call order.
-        inst.check("fmi2SetupExperiment", unsafe {
-            setup(inst.comp, 0, 0.0, 0.0, 0, 0.0)
+        self.check("fmi2SetupExperiment", unsafe {
+            (f.setup)(self.comp, 0, 0.0, 0.0, 0, 0.0)
         })?;
         // SAFETY: as above.
-        inst.check("fmi2EnterInitializationMode", unsafe { enter(inst.comp) })?;
+        self.check("fmi2EnterInitializationMode", unsafe {
+            (f.enter)(self.comp)
+        })?;
         // SAFETY: as above.
-        inst.check("fmi2ExitInitializationMode", unsafe { exit(inst.comp) })?;
-        inst.stepping = true;
-        Ok(inst)
+        self.check("fmi2ExitInitializationMode", unsafe { (f.exit)(self.comp) })?;
+        self.stepping = true;
+        Ok(())
     }
 
     fn refused(&self, call: &'static str, status: Option<c_int>) -> HostError {

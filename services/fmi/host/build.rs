@@ -1,10 +1,10 @@
 //! The FMI logger callback a host hands to an FMU is C-variadic (printf-style); stable Rust
-//! cannot define one, so `src/host/logger.c` formats the message and passes it to Rust.
+//! cannot define one, so `src/logger.c` formats the message and passes it to Rust.
 
 fn main() {
-    println!("cargo:rerun-if-changed=src/host/logger.c");
+    println!("cargo:rerun-if-changed=src/logger.c");
     cc::Build::new()
-        .file("src/host/logger.c")
+        .file("src/logger.c")
         .warnings(true)
         .compile("ddev_fmi2_logger");
 }

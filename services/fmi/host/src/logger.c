@@ -1,5 +1,5 @@
 /* The FMI 2.0 logger callback for FMUs ddev loads: printf-format the message, hand it to
- * Rust (ddev_fmi2_log_sink in host/library.rs). */
+ * Rust (ddev_fmi2_log_sink in library.rs). */
 #include <stdarg.h>
 #include <stdio.h>
 

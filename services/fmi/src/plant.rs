@@ -11,8 +11,7 @@ use ddev_vehicle::VehicleParams;
 use crate::instance::{FmuError, Model, Stepped, resource};
 use crate::table::Var;
 
-mod io;
-pub use io::{Io, Params, RESOURCE_FILES, VARS};
+pub use ddev_fmi_host::plant::{Io, Params, RESOURCE_FILES, VARS};
 
 /// The plant, built at initialisation.
 pub struct PlantModel {
