@@ -1,58 +1,28 @@
-//! The state estimator's step (issue 9 target: p99 ≤ 20 µs, no allocation), replaying the
+//! The state estimator's step (its target: p99 ≤ 20 µs, no allocation), replaying the
 //! sensor frames of the 72 km/h double lane change (AMPC + DYC, default sensor noise) in
 //! order. Baseline in the same run: one plant tick (10 RK4 steps of the two-track model), the
 //! other model-heavy computation of a simulated tick.
 //!
 //! Prints median/p99/max from per-call timing, then runs criterion on the same step.
 
-use ddev_vehicle::config::Load;
 use std::hint::black_box;
 
 use criterion::Criterion;
-use ddev_benches::{measure, report};
-use ddev_estimator::{Estimator, EstimatorConfig};
+use ddev_benches::{Percentiles, closed_loop_setup, measure, report};
+use ddev_estimator::Estimator;
 use ddev_plant::{Commands, Plant};
-use ddev_sim::{SimSetup, Simulation};
+use ddev_sim::{SimRow, SimSetup, Simulation};
 use ddev_vehicle::SensorFrame;
 
 fn main() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
-    let load = || -> Result<SimSetup, Box<dyn std::error::Error>> {
-        Ok(SimSetup {
-            params: ddev_vehicle::VehicleParams::paper()?,
-            scenario: ddev_plant::Scenario::load(&root.join("scenarios/dlc_72kmh.toml"))?,
-            mpc: ddev_ampc::MpcConfig::load(&root.join("controllers/ampc.toml"))?,
-            dyc: ddev_dyc::DycConfig::load(&root.join("controllers/dyc.toml"))?,
-            allocator: Default::default(),
-            bridge: ddev_vehicle::config::load_toml(&root.join("can/bridge.toml"))?,
-            dyc_enabled: true,
-            control_period_s: 0.01,
-            solver_fault_every: 0,
-            state_source: ddev_vehicle::StateSource::Plant,
-            sensor_link: ddev_vehicle::SensorLink::Bus,
-            estimator: EstimatorConfig::load(&root.join("controllers/estimator.toml"))?,
-            mismatch: ddev_sim::Mismatch::default(),
-        })
-    };
-    let setup = match load() {
+    let setup = match closed_loop_setup("dlc_72kmh.toml") {
         Ok(s) => s,
         Err(e) => return eprintln!("{e}"),
     };
     // the run's plant states, as the sensors see them
-    let Ok(mut sim) = Simulation::new(setup.clone()) else {
+    let Some((rows, frames)) = sensor_frames(&setup) else {
         return;
     };
-    let mut rows = Vec::new();
-    sim.run(|r| rows.push(*r));
-    let mut sensors = setup.scenario.sensor_model(0.01);
-    let frames: Vec<SensorFrame> = rows
-        .iter()
-        .map(|r| {
-            let mut f = sensors.sample(&r.plant);
-            f.torque_nm = Some(r.plant.wheels.motor_torque_nm);
-            f
-        })
-        .collect();
     let fresh = Estimator::new(&setup.params, setup.estimator, 0.01);
     let mut est = fresh.clone();
     let n = 40_000;
@@ -65,9 +35,35 @@ fn main() {
         }
         black_box(est.step(black_box(&frames[k]), 0.6));
     });
+    let p = plant_tick_latency(&setup, &rows, n / 4);
+    report("estimator step", e, "plant tick (10 RK4 steps)", p);
+    criterion_runs(&fresh, &frames);
+}
+
+/// The rows of the closed-loop run, and the sensors' frame of each row's plant state with
+/// the inverters' torques.
+fn sensor_frames(setup: &SimSetup) -> Option<(Vec<SimRow>, Vec<SensorFrame>)> {
+    let mut sim = Simulation::new(setup.clone()).ok()?;
+    let mut rows = Vec::new();
+    sim.run(|r| rows.push(*r));
+    let mut sensors = setup.scenario.sensor_model(0.01);
+    let frames = rows
+        .iter()
+        .map(|r| {
+            let mut f = sensors.sample(&r.plant);
+            f.torque_nm = Some(r.plant.wheels.motor_torque_nm);
+            f
+        })
+        .collect();
+    Some((rows, frames))
+}
+
+/// The baseline: one plant tick (outputs, then 10 RK4 steps) with the run's commands, `n`
+/// calls, the plant back at its start whenever the rows start over.
+fn plant_tick_latency(setup: &SimSetup, rows: &[SimRow], n: usize) -> Percentiles {
     let mut plant = Plant::for_scenario(&setup.params, &setup.scenario);
     let plant0 = plant.clone();
-    let p = measure(n / 4, |i| {
+    measure(n, |i| {
         let k = i % rows.len();
         if k == 0 {
             plant = plant0.clone();
@@ -78,9 +74,11 @@ fn main() {
         };
         black_box(plant.outputs(&u));
         plant.advance(&u, 10);
-    });
-    report("estimator step", e, "plant tick (10 RK4 steps)", p);
+    })
+}
 
+/// criterion on the same step.
+fn criterion_runs(fresh: &Estimator, frames: &[SensorFrame]) {
     let mut crit = Criterion::default().configure_from_args();
     let mut g = crit.benchmark_group("estimator");
     let mut k = 0usize;

@@ -58,3 +58,26 @@ impl Lcg {
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
 }
+
+/// The closed loop the benches replay: `scenario` (a file under configs/scenarios) with the
+/// paper's vehicle and the shipped controllers, the DYC on, a 10 ms tick, the plant's state
+/// as the controllers' input and the sensors on the bus.
+pub fn closed_loop_setup(scenario: &str) -> Result<ddev_sim::SimSetup, Box<dyn std::error::Error>> {
+    use ddev_vehicle::config::Load;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    Ok(ddev_sim::SimSetup {
+        params: ddev_vehicle::VehicleParams::paper()?,
+        scenario: ddev_plant::Scenario::load(&root.join("scenarios").join(scenario))?,
+        mpc: ddev_ampc::MpcConfig::load(&root.join("controllers/ampc.toml"))?,
+        dyc: ddev_dyc::DycConfig::load(&root.join("controllers/dyc.toml"))?,
+        allocator: Default::default(),
+        bridge: ddev_vehicle::config::load_toml(&root.join("can/bridge.toml"))?,
+        dyc_enabled: true,
+        control_period_s: 0.01,
+        solver_fault_every: 0,
+        state_source: ddev_vehicle::StateSource::Plant,
+        sensor_link: ddev_vehicle::SensorLink::Bus,
+        estimator: ddev_estimator::EstimatorConfig::load(&root.join("controllers/estimator.toml"))?,
+        mismatch: ddev_sim::Mismatch::default(),
+    })
+}

@@ -58,6 +58,9 @@ fn dyc_inputs(n: usize) -> Vec<DycInput> {
         .collect()
 }
 
+/// Per-call timings of this many calls (a quarter of them for the slower baselines).
+const CALLS: usize = 20_000;
+
 fn main() {
     let Ok(params) = VehicleParams::paper() else {
         return;
@@ -78,9 +81,21 @@ fn main() {
         },
     );
     let ins = inputs(&active, 1000);
-    let n = 20_000;
 
     println!("== lower layer, per-call latency (same run, same inputs)");
+    allocator_latency(&active, &clar, &ins);
+    let Ok(mut dyc) = Dyc::new(&params, dcfg, 0.01) else {
+        return;
+    };
+    let dins = dyc_inputs(1000);
+    dyc_latency(&params, dcfg, &mut dyc, &dins);
+    criterion_runs(&active, &clar, &ins, &mut dyc, &dins);
+}
+
+/// The allocator's active-set solver against clarabel, the whole allocation and the exact
+/// QP alone.
+fn allocator_latency(active: &Allocator, clar: &Allocator, ins: &[AllocationInput]) {
+    let n = CALLS;
     let a = measure(n, |i| {
         black_box(active.allocate(black_box(&ins[i % ins.len()])));
     });
@@ -103,18 +118,19 @@ fn main() {
         "  exact QP only: clarabel",
         ce,
     );
+}
 
-    let Ok(mut dyc) = Dyc::new(&params, dcfg, 0.01) else {
-        return;
-    };
-    let dins = dyc_inputs(1000);
+/// The DYC's step with scheduled gains against the same step designing its LQR every tick,
+/// and against a step whose B1, B2 do not follow μ.
+fn dyc_latency(params: &VehicleParams, dcfg: DycConfig, dyc: &mut Dyc, dins: &[DycInput]) {
+    let n = CALLS;
     let d = measure(n, |i| {
         black_box(dyc.step(black_box(&dins[i % dins.len()])));
     });
     let q = Matrix2::new(dcfg.lqr.q_beta, 0.0, 0.0, dcfg.lqr.q_yaw_rate);
     let fresh = measure(n / 4, |i| {
         // the naive step: design the LQR at this speed, then the same step
-        let m = TwoDof::linear(&params, dins[i % dins.len()].vx_mps);
+        let m = TwoDof::linear(params, dins[i % dins.len()].vx_mps);
         black_box(LqrGains::design(&m.a, &m.b, &m.e, &q, dcfg.lqr.r_mz).ok());
         black_box(dyc.step(black_box(&dins[i % dins.len()])));
     });
@@ -124,10 +140,11 @@ fn main() {
         "DYC step + CARE every tick",
         fresh,
     );
-    // what B1, B2 following μ (issue 19, `design_mu`) costs: the same step with them fixed
+    // what B1, B2 following μ (`design_mu`, the friction-aware DYC) costs: the same step
+    // with them fixed
     let mut fixed_cfg = dcfg;
     fixed_cfg.intervention.design_mu = None;
-    if let Ok(mut fixed) = Dyc::new(&params, fixed_cfg, 0.01) {
+    if let Ok(mut fixed) = Dyc::new(params, fixed_cfg, 0.01) {
         let f = measure(n, |i| {
             black_box(fixed.step(black_box(&dins[i % dins.len()])));
         });
@@ -138,7 +155,16 @@ fn main() {
             f,
         );
     }
+}
 
+/// criterion on the same functions.
+fn criterion_runs(
+    active: &Allocator,
+    clar: &Allocator,
+    ins: &[AllocationInput],
+    dyc: &mut Dyc,
+    dins: &[DycInput],
+) {
     let mut crit = Criterion::default().configure_from_args();
     let mut g = crit.benchmark_group("lower_layer");
     let mut k = 0usize;

@@ -41,8 +41,23 @@ fn escape(s: &str) -> String {
 
 /// The whole document.
 pub fn model_description<M: Model>(e: &Export<M::Io>) -> String {
-    let mut io = e.io.clone();
     let mut x = String::new();
+    write_header::<M>(&mut x, e);
+    write_units(&mut x);
+    write_log_categories(&mut x);
+    let _ = writeln!(
+        x,
+        r#"  <DefaultExperiment startTime="0" stopTime="{}" stepSize="{}"/>"#,
+        e.stop_time_s, e.step_s
+    );
+    let outputs = write_variables::<M>(&mut x, e.io.clone());
+    write_structure(&mut x, &outputs);
+    x
+}
+
+/// The XML declaration, `fmiModelDescription` with the GUID of the model's table, and the
+/// co-simulation capabilities.
+fn write_header<M: Model>(x: &mut String, e: &Export<M::Io>) {
     let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = writeln!(
         x,
@@ -57,6 +72,10 @@ pub fn model_description<M: Model>(e: &Export<M::Io>) -> String {
         x,
         r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="false" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="false" canSerializeFMUstate="false" providesDirectionalDerivative="false"/>"#
     );
+}
+
+/// `UnitDefinitions`: every unit the tables use, in SI base units.
+fn write_units(x: &mut String) {
     x.push_str("  <UnitDefinitions>\n");
     for (name, base) in UNITS {
         let _ = writeln!(
@@ -65,16 +84,22 @@ pub fn model_description<M: Model>(e: &Export<M::Io>) -> String {
             escape(name)
         );
     }
-    x.push_str("  </UnitDefinitions>\n  <LogCategories>\n");
+    x.push_str("  </UnitDefinitions>\n");
+}
+
+/// `LogCategories`: those `fmi2SetDebugLogging` takes.
+fn write_log_categories(x: &mut String) {
+    x.push_str("  <LogCategories>\n");
     for (name, what) in crate::ffi::LOG_CATEGORIES {
         let _ = writeln!(x, r#"    <Category name="{name}" description="{what}"/>"#);
     }
     x.push_str("  </LogCategories>\n");
-    let _ = writeln!(
-        x,
-        r#"  <DefaultExperiment startTime="0" stopTime="{}" stepSize="{}"/>"#,
-        e.stop_time_s, e.step_s
-    );
+}
+
+/// `ModelVariables`: one `ScalarVariable` per row of the table, value reference = index, the
+/// start values of inputs and parameters read from `io`. Returns the outputs' indices (from
+/// 1, as `ModelStructure` counts).
+fn write_variables<M: Model>(x: &mut String, mut io: M::Io) -> Vec<usize> {
     x.push_str("  <ModelVariables>\n");
     let mut outputs = Vec::new();
     for (vr, v) in M::vars().iter().enumerate() {
@@ -110,16 +135,21 @@ pub fn model_description<M: Model>(e: &Export<M::Io>) -> String {
         let _ = writeln!(x, "      <{}{unit}{start}/>", v.access.type_name());
         x.push_str("    </ScalarVariable>\n");
     }
-    x.push_str("  </ModelVariables>\n  <ModelStructure>\n    <Outputs>\n");
-    for i in &outputs {
+    x.push_str("  </ModelVariables>\n");
+    outputs
+}
+
+/// `ModelStructure`: every output is an output and an initial unknown.
+fn write_structure(x: &mut String, outputs: &[usize]) {
+    x.push_str("  <ModelStructure>\n    <Outputs>\n");
+    for i in outputs {
         let _ = writeln!(x, r#"      <Unknown index="{i}"/>"#);
     }
     x.push_str("    </Outputs>\n    <InitialUnknowns>\n");
-    for i in &outputs {
+    for i in outputs {
         let _ = writeln!(x, r#"      <Unknown index="{i}"/>"#);
     }
     x.push_str("    </InitialUnknowns>\n  </ModelStructure>\n</fmiModelDescription>\n");
-    x
 }
 
 /// A start value as the XML writes it (f64 in the shortest form that reads back exactly).

@@ -11,7 +11,7 @@ use crate::table::{AmpcTable, MpcParams, NP_MAX, QY_MIN};
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Schedule {
     /// AMPC: looked up from speed (section 4.2), and from the road's μ when the file has
-    /// tables for other roads (`roads`; issue 19's friction-aware AMPC).
+    /// tables for other roads (`roads`: the friction-aware AMPC).
     Adaptive {
         points: Vec<crate::table::TablePoint>,
         /// The road μ of `points` (default 0.6, the paper's).
@@ -174,6 +174,19 @@ pub struct MpcConfig {
 
 impl Validate for MpcConfig {
     fn validate(&self) -> Result<(), FieldError> {
+        self.check_horizon_and_limits()?;
+        self.check_solver()?;
+        match &self.schedule {
+            Schedule::Adaptive { points, mu, roads } => check_adaptive(points, *mu, roads),
+            Schedule::Fixed { np, q_y, r_delta } => check_fixed(*np, *q_y, *r_delta, self.nc),
+        }?;
+        self.check_tables_reach_nc()
+    }
+}
+
+impl MpcConfig {
+    /// The sample time, the control horizon, the weights and the constraints' bounds.
+    fn check_horizon_and_limits(&self) -> Result<(), FieldError> {
         check_range("sample_time_s", self.sample_time_s, 0.001, 0.2)?;
         if !(1..=30).contains(&self.nc) {
             return Err(FieldError::new("nc", self.nc, "allowed: [1, 30]"));
@@ -191,6 +204,11 @@ impl Validate for MpcConfig {
                 "allowed: [1, 40]",
             ));
         }
+        Ok(())
+    }
+
+    /// The solver's time limit, tolerance and iteration cap.
+    fn check_solver(&self) -> Result<(), FieldError> {
         check_range("time_limit_fraction", self.time_limit_fraction, 0.0, 1.0)?;
         check_range("solver_tolerance", self.solver_tolerance, 1e-12, 1e-3)?;
         if !(5..=1000).contains(&self.max_iter) {
@@ -200,59 +218,11 @@ impl Validate for MpcConfig {
                 "allowed: [5, 1000]",
             ));
         }
-        match &self.schedule {
-            Schedule::Adaptive { points, mu, roads } => {
-                check_range("schedule.mu", *mu, 0.05, 1.5)?;
-                if roads.len() > ROADS_MAX {
-                    return Err(FieldError::new(
-                        "schedule.roads",
-                        roads.len(),
-                        format!("allowed: at most {ROADS_MAX} tables"),
-                    ));
-                }
-                let mut seen = vec![*mu];
-                for (i, r) in roads.iter().enumerate() {
-                    let field = format!("schedule.roads[{i}]");
-                    check_range("mu", r.mu, 0.05, 1.5).map_err(|e| e.within(&field))?;
-                    if seen.contains(&r.mu) {
-                        return Err(FieldError::new(
-                            format!("{field}.mu"),
-                            r.mu,
-                            "allowed: a μ no other table has",
-                        ));
-                    }
-                    seen.push(r.mu);
-                    AmpcTable {
-                        points: r.points.clone(),
-                    }
-                    .validate()
-                    .map_err(|e| e.within(&field))?;
-                }
-                AmpcTable {
-                    points: points.clone(),
-                }
-                .validate()
-                .map_err(|e| e.within("schedule"))
-            }
-            Schedule::Fixed { np, q_y, r_delta } => {
-                if !(1..=NP_MAX).contains(np) {
-                    return Err(FieldError::new(
-                        "schedule.np",
-                        np,
-                        format!("allowed: [1, {NP_MAX}]"),
-                    ));
-                }
-                if *np < self.nc {
-                    return Err(FieldError::new(
-                        "schedule.np",
-                        np,
-                        format!("allowed: >= nc ({})", self.nc),
-                    ));
-                }
-                check_range("schedule.q_y", *q_y, QY_MIN, 1e9)?;
-                check_positive("schedule.r_delta", *r_delta, 1e9)
-            }
-        }?;
+        Ok(())
+    }
+
+    /// No table row asks for an N_p shorter than the control horizon.
+    fn check_tables_reach_nc(&self) -> Result<(), FieldError> {
         if self
             .schedule
             .tables()
@@ -267,4 +237,64 @@ impl Validate for MpcConfig {
         }
         Ok(())
     }
+}
+
+/// An adaptive schedule: its own road's μ and table, and at most [`ROADS_MAX`] tables of
+/// other roads, each of a μ no other table has.
+fn check_adaptive(
+    points: &[crate::table::TablePoint],
+    mu: f64,
+    roads: &[RoadTable],
+) -> Result<(), FieldError> {
+    check_range("schedule.mu", mu, 0.05, 1.5)?;
+    if roads.len() > ROADS_MAX {
+        return Err(FieldError::new(
+            "schedule.roads",
+            roads.len(),
+            format!("allowed: at most {ROADS_MAX} tables"),
+        ));
+    }
+    let mut seen = vec![mu];
+    for (i, r) in roads.iter().enumerate() {
+        let field = format!("schedule.roads[{i}]");
+        check_range("mu", r.mu, 0.05, 1.5).map_err(|e| e.within(&field))?;
+        if seen.contains(&r.mu) {
+            return Err(FieldError::new(
+                format!("{field}.mu"),
+                r.mu,
+                "allowed: a μ no other table has",
+            ));
+        }
+        seen.push(r.mu);
+        AmpcTable {
+            points: r.points.clone(),
+        }
+        .validate()
+        .map_err(|e| e.within(&field))?;
+    }
+    AmpcTable {
+        points: points.to_vec(),
+    }
+    .validate()
+    .map_err(|e| e.within("schedule"))
+}
+
+/// A fixed schedule: N_p within the buffers and not shorter than N_c, and its weights.
+fn check_fixed(np: usize, q_y: f64, r_delta: f64, nc: usize) -> Result<(), FieldError> {
+    if !(1..=NP_MAX).contains(&np) {
+        return Err(FieldError::new(
+            "schedule.np",
+            np,
+            format!("allowed: [1, {NP_MAX}]"),
+        ));
+    }
+    if np < nc {
+        return Err(FieldError::new(
+            "schedule.np",
+            np,
+            format!("allowed: >= nc ({nc})"),
+        ));
+    }
+    check_range("schedule.q_y", q_y, QY_MIN, 1e9)?;
+    check_positive("schedule.r_delta", r_delta, 1e9)
 }

@@ -48,41 +48,30 @@ pub fn run(spec: &RunSpec) -> Result<(), RuntimeError> {
     r
 }
 
+/// The node's ports, the checks and the receiver's line, opened and ready to read.
+struct Ingest {
+    /// The iceoryx2 node the ports live on (kept for the node's life).
+    _node: ddev_runtime::IoxNode,
+    ports: Ports,
+    imu: Sub<ImuSample>,
+    mon: Monitor,
+    ingest: GnssIngest,
+    line: SerialIn,
+}
+
 fn run_ingest(spec: &RunSpec) -> Result<(), RuntimeError> {
     ddev_runtime::telemetry::init_tracing();
-    let name = NodeId::Gnss.name();
-    let node = spec.node(name)?;
-    let cfg = &spec.topology.gnss;
+    let Ingest {
+        _node,
+        mut ports,
+        imu,
+        mut mon,
+        mut ingest,
+        mut line,
+    } = open(spec)?;
     let lockstep = spec.lockstep();
-    let mut ports = Ports {
-        out: Pub::open(&node, &spec.sensor_topic(&GNSS))?,
-        ack: lockstep.then(|| Pub::open(&node, &GNSS_READ)).transpose()?,
-        published: 0,
-        pending: None,
-        stack: StackClock::default(),
-        read_at: (0.0, 0.0),
-        before_imu: 0,
-    };
-    let imu = Sub::<ImuSample>::open(&node, &spec.sensor_topic(&IMU))?;
-    let mut mon = Monitor::open(&node, name, spec)?;
-    let mut ingest = GnssIngest::new(cfg);
-    ddev_runtime::ready(name);
-    if lockstep {
-        let n = spec.subscribers_of(&GNSS);
-        ports.out.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)?;
-    }
-    // on a HIL bench the emulator links its pseudo-terminal there once it starts
-    let device_error = |e: std::io::Error| RuntimeError::Node {
-        name: name.into(),
-        reason: format!("gnss.device {}: {e}", cfg.device),
-    };
-    let device = Path::new(&cfg.device);
-    let mut line = SerialIn::open(device, cfg.baud, LOCKSTEP_TIMEOUT).map_err(device_error)?;
-    mon.set_state(NodeState::Running);
     let wait = Duration::from_millis(u64::from(spec.period_ms));
-    let period_ns = u64::from(spec.period_ms) * 1_000_000;
-    // realtime: Health once a period, whether the receiver sent or not
-    let (mut beats, mut next_health_ns) = (0u64, monotonic_ns());
+    let mut health = HealthBeat::new(spec);
     let mut buf = [0u8; READ_BYTES];
     let mut ended: Result<Flow, RuntimeError> = Ok(Flow::Continue);
     while matches!(ended, Ok(Flow::Continue)) {
@@ -105,7 +94,7 @@ fn run_ingest(spec: &RunSpec) -> Result<(), RuntimeError> {
         let n = match line.read(&mut buf, line_wait) {
             Ok(n) => n,
             Err(e) => {
-                ended = Err(device_error(e));
+                ended = Err(device_error(spec, e));
                 break;
             }
         };
@@ -119,16 +108,8 @@ fn run_ingest(spec: &RunSpec) -> Result<(), RuntimeError> {
                 ended = ports.take(e, &mut mon, spec);
             }
         });
-        if !lockstep && monotonic_ns() >= next_health_ns {
-            let header = Header::new(beats, beats * period_ns);
-            if let Err(e) = mon.publish_health(&header) {
-                ended = Err(e);
-            }
-            beats += 1;
-            // on the period's grid (a wake-up a little early is not a period lost), never
-            // a burst to catch up after a stall
-            next_health_ns =
-                (next_health_ns + period_ns).max(monotonic_ns().saturating_sub(period_ns));
+        if !lockstep && let Err(e) = health.publish_when_due(&mut mon) {
+            ended = Err(e);
         }
     }
     let mut counters = ingest.counters().named().to_vec();
@@ -137,6 +118,85 @@ fn run_ingest(spec: &RunSpec) -> Result<(), RuntimeError> {
     }
     mon.report(&counters);
     ended.map(|_| ())
+}
+
+/// Open the ports, tell the supervisor the node is ready, wait (lockstep) for the fixes'
+/// readers, then open the receiver's line.
+fn open(spec: &RunSpec) -> Result<Ingest, RuntimeError> {
+    let name = NodeId::Gnss.name();
+    let node = spec.node(name)?;
+    let cfg = &spec.topology.gnss;
+    let lockstep = spec.lockstep();
+    let ports = Ports {
+        out: Pub::open(&node, &spec.sensor_topic(&GNSS))?,
+        ack: lockstep.then(|| Pub::open(&node, &GNSS_READ)).transpose()?,
+        published: 0,
+        pending: None,
+        stack: StackClock::default(),
+        read_at: (0.0, 0.0),
+        before_imu: 0,
+    };
+    let imu = Sub::<ImuSample>::open(&node, &spec.sensor_topic(&IMU))?;
+    let mut mon = Monitor::open(&node, name, spec)?;
+    let ingest = GnssIngest::new(cfg);
+    ddev_runtime::ready(name);
+    if lockstep {
+        let n = spec.subscribers_of(&GNSS);
+        ports.out.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)?;
+    }
+    // on a HIL bench the emulator links its pseudo-terminal there once it starts
+    let device = Path::new(&cfg.device);
+    let line =
+        SerialIn::open(device, cfg.baud, LOCKSTEP_TIMEOUT).map_err(|e| device_error(spec, e))?;
+    mon.set_state(NodeState::Running);
+    Ok(Ingest {
+        _node: node,
+        ports,
+        imu,
+        mon,
+        ingest,
+        line,
+    })
+}
+
+/// The receiver's line failed (to open, or to be read).
+fn device_error(spec: &RunSpec, e: std::io::Error) -> RuntimeError {
+    RuntimeError::Node {
+        name: NodeId::Gnss.name().into(),
+        reason: format!("gnss.device {}: {e}", spec.topology.gnss.device),
+    }
+}
+
+/// Realtime: Health once a period, whether the receiver sent or not.
+struct HealthBeat {
+    beats: u64,
+    next_ns: u64,
+    period_ns: u64,
+}
+
+impl HealthBeat {
+    fn new(spec: &RunSpec) -> Self {
+        Self {
+            beats: 0,
+            next_ns: monotonic_ns(),
+            period_ns: u64::from(spec.period_ms) * 1_000_000,
+        }
+    }
+
+    /// Publish Health when its period is due; the next one is due a period later.
+    fn publish_when_due(&mut self, mon: &mut Monitor) -> Result<(), RuntimeError> {
+        if monotonic_ns() < self.next_ns {
+            return Ok(());
+        }
+        let period_ns = self.period_ns;
+        let header = Header::new(self.beats, self.beats * period_ns);
+        let published = mon.publish_health(&header);
+        self.beats += 1;
+        // on the period's grid (a wake-up a little early is not a period lost), never
+        // a burst to catch up after a stall
+        self.next_ns = (self.next_ns + period_ns).max(monotonic_ns().saturating_sub(period_ns));
+        published
+    }
 }
 
 impl Ports {

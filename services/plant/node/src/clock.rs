@@ -59,6 +59,14 @@ pub struct PlantNode<'a> {
     timer: PeriodicTimer,
 }
 
+/// The simulated sensors (estimating): their model and ports; with `[can] sensors = "bus"`
+/// the IMU's and steering-angle sensor's ECUs on the bus and the GNSS receiver's serial line.
+type SensorsOut = (
+    Option<(SensorModel, SensorPorts)>,
+    Option<SensorEcus>,
+    Option<GnssOut>,
+);
+
 impl<'a> PlantNode<'a> {
     pub fn open(spec: &'a RunSpec) -> Result<Self, RuntimeError> {
         let scenario: Scenario = load_toml(&spec.scenario)?;
@@ -73,24 +81,7 @@ impl<'a> PlantNode<'a> {
         let steps = plant.steps_per(spec.period_s());
         let node = spec.node(NodeId::Plant.name())?;
         let out = Pub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
-        let sensors = match spec.estimating() {
-            true => Some((
-                scenario.sensor_model(spec.period_s()),
-                SensorPorts::open(&node, spec, SensorPublisher::Plant)?,
-            )),
-            false => None,
-        };
-        let sensor_ecus = match spec.sensors_over_bus() {
-            true => Some(SensorEcus::new(
-                SensorCodec::ddev().map_err(RuntimeError::build("plant: the DBC"))?,
-                spec.period_s(),
-            )),
-            false => None,
-        };
-        let gnss = match spec.sensors_over_bus() {
-            true => Some(GnssOut::open(&node, spec)?),
-            false => None,
-        };
+        let (sensors, sensor_ecus, gnss) = open_sensors(&node, spec, &scenario)?;
         let bus = CanRx::open(&node, &spec.topology.can, &CAN_BUS)?;
         let feedback = CanTx::open(&node, &spec.topology.can, &CAN_FEEDBACK)?;
         let recorded = match spec.recorder && spec.lockstep() {
@@ -99,36 +90,8 @@ impl<'a> PlantNode<'a> {
         };
         let mon = Monitor::open(&node, NodeId::Plant.name(), spec)?;
         let save = Pub::<PlantCheckpoint>::open(&node, &PLANT_CHECKPOINT)?;
-        let mut commands = Commands::default();
-        let mut first_tick = 0;
-        // a restarted plant (realtime) continues from the checkpoint `ddev run` left for it
-        let resume = match (&spec.plant_checkpoint, RunSpec::restarted()) {
-            (Some(path), true) if path.exists() => {
-                Some(checkpoint::read(path).map_err(RuntimeError::build("plant"))?)
-            }
-            _ => None,
-        };
-        if let Some(c) = &resume {
-            let VehicleModel::Native(native) = &mut plant else {
-                return Err(RuntimeError::build("plant: checkpoint")(
-                    std::io::Error::other(
-                        "a plant FMU cannot continue from a checkpoint: restart the run",
-                    ),
-                ));
-            };
-            native
-                .restore(&c.state)
-                .map_err(RuntimeError::build("plant: checkpoint"))?;
-            commands = Commands {
-                torque_nm: c.torque_nm,
-                delta_rad: c.delta_rad,
-            };
-            first_tick = c.header.seq;
-            tracing::warn!(
-                tick = first_tick,
-                "plant restarted: continuing from its checkpoint"
-            );
-        }
+        let resumed = resume(spec, &mut plant)?;
+        let (commands, first_tick) = resumed.unwrap_or((Commands::default(), 0));
         Ok(Self {
             spec,
             scenario,
@@ -147,7 +110,7 @@ impl<'a> PlantNode<'a> {
             mon,
             commands,
             first_tick,
-            csv: start_trace(spec, resume.is_some()),
+            csv: start_trace(spec, resumed.is_some()),
             frames: Vec::with_capacity(MAX_FRAMES),
             timer: PeriodicTimer::start(Duration::from_millis(u64::from(spec.period_ms))),
         })
@@ -309,4 +272,64 @@ fn start_trace(spec: &RunSpec, resumed: bool) -> LogWriter<PlantOutputs> {
         spec.lockstep(),
         row,
     )
+}
+
+/// The sensors this run simulates, their ports on `node`.
+fn open_sensors(
+    node: &ddev_runtime::IoxNode,
+    spec: &RunSpec,
+    scenario: &Scenario,
+) -> Result<SensorsOut, RuntimeError> {
+    let sensors = match spec.estimating() {
+        true => Some((
+            scenario.sensor_model(spec.period_s()),
+            SensorPorts::open(node, spec, SensorPublisher::Plant)?,
+        )),
+        false => None,
+    };
+    let sensor_ecus = match spec.sensors_over_bus() {
+        true => Some(SensorEcus::new(
+            SensorCodec::ddev().map_err(RuntimeError::build("plant: the DBC"))?,
+            spec.period_s(),
+        )),
+        false => None,
+    };
+    let gnss = match spec.sensors_over_bus() {
+        true => Some(GnssOut::open(node, spec)?),
+        false => None,
+    };
+    Ok((sensors, sensor_ecus, gnss))
+}
+
+/// A restarted plant (realtime) continues from the checkpoint `ddev run` left for it: its
+/// state restored into `plant`; returns the commands it held and its first tick (None: a
+/// fresh start). A plant FMU has no state to restore, so it cannot continue.
+fn resume(
+    spec: &RunSpec,
+    plant: &mut VehicleModel,
+) -> Result<Option<(Commands, u64)>, RuntimeError> {
+    let c = match (&spec.plant_checkpoint, RunSpec::restarted()) {
+        (Some(path), true) if path.exists() => {
+            checkpoint::read(path).map_err(RuntimeError::build("plant"))?
+        }
+        _ => return Ok(None),
+    };
+    let VehicleModel::Native(native) = plant else {
+        return Err(RuntimeError::build("plant: checkpoint")(
+            std::io::Error::other("a plant FMU cannot continue from a checkpoint: restart the run"),
+        ));
+    };
+    native
+        .restore(&c.state)
+        .map_err(RuntimeError::build("plant: checkpoint"))?;
+    let first_tick = c.header.seq;
+    tracing::warn!(
+        tick = first_tick,
+        "plant restarted: continuing from its checkpoint"
+    );
+    let commands = Commands {
+        torque_nm: c.torque_nm,
+        delta_rad: c.delta_rad,
+    };
+    Ok(Some((commands, first_tick)))
 }
