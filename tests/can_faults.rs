@@ -1,4 +1,4 @@
-//! CAN faults, both directions of the vehicle bus (issue 8): bad CRC, wrong alive counter,
+//! CAN faults, both directions of the vehicle bus: bad CRC, wrong alive counter,
 //! unknown ids and a silent ECU are detected and counted; a silent or faulted inverter makes
 //! its wheel unavailable, and the bridge then sends that wheel zero torque with its enable bit
 //! cleared. (A wrong length never reaches these decoders: the bus ports drop and count it,

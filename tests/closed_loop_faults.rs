@@ -1,4 +1,4 @@
-//! Faults in the closed loop (issue 8), in lockstep through the same cores, bus and safety
+//! Faults in the closed loop, in lockstep through the same cores, bus and safety
 //! rules as the multi-process run:
 //! - a hub motor fails (Fault = 1 in its feedback) → the bridge takes the wheel out, the
 //!   allocator re-allocates on three wheels, the vehicle stays stable on the 62 km/h double

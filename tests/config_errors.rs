@@ -1,5 +1,5 @@
 //! Every malformed configuration gives one line naming the file, the field and what is
-//! allowed (issue 8) — one row per case, over every kind of file the stack reads: unknown
+//! allowed — one row per case, over every kind of file the stack reads: unknown
 //! key, wrong type, out of range, missing file, and inconsistent topologies (an input
 //! deadline not longer than its period, a cycle deadline longer than the period, a node
 //! listed twice, a topic with no publisher).

@@ -1,4 +1,4 @@
-//! Config parsing under random damage (issue 8; seeded, bounded, in `cargo test`): every
+//! Config parsing under random damage (seeded, bounded, in `cargo test`): every
 //! file under `configs/` of the kinds the stack reads, with random lines deleted, duplicated
 //! or cut, random bytes changed and random values replaced by other TOML values, never
 //! panics the loader, and every refusal is one line naming the file.

@@ -1,5 +1,5 @@
 //! The plant is a pure function of its inputs: two runs of a scenario are bit-identical
-//! (the lockstep multi-process runs of later issues rely on it).
+//! (the lockstep multi-process runs rely on it).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 

@@ -1,8 +1,8 @@
-//! The state estimator in the closed loop (issue 9): accuracy on the paper's double lane
+//! The state estimator in the closed loop: accuracy on the paper's double lane
 //! changes, the paper's Table 5 on estimated state, and bad sensor input.
 //!
-//! Golden values: the targets of issue 9 (β ≤ 0.3° RMS, v_x ≤ 0.1 m/s RMS; within 10 % of
-//! the ground-truth run), and the same run on the plant's ground truth computed here.
+//! Golden values: the estimator's accuracy targets (β ≤ 0.3° RMS, v_x ≤ 0.1 m/s RMS; within
+//! 10 % of the ground-truth run), and the same run on the plant's ground truth computed here.
 
 #![allow(clippy::unwrap_used)]
 

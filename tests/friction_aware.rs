@@ -1,4 +1,4 @@
-//! The friction-aware AMPC and DYC (issue 19): the friction filter finds the road's μ once the
+//! The friction-aware AMPC and DYC: the friction filter finds the road's μ once the
 //! lane change loads the tires, holds the assumed μ until then, and hands the controllers its
 //! estimate only when confident; the speed × μ table and the DYC's B₁, B₂ follow the μ told.
 

@@ -1,4 +1,4 @@
-//! ISO 3888-2's coasting (issue 19): `configs/scenarios/iso3888_2_60kmh.toml` holds 60 km/h
+//! ISO 3888-2's coasting: `configs/scenarios/iso3888_2_60kmh.toml` holds 60 km/h
 //! through the entry lane and releases the accelerator at its end (12 m): from there the
 //! speed loop commands no drive force and the vehicle slows, while the yaw moment still acts.
 

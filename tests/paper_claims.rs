@@ -1,4 +1,4 @@
-//! The directions of the paper's claims on our plant (issue 5): every experiment of
+//! The directions of the paper's claims on our plant: every experiment of
 //! configs/experiments/tab*.toml run in lockstep, RMS compared as the paper does.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
@@ -111,7 +111,7 @@ fn a_closed_loop_run_is_deterministic() {
     assert_eq!(a["ampc_dyc"], b["ampc_dyc"]);
 }
 
-/// Issue 19: the table `ddev tune-ampc` built (configs/controllers/ampc.toml) is no worse
+/// The table `ddev tune-ampc` built (configs/controllers/ampc.toml) is no worse
 /// than the paper's own points (ampc_paper.toml) in lateral-error RMS on every Table 2-5
 /// manoeuvre, with and without DYC — none of which the tuning drives (it runs fixed points
 /// at constant speeds, ramps at 1.5 and 2 m/s² and ISO 3888-1; tab4 accelerates at up to

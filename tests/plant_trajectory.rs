@@ -1,9 +1,9 @@
-//! The plant's trajectory on the 72 km/h double lane change stays what it was when it was
-//! stored (issue 20): a speed-up of the plant may change floating-point rounding, never the
-//! motion. Two runs, each against a trajectory stored at commit 7b37767 (before the plant was
-//! made faster) in `tests/data/`:
-//! - the closed loop (AMPC + DYC with that commit's table, `ampc_table_7b37767.toml`,
-//!   ground-truth state), every 10 ms tick;
+//! The plant's trajectory on the 72 km/h double lane change stays the stored reference: a
+//! speed-up of the plant may change floating-point rounding, never the motion. Two runs,
+//! each against a reference trajectory in `tests/data/` written by the plant as it was
+//! before it was optimised for speed:
+//! - the closed loop (AMPC + DYC with the AMPC table of the reference run,
+//!   `ampc_table_7b37767.toml`, ground-truth state), every 10 ms tick;
 //! - the plant alone, open loop (a sine steer and uneven torques, as `determinism.rs`), so
 //!   that a change in the plant cannot hide behind the controllers' feedback.
 //!
@@ -49,7 +49,7 @@ fn row(o: &PlantOutputs) -> [f64; 8] {
 
 fn closed_loop() -> Vec<[f64; 8]> {
     let mut rows = Vec::new();
-    // the controllers of the stored run: the AMPC table of that commit
+    // the controllers of the reference run: the AMPC table it was written with
     let mut setup = support::setup("dlc_72kmh.toml", "ampc.toml", true);
     setup.mpc = ddev_ampc::MpcConfig::load(&file("ampc_table_7b37767.toml")).unwrap();
     Simulation::new(setup)

@@ -1,4 +1,4 @@
-//! The steering-failure fallback in the closed loop (issue 19): the steering fails at
+//! The steering-failure fallback in the closed loop: the steering fails at
 //! t = 1 s on the 62 km/h double lane change (μ = 0.6, AMPC + DYC) — jammed, free-castoring or
 //! with its ECU silent — and the DYC tracks the path by yaw moment alone:
 //! - the vehicle stays stable (|β| and |φ̇| bounded, no spin) and is brought to the safe speed;

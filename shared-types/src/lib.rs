@@ -4,7 +4,7 @@
 //! `#[type_name("ddev.<Name>.v<N>")]`: bump `N` on any layout change so that iceoryx2
 //! refuses a mismatched peer at start-up instead of misreading it.
 //!
-//! Conventions (DESIGN.md, "Wire conventions"):
+//! Wire conventions, which every message here follows:
 //! - SI units with the unit in the field name (`vx_mps`, `torque_nm`, `delta_rad`);
 //! - per-wheel arrays in the order FL, FR, RL, RR ([`Wheel`]);
 //! - frame ISO 8855: x forward, y left, z up; positive yaw rate and steering turn left;

@@ -24,8 +24,8 @@ fn clock_ns(clock: libc::clockid_t) -> u64 {
     (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-/// The wall clock as UTC seconds since the simulated time's date zero
-/// ([`ddev_vehicle::SIM_EPOCH_UNIX_S`], 2026-01-01): the time base of the GNSS line.
+/// The wall clock as UTC seconds since the simulated time's zero
+/// ([`ddev_vehicle::SIM_EPOCH_UNIX_S`]): the time base of the GNSS line.
 pub fn utc_since_sim_epoch_s() -> f64 {
     realtime_ns() as f64 * 1e-9 - ddev_vehicle::SIM_EPOCH_UNIX_S as f64
 }

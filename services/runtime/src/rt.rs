@@ -120,8 +120,8 @@ pub fn hold_cpu_latency(node: &str, us: u32) -> Option<String> {
 /// resumption and cold caches (~45 µs per hop on the CI machine, ~5 µs with the vCPUs kept
 /// running). `ddev bench … --idle-poll` measures under it; `ddev run` starts it for a
 /// topology's `idle_poll`, whose nodes must run SCHED_FIFO: a process of normal scheduling
-/// that is runnable, not waking, waits out a spinner's whole scheduler slice (milliseconds;
-/// docs/benchmarks.md, 2026-12-24).
+/// that is runnable, not waking, waits out a spinner's whole scheduler slice (milliseconds:
+/// docs/benchmarks.md measures it where it explains why the idle spinners stalled `ddev run`).
 pub struct IdlePoll {
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     threads: Vec<std::thread::JoinHandle<()>>,

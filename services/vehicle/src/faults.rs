@@ -15,7 +15,7 @@ pub struct ActuatorFaults {
     pub steering: Option<SteeringFailure>,
 }
 
-/// How the steering fails (issue 19).
+/// How the steering fails (what the steering-failure fallback of the DYC must survive).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SteeringFailure {
     /// The actuator jams at the angle it had: commands are ignored; the ECU reports Fault = 1

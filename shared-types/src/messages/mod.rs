@@ -141,7 +141,7 @@ pub struct ChassisDemand {
     pub phase_plane: f64,
     /// 1 while DYC intervenes (eq. 19).
     pub dyc_active: u8,
-    /// 1 while the steering-failure fallback tracks the path by yaw moment (issue 19).
+    /// 1 while the steering-failure fallback tracks the path by yaw moment.
     pub steering_fallback: u8,
     #[serde(skip)]
     pub _pad: [u8; 6],

@@ -404,7 +404,7 @@ fn a_table_whose_speeds_do_not_increase_is_a_config_error() {
     );
 }
 
-/// The speed × μ table (issue 19): each road's rows at its μ, interpolated between two roads,
+/// The speed × μ table of the friction-aware AMPC: each road's rows at its μ, interpolated between two roads,
 /// held beyond the lowest and highest; refused with a repeated μ, a bad row or too many roads.
 #[test]
 fn the_speed_by_mu_table_interpolates_between_roads_and_holds_beyond_them() {

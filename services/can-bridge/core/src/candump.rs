@@ -9,7 +9,8 @@
 
 use crate::codec::Frame;
 
-/// The epoch of a lockstep run's log: 2026-01-01T00:00:00Z, the simulated time's zero.
+/// The epoch of a lockstep run's log: the simulated time's zero
+/// ([`ddev_vehicle::SIM_EPOCH_UNIX_S`]).
 pub const LOCKSTEP_EPOCH_S: u64 = ddev_vehicle::SIM_EPOCH_UNIX_S;
 
 /// Which way a logged frame went, seen from the bridge.

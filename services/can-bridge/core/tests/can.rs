@@ -413,14 +413,15 @@ proptest! {
     }
 }
 
-/// Issue 14 defect 5: a restarted bridge takes the steering ECU's reported angle as its
-/// limiter's start (the wheel at −0.0685 rad, the first command −0.0100 rad): the first
-/// frame moves at most one rate step from the wheel, never jumps to 0 rad.
+/// A restarted bridge takes the steering ECU's reported angle as its limiter's start (the
+/// wheel at −0.0685 rad, the first command −0.0100 rad): the first frame moves at most one
+/// rate step from the wheel, never jumps to 0 rad.
 #[test]
 fn a_restarted_bridge_starts_its_steering_limiter_from_the_ecus_angle() {
     let codec = VehicleCodec::ddev().unwrap();
     let cfg = BridgeConfig {
-        delta_rate_max_radps: 1.0, // 0.01 rad per 10 ms tick, as the issue measured
+        // 0.01 rad per 10 ms tick: one step well short of the 0.0585 rad to the command
+        delta_rate_max_radps: 1.0,
         ..cfg()
     };
     let step = cfg.delta_rate_max_radps * cfg.period_s;

@@ -214,8 +214,8 @@ fn each_bad_frame_is_counted_for_its_message_and_not_published() {
     );
 }
 
-/// An id the DBC does not declare, among a tick's sensor frames (the class the issue lists
-/// beside late, short, bad counter, bad CRC and out of range): the bridge's feedback check
+/// An id the DBC does not declare, among a tick's sensor frames (one class of bad sensor
+/// frame, beside late, short, bad counter, bad CRC and out of range): the bridge's feedback check
 /// counts it as unknown, and the gateway's readings are exactly those of the tick without it.
 #[test]
 fn an_unknown_id_is_counted_and_publishes_nothing() {

@@ -1,4 +1,4 @@
-//! Steering-failure fallback (issue 19): when the steering ECU reports a fault or falls
+//! Steering-failure fallback: when the steering ECU reports a fault or falls
 //! silent, the path is tracked by yaw moment alone — the four wheels' torque difference
 //! ("differential drive assisted steering") — and the vehicle is slowed to a safe speed.
 //!

@@ -8,7 +8,7 @@
 //! B₁ and B₂ depend on the road (the paper, after eq. 19): the region meets the β axis at the
 //! rear tires' full-sliding angle β_lim = atan(3 μ F_z,r / C_r) (eq. 3). Given for the road of
 //! `design_mu`, they follow the μ the DYC is told: both scale by β_lim(design_mu)/β_lim(μ)
-//! (the region shrinks with the grip; issue 19's friction-aware DYC).
+//! (the region shrinks with the grip: the friction-aware DYC).
 
 use serde::Deserialize;
 

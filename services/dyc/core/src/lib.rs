@@ -8,8 +8,8 @@
 //!   (eq. 25-27 with a consistent W), so the feed-forward never opposes the driver's turn;
 //! - [`intervention`]: eq. 19 with hysteresis, minimum on-time and ramp;
 //! - [`speed`]: PI speed control with anti-windup;
-//! - [`fallback`]: path tracking by yaw moment alone when the steering fails (issue 19),
-//!   designed by [`dlqr`].
+//! - [`fallback`]: path tracking by yaw moment alone when the steering fails, designed by
+//!   [`dlqr`].
 //!
 //! Gain scheduling: the LQR gains are solved at start-up on a grid of v_x (every
 //! `schedule_step_mps`) and interpolated linearly; a step then costs a table lookup instead

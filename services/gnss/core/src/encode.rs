@@ -27,7 +27,7 @@ pub(crate) const MS_PER_DAY: i64 = 86_400_000;
 /// Units of 1e-7 arc minute in a degree.
 const UNITS_PER_DEG: u64 = 600_000_000;
 
-/// The simulated time's date zero: [`ddev_vehicle::SIM_EPOCH_UNIX_S`] (2026-01-01).
+/// The calendar date of the simulated time's zero, [`ddev_vehicle::SIM_EPOCH_UNIX_S`].
 pub fn epoch_date() -> NaiveDate {
     NaiveDate::from_ymd_opt(2026, 1, 1).unwrap_or_default()
 }

@@ -22,16 +22,16 @@ pub struct Scenario {
     pub friction: Friction,
     #[serde(default)]
     pub initial: InitialSpec,
-    /// `[[faults]]`: actuator faults injected at given times (issue 8).
+    /// `[[faults]]`: actuator faults injected at given times.
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
-    /// `[sensors]`: noise, bias, rate and latency of the simulated sensors (issue 9).
+    /// `[sensors]`: noise, bias, rate and latency of the simulated sensors.
     #[serde(default)]
     pub sensors: SensorSpec,
     /// `[[sensor_faults]]`: a sensor that stops, sends NaN or jumps.
     #[serde(default)]
     pub sensor_faults: Vec<SensorFault>,
-    /// `[plant]`: a vehicle FMU to run instead of the two-track model (issue 21).
+    /// `[plant]`: a vehicle FMU to run instead of the two-track model.
     #[serde(default)]
     pub plant: PlantSpec,
 }

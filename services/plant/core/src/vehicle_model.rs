@@ -1,5 +1,5 @@
 //! The vehicle model that closes the loop: our two-track plant, or an external one (a vehicle
-//! FMU, issue 21) behind [`ExternalPlant`].
+//! FMU, `[plant] fmu`) behind [`ExternalPlant`].
 
 use crate::{Commands, Plant, PlantOutputs, SNAPSHOT_LEN};
 

@@ -1,5 +1,5 @@
 //! Physics checks of the two-track plant against the linear single-track model and first
-//! principles (issue 2 acceptance).
+//! principles: what the plant must satisfy before any controller is tuned on it.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 

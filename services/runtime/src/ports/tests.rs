@@ -65,8 +65,8 @@ fn sample_crosses(events: EventKind) {
     assert!(sub.latest().unwrap().is_none());
 }
 
-/// A rogue notifier (issue 14): with its publisher up, no other notifier can be made on
-/// any topic's event service, so nobody else can wake its listeners.
+/// No rogue notifier: with its publisher up, no other notifier can be made on any topic's
+/// event service, so nobody else can wake its listeners.
 fn no_second_notifier<T: Debug + ZeroCopySend + Copy + 'static>(node: &IoxNode, t: &Topic) {
     let _producer = Pub::<T>::open(node, t).unwrap();
     let second = BareNotifier::open(node, t);
