@@ -8,7 +8,6 @@ use ddev_ampc::MpcQp;
 use ddev_sim::{SimRow, Simulation};
 use serde::Serialize;
 
-use crate::sim;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -20,7 +19,7 @@ pub struct Args {
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     #[command(flatten)]
-    pub variant: sim::VariantArgs,
+    pub variant: crate::command::variant_args::VariantArgs,
     /// When: a time in s (`2.5`), or an arc length along the path (`s=45`).
     #[arg(long)]
     pub at: String,
@@ -285,8 +284,8 @@ fn join(v: &[f64], f: impl Fn(&f64) -> String, sep: &str) -> String {
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let at = parse_at(&args.at)?;
-    let setup = args.variant.setup(args.scenario.as_ref())?;
-    let label = args.variant.label();
+    let setup = args.variant.variant().setup(args.scenario.as_ref())?;
+    let label = args.variant.variant().label();
     let mut sim = Simulation::new(setup)?;
     let mut found = None;
     for _ in 0..sim.ticks() {

@@ -17,7 +17,7 @@ use ddev_vehicle::VehicleParams;
 use ddev_vehicle::config::{Validate, embedded};
 use serde::de::DeserializeOwned;
 
-use crate::sim::Controller;
+use crate::command::variant_args::ControllerArg as Controller;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -99,7 +99,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         return run_plant(a);
     }
     let (_, vehicle) = checked::<VehicleParams>(a.vehicle.as_ref(), embedded::VEHICLE_PAPER)?;
-    let (_, mpc) = checked::<MpcConfig>(a.mpc_config.as_ref(), a.controller.default_config())?;
+    let (_, mpc) = checked::<MpcConfig>(a.mpc_config.as_ref(), ddev_variant::Controller::from(a.controller).default_config())?;
     let (_, dyc) = checked::<DycConfig>(a.dyc_config.as_ref(), embedded::DYC)?;
     let (_, alloc) = checked::<AllocatorConfig>(a.allocator_config.as_ref(), embedded::ALLOCATOR)?;
     let (scenario, scenario_text) =
@@ -108,8 +108,8 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     let library = find_library(a.library.as_deref(), exe.parent().unwrap_or(Path::new(".")))?;
     let mut io = Io::default();
     io.params.dyc_enabled = a.dyc;
-    let label = crate::sim::VariantArgs {
-        controller: a.controller,
+    let label = ddev_variant::Variant {
+        controller: a.controller.into(),
         dyc: a.dyc,
         ..Default::default()
     }

@@ -17,7 +17,7 @@ use rayon::prelude::*;
 
 use ddev_plot::{Series, line_chart};
 use crate::shard::{self, Shard};
-use crate::sim::{Controller, VariantArgs};
+use ddev_variant::{Controller, Variant};
 
 /// The command's name in a shard file.
 pub const COMMAND: &str = "limits";
@@ -55,8 +55,8 @@ pub struct Args {
 /// steering-failure fallback (AMPC + DYC with the steering failed from the entry: the front
 /// wheels castoring, or jammed straight ahead) — the fallback also slows the vehicle, so its
 /// rows are entry speeds.
-fn variants() -> Vec<(String, VariantArgs)> {
-    let v = |controller, dyc| VariantArgs {
+fn variants() -> Vec<(String, Variant)> {
+    let v = |controller, dyc| Variant {
         controller,
         dyc,
         ..Default::default()
@@ -68,7 +68,7 @@ fn variants() -> Vec<(String, VariantArgs)> {
         }
         (format!("ampc_dyc_steering_{how}"), a)
     };
-    let mut list: Vec<(String, VariantArgs)> = [
+    let mut list: Vec<(String, Variant)> = [
         v(Controller::LtvMpc, false),
         v(Controller::LtvMpc, true),
         v(Controller::Ampc, false),
@@ -146,14 +146,14 @@ pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
 struct Study {
     scenario: ddev_plant::Scenario,
     path: Path,
-    variants: Vec<(String, VariantArgs)>,
+    variants: Vec<(String, Variant)>,
     jobs: Vec<(usize, usize)>,
 }
 
 impl Study {
     fn new(args: &Args) -> anyhow::Result<Self> {
         check(args)?;
-        let scenario = crate::load_scenario(args.scenario.as_ref(), embedded::SCENARIO_ISO3888_1)?;
+        let scenario = ddev_variant::load_scenario(args.scenario.as_ref(), embedded::SCENARIO_ISO3888_1)?;
         if scenario.path.gates().is_none() {
             anyhow::bail!(
                 "{}: not an ISO 3888 course (path kind iso3888_1 or iso3888_2)",

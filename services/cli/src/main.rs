@@ -11,10 +11,8 @@ mod clean;
 mod command;
 mod cleanup;
 mod compare;
-use ddev_vehicle::config::embedded;
 mod explain;
 mod export_fmu;
-mod fault;
 mod limits;
 mod monitor;
 mod open_loop;
@@ -184,22 +182,6 @@ fn merge(args: &MergeArgs) -> anyhow::Result<()> {
     }
 }
 
-/// Load a scenario file, or the embedded default when `path` is `None`.
-fn load_scenario(
-    path: Option<&PathBuf>,
-    embedded: (&str, &str),
-) -> anyhow::Result<ddev_plant::Scenario> {
-    Ok(embedded::load_or(path, embedded)?)
-}
-
-/// Load a vehicle file, or the paper's vehicle when `path` is `None`.
-fn load_vehicle(path: Option<&PathBuf>) -> anyhow::Result<ddev_vehicle::VehicleParams> {
-    Ok(match path {
-        Some(p) => ddev_vehicle::config::load_toml(p)?,
-        None => ddev_vehicle::VehicleParams::paper()?,
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use clap::CommandFactory;
@@ -256,7 +238,7 @@ mod tests {
         for k in kinds {
             assert!(help.contains(&format!("{k}:")), "{k} missing from {help}");
             // and the parser knows it (an unknown kind is refused with another message)
-            let err = format!("{k}:?").parse::<crate::fault::Fault>().unwrap_err();
+            let err = format!("{k}:?").parse::<ddev_variant::Fault>().unwrap_err();
             assert!(!err.contains("unknown fault"), "{k}: {err}");
         }
     }

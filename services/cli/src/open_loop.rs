@@ -8,7 +8,7 @@ use ddev_plant::open_loop::Profile;
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario};
 use ddev_vehicle::GRAVITY_MPS2;
 
-const DEFAULT_SCENARIO: (&str, &str) = crate::embedded::SCENARIO_OPEN_LOOP;
+const DEFAULT_SCENARIO: (&str, &str) = ddev_vehicle::config::embedded::SCENARIO_OPEN_LOOP;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -100,8 +100,8 @@ fn csv_row(o: &PlantOutputs) -> Vec<f64> {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let scenario = crate::load_scenario(args.scenario.as_ref(), DEFAULT_SCENARIO)?;
-    let params = crate::load_vehicle(args.vehicle.as_ref())?;
+    let scenario = ddev_variant::load_scenario(args.scenario.as_ref(), DEFAULT_SCENARIO)?;
+    let params = ddev_variant::load_vehicle(args.vehicle.as_ref())?;
     let steer = Profile::parse(&args.steer)?;
     let torque = Profile::parse(&args.torque)?;
     let duration = args.duration.unwrap_or(scenario.duration_s);

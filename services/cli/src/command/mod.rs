@@ -3,3 +3,4 @@
 
 pub mod record;
 pub mod recover;
+pub mod variant_args;

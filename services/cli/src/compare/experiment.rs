@@ -8,7 +8,6 @@ use ddev_sim::{SimSetup, Summary};
 use ddev_vehicle::config::{FieldError, Validate, check_range};
 use serde::Deserialize;
 
-use crate::sim;
 
 /// A metric of [`Summary`] as the paper's tables name it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -192,7 +191,7 @@ fn mismatch(v: &Variant) -> ddev_sim::Mismatch {
 /// The closed-loop set-up of variant `v` (paths relative to the experiment's folder).
 pub fn setup_for(exp_dir: &Path, exp: &Experiment, v: &Variant) -> anyhow::Result<SimSetup> {
     let scenario = exp_dir.join(&exp.scenario);
-    let mut base = sim::VariantArgs {
+    let mut base = ddev_variant::Variant {
         dyc: v.dyc,
         mpc_config: Some(exp_dir.join(&v.mpc)),
         allocator_config: v.allocator.as_ref().map(|p| exp_dir.join(p)),

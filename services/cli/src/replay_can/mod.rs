@@ -77,9 +77,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             setup_of(&spec)?
         }
         None => {
-            let variant = crate::sim::VariantArgs {
+            let variant = ddev_variant::Variant {
                 dyc: args.dyc,
-                state: crate::sim::StateArg::Estimator,
+                state: ddev_vehicle::StateSource::Estimator,
                 ..Default::default()
             };
             variant.setup(args.scenario.as_ref())?

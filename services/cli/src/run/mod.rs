@@ -20,8 +20,7 @@ use std::time::{Duration, Instant};
 use ddev_runtime::RunSpec;
 use ddev_runtime::spec::{Crash, Delay, NODES};
 
-use crate::fault::Signal;
-use crate::sim;
+use ddev_variant::fault::Signal;
 use crate::supervisor::Supervisor;
 use ddev_record::run_recorder::{LastCheckpoint, RecordJob, Recorder, Recording};
 
@@ -35,7 +34,7 @@ pub struct Args {
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     #[command(flatten)]
-    pub variant: sim::VariantArgs,
+    pub variant: crate::command::variant_args::VariantArgs,
     /// Run this long instead of the scenario's duration, s (e.g. a 60 s realtime run).
     #[arg(long)]
     pub duration: Option<f64>,
@@ -138,8 +137,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow::Result<()> {
     let (mut spec, setup) = spec::build(args, dir, prefix)?;
     spec.iceoryx2_root = Some(iceoryx2_root.to_path_buf());
-    let v = &args.variant;
-    let signals = crate::fault::signal_schedule(&v.faults);
+    let v = &args.variant.variant();
+    let signals = ddev_variant::fault::signal_schedule(&v.faults);
     let spec_path = spec::prepare_out_dir(&mut spec, dir)?;
     let label = v.label();
     let csv_path = dir.join(format!("{}_{label}.csv", setup.scenario.name));

@@ -25,7 +25,7 @@ pub struct RunFacts<'a> {
 pub fn run_json(f: &RunFacts) -> anyhow::Result<Value> {
     let (spec, rec) = (f.spec, f.rec);
     let ticks = rec.rows + rec.incomplete;
-    let mut j = crate::sim::summary_json(
+    let mut j = ddev_variant::summary_json(
         &f.setup.scenario.name,
         f.label,
         spec.period_ms,

@@ -12,7 +12,7 @@ use ddev_vehicle::StateSource;
 use ddev_vehicle::config::output;
 
 use super::Args;
-use crate::embedded;
+use ddev_vehicle::config::embedded;
 
 /// The run's spec and the in-process set-up the recorder summarises with. Every flag's range
 /// is checked here, before anything starts.
@@ -27,9 +27,9 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
             .unwrap_or_else(|| PathBuf::from(embedded::DEPLOY_LOCKSTEP.0));
         return Err(ddev_vehicle::config::ConfigError::Invalid { file, cause }.into());
     }
-    let mut setup = args.variant.setup(args.scenario.as_ref())?;
+    let mut setup = args.variant.variant().setup(args.scenario.as_ref())?;
     // a plant FMU is opened once here: a bad one stops the run before any process starts
-    drop(crate::sim::plant_fmu(&setup.scenario)?);
+    drop(ddev_variant::plant_fmu(&setup.scenario)?);
     // `--state estimator` or the topology's state_source: the estimator node joins
     if setup.state_source == StateSource::Estimator
         || topology.state_source == StateSource::Estimator
@@ -61,7 +61,7 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
     }
     let duration_s = args.duration.unwrap_or(setup.scenario.duration_s);
     let ticks = run_ticks(duration_s, setup.control_period_s, args.duration.is_some())?;
-    let v = &args.variant;
+    let v = &args.variant.variant();
     let mut spec = RunSpec {
         prefix: prefix.to_string(),
         ticks: Some(ticks),
@@ -94,7 +94,7 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
         ampc_garbage_ticks: None,
         recording: None,
     };
-    crate::fault::apply_to_spec(&v.faults, &mut spec, setup.control_period_s);
+    ddev_variant::fault::apply_to_spec(&v.faults, &mut spec, setup.control_period_s);
     ddev_vehicle::config::Validate::validate(&spec)
         .map_err(|e| anyhow::anyhow!("the run spec: {e}"))?;
     Ok((spec, setup))
@@ -156,7 +156,7 @@ fn materialise(
 /// actuator faults appended as `[[faults]]` tables when there are any.
 fn scenario_file(dir: &Path, args: &Args) -> anyhow::Result<PathBuf> {
     let given = materialise(dir, args.scenario.as_ref(), embedded::SCENARIO_DLC_72)?;
-    let faults = crate::fault::scenario_tables(&args.variant.faults);
+    let faults = ddev_variant::fault::scenario_tables(&args.variant.faults);
     if faults.is_empty() {
         return Ok(given);
     }

@@ -24,7 +24,7 @@ use objective::{Family, Manoeuvre, Scored};
 use rayon::prelude::*;
 
 use crate::shard::{self, Shard};
-use crate::{embedded, sim};
+use ddev_vehicle::config::embedded;
 
 /// The command's name in a shard file.
 pub const COMMAND: &str = "tune-ampc";
@@ -150,7 +150,7 @@ struct Study {
 impl Study {
     fn new(args: &Args) -> anyhow::Result<Self> {
         check_grid(args)?;
-        let variant = sim::VariantArgs {
+        let variant = ddev_variant::Variant {
             mpc_config: args.base.clone(),
             ..Default::default()
         };

@@ -1,5 +1,5 @@
-//! `--fault <spec>`: the faults a user injects to reproduce each case of issue 8, one grammar
-//! for `ddev sim` and `ddev run` (repeatable):
+//! `--fault <spec>`: the faults a user injects to reproduce a failure case, one grammar for
+//! `ddev sim` and `ddev run` (repeatable):
 //!
 //! | spec | what | where |
 //! |---|---|---|
