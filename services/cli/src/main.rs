@@ -10,22 +10,13 @@ mod bench;
 mod clean;
 mod command;
 mod cleanup;
-mod compare;
-mod explain;
-mod export_fmu;
-mod limits;
 mod monitor;
-mod open_loop;
 mod replay;
 mod replay_can;
 mod run;
-mod shard;
-mod sim;
-mod sim_mcap;
 mod supervisor;
 mod topic_tools;
 mod trace;
-mod tune;
 
 #[derive(Parser)]
 #[command(
@@ -45,22 +36,22 @@ enum Command {
     /// Drive the two-track plant with steering and wheel-torque time profiles; print a
     /// summary and optionally write a CSV time series. Without a scenario it runs the
     /// embedded default (straight road, 72 km/h, mu = 0.9, 0.02 rad step steer at 1 s).
-    OpenLoop(open_loop::Args),
+    OpenLoop(command::open_loop::Args),
     /// The closed loop (plant, AMPC or LTV MPC, optional DYC, allocator) in one process:
     /// prints RMS tracking and stability figures and writes a CSV time series.
-    Sim(sim::Args),
+    Sim(command::sim::Args),
     /// Lay one AMPC step open: state, linearisation, QP (H, f, constraints), solution,
     /// predicted outputs and reference; `--json` writes it all.
-    Explain(explain::Args),
+    Explain(command::explain::Args),
     /// Run the variants of an experiment (configs/experiments/*.toml): the paper's table
     /// beside its numbers, figures like the paper's, CSVs and a markdown report.
-    Compare(compare::Args),
+    Compare(command::compare::Args),
     /// Per controller and road friction, the highest entry speed that passes an ISO 3888
     /// lane change (no cone struck), by bisection: a table and a figure.
-    Limits(limits::Args),
+    Limits(command::limits::Args),
     /// Build an AMPC speed table by the paper's procedure (section 4.2), automated: a grid
     /// search per speed on the double lane change with a combined metric.
-    TuneAmpc(tune::Args),
+    TuneAmpc(command::tune_ampc::Args),
     /// Combine the shard files of a study run as `--shard I/N` parts (`ddev compare`, `ddev
     /// limits`, `ddev tune-ampc`) into its tables and figures, the same as one unsharded run writes.
     Merge(MergeArgs),
@@ -69,7 +60,7 @@ enum Command {
     Run(run::Args),
     /// The controller stack (AMPC or LTV MPC, DYC, speed loop, allocator) as an FMI 2.0
     /// co-simulation FMU for CarSim, CarMaker, Simulink, Dymola or FMPy.
-    ExportFmu(export_fmu::Args),
+    ExportFmu(command::export_fmu::Args),
     /// A shell completion script, to stdout (e.g. `ddev completions bash >
     /// /etc/bash_completion.d/ddev`).
     Completions {
@@ -116,15 +107,15 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::OpenLoop(args) => open_loop::run(&args),
-        Command::Sim(args) => sim::run(&args),
-        Command::Explain(args) => explain::run(&args),
-        Command::Compare(args) => compare::run(&args),
-        Command::TuneAmpc(args) => tune::run(&args),
-        Command::Limits(args) => limits::run(&args),
-        Command::Merge(args) => merge(&args),
+        Command::OpenLoop(args) => command::open_loop::run(&args),
+        Command::Sim(args) => command::sim::run(&args),
+        Command::Explain(args) => command::explain::run(&args),
+        Command::Compare(args) => command::compare::run(&args),
+        Command::TuneAmpc(args) => command::tune_ampc::run(&args),
+        Command::Limits(args) => command::limits::run(&args),
+        Command::Merge(args) => ddev_studies::merge(&args.files, args.out.clone()),
         Command::Run(args) => run::run(&args),
-        Command::ExportFmu(args) => export_fmu::run(&args),
+        Command::ExportFmu(args) => command::export_fmu::run(&args),
         Command::Completions { shell } => {
             clap_complete::generate(shell, &mut Cli::command(), "ddev", &mut std::io::stdout());
             Ok(())
@@ -168,18 +159,6 @@ struct MergeArgs {
     /// Where the tables and figures go (default: the study's own --out).
     #[arg(long)]
     out: Option<PathBuf>,
-}
-
-fn merge(args: &MergeArgs) -> anyhow::Result<()> {
-    match shard::command_of(&args.files)?.as_str() {
-        compare::COMMAND => compare::merge(&args.files, args.out.clone()),
-        limits::COMMAND => limits::merge(&args.files, args.out.clone()),
-        tune::COMMAND => tune::merge(&args.files, args.out.clone()),
-        other => anyhow::bail!(
-            "{}: shards of `ddev {other}`, which has no merge",
-            args.files[0].display()
-        ),
-    }
 }
 
 #[cfg(test)]

@@ -10,5 +10,5 @@ mod variant;
 
 pub use fault::Fault;
 pub use plant_fmu::plant_fmu;
-pub use summary::summary_json;
+pub use summary::{print_cones, print_summary, summary_json};
 pub use variant::{Controller, Variant, load_scenario, load_vehicle};

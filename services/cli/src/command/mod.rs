@@ -1,6 +1,13 @@
 //! One file per verb: its command line (clap), turned into the library's plain options,
 //! the call, and what is printed.
 
+pub mod compare;
+pub mod explain;
+pub mod export_fmu;
+pub mod limits;
+pub mod open_loop;
 pub mod record;
 pub mod recover;
+pub mod sim;
+pub mod tune_ampc;
 pub mod variant_args;

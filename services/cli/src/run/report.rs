@@ -9,7 +9,6 @@ use ddev_runtime::monitor::DeadlineMiss;
 use ddev_runtime::{Clock, RunSpec};
 
 use ddev_record::run_recorder::Recording;
-use crate::sim;
 use crate::supervisor::Supervisor;
 
 pub fn print_run(
@@ -36,7 +35,7 @@ pub fn print_run(
         elapsed,
         sim_s / elapsed.max(1e-9)
     );
-    sim::print_summary(label, &rec.summary);
+    ddev_variant::print_summary(label, &rec.summary);
     ddev_runtime::outln!(
         "  recorded    {} ticks ({} incomplete: a message of the tick missing)",
         rec.rows,

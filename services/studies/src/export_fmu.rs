@@ -17,41 +17,32 @@ use ddev_vehicle::VehicleParams;
 use ddev_vehicle::config::{Validate, embedded};
 use serde::de::DeserializeOwned;
 
-use crate::command::variant_args::ControllerArg as Controller;
+use ddev_variant::Controller;
 
-#[derive(clap::Args)]
-pub struct Args {
+#[derive(Clone)]
+pub struct ExportFmuOptions {
     /// Scenario whose path and speed profile the controllers follow; default: the embedded
     /// 72 km/h double lane change.
     pub scenario: Option<PathBuf>,
     /// Upper-layer steering controller.
-    #[arg(long, value_enum, default_value = "ampc")]
     pub controller: Controller,
     /// The FMU's `dyc_enabled` parameter starts true (direct yaw moment control acts).
-    #[arg(long)]
     pub dyc: bool,
     /// MPC config file (overrides the --controller default).
-    #[arg(long)]
     pub mpc_config: Option<PathBuf>,
     /// DYC config file (default: the embedded configs/controllers/dyc.toml).
-    #[arg(long)]
     pub dyc_config: Option<PathBuf>,
     /// Torque allocator config file (default: the embedded configs/controllers/allocator.toml).
-    #[arg(long)]
     pub allocator_config: Option<PathBuf>,
     /// Vehicle parameter file (default: the paper's vehicle, configs/vehicle/paper.toml).
-    #[arg(long)]
     pub vehicle: Option<PathBuf>,
     /// The FMU's shared library (default: libddev_fmu.so from `cargo build --profile fmu -p
     /// ddev-fmu`, found beside this executable).
-    #[arg(long)]
     pub library: Option<PathBuf>,
     /// Export our two-track plant (the scenario's initial state and road) instead of the
     /// controller stack.
-    #[arg(long)]
     pub plant: bool,
     /// Where to write the FMU (default: ddev_controller.fmu, or ddev_plant.fmu with --plant).
-    #[arg(long)]
     pub out: Option<PathBuf>,
 }
 
@@ -71,7 +62,7 @@ fn checked<T: DeserializeOwned + Validate>(
 }
 
 /// The shared library to package.
-fn library(a: &Args) -> anyhow::Result<PathBuf> {
+fn library(a: &ExportFmuOptions) -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe().context("where is this executable")?;
     Ok(find_library(
         a.library.as_deref(),
@@ -94,12 +85,12 @@ fn print_done<Io>(out: &Path, what: &str, vars: &[Var<Io>], step_s: f64, lib: &P
     ddev_runtime::outln!("  resources {}", res.join(", "));
 }
 
-pub fn run(a: &Args) -> anyhow::Result<()> {
+pub fn run(a: &ExportFmuOptions) -> anyhow::Result<()> {
     if a.plant {
         return run_plant(a);
     }
     let (_, vehicle) = checked::<VehicleParams>(a.vehicle.as_ref(), embedded::VEHICLE_PAPER)?;
-    let (_, mpc) = checked::<MpcConfig>(a.mpc_config.as_ref(), ddev_variant::Controller::from(a.controller).default_config())?;
+    let (_, mpc) = checked::<MpcConfig>(a.mpc_config.as_ref(), a.controller.default_config())?;
     let (_, dyc) = checked::<DycConfig>(a.dyc_config.as_ref(), embedded::DYC)?;
     let (_, alloc) = checked::<AllocatorConfig>(a.allocator_config.as_ref(), embedded::ALLOCATOR)?;
     let (scenario, scenario_text) =
@@ -109,7 +100,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     let mut io = Io::default();
     io.params.dyc_enabled = a.dyc;
     let label = ddev_variant::Variant {
-        controller: a.controller.into(),
+        controller: a.controller,
         dyc: a.dyc,
         ..Default::default()
     }
@@ -142,7 +133,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
 }
 
 /// `--plant`: the two-track plant on the scenario's road, from its initial state.
-fn run_plant(a: &Args) -> anyhow::Result<()> {
+fn run_plant(a: &ExportFmuOptions) -> anyhow::Result<()> {
     let (_, vehicle) = checked::<VehicleParams>(a.vehicle.as_ref(), embedded::VEHICLE_PAPER)?;
     let (scenario, scenario_text) =
         checked::<Scenario>(a.scenario.as_ref(), embedded::SCENARIO_DLC_72)?;

@@ -22,30 +22,24 @@ use ddev_variant::{Controller, Variant};
 /// The command's name in a shard file.
 pub const COMMAND: &str = "limits";
 
-#[derive(clap::Args, Clone, serde::Serialize, serde::Deserialize)]
-pub struct Args {
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct LimitsOptions {
     /// ISO 3888 scenario whose course and vehicle width are driven (its speed and friction
     /// are replaced); default: the embedded ISO 3888-1 lane change.
     pub scenario: Option<PathBuf>,
     /// Road friction coefficients, one column each.
-    #[arg(long, value_delimiter = ',', default_value = "0.3,0.6,0.9")]
     pub mu: Vec<f64>,
     /// Lowest entry speed tried, km/h.
-    #[arg(long, default_value_t = 20)]
     pub min_kmh: u32,
     /// Highest entry speed tried, km/h.
-    #[arg(long, default_value_t = 160)]
     pub max_kmh: u32,
     /// Also drive every speed from the lowest to the limit found and list the ones that fail
     /// (bisection assumes that a pass lies below every fail; this shows where it does not).
-    #[arg(long)]
     pub check_below: bool,
     /// Output folder (limits.md, limits.csv, limits.png).
-    #[arg(long, default_value = "out/limits")]
     pub out: PathBuf,
     /// Run only part I (from 0) of N of the bisections and write their results to
     /// `<out>/limits.shard-I-of-N.json`; `ddev merge` turns the N files into the table.
-    #[arg(long)]
     #[serde(skip)]
     pub shard: Option<Shard>,
 }
@@ -108,13 +102,13 @@ impl std::fmt::Display for Limit {
 /// One bisection's result: the limit, and the speeds below it that fail (`--check-below`).
 type Found = (Limit, Vec<u32>);
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
+pub fn run(args: &LimitsOptions) -> anyhow::Result<()> {
     let study = Study::new(args)?;
     let mine = Shard::select(args.shard, study.jobs.len());
     let found = study.run(args, &mine)?;
     match args.shard {
         Some(s) => {
-            let given = Args {
+            let given = LimitsOptions {
                 shard: None,
                 ..args.clone()
             };
@@ -128,7 +122,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 
 /// The table of a study run in shards, from their files.
 pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
-    let (mut args, found): (Args, Vec<Found>) = shard::read_all(files, COMMAND)?;
+    let (mut args, found): (LimitsOptions, Vec<Found>) = shard::read_all(files, COMMAND)?;
     if let Some(out) = out {
         args.out = out;
     }
@@ -151,7 +145,7 @@ struct Study {
 }
 
 impl Study {
-    fn new(args: &Args) -> anyhow::Result<Self> {
+    fn new(args: &LimitsOptions) -> anyhow::Result<Self> {
         check(args)?;
         let scenario = ddev_variant::load_scenario(args.scenario.as_ref(), embedded::SCENARIO_ISO3888_1)?;
         if scenario.path.gates().is_none() {
@@ -182,7 +176,7 @@ impl Study {
     }
 
     /// The bisections `which` (indices into `jobs`), in parallel with a progress bar.
-    fn run(&self, args: &Args, which: &[usize]) -> anyhow::Result<Vec<Found>> {
+    fn run(&self, args: &LimitsOptions, which: &[usize]) -> anyhow::Result<Vec<Found>> {
         let bar = indicatif::ProgressBar::new(which.len() as u64);
         let found: Vec<anyhow::Result<Found>> = which
             .par_iter()
@@ -213,7 +207,7 @@ impl Study {
     }
 
     /// The table (stdout, limits.md), limits.csv and limits.png of every bisection's result.
-    fn report(&self, args: &Args, found: Vec<Found>) -> anyhow::Result<()> {
+    fn report(&self, args: &LimitsOptions, found: Vec<Found>) -> anyhow::Result<()> {
         let mut table = vec![vec![Limit::Below(0); args.mu.len()]; self.variants.len()];
         let labels: Vec<String> = self.variants.iter().map(|(l, _)| l.clone()).collect();
         let mut exceptions = String::new();
@@ -277,7 +271,7 @@ Not monotone (a lower speed fails):
     }
 }
 
-fn check(args: &Args) -> anyhow::Result<()> {
+fn check(args: &LimitsOptions) -> anyhow::Result<()> {
     if args.mu.is_empty() || args.mu.iter().any(|m| !(0.05..=1.5).contains(m)) {
         anyhow::bail!("--mu {:?}: allowed values in [0.05, 1.5]", args.mu);
     }

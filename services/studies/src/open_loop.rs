@@ -10,31 +10,25 @@ use ddev_vehicle::GRAVITY_MPS2;
 
 const DEFAULT_SCENARIO: (&str, &str) = ddev_vehicle::config::embedded::SCENARIO_OPEN_LOOP;
 
-#[derive(clap::Args)]
-pub struct Args {
+#[derive(Clone)]
+pub struct OpenLoopOptions {
     /// Scenario TOML (path, speed, friction, initial state, duration); default: embedded
     /// straight road at 72 km/h on mu = 0.9.
-    scenario: Option<PathBuf>,
+    pub scenario: Option<PathBuf>,
     /// Road-wheel steering profile, rad: const:V | step:V[@T0] | sine:AMP:FREQ_HZ[@T0] |
     /// ramp:RATE[:LIMIT][@T0] | csv:FILE (t,delta).
-    #[arg(long, default_value = "step:0.02@1")]
-    steer: String,
+    pub steer: String,
     /// Hub-motor torque profile per wheel, N m (same forms; csv may give t,FL,FR,RL,RR).
     /// The default balances drag and rolling resistance near 72 km/h.
-    #[arg(long, default_value = "const:28")]
-    torque: String,
+    pub torque: String,
     /// Write the time series here (columns in the README).
-    #[arg(long)]
-    csv: Option<PathBuf>,
+    pub csv: Option<PathBuf>,
     /// Sample period of the CSV, ms (the plant integrates at 1 ms).
-    #[arg(long, default_value_t = 10)]
-    sample_ms: u32,
+    pub sample_ms: u32,
     /// Override the scenario's duration, s.
-    #[arg(long)]
-    duration: Option<f64>,
+    pub duration: Option<f64>,
     /// Vehicle parameter file; default: the paper's vehicle (configs/vehicle/paper.toml).
-    #[arg(long)]
-    vehicle: Option<PathBuf>,
+    pub vehicle: Option<PathBuf>,
 }
 
 /// Column names of the CSV, with units.
@@ -99,7 +93,7 @@ fn csv_row(o: &PlantOutputs) -> Vec<f64> {
     r
 }
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
+pub fn run(args: &OpenLoopOptions) -> anyhow::Result<()> {
     let scenario = ddev_variant::load_scenario(args.scenario.as_ref(), DEFAULT_SCENARIO)?;
     let params = ddev_variant::load_vehicle(args.vehicle.as_ref())?;
     let steer = Profile::parse(&args.steer)?;
@@ -184,7 +178,7 @@ fn simulate(
 }
 
 fn print_result(
-    args: &Args,
+    args: &OpenLoopOptions,
     scenario: &Scenario,
     plant: &Plant,
     stats: &Stats,

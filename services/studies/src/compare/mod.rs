@@ -20,20 +20,17 @@ use experiment::{Experiment, Variant, setup_for};
 /// The command's name in a shard file.
 pub const COMMAND: &str = "compare";
 
-#[derive(clap::Args, Clone, Serialize, Deserialize)]
-pub struct Args {
+#[derive(Clone, Serialize, Deserialize)]
+pub struct CompareOptions {
     /// Experiment TOML (configs/experiments/*.toml).
     pub experiment: PathBuf,
     /// Output folder for CSVs, figures and report.md (default: out/<experiment>).
-    #[arg(long)]
     pub out: Option<PathBuf>,
     /// Run the variants one after the other instead of in parallel (same results).
-    #[arg(long)]
     #[serde(skip)]
     pub serial: bool,
     /// Run only part I (from 0) of N of the variants and write their runs to
     /// `<out>/compare.shard-I-of-N.json`; `ddev merge` writes the CSVs, figures and report.
-    #[arg(long)]
     #[serde(skip)]
     pub shard: Option<Shard>,
 }
@@ -42,7 +39,7 @@ pub struct Args {
 /// (the merge draws from it, and shards of differing experiment files do not merge).
 #[derive(Serialize, Deserialize)]
 struct Study {
-    args: Args,
+    args: CompareOptions,
     experiment_toml: String,
 }
 
@@ -65,7 +62,7 @@ type Ran = (
     Option<ddev_dyc::InterventionConfig>,
 );
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
+pub fn run(args: &CompareOptions) -> anyhow::Result<()> {
     let text = ddev_vehicle::config::bounded::read_text(
         &args.experiment,
         ddev_vehicle::config::MAX_CONFIG_BYTES,
@@ -82,7 +79,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     match args.shard {
         Some(s) => {
             let study = Study {
-                args: Args {
+                args: CompareOptions {
                     shard: None,
                     serial: false,
                     ..args.clone()
@@ -135,14 +132,14 @@ pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
     report(&study.args, &exp, &out, &outcomes)
 }
 
-fn out_dir(args: &Args, exp: &Experiment) -> PathBuf {
+fn out_dir(args: &CompareOptions, exp: &Experiment) -> PathBuf {
     args.out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&exp.name))
 }
 
 /// The paper's table (printed), the figures and `report.md` of the outcomes.
-fn report(args: &Args, exp: &Experiment, out: &Path, outcomes: &[Outcome]) -> anyhow::Result<()> {
+fn report(args: &CompareOptions, exp: &Experiment, out: &Path, outcomes: &[Outcome]) -> anyhow::Result<()> {
     let table = report::table_markdown(exp, outcomes);
     ddev_runtime::outln!("\n{table}");
     let figures = figures::draw(exp, outcomes, out)?;

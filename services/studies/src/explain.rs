@@ -9,22 +9,17 @@ use ddev_sim::{SimRow, Simulation};
 use serde::Serialize;
 
 
-#[derive(clap::Args)]
-pub struct Args {
+#[derive(Clone)]
+pub struct ExplainOptions {
     /// Which controller to explain (only `ampc` is explainable: the MPC layer).
-    #[arg(value_parser = ["ampc"])]
     pub what: String,
     /// Scenario of the closed-loop run that leads to the explained state (default: the
     /// embedded 72 km/h double lane change).
-    #[arg(long)]
     pub scenario: Option<PathBuf>,
-    #[command(flatten)]
-    pub variant: crate::command::variant_args::VariantArgs,
+    pub variant: ddev_variant::Variant,
     /// When: a time in s (`2.5`), or an arc length along the path (`s=45`).
-    #[arg(long)]
     pub at: String,
     /// Write the whole problem as JSON (fields documented in docs/explain-json.md).
-    #[arg(long)]
     pub json: Option<PathBuf>,
 }
 
@@ -282,10 +277,10 @@ fn join(v: &[f64], f: impl Fn(&f64) -> String, sep: &str) -> String {
     v.iter().map(f).collect::<Vec<_>>().join(sep)
 }
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
+pub fn run(args: &ExplainOptions) -> anyhow::Result<()> {
     let at = parse_at(&args.at)?;
-    let setup = args.variant.variant().setup(args.scenario.as_ref())?;
-    let label = args.variant.variant().label();
+    let setup = args.variant.setup(args.scenario.as_ref())?;
+    let label = args.variant.label();
     let mut sim = Simulation::new(setup)?;
     let mut found = None;
     for _ in 0..sim.ticks() {

@@ -29,39 +29,30 @@ use ddev_vehicle::config::embedded;
 /// The command's name in a shard file.
 pub const COMMAND: &str = "tune-ampc";
 
-#[derive(clap::Args, Clone, serde::Serialize, serde::Deserialize)]
-pub struct Args {
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct TuneOptions {
     /// Speeds of the table, km/h.
-    #[arg(long, value_delimiter = ',', default_value = "18,35,40,60,62,72")]
     pub speeds: Vec<f64>,
     /// Prediction horizons N_p of the grid (each ≤ 75, the paper's limit).
-    #[arg(long, value_delimiter = ',', default_value = "12,16,21,30,45,63,75")]
     pub np: Vec<usize>,
     /// Lateral-error weights Q_y of the grid (each ≥ 2).
-    #[arg(long, value_delimiter = ',', default_value = "2,4,20,100,600,2400")]
     pub q_y: Vec<f64>,
     /// Steering-rate weights R_Δδ of the grid.
-    #[arg(long, value_delimiter = ',', default_value = "500,1500,2500,3700")]
     pub r_delta: Vec<f64>,
     /// Scenario whose path and friction are used (its speed is replaced); default: the
     /// embedded double lane change on mu = 0.6.
-    #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Road friction coefficients, one table each, the controllers told the road's μ: the
     /// first is the file's own `points`, the others `[[schedule.roads]]` (default: the
     /// scenario's road alone).
-    #[arg(long, value_delimiter = ',')]
     #[serde(default)]
     pub mu: Vec<f64>,
     /// MPC file whose common settings the table inherits (default: the embedded ampc_paper.toml).
-    #[arg(long)]
     pub base: Option<PathBuf>,
     /// Where to write the table config.
-    #[arg(long, default_value = "out/ampc_tuned.toml")]
     pub out: PathBuf,
     /// Run only part I (from 0) of N of the grid's runs and write their scores to
     /// `tune-ampc.shard-I-of-N.json` beside --out; `ddev merge` writes the table.
-    #[arg(long)]
     #[serde(skip)]
     pub shard: Option<Shard>,
 }
@@ -93,7 +84,7 @@ fn total(runs: &[Scored]) -> f64 {
     runs.iter().map(|s| s.j).sum()
 }
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
+pub fn run(args: &TuneOptions) -> anyhow::Result<()> {
     let study = Study::new(args)?;
     let mine = Shard::select(args.shard, study.jobs.len());
     let outcomes = run_grid(&study, &mine);
@@ -109,7 +100,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     match args.shard {
         Some(s) => {
-            let given = Args {
+            let given = TuneOptions {
                 shard: None,
                 ..args.clone()
             };
@@ -124,7 +115,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 
 /// The table of a grid run in shards, from their files.
 pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
-    let (mut args, outcomes): (Args, Vec<Outcome>) = shard::read_all(files, COMMAND)?;
+    let (mut args, outcomes): (TuneOptions, Vec<Outcome>) = shard::read_all(files, COMMAND)?;
     if let Some(out) = out {
         args.out = out;
     }
@@ -148,7 +139,7 @@ struct Study {
 }
 
 impl Study {
-    fn new(args: &Args) -> anyhow::Result<Self> {
+    fn new(args: &TuneOptions) -> anyhow::Result<Self> {
         check_grid(args)?;
         let variant = ddev_variant::Variant {
             mpc_config: args.base.clone(),
@@ -199,7 +190,7 @@ impl Study {
 
     /// The chosen point per speed, beside the paper's, printed as a table, and the table config
     /// at `args.out`.
-    fn report(&self, args: &Args, outcomes: &[Outcome]) -> anyhow::Result<()> {
+    fn report(&self, args: &TuneOptions, outcomes: &[Outcome]) -> anyhow::Result<()> {
         let family = Family::new(&self.base);
         ddev_runtime::outln!(
             "objective J = RMS(ΔY)/0.1 m + RMS(yaw-rate error)/2 deg/s + RMS(β)/1 deg per run, summed over: {}; held out: {}",
@@ -376,7 +367,7 @@ fn with_schedule(base: &SimSetup, schedule: Schedule) -> SimSetup {
 }
 
 /// The grid within the paper's limits.
-fn check_grid(args: &Args) -> anyhow::Result<()> {
+fn check_grid(args: &TuneOptions) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.speeds.iter().all(|v| (5.0..=150.0).contains(v)),
         "--speeds: allowed 5..150 km/h"
@@ -406,7 +397,7 @@ fn check_grid(args: &Args) -> anyhow::Result<()> {
 
 /// Every grid point of every speed on each of `roads` roads, with N_p no shorter than the
 /// control horizon `nc`.
-fn grid(args: &Args, roads: usize, nc: usize) -> Vec<GridPoint> {
+fn grid(args: &TuneOptions, roads: usize, nc: usize) -> Vec<GridPoint> {
     let mut jobs = Vec::new();
     for road in 0..roads {
         for &kmh in &args.speeds {
@@ -539,7 +530,7 @@ fn choose(
 }
 /// The AMPC table config: the base file's common settings, then the schedule's points (the
 /// first road's), then the other roads' tables.
-fn table_text(args: &Args, base_text: &str, tables: &[(Option<f64>, Vec<[f64; 4]>)]) -> String {
+fn table_text(args: &TuneOptions, base_text: &str, tables: &[(Option<f64>, Vec<[f64; 4]>)]) -> String {
     let common = base_text
         .split("\n[schedule]")
         .next()
@@ -619,7 +610,7 @@ mod tests {
     /// best at its speed.
     #[test]
     fn stopping_hopeless_points_changes_no_choice() {
-        let args = Args {
+        let args = TuneOptions {
             speeds: vec![18.0, 72.0],
             np: vec![12, 30, 63],
             q_y: vec![2.0, 100.0, 2400.0],
