@@ -5,18 +5,8 @@ use std::process::ExitCode;
 
 use clap::{CommandFactory, Parser, Subcommand};
 
-mod attach;
 mod bench;
-mod clean;
 mod command;
-mod cleanup;
-mod monitor;
-mod replay;
-mod replay_can;
-mod run;
-mod supervisor;
-mod topic_tools;
-mod trace;
 
 #[derive(Parser)]
 #[command(
@@ -57,7 +47,7 @@ enum Command {
     Merge(MergeArgs),
     /// The stack as separate OS processes over iceoryx2 per a deploy topology (lockstep or
     /// realtime): summary, per-hop latency, deadline misses, supervision, CSV, CAN log, trace.
-    Run(run::Args),
+    Run(command::run::Args),
     /// The controller stack (AMPC or LTV MPC, DYC, speed loop, allocator) as an FMI 2.0
     /// co-simulation FMU for CarSim, CarMaker, Simulink, Dymola or FMPy.
     ExportFmu(command::export_fmu::Args),
@@ -71,7 +61,7 @@ enum Command {
     Man,
     /// Remove what runs that could not clean up left: the iceoryx2 folders of this user's
     /// runs whose supervisor is gone (`kill -9` of `ddev run`), never a live run's.
-    Clean(clean::Args),
+    Clean(command::clean::Args),
     /// Write a finished, indexed copy of a recording that was never closed (a run killed
     /// before its end): every whole record up to the cut, as `mcap recover` does.
     Recover(command::recover::Args),
@@ -79,18 +69,18 @@ enum Command {
     /// rotating MCAP files within the disk limits of the spec's `[recording]`, optionally live.
     Record(command::record::Args),
     /// A live view of a running stack: every node's health and the per-hop latency.
-    Monitor(monitor::Args),
+    Monitor(command::monitor::Args),
     /// Drive one node (ampc, dyc, allocator, estimator) with the inputs of a `ddev run`
     /// recording and compare what it publishes with what was recorded, tick by tick.
-    Replay(replay::Args),
+    Replay(command::replay::Args),
     /// Feed a recorded bus log (sensor and feedback frames) into the vehicle computer's stack
     /// at its pace, open loop; the estimate and the commands it would send beside the log's.
-    ReplayCan(replay_can::Args),
+    ReplayCan(command::replay_can::Args),
     /// Print a topic of a running stack decoded, one JSON line per sample (`--fields` to
     /// pick fields): `ddev echo ddev/plant/vehicle_state --fields header.seq,state.vx_mps`.
-    Echo(topic_tools::EchoArgs),
+    Echo(command::topic::EchoArgs),
     /// A topic's rate and period jitter in a running stack, once per window.
-    Hz(topic_tools::HzArgs),
+    Hz(command::topic::HzArgs),
     /// Benchmarks: `ddev bench latency` (the pipeline over iceoryx2 vs Unix domain sockets).
     Bench(bench::Args),
     /// One relay stage of `ddev bench latency`.
@@ -101,7 +91,7 @@ enum Command {
     BenchHopSub(bench::HopSubArgs),
     /// One node of `ddev run` (started by it; the same code as the ddev-<name> binaries).
     #[command(hide = true)]
-    Node(run::NodeArgs),
+    Node(command::run::NodeArgs),
 }
 
 fn main() -> ExitCode {
@@ -114,7 +104,7 @@ fn main() -> ExitCode {
         Command::TuneAmpc(args) => command::tune_ampc::run(&args),
         Command::Limits(args) => command::limits::run(&args),
         Command::Merge(args) => ddev_studies::merge(&args.files, args.out.clone()),
-        Command::Run(args) => run::run(&args),
+        Command::Run(args) => command::run::run(&args),
         Command::ExportFmu(args) => command::export_fmu::run(&args),
         Command::Completions { shell } => {
             clap_complete::generate(shell, &mut Cli::command(), "ddev", &mut std::io::stdout());
@@ -123,18 +113,18 @@ fn main() -> ExitCode {
         Command::Man => clap_mangen::Man::new(Cli::command())
             .render(&mut std::io::stdout())
             .map_err(Into::into),
-        Command::Clean(args) => clean::run(&args),
+        Command::Clean(args) => command::clean::run(&args),
         Command::Recover(args) => command::recover::run(&args),
         Command::Record(args) => command::record::run(&args),
-        Command::Monitor(args) => monitor::run(&args),
-        Command::Replay(args) => replay::run(&args),
-        Command::ReplayCan(args) => replay_can::run(&args),
-        Command::Echo(args) => topic_tools::echo(&args),
-        Command::Hz(args) => topic_tools::hz(&args),
+        Command::Monitor(args) => command::monitor::run(&args),
+        Command::Replay(args) => command::replay::run(&args),
+        Command::ReplayCan(args) => command::replay_can::run(&args),
+        Command::Echo(args) => command::topic::echo(&args),
+        Command::Hz(args) => command::topic::hz(&args),
         Command::Bench(args) => bench::run(&args),
         Command::BenchStage(args) => bench::stage(&args),
         Command::BenchHopSub(args) => bench::hop_subscriber(&args),
-        Command::Node(args) => run::node(&args),
+        Command::Node(args) => command::run::node(&args),
     };
     match result {
         // the results were printed, or should have been: stdout that failed is an error

@@ -17,12 +17,12 @@ use ddev_runtime::systemd::{self as sd, Heartbeat};
 use ddev_runtime::{RunSpec, Sub};
 use ddev_types::{Health, health_topic};
 
-use crate::record_sink::RecordSink;
-use crate::derived;
-use crate::mcap_run::{DEADLINE_MISS_TYPE, DEADLINE_MISSES};
-use crate::taps;
 use crate::deadline_tail::DeadlineTail;
+use crate::derived;
 use crate::folder::Folder;
+use crate::mcap_run::{DEADLINE_MISS_TYPE, DEADLINE_MISSES};
+use crate::record_sink::RecordSink;
+use crate::taps;
 
 /// What `ddev record` is told: the spec and what overrides its `[recording]`.
 #[derive(Debug, Clone)]

@@ -13,9 +13,9 @@ use std::time::Duration;
 
 use ddev_types::{Message, Topic};
 
+use crate::folder::Folder;
 use crate::live::{LiveServer, LiveStats};
 use crate::mcap_out::{McapOut, schema_json};
-use crate::folder::Folder;
 
 /// Messages waiting for the writer at most (~20 s of a run's topics).
 const BACKLOG: usize = 1 << 16;

@@ -19,11 +19,11 @@ use ddev_types::{
 };
 
 use crate::csv_out::CsvOut;
+use crate::csv_schema::{self, Source};
 use crate::derived::{self, TRACKING, TRACKING_TYPE};
+use crate::record_sink::{Finished, RecordSink};
 use crate::taps::{self, Tap};
 use crate::tick_row::{TickMessages, sim_row};
-use crate::csv_schema::{self, Source};
-use crate::record_sink::{Finished, RecordSink};
 
 pub struct Recorder {
     _node: ddev_runtime::IoxNode,

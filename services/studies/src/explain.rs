@@ -8,7 +8,6 @@ use ddev_ampc::MpcQp;
 use ddev_sim::{SimRow, Simulation};
 use serde::Serialize;
 
-
 #[derive(Clone)]
 pub struct ExplainOptions {
     /// Which controller to explain (only `ampc` is explainable: the MPC layer).

@@ -25,7 +25,9 @@ pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
         tune::COMMAND => tune::merge(files, out),
         other => anyhow::bail!(
             "{}: shards of `ddev {other}`, which has no merge",
-            files.first().map_or(String::new(), |f| f.display().to_string())
+            files
+                .first()
+                .map_or(String::new(), |f| f.display().to_string())
         ),
     }
 }

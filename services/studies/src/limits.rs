@@ -15,8 +15,8 @@ use ddev_vehicle::config::embedded;
 use ddev_vehicle::{Path, SpeedProfile};
 use rayon::prelude::*;
 
-use ddev_plot::{Series, line_chart};
 use crate::shard::{self, Shard};
+use ddev_plot::{Series, line_chart};
 use ddev_variant::{Controller, Variant};
 
 /// The command's name in a shard file.
@@ -147,7 +147,8 @@ struct Study {
 impl Study {
     fn new(args: &LimitsOptions) -> anyhow::Result<Self> {
         check(args)?;
-        let scenario = ddev_variant::load_scenario(args.scenario.as_ref(), embedded::SCENARIO_ISO3888_1)?;
+        let scenario =
+            ddev_variant::load_scenario(args.scenario.as_ref(), embedded::SCENARIO_ISO3888_1)?;
         if scenario.path.gates().is_none() {
             anyhow::bail!(
                 "{}: not an ISO 3888 course (path kind iso3888_1 or iso3888_2)",

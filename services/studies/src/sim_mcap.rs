@@ -13,8 +13,8 @@ use ddev_types::{
     VehicleState, WHEEL_TORQUE_CMD,
 };
 
-use ddev_record::mcap_out::{McapOut, schema_json};
 use ddev_record::derived::{self, TRACKING, TRACKING_TYPE};
+use ddev_record::mcap_out::{McapOut, schema_json};
 
 /// Write `rows` to `path`; the recording's line for the summary, or its error.
 pub fn write(

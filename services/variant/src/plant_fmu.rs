@@ -19,4 +19,3 @@ pub fn plant_fmu(scenario: &ddev_plant::Scenario) -> anyhow::Result<Option<FmuPl
     }
     Ok(Some(plant))
 }
-

@@ -35,7 +35,6 @@ pub fn summary_json(
     })
 }
 
-
 /// The summary's lines under the variant's label.
 pub fn print_summary(label: &str, s: &Summary) {
     ddev_runtime::outln!("  {label}");
@@ -103,4 +102,3 @@ pub fn print_cones(score: &ddev_vehicle::path::cones::ConeScore) {
     }
     ddev_runtime::outln!(": {verdict}");
 }
-

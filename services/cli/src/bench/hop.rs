@@ -408,7 +408,7 @@ impl Hop {
                 let _ = std::fs::remove_file(Path::new("/dev/shm").join(&self.place));
             }
             "uds" => {}
-            t => crate::cleanup::remove_prefix_files(&self.place, events(t)),
+            t => ddev_launch::cleanup::remove_prefix_files(&self.place, events(t)),
         }
         anyhow::ensure!(
             hist.len() * 100 >= cycles * subs * 95,

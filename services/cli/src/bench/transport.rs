@@ -354,7 +354,7 @@ impl Pipeline {
         }
         drop(self.port);
         if let Some(events) = iox_events(self.transport) {
-            crate::cleanup::remove_prefix_files(&self.place, events);
+            ddev_launch::cleanup::remove_prefix_files(&self.place, events);
         }
         if self.transport == "futex" {
             for i in 0..5 {

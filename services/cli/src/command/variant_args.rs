@@ -133,7 +133,10 @@ mod tests {
 
     #[test]
     fn the_default_variant_is_the_flags_defaults() {
-        assert_eq!(Flags::parse_from(["ddev"]).variant.variant(), Variant::default());
+        assert_eq!(
+            Flags::parse_from(["ddev"]).variant.variant(),
+            Variant::default()
+        );
         let v = Flags::parse_from(["ddev", "--dyc", "--controller", "ltv_mpc"])
             .variant
             .variant();
@@ -143,7 +146,11 @@ mod tests {
             ddev_vehicle::config::embedded::LTV_MPC_40
         );
         // every --controller value is the name the library gives it
-        for c in [ControllerArg::LtvMpc, ControllerArg::Ampc, ControllerArg::AmpcMu] {
+        for c in [
+            ControllerArg::LtvMpc,
+            ControllerArg::Ampc,
+            ControllerArg::AmpcMu,
+        ] {
             let name = clap::ValueEnum::to_possible_value(&c).map(|p| p.get_name().to_string());
             assert_eq!(name.as_deref(), Some(Controller::from(c).name()));
         }

@@ -8,7 +8,6 @@ use ddev_sim::{SimSetup, Summary};
 use ddev_vehicle::config::{FieldError, Validate, check_range};
 use serde::Deserialize;
 
-
 /// A metric of [`Summary`] as the paper's tables name it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]

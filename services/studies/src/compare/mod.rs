@@ -139,7 +139,12 @@ fn out_dir(args: &CompareOptions, exp: &Experiment) -> PathBuf {
 }
 
 /// The paper's table (printed), the figures and `report.md` of the outcomes.
-fn report(args: &CompareOptions, exp: &Experiment, out: &Path, outcomes: &[Outcome]) -> anyhow::Result<()> {
+fn report(
+    args: &CompareOptions,
+    exp: &Experiment,
+    out: &Path,
+    outcomes: &[Outcome],
+) -> anyhow::Result<()> {
     let table = report::table_markdown(exp, outcomes);
     ddev_runtime::outln!("\n{table}");
     let figures = figures::draw(exp, outcomes, out)?;

@@ -530,7 +530,11 @@ fn choose(
 }
 /// The AMPC table config: the base file's common settings, then the schedule's points (the
 /// first road's), then the other roads' tables.
-fn table_text(args: &TuneOptions, base_text: &str, tables: &[(Option<f64>, Vec<[f64; 4]>)]) -> String {
+fn table_text(
+    args: &TuneOptions,
+    base_text: &str,
+    tables: &[(Option<f64>, Vec<[f64; 4]>)],
+) -> String {
     let common = base_text
         .split("\n[schedule]")
         .next()

@@ -29,27 +29,21 @@ use crate::replay::Recording;
 use computer::VehicleComputer;
 use ticks::{LogTick, LogTicks};
 
-#[derive(clap::Args)]
-pub struct Args {
+#[derive(Clone, Debug)]
+pub struct ReplayCanOptions {
     /// The bus log (candump -L; `ddev run`'s can.log, or `candump -L -x can0` in a car).
     pub file: PathBuf,
     /// The drive's MCAP recording: its configs and its GNSS fixes.
-    #[arg(long)]
     pub recording: Option<PathBuf>,
     /// Without --recording: the scenario (its road is the path to follow).
-    #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Without --recording: add the direct yaw moment control.
-    #[arg(long)]
     pub dyc: bool,
     /// Replay this many times faster than recorded (0.01..=1000).
-    #[arg(long, default_value_t = 1.0)]
     pub rate: f64,
     /// As fast as the stack computes (no pacing).
-    #[arg(long)]
     pub fast: bool,
     /// Output folder (the CSV).
-    #[arg(long, default_value = "replay-can")]
     pub out: PathBuf,
 }
 
@@ -58,7 +52,7 @@ const HEADER: &str = "tick,t_s,est_vx_mps,est_beta_rad,est_yaw_rate_radps,est_x_
 torque_fl_nm,torque_fr_nm,torque_rl_nm,torque_rr_nm,delta_rad,\
 log_torque_fl_nm,log_torque_fr_nm,log_torque_rl_nm,log_torque_rr_nm,log_delta_rad,frames_equal";
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
+pub fn run(args: &ReplayCanOptions) -> anyhow::Result<()> {
     anyhow::ensure!(
         (0.01..=1000.0).contains(&args.rate),
         "--rate {}: allowed 0.01..=1000",

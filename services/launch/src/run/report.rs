@@ -8,8 +8,8 @@ use ddev_runtime::latency::{HopStats, format_table};
 use ddev_runtime::monitor::DeadlineMiss;
 use ddev_runtime::{Clock, RunSpec};
 
-use ddev_record::run_recorder::Recording;
 use crate::supervisor::Supervisor;
+use ddev_record::run_recorder::Recording;
 
 pub fn print_run(
     spec: &RunSpec,

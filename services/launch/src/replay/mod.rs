@@ -25,28 +25,24 @@ use topics::{Comparison, Input, Output};
 const REALTIME_OUTPUT_WAIT: Duration = Duration::from_secs(1);
 
 /// The nodes a replay can drive (each reads and writes per-tick topics).
-const REPLAYABLE: [&str; 4] = ["ampc", "dyc", "allocator", "estimator"];
+pub const REPLAYABLE: [&str; 4] = ["ampc", "dyc", "allocator", "estimator"];
 
-#[derive(clap::Args)]
-pub struct Args {
+#[derive(Clone, Debug)]
+pub struct ReplayOptions {
     /// The recording (`ddev run` writes `<out>/<scenario>_<variant>.mcap`).
     pub file: PathBuf,
     /// The node to drive with the recorded inputs.
-    #[arg(long, value_parser = REPLAYABLE)]
     pub node: String,
     /// Use this config instead of the recorded one: `mpc=configs/controllers/ampc.toml`
     /// (scenario, vehicle, mpc, dyc, allocator, bridge, estimator); repeatable.
-    #[arg(long = "config", value_name = "NAME=FILE")]
     pub configs: Vec<String>,
     /// Realtime recordings: replay this many times faster than recorded (0.1..=100).
-    #[arg(long, default_value_t = 1.0)]
     pub rate: f64,
     /// Folder for the node's spec, logs and the extracted configs.
-    #[arg(long, default_value = "out/replay")]
     pub out: PathBuf,
 }
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
+pub fn run(args: &ReplayOptions) -> anyhow::Result<()> {
     anyhow::ensure!(
         (0.1..=100.0).contains(&args.rate),
         "--rate {}: allowed 0.1..=100",
@@ -68,7 +64,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 /// come from this process (`publisher_check = "any"`, a test rig's), its outputs go to it.
 fn node_spec(
     rec: &Recording,
-    args: &Args,
+    args: &ReplayOptions,
     dir: &Path,
     iceoryx2_root: &Path,
 ) -> anyhow::Result<RunSpec> {
@@ -105,7 +101,7 @@ fn node_spec(
     Ok(spec)
 }
 
-fn replay(rec: &Recording, spec: &RunSpec, args: &Args, dir: &Path) -> anyhow::Result<()> {
+fn replay(rec: &Recording, spec: &RunSpec, args: &ReplayOptions, dir: &Path) -> anyhow::Result<()> {
     let node_id = ddev_types::NodeId::from_name(&args.node).context("node")?;
     let iox = spec.node("replay")?;
     let trigger = trigger(&args.node, spec);
@@ -253,7 +249,7 @@ fn drive(
 fn print_report(
     rec: &Recording,
     spec: &RunSpec,
-    args: &Args,
+    args: &ReplayOptions,
     driven: &Driven,
     outputs: &[Box<dyn Output>],
 ) {

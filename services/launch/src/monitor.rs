@@ -10,15 +10,12 @@ use ddev_runtime::Sub;
 use ddev_runtime::latency::{HopLatency, format_table};
 use ddev_types::{HEALTH, Health, NodeState, SolverStatus};
 
-#[derive(clap::Args)]
-pub struct Args {
-    #[command(flatten)]
+#[derive(Clone, Debug)]
+pub struct MonitorOptions {
     pub run: crate::attach::RunRef,
     /// Refresh interval, ms.
-    #[arg(long, default_value_t = 1000)]
     pub interval_ms: u64,
     /// Stop after this many refreshes (default: until Ctrl-C).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub count: Option<u64>,
 }
 
@@ -43,7 +40,7 @@ fn status_name(code: u8) -> String {
     SolverStatus::from_u8(code).map_or_else(|| "?".into(), |s| format!("{s:?}"))
 }
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
+pub fn run(args: &MonitorOptions) -> anyhow::Result<()> {
     let run = args.run.resolve()?;
     let prefix = run.prefix.clone();
     anyhow::ensure!(

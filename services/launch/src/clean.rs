@@ -5,10 +5,7 @@
 
 use std::path::Path;
 
-#[derive(clap::Args)]
-pub struct Args {}
-
-pub fn run(_: &Args) -> anyhow::Result<()> {
+pub fn run() -> anyhow::Result<()> {
     let live = ddev_runtime::ports::root::run_folders()
         .iter()
         .filter(|d| ddev_runtime::ports::root::run_is_alive(d))

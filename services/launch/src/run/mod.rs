@@ -20,75 +20,60 @@ use std::time::{Duration, Instant};
 use ddev_runtime::RunSpec;
 use ddev_runtime::spec::{Crash, Delay, NODES};
 
-use ddev_variant::fault::Signal;
 use crate::supervisor::Supervisor;
 use ddev_record::run_recorder::{LastCheckpoint, RecordJob, Recorder, Recording};
+use ddev_variant::fault::Signal;
 
 pub use spec::lock_out_dir;
 
-#[derive(clap::Args)]
-pub struct Args {
+#[derive(Clone, Debug)]
+pub struct RunOptions {
     /// Deploy topology (configs/deploy/*.toml); default: the embedded lockstep.toml.
     pub topology: Option<PathBuf>,
     /// Scenario TOML; default: the embedded 72 km/h double lane change.
-    #[arg(long)]
     pub scenario: Option<PathBuf>,
-    #[command(flatten)]
-    pub variant: crate::command::variant_args::VariantArgs,
+    pub variant: ddev_variant::Variant,
     /// Run this long instead of the scenario's duration, s (e.g. a 60 s realtime run).
-    #[arg(long)]
     pub duration: Option<f64>,
     /// Output folder (run spec, configs, CSVs, node logs, CAN log, latency, deadline misses).
-    #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
     /// iceoryx2 prefix of the run's resources (default: ddev_<pid>_).
-    #[arg(long)]
     pub prefix: Option<String>,
     /// The file mode mask of everything the run writes (octal): by default its folders are
     /// 0750 and its files 0640, a vehicle's logs being private; `--umask 022` opens them to
     /// every user.
-    #[arg(long, default_value = "027", value_parser = parse_umask)]
     pub umask: u32,
     /// Make a node exit with a failure at a tick, once (to show supervision): `ampc@200`.
-    #[arg(long)]
     pub inject_crash: Option<Crash>,
     /// Make a node's work take longer on purpose (deadline misses to trace and show):
     /// `ampc=15@every 100` (ms; every 100th tick), `dyc=2` (every tick).
-    #[arg(long)]
     pub inject_delay: Option<Delay>,
     /// Write a Chrome/Perfetto trace of the run (ui.perfetto.dev opens it): a track per
     /// process, a slice per cycle, flows along the pipeline, an event per deadline miss.
-    #[arg(long)]
     pub trace: Option<PathBuf>,
     /// How the run's listeners are woken, overriding the topology's `events`: `socket`
     /// (iceoryx2's Unix datagram sockets) or `semaphore` (a futex wake in shared memory).
-    #[arg(long, env = "DDEV_EVENTS")]
     pub events: Option<ddev_runtime::EventKind>,
     /// Do not write the run's MCAP recording (`<scenario>_<variant>.mcap`: every topic, the
     /// CAN frames, Health, deadline misses, the configs; Foxglove opens it).
-    #[arg(long)]
     pub no_mcap: bool,
     /// Serve the run's topics live on the Foxglove WebSocket protocol, read-only (Foxglove →
     /// Open connection → Foxglove WebSocket → ws://ADDR; layout: configs/foxglove/dlc.json).
     /// Bound to loopback unless another address is given; port 0 picks a free one.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     pub foxglove: Option<std::net::SocketAddr>,
     /// Print the report as one JSON object on stdout instead of the text (the summary's
     /// figures, per-hop latency, every node's counters, the outputs).
-    #[arg(long)]
     pub json: bool,
 }
 
 /// The hidden `ddev node <name> --spec FILE`.
-#[derive(clap::Args)]
-pub struct NodeArgs {
-    #[arg(value_parser = NODES)]
+#[derive(Clone, Debug)]
+pub struct NodeOptions {
     pub name: String,
-    #[arg(long)]
     pub spec: PathBuf,
 }
 
-pub fn node(args: &NodeArgs) -> anyhow::Result<()> {
+pub fn node(args: &NodeOptions) -> anyhow::Result<()> {
     let spec = RunSpec::from_args()?;
     match args.name.as_str() {
         "plant" => ddev_plant_node::run(&spec).map_err(Into::into),
@@ -103,14 +88,14 @@ pub fn node(args: &NodeArgs) -> anyhow::Result<()> {
 }
 
 /// `--umask`: an octal mode mask of at most 0777.
-fn parse_umask(s: &str) -> Result<u32, String> {
+pub fn parse_umask(s: &str) -> Result<u32, String> {
     u32::from_str_radix(s, 8)
         .ok()
         .filter(|m| *m <= 0o777)
         .ok_or_else(|| format!("{s:?}: allowed: an octal mask 000..=777 (e.g. 027)"))
 }
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
+pub fn run(args: &RunOptions) -> anyhow::Result<()> {
     // a signal from now on is a clean stop of the whole run, never the default action
     ddev_runtime::signals::install();
     // every flag's range first: nothing is created for a run that cannot start
@@ -134,10 +119,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     run_in(args, &dir, &prefix, folder.path())
 }
 
-fn run_in(args: &Args, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow::Result<()> {
+fn run_in(args: &RunOptions, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow::Result<()> {
     let (mut spec, setup) = spec::build(args, dir, prefix)?;
     spec.iceoryx2_root = Some(iceoryx2_root.to_path_buf());
-    let v = &args.variant.variant();
+    let v = &args.variant;
     let signals = ddev_variant::fault::signal_schedule(&v.faults);
     let spec_path = spec::prepare_out_dir(&mut spec, dir)?;
     let label = v.label();

@@ -11,12 +11,12 @@ use ddev_sim::SimSetup;
 use ddev_vehicle::StateSource;
 use ddev_vehicle::config::output;
 
-use super::Args;
+use super::RunOptions;
 use ddev_vehicle::config::embedded;
 
 /// The run's spec and the in-process set-up the recorder summarises with. Every flag's range
 /// is checked here, before anything starts.
-pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, SimSetup)> {
+pub fn build(args: &RunOptions, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, SimSetup)> {
     let mut topology: Topology =
         embedded::load_or(args.topology.as_ref(), embedded::DEPLOY_LOCKSTEP)?;
     ddev_runtime::spec::check_period_ms("--period-ms", args.variant.period_ms)?;
@@ -27,7 +27,7 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
             .unwrap_or_else(|| PathBuf::from(embedded::DEPLOY_LOCKSTEP.0));
         return Err(ddev_vehicle::config::ConfigError::Invalid { file, cause }.into());
     }
-    let mut setup = args.variant.variant().setup(args.scenario.as_ref())?;
+    let mut setup = args.variant.setup(args.scenario.as_ref())?;
     // a plant FMU is opened once here: a bad one stops the run before any process starts
     drop(ddev_variant::plant_fmu(&setup.scenario)?);
     // `--state estimator` or the topology's state_source: the estimator node joins
@@ -43,7 +43,7 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
     }
     // `--sensors` or the topology's [can] sensors: both sides of the run see the same link
     if let Some(link) = args.variant.sensors {
-        topology.can.sensors = link.into();
+        topology.can.sensors = link;
     }
     setup.sensor_link = topology.can.sensors;
     // the sensors on the vehicle's lines: the GNSS ingest reads the emulator's serial line
@@ -61,7 +61,7 @@ pub fn build(args: &Args, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, 
     }
     let duration_s = args.duration.unwrap_or(setup.scenario.duration_s);
     let ticks = run_ticks(duration_s, setup.control_period_s, args.duration.is_some())?;
-    let v = &args.variant.variant();
+    let v = &args.variant;
     let mut spec = RunSpec {
         prefix: prefix.to_string(),
         ticks: Some(ticks),
@@ -154,7 +154,7 @@ fn materialise(
 
 /// The scenario file the plant reads: the given (or embedded) one, with the `--fault`
 /// actuator faults appended as `[[faults]]` tables when there are any.
-fn scenario_file(dir: &Path, args: &Args) -> anyhow::Result<PathBuf> {
+fn scenario_file(dir: &Path, args: &RunOptions) -> anyhow::Result<PathBuf> {
     let given = materialise(dir, args.scenario.as_ref(), embedded::SCENARIO_DLC_72)?;
     let faults = ddev_variant::fault::scenario_tables(&args.variant.faults);
     if faults.is_empty() {
@@ -174,7 +174,7 @@ fn scenario_file(dir: &Path, args: &Args) -> anyhow::Result<PathBuf> {
 }
 
 /// The run's prefix: `--prefix` (checked: it becomes part of file names) or `ddev_<pid>_`.
-pub fn run_prefix(args: &Args) -> anyhow::Result<String> {
+pub fn run_prefix(args: &RunOptions) -> anyhow::Result<String> {
     match &args.prefix {
         Some(p) => {
             ddev_runtime::spec::check_prefix("--prefix", p)?;

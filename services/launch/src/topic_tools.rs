@@ -14,43 +14,33 @@ use ddev_types::{Header, Message, PayloadVisitor, Topic, visit_payload};
 
 use crate::attach::RunRef;
 
-#[derive(clap::Args)]
-pub struct EchoArgs {
+#[derive(Clone, Debug)]
+pub struct EchoOptions {
     /// The topic (`ddev/plant/vehicle_state`; the leading `ddev/` may be left out).
     pub topic: String,
     /// Only these fields, as dotted paths: `--fields header.seq,state.vx_mps`.
-    #[arg(long, value_delimiter = ',')]
     pub fields: Vec<String>,
     /// Stop after this many samples (default: until Ctrl-C).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub count: Option<u64>,
     /// Give up when no sample has come for this long, s.
-    #[arg(long, default_value_t = 5.0)]
     pub timeout: f64,
     /// Read this recording instead of a running stack.
-    #[arg(long, value_name = "FILE")]
     pub mcap: Option<std::path::PathBuf>,
-    #[command(flatten)]
     pub run: RunRef,
 }
 
-#[derive(clap::Args)]
-pub struct HzArgs {
+#[derive(Clone, Debug)]
+pub struct HzOptions {
     /// The topic (`ddev/ampc/steering_cmd`; the leading `ddev/` may be left out).
     pub topic: String,
     /// Length of each measuring window, s (0.2..=60).
-    #[arg(long, default_value_t = 1.0)]
     pub window: f64,
     /// Stop after this many windows (default: until Ctrl-C).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub count: Option<u64>,
     /// Give up when no sample has come for this long, s.
-    #[arg(long, default_value_t = 5.0)]
     pub timeout: f64,
     /// Read this recording instead of a running stack.
-    #[arg(long, value_name = "FILE")]
     pub mcap: Option<std::path::PathBuf>,
-    #[command(flatten)]
     pub run: RunRef,
 }
 
@@ -237,7 +227,7 @@ fn pick(v: &serde_json::Value, paths: &[String], topic: &str) -> anyhow::Result<
     Ok(serde_json::Value::Object(out))
 }
 
-pub fn echo(args: &EchoArgs) -> anyhow::Result<()> {
+pub fn echo(args: &EchoOptions) -> anyhow::Result<()> {
     let stdout = std::io::stdout();
     let mut out = std::io::LineWriter::new(stdout.lock());
     let mut n = 0u64;
@@ -297,7 +287,7 @@ impl Window {
     }
 }
 
-pub fn hz(args: &HzArgs) -> anyhow::Result<()> {
+pub fn hz(args: &HzOptions) -> anyhow::Result<()> {
     check_seconds("--window", args.window, 0.2..=60.0)?;
     let window_ns = (args.window * 1e9) as u64;
     let name = topic(&args.topic)?.name;

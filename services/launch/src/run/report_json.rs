@@ -7,8 +7,8 @@ use std::path::Path;
 use ddev_runtime::RunSpec;
 use serde_json::{Value, json};
 
-use ddev_record::run_recorder::Recording;
 use crate::supervisor::Supervisor;
+use ddev_record::run_recorder::Recording;
 
 pub struct RunFacts<'a> {
     pub spec: &'a RunSpec,

@@ -10,16 +10,13 @@ use ddev_runtime::{EventKind, IoxNode, RunSpec};
 /// The units' iceoryx2 folder (configs/systemd/run.toml).
 const UNITS_ROOT: &str = "/run/ddev/iceoryx2";
 
-#[derive(clap::Args)]
+#[derive(Clone, Debug)]
 pub struct RunRef {
     /// The run's output folder (its run.toml names the prefix).
-    #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
     /// The run's iceoryx2 prefix (instead of --out).
-    #[arg(long)]
     pub prefix: Option<String>,
     /// With --prefix: the run's event kind (`socket` or `semaphore`; from run.toml otherwise).
-    #[arg(long, env = "DDEV_EVENTS", default_value = "socket")]
     pub events: EventKind,
 }
 
