@@ -40,7 +40,7 @@ pub struct AmpcDebug {
     pub nc: u32,
     pub q_y: f64,
     pub r_delta: f64,
-    /// Slack ε of the softened stability constraints (eq. 17).
+    /// Slack ε of the softened stability constraints (the ρε² term of eq. 15).
     pub slack: f64,
     /// Solver iterations and the constraints active at its solution.
     pub iterations: u32,

@@ -55,23 +55,7 @@ pub fn run(args: &RecordOptions) -> anyhow::Result<()> {
 
 fn record(args: &RecordOptions, spec: &RunSpec) -> anyhow::Result<()> {
     let spec = spec.clone();
-    let mut limits = spec.recording.clone().with_context(|| {
-        format!(
-            "{}: no [recording] table (dir, max_file_mib, max_total_mib, min_free_mib)",
-            args.spec.display()
-        )
-    })?;
-    if let Some(d) = &args.out {
-        limits.dir = std::path::absolute(d)?;
-    }
-    limits.max_file_mib = args.max_file_mib.unwrap_or(limits.max_file_mib);
-    limits.max_total_mib = args.max_total_mib.unwrap_or(limits.max_total_mib);
-    if args.foxglove.is_some() {
-        limits.foxglove.clone_from(&args.foxglove);
-    }
-    limits
-        .validate()
-        .map_err(|e| anyhow::anyhow!("{}", e.within("recording")))?;
+    let limits = limits_of(args, &spec)?;
     // the live view's socket is bound before anything is subscribed: a port in use fails now
     let live = match &limits.foxglove {
         Some(a) => Some(crate::live::bind(a.parse()?)?),
@@ -137,6 +121,52 @@ fn record(args: &RecordOptions, spec: &RunSpec) -> anyhow::Result<()> {
     beat.stop.store(true, Ordering::Relaxed);
     sd::notify_stopping("recorder", cycles);
     let finished = sink.finish();
+    print_end(
+        &finished,
+        started,
+        missed,
+        misses.unparsed,
+        limits.max_total_mib,
+    );
+    match failure {
+        Some(e) => Err(e.context("receiving")),
+        None => Ok(()),
+    }
+}
+
+/// The spec's `[recording]` with what the options override, checked.
+fn limits_of(
+    args: &RecordOptions,
+    spec: &RunSpec,
+) -> anyhow::Result<ddev_runtime::spec::Recording> {
+    let mut limits = spec.recording.clone().with_context(|| {
+        format!(
+            "{}: no [recording] table (dir, max_file_mib, max_total_mib, min_free_mib)",
+            args.spec.display()
+        )
+    })?;
+    if let Some(d) = &args.out {
+        limits.dir = std::path::absolute(d)?;
+    }
+    limits.max_file_mib = args.max_file_mib.unwrap_or(limits.max_file_mib);
+    limits.max_total_mib = args.max_total_mib.unwrap_or(limits.max_total_mib);
+    if args.foxglove.is_some() {
+        limits.foxglove.clone_from(&args.foxglove);
+    }
+    limits
+        .validate()
+        .map_err(|e| anyhow::anyhow!("{}", e.within("recording")))?;
+    Ok(limits)
+}
+
+/// The recorder's last lines: what it wrote, deleted, could not record or lost.
+fn print_end(
+    finished: &crate::record_sink::Finished,
+    started: Instant,
+    missed: u64,
+    unparsed: u64,
+    max_total_mib: f64,
+) {
     if let Some(f) = &finished.folder {
         ddev_runtime::errln!(
             "ddev record: {:.1} s: {} file(s) in {}, {} messages ({missed} deadline misses, \
@@ -146,9 +176,9 @@ fn record(args: &RecordOptions, spec: &RunSpec) -> anyhow::Result<()> {
             f.closed,
             f.dir().display(),
             f.messages,
-            misses.unparsed,
+            unparsed,
             f.deleted,
-            limits.max_total_mib,
+            max_total_mib,
             f.unrecorded,
             f.pauses,
             f.lost,
@@ -159,10 +189,6 @@ fn record(args: &RecordOptions, spec: &RunSpec) -> anyhow::Result<()> {
     }
     if let Some(l) = &finished.live {
         ddev_runtime::errln!("ddev record: live view: {l}");
-    }
-    match failure {
-        Some(e) => Err(e.context("receiving")),
-        None => Ok(()),
     }
 }
 

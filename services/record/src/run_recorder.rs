@@ -94,6 +94,28 @@ fn note_safe_state(episodes: &mut Vec<(u64, u64)>, k: u64, health: Option<&Healt
     }
 }
 
+/// The run's CSV (its header written) and, with a recording or a live view, the sink that
+/// feeds them. Both are observers: a file that cannot be written is named once and counted,
+/// and the recording (and the control loop) go on; every row is flushed as it is written.
+fn outputs(job: &RecordJob) -> anyhow::Result<(CsvOut, Option<RecordSink>)> {
+    let mut csv_out = CsvOut::create(&job.csv_path);
+    let live = job
+        .live
+        .as_ref()
+        .map(|l| derived::live_server(l, &job.spec))
+        .transpose()?;
+    let mcap = (job.mcap_path.is_some() || live.is_some()).then(|| {
+        RecordSink::spawn(
+            job.mcap_path.as_deref(),
+            live,
+            job.attachments.clone(),
+            job.identity.clone(),
+        )
+    });
+    csv_out.write(csv_schema::header());
+    Ok((csv_out, mcap))
+}
+
 impl Recorder {
     /// The recorder's subscriptions; with `taps`, one on every other topic too (MCAP, live).
     pub fn open(spec: &RunSpec, taps: bool) -> anyhow::Result<Self> {
@@ -205,23 +227,7 @@ impl Recorder {
         let gates = setup.scenario.path.gates();
         let mut truth = ddev_sim::TruePathError::new(path.clone());
         let mut summary = ddev_sim::SummaryBuilder::new(setup.control_period_s);
-        // an observer: a file that cannot be written is named once and counted, and the
-        // recording (and the control loop) go on; every row is flushed as it is written
-        let mut csv_out = CsvOut::create(&job.csv_path);
-        let live = job
-            .live
-            .as_ref()
-            .map(|l| derived::live_server(l, spec))
-            .transpose()?;
-        let mut mcap = (job.mcap_path.is_some() || live.is_some()).then(|| {
-            RecordSink::spawn(
-                job.mcap_path.as_deref(),
-                live,
-                job.attachments.clone(),
-                job.identity.clone(),
-            )
-        });
-        csv_out.write(csv_schema::header());
+        let (mut csv_out, mut mcap) = outputs(job)?;
         if spec.lockstep() {
             self.ack.wait_for_subscribers(1, LOCKSTEP_TIMEOUT)?;
         }
@@ -239,19 +245,7 @@ impl Recorder {
                 incomplete += 1;
                 continue;
             };
-            // every checkpoint into the recording; the newest kept for a restarted plant
-            let mut checkpoint = None;
-            self.checkpoint.drain(|c| {
-                if let Some(out) = &mut mcap {
-                    out.write(&PLANT_CHECKPOINT, c);
-                }
-                checkpoint = Some(c);
-            })?;
-            if let Some(c) = checkpoint
-                && let Ok(mut last) = job.last_checkpoint.lock()
-            {
-                *last = Some(c);
-            }
+            self.keep_checkpoints(&mut mcap, job)?;
             let m = self.messages(k, spec, &s)?;
             if let Some(out) = &mut mcap {
                 self.to_mcap(out, &s, &m)?;
@@ -278,16 +272,7 @@ impl Recorder {
             }
         }
         if let Some(out) = &mut mcap {
-            // the last tick's frames, health and checkpoint come while the nodes stop
-            loop {
-                let stopped = job.stop.load(Ordering::Relaxed);
-                taps::drain(&self.taps, out)?;
-                self.checkpoint.drain(|c| out.write(&PLANT_CHECKPOINT, c))?;
-                if stopped || interrupted || ddev_runtime::signals::termination_requested() {
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(5));
-            }
+            self.drain_to_end(out, job, interrupted)?;
         }
         Ok(Recording {
             outputs: match mcap {
@@ -306,6 +291,45 @@ impl Recorder {
             csv_failed: csv_out.errors.failed,
             csv_error: csv_out.errors.error,
         })
+    }
+
+    /// Every checkpoint into the recording; the newest kept for a restarted plant.
+    fn keep_checkpoints(
+        &self,
+        mcap: &mut Option<RecordSink>,
+        job: &RecordJob,
+    ) -> anyhow::Result<()> {
+        let mut checkpoint = None;
+        self.checkpoint.drain(|c| {
+            if let Some(out) = mcap {
+                out.write(&PLANT_CHECKPOINT, c);
+            }
+            checkpoint = Some(c);
+        })?;
+        if let Some(c) = checkpoint
+            && let Ok(mut last) = job.last_checkpoint.lock()
+        {
+            *last = Some(c);
+        }
+        Ok(())
+    }
+
+    /// The last tick's frames, health and checkpoint, which come while the nodes stop.
+    fn drain_to_end(
+        &self,
+        out: &mut RecordSink,
+        job: &RecordJob,
+        interrupted: bool,
+    ) -> anyhow::Result<()> {
+        loop {
+            let stopped = job.stop.load(Ordering::Relaxed);
+            taps::drain(&self.taps, out)?;
+            self.checkpoint.drain(|c| out.write(&PLANT_CHECKPOINT, c))?;
+            if stopped || interrupted || ddev_runtime::signals::termination_requested() {
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
     }
 
     /// Tick `k`'s messages into the MCAP file, then whatever the taps hold.

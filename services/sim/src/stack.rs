@@ -1,5 +1,5 @@
 //! The controllers of one control tick, composed once: AMPC → δ_f; DYC and speed loop →
-//! [F_x, M_z] (eqs. 25–28); allocation QP → four wheel torques (eqs. 29–33). `ddev sim`
+//! [F_x, M_z] (eqs. 19–29); allocation QP → four wheel torques (eqs. 30–33). `ddev sim`
 //! closes the loop around it with our plant, the controller FMU (`ddev export-fmu`) with
 //! whatever simulator drives it.
 

@@ -81,6 +81,21 @@ fn write_rows(mut w: csv::Writer<std::fs::File>, rows: &[SimRow]) -> anyhow::Res
     Ok(())
 }
 
+/// One `ddev sim` run, done: what its report prints.
+struct Done {
+    name: String,
+    label: String,
+    params: ddev_vehicle::VehicleParams,
+    course: ddev_vehicle::PathSpec,
+    plant_fmu: Option<PathBuf>,
+    summary: Summary,
+    rows: Vec<SimRow>,
+    elapsed: f64,
+    csv: Option<PathBuf>,
+    /// The MCAP recording's line, or why it is incomplete (None: not recorded).
+    mcap: Option<Result<String, String>>,
+}
+
 pub fn run(args: &SimOptions) -> anyhow::Result<()> {
     if args.columns {
         ddev_runtime::out!("{}", ddev_record::csv_schema::describe());
@@ -89,6 +104,20 @@ pub fn run(args: &SimOptions) -> anyhow::Result<()> {
     if let Some(f) = args.variant.faults.iter().find(|f| f.needs_processes()) {
         anyhow::bail!("--fault {f:?}: a process fault needs `ddev run` (separate processes)");
     }
+    let done = simulate(args)?;
+    if args.json {
+        print_json(args, &done);
+    } else {
+        print_text(args, &done);
+    }
+    match done.mcap {
+        Some(Err(e)) => anyhow::bail!("the MCAP recording is incomplete: {e}"),
+        _ => Ok(()),
+    }
+}
+
+/// The run, its CSV and (unless `no_mcap`) its MCAP recording beside it.
+fn simulate(args: &SimOptions) -> anyhow::Result<Done> {
     let variant = &args.variant;
     let setup = variant.setup(args.scenario.as_ref())?;
     let label = variant.label();
@@ -114,68 +143,82 @@ pub fn run(args: &SimOptions) -> anyhow::Result<()> {
         )),
         _ => None,
     };
-    if args.json {
-        let score = ddev_sim::cone_score(&params, &course, &rows);
-        let mut j = summary_json(
-            &name,
-            &label,
-            args.variant.period_ms,
-            &summary,
-            elapsed,
-            rows.len() as u64,
-        );
-        j["iso_cones_struck"] = score.as_ref().map(|s| s.strikes().len()).into();
-        j["iso_passed"] = score.as_ref().map(|s| s.passed()).into();
-        j["csv"] = csv.as_ref().map(|p| p.display().to_string()).into();
-        j["mcap"] = match &mcap {
-            Some(Ok(_)) => csv
-                .as_ref()
-                .map(|p| p.with_extension("mcap").display().to_string()),
-            _ => None,
-        }
-        .into();
-        j["plant_fmu"] = plant_fmu.as_ref().map(|p| p.display().to_string()).into();
-        ddev_runtime::outln!("{j}");
-        if let Some(Err(e)) = mcap {
-            anyhow::bail!("the MCAP recording is incomplete: {e}");
-        }
-        return Ok(());
-    }
-    ddev_runtime::outln!(
-        "ddev sim: {name}, {label} ({} ticks of {} ms, {:.1} s simulated in {:.2} s wall, {:.0}x real time)",
-        rows.len(),
-        args.variant.period_ms,
-        summary.duration_s,
+    Ok(Done {
+        name,
+        label,
+        params,
+        course,
+        plant_fmu,
+        summary,
+        rows,
         elapsed,
-        summary.duration_s / elapsed.max(1e-9)
+        csv,
+        mcap,
+    })
+}
+
+/// `--json`: the summary as one object, with the cones and the files written.
+fn print_json(args: &SimOptions, d: &Done) {
+    let score = ddev_sim::cone_score(&d.params, &d.course, &d.rows);
+    let mut j = summary_json(
+        &d.name,
+        &d.label,
+        args.variant.period_ms,
+        &d.summary,
+        d.elapsed,
+        d.rows.len() as u64,
     );
-    if let Some(fmu) = &plant_fmu {
+    j["iso_cones_struck"] = score.as_ref().map(|s| s.strikes().len()).into();
+    j["iso_passed"] = score.as_ref().map(|s| s.passed()).into();
+    j["csv"] = d.csv.as_ref().map(|p| p.display().to_string()).into();
+    j["mcap"] = match &d.mcap {
+        Some(Ok(_)) => d
+            .csv
+            .as_ref()
+            .map(|p| p.with_extension("mcap").display().to_string()),
+        _ => None,
+    }
+    .into();
+    j["plant_fmu"] = d.plant_fmu.as_ref().map(|p| p.display().to_string()).into();
+    ddev_runtime::outln!("{j}");
+}
+
+/// The text report: the run's line, the summary, cones, faults, lost wheels, the files.
+fn print_text(args: &SimOptions, d: &Done) {
+    ddev_runtime::outln!(
+        "ddev sim: {}, {} ({} ticks of {} ms, {:.1} s simulated in {:.2} s wall, {:.0}x real time)",
+        d.name,
+        d.label,
+        d.rows.len(),
+        args.variant.period_ms,
+        d.summary.duration_s,
+        d.elapsed,
+        d.summary.duration_s / d.elapsed.max(1e-9)
+    );
+    if let Some(fmu) = &d.plant_fmu {
         ddev_runtime::outln!(
             "  plant       FMU {} (FMI 2.0 co-simulation)",
             fmu.display()
         );
     }
-    print_summary(&label, &summary);
-    if let Some(score) = ddev_sim::cone_score(&params, &course, &rows) {
+    print_summary(&d.label, &d.summary);
+    if let Some(score) = ddev_sim::cone_score(&d.params, &d.course, &d.rows) {
         print_cones(&score);
     }
     for f in &args.variant.faults {
         ddev_runtime::outln!("  fault       {f}");
     }
-    if let Some(r) = rows.iter().find(|r| r.available_mask != 0x0F) {
+    if let Some(r) = d.rows.iter().find(|r| r.available_mask != 0x0F) {
         ddev_runtime::outln!(
             "  wheels      first lost at t = {:.2} s (available FL FR RL RR: {})",
             r.plant.state.t_s,
             ddev_record::csv_schema::wheels_text(r.available_mask)
         );
     }
-    if let Some(p) = csv {
+    if let Some(p) = &d.csv {
         ddev_runtime::outln!("  csv {}", p.display());
     }
-    match mcap {
-        Some(Ok(line)) => ddev_runtime::outln!("{line}"),
-        Some(Err(e)) => anyhow::bail!("the MCAP recording is incomplete: {e}"),
-        None => {}
+    if let Some(Ok(line)) = &d.mcap {
+        ddev_runtime::outln!("{line}");
     }
-    Ok(())
 }

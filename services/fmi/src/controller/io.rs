@@ -173,9 +173,9 @@ pub const VARS: &[Var<Io>] = &[
         "the path tracked and the speed profile (scenario TOML), relative to resources/"),
     // outputs: the commands of the step
     var!(Real, "delta_cmd_rad", Output, "rad", |io| io.out.delta_cmd_rad,
-        "front road-wheel angle command (AMPC, eqs. 16-22)"),
+        "front road-wheel angle command (AMPC, eqs. 7-18)"),
     var!(Real, "torque_cmd_nm[1]", Output, "N.m", |io| io.out.torque_cmd_nm[0],
-        "wheel torque command, front left (allocation, eqs. 29-33)"),
+        "wheel torque command, front left (allocation, eqs. 30-33)"),
     var!(Real, "torque_cmd_nm[2]", Output, "N.m", |io| io.out.torque_cmd_nm[1],
         "wheel torque command, front right"),
     var!(Real, "torque_cmd_nm[3]", Output, "N.m", |io| io.out.torque_cmd_nm[2],
@@ -203,7 +203,7 @@ pub const VARS: &[Var<Io>] = &[
     var!(Integer, "inputs_rejected", Output, "", |io| io.out.inputs_rejected,
         "steps whose inputs failed validation so far (those steps command zero torque and hold the angle)"),
     var!(Boolean, "dyc_active", Output, "", |io| io.out.dyc_active,
-        "the direct yaw moment acts (eq. 27's activation)"),
+        "the direct yaw moment acts (the activation rule of eq. 19)"),
     var!(Boolean, "steering_fallback", Output, "", |io| io.out.steering_fallback,
         "the DYC tracks the path by yaw moment (steering failed)"),
 ];

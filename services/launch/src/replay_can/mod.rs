@@ -64,26 +64,7 @@ pub fn run(args: &ReplayCanOptions) -> anyhow::Result<()> {
         .as_ref()
         .map(|p| Recording::read(p))
         .transpose()?;
-    let setup = match &recording {
-        Some(r) => {
-            let mut spec = r.spec.clone();
-            r.extract_configs(&mut spec, &args.out.join("configs"))?;
-            setup_of(&spec)?
-        }
-        None => {
-            let variant = ddev_variant::Variant {
-                dyc: args.dyc,
-                state: ddev_vehicle::StateSource::Estimator,
-                ..Default::default()
-            };
-            variant.setup(args.scenario.as_ref())?
-        }
-    };
-    if recording.is_none() {
-        ddev_runtime::errln!(
-            "ddev replay-can: no --recording: no GNSS fixes (position invalid: AMPC holds δ)"
-        );
-    }
+    let setup = setup_for(args, recording.as_ref())?;
     let file = ddev_vehicle::config::bounded::open(&args.file)?;
     let codec = VehicleCodec::ddev()?;
     let imu = Layout::parse(ddev_can::DDEV_DBC)?.message("Imu")?.id;
@@ -112,25 +93,11 @@ pub fn run(args: &ReplayCanOptions) -> anyhow::Result<()> {
         let ours = commands(&codec, &step.frames);
         let theirs = commands(&codec, &tick.sent);
         sum.track(&ours, &theirs);
-        let e = &step.estimate;
-        let row = [
-            e.vx_mps,
-            e.beta_rad,
-            e.yaw_rate_radps,
-            e.x_m,
-            e.y_m,
-            e.yaw_rad,
-        ];
-        let mut line = format!("{k},{:.3}", t_ns as f64 * 1e-9);
-        for v in row {
-            line.push_str(&format!(",{v}"));
-        }
-        line.push_str(&format!(",{:04b}", e.validity.0));
-        for v in ours.iter().chain(&theirs) {
-            line.push_str(&v.map_or(",".to_string(), |v| format!(",{v}")));
-        }
-        line.push_str(&format!(",{}", u8::from(step.frames[..] == tick.sent[..])));
-        writeln!(csv, "{line}")?;
+        writeln!(
+            csv,
+            "{}",
+            csv_line(k, t_ns, &step, &tick.sent, &ours, &theirs)
+        )?;
         if (k + 1).is_multiple_of(6000) {
             ddev_runtime::errln!(
                 "ddev replay-can: tick {} ({:.0} s of the log)",
@@ -153,6 +120,32 @@ pub fn run(args: &ReplayCanOptions) -> anyhow::Result<()> {
     }
     sum.print(&args.file, stack.gateway(), &csv_path);
     Ok(())
+}
+
+/// The vehicle computer's set-up: the recording's (its configs extracted into the output
+/// folder), or the defaults on estimated state.
+fn setup_for(args: &ReplayCanOptions, recording: Option<&Recording>) -> anyhow::Result<SimSetup> {
+    let setup = match recording {
+        Some(r) => {
+            let mut spec = r.spec.clone();
+            r.extract_configs(&mut spec, &args.out.join("configs"))?;
+            setup_of(&spec)?
+        }
+        None => {
+            let variant = ddev_variant::Variant {
+                dyc: args.dyc,
+                state: ddev_vehicle::StateSource::Estimator,
+                ..Default::default()
+            };
+            variant.setup(args.scenario.as_ref())?
+        }
+    };
+    if recording.is_none() {
+        ddev_runtime::errln!(
+            "ddev replay-can: no --recording: no GNSS fixes (position invalid: AMPC holds δ)"
+        );
+    }
+    Ok(setup)
 }
 
 /// The run spec's configs as an in-process set-up on estimated state, over the bus.
@@ -189,6 +182,37 @@ fn gnss_of(r: &Recording, k: u64) -> Option<GnssReading> {
         heading_rad: g.heading_rad,
         speed_mps: g.speed_mps,
     })
+}
+
+/// One row of `replay_can.csv`: tick, time, the estimate, its validity, our commands and the
+/// log's, and whether our frames equal the log's.
+fn csv_line(
+    k: u64,
+    t_ns: u64,
+    step: &computer::Step,
+    sent: &[Frame],
+    ours: &[Option<f64>; 5],
+    theirs: &[Option<f64>; 5],
+) -> String {
+    let e = &step.estimate;
+    let row = [
+        e.vx_mps,
+        e.beta_rad,
+        e.yaw_rate_radps,
+        e.x_m,
+        e.y_m,
+        e.yaw_rad,
+    ];
+    let mut line = format!("{k},{:.3}", t_ns as f64 * 1e-9);
+    for v in row {
+        line.push_str(&format!(",{v}"));
+    }
+    line.push_str(&format!(",{:04b}", e.validity.0));
+    for v in ours.iter().chain(theirs) {
+        line.push_str(&v.map_or(",".to_string(), |v| format!(",{v}")));
+    }
+    line.push_str(&format!(",{}", u8::from(step.frames[..] == sent[..])));
+    line
 }
 
 /// The four torques and the steering angle the command frames carry (None: not there).

@@ -119,7 +119,103 @@ pub fn run(args: &RunOptions) -> anyhow::Result<()> {
     run_in(args, &dir, &prefix, folder.path())
 }
 
+/// A run started: its spec and set-up, the nodes under supervision, the recorder.
+struct Started {
+    spec: RunSpec,
+    setup: ddev_sim::SimSetup,
+    label: String,
+    csv_path: PathBuf,
+    sup: Supervisor,
+    recorder: JoinHandle<anyhow::Result<Recording>>,
+    /// Tells the recorder to end.
+    stop: Arc<AtomicBool>,
+    signals: Vec<Signal>,
+}
+
 fn run_in(args: &RunOptions, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow::Result<()> {
+    let mut run = start(args, dir, prefix, iceoryx2_root)?;
+    // every CPU kept out of its idle halt for the whole run where the topology asks for it
+    let _idle_poll = idle_poll(&run.spec);
+    let wall = Instant::now();
+    if let Err(e) = run.sup.start("plant") {
+        // (a signal before the plant's start, say): the recorder's node goes before the run's
+        // files are swept, or its files outlive the process
+        run.stop.store(true, Ordering::Relaxed);
+        run.sup.stop(Duration::ZERO);
+        let _ = run.recorder.join();
+        return Err(e);
+    }
+    ddev_runtime::errln!(
+        "ddev run: {} nodes up (prefix {}); to look inside: cd {} && iox2 node list (or: iox2 service list)",
+        run.spec.topology.nodes.len(),
+        run.spec.prefix,
+        dir.display()
+    );
+    let progress = progress_bar(&run.spec);
+    let signals = std::mem::take(&mut run.signals);
+    let failure = supervise(
+        &mut run.sup,
+        &run.recorder,
+        signals,
+        wall,
+        progress.as_ref(),
+    );
+    if let Some(bar) = progress {
+        bar.finish_and_clear();
+    }
+    let elapsed = wall.elapsed().as_secs_f64();
+    let grace = match failure.is_some() || !run.sup.finished("plant") {
+        true => Duration::ZERO, // failed or interrupted: stop the nodes now
+        false => Duration::from_millis(run.spec.topology.supervision.stop_timeout_ms),
+    };
+    if failure.is_some() {
+        run.stop.store(true, Ordering::Relaxed);
+    }
+    run.sup.stop(grace);
+    run.stop.store(true, Ordering::Relaxed);
+    let Started {
+        spec,
+        setup,
+        label,
+        csv_path,
+        sup,
+        recorder,
+        ..
+    } = run;
+    let recording = recorder
+        .join()
+        .map_err(|_| anyhow::anyhow!("the recorder panicked"))?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    // a node that ended badly fails the run, after the report of what did run
+    let nodes = check_nodes(&sup, dir);
+    let mut recording = recording?;
+    if let Some(out) = &mut recording.outputs.mcap {
+        ddev_record::mcap_run::finish(out, &spec);
+    }
+    let ended = report::Ended {
+        spec: &spec,
+        setup: &setup,
+        label: &label,
+        csv_path: &csv_path,
+        sup: &sup,
+        recording: &recording,
+        elapsed,
+    };
+    let lost = report::print_report(args, &ended, dir)?;
+    nodes?;
+    report::verdict(&lost, &recording, &spec)
+}
+
+/// The spec built and sealed, the controllers up, the recorder subscribed (before the
+/// plant starts the first tick).
+fn start(
+    args: &RunOptions,
+    dir: &Path,
+    prefix: &str,
+    iceoryx2_root: &Path,
+) -> anyhow::Result<Started> {
     let (mut spec, setup) = spec::build(args, dir, prefix)?;
     spec.iceoryx2_root = Some(iceoryx2_root.to_path_buf());
     let v = &args.variant;
@@ -137,8 +233,7 @@ fn run_in(args: &RunOptions, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> 
     }
     let (sealed, node_spec) = seal::Sealed::of(&spec)?;
     let last_checkpoint = LastCheckpoint::default();
-    let mut sup = start_controllers(&spec, &sealed, dir, &last_checkpoint)?;
-    // the recorder's subscriptions exist before the plant starts the first tick
+    let sup = start_controllers(&spec, &sealed, dir, &last_checkpoint)?;
     let stop = Arc::new(AtomicBool::new(false));
     let recorder = spawn_recorder(RecordJob {
         spec: spec.clone(),
@@ -152,24 +247,21 @@ fn run_in(args: &RunOptions, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> 
         stop: stop.clone(),
         last_checkpoint,
     })?;
-    let _idle_poll = idle_poll(&spec);
-    let wall = Instant::now();
-    if let Err(e) = sup.start("plant") {
-        // (a signal before the plant's start, say): the recorder's node goes before the run's
-        // files are swept, or its files outlive the process
-        stop.store(true, Ordering::Relaxed);
-        sup.stop(Duration::ZERO);
-        let _ = recorder.join();
-        return Err(e);
-    }
-    ddev_runtime::errln!(
-        "ddev run: {} nodes up (prefix {}); to look inside: cd {} && iox2 node list (or: iox2 service list)",
-        spec.topology.nodes.len(),
-        spec.prefix,
-        dir.display()
-    );
-    // a realtime run takes its duration: a progress line on a terminal (none otherwise)
-    let progress = (!spec.lockstep()).then(|| {
+    Ok(Started {
+        spec,
+        setup,
+        label,
+        csv_path,
+        sup,
+        recorder,
+        stop,
+        signals,
+    })
+}
+
+/// A realtime run takes its duration: a progress line on a terminal (none otherwise).
+fn progress_bar(spec: &RunSpec) -> Option<indicatif::ProgressBar> {
+    (!spec.lockstep()).then(|| {
         let ms = spec.tick_limit() * u64::from(spec.period_ms);
         let bar = indicatif::ProgressBar::new(ms);
         bar.set_style(
@@ -180,94 +272,9 @@ fn run_in(args: &RunOptions, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> 
         );
         bar.set_message(format!("{:.0} s", ms as f64 / 1e3));
         bar
-    });
-    let failure = supervise(&mut sup, &recorder, signals, wall, progress.as_ref());
-    if let Some(bar) = progress {
-        bar.finish_and_clear();
-    }
-    let elapsed = wall.elapsed().as_secs_f64();
-    let grace = match failure.is_some() || !sup.finished("plant") {
-        true => Duration::ZERO, // failed or interrupted: stop the nodes now
-        false => Duration::from_millis(spec.topology.supervision.stop_timeout_ms),
-    };
-    if failure.is_some() {
-        stop.store(true, Ordering::Relaxed);
-    }
-    sup.stop(grace);
-    stop.store(true, Ordering::Relaxed);
-    let recording = recorder
-        .join()
-        .map_err(|_| anyhow::anyhow!("the recorder panicked"))?;
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    // a node that ended badly fails the run, after the report of what did run
-    let nodes = check_nodes(&sup, dir);
-    let mut recording = recording?;
-    if let Some(out) = &mut recording.outputs.mcap {
-        ddev_record::mcap_run::finish(out, &spec);
-    }
-    let (lines, lost) = report::outputs(&spec, &sup, &recording, dir, &csv_path);
-    let trace = match &args.trace {
-        Some(path) => Some((
-            path,
-            crate::trace::write_chrome_trace(&spec.cycles_dir, &spec.deadline_log, path)?,
-        )),
-        None => None,
-    };
-    if args.json {
-        let facts = report_json::RunFacts {
-            spec: &spec,
-            setup: &setup,
-            sup: &sup,
-            rec: &recording,
-            elapsed_s: elapsed,
-            label: &label,
-            csv: &csv_path,
-            trace: trace.as_ref().map(|(p, _)| p.as_path()),
-            incomplete: &lost,
-        };
-        let mut j = report_json::run_json(&facts)?;
-        j["faults"] = v
-            .faults
-            .iter()
-            .map(|f| f.to_string())
-            .collect::<Vec<_>>()
-            .into();
-        ddev_runtime::outln!("{j}");
-    } else {
-        report::print_run(&spec, &setup, &sup, &recording, elapsed, &label)?;
-        for f in &v.faults {
-            ddev_runtime::outln!("  fault       {f}");
-        }
-        for l in &lines {
-            ddev_runtime::outln!("{l}");
-        }
-        if let Some((path, (slices, misses))) = &trace {
-            ddev_runtime::outln!(
-                "  trace       {} ({slices} cycle slices, {misses} deadline misses; open in ui.perfetto.dev)",
-                path.display()
-            );
-        }
-    }
-    nodes?;
-    if !lost.is_empty() {
-        anyhow::bail!(
-            "the recording is incomplete ({}); control ran to the end",
-            lost.join("; ")
-        );
-    }
-    anyhow::ensure!(
-        !recording.interrupted && !ddev_runtime::signals::termination_requested(),
-        "interrupted by a signal after {} of {} ticks (the results above are partial)",
-        recording.rows + recording.incomplete,
-        spec.tick_limit()
-    );
-    Ok(())
+    })
 }
 
-/// The supervisor, with every node but the plant started (downstream first). A killed plant
-/// continues from its last checkpoint (the simulated world waits).
 fn start_controllers(
     spec: &RunSpec,
     sealed: &seal::Sealed,

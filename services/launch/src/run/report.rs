@@ -5,9 +5,10 @@
 use std::path::Path;
 
 use ddev_runtime::latency::{HopStats, format_table};
-use ddev_runtime::monitor::DeadlineMiss;
+use ddev_runtime::monitor::{DeadlineMiss, NodeReport};
 use ddev_runtime::{Clock, RunSpec};
 
+use super::RunOptions;
 use crate::supervisor::Supervisor;
 use ddev_record::run_recorder::Recording;
 
@@ -193,6 +194,26 @@ pub fn outputs(
     dir: &Path,
     csv_path: &Path,
 ) -> (Vec<String>, Vec<String>) {
+    let (mut lines, mut lost) = recorder_lines(rec, csv_path);
+    let reports = sup.reports();
+    observer_lines(spec, &reports, dir, &mut lines, &mut lost);
+    // whatever else a node had to say (e.g. latency.json not written)
+    for (node, r, _) in &reports {
+        for n in r
+            .iter()
+            .flat_map(|r| &r.notes)
+            .filter(|n| !lost.contains(n))
+        {
+            lines.push(format!("  {node:<11} {n}"));
+        }
+    }
+    lines.push(format!("  node logs   {}/<node>.log", dir.display()));
+    (lines, lost)
+}
+
+/// The recorder's outputs: the CSV, the MCAP recording, the live view; and what of them was
+/// lost.
+fn recorder_lines(rec: &Recording, csv_path: &Path) -> (Vec<String>, Vec<String>) {
     let mut lines = Vec::new();
     match &rec.csv_error {
         None => lines.push(format!("  csv         {}", csv_path.display())),
@@ -221,7 +242,18 @@ pub fn outputs(
     if let Some(l) = &rec.outputs.live {
         lines.push(format!("  live view   {l}"));
     }
-    let reports = sup.reports();
+    (lines, lost)
+}
+
+/// The nodes' own observers (the plant trace, the CAN log): where each went, or how many of
+/// its records were not written and the node's word for the first.
+fn observer_lines(
+    spec: &RunSpec,
+    reports: &[(String, Option<NodeReport>, u32)],
+    dir: &Path,
+    lines: &mut Vec<String>,
+    lost: &mut Vec<String>,
+) {
     let report_of = |node: &str| {
         reports
             .iter()
@@ -271,16 +303,90 @@ pub fn outputs(
         ));
         lost.push(first);
     }
-    // whatever else a node had to say (e.g. latency.json not written)
-    for (node, r, _) in &reports {
-        for n in r
+}
+
+/// What a run that ended leaves for its report.
+pub(super) struct Ended<'a> {
+    pub spec: &'a RunSpec,
+    pub setup: &'a ddev_sim::SimSetup,
+    pub label: &'a str,
+    pub csv_path: &'a Path,
+    pub sup: &'a Supervisor,
+    pub recording: &'a Recording,
+    pub elapsed: f64,
+}
+
+/// The report, as text or `--json`, with the outputs and the trace; returns what of the
+/// recording was lost.
+pub(super) fn print_report(
+    args: &RunOptions,
+    e: &Ended<'_>,
+    dir: &Path,
+) -> anyhow::Result<Vec<String>> {
+    let (lines, lost) = outputs(e.spec, e.sup, e.recording, dir, e.csv_path);
+    let trace = match &args.trace {
+        Some(path) => Some((
+            path,
+            crate::trace::write_chrome_trace(&e.spec.cycles_dir, &e.spec.deadline_log, path)?,
+        )),
+        None => None,
+    };
+    let faults = &args.variant.faults;
+    if args.json {
+        let facts = super::report_json::RunFacts {
+            spec: e.spec,
+            setup: e.setup,
+            sup: e.sup,
+            rec: e.recording,
+            elapsed_s: e.elapsed,
+            label: e.label,
+            csv: e.csv_path,
+            trace: trace.as_ref().map(|(p, _)| p.as_path()),
+            incomplete: &lost,
+        };
+        let mut j = super::report_json::run_json(&facts)?;
+        j["faults"] = faults
             .iter()
-            .flat_map(|r| &r.notes)
-            .filter(|n| !lost.contains(n))
-        {
-            lines.push(format!("  {node:<11} {n}"));
-        }
+            .map(|f| f.to_string())
+            .collect::<Vec<_>>()
+            .into();
+        ddev_runtime::outln!("{j}");
+        return Ok(lost);
     }
-    lines.push(format!("  node logs   {}/<node>.log", dir.display()));
-    (lines, lost)
+    print_run(e.spec, e.setup, e.sup, e.recording, e.elapsed, e.label)?;
+    for f in faults {
+        ddev_runtime::outln!("  fault       {f}");
+    }
+    for l in &lines {
+        ddev_runtime::outln!("{l}");
+    }
+    if let Some((path, (slices, misses))) = &trace {
+        ddev_runtime::outln!(
+            "  trace       {} ({slices} cycle slices, {misses} deadline misses; open in ui.perfetto.dev)",
+            path.display()
+        );
+    }
+    Ok(lost)
+}
+
+/// The run's end: a lost part of the recording or a signal fails it (control ran to the end
+/// in the first case; the results printed are partial in the second).
+pub(super) fn verdict(
+    lost: &[String],
+    recording: &Recording,
+    spec: &RunSpec,
+) -> anyhow::Result<()> {
+    if !lost.is_empty() {
+        anyhow::bail!(
+            "the recording is incomplete ({}); control ran to the end",
+            lost.join("; ")
+        );
+    }
+    anyhow::ensure!(
+        !recording.interrupted && !ddev_runtime::signals::termination_requested(),
+        "interrupted by a signal after {} of {} ticks (the results above are partial)",
+        recording.rows + recording.incomplete,
+        spec.tick_limit()
+    );
+    Ok(())
 }

@@ -30,32 +30,7 @@ pub fn build(args: &RunOptions, dir: &Path, prefix: &str) -> anyhow::Result<(Run
     let mut setup = args.variant.setup(args.scenario.as_ref())?;
     // a plant FMU is opened once here: a bad one stops the run before any process starts
     drop(ddev_variant::plant_fmu(&setup.scenario)?);
-    // `--state estimator` or the topology's state_source: the estimator node joins
-    if setup.state_source == StateSource::Estimator
-        || topology.state_source == StateSource::Estimator
-    {
-        setup.state_source = StateSource::Estimator;
-        topology.state_source = StateSource::Estimator;
-        if !topology.nodes.iter().any(|n| n == "estimator") {
-            let at = topology.nodes.len().saturating_sub(1); // before the plant
-            topology.nodes.insert(at, "estimator".into());
-        }
-    }
-    // `--sensors` or the topology's [can] sensors: both sides of the run see the same link
-    if let Some(link) = args.variant.sensors {
-        topology.can.sensors = link;
-    }
-    setup.sensor_link = topology.can.sensors;
-    // the sensors on the vehicle's lines: the GNSS ingest reads the emulator's serial line
-    // (a pseudo-terminal linked in the run's folder when the topology names no absolute path)
-    topology.nodes.retain(|n| n != "gnss");
-    if topology.sensors_over_bus() {
-        let at = topology.nodes.len().saturating_sub(1); // before the plant
-        topology.nodes.insert(at, "gnss".into());
-        if Path::new(&topology.gnss.device).is_relative() {
-            topology.gnss.device = dir.join(&topology.gnss.device).display().to_string();
-        }
-    }
+    place_nodes(&mut topology, &mut setup, args, dir);
     if let Some(events) = args.events {
         topology.events = events;
     }
@@ -98,6 +73,38 @@ pub fn build(args: &RunOptions, dir: &Path, prefix: &str) -> anyhow::Result<(Run
     ddev_vehicle::config::Validate::validate(&spec)
         .map_err(|e| anyhow::anyhow!("the run spec: {e}"))?;
     Ok((spec, setup))
+}
+
+/// The nodes the state source and the sensor link call for: the estimator on estimated
+/// state, the GNSS ingest with the sensors on the bus (its serial line a pseudo-terminal in
+/// the run's folder when the topology names no absolute path), each before the plant.
+fn place_nodes(topology: &mut Topology, setup: &mut SimSetup, args: &RunOptions, dir: &Path) {
+    // `--state estimator` or the topology's state_source: the estimator node joins
+    if setup.state_source == StateSource::Estimator
+        || topology.state_source == StateSource::Estimator
+    {
+        setup.state_source = StateSource::Estimator;
+        topology.state_source = StateSource::Estimator;
+        if !topology.nodes.iter().any(|n| n == "estimator") {
+            let at = topology.nodes.len().saturating_sub(1); // before the plant
+            topology.nodes.insert(at, "estimator".into());
+        }
+    }
+    // `--sensors` or the topology's [can] sensors: both sides of the run see the same link
+    if let Some(link) = args.variant.sensors {
+        topology.can.sensors = link;
+    }
+    setup.sensor_link = topology.can.sensors;
+    // the sensors on the vehicle's lines: the GNSS ingest reads the emulator's serial line
+    // (a pseudo-terminal linked in the run's folder when the topology names no absolute path)
+    topology.nodes.retain(|n| n != "gnss");
+    if topology.sensors_over_bus() {
+        let at = topology.nodes.len().saturating_sub(1); // before the plant
+        topology.nodes.insert(at, "gnss".into());
+        if Path::new(&topology.gnss.device).is_relative() {
+            topology.gnss.device = dir.join(&topology.gnss.device).display().to_string();
+        }
+    }
 }
 
 /// The output folder made ready for the run: an empty deadline log, no stale latency or
