@@ -11,7 +11,7 @@ use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeCone
 use ddev_ampc::{Ampc, MpcConfig, MpcQp, QpSolver, Schedule};
 use ddev_benches::{Percentiles, closed_loop_setup, measure, report};
 use ddev_sim::{SimSetup, Simulation};
-use ddev_system_tests::{CountingAlloc, allocations_during};
+use ddev_alloc_count::{CountingAlloc, allocations_during};
 use ddev_vehicle::{Path, State, VehicleParams};
 
 #[global_allocator]

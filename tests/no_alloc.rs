@@ -5,7 +5,7 @@
 use ddev_allocator::{AllocationInput, Allocator, AllocatorConfig};
 use ddev_dyc::{Dyc, DycConfig, DycInput, PathErrors};
 use ddev_plant::{Commands, Plant, Scenario};
-use ddev_system_tests::{CountingAlloc, allocations_during};
+use ddev_alloc_count::{CountingAlloc, allocations_during};
 use ddev_vehicle::VehicleParams;
 use ddev_vehicle::config::Load;
 

@@ -1,5 +1,6 @@
 //! The README's test command must pass on a clone of the repository alone: no test may read
-//! a file outside it (the shared reference data lives in `tests/data/`, copied with its origin).
+//! a file outside it (the shared reference data lives in `tests/data/` of the crate that reads
+//! it, copied with its origin).
 
 #![allow(clippy::unwrap_used)]
 
@@ -38,13 +39,14 @@ fn no_source_reads_a_file_beside_the_repository() {
         "read files outside the repository: {offenders:?}"
     );
     for f in [
-        "lqr_golden.json",
-        "alloc_golden.json",
-        "brush_tire_golden.json",
-        "dlc_paths.json",
-        "paper_results.toml",
+        "services/vehicle/tests/data/lqr_golden.json",
+        "services/vehicle/tests/data/brush_tire_golden.json",
+        "services/vehicle/tests/data/dlc_paths.json",
+        "services/dyc/core/tests/data/lqr_golden.json",
+        "services/allocator/core/tests/data/alloc_golden.json",
+        "services/ampc/core/tests/data/paper_results.toml",
     ] {
-        let p = root.join("tests/data").join(f);
+        let p = root.join(f);
         assert!(p.is_file(), "{} is in the repository", p.display());
     }
 }

@@ -198,9 +198,9 @@ mod tests {
     fn reference() -> serde_json::Value {
         let text = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../tests/data/lqr_golden.json"
+            "/tests/data/lqr_golden.json"
         ))
-        .expect("tests/data/lqr_golden.json in the repository");
+        .expect("tests/data/lqr_golden.json of this crate");
         serde_json::from_str(&text).unwrap()
     }
 

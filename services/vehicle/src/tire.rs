@@ -170,7 +170,7 @@ mod tests {
     fn brush_force_matches_the_golden_file() {
         let text = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../tests/data/brush_tire_golden.json"
+            "/tests/data/brush_tire_golden.json"
         ))
         .unwrap();
         let g: serde_json::Value = serde_json::from_str(&text).unwrap();

@@ -70,7 +70,7 @@ mod tests {
     fn matrices_match_the_lqr_golden_file() {
         let text = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../tests/data/lqr_golden.json"
+            "/tests/data/lqr_golden.json"
         ))
         .unwrap();
         let g: serde_json::Value = serde_json::from_str(&text).unwrap();

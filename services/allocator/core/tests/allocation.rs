@@ -43,7 +43,7 @@ fn the_config_file_loads() {
 fn matches_the_golden_vectors() {
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../../tests/data/alloc_golden.json"
+        "/tests/data/alloc_golden.json"
     ))
     .unwrap();
     let g: serde_json::Value = serde_json::from_str(&text).unwrap();

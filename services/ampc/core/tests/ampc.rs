@@ -242,7 +242,7 @@ fn the_table_returns_the_papers_points_and_clamps_outside() {
     };
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../../tests/data/paper_results.toml"
+        "/tests/data/paper_results.toml"
     ))
     .unwrap();
     let paper: toml::Table = toml::from_str(&text).unwrap();

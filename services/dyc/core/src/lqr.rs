@@ -190,7 +190,7 @@ mod tests {
     fn golden() -> serde_json::Value {
         let text = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../../tests/data/lqr_golden.json"
+            "/tests/data/lqr_golden.json"
         ))
         .unwrap();
         serde_json::from_str(&text).unwrap()

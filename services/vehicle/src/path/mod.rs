@@ -18,7 +18,7 @@ pub use shapes::{Gate, double_lane_change, iso3888_1_gates, iso3888_2_gates};
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum PathSpec {
     /// The classic tanh double lane change (Gong et al.'s MPC textbook; constants in
-    /// `tests/data/dlc_paths.json`): Y goes 0 → 4.05 → −1.65 m over X ≈ 15..75 m.
+    /// `services/vehicle/tests/data/dlc_paths.json`): Y goes 0 → 4.05 → −1.65 m over X ≈ 15..75 m.
     DoubleLaneChange { length_m: f64 },
     /// ISO 3888-1 (severe lane change) centre line for a vehicle of the given width.
     Iso3888_1 { vehicle_width_m: f64, length_m: f64 },

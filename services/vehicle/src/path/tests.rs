@@ -3,7 +3,7 @@ use super::*;
 fn reference() -> serde_json::Value {
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../tests/data/dlc_paths.json"
+        "/tests/data/dlc_paths.json"
     ))
     .unwrap();
     serde_json::from_str(&text).unwrap()
