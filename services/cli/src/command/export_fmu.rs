@@ -9,24 +9,8 @@ pub struct Args {
     /// Scenario whose path and speed profile the controllers follow; default: the embedded
     /// 72 km/h double lane change.
     pub scenario: Option<PathBuf>,
-    /// Upper-layer steering controller.
-    #[arg(long, value_enum, default_value = "ampc")]
-    pub controller: crate::command::variant_args::ControllerArg,
-    /// The FMU's `dyc_enabled` parameter starts true (direct yaw moment control acts).
-    #[arg(long)]
-    pub dyc: bool,
-    /// MPC config file (overrides the --controller default).
-    #[arg(long)]
-    pub mpc_config: Option<PathBuf>,
-    /// DYC config file (default: the embedded configs/controllers/dyc.toml).
-    #[arg(long)]
-    pub dyc_config: Option<PathBuf>,
-    /// Torque allocator config file (default: the embedded configs/controllers/allocator.toml).
-    #[arg(long)]
-    pub allocator_config: Option<PathBuf>,
-    /// Vehicle parameter file (default: the paper's vehicle, configs/vehicle/paper.toml).
-    #[arg(long)]
-    pub vehicle: Option<PathBuf>,
+    #[command(flatten)]
+    pub stack: crate::command::variant_args::ControllerArgs,
     /// The FMU's shared library (default: libddev_fmu.so from `cargo build --profile fmu -p
     /// ddev-fmu`, found beside this executable).
     #[arg(long)]
@@ -44,12 +28,12 @@ impl Args {
     pub fn options(&self) -> ExportFmuOptions {
         ExportFmuOptions {
             scenario: self.scenario.clone(),
-            controller: self.controller.into(),
-            dyc: self.dyc,
-            mpc_config: self.mpc_config.clone(),
-            dyc_config: self.dyc_config.clone(),
-            allocator_config: self.allocator_config.clone(),
-            vehicle: self.vehicle.clone(),
+            controller: self.stack.controller.into(),
+            dyc: self.stack.dyc,
+            mpc_config: self.stack.mpc_config.clone(),
+            dyc_config: self.stack.dyc_config.clone(),
+            allocator_config: self.stack.allocator_config.clone(),
+            vehicle: self.stack.vehicle.clone(),
             library: self.library.clone(),
             plant: self.plant,
             out: self.out.clone(),

@@ -62,13 +62,15 @@ impl From<StateArg> for StateSource {
     }
 }
 
-/// The flags of a [`Variant`].
+/// The controller stack's flags: the controllers and their files. `ddev export-fmu` takes
+/// these alone; every closed-loop verb takes them within [`VariantArgs`].
 #[derive(clap::Args, Clone, Debug, PartialEq)]
-pub struct VariantArgs {
+pub struct ControllerArgs {
     /// Upper-layer steering controller.
     #[arg(long, value_enum, default_value = "ampc")]
     pub controller: ControllerArg,
-    /// Add LQR direct yaw moment control (the lower layer's M_z).
+    /// Add LQR direct yaw moment control (the lower layer's M_z; in an exported FMU, the
+    /// start value of its `dyc_enabled` parameter).
     #[arg(long)]
     pub dyc: bool,
     /// MPC config file (overrides the --controller default).
@@ -83,6 +85,13 @@ pub struct VariantArgs {
     /// Vehicle parameter file (default: the paper's vehicle, configs/vehicle/paper.toml).
     #[arg(long)]
     pub vehicle: Option<PathBuf>,
+}
+
+/// The flags of a [`Variant`].
+#[derive(clap::Args, Clone, Debug, PartialEq)]
+pub struct VariantArgs {
+    #[command(flatten)]
+    pub stack: ControllerArgs,
     /// Control period, ms (every stage).
     #[arg(long, default_value_t = 10)]
     pub period_ms: u32,
@@ -104,13 +113,14 @@ pub struct VariantArgs {
 
 impl VariantArgs {
     pub fn variant(&self) -> Variant {
+        let c = &self.stack;
         Variant {
-            controller: self.controller.into(),
-            dyc: self.dyc,
-            mpc_config: self.mpc_config.clone(),
-            dyc_config: self.dyc_config.clone(),
-            allocator_config: self.allocator_config.clone(),
-            vehicle: self.vehicle.clone(),
+            controller: c.controller.into(),
+            dyc: c.dyc,
+            mpc_config: c.mpc_config.clone(),
+            dyc_config: c.dyc_config.clone(),
+            allocator_config: c.allocator_config.clone(),
+            vehicle: c.vehicle.clone(),
             period_ms: self.period_ms,
             faults: self.faults.clone(),
             state: self.state.into(),
