@@ -8,10 +8,10 @@ use std::collections::BTreeMap;
 use std::hint::black_box;
 
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT};
+use ddev_alloc_count::{CountingAlloc, allocations_during};
 use ddev_ampc::{Ampc, MpcConfig, MpcQp, QpSolver, Schedule};
 use ddev_benches::{Percentiles, closed_loop_setup, measure, report};
 use ddev_sim::{SimSetup, Simulation};
-use ddev_alloc_count::{CountingAlloc, allocations_during};
 use ddev_vehicle::{Path, State, VehicleParams};
 
 #[global_allocator]

@@ -2,10 +2,10 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failure
 
+use ddev_alloc_count::{CountingAlloc, allocations_during};
 use ddev_allocator::{AllocationInput, Allocator, AllocatorConfig};
 use ddev_dyc::{Dyc, DycConfig, DycInput, PathErrors};
 use ddev_plant::{Commands, Plant, Scenario};
-use ddev_alloc_count::{CountingAlloc, allocations_during};
 use ddev_vehicle::VehicleParams;
 use ddev_vehicle::config::Load;
 
