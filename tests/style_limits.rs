@@ -147,7 +147,11 @@ fn cites_history(comment: &str) -> Option<String> {
 fn comment_of(line: &str) -> Option<&str> {
     let at = line.find("//")?;
     let before = &line[..at];
-    before.matches('"').count().is_multiple_of(2).then(|| &line[at..])
+    before
+        .matches('"')
+        .count()
+        .is_multiple_of(2)
+        .then(|| &line[at..])
 }
 
 #[test]

@@ -1,4 +1,4 @@
-//! `ddev export-fmu`: the controller stack as an FMI 2.0 co-simulation FMU (issue 21), with
+//! `ddev export-fmu`: the controller stack as an FMI 2.0 co-simulation FMU, with
 //! the configuration files it was exported with under `resources/`.
 
 use std::path::{Path, PathBuf};

@@ -1,5 +1,5 @@
 //! `ddev tune-ampc`: the paper's table-building procedure (section 4.2), automated, with an
-//! objective that represents the use (issue 19, [`objective`]). For each speed, every
+//! objective that represents the use ([`objective`]). For each speed, every
 //! (N_p, Q_y, R_Δδ) of a grid runs as a fixed LTV MPC on the training manoeuvres at that speed;
 //! the table keeps, per speed, the point of lowest summed score — among the points within
 //! [`NEAR_BEST`] of it, the one nearest to the row below (a smooth schedule: the interpolated
@@ -8,7 +8,7 @@
 //! report puts the paper's point at each speed (the base file's table) beside the choice, on
 //! the training runs and on the held-out one. The paper's limits hold: N_p ≤ 75, Q_y ≥ 2, and
 //! the table is held below its first speed (≥ 5 km/h). `--mu` builds one table per road μ
-//! (the controllers told it), a schedule over speed and μ (issue 19's friction-aware AMPC).
+//! (the controllers told it), a schedule over speed and μ (the friction-aware AMPC).
 //! `--shard I/N` runs part of the grid; `ddev merge` picks the best points of the N shards'
 //! files.
 

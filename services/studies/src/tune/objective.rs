@@ -1,4 +1,4 @@
-//! What `ddev tune-ampc` scores a table point on (issue 19): not one lane change at one held
+//! What `ddev tune-ampc` scores a table point on: not one lane change at one held
 //! speed, but the use the point serves at its speed v —
 //!
 //! - the scenario's lane change (the paper's double lane change) at v held (section 4.2),
