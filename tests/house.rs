@@ -188,7 +188,8 @@ const RUNTIME_MAY_IMPORT: [&str; 2] = ["ddev-types", "ddev-config"];
 /// The runtime's imports the invariant below forbids and that are still there: the
 /// topology's `[gnss]` section is `ddev_gnss::GnssConfig`, and the run spec, the clock and
 /// the sensor ports use ddev-vehicle's types (and its re-export of ddev-config). Remove a
-/// crate from this list once the runtime no longer imports it.
+/// crate from this list once the runtime no longer imports it; with the list empty, the
+/// test below is the invariant in full.
 const RUNTIME_KNOWN_GAP: [&str; 2] = ["ddev-gnss", "ddev-vehicle"];
 
 /// The runtime's direct imports of the workspace's crates outside `allowed`.
@@ -219,17 +220,24 @@ fn the_runtime_imports_no_service_beyond_the_known_gap() {
     );
 }
 
-/// Architecture Invariant, in full: the runtime imports no service crate other than
-/// ddev-types and ddev-config. It does not hold yet ([`RUNTIME_KNOWN_GAP`]); run it with
-/// `cargo test --test house -- --ignored`, and stop ignoring it once it passes.
+/// Architecture Invariant: no node crate imports another node crate; what two processes
+/// share lives below them (the runtime, the wire types, the cores).
 #[test]
-#[ignore = "the runtime still imports ddev-gnss and ddev-vehicle (RUNTIME_KNOWN_GAP)"]
-fn the_runtime_imports_only_the_wire_types_and_the_configuration() {
+fn no_node_imports_another_node() {
     let ws = Workspace::read();
-    let offenders = runtime_imports_beyond(&ws, &RUNTIME_MAY_IMPORT);
+    let nodes = ws.nodes();
+    let mut offenders = Vec::new();
+    for n in &nodes {
+        for d in ws.direct(n) {
+            if d != *n && nodes.contains(&d) {
+                offenders.push(format!("{n} -> {d}"));
+            }
+        }
+    }
+    assert!(nodes.len() >= 7, "only {} node crates found", nodes.len());
     assert!(
         offenders.is_empty(),
-        "ddev-runtime imports service crates beyond ddev-types and ddev-config: {offenders:?}"
+        "node crates importing node crates: {offenders:?}"
     );
 }
 
