@@ -21,7 +21,7 @@ pub struct OpenLoopOptions {
     /// Hub-motor torque profile per wheel, N m (same forms; csv may give t,FL,FR,RL,RR).
     /// The default balances drag and rolling resistance near 72 km/h.
     pub torque: String,
-    /// Write the time series here (columns in the README).
+    /// Write the time series here (its columns: docs/open-loop.md).
     pub csv: Option<PathBuf>,
     /// Sample period of the CSV, ms (the plant integrates at 1 ms).
     pub sample_ms: u32,

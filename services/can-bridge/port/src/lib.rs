@@ -24,7 +24,7 @@ fn open_socket(spec: &CanSpec) -> Result<CanSocket, RuntimeError> {
         can_err(
             &spec.interface,
             "cannot open the SocketCAN interface (is it up? `ip link show`; this kernel may \
-             lack CAN: see the README's vcan section)",
+             lack CAN: see docs/can-and-sensors.md, The HIL bench)",
             &e,
         )
     })

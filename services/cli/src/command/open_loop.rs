@@ -17,7 +17,7 @@ pub struct Args {
     /// The default balances drag and rolling resistance near 72 km/h.
     #[arg(long, default_value = "const:28")]
     pub torque: String,
-    /// Write the time series here (columns in the README).
+    /// Write the time series here (its columns: docs/open-loop.md).
     #[arg(long)]
     pub csv: Option<PathBuf>,
     /// Sample period of the CSV, ms (the plant integrates at 1 ms).
