@@ -6,8 +6,8 @@
 use std::path::Path;
 
 use super::Outcome;
+use super::abscissa::Abscissa;
 use super::experiment::Experiment;
-use super::figures::Abscissa;
 use ddev_plot::{Figure, Series, draw as draw_figure};
 
 const FILE: &str = "beta_phase_plane.png";

@@ -10,6 +10,7 @@ use std::path::Path;
 
 use ddev_sim::SimRow;
 
+use super::abscissa::Abscissa;
 use super::experiment::Experiment;
 use super::{Outcome, dyc_figures};
 use ddev_plot::{Figure, Marks, Series, draw as draw_figure};
@@ -192,29 +193,14 @@ const CHARTS: &[Chart] = &[
     },
 ];
 
-/// The abscissa of the figures.
-pub(super) struct Abscissa {
-    over_t: bool,
-    pub label: &'static str,
-}
-
-impl Abscissa {
-    pub fn of(&self, r: &SimRow) -> f64 {
-        match self.over_t {
-            true => r.plant.state.t_s,
-            false => r.plant.state.x_m,
-        }
-    }
-
-    /// The reference's point of a row.
-    fn reference(&self, kind: Reference, r: &SimRow) -> Option<(f64, f64)> {
-        match kind {
-            Reference::None => None,
-            Reference::Path if self.over_t => Some((r.plant.state.t_s, r.y_ref_m)),
-            Reference::Path => Some((r.x_ref_m, r.y_ref_m)),
-            Reference::TargetSpeed => Some((self.of(r), r.target_speed_mps * 3.6)),
-            Reference::YawRateRef => Some((self.of(r), r.dyc.yaw_rate_ref_radps.to_degrees())),
-        }
+/// The reference's point of a row, over the abscissa `x`.
+fn reference_point(x: &Abscissa, kind: Reference, r: &SimRow) -> Option<(f64, f64)> {
+    match kind {
+        Reference::None => None,
+        Reference::Path if x.over_t => Some((r.plant.state.t_s, r.y_ref_m)),
+        Reference::Path => Some((r.x_ref_m, r.y_ref_m)),
+        Reference::TargetSpeed => Some((x.of(r), r.target_speed_mps * 3.6)),
+        Reference::YawRateRef => Some((x.of(r), r.dyc.yaw_rate_ref_radps.to_degrees())),
     }
 }
 
@@ -266,7 +252,7 @@ pub fn draw(
                 points: first
                     .rows
                     .iter()
-                    .filter_map(|r| x.reference(c.reference, r))
+                    .filter_map(|r| reference_point(x, c.reference, r))
                     .collect(),
                 reference: true,
             });

@@ -1,6 +1,7 @@
 //! `ddev compare`: several controller variants on one scenario; the paper's table format
 //! beside the paper's own numbers, figures like the paper's, and a markdown report.
 
+mod abscissa;
 mod dyc_figures;
 mod experiment;
 mod figures;
