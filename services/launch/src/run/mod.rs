@@ -130,6 +130,9 @@ struct Started {
     /// Tells the recorder to end.
     stop: Arc<AtomicBool>,
     signals: Vec<Signal>,
+    /// The sealed spec and configs: held open for the whole run, because every node (the
+    /// plant, started after this, and any restart) reads them as `/proc/self/fd/N` of ours.
+    _sealed: seal::Sealed,
 }
 
 fn run_in(args: &RunOptions, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> anyhow::Result<()> {
@@ -180,6 +183,7 @@ fn run_in(args: &RunOptions, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> 
         csv_path,
         sup,
         recorder,
+        _sealed,
         ..
     } = run;
     let recording = recorder
@@ -256,6 +260,7 @@ fn start(
         recorder,
         stop,
         signals,
+        _sealed: sealed,
     })
 }
 
