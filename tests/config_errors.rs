@@ -16,7 +16,7 @@ use ddev_can::BridgeFile;
 use ddev_dyc::DycConfig;
 use ddev_estimator::EstimatorConfig;
 use ddev_plant::Scenario;
-use ddev_runtime::Topology;
+use ddev_stack::Topology;
 use ddev_vehicle::VehicleParams;
 use ddev_vehicle::config::{ConfigError, Validate, load_toml, parse_toml};
 use serde::de::DeserializeOwned;
@@ -196,7 +196,7 @@ fn every_malformed_case_is_one_line_naming_file_field_and_allowed_range() {
             {
                 let t: Topology = load_toml(&support::configs().join(topology)).unwrap();
                 let t = Topology {
-                    budgets: ddev_runtime::spec::Budgets {
+                    budgets: ddev_stack::spec::Budgets {
                         end_to_end_us: 15_000.0,
                         ..t.budgets
                     },

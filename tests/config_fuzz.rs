@@ -14,7 +14,7 @@ use ddev_ampc::MpcConfig;
 use ddev_can::BridgeFile;
 use ddev_dyc::DycConfig;
 use ddev_plant::Scenario;
-use ddev_runtime::Topology;
+use ddev_stack::Topology;
 use ddev_vehicle::VehicleParams;
 use ddev_vehicle::config::{Validate, parse_toml};
 use proptest::prelude::*;

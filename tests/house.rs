@@ -185,13 +185,6 @@ fn the_plant_node_links_no_controller() {
 /// The service crates the runtime may import: the wire types and the configuration.
 const RUNTIME_MAY_IMPORT: [&str; 2] = ["ddev-types", "ddev-config"];
 
-/// The runtime's imports the invariant below forbids and that are still there: the
-/// topology's `[gnss]` section is `ddev_gnss::GnssConfig`, and the run spec, the clock and
-/// the sensor ports use ddev-vehicle's types (and its re-export of ddev-config). Remove a
-/// crate from this list once the runtime no longer imports it; with the list empty, the
-/// test below is the invariant in full.
-const RUNTIME_KNOWN_GAP: [&str; 2] = ["ddev-gnss", "ddev-vehicle"];
-
 /// The runtime's direct imports of the workspace's crates outside `allowed`.
 fn runtime_imports_beyond(ws: &Workspace, allowed: &[&str]) -> Vec<String> {
     ws.direct("ddev-runtime")
@@ -202,21 +195,21 @@ fn runtime_imports_beyond(ws: &Workspace, allowed: &[&str]) -> Vec<String> {
 }
 
 /// Architecture Invariant: the runtime (ddev-runtime), which every node shares, imports no
-/// service crate other than ddev-types and ddev-config — as far as it holds today: besides
-/// those, only the known gap ([`RUNTIME_KNOWN_GAP`]), and never a controller, the plant,
-/// the simulation or a node.
+/// service crate other than ddev-types and ddev-config: it is a framework (ports, monitor,
+/// stage loop, clocks, rt, systemd), and what names a stage, a config or a sensor lives in
+/// ddev-stack above it.
 #[test]
-fn the_runtime_imports_no_service_beyond_the_known_gap() {
+fn the_runtime_imports_no_service_crate() {
     let ws = Workspace::read();
-    let allowed: Vec<&str> = RUNTIME_MAY_IMPORT
-        .into_iter()
-        .chain(RUNTIME_KNOWN_GAP)
-        .collect();
-    let offenders = runtime_imports_beyond(&ws, &allowed);
+    let offenders = runtime_imports_beyond(&ws, &RUNTIME_MAY_IMPORT);
     assert!(
         offenders.is_empty(),
-        "ddev-runtime imports service crates beyond ddev-types, ddev-config and the known gap: \
-         {offenders:?}"
+        "ddev-runtime imports service crates beyond ddev-types and ddev-config: {offenders:?}"
+    );
+    let stack = ws.direct("ddev-stack");
+    assert!(
+        stack.contains("ddev-runtime"),
+        "ddev-stack, the application's spec, sits on the runtime: {stack:?}"
     );
 }
 

@@ -13,7 +13,8 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use ddev_can::{BridgeConfig, BridgeFile, CommandKind, Ecus, Frame, VehicleCodec};
-use ddev_runtime::{Pub, RunSpec, Sub};
+use ddev_runtime::{Pub, Sub};
+use ddev_stack::RunSpec;
 use ddev_types::{CAN_BUS, CAN_FEEDBACK, CanFrame, Header, WHEEL_TORQUE_CMD, WheelTorqueCmd};
 use ddev_vehicle::config::load_toml;
 

@@ -15,7 +15,8 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use ddev_can::{CommandKind, Ecus, Frame, Layout, SensorCodec, SensorEcus, VehicleCodec, e2e};
-use ddev_runtime::{Pub, RunSpec, Sub};
+use ddev_runtime::{Pub, Sub};
+use ddev_stack::RunSpec;
 use ddev_types::ImuSample;
 use ddev_types::{CAN_BUS, CAN_FEEDBACK, CanFrame, Header, IMU, WHEEL_TORQUE_CMD, WheelTorqueCmd};
 use ddev_vehicle::sensors::{ImuReading, SensorFrame, SteeringReading, WheelSpeedReading};

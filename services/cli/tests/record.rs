@@ -12,14 +12,14 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use ddev_runtime::Pub;
-use ddev_runtime::spec::Recording;
+use ddev_stack::spec::Recording;
 use ddev_types::{Header, VEHICLE_STATE, VehicleState};
 
 fn spec_with(tag: &str, recording: Option<Recording>) -> (PathBuf, PathBuf) {
     let out = common::out_dir(tag);
     let _ = std::fs::remove_dir_all(&out);
     std::fs::create_dir_all(&out).unwrap();
-    let spec = ddev_runtime::RunSpec {
+    let spec = ddev_stack::RunSpec {
         recording,
         ..common::realtime_spec(tag, &out, 100)
     };

@@ -141,7 +141,7 @@ fn run_json_is_the_report_as_one_object_with_the_sims_figures() {
     assert_eq!(run["ticks_recorded"], 800);
     assert_eq!(run["clock"], "lockstep");
     let hops = run["latency_us"].as_array().unwrap();
-    assert_eq!(hops.len(), ddev_runtime::latency::HOPS.len());
+    assert_eq!(hops.len(), ddev_stack::latency::HOPS.len());
     assert!(
         hops.iter()
             .all(|h| h["n"] == 800 && h["p50_us"].as_f64().unwrap() > 0.0)

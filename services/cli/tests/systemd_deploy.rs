@@ -26,7 +26,7 @@ use ddev_runtime::Sub;
 use ddev_types::{CAN_BUS, CanFrame, Health, health_topic};
 
 /// The stack's nodes, in start order (as their units' `After=` puts them).
-use ddev_runtime::spec::NODES;
+use ddev_stack::spec::NODES;
 
 /// `key=value` lines of a unit's `[Service]` section (repeated keys: the last).
 fn unit(path: &Path) -> BTreeMap<String, String> {
@@ -209,11 +209,11 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
         common::text(&o)
     );
     let spec_text = std::fs::read_to_string(root.join("etc/ddev/run.toml")).unwrap();
-    let spec: ddev_runtime::RunSpec = toml::from_str(&spec_text).unwrap();
+    let spec: ddev_stack::RunSpec = toml::from_str(&spec_text).unwrap();
     assert_eq!(spec.ticks, None, "the shipped spec runs until stopped");
     assert_eq!(
         spec.topology.can.backend,
-        ddev_runtime::spec::CanBackend::Virtual
+        ddev_stack::spec::CanBackend::Virtual
     );
     let notify_dir = root.join("notify");
     std::fs::create_dir_all(&notify_dir).unwrap();
@@ -388,7 +388,7 @@ fn every_unit_runs_as_shipped_ready_healthy_and_stops_cleanly() {
 
 /// Files of the spec's prefix in /dev/shm and in its iceoryx2 folder (and its node and
 /// service folders).
-fn left_of(spec: &ddev_runtime::RunSpec) -> Vec<String> {
+fn left_of(spec: &ddev_stack::RunSpec) -> Vec<String> {
     let root = spec.iceoryx2_root.clone().unwrap();
     let mut dirs = vec![
         PathBuf::from("/dev/shm"),
@@ -433,7 +433,7 @@ fn a_unit_stopped_while_it_waits_for_its_readers_stops_cleanly() {
         "install.sh --staging: {}",
         common::text(&o)
     );
-    let spec: ddev_runtime::RunSpec =
+    let spec: ddev_stack::RunSpec =
         toml::from_str(&std::fs::read_to_string(root.join("etc/ddev/run.toml")).unwrap()).unwrap();
     let notify_dir = root.join("notify");
     std::fs::create_dir_all(&notify_dir).unwrap();
@@ -612,7 +612,7 @@ fn probe_the_staged_stack() {
     let Ok(root) = std::env::var("DDEV_PROBE") else {
         return;
     };
-    let spec: ddev_runtime::RunSpec = toml::from_str(
+    let spec: ddev_stack::RunSpec = toml::from_str(
         &std::fs::read_to_string(Path::new(&root).join("etc/ddev/run.toml")).unwrap(),
     )
     .unwrap();

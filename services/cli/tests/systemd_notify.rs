@@ -13,8 +13,9 @@ use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use ddev_runtime::spec::Delay;
-use ddev_runtime::{Pub, RunSpec, Sub};
+use ddev_runtime::{Pub, Sub};
+use ddev_stack::RunSpec;
+use ddev_stack::spec::Delay;
 use ddev_types::{Header, STEERING_CMD, SteeringCmd, VEHICLE_STATE, VehicleState};
 use ddev_vehicle::{State, Validity};
 

@@ -5,7 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use ddev_runtime::{EventKind, IoxNode, RunSpec};
+use ddev_runtime::{EventKind, IoxNode};
+use ddev_stack::RunSpec;
 
 /// The units' iceoryx2 folder (configs/systemd/run.toml).
 const UNITS_ROOT: &str = "/run/ddev/iceoryx2";
@@ -44,7 +45,7 @@ impl RunRef {
     /// The run's prefix, event kind and iceoryx2 folder.
     pub fn resolve(&self) -> anyhow::Result<Attached> {
         if let Some(p) = &self.prefix {
-            ddev_runtime::spec::check_prefix("--prefix", p)?;
+            ddev_stack::spec::check_prefix("--prefix", p)?;
             let root = ddev_runtime::ports::root::find_prefix(p, &[Path::new(UNITS_ROOT)])
                 .with_context(|| {
                     format!("--prefix {p}: no run of this user under that prefix (ddev run prints its prefix)")

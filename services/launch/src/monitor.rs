@@ -7,7 +7,7 @@
 use std::time::{Duration, Instant};
 
 use ddev_runtime::Sub;
-use ddev_runtime::latency::{HopLatency, format_table};
+use ddev_stack::latency::{HopLatency, format_table};
 use ddev_types::{HEALTH, Health, NodeState, SolverStatus};
 
 #[derive(Clone, Debug)]
@@ -58,7 +58,7 @@ pub fn run(args: &MonitorOptions) -> anyhow::Result<()> {
         .position(|t| t.producer == ddev_types::NodeId::CanBridge);
     let mut seen = [Seen::default(); HEALTH.len()];
     // budgets are not the monitor's to judge
-    let budgets = ddev_runtime::spec::Budgets {
+    let budgets = ddev_stack::spec::Budgets {
         transport_us: f64::MAX,
         ampc_us: f64::MAX,
         dyc_us: f64::MAX,
@@ -155,7 +155,7 @@ fn health_table(prefix: &str, dt: f64, seen: &mut [Seen]) -> String {
 /// The per-hop latency of the interval, without the budget columns (not the monitor's to
 /// judge) and without hops that saw nothing (the frames leave before the bridge stamps
 /// "sent": its own hop shows in the run's latency.json, not here).
-fn latency_table(stats: &[ddev_runtime::latency::HopStats]) -> String {
+fn latency_table(stats: &[ddev_stack::latency::HopStats]) -> String {
     let mut table = String::new();
     if stats.first().is_none_or(|h| h.n == 0) {
         return table;

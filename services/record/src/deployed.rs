@@ -13,8 +13,9 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use ddev_runtime::Sub;
 use ddev_runtime::systemd::{self as sd, Heartbeat};
-use ddev_runtime::{RunSpec, Sub};
+use ddev_stack::RunSpec;
 use ddev_types::{Health, health_topic};
 
 use crate::deadline_tail::DeadlineTail;
@@ -135,10 +136,7 @@ fn record(args: &RecordOptions, spec: &RunSpec) -> anyhow::Result<()> {
 }
 
 /// The spec's `[recording]` with what the options override, checked.
-fn limits_of(
-    args: &RecordOptions,
-    spec: &RunSpec,
-) -> anyhow::Result<ddev_runtime::spec::Recording> {
+fn limits_of(args: &RecordOptions, spec: &RunSpec) -> anyhow::Result<ddev_stack::spec::Recording> {
     let mut limits = spec.recording.clone().with_context(|| {
         format!(
             "{}: no [recording] table (dir, max_file_mib, max_total_mib, min_free_mib)",

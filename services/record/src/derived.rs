@@ -1,5 +1,5 @@
 //! The channels the recorder derives each tick, for the MCAP file and the live view:
-//! - `ddev/latency`: the tick's per-hop latency (the hops of [`ddev_runtime::latency::HOPS`],
+//! - `ddev/latency`: the tick's per-hop latency (the hops of [`ddev_stack::latency::HOPS`],
 //!   µs) from the stamps the stages wrote into the trace the bridge's Health carries, so a
 //!   plot shows where a late tick spent its time;
 //! - `ddev/tracking`: what a path-tracking plot wants in one message — the pose beside the
@@ -8,7 +8,7 @@
 
 use std::collections::BTreeMap;
 
-use ddev_runtime::latency::HOPS;
+use ddev_stack::latency::HOPS;
 use ddev_types::{Health, Topic};
 use ddev_vehicle::path::Gate;
 
@@ -32,7 +32,7 @@ pub fn write_bridge_health(out: &mut RecordSink, topic: &'static Topic, h: Healt
 /// (a node of its topology, or the recorder) and the two derived channels.
 pub fn live_server(
     listener: &crate::live::LiveListener,
-    spec: &ddev_runtime::RunSpec,
+    spec: &ddev_stack::RunSpec,
 ) -> anyhow::Result<LiveServer> {
     let listener = listener.try_clone()?;
     let on_bus = spec.sensors_over_bus();

@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use ddev_runtime::spec::Recording;
+use ddev_stack::spec::Recording;
 
 use crate::mcap_out::McapOut;
 

@@ -4,8 +4,8 @@
 
 use std::path::Path;
 
-use ddev_runtime::RunSpec;
 use ddev_runtime::monitor::DeadlineMiss;
+use ddev_stack::RunSpec;
 
 use crate::mcap_out::{McapOut, schema_json};
 

@@ -11,7 +11,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use ddev_runtime::clock::monotonic_ns;
-use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub};
+use ddev_runtime::{LOCKSTEP_TIMEOUT, Pub, Sub};
+use ddev_stack::RunSpec;
 use ddev_types::{
     CHASSIS_DEMAND, ChassisDemand, ESTIMATED_STATE, Header, Health, Message, NodeState,
     PLANT_CHECKPOINT, PlantCheckpoint, RECORDED, STEERING_CMD, Stamp, SteeringCmd, Topic,

@@ -24,10 +24,10 @@ fn clock_ns(clock: libc::clockid_t) -> u64 {
     (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-/// The wall clock as UTC seconds since the simulated time's zero
-/// ([`ddev_vehicle::SIM_EPOCH_UNIX_S`]): the time base of the GNSS line.
-pub fn utc_since_sim_epoch_s() -> f64 {
-    realtime_ns() as f64 * 1e-9 - ddev_vehicle::SIM_EPOCH_UNIX_S as f64
+/// The wall clock as UTC seconds since `epoch_unix_s` (s since the Unix epoch): the GNSS
+/// line's time base is the simulated time's zero.
+pub fn utc_since_s(epoch_unix_s: u64) -> f64 {
+    realtime_ns() as f64 * 1e-9 - epoch_unix_s as f64
 }
 
 /// CLOCK_REALTIME now, ns since the Unix epoch (the wall clock: a log's stamps for other

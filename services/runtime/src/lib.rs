@@ -1,14 +1,16 @@
-//! What every node shares: typed iceoryx2 ports under a run-specific prefix ([`ports`]), the
-//! run spec and deploy topology ([`spec`]), the stage loop with WaitSet deadlines, Health and
-//! the deadline-miss log ([`monitor`]), both clocks ([`clock`]), per-hop latency ([`latency`]), tracing ([`telemetry`]).
+//! The framework every node runs on: typed iceoryx2 ports under a run-specific prefix
+//! ([`ports`]), what it needs to know of a run to host a node ([`frame`]), the stage loop with
+//! WaitSet deadlines, Health and the deadline-miss log ([`monitor`]), both clocks ([`clock`]),
+//! real-time settings ([`rt`]), systemd, tracing ([`telemetry`]). It knows nothing of the
+//! application's topology, configs or sensors: `ddev-stack` holds those.
 
 use std::time::Duration;
 
 pub mod clock;
 pub mod console;
 pub mod cycles;
+pub mod frame;
 pub mod identity;
-pub mod latency;
 pub mod monitor;
 pub mod observer;
 pub mod ports;
@@ -16,14 +18,13 @@ pub mod rt;
 pub mod run_stage;
 pub mod serial;
 pub mod signals;
-pub mod spec;
 pub mod systemd;
 pub mod telemetry;
 
+pub use frame::{Clock, Frame, StageSpec};
 pub use monitor::{Ended, Flow, Input, Monitor};
 pub use ports::{EventKind, IoxNode, Pub, Sub, create_node, create_node_in, create_node_with};
 pub use run_stage::{Stage, run_stage};
-pub use spec::{Clock, RunSpec, Topology};
 
 /// Why a port could not be opened or used, a config not loaded, a core not built.
 #[derive(Debug, thiserror::Error)]
@@ -49,7 +50,7 @@ pub enum RuntimeError {
     Can { interface: String, reason: String },
     /// A config file the spec names (its file, field and allowed range are in the error).
     #[error(transparent)]
-    Config(#[from] ddev_vehicle::ConfigError),
+    Config(#[from] ddev_config::ConfigError),
     /// A stage's core refused its configuration.
     #[error("{stage}")]
     Build {

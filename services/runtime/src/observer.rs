@@ -125,7 +125,7 @@ impl<T: Send + 'static> LogWriter<T> {
 }
 
 fn open_file(path: &Path, open: Open) -> std::io::Result<std::fs::File> {
-    use ddev_vehicle::config::output;
+    use ddev_config::output;
     let open = match open {
         Open::Append => output::Open::Append,
         Open::Truncate => output::Open::Truncate,

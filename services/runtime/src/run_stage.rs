@@ -10,7 +10,7 @@
 
 use ddev_types::{Message, NodeId, Stamp, Topic};
 
-use crate::{Flow, Input, Monitor, RunSpec, RuntimeError, Sub};
+use crate::{Flow, Input, Monitor, RuntimeError, StageSpec, Sub};
 
 /// One control stage of the pipeline.
 pub trait Stage: Sized {
@@ -20,46 +20,49 @@ pub trait Stage: Sized {
     const RECEIVED: Stamp;
     /// The sample that starts a tick.
     type Trigger: Message;
+    /// The application's run spec the stage is built from.
+    type Spec: StageSpec;
 
     /// The trigger's topic under this spec (the state topic depends on the state source).
-    fn trigger(spec: &RunSpec) -> Topic;
+    fn trigger(spec: &Self::Spec) -> Topic;
 
     /// Build the core from the spec's configs and open the stage's other ports.
-    fn open(spec: &RunSpec, node: &crate::IoxNode) -> Result<Self, RuntimeError>;
+    fn open(spec: &Self::Spec, node: &crate::IoxNode) -> Result<Self, RuntimeError>;
 
     /// After READY: wait until the readers of the stage's outputs are there (lockstep
-    /// start-up; [`RunSpec::subscribers_of`] counts them).
-    fn wait_for_readers(&self, spec: &RunSpec) -> Result<(), RuntimeError>;
+    /// start-up).
+    fn wait_for_readers(&self, spec: &Self::Spec) -> Result<(), RuntimeError>;
 
     /// One tick: the trigger's newest valid sample, or [`Input::Missed`].
     fn tick(
         &mut self,
         mon: &mut Monitor,
-        spec: &RunSpec,
+        spec: &Self::Spec,
         input: Input<Self::Trigger>,
     ) -> Result<Flow, RuntimeError>;
 
     /// After the loop: the stage's own counters for the exit report (its notes go to `mon`).
-    fn finish(self, _mon: &mut Monitor, _spec: &RunSpec) -> Vec<(String, u64)> {
+    fn finish(self, _mon: &mut Monitor, _spec: &Self::Spec) -> Vec<(String, u64)> {
         Vec::new()
     }
 }
 
 /// Run stage `S` under `spec` until its last tick or a signal; then, its node gone, release
 /// the run's prefix if no other node uses it.
-pub fn run_stage<S: Stage>(spec: &RunSpec) -> Result<(), RuntimeError> {
-    let r = run_stage_with_node::<S>(spec);
-    spec.release();
+pub fn run_stage<S: Stage>(spec: &S::Spec) -> Result<(), RuntimeError> {
+    let frame = spec.frame(S::NODE);
+    let r = run_stage_with_node::<S>(spec, &frame);
+    frame.release();
     r
 }
 
-fn run_stage_with_node<S: Stage>(spec: &RunSpec) -> Result<(), RuntimeError> {
+fn run_stage_with_node<S: Stage>(spec: &S::Spec, frame: &crate::Frame) -> Result<(), RuntimeError> {
     crate::telemetry::init_tracing();
     let name = S::NODE.name();
-    let node = spec.node(name)?;
+    let node = frame.node(name)?;
     let trigger = Sub::<S::Trigger>::open(&node, &S::trigger(spec))?;
     let mut stage = S::open(spec, &node)?;
-    let mut mon = Monitor::open(&node, name, spec)?;
+    let mut mon = Monitor::open(&node, name, frame)?;
     crate::ready(name);
     match stage.wait_for_readers(spec) {
         // stopped before the first tick: a clean stop, reported as every stop is

@@ -91,7 +91,7 @@ impl Default for Variant {
 impl Variant {
     /// The closed-loop set-up for `scenario` (None: the embedded default).
     pub fn setup(&self, scenario: Option<&PathBuf>) -> anyhow::Result<SimSetup> {
-        ddev_runtime::spec::check_period_ms("--period-ms", self.period_ms)?;
+        ddev_stack::spec::check_period_ms("--period-ms", self.period_ms)?;
         let mut setup = SimSetup {
             params: load_vehicle(self.vehicle.as_ref())?,
             scenario: load_scenario(scenario, embedded::SCENARIO_DLC_72)?,

@@ -5,7 +5,8 @@
 pub mod convert;
 mod stage;
 
-use ddev_runtime::{RunSpec, RuntimeError};
+use ddev_runtime::RuntimeError;
+use ddev_stack::RunSpec;
 pub use stage::AllocatorStage;
 
 /// The allocator process (`ddev node allocator`, `ddev-allocator`).

@@ -2,9 +2,8 @@
 
 use ddev_allocator::{AllocationInput, Allocator, AllocatorConfig};
 use ddev_runtime::clock::monotonic_ns;
-use ddev_runtime::{
-    Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage, Sub,
-};
+use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RuntimeError, Stage, Sub};
+use ddev_stack::RunSpec;
 use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, CHASSIS_DEMAND, ChassisDemand, NodeId, SolverStatus, Stamp,
     Topic, VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
@@ -25,6 +24,7 @@ impl Stage for AllocatorStage {
     const NODE: NodeId = NodeId::Allocator;
     const RECEIVED: Stamp = Stamp::AllocatorReceived;
     type Trigger = ChassisDemand;
+    type Spec = RunSpec;
 
     fn trigger(_spec: &RunSpec) -> Topic {
         CHASSIS_DEMAND

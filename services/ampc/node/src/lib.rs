@@ -4,7 +4,8 @@ pub mod convert;
 mod garbage;
 mod stage;
 
-use ddev_runtime::{RunSpec, RuntimeError};
+use ddev_runtime::RuntimeError;
+use ddev_stack::RunSpec;
 pub use stage::AmpcStage;
 
 /// The AMPC process (`ddev node ampc`, `ddev-ampc`).

@@ -2,7 +2,8 @@
 
 use ddev_ampc::{Ampc, Fallback, MpcConfig};
 use ddev_runtime::clock::monotonic_ns;
-use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage};
+use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RuntimeError, Stage};
+use ddev_stack::RunSpec;
 use ddev_types::{
     AMPC_DEBUG, AmpcDebug, NodeId, STEERING_CMD, Stamp, SteeringCmd, Topic, VehicleState,
 };
@@ -24,6 +25,7 @@ impl Stage for AmpcStage {
     const NODE: NodeId = NodeId::Ampc;
     const RECEIVED: Stamp = Stamp::AmpcReceived;
     type Trigger = VehicleState;
+    type Spec = RunSpec;
 
     fn trigger(spec: &RunSpec) -> Topic {
         spec.state_topic()

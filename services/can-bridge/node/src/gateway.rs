@@ -18,9 +18,10 @@ use std::time::Duration;
 use ddev_can::sensors::{SENSOR_MESSAGES, tick_time_s};
 use ddev_can::{Frame, SensorCodec, SensorGateway, VehicleCodec};
 use ddev_can_port::CanRx;
-use ddev_runtime::ports::sensors::{SensorPorts, SensorPublisher};
 use ddev_runtime::rt::RtSettings;
-use ddev_runtime::{Flow, RunSpec, RuntimeError};
+use ddev_runtime::{Flow, RuntimeError};
+use ddev_stack::RunSpec;
+use ddev_stack::sensors::{SensorPorts, SensorPublisher};
 use ddev_types::{CAN_FEEDBACK, Header, NodeId};
 use ddev_vehicle::SensorFrame;
 

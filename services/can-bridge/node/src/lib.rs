@@ -13,7 +13,8 @@
 mod gateway;
 mod stage;
 
-use ddev_runtime::{RunSpec, RuntimeError};
+use ddev_runtime::RuntimeError;
+use ddev_stack::RunSpec;
 pub use stage::BridgeStage;
 
 /// The CAN bridge process (`ddev node can-bridge`, `ddev-can-bridge`).

@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    match ddev_runtime::RunSpec::from_args()
+    match ddev_stack::RunSpec::from_args()
         .map_err(anyhow::Error::from)
         .and_then(|spec| ddev_can_bridge_node::run(&spec).map_err(anyhow::Error::from))
     {

@@ -8,9 +8,10 @@ use ddev_can::{
 };
 use ddev_can_port::{CanRx, CanTx};
 use ddev_runtime::clock::{monotonic_ns, realtime_ns};
-use ddev_runtime::latency::HopLatency;
 use ddev_runtime::observer::{LogWriter, Open};
-use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage};
+use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RuntimeError, Stage};
+use ddev_stack::RunSpec;
+use ddev_stack::latency::HopLatency;
 use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, CAN_BUS, CAN_FEEDBACK, Header, NodeId, NodeState, Stamp,
     Topic, WHEEL_TORQUE_CMD, WheelTorqueCmd,
@@ -77,6 +78,7 @@ impl Stage for BridgeStage {
     const NODE: NodeId = NodeId::CanBridge;
     const RECEIVED: Stamp = Stamp::BridgeReceived;
     type Trigger = WheelTorqueCmd;
+    type Spec = RunSpec;
 
     fn trigger(_spec: &RunSpec) -> Topic {
         WHEEL_TORQUE_CMD

@@ -9,8 +9,8 @@ use ddev_can::Frame;
 use ddev_types::{CanFrame, Header, Topic};
 use socketcan::{CanSocket, EmbeddedFrame, ExtendedId, Id, Socket, StandardId};
 
-use ddev_runtime::spec::{CanBackend, CanSpec};
 use ddev_runtime::{Pub, RuntimeError, Sub};
+use ddev_stack::spec::{CanBackend, CanSpec};
 
 fn can_err(iface: &str, what: &str, e: &dyn std::fmt::Display) -> RuntimeError {
     RuntimeError::Can {

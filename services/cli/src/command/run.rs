@@ -29,11 +29,11 @@ pub struct Args {
     pub umask: u32,
     /// Make a node exit with a failure at a tick, once (to show supervision): `ampc@200`.
     #[arg(long)]
-    pub inject_crash: Option<ddev_runtime::spec::Crash>,
+    pub inject_crash: Option<ddev_stack::spec::Crash>,
     /// Make a node's work take longer on purpose (deadline misses to trace and show):
     /// `ampc=15@every 100` (ms; every 100th tick), `dyc=2` (every tick).
     #[arg(long)]
-    pub inject_delay: Option<ddev_runtime::spec::Delay>,
+    pub inject_delay: Option<ddev_stack::spec::Delay>,
     /// Write a Chrome/Perfetto trace of the run (ui.perfetto.dev opens it): a track per
     /// process, a slice per cycle, flows along the pipeline, an event per deadline miss.
     #[arg(long)]
@@ -81,7 +81,7 @@ impl Args {
 /// The hidden `ddev node <name> --spec FILE`.
 #[derive(clap::Args)]
 pub struct NodeArgs {
-    #[arg(value_parser = ddev_runtime::spec::NODES)]
+    #[arg(value_parser = ddev_stack::spec::NODES)]
     pub name: String,
     #[arg(long)]
     pub spec: PathBuf,

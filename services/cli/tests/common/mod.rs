@@ -6,7 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use ddev_runtime::{EventKind, IoxNode, RunSpec, Topology};
+use ddev_runtime::{EventKind, IoxNode};
+use ddev_stack::{RunSpec, Topology};
 use ddev_vehicle::config::load_toml;
 
 pub fn root() -> &'static Path {

@@ -3,7 +3,8 @@
 pub mod convert;
 mod stage;
 
-use ddev_runtime::{RunSpec, RuntimeError};
+use ddev_runtime::RuntimeError;
+use ddev_stack::RunSpec;
 pub use stage::DycStage;
 
 /// The DYC process (`ddev node dyc`, `ddev-dyc`).

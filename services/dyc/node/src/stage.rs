@@ -2,9 +2,8 @@
 
 use ddev_dyc::{Dyc, DycConfig, DycInput, PathErrors};
 use ddev_runtime::clock::monotonic_ns;
-use ddev_runtime::{
-    Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage, Sub,
-};
+use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RuntimeError, Stage, Sub};
+use ddev_stack::RunSpec;
 use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, CHASSIS_DEMAND, ChassisDemand, NodeId, STEERING_CMD, Stamp,
     SteeringCmd, Topic, VehicleState,
@@ -28,6 +27,7 @@ impl Stage for DycStage {
     const NODE: NodeId = NodeId::Dyc;
     const RECEIVED: Stamp = Stamp::DycReceived;
     type Trigger = SteeringCmd;
+    type Spec = RunSpec;
 
     fn trigger(_spec: &RunSpec) -> Topic {
         STEERING_CMD

@@ -10,7 +10,8 @@
 
 mod stage;
 
-use ddev_runtime::{RunSpec, RuntimeError};
+use ddev_runtime::RuntimeError;
+use ddev_stack::RunSpec;
 pub use stage::EstimatorStage;
 
 /// The estimator process (`ddev node estimator`, `ddev-estimator`).

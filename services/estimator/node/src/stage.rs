@@ -4,9 +4,8 @@
 
 use ddev_estimator::{Estimator, EstimatorConfig, Sensor};
 use ddev_runtime::clock::monotonic_ns;
-use ddev_runtime::{
-    Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Stage, Sub,
-};
+use ddev_runtime::{Flow, Input, LOCKSTEP_TIMEOUT, Monitor, Pub, RuntimeError, Stage, Sub};
+use ddev_stack::RunSpec;
 use ddev_types::{
     ACTUATOR_STATUS, ActuatorStatus, ESTIMATED_STATE, GNSS, GnssFix, Header, IMU, ImuSample,
     NodeId, STEERING_ANGLE, Stamp, SteeringAngle, Topic, VehicleState, WHEEL_SPEED, WheelSpeeds,
@@ -57,6 +56,7 @@ impl Stage for EstimatorStage {
     // estimator's, so the per-hop latency downstream reads as with the plant's state
     const RECEIVED: Stamp = Stamp::StatePublished;
     type Trigger = ImuSample;
+    type Spec = RunSpec;
 
     fn trigger(spec: &RunSpec) -> Topic {
         spec.sensor_topic(&IMU)

@@ -16,9 +16,10 @@ use std::path::Path;
 use std::time::Duration;
 
 use ddev_gnss::{Event, GnssIngest, StackClock};
-use ddev_runtime::clock::{monotonic_ns, utc_since_sim_epoch_s};
+use ddev_runtime::clock::{monotonic_ns, utc_since_s};
 use ddev_runtime::serial::SerialIn;
-use ddev_runtime::{Flow, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, RuntimeError, Sub};
+use ddev_runtime::{Flow, LOCKSTEP_TIMEOUT, Monitor, Pub, RuntimeError, StageSpec, Sub};
+use ddev_stack::RunSpec;
 use ddev_types::{GNSS, GNSS_READ, GnssFix, Header, IMU, ImuSample, NodeId, NodeState};
 use ddev_vehicle::GnssReading;
 
@@ -99,7 +100,7 @@ fn run_ingest(spec: &RunSpec) -> Result<(), RuntimeError> {
             }
         };
         if !lockstep {
-            let utc_s = utc_since_sim_epoch_s();
+            let utc_s = utc_since_s(ddev_vehicle::SIM_EPOCH_UNIX_S);
             ports.read_at = (monotonic_ns() as f64 * 1e-9, utc_s);
             ingest.set_wall_clock(utc_s);
         }
@@ -137,7 +138,7 @@ fn open(spec: &RunSpec) -> Result<Ingest, RuntimeError> {
         before_imu: 0,
     };
     let imu = Sub::<ImuSample>::open(&node, &spec.sensor_topic(&IMU))?;
-    let mut mon = Monitor::open(&node, name, spec)?;
+    let mut mon = Monitor::open(&node, name, &spec.frame(NodeId::Gnss))?;
     let ingest = GnssIngest::new(cfg);
     ddev_runtime::ready(name);
     if lockstep {

@@ -17,7 +17,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT, RunSpec};
+use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT};
+use ddev_stack::RunSpec;
 
 use topics::{Comparison, Input, Output};
 
@@ -70,7 +71,7 @@ fn node_spec(
 ) -> anyhow::Result<RunSpec> {
     let mut spec = rec.spec.clone();
     spec.prefix = format!("ddev_replay_{}_", std::process::id());
-    spec.topology.external = ddev_runtime::spec::NODES
+    spec.topology.external = ddev_stack::spec::NODES
         .iter()
         .filter(|n| **n != args.node)
         .filter(|n| **n != "estimator" || spec.estimating())

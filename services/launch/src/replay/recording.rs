@@ -5,7 +5,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use ddev_runtime::RunSpec;
+use ddev_stack::RunSpec;
 use ddev_types::{Topic, VEHICLE_STATE};
 
 pub struct Recording {

@@ -4,7 +4,8 @@
 
 use std::time::Duration;
 
-use ddev_runtime::{IoxNode, LOCKSTEP_TIMEOUT, Pub, RunSpec, Sub};
+use ddev_runtime::{IoxNode, LOCKSTEP_TIMEOUT, Pub, Sub};
+use ddev_stack::RunSpec;
 use ddev_types::{Message, NodeId, PayloadVisitor, Topic, visit_payload};
 use serde_json::Value;
 

@@ -18,8 +18,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use ddev_can::{CommandKind, Frame, Layout, VehicleCodec};
-use ddev_runtime::RunSpec;
 use ddev_sim::SimSetup;
+use ddev_stack::RunSpec;
 use ddev_types::{GNSS, GnssFix};
 use ddev_vehicle::config::load_toml;
 use ddev_vehicle::sensors::GnssReading;

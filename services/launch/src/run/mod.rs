@@ -17,8 +17,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use ddev_runtime::RunSpec;
-use ddev_runtime::spec::{Crash, Delay, NODES};
+use ddev_stack::RunSpec;
+use ddev_stack::spec::{Crash, Delay, NODES};
 
 use crate::supervisor::Supervisor;
 use ddev_record::run_recorder::{LastCheckpoint, RecordJob, Recorder, Recording};

@@ -4,9 +4,10 @@
 
 use std::path::Path;
 
-use ddev_runtime::latency::{HopStats, format_table};
+use ddev_runtime::Clock;
 use ddev_runtime::monitor::{DeadlineMiss, NodeReport};
-use ddev_runtime::{Clock, RunSpec};
+use ddev_stack::RunSpec;
+use ddev_stack::latency::{HopStats, format_table};
 
 use super::RunOptions;
 use crate::supervisor::Supervisor;

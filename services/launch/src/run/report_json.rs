@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use ddev_runtime::RunSpec;
+use ddev_stack::RunSpec;
 use serde_json::{Value, json};
 
 use crate::supervisor::Supervisor;

@@ -13,7 +13,7 @@ use std::os::fd::{AsRawFd, FromRawFd};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use ddev_runtime::RunSpec;
+use ddev_stack::RunSpec;
 
 /// The sealed files of a run (open for as long as the supervisor may start a node).
 pub struct Sealed {

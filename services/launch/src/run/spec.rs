@@ -5,9 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use ddev_runtime::spec::NODES;
-use ddev_runtime::{RunSpec, Topology};
 use ddev_sim::SimSetup;
+use ddev_stack::spec::NODES;
+use ddev_stack::{RunSpec, Topology};
 use ddev_vehicle::StateSource;
 use ddev_vehicle::config::output;
 
@@ -19,7 +19,7 @@ use ddev_vehicle::config::embedded;
 pub fn build(args: &RunOptions, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, SimSetup)> {
     let mut topology: Topology =
         embedded::load_or(args.topology.as_ref(), embedded::DEPLOY_LOCKSTEP)?;
-    ddev_runtime::spec::check_period_ms("--period-ms", args.variant.period_ms)?;
+    ddev_stack::spec::check_period_ms("--period-ms", args.variant.period_ms)?;
     if let Err(cause) = topology.check_period(args.variant.period_ms) {
         let file = args
             .topology
@@ -184,7 +184,7 @@ fn scenario_file(dir: &Path, args: &RunOptions) -> anyhow::Result<PathBuf> {
 pub fn run_prefix(args: &RunOptions) -> anyhow::Result<String> {
     match &args.prefix {
         Some(p) => {
-            ddev_runtime::spec::check_prefix("--prefix", p)?;
+            ddev_stack::spec::check_prefix("--prefix", p)?;
             Ok(p.clone())
         }
         None => Ok(format!("ddev_{}_", std::process::id())),

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use ddev_runtime::monitor::NodeReport;
-use ddev_runtime::spec::{Restart, Supervision};
+use ddev_stack::spec::{Restart, Supervision};
 
 mod spawn;
 

@@ -12,7 +12,9 @@ use ddev_plant::{
 use ddev_runtime::RuntimeError;
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
 use ddev_runtime::observer::{LogWriter, Open};
-use ddev_runtime::{Clock, Flow, LOCKSTEP_TIMEOUT, Monitor, Pub, RunSpec, Sub};
+use ddev_runtime::{Clock, Flow, LOCKSTEP_TIMEOUT, Monitor, Pub, StageSpec, Sub};
+use ddev_stack::RunSpec;
+use ddev_stack::sensors::{SensorPorts, SensorPublisher};
 use ddev_types::{
     CAN_BUS, CAN_FEEDBACK, Header, NodeId, NodeState, PLANT_CHECKPOINT, PlantCheckpoint, RECORDED,
     Stamp, VEHICLE_STATE, VehicleState,
@@ -22,7 +24,6 @@ use ddev_vehicle::config::load_toml;
 use crate::frames::{MAX_FRAMES, lockstep_frames, next_tick, realtime_frames};
 use crate::gnss_line::GnssOut;
 use crate::{checkpoint, convert};
-use ddev_runtime::ports::sensors::{SensorPorts, SensorPublisher};
 
 /// Whether the loop goes on after a tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -88,7 +89,7 @@ impl<'a> PlantNode<'a> {
             true => Some(Sub::<Header>::open(&node, &RECORDED)?),
             false => None,
         };
-        let mon = Monitor::open(&node, NodeId::Plant.name(), spec)?;
+        let mon = Monitor::open(&node, NodeId::Plant.name(), &spec.frame(NodeId::Plant))?;
         let save = Pub::<PlantCheckpoint>::open(&node, &PLANT_CHECKPOINT)?;
         let resumed = resume(spec, &mut plant)?;
         let (commands, first_tick) = resumed.unwrap_or((Commands::default(), 0));

@@ -9,9 +9,10 @@
 use std::path::Path;
 
 use ddev_gnss::{Burst, LocalFrame, write_tick};
-use ddev_runtime::clock::utc_since_sim_epoch_s;
+use ddev_runtime::clock::utc_since_s;
 use ddev_runtime::serial::PtyOut;
-use ddev_runtime::{IoxNode, LOCKSTEP_TIMEOUT, RunSpec, RuntimeError, Sub};
+use ddev_runtime::{IoxNode, LOCKSTEP_TIMEOUT, RuntimeError, Sub};
+use ddev_stack::RunSpec;
 use ddev_types::{GNSS_READ, Header};
 use ddev_vehicle::GnssReading;
 
@@ -60,7 +61,7 @@ impl GnssOut {
         let mark = last || (self.read.is_some() && fix.is_some());
         let (seq, ns) = (header.seq, header.sim_time_ns);
         let offset = *self.utc_offset_s.get_or_insert_with(|| {
-            let wall_s = utc_since_sim_epoch_s().max(0.0);
+            let wall_s = utc_since_s(ddev_vehicle::SIM_EPOCH_UNIX_S).max(0.0);
             ((wall_s - ns as f64 * 1e-9) * 1000.0).round() / 1000.0
         });
         write_tick(&mut self.burst, &self.frame, fix, offset, (seq, ns), mark)

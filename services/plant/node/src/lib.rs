@@ -12,8 +12,8 @@ pub mod convert;
 mod frames;
 mod gnss_line;
 
-use ddev_runtime::RunSpec;
 use ddev_runtime::RuntimeError;
+use ddev_stack::RunSpec;
 
 use clock::{Next, PlantNode};
 

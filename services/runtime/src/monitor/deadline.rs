@@ -27,11 +27,10 @@ pub struct DeadlineMiss {
 
 /// The bounds of a read of the deadline-miss log: a line is a couple of hundred bytes; the
 /// first 64 MiB hold some 300 000 misses, more than any run worth reading has.
-pub const LOG_LIMITS: ddev_vehicle::config::bounded::LineLimits =
-    ddev_vehicle::config::bounded::LineLimits {
-        max_line: 4096,
-        max_total: 64 << 20,
-    };
+pub const LOG_LIMITS: ddev_config::bounded::LineLimits = ddev_config::bounded::LineLimits {
+    max_line: 4096,
+    max_total: 64 << 20,
+};
 
 /// What a read of the deadline-miss log found besides its misses.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -39,7 +38,7 @@ pub struct LogRead {
     pub misses: u64,
     /// Lines that are not a deadline miss (garbage, a foreign format), skipped.
     pub unparsed: u64,
-    pub lines: ddev_vehicle::config::bounded::LineReport,
+    pub lines: ddev_config::bounded::LineReport,
 }
 
 impl LogRead {
@@ -61,9 +60,9 @@ impl LogRead {
 pub fn read_log(
     path: &std::path::Path,
     mut each: impl FnMut(DeadlineMiss),
-) -> Result<LogRead, ddev_vehicle::config::bounded::ReadError> {
+) -> Result<LogRead, ddev_config::bounded::ReadError> {
     let mut read = LogRead::default();
-    read.lines = ddev_vehicle::config::bounded::for_each_line(path, LOG_LIMITS, |_, line| {
+    read.lines = ddev_config::bounded::for_each_line(path, LOG_LIMITS, |_, line| {
         if line.trim().is_empty() {
             return;
         }

@@ -60,8 +60,7 @@ impl Monitor {
             );
         }
         let mut notes = self.notes.clone();
-        if let Err(e) = ddev_vehicle::config::output::write(&self.cycles_path, self.cycles.to_csv())
-        {
+        if let Err(e) = ddev_config::output::write(&self.cycles_path, self.cycles.to_csv()) {
             notes.push(format!(
                 "cycle trace not written: {}: {e}",
                 self.cycles_path.display()

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use crate::RunSpec;
+use crate::Frame;
 
 /// What the run spec injects into this node.
 pub(super) struct Injection {
@@ -13,11 +13,11 @@ pub(super) struct Injection {
 }
 
 impl Injection {
-    pub(super) fn of(name: &'static str, spec: &RunSpec) -> Self {
+    pub(super) fn of(name: &'static str, frame: &Frame) -> Self {
         Self {
             name,
-            crash_tick: spec.crash_tick(name),
-            delay: spec.delay_of(name),
+            crash_tick: frame.crash_tick,
+            delay: frame.delay,
         }
     }
 

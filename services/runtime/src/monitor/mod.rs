@@ -29,7 +29,7 @@ use crate::clock::monotonic_ns;
 pub use crate::cycles::Cycle;
 use crate::cycles::{CYCLES_KEPT, CycleRing};
 use crate::systemd::{Heartbeat, start_watchdog};
-use crate::{Pub, RunSpec, RuntimeError};
+use crate::{Frame, Pub, RuntimeError};
 pub use deadline::{DeadlineMiss, LOG_LIMITS, LogRead, read_log};
 
 /// What a stage is called with.
@@ -110,40 +110,38 @@ impl Monitor {
     pub fn open(
         node: &crate::IoxNode,
         name: &'static str,
-        spec: &RunSpec,
+        frame: &Frame,
     ) -> Result<Self, RuntimeError> {
         let topic = health_topic(name).ok_or_else(|| RuntimeError::Node {
             name: name.into(),
             reason: "no health topic for this node".into(),
         })?;
-        let log = ddev_vehicle::config::output::create(
-            &spec.deadline_log,
-            ddev_vehicle::config::output::Open::Append,
-        )
-        .map_err(|e| RuntimeError::Node {
-            name: name.into(),
-            reason: format!("{}: {e}", spec.deadline_log.display()),
-        })?;
-        if let Some(rt) = spec.topology.rt.get(name) {
+        let log =
+            ddev_config::output::create(&frame.deadline_log, ddev_config::output::Open::Append)
+                .map_err(|e| RuntimeError::Node {
+                    name: name.into(),
+                    reason: format!("{}: {e}", frame.deadline_log.display()),
+                })?;
+        if let Some(rt) = &frame.rt {
             crate::rt::apply(name, rt);
         }
-        if let Some(us) = spec.topology.cpu_latency_us {
+        if let Some(us) = frame.cpu_latency_us {
             crate::rt::hold_cpu_latency(name, us);
         }
         let heartbeat = Arc::new(Heartbeat::default());
         start_watchdog(name, heartbeat.clone());
         tracing::info!(
             node = name,
-            prefix = %spec.prefix,
-            clock = ?spec.topology.clock,
-            period_ms = spec.period_ms,
-            events = ?spec.topology.events,
+            prefix = %frame.prefix,
+            clock = ?frame.clock,
+            period_ms = frame.period_ms,
+            events = ?frame.events,
             "starting"
         );
         Ok(Self {
             name,
-            lockstep: spec.lockstep(),
-            deadline: spec.input_deadline(),
+            lockstep: frame.lockstep(),
+            deadline: frame.input_deadline,
             health: Pub::open(node, &topic)?,
             counters: Counters::default(),
             state: NodeState::Starting,
@@ -151,14 +149,13 @@ impl Monitor {
             last_seq: None,
             last_input_ns: monotonic_ns(),
             log: Some(log),
-            injection: injection::Injection::of(name, spec),
+            injection: injection::Injection::of(name, frame),
             heartbeat,
-            work_budget_us: ddev_types::NodeId::from_name(name)
-                .and_then(|n| spec.topology.budgets.work_us(n)),
+            work_budget_us: frame.work_budget_us,
             cycles: CycleRing::new(CYCLES_KEPT),
-            cycles_path: spec.cycles_dir.join(format!("{name}.csv")),
+            cycles_path: frame.cycles_dir.join(format!("{name}.csv")),
             notes: Vec::new(),
-            summary_every: u64::from(1000 / spec.period_ms.max(1)).max(1),
+            summary_every: u64::from(1000 / frame.period_ms.max(1)).max(1),
         })
     }
 

@@ -22,7 +22,6 @@ use crate::RuntimeError;
 
 pub mod events;
 pub mod root;
-pub mod sensors;
 mod subscriber;
 
 pub use events::{EventKind, SemService, SocketService, WakeTimer};

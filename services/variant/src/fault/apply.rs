@@ -6,8 +6,8 @@
 use std::time::Duration;
 
 use ddev_plant::{FaultKind, FaultSpec, SensorFault, SensorFaultKind};
-use ddev_runtime::RunSpec;
 use ddev_sim::SimSetup;
+use ddev_stack::RunSpec;
 
 use super::Fault;
 

@@ -21,7 +21,7 @@ pub use apply::{Signal, apply_to_setup, apply_to_spec, scenario_tables, signal_s
 #[cfg(test)]
 use apply::{sensor_to_toml, to_toml};
 use ddev_plant::{FaultKind, FaultSpec, SensorFault, SensorFaultKind, SensorKind, Wheel};
-use ddev_runtime::spec::{Crash, Delay, NODES};
+use ddev_stack::spec::{Crash, Delay, NODES};
 
 /// One injected fault.
 #[derive(Debug, Clone, PartialEq)]

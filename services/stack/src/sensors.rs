@@ -7,7 +7,9 @@ use ddev_types::{
     GNSS, GnssFix, Header, IMU, ImuSample, STEERING_ANGLE, SteeringAngle, WHEEL_SPEED, WheelSpeeds,
 };
 
-use crate::{IoxNode, LOCKSTEP_TIMEOUT, Pub, RunSpec, RuntimeError};
+use ddev_runtime::{IoxNode, LOCKSTEP_TIMEOUT, Pub, RuntimeError};
+
+use crate::RunSpec;
 
 /// Which side publishes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,23 +1,13 @@
 //! The deploy topology, `configs/deploy/*.toml`: clock, CAN backend, latency budgets,
 //! supervision, the nodes, RT settings and the state source, checked on load.
 
+use ddev_config::{FieldError, Validate, check_positive};
 use ddev_types::{NodeId, TOPICS};
 use ddev_vehicle::StateSource;
-use ddev_vehicle::config::{FieldError, Validate, check_positive};
 use serde::{Deserialize, Serialize};
 
 use super::NODES;
-
-/// Which clock drives the ticks: lockstep (the plant's tick, deterministic) or realtime (an
-/// absolute periodic timer); the same stages run under both.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Clock {
-    /// The plant waits for tick k's CAN frames before it integrates: deterministic.
-    Lockstep,
-    /// The plant ticks on an absolute periodic timer and applies what arrived (ZOH).
-    Realtime,
-}
+pub use ddev_runtime::Clock;
 
 /// Where the bridge's frames go and the emulated ECUs read them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -107,7 +97,7 @@ pub struct Topology {
     pub nodes: Vec<String>,
     /// Real-time settings per node (`[rt.ampc]` …); a node without an entry runs normally.
     #[serde(default)]
-    pub rt: std::collections::BTreeMap<String, crate::rt::RtSettings>,
+    pub rt: std::collections::BTreeMap<String, ddev_runtime::rt::RtSettings>,
     /// Where the controllers' state comes from: `plant` (ground truth) or `estimator` (the
     /// estimator node on the plant's simulated sensors; it must be listed in `nodes`).
     #[serde(default)]
@@ -115,12 +105,12 @@ pub struct Topology {
     /// How listeners are woken in every service of the run: `socket` (iceoryx2's default)
     /// or `semaphore` (a futex wake; `ddev bench latency` measures both).
     #[serde(default)]
-    pub events: crate::EventKind,
+    pub events: ddev_runtime::EventKind,
     /// Realtime: hold a CPU wake-up latency request of this many µs for the run (0: stay
     /// out of deep idle states; `/dev/cpu_dma_latency`, a warning where not permitted).
     #[serde(default)]
     pub cpu_latency_us: Option<u32>,
-    /// Realtime: keep every CPU out of its idle halt for the run ([`crate::rt::IdlePoll`], a
+    /// Realtime: keep every CPU out of its idle halt for the run ([`ddev_runtime::rt::IdlePoll`], a
     /// SCHED_IDLE spinner per CPU in `ddev run`, what `idle=poll` does), for a VM without a
     /// cpuidle driver, where `cpu_latency_us` has nothing to act on. Every node must then run
     /// at a SCHED_FIFO priority (`[rt.<node>] priority`): a node of normal scheduling loses
@@ -223,7 +213,7 @@ impl Topology {
         if !(self.deadline_tolerance_ms > 0.0 && self.deadline_tolerance_ms <= 1000.0) {
             return Err(FieldError::new(
                 "deadline_tolerance_ms",
-                ddev_vehicle::config::show(self.deadline_tolerance_ms),
+                ddev_config::show(self.deadline_tolerance_ms),
                 "allowed: (0, 1000] (an input's deadline, the period plus this, must be longer \
                  than its period)",
             ));
@@ -240,12 +230,12 @@ impl Topology {
             check_positive(field, v, 1e6)?;
         }
         if let Some(us) = self.cpu_latency_us
-            && us > crate::rt::MAX_CPU_LATENCY_US
+            && us > ddev_runtime::rt::MAX_CPU_LATENCY_US
         {
             return Err(FieldError::new(
                 "cpu_latency_us",
                 us,
-                format!("allowed: 0..={} (µs)", crate::rt::MAX_CPU_LATENCY_US),
+                format!("allowed: 0..={} (µs)", ddev_runtime::rt::MAX_CPU_LATENCY_US),
             ));
         }
         self.check_idle_poll()?;

@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use ddev_vehicle::config::{FieldError, show};
+use ddev_config::{FieldError, show};
 use serde::{Deserialize, Serialize};
 
 /// The range of every size limit, MiB (64 KiB to 16 TiB).

@@ -99,13 +99,13 @@ pub struct HopStats {
 }
 
 impl HopLatency {
-    pub fn new(budgets: Budgets) -> Result<Self, crate::RuntimeError> {
+    pub fn new(budgets: Budgets) -> Result<Self, ddev_runtime::RuntimeError> {
         let hist = HOPS
             .iter()
             .map(|_| {
                 // 1 ns … 60 s at 3 significant digits
                 Histogram::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| {
-                    crate::RuntimeError::Node {
+                    ddev_runtime::RuntimeError::Node {
                         name: "latency".into(),
                         reason: e.to_string(),
                     }

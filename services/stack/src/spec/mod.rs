@@ -8,14 +8,14 @@ mod topology;
 
 use std::path::PathBuf;
 
+use ddev_config::{FieldError, Validate};
 use ddev_types::NodeId;
 use ddev_vehicle::StateSource;
-use ddev_vehicle::config::{FieldError, Validate};
 use serde::{Deserialize, Serialize};
 
-use crate::RuntimeError;
 use checks::check_node;
 pub use checks::{MAX_PREFIX_LEN, MAX_TICKS, PERIOD_MS, check_period_ms, check_prefix};
+use ddev_runtime::RuntimeError;
 pub use injection::{Crash, Delay};
 pub use recording::Recording;
 pub use topology::{
@@ -33,6 +33,27 @@ pub const NODES: [&str; 7] = [
     NodeId::PROCESSES[5].name(),
     NodeId::PROCESSES[6].name(),
 ];
+
+impl ddev_runtime::StageSpec for RunSpec {
+    fn frame(&self, node: NodeId) -> ddev_runtime::Frame {
+        let name = node.name();
+        ddev_runtime::Frame {
+            prefix: self.prefix.clone(),
+            iceoryx2_root: self.iceoryx2_root.clone(),
+            events: self.topology.events,
+            clock: self.topology.clock,
+            period_ms: self.period_ms,
+            input_deadline: self.input_deadline(),
+            deadline_log: self.deadline_log.clone(),
+            cycles_dir: self.cycles_dir.clone(),
+            rt: self.topology.rt.get(name).cloned(),
+            cpu_latency_us: self.topology.cpu_latency_us,
+            work_budget_us: self.topology.budgets.work_us(node),
+            crash_tick: self.crash_tick(name),
+            delay: self.delay_of(name),
+        }
+    }
+}
 
 impl Validate for RunSpec {
     fn validate(&self) -> Result<(), FieldError> {
@@ -118,7 +139,7 @@ pub struct RunSpec {
     pub recorder: bool,
     /// Whose samples a consumer takes: `supervisor` (`ddev run`), `systemd` (the units), or
     /// `any` (a test rig); see [`crate::identity`].
-    pub publisher_check: crate::identity::PublisherCheck,
+    pub publisher_check: ddev_runtime::identity::PublisherCheck,
     /// The folder of the run's iceoryx2 files (nodes, services, segments, event sockets), which
     /// only the stack's user may enter (`ports::root`): `ddev run` makes one per run, the units
     /// use /run/ddev/iceoryx2; absent: the user's folder, /dev/shm/ddev-<uid>.
@@ -145,7 +166,7 @@ pub struct RunSpec {
 impl RunSpec {
     /// The vehicle of the run (the paper's when the spec names none).
     pub fn vehicle_params(&self) -> Result<ddev_vehicle::VehicleParams, RuntimeError> {
-        use ddev_vehicle::config::Load;
+        use ddev_config::Load;
         Ok(match &self.vehicle {
             Some(p) => ddev_vehicle::VehicleParams::load(p)?,
             None => ddev_vehicle::VehicleParams::paper()?,
@@ -171,11 +192,11 @@ impl RunSpec {
     /// Read and validate the spec at `path`, then take it as this process's: the publishers
     /// it trusts (a node's supervisor is its parent) and iceoryx2's root folder.
     pub fn load(path: &std::path::Path) -> Result<Self, RuntimeError> {
-        let spec: Self = ddev_vehicle::config::load_toml(path)?;
+        let spec: Self = ddev_config::load_toml(path)?;
         // SAFETY: getppid(2) has no preconditions.
         spec.trust_publishers(unsafe { libc::getppid() });
         if let Some(root) = &spec.iceoryx2_root {
-            crate::ports::set_root_path(root);
+            ddev_runtime::ports::set_root_path(root);
         }
         Ok(spec)
     }
@@ -183,7 +204,7 @@ impl RunSpec {
     /// Make this process's consumers take samples only from the publishers this spec trusts,
     /// `supervisor` being the PID of the run's supervisor.
     pub fn trust_publishers(&self, supervisor: i32) {
-        crate::identity::set_policy(crate::identity::Policy {
+        ddev_runtime::identity::set_policy(ddev_runtime::identity::Policy {
             check: self.publisher_check,
             supervisor,
         });
@@ -210,11 +231,11 @@ impl RunSpec {
     }
 
     /// After the stage has done tick `seq`: done at the run's last tick.
-    pub fn flow_after(&self, seq: u64) -> crate::Flow {
+    pub fn flow_after(&self, seq: u64) -> ddev_runtime::Flow {
         if self.ticks.is_some_and(|t| seq + 1 >= t) {
-            crate::Flow::Done
+            ddev_runtime::Flow::Done
         } else {
-            crate::Flow::Continue
+            ddev_runtime::Flow::Continue
         }
     }
 
@@ -248,35 +269,28 @@ impl RunSpec {
         }
     }
 
-    /// How long a stage waits for its input before that is a deadline miss: the period plus
-    /// the jitter allowance in realtime; in lockstep, [`crate::LOCKSTEP_TIMEOUT`] (then the
-    /// run has failed).
-    /// This run's iceoryx2 node `name` (its prefix, its event kind).
+    /// This run's iceoryx2 node `name` (its prefix, its event kind, its folder).
+    pub fn node(&self, name: &str) -> Result<ddev_runtime::IoxNode, RuntimeError> {
+        ddev_runtime::frame::run_node(
+            name,
+            &self.prefix,
+            self.topology.events,
+            self.iceoryx2_root.as_deref(),
+        )
+    }
+
     /// This process's nodes of the run are gone: release what iceoryx2 keeps of the prefix
-    /// when no other node uses it ([`crate::ports::release_prefix`]).
+    /// when no other node uses it.
     pub fn release(&self) {
-        let root = match &self.iceoryx2_root {
-            Some(r) => r.clone(),
-            None => match crate::ports::process_root() {
-                Ok(r) => r,
-                Err(_) => return,
-            },
-        };
-        crate::ports::release_prefix(&root, &self.prefix);
+        ddev_runtime::frame::release_run(&self.prefix, self.iceoryx2_root.as_deref());
     }
 
-    pub fn node(&self, name: &str) -> Result<crate::IoxNode, crate::RuntimeError> {
-        match &self.iceoryx2_root {
-            Some(root) => {
-                crate::ports::create_node_in(name, &self.prefix, self.topology.events, root)
-            }
-            None => crate::create_node_with(name, &self.prefix, self.topology.events),
-        }
-    }
-
+    /// How long a stage waits for its input before that is a deadline miss: the period plus
+    /// the jitter allowance in realtime; in lockstep, [`ddev_runtime::LOCKSTEP_TIMEOUT`] (then
+    /// the run has failed).
     pub fn input_deadline(&self) -> std::time::Duration {
         match self.topology.clock {
-            Clock::Lockstep => crate::LOCKSTEP_TIMEOUT,
+            Clock::Lockstep => ddev_runtime::LOCKSTEP_TIMEOUT,
             Clock::Realtime => std::time::Duration::from_secs_f64(
                 self.period_s() + self.topology.deadline_tolerance_ms * 1e-3,
             ),
@@ -315,7 +329,7 @@ mod tests {
     /// names is a file the install script puts under /etc/ddev (from configs/).
     #[test]
     fn the_systemd_run_spec_is_valid_and_names_installed_files() {
-        use ddev_vehicle::config::Validate;
+        use ddev_config::Validate;
         let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
         let text = std::fs::read_to_string(root.join("configs/systemd/run.toml")).unwrap();
         let spec: RunSpec = toml::from_str(&text).unwrap();
@@ -323,7 +337,7 @@ mod tests {
         assert_eq!(spec.ticks, None, "under systemd a node runs until stopped");
         assert_eq!(
             spec.publisher_check,
-            crate::identity::PublisherCheck::Systemd
+            ddev_runtime::identity::PublisherCheck::Systemd
         );
         assert_eq!(spec.topology.clock, Clock::Realtime);
         assert_eq!(spec.topology.can.backend, CanBackend::Socketcan);
@@ -363,12 +377,12 @@ mod tests {
 
     #[test]
     fn out_of_range_spec_values_are_refused_naming_the_field() {
-        use ddev_vehicle::config::Validate;
+        use ddev_config::Validate;
         type Spoil = (&'static str, fn(&mut RunSpec));
         let cases: [Spoil; 14] = [
             ("ticks", |s| s.ticks = Some(i64::MAX as u64)),
             ("topology.idle_poll", |s| {
-                s.topology.clock = crate::Clock::Lockstep;
+                s.topology.clock = ddev_runtime::Clock::Lockstep;
                 s.topology.idle_poll = true;
             }),
             // a node of normal scheduling beside the spinners

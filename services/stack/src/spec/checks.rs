@@ -1,6 +1,6 @@
 //! The limits of a run spec's values, checked before anything is sized by them.
 
-use ddev_vehicle::config::FieldError;
+use ddev_config::FieldError;
 
 use super::NODES;
 
