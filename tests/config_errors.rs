@@ -236,7 +236,7 @@ fn every_malformed_case_is_one_line_naming_file_field_and_allowed_range() {
                 nodes,
                 r#"nodes = ["can-bridge", "brakes", "plant"]"#,
             ),
-            "realtime.toml: nodes = brakes: allowed: one of can-bridge, allocator, dyc, ampc, estimator, gnss, plant",
+            "realtime.toml:11: nodes: \"brakes\": not a node (allowed: one of can-bridge, allocator, dyc, ampc, estimator, gnss, plant)",
         ),
         (
             "a gnss node where the plant publishes the fix",

@@ -29,7 +29,7 @@ pub use messages::{
     ActuatorStatus, CanFrame, ChassisDemand, Message, PayloadVisitor, PlantCheckpoint, SteeringCmd,
     VehicleState, WheelTorqueCmd, visit_payload,
 };
-pub use nodes::NodeId;
+pub use nodes::{NodeId, NotANode};
 pub use sensors::{GnssFix, ImuSample, SteeringAngle, WheelSpeeds};
 pub use topics::{
     ACTUATOR_STATUS, AMPC_DEBUG, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, ESTIMATED_STATE, GNSS,

@@ -2,7 +2,7 @@
 //! its health topic, its budget and its unit name cannot drift apart.
 
 /// One process of the stack (and `ddev run`'s recorder, a reader of the topics).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum NodeId {
     Plant,
     Estimator,
@@ -48,6 +48,50 @@ impl NodeId {
     /// The process of that name; `None` for anything else.
     pub fn from_name(name: &str) -> Option<NodeId> {
         Self::PROCESSES.into_iter().find(|n| n.name() == name)
+    }
+
+    /// The processes' names, for an error that says what is allowed: "can-bridge, …, plant".
+    pub fn process_names() -> String {
+        Self::PROCESSES.map(NodeId::name).join(", ")
+    }
+}
+
+/// A name that is not one of the stack's processes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NotANode(pub String);
+
+impl std::fmt::Display for NotANode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{:?}: not a node (allowed: one of {})",
+            self.0,
+            NodeId::process_names()
+        )
+    }
+}
+
+impl std::error::Error for NotANode {}
+
+impl std::str::FromStr for NodeId {
+    type Err = NotANode;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::from_name(s).ok_or_else(|| NotANode(s.to_string()))
+    }
+}
+
+/// In a topology, a run spec or a fault, a node is written by its name.
+impl serde::Serialize for NodeId {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for NodeId {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = <std::borrow::Cow<'de, str>>::deserialize(d)?;
+        name.parse().map_err(serde::de::Error::custom)
     }
 }
 

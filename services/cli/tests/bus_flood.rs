@@ -57,8 +57,8 @@ fn a_flood_on_the_bus_starves_no_tick_and_a_forged_frame_is_gated() {
     const TICKS: u64 = 300;
     let mut spec: RunSpec = common::realtime_spec("flood", &out, TICKS + 50);
     spec.topology.state_source = ddev_vehicle::StateSource::Estimator;
-    spec.topology.nodes.insert(0, "estimator".into());
-    spec.topology.nodes.insert(0, "gnss".into());
+    spec.topology.nodes.insert(0, ddev_types::NodeId::Estimator);
+    spec.topology.nodes.insert(0, ddev_types::NodeId::Gnss);
     spec.topology.can.sensors = ddev_vehicle::SensorLink::Bus;
     spec.estimator = Some(common::root().join("configs/controllers/estimator.toml"));
     let spec_path = common::write_spec(&spec, &out);

@@ -25,8 +25,21 @@ use std::time::{Duration, Instant};
 use ddev_runtime::Sub;
 use ddev_types::{CAN_BUS, CanFrame, Health, health_topic};
 
+/// The node processes' names, in start order.
+const NODES: [&str; 7] = {
+    let p = ddev_types::NodeId::PROCESSES;
+    [
+        p[0].name(),
+        p[1].name(),
+        p[2].name(),
+        p[3].name(),
+        p[4].name(),
+        p[5].name(),
+        p[6].name(),
+    ]
+};
+
 /// The stack's nodes, in start order (as their units' `After=` puts them).
-use ddev_stack::spec::NODES;
 
 /// `key=value` lines of a unit's `[Service]` section (repeated keys: the last).
 fn unit(path: &Path) -> BTreeMap<String, String> {

@@ -44,7 +44,7 @@ fn the_watchdog_is_fed_only_while_the_control_loop_runs() {
     let spec = RunSpec {
         // WATCHDOG_USEC is 200 ms
         delay: Some(Delay {
-            node: "ampc".into(),
+            node: ddev_types::NodeId::Ampc,
             ms: 1500.0,
             every: STALL_AT,
         }),

@@ -38,8 +38,7 @@ pub fn live_server(
     let on_bus = spec.sensors_over_bus();
     let runs = |t: &Topic| {
         let producer = t.as_published(on_bus).producer;
-        producer == ddev_types::NodeId::Recorder
-            || spec.topology.nodes.iter().any(|n| n == producer.name())
+        producer == ddev_types::NodeId::Recorder || spec.topology.nodes.contains(&producer)
     };
     let mut channels: Vec<LiveChannel> = crate::live::topic_channels()
         .into_iter()

@@ -106,7 +106,7 @@ fn run(
     };
     // the bridge's real-time settings for this thread too: its priority and CPUs (the memory
     // lock is the process's, taken by the command loop)
-    if let Some(rt) = spec.topology.rt.get(NodeId::CanBridge.name()) {
+    if let Some(rt) = spec.topology.rt.get(&NodeId::CanBridge) {
         let own = RtSettings {
             lock_memory: false,
             ..rt.clone()

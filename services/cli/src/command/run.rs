@@ -81,8 +81,10 @@ impl Args {
 /// The hidden `ddev node <name> --spec FILE`.
 #[derive(clap::Args)]
 pub struct NodeArgs {
-    #[arg(value_parser = ddev_stack::spec::NODES)]
-    pub name: String,
+    /// The node process: can-bridge, allocator, dyc, ampc, estimator, gnss or plant.
+    pub name: ddev_types::NodeId,
+    /// The run spec the node reads (`ddev run` writes it; the units read
+    /// /etc/ddev/run.toml).
     #[arg(long)]
     pub spec: PathBuf,
 }
@@ -90,7 +92,7 @@ pub struct NodeArgs {
 impl NodeArgs {
     pub fn options(&self) -> NodeOptions {
         NodeOptions {
-            name: self.name.clone(),
+            name: self.name,
             spec: self.spec.clone(),
         }
     }

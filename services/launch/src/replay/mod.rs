@@ -19,6 +19,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use ddev_runtime::{Clock, LOCKSTEP_TIMEOUT};
 use ddev_stack::RunSpec;
+use ddev_types::NodeId;
 
 use topics::{Comparison, Input, Output};
 
@@ -26,14 +27,19 @@ use topics::{Comparison, Input, Output};
 const REALTIME_OUTPUT_WAIT: Duration = Duration::from_secs(1);
 
 /// The nodes a replay can drive (each reads and writes per-tick topics).
-pub const REPLAYABLE: [&str; 4] = ["ampc", "dyc", "allocator", "estimator"];
+pub const REPLAYABLE: [NodeId; 4] = [
+    NodeId::Ampc,
+    NodeId::Dyc,
+    NodeId::Allocator,
+    NodeId::Estimator,
+];
 
 #[derive(Clone, Debug)]
 pub struct ReplayOptions {
     /// The recording (`ddev run` writes `<out>/<scenario>_<variant>.mcap`).
     pub file: PathBuf,
-    /// The node to drive with the recorded inputs.
-    pub node: String,
+    /// The node to drive with the recorded inputs (one of [`REPLAYABLE`]).
+    pub node: NodeId,
     /// Use this config instead of the recorded one: `mpc=configs/controllers/ampc.toml`
     /// (scenario, vehicle, mpc, dyc, allocator, bridge, estimator); repeatable.
     pub configs: Vec<String>,
@@ -71,14 +77,13 @@ fn node_spec(
 ) -> anyhow::Result<RunSpec> {
     let mut spec = rec.spec.clone();
     spec.prefix = format!("ddev_replay_{}_", std::process::id());
-    spec.topology.external = ddev_stack::spec::NODES
-        .iter()
-        .filter(|n| **n != args.node)
-        .filter(|n| **n != "estimator" || spec.estimating())
-        .filter(|n| **n != "gnss" || spec.sensors_over_bus())
-        .map(|n| n.to_string())
+    spec.topology.external = NodeId::PROCESSES
+        .into_iter()
+        .filter(|n| *n != args.node)
+        .filter(|n| *n != NodeId::Estimator || spec.estimating())
+        .filter(|n| *n != NodeId::Gnss || spec.sensors_over_bus())
         .collect();
-    spec.topology.nodes = vec![args.node.clone()];
+    spec.topology.nodes = vec![args.node];
     spec.ticks = Some(rec.ticks);
     spec.recorder = true;
     spec.publisher_check = ddev_runtime::identity::PublisherCheck::Any;
@@ -103,16 +108,16 @@ fn node_spec(
 }
 
 fn replay(rec: &Recording, spec: &RunSpec, args: &ReplayOptions, dir: &Path) -> anyhow::Result<()> {
-    let node_id = ddev_types::NodeId::from_name(&args.node).context("node")?;
+    let node_id = args.node;
     let iox = spec.node("replay")?;
-    let trigger = trigger(&args.node, spec);
+    let trigger = trigger(args.node, spec);
     let inputs = topics::inputs(&iox, spec, node_id, trigger)?;
     let mut outputs = topics::outputs(&iox, node_id)?;
     let spec_path = dir.join("run.toml");
     std::fs::write(&spec_path, toml::to_string(spec)?)?;
     let log = std::fs::File::create(dir.join(format!("{}.log", args.node)))?;
     let mut child = std::process::Command::new(std::env::current_exe()?)
-        .args(["node", &args.node, "--spec"])
+        .args(["node", args.node.name(), "--spec"])
         .arg(&spec_path)
         .stdout(std::process::Stdio::piped())
         .stderr(log.try_clone()?)
@@ -142,12 +147,12 @@ fn replay(rec: &Recording, spec: &RunSpec, args: &ReplayOptions, dir: &Path) -> 
 
 /// The topic whose sample starts the node's tick: published last of a tick's inputs (the
 /// node reads its other inputs of the tick when it comes, as with the plant's sensors).
-fn trigger(node: &str, spec: &RunSpec) -> ddev_types::Topic {
+fn trigger(node: NodeId, spec: &RunSpec) -> ddev_types::Topic {
     use ddev_runtime::Stage;
     match node {
-        "ampc" => ddev_ampc_node::AmpcStage::trigger(spec),
-        "dyc" => ddev_dyc_node::DycStage::trigger(spec),
-        "allocator" => ddev_allocator_node::AllocatorStage::trigger(spec),
+        NodeId::Ampc => ddev_ampc_node::AmpcStage::trigger(spec),
+        NodeId::Dyc => ddev_dyc_node::DycStage::trigger(spec),
+        NodeId::Allocator => ddev_allocator_node::AllocatorStage::trigger(spec),
         _ => ddev_estimator_node::EstimatorStage::trigger(spec),
     }
 }

@@ -18,7 +18,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use ddev_stack::RunSpec;
-use ddev_stack::spec::{Crash, Delay, NODES};
+use ddev_stack::spec::{Crash, Delay};
+use ddev_types::NodeId;
 
 use crate::supervisor::Supervisor;
 use ddev_record::run_recorder::{LastCheckpoint, RecordJob, Recorder, Recording};
@@ -69,21 +70,23 @@ pub struct RunOptions {
 /// The hidden `ddev node <name> --spec FILE`.
 #[derive(Clone, Debug)]
 pub struct NodeOptions {
-    pub name: String,
+    pub name: NodeId,
     pub spec: PathBuf,
 }
 
 pub fn node(args: &NodeOptions) -> anyhow::Result<()> {
     let spec = RunSpec::from_args()?;
-    match args.name.as_str() {
-        "plant" => ddev_plant_node::run(&spec).map_err(Into::into),
-        "ampc" => ddev_ampc_node::run(&spec).map_err(Into::into),
-        "dyc" => ddev_dyc_node::run(&spec).map_err(Into::into),
-        "allocator" => ddev_allocator_node::run(&spec).map_err(Into::into),
-        "estimator" => ddev_estimator_node::run(&spec).map_err(Into::into),
-        "gnss" => ddev_gnss_node::run(&spec).map_err(Into::into),
-        "can-bridge" => ddev_can_bridge_node::run(&spec).map_err(Into::into),
-        other => anyhow::bail!("{other}: not a node ({})", NODES.join(", ")),
+    match args.name {
+        NodeId::Plant => ddev_plant_node::run(&spec).map_err(Into::into),
+        NodeId::Ampc => ddev_ampc_node::run(&spec).map_err(Into::into),
+        NodeId::Dyc => ddev_dyc_node::run(&spec).map_err(Into::into),
+        NodeId::Allocator => ddev_allocator_node::run(&spec).map_err(Into::into),
+        NodeId::Estimator => ddev_estimator_node::run(&spec).map_err(Into::into),
+        NodeId::Gnss => ddev_gnss_node::run(&spec).map_err(Into::into),
+        NodeId::CanBridge => ddev_can_bridge_node::run(&spec).map_err(Into::into),
+        other @ (NodeId::Recorder | NodeId::Bench) => {
+            anyhow::bail!("{other}: not a node process ({})", NodeId::process_names())
+        }
     }
 }
 
@@ -140,7 +143,7 @@ fn run_in(args: &RunOptions, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> 
     // every CPU kept out of its idle halt for the whole run where the topology asks for it
     let _idle_poll = idle_poll(&run.spec);
     let wall = Instant::now();
-    if let Err(e) = run.sup.start("plant") {
+    if let Err(e) = run.sup.start(NodeId::Plant) {
         // (a signal before the plant's start, say): the recorder's node goes before the run's
         // files are swept, or its files outlive the process
         run.stop.store(true, Ordering::Relaxed);
@@ -167,7 +170,7 @@ fn run_in(args: &RunOptions, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> 
         bar.finish_and_clear();
     }
     let elapsed = wall.elapsed().as_secs_f64();
-    let grace = match failure.is_some() || !run.sup.finished("plant") {
+    let grace = match failure.is_some() || !run.sup.finished(NodeId::Plant) {
         true => Duration::ZERO, // failed or interrupted: stop the nodes now
         false => Duration::from_millis(run.spec.topology.supervision.stop_timeout_ms),
     };
@@ -298,15 +301,15 @@ fn start_controllers(
         let last_checkpoint = last_checkpoint.clone();
         sup.before_restart(move |name| {
             let last = last_checkpoint.lock().ok().and_then(|c| *c);
-            if let (Some(c), "plant") = (last, name)
+            if let (Some(c), NodeId::Plant) = (last, name)
                 && let Err(e) = ddev_plant_node::checkpoint::write(&path, &c)
             {
                 ddev_runtime::errln!("ddev run: {}: {e}", path.display());
             }
         });
     }
-    for name in spec.topology.nodes.iter().filter(|n| *n != "plant") {
-        sup.start(name)?;
+    for name in spec.topology.nodes.iter().filter(|n| **n != NodeId::Plant) {
+        sup.start(*name)?;
     }
     Ok(sup)
 }
@@ -337,7 +340,7 @@ fn supervise<T>(
     progress: Option<&indicatif::ProgressBar>,
 ) -> Option<anyhow::Error> {
     let mut signals = signals.into_iter().peekable();
-    while !sup.finished("plant") && !recorder.is_finished() {
+    while !sup.finished(NodeId::Plant) && !recorder.is_finished() {
         if let Some(bar) = progress {
             bar.set_position(wall.elapsed().as_millis() as u64);
         }
@@ -345,7 +348,7 @@ fn supervise<T>(
             break; // SIGINT/SIGTERM: stop the nodes now (the recorder sees it too)
         }
         while let Some(sig) = signals.next_if(|s| s.at <= wall.elapsed()) {
-            if let Err(e) = sup.signal(&sig.node, sig.signal, sig.what) {
+            if let Err(e) = sup.signal(sig.node, sig.signal, sig.what) {
                 ddev_runtime::errln!("ddev run: {e:#}");
             }
         }

@@ -8,6 +8,7 @@ use ddev_runtime::Clock;
 use ddev_runtime::monitor::{DeadlineMiss, NodeReport};
 use ddev_stack::RunSpec;
 use ddev_stack::latency::{HopStats, format_table};
+use ddev_types::NodeId;
 
 use super::RunOptions;
 use crate::supervisor::Supervisor;
@@ -250,21 +251,21 @@ fn recorder_lines(rec: &Recording, csv_path: &Path) -> (Vec<String>, Vec<String>
 /// its records were not written and the node's word for the first.
 fn observer_lines(
     spec: &RunSpec,
-    reports: &[(String, Option<NodeReport>, u32)],
+    reports: &[(NodeId, Option<NodeReport>, u32)],
     dir: &Path,
     lines: &mut Vec<String>,
     lost: &mut Vec<String>,
 ) {
-    let report_of = |node: &str| {
+    let report_of = |node: NodeId| {
         reports
             .iter()
-            .filter(|(n, ..)| n == node)
+            .filter(|(n, ..)| *n == node)
             .find_map(|(_, r, _)| r.clone())
     };
     let observers = [
         (
             "plant trace",
-            "plant",
+            NodeId::Plant,
             "plant_trace_write_failures",
             &spec.plant_csv,
             "",
@@ -272,7 +273,7 @@ fn observer_lines(
         ),
         (
             "CAN log    ",
-            "can-bridge",
+            NodeId::CanBridge,
             "can_log_write_failures",
             &spec.can_log,
             " (candump -L; replay with canplayer on a machine with vcan)",

@@ -62,7 +62,7 @@ pub fn run_json(f: &RunFacts) -> anyhow::Result<Value> {
                 }),
                 None => json!({ "restarts": restarts, "report": null }),
             };
-            (name, v)
+            (name.name().to_string(), v)
         })
         .collect();
     j["nodes"] = nodes.into();

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use ddev_sim::SimSetup;
-use ddev_stack::spec::NODES;
 use ddev_stack::{RunSpec, Topology};
+use ddev_types::NodeId;
 use ddev_vehicle::StateSource;
 use ddev_vehicle::config::output;
 
@@ -85,9 +85,9 @@ fn place_nodes(topology: &mut Topology, setup: &mut SimSetup, args: &RunOptions,
     {
         setup.state_source = StateSource::Estimator;
         topology.state_source = StateSource::Estimator;
-        if !topology.nodes.iter().any(|n| n == "estimator") {
+        if !topology.nodes.contains(&NodeId::Estimator) {
             let at = topology.nodes.len().saturating_sub(1); // before the plant
-            topology.nodes.insert(at, "estimator".into());
+            topology.nodes.insert(at, NodeId::Estimator);
         }
     }
     // `--sensors` or the topology's [can] sensors: both sides of the run see the same link
@@ -97,10 +97,10 @@ fn place_nodes(topology: &mut Topology, setup: &mut SimSetup, args: &RunOptions,
     setup.sensor_link = topology.can.sensors;
     // the sensors on the vehicle's lines: the GNSS ingest reads the emulator's serial line
     // (a pseudo-terminal linked in the run's folder when the topology names no absolute path)
-    topology.nodes.retain(|n| n != "gnss");
+    topology.nodes.retain(|n| *n != NodeId::Gnss);
     if topology.sensors_over_bus() {
         let at = topology.nodes.len().saturating_sub(1); // before the plant
-        topology.nodes.insert(at, "gnss".into());
+        topology.nodes.insert(at, NodeId::Gnss);
         if Path::new(&topology.gnss.device).is_relative() {
             topology.gnss.device = dir.join(&topology.gnss.device).display().to_string();
         }
@@ -118,7 +118,7 @@ pub fn prepare_out_dir(spec: &mut RunSpec, dir: &Path) -> anyhow::Result<PathBuf
     std::fs::create_dir_all(&spec.cycles_dir)
         .with_context(|| format!("{}: cannot create", spec.cycles_dir.display()))?;
     let _ = std::fs::remove_file(&spec.latency_json);
-    for name in NODES {
+    for name in NodeId::PROCESSES {
         let _ = std::fs::remove_file(dir.join(format!("{name}.log")));
         let _ = std::fs::remove_file(spec.cycles_dir.join(format!("{name}.csv")));
     }

@@ -3,6 +3,7 @@
 //! per the topology's policy (as systemd would with `Restart=on-failure`), collects each
 //! node's `DONE {json}` report, and stops everything: SIGTERM, then SIGKILL after a timeout.
 
+use ddev_types::NodeId;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ExitStatus};
 use std::sync::mpsc::Receiver;
@@ -16,7 +17,7 @@ mod spawn;
 
 /// One supervised node process.
 struct Proc {
-    name: String,
+    name: NodeId,
     child: Child,
     lines: Receiver<String>,
     restarts: u32,
@@ -57,7 +58,7 @@ pub struct Supervisor {
 }
 
 /// What runs before a node's restart (given its name).
-type BeforeRestart = Box<dyn FnMut(&str)>;
+type BeforeRestart = Box<dyn FnMut(NodeId)>;
 
 /// The last line a node wrote to its log (its error, when it failed), from the log's last
 /// 64 KiB.
@@ -111,19 +112,19 @@ impl Supervisor {
     }
 
     /// Run `f(name)` before each restart; with it, a failed plant is restarted too.
-    pub fn before_restart(&mut self, f: impl FnMut(&str) + 'static) {
+    pub fn before_restart(&mut self, f: impl FnMut(NodeId) + 'static) {
         self.before_restart = Some(Box::new(f));
     }
 
     /// Start `name` and wait until its ports are up.
-    pub fn start(&mut self, name: &str) -> anyhow::Result<()> {
+    pub fn start(&mut self, name: NodeId) -> anyhow::Result<()> {
         anyhow::ensure!(
             !ddev_runtime::signals::termination_requested(),
             "interrupted by a signal before node {name} was started"
         );
         let (child, lines) = self.spawn(name, 0)?;
         self.procs.push(Proc {
-            name: name.to_string(),
+            name,
             child,
             lines,
             restarts: 0,
@@ -165,7 +166,7 @@ impl Supervisor {
             let may_restart = self.realtime
                 && self.policy.restart == Restart::OnFailure
                 && p.restarts < self.policy.max_restarts
-                && (p.name != "plant" || self.before_restart.is_some());
+                && (p.name != NodeId::Plant || self.before_restart.is_some());
             if !may_restart {
                 p.exit = Some(status);
                 let log = self.logs.join(format!("{}.log", p.name));
@@ -196,7 +197,7 @@ impl Supervisor {
     fn restart(&mut self, i: usize) -> anyhow::Result<()> {
         let p = &mut self.procs[i];
         let Some(r) = p.restart else { return Ok(()) };
-        let (name, n) = (p.name.clone(), p.restarts + 1);
+        let (name, n) = (p.name, p.restarts + 1);
         if n > self.policy.max_restarts {
             p.exit = Some(r.status);
             let log = self.logs.join(format!("{name}.log"));
@@ -209,9 +210,9 @@ impl Supervisor {
             );
         }
         if let Some(f) = &mut self.before_restart {
-            f(&name);
+            f(name);
         }
-        let spawned = self.spawn(&name, n);
+        let spawned = self.spawn(name, n);
         let p = &mut self.procs[i];
         p.restarts = n;
         match spawned {
@@ -249,7 +250,7 @@ impl Supervisor {
     }
 
     /// Send `signal` (SIGKILL, SIGSTOP, SIGCONT, …) to the running process of `name`.
-    pub fn signal(&mut self, name: &str, signal: libc::c_int, what: &str) -> anyhow::Result<()> {
+    pub fn signal(&mut self, name: NodeId, signal: libc::c_int, what: &str) -> anyhow::Result<()> {
         let p = self
             .procs
             .iter()
@@ -268,7 +269,7 @@ impl Supervisor {
         Ok(())
     }
 
-    pub fn finished(&self, name: &str) -> bool {
+    pub fn finished(&self, name: NodeId) -> bool {
         self.procs
             .iter()
             .any(|p| p.name == name && p.exit.is_some())
@@ -329,10 +330,10 @@ impl Supervisor {
     }
 
     /// Each node's final report (None if it never printed one) and restart count.
-    pub fn reports(&self) -> Vec<(String, Option<NodeReport>, u32)> {
+    pub fn reports(&self) -> Vec<(NodeId, Option<NodeReport>, u32)> {
         self.procs
             .iter()
-            .map(|p| (p.name.clone(), p.report.clone(), p.restarts))
+            .map(|p| (p.name, p.report.clone(), p.restarts))
             .collect()
     }
 

@@ -3,6 +3,7 @@
 //! last line of its log). Being the supervisor's child started as `node <name>` is what makes
 //! it the producer of its topics to the other nodes (`ddev_runtime::identity`).
 
+use ddev_types::NodeId;
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
@@ -16,7 +17,7 @@ impl Supervisor {
     /// Start incarnation `incarnation` of node `name` and wait for its `READY`.
     pub(super) fn spawn(
         &self,
-        name: &str,
+        name: NodeId,
         incarnation: u32,
     ) -> anyhow::Result<(Child, Receiver<String>)> {
         let log = self.logs.join(format!("{name}.log"));
@@ -26,7 +27,7 @@ impl Supervisor {
         // the binary this process runs, even if its file was replaced since (argv[0] as it was)
         let mut cmd = Command::new("/proc/self/exe");
         std::os::unix::process::CommandExt::arg0(&mut cmd, &self.exe);
-        cmd.args(["node", name, "--spec"])
+        cmd.args(["node", name.name(), "--spec"])
             .arg(&self.spec_path)
             .env("DDEV_INCARNATION", incarnation.to_string())
             .stdout(Stdio::piped())

@@ -2,8 +2,6 @@
 
 use ddev_config::FieldError;
 
-use super::NODES;
-
 /// The most ticks a bounded run may ask for (about 317 years of 10 ms ticks); leave `ticks`
 /// out to run until stopped.
 pub const MAX_TICKS: u64 = 1_000_000_000_000;
@@ -33,18 +31,6 @@ pub fn check_prefix(field: &str, prefix: &str) -> Result<(), FieldError> {
             field,
             format!("{prefix:?}"),
             format!("allowed: 1 to {MAX_PREFIX_LEN} characters of A-Z a-z 0-9 _ -"),
-        ));
-    }
-    Ok(())
-}
-
-/// A node name of [`NODES`]; `field` names where it was given.
-pub fn check_node(field: &str, node: &str) -> Result<(), FieldError> {
-    if !NODES.contains(&node) {
-        return Err(FieldError::new(
-            field,
-            node,
-            format!("allowed: one of {}", NODES.join(", ")),
         ));
     }
     Ok(())

@@ -13,7 +13,6 @@ use ddev_types::NodeId;
 use ddev_vehicle::StateSource;
 use serde::{Deserialize, Serialize};
 
-use checks::check_node;
 pub use checks::{MAX_PREFIX_LEN, MAX_TICKS, PERIOD_MS, check_period_ms, check_prefix};
 use ddev_runtime::RuntimeError;
 pub use injection::{Crash, Delay};
@@ -23,20 +22,8 @@ pub use topology::{
     Topology,
 };
 
-/// The node processes of the stack, in start order (downstream first, the clock last).
-pub const NODES: [&str; 7] = [
-    NodeId::PROCESSES[0].name(),
-    NodeId::PROCESSES[1].name(),
-    NodeId::PROCESSES[2].name(),
-    NodeId::PROCESSES[3].name(),
-    NodeId::PROCESSES[4].name(),
-    NodeId::PROCESSES[5].name(),
-    NodeId::PROCESSES[6].name(),
-];
-
 impl ddev_runtime::StageSpec for RunSpec {
     fn frame(&self, node: NodeId) -> ddev_runtime::Frame {
-        let name = node.name();
         ddev_runtime::Frame {
             prefix: self.prefix.clone(),
             iceoryx2_root: self.iceoryx2_root.clone(),
@@ -46,11 +33,11 @@ impl ddev_runtime::StageSpec for RunSpec {
             input_deadline: self.input_deadline(),
             deadline_log: self.deadline_log.clone(),
             cycles_dir: self.cycles_dir.clone(),
-            rt: self.topology.rt.get(name).cloned(),
+            rt: self.topology.rt.get(&node).cloned(),
             cpu_latency_us: self.topology.cpu_latency_us,
             work_budget_us: self.topology.budgets.work_us(node),
-            crash_tick: self.crash_tick(name),
-            delay: self.delay_of(name),
+            crash_tick: self.crash_tick(node),
+            delay: self.delay_of(node),
         }
     }
 }
@@ -83,9 +70,6 @@ impl Validate for RunSpec {
         }
         if let Some(r) = &self.recording {
             r.validate().map_err(|e| e.within("recording"))?;
-        }
-        if let Some(c) = &self.crash {
-            check_node("crash.node", &c.node)?;
         }
         if let Some(d) = &self.delay {
             d.check()
@@ -221,7 +205,7 @@ impl RunSpec {
         let readers = topic.readers(self.estimating());
         let listed = readers
             .iter()
-            .filter(|r| self.topology.nodes.iter().any(|n| n == r.name()))
+            .filter(|r| self.topology.nodes.contains(r))
             .count();
         listed + usize::from(self.recorder && topic.recorded)
     }
@@ -298,7 +282,7 @@ impl RunSpec {
     }
 
     /// The delay to inject into `node`'s work: (how long, every N-th tick).
-    pub fn delay_of(&self, node: &str) -> Option<(std::time::Duration, u64)> {
+    pub fn delay_of(&self, node: NodeId) -> Option<(std::time::Duration, u64)> {
         self.delay
             .as_ref()
             .filter(|d| d.node == node)
@@ -311,7 +295,7 @@ impl RunSpec {
     }
 
     /// The tick at which `node` is to crash on purpose, if any (first incarnation only).
-    pub fn crash_tick(&self, node: &str) -> Option<u64> {
+    pub fn crash_tick(&self, node: NodeId) -> Option<u64> {
         let first = !Self::restarted();
         self.crash
             .as_ref()
@@ -412,7 +396,7 @@ mod tests {
             ("prefix", |s| s.prefix = "x".repeat(300)),
             ("delay", |s| {
                 s.delay = Some(Delay {
-                    node: "ampc".into(),
+                    node: NodeId::Ampc,
                     ms: f64::INFINITY,
                     every: 1,
                 })
@@ -439,14 +423,14 @@ mod tests {
     #[test]
     fn fault_injections_parse_and_bad_ones_say_why() {
         let d: Delay = "ampc=15ms@every 100".parse().unwrap();
-        assert_eq!((d.node.as_str(), d.ms, d.every), ("ampc", 15.0, 100));
+        assert_eq!((d.node, d.ms, d.every), (NodeId::Ampc, 15.0, 100));
         let d: Delay = "dyc=2.5".parse().unwrap();
         assert_eq!((d.ms, d.every), (2.5, 1));
         for bad in ["ampc", "nobody=3", "ampc=-1", "ampc=3@every 0", "ampc=x"] {
             assert!(bad.parse::<Delay>().is_err(), "{bad}");
         }
         let c: Crash = "allocator@42".parse().unwrap();
-        assert_eq!((c.node.as_str(), c.tick), ("allocator", 42));
+        assert_eq!((c.node, c.tick), (NodeId::Allocator, 42));
         assert!("allocator@x".parse::<Crash>().is_err());
     }
 }

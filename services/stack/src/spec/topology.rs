@@ -6,7 +6,6 @@ use ddev_types::{NodeId, TOPICS};
 use ddev_vehicle::StateSource;
 use serde::{Deserialize, Serialize};
 
-use super::NODES;
 pub use ddev_runtime::Clock;
 
 /// Where the bridge's frames go and the emulated ECUs read them.
@@ -94,10 +93,10 @@ pub struct Topology {
     pub budgets: Budgets,
     pub supervision: Supervision,
     /// The processes, started in this order (the clock source, the plant, last).
-    pub nodes: Vec<String>,
+    pub nodes: Vec<NodeId>,
     /// Real-time settings per node (`[rt.ampc]` …); a node without an entry runs normally.
     #[serde(default)]
-    pub rt: std::collections::BTreeMap<String, ddev_runtime::rt::RtSettings>,
+    pub rt: std::collections::BTreeMap<NodeId, ddev_runtime::rt::RtSettings>,
     /// Where the controllers' state comes from: `plant` (ground truth) or `estimator` (the
     /// estimator node on the plant's simulated sensors; it must be listed in `nodes`).
     #[serde(default)]
@@ -120,7 +119,7 @@ pub struct Topology {
     /// Processes outside this run that publish its topics (`ddev replay` plays them from a
     /// recording): present for the wiring checks, never started or waited for.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub external: Vec<String>,
+    pub external: Vec<NodeId>,
     /// The GNSS receiver's serial line (`[gnss]`), read by the `gnss` node with `[can]
     /// sensors = "bus"` on estimated state.
     #[serde(default)]
@@ -185,7 +184,7 @@ impl Topology {
         let normal = self
             .nodes
             .iter()
-            .find(|n| self.rt.get(n.as_str()).is_none_or(|r| r.priority == 0));
+            .find(|n| self.rt.get(n).is_none_or(|r| r.priority == 0));
         match normal {
             Some(n) => Err(FieldError::new(
                 "idle_poll",
@@ -250,35 +249,17 @@ impl Topology {
         Ok(())
     }
 
-    /// Every node of `nodes`, `external` and `[rt.*]` is one of [`NODES`] (an external one
-    /// not in `nodes` too); RT priorities in range.
+    /// An external node is not also in `nodes` (every name is a [`NodeId`] once read); RT
+    /// priorities in range.
     fn check_node_names(&self) -> Result<(), FieldError> {
-        if let Some(n) = self
-            .external
-            .iter()
-            .find(|n| !NODES.contains(&n.as_str()) || self.nodes.contains(n))
-        {
+        if let Some(n) = self.external.iter().find(|n| self.nodes.contains(n)) {
             return Err(FieldError::new(
                 "external",
                 n,
-                format!("allowed: one of {}, not also in nodes", NODES.join(", ")),
-            ));
-        }
-        if let Some(n) = self.nodes.iter().find(|n| !NODES.contains(&n.as_str())) {
-            return Err(FieldError::new(
-                "nodes",
-                n,
-                format!("allowed: one of {}", NODES.join(", ")),
+                "allowed: a node not also in nodes",
             ));
         }
         for (n, r) in &self.rt {
-            if !NODES.contains(&n.as_str()) {
-                return Err(FieldError::new(
-                    "rt",
-                    n,
-                    format!("allowed: one of {}", NODES.join(", ")),
-                ));
-            }
             if r.priority > 99 {
                 return Err(FieldError::new(
                     format!("rt.{n}.priority"),
@@ -307,8 +288,8 @@ impl Topology {
             ));
         }
         let estimating = self.state_source == StateSource::Estimator;
-        let present = |n: &str| self.nodes.iter().chain(&self.external).any(|m| m == n);
-        if estimating != present("estimator") {
+        let present = |n: NodeId| self.nodes.iter().chain(&self.external).any(|m| *m == n);
+        if estimating != present(NodeId::Estimator) {
             return Err(FieldError::new(
                 "state_source",
                 self.state_source.name(),
@@ -316,22 +297,22 @@ impl Topology {
                  without it)",
             ));
         }
-        if present("gnss") != self.sensors_over_bus() {
+        if present(NodeId::Gnss) != self.sensors_over_bus() {
             return Err(FieldError::new(
                 "nodes",
-                format!("[{}]", self.nodes.join(", ")),
+                self.node_list(),
                 "allowed: the gnss node exactly with the sensors on the vehicle's lines \
                  (state_source = \"estimator\", [can] sensors = \"bus\"; else the plant \
                  publishes the GNSS fix)",
             ));
         }
-        let listed = |n: NodeId| self.nodes.iter().any(|m| m == n.name());
+        let listed = |n: NodeId| self.nodes.contains(&n);
         for t in TOPICS.map(|t| t.as_published(self.sensors_over_bus())) {
             for reader in t.readers(estimating).iter().filter(|r| listed(**r)) {
-                if !present(t.producer.name()) {
+                if !present(t.producer) {
                     return Err(FieldError::new(
                         "nodes",
-                        format!("[{}]", self.nodes.join(", ")),
+                        self.node_list(),
                         format!(
                             "allowed: a topology where every topic read has its publisher; \
                              {} (read by {}) needs {}",
@@ -343,16 +324,20 @@ impl Topology {
                 }
             }
         }
-        if !self.external.iter().any(|n| n == "plant")
-            && self.nodes.last().map(String::as_str) != Some("plant")
-        {
+        if !self.external.contains(&NodeId::Plant) && self.nodes.last() != Some(&NodeId::Plant) {
             return Err(FieldError::new(
                 "nodes",
-                self.nodes.join(", "),
+                self.node_list(),
                 "a list ending with the plant (the clock source)",
             ));
         }
         Ok(())
+    }
+
+    /// The node list as written: `[can-bridge, …, plant]`.
+    fn node_list(&self) -> String {
+        let names: Vec<&str> = self.nodes.iter().map(|n| n.name()).collect();
+        format!("[{}]", names.join(", "))
     }
 
     /// The checks that need the control period: a cycle's end-to-end budget (its deadline)

@@ -3,6 +3,7 @@
 //! into the run spec, the signals into `ddev run`'s schedule. The one place a fault kind is
 //! matched after parsing.
 
+use ddev_types::NodeId;
 use std::time::Duration;
 
 use ddev_plant::{FaultKind, FaultSpec, SensorFault, SensorFaultKind};
@@ -57,7 +58,7 @@ pub fn apply_to_spec(faults: &[Fault], spec: &mut RunSpec, period_s: f64) {
 /// A signal `--fault kill:`/`stop:` sends, `at` after the plant started.
 pub struct Signal {
     pub at: Duration,
-    pub node: String,
+    pub node: NodeId,
     pub signal: libc::c_int,
     pub what: &'static str,
 }
@@ -70,20 +71,20 @@ pub fn signal_schedule(faults: &[Fault]) -> Vec<Signal> {
         match f {
             Fault::Kill { node, at_s } => s.push(Signal {
                 at: at(*at_s),
-                node: node.clone(),
+                node: *node,
                 signal: libc::SIGKILL,
                 what: "SIGKILL",
             }),
             Fault::Stop { node, at_s, for_s } => {
                 s.push(Signal {
                     at: at(*at_s),
-                    node: node.clone(),
+                    node: *node,
                     signal: libc::SIGSTOP,
                     what: "SIGSTOP",
                 });
                 s.push(Signal {
                     at: at(at_s + for_s),
-                    node: node.clone(),
+                    node: *node,
                     signal: libc::SIGCONT,
                     what: "SIGCONT",
                 });

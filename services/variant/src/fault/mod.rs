@@ -21,7 +21,8 @@ pub use apply::{Signal, apply_to_setup, apply_to_spec, scenario_tables, signal_s
 #[cfg(test)]
 use apply::{sensor_to_toml, to_toml};
 use ddev_plant::{FaultKind, FaultSpec, SensorFault, SensorFaultKind, SensorKind, Wheel};
-use ddev_stack::spec::{Crash, Delay, NODES};
+use ddev_stack::spec::{Crash, Delay};
+use ddev_types::NodeId;
 
 /// One injected fault.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,12 +35,12 @@ pub enum Fault {
     },
     /// SIGKILL a node at a time after the start.
     Kill {
-        node: String,
+        node: NodeId,
         at_s: f64,
     },
     /// SIGSTOP a node at a time, SIGCONT after a while.
     Stop {
-        node: String,
+        node: NodeId,
         at_s: f64,
         for_s: f64,
     },
@@ -82,12 +83,8 @@ fn seconds(s: &str, what: &str) -> Result<f64, String> {
     Ok(v)
 }
 
-fn node(s: &str) -> Result<String, String> {
-    if NODES.contains(&s) {
-        Ok(s.to_string())
-    } else {
-        Err(format!("{s:?}: not a node ({})", NODES.join(", ")))
-    }
+fn node(s: &str) -> Result<NodeId, String> {
+    s.parse().map_err(|e: ddev_types::NotANode| e.to_string())
 }
 
 /// `T[..T2]`: from T (to T2).
@@ -319,7 +316,7 @@ mod tests {
         assert_eq!(
             "stop:dyc@2.0+0.5".parse::<Fault>(),
             Ok(Fault::Stop {
-                node: "dyc".into(),
+                node: NodeId::Dyc,
                 at_s: 2.0,
                 for_s: 0.5
             })
