@@ -73,7 +73,7 @@ impl Validate for RunSpec {
         }
         if let Some(d) = &self.delay {
             d.check()
-                .map_err(|e| FieldError::new("delay", &d.node, e))?;
+                .map_err(|e| FieldError::new("delay", d.node, e))?;
         }
         if let Some((from, to)) = self.ampc_garbage_ticks
             && from >= to
