@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 use ddev_runtime::Sub;
 use ddev_types::{CAN_BUS, CanFrame, Health, health_topic};
 
-/// The node processes' names, in start order.
+/// The stack's nodes, in start order (as their units' `After=` puts them).
 const NODES: [&str; 7] = {
     let p = ddev_types::NodeId::PROCESSES;
     [
@@ -38,8 +38,6 @@ const NODES: [&str; 7] = {
         p[6].name(),
     ]
 };
-
-/// The stack's nodes, in start order (as their units' `After=` puts them).
 
 /// `key=value` lines of a unit's `[Service]` section (repeated keys: the last).
 fn unit(path: &Path) -> BTreeMap<String, String> {

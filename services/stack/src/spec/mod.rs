@@ -72,8 +72,7 @@ impl Validate for RunSpec {
             r.validate().map_err(|e| e.within("recording"))?;
         }
         if let Some(d) = &self.delay {
-            d.check()
-                .map_err(|e| FieldError::new("delay", d.node, e))?;
+            d.check().map_err(|e| FieldError::new("delay", d.node, e))?;
         }
         if let Some((from, to)) = self.ampc_garbage_ticks
             && from >= to
