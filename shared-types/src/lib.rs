@@ -11,6 +11,7 @@
 //! - every message starts with a [`Header`] (tick `seq`, simulated time, [`Trace`] stamps);
 //! - every message has `validate()`: a subscriber rejects, counts and reports what fails.
 
+pub mod counters;
 mod debug;
 mod header;
 mod health;
@@ -21,6 +22,7 @@ mod state;
 mod topics;
 pub mod validate;
 
+pub use counters::ExitCounter;
 pub use ddev_vehicle::SolverStatus;
 pub use debug::AmpcDebug;
 pub use header::{Header, Stamp, Trace};

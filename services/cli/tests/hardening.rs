@@ -22,6 +22,7 @@ use ddev_can::candump::parse_line;
 use ddev_can::{CommandKind, Ecus, VehicleCodec};
 use ddev_runtime::ports::BareNotifier;
 use ddev_runtime::{Pub, Sub};
+use ddev_types::ExitCounter;
 use ddev_types::{
     CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, CanFrame, ChassisDemand, Header, VEHICLE_STATE,
     VehicleState, WHEEL_TORQUE_CMD, WheelTorqueCmd,
@@ -509,9 +510,9 @@ fn a_full_disk_stops_no_control_and_names_the_file() {
     }
     eprintln!(
         "REPORT full disk: bridge accepted {} commands; can_log_write_failures {}; plant_trace_write_failures {}",
-        common::extra(&text, "can-bridge", "accepted"),
-        common::extra(&text, "can-bridge", "can_log_write_failures"),
-        common::extra(&text, "plant", "plant_trace_write_failures")
+        common::extra(&text, "can-bridge", ExitCounter::Accepted.name()),
+        common::extra(&text, "can-bridge", ExitCounter::CanLogWriteFailures.name()),
+        common::extra(&text, "plant", ExitCounter::PlantTraceWriteFailures.name())
     );
     assert!(
         !o.status.success(),
@@ -545,15 +546,15 @@ fn a_full_disk_stops_no_control_and_names_the_file() {
         "{text}"
     );
     assert!(
-        common::extra(&text, "plant", "plant_trace_write_failures") >= 99,
+        common::extra(&text, "plant", ExitCounter::PlantTraceWriteFailures.name()) >= 99,
         "{text}"
     );
     assert!(
-        common::extra(&text, "can-bridge", "can_log_write_failures") >= 490,
+        common::extra(&text, "can-bridge", ExitCounter::CanLogWriteFailures.name()) >= 490,
         "{text}"
     );
     assert!(
-        common::extra(&text, "can-bridge", "accepted") >= 95,
+        common::extra(&text, "can-bridge", ExitCounter::Accepted.name()) >= 95,
         "{text}"
     );
     std::fs::remove_dir_all(&out).ok();

@@ -14,6 +14,7 @@ mod common;
 
 use common::{ddev_run, extra, leftovers, out_dir, prefix, text};
 use ddev_can::{CommandKind, VehicleCodec, candump};
+use ddev_types::ExitCounter;
 
 const NODES: [&str; 5] = ["ampc", "dyc", "allocator", "can-bridge", "plant"];
 const STALE_TICKS: usize = 3;
@@ -131,10 +132,13 @@ fn kill_9_of_each_node_in_turn_is_survived() {
         );
         match node {
             // the bridge died: the vehicle side's own CAN timeout zeroed the torque
-            "can-bridge" => assert!(extra(&report, "plant", "ecu_timeouts") >= 1, "{report}"),
+            "can-bridge" => assert!(
+                extra(&report, "plant", ExitCounter::EcuTimeouts.name()) >= 1,
+                "{report}"
+            ),
             _ => {
                 assert!(
-                    extra(&report, "can-bridge", "safe_state_entries") >= 1,
+                    extra(&report, "can-bridge", ExitCounter::SafeStateEntries.name()) >= 1,
                     "{node}: {report}"
                 );
                 assert_zero_torque_within_stale_ticks(node, &out);
@@ -207,9 +211,12 @@ fn sigstop_then_sigcont_of_each_node_is_attributed_held_safe_and_recovered() {
             );
         }
         match *node {
-            "can-bridge" => assert!(extra(&report, "plant", "ecu_timeouts") >= 1, "{report}"),
+            "can-bridge" => assert!(
+                extra(&report, "plant", ExitCounter::EcuTimeouts.name()) >= 1,
+                "{report}"
+            ),
             _ => assert!(
-                extra(&report, "can-bridge", "safe_state_entries") >= 1,
+                extra(&report, "can-bridge", ExitCounter::SafeStateEntries.name()) >= 1,
                 "{node}: {report}"
             ),
         }
@@ -230,7 +237,7 @@ fn garbage_from_the_ampc_is_rejected_counted_and_never_reaches_a_frame() {
         "dyc rejected {rejected}\n{report}"
     );
     assert!(
-        extra(&report, "can-bridge", "safe_state_entries") >= 1,
+        extra(&report, "can-bridge", ExitCounter::SafeStateEntries.name()) >= 1,
         "{report}"
     );
     let codec = VehicleCodec::ddev().unwrap();

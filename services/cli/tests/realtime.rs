@@ -13,6 +13,7 @@ use std::time::Duration;
 mod common;
 
 use common::{ddev_run, extra, leftovers, out_dir, prefix, text};
+use ddev_types::ExitCounter;
 
 #[test]
 fn a_crashed_node_is_restarted_and_the_bridge_holds_the_safe_state_meanwhile() {
@@ -40,9 +41,15 @@ fn a_crashed_node_is_restarted_and_the_bridge_holds_the_safe_state_meanwhile() {
     assert_eq!(extra(&t, "ampc", "restarts"), 1, "{t}");
     // while the AMPC was down, no commands: the bridge went to the safe state on its own
     // and left it once fresh commands came
-    assert!(extra(&t, "can-bridge", "safe_state_entries") >= 1, "{t}");
-    assert!(extra(&t, "can-bridge", "missing") >= 4, "{t}");
-    let accepted = extra(&t, "can-bridge", "accepted");
+    assert!(
+        extra(&t, "can-bridge", ExitCounter::SafeStateEntries.name()) >= 1,
+        "{t}"
+    );
+    assert!(
+        extra(&t, "can-bridge", ExitCounter::Missing.name()) >= 4,
+        "{t}"
+    );
+    let accepted = extra(&t, "can-bridge", ExitCounter::Accepted.name());
     assert!(accepted > 150 && accepted < 300, "{accepted}\n{t}");
     // every stage measured, per hop
     let lat: serde_json::Value =
@@ -560,7 +567,11 @@ fn a_silent_imu_in_real_time_degrades_the_estimate_not_the_control() {
         .filter(|l| l.contains("\"node\":\"estimator\"") && l.contains("ddev/sensors/imu"))
         .count();
     assert!(missed >= 10, "{missed} misses of the IMU\n{log}");
-    assert_eq!(extra(&t, "can-bridge", "safe_state_entries"), 0, "{t}");
+    assert_eq!(
+        extra(&t, "can-bridge", ExitCounter::SafeStateEntries.name()),
+        0,
+        "{t}"
+    );
     let csv = std::fs::read_to_string(out.join("dlc_72kmh_ampc_dyc.csv")).unwrap();
     let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     let valid = head.iter().position(|c| *c == "est_valid").unwrap();
@@ -626,7 +637,11 @@ fn the_hil_bench_runs_in_real_time_through_the_bus() {
         assert_eq!(extra(&t, "can-bridge", refused), 0, "{refused}: {t}");
     }
     assert!(extra(&t, "estimator", "imu_lost_ticks") < 5, "{t}");
-    assert_eq!(extra(&t, "can-bridge", "safe_state_entries"), 0, "{t}");
+    assert_eq!(
+        extra(&t, "can-bridge", ExitCounter::SafeStateEntries.name()),
+        0,
+        "{t}"
+    );
     let log = std::fs::read_to_string(out.join("can.log")).unwrap();
     let (sent, received) = (
         log.lines().filter(|l| l.ends_with(" T")).count(),

@@ -218,31 +218,27 @@ impl Stage for BridgeStage {
         }
         let c = self.tx.bridge().counters();
         let fb = self.actuators.counters();
-        vec![
-            ("feedback_accepted".to_string(), fb.accepted),
-            ("feedback_crc_errors".to_string(), fb.crc_errors),
-            ("feedback_counter_errors".to_string(), fb.counter_errors),
-            ("feedback_unknown_ids".to_string(), fb.unknown_ids),
-            (
-                "feedback_malformed_frames".to_string(),
-                self.feedback.malformed(),
-            ),
-            ("feedback_timeouts".to_string(), fb.timeouts),
-            ("motor_faults".to_string(), fb.motor_faults),
-            ("accepted".to_string(), c.accepted),
-            ("not_finite".to_string(), c.not_finite),
-            ("torque_over_limit".to_string(), c.torque_over_limit),
-            ("steering_over_limit".to_string(), c.steering_over_limit),
-            ("seq_not_increasing".to_string(), c.seq_not_increasing),
-            ("missing".to_string(), c.missing),
-            ("safe_state_entries".to_string(), c.safe_state_entries),
-            (
-                "can_log_write_failures".to_string(),
-                log.failed + log.dropped,
-            ),
-            ("latency_json_not_written".to_string(), 1 - latency_written),
-        ]
+        use ddev_types::ExitCounter as C;
+        C::named([
+            (C::FeedbackAccepted, fb.accepted),
+            (C::FeedbackCrcErrors, fb.crc_errors),
+            (C::FeedbackCounterErrors, fb.counter_errors),
+            (C::FeedbackUnknownIds, fb.unknown_ids),
+            (C::FeedbackMalformedFrames, self.feedback.malformed()),
+            (C::FeedbackTimeouts, fb.timeouts),
+            (C::MotorFaults, fb.motor_faults),
+            (C::Accepted, c.accepted),
+            (C::NotFinite, c.not_finite),
+            (C::TorqueOverLimit, c.torque_over_limit),
+            (C::SteeringOverLimit, c.steering_over_limit),
+            (C::SeqNotIncreasing, c.seq_not_increasing),
+            (C::Missing, c.missing),
+            (C::SafeStateEntries, c.safe_state_entries),
+            (C::CanLogWriteFailures, log.failed + log.dropped),
+            (C::LatencyJsonNotWritten, 1 - latency_written),
+        ])
         .into_iter()
+        .map(|(name, v)| (name.to_string(), v))
         .chain(sensors)
         .collect()
     }

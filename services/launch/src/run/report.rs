@@ -8,7 +8,7 @@ use ddev_runtime::Clock;
 use ddev_runtime::monitor::{DeadlineMiss, NodeReport};
 use ddev_stack::RunSpec;
 use ddev_stack::latency::{HopStats, format_table};
-use ddev_types::NodeId;
+use ddev_types::{ExitCounter, NodeId};
 
 use super::RunOptions;
 use crate::supervisor::Supervisor;
@@ -266,7 +266,7 @@ fn observer_lines(
         (
             "plant trace",
             NodeId::Plant,
-            "plant_trace_write_failures",
+            ExitCounter::PlantTraceWriteFailures.name(),
             &spec.plant_csv,
             "",
             true,
@@ -274,7 +274,7 @@ fn observer_lines(
         (
             "CAN log    ",
             NodeId::CanBridge,
-            "can_log_write_failures",
+            ExitCounter::CanLogWriteFailures.name(),
             &spec.can_log,
             " (candump -L; replay with canplayer on a machine with vcan)",
             spec.topology.can.log,

@@ -244,14 +244,15 @@ impl<'a> PlantNode<'a> {
         }
         let c = self.ecus.counters();
         let gnss_dropped = self.gnss.as_ref().map_or(0, GnssOut::dropped_bytes);
-        self.mon.report(&[
-            ("plant_trace_write_failures", csv.failed + csv.dropped),
-            ("ecu_e2e_errors", c.e2e_errors),
-            ("ecu_unknown_ids", c.unknown_ids),
-            ("ecu_timeouts", c.timeouts),
-            ("ecu_malformed_frames", self.bus.malformed()),
-            ("gnss_line_dropped_bytes", gnss_dropped),
-        ]);
+        use ddev_types::ExitCounter as C;
+        self.mon.report(&C::named([
+            (C::PlantTraceWriteFailures, csv.failed + csv.dropped),
+            (C::EcuE2eErrors, c.e2e_errors),
+            (C::EcuUnknownIds, c.unknown_ids),
+            (C::EcuTimeouts, c.timeouts),
+            (C::EcuMalformedFrames, self.bus.malformed()),
+            (C::GnssLineDroppedBytes, gnss_dropped),
+        ]));
     }
 }
 
