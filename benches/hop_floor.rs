@@ -12,22 +12,22 @@ use std::time::Duration;
 
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::{Pub, Sub, create_node};
-use ddev_types::{Header, Stamp, Topic};
+use ddev_types::{Header, Stamp, Topic, TopicInfo};
 
-const PING: Topic = Topic {
+const PING: Topic<Header> = Topic::new(TopicInfo {
     name: "bench/ping",
     type_name: "ddev.Header.v1",
     producer: ddev_types::NodeId::Bench,
     readers: &[],
     recorded: false,
-};
-const PONG: Topic = Topic {
+});
+const PONG: Topic<Header> = Topic::new(TopicInfo {
     name: "bench/pong",
     type_name: "ddev.Header.v1",
     producer: ddev_types::NodeId::Bench,
     readers: &[],
     recorded: false,
-};
+});
 const N: usize = 2000;
 /// seq marks how the pong process is to wait for the next ping.
 const SPIN_FROM: u64 = 2 * N as u64;

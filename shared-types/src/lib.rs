@@ -36,7 +36,8 @@ pub use sensors::{GnssFix, ImuSample, SteeringAngle, WheelSpeeds};
 pub use topics::{
     ACTUATOR_STATUS, AMPC_DEBUG, CAN_BUS, CAN_FEEDBACK, CHASSIS_DEMAND, ESTIMATED_STATE, GNSS,
     GNSS_READ, HEALTH, IMU, PLANT_CHECKPOINT, RECORDED, STEERING_ANGLE, STEERING_CMD, TOPICS,
-    Topic, VEHICLE_STATE, WHEEL_SPEED, WHEEL_TORQUE_CMD, all_topics, find_topic, health_topic,
+    Topic, TopicInfo, VEHICLE_STATE, WHEEL_SPEED, WHEEL_TORQUE_CMD, all_topics, find_topic,
+    health_topic,
 };
 pub use validate::{Limits, ValidationError};
 

@@ -558,11 +558,11 @@ fn recordings_are_whole_and_within_their_limits(root: &Path, small: &Path) {
     assert_eq!(files.len(), 1, "{files:?}");
     let topics = seqs_per_topic(&files[0]);
     let mut expected: Vec<String> = [
-        VEHICLE_STATE,
-        ESTIMATED_STATE,
-        STEERING_CMD,
-        CHASSIS_DEMAND,
-        WHEEL_TORQUE_CMD,
+        VEHICLE_STATE.info(),
+        ESTIMATED_STATE.info(),
+        STEERING_CMD.info(),
+        CHASSIS_DEMAND.info(),
+        WHEEL_TORQUE_CMD.info(),
     ]
     .iter()
     .map(|t| t.name.to_string())

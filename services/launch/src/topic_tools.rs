@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use ddev_runtime::clock::monotonic_ns;
 use ddev_runtime::{IoxNode, Sub};
-use ddev_types::{Header, Message, PayloadVisitor, Topic, visit_payload};
+use ddev_types::{Header, Message, PayloadVisitor, Topic, TopicInfo, visit_payload};
 
 use crate::attach::RunRef;
 
@@ -45,7 +45,7 @@ pub struct HzOptions {
 }
 
 /// The topic named `name` (with or without `ddev/`), or an error listing them all.
-fn topic(name: &str) -> anyhow::Result<&'static Topic> {
+fn topic(name: &str) -> anyhow::Result<&'static TopicInfo> {
     let full = match name.starts_with("ddev/") {
         true => name.to_string(),
         false => format!("ddev/{name}"),
@@ -89,8 +89,8 @@ struct Watch<'a> {
 
 impl PayloadVisitor for Watch<'_> {
     type Out = anyhow::Result<()>;
-    fn visit<T: Message>(self, topic: &'static Topic) -> Self::Out {
-        let sub = Sub::<T>::attach(self.node, topic, 64).map_err(|e| match e {
+    fn visit<T: Message>(self, topic: Topic<T>) -> Self::Out {
+        let sub = Sub::<T>::attach(self.node, &topic, 64).map_err(|e| match e {
             // every slot taken: the error says so, and how many a topic allows
             ddev_runtime::RuntimeError::Topic { .. } => anyhow::Error::from(e),
             _ => anyhow::anyhow!(

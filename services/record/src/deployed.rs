@@ -73,10 +73,8 @@ fn record(args: &RecordOptions, spec: &RunSpec) -> anyhow::Result<()> {
     ddev_runtime::signals::install();
 
     let node = spec.node("recorder")?;
-    let bridge = health_topic("can-bridge")
-        .and_then(|t| ddev_types::find_topic(t.name))
-        .context("the bridge's Health topic")?;
-    let bridge_health = Sub::<Health>::open_drain_only(&node, bridge, 64)?;
+    let bridge = health_topic("can-bridge").context("the bridge's Health topic")?;
+    let bridge_health = Sub::<Health>::open_drain_only(&node, &bridge, 64)?;
     let taps = taps::open(&node, &[bridge.name], spec.sensors_over_bus())?;
     let serving = live.as_ref().and_then(|l| l.url().ok());
     let live = live
@@ -105,7 +103,7 @@ fn record(args: &RecordOptions, spec: &RunSpec) -> anyhow::Result<()> {
     let mut failure = None;
     while !ddev_runtime::signals::termination_requested() {
         let drained = taps::drain(&taps, &mut sink).and_then(|_| {
-            Ok(bridge_health.drain(|h| derived::write_bridge_health(&mut sink, bridge, h))?)
+            Ok(bridge_health.drain(|h| derived::write_bridge_health(&mut sink, &bridge, h))?)
         });
         if let Err(e) = drained {
             failure = Some(e);

@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 
 use ddev_stack::latency::HOPS;
-use ddev_types::{Health, Topic};
+use ddev_types::{Health, TopicInfo};
 use ddev_vehicle::path::Gate;
 
 use crate::live::{LiveChannel, LiveServer};
@@ -22,7 +22,7 @@ pub const TRACKING: &str = "ddev/tracking";
 pub const TRACKING_TYPE: &str = "ddev.Tracking";
 
 /// The bridge's Health on `topic` and the tick's latency derived from it, into the recording.
-pub fn write_bridge_health(out: &mut RecordSink, topic: &'static Topic, h: Health) {
+pub fn write_bridge_health(out: &mut RecordSink, topic: &TopicInfo, h: Health) {
     out.write(topic, h);
     let (seq, time) = (h.header.seq, h.header.sim_time_ns);
     out.write_named(LATENCY, LATENCY_TYPE, seq, time, latency(seq, &h));
@@ -36,7 +36,7 @@ pub fn live_server(
 ) -> anyhow::Result<LiveServer> {
     let listener = listener.try_clone()?;
     let on_bus = spec.sensors_over_bus();
-    let runs = |t: &Topic| {
+    let runs = |t: &TopicInfo| {
         let producer = t.as_published(on_bus).producer;
         producer == ddev_types::NodeId::Recorder || spec.topology.nodes.contains(&producer)
     };

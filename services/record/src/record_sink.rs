@@ -11,7 +11,7 @@ use std::sync::mpsc::{SyncSender, TryRecvError, TrySendError};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use ddev_types::{Message, Topic};
+use ddev_types::{Message, TopicInfo};
 
 use crate::folder::Folder;
 use crate::live::{LiveServer, LiveStats};
@@ -35,7 +35,7 @@ pub struct Outputs {
 
 impl Outputs {
     /// A wire message on its topic's channel, at its header's time.
-    pub fn write<T: Message>(&mut self, topic: &'static Topic, m: &T) {
+    pub fn write<T: Message>(&mut self, topic: &TopicInfo, m: &T) {
         let h = m.header();
         let (name, type_name) = (topic.name, topic.type_name);
         self.write_named(name, type_name, schema_json::<T>, h.seq, h.sim_time_ns, m);
@@ -167,8 +167,9 @@ impl RecordSink {
     }
 
     /// A message for `topic`'s channel.
-    pub fn write<T: Message>(&mut self, topic: &'static Topic, m: T) {
-        self.send(Box::new(move |out: &mut Outputs| out.write(topic, &m)));
+    pub fn write<T: Message>(&mut self, topic: &TopicInfo, m: T) {
+        let topic = *topic;
+        self.send(Box::new(move |out: &mut Outputs| out.write(&topic, &m)));
     }
 
     /// A value for a named channel.

@@ -36,7 +36,7 @@ pub struct Recorder {
     torque: Sub<WheelTorqueCmd>,
     checkpoint: Sub<PlantCheckpoint>,
     bridge_health: Sub<Health>,
-    bridge_health_topic: &'static Topic,
+    bridge_health_topic: Topic<Health>,
     /// Every other topic, drained into the MCAP file.
     taps: Vec<Box<dyn Tap>>,
     ack: Pub<Header>,
@@ -123,9 +123,7 @@ impl Recorder {
         let estimating = spec.estimating();
         let node = spec.node("recorder")?;
         const N: usize = 64;
-        let bridge_health = health_topic("can-bridge")
-            .and_then(|t| ddev_types::find_topic(t.name))
-            .context("topic")?;
+        let bridge_health = health_topic("can-bridge").context("topic")?;
         let taken = [
             VEHICLE_STATE.name,
             ESTIMATED_STATE.name,
@@ -149,7 +147,7 @@ impl Recorder {
             demand: Sub::open_buffered(&node, &CHASSIS_DEMAND, N)?,
             torque: Sub::open_buffered(&node, &WHEEL_TORQUE_CMD, N)?,
             checkpoint: Sub::open_buffered(&node, &PLANT_CHECKPOINT, N)?,
-            bridge_health: Sub::open_buffered(&node, bridge_health, N)?,
+            bridge_health: Sub::open_buffered(&node, &bridge_health, N)?,
             bridge_health_topic: bridge_health,
             ack: Pub::open(&node, &RECORDED)?,
             _node: node,
@@ -354,7 +352,7 @@ impl Recorder {
             out.write(&WHEEL_TORQUE_CMD, *t);
         }
         if let Some(h) = &m.health {
-            derived::write_bridge_health(out, self.bridge_health_topic, *h);
+            derived::write_bridge_health(out, &self.bridge_health_topic, *h);
         }
         taps::drain(&self.taps, out)?;
         Ok(())

@@ -15,13 +15,13 @@ pub trait Tap {
 }
 
 struct TopicTap<T: Message> {
-    topic: &'static Topic,
+    topic: Topic<T>,
     sub: Sub<T>,
 }
 
 impl<T: Message> Tap for TopicTap<T> {
     fn drain_into(&self, out: &mut RecordSink) -> anyhow::Result<usize> {
-        Ok(self.sub.drain(|m| out.write(self.topic, m))?)
+        Ok(self.sub.drain(|m| out.write(&self.topic, m))?)
     }
 }
 
@@ -30,7 +30,7 @@ struct OpenTap<'a>(&'a IoxNode, bool);
 
 impl PayloadVisitor for OpenTap<'_> {
     type Out = anyhow::Result<Box<dyn Tap>>;
-    fn visit<T: Message>(self, topic: &'static Topic) -> Self::Out {
+    fn visit<T: Message>(self, topic: Topic<T>) -> Self::Out {
         Ok(Box::new(TopicTap::<T> {
             topic,
             sub: Sub::open_drain_only(self.0, &topic.as_published(self.1), 64)?,

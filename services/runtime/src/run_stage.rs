@@ -24,7 +24,7 @@ pub trait Stage: Sized {
     type Spec: StageSpec;
 
     /// The trigger's topic under this spec (the state topic depends on the state source).
-    fn trigger(spec: &Self::Spec) -> Topic;
+    fn trigger(spec: &Self::Spec) -> Topic<Self::Trigger>;
 
     /// Build the core from the spec's configs and open the stage's other ports.
     fn open(spec: &Self::Spec, node: &crate::IoxNode) -> Result<Self, RuntimeError>;

@@ -11,6 +11,17 @@ use ddev_runtime::{IoxNode, LOCKSTEP_TIMEOUT, Pub, RuntimeError};
 
 use crate::RunSpec;
 
+/// The publisher of sensor topic `t` under `spec` when `yes`.
+fn open_if<T: ddev_types::Message>(
+    node: &IoxNode,
+    spec: &RunSpec,
+    yes: bool,
+    t: &ddev_types::Topic<T>,
+) -> Result<Option<Pub<T>>, RuntimeError> {
+    yes.then(|| Pub::open(node, &spec.sensor_topic(t)))
+        .transpose()
+}
+
 /// Which side publishes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SensorPublisher {
@@ -38,20 +49,11 @@ impl SensorPorts {
             SensorPublisher::Plant => (!bus, !bus),
             SensorPublisher::Gateway => (bus, false),
         };
-        let open_if = |yes: bool, t| yes.then(|| spec.sensor_topic(t));
         Ok(Self {
-            imu: open_if(on_bus, &IMU)
-                .map(|t| Pub::open(node, &t))
-                .transpose()?,
-            wheels: open_if(on_bus, &WHEEL_SPEED)
-                .map(|t| Pub::open(node, &t))
-                .transpose()?,
-            steering: open_if(on_bus, &STEERING_ANGLE)
-                .map(|t| Pub::open(node, &t))
-                .transpose()?,
-            gnss: open_if(gnss, &GNSS)
-                .map(|t| Pub::open(node, &t))
-                .transpose()?,
+            imu: open_if(node, spec, on_bus, &IMU)?,
+            wheels: open_if(node, spec, on_bus, &WHEEL_SPEED)?,
+            steering: open_if(node, spec, on_bus, &STEERING_ANGLE)?,
+            gnss: open_if(node, spec, gnss, &GNSS)?,
         })
     }
 

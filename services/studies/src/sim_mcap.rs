@@ -9,7 +9,7 @@ use std::path::Path;
 
 use ddev_sim::{SimRow, SimSetup};
 use ddev_types::{
-    CHASSIS_DEMAND, ESTIMATED_STATE, Header, Message, STEERING_CMD, Topic, VEHICLE_STATE,
+    CHASSIS_DEMAND, ESTIMATED_STATE, Header, Message, STEERING_CMD, TopicInfo, VEHICLE_STATE,
     VehicleState, WHEEL_TORQUE_CMD,
 };
 
@@ -69,7 +69,7 @@ pub fn write(
 }
 
 /// A wire message on its topic's channel, at its header's time.
-fn put<T: Message>(out: &mut McapOut, topic: &'static Topic, m: &T) {
+fn put<T: Message>(out: &mut McapOut, topic: &TopicInfo, m: &T) {
     let h = m.header();
     if let Some(ch) = out.channel_named(topic.name, topic.type_name, schema_json::<T>) {
         out.write_json(ch, h.seq, h.sim_time_ns, m);

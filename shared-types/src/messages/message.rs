@@ -65,17 +65,15 @@ with_message_types!(message);
 /// the MCAP recorder subscribe by topic name through it (see [`visit_payload`]).
 pub trait PayloadVisitor {
     type Out;
-    fn visit<T: Message>(self, topic: &'static crate::Topic) -> Self::Out;
+    fn visit<T: Message>(self, topic: crate::Topic<T>) -> Self::Out;
 }
 
 /// Call `v` with the payload type of `topic` (`None`: no message type has its type name).
-pub fn visit_payload<V: PayloadVisitor>(topic: &'static crate::Topic, v: V) -> Option<V::Out> {
+pub fn visit_payload<V: PayloadVisitor>(topic: &crate::TopicInfo, v: V) -> Option<V::Out> {
     macro_rules! by_type_name {
         ($($t:ty),*) => {$(
-            // SAFETY: `type_name` only returns the `#[type_name]` string; it is `unsafe` to
-            // implement (the layout promise), not to call.
-            if topic.type_name == unsafe { <$t as ZeroCopySend>::type_name() } {
-                return Some(v.visit::<$t>(topic));
+            if let Some(typed) = crate::Topic::<$t>::checked(*topic) {
+                return Some(v.visit::<$t>(typed));
             }
         )*};
     }

@@ -121,7 +121,7 @@ fn solver_status_round_trips() {
 struct SchemaAndSample;
 impl PayloadVisitor for SchemaAndSample {
     type Out = (serde_json::Value, serde_json::Value);
-    fn visit<T: Message>(self, _: &'static crate::Topic) -> Self::Out {
+    fn visit<T: Message>(self, _: crate::Topic<T>) -> Self::Out {
         let schema = serde_json::to_value(schemars::schema_for!(T)).unwrap_or_default();
         // SAFETY: a zeroed message is a value: every wire type is plain data (its docs)
         let zero: T = unsafe { std::mem::zeroed() };

@@ -26,7 +26,7 @@ impl Stage for AllocatorStage {
     type Trigger = ChassisDemand;
     type Spec = RunSpec;
 
-    fn trigger(_spec: &RunSpec) -> Topic {
+    fn trigger(_spec: &RunSpec) -> Topic<Self::Trigger> {
         CHASSIS_DEMAND
     }
 

@@ -27,7 +27,7 @@ impl Stage for AmpcStage {
     type Trigger = VehicleState;
     type Spec = RunSpec;
 
-    fn trigger(spec: &RunSpec) -> Topic {
+    fn trigger(spec: &RunSpec) -> Topic<Self::Trigger> {
         spec.state_topic()
     }
 

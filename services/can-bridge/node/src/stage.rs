@@ -80,7 +80,7 @@ impl Stage for BridgeStage {
     type Trigger = WheelTorqueCmd;
     type Spec = RunSpec;
 
-    fn trigger(_spec: &RunSpec) -> Topic {
+    fn trigger(_spec: &RunSpec) -> Topic<Self::Trigger> {
         WHEEL_TORQUE_CMD
     }
 

@@ -83,7 +83,7 @@ impl CanTx {
     pub fn open(
         node: &ddev_runtime::IoxNode,
         spec: &CanSpec,
-        topic: &Topic,
+        topic: &Topic<CanFrame>,
     ) -> Result<Self, RuntimeError> {
         Ok(match spec.backend {
             CanBackend::Virtual => CanTx::Virtual(Box::new(Pub::open(node, topic)?)),
@@ -147,7 +147,7 @@ impl CanRx {
     pub fn open(
         node: &ddev_runtime::IoxNode,
         spec: &CanSpec,
-        topic: &Topic,
+        topic: &Topic<CanFrame>,
     ) -> Result<Self, RuntimeError> {
         let port = match spec.backend {
             // the most a subscriber may hold: a burst (a late wake-up, a flood) loses the

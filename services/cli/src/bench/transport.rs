@@ -48,7 +48,7 @@ impl ddev_types::Message for BenchMsg {
 }
 
 pub const SIZE: usize = std::mem::size_of::<BenchMsg>();
-const HOP_TOPICS: [Topic; 5] = [
+const HOP_TOPICS: [Topic<BenchMsg>; 5] = [
     topic("bench/hop0"),
     topic("bench/hop1"),
     topic("bench/hop2"),
@@ -64,14 +64,14 @@ const STAMPS: [(Stamp, Stamp); 4] = [
 ];
 const STOP: u64 = u64::MAX;
 
-const fn topic(name: &'static str) -> Topic {
-    Topic {
+const fn topic(name: &'static str) -> Topic<BenchMsg> {
+    Topic::new(ddev_types::TopicInfo {
         name,
         type_name: "ddev.BenchMsg.v1",
         producer: ddev_types::NodeId::Bench,
         readers: &[],
         recorded: false,
-    }
+    })
 }
 
 fn to_bytes(m: &BenchMsg) -> [u8; SIZE] {

@@ -29,7 +29,7 @@ impl Stage for DycStage {
     type Trigger = SteeringCmd;
     type Spec = RunSpec;
 
-    fn trigger(_spec: &RunSpec) -> Topic {
+    fn trigger(_spec: &RunSpec) -> Topic<Self::Trigger> {
         STEERING_CMD
     }
 

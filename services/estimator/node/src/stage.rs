@@ -58,7 +58,7 @@ impl Stage for EstimatorStage {
     type Trigger = ImuSample;
     type Spec = RunSpec;
 
-    fn trigger(spec: &RunSpec) -> Topic {
+    fn trigger(spec: &RunSpec) -> Topic<Self::Trigger> {
         spec.sensor_topic(&IMU)
     }
 

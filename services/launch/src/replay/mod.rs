@@ -147,13 +147,13 @@ fn replay(rec: &Recording, spec: &RunSpec, args: &ReplayOptions, dir: &Path) -> 
 
 /// The topic whose sample starts the node's tick: published last of a tick's inputs (the
 /// node reads its other inputs of the tick when it comes, as with the plant's sensors).
-fn trigger(node: NodeId, spec: &RunSpec) -> ddev_types::Topic {
+fn trigger(node: NodeId, spec: &RunSpec) -> ddev_types::TopicInfo {
     use ddev_runtime::Stage;
     match node {
-        NodeId::Ampc => ddev_ampc_node::AmpcStage::trigger(spec),
-        NodeId::Dyc => ddev_dyc_node::DycStage::trigger(spec),
-        NodeId::Allocator => ddev_allocator_node::AllocatorStage::trigger(spec),
-        _ => ddev_estimator_node::EstimatorStage::trigger(spec),
+        NodeId::Ampc => ddev_ampc_node::AmpcStage::trigger(spec).info(),
+        NodeId::Dyc => ddev_dyc_node::DycStage::trigger(spec).info(),
+        NodeId::Allocator => ddev_allocator_node::AllocatorStage::trigger(spec).info(),
+        _ => ddev_estimator_node::EstimatorStage::trigger(spec).info(),
     }
 }
 
@@ -198,7 +198,7 @@ struct Driven {
 fn drive(
     rec: &Recording,
     inputs: &[Box<dyn Input>],
-    trigger: ddev_types::Topic,
+    trigger: ddev_types::TopicInfo,
     outputs: &mut [Box<dyn Output>],
     lockstep: bool,
     rate: f64,

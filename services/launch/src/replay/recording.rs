@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use ddev_stack::RunSpec;
-use ddev_types::{Topic, VEHICLE_STATE};
+use ddev_types::{TopicInfo, VEHICLE_STATE};
 
 pub struct Recording {
     pub spec: RunSpec,
@@ -75,7 +75,7 @@ impl Recording {
     }
 
     /// The JSON of `topic`'s messages of tick `k`.
-    pub fn messages(&self, topic: &Topic, k: u64) -> Vec<&[u8]> {
+    pub fn messages(&self, topic: &TopicInfo, k: u64) -> Vec<&[u8]> {
         self.messages
             .get(topic.name)
             .and_then(|by_tick| by_tick.get(&k))

@@ -6,12 +6,12 @@ use std::time::Duration;
 
 use ddev_runtime::{IoxNode, LOCKSTEP_TIMEOUT, Pub, Sub};
 use ddev_stack::RunSpec;
-use ddev_types::{Message, NodeId, PayloadVisitor, Topic, visit_payload};
+use ddev_types::{Message, NodeId, PayloadVisitor, Topic, TopicInfo, visit_payload};
 use serde_json::Value;
 
 /// A topic the node reads: the replay publishes its recorded messages.
 pub trait Input {
-    fn topic(&self) -> &'static Topic;
+    fn topic(&self) -> &TopicInfo;
     /// Whether its producer is downstream of the node (the bridge's actuator status for the
     /// estimator, DYC and allocator): tick k's comes after the node's tick k, as in the run.
     fn after_output(&self) -> bool;
@@ -24,7 +24,7 @@ pub trait Input {
 
 /// A topic the node writes: the replay compares it with the recording, tick by tick.
 pub trait Output {
-    fn topic(&self) -> &'static Topic;
+    fn topic(&self) -> &TopicInfo;
     fn take(&mut self, k: u64, recorded: Option<&[u8]>, timeout: Duration) -> anyhow::Result<()>;
     fn comparison(&self) -> &Comparison;
 }
@@ -41,14 +41,14 @@ pub struct Comparison {
 }
 
 struct InputPort<T: Message> {
-    topic: &'static Topic,
+    topic: Topic<T>,
     port: Pub<T>,
     after_output: bool,
 }
 
 impl<T: Message> Input for InputPort<T> {
-    fn topic(&self) -> &'static Topic {
-        self.topic
+    fn topic(&self) -> &TopicInfo {
+        &self.topic
     }
     fn after_output(&self) -> bool {
         self.after_output
@@ -71,14 +71,14 @@ impl<T: Message> Input for InputPort<T> {
 }
 
 struct OutputPort<T: Message> {
-    topic: &'static Topic,
+    topic: Topic<T>,
     port: Sub<T>,
     comparison: Comparison,
 }
 
 impl<T: Message> Output for OutputPort<T> {
-    fn topic(&self) -> &'static Topic {
-        self.topic
+    fn topic(&self) -> &TopicInfo {
+        &self.topic
     }
     fn comparison(&self) -> &Comparison {
         &self.comparison
@@ -152,10 +152,10 @@ fn largest_difference(
 struct OpenInput<'a>(&'a IoxNode, NodeId);
 impl PayloadVisitor for OpenInput<'_> {
     type Out = anyhow::Result<Box<dyn Input>>;
-    fn visit<T: Message>(self, topic: &'static Topic) -> Self::Out {
+    fn visit<T: Message>(self, topic: Topic<T>) -> Self::Out {
         Ok(Box::new(InputPort::<T> {
             topic,
-            port: Pub::open(self.0, topic)?,
+            port: Pub::open(self.0, &topic)?,
             after_output: pipeline_position(topic.producer) > pipeline_position(self.1),
         }))
     }
@@ -170,10 +170,10 @@ fn pipeline_position(n: NodeId) -> usize {
 struct OpenOutput<'a>(&'a IoxNode);
 impl PayloadVisitor for OpenOutput<'_> {
     type Out = anyhow::Result<Box<dyn Output>>;
-    fn visit<T: Message>(self, topic: &'static Topic) -> Self::Out {
+    fn visit<T: Message>(self, topic: Topic<T>) -> Self::Out {
         Ok(Box::new(OutputPort::<T> {
             topic,
-            port: Sub::open_buffered(self.0, topic, 64)?,
+            port: Sub::open_buffered(self.0, &topic, 64)?,
             comparison: Comparison::default(),
         }))
     }
@@ -185,9 +185,9 @@ pub fn inputs(
     iox: &IoxNode,
     spec: &RunSpec,
     node: NodeId,
-    trigger: Topic,
+    trigger: TopicInfo,
 ) -> anyhow::Result<Vec<Box<dyn Input>>> {
-    let mut read: Vec<&'static Topic> = ddev_types::TOPICS
+    let mut read: Vec<&'static TopicInfo> = ddev_types::TOPICS
         .iter()
         .filter(|t| t.readers(spec.estimating()).contains(&node))
         .collect();

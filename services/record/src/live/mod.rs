@@ -233,7 +233,7 @@ struct ChannelOf;
 
 impl ddev_types::PayloadVisitor for ChannelOf {
     type Out = LiveChannel;
-    fn visit<T: ddev_types::Message>(self, topic: &'static ddev_types::Topic) -> LiveChannel {
+    fn visit<T: ddev_types::Message>(self, topic: ddev_types::Topic<T>) -> LiveChannel {
         LiveChannel {
             topic: topic.name,
             schema_name: topic.type_name,

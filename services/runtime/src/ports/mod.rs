@@ -16,7 +16,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
 
-use ddev_types::Topic;
+use ddev_types::{Topic, TopicInfo};
 
 use crate::RuntimeError;
 
@@ -240,7 +240,7 @@ const RECHECK_NS: u64 = 50_000_000;
 
 /// Buffer of each subscriber: latest value wins with one spare for lockstep; a CAN bus keeps
 /// every frame of a tick (and then some).
-fn buffer(topic: &Topic) -> usize {
+fn buffer(topic: &TopicInfo) -> usize {
     if topic.name.starts_with("ddev/can/") {
         32
     } else {
@@ -264,7 +264,7 @@ enum Open {
 
 fn service<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<S>,
-    topic: &Topic,
+    topic: &TopicInfo,
     how: Open,
 ) -> Result<(PubSubFactory<S, T>, EventFactory<S>), RuntimeError> {
     let name: ServiceName = topic
@@ -298,7 +298,7 @@ fn service<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
 }
 
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> PubPorts<S, T> {
-    fn open(node: &Node<S>, topic: &Topic) -> Result<Self, RuntimeError> {
+    fn open(node: &Node<S>, topic: &TopicInfo) -> Result<Self, RuntimeError> {
         let (pubsub, event) = service::<S, T>(node, topic, Open::OrCreate)?;
         let publisher = pubsub.publisher_builder().create().map_err(|e| {
             let op = "create publisher";
@@ -346,7 +346,7 @@ fn slot_holders<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Pub<T> {
-    pub fn open(node: &IoxNode, topic: &Topic) -> Result<Self, RuntimeError> {
+    pub fn open(node: &IoxNode, topic: &Topic<T>) -> Result<Self, RuntimeError> {
         let ports = match node {
             IoxNode::Socket(n) => ByKind::Socket(PubPorts::open(n, topic)?),
             IoxNode::Semaphore(n) => ByKind::Semaphore(PubPorts::open(n, topic)?),
@@ -406,8 +406,11 @@ pub struct BareNotifier {
 }
 
 impl BareNotifier {
-    pub fn open(node: &IoxNode, topic: &Topic) -> Result<Self, RuntimeError> {
-        fn make<S: Service>(node: &Node<S>, topic: &Topic) -> Result<Notifier<S>, RuntimeError> {
+    pub fn open(node: &IoxNode, topic: &TopicInfo) -> Result<Self, RuntimeError> {
+        fn make<S: Service>(
+            node: &Node<S>,
+            topic: &TopicInfo,
+        ) -> Result<Notifier<S>, RuntimeError> {
             let name: ServiceName = topic
                 .name
                 .try_into()

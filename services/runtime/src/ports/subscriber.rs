@@ -9,7 +9,7 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
 
-use ddev_types::{Message, Topic};
+use ddev_types::{Message, Topic, TopicInfo};
 
 use super::*;
 
@@ -22,7 +22,7 @@ struct How {
 }
 
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> SubPorts<S, T> {
-    fn open(node: &Node<S>, topic: &Topic, n: usize, how: How) -> Result<Self, RuntimeError> {
+    fn open(node: &Node<S>, topic: &TopicInfo, n: usize, how: How) -> Result<Self, RuntimeError> {
         let (pubsub, event) = service::<S, T>(node, topic, how.open)?;
         let listen = how.listen;
         let subscriber = pubsub
@@ -88,7 +88,7 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> SubPorts<S, T> {
 /// for observers (`ddev echo`, `hz`, `monitor`).
 fn slots_taken<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     pubsub: &PubSubFactory<S, T>,
-    topic: &Topic,
+    topic: &TopicInfo,
 ) -> Option<RuntimeError> {
     use iceoryx2::service::port_factory::PortFactory;
     let max = pubsub.static_config().max_subscribers();
@@ -118,12 +118,12 @@ fn slots_taken<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     /// A controller's subscriber (latest value wins).
-    pub fn open(node: &IoxNode, topic: &Topic) -> Result<Self, RuntimeError> {
+    pub fn open(node: &IoxNode, topic: &Topic<T>) -> Result<Self, RuntimeError> {
         Self::open_buffered(node, topic, buffer(topic))
     }
 
     /// A subscriber that keeps up to `n` samples (≤ 64), e.g. a recorder's.
-    pub fn open_buffered(node: &IoxNode, topic: &Topic, n: usize) -> Result<Self, RuntimeError> {
+    pub fn open_buffered(node: &IoxNode, topic: &Topic<T>, n: usize) -> Result<Self, RuntimeError> {
         let how = How {
             open: Open::OrCreate,
             listen: true,
@@ -133,7 +133,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
 
     /// A running stack's topic, for a tool that looks on (`ddev echo`): it never creates the
     /// topic's services (an error when no stack runs under the prefix).
-    pub fn attach(node: &IoxNode, topic: &Topic, n: usize) -> Result<Self, RuntimeError> {
+    pub fn attach(node: &IoxNode, topic: &Topic<T>, n: usize) -> Result<Self, RuntimeError> {
         let how = How {
             open: Open::Existing,
             listen: true,
@@ -144,7 +144,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     /// A subscriber that is only ever drained, never waited on (a recorder's tap): it has no
     /// listener, so the producer's notify does not wake it (one syscall or futex post less
     /// on the control path per sample); [`Sub::wait`] on it just sleeps.
-    pub fn open_drain_only(node: &IoxNode, topic: &Topic, n: usize) -> Result<Self, RuntimeError> {
+    pub fn open_drain_only(
+        node: &IoxNode,
+        topic: &Topic<T>,
+        n: usize,
+    ) -> Result<Self, RuntimeError> {
         let how = How {
             open: Open::OrCreate,
             listen: false,
@@ -152,7 +156,12 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         Self::open_with(node, topic, n, how)
     }
 
-    fn open_with(node: &IoxNode, topic: &Topic, n: usize, how: How) -> Result<Self, RuntimeError> {
+    fn open_with(
+        node: &IoxNode,
+        topic: &Topic<T>,
+        n: usize,
+        how: How,
+    ) -> Result<Self, RuntimeError> {
         let ports = match node {
             IoxNode::Socket(node) => ByKind::Socket(SubPorts::open(node, topic, n, how)?),
             IoxNode::Semaphore(node) => ByKind::Semaphore(SubPorts::open(node, topic, n, how)?),

@@ -67,7 +67,7 @@ fn sample_crosses(events: EventKind) {
 
 /// No rogue notifier: with its publisher up, no other notifier can be made on any topic's
 /// event service, so nobody else can wake its listeners.
-fn no_second_notifier<T: Debug + ZeroCopySend + Copy + 'static>(node: &IoxNode, t: &Topic) {
+fn no_second_notifier<T: Debug + ZeroCopySend + Copy + 'static>(node: &IoxNode, t: &Topic<T>) {
     let _producer = Pub::<T>::open(node, t).unwrap();
     let second = BareNotifier::open(node, t);
     assert!(
@@ -80,8 +80,8 @@ fn no_second_notifier<T: Debug + ZeroCopySend + Copy + 'static>(node: &IoxNode, 
 struct NoSecondNotifier<'a>(&'a IoxNode);
 impl ddev_types::PayloadVisitor for NoSecondNotifier<'_> {
     type Out = ();
-    fn visit<T: ddev_types::Message>(self, topic: &'static Topic) {
-        no_second_notifier::<T>(self.0, topic);
+    fn visit<T: ddev_types::Message>(self, topic: Topic<T>) {
+        no_second_notifier::<T>(self.0, &topic);
     }
 }
 

@@ -200,7 +200,7 @@ impl RunSpec {
 
     /// Subscribers a publisher of `topic` waits for (lockstep): its readers in this topology
     /// (the topic table) plus the recorder, if it records the topic.
-    pub fn subscribers_of(&self, topic: &ddev_types::Topic) -> usize {
+    pub fn subscribers_of(&self, topic: &ddev_types::TopicInfo) -> usize {
         let readers = topic.readers(self.estimating());
         let listed = readers
             .iter()
@@ -234,7 +234,7 @@ impl RunSpec {
 
     /// A sensor topic with its producer under this spec (the plant, or on the vehicle's
     /// lines the bridge's gateway and, for the GNSS fix, the GNSS ingest).
-    pub fn sensor_topic(&self, t: &ddev_types::Topic) -> ddev_types::Topic {
+    pub fn sensor_topic<T>(&self, t: &ddev_types::Topic<T>) -> ddev_types::Topic<T> {
         t.as_published(self.sensors_over_bus())
     }
 
@@ -244,7 +244,7 @@ impl RunSpec {
     }
 
     /// The topic the controllers read their state from.
-    pub fn state_topic(&self) -> ddev_types::Topic {
+    pub fn state_topic(&self) -> ddev_types::Topic<ddev_types::VehicleState> {
         if self.estimating() {
             ddev_types::ESTIMATED_STATE
         } else {
