@@ -69,7 +69,7 @@ fn lockstep_multi_process_equals_the_in_process_simulation_bit_for_bit() {
         estimator: load_toml(&c.join("controllers/estimator.toml")).unwrap(),
         mismatch: ddev_sim::Mismatch::default(),
     };
-    let mut single = format!("{}\n", trace::HEADER);
+    let mut single = format!("{}\n", trace::header());
     let mut allocated = Vec::new();
     Simulation::new(setup).unwrap().run(|r| {
         single.push_str(&trace::row(&r.plant));

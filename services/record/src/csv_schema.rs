@@ -4,6 +4,10 @@
 
 use ddev_sim::SimRow;
 use ddev_vehicle::State;
+use ddev_vehicle::columns::{
+    BETA_RAD, BETA_RATE_RADPS, BETA_STD_RAD, DELTA_RAD, POSITION_STD_M, StateColumn, T_S, VX_MPS,
+    VX_STD_MPS, VY_MPS, X_M, Y_M, YAW_RAD, YAW_RATE_RADPS, YAW_STD_RAD,
+};
 
 /// The stage whose message fills a column: a realtime run leaves a stage's cells blank on a
 /// tick whose message did not come (an outage shows as blank cells, not as made-up values).
@@ -21,6 +25,8 @@ pub enum Source {
 enum Cell {
     /// A number, `{:.6e}`.
     Num(fn(&SimRow) -> f64),
+    /// A number of the plant's state, `{:.6e}`.
+    Truth(fn(&State) -> f64),
     /// Simulated time, `{:.3}`.
     Time,
     /// An integer, a flag, a name or a bit string.
@@ -48,15 +54,26 @@ const fn col(name: &'static str, unit: &'static str, source: Source, cell: Cell)
     }
 }
 
-use Cell::{Est, EstText, Num, Text, Time};
+/// A column of the plant's state (the ground truth), as [`ddev_vehicle::columns`] names it.
+const fn truth(c: StateColumn) -> Column {
+    col(c.name, c.unit, Plant, Truth(c.get))
+}
+
+/// A column of the estimate: the state's column `c` under the name `est_` + its own (a
+/// test holds the two names together).
+const fn est(name: &'static str, c: StateColumn) -> Column {
+    col(name, c.unit, Estimator, Est(c.get))
+}
+
+use Cell::{Est, EstText, Num, Text, Time, Truth};
 use Source::{Allocator, Ampc, Bridge, Dyc, Estimator, Plant};
 
 /// Every column, in file order.
 pub const COLUMNS: &[Column] = &[
-    col("t_s", "s", Plant, Time),
+    col(T_S.name, T_S.unit, Plant, Time),
     col("s_m", "m", Ampc, Num(|r| r.ampc.s_m)),
-    col("x_m", "m", Plant, Num(|r| r.plant.state.x_m)),
-    col("y_m", "m", Plant, Num(|r| r.plant.state.y_m)),
+    truth(X_M),
+    truth(Y_M),
     col("y_ref_m", "m", Ampc, Num(|r| r.y_ref_m)),
     col("lateral_error_m", "m", Ampc, Num(|r| r.lateral_error_m)),
     col(
@@ -65,19 +82,14 @@ pub const COLUMNS: &[Column] = &[
         Ampc,
         Num(|r| r.ampc.heading_error_rad),
     ),
-    col("vx_mps", "m/s", Plant, Num(|r| r.plant.state.vx_mps)),
+    truth(VX_MPS),
     col(
         "target_speed_mps",
         "m/s",
         Plant,
         Num(|r| r.target_speed_mps),
     ),
-    col(
-        "yaw_rate_radps",
-        "rad/s",
-        Plant,
-        Num(|r| r.plant.state.yaw_rate_radps),
-    ),
+    truth(YAW_RATE_RADPS),
     col(
         "yaw_rate_ref_radps",
         "rad/s",
@@ -90,8 +102,8 @@ pub const COLUMNS: &[Column] = &[
         Dyc,
         Num(|r| r.yaw_rate_error_radps()),
     ),
-    col("beta_rad", "rad", Plant, Num(|r| r.plant.state.beta_rad)),
-    col("delta_rad", "rad", Plant, Num(|r| r.plant.state.delta_rad)),
+    truth(BETA_RAD),
+    truth(DELTA_RAD),
     col("delta_cmd_rad", "rad", Ampc, Num(|r| r.ampc.delta_rad)),
     col("np", "1", Ampc, Text(|r| r.ampc.params.np.to_string())),
     col("q_y", "1", Ampc, Num(|r| r.ampc.params.q_y)),
@@ -144,32 +156,17 @@ pub const COLUMNS: &[Column] = &[
         Ampc,
         Text(|r| r.ampc.fallback.name().into()),
     ),
-    col("yaw_rad", "rad", Plant, Num(|r| r.plant.state.yaw_rad)),
-    col("vy_mps", "m/s", Plant, Num(|r| r.plant.state.vy_mps)),
-    col(
-        "beta_rate_radps",
-        "rad/s",
-        Plant,
-        Num(|r| r.plant.state.beta_rate_radps),
-    ),
-    col("est_x_m", "m", Estimator, Est(|e| e.x_m)),
-    col("est_y_m", "m", Estimator, Est(|e| e.y_m)),
-    col("est_yaw_rad", "rad", Estimator, Est(|e| e.yaw_rad)),
-    col("est_vx_mps", "m/s", Estimator, Est(|e| e.vx_mps)),
-    col("est_vy_mps", "m/s", Estimator, Est(|e| e.vy_mps)),
-    col(
-        "est_yaw_rate_radps",
-        "rad/s",
-        Estimator,
-        Est(|e| e.yaw_rate_radps),
-    ),
-    col("est_beta_rad", "rad", Estimator, Est(|e| e.beta_rad)),
-    col(
-        "est_beta_rate_radps",
-        "rad/s",
-        Estimator,
-        Est(|e| e.beta_rate_radps),
-    ),
+    truth(YAW_RAD),
+    truth(VY_MPS),
+    truth(BETA_RATE_RADPS),
+    est("est_x_m", X_M),
+    est("est_y_m", Y_M),
+    est("est_yaw_rad", YAW_RAD),
+    est("est_vx_mps", VX_MPS),
+    est("est_vy_mps", VY_MPS),
+    est("est_yaw_rate_radps", YAW_RATE_RADPS),
+    est("est_beta_rad", BETA_RAD),
+    est("est_beta_rate_radps", BETA_RATE_RADPS),
     // speed, lateral, yaw, position
     col(
         "est_valid",
@@ -184,20 +181,10 @@ pub const COLUMNS: &[Column] = &[
         Estimator,
         EstText(|e| bits_text(e.sensors_lost, 5)),
     ),
-    col("est_vx_std_mps", "m/s", Estimator, Est(|e| e.vx_std_mps)),
-    col(
-        "est_beta_std_rad",
-        "rad",
-        Estimator,
-        Est(|e| e.beta_std_rad),
-    ),
-    col("est_yaw_std_rad", "rad", Estimator, Est(|e| e.yaw_std_rad)),
-    col(
-        "est_position_std_m",
-        "m",
-        Estimator,
-        Est(|e| e.position_std_m),
-    ),
+    est("est_vx_std_mps", VX_STD_MPS),
+    est("est_beta_std_rad", BETA_STD_RAD),
+    est("est_yaw_std_rad", YAW_STD_RAD),
+    est("est_position_std_m", POSITION_STD_M),
 ];
 
 /// The CSV header.
@@ -213,6 +200,7 @@ pub fn record(r: &SimRow) -> Vec<String> {
         .map(|c| match (&c.cell, &r.estimate) {
             (Time, _) => format!("{:.3}", r.plant.state.t_s),
             (Num(get), _) => f(get(r)),
+            (Truth(get), _) => f(get(&r.plant.state)),
             (Text(get), _) => get(r),
             (Est(get), Some(e)) => f(get(e)),
             (EstText(get), Some(e)) => get(e),
@@ -254,6 +242,7 @@ pub fn wheels_text(mask: u8) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ddev_vehicle::columns;
 
     #[test]
     fn every_column_name_ends_in_its_unit_and_names_are_unique() {
@@ -275,6 +264,21 @@ mod tests {
                 "{} twice",
                 c.name
             );
+        }
+    }
+
+    #[test]
+    fn an_estimate_column_is_its_state_column_under_est() {
+        let mut s = State::default();
+        for (i, c) in columns::ALL.iter().enumerate() {
+            *(c.place)(&mut s) = i as f64;
+        }
+        for c in COLUMNS {
+            let Cell::Est(get) = c.cell else { continue };
+            let name = c.name.strip_prefix("est_").expect(c.name);
+            let state = columns::ALL.iter().find(|s| s.name == name).expect(name);
+            assert_eq!(get(&s), (state.get)(&s), "{}", c.name);
+            assert_eq!(c.unit, state.unit, "{}", c.name);
         }
     }
 

@@ -7,6 +7,10 @@ use anyhow::Context;
 use ddev_plant::open_loop::Profile;
 use ddev_plant::{Commands, Plant, PlantOutputs, Scenario};
 use ddev_vehicle::GRAVITY_MPS2;
+use ddev_vehicle::columns::{
+    AX_MPS2, AY_MPS2, BETA_RAD, DELTA_RAD, StateColumn, T_S, VX_MPS, VY_MPS, X_M, Y_M, YAW_RAD,
+    YAW_RATE_RADPS,
+};
 
 const DEFAULT_SCENARIO: (&str, &str) = ddev_vehicle::config::embedded::SCENARIO_OPEN_LOOP;
 
@@ -31,24 +35,24 @@ pub struct OpenLoopOptions {
     pub vehicle: Option<PathBuf>,
 }
 
+/// The state's columns of the CSV, in file order; the wheels' follow, four of each.
+const STATE: [StateColumn; 11] = [
+    T_S,
+    X_M,
+    Y_M,
+    YAW_RAD,
+    VX_MPS,
+    VY_MPS,
+    YAW_RATE_RADPS,
+    BETA_RAD,
+    AX_MPS2,
+    AY_MPS2,
+    DELTA_RAD,
+];
+
 /// Column names of the CSV, with units.
 pub fn csv_header() -> Vec<String> {
-    let mut h: Vec<String> = [
-        "t_s",
-        "x_m",
-        "y_m",
-        "yaw_rad",
-        "vx_mps",
-        "vy_mps",
-        "yaw_rate_radps",
-        "beta_rad",
-        "ax_mps2",
-        "ay_mps2",
-        "delta_rad",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
+    let mut h: Vec<String> = STATE.iter().map(|c| c.name.to_string()).collect();
     for (prefix, unit) in [
         ("wheel_speed", "radps"),
         ("fz", "n"),
@@ -68,19 +72,7 @@ pub fn csv_header() -> Vec<String> {
 }
 
 fn csv_row(o: &PlantOutputs) -> Vec<f64> {
-    let mut r = vec![
-        o.state.t_s,
-        o.state.x_m,
-        o.state.y_m,
-        o.state.yaw_rad,
-        o.state.vx_mps,
-        o.state.vy_mps,
-        o.state.yaw_rate_radps,
-        o.state.beta_rad,
-        o.state.ax_mps2,
-        o.state.ay_mps2,
-        o.state.delta_rad,
-    ];
+    let mut r: Vec<f64> = STATE.iter().map(|c| (c.get)(&o.state)).collect();
     for a in [
         o.state.wheel_speed_radps,
         o.state.wheel_load_n,

@@ -7,12 +7,15 @@
 //! - [`path`], [`speed_profile`], [`friction`]: what a scenario asks the vehicle to follow on
 //!   which road, together the [`mission`] every controller reads;
 //! - [`state`]: the one vehicle state all stages share, and the solver status;
+//! - [`columns`]: the state's columns (name, unit, description, accessor) that files and
+//!   FMUs carry;
 //! - [`sensors`]: the readings of the vehicle's sensors in one tick;
 //! - [`config`]: TOML loading with one-line errors that name file, field and range.
 //!
 //! Pure and deterministic: no clock, no I/O beyond reading a config file, no logging.
 
 pub use ddev_config as config;
+pub mod columns;
 pub mod faults;
 pub mod friction;
 pub mod mission;

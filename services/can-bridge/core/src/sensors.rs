@@ -377,19 +377,18 @@ pub fn header_time_ns(t_s: f64) -> u64 {
     (t_s * 1e9).round() as u64
 }
 
-/// One tick's readings `f` sent by the sensor ECUs beside the inverters' `feedback` (sent
-/// with [`wheel_speeds_sent`]) and read back by the gateway: what the estimator gets over
-/// the bus (`ddev sim`; the multi-process run does the same across its processes). The GNSS
-/// fix is not on the bus; it passes as it is.
+/// One tick's readings `f` as the gateway reads them back from the bus: the inverters'
+/// `feedback` (sent with [`wheel_speeds_sent`]) and the sensor ECUs' frames `sent` of the
+/// same readings ([`SensorEcus::frames`]). What the estimator gets over the bus in `ddev sim`;
+/// the multi-process run does the same across its processes. The GNSS fix is not on the bus;
+/// it passes as it is.
 pub fn over_the_bus(
-    sensors: &mut SensorEcus,
     gateway: &mut SensorGateway,
     f: &SensorFrame,
     feedback: &[Option<Frame>],
-    lockstep: bool,
+    sent: &[Option<Frame>],
 ) -> SensorFrame {
-    let sent = sensors.frames(f, lockstep);
-    let frames = feedback.iter().chain(&sent).flatten();
+    let frames = feedback.iter().chain(sent).flatten();
     SensorFrame {
         t_s: tick_time_s(header_time_ns(f.t_s)),
         gnss: f.gnss,

@@ -3,8 +3,7 @@
 
 use ddev_can::candump::{Direction, LOCKSTEP_EPOCH_S, format_line};
 use ddev_can::{
-    BridgeCommand, BridgeConfig, BridgeFile, BridgeTx, FeedbackMonitor, Frame, VehicleCodec,
-    wheel_mask,
+    BridgeCommand, BridgeConfig, BridgeFile, BridgeSide, Frame, VehicleCodec, wheel_mask,
 };
 use ddev_can_port::{CanRx, CanTx};
 use ddev_runtime::clock::{monotonic_ns, realtime_ns};
@@ -42,8 +41,8 @@ fn status_to_wire(header: Header, s: &ddev_can::ActuatorStatus) -> ActuatorStatu
 type CanLog = LogWriter<(u64, Frame, Direction)>;
 
 pub struct BridgeStage {
-    tx: BridgeTx,
-    actuators: FeedbackMonitor,
+    /// The feedback read and the command sent: the bridge's side of the tick.
+    side: BridgeSide,
     bus: CanTx,
     feedback: CanRx,
     status: Pub<ActuatorStatus>,
@@ -88,8 +87,7 @@ impl Stage for BridgeStage {
         let config = BridgeConfig::new(&spec.vehicle_params()?, &file, spec.period_s());
         let can = &spec.topology.can;
         Ok(Self {
-            tx: BridgeTx::new(config, codec.clone()),
-            actuators: FeedbackMonitor::new(codec, file.feedback_timeout_ticks),
+            side: BridgeSide::new(config, codec, file.feedback_timeout_ticks),
             bus: CanTx::open(node, can, &CAN_BUS)?,
             feedback: CanRx::open(node, can, &CAN_FEEDBACK)?,
             status: Pub::open(node, &ACTUATOR_STATUS)?,
@@ -149,16 +147,14 @@ impl Stage for BridgeStage {
             &self.fb_frames,
             Direction::Received,
         );
-        let found = self.actuators.receive(&self.fb_frames);
-        self.tx.follow_feedback(&found);
+        let tick = self.side.tick(&self.fb_frames, cmd.as_ref());
         // before this tick's frames, so the allocator's next tick sees it (lockstep order)
-        self.status.send(status_to_wire(header, &found))?;
-        let (out, frames) = self.tx.send(cmd.as_ref(), found.available);
-        mon.set_state(match out.safe_state {
+        self.status.send(status_to_wire(header, &tick.status))?;
+        mon.set_state(match tick.out.safe_state {
             true => NodeState::SafeState,
             false => NodeState::Running,
         });
-        for f in &frames {
+        for f in &tick.frames {
             self.bus.send(header, f)?;
         }
         header.trace.stamp(Stamp::BridgeSent, monotonic_ns());
@@ -180,7 +176,7 @@ impl Stage for BridgeStage {
             &self.log,
             spec,
             header.sim_time_ns,
-            &frames,
+            &tick.frames,
             Direction::Sent,
         );
         mon.publish_health(&header)?;
@@ -214,8 +210,8 @@ impl Stage for BridgeStage {
         if let Some(e) = &log.error {
             mon.note(e.clone());
         }
-        let c = self.tx.bridge().counters();
-        let fb = self.actuators.counters();
+        let c = self.side.bridge().counters();
+        let fb = self.side.feedback_counters();
         vec![
             ("feedback_accepted".to_string(), fb.accepted),
             ("feedback_crc_errors".to_string(), fb.crc_errors),

@@ -6,6 +6,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use ddev_plant::{Commands, ExternalPlant, PlantOutputs};
+use ddev_vehicle::columns::{
+    AX_MPS2, AY_MPS2, BETA_RAD, BETA_RATE_RADPS, DELTA_RAD, DISTANCE_M, VX_MPS, VY_MPS,
+    WHEEL_LOAD_N, WHEEL_SPEED_RADPS, X_M, Y_M, YAW_RAD, YAW_RATE_RADPS,
+};
 
 use crate::HostError;
 use crate::archive::{self, Description, Unpacked, Variable};
@@ -16,26 +20,26 @@ use crate::table::{Access, Causality, Var};
 /// Our names the controllers cannot run without; any other output the FMU lacks is held at
 /// 0 (and an absent motor torque is taken as the command: an ideal motor).
 const REQUIRED: &[&str] = &[
-    "x_m",
-    "y_m",
-    "yaw_rad",
-    "vx_mps",
-    "vy_mps",
-    "yaw_rate_radps",
-    "beta_rad",
-    "beta_rate_radps",
-    "ax_mps2",
-    "ay_mps2",
-    "delta_rad",
-    "distance_m",
-    "wheel_speed_radps[1]",
-    "wheel_speed_radps[2]",
-    "wheel_speed_radps[3]",
-    "wheel_speed_radps[4]",
-    "wheel_load_n[1]",
-    "wheel_load_n[2]",
-    "wheel_load_n[3]",
-    "wheel_load_n[4]",
+    X_M.name,
+    Y_M.name,
+    YAW_RAD.name,
+    VX_MPS.name,
+    VY_MPS.name,
+    YAW_RATE_RADPS.name,
+    BETA_RAD.name,
+    BETA_RATE_RADPS.name,
+    AX_MPS2.name,
+    AY_MPS2.name,
+    DELTA_RAD.name,
+    DISTANCE_M.name,
+    WHEEL_SPEED_RADPS[0].name,
+    WHEEL_SPEED_RADPS[1].name,
+    WHEEL_SPEED_RADPS[2].name,
+    WHEEL_SPEED_RADPS[3].name,
+    WHEEL_LOAD_N[0].name,
+    WHEEL_LOAD_N[1].name,
+    WHEEL_LOAD_N[2].name,
+    WHEEL_LOAD_N[3].name,
 ];
 
 /// Where one of our Real variables lives in the plant's [`Io`].

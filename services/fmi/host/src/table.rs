@@ -59,6 +59,25 @@ macro_rules! var {
     };
 }
 
+/// A Real variable of the vehicle state from its column in [`ddev_vehicle::columns`] (name,
+/// unit, description, accessor), at `$state` in the model's `Io`; a model whose variable
+/// means something narrower than the column says gives its own description.
+#[macro_export]
+macro_rules! state_var {
+    ($c:ident, $col:expr, |$io:ident| $state:expr) => {
+        $crate::state_var!($c, $col, |$io| $state, $col.description)
+    };
+    ($c:ident, $col:expr, |$io:ident| $state:expr, $desc:expr) => {
+        $crate::table::Var {
+            name: $col.name,
+            causality: $crate::table::Causality::$c,
+            unit: $col.unit,
+            description: $desc,
+            access: $crate::table::Access::Real(|$io| ($col.place)(&mut $state)),
+        }
+    };
+}
+
 /// A fingerprint of a model's table (names, types, causalities, order) and kind: the FMU's
 /// GUID, so an archive whose `modelDescription.xml` was written for another table is refused.
 pub fn guid<Io>(kind: &str, vars: &[Var<Io>]) -> String {

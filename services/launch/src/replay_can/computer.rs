@@ -5,8 +5,8 @@
 
 use ddev_can::sensors::tick_time_s;
 use ddev_can::{
-    ActuatorStatus, BridgeCommand, BridgeConfig, BridgeTx, FeedbackMonitor, Frame, SensorCodec,
-    SensorGateway, TickFrames, VehicleCodec,
+    ActuatorStatus, BridgeCommand, BridgeConfig, BridgeSide, Frame, SensorCodec, SensorGateway,
+    TickFrames, VehicleCodec,
 };
 use ddev_estimator::Estimator;
 use ddev_plant::Friction;
@@ -23,11 +23,10 @@ pub struct Step {
 
 pub struct VehicleComputer {
     gateway: SensorGateway,
-    feedback: FeedbackMonitor,
     actuators: ActuatorStatus,
     estimator: Estimator,
     controllers: ControlStack,
-    bridge: BridgeTx,
+    bridge: BridgeSide,
     road: Friction,
     tick: u64,
 }
@@ -39,11 +38,14 @@ impl VehicleComputer {
         let timeout = setup.bridge.feedback_timeout_ticks;
         Ok(Self {
             gateway: SensorGateway::new(codec.clone(), SensorCodec::ddev()?, timeout),
-            feedback: FeedbackMonitor::new(codec.clone(), timeout),
             actuators: ActuatorStatus::default(),
             estimator: Estimator::new(&setup.params, setup.estimator, p),
             controllers: ControlStack::for_setup(setup, setup.scenario.build_path())?,
-            bridge: BridgeTx::new(BridgeConfig::new(&setup.params, &setup.bridge, p), codec),
+            bridge: BridgeSide::new(
+                BridgeConfig::new(&setup.params, &setup.bridge, p),
+                codec,
+                timeout,
+            ),
             road: setup.scenario.friction.clone(),
             tick: 0,
         })
@@ -69,15 +71,17 @@ impl VehicleComputer {
             steering_failed: self.actuators.steering_failed(),
         };
         let out = self.controllers.step(&estimate, estimate.mu, view);
-        self.actuators = self.feedback.receive(received);
-        self.bridge.follow_feedback(&self.actuators);
         let cmd = BridgeCommand {
             seq: self.tick + 1,
             torque_nm: out.allocation.torque_nm,
             delta_rad: out.ampc.delta_rad,
         };
-        let (_, frames) = self.bridge.send(Some(&cmd), self.actuators.available);
+        let bridge = self.bridge.tick(received, Some(&cmd));
+        self.actuators = bridge.status;
         self.tick += 1;
-        Step { estimate, frames }
+        Step {
+            estimate,
+            frames: bridge.frames,
+        }
     }
 }

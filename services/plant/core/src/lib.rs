@@ -1,18 +1,21 @@
 //! The plant: a nonlinear two-track vehicle with hub motors and a steering actuator
-//! ([`two_track`]), road friction ([`friction`]), scenarios ([`scenario`]) and open-loop
-//! input profiles ([`open_loop`]). Pure and deterministic; time is passed in.
+//! ([`two_track`]), road friction ([`friction`]), scenarios ([`scenario`]), open-loop
+//! input profiles ([`open_loop`]) and the vehicle's side of a control tick, the model with
+//! its ECUs and sensors ([`vehicle_side`]). Pure and deterministic; time is passed in.
 
 pub mod open_loop;
 pub mod scenario;
 pub mod sensors;
 pub mod two_track;
 pub mod vehicle_model;
+pub mod vehicle_side;
 
 pub use ddev_vehicle::friction::{self, Friction};
 pub use scenario::{FaultKind, FaultSpec, PlantSpec, Scenario, Wheel};
 pub use sensors::{SensorFault, SensorFaultKind, SensorKind, SensorModel, SensorSpec};
 pub use two_track::{Commands, PlantOutputs, SNAPSHOT_LEN, TwoTrack, WheelOutputs};
 pub use vehicle_model::{ExternalPlant, VehicleModel};
+pub use vehicle_side::{VehicleSide, VehicleTick};
 
 use ddev_vehicle::{State, VehicleParams};
 
@@ -147,28 +150,56 @@ impl Plant {
 
 /// The plant's state trace, one line per control tick, in shortest round-trip formatting (so
 /// that two runs can be compared byte for byte): the in-process and multi-process runs both
-/// write it.
+/// write it. Its state columns come from [`ddev_vehicle::columns`].
 pub mod trace {
+    use std::fmt::Write;
+
+    use ddev_vehicle::columns::{
+        DELTA_RAD, StateColumn, T_S, VX_MPS, VY_MPS, X_M, Y_M, YAW_RAD, YAW_RATE_RADPS,
+    };
+
     use crate::PlantOutputs;
 
-    pub const HEADER: &str = "t_s,x_m,y_m,yaw_rad,vx_mps,vy_mps,yaw_rate_radps,delta_rad,torque_fl_nm,torque_fr_nm,torque_rl_nm,torque_rr_nm";
+    /// The state's columns of the trace, in file order; the motors' actual torques follow.
+    const STATE: [StateColumn; 8] = [
+        T_S,
+        X_M,
+        Y_M,
+        YAW_RAD,
+        VX_MPS,
+        VY_MPS,
+        YAW_RATE_RADPS,
+        DELTA_RAD,
+    ];
+    const TORQUES: [&str; 4] = [
+        "torque_fl_nm",
+        "torque_fr_nm",
+        "torque_rl_nm",
+        "torque_rr_nm",
+    ];
 
+    /// The header line (without its line end).
+    pub fn header() -> String {
+        let names: Vec<&str> = STATE.iter().map(|c| c.name).chain(TORQUES).collect();
+        names.join(",")
+    }
+
+    /// The line of `o` (without its line end).
     pub fn row(o: &PlantOutputs) -> String {
-        let t = o.wheels.motor_torque_nm;
-        format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
-            o.state.t_s,
-            o.state.x_m,
-            o.state.y_m,
-            o.state.yaw_rad,
-            o.state.vx_mps,
-            o.state.vy_mps,
-            o.state.yaw_rate_radps,
-            o.state.delta_rad,
-            t[0],
-            t[1],
-            t[2],
-            t[3]
-        )
+        let mut out = String::new();
+        write_row(o, &mut out);
+        out
+    }
+
+    /// [`row`] appended to `out`.
+    pub fn write_row(o: &PlantOutputs, out: &mut String) {
+        for (i, c) in STATE.iter().enumerate() {
+            let sep = if i == 0 { "" } else { "," };
+            // writing to a String cannot fail
+            let _ = write!(out, "{sep}{}", (c.get)(&o.state));
+        }
+        for t in o.wheels.motor_torque_nm {
+            let _ = write!(out, ",{t}");
+        }
     }
 }

@@ -149,27 +149,7 @@ impl Scenario {
 
     /// The faults active at time `t_s`.
     pub fn faults_at(&self, t_s: f64) -> ActuatorFaults {
-        let mut a = ActuatorFaults::default();
-        for f in &self.faults {
-            if t_s < f.at_s || f.until_s.is_some_and(|u| t_s >= u) {
-                continue;
-            }
-            if let Some(steering) = f.kind.steering() {
-                a.steering = Some(steering);
-                continue;
-            }
-            // validated: an inverter fault names its wheel
-            let Some(w) = f.wheel.map(Wheel::index) else {
-                continue;
-            };
-            match f.kind {
-                FaultKind::Motor => a.motor[w] = true,
-                FaultKind::SilentInverter => a.silent_inverter[w] = true,
-                FaultKind::BadCrc => a.bad_crc[w] = true,
-                FaultKind::SteeringStuck | FaultKind::SteeringFree | FaultKind::SteeringSilent => {}
-            }
-        }
-        a
+        faults_at(&self.faults, t_s)
     }
 
     /// The simulated sensors of this scenario, sampled every `period_s`.
@@ -238,6 +218,31 @@ impl Validate for Scenario {
         self.sensors.validate().map_err(|e| e.within("sensors"))?;
         validate_faults(&self.sensor_faults, self.duration_s)
     }
+}
+
+/// The actuator faults of the schedule `faults` in effect at `t_s`.
+pub fn faults_at(faults: &[FaultSpec], t_s: f64) -> ActuatorFaults {
+    let mut a = ActuatorFaults::default();
+    for f in faults {
+        if t_s < f.at_s || f.until_s.is_some_and(|u| t_s >= u) {
+            continue;
+        }
+        if let Some(steering) = f.kind.steering() {
+            a.steering = Some(steering);
+            continue;
+        }
+        // validated: an inverter fault names its wheel
+        let Some(w) = f.wheel.map(Wheel::index) else {
+            continue;
+        };
+        match f.kind {
+            FaultKind::Motor => a.motor[w] = true,
+            FaultKind::SilentInverter => a.silent_inverter[w] = true,
+            FaultKind::BadCrc => a.bad_crc[w] = true,
+            FaultKind::SteeringStuck | FaultKind::SteeringFree | FaultKind::SteeringSilent => {}
+        }
+    }
+    a
 }
 
 #[cfg(test)]

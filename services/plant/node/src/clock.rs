@@ -4,10 +4,10 @@
 
 use std::time::Duration;
 
-use ddev_can::{BridgeFile, Ecus, Frame, SensorCodec, SensorEcus, VehicleCodec, wheel_speeds_sent};
+use ddev_can::{BridgeFile, Ecus, Frame, SensorCodec, SensorEcus, VehicleCodec};
 use ddev_can_port::{CanRx, CanTx};
 use ddev_plant::{
-    Commands, PlantOutputs, SNAPSHOT_LEN, Scenario, SensorModel, VehicleModel, trace,
+    Commands, PlantOutputs, SNAPSHOT_LEN, Scenario, VehicleModel, VehicleSide, trace,
 };
 use ddev_runtime::RuntimeError;
 use ddev_runtime::clock::{PeriodicTimer, monotonic_ns};
@@ -37,13 +37,11 @@ pub struct PlantNode<'a> {
     scenario: Scenario,
     /// The iceoryx2 node every port here lives on (kept for the plant's life).
     _node: ddev_runtime::IoxNode,
-    plant: VehicleModel,
-    ecus: Ecus,
-    steps: usize,
+    /// The plant, its ECUs and sensors: everything of the tick but the ports.
+    vehicle: VehicleSide,
     out: Pub<VehicleState>,
-    sensors: Option<(SensorModel, SensorPorts)>,
-    /// The IMU and the steering-angle sensor on the bus (`[can] sensors = "bus"`).
-    sensor_ecus: Option<SensorEcus>,
+    /// The sensor topics (estimating; with the sensors on the bus their frames go instead).
+    sensors: Option<SensorPorts>,
     /// The GNSS receiver on its serial line (`[can] sensors = "bus"`).
     gnss: Option<GnssOut>,
     bus: CanRx,
@@ -51,7 +49,6 @@ pub struct PlantNode<'a> {
     recorded: Option<Sub<Header>>,
     save: Pub<PlantCheckpoint>,
     pub mon: Monitor,
-    commands: Commands,
     /// The first tick (a restarted plant's checkpoint's).
     pub first_tick: u64,
     csv: LogWriter<PlantOutputs>,
@@ -59,13 +56,9 @@ pub struct PlantNode<'a> {
     timer: PeriodicTimer,
 }
 
-/// The simulated sensors (estimating): their model and ports; with `[can] sensors = "bus"`
-/// the IMU's and steering-angle sensor's ECUs on the bus and the GNSS receiver's serial line.
-type SensorsOut = (
-    Option<(SensorModel, SensorPorts)>,
-    Option<SensorEcus>,
-    Option<GnssOut>,
-);
+/// The simulated sensors' ports (estimating) and, with `[can] sensors = "bus"`, the GNSS
+/// receiver's serial line.
+type SensorsOut = (Option<SensorPorts>, Option<GnssOut>);
 
 impl<'a> PlantNode<'a> {
     pub fn open(spec: &'a RunSpec) -> Result<Self, RuntimeError> {
@@ -78,10 +71,9 @@ impl<'a> PlantNode<'a> {
             VehicleCodec::ddev().map_err(RuntimeError::build("plant: the DBC"))?,
             bridge.ecu_timeout_ticks,
         );
-        let steps = plant.steps_per(spec.period_s());
         let node = spec.node(NodeId::Plant.name())?;
         let out = Pub::<VehicleState>::open(&node, &VEHICLE_STATE)?;
-        let (sensors, sensor_ecus, gnss) = open_sensors(&node, spec, &scenario)?;
+        let (sensors, gnss) = open_sensors(&node, spec)?;
         let bus = CanRx::open(&node, &spec.topology.can, &CAN_BUS)?;
         let feedback = CanTx::open(&node, &spec.topology.can, &CAN_FEEDBACK)?;
         let recorded = match spec.recorder && spec.lockstep() {
@@ -92,23 +84,20 @@ impl<'a> PlantNode<'a> {
         let save = Pub::<PlantCheckpoint>::open(&node, &PLANT_CHECKPOINT)?;
         let resumed = resume(spec, &mut plant)?;
         let (commands, first_tick) = resumed.unwrap_or((Commands::default(), 0));
+        let vehicle = vehicle_side(spec, &scenario, plant, ecus)?.holding(commands);
         Ok(Self {
             spec,
             scenario,
             _node: node,
-            plant,
-            ecus,
-            steps,
+            vehicle,
             out,
             sensors,
-            sensor_ecus,
             gnss,
             bus,
             feedback,
             recorded,
             save,
             mon,
-            commands,
             first_tick,
             csv: start_trace(spec, resumed.is_some()),
             frames: Vec::with_capacity(MAX_FRAMES),
@@ -122,7 +111,7 @@ impl<'a> PlantNode<'a> {
         let spec = self.spec;
         let n = spec.subscribers_of(&VEHICLE_STATE);
         self.out.wait_for_subscribers(n, LOCKSTEP_TIMEOUT)?;
-        if let Some((_, ports)) = &self.sensors {
+        if let Some(ports) = &self.sensors {
             ports.wait_for_readers(spec)?;
         }
         if spec.lockstep() {
@@ -178,33 +167,26 @@ impl<'a> PlantNode<'a> {
     /// (their wheel speeds the sensors' reading), the steering-angle sensor's and the IMU's
     /// frames, the IMU last (the gateway's tick ends with it).
     fn publish(&mut self, k: u64) -> Result<(), RuntimeError> {
-        let o = self.plant.outputs(&self.commands);
+        let v = self.vehicle.sense();
+        let o = v.plant;
         self.csv.record(o);
         let mu = self.scenario.friction.nominal_mu(o.state.distance_m);
         let mut s = convert::to_wire(k, &o, mu);
-        self.ecus.set_faults(self.scenario.faults_at(o.state.t_s));
-        let lockstep = self.spec.lockstep();
         s.header.trace.stamp(Stamp::StatePublished, monotonic_ns());
-        let sampled = self.sensors.as_mut().map(|(model, _)| model.sample(&o));
-        let on_bus = sampled.as_ref().filter(|_| self.sensor_ecus.is_some());
-        let omega = wheel_speeds_sent(on_bus, o.state.wheel_speed_radps);
-        let feedback = self
-            .ecus
-            .feedback(o.wheels.motor_torque_nm, omega, o.state.delta_rad);
-        if let (Some(line), Some(f)) = (self.gnss.as_mut(), &sampled) {
+        if let (Some(line), Some(f)) = (self.gnss.as_mut(), &v.reading) {
             let last = self.spec.flow_after(k) == Flow::Done;
             line.send(f.gnss.as_ref(), s.header, last)?; // the GNSS fix, before the IMU's frame
         }
-        for f in feedback.iter().flatten() {
+        for f in v.feedback.iter().flatten() {
             self.feedback.send(s.header, f)?;
         }
-        match (&self.sensors, &sampled, self.sensor_ecus.as_mut()) {
-            (_, Some(f), Some(ecus)) => {
-                for frame in ecus.frames(f, lockstep).iter().flatten() {
+        match (&self.sensors, &v.reading) {
+            _ if self.spec.sensors_over_bus() => {
+                for frame in v.sensor_frames.iter().flatten() {
                     self.feedback.send(s.header, frame)?;
                 }
             }
-            (Some((_, ports)), Some(f), None) => ports.send(s.header, f, lockstep)?,
+            (Some(ports), Some(f)) => ports.send(s.header, f, self.spec.lockstep())?,
             _ => {}
         }
         self.out.send(s)?;
@@ -214,23 +196,16 @@ impl<'a> PlantNode<'a> {
 
     /// Decode the frames as the ECUs would, integrate to tick k + 1, send the checkpoint.
     fn advance(&mut self, k: u64) -> Result<(), RuntimeError> {
-        let (torque_nm, decoded_rad) = self.ecus.receive(&self.frames);
-        let delta_rad = self
-            .plant
-            .steering_target_rad(decoded_rad, self.ecus.steering_is_free());
-        self.commands = Commands {
-            torque_nm,
-            delta_rad,
-        };
-        self.plant
-            .advance(&self.commands, self.steps, self.spec.period_s())
+        self.vehicle
+            .actuate(&self.frames)
             .map_err(|e| RuntimeError::build("plant: its FMU")(std::io::Error::other(e)))?;
+        let (plant, held) = (self.vehicle.model(), *self.vehicle.commands());
         self.save.send(PlantCheckpoint {
-            header: Header::new(k + 1, (self.plant.time_s() * 1e9).round() as u64),
+            header: Header::new(k + 1, (plant.time_s() * 1e9).round() as u64),
             // an FMU has no snapshot (and no restart continues from one)
-            state: self.plant.snapshot().unwrap_or([0.0; SNAPSHOT_LEN]),
-            torque_nm,
-            delta_rad,
+            state: plant.snapshot().unwrap_or([0.0; SNAPSHOT_LEN]),
+            torque_nm: held.torque_nm,
+            delta_rad: held.delta_rad,
         })?;
         Ok(())
     }
@@ -241,7 +216,7 @@ impl<'a> PlantNode<'a> {
         if let Some(e) = &csv.error {
             self.mon.note(e.clone());
         }
-        let c = self.ecus.counters();
+        let c = self.vehicle.ecus().counters();
         let gnss_dropped = self.gnss.as_ref().map_or(0, GnssOut::dropped_bytes);
         self.mon.report(&[
             ("plant_trace_write_failures", csv.failed + csv.dropped),
@@ -262,43 +237,53 @@ fn start_trace(spec: &RunSpec, resumed: bool) -> LogWriter<PlantOutputs> {
         false => Open::Truncate,
     };
     let row = |o: &PlantOutputs, out: &mut String| {
-        out.push_str(&trace::row(o));
+        trace::write_row(o, out);
         out.push('\n');
     };
     LogWriter::start(
         &spec.plant_csv,
         open,
-        Some(trace::HEADER),
+        Some(&trace::header()),
         spec.lockstep(),
         row,
     )
 }
 
-/// The sensors this run simulates, their ports on `node`.
-fn open_sensors(
-    node: &ddev_runtime::IoxNode,
+/// The plant's side of the tick: `plant` behind `ecus`, with the scenario's actuator faults
+/// and, estimating, its sensors (on the bus with `[can] sensors = "bus"`).
+fn vehicle_side(
     spec: &RunSpec,
     scenario: &Scenario,
-) -> Result<SensorsOut, RuntimeError> {
-    let sensors = match spec.estimating() {
-        true => Some((
-            scenario.sensor_model(spec.period_s()),
-            SensorPorts::open(node, spec, SensorPublisher::Plant)?,
-        )),
-        false => None,
-    };
-    let sensor_ecus = match spec.sensors_over_bus() {
+    plant: VehicleModel,
+    ecus: Ecus,
+) -> Result<VehicleSide, RuntimeError> {
+    let side = VehicleSide::new(plant, ecus, &scenario.faults, spec.period_s());
+    if !spec.estimating() {
+        return Ok(side);
+    }
+    let on_bus = match spec.sensors_over_bus() {
         true => Some(SensorEcus::new(
             SensorCodec::ddev().map_err(RuntimeError::build("plant: the DBC"))?,
             spec.period_s(),
         )),
         false => None,
     };
+    let model = scenario.sensor_model(spec.period_s());
+    Ok(side.with_sensors(model, on_bus, spec.lockstep()))
+}
+
+/// The ports of the sensors this run simulates, on `node`: their topics when they are not
+/// on the bus, the GNSS receiver's line when they are.
+fn open_sensors(node: &ddev_runtime::IoxNode, spec: &RunSpec) -> Result<SensorsOut, RuntimeError> {
+    let sensors = match spec.estimating() {
+        true => Some(SensorPorts::open(node, spec, SensorPublisher::Plant)?),
+        false => None,
+    };
     let gnss = match spec.sensors_over_bus() {
         true => Some(GnssOut::open(node, spec)?),
         false => None,
     };
-    Ok((sensors, sensor_ecus, gnss))
+    Ok((sensors, gnss))
 }
 
 /// A restarted plant (realtime) continues from the checkpoint `ddev run` left for it: its

@@ -5,13 +5,13 @@ mod tick;
 
 use ddev_ampc::Ampc;
 use ddev_can::{
-    ActuatorStatus, BridgeConfig, BridgeTx, Ecus, FeedbackMonitor, SensorCodec, SensorEcus,
-    SensorGateway, VehicleCodec,
+    ActuatorStatus, BridgeConfig, BridgeSide, Ecus, SensorCodec, SensorEcus, SensorGateway,
+    VehicleCodec,
 };
 use ddev_estimator::Estimator;
 use ddev_estimator::friction::FrictionEstimator;
 use ddev_gnss::{GnssConfig, GnssLine};
-use ddev_plant::{Commands, Friction, Plant, SensorModel, VehicleModel};
+use ddev_plant::{Commands, Friction, Plant, VehicleModel, VehicleSide};
 use ddev_vehicle::{Path, SensorLink, State, StateSource};
 
 use crate::{
@@ -23,23 +23,22 @@ use crate::{
 #[derive(Debug)]
 pub struct Simulation {
     setup: SimSetup,
-    plant: VehicleModel,
+    /// The plant, its ECUs and sensors: the plant process's half of the bus.
+    vehicle: VehicleSide,
     /// The road as the scenario describes it (the μ the controllers are told).
     road: Friction,
     controllers: ControlStack,
-    bus_tx: BridgeTx,
-    ecus: Ecus,
-    feedback: FeedbackMonitor,
+    /// The CAN bridge: the bridge process's half of the bus.
+    bridge: BridgeSide,
+    /// The bridge's view of the actuators after the last tick.
     actuators: ActuatorStatus,
-    steps_per_tick: usize,
     tick: u64,
-    commands: Commands,
-    estimation: Option<(SensorModel, Estimator)>,
+    estimator: Option<Estimator>,
     /// The road-friction filter (mismatch `estimate_mu`).
     friction: Option<FrictionEstimator>,
-    /// Sensor link `bus`: the sensors' side of the bus and the bridge's gateway (the DBC),
-    /// and the GNSS over its serial line (NMEA).
-    sensor_bus: Option<(SensorEcus, SensorGateway, GnssLine)>,
+    /// Sensor link `bus`: the bridge's gateway (the DBC), and the GNSS over its serial line
+    /// (NMEA).
+    sensor_bus: Option<(SensorGateway, GnssLine)>,
     truth: TruePathError,
     /// What the controllers read at the last tick.
     controller_input: (State, ActuatorView),
@@ -108,12 +107,8 @@ impl Simulation {
         if !(0.001..=0.1).contains(&p) || (steps * dt - p).abs() > 1e-9 {
             return Err(SimError::Period(p));
         }
-        let estimation = (setup.state_source == StateSource::Estimator).then(|| {
-            (
-                setup.scenario.sensor_model(p),
-                Estimator::new(&setup.params, setup.estimator, p),
-            )
-        });
+        let estimator = (setup.state_source == StateSource::Estimator)
+            .then(|| Estimator::new(&setup.params, setup.estimator, p));
         let friction = setup.mismatch.estimate_mu.then(|| {
             let road_mu = setup.scenario.friction.nominal_mu(0.0);
             FrictionEstimator::new(
@@ -124,37 +119,40 @@ impl Simulation {
         });
         let controllers = ControlStack::for_setup(&setup, path.clone())?;
         let codec = VehicleCodec::ddev()?;
-        let bus_tx = BridgeTx::new(
-            BridgeConfig::new(&setup.params, &setup.bridge, p),
-            codec.clone(),
-        );
         let ecus = Ecus::new(codec.clone(), setup.bridge.ecu_timeout_ticks);
-        let sensor_bus = match (&estimation, setup.sensor_link) {
-            (Some(_), SensorLink::Bus) => Some((
-                SensorEcus::new(SensorCodec::ddev()?, p),
-                SensorGateway::new(
-                    codec.clone(),
-                    SensorCodec::ddev()?,
-                    setup.bridge.feedback_timeout_ticks,
-                ),
-                GnssLine::new(&GnssConfig::default()),
-            )),
-            _ => None,
-        };
-        let feedback = FeedbackMonitor::new(codec, setup.bridge.feedback_timeout_ticks);
+        let mut vehicle = VehicleSide::new(plant, ecus, &setup.scenario.faults, p);
+        let mut sensor_bus = None;
+        if estimator.is_some() {
+            let on_bus = match setup.sensor_link {
+                SensorLink::Bus => {
+                    sensor_bus = Some((
+                        SensorGateway::new(
+                            codec.clone(),
+                            SensorCodec::ddev()?,
+                            setup.bridge.feedback_timeout_ticks,
+                        ),
+                        GnssLine::new(&GnssConfig::default()),
+                    ));
+                    Some(SensorEcus::new(SensorCodec::ddev()?, p))
+                }
+                _ => None,
+            };
+            vehicle = vehicle.with_sensors(setup.scenario.sensor_model(p), on_bus, true);
+        }
+        let bridge = BridgeSide::new(
+            BridgeConfig::new(&setup.params, &setup.bridge, p),
+            codec,
+            setup.bridge.feedback_timeout_ticks,
+        );
         Ok(Self {
             road: setup.scenario.friction.clone(),
             setup,
-            plant,
+            vehicle,
             controllers,
-            bus_tx,
-            ecus,
-            feedback,
+            bridge,
             actuators: ActuatorStatus::default(),
-            steps_per_tick: steps as usize,
             tick: 0,
-            commands: Commands::default(),
-            estimation,
+            estimator,
             friction,
             sensor_bus,
             truth: TruePathError::new(path),
@@ -180,17 +178,17 @@ impl Simulation {
     /// The commands the plant holds until the next tick (what the ECUs decoded at the last
     /// tick; the steering's target).
     pub fn commands(&self) -> &Commands {
-        &self.commands
+        self.vehicle.commands()
     }
 
     /// The estimator, when it is the state source.
     pub fn estimator(&self) -> Option<&Estimator> {
-        self.estimation.as_ref().map(|(_, e)| e)
+        self.estimator.as_ref()
     }
 
     /// Simulated time, s.
     pub fn time_s(&self) -> f64 {
-        self.plant.time_s()
+        self.vehicle.model().time_s()
     }
 
     /// Number of ticks in the scenario's duration.

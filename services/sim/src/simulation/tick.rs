@@ -1,11 +1,13 @@
 //! One control tick of the [`Simulation`], in the order the processes of a multi-process run
-//! act: the plant's outputs, the sensors and the ECUs' feedback; the state the controllers
-//! read; the controllers; the CAN bridge and the ECUs; the plant's integration to the next
-//! tick. Nothing here allocates but the message of an external plant that failed.
+//! act: the vehicle's side (`VehicleSide::sense`: the plant's outputs, the sensors and the
+//! ECUs' feedback); the state the controllers read; the controllers; the CAN bridge's side
+//! (`BridgeSide::tick`); the vehicle's side again (`VehicleSide::actuate`: the ECUs decode,
+//! the plant integrates to the next tick). The plant and bridge nodes step the same two
+//! pieces. Nothing here allocates but the message of an external plant that failed.
 
-use ddev_can::{BridgeCommand, BridgeOutput, FeedbackFrames, wheel_mask, wheel_speeds_sent};
+use ddev_can::{BridgeCommand, BridgeOutput, FeedbackFrames, wheel_mask};
 use ddev_estimator::friction::FrictionEstimate;
-use ddev_plant::{Commands, PlantOutputs};
+use ddev_plant::VehicleTick;
 use ddev_vehicle::{SensorFrame, State};
 
 use super::Simulation;
@@ -15,10 +17,9 @@ impl Simulation {
     /// One control tick: compute the commands from the current state, then advance the plant
     /// to the next tick. Returns the row of this tick.
     pub fn step(&mut self) -> SimRow {
-        let o = self.plant.outputs(&self.commands);
-        self.ecus
-            .set_faults(self.setup.scenario.faults_at(o.state.t_s));
-        let (sampled, feedback) = self.sense(&o);
+        let v = self.vehicle.sense();
+        let o = v.plant;
+        let sampled = self.sense(&v);
         let mut mu = self
             .setup
             .mismatch
@@ -39,7 +40,7 @@ impl Simulation {
             allocation: alloc,
         } = self.controllers.step(&s, mu, view);
         let available_mask = wheel_mask(&self.actuators.available);
-        let sent = self.actuate(&feedback, alloc.torque_nm, ampc.delta_rad);
+        let sent = self.actuate(&v.feedback, alloc.torque_nm, ampc.delta_rad);
         let nearest = self.controllers.ampc().path().at(ampc.s_m);
         let lateral_error_m = match estimate {
             Some(_) => self.truth.lateral_error_m(o.state.x_m, o.state.y_m),
@@ -62,32 +63,22 @@ impl Simulation {
             mu_used: mu,
             friction,
         };
-        self.advance_plant();
         self.tick += 1;
         row
     }
 
-    /// The sensors' reading of `o` (state source `estimator`) and the ECUs' feedback frames
-    /// of this tick; with the sensors over the bus, the reading as the bridge's gateway
-    /// decodes it and the GNSS fix as its serial line carries it.
-    fn sense(&mut self, o: &PlantOutputs) -> (Option<SensorFrame>, FeedbackFrames) {
-        let mut sampled = self
-            .estimation
-            .as_mut()
-            .map(|(sensors, _)| sensors.sample(o));
-        // over the bus the inverters send the wheel-speed sensors' reading (else the truth)
-        let on_bus = sampled.as_ref().filter(|_| self.sensor_bus.is_some());
-        let omega = wheel_speeds_sent(on_bus, o.state.wheel_speed_radps);
-        let feedback = self
-            .ecus
-            .feedback(o.wheels.motor_torque_nm, omega, o.state.delta_rad);
-        if let (Some(f), Some((sensors, gateway, gnss))) = (&mut sampled, &mut self.sensor_bus) {
+    /// The sensors' reading of the vehicle's tick `v` (state source `estimator`); with the
+    /// sensors over the bus, the reading as the bridge's gateway decodes it and the GNSS fix
+    /// as its serial line carries it.
+    fn sense(&mut self, v: &VehicleTick) -> Option<SensorFrame> {
+        let mut sampled = v.reading;
+        if let (Some(f), Some((gateway, gnss))) = (&mut sampled, &mut self.sensor_bus) {
             // the plant's header of the tick: the GNSS line's lockstep marker
             let ns = ddev_can::sensors::header_time_ns(f.t_s);
-            *f = ddev_can::sensors::over_the_bus(sensors, gateway, f, &feedback, true);
+            *f = ddev_can::sensors::over_the_bus(gateway, f, &v.feedback, &v.sensor_frames);
             f.gnss = gnss.carry(f.gnss.as_ref(), self.tick, ns);
         }
-        (sampled, feedback)
+        sampled
     }
 
     /// The estimator's state from the sensors' reading (None: the state source is the
@@ -96,7 +87,7 @@ impl Simulation {
         let mismatch = self.setup.mismatch;
         let friction = &self.road;
         let felt = self.friction.as_ref();
-        self.estimation.as_mut().map(|(_, estimator)| {
+        self.estimator.as_mut().map(|estimator| {
             let mut frame = sampled.unwrap_or_default();
             // the inverters' feedback of tick k − 1 (none before the first)
             frame.torque_nm = (self.tick > 0).then_some(self.actuators.torque_actual_nm);
@@ -124,41 +115,25 @@ impl Simulation {
     }
 
     /// The bridge takes this tick's feedback, then the commands (its safety rules, the DBC);
-    /// the ECUs decode the frames into what the plant holds until the next tick.
+    /// the ECUs decode the frames into what the plant holds until the next tick, and the
+    /// plant is integrated to it. An external plant's failure ends the run.
     fn actuate(
         &mut self,
         feedback: &FeedbackFrames,
         torque_nm: [f64; 4],
         delta_rad: f64,
     ) -> BridgeOutput {
-        self.actuators = self.feedback.receive(feedback.iter().flatten());
-        self.bus_tx.follow_feedback(&self.actuators);
         let cmd = BridgeCommand {
             seq: self.tick + 1,
             torque_nm,
             delta_rad,
         };
-        let (sent, frames) = self.bus_tx.send(Some(&cmd), self.actuators.available);
-        let (torque_nm, delta_rad) = self.ecus.receive(&frames);
-        self.commands = Commands {
-            torque_nm,
-            delta_rad: self
-                .plant
-                .steering_target_rad(delta_rad, self.ecus.steering_is_free()),
-        };
-        sent
-    }
-
-    /// Integrate the plant to the next tick with the commands held; an external plant's
-    /// failure ends the run.
-    fn advance_plant(&mut self) {
-        if let Err(e) = self.plant.advance(
-            &self.commands,
-            self.steps_per_tick,
-            self.setup.control_period_s,
-        ) {
+        let tick = self.bridge.tick(feedback.iter().flatten(), Some(&cmd));
+        self.actuators = tick.status;
+        if let Err(e) = self.vehicle.actuate(&tick.frames) {
             let t_s = self.tick as f64 * self.setup.control_period_s;
             self.failure = Some(format!("plant at t = {t_s:.2} s: {e}"));
         }
+        tick.out
     }
 }
