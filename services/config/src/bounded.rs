@@ -26,16 +26,11 @@ pub enum ReadError {
 
 /// Open `path` for reading: without blocking on a FIFO, and only if it is a regular file.
 pub fn open(path: &Path) -> Result<File, ReadError> {
-    use std::os::unix::fs::OpenOptionsExt;
     let io = |cause| ReadError::Io {
         file: path.to_path_buf(),
         cause,
     };
-    let file = std::fs::OpenOptions::new()
-        .read(true)
-        .custom_flags(libc::O_NONBLOCK)
-        .open(path)
-        .map_err(io)?;
+    let file = read_options().open(path).map_err(io)?;
     let kind = file.metadata().map_err(io)?.file_type();
     if kind.is_file() {
         return Ok(file);
@@ -46,17 +41,37 @@ pub fn open(path: &Path) -> Result<File, ReadError> {
     })
 }
 
+/// Options to open for reading that do not wait for a writer on a FIFO. Windows (where the
+/// FMU's library reads its resources) has no FIFO in the file system, so a plain open is as
+/// safe there.
+fn read_options() -> std::fs::OpenOptions {
+    let mut options = std::fs::OpenOptions::new();
+    options.read(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.custom_flags(libc::O_NONBLOCK);
+    }
+    options
+}
+
 /// What a file that is not a regular one is, in words.
 pub(crate) fn kind_of(kind: std::fs::FileType) -> &'static str {
-    use std::os::unix::fs::FileTypeExt;
-    match () {
-        _ if kind.is_dir() => "a folder",
-        _ if kind.is_char_device() => "a character device",
-        _ if kind.is_block_device() => "a block device",
-        _ if kind.is_fifo() => "a FIFO",
-        _ if kind.is_socket() => "a socket",
-        _ => "not a file",
+    if kind.is_dir() {
+        return "a folder";
     }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        match () {
+            _ if kind.is_char_device() => return "a character device",
+            _ if kind.is_block_device() => return "a block device",
+            _ if kind.is_fifo() => return "a FIFO",
+            _ if kind.is_socket() => return "a socket",
+            _ => {}
+        }
+    }
+    "not a file"
 }
 
 /// The whole of `path`, at most `limit` bytes (a larger file is refused, not cut).

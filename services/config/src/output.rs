@@ -20,20 +20,9 @@ pub enum Open {
 /// Open `path` for writing (created with `mode`, less the umask, if missing): never blocking
 /// in `open`, and only a regular file.
 pub fn create_with_mode(path: &Path, open: Open, mode: u32) -> std::io::Result<File> {
-    use std::os::unix::fs::OpenOptionsExt;
-    use std::os::unix::io::AsRawFd;
-    let opened = std::fs::OpenOptions::new()
-        .write(true)
-        .create(true)
-        .append(open == Open::Append)
-        // a FIFO is not emptied: the check below refuses it first
-        .custom_flags(libc::O_NONBLOCK)
-        .mode(mode)
-        .open(path);
-    let file = match opened {
+    let file = match write_options(open, mode).open(path) {
         Ok(f) => f,
-        // a FIFO no one reads: opening it without blocking fails with ENXIO
-        Err(e) if e.raw_os_error() == Some(libc::ENXIO) => {
+        Err(e) if no_reader(&e) => {
             let kind = std::fs::metadata(path).map(|m| crate::bounded::kind_of(m.file_type()));
             return Err(std::io::Error::other(format!(
                 "not a regular file ({}): not written",
@@ -52,16 +41,58 @@ pub fn create_with_mode(path: &Path, open: Open, mode: u32) -> std::io::Result<F
     if open == Open::Truncate {
         file.set_len(0)?;
     }
-    // writes block as on any file from here on (a regular file never waits for a reader)
-    // SAFETY: fcntl(2) on a descriptor this function owns.
+    blocking(&file);
+    Ok(file)
+}
+
+/// Options to open for writing that never wait in `open`: on Unix without blocking, created
+/// with `mode`. Windows (the FMU's library for it) has no FIFO in the file system and no
+/// mode bits, so plain options are as safe there.
+fn write_options(open: Open, mode: u32) -> std::fs::OpenOptions {
+    let mut options = std::fs::OpenOptions::new();
+    options
+        .write(true)
+        .create(true)
+        .append(open == Open::Append);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        // a FIFO is not emptied: the caller's check refuses it first
+        options.custom_flags(libc::O_NONBLOCK).mode(mode);
+    }
+    #[cfg(not(unix))]
+    let _ = mode;
+    options
+}
+
+/// Whether opening failed because the file is a FIFO no one reads (ENXIO without blocking).
+#[cfg(unix)]
+fn no_reader(e: &std::io::Error) -> bool {
+    e.raw_os_error() == Some(libc::ENXIO)
+}
+
+/// Windows has no FIFO in the file system to fail on.
+#[cfg(not(unix))]
+fn no_reader(_: &std::io::Error) -> bool {
+    false
+}
+
+/// Writes block as on any file from here on (a regular file never waits for a reader).
+#[cfg(unix)]
+fn blocking(file: &File) {
+    use std::os::unix::io::AsRawFd;
+    // SAFETY: fcntl(2) on a descriptor the caller owns.
     unsafe {
         let flags = libc::fcntl(file.as_raw_fd(), libc::F_GETFL);
         if flags >= 0 {
             libc::fcntl(file.as_raw_fd(), libc::F_SETFL, flags & !libc::O_NONBLOCK);
         }
     }
-    Ok(file)
 }
+
+/// Windows opened the file blocking already.
+#[cfg(not(unix))]
+fn blocking(_: &File) {}
 
 /// [`create_with_mode`] with mode 0666 less the umask.
 pub fn create(path: &Path, open: Open) -> std::io::Result<File> {

@@ -3,6 +3,10 @@
 
 fn main() {
     println!("cargo:rerun-if-changed=src/logger.c");
+    // only the host side, which is Unix only, calls the shim (a Windows build is the FMU's DLL)
+    if std::env::var_os("CARGO_CFG_UNIX").is_none() {
+        return;
+    }
     cc::Build::new()
         .file("src/logger.c")
         .warnings(true)

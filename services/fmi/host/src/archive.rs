@@ -2,9 +2,12 @@
 //! `modelDescription.xml` read (FMI 2.0, co-simulation) into the variables by name.
 
 use std::collections::HashMap;
+#[cfg(unix)]
 use std::io::Read;
+#[cfg(unix)]
 use std::path::{Path, PathBuf};
 
+#[cfg(unix)]
 use super::HostError;
 
 /// One `ScalarVariable`.
@@ -24,13 +27,15 @@ pub struct Description {
     pub variables: HashMap<String, Variable>,
 }
 
-/// The unpacked archive; removed when dropped.
+/// The unpacked archive; removed when dropped (the host side only, Unix only as it is).
+#[cfg(unix)]
 #[derive(Debug)]
 pub struct Unpacked {
     pub dir: PathBuf,
     pub description: Description,
 }
 
+#[cfg(unix)]
 impl Drop for Unpacked {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.dir);
@@ -38,10 +43,13 @@ impl Drop for Unpacked {
 }
 
 /// Largest size of one archive entry, and of all (a zip bomb is refused, not unpacked).
+#[cfg(unix)]
 const MAX_ENTRY_BYTES: u64 = 1 << 30;
+#[cfg(unix)]
 const MAX_TOTAL_BYTES: u64 = 4 << 30;
 
 /// Unpack `fmu` into a fresh folder under the temporary directory and read its description.
+#[cfg(unix)]
 pub fn unpack(fmu: &Path) -> Result<Unpacked, HostError> {
     let bad = |why: String| HostError::Archive {
         fmu: fmu.to_path_buf(),

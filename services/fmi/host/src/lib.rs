@@ -11,10 +11,15 @@
 //! - [`FmuPlant`]: the FMU stepped as an [`ExternalPlant`](ddev_plant::ExternalPlant).
 //!
 //! This crate links no controller: the plant process depends on it, never on the export.
+//! Loading a library is Linux's `dlopen`, so `library`, [`FmuPlant`] and [`vehicle_model`] are
+//! Unix only; the rest (the archive, the tables, the C types) also builds for Windows, where
+//! the export side compiles into the FMU's DLL.
 
 mod archive;
 pub mod fmi2;
+#[cfg(unix)]
 mod fmu_plant;
+#[cfg(unix)]
 mod library;
 pub mod plant;
 pub mod table;
@@ -22,6 +27,7 @@ pub mod table;
 use std::path::PathBuf;
 
 pub use archive::{Description, Variable, parse};
+#[cfg(unix)]
 pub use fmu_plant::FmuPlant;
 
 /// Why a vehicle FMU cannot be used (one line each).
@@ -44,6 +50,7 @@ pub enum HostError {
 }
 
 /// The vehicle model a scenario names: its `[plant] fmu`, or our two-track plant.
+#[cfg(unix)]
 pub fn vehicle_model(
     params: &ddev_vehicle::VehicleParams,
     scenario: &ddev_plant::Scenario,

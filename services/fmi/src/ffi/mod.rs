@@ -158,7 +158,15 @@ pub fn resource_dir(uri: &str) -> Result<PathBuf, FmuError> {
         }
     }
     let s = String::from_utf8(bytes).map_err(|_| bad())?;
-    Ok(PathBuf::from(s))
+    Ok(PathBuf::from(native_path(&s, cfg!(windows))))
+}
+
+/// A URI's path as a path of this system: on Windows a drive letter follows the root slash
+/// (`file:///C:/Models/x` is `C:/Models/x`, RFC 8089), and `/C:/Models/x` would name no folder.
+fn native_path(path: &str, windows: bool) -> &str {
+    let b = path.as_bytes();
+    let drive = b.len() >= 3 && b[0] == b'/' && b[1].is_ascii_alphabetic() && b[2] == b':';
+    if windows && drive { &path[1..] } else { path }
 }
 
 /// The instance of the model whose GUID is `guid` (None: no model of this binary).
@@ -377,6 +385,10 @@ mod tests {
                 "{uri}"
             );
         }
+        // a Windows master's folder: the drive letter after the root slash
+        assert_eq!(native_path("/C:/Models/x", true), "C:/Models/x");
+        assert_eq!(native_path("/C:/Models/x", false), "/C:/Models/x");
+        assert_eq!(native_path("/tmp/x", true), "/tmp/x");
         for bad in [
             "",
             "/tmp/x",
