@@ -1,5 +1,6 @@
-//! The `.fmu` archive (a zip): `modelDescription.xml`, `binaries/<platform>/ddev_fmu.so`
-//! and the configuration files under `resources/`.
+//! The `.fmu` archive (a zip): `modelDescription.xml`, `binaries/linux64/ddev_fmu.so`,
+//! `binaries/win64/ddev_fmu.dll` when the Windows library was built, and the configuration
+//! files under `resources/`.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -15,6 +16,8 @@ pub enum PackageError {
          `cargo build --profile fmu -p ddev-fmu`, or name it with --library"
     )]
     NoLibrary { looked: String },
+    #[error("{0}: the Windows library named with --windows-library does not exist")]
+    NoWindowsLibrary(PathBuf),
     #[error("FMI 2.0 names binaries for x86_64 Linux (linux64) here; this is {0}")]
     Platform(&'static str),
     #[error("{path}: {cause}")]
@@ -32,6 +35,25 @@ pub enum PackageError {
 /// The library's file name (`libddev_fmu.so`, as cargo builds it).
 pub fn library_file_name() -> String {
     format!("lib{MODEL_IDENTIFIER}.so")
+}
+
+/// The Rust target the Windows DLL is cross-compiled for (mingw-w64: no MSVC needed).
+pub const WINDOWS_TARGET: &str = "x86_64-pc-windows-gnu";
+
+/// The command that builds the Windows DLL where [`find_windows_library`] looks.
+pub const WINDOWS_BUILD: &str =
+    "cargo build --profile fmu -p ddev-fmu --target x86_64-pc-windows-gnu";
+
+/// The Windows library's file name (`ddev_fmu.dll`: Windows names a DLL without `lib`).
+pub fn windows_library_file_name() -> String {
+    format!("{MODEL_IDENTIFIER}.dll")
+}
+
+/// The libraries of one archive: the Linux one always, the Windows one when it was built.
+#[derive(Debug, Clone, Copy)]
+pub struct Binaries<'a> {
+    pub linux64: &'a Path,
+    pub win64: Option<&'a Path>,
 }
 
 /// The FMI 2.0 platform folder of this machine.
@@ -65,12 +87,32 @@ pub fn find_library(explicit: Option<&Path>, exe_dir: &Path) -> Result<PathBuf, 
         })
 }
 
+/// `explicit` (which must exist), or the DLL [`WINDOWS_BUILD`] writes beside the running
+/// `ddev`'s build, `target/x86_64-pc-windows-gnu/fmu/` (None when it was not built).
+pub fn find_windows_library(
+    explicit: Option<&Path>,
+    exe_dir: &Path,
+) -> Result<Option<PathBuf>, PackageError> {
+    match explicit {
+        Some(p) if p.is_file() => Ok(Some(p.to_path_buf())),
+        Some(p) => Err(PackageError::NoWindowsLibrary(p.to_path_buf())),
+        None => Ok(Some(
+            exe_dir
+                .join("..")
+                .join(WINDOWS_TARGET)
+                .join("fmu")
+                .join(windows_library_file_name()),
+        )
+        .filter(|p| p.is_file())),
+    }
+}
+
 /// Write the archive to `out` (through a temporary file beside it: an interrupted export
 /// leaves no half-written `.fmu`).
 pub fn write_fmu(
     out: &Path,
     model_description: &str,
-    library: &Path,
+    binaries: Binaries,
     resources: &[(&str, &str)],
 ) -> Result<(), PackageError> {
     let io = |path: &Path| {
@@ -81,8 +123,17 @@ pub fn write_fmu(
         path: out.to_path_buf(),
         cause,
     };
-    let binary = std::fs::read(library).map_err(io(library))?;
     let platform = platform_dir()?;
+    let mut libraries = vec![(
+        format!("binaries/{platform}/{MODEL_IDENTIFIER}.so"),
+        std::fs::read(binaries.linux64).map_err(io(binaries.linux64))?,
+    )];
+    if let Some(dll) = binaries.win64 {
+        libraries.push((
+            format!("binaries/win64/{}", windows_library_file_name()),
+            std::fs::read(dll).map_err(io(dll))?,
+        ));
+    }
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
     }
@@ -97,11 +148,9 @@ pub fn write_fmu(
         z.write_all(bytes).map_err(io(out))
     };
     add("modelDescription.xml", model_description.as_bytes(), 0o644)?;
-    add(
-        &format!("binaries/{platform}/{MODEL_IDENTIFIER}.so"),
-        &binary,
-        0o755,
-    )?;
+    for (name, bytes) in &libraries {
+        add(name, bytes, 0o755)?;
+    }
     for (name, text) in resources {
         add(&format!("resources/{name}"), text.as_bytes(), 0o644)?;
     }

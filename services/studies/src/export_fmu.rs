@@ -1,15 +1,15 @@
 //! `ddev export-fmu`: the controller stack as an FMI 2.0 co-simulation FMU, with
-//! the configuration files it was exported with under `resources/`.
+//! the configuration files it was exported with under `resources/` and its library for
+//! Linux (and Windows, when that was built: [`crate::fmu_library`]).
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use ddev_allocator::AllocatorConfig;
 use ddev_ampc::MpcConfig;
 use ddev_dyc::DycConfig;
 use ddev_fmi::controller::{self, Io, RESOURCE_FILES, VARS};
 use ddev_fmi::description::{Export, model_description};
-use ddev_fmi::package::{find_library, write_fmu};
+use ddev_fmi::package::{Binaries, write_fmu};
 use ddev_fmi::plant;
 use ddev_fmi::table::{Causality, Var};
 use ddev_plant::Scenario;
@@ -18,6 +18,8 @@ use ddev_vehicle::config::{Validate, embedded};
 use serde::de::DeserializeOwned;
 
 use ddev_variant::Controller;
+
+use crate::fmu_library::{Libraries, libraries as libraries_of};
 
 #[derive(Clone)]
 pub struct ExportFmuOptions {
@@ -37,8 +39,11 @@ pub struct ExportFmuOptions {
     /// Vehicle parameter file (default: the paper's vehicle, configs/vehicle/paper.toml).
     pub vehicle: Option<PathBuf>,
     /// The FMU's shared library (default: libddev_fmu.so from `cargo build --profile fmu -p
-    /// ddev-fmu`, found beside this executable).
+    /// ddev-fmu`, found beside this executable, and built first if it is missing there).
     pub library: Option<PathBuf>,
+    /// The FMU's Windows DLL (default: ddev_fmu.dll from `cargo build --profile fmu -p
+    /// ddev-fmu --target x86_64-pc-windows-gnu`, when it was built).
+    pub windows_library: Option<PathBuf>,
     /// Export our two-track plant (the scenario's initial state and road) instead of the
     /// controller stack.
     pub plant: bool,
@@ -61,16 +66,27 @@ fn checked<T: DeserializeOwned + Validate>(
     Ok((value, text))
 }
 
-/// The shared library to package.
-fn library(a: &ExportFmuOptions) -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe().context("where is this executable")?;
-    Ok(find_library(
-        a.library.as_deref(),
-        exe.parent().unwrap_or(Path::new(".")),
-    )?)
+/// The shared libraries to package.
+fn libraries(a: &ExportFmuOptions) -> anyhow::Result<Libraries> {
+    libraries_of(a.library.as_deref(), a.windows_library.as_deref())
 }
 
-fn print_done<Io>(out: &Path, what: &str, vars: &[Var<Io>], step_s: f64, lib: &Path, res: &[&str]) {
+/// The archive's binaries: the libraries as found.
+fn binaries(libs: &Libraries) -> Binaries<'_> {
+    Binaries {
+        linux64: &libs.linux64,
+        win64: libs.win64.as_deref(),
+    }
+}
+
+fn print_done<Io>(
+    out: &Path,
+    what: &str,
+    vars: &[Var<Io>],
+    step_s: f64,
+    libs: &Libraries,
+    res: &[&str],
+) {
     let count = |c| vars.iter().filter(|v| v.causality == c).count();
     ddev_runtime::outln!(
         "ddev export-fmu: {} (FMI 2.0 co-simulation, {what}, {} ms step, {} inputs, {} \
@@ -81,7 +97,7 @@ fn print_done<Io>(out: &Path, what: &str, vars: &[Var<Io>], step_s: f64, lib: &P
         count(Causality::Output),
         count(Causality::Parameter),
     );
-    ddev_runtime::outln!("  library   {}", lib.display());
+    crate::fmu_library::print(libs);
     ddev_runtime::outln!("  resources {}", res.join(", "));
 }
 
@@ -95,8 +111,7 @@ pub fn run(a: &ExportFmuOptions) -> anyhow::Result<()> {
     let (_, alloc) = checked::<AllocatorConfig>(a.allocator_config.as_ref(), embedded::ALLOCATOR)?;
     let (scenario, scenario_text) =
         checked::<Scenario>(a.scenario.as_ref(), embedded::SCENARIO_DLC_72)?;
-    let exe = std::env::current_exe().context("where is this executable")?;
-    let library = find_library(a.library.as_deref(), exe.parent().unwrap_or(Path::new(".")))?;
+    let libs = libraries(a)?;
     let mut io = Io::default();
     io.params.dyc_enabled = a.dyc;
     let label = ddev_variant::Variant {
@@ -127,8 +142,8 @@ pub fn run(a: &ExportFmuOptions) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| "ddev_controller.fmu".into());
     let xml = model_description::<controller::Controller>(&export);
-    write_fmu(&out, &xml, &library, &resources)?;
-    print_done(&out, &label, VARS, export.step_s, &library, &RESOURCE_FILES);
+    write_fmu(&out, &xml, binaries(&libs), &resources)?;
+    print_done(&out, &label, VARS, export.step_s, &libs, &RESOURCE_FILES);
     Ok(())
 }
 
@@ -137,7 +152,7 @@ fn run_plant(a: &ExportFmuOptions) -> anyhow::Result<()> {
     let (_, vehicle) = checked::<VehicleParams>(a.vehicle.as_ref(), embedded::VEHICLE_PAPER)?;
     let (scenario, scenario_text) =
         checked::<Scenario>(a.scenario.as_ref(), embedded::SCENARIO_DLC_72)?;
-    let library = library(a)?;
+    let libs = libraries(a)?;
     let export = Export {
         model_name: "ddev_plant".into(),
         description: format!(
@@ -156,13 +171,13 @@ fn run_plant(a: &ExportFmuOptions) -> anyhow::Result<()> {
         .collect();
     let out = a.out.clone().unwrap_or_else(|| "ddev_plant.fmu".into());
     let xml = model_description::<plant::PlantModel>(&export);
-    write_fmu(&out, &xml, &library, &resources)?;
+    write_fmu(&out, &xml, binaries(&libs), &resources)?;
     print_done(
         &out,
         "two-track plant",
         plant::VARS,
         export.step_s,
-        &library,
+        &libs,
         &plant::RESOURCE_FILES,
     );
     Ok(())

@@ -7,6 +7,7 @@
 pub mod compare;
 pub mod explain;
 pub mod export_fmu;
+mod fmu_library;
 pub mod limits;
 pub mod open_loop;
 pub mod shard;

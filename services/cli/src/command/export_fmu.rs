@@ -11,10 +11,16 @@ pub struct Args {
     pub scenario: Option<PathBuf>,
     #[command(flatten)]
     pub stack: crate::command::variant_args::ControllerArgs,
-    /// The FMU's shared library (default: libddev_fmu.so from `cargo build --profile fmu -p
-    /// ddev-fmu`, found beside this executable).
-    #[arg(long)]
+    /// The FMU's Linux library (default: libddev_fmu.so of `cargo build --profile fmu -p
+    /// ddev-fmu` beside this executable; when it is missing there and this ddev runs from the
+    /// source tree's build, export-fmu runs that build first).
+    #[arg(long, value_name = "SO")]
     pub library: Option<PathBuf>,
+    /// The FMU's Windows DLL, packed as binaries/win64 (default: ddev_fmu.dll of `cargo build
+    /// --profile fmu -p ddev-fmu --target x86_64-pc-windows-gnu` beside this executable's build,
+    /// when it was built; without one the FMU is for Linux only, and export-fmu says so).
+    #[arg(long, value_name = "DLL")]
+    pub windows_library: Option<PathBuf>,
     /// Export our two-track plant (the scenario's initial state and road) instead of the
     /// controller stack.
     #[arg(long)]
@@ -35,6 +41,7 @@ impl Args {
             allocator_config: self.stack.allocator_config.clone(),
             vehicle: self.stack.vehicle.clone(),
             library: self.library.clone(),
+            windows_library: self.windows_library.clone(),
             plant: self.plant,
             out: self.out.clone(),
         }

@@ -9,6 +9,8 @@ use std::process::{Command, Output};
 use ddev_runtime::{EventKind, IoxNode, RunSpec, Topology};
 use ddev_vehicle::config::load_toml;
 
+pub mod fmu_inputs;
+
 pub fn root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
 }
