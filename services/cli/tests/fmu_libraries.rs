@@ -136,7 +136,7 @@ fn entries(fmu: &Path) -> HashMap<String, Vec<u8>> {
             let mut f = z.by_index(i).unwrap();
             let mut bytes = Vec::new();
             f.read_to_end(&mut bytes).unwrap();
-            (f.name().to_string(), bytes)
+            (f.name().unwrap().to_string(), bytes)
         })
         .collect()
 }

@@ -61,7 +61,7 @@ fn build_linux(tree: &SourceTree) -> anyhow::Result<()> {
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     ddev_runtime::errln!(
         "ddev export-fmu: the FMU's library is not built yet; building it once ({LINUX_BUILD}, \
-         about 4 min on 2 cores)"
+         a few minutes)"
     );
     let status = Command::new(&cargo)
         .args([
