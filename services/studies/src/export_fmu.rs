@@ -19,7 +19,7 @@ use serde::de::DeserializeOwned;
 
 use ddev_variant::Controller;
 
-use crate::fmu_library::{Libraries, libraries as libraries_of};
+use crate::fmu_library::Libraries;
 
 #[derive(Clone)]
 pub struct ExportFmuOptions {
@@ -68,7 +68,7 @@ fn checked<T: DeserializeOwned + Validate>(
 
 /// The shared libraries to package.
 fn libraries(a: &ExportFmuOptions) -> anyhow::Result<Libraries> {
-    libraries_of(a.library.as_deref(), a.windows_library.as_deref())
+    crate::fmu_library::libraries(a.library.as_deref(), a.windows_library.as_deref())
 }
 
 /// The archive's binaries: the libraries as found.
