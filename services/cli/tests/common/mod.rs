@@ -10,6 +10,8 @@ use ddev_runtime::{EventKind, IoxNode};
 use ddev_stack::{RunSpec, Topology};
 use ddev_vehicle::config::load_toml;
 
+pub mod fmu_inputs;
+
 pub fn root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
 }
