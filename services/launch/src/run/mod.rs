@@ -152,10 +152,12 @@ fn run_in(args: &RunOptions, dir: &Path, prefix: &str, iceoryx2_root: &Path) -> 
         return Err(e);
     }
     ddev_runtime::errln!(
-        "ddev run: {} nodes up (prefix {}); to look inside: cd {} && iox2 node list (or: iox2 service list)",
+        "ddev run: {} nodes up (prefix {}); to look inside: ddev monitor --out {dir}, ddev echo \
+         ddev/plant/vehicle_state --out {dir} (and with iceoryx2's iox2, if installed: cd {dir} \
+         && iox2 service list)",
         run.spec.topology.nodes.len(),
         run.spec.prefix,
-        dir.display()
+        dir = dir.display()
     );
     let progress = progress_bar(&run.spec);
     let signals = std::mem::take(&mut run.signals);
