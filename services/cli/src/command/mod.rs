@@ -1,6 +1,7 @@
 //! One file per verb: its command line (clap), turned into the library's plain options,
 //! the call, and what is printed.
 
+pub mod bench;
 pub mod clean;
 pub mod compare;
 pub mod explain;

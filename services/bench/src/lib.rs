@@ -19,7 +19,7 @@ mod hop_sub;
 mod report;
 mod transport;
 
-pub use hop::HopSubArgs;
+pub use hop::{HopOptions, HopSubscriber};
 pub use hop_sub::subscriber as hop_subscriber;
 
 use std::path::PathBuf;
@@ -36,17 +36,14 @@ const TRANSPORTS: [(&str, &str); 4] = [
     ("futex", "raw futex (the floor)"),
 ];
 
-#[derive(clap::Args)]
-pub struct LatencyArgs {
-    /// Cycles per transport (10 ms apart).
-    #[arg(long, default_value_t = 3000)]
+/// What `ddev bench latency` measures and where it writes.
+pub struct LatencyOptions {
+    /// Cycles per transport (10 ms apart), 100 ..= 60 000.
     pub cycles: u64,
     /// Output folder: per-cycle latencies (CSV) and the summary table.
-    #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
-    /// Keep every CPU out of its idle halt while measuring (a SCHED_IDLE spinner per CPU,
-    /// as a realtime topology's `idle_poll`); every transport runs under it alike.
-    #[arg(long)]
+    /// Keep every CPU out of its idle halt while measuring (a SCHED_IDLE spinner per CPU);
+    /// every transport runs under it alike.
     pub idle_poll: bool,
 }
 
@@ -107,34 +104,21 @@ fn idle_poll(on: bool) -> Option<ddev_runtime::rt::IdlePoll> {
     Some(poll)
 }
 
-#[derive(clap::Subcommand)]
-pub enum BenchCmd {
-    /// The pipeline over iceoryx2 and over Unix domain sockets, in real time at 100 Hz.
-    Latency(LatencyArgs),
-    /// One hop, 1 or 3 subscribers, payloads 248 B to 1 MiB: iceoryx2 (both event kinds),
-    /// Unix stream sockets and the raw futex floor.
-    Hop(hop::HopArgs),
-}
-
-#[derive(clap::Args)]
-pub struct Args {
-    #[command(subcommand)]
-    pub what: BenchCmd,
-}
-
-/// The hidden relay stage: `ddev bench-stage <iox2|iox2-sem|uds|futex> <index> <prefix or socket dir>`.
-#[derive(clap::Args)]
-pub struct StageArgs {
+/// One relay stage of `ddev bench latency`, a process of its own: the bench re-executes its
+/// binary as `<exe> bench-stage <transport> <index> <place>`, so the binary that calls
+/// [`latency`] must dispatch that command line to [`stage`].
+pub struct Relay {
+    /// `iox2`, `iox2-sem`, `uds` or `futex`.
     pub transport: String,
+    /// The stage's place in the pipeline, 1 ..= 4 (the clock is 0).
     pub index: usize,
+    /// The iceoryx2 prefix or the socket folder of the run.
     pub place: String,
 }
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
-    let a = match &args.what {
-        BenchCmd::Latency(a) => a,
-        BenchCmd::Hop(h) => return run_hop(h),
-    };
+/// `ddev bench latency`: every transport's pipeline up at once, measured in turns; prints
+/// the table and writes the distributions and the figure into `a.out`.
+pub fn latency(a: &LatencyOptions) -> anyhow::Result<()> {
     anyhow::ensure!(
         (100..=60_000).contains(&a.cycles),
         "--cycles {}: allowed [100, 60000]",
@@ -157,7 +141,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     report::write_outputs(&runs, &a.out)
 }
 
-fn run_hop(a: &hop::HopArgs) -> anyhow::Result<()> {
+/// `ddev bench hop`: the matrix of transports × payloads × fan-outs; prints the table and
+/// writes the CSV and the figures into `a.out`.
+pub fn hop(a: &HopOptions) -> anyhow::Result<()> {
     hop::check(a)?;
     std::fs::create_dir_all(&a.out)?;
     ddev_runtime::outln!(

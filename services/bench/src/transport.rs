@@ -16,7 +16,7 @@ use ddev_types::{Header, Stamp, Topic};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 
-use super::StageArgs;
+use super::Relay;
 use super::futex::Segment;
 
 /// One message of every hop: the header and padding to VehicleState's size.
@@ -208,7 +208,7 @@ impl Port {
 }
 
 /// A relay stage (a child process).
-pub fn stage(args: &StageArgs) -> anyhow::Result<()> {
+pub fn stage(args: &Relay) -> anyhow::Result<()> {
     let i = args.index;
     anyhow::ensure!((1..=4).contains(&i), "stage index 1..=4");
     let port = Port::open(&args.transport, &args.place, i, (i + 1) % 5)?;

@@ -40,31 +40,26 @@ pub const MIN_PAYLOAD: usize = 24;
 pub(super) const STAMP_AT: usize = 8;
 pub(super) const READY_AT: usize = 16;
 
-#[derive(clap::Args)]
-pub struct HopArgs {
-    /// Messages per transport, payload and fan-out (10 ms apart).
-    #[arg(long, default_value_t = 500)]
+/// What `ddev bench hop` measures and where it writes.
+pub struct HopOptions {
+    /// Messages per transport, payload and fan-out (10 ms apart), 10 ..= 60 000.
     pub cycles: u64,
-    /// Payload sizes, bytes (16 ..= 1 MiB).
-    #[arg(long, value_delimiter = ',', default_value = "248,4096,65536,1048576")]
+    /// Payload sizes, bytes ([`MIN_PAYLOAD`] ..= 1 MiB).
     pub payloads: Vec<usize>,
     /// Subscriber counts (fan-out), 1 ..= 3.
-    #[arg(long, value_delimiter = ',', default_value = "1,3")]
     pub subscribers: Vec<usize>,
-    /// Transports (default: all four).
-    #[arg(long, value_delimiter = ',', default_value = "iox2,iox2-sem,uds,futex")]
+    /// Transports, a subset of [`TRANSPORTS`].
     pub transports: Vec<String>,
-    /// Output folder (CSV).
-    #[arg(long, default_value = "out/bench")]
+    /// Output folder (CSV and figures).
     pub out: PathBuf,
-    /// Keep every CPU out of its idle halt while measuring (see `ddev bench latency`).
-    #[arg(long)]
+    /// Keep every CPU out of its idle halt while measuring.
     pub idle_poll: bool,
 }
 
-/// The hidden subscriber: `ddev bench-hop-sub <transport> <payload> <index> <place>`.
-#[derive(clap::Args)]
-pub struct HopSubArgs {
+/// One subscriber of `ddev bench hop`, a process of its own: the bench re-executes its binary
+/// as `<exe> bench-hop-sub <transport> <payload> <index> <place>`, so the binary that calls
+/// [`crate::hop`] must dispatch that command line to [`crate::hop_subscriber`].
+pub struct HopSubscriber {
     pub transport: String,
     pub payload: usize,
     pub index: usize,
@@ -82,7 +77,7 @@ pub struct Cell {
     pub ready: Histogram<u64>,
 }
 
-pub fn check(a: &HopArgs) -> anyhow::Result<()> {
+pub fn check(a: &HopOptions) -> anyhow::Result<()> {
     anyhow::ensure!(
         (10..=60_000).contains(&a.cycles),
         "--cycles {}: allowed [10, 60000]",
@@ -109,7 +104,7 @@ pub fn check(a: &HopArgs) -> anyhow::Result<()> {
 
 /// Every cell of the matrix, in order, a row (payload × fan-out) at a time with its
 /// transports interleaved, with a progress bar.
-pub fn measure_all(a: &HopArgs) -> anyhow::Result<Vec<Cell>> {
+pub fn measure_all(a: &HopOptions) -> anyhow::Result<Vec<Cell>> {
     let chosen: Vec<&'static str> = TRANSPORTS
         .into_iter()
         .filter(|t| a.transports.iter().any(|c| c == t))

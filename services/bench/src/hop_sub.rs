@@ -12,7 +12,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
 
 use super::futex::Segment;
-use super::hop::{HopSubArgs, READY_AT, STAMP_AT, STOP, events, hop_services};
+use super::hop::{HopSubscriber, READY_AT, STAMP_AT, STOP, events, hop_services};
 
 /// Latencies from before the write and from data ready, ns.
 struct Latencies {
@@ -35,7 +35,7 @@ fn stamps_of(bytes: &[u8]) -> anyhow::Result<(u64, u64)> {
 }
 
 /// A subscriber (a child process): prints READY, then its latencies (two lines) at the end.
-pub fn subscriber(a: &HopSubArgs) -> anyhow::Result<()> {
+pub fn subscriber(a: &HopSubscriber) -> anyhow::Result<()> {
     let mut lat = Latencies {
         written: Vec::with_capacity(60_000),
         ready: Vec::with_capacity(60_000),
