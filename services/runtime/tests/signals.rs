@@ -2,6 +2,7 @@
 //! signal here would end every other test of a shared binary).
 #![allow(clippy::unwrap_used)]
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use ddev_runtime::{Pub, create_node, signals};
@@ -34,4 +35,46 @@ fn a_signal_is_seen_by_every_wait_and_stays_seen() {
         .unwrap_err();
     assert!(waiting.elapsed() < Duration::from_secs(5), "{e}");
     assert!(e.to_string().contains("signal"), "{e}");
+
+    a_blocked_semaphore_wait_returns_on_a_signal();
+}
+
+/// A thread blocked in `sem_wait` (as a node on semaphore events is) returns EINTR when a
+/// termination signal reaches it, rather than being resumed by the kernel (SA_RESTART) and
+/// sleeping on until a wake-up that may never come.
+fn a_blocked_semaphore_wait_returns_on_a_signal() {
+    use std::os::unix::thread::JoinHandleExt;
+    struct Sem(Box<std::cell::UnsafeCell<libc::sem_t>>);
+    // SAFETY: a POSIX semaphore is made to be shared between threads.
+    unsafe impl Sync for Sem {}
+    unsafe impl Send for Sem {}
+    // SAFETY: sem_init on a zeroed, boxed (never moved) sem_t, shared by threads only.
+    let sem = Arc::new(Sem(Box::new(std::cell::UnsafeCell::new(unsafe {
+        std::mem::zeroed()
+    }))));
+    assert_eq!(unsafe { libc::sem_init(sem.0.get(), 0, 0) }, 0);
+    let (tx, rx) = std::sync::mpsc::channel();
+    let waiter = {
+        let sem = Arc::clone(&sem);
+        std::thread::spawn(move || {
+            // SAFETY: the semaphore was initialised above and outlives this thread.
+            let r = unsafe { libc::sem_wait(sem.0.get()) };
+            let errno = std::io::Error::last_os_error().raw_os_error();
+            let _ = tx.send((r, errno));
+        })
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    // SAFETY: the thread is alive (it is blocked in sem_wait); SIGTERM's handler is the stack's.
+    unsafe { libc::pthread_kill(waiter.as_pthread_t(), libc::SIGTERM) };
+    let woke = rx.recv_timeout(Duration::from_secs(3));
+    if woke.is_err() {
+        // SAFETY: as above; the post frees the waiter so that the test ends.
+        unsafe { libc::sem_post(sem.0.get()) };
+    }
+    waiter.join().unwrap();
+    assert_eq!(
+        woke,
+        Ok((-1, Some(libc::EINTR))),
+        "sem_wait was not interrupted"
+    );
 }
