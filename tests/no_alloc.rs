@@ -69,6 +69,26 @@ fn plant_dyc_and_allocator_steps_do_not_allocate() {
     assert!(m >= 1);
 }
 
+/// The end-to-end protection of a frame (alive counter, CRC-8/SAE-J1850 from the `crc`
+/// crate's compile-time table) and its check at the receiver allocate nothing.
+#[test]
+fn e2e_protection_and_check_do_not_allocate() {
+    use ddev_can::e2e::{E2eReceiver, protect};
+    let mut rx = E2eReceiver::default();
+    let mut frame = [0x12, 0x34, 0x56, 0x78, 0x9A, 0xBC, 0, 0];
+    let (accepted, n) = allocations_during(|| {
+        let mut accepted = 0;
+        for k in 0..1000u32 {
+            frame[0] = k as u8;
+            protect(0x110, &mut frame, (k % 16) as u8);
+            accepted += usize::from(rx.check(0x110, std::hint::black_box(&frame)).is_ok());
+        }
+        accepted
+    });
+    assert_eq!(n, 0, "heap allocations in 1000 protected frames");
+    assert_eq!(accepted, 1000, "the receiver refused frames it should take");
+}
+
 /// The estimator's step (and the sensor model feeding it) allocates nothing, with every
 /// sensor arriving, with a GNSS outage and with NaN readings.
 #[test]

@@ -2,25 +2,21 @@
 //! counter in byte 6 (low nibble) and a CRC-8 SAE J1850 in byte 7 over the data ID (the low
 //! byte of the CAN id) followed by bytes 0..=6.
 
-/// CRC-8 SAE J1850: polynomial 0x1D, initial value 0xFF, final XOR 0xFF.
-pub fn crc8_j1850(bytes: impl IntoIterator<Item = u8>) -> u8 {
-    let mut crc: u8 = 0xFF;
-    for b in bytes {
-        crc ^= b;
-        for _ in 0..8 {
-            crc = if crc & 0x80 != 0 {
-                (crc << 1) ^ 0x1D
-            } else {
-                crc << 1
-            };
-        }
-    }
-    crc ^ 0xFF
+/// CRC-8/SAE-J1850 (polynomial 0x1D, initial value 0xFF, final XOR 0xFF), the `crc` crate's
+/// catalogue entry; its table is built at compile time, so a frame's CRC allocates nothing.
+const J1850: crc::Crc<u8> = crc::Crc::<u8>::new(&crc::CRC_8_SAE_J1850);
+
+/// CRC-8 SAE J1850 of `bytes`.
+pub fn crc8_j1850(bytes: &[u8]) -> u8 {
+    J1850.checksum(bytes)
 }
 
 /// The CRC of a frame with identifier `id` and payload `data` (byte 7 excluded).
 pub fn frame_crc(id: u32, data: &[u8; 8]) -> u8 {
-    crc8_j1850(std::iter::once((id & 0xFF) as u8).chain(data[..7].iter().copied()))
+    let mut digest = J1850.digest();
+    digest.update(&[(id & 0xFF) as u8]);
+    digest.update(&data[..7]);
+    digest.finalize()
 }
 
 /// Write counter and CRC into bytes 6 and 7 (the counter's high nibble bits stay zero).
@@ -152,8 +148,37 @@ mod tests {
     #[test]
     fn crc8_j1850_check_value() {
         // the catalogue check value of CRC-8/SAE-J1850 over "123456789"
-        assert_eq!(crc8_j1850(*b"123456789"), 0x4B);
-        assert_eq!(crc8_j1850([]), 0x00);
+        assert_eq!(crc8_j1850(b"123456789"), 0x4B);
+        assert_eq!(crc8_j1850(&[]), 0x00);
+    }
+
+    /// The CRC bit by bit, as the SAE J1850 standard defines it: the reference the crate's
+    /// table must equal.
+    fn bitwise(bytes: &[u8]) -> u8 {
+        let mut crc: u8 = 0xFF;
+        for &b in bytes {
+            crc ^= b;
+            for _ in 0..8 {
+                crc = if crc & 0x80 != 0 {
+                    (crc << 1) ^ 0x1D
+                } else {
+                    crc << 1
+                };
+            }
+        }
+        crc ^ 0xFF
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_frame_crc_is_j1850_over_the_data_id_and_bytes_0_to_6(
+            id in 0u32..0x800,
+            data in proptest::array::uniform8(0u8..),
+        ) {
+            let mut covered = vec![(id & 0xFF) as u8];
+            covered.extend_from_slice(&data[..7]);
+            proptest::prop_assert_eq!(frame_crc(id, &data), bitwise(&covered));
+        }
     }
 
     #[test]
