@@ -56,8 +56,14 @@ pub enum Command {
         /// bash, zsh, fish, elvish or powershell.
         shell: clap_complete::Shell,
     },
-    /// The man page (roff), to stdout: `ddev man > ddev.1; man ./ddev.1`.
-    Man,
+    /// The man pages (roff): without --out the top page to stdout (`ddev man > ddev.1; man
+    /// ./ddev.1`); with --out a page per subcommand, each with every flag.
+    Man {
+        /// Write ddev.1 and a page per subcommand (ddev-run.1, ddev-bench-latency.1, …)
+        /// into this folder: `ddev man --out man && man man/ddev-run.1`.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Remove what runs that could not clean up left: the iceoryx2 folders of this user's
     /// runs whose supervisor is gone (`kill -9` of `ddev run`), never a live run's.
     Clean(command::clean::Args),
@@ -91,6 +97,32 @@ pub enum Command {
     /// One node of `ddev run` (started by it; the same code as the ddev-<name> binaries).
     #[command(hide = true)]
     Node(command::run::NodeArgs),
+}
+
+/// `ddev help --help` (and `ddev help run -h`): clap's help subcommand takes no flags and
+/// would refuse them with exit status 2; a user asking for help about help gets the help
+/// the rest of the line names.
+pub fn help_about_help(args: Vec<std::ffi::OsString>) -> Vec<std::ffi::OsString> {
+    if args.get(1).is_none_or(|a| a != "help") {
+        return args;
+    }
+    args.into_iter()
+        .filter(|a| a != "--help" && a != "-h")
+        .collect()
+}
+
+/// `ddev man --out DIR`: a page per visible subcommand; returns how many it wrote.
+pub fn write_man_pages(dir: &std::path::Path) -> anyhow::Result<usize> {
+    use anyhow::Context;
+    use clap::CommandFactory;
+    std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
+    clap_mangen::generate_to(Cli::command(), dir).with_context(|| format!("{}", dir.display()))?;
+    let pages = std::fs::read_dir(dir)
+        .with_context(|| format!("{}", dir.display()))?
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".1"))
+        .count();
+    Ok(pages)
 }
 
 #[derive(clap::Args)]

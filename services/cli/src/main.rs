@@ -10,7 +10,7 @@ mod cli;
 mod command;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = Cli::parse_from(cli::help_about_help(std::env::args_os().collect()));
     let result = match cli.command {
         Command::OpenLoop(args) => command::open_loop::run(&args),
         Command::Sim(args) => command::sim::run(&args),
@@ -25,9 +25,16 @@ fn main() -> ExitCode {
             clap_complete::generate(shell, &mut Cli::command(), "ddev", &mut std::io::stdout());
             Ok(())
         }
-        Command::Man => clap_mangen::Man::new(Cli::command())
+        Command::Man { out: None } => clap_mangen::Man::new(Cli::command())
             .render(&mut std::io::stdout())
             .map_err(Into::into),
+        Command::Man { out: Some(dir) } => cli::write_man_pages(&dir).map(|n| {
+            ddev_runtime::outln!(
+                "ddev man: {n} pages in {} (man {}/ddev-run.1)",
+                dir.display(),
+                dir.display()
+            );
+        }),
         Command::Clean(args) => command::clean::run(&args),
         Command::Recover(args) => command::recover::run(&args),
         Command::Record(args) => command::record::run(&args),

@@ -461,6 +461,14 @@ fn a_killed_runs_recording_is_read_and_recovered() {
         hz.lines().next().is_some_and(|l| l.contains(" Hz ")),
         "{hz}"
     );
+    // a run on the plant's state recorded no sensor topics: the estimator is refused up front
+    let o = ddev(&["replay", f, "--node", "estimator"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(
+        text(&o).contains("takes a recording of `ddev run --state estimator`"),
+        "{}",
+        text(&o)
+    );
     let o = ddev(&["replay", f, "--node", "allocator", "--rate", "4"]);
     let t = text(&o);
     assert!(o.status.success(), "{t}");

@@ -193,3 +193,112 @@ fn ddev_log_info_shows_start_up_state_changes_and_a_summary_each_second() {
         std::fs::remove_dir_all(&out).ok();
     }
 }
+
+/// `ddev help --help` and `ddev help run -h` print the help they name (clap's help
+/// subcommand took no flags and exited 2).
+#[test]
+fn help_about_help_is_help() {
+    let o = ddev(&["help", "--help"]);
+    assert_eq!(o.status.code(), Some(0), "{o:?}");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Usage: ddev <COMMAND>"));
+    let o = ddev(&["help", "run", "-h"]);
+    assert_eq!(o.status.code(), Some(0), "{o:?}");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("--scenario"));
+}
+
+/// `ddev man --out DIR` writes a page per subcommand, and each page carries every flag its
+/// `--help` lists.
+#[test]
+fn man_writes_a_page_per_subcommand_with_every_flag() {
+    let dir = std::env::temp_dir().join(format!("ddev-man-{}", std::process::id()));
+    let o = ddev(&["man", "--out", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{o:?}");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("pages in"));
+    for verb in [
+        "sim",
+        "run",
+        "compare",
+        "limits",
+        "replay",
+        "echo",
+        "export-fmu",
+        "bench",
+    ] {
+        let page = std::fs::read_to_string(dir.join(format!("ddev-{verb}.1")))
+            .unwrap_or_else(|e| panic!("ddev-{verb}.1: {e}"));
+        let help = String::from_utf8(ddev(&[verb, "--help"]).stdout).unwrap();
+        // the declaration lines: `  -o, --out <OUT>` or `      --json`
+        let flags: Vec<&str> = help
+            .lines()
+            .map(str::trim_start)
+            .filter(|l| l.starts_with('-'))
+            .filter_map(|l| l.split_whitespace().find(|w| w.starts_with("--")))
+            .map(|w| w.trim_end_matches(','))
+            .filter(|w| *w != "--help")
+            .collect();
+        assert!(
+            !flags.is_empty() || verb == "bench",
+            "{verb}: no flags in {help}"
+        );
+        for flag in &flags {
+            // roff escapes each hyphen
+            let roff = flag.replace('-', "\\-");
+            assert!(page.contains(&roff), "ddev-{verb}.1 lacks {flag}");
+        }
+    }
+    assert!(dir.join("ddev-bench-latency.1").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `ddev sim` without `--out` says that it wrote nothing and how to write the files.
+#[test]
+fn sim_without_out_says_it_wrote_nothing() {
+    let o = ddev(&["sim"]);
+    assert!(o.status.success(), "{o:?}");
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("no files written: --out DIR"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+}
+
+/// A scenario where `ddev run` takes its topology (as `ddev sim` takes it) runs that scenario
+/// on the embedded lockstep topology and says so; with `--scenario` too it is refused with
+/// what goes where. The lockstep latency table says its budgets are not checked there.
+#[test]
+fn run_takes_a_scenario_in_the_topologys_place() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let out = std::env::temp_dir().join(format!("ddev-run-scenario-{}", std::process::id()));
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_ddev"))
+            .arg("run")
+            .args(args)
+            .arg("--out")
+            .arg(&out)
+            .current_dir(&root)
+            .output()
+            .unwrap()
+    };
+    let o = run(&["configs/scenarios/dlc_62kmh.toml"]);
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert!(o.status.success(), "{stdout}{stderr}");
+    assert!(stderr.contains("is a scenario: running it on the embedded lockstep topology"));
+    assert!(stdout.contains("ddev run: dlc_62kmh"), "{stdout}");
+    assert!(stdout.contains("budgets apply in realtime only"), "{stdout}");
+    let row = stdout.lines().find(|l| l.contains("plant→ampc")).unwrap();
+    assert_eq!(row.split_whitespace().last(), Some("-"), "{row}");
+    let o = run(&[
+        "configs/scenarios/dlc_62kmh.toml",
+        "--scenario",
+        "configs/scenarios/dlc_72kmh.toml",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("ddev run [TOPOLOGY] --scenario SCENARIO"),
+        "{o:?}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -161,7 +161,7 @@ fn latency_table(stats: &[ddev_stack::latency::HopStats]) -> String {
         return table;
     }
     table.push_str("per-hop latency over the interval, µs:\n");
-    for (i, line) in format_table(stats).lines().enumerate() {
+    for (i, line) in format_table(stats, true).lines().enumerate() {
         if i > 0 && stats.get(i - 1).is_some_and(|h| h.n == 0) {
             continue;
         }

@@ -162,16 +162,22 @@ impl HopLatency {
     }
 }
 
-/// The table `ddev run` prints.
-pub fn format_table(stats: &[HopStats]) -> String {
+/// The table `ddev run` prints. `counted`: whether the budgets were checked (realtime); in
+/// lockstep every stage waits for the one before and no deadline applies, so the "over"
+/// column says `-` rather than a 0 that would read as "within budget".
+pub fn format_table(stats: &[HopStats], counted: bool) -> String {
     let mut s = format!(
         "  {:<18} {:>7} {:>9} {:>9} {:>9} {:>10} {:>9} {:>6}\n",
         "hop", "n", "p50 µs", "p99 µs", "p99.9 µs", "max µs", "budget", "over"
     );
     for h in stats {
+        let over = match counted {
+            true => h.over_budget.to_string(),
+            false => "-".to_string(),
+        };
         s.push_str(&format!(
             "  {:<18} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>9.0} {:>6}\n",
-            h.hop, h.n, h.p50_us, h.p99_us, h.p999_us, h.max_us, h.budget_us, h.over_budget
+            h.hop, h.n, h.p50_us, h.p99_us, h.p999_us, h.max_us, h.budget_us, over
         ));
     }
     s
@@ -232,6 +238,21 @@ mod tests {
         assert!((ampc.max_us - 2000.0).abs() < 2.0, "{}", ampc.max_us);
         assert_eq!(r[2].over_budget, 1, "ampc→dyc");
         assert!((r[0].p50_us - 10.0).abs() < 0.01, "{}", r[0].p50_us);
-        assert!(format_table(&r).contains("allocator→bridge"));
+        assert!(format_table(&r, true).contains("allocator→bridge"));
+        let last = |t: String| {
+            t.lines()
+                .nth(3)
+                .unwrap()
+                .split_whitespace()
+                .last()
+                .unwrap()
+                .to_string()
+        };
+        assert_eq!(last(format_table(&r, true)), "1", "ampc→dyc counted");
+        assert_eq!(
+            last(format_table(&r, false)),
+            "-",
+            "not counted in lockstep"
+        );
     }
 }

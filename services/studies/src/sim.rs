@@ -215,8 +215,11 @@ fn print_text(args: &SimOptions, d: &Done) {
             ddev_record::csv_schema::wheels_text(r.available_mask)
         );
     }
-    if let Some(p) = &d.csv {
-        ddev_runtime::outln!("  csv {}", p.display());
+    match &d.csv {
+        Some(p) => ddev_runtime::outln!("  csv {}", p.display()),
+        None => ddev_runtime::outln!(
+            "  no files written: --out DIR writes the time series (CSV) and its MCAP recording"
+        ),
     }
     if let Some(Ok(line)) = &d.mcap {
         ddev_runtime::outln!("{line}");

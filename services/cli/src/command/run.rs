@@ -48,7 +48,8 @@ pub struct Args {
     pub no_mcap: bool,
     /// Serve the run's topics live on the Foxglove WebSocket protocol, read-only (Foxglove →
     /// Open connection → Foxglove WebSocket → ws://ADDR; layout: configs/foxglove/dlc.json).
-    /// Bound to loopback unless another address is given; port 0 picks a free one.
+    /// `--foxglove` alone serves on 127.0.0.1:8765 (loopback); `--foxglove ADDR` on another
+    /// address; port 0 picks a free one.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     pub foxglove: Option<std::net::SocketAddr>,
     /// Print the report as one JSON object on stdout instead of the text (the summary's

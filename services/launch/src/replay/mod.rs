@@ -76,6 +76,13 @@ fn node_spec(
     iceoryx2_root: &Path,
 ) -> anyhow::Result<RunSpec> {
     let mut spec = rec.spec.clone();
+    // the estimator's inputs (the sensor topics) are in a recording only if it ran
+    anyhow::ensure!(
+        args.node != NodeId::Estimator || spec.estimating(),
+        "{}: a run on the plant's state, without the estimator or its sensor topics: \
+         replay --node estimator takes a recording of `ddev run --state estimator`",
+        args.file.display()
+    );
     spec.prefix = format!("ddev_replay_{}_", std::process::id());
     spec.topology.external = NodeId::PROCESSES
         .into_iter()
@@ -133,7 +140,11 @@ fn replay(rec: &Recording, spec: &RunSpec, args: &ReplayOptions, dir: &Path) -> 
             child.wait()?
         }
     };
-    let driven = r?;
+    let log_path = dir.join(format!("{}.log", args.node));
+    let driven = r.map_err(|e| match last_error_line(&log_path) {
+        Some(line) => anyhow::anyhow!("{e}: {line} (log {})", log_path.display()),
+        None => anyhow::anyhow!("{e} (log {})", log_path.display()),
+    })?;
     anyhow::ensure!(
         status.success(),
         "{} exited with {status} (log {}/{}.log)",
@@ -174,8 +185,34 @@ fn ready(child: &mut std::process::Child, mut log: std::fs::File) -> anyhow::Res
             let _ = writeln!(log, "{line}");
         }
     });
-    rx.recv_timeout(LOCKSTEP_TIMEOUT)
-        .map_err(|_| anyhow::anyhow!("the node did not start within {LOCKSTEP_TIMEOUT:?}"))
+    rx.recv_timeout(LOCKSTEP_TIMEOUT).map_err(|e| match e {
+        std::sync::mpsc::RecvTimeoutError::Timeout => {
+            anyhow::anyhow!("the node did not start within {LOCKSTEP_TIMEOUT:?}")
+        }
+        // its stdout closed before READY: it exited
+        std::sync::mpsc::RecvTimeoutError::Disconnected => {
+            anyhow::anyhow!("the node exited before it was ready")
+        }
+    })
+}
+
+/// The node's last line that says `error` (its cause when it exited), else its last line;
+/// None for an empty or unreadable log. Read within a bound: a node that ran long wrote more
+/// than its start-up.
+fn last_error_line(log: &Path) -> Option<String> {
+    let bytes = ddev_vehicle::config::bounded::read(log, 4 << 20).ok()?;
+    let text = String::from_utf8_lossy(&bytes);
+    let lines: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    let found = lines
+        .iter()
+        .rev()
+        .find(|l| l.to_lowercase().contains("error"))
+        .or(lines.last())?;
+    Some(found.to_string())
 }
 
 /// What [`drive`] did.
@@ -304,4 +341,27 @@ fn print_report(
         );
     }
     ddev_runtime::outln!("  node log    {}/{}.log", args.out.display(), args.node);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::last_error_line;
+
+    #[test]
+    fn the_last_error_line_is_the_cause_and_else_the_last_line() {
+        let dir = std::env::temp_dir().join(format!("ddev-replay-log-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let log = dir.join("estimator.log");
+        std::fs::write(&log, "starting\nerror: run.toml: bad\nbye\n\n").unwrap();
+        assert_eq!(
+            last_error_line(&log).as_deref(),
+            Some("error: run.toml: bad")
+        );
+        std::fs::write(&log, "starting\n  stopped  \n").unwrap();
+        assert_eq!(last_error_line(&log).as_deref(), Some("stopped"));
+        std::fs::write(&log, "").unwrap();
+        assert_eq!(last_error_line(&log), None);
+        assert_eq!(last_error_line(&dir.join("missing.log")), None);
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

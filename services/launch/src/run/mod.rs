@@ -99,6 +99,8 @@ pub fn parse_umask(s: &str) -> Result<u32, String> {
 }
 
 pub fn run(args: &RunOptions) -> anyhow::Result<()> {
+    let resolved = spec::scenario_in_topology_place(args)?;
+    let args = resolved.as_ref().unwrap_or(args);
     // a signal from now on is a clean stop of the whole run, never the default action
     ddev_runtime::signals::install();
     // every flag's range first: nothing is created for a run that cannot start

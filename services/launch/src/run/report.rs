@@ -46,12 +46,20 @@ pub fn print_run(
     );
     print_safe_state(&rec.safe_state, setup.control_period_s);
     if let Some(stats) = latency_stats(spec) {
+        let realtime = spec.topology.clock == Clock::Realtime;
+        let over = match realtime {
+            true => "over: the hop's records in deadline_misses.jsonl",
+            false => {
+                "budgets apply in realtime only: in lockstep each stage waits for the one \
+                      before and no deadline is checked"
+            }
+        };
         ddev_runtime::outln!(
             "per-hop latency, µs (CLOCK_MONOTONIC stamps in each message's header; {} cycles; \
-             over: the hop's records in deadline_misses.jsonl):",
+             {over}):",
             stats.first().map_or(0, |h| h.n)
         );
-        ddev_runtime::out!("{}", format_table(&stats));
+        ddev_runtime::out!("{}", format_table(&stats, realtime));
     }
     print_node_counters(spec, sup);
     Ok(())

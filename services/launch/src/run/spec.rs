@@ -14,6 +14,45 @@ use ddev_vehicle::config::output;
 use super::RunOptions;
 use ddev_vehicle::config::embedded;
 
+/// `ddev sim` takes a scenario first, `ddev run` a deploy topology: a scenario given in the
+/// topology's place (it has `duration_s` and a `[path]`, which no topology has) is taken as
+/// the scenario, on the embedded lockstep topology, with a line saying so. With `--scenario`
+/// given too, the two cannot both be scenarios, and the error says what goes where.
+pub fn scenario_in_topology_place(args: &RunOptions) -> anyhow::Result<Option<RunOptions>> {
+    let Some(file) = &args.topology else {
+        return Ok(None);
+    };
+    let Ok(text) =
+        ddev_vehicle::config::bounded::read_text(file, ddev_vehicle::config::MAX_CONFIG_BYTES)
+    else {
+        // the topology's own loader reports a file it cannot read
+        return Ok(None);
+    };
+    let Ok(table) = text.parse::<toml::Table>() else {
+        return Ok(None);
+    };
+    if !(table.contains_key("duration_s") && table.contains_key("path")) {
+        return Ok(None);
+    }
+    anyhow::ensure!(
+        args.scenario.is_none(),
+        "{}: a scenario, where ddev run takes a deploy topology (configs/deploy/*.toml): \
+         ddev run [TOPOLOGY] --scenario SCENARIO",
+        file.display()
+    );
+    ddev_runtime::errln!(
+        "ddev run: {} is a scenario: running it on the embedded lockstep topology (as \
+         `ddev run --scenario {0}`; a topology goes first: ddev run TOPOLOGY --scenario \
+         SCENARIO)",
+        file.display()
+    );
+    Ok(Some(RunOptions {
+        topology: None,
+        scenario: Some(file.clone()),
+        ..args.clone()
+    }))
+}
+
 /// The run's spec and the in-process set-up the recorder summarises with. Every flag's range
 /// is checked here, before anything starts.
 pub fn build(args: &RunOptions, dir: &Path, prefix: &str) -> anyhow::Result<(RunSpec, SimSetup)> {
