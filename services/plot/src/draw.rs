@@ -7,38 +7,10 @@ use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use crate::{Figure, Series};
+use crate::{Dash, Figure, Marker, Series, Style};
 
-const COLORS: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(90, 90, 90),
-];
 /// Markers per series (spread so that identical series put theirs in different places).
 const MARKERS: usize = 14;
-
-/// The line, dash and marker of the `i`-th series (colour, pattern and shape all cycle).
-#[derive(Clone, Copy)]
-struct Look {
-    colour: RGBColor,
-    /// 0 solid, 1 dashed, 2 dotted, 3 long dashes.
-    dash: usize,
-    /// 0 circle, 1 triangle, 2 square, 3 cross.
-    marker: usize,
-}
-
-impl Look {
-    fn of(i: usize) -> Self {
-        Self {
-            colour: COLORS[i % COLORS.len()],
-            dash: i % 4,
-            marker: (i / 2 + i) % 4,
-        }
-    }
-}
 
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
@@ -66,12 +38,13 @@ where
     let mut chart = mesh(root, fig, sc)?;
     thresholds(&mut chart, fig, sc)?;
     let mut k = 0;
-    for series in &fig.series {
-        if series.reference {
-            reference_line(&mut chart, series, sc)?;
-        } else {
-            line_with_markers(&mut chart, series, k, sc)?;
-            k += 1;
+    for (series, style) in fig.series.iter().zip(fig.styles()) {
+        match style {
+            None => reference_line(&mut chart, series, sc)?,
+            Some(style) => {
+                line_with_markers(&mut chart, series, style, k, sc)?;
+                k += 1;
+            }
         }
     }
     marks_and_notes(&mut chart, fig, sc)?;
@@ -175,11 +148,12 @@ where
     Ok(())
 }
 
-/// The `k`-th data series: its line in its own colour and dash, then its markers, which
-/// carry the legend entry (line and marker).
+/// The figure's `k`-th data series: its line in its style's colour and dash, then its
+/// markers, which carry the legend entry (line and marker).
 fn line_with_markers<'a, DB: DrawingBackend + 'a>(
     chart: &mut Chart<'a, DB>,
     series: &Series<'_>,
+    look: Style,
     k: usize,
     sc: Scale,
 ) -> DrawResult
@@ -187,39 +161,41 @@ where
     DB::ErrorType: 'static,
 {
     let px = move |v| sc.px(v);
-    let look = Look::of(k);
-    let style = ShapeStyle::from(&look.colour).stroke_width(2 * sc.0);
+    let [r, g, b] = look.colour;
+    let colour = RGBColor(r, g, b);
+    let style = ShapeStyle::from(&colour).stroke_width(2 * sc.0);
     let points: Vec<(f64, f64)> = finite(series).collect();
     let pts = points.iter().copied();
     match look.dash {
-        0 => chart.draw_series(LineSeries::new(pts, style))?,
-        1 => chart.draw_series(DashedLineSeries::new(pts, px(10), px(5), style))?,
-        2 => chart.draw_series(DashedLineSeries::new(pts, px(2), px(4), style))?,
-        _ => chart.draw_series(DashedLineSeries::new(pts, px(18), px(6), style))?,
+        Dash::Solid => chart.draw_series(LineSeries::new(pts, style))?,
+        Dash::Dashed => chart.draw_series(DashedLineSeries::new(pts, px(10), px(5), style))?,
+        Dash::Dotted => chart.draw_series(DashedLineSeries::new(pts, px(2), px(4), style))?,
+        Dash::LongDashed => chart.draw_series(DashedLineSeries::new(pts, px(18), px(6), style))?,
     };
-    // markers every len/MARKERS points, offset per series
+    // markers every len/MARKERS points, offset by the series' place in the figure so that
+    // identical series of one figure put theirs in different places
     let step = (points.len() / MARKERS).max(1);
     let offset = (k * step / 3) % step;
     let marks = points.iter().skip(offset).step_by(step).copied();
     let (w, r) = (px(14), px(4));
     let line =
         move |(x, y)| EmptyElement::at((x, y)) + PathElement::new(vec![(0, 0), (w, 0)], style);
-    let m = ShapeStyle::from(&look.colour).stroke_width(sc.0);
+    let m = ShapeStyle::from(&colour).stroke_width(sc.0);
     let label = series.label;
     match look.marker {
-        0 => chart
+        Marker::Circle => chart
             .draw_series(marks.map(|p| Circle::new(p, r, m)))?
             .label(label)
             .legend(move |c| line(c) + Circle::new((w / 2, 0), r, m)),
-        1 => chart
+        Marker::Triangle => chart
             .draw_series(marks.map(|p| TriangleMarker::new(p, r + 1, m)))?
             .label(label)
             .legend(move |c| line(c) + TriangleMarker::new((w / 2, 0), r + 1, m)),
-        2 => chart
+        Marker::Cross => chart
             .draw_series(marks.map(|p| Cross::new(p, r, m)))?
             .label(label)
             .legend(move |c| line(c) + Cross::new((w / 2, 0), r, m)),
-        _ => chart
+        Marker::Disc => chart
             .draw_series(marks.map(|p| Circle::new(p, r, m.filled())))?
             .label(label)
             .legend(move |c| line(c) + Circle::new((w / 2, 0), r, m.filled())),

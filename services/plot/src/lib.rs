@@ -1,7 +1,8 @@
 //! Line charts as PNG and SVG with an embedded font (no system font or fontconfig needed).
 //! The PNG is drawn at twice its size and averaged down (the bitmap backend does not
 //! anti-alias); every series has its own colour, dash pattern and marker, so that identical
-//! series stay visible; the legend goes to the corner with the least data; thresholds are
+//! series stay visible, and a study gives each of its variants one of these styles for all
+//! of its figures ([`Palette`], [`Figure::push_styled`]); the legend goes to the corner with the least data; thresholds are
 //! drawn as labelled horizontal lines and marked points (cones) as their own legend entry.
 
 use std::path::Path;
@@ -12,8 +13,10 @@ use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
 mod draw;
+mod style;
 
 use draw::draw_on;
+pub use style::{Dash, Marker, Palette, Style};
 
 const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 const SIZE: (u32, u32) = (900, 520);
@@ -51,6 +54,8 @@ pub struct Figure<'a> {
     pub marks: Vec<Marks>,
     /// Text at a data point (e.g. a lane's name).
     pub notes: Vec<(f64, f64, String)>,
+    /// The style given to a series, by its index in `series` (see [`Figure::push_styled`]).
+    styles: Vec<Option<Style>>,
 }
 
 impl<'a> Figure<'a> {
@@ -63,7 +68,34 @@ impl<'a> Figure<'a> {
             thresholds: Vec::new(),
             marks: Vec::new(),
             notes: Vec::new(),
+            styles: Vec::new(),
         }
+    }
+
+    /// Adds a data series drawn in `style`: a study's variant in the style its palette gives
+    /// it, so that the variant looks the same in every figure of the study.
+    pub fn push_styled(&mut self, series: Series<'a>, style: Option<Style>) {
+        self.styles.resize(self.series.len(), None);
+        self.styles.push(style);
+        self.series.push(series);
+    }
+
+    /// The style each series is drawn in, none for a reference line: the one it was given,
+    /// or else the `k`-th for the figure's `k`-th data series (lines that are not variants of
+    /// a study, such as the four wheels of one, only need to differ within the figure).
+    pub fn styles(&self) -> Vec<Option<Style>> {
+        let mut k = 0;
+        let mut out = Vec::with_capacity(self.series.len());
+        for (i, s) in self.series.iter().enumerate() {
+            if s.reference {
+                out.push(None);
+                continue;
+            }
+            let own = self.styles.get(i).copied().flatten();
+            out.push(Some(own.unwrap_or_else(|| Style::nth(k))));
+            k += 1;
+        }
+        out
     }
 
     /// The data's box (x0, x1, y0, y1), padded in y.
@@ -227,6 +259,58 @@ mod tests {
             fig.legend_corner(),
             SeriesLabelPosition::UpperRight
         ));
+    }
+
+    /// The colours a figure's SVG strokes its lines and markers with.
+    fn strokes(svg: &str) -> std::collections::HashSet<String> {
+        svg.split("stroke=\"#")
+            .skip(1)
+            .filter_map(|s| s.get(..6).map(str::to_string))
+            .map(|c| format!("#{c}"))
+            .collect()
+    }
+
+    #[test]
+    fn a_variant_keeps_its_style_in_every_figure_of_a_study() {
+        let dir = std::env::temp_dir().join(format!("ddev_plot_styles_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let palette = Palette::new(["a", "b", "c"]);
+        let line = |label, k: f64| Series {
+            label,
+            points: (0..50).map(|i| (f64::from(i), k * f64::from(i))).collect(),
+            reference: false,
+        };
+        // the study's three variants, then a figure of only the third and the first, after a
+        // reference line: by their place in the figure they would take the first two styles
+        let mut all = Figure::new("all".into(), "x", "y", Vec::new());
+        let mut some = Figure::new("some".into(), "x", "y", Vec::new());
+        for (i, name) in ["a", "b", "c"].into_iter().enumerate() {
+            all.push_styled(line(name, i as f64), palette.style(name));
+        }
+        some.series.push(Series {
+            reference: true,
+            ..line("reference", 0.5)
+        });
+        for name in ["c", "a"] {
+            some.push_styled(line(name, 1.0), palette.style(name));
+        }
+        let (a, b, c) = (Style::nth(0), Style::nth(1), Style::nth(2));
+        assert_eq!(all.styles(), vec![Some(a), Some(b), Some(c)]);
+        assert_eq!(some.styles(), vec![None, Some(c), Some(a)]);
+        // and the SVG draws them so: the third's colour, not the second's
+        draw(&dir.join("some.png"), &some).unwrap();
+        let drawn = strokes(&std::fs::read_to_string(dir.join("some.svg")).unwrap());
+        assert!(drawn.contains(&c.svg_colour()) && drawn.contains(&a.svg_colour()));
+        assert!(!drawn.contains(&b.svg_colour()), "{drawn:?}");
+        // a series pushed without a style still takes the style of its place in the figure
+        let plain = Figure::new(
+            "plain".into(),
+            "x",
+            "y",
+            vec![line("p", 1.0), line("q", 2.0)],
+        );
+        assert_eq!(plain.styles(), vec![Some(a), Some(b)]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -16,7 +16,7 @@ use ddev_vehicle::{Path, SpeedProfile};
 use rayon::prelude::*;
 
 use crate::shard::{self, Shard};
-use ddev_plot::{Series, line_chart};
+use ddev_plot::{Figure, Palette, Series, draw};
 use ddev_variant::{Controller, Variant};
 
 /// The command's name in a shard file.
@@ -122,10 +122,7 @@ pub fn run(args: &LimitsOptions) -> anyhow::Result<()> {
 
 /// The table of a study run in shards, from their files.
 pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
-    let (mut args, found): (LimitsOptions, Vec<Found>) = shard::read_all(files, COMMAND)?;
-    if let Some(out) = out {
-        args.out = out;
-    }
+    let (args, found): (LimitsOptions, Vec<Found>) = shard::read_all(files, COMMAND, out)?;
     let study = Study::new(&args)?;
     anyhow::ensure!(
         found.len() == study.jobs.len(),
@@ -134,6 +131,12 @@ pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
         study.jobs.len()
     );
     study.report(&args, found)
+}
+
+impl shard::Arguments for LimitsOptions {
+    fn replace_out(&mut self, out: Option<PathBuf>) -> Option<PathBuf> {
+        Some(std::mem::replace(&mut self.out, out.unwrap_or_default()))
+    }
 }
 
 /// The course, the controllers and the (controller, μ) bisections of a run of `ddev limits`.
@@ -240,33 +243,35 @@ Not monotone (a lower speed fails):
             .with_context(|| format!("{}: cannot create", args.out.display()))?;
         std::fs::write(args.out.join("limits.md"), &md)?;
         std::fs::write(args.out.join("limits.csv"), csv(&args.mu, &labels, &table))?;
-        let series: Vec<Series<'_>> = labels
-            .iter()
-            .zip(&table)
-            .map(|(label, row)| Series {
-                label,
-                points: args
-                    .mu
-                    .iter()
-                    .zip(row)
-                    .filter_map(|(mu, l)| match l {
-                        Limit::Passes(v) | Limit::AtLeast(v) => Some((*mu, f64::from(*v))),
-                        Limit::Below(_) => None,
-                    })
-                    .collect(),
-                reference: false,
-            })
-            .collect();
-        line_chart(
-            &args.out.join("limits.png"),
-            &format!(
+        let mut fig = Figure::new(
+            format!(
                 "{}: highest entry speed with no cone struck",
                 self.scenario.name
             ),
             "road friction mu",
             "entry speed (km/h)",
-            &series,
-        )?;
+            Vec::new(),
+        );
+        // one style per controller from its place in the study's list, as in every study
+        let palette = Palette::new(labels.iter().map(String::as_str));
+        for (label, row) in labels.iter().zip(&table) {
+            let points = args
+                .mu
+                .iter()
+                .zip(row)
+                .filter_map(|(mu, l)| match l {
+                    Limit::Passes(v) | Limit::AtLeast(v) => Some((*mu, f64::from(*v))),
+                    Limit::Below(_) => None,
+                })
+                .collect();
+            let series = Series {
+                label,
+                points,
+                reference: false,
+            };
+            fig.push_styled(series, palette.style(label));
+        }
+        draw(&args.out.join("limits.png"), &fig)?;
         ddev_runtime::outln!("  wrote {}/limits.{{md,csv,png,svg}}", args.out.display());
         Ok(())
     }

@@ -4,6 +4,10 @@
 //! to an unsharded run. A cluster's scheduler distributes the N parts (a Slurm job array, a
 //! Kubernetes indexed Job); nothing here schedules.
 //!
+//! The shards may be written to different places (an array job's node-local scratch): their
+//! arguments must agree but for the output location, and the merge writes to its own `--out`
+//! or, without one, to the first shard file's output location.
+//!
 //! Run `j` of a study belongs to shard `j mod N` (round robin: the slow runs of a study, e.g.
 //! the high speeds of a bisection, spread over the shards instead of landing in one).
 
@@ -135,56 +139,63 @@ pub fn command_of(files: &[PathBuf]) -> anyhow::Result<String> {
     Ok(h.command)
 }
 
+/// A study's arguments as its shard files keep them. The output location says where a
+/// shard was written, not what it ran: the shards of an array job on node-local scratch
+/// differ in it alone, and merge; every other argument must agree.
+pub trait Arguments {
+    /// Puts `out` in place of the output location (a folder, or `tune-ampc`'s file) and
+    /// returns the one there was; none stands for the study's default location.
+    fn replace_out(&mut self, out: Option<PathBuf>) -> Option<PathBuf>;
+}
+
+/// The first shard file of a merge, which the others are checked against.
+struct First<A> {
+    args: A,
+    /// Its arguments without the output location, as JSON.
+    what: serde_json::Value,
+    out: Option<PathBuf>,
+    shard: Shard,
+    runs: usize,
+}
+
 /// Every run's result of a study from its N shard files — each shard once, each run once,
-/// all of the same arguments — in run order, with those arguments.
-pub fn read_all<A, R>(files: &[PathBuf], command: &str) -> anyhow::Result<(A, Vec<R>)>
+/// all of the same arguments but for their output locations — in run order, with those
+/// arguments. Their output location is `out` when given, else the first file's (a line
+/// says so when the files' locations differ).
+pub fn read_all<A, R>(
+    files: &[PathBuf],
+    command: &str,
+    out: Option<PathBuf>,
+) -> anyhow::Result<(A, Vec<R>)>
 where
-    A: DeserializeOwned + Serialize,
+    A: DeserializeOwned + Serialize + Arguments,
     R: DeserializeOwned,
 {
-    let mut study: Option<(A, serde_json::Value, Shard, usize)> = None;
+    let mut first: Option<First<A>> = None;
     let mut seen: Vec<Option<PathBuf>> = Vec::new();
     let mut results: Vec<Option<R>> = Vec::new();
+    let mut outs_differ = false;
     for path in files {
-        let f: ShardFile<A, R> = serde_json::from_str(&read(path)?)
-            .with_context(|| format!("{}: not a {command} shard file", path.display()))?;
-        check_format(path, &f.format)?;
-        anyhow::ensure!(
-            f.command == command,
-            "{}: a shard of `ddev {}`, not of `ddev {command}`",
-            path.display(),
-            f.command
-        );
-        anyhow::ensure!(
-            f.runs <= MAX_RUNS && f.shard.count <= MAX_SHARDS && f.shard.index < f.shard.count,
-            "{}: {} runs in shard {}: allowed at most {MAX_RUNS} runs, {MAX_SHARDS} shards",
-            path.display(),
-            f.runs,
-            f.shard
-        );
-        let args_value = serde_json::to_value(&f.args)?;
-        match &study {
+        let mut f: ShardFile<A, R> = open(path, command)?;
+        let place = f.args.replace_out(None);
+        let what = serde_json::to_value(&f.args)?;
+        match &first {
             None => {
                 seen = vec![None; f.shard.count];
                 results = (0..f.runs).map(|_| None).collect();
-                study = Some((f.args, args_value, f.shard, f.runs));
+                let (shard, runs) = (f.shard, f.runs);
+                let (args, out) = (f.args, place);
+                first = Some(First {
+                    args,
+                    what,
+                    out,
+                    shard,
+                    runs,
+                });
             }
-            Some((_, first_args, first_shard, runs)) => {
-                anyhow::ensure!(
-                    f.shard.count == first_shard.count && f.runs == *runs,
-                    "{}: shard {} of {} runs, but {} is shard {} of {runs} runs",
-                    path.display(),
-                    f.shard,
-                    f.runs,
-                    files[0].display(),
-                    first_shard
-                );
-                anyhow::ensure!(
-                    args_value == *first_args,
-                    "{}: its study's arguments differ from those of {}",
-                    path.display(),
-                    files[0].display()
-                );
+            Some(one) => {
+                agree(path, &files[0], one, (f.shard, f.runs), &what)?;
+                outs_differ |= place != one.out;
             }
         }
         if let Some(other) = &seen[f.shard.index] {
@@ -206,7 +217,12 @@ where
             results[j] = Some(r);
         }
     }
-    let (args, _, shard, _) = study.context("no shard files given")?;
+    let First {
+        mut args,
+        out: first_out,
+        shard,
+        ..
+    } = first.context("no shard files given")?;
     let missing: Vec<String> = (0..shard.count)
         .filter(|i| seen[*i].is_none())
         .map(|i| format!("{i}/{}", shard.count))
@@ -214,7 +230,105 @@ where
     anyhow::ensure!(missing.is_empty(), "shards missing: {}", missing.join(" "));
     let results: Option<Vec<R>> = results.into_iter().collect();
     let results = results.context("a shard file lacks some of its runs' results")?;
+    args.replace_out(merged_out(out, first_out, outs_differ));
     Ok((args, results))
+}
+
+/// Where a merge writes: to `out` when given, else where the first shard was written — and
+/// when the shards were written to different places, a line says which one that is.
+fn merged_out(out: Option<PathBuf>, first: Option<PathBuf>, differ: bool) -> Option<PathBuf> {
+    if out.is_none() && differ {
+        ddev_runtime::outln!(
+            "  the shards were written to different places: the merge writes to the first's, {} \
+             (ddev merge --out chooses another)",
+            first
+                .as_deref()
+                .map_or_else(|| "its default".into(), |p| p.display().to_string())
+        );
+    }
+    out.or(first)
+}
+
+/// A shard file of `command`, of this format and within the limits.
+fn open<A: DeserializeOwned, R: DeserializeOwned>(
+    path: &Path,
+    command: &str,
+) -> anyhow::Result<ShardFile<A, R>> {
+    let f: ShardFile<A, R> = serde_json::from_str(&read(path)?)
+        .with_context(|| format!("{}: not a {command} shard file", path.display()))?;
+    check_format(path, &f.format)?;
+    anyhow::ensure!(
+        f.command == command,
+        "{}: a shard of `ddev {}`, not of `ddev {command}`",
+        path.display(),
+        f.command
+    );
+    anyhow::ensure!(
+        f.runs <= MAX_RUNS && f.shard.count <= MAX_SHARDS && f.shard.index < f.shard.count,
+        "{}: {} runs in shard {}: allowed at most {MAX_RUNS} runs, {MAX_SHARDS} shards",
+        path.display(),
+        f.runs,
+        f.shard
+    );
+    Ok(f)
+}
+
+/// Whether the shard file at `path`, of `shard` and `runs` and arguments `what` (without
+/// their output location), belongs to the study of `first` (the file `first_path`).
+fn agree<A>(
+    path: &Path,
+    first_path: &Path,
+    first: &First<A>,
+    (shard, runs): (Shard, usize),
+    what: &serde_json::Value,
+) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        shard.count == first.shard.count && runs == first.runs,
+        "{}: shard {shard} of {runs} runs, but {} is shard {} of {} runs",
+        path.display(),
+        first_path.display(),
+        first.shard,
+        first.runs
+    );
+    let mut fields = Vec::new();
+    differing(&first.what, what, "", &mut fields);
+    anyhow::ensure!(
+        fields.is_empty(),
+        "{}: its study's arguments differ from those of {} in {} (shards of one study may \
+         differ in their output location only)",
+        path.display(),
+        first_path.display(),
+        fields.join(", ")
+    );
+    Ok(())
+}
+
+/// The fields, as dotted paths, in which two arguments' JSON differ.
+fn differing(a: &serde_json::Value, b: &serde_json::Value, at: &str, into: &mut Vec<String>) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let only_b = y.keys().filter(|k| !x.contains_key(*k));
+            for k in x.keys().chain(only_b) {
+                let field = match at {
+                    "" => k.clone(),
+                    _ => format!("{at}.{k}"),
+                };
+                let (u, v) = (x.get(k), y.get(k));
+                differing(
+                    u.unwrap_or(&Value::Null),
+                    v.unwrap_or(&Value::Null),
+                    &field,
+                    into,
+                );
+            }
+        }
+        _ if a != b => into.push(match at {
+            "" => "their value".to_string(),
+            _ => at.to_string(),
+        }),
+        _ => {}
+    }
 }
 
 /// A result carried bit for bit (NaN, −0 and every float exactly): JSON has no NaN, so the
@@ -302,7 +416,22 @@ mod tests {
         assert_eq!(all, Shard::select(None, 10));
     }
 
-    fn write_shards(dir: &Path, args: &str, n: usize, runs: usize) -> Vec<PathBuf> {
+    /// A study's arguments: what it runs, and where it writes.
+    #[derive(Debug, PartialEq, Serialize, Deserialize)]
+    struct Args {
+        what: String,
+        out: PathBuf,
+    }
+
+    impl Arguments for Args {
+        fn replace_out(&mut self, out: Option<PathBuf>) -> Option<PathBuf> {
+            Some(std::mem::replace(&mut self.out, out.unwrap_or_default()))
+        }
+    }
+
+    /// The `n` shards of a study of `runs` runs, shard `i` written (and told to write) to
+    /// `dirs[i % dirs.len()]`.
+    fn write_shards(dirs: &[&Path], what: &str, n: usize, runs: usize) -> Vec<PathBuf> {
         (0..n)
             .map(|i| {
                 let s = Shard { index: i, count: n };
@@ -310,7 +439,12 @@ mod tests {
                     .into_iter()
                     .map(|j| (j, 10 * j as u64))
                     .collect();
-                write(dir, "limits", s, runs, &args.to_string(), results).unwrap()
+                let dir = dirs[i % dirs.len()];
+                let args = Args {
+                    what: what.into(),
+                    out: dir.to_path_buf(),
+                };
+                write(dir, "limits", s, runs, &args, results).unwrap()
             })
             .collect()
     }
@@ -339,26 +473,58 @@ mod tests {
     #[test]
     fn merging_gives_every_result_in_order_and_refuses_an_incomplete_or_mixed_set() {
         let dir = std::env::temp_dir().join(format!("ddev-shard-{}", std::process::id()));
-        let files = write_shards(&dir, "a", 3, 8);
+        let files = write_shards(&[&dir], "a", 3, 8);
         assert_eq!(command_of(&files).unwrap(), "limits");
-        let (args, got) = read_all::<String, u64>(&files, "limits").unwrap();
-        assert_eq!(args, "a");
+        let (args, got) = read_all::<Args, u64>(&files, "limits", None).unwrap();
+        assert_eq!((args.what.as_str(), args.out), ("a", dir.clone()));
         assert_eq!(got, (0..8).map(|j| 10 * j).collect::<Vec<u64>>());
-        let e = read_all::<String, u64>(&files[..2], "limits").unwrap_err();
+        let e = read_all::<Args, u64>(&files[..2], "limits", None).unwrap_err();
         assert!(e.to_string().contains("shards missing: 2/3"), "{e}");
         let twice = [files[0].clone(), files[0].clone(), files[2].clone()];
-        let e = read_all::<String, u64>(&twice, "limits").unwrap_err();
+        let e = read_all::<Args, u64>(&twice, "limits", None).unwrap_err();
         assert!(e.to_string().contains("both are shard 0/3"), "{e}");
-        let e = read_all::<String, u64>(&files, "tune-ampc").unwrap_err();
+        let e = read_all::<Args, u64>(&files, "tune-ampc", None).unwrap_err();
         assert!(e.to_string().contains("not of `ddev tune-ampc`"), "{e}");
         let other = dir.join("other");
         let mixed = [
             files[0].clone(),
             files[1].clone(),
-            write_shards(&other, "b", 3, 8)[2].clone(),
+            write_shards(&[&other], "b", 3, 8)[2].clone(),
         ];
-        let e = read_all::<String, u64>(&mixed, "limits").unwrap_err();
+        let e = read_all::<Args, u64>(&mixed, "limits", None).unwrap_err();
         assert!(e.to_string().contains("arguments differ"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn shards_written_to_different_folders_merge_and_differing_arguments_do_not() {
+        let dir = std::env::temp_dir().join(format!("ddev-shard-nodes-{}", std::process::id()));
+        let nodes: Vec<PathBuf> = (0..3).map(|i| dir.join(format!("node{i}"))).collect();
+        let nodes: Vec<&Path> = nodes.iter().map(PathBuf::as_path).collect();
+        let files = write_shards(&nodes, "a", 3, 8);
+        // the output location is the first file's, or the merge's --out
+        let (args, got) = read_all::<Args, u64>(&files, "limits", None).unwrap();
+        assert_eq!(
+            (args.what.as_str(), args.out),
+            ("a", nodes[0].to_path_buf())
+        );
+        assert_eq!(got, (0..8).map(|j| 10 * j).collect::<Vec<u64>>());
+        let reversed: Vec<PathBuf> = files.iter().rev().cloned().collect();
+        let (args, _) = read_all::<Args, u64>(&reversed, "limits", None).unwrap();
+        assert_eq!(args.out, nodes[2]);
+        let merged = dir.join("merged");
+        let (args, _) = read_all::<Args, u64>(&files, "limits", Some(merged.clone())).unwrap();
+        assert_eq!(args.out, merged);
+        // a shard of another study in a folder of its own is still refused, and the field
+        // that differs is named
+        let other = write_shards(&[&dir.join("other")], "b", 3, 8);
+        let mixed = [files[0].clone(), files[1].clone(), other[2].clone()];
+        let e = read_all::<Args, u64>(&mixed, "limits", None).unwrap_err();
+        let e = e.to_string();
+        assert!(
+            e.contains("arguments differ") && e.contains(" in what "),
+            "{e}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -1,24 +1,24 @@
 //! The DYC's own figures: its intervention lanes, the β–β̇ phase plane of every variant with
 //! the stability boundary of eq. 19, |B₁β̇ + B₂β| = 1 — the two lines β̇ = (±1 − B₂β)/B₁
 //! between which the DYC leaves the vehicle alone (outside, it may act) — and the four
-//! wheel torques of every variant with the DYC.
-
-use std::path::Path;
+//! wheel torques of every variant with the DYC. Built here, drawn by the figures module; a
+//! variant's line takes its style from the study's palette.
 
 use super::Outcome;
 use super::abscissa::Abscissa;
 use super::experiment::Experiment;
-use ddev_plot::{Figure, Series, draw as draw_figure};
+use super::figures::Made;
+use ddev_plot::{Figure, Palette, Series};
 
 const FILE: &str = "beta_phase_plane.png";
 
 /// The β–β̇ phase plane with the stability boundary.
-pub fn phase_plane(
+pub(super) fn phase_plane<'o>(
     exp: &Experiment,
-    outcomes: &[Outcome],
+    outcomes: &'o [Outcome],
+    palette: &Palette,
     i: &ddev_dyc::InterventionConfig,
-    out: &Path,
-) -> anyhow::Result<(String, String)> {
+) -> Made<'o> {
     let deg = f64::to_degrees;
     let (lo, hi) = outcomes
         .iter()
@@ -33,7 +33,7 @@ pub fn phase_plane(
             .map(|b| (deg(b), deg((sign - i.b2_per_rad * b) / i.b1_s)))
             .collect()
     };
-    let mut series = vec![
+    let series = vec![
         Series {
             label: "|B1 dβ/dt + B2 β| = 1 (eq. 19)",
             points: boundary(1.0),
@@ -45,8 +45,14 @@ pub fn phase_plane(
             reference: true,
         },
     ];
+    let mut fig = Figure::new(
+        format!("β–dβ/dt phase plane — {}", exp.title),
+        "β (deg)",
+        "dβ/dt (deg/s)",
+        series,
+    );
     for o in outcomes {
-        series.push(Series {
+        let series = Series {
             label: &o.variant.label,
             points: o
                 .rows
@@ -59,43 +65,25 @@ pub fn phase_plane(
                 })
                 .collect(),
             reference: false,
-        });
+        };
+        fig.push_styled(series, palette.style(&o.variant.label));
     }
-    let fig = Figure::new(
-        format!("β–dβ/dt phase plane — {}", exp.title),
-        "β (deg)",
-        "dβ/dt (deg/s)",
-        series,
-    );
-    draw_figure(&out.join(FILE), &fig)?;
-    Ok((
-        FILE.into(),
-        "β–dβ/dt phase plane with the stability boundary".into(),
-    ))
+    Made {
+        file: FILE.into(),
+        caption: "β–dβ/dt phase plane with the stability boundary".into(),
+        fig,
+    }
 }
 
 /// One 0/1 lane per variant with DYC, stacked so that overlapping signals stay readable,
 /// each lane named beside it.
-pub fn lanes(
+pub(super) fn lanes<'o>(
     exp: &Experiment,
-    outcomes: &[Outcome],
+    outcomes: &'o [Outcome],
+    palette: &Palette,
     x: &Abscissa,
-    out: &Path,
-) -> anyhow::Result<(String, String)> {
-    let with_dyc: Vec<&Outcome> = outcomes.iter().filter(|o| o.variant.dyc).collect();
-    let series: Vec<Series<'_>> = with_dyc
-        .iter()
-        .enumerate()
-        .map(|(k, o)| Series {
-            label: &o.variant.label,
-            points: o
-                .rows
-                .iter()
-                .map(|r| (x.of(r), 1.5 * k as f64 + f64::from(u8::from(r.dyc.active))))
-                .collect(),
-            reference: false,
-        })
-        .collect();
+) -> Made<'o> {
+    let with_dyc: Vec<&'o Outcome> = outcomes.iter().filter(|o| o.variant.dyc).collect();
     let x0 = with_dyc
         .first()
         .and_then(|o| o.rows.first())
@@ -104,28 +92,40 @@ pub fn lanes(
         format!("Intervention signal of DYC — {}", exp.title),
         x.label,
         "active (0/1), one lane per variant",
-        series,
+        Vec::new(),
     );
+    for (k, o) in with_dyc.iter().enumerate() {
+        let series = Series {
+            label: &o.variant.label,
+            points: o
+                .rows
+                .iter()
+                .map(|r| (x.of(r), 1.5 * k as f64 + f64::from(u8::from(r.dyc.active))))
+                .collect(),
+            reference: false,
+        };
+        fig.push_styled(series, palette.style(&o.variant.label));
+    }
     fig.notes = with_dyc
         .iter()
         .enumerate()
         .map(|(k, o)| (x0, 1.5 * k as f64 + 0.45, o.variant.label.clone()))
         .collect();
-    draw_figure(&out.join("dyc_intervention.png"), &fig)?;
-    Ok((
-        "dyc_intervention.png".into(),
-        "Intervention signal of DYC".into(),
-    ))
+    Made {
+        file: "dyc_intervention.png".into(),
+        caption: "Intervention signal of DYC".into(),
+        fig,
+    }
 }
 
 /// The four wheel torques of every variant with the DYC (else of the last variant):
-/// `wheel_torques.png` is the last one's, `wheel_torques_<label>.png` each other's.
-pub fn wheel_torques(
+/// `wheel_torques.png` is the last one's, `wheel_torques_<label>.png` each other's. The
+/// lines are the wheels, not variants: they take the styles of their place in the figure.
+pub(super) fn wheel_torques<'o>(
     exp: &Experiment,
-    outcomes: &[Outcome],
+    outcomes: &'o [Outcome],
     x: &Abscissa,
-    out: &Path,
-) -> anyhow::Result<Vec<(String, String)>> {
+) -> Vec<Made<'o>> {
     let mut owners: Vec<&Outcome> = outcomes.iter().filter(|o| o.variant.dyc).collect();
     if owners.is_empty() {
         owners.extend(outcomes.last());
@@ -133,7 +133,7 @@ pub fn wheel_torques(
     let names = ["FL", "FR", "RL", "RR"];
     let mut made = Vec::new();
     for (k, o) in owners.iter().enumerate() {
-        let series: Vec<Series<'_>> = (0..4)
+        let series: Vec<Series<'o>> = (0..4)
             .map(|w| Series {
                 label: names[w],
                 points: o.rows.iter().map(|r| (x.of(r), r.torque_nm[w])).collect(),
@@ -150,8 +150,8 @@ pub fn wheel_torques(
             "T (N m)",
             series,
         );
-        draw_figure(&out.join(&file), &fig)?;
-        made.push((file, format!("Four-wheel torque ({})", o.variant.label)));
+        let caption = format!("Four-wheel torque ({})", o.variant.label);
+        made.push(Made { file, caption, fig });
     }
-    Ok(made)
+    made
 }

@@ -4,7 +4,9 @@
 //! where they apply, the course's cones with each variant's strikes; then the DYC's
 //! intervention lanes, the β–β̇ phase plane with its stability boundary, and the four wheel
 //! torques of every variant with the DYC. Each as PNG and SVG; titles name the experiment
-//! (manoeuvre, speed, μ).
+//! (manoeuvre, speed, μ). A variant has one style (colour, dash, marker) in all of them,
+//! given by its place in the experiment's list ([`palette`]), also in the figures that show
+//! only some of the variants.
 
 use std::path::Path;
 
@@ -13,7 +15,7 @@ use ddev_sim::SimRow;
 use super::abscissa::Abscissa;
 use super::experiment::Experiment;
 use super::{Outcome, dyc_figures};
-use ddev_plot::{Figure, Marks, Series, draw as draw_figure};
+use ddev_plot::{Figure, Marks, Palette, Series, draw as draw_figure};
 
 /// Which runs a chart needs.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -204,12 +206,38 @@ fn reference_point(x: &Abscissa, kind: Reference, r: &SimRow) -> Option<(f64, f6
     }
 }
 
+/// A figure of the study with its file name and caption.
+pub(super) struct Made<'o> {
+    pub file: String,
+    pub caption: String,
+    pub fig: Figure<'o>,
+}
+
 /// Draws every chart the outcomes call for into `out`; returns (file name, caption) each.
 pub fn draw(
     exp: &Experiment,
     outcomes: &[Outcome],
     out: &Path,
 ) -> anyhow::Result<Vec<(String, String)>> {
+    let labels: Vec<String> = outcomes.iter().map(strike_label).collect();
+    let mut made = Vec::new();
+    for m in figures(exp, outcomes, &labels) {
+        draw_figure(&out.join(&m.file), &m.fig)?;
+        made.push((m.file, m.caption));
+    }
+    Ok(made)
+}
+
+/// The study's palette: each variant's style from its place in the experiment's list, the
+/// same in every figure whichever of the variants a figure shows.
+pub(super) fn palette(exp: &Experiment) -> Palette {
+    Palette::new(exp.variant.iter().map(|v| v.label.as_str()))
+}
+
+/// Every figure the outcomes call for, in the order of the report; `labels` are the
+/// variants' labels with their cone strikes (the path's legend).
+fn figures<'o>(exp: &Experiment, outcomes: &'o [Outcome], labels: &'o [String]) -> Vec<Made<'o>> {
+    let palette = palette(exp);
     let x = Abscissa {
         over_t: exp.plot_over_time,
         label: if exp.plot_over_time { "t (s)" } else { "X (m)" },
@@ -218,71 +246,95 @@ pub fn draw(
     let any_estimate = outcomes.iter().any(|o| o.summary.estimation.is_some());
     let any_friction = outcomes.iter().any(|o| o.summary.friction.is_some());
     let intervention = outcomes.iter().find_map(|o| o.intervention);
-    let labels: Vec<String> = outcomes.iter().map(strike_label).collect();
+    let wanted = |c: &&Chart| match c.when {
+        When::Always => true,
+        When::AnyDyc => any_dyc,
+        When::AnyEstimate => any_estimate,
+        When::AnyFriction => any_friction,
+    };
+    let mut made: Vec<Made<'o>> = CHARTS
+        .iter()
+        .filter(wanted)
+        .map(|c| {
+            chart(
+                c,
+                exp,
+                outcomes,
+                labels,
+                &palette,
+                &x,
+                intervention.as_ref(),
+            )
+        })
+        .collect();
+    if any_dyc {
+        made.push(dyc_figures::lanes(exp, outcomes, &palette, &x));
+    }
+    if let Some(i) = intervention {
+        made.push(dyc_figures::phase_plane(exp, outcomes, &palette, &i));
+    }
+    made.extend(dyc_figures::wheel_torques(exp, outcomes, &x));
+    made
+}
+
+/// One chart of [`CHARTS`]: the reference, every variant in its style, the thresholds and,
+/// on the path, the cones.
+fn chart<'o>(
+    c: &Chart,
+    exp: &Experiment,
+    outcomes: &'o [Outcome],
+    labels: &'o [String],
+    palette: &Palette,
+    x: &Abscissa,
+    intervention: Option<&ddev_dyc::InterventionConfig>,
+) -> Made<'o> {
+    let is_path = c.file == "path.png";
     // a path is Y over X whatever the experiment's abscissa
     let over_x = Abscissa {
         over_t: false,
         label: "X (m)",
     };
-    let mut made = Vec::new();
-    for c in CHARTS {
-        let is_path = c.file == "path.png";
-        let x = if is_path { &over_x } else { &x };
-        let wanted = match c.when {
-            When::Always => true,
-            When::AnyDyc => any_dyc,
-            When::AnyEstimate => any_estimate,
-            When::AnyFriction => any_friction,
-        };
-        if !wanted {
-            continue;
-        }
-        let mut series: Vec<Series<'_>> = Vec::new();
-        let reference_owner = match c.reference {
-            Reference::None => None,
-            Reference::YawRateRef => outcomes.iter().find(|o| o.variant.dyc),
-            _ => outcomes.first(),
-        };
-        if let Some(first) = reference_owner {
-            series.push(Series {
-                label: match c.reference {
-                    Reference::YawRateRef => "reference (eq. 24)",
-                    _ => "reference",
-                },
-                points: first
-                    .rows
-                    .iter()
-                    .filter_map(|r| reference_point(x, c.reference, r))
-                    .collect(),
-                reference: true,
-            });
-        }
-        for (o, label) in outcomes.iter().zip(&labels) {
-            series.push(Series {
-                label: if is_path { label } else { &o.variant.label },
-                points: o.rows.iter().map(|r| (x.of(r), (c.y)(r))).collect(),
-                reference: false,
-            });
-        }
-        let title = format!("{} — {}", c.caption, exp.title);
-        let mut fig = Figure::new(title, x.label, c.y_label, series);
-        if let Some(i) = intervention {
-            fig.thresholds = thresholds(c.thresholds, &i);
-        }
-        if is_path {
-            fig.marks = cones(outcomes);
-        }
-        draw_figure(&out.join(c.file), &fig)?;
-        made.push((c.file.to_string(), c.caption.to_string()));
+    let x = if is_path { &over_x } else { x };
+    let title = format!("{} — {}", c.caption, exp.title);
+    let mut fig = Figure::new(title, x.label, c.y_label, Vec::new());
+    let reference_owner = match c.reference {
+        Reference::None => None,
+        Reference::YawRateRef => outcomes.iter().find(|o| o.variant.dyc),
+        _ => outcomes.first(),
+    };
+    if let Some(first) = reference_owner {
+        fig.series.push(Series {
+            label: match c.reference {
+                Reference::YawRateRef => "reference (eq. 24)",
+                _ => "reference",
+            },
+            points: first
+                .rows
+                .iter()
+                .filter_map(|r| reference_point(x, c.reference, r))
+                .collect(),
+            reference: true,
+        });
     }
-    if any_dyc {
-        made.push(dyc_figures::lanes(exp, outcomes, &x, out)?);
+    for (o, label) in outcomes.iter().zip(labels) {
+        let series = Series {
+            label: if is_path { label } else { &o.variant.label },
+            points: o.rows.iter().map(|r| (x.of(r), (c.y)(r))).collect(),
+            reference: false,
+        };
+        fig.push_styled(series, palette.style(&o.variant.label));
     }
     if let Some(i) = intervention {
-        made.push(dyc_figures::phase_plane(exp, outcomes, &i, out)?);
+        fig.thresholds = thresholds(c.thresholds, i);
     }
-    made.extend(dyc_figures::wheel_torques(exp, outcomes, &x, out)?);
-    Ok(made)
+    if is_path {
+        fig.marks = cones(outcomes);
+    }
+    Made {
+        file: c.file.to_string(),
+        caption: c.caption.to_string(),
+        fig,
+    }
 }
 
 /// A variant's label with its cone strikes, on a course with cones.
@@ -327,5 +379,79 @@ fn thresholds(kind: Thresholds, i: &ddev_dyc::InterventionConfig) -> Vec<(f64, S
             (-e_on, String::new()),
         ],
         Thresholds::StabilityIndex => vec![(1.0, "|B1 dβ/dt + B2 β| = 1 (eq. 19)".into())],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use ddev_plot::Style;
+    use ddev_vehicle::config::parse_toml;
+
+    /// Three variants, the last two with the DYC: the DYC's lanes show only those two.
+    const EXPERIMENT: &str = "name = \"x\"\ntitle = \"t\"\nscenario = \"s.toml\"\n\
+        columns = [\"lateral_error\"]\n\n\
+        [[variant]]\nlabel = \"ampc\"\nmpc = \"m.toml\"\n\n\
+        [[variant]]\nlabel = \"ltv_mpc_dyc\"\nmpc = \"m.toml\"\ndyc = true\n\n\
+        [[variant]]\nlabel = \"ampc_dyc\"\nmpc = \"m.toml\"\ndyc = true\n";
+
+    fn outcome(exp: &Experiment, j: usize) -> Outcome {
+        let intervention = ddev_dyc::InterventionConfig {
+            yaw_rate_error_threshold_radps: 0.035,
+            b1_s: 0.1,
+            b2_per_rad: 10.0,
+            release_fraction: 0.5,
+            min_on_time_s: 0.1,
+            ramp_time_s: 0.1,
+            design_mu: None,
+        };
+        let variant = exp.variant[j].clone();
+        Outcome {
+            intervention: variant.dyc.then_some(intervention),
+            variant,
+            summary: ddev_sim::SummaryBuilder::new(0.01).finish(),
+            rows: Vec::new(),
+            cones: None,
+        }
+    }
+
+    #[test]
+    fn a_variant_has_one_style_in_every_figure_of_the_study() {
+        let exp: Experiment = parse_toml(EXPERIMENT, Path::new("e.toml")).unwrap();
+        let names: Vec<&str> = exp.variant.iter().map(|v| v.label.as_str()).collect();
+        // the whole study, and a merge of the last two variants' shards alone
+        for which in [vec![0, 1, 2], vec![1, 2], vec![2]] {
+            let outcomes: Vec<Outcome> = which.iter().map(|&j| outcome(&exp, j)).collect();
+            let labels: Vec<String> = outcomes.iter().map(strike_label).collect();
+            let made = figures(&exp, &outcomes, &labels);
+            let mut seen = vec![0; names.len()];
+            for m in &made {
+                for (s, style) in m.fig.series.iter().zip(m.fig.styles()) {
+                    if let Some(j) = names.iter().position(|n| *n == s.label) {
+                        assert_eq!(style, Some(Style::nth(j)), "{} in {}", s.label, m.file);
+                        seen[j] += 1;
+                    }
+                }
+            }
+            // every variant shown was checked in every figure of variants (the wheels' are
+            // not), the DYC's lanes only for the two with the DYC
+            let lanes = made
+                .iter()
+                .find(|m| m.file == "dyc_intervention.png")
+                .unwrap();
+            assert_eq!(
+                lanes.fig.series.len(),
+                which.iter().filter(|&&j| j > 0).count()
+            );
+            let of_variants = made
+                .iter()
+                .filter(|m| !m.file.starts_with("wheel_torques"))
+                .count();
+            for &j in &which {
+                let want = of_variants - usize::from(!exp.variant[j].dyc);
+                assert_eq!(seen[j], want, "{}", names[j]);
+            }
+        }
     }
 }

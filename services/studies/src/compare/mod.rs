@@ -44,6 +44,12 @@ struct Study {
     experiment_toml: String,
 }
 
+impl shard::Arguments for Study {
+    fn replace_out(&mut self, out: Option<PathBuf>) -> Option<PathBuf> {
+        std::mem::replace(&mut self.args.out, out)
+    }
+}
+
 /// One variant's run.
 struct Outcome {
     variant: Variant,
@@ -101,10 +107,7 @@ pub fn run(args: &CompareOptions) -> anyhow::Result<()> {
 
 /// The CSVs, figures and report of an experiment run in shards, from their files.
 pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
-    let (mut study, ran): (Study, Vec<Exact<Ran>>) = shard::read_all(files, COMMAND)?;
-    if out.is_some() {
-        study.args.out = out;
-    }
+    let (study, ran): (Study, Vec<Exact<Ran>>) = shard::read_all(files, COMMAND, out)?;
     let exp: Experiment = parse_toml(&study.experiment_toml, &study.args.experiment)?;
     anyhow::ensure!(
         ran.len() == exp.variant.len(),

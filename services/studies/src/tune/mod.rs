@@ -117,10 +117,7 @@ pub fn run(args: &TuneOptions) -> anyhow::Result<()> {
 
 /// The table of a grid run in shards, from their files.
 pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
-    let (mut args, outcomes): (TuneOptions, Vec<Outcome>) = shard::read_all(files, COMMAND)?;
-    if let Some(out) = out {
-        args.out = out;
-    }
+    let (args, outcomes): (TuneOptions, Vec<Outcome>) = shard::read_all(files, COMMAND, out)?;
     let study = Study::new(&args)?;
     anyhow::ensure!(
         outcomes.len() == study.jobs.len(),
@@ -129,6 +126,12 @@ pub fn merge(files: &[PathBuf], out: Option<PathBuf>) -> anyhow::Result<()> {
         study.jobs.len()
     );
     study.report(&args, &outcomes)
+}
+
+impl shard::Arguments for TuneOptions {
+    fn replace_out(&mut self, out: Option<PathBuf>) -> Option<PathBuf> {
+        Some(std::mem::replace(&mut self.out, out.unwrap_or_default()))
+    }
 }
 
 /// The base set-up, its MPC file's text, the roads and the grid of a run of `ddev tune-ampc`.
