@@ -376,3 +376,45 @@ fn three_shards_merged_equal_the_unsharded_study() {
     assert_eq!(outputs(&parts.join("compare")).len(), 0);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Shards written to three folders, as an array job's on node-local scratch, merge into the
+/// same files, byte for byte, as the study run whole: `--out` says where a shard goes, not
+/// what it runs. Without `ddev merge --out` the merge goes to the first shard's folder, and
+/// says so.
+#[test]
+fn three_shards_from_three_folders_merged_equal_the_unsharded_study() {
+    let dir = tmp("shard-folders");
+    let (whole, merged) = (dir.join("whole"), dir.join("merged"));
+    let nodes: Vec<PathBuf> = (0..3).map(|i| dir.join(format!("node{i}"))).collect();
+    let p = |d: &std::path::Path| d.to_string_lossy().into_owned();
+    // the cheapest study of the one-folder test (7 variants on an ISO 3888-1 course, ~1 s)
+    let exp = "configs/experiments/steering_failure_iso.toml";
+    ddev(&["compare", exp, "--out", &p(&whole)]);
+    let shards: Vec<String> = nodes
+        .iter()
+        .enumerate()
+        .map(|(i, node)| {
+            let s = format!("{i}/3");
+            let text = ddev(&["compare", exp, "--out", &p(node), "--shard", &s]);
+            assert!(text.contains(&format!("shard {s}: ")), "{text}");
+            p(&node.join(format!("compare.shard-{i}-of-3.json")))
+        })
+        .collect();
+    let want = outputs(&whole);
+    assert!(
+        want.len() > 7 + 1 + 3,
+        "CSVs, report, figures: {}",
+        want.len()
+    );
+    let mut merge = vec!["merge"];
+    merge.extend(shards.iter().map(String::as_str));
+    let out = p(&merged);
+    let text = ddev(&[&merge[..], &["--out", out.as_str()]].concat());
+    assert!(!text.contains("different places"), "{text}");
+    assert_eq!(outputs(&merged), want);
+    let text = ddev(&merge);
+    let first = format!("the merge writes to the first's, {}", p(&nodes[0]));
+    assert!(text.contains(&first), "{text}");
+    assert_eq!(outputs(&nodes[0]), want);
+    std::fs::remove_dir_all(&dir).ok();
+}
