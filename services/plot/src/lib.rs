@@ -2,8 +2,9 @@
 //! The PNG is drawn at twice its size and averaged down (the bitmap backend does not
 //! anti-alias); every series has its own colour, dash pattern and marker, so that identical
 //! series stay visible, and a study gives each of its variants one of these styles for all
-//! of its figures ([`Palette`], [`Figure::push_styled`]); the legend goes to the corner with the least data; thresholds are
-//! drawn as labelled horizontal lines and marked points (cones) as their own legend entry.
+//! of its figures ([`Palette`], [`Figure::push_styled`]); the legend goes to the corner with
+//! the least data; thresholds are drawn as labelled horizontal lines and marked points
+//! (cones) as their own legend entry.
 
 use std::path::Path;
 use std::sync::Once;
