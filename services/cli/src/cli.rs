@@ -131,7 +131,8 @@ pub struct MergeArgs {
     /// out/limits/limits.shard-*-of-3.json).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
-    /// Where the tables and figures go (default: the study's own --out).
+    /// Where the tables and figures go (default: the --out of the first shard file named;
+    /// shards written to several folders merge as well).
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
