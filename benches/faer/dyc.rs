@@ -114,6 +114,8 @@ fn design_model(p: &VehicleParams, front_fraction: f64, vx: f64) -> (DMatrix<f64
 
 type CareCase = (Matrix2<f64>, Vector2<f64>, Matrix2<f64>, f64);
 type DareCase = (DMatrix<f64>, DVector<f64>, DMatrix<f64>, f64);
+/// A case on faer's matrices: the model's two matrices, the state weight and R.
+type FaerCase = (Mat<f64>, Mat<f64>, Mat<f64>, f64);
 
 /// A matrix's entries row by row (NaN for a failed design).
 fn entries(m: Option<MatRef<'_, f64>>, rows: usize, cols: usize) -> Vec<f64> {
@@ -148,7 +150,7 @@ impl Impl for CareNalgebra<'_> {
 }
 
 struct CareFaer {
-    cases: Vec<(Mat<f64>, Mat<f64>, Mat<f64>, f64)>,
+    cases: Vec<FaerCase>,
     p: Option<Mat<f64>>,
 }
 
@@ -304,7 +306,7 @@ impl Impl for DareNalgebra<'_> {
 }
 
 struct DareFaer {
-    cases: Vec<(Mat<f64>, Mat<f64>, Mat<f64>, f64)>,
+    cases: Vec<FaerCase>,
     out: Option<(Mat<f64>, Mat<f64>)>,
 }
 
