@@ -29,7 +29,7 @@ use faer::linalg::solvers::Solve;
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
-use faer::{Accum, Col, ColRef, Mat, Par};
+use faer::{Accum, Col, ColMut, ColRef, Mat, MatRef, Par};
 use nalgebra::{Cholesky, DMatrix, DVector, SMatrix, SVector};
 
 use crate::compare::{Impl, Row, check, compare};
@@ -204,7 +204,7 @@ pub fn bench(crit: &mut criterion::Criterion, rows: &mut Vec<Row>) -> Result<(),
             &size,
             cases,
             &mut [
-                ("current", &mut CostCurrent::new(p)),
+                ("handwritten", &mut CostCurrent::new(p)),
                 ("nalgebra", &mut CostNalgebra::new(p)),
                 ("faer", &mut CostFaer::new(p)),
             ],
@@ -216,7 +216,7 @@ pub fn bench(crit: &mut criterion::Criterion, rows: &mut Vec<Row>) -> Result<(),
             &size,
             cases,
             &mut [
-                ("current", &mut PredCurrent::new(p)),
+                ("handwritten", &mut PredCurrent::new(p)),
                 ("nalgebra", &mut PredNalgebra::new(p)),
                 ("faer", &mut PredFaer::new(p)),
             ],
@@ -228,7 +228,7 @@ pub fn bench(crit: &mut criterion::Criterion, rows: &mut Vec<Row>) -> Result<(),
             &size,
             cases,
             &mut [
-                ("current", &mut CholCurrent::new(p)),
+                ("handwritten", &mut CholCurrent::new(p)),
                 ("nalgebra", &mut CholNalgebra::new(p)),
                 ("faer", &mut CholFaer::new(p)),
             ],
@@ -241,7 +241,7 @@ pub fn bench(crit: &mut criterion::Criterion, rows: &mut Vec<Row>) -> Result<(),
             &size,
             cases,
             &mut [
-                ("current", &mut SchurCurrent::new(p, &factors)),
+                ("handwritten", &mut SchurCurrent::new(p, &factors)),
                 ("nalgebra", &mut SchurNalgebra::new(p, &factors)),
                 ("faer", &mut SchurFaer::new(p, &factors)),
             ],
@@ -253,7 +253,7 @@ pub fn bench(crit: &mut criterion::Criterion, rows: &mut Vec<Row>) -> Result<(),
             &size,
             cases,
             &mut [
-                ("current", &mut StepCurrent::new(p, &factors)),
+                ("handwritten", &mut StepCurrent::new(p, &factors)),
                 ("nalgebra", &mut StepNalgebra::new(p, &factors)),
                 ("faer", &mut StepFaer::new(p, &factors)),
             ],
@@ -284,8 +284,9 @@ pub fn bench(crit: &mut criterion::Criterion, rows: &mut Vec<Row>) -> Result<(),
     Ok(())
 }
 
-/// The current code reproduces what the core computed (so that the recorded inputs are the
-/// core's): η_free and Θ's blocks, H and g, η_pred; and the KKT solution is the solver's.
+/// The hand-written kernels and nalgebra's recursions reproduce what the core computed (so
+/// that the recorded inputs are the core's): η_free and Θ's blocks, H and g, η_pred; and the
+/// KKT solution is the solver's.
 fn workspace_agrees(p: &[Problem]) -> Result<(), String> {
     let mut rec = RecursionNalgebra::new(p);
     let mut cost = CostCurrent::new(p);
@@ -660,7 +661,8 @@ impl Impl for CostFaer<'_> {
 
 // ---- the prediction after the solve ----
 
-/// η = η_free + Θ ΔU as the core's step computes it.
+/// η = η_free + Θ ΔU as the core's step computed it before it took faer's product: one dot
+/// product per row of Θ.
 struct PredCurrent<'a> {
     p: &'a [Problem],
     eta: Vec<f64>,
@@ -728,11 +730,11 @@ impl Impl for PredNalgebra<'_> {
     }
 }
 
+/// The same product with faer's matmul on views of the core's own buffers: Θ row-major as
+/// the workspace keeps it, ΔU and η as slices (no copy into faer's types, no allocation).
 struct PredFaer<'a> {
     p: &'a [Problem],
-    theta: Vec<Mat<f64>>,
-    du: Vec<Col<f64>>,
-    eta: Col<f64>,
+    eta: Vec<f64>,
 }
 
 impl<'a> PredFaer<'a> {
@@ -740,36 +742,30 @@ impl<'a> PredFaer<'a> {
         let np = p.first().map_or(0, |q| q.np);
         Self {
             p,
-            theta: p
-                .iter()
-                .map(|q| Mat::from_fn(2 * q.np, q.nc, |r, c| q.theta[r * q.nc + c]))
-                .collect(),
-            du: p
-                .iter()
-                .map(|q| Col::from_fn(q.nc, |r| q.delta_u[r]))
-                .collect(),
-            eta: Col::zeros(2 * np),
+            eta: vec![0.0; 2 * np],
         }
     }
 }
 
 impl Impl for PredFaer<'_> {
     fn run(&mut self, i: usize) {
-        self.eta
-            .as_mat_mut()
-            .copy_from(ColRef::from_slice(&self.p[i].eta_free).as_mat());
+        let q = &self.p[i];
+        let rows = 2 * q.np;
+        let theta = MatRef::from_row_major_slice(&q.theta[..rows * q.nc], rows, q.nc);
+        let mut eta = ColMut::from_slice_mut(&mut self.eta[..rows]);
+        eta.copy_from(ColRef::from_slice(&q.eta_free[..rows]));
         matmul(
-            self.eta.as_mat_mut(),
+            eta.as_mat_mut(),
             Accum::Add,
-            self.theta[i].as_ref(),
-            self.du[i].as_mat(),
+            theta,
+            ColRef::from_slice(&q.delta_u).as_mat(),
             1.0,
             Par::Seq,
         );
     }
 
     fn result(&self) -> Vec<f64> {
-        (0..self.eta.nrows()).map(|r| self.eta[r]).collect()
+        self.eta.clone()
     }
 }
 

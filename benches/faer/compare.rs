@@ -149,8 +149,8 @@ pub fn print_table(rows: &[Row], started: SystemTime) {
     println!();
     println!("== medians of this run (ns) and their ratio to faer's (> 1: faer is faster)");
     println!(
-        "{:<28} {:<6} {:>10} {:>10} {:>10} {:>14} {:>13}",
-        "operation", "size", "current", "nalgebra", "faer", "nalgebra/faer", "current/faer"
+        "{:<28} {:<6} {:>12} {:>10} {:>10} {:>14} {:>10}",
+        "operation", "size", "hand-written", "nalgebra", "faer", "nalgebra/faer", "hand/faer"
     );
     let fmt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.1}"));
     let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
@@ -164,12 +164,12 @@ pub fn print_table(rows: &[Row], started: SystemTime) {
                 .then(|| median_ns(&r.group, n, &r.size, started))
                 .flatten()
         };
-        let (cur, na, fa) = (get("current"), get("nalgebra"), get("faer"));
+        let (cur, na, fa) = (get("handwritten"), get("nalgebra"), get("faer"));
         if cur.is_none() && na.is_none() && fa.is_none() {
             continue;
         }
         println!(
-            "{:<28} {:<6} {:>10} {:>10} {:>10} {:>14} {:>13}",
+            "{:<28} {:<6} {:>12} {:>10} {:>10} {:>14} {:>10}",
             r.group,
             r.size,
             fmt(cur),
