@@ -7,7 +7,9 @@
 //!   C̃ v_i (Θ's blocks), on the 8×8 augmented model;
 //! - the condensed cost H = ΘᵀQΘ + R, g = ΘᵀQ(η_free − η_ref): the core's running sums along
 //!   H's diagonals against the dense products;
-//! - the prediction η_free + Θ ΔU after the solve;
+//! - the prediction η_free + Θ ΔU after the solve, on the workspace's own row-major Θ (the
+//!   core's loop, nalgebra's and faer's products on views of it) and on Θ copied column-major
+//!   into each library's matrix;
 //! - the Cholesky factor of the QP's H (N_c + 1 = 11), the working rows entering the Schur
 //!   complement (w = L⁻¹a and S = [w_i · w_j]), and one step on the working set (S refactored,
 //!   the multipliers and the step solved);
@@ -30,7 +32,9 @@ use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
 use faer::{Accum, Col, ColMut, ColRef, Mat, MatRef, Par};
-use nalgebra::{Cholesky, DMatrix, DVector, SMatrix, SVector};
+use nalgebra::{
+    Cholesky, DMatrix, DMatrixView, DVector, DVectorView, DVectorViewMut, SMatrix, SVector,
+};
 
 use crate::compare::{Impl, Row, check, compare};
 
@@ -217,8 +221,19 @@ pub fn bench(crit: &mut criterion::Criterion, rows: &mut Vec<Row>) -> Result<(),
             cases,
             &mut [
                 ("handwritten", &mut PredCurrent::new(p)),
-                ("nalgebra", &mut PredNalgebra::new(p)),
+                ("nalgebra", &mut PredNalgebraRowMajor::new(p)),
                 ("faer", &mut PredFaer::new(p)),
+            ],
+        )?;
+        compare(
+            crit,
+            rows,
+            "ampc_theta_du_colmajor",
+            &size,
+            cases,
+            &mut [
+                ("nalgebra", &mut PredNalgebra::new(p)),
+                ("faer", &mut PredFaerColMajor::new(p)),
             ],
         )?;
         compare(
@@ -661,8 +676,7 @@ impl Impl for CostFaer<'_> {
 
 // ---- the prediction after the solve ----
 
-/// η = η_free + Θ ΔU as the core's step computed it before it took faer's product: one dot
-/// product per row of Θ.
+/// η = η_free + Θ ΔU as the core's step computes it: one dot product per row of Θ.
 struct PredCurrent<'a> {
     p: &'a [Problem],
     eta: Vec<f64>,
@@ -694,6 +708,40 @@ impl Impl for PredCurrent<'_> {
     }
 }
 
+/// nalgebra's matrix-vector product on a row-major view of the workspace's own Θ.
+struct PredNalgebraRowMajor<'a> {
+    p: &'a [Problem],
+    eta: Vec<f64>,
+}
+
+impl<'a> PredNalgebraRowMajor<'a> {
+    fn new(p: &'a [Problem]) -> Self {
+        let np = p.first().map_or(0, |q| q.np);
+        Self {
+            p,
+            eta: vec![0.0; 2 * np],
+        }
+    }
+}
+
+impl Impl for PredNalgebraRowMajor<'_> {
+    fn run(&mut self, i: usize) {
+        let q = &self.p[i];
+        let rows = 2 * q.np;
+        let theta =
+            DMatrixView::from_slice_with_strides(&q.theta[..rows * q.nc], rows, q.nc, q.nc, 1);
+        let du = DVectorView::from_slice(&q.delta_u, q.nc);
+        let mut eta = DVectorViewMut::from_slice(&mut self.eta[..rows], rows);
+        eta.copy_from_slice(&q.eta_free[..rows]);
+        eta.gemv(1.0, &theta, &du, 1.0);
+    }
+
+    fn result(&self) -> Vec<f64> {
+        self.eta.clone()
+    }
+}
+
+/// nalgebra's product on Θ copied column-major into its own matrix.
 struct PredNalgebra<'a> {
     p: &'a [Problem],
     theta: Vec<DMatrix<f64>>,
@@ -766,6 +814,52 @@ impl Impl for PredFaer<'_> {
 
     fn result(&self) -> Vec<f64> {
         self.eta.clone()
+    }
+}
+
+/// faer's product on Θ copied column-major into its own matrix.
+struct PredFaerColMajor<'a> {
+    p: &'a [Problem],
+    theta: Vec<Mat<f64>>,
+    du: Vec<Col<f64>>,
+    eta: Col<f64>,
+}
+
+impl<'a> PredFaerColMajor<'a> {
+    fn new(p: &'a [Problem]) -> Self {
+        let np = p.first().map_or(0, |q| q.np);
+        Self {
+            p,
+            theta: p
+                .iter()
+                .map(|q| Mat::from_fn(2 * q.np, q.nc, |r, c| q.theta[r * q.nc + c]))
+                .collect(),
+            du: p
+                .iter()
+                .map(|q| Col::from_fn(q.nc, |r| q.delta_u[r]))
+                .collect(),
+            eta: Col::zeros(2 * np),
+        }
+    }
+}
+
+impl Impl for PredFaerColMajor<'_> {
+    fn run(&mut self, i: usize) {
+        self.eta
+            .as_mat_mut()
+            .copy_from(ColRef::from_slice(&self.p[i].eta_free).as_mat());
+        matmul(
+            self.eta.as_mat_mut(),
+            Accum::Add,
+            self.theta[i].as_ref(),
+            self.du[i].as_mat(),
+            1.0,
+            Par::Seq,
+        );
+    }
+
+    fn result(&self) -> Vec<f64> {
+        (0..self.eta.nrows()).map(|r| self.eta[r]).collect()
     }
 }
 

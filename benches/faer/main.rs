@@ -1,13 +1,14 @@
 //! faer against nalgebra on the project's own linear algebra, in one run, with criterion.
 //!
 //! Each operation is computed by nalgebra and by faer, and where the core has its own loops
-//! by those too ("handwritten": the AMPC's kernels, and for η_pred the loop the AMPC had
-//! before it took faer's product), on the matrices the cores build: the AMPC's (the embedded
-//! `ampc.toml` at N_p = 16, 48, 75 on the replayed states of the 62 km/h double lane change),
-//! the DYC's Riccati designs over its speed grids, and the estimator's covariance on the
-//! 72 km/h double lane change's sensor frames. Before anything is timed every
-//! implementation's result is checked against the first one to 1e-10 of its largest entry; a
-//! mismatch stops the bench, since timing two different computations would compare nothing.
+//! by those too ("handwritten": the AMPC's own kernels and loops, copied where they are
+//! private and checked against the core's results), on the matrices the cores build: the
+//! AMPC's (the embedded `ampc.toml` at N_p = 16, 48, 75 on the replayed states of the 62 km/h
+//! double lane change), the DYC's Riccati designs over its speed grids, and the estimator's
+//! covariance on the 72 km/h double lane change's sensor frames. Before anything is timed
+//! every implementation's result is checked against the first one to 1e-10 of its largest
+//! entry; a mismatch stops the bench, since timing two different computations would compare
+//! nothing.
 //!
 //! faer is built without rayon and every call is given `Par::Seq`: a control step runs on one
 //! thread. The faer variants use faer's in-place, preallocated entry points wherever the

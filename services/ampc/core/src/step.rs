@@ -5,8 +5,6 @@
 
 use ddev_vehicle::path::wrap_angle;
 use ddev_vehicle::{SolverStatus, State};
-use faer::linalg::matmul::matmul;
-use faer::{Accum, ColMut, ColRef, MatRef, Par};
 
 use crate::{Ampc, AmpcOutput, Fallback, QpData, QpSolver, active_set, rejection};
 
@@ -128,23 +126,17 @@ impl Ampc {
     }
 
     /// The predicted outputs η = η_free + Θ ΔU (with the plan used; the free response on a
-    /// fallback). faer's product reads Θ in place, row-major as the workspace keeps it, and
-    /// vectorises what one dot product per row could not (its sum is a chain of dependent
-    /// additions); it allocates nothing and runs on this thread.
+    /// fallback).
     fn keep_prediction(&mut self, fallback: Fallback) {
-        let (rows, nc) = (2 * self.ws.np, self.cfg.nc);
-        let mut eta = ColMut::from_slice_mut(&mut self.ws.eta_pred[..rows]);
-        eta.copy_from(ColRef::from_slice(&self.ws.eta_free[..rows]));
-        if fallback == Fallback::None {
-            let theta = MatRef::from_row_major_slice(&self.ws.theta[..rows * nc], rows, nc);
-            matmul(
-                eta.as_mat_mut(),
-                Accum::Add,
-                theta,
-                ColRef::from_slice(&self.plan).as_mat(),
-                1.0,
-                Par::Seq,
-            );
+        let (np, nc) = (self.ws.np, self.cfg.nc);
+        for row in 0..2 * np {
+            let th = &self.ws.theta[row * nc..(row + 1) * nc];
+            let corr: f64 = if fallback == Fallback::None {
+                th.iter().zip(&self.plan).map(|(a, b)| a * b).sum()
+            } else {
+                0.0
+            };
+            self.ws.eta_pred[row] = self.ws.eta_free[row] + corr;
         }
     }
 
