@@ -708,7 +708,11 @@ impl Impl for PredCurrent<'_> {
     }
 }
 
-/// nalgebra's matrix-vector product on a row-major view of the workspace's own Θ.
+/// nalgebra's matrix-vector product on the workspace's own Θ: its row-major buffer read as
+/// the contiguous column-major Θᵀ, so that η_free + Θ ΔU is a transposed product (one dot
+/// product per column of Θᵀ). A strided row-major view would not do: nalgebra 0.35's `gemv`
+/// on a view with a row stride above 1 loops over the view's whole span instead of its rows
+/// and writes past the end of its output.
 struct PredNalgebraRowMajor<'a> {
     p: &'a [Problem],
     eta: Vec<f64>,
@@ -728,12 +732,11 @@ impl Impl for PredNalgebraRowMajor<'_> {
     fn run(&mut self, i: usize) {
         let q = &self.p[i];
         let rows = 2 * q.np;
-        let theta =
-            DMatrixView::from_slice_with_strides(&q.theta[..rows * q.nc], rows, q.nc, q.nc, 1);
+        let theta_t = DMatrixView::from_slice(&q.theta[..rows * q.nc], q.nc, rows);
         let du = DVectorView::from_slice(&q.delta_u, q.nc);
         let mut eta = DVectorViewMut::from_slice(&mut self.eta[..rows], rows);
         eta.copy_from_slice(&q.eta_free[..rows]);
-        eta.gemv(1.0, &theta, &du, 1.0);
+        eta.gemv_tr(1.0, &theta_t, &du, 1.0);
     }
 
     fn result(&self) -> Vec<f64> {
