@@ -49,7 +49,9 @@ pub struct AmpcDebug {
     pub step_ns: u64,
     /// [`crate::SolverStatus`] as u8; the fallback as in `SteeringCmd` (0 this tick's
     /// solution, 1 the previous plan, 2 δ held).
+    #[schemars(schema_with = "crate::codes::solver_status")]
     pub status: u8,
+    #[schemars(schema_with = "crate::codes::fallback")]
     pub fallback: u8,
     #[serde(skip)]
     pub _pad: [u8; 6],

@@ -20,15 +20,26 @@ pub enum NodeState {
 }
 
 impl NodeState {
+    /// Every state, in the order of its code.
+    pub const ALL: [NodeState; 4] = [
+        NodeState::Starting,
+        NodeState::Running,
+        NodeState::SafeState,
+        NodeState::Stopping,
+    ];
+
     pub fn from_u8(code: u8) -> Option<Self> {
-        [
-            NodeState::Starting,
-            NodeState::Running,
-            NodeState::SafeState,
-            NodeState::Stopping,
-        ]
-        .into_iter()
-        .find(|s| *s as u8 == code)
+        Self::ALL.into_iter().find(|s| *s as u8 == code)
+    }
+
+    /// Its name, as the schema lists it.
+    pub fn name(self) -> &'static str {
+        match self {
+            NodeState::Starting => "starting",
+            NodeState::Running => "running",
+            NodeState::SafeState => "safe_state",
+            NodeState::Stopping => "stopping",
+        }
     }
 }
 
@@ -50,8 +61,10 @@ pub struct Health {
     /// Solver failures that needed a fallback.
     pub fallbacks: u64,
     /// [`NodeState`] as u8.
+    #[schemars(schema_with = "crate::codes::node_state")]
     pub state: u8,
     /// Last solver status ([`crate::SolverStatus`] as u8).
+    #[schemars(schema_with = "crate::codes::solver_status")]
     pub last_status: u8,
     #[serde(skip)]
     pub _pad: [u8; 6],

@@ -11,6 +11,7 @@
 //! - every message starts with a [`Header`] (tick `seq`, simulated time, [`Trace`] stamps);
 //! - every message has `validate()`: a subscriber rejects, counts and reports what fails.
 
+pub mod codes;
 pub mod counters;
 mod debug;
 mod header;

@@ -200,6 +200,10 @@ fn a_foxglove_client_receives_the_run_live() {
         assert_eq!(c["schemaEncoding"], "jsonschema");
         let topic = c["topic"].as_str().unwrap().to_string();
         let schema: Value = serde_json::from_str(c["schema"].as_str().unwrap()).unwrap();
+        // the viewer's own parser takes it, or it drops the channel
+        if let Err(e) = ddev_record::viewer_schema::check(&schema) {
+            panic!("{topic}: the viewer drops it: {e}");
+        }
         ids.insert(topic.clone(), c["id"].as_u64().unwrap());
         schemas.insert(topic, schema);
     }

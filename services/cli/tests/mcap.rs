@@ -129,8 +129,12 @@ fn a_lockstep_run_records_every_topic_with_its_schema_one_message_per_tick() {
         .find(|s| s.name == "ddev.VehicleState.v4")
         .unwrap();
     let schema: serde_json::Value = serde_json::from_slice(&state_schema.data).unwrap();
-    let props = schema["properties"]["state"]["$ref"].as_str().unwrap();
-    assert!(props.contains("State"), "{schema}");
+    // written out in full (no `$ref`: the viewers' parser follows none)
+    let state = &schema["properties"]["state"];
+    assert_eq!(state["type"], "object", "{schema}");
+    assert!(state["properties"].get("vx_mps").is_some(), "{schema}");
+    let taken = common::a_viewer_takes_every_channel(&path);
+    eprintln!("REPORT lockstep recording: a viewer takes all {taken} channels with messages");
     // the recorded commands are the ones the CSV holds (an independent writer of the same
     // ticks): δ of every tick, to the CSV's printed digits
     let csv = std::fs::read_to_string(out.join("dlc_72kmh_ampc_dyc.csv")).unwrap();
@@ -267,6 +271,10 @@ fn ddev_sim_records_the_same_messages_as_a_lockstep_run() {
         t.contains("dlc_72kmh_ampc_dyc.mcap (4000 messages on 5 topics"),
         "{t}"
     );
+    assert_eq!(
+        common::a_viewer_takes_every_channel(&sim_out.join("dlc_72kmh_ampc_dyc.mcap")),
+        5
+    );
     let read = |p: std::path::PathBuf| read_channels(&std::fs::read(p).unwrap());
     let run = read(out.join("run/dlc_72kmh_ampc_dyc.mcap"));
     let sim = read(sim_out.join("dlc_72kmh_ampc_dyc.mcap"));
@@ -332,6 +340,8 @@ fn a_realtime_recording_replays_at_its_pace() {
     .unwrap();
     assert!(o.status.success(), "{}", text(&o));
     let file = out.join("dlc_72kmh_ampc_dyc.mcap");
+    let channels = common::a_viewer_takes_every_channel(&file);
+    eprintln!("REPORT realtime recording: a viewer takes all {channels} channels with messages");
     let replay = |rate: &str| {
         let start = std::time::Instant::now();
         let o = std::process::Command::new(env!("CARGO_BIN_EXE_ddev"))

@@ -312,6 +312,8 @@ fn the_hil_bench_through_the_bus_equals_the_in_process_simulation() {
     let out = std::env::temp_dir().join(format!("ddev-run-hil-{}", std::process::id()));
     let printed = ddev(&["run", "configs/deploy/hil.toml", "--dyc"], &[], &out);
     assert!(printed.contains("7 processes"), "{printed}");
+    let channels = common::a_viewer_takes_every_channel(&out.join("dlc_72kmh_ampc_dyc.mcap"));
+    eprintln!("REPORT HIL recording: a viewer takes all {channels} channels with messages");
     assert!(printed.contains("sensor_frames_accepted 4800"), "{printed}");
     // the GNSS over its serial line: every 10 Hz fix of the 8 s read and published
     assert!(printed.contains("gnss_fixes_accepted 80"), "{printed}");

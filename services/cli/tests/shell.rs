@@ -287,7 +287,10 @@ fn run_takes_a_scenario_in_the_topologys_place() {
     assert!(o.status.success(), "{stdout}{stderr}");
     assert!(stderr.contains("is a scenario: running it on the embedded lockstep topology"));
     assert!(stdout.contains("ddev run: dlc_62kmh"), "{stdout}");
-    assert!(stdout.contains("budgets apply in realtime only"), "{stdout}");
+    assert!(
+        stdout.contains("budgets apply in realtime only"),
+        "{stdout}"
+    );
     let row = stdout.lines().find(|l| l.contains("plant→ampc")).unwrap();
     assert_eq!(row.split_whitespace().last(), Some("-"), "{row}");
     let o = run(&[

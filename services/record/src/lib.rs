@@ -19,3 +19,4 @@ pub mod record_sink;
 pub mod run_recorder;
 pub mod taps;
 pub mod tick_row;
+pub mod viewer_schema;

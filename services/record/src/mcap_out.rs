@@ -18,9 +18,14 @@ use crate::output_errors::OutputErrors;
 
 type Writer = mcap::Writer<BufWriter<std::fs::File>>;
 
-/// The JSON Schema of a wire type, as bytes.
+/// The JSON Schema of a wire type, as bytes, in the form the viewers' parser takes
+/// ([`crate::viewer_schema`]: no references, no type lists).
 pub fn schema_json<T: schemars::JsonSchema>() -> Vec<u8> {
-    serde_json::to_vec(&schemars::schema_for!(T)).unwrap_or_default()
+    let derived = serde_json::to_value(schemars::schema_for!(T)).unwrap_or_default();
+    // a schema that cannot be flattened (none of ours: a test checks every one) is written
+    // as derived rather than not at all: the JSON readers still take it
+    let schema = crate::viewer_schema::flatten(derived.clone()).unwrap_or(derived);
+    serde_json::to_vec(&schema).unwrap_or_default()
 }
 
 pub struct McapOut {

@@ -90,7 +90,8 @@ pub enum SolverStatus {
 }
 
 impl SolverStatus {
-    const ALL: [SolverStatus; 10] = [
+    /// Every status, in the order of its code.
+    pub const ALL: [SolverStatus; 10] = [
         Self::NotRun,
         Self::Solved,
         Self::AlmostSolved,

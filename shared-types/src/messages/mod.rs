@@ -95,8 +95,10 @@ pub struct SteeringCmd {
     pub lateral_error_m: f64,
     pub heading_error_rad: f64,
     /// [`SolverStatus`] as u8.
+    #[schemars(schema_with = "crate::codes::solver_status")]
     pub status: u8,
     /// 0 = this tick's solution, 1 = next move of the previous plan, 2 = δ held.
+    #[schemars(schema_with = "crate::codes::fallback")]
     pub fallback: u8,
     /// 1 when the horizon ran past the end of the path.
     pub path_end: u8,
@@ -178,6 +180,7 @@ pub struct WheelTorqueCmd {
     /// Bit i set = wheel i available to the allocator.
     pub wheel_available_mask: u8,
     /// [`SolverStatus`] of the allocation QP.
+    #[schemars(schema_with = "crate::codes::solver_status")]
     pub status: u8,
     #[serde(skip)]
     pub _pad: [u8; 6],
@@ -226,6 +229,7 @@ pub struct ActuatorStatus {
     /// Bit i set = no valid feedback from inverter i for more than the timeout.
     pub motor_silent_mask: u8,
     /// The steering ECU reported a fault (1) or is silent (2), or both (3).
+    #[schemars(schema_with = "crate::codes::steering_flags")]
     pub steering_flags: u8,
     #[serde(skip)]
     pub _pad: [u8; 4],

@@ -339,3 +339,45 @@ fn find_or_make_python() -> PathBuf {
     }
     py
 }
+
+/// Every channel of the recording `file` as a viewer meets it: its schema passes the rules
+/// of Foxglove's and Lichtblick's own JSON-Schema parser (`ddev_record::viewer_schema`,
+/// written from their source), and the `mcap` reader of PyPI decodes every message of every
+/// channel through the file's index. Returns how many channels carried messages.
+pub fn a_viewer_takes_every_channel(file: &Path) -> usize {
+    let bytes = std::fs::read(file).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("indexed");
+    for channel in summary.channels.values() {
+        let schema = channel.schema.as_ref().expect("a schema");
+        assert_eq!(schema.encoding, "jsonschema", "{}", channel.topic);
+        let value: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+        if let Err(e) = ddev_record::viewer_schema::check(&value) {
+            panic!(
+                "{}: {} ({}): the viewer drops it: {e}",
+                file.display(),
+                channel.topic,
+                schema.name
+            );
+        }
+    }
+    let o = Command::new(python())
+        .arg(root().join("services/cli/tests/tools/mcap_counts.py"))
+        .arg(file)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let counts: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let stats = summary.stats.as_ref().expect("statistics");
+    let mut with_messages = 0;
+    for (id, channel) in &summary.channels {
+        let recorded = stats.channel_message_counts.get(id).copied().unwrap_or(0);
+        let decoded = counts["messages"][&channel.topic].as_u64().unwrap_or(0);
+        assert_eq!(
+            decoded, recorded,
+            "{}: decoded by the mcap reader",
+            channel.topic
+        );
+        with_messages += usize::from(recorded > 0);
+    }
+    with_messages
+}
