@@ -1,7 +1,7 @@
 //! What the tests that start one node by hand share: a realtime run spec with the repo's
 //! configs, written to `out/run.toml`.
 
-#![allow(clippy::unwrap_used, dead_code)]
+#![allow(clippy::unwrap_used, clippy::expect_used, dead_code)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
