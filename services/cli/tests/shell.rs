@@ -305,3 +305,19 @@ fn run_takes_a_scenario_in_the_topologys_place() {
     );
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// What a flag does when given alone, and the hidden node command's flag, are in `--help`.
+#[test]
+fn foxglove_s_default_address_and_node_s_spec_are_in_the_help() {
+    let run = String::from_utf8(ddev(&["run", "--help"]).stdout).unwrap();
+    assert!(
+        run.contains("`--foxglove` alone serves on 127.0.0.1:8765"),
+        "{run}"
+    );
+    let node = String::from_utf8(ddev(&["node", "--help"]).stdout).unwrap();
+    let spec = node
+        .lines()
+        .find(|l| l.trim_start().starts_with("--spec <SPEC>"))
+        .unwrap();
+    assert!(spec.contains("The run spec the node reads"), "{node}");
+}
