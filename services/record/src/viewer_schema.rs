@@ -2,9 +2,9 @@
 //!
 //! Foxglove Studio and Lichtblick do not read a `jsonschema` channel with a JSON-Schema
 //! library: they turn its schema into message definitions with their own parser
-//! (`packages/mcap-support/src/parseJsonSchema.ts`; the rules below are written from
-//! foxglove/studio at commit 9abf66535509a1bc62df53a3508e627415a620e3, and lichtblick-suite
-//! has the same code). It knows no `$ref`/`$defs`, no list of types (`["number", "null"]`),
+//! (`packages/mcap-support/src/parseJsonSchema.ts` in foxglove/studio, the same code in
+//! lichtblick-suite; docs/recording-and-viewing.md names the version the rules below are
+//! written from). It knows no `$ref`/`$defs`, no list of types (`["number", "null"]`),
 //! no `anyOf`; an object must list its `properties`; an enumeration is a `oneOf` whose every
 //! alternative has a number `const` (and its name as `title`). A channel whose schema breaks
 //! one rule is dropped whole, so [`flatten`] rewrites what `schemars` derives into that form
